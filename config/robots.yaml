@@ -1,0 +1,18 @@
+# The robots of the SMART arena, one entry per robot. The same file is read
+# by bt_bridge (serial links), the simulated arena (bodies and endpoints),
+# vision (marker ids), the planner (footprints) and the supervisor.
+# `kind` names a robot description shipped in smart_bt_bridge
+# (config/<kind>.yaml: legs, servo channels and calibration, gait).
+robots:
+  - id: 1
+    kind: robot4l
+    marker_id: 1
+    serial_url: socket://127.0.0.1:7001
+    baud: 9600
+    protocol: pololu
+  - id: 2
+    kind: robot3l
+    marker_id: 2
+    serial_url: socket://127.0.0.1:7002
+    baud: 9600
+    protocol: mini_ssc

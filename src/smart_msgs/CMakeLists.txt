@@ -1,0 +1,27 @@
+cmake_minimum_required(VERSION 3.8)
+project(smart_msgs)
+
+find_package(ament_cmake REQUIRED)
+find_package(rosidl_default_generators REQUIRED)
+find_package(builtin_interfaces REQUIRED)
+find_package(std_msgs REQUIRED)
+find_package(geometry_msgs REQUIRED)
+find_package(nav_msgs REQUIRED)
+
+rosidl_generate_interfaces(${PROJECT_NAME}
+  "msg/RobotState.msg"
+  "msg/Obstacle.msg"
+  "msg/WorldState.msg"
+  "msg/MotionCommand.msg"
+  "msg/TaskState.msg"
+  "srv/MoveTo.srv"
+  "srv/Stop.srv"
+  "srv/FreeRide.srv"
+  "srv/RunTask.srv"
+  "srv/PlanPath.srv"
+  "srv/GetWorldState.srv"
+  DEPENDENCIES builtin_interfaces std_msgs geometry_msgs nav_msgs
+)
+
+ament_export_dependencies(rosidl_default_runtime)
+ament_package()

@@ -1,0 +1,1 @@
+"""Vision node: ArUco robot poses, arena calibration, obstacle occupancy grid."""
