@@ -16,11 +16,12 @@ setup(
     name=PACKAGE,
     version='0.1.0',
     packages=find_packages(exclude=['test']),
-    package_data={'': ['*.yaml', '*.txt', '*.pnml', '*.html', '*.js', '*.css']},
+    package_data={'': ['*.yaml', '*.txt', '*.pnml', '*.html', '*.js', '*.css', 'static/*']},
     data_files=[
         ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
         (f'share/{PACKAGE}', ['package.xml']),
         share('config', '*.yaml'),
+        share('nets', '*.pnml'),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
