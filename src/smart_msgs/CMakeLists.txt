@@ -14,6 +14,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/WorldState.msg"
   "msg/MotionCommand.msg"
   "msg/TaskState.msg"
+  "msg/RobotLink.msg"
   "srv/MoveTo.srv"
   "srv/Stop.srv"
   "srv/FreeRide.srv"
