@@ -32,6 +32,33 @@ flock 9
 
 hash_of() { cat "$@" 2>/dev/null | sha256sum | cut -d' ' -f1; }
 
+# ---------------------------------------------------------------- system packages
+# cmake and a C/C++ compiler build smart_msgs; Chromium runs the dashboard's
+# browser tests. Installed with apt when missing and we may (root); otherwise
+# named, so the user knows what to install.
+step "system-packages"
+need=()
+command -v cmake >/dev/null 2>&1 || need+=(cmake)
+command -v cc >/dev/null 2>&1 || need+=(gcc)
+command -v c++ >/dev/null 2>&1 || need+=(g++)
+[ -x /usr/bin/chromium ] || [ "${SMART_NO_BROWSER:-0}" = 1 ] || need+=(chromium)
+if [ ${#need[@]} -gt 0 ]; then
+  if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
+    echo "installing with apt: ${need[*]}"
+    { apt-get update && DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends "${need[@]}"; } \
+      > "$LOG_DIR/system-packages.log" 2>&1 ||
+      fail "apt-get could not install ${need[*]}; see $LOG_DIR/system-packages.log"
+  else
+    for p in "${need[@]}"; do
+      case "$p" in
+        chromium) echo "note: Chromium (/usr/bin/chromium) is missing: the dashboard's browser tests will fail" \
+                       "until you install it (apt-get install chromium), or set SMART_NO_BROWSER=1 to silence this" ;;
+        *) fail "'$p' is missing; install it (Debian/Ubuntu: sudo apt-get install $p)" ;;
+      esac
+    done
+  fi
+fi
+
 # ---------------------------------------------------------------- which ROS
 step "choose-ros"
 ROS_MODE="${SMART_ROS:-}"
