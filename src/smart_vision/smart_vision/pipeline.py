@@ -89,6 +89,7 @@ class VisionPipeline:
         self._last_grid: np.ndarray | None = None
         self.unknown_count = 0
         self.duplicate_count = 0
+        self._auto_pending = False
         if calibration is not None:
             self.set_calibration(calibration)
 
@@ -100,6 +101,11 @@ class VisionPipeline:
         self.calibration = calibration
         self.segmenter = GridSegmenter(self.arena, calibration, self.config.segmentation)
         self._last_grid = None
+
+    def request_auto_calibration(self) -> None:
+        """Recalibrate from the corner markers seen in the coming full scans (keeps the current one meanwhile)."""
+        self._auto_pending = True
+        self._corner_seen.clear()
 
     def calibrate_image(self, image: np.ndarray) -> Calibration:
         """Calibrate from the corner markers of one image (full scan); raise CalibrationError."""
@@ -122,7 +128,8 @@ class VisionPipeline:
             for d in detections:
                 if d.marker_id in self._corner_ids:
                     self._corner_seen[d.marker_id] = d.corners
-            if self.calibration is None and self._corner_ids <= set(self._corner_seen):
+            if (self.calibration is None or self._auto_pending) and self._corner_ids <= set(self._corner_seen):
+                self._auto_pending = False
                 try:
                     calib = calibrate(self._corner_seen, self.arena, (gray.shape[1], gray.shape[0]),
                                       self.intrinsics, self.config.calibration_max_rms)

@@ -1,0 +1,231 @@
+"""The camera node: one image source → ``/smart/camera/image_raw`` (sensor_msgs/Image, bgr8)."""
+
+from __future__ import annotations
+
+import array
+from dataclasses import dataclass
+import threading
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+import numpy as np
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, qos_profile_sensor_data
+from rclpy.time import Time
+from sensor_msgs.msg import Image
+
+from smart_camera.exceptions import SourceConfigError, SourceReadError
+from smart_camera.sources import FrameSource, make_source
+
+IMAGE_TOPIC = '/smart/camera/image_raw'
+
+
+@dataclass
+class CameraConfig:
+    """The camera node's parameters."""
+
+    source: str = ''
+    rate: float = 30.0
+    frame_id: str = 'camera'
+    timeout: float = 2.0
+    loop: bool = True
+    backoff_initial: float = 0.2
+    backoff_max: float = 5.0
+
+
+def image_message(frame: np.ndarray, stamp_ns: int, frame_id: str) -> Image:
+    """A bgr8 Image of ``frame``; ``data`` is filled from the buffer in one copy (no Python list)."""
+    frame = np.ascontiguousarray(frame)
+    msg = Image()
+    sec, nsec = divmod(stamp_ns, 1_000_000_000)
+    msg.header.stamp.sec = sec
+    msg.header.stamp.nanosec = nsec
+    msg.header.frame_id = frame_id
+    msg.height, msg.width = int(frame.shape[0]), int(frame.shape[1])
+    msg.encoding = 'bgr8'
+    msg.is_bigendian = 0
+    msg.step = msg.width * 3
+    data = array.array('B')
+    data.frombytes(memoryview(frame).cast('B'))
+    msg.data = data
+    return msg
+
+
+class CameraNode(Node):
+    """Reads frames from one source in its own thread and publishes the newest.
+
+    Parameters: ``source`` (http(s) snapshot URL, folder of images, device index,
+    VideoCapture URL/file; see smart_camera.sources), ``rate`` (frames per second
+    for HTTP and folder sources; VideoCapture sources run at their own rate),
+    ``frame_id``, ``timeout`` (s, HTTP), ``loop`` (folder replay),
+    ``backoff_initial`` / ``backoff_max`` (s, retry delays of a failing source).
+
+    Publishes ``/smart/camera/image_raw`` (bgr8, sensor-data QoS, depth 1,
+    stamp = capture time) and ``/diagnostics`` (once a second: frames, failures,
+    last error). A frame not yet published when a newer one arrives is dropped.
+    """
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__('camera', **kwargs)
+        self.config = self._declare_parameters()
+        self.source: FrameSource = make_source(self.config.source, self.config.timeout, self.config.loop)
+        qos = QoSProfile(
+            history=qos_profile_sensor_data.history,
+            depth=1,
+            reliability=qos_profile_sensor_data.reliability,
+            durability=qos_profile_sensor_data.durability,
+        )
+        self._pub = self.create_publisher(Image, IMAGE_TOPIC, qos)
+        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self._lock = threading.Lock()
+        self._latest: Image | None = None
+        self._stop = threading.Event()
+        self.frames = 0
+        self.published = 0
+        self.dropped = 0
+        self.failures = 0
+        self.consecutive_failures = 0
+        self.last_error = ''
+        self._last_frame_time = 0.0
+        self._guard = self.create_guard_condition(self._frame_ready_callback)
+        self.create_timer(1.0, self._diagnostics_callback)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self._thread = threading.Thread(target=self._capture_loop, name='camera-capture', daemon=True)
+        self._thread.start()
+        self.get_logger().info(f'camera: publishing {self.source.describe()} on {IMAGE_TOPIC}')
+
+    def _declare_parameters(self) -> CameraConfig:
+        d = CameraConfig()
+
+        def declare(name: str, default, text: str):
+            return self.declare_parameter(name, default, ParameterDescriptor(description=text)).value
+
+        return CameraConfig(
+            source=str(declare('source', d.source, 'http(s) snapshot URL, image folder, device index or VideoCapture '
+                                                   'URL/file')),
+            rate=float(declare('rate', d.rate, 'frames per second for HTTP and folder sources')),
+            frame_id=str(declare('frame_id', d.frame_id, 'header.frame_id of the images')),
+            timeout=float(declare('timeout', d.timeout, 'HTTP timeout, s')),
+            loop=bool(declare('loop', d.loop, 'replay a folder source in a loop')),
+            backoff_initial=float(declare('backoff_initial', d.backoff_initial, 'first retry delay, s')),
+            backoff_max=float(declare('backoff_max', d.backoff_max, 'largest retry delay, s')),
+        )
+
+    def _on_set_parameters(self, params) -> SetParametersResult:
+        for p in params:
+            if p.name == 'rate' and not (isinstance(p.value, (int, float)) and p.value > 0):
+                return SetParametersResult(successful=False, reason='rate must be > 0')
+            if p.name in ('source', 'timeout', 'loop'):
+                return SetParametersResult(successful=False, reason=f'{p.name} is read once at start')
+        for p in params:
+            if p.name == 'rate':
+                self.config.rate = float(p.value)
+        return SetParametersResult(successful=True)
+
+    # ------------------------------------------------------------ capture thread
+    def _capture_loop(self) -> None:
+        backoff = self.config.backoff_initial
+        next_time = time.monotonic()
+        while not self._stop.is_set():
+            if self.source.paced:
+                delay = next_time - time.monotonic()
+                if delay > 0 and self._stop.wait(delay):
+                    break
+                next_time = max(next_time + 1.0 / self.config.rate, time.monotonic())
+            stamp_ns = time.time_ns()
+            try:
+                frame = self.source.read()
+            except SourceReadError as err:
+                self.failures += 1
+                self.consecutive_failures += 1
+                self.last_error = str(err)
+                self.get_logger().warning(f'{err}; retrying in {backoff:.1f} s', throttle_duration_sec=5.0)
+                if self._stop.wait(backoff):
+                    break
+                backoff = min(backoff * 2.0, self.config.backoff_max)
+                next_time = time.monotonic()
+                continue
+            if self.consecutive_failures:
+                self.get_logger().info(f'{self.source.describe()}: frames again after {self.consecutive_failures} '
+                                       'failures')
+            self.consecutive_failures = 0
+            backoff = self.config.backoff_initial
+            msg = image_message(frame, stamp_ns, self.config.frame_id)
+            with self._lock:
+                if self._latest is not None:
+                    self.dropped += 1
+                self._latest = msg
+                self.frames += 1
+                self._last_frame_time = time.monotonic()
+            self._guard.trigger()
+        self.source.close()
+
+    # ------------------------------------------------------------ executor side
+    def _frame_ready_callback(self) -> None:
+        with self._lock:
+            msg, self._latest = self._latest, None
+        if msg is not None:
+            self._pub.publish(msg)
+            self.published += 1
+
+    def _diagnostics_callback(self) -> None:
+        status = DiagnosticStatus()
+        status.name = 'smart/camera'
+        status.hardware_id = self.source.describe()
+        age = time.monotonic() - self._last_frame_time if self._last_frame_time else float('inf')
+        if self.consecutive_failures:
+            status.level = DiagnosticStatus.ERROR
+            status.message = f'source failing: {self.last_error}'
+        elif age > 2.0:
+            status.level = DiagnosticStatus.WARN
+            status.message = 'no frame yet' if not self.frames else f'no frame for {age:.1f} s'
+        else:
+            status.level = DiagnosticStatus.OK
+            status.message = 'streaming'
+        status.values = [
+            KeyValue(key='frames', value=str(self.frames)),
+            KeyValue(key='published', value=str(self.published)),
+            KeyValue(key='dropped', value=str(self.dropped)),
+            KeyValue(key='failures', value=str(self.failures)),
+            KeyValue(key='last_error', value=self.last_error),
+        ]
+        arr = DiagnosticArray()
+        arr.header.stamp = self.get_clock().now().to_msg()
+        arr.status = [status]
+        self._diag_pub.publish(arr)
+
+    def destroy_node(self) -> None:
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout=self.config.timeout + 1.0)
+        super().destroy_node()
+
+
+def stamp_to_ns(stamp) -> int:
+    """builtin_interfaces/Time → integer nanoseconds."""
+    return Time.from_msg(stamp).nanoseconds
+
+
+def main(args: list[str] | None = None) -> int:
+    rclpy.init(args=args)
+    try:
+        node = CameraNode()
+    except SourceConfigError as err:
+        rclpy.logging.get_logger('camera').fatal(f'bad camera source: {err}')
+        rclpy.try_shutdown()
+        return 2
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

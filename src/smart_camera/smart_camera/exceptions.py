@@ -1,0 +1,15 @@
+"""Exceptions of smart_camera."""
+
+from __future__ import annotations
+
+
+class CameraError(Exception):
+    """Base class of smart_camera's errors."""
+
+
+class SourceConfigError(CameraError):
+    """The ``source`` value is malformed or names something that cannot exist (fails at start)."""
+
+
+class SourceReadError(CameraError):
+    """A frame could not be read this time (network down, device gone): retried with backoff."""

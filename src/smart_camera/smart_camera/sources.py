@@ -1,0 +1,208 @@
+"""Frame sources of the camera node: HTTP snapshots, OpenCV VideoCapture, a folder of images.
+
+A source is chosen from one string (``make_source``):
+
+- ``http://host:port/path`` or ``https://…``: one GET per frame (BMP, JPEG, PNG…),
+  over a persistent connection;
+- ``folder:PATH`` or an existing directory: the images in it (sorted by name),
+  replayed at ``rate`` frames per second, looping;
+- anything else goes to OpenCV's ``VideoCapture``: a device index (``0``),
+  ``/dev/video0``, a video file, or a stream URL (``rtsp://…``; an MJPEG URL
+  can be forced into VideoCapture with the prefix ``cv:``).
+
+``read()`` returns a BGR ``uint8`` image or raises SourceReadError; the
+caller retries with backoff. Constructors only validate (no I/O that blocks).
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+import http.client
+from pathlib import Path
+import ssl
+import urllib.parse
+
+import cv2
+import numpy as np
+
+from smart_camera.exceptions import SourceConfigError, SourceReadError
+
+IMAGE_SUFFIXES = ('.bmp', '.png', '.jpg', '.jpeg', '.tif', '.tiff', '.ppm', '.pgm')
+STREAM_SCHEMES = ('rtsp', 'rtsps', 'rtmp', 'udp', 'tcp', 'gst')
+
+
+class FrameSource(ABC):
+    """One camera: ``read()`` blocks until the next image (BGR) and raises SourceReadError on failure."""
+
+    kind = 'source'
+    paced = True  # True: the node paces reads at ``rate``; False: the source paces itself
+
+    def __init__(self, spec: str) -> None:
+        self.spec = spec
+
+    @abstractmethod
+    def read(self) -> np.ndarray:
+        """The next image (H, W, 3) uint8 BGR."""
+
+    def close(self) -> None:
+        """Release the device or connection (a later ``read`` reopens); nothing to do by default."""
+        return
+
+    def describe(self) -> str:
+        return f'{self.kind} {self.spec}'
+
+
+def decode_image(data: bytes, what: str) -> np.ndarray:
+    """Decode an encoded image (BMP, JPEG, PNG…) to BGR; raise SourceReadError when it is not one."""
+    image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
+    if image is None:
+        raise SourceReadError(f'{what}: the {len(data)} bytes received are not an image OpenCV can decode')
+    return image
+
+
+class HttpSnapshotSource(FrameSource):
+    """GET ``url`` once per frame on a kept-alive connection (the paper's IP camera)."""
+
+    kind = 'http'
+
+    def __init__(self, url: str, timeout: float = 2.0) -> None:
+        super().__init__(url)
+        parts = urllib.parse.urlsplit(url)
+        if parts.scheme not in ('http', 'https') or not parts.hostname:
+            raise SourceConfigError(f'source {url!r}: an HTTP source needs http(s)://host[:port]/path')
+        try:
+            port = parts.port
+        except ValueError as err:
+            raise SourceConfigError(f'source {url!r}: bad port ({err})') from err
+        self._https = parts.scheme == 'https'
+        self._host = parts.hostname
+        self._port = port
+        self._path = (parts.path or '/') + (f'?{parts.query}' if parts.query else '')
+        self._timeout = timeout
+        self._conn: http.client.HTTPConnection | None = None
+
+    def _connection(self) -> http.client.HTTPConnection:
+        if self._conn is None:
+            if self._https:
+                self._conn = http.client.HTTPSConnection(
+                    self._host, self._port, timeout=self._timeout, context=ssl.create_default_context()
+                )
+            else:
+                self._conn = http.client.HTTPConnection(self._host, self._port, timeout=self._timeout)
+        return self._conn
+
+    def read(self) -> np.ndarray:
+        for attempt in range(2):  # a kept-alive connection the server closed: reconnect once
+            conn = self._connection()
+            try:
+                conn.request('GET', self._path, headers={'Connection': 'keep-alive'})
+                resp = conn.getresponse()
+                body = resp.read()
+            except (OSError, http.client.HTTPException) as err:
+                self.close()
+                if attempt == 0 and isinstance(err, (http.client.RemoteDisconnected, BrokenPipeError,
+                                                     ConnectionResetError)):
+                    continue
+                raise SourceReadError(f'GET {self.spec}: {type(err).__name__}: {err}') from err
+            if resp.status != 200:
+                raise SourceReadError(f'GET {self.spec}: HTTP {resp.status} {resp.reason}')
+            return decode_image(body, f'GET {self.spec}')
+        raise SourceReadError(f'GET {self.spec}: connection closed by the server')  # pragma: no cover
+
+    def close(self) -> None:
+        if self._conn is not None:
+            self._conn.close()
+            self._conn = None
+
+
+class FolderSource(FrameSource):
+    """The images of a folder, sorted by name, replayed in a loop (or once)."""
+
+    kind = 'folder'
+
+    def __init__(self, folder: str | Path, loop: bool = True) -> None:
+        super().__init__(str(folder))
+        path = Path(folder)
+        if not path.is_dir():
+            raise SourceConfigError(f'source {str(folder)!r}: not a folder')
+        self.files = sorted(p for p in path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+        if not self.files:
+            raise SourceConfigError(
+                f'source {str(folder)!r}: the folder holds no images ({", ".join(IMAGE_SUFFIXES)})'
+            )
+        self.loop = loop
+        self._index = 0
+
+    def read(self) -> np.ndarray:
+        if self._index >= len(self.files):
+            if not self.loop:
+                raise SourceReadError(f'folder {self.spec}: all {len(self.files)} images replayed (loop is off)')
+            self._index = 0
+        path = self.files[self._index]
+        self._index += 1
+        try:
+            data = path.read_bytes()
+        except OSError as err:
+            raise SourceReadError(f'{path}: {err.strerror}') from err
+        return decode_image(data, str(path))
+
+
+class VideoCaptureSource(FrameSource):
+    """Any OpenCV VideoCapture source: device index, device path, video file, stream URL."""
+
+    kind = 'opencv'
+    paced = False
+
+    def __init__(self, spec: str) -> None:
+        super().__init__(spec)
+        self._target: int | str = int(spec) if spec.isdigit() else spec
+        if isinstance(self._target, str):
+            scheme = urllib.parse.urlsplit(spec).scheme
+            if scheme in ('', 'file') and not spec.startswith('/dev/') and not Path(spec).exists():
+                raise SourceConfigError(
+                    f'source {spec!r}: no such file; expected an http(s) snapshot URL, a folder of images, '
+                    'a device index, a video file or a stream URL'
+                )
+            if scheme not in ('', 'file', 'http', 'https', *STREAM_SCHEMES) and len(scheme) > 1:
+                raise SourceConfigError(f'source {spec!r}: unsupported URL scheme {scheme!r}')
+        self._cap: cv2.VideoCapture | None = None
+
+    def read(self) -> np.ndarray:
+        if self._cap is None:
+            cap = cv2.VideoCapture(self._target)
+            if not cap.isOpened():
+                cap.release()
+                raise SourceReadError(f'VideoCapture({self.spec!r}) could not be opened')
+            self._cap = cap
+        ok, frame = self._cap.read()
+        if not ok or frame is None:
+            self.close()
+            raise SourceReadError(f'VideoCapture({self.spec!r}) gave no frame (end of stream or device gone)')
+        if frame.ndim == 2:
+            frame = cv2.cvtColor(frame, cv2.COLOR_GRAY2BGR)
+        return frame
+
+    def close(self) -> None:
+        if self._cap is not None:
+            self._cap.release()
+            self._cap = None
+
+
+def make_source(spec: str, timeout: float = 2.0, loop: bool = True) -> FrameSource:
+    """The source named by ``spec`` (see the module docstring); raise SourceConfigError when it is bad."""
+    spec = spec.strip()
+    if not spec:
+        raise SourceConfigError(
+            'parameter source is empty: give an http(s) snapshot URL, a folder of images, '
+            'a device index or a VideoCapture URL/file'
+        )
+    if spec.startswith('folder:'):
+        return FolderSource(spec[len('folder:'):], loop)
+    if spec.startswith('cv:'):
+        return VideoCaptureSource(spec[len('cv:'):])
+    scheme = urllib.parse.urlsplit(spec).scheme.lower()
+    if scheme in ('http', 'https'):
+        return HttpSnapshotSource(spec, timeout)
+    if scheme in ('', 'file') and Path(spec).is_dir():
+        return FolderSource(spec, loop)
+    return VideoCaptureSource(spec)

@@ -1,0 +1,455 @@
+"""The vision node: camera images → /smart/world (robots, obstacles), /smart/map, calibration service."""
+
+from __future__ import annotations
+
+import array
+from dataclasses import dataclass
+import math
+import os
+from pathlib import Path
+import time
+
+import cv2
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Point32
+from nav_msgs.msg import OccupancyGrid
+import numpy as np
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from sensor_msgs.msg import Image
+from std_srvs.srv import Trigger
+
+from smart_msgs.msg import Obstacle, RobotState, WorldState
+from smart_msgs.srv import GetWorldState
+from smart_vision.arena import load_arena
+from smart_vision.calibration import Calibration, load_intrinsics
+from smart_vision.exceptions import CalibrationError, VisionError
+from smart_vision.obstacles import OCCUPIED, SegmentationConfig
+from smart_vision.pipeline import FrameResult, VisionConfig, VisionPipeline
+from smart_vision.robots import load_robot_infos
+
+IMAGE_TOPIC = '/smart/camera/image_raw'
+WORLD_TOPIC = '/smart/world'
+MAP_TOPIC = '/smart/map'
+DEBUG_TOPIC = '/smart/vision/debug_image'
+
+
+def _repo_config(name: str) -> str:
+    try:
+        from smart_bt_bridge.robot_config import repo_root
+    except ImportError:
+        root = None
+    else:
+        root = repo_root()
+    return str(root / 'config' / name) if root is not None else name
+
+
+def default_calibration_file() -> str:
+    """``$ROS_HOME/smart/vision_calibration.yaml`` (ROS_HOME defaults to ~/.ros)."""
+    home = os.environ.get('ROS_HOME') or str(Path.home() / '.ros')
+    return str(Path(home) / 'smart' / 'vision_calibration.yaml')
+
+
+@dataclass
+class VisionNodeConfig:
+    """The vision node's parameters (see the VisionNode docstring)."""
+
+    robots_file: str = ''
+    arena_file: str = ''
+    calibration_file: str = ''
+    intrinsics_file: str = ''
+    dictionary: str = 'DICT_4X4_50'
+    stale_after: float = 0.5
+    full_scan_every: int = 10
+    segmentation_mode: str = 'dark'
+    dark_ratio: float = 0.6
+    background_window: float = 0.45
+    hsv_lower: tuple[int, int, int] = (0, 0, 0)
+    hsv_upper: tuple[int, int, int] = (180, 255, 80)
+    min_obstacle_area: float = 0.0004
+    footprint_margin: float = 0.015
+    track_gate: float = 0.05
+    track_max_missed: int = 5
+
+
+PARAMS: dict[str, str] = {
+    'robots_file': 'robots YAML (marker ids, kinds); empty = config/robots.yaml',
+    'arena_file': 'arena YAML (size, grid cell, corner markers, camera position); empty = config/arena.yaml',
+    'calibration_file': 'where the homography is saved and reloaded; empty = $ROS_HOME/smart/vision_calibration.yaml',
+    'intrinsics_file': 'OpenCV camera YAML (camera_matrix, distortion_coefficients); empty = no lens model',
+    'dictionary': 'ArUco dictionary of the markers',
+    'stale_after': 's without a frame before /smart/world is published with stale = true',
+    'full_scan_every': 'frames between full-image marker scans (ROI tracking in between; 1 = always full)',
+    'segmentation_mode': "'dark' (dark on light floor) or 'hsv' (colour range)",
+    'dark_ratio': 'dark mode: a cell is an obstacle below this fraction of the local floor brightness',
+    'background_window': 'dark mode: window (m) of the local floor brightness; larger than any obstacle',
+    'hsv_lower': 'hsv mode: lower H, S, V bound (OpenCV ranges: H 0-180)',
+    'hsv_upper': 'hsv mode: upper H, S, V bound',
+    'min_obstacle_area': 'm², smaller blobs are noise',
+    'footprint_margin': 'm added to each robot footprint radius before it is cleared from the map',
+    'track_gate': 'm, largest centre jump of a tracked obstacle between frames (at least half its size)',
+    'track_max_missed': 'frames an obstacle track survives without a blob',
+}
+
+
+class VisionNode(Node):
+    """Finds robots and obstacles in the newest camera image.
+
+    Parameters: see ``PARAMS`` (robots_file, arena_file, calibration_file,
+    intrinsics_file, dictionary, stale_after, full_scan_every,
+    segmentation_mode, dark_ratio, background_window, hsv_lower, hsv_upper,
+    min_obstacle_area, footprint_margin, track_gate, track_max_missed).
+
+    Subscribes ``/smart/camera/image_raw`` (sensor-data QoS, depth 1: only the
+    newest frame is ever processed). Publishes ``/smart/world``
+    (smart_msgs/WorldState, reliable depth 1) per frame, and with
+    ``stale = true`` at 10 Hz while no frame arrived for ``stale_after``;
+    ``/smart/map`` (OccupancyGrid, transient local) when it changes;
+    ``/smart/vision/debug_image`` only while subscribed; ``/diagnostics``.
+    Services: ``~/calibrate`` (std_srvs/Trigger: recalibrate from the corner
+    markers in the latest image, save the file) and ``/smart/world_state``
+    (smart_msgs/GetWorldState).
+    """
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__('vision', **kwargs)
+        self.config = self._declare_parameters()
+        cfg = self.config
+        self.arena = load_arena(cfg.arena_file or _repo_config('arena.yaml'))
+        self.robots = load_robot_infos(cfg.robots_file or _repo_config('robots.yaml'))
+        intrinsics = load_intrinsics(cfg.intrinsics_file) if cfg.intrinsics_file else None
+        self.calibration_file = Path(cfg.calibration_file or default_calibration_file())
+        seg = SegmentationConfig(
+            mode=cfg.segmentation_mode, dark_ratio=cfg.dark_ratio, background_window=cfg.background_window,
+            hsv_lower=cfg.hsv_lower, hsv_upper=cfg.hsv_upper, min_area=cfg.min_obstacle_area,
+            footprint_margin=cfg.footprint_margin,
+        )
+        self.pipeline = VisionPipeline(
+            self.arena, self.robots,
+            VisionConfig(dictionary=cfg.dictionary, full_scan_every=cfg.full_scan_every, segmentation=seg,
+                         track_gate=cfg.track_gate, track_max_missed=cfg.track_max_missed),
+            intrinsics=intrinsics,
+        )
+        self._saved_calibration: Calibration | None = None
+        if self.calibration_file.exists():
+            try:
+                self._saved_calibration = Calibration.load(self.calibration_file, intrinsics)
+            except CalibrationError as err:
+                self.get_logger().warning(f'ignoring the saved calibration: {err}')
+        # Always recalibrate from the corner markers at start; the saved file bridges the gap.
+        self.pipeline.request_auto_calibration()
+
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self._world_pub = self.create_publisher(WorldState, WORLD_TOPIC,
+                                                QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE))
+        self._map_pub = self.create_publisher(OccupancyGrid, MAP_TOPIC, latched)
+        self._debug_pub = self.create_publisher(Image, DEBUG_TOPIC, qos_profile_sensor_data)
+        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        image_qos = QoSProfile(depth=1, reliability=qos_profile_sensor_data.reliability,
+                               durability=qos_profile_sensor_data.durability)
+        self.create_subscription(Image, IMAGE_TOPIC, self._image_callback, image_qos)
+        self.create_service(Trigger, '~/calibrate', self._calibrate_callback)
+        self.create_service(GetWorldState, '/smart/world_state', self._world_state_callback)
+        self.create_timer(0.1, self._stale_callback)
+        self.create_timer(1.0, self._diagnostics_callback)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+        self._world = WorldState()
+        self._world.header.frame_id = 'arena'
+        self._world.arena_length = self.arena.length
+        self._world.arena_width = self.arena.width
+        self._world.robots = [self._robot_msg_blank(r) for r in self.robots]
+        self._valid = False
+        self._frames = 0
+        self._last_frame_time: float | None = None
+        self._last_image: np.ndarray | None = None
+        self._last_result: FrameResult | None = None
+        self._bad_frames = 0
+        self._last_error = ''
+        self._calibration_message = 'not calibrated yet'
+        self._started = time.monotonic()
+        self.get_logger().info(
+            f'vision: {len(self.robots)} robots, arena {self.arena.length} x {self.arena.width} m, '
+            f'calibration file {self.calibration_file}'
+        )
+
+    # ------------------------------------------------------------ parameters
+    def _declare_parameters(self) -> VisionNodeConfig:
+        d = VisionNodeConfig()
+        values = {}
+        for name, text in PARAMS.items():
+            default = getattr(d, name)
+            if isinstance(default, tuple):
+                default = list(default)
+            values[name] = self.declare_parameter(name, default, ParameterDescriptor(description=text)).value
+        values['hsv_lower'] = tuple(int(v) for v in values['hsv_lower'])
+        values['hsv_upper'] = tuple(int(v) for v in values['hsv_upper'])
+        config = VisionNodeConfig(**values)
+        if config.stale_after <= 0:
+            raise VisionError(f'parameter stale_after: must be > 0, got {config.stale_after}')
+        return config
+
+    def _on_set_parameters(self, params) -> SetParametersResult:
+        for p in params:
+            if p.name == 'stale_after':
+                if not (isinstance(p.value, (int, float)) and p.value > 0):
+                    return SetParametersResult(successful=False, reason='stale_after must be > 0')
+            elif p.name in PARAMS:
+                return SetParametersResult(successful=False, reason=f'{p.name} is read once at start')
+        for p in params:
+            if p.name == 'stale_after':
+                self.config.stale_after = float(p.value)
+        return SetParametersResult(successful=True)
+
+    # ------------------------------------------------------------ frames
+    @staticmethod
+    def image_array(msg: Image) -> np.ndarray:
+        """The image as a BGR (or gray) numpy array without copying; VisionError for other encodings."""
+        channels = {'bgr8': 3, 'rgb8': 3, 'mono8': 1, 'bgra8': 4, 'rgba8': 4}.get(msg.encoding)
+        if channels is None:
+            raise VisionError(f'image encoding {msg.encoding!r} not supported (bgr8, rgb8, mono8, bgra8, rgba8)')
+        buf = np.frombuffer(msg.data, np.uint8)
+        if buf.size < msg.step * msg.height or msg.step < msg.width * channels:
+            raise VisionError(f'image {msg.width}x{msg.height} step {msg.step}: only {buf.size} bytes')
+        rows = buf[: msg.step * msg.height].reshape(msg.height, msg.step)[:, : msg.width * channels]
+        img = rows.reshape(msg.height, msg.width, channels) if channels > 1 else rows
+        if msg.encoding == 'rgb8':
+            img = cv2.cvtColor(img, cv2.COLOR_RGB2BGR)
+        elif msg.encoding == 'bgra8':
+            img = cv2.cvtColor(img, cv2.COLOR_BGRA2BGR)
+        elif msg.encoding == 'rgba8':
+            img = cv2.cvtColor(img, cv2.COLOR_RGBA2BGR)
+        return img
+
+    def _image_callback(self, msg: Image) -> None:
+        try:
+            image = self.image_array(msg)
+        except VisionError as err:
+            self._bad_frames += 1
+            self._last_error = str(err)
+            self.get_logger().warning(str(err), throttle_duration_sec=5.0)
+            return
+        if self.pipeline.calibration is None and self._saved_calibration is not None:
+            saved, self._saved_calibration = self._saved_calibration, None
+            if saved.image_size == (image.shape[1], image.shape[0]):
+                self.pipeline.set_calibration(saved)
+                self._calibration_message = f'loaded {self.calibration_file}'
+                self.get_logger().info(f'using the saved calibration {self.calibration_file}')
+            else:
+                self.get_logger().warning(f'saved calibration is for {saved.image_size}, images are '
+                                          f'{image.shape[1]}x{image.shape[0]}: ignored')
+        stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        result = self.pipeline.process(image, stamp)
+        self._frames += 1
+        self._last_frame_time = time.monotonic()
+        self._last_image = image
+        self._last_result = result
+        if result.calibration_event:
+            self._calibration_message = result.calibration_event
+            if result.calibration_event.startswith('calibrated'):
+                self._save_calibration()
+                self.get_logger().info(result.calibration_event)
+            else:
+                self.get_logger().warning(result.calibration_event, throttle_duration_sec=5.0)
+        if result.unknown_ids:
+            self.get_logger().info(f'unknown marker ids ignored: {sorted(set(result.unknown_ids))}',
+                                   throttle_duration_sec=10.0)
+        if result.duplicate_ids:
+            self.get_logger().warning(f'marker ids seen more than once: {result.duplicate_ids}',
+                                      throttle_duration_sec=5.0)
+        world = self._world_msg(result, msg)
+        self._world = world
+        self._valid = True
+        self._world_pub.publish(world)
+        if result.grid is not None and result.grid_changed:
+            self._map_pub.publish(self._grid_msg(result.grid, msg))
+        if self._debug_pub.get_subscription_count() > 0:
+            self._debug_pub.publish(self._debug_msg(image, result, msg))
+
+    def _save_calibration(self) -> None:
+        calib = self.pipeline.calibration
+        if calib is None:
+            return
+        try:
+            calib.save(self.calibration_file)
+        except OSError as err:
+            self.get_logger().error(f'cannot save the calibration to {self.calibration_file}: {err}')
+
+    # ------------------------------------------------------------ messages
+    @staticmethod
+    def _robot_msg_blank(info) -> RobotState:
+        r = RobotState()
+        r.id = info.id
+        r.kind = info.kind
+        r.marker_id = info.marker_id
+        return r
+
+    def _world_msg(self, result: FrameResult, image: Image) -> WorldState:
+        w = WorldState()
+        w.header.stamp = image.header.stamp
+        w.header.frame_id = 'arena'
+        w.arena_length = self.arena.length
+        w.arena_width = self.arena.width
+        w.frame_number = self._frames
+        w.processing_time = result.timings['total']
+        for obs in result.robots:
+            r = self._robot_msg_blank(obs.info)
+            if obs.last_seen is not None:
+                r.pose.x, r.pose.y, r.pose.theta = obs.x, obs.y, obs.theta
+                if obs.visible:
+                    r.last_seen = image.header.stamp
+                else:
+                    sec = math.floor(obs.last_seen)
+                    r.last_seen.sec = sec
+                    r.last_seen.nanosec = min(999_999_999, round((obs.last_seen - sec) * 1e9))
+            r.visible = obs.visible
+            w.robots.append(r)
+        for track in result.obstacles:
+            b = track.blob
+            o = Obstacle()
+            o.id = track.id
+            o.pose.x, o.pose.y, o.pose.theta = b.x, b.y, b.theta
+            o.size_x, o.size_y, o.area = b.size_x, b.size_y, b.area
+            o.outline.points = [Point32(x=float(px), y=float(py), z=0.0) for px, py in b.outline]
+            w.obstacles.append(o)
+        return w
+
+    def _grid_msg(self, grid: np.ndarray, image: Image) -> OccupancyGrid:
+        m = OccupancyGrid()
+        m.header.stamp = image.header.stamp
+        m.header.frame_id = 'arena'
+        m.info.map_load_time = image.header.stamp
+        m.info.resolution = float(self.arena.cell)
+        m.info.height, m.info.width = int(grid.shape[0]), int(grid.shape[1])
+        m.info.origin.orientation.w = 1.0
+        cells = (grid.astype(np.int8) * np.int8(OCCUPIED)).tobytes()
+        data = array.array('b')
+        data.frombytes(cells)
+        m.data = data
+        return m
+
+    def _debug_msg(self, image: np.ndarray, result: FrameResult, src: Image) -> Image:
+        canvas = image.copy() if image.ndim == 3 else cv2.cvtColor(image, cv2.COLOR_GRAY2BGR)
+        calib = self.pipeline.calibration
+        if result.detections:
+            cv2.aruco.drawDetectedMarkers(
+                canvas, [d.corners.reshape(1, 4, 2).astype(np.float32) for d in result.detections],
+                np.array([[d.marker_id] for d in result.detections], np.int32))
+        if calib is not None:
+            for track in result.obstacles:
+                pix = calib.floor_to_pixels(track.blob.outline).astype(np.int32)
+                cv2.polylines(canvas, [pix], True, (0, 0, 255), 2)
+                cv2.putText(canvas, f'o{track.id}', tuple(int(v) for v in pix[0]), cv2.FONT_HERSHEY_SIMPLEX, 0.5,
+                            (0, 0, 255), 1)
+            for obs in result.robots:
+                if not obs.visible:
+                    continue
+                a = calib.floor_to_pixels(np.array([[obs.x, obs.y]]))[0]
+                b = calib.floor_to_pixels(np.array([[obs.x + 0.1 * math.cos(obs.theta),
+                                                     obs.y + 0.1 * math.sin(obs.theta)]]))[0]
+                cv2.arrowedLine(canvas, tuple(int(v) for v in a), tuple(int(v) for v in b), (0, 200, 0), 2)
+                cv2.putText(canvas, f'R{obs.info.id}', (int(a[0]) + 8, int(a[1]) - 8), cv2.FONT_HERSHEY_SIMPLEX,
+                            0.6, (0, 160, 0), 2)
+        msg = Image()
+        msg.header = src.header
+        msg.height, msg.width = canvas.shape[:2]
+        msg.encoding = 'bgr8'
+        msg.step = msg.width * 3
+        data = array.array('B')
+        data.frombytes(np.ascontiguousarray(canvas).tobytes())
+        msg.data = data
+        return msg
+
+    # ------------------------------------------------------------ timers, services
+    def _stale_callback(self) -> None:
+        now = time.monotonic()
+        since = None if self._last_frame_time is None else now - self._last_frame_time
+        if since is not None and since <= self.config.stale_after:
+            return
+        if since is None and now - self._started <= self.config.stale_after:
+            return
+        world = self._world
+        world.stale = True
+        if not self._valid:
+            world.processing_time = 0.0
+        self._world_pub.publish(world)
+
+    def _calibrate_callback(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        if self._last_image is None:
+            response.success = False
+            response.message = 'no camera image received yet'
+            return response
+        try:
+            calib = self.pipeline.calibrate_image(self._last_image)
+        except CalibrationError as err:
+            response.success = False
+            response.message = f'calibration failed, the previous one is kept: {err}'
+            return response
+        self._save_calibration()
+        self._calibration_message = f'calibrated on request, fit error {calib.rms_error * 1000:.2f} mm'
+        response.success = True
+        response.message = f'{self._calibration_message}; saved to {self.calibration_file}'
+        return response
+
+    def _world_state_callback(self, request, response):
+        response.valid = self._valid
+        response.world = self._world
+        return response
+
+    def _diagnostics_callback(self) -> None:
+        status = DiagnosticStatus()
+        status.name = 'smart/vision'
+        status.hardware_id = 'vision'
+        stale = self._world.stale or not self._valid
+        if self.pipeline.calibration is None:
+            status.level = DiagnosticStatus.ERROR
+            status.message = f'not calibrated: {self._calibration_message}'
+        elif stale:
+            status.level = DiagnosticStatus.WARN
+            status.message = 'no camera frames (stale)'
+        else:
+            status.level = DiagnosticStatus.OK
+            status.message = 'tracking'
+        res = self._last_result
+        visible = [str(o.info.id) for o in (res.robots if res else []) if o.visible]
+        status.values = [
+            KeyValue(key='frames', value=str(self._frames)),
+            KeyValue(key='calibration', value=self._calibration_message),
+            KeyValue(key='visible_robots', value=','.join(visible)),
+            KeyValue(key='obstacles', value=str(len(res.obstacles) if res else 0)),
+            KeyValue(key='unknown_markers_seen', value=str(self.pipeline.unknown_count)),
+            KeyValue(key='duplicate_markers_seen', value=str(self.pipeline.duplicate_count)),
+            KeyValue(key='bad_frames', value=str(self._bad_frames)),
+            KeyValue(key='last_processing_ms', value=f'{res.timings["total"] * 1000:.2f}' if res else ''),
+        ]
+        arr = DiagnosticArray()
+        arr.header.stamp = self.get_clock().now().to_msg()
+        arr.status = [status]
+        self._diag_pub.publish(arr)
+
+
+def main(args: list[str] | None = None) -> int:
+    rclpy.init(args=args)
+    cv2.setNumThreads(2)
+    try:
+        node = VisionNode()
+    except VisionError as err:
+        rclpy.logging.get_logger('vision').fatal(f'cannot start: {err}')
+        rclpy.try_shutdown()
+        return 2
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

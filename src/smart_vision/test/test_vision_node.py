@@ -1,0 +1,132 @@
+"""In-process tests of the vision node: synthetic images in, WorldState / map / services out."""
+
+from __future__ import annotations
+
+import array
+import math
+from pathlib import Path
+
+from nav_msgs.msg import OccupancyGrid
+import numpy as np
+import pytest
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from sensor_msgs.msg import Image
+from std_srvs.srv import Trigger
+from vision_scene import Renderer, Scene, SceneObstacle, SceneRobot
+
+from smart_msgs.msg import WorldState
+from smart_msgs.srv import GetWorldState
+from smart_vision.vision_node import VisionNode
+
+ROOT = Path(__file__).resolve().parents[3]
+# config/robots.yaml: robot 1 robot4l (marker 0.08 m at 0.12 m), robot 2 robot3l (marker 0.08 m at 0.11 m).
+ROBOTS = [SceneRobot(1, 0.6, 0.5, 0.4, 0.08, 0.12, 0.08), SceneRobot(2, 1.5, 1.1, -2.0, 0.08, 0.11, 0.08)]
+OBSTACLE = SceneObstacle(1.0, 1.0, 0.2, 0.15, 0.10, 0.05)
+
+
+def image_msg(frame: np.ndarray, stamp_s: float) -> Image:
+    msg = Image()
+    msg.header.stamp.sec = int(stamp_s)
+    msg.header.stamp.nanosec = int((stamp_s % 1) * 1e9)
+    msg.height, msg.width = frame.shape[:2]
+    msg.encoding = 'bgr8'
+    msg.step = msg.width * 3
+    data = array.array('B')
+    data.frombytes(frame.tobytes())
+    msg.data = data
+    return msg
+
+
+@pytest.fixture
+def vision(ros, tmp_path):
+    node = VisionNode(context=ros.context, parameter_overrides=[
+        Parameter('robots_file', value=str(ROOT / 'config' / 'robots.yaml')),
+        Parameter('arena_file', value=str(ROOT / 'config' / 'arena.yaml')),
+        Parameter('calibration_file', value=str(tmp_path / 'calib.yaml')),
+        Parameter('stale_after', value=0.3),
+    ])
+    ros.add(node)
+    return node
+
+
+def test_world_map_services_and_stale(ros, vision, tmp_path):
+    frame = Renderer(Scene(robots=ROBOTS, obstacles=[OBSTACLE], noise=3.0)).render()
+    pub = ros.node.create_publisher(Image, '/smart/camera/image_raw', qos_profile_sensor_data)
+    worlds: list[WorldState] = []
+    maps: list[OccupancyGrid] = []
+    ros.node.create_subscription(WorldState, '/smart/world', worlds.append,
+                                 QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+    ros.node.create_subscription(OccupancyGrid, '/smart/map', maps.append,
+                                 QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                                            durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    ros.spin_until(lambda: pub.get_subscription_count() > 0, what='vision subscribed')
+    t = [100.0]
+
+    def fresh_visible():
+        t[0] += 0.033
+        pub.publish(image_msg(frame, t[0]))
+        ros.executor.spin_once(timeout_sec=0.05)
+        return worlds and not worlds[-1].stale and all(r.visible for r in worlds[-1].robots)
+
+    ros.spin_until(fresh_visible, timeout=20, what='a world with both robots visible')
+    w = worlds[-1]
+    assert w.header.frame_id == 'arena'
+    assert [r.id for r in w.robots] == [1, 2]
+    for r, truth in zip(w.robots, ROBOTS, strict=True):
+        assert math.hypot(r.pose.x - truth.x, r.pose.y - truth.y) < 0.005
+        assert abs(math.atan2(math.sin(r.pose.theta - truth.theta), math.cos(r.pose.theta - truth.theta))) < 0.04
+        assert r.last_seen == w.header.stamp
+    stamp = w.header.stamp.sec + w.header.stamp.nanosec * 1e-9
+    assert 100.0 < stamp <= t[0] + 1e-6
+    assert len(w.obstacles) == 1
+    assert abs(w.obstacles[0].pose.x - 1.0) < 0.03 and w.obstacles[0].id >= 1
+    ros.spin_until(lambda: maps, what='/smart/map')
+    grid = np.frombuffer(maps[-1].data, np.int8).reshape(maps[-1].info.height, maps[-1].info.width)
+    assert grid.shape == (150, 200) and maps[-1].info.resolution == pytest.approx(0.01)
+    assert grid[100, 100] == 100 and grid[20, 20] == 0
+    assert (tmp_path / 'calib.yaml').exists()  # the automatic calibration was saved
+
+    client = ros.node.create_client(GetWorldState, '/smart/world_state')
+    assert client.wait_for_service(timeout_sec=5)
+    fut = client.call_async(GetWorldState.Request())
+    ros.spin_until(fut.done, what='world_state response')
+    assert fut.result().valid and len(fut.result().world.robots) == 2
+
+    cal = ros.node.create_client(Trigger, '/vision/calibrate')
+    assert cal.wait_for_service(timeout_sec=5)
+    (tmp_path / 'calib.yaml').unlink()
+    fut = cal.call_async(Trigger.Request())
+    ros.spin_until(fut.done, what='calibrate response')
+    assert fut.result().success, fut.result().message
+    assert (tmp_path / 'calib.yaml').exists()
+
+    # No more frames: stale worlds keep coming, with the last poses.
+    n = len(worlds)
+    ros.spin_until(lambda: len(worlds) > n and worlds[-1].stale, timeout=5, what='a stale world')
+    assert worlds[-1].robots[0].pose.x == pytest.approx(w.robots[0].pose.x)
+
+
+def test_saved_calibration_is_used_without_corner_markers(ros, tmp_path):
+    # First node calibrates on a full view and saves.
+    full = Renderer(Scene(robots=ROBOTS)).render()
+    hidden = Renderer(Scene(robots=ROBOTS, show_corners=())).render()
+    params = [
+        Parameter('robots_file', value=str(ROOT / 'config' / 'robots.yaml')),
+        Parameter('arena_file', value=str(ROOT / 'config' / 'arena.yaml')),
+        Parameter('calibration_file', value=str(tmp_path / 'calib.yaml')),
+    ]
+    first = VisionNode(context=ros.context, parameter_overrides=params)
+    first._image_callback(image_msg(full, 1.0))
+    assert (tmp_path / 'calib.yaml').exists()
+    first.destroy_node()
+    second = VisionNode(context=ros.context, parameter_overrides=params)
+    try:
+        second._image_callback(image_msg(hidden, 2.0))
+        assert second._valid and all(r.visible for r in second._world.robots)
+        bad = image_msg(hidden, 3.0)
+        bad.encoding = 'yuv422'
+        second._image_callback(bad)
+        assert second._bad_frames == 1
+    finally:
+        second.destroy_node()
