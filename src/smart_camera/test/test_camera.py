@@ -1,0 +1,155 @@
+"""Tests of the camera sources and of the camera node (in-process, local HTTP server on port 0)."""
+
+from __future__ import annotations
+
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+import threading
+import time
+
+import cv2
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+import numpy as np
+import pytest
+from rclpy.parameter import Parameter
+from rclpy.qos import qos_profile_sensor_data
+from sensor_msgs.msg import Image
+
+from smart_camera.camera_node import CameraNode, image_message
+from smart_camera.exceptions import SourceConfigError, SourceReadError
+from smart_camera.sources import FolderSource, HttpSnapshotSource, VideoCaptureSource, make_source
+
+
+def frame(value: int, w: int = 64, h: int = 48) -> np.ndarray:
+    img = np.zeros((h, w, 3), np.uint8)
+    img[:, :, 0] = value
+    img[:, :, 2] = np.arange(w, dtype=np.uint8)[None, :]
+    return img
+
+
+class SnapshotServer:
+    """Serves BMP snapshots whose blue channel counts requests; can be told to fail."""
+
+    def __init__(self) -> None:
+        self.count = 0
+        self.fail = False
+        outer = self
+
+        class Handler(BaseHTTPRequestHandler):
+            protocol_version = 'HTTP/1.1'
+
+            def do_GET(self):
+                if outer.fail:
+                    self.send_response(503)
+                    self.send_header('Content-Length', '0')
+                    self.end_headers()
+                    return
+                outer.count += 1
+                _ok, data = cv2.imencode('.bmp', frame(outer.count % 256))
+                body = data.tobytes()
+                self.send_response(200)
+                self.send_header('Content-Type', 'image/bmp')
+                self.send_header('Content-Length', str(len(body)))
+                self.end_headers()
+                self.wfile.write(body)
+
+            def log_message(self, *args):
+                return
+
+        self.server = ThreadingHTTPServer(('127.0.0.1', 0), Handler)
+        self.url = f'http://127.0.0.1:{self.server.server_address[1]}/snapshot.bmp'
+        threading.Thread(target=self.server.serve_forever, daemon=True).start()
+
+    def close(self) -> None:
+        self.server.shutdown()
+        self.server.server_close()
+
+
+@pytest.fixture
+def server():
+    s = SnapshotServer()
+    yield s
+    s.close()
+
+
+def test_make_source_kinds_and_bad_values(tmp_path):
+    cv2.imwrite(str(tmp_path / 'a.png'), frame(1))
+    assert isinstance(make_source('http://127.0.0.1:1/x.bmp'), HttpSnapshotSource)
+    assert isinstance(make_source(str(tmp_path)), FolderSource)
+    assert isinstance(make_source(f'folder:{tmp_path}'), FolderSource)
+    assert isinstance(make_source('0'), VideoCaptureSource)
+    with pytest.raises(SourceConfigError, match='empty'):
+        make_source('  ')
+    with pytest.raises(SourceConfigError, match='no such file'):
+        make_source(str(tmp_path / 'nothing.avi'))
+    with pytest.raises(SourceConfigError, match='host'):
+        make_source('http:///x.bmp')
+    with pytest.raises(SourceConfigError, match='unsupported URL scheme'):
+        make_source('gopher://x/y')
+    empty = tmp_path / 'empty'
+    empty.mkdir()
+    with pytest.raises(SourceConfigError, match='no images'):
+        make_source(str(empty))
+
+
+def test_folder_source_replays_in_order(tmp_path):
+    for i in (3, 1, 2):
+        cv2.imwrite(str(tmp_path / f'{i:03d}.png'), frame(i))
+    src = FolderSource(tmp_path, loop=False)
+    assert [int(src.read()[0, 0, 0]) for _ in range(3)] == [1, 2, 3]
+    with pytest.raises(SourceReadError, match='replayed'):
+        src.read()
+
+
+def test_http_source_reads_and_reports_failure(server):
+    src = HttpSnapshotSource(server.url)
+    a, b = src.read(), src.read()
+    assert a.shape == (48, 64, 3) and int(b[0, 0, 0]) == int(a[0, 0, 0]) + 1
+    server.fail = True
+    with pytest.raises(SourceReadError, match='503'):
+        src.read()
+    dead = HttpSnapshotSource('http://127.0.0.1:9/none.bmp', timeout=0.5)
+    with pytest.raises(SourceReadError, match='GET'):
+        dead.read()
+
+
+def test_image_message_is_fast_and_exact():
+    img = np.random.default_rng(0).integers(0, 255, (720, 1280, 3), dtype=np.uint8)
+    t0 = time.perf_counter()
+    msg = image_message(img, 1_500_000_123, 'camera')
+    elapsed = time.perf_counter() - t0
+    assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (1, 500_000_123)
+    assert msg.encoding == 'bgr8' and msg.step == 3840 and len(msg.data) == img.size
+    assert np.array_equal(np.frombuffer(msg.data, np.uint8).reshape(720, 1280, 3), img)
+    assert elapsed < 0.05  # a list would take ~60 ms; one buffer copy is well under a millisecond
+
+
+def test_camera_node_publishes_retries_and_diagnoses(ros, server):
+    node = CameraNode(context=ros.context, parameter_overrides=[
+        Parameter('source', value=server.url), Parameter('rate', value=50.0),
+        Parameter('backoff_initial', value=0.05), Parameter('backoff_max', value=0.2),
+    ])
+    ros.add(node)
+    images: list[Image] = []
+    diags: list[DiagnosticArray] = []
+    ros.node.create_subscription(Image, '/smart/camera/image_raw', images.append, qos_profile_sensor_data)
+    ros.node.create_subscription(DiagnosticArray, '/diagnostics', diags.append, 10)
+    ros.spin_until(lambda: len(images) >= 3, what='three images')
+    img = images[-1]
+    assert (img.width, img.height, img.encoding) == (64, 48, 'bgr8')
+    stamp = img.header.stamp.sec + img.header.stamp.nanosec * 1e-9
+    assert abs(stamp - time.time()) < 5.0
+    server.fail = True
+
+    def error_reported():
+        return any(s.name == 'smart/camera' and s.level == DiagnosticStatus.ERROR for d in diags for s in d.status)
+
+    ros.spin_until(error_reported, timeout=10, what='an ERROR diagnostic while the source fails')
+    assert node.failures > 0
+    server.fail = False
+    n = len(images)
+    ros.spin_until(lambda: len(images) > n + 2, timeout=10, what='images again after the source recovered')
+
+
+def test_camera_node_rejects_bad_source(ros):
+    with pytest.raises(SourceConfigError):
+        CameraNode(context=ros.context, parameter_overrides=[Parameter('source', value='/no/such/video.mp4')])
