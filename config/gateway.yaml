@@ -11,6 +11,7 @@ gateway:
     max_send_buffer: 65536    # bytes of unread replies before a client is dropped
     socket_send_buffer: 0     # SO_SNDBUF of client sockets (0 = kernel default)
     service_timeout: 5.0      # s to wait for the supervisor before status 5
+    max_inflight: 8           # calls outstanding per supervisor service; more wait in the gateway
     where_max_age: 2.0        # s a robot out of sight keeps its last cell in WHERE
     robots_file: ""           # "" = config/robots.yaml
     arena_file: ""            # "" = config/arena.yaml

@@ -9,7 +9,7 @@ executor through a queue and a guard condition.
 
 from __future__ import annotations
 
-from collections import OrderedDict
+from collections import OrderedDict, deque
 from collections.abc import Callable
 from dataclasses import dataclass
 import itertools
@@ -48,6 +48,7 @@ class GatewayConfig:
     max_send_buffer: int = 65536
     socket_send_buffer: int = 0
     service_timeout: float = 5.0
+    max_inflight: int = 8
     where_max_age: float = 2.0
     robots_file: str = ''
     arena_file: str = ''
@@ -69,6 +70,9 @@ _PARAMS: dict[str, tuple[int, str]] = {
                            'SO_SNDBUF of client sockets in bytes; 0 = kernel default (autotuned).'),
     'service_timeout': (ParameterType.PARAMETER_DOUBLE,
                         'Seconds to wait for the supervisor before answering status 5.'),
+    'max_inflight': (ParameterType.PARAMETER_INTEGER,
+                     'Calls to one supervisor service outstanding at once; more wait in the gateway (the '
+                     "service's request queue, depth 10 by default, would drop them)."),
     'where_max_age': (ParameterType.PARAMETER_DOUBLE,
                       'WHERE reports a robot not visible in the latest world at its last pose if it was seen '
                       'at most this many seconds before that world; older → 255, 255.'),
@@ -80,7 +84,7 @@ _PARAMS: dict[str, tuple[int, str]] = {
 def _validate(name: str, value) -> str | None:
     if name == 'port' and not 0 <= value <= 65535:
         return f'port must be 0-65535, not {value}'
-    if name in ('max_clients', 'max_send_buffer') and value < 1:
+    if name in ('max_clients', 'max_send_buffer', 'max_inflight') and value < 1:
         return f'{name} must be at least 1, not {value}'
     if name == 'socket_send_buffer' and value < 0:
         return f'socket_send_buffer must be 0 or more bytes, not {value}'
@@ -102,7 +106,6 @@ class _Pending:
     request: ServiceRequest
     done: Callable[[ServiceOutcome], None]
     task_ended: Callable[[bool], None] | None
-    client: object
     future: object = None
 
 
@@ -111,7 +114,7 @@ class GatewayNode(Node):
 
     Parameters: bind_address, port, max_clients, rate_limit, rate_burst,
     allowlist, max_send_buffer, socket_send_buffer, service_timeout,
-    where_max_age, robots_file, arena_file (see docs/gateway.md).
+    max_inflight, where_max_age, robots_file, arena_file (see docs/gateway.md).
 
     Subscribes: ``/smart/world`` (WorldState, reliable depth 1) for WHERE;
     ``/smart/tasks`` (TaskState, reliable depth 10) for MOVE_TO's end.
@@ -127,10 +130,11 @@ class GatewayNode(Node):
             descriptor = ParameterDescriptor(type=ptype, description=description, read_only=True)
             default = getattr(GatewayConfig, name)
             if name == 'allowlist':
-                try:
-                    values[name] = tuple(self.declare_parameter(name, Parameter.Type.STRING_ARRAY, descriptor).value)
+                try:  # a string array cannot default to [] (no type to infer): declared typed, unset
+                    value = self.declare_parameter(name, Parameter.Type.STRING_ARRAY, descriptor).value
                 except ParameterUninitializedException:
-                    values[name] = ()
+                    value = None
+                values[name] = tuple(value or ())
             else:
                 values[name] = self.declare_parameter(name, default, descriptor).value
         self.config = GatewayConfig(**values)
@@ -143,12 +147,14 @@ class GatewayNode(Node):
 
         self._cells: dict[int, tuple[int, int]] = {}  # replaced whole on every world: read by the I/O thread
         self._work: queue.SimpleQueue = queue.SimpleQueue()
-        self._pending: dict[int, _Pending] = {}
+        self._pending: dict[int, _Pending] = {}  # in flight, by call id
+        self._waiting: dict[str, deque[_Pending]] = {name: deque() for name in ('move_to', 'stop', 'free_ride')}
+        self._inflight: dict[str, int] = dict.fromkeys(self._waiting, 0)
         self._ids = itertools.count(1)
         self._watch: dict[str, Callable[[bool], None]] = {}
         self._ended: OrderedDict[str, bool] = OrderedDict()  # task ends seen before their MoveTo response
 
-        self._clients = {
+        self._service_clients = {
             'move_to': self.create_client(MoveTo, '/smart/move_to'),
             'stop': self.create_client(Stop, '/smart/stop'),
             'free_ride': self.create_client(FreeRide, '/smart/free_ride'),
@@ -213,28 +219,44 @@ class GatewayNode(Node):
 
     # ------------------------------------------------------------------ executor thread
     def _work_callback(self) -> None:
-        now = time.monotonic()
+        deadline = time.monotonic() + self.config.service_timeout
+        touched = set()
         while True:
             try:
                 request, done, task_ended = self._work.get_nowait()
             except queue.Empty:
-                return
-            client = self._clients[request.service]
+                break
+            self._waiting[request.service].append(_Pending(deadline, request, done, task_ended))
+            touched.add(request.service)
+        for service in touched:
+            self._pump(service)
+
+    def _pump(self, service: str) -> None:
+        """Send waiting calls of ``service`` while fewer than max_inflight are outstanding.
+
+        A service's request queue is only as deep as its QoS (10 by default):
+        more outstanding requests than that would be dropped unanswered.
+        """
+        waiting = self._waiting[service]
+        client = self._service_clients[service]
+        while waiting and self._inflight[service] < self.config.max_inflight:
+            pending = waiting.popleft()
             if not client.service_is_ready():
                 self.get_logger().warning(
                     f'{client.srv_name} is not available: answering status 5', throttle_duration_sec=5.0
                 )
-                done(ServiceOutcome(Status.UNAVAILABLE))
+                pending.done(ServiceOutcome(Status.UNAVAILABLE))
                 continue
-            if request.service == 'move_to':
+            request = pending.request
+            if service == 'move_to':
                 msg = MoveTo.Request(robot_id=request.robot_id, x=request.x, y=request.y)
-            elif request.service == 'stop':
+            elif service == 'stop':
                 msg = Stop.Request(robot_id=request.robot_id)
             else:
                 msg = FreeRide.Request(robot_id=request.robot_id, primitive=request.primitive, steps=request.steps)
             pid = next(self._ids)
-            pending = _Pending(now + self.config.service_timeout, request, done, task_ended, client)
             self._pending[pid] = pending
+            self._inflight[service] += 1
             pending.future = client.call_async(msg)
             pending.future.add_done_callback(lambda future, pid=pid: self._response_callback(pid, future))
 
@@ -242,13 +264,15 @@ class GatewayNode(Node):
         pending = self._pending.pop(pid, None)
         if pending is None:
             return  # already answered by the timeout
+        service = pending.request.service
+        self._inflight[service] -= 1
+        self._pump(service)
         try:
             response = future.result()
         except Exception as err:  # the call itself failed (e.g. shutdown): the client still gets an answer
-            self.get_logger().warning(f'{pending.request.service} failed: {err}')
+            self.get_logger().warning(f'{service} failed: {err}')
             pending.done(ServiceOutcome(Status.UNAVAILABLE))
             return
-        service = pending.request.service
         if service == 'stop':
             ok, message, task_id = response.ok, response.message, ''
         else:
@@ -268,14 +292,25 @@ class GatewayNode(Node):
 
     def _timeout_callback(self) -> None:
         now = time.monotonic()
+        expired: list[_Pending] = []
         for pid in [pid for pid, p in self._pending.items() if p.deadline <= now]:
             pending = self._pending.pop(pid)
-            pending.client.remove_pending_request(pending.future)
+            self._service_clients[pending.request.service].remove_pending_request(pending.future)
+            self._inflight[pending.request.service] -= 1
+            expired.append(pending)
+        for waiting in self._waiting.values():
+            while waiting and waiting[0].deadline <= now:  # FIFO with one timeout: oldest first
+                expired.append(waiting.popleft())
+        for pending in expired:
             self.get_logger().warning(
                 f'{pending.request.service} for robot {pending.request.robot_id}: no answer within '
-                f'{self.config.service_timeout} s, answering status 5'
+                f'{self.config.service_timeout} s, answering status 5',
+                throttle_duration_sec=1.0,
             )
             pending.done(ServiceOutcome(Status.UNAVAILABLE))
+        if expired:
+            for service in self._waiting:
+                self._pump(service)
 
     def _task_callback(self, msg: TaskState) -> None:
         if msg.state not in _TERMINAL:
