@@ -21,6 +21,7 @@ setup(
         ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
         (f'share/{PACKAGE}', ['package.xml']),
         share('config', '*.yaml'),
+        share('scenarios', '*.yaml'),
     ],
     install_requires=['setuptools'],
     zip_safe=True,

@@ -1,0 +1,327 @@
+"""The simulated overhead camera: a true 3-D pinhole model and a fast renderer.
+
+Camera model (documented in docs/sim.md; the vision node only sees images):
+
+- Optical centre ``C`` = ``camera.position`` of the arena YAML (default
+  (1.0, 0.75, 2.0) m). Looking straight down: image +u = arena +x, image +v =
+  arena -y, so world -> camera is ``p_c = R (p_w - C)`` with
+  ``R = Rx(tilt_x) Ry(tilt_y) diag(1, -1, -1)`` (tilt angles in the camera's
+  own axes, 0 by default).
+- Intrinsics ``K``: focal length ``f = H * C_z / (W_arena + 0.2 m)`` pixels, so
+  that the floor band y in [-0.1, W + 0.1] fills the image height (f = 847.06
+  px at 720 rows, 2 m, 1.5 m arena); principal point = centre of the pixel
+  grid, ``((w - 1) / 2, (h - 1) / 2)`` in OpenCV's pixel-centre convention.
+- Lens distortion (option): OpenCV's radial model with ``k1`` only,
+  ``dist = (k1, 0, 0, 0, 0)``; the image is what a lens with these
+  coefficients records.
+
+Scene: light floor inside the arena, darker surroundings; corner markers
+(printed with a one-cell white margin) flat on the floor; boxes as dark
+prisms; robots as medium-tone cylinders with dark legs and, on a white top
+at ``marker_height``, their ArUco marker (one-cell white quiet zone). Planes
+are drawn through their exact homography, so perspective and parallax are
+true; edges are anti-aliased.
+
+Speed: the floor and the corner markers are rendered once (background);
+each frame copies it and draws only boxes and robots.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import math
+
+import cv2
+import numpy as np
+
+from .scenario import ArenaConfig
+
+FLOOR_BGR = (206, 210, 212)
+SURROUND_BGR = (78, 74, 70)
+BOX_TOP_BGR = (52, 50, 48)
+BOX_SIDE_BGR = (36, 34, 33)
+LEG_BGR = (70, 72, 76)
+BODY_BGR = {'robot4l': (150, 132, 118), 'robot3l': (92, 160, 178)}
+BODY_DEFAULT_BGR = (140, 140, 140)
+QUIET_CELLS = 1
+ARUCO_CELLS = 6  # 4x4 data + 1-cell black border each side
+
+
+@dataclass(frozen=True)
+class CameraOptions:
+    """Image size and the imperfections of the simulated camera."""
+
+    width: int = 1280
+    height: int = 720
+    fps: float = 30.0
+    focal: float | None = None  # px; None = the default rule of the module docstring
+    noise: float = 0.0  # sensor noise, standard deviation in grey levels
+    blur: float = 0.0  # Gaussian blur sigma, px
+    distortion: float = 0.0  # radial k1 of OpenCV's model
+    lighting: float = 0.0  # uneven lighting: brightness drop (0..0.9) from the bright spot to the far corner
+    drop: float = 0.0  # probability that a frame is dropped (the previous frame is served again)
+    latency: float = 0.0  # s, added delay between capture and serving
+    tilt_x: float = 0.0  # deg, rotation about the camera's x axis (image rows)
+    tilt_y: float = 0.0  # deg, rotation about the camera's y axis
+    jpeg_quality: int = 90
+
+
+@dataclass(frozen=True)
+class RobotLook:
+    """What the camera needs of one robot's description."""
+
+    marker_id: int
+    kind: str
+    body_radius: float
+    marker_size: float
+    marker_height: float
+    legs_mount: tuple[tuple[float, float, float], ...] = ()
+
+
+@dataclass
+class RobotView:
+    """One robot in a scene snapshot."""
+
+    look: RobotLook
+    x: float
+    y: float
+    theta: float
+    feet: np.ndarray | None = None  # n_legs x 3 in the body frame
+
+
+@dataclass
+class BoxView:
+    """One box in a scene snapshot."""
+
+    x: float
+    y: float
+    theta: float
+    size_x: float
+    size_y: float
+    height: float
+
+
+@dataclass
+class SceneView:
+    """Everything that moves, copied out of the world under its lock."""
+
+    time: float
+    robots: list[RobotView] = field(default_factory=list)
+    boxes: list[BoxView] = field(default_factory=list)
+
+
+def _rot_x(a: float) -> np.ndarray:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+def _rot_y(a: float) -> np.ndarray:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+class CameraModel:
+    """Pinhole projection of arena points (metres) to ideal (undistorted) pixels."""
+
+    def __init__(self, arena: ArenaConfig, options: CameraOptions) -> None:
+        self.width, self.height = options.width, options.height
+        self.centre = np.array(arena.camera_position, dtype=float)
+        f = options.focal or self.height * self.centre[2] / (arena.width + 0.2)
+        self.f = float(f)
+        self.cx, self.cy = (self.width - 1) / 2.0, (self.height - 1) / 2.0
+        self.K = np.array([[self.f, 0.0, self.cx], [0.0, self.f, self.cy], [0.0, 0.0, 1.0]])
+        base = np.diag([1.0, -1.0, -1.0])
+        self.R = _rot_x(math.radians(options.tilt_x)) @ _rot_y(math.radians(options.tilt_y)) @ base
+        self.dist = np.array([options.distortion, 0.0, 0.0, 0.0, 0.0])
+
+    def project(self, pts: np.ndarray) -> np.ndarray:
+        """N x 3 arena points -> N x 2 pixel coordinates (float)."""
+        pc = (np.asarray(pts, dtype=float) - self.centre) @ self.R.T
+        z = np.maximum(pc[:, 2], 1e-6)
+        return np.column_stack([self.f * pc[:, 0] / z + self.cx, self.f * pc[:, 1] / z + self.cy])
+
+
+def marker_texture(dictionary: int, marker_id: int, cell_px: int, quiet: int = QUIET_CELLS) -> np.ndarray:
+    """BGR texture of an ArUco marker with a white margin of ``quiet`` cells, ``cell_px`` px per cell."""
+    d = cv2.aruco.getPredefinedDictionary(dictionary)
+    cells = cv2.aruco.generateImageMarker(d, marker_id, ARUCO_CELLS)
+    n = ARUCO_CELLS + 2 * quiet
+    grid = np.full((n, n), 255, np.uint8)
+    grid[quiet:quiet + ARUCO_CELLS, quiet:quiet + ARUCO_CELLS] = cells
+    big = cv2.resize(grid, (n * cell_px, n * cell_px), interpolation=cv2.INTER_NEAREST)
+    return cv2.cvtColor(big, cv2.COLOR_GRAY2BGR)
+
+
+class Renderer:
+    """Draws scene snapshots; the static background is rendered once."""
+
+    CIRCLE_SEGMENTS = 28
+
+    def __init__(self, arena: ArenaConfig, options: CameraOptions, dictionary: int = cv2.aruco.DICT_4X4_50) -> None:
+        self.arena = arena
+        self.options = options
+        self.model = CameraModel(arena, options)
+        self.dictionary = dictionary
+        self._textures: dict[tuple[int, int], np.ndarray] = {}
+        self._circle = np.array([
+            (math.cos(a), math.sin(a)) for a in np.linspace(0.0, 2 * math.pi, self.CIRCLE_SEGMENTS, endpoint=False)
+        ])
+        self._rng = np.random.default_rng(12345)
+        self.background = self._render_background()
+        self._prepare_effects()
+
+    # ----------------------------------------------------------- helpers
+    def _texture(self, marker_id: int, cell_px: int) -> np.ndarray:
+        key = (marker_id, cell_px)
+        tex = self._textures.get(key)
+        if tex is None:
+            tex = marker_texture(self.dictionary, marker_id, cell_px)
+            self._textures[key] = tex
+        return tex
+
+    def _cell_px(self, side: float, height: float) -> int:
+        """Texture resolution: about twice the projected cell size (bilinear sampling stays sharp)."""
+        n = ARUCO_CELLS + 2 * QUIET_CELLS
+        px = self.model.f * side / max(self.model.centre[2] - height, 0.05) / n
+        return int(min(max(math.ceil(2 * px), 4), 64))
+
+    def _draw_plane_texture(self, img: np.ndarray, tex: np.ndarray, corners_img: np.ndarray) -> None:
+        """Warp ``tex`` onto the image quad ``corners_img`` (TL, TR, BR, BL), only inside its bounding box."""
+        h, w = img.shape[:2]
+        x0 = max(math.floor(corners_img[:, 0].min()) - 1, 0)
+        y0 = max(math.floor(corners_img[:, 1].min()) - 1, 0)
+        x1 = min(math.ceil(corners_img[:, 0].max()) + 2, w)
+        y1 = min(math.ceil(corners_img[:, 1].max()) + 2, h)
+        if x1 <= x0 or y1 <= y0:
+            return
+        th, tw = tex.shape[:2]
+        src = np.array([[-0.5, -0.5], [tw - 0.5, -0.5], [tw - 0.5, th - 0.5], [-0.5, th - 0.5]], np.float32)
+        dst = (corners_img - np.array([x0, y0])).astype(np.float32)
+        m = cv2.getPerspectiveTransform(src, dst)
+        roi = img[y0:y1, x0:x1]
+        cv2.warpPerspective(tex, m, (x1 - x0, y1 - y0), dst=roi, flags=cv2.INTER_LINEAR,
+                            borderMode=cv2.BORDER_TRANSPARENT)
+
+    def _square_corners(self, x: float, y: float, theta: float, side: float, z: float) -> np.ndarray:
+        """World corners TL, TR, BR, BL of a flat square whose +x is along ``theta`` and 'up' to its left."""
+        c, s = math.cos(theta), math.sin(theta)
+        h = side / 2.0
+        local = ((-h, h), (h, h), (h, -h), (-h, -h))
+        return np.array([(x + c * a - s * b, y + s * a + c * b, z) for a, b in local])
+
+    @staticmethod
+    def _poly(img: np.ndarray, pts: np.ndarray, color: tuple[int, int, int]) -> None:
+        cv2.fillConvexPoly(img, np.round(pts * 16).astype(np.int32), color, cv2.LINE_AA, 4)
+
+    # -------------------------------------------------------- background
+    def _render_background(self) -> np.ndarray:
+        a = self.arena
+        img = np.empty((self.model.height, self.model.width, 3), np.uint8)
+        img[:] = SURROUND_BGR
+        floor = self.model.project(np.array([[0, 0, 0], [a.length, 0, 0], [a.length, a.width, 0], [0, a.width, 0]]))
+        self._poly(img, floor, FLOOR_BGR)
+        n = ARUCO_CELLS + 2 * QUIET_CELLS
+        side = a.corner_size * n / ARUCO_CELLS
+        for mid, (x, y) in sorted(a.corner_positions.items()):
+            tex = self._texture(mid, self._cell_px(side, 0.0))
+            self._draw_plane_texture(img, tex, self.model.project(self._square_corners(x, y, 0.0, side, 0.0)))
+        return img
+
+    def _prepare_effects(self) -> None:
+        o = self.options
+        h, w = self.model.height, self.model.width
+        self._gain = None
+        if o.lighting > 0.0:
+            yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+            u0, v0 = 0.3 * w, 0.3 * h
+            r2 = ((xx - u0) ** 2 + (yy - v0) ** 2) / ((w - u0) ** 2 + (h - v0) ** 2)
+            gain = 1.0 - min(o.lighting, 0.9) * np.clip(r2, 0.0, 1.0)
+            g = np.round(gain * 255).astype(np.uint8)
+            self._gain = cv2.merge([g, g, g])
+        self._maps = None
+        if o.distortion != 0.0:
+            # For every pixel of the recorded (distorted) image, where it comes from in the ideal image.
+            uv = np.stack(np.mgrid[0:h, 0:w][::-1], axis=-1).reshape(-1, 1, 2).astype(np.float32)
+            ideal = cv2.undistortPoints(uv, self.model.K, self.model.dist, P=self.model.K).reshape(h, w, 2)
+            self._maps = cv2.convertMaps(ideal[..., 0].copy(), ideal[..., 1].copy(), cv2.CV_16SC2)
+        self._noise = None
+        if o.noise > 0.0:
+            pad = 32
+            self._noise = []
+            for _ in range(2):
+                n = self._rng.normal(0.0, o.noise, (h + pad, w + pad, 3))
+                self._noise.append((np.clip(n, 0, 255).astype(np.uint8), np.clip(-n, 0, 255).astype(np.uint8)))
+            self._pad = pad
+
+    # ------------------------------------------------------------- frame
+    def render(self, scene: SceneView) -> np.ndarray:
+        """One BGR frame of ``scene`` with the camera options applied."""
+        img = self.background.copy()
+        items: list[tuple[float, int, object]] = []
+        for i, b in enumerate(scene.boxes):
+            items.append((b.height, i, b))
+        for i, r in enumerate(scene.robots):
+            items.append((r.look.marker_height, 1000 + i, r))
+        for r in scene.robots:
+            self._draw_legs(img, r)
+        for _, _, obj in sorted(items, key=lambda t: (t[0], t[1])):
+            if isinstance(obj, BoxView):
+                self._draw_box(img, obj)
+            else:
+                self._draw_robot(img, obj)
+        return self._effects(img)
+
+    def _effects(self, img: np.ndarray) -> np.ndarray:
+        o = self.options
+        if self._gain is not None:
+            img = cv2.multiply(img, self._gain, scale=1.0 / 255.0)
+        if o.blur > 0.0:
+            img = cv2.GaussianBlur(img, (0, 0), o.blur)
+        if self._maps is not None:
+            img = cv2.remap(img, self._maps[0], self._maps[1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        if self._noise is not None:
+            pos, neg = self._noise[int(self._rng.integers(0, len(self._noise)))]
+            dy, dx = (int(v) for v in self._rng.integers(0, self._pad, 2))
+            h, w = img.shape[:2]
+            img = cv2.subtract(cv2.add(img, pos[dy:dy + h, dx:dx + w]), neg[dy:dy + h, dx:dx + w])
+        return img
+
+    def _draw_box(self, img: np.ndarray, b: BoxView) -> None:
+        c, s = math.cos(b.theta), math.sin(b.theta)
+        hx, hy = b.size_x / 2, b.size_y / 2
+        local = ((hx, hy), (-hx, hy), (-hx, -hy), (hx, -hy))
+        base = [(b.x + c * ax - s * ay, b.y + s * ax + c * ay) for ax, ay in local]
+        bottom = self.model.project(np.array([(x, y, 0.0) for x, y in base]))
+        top = self.model.project(np.array([(x, y, b.height) for x, y in base]))
+        hull = cv2.convexHull(np.vstack([bottom, top]).astype(np.float32)).reshape(-1, 2)
+        self._poly(img, hull, BOX_SIDE_BGR)
+        self._poly(img, top, BOX_TOP_BGR)
+
+    def _draw_legs(self, img: np.ndarray, r: RobotView) -> None:
+        if r.feet is None or not r.look.legs_mount:
+            return
+        c, s = math.cos(r.theta), math.sin(r.theta)
+        pts = []
+        for (mx, my, mz), (fx, fy, fz) in zip(r.look.legs_mount, r.feet, strict=False):
+            pts.append((r.x + c * mx - s * my, r.y + s * mx + c * my, max(mz, 0.0)))
+            pts.append((r.x + c * fx - s * fy, r.y + s * fx + c * fy, max(fz, 0.0)))
+        uv = np.round(self.model.project(np.array(pts)) * 16).astype(np.int32)
+        thick = max(2, round(self.model.f * 0.008 / self.model.centre[2]))
+        for i in range(0, len(uv), 2):
+            cv2.line(img, tuple(uv[i]), tuple(uv[i + 1]), LEG_BGR, thick, cv2.LINE_AA, 4)
+
+    def _draw_robot(self, img: np.ndarray, r: RobotView) -> None:
+        look = r.look
+        h = look.marker_height
+        ring = self._circle * look.body_radius + np.array([r.x, r.y])
+        bottom = self.model.project(np.column_stack([ring, np.zeros(len(ring))]))
+        top = self.model.project(np.column_stack([ring, np.full(len(ring), h)]))
+        color = BODY_BGR.get(look.kind, BODY_DEFAULT_BGR)
+        side = tuple(int(v * 0.75) for v in color)
+        hull = cv2.convexHull(np.vstack([bottom, top]).astype(np.float32)).reshape(-1, 2)
+        self._poly(img, hull, side)
+        self._poly(img, top, color)
+        n = ARUCO_CELLS + 2 * QUIET_CELLS
+        sq = look.marker_size * n / ARUCO_CELLS
+        tex = self._texture(look.marker_id, self._cell_px(sq, h))
+        self._draw_plane_texture(img, tex, self.model.project(self._square_corners(r.x, r.y, r.theta, sq, h)))

@@ -1,0 +1,205 @@
+"""Camera frames over time: rendering at the frame rate, caching, drops, latency, freezes.
+
+A :class:`FrameSource` renders a frame every ``1 / fps`` wall-clock seconds
+while somebody watches (a request in the last two seconds or an open
+stream); when nobody does it renders nothing, and the first request renders
+at once. Each frame is encoded at most once per format (BMP, JPEG), on
+request, and cached with the frame.
+
+Imperfections that depend on time live here (the renderer does the image
+ones): ``drop`` (probability that a tick produces no new frame: the previous
+one is served again), ``latency`` (the served frame is the newest one at
+least that old), and the camera-freeze fault (the same old frame for N s).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+import threading
+import time
+
+import cv2
+import numpy as np
+
+from .camera import CameraOptions, Renderer, SceneView
+
+ACTIVE_FOR = 2.0  # s a request keeps the camera rendering
+
+
+@dataclass
+class Frame:
+    """One rendered frame; ``index`` counts from 1."""
+
+    index: int
+    sim_time: float
+    wall_time: float  # time.time() at capture
+    mono_time: float
+    image: np.ndarray
+    _encoded: dict[str, bytes] = field(default_factory=dict, repr=False)
+    _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
+
+    def encoded(self, fmt: str, jpeg_quality: int = 90) -> bytes:
+        """The frame as ``'bmp'`` or ``'jpg'`` bytes (encoded once, then cached)."""
+        with self._lock:
+            data = self._encoded.get(fmt)
+            if data is None:
+                params = [cv2.IMWRITE_JPEG_QUALITY, int(jpeg_quality)] if fmt == 'jpg' else []
+                ok, buf = cv2.imencode(f'.{fmt}', self.image, params)
+                if not ok:  # pragma: no cover - OpenCV always encodes a uint8 BGR image
+                    raise RuntimeError(f'OpenCV could not encode a frame as {fmt}')
+                data = buf.tobytes()
+                self._encoded[fmt] = data
+            return data
+
+
+class FrameSource:
+    """Renders frames at the camera's rate while watched; see the module docstring."""
+
+    def __init__(self, renderer: Renderer, scene: Callable[[], SceneView], options: CameraOptions,
+                 seed: int = 0) -> None:
+        self.renderer = renderer
+        self.options = options
+        self._scene = scene
+        self._rng = np.random.default_rng(seed)
+        self._lock = threading.Condition()
+        self._render_lock = threading.Lock()
+        self._frames: deque[Frame] = deque()
+        self._index = 0
+        self._last_request = -1e9
+        self._streams = 0
+        self._frozen: Frame | None = None
+        self._frozen_until = 0.0
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self.rendered = 0
+        self.dropped = 0
+        self.render_seconds = 0.0
+
+    # ---------------------------------------------------------- lifecycle
+    def start(self) -> None:
+        """Start the frame clock."""
+        self._thread = threading.Thread(target=self._run, name='camera', daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        """Stop the frame clock and wake every stream."""
+        self._stop.set()
+        with self._lock:
+            self._lock.notify_all()
+        if self._thread is not None:
+            self._thread.join(2.0)
+
+    @property
+    def stopped(self) -> bool:
+        return self._stop.is_set()
+
+    # ------------------------------------------------------------- frames
+    def _render(self) -> Frame:
+        with self._render_lock:
+            t0 = time.perf_counter()
+            scene = self._scene()
+            wall, mono = time.time(), time.monotonic()
+            image = self.renderer.render(scene)
+            self.render_seconds += time.perf_counter() - t0
+            with self._lock:
+                self._index += 1
+                self.rendered += 1
+                frame = Frame(self._index, scene.time, wall, mono, image)
+                self._frames.append(frame)
+                keep = max(2, int(self.options.latency * self.options.fps) + 3)
+                while len(self._frames) > keep:
+                    self._frames.popleft()
+                self._lock.notify_all()
+            return frame
+
+    def _active(self, now: float) -> bool:
+        return self._streams > 0 or now - self._last_request < ACTIVE_FOR
+
+    def _run(self) -> None:
+        period = 1.0 / self.options.fps
+        next_t = time.monotonic()
+        while not self._stop.is_set():
+            now = time.monotonic()
+            if now < next_t:
+                self._stop.wait(next_t - now)
+                continue
+            next_t += period
+            if next_t < now:  # fell behind (loaded machine): skip ticks, never queue them
+                next_t = now + period
+            if not self._active(now):
+                continue
+            if self.options.drop > 0.0 and self._rng.random() < self.options.drop:
+                self.dropped += 1
+                continue
+            self._render()
+
+    def _served(self, now: float) -> Frame | None:
+        if self._frozen is not None and now < self._frozen_until:
+            return self._frozen
+        self._frozen = None
+        if not self._frames:
+            return None
+        if self.options.latency <= 0.0:
+            return self._frames[-1]
+        for f in reversed(self._frames):
+            if now - f.mono_time >= self.options.latency:
+                return f
+        return self._frames[0]
+
+    def latest(self) -> Frame:
+        """The frame a snapshot request gets now (renders one if the camera was idle)."""
+        now = time.monotonic()
+        with self._lock:
+            was_active = self._active(now)
+            self._last_request = now
+            frame = self._served(now)
+        if frame is None or (not was_active and self._frozen is None):
+            frame = self._render()
+            with self._lock:
+                frame = self._served(time.monotonic()) or frame
+        return frame
+
+    def wait_next(self, after: int, timeout: float = 1.0) -> Frame | None:
+        """For streams: the next served frame with an index above ``after`` (``None`` on timeout or stop)."""
+        deadline = time.monotonic() + timeout
+        with self._lock:
+            while not self._stop.is_set():
+                now = time.monotonic()
+                f = self._served(now)
+                if f is not None and f.index > after:
+                    return f
+                if now >= deadline:
+                    return None
+                self._lock.wait(min(deadline - now, 0.05))
+        return None
+
+    def open_stream(self) -> None:
+        with self._lock:
+            self._streams += 1
+
+    def close_stream(self) -> None:
+        with self._lock:
+            self._streams = max(0, self._streams - 1)
+
+    def freeze(self, seconds: float) -> None:
+        """Serve the current frame for ``seconds`` (camera-freeze fault)."""
+        now = time.monotonic()
+        frame = self.latest()
+        with self._lock:
+            self._frozen = frame
+            self._frozen_until = now + seconds
+
+    def stats(self) -> dict:
+        """Counters for ``/state``."""
+        with self._lock:
+            now = time.monotonic()
+            return {
+                'frames_rendered': self.rendered,
+                'frames_dropped': self.dropped,
+                'last_frame': self._index,
+                'frozen_for': max(0.0, self._frozen_until - now) if self._frozen is not None else 0.0,
+                'render_ms_mean': 1000.0 * self.render_seconds / self.rendered if self.rendered else None,
+                'width': self.options.width, 'height': self.options.height, 'fps': self.options.fps,
+            }

@@ -1,0 +1,194 @@
+"""HTTP interface of the simulator (stdlib ``http.server``, one thread per connection).
+
+=====  ==================  ===================================================
+GET    /snapshot.bmp       the camera frame as BMP (``?`` parameters ignored)
+GET    /snapshot.jpg       the camera frame as JPEG
+GET    /stream.mjpg        MJPEG stream (multipart/x-mixed-replace)
+GET    /state              ground truth (JSON)
+GET    /scenarios          names of the shipped scenarios (JSON)
+POST   /reset              ``{"scenario": name}`` (optional: the current one)
+POST   /place              ``{"robot": id | "obstacle": id, "x": m, "y": m, "theta": rad}``
+POST   /faults/link        ``{"robot": id, "seconds": N}``: endpoint closed for N s
+POST   /faults/camera      ``{"seconds": N}``: camera serves the same frame for N s
+=====  ==================  ===================================================
+
+Image responses carry ``X-Frame-Index``, ``X-Capture-Time`` (simulated s)
+and ``X-Capture-Wall-Time`` (UNIX s). Bad requests get a 4xx with
+``{"error": reason}``; the world keeps running whatever a client sends.
+"""
+
+from __future__ import annotations
+
+from http import HTTPStatus
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+import json
+import math
+from typing import TYPE_CHECKING, Any
+from urllib.parse import urlsplit
+
+from .exceptions import RequestError, SimError
+from .scenario import scenario_names
+
+if TYPE_CHECKING:
+    from .runtime import Simulator
+
+MAX_BODY = 64 * 1024
+BOUNDARY = 'smartframe'
+
+
+def _json_safe(value: Any) -> Any:
+    """Replace non-finite floats (not valid JSON) by None."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_safe(v) for v in value]
+    return value
+
+
+class _Server(ThreadingHTTPServer):
+    daemon_threads = True
+    allow_reuse_address = True
+
+    def __init__(self, addr: tuple[str, int], handler: type, sim: Simulator) -> None:
+        self.sim = sim
+        super().__init__(addr, handler)
+
+
+class _Handler(BaseHTTPRequestHandler):
+    protocol_version = 'HTTP/1.1'
+    server: _Server
+    server_version = 'smart-sim/0.1'
+
+    def log_message(self, format: str, *args: Any) -> None:
+        pass  # quiet: 30 snapshots a second would flood the log
+
+    # ------------------------------------------------------------ replies
+    def _send(self, status: int, body: bytes, ctype: str, headers: dict[str, str] | None = None) -> None:
+        self.send_response(status)
+        self.send_header('Content-Type', ctype)
+        self.send_header('Content-Length', str(len(body)))
+        self.send_header('Cache-Control', 'no-store')
+        for k, v in (headers or {}).items():
+            self.send_header(k, v)
+        self.end_headers()
+        if self.command != 'HEAD':
+            self.wfile.write(body)
+
+    def _json(self, status: int, obj: Any) -> None:
+        self._send(status, json.dumps(_json_safe(obj)).encode(), 'application/json')
+
+    def _error(self, status: int, reason: str) -> None:
+        self._json(status, {'error': reason})
+
+    # ---------------------------------------------------------------- GET
+    def do_GET(self) -> None:
+        path = urlsplit(self.path).path
+        sim = self.server.sim
+        try:
+            if path in ('/snapshot.bmp', '/snapshot.jpg'):
+                fmt = path.rsplit('.', 1)[1]
+                frame = sim.frames.latest()
+                data = frame.encoded(fmt, sim.config.camera.jpeg_quality)
+                self._send(200, data, 'image/bmp' if fmt == 'bmp' else 'image/jpeg', self._frame_headers(frame))
+            elif path == '/stream.mjpg':
+                self._stream()
+            elif path == '/state':
+                self._json(200, sim.state())
+            elif path == '/scenarios':
+                self._json(200, {'scenarios': scenario_names(), 'current': sim.scenario.name})
+            elif path in ('/', '/index.html'):
+                self._json(200, {'camera': '/snapshot.bmp', 'jpeg': '/snapshot.jpg', 'stream': '/stream.mjpg',
+                                 'state': '/state', 'post': ['/reset', '/place', '/faults/link', '/faults/camera']})
+            else:
+                self._error(404, f'no such resource {path!r}')
+        except (BrokenPipeError, ConnectionResetError):
+            pass
+
+    def do_HEAD(self) -> None:
+        self.do_GET()
+
+    @staticmethod
+    def _frame_headers(frame: Any) -> dict[str, str]:
+        return {'X-Frame-Index': str(frame.index), 'X-Capture-Time': f'{frame.sim_time:.6f}',
+                'X-Capture-Wall-Time': f'{frame.wall_time:.6f}'}
+
+    def _stream(self) -> None:
+        sim = self.server.sim
+        self.send_response(200)
+        self.send_header('Content-Type', f'multipart/x-mixed-replace; boundary={BOUNDARY}')
+        self.send_header('Cache-Control', 'no-store')
+        self.send_header('Connection', 'close')
+        self.end_headers()
+        self.close_connection = True
+        sim.frames.open_stream()
+        try:
+            last = 0
+            frame = sim.frames.latest()
+            while not sim.frames.stopped:
+                if frame is not None and frame.index != last:
+                    last = frame.index
+                    jpg = frame.encoded('jpg', sim.config.camera.jpeg_quality)
+                    head = [f'--{BOUNDARY}', 'Content-Type: image/jpeg', f'Content-Length: {len(jpg)}']
+                    head += [f'{k}: {v}' for k, v in self._frame_headers(frame).items()]
+                    self.wfile.write(('\r\n'.join(head) + '\r\n\r\n').encode() + jpg + b'\r\n')
+                    self.wfile.flush()
+                frame = sim.frames.wait_next(last, timeout=1.0)
+        except (BrokenPipeError, ConnectionResetError, OSError):
+            pass
+        finally:
+            sim.frames.close_stream()
+
+    # --------------------------------------------------------------- POST
+    def _body(self) -> dict[str, Any]:
+        try:
+            n = int(self.headers.get('Content-Length') or 0)
+        except ValueError:
+            raise RequestError('Content-Length is not a number') from None
+        if n < 0 or n > MAX_BODY:
+            raise RequestError(f'request body must be at most {MAX_BODY} bytes', 413)
+        raw = self.rfile.read(n) if n else b''
+        if not raw.strip():
+            return {}
+        try:
+            body = json.loads(raw)
+        except (UnicodeDecodeError, json.JSONDecodeError) as err:
+            raise RequestError(f'request body is not valid JSON: {err}') from None
+        if not isinstance(body, dict):
+            raise RequestError('request body must be a JSON object')
+        return body
+
+    def do_POST(self) -> None:
+        path = urlsplit(self.path).path
+        sim = self.server.sim
+        try:
+            body = self._body()
+            if path == '/reset':
+                name = body.get('scenario')
+                if name is not None and (not isinstance(name, str) or not name):
+                    raise RequestError(f'field "scenario" must be a scenario name, not {name!r}')
+                sim.reset(name)
+                self._json(200, {'ok': True, 'scenario': sim.scenario.name})
+            elif path == '/place':
+                sim.place(body)
+                self._json(200, {'ok': True})
+            elif path == '/faults/link':
+                seconds = sim.fault_link(body)
+                self._json(200, {'ok': True, 'robot': body['robot'], 'seconds': seconds})
+            elif path == '/faults/camera':
+                seconds = sim.fault_camera(body)
+                self._json(200, {'ok': True, 'seconds': seconds})
+            else:
+                self._error(404, f'no such resource {path!r}')
+        except RequestError as err:
+            self._error(err.status, str(err))
+        except SimError as err:
+            self._error(HTTPStatus.UNPROCESSABLE_ENTITY, str(err))
+        except (BrokenPipeError, ConnectionResetError):
+            pass
+
+
+def make_server(sim: Simulator, host: str, port: int) -> _Server:
+    """A bound (not yet serving) HTTP server for ``sim``."""
+    return _Server((host, port), _Handler, sim)

@@ -1,0 +1,269 @@
+"""A simulated walking robot: serial bytes -> servo targets -> feet -> body motion.
+
+Per robot, every world step of ``dt`` seconds:
+
+1. **Serial line.** Bytes received from the TCP endpoint wait in a FIFO; the
+   controller takes at most ``baud / 10 * dt`` of them per step (8N1 framing),
+   so a client that writes faster than the line just queues, as with a real
+   Bluetooth adapter. The robot's strict decoder (``smart_bt_bridge.protocols``)
+   turns them into servo commands; malformed input is counted in
+   ``decode_errors`` (the real controller flashes its red LED).
+2. **Servos.** Each position command sets a channel's target pulse (clamped
+   to the channel's mechanical limits ``min_us..max_us``). Servos slew towards
+   their targets at ``servo_speed`` us/s (Pololu mode's set-speed command, if
+   sent, lowers that for its servo: ``speed * 50`` us/s, 0 = full speed).
+3. **Feet.** Pulses -> joint values (the robot's calibration) -> feet in the
+   body frame (the leg kinematics, ``Leg.fk_body``).
+4. **Body.** The stance feet are the lowest ones (within ``stance_tolerance``
+   of the lowest foot, kept from the previous step when they stay on the
+   ground). They do not slide on the floor, so the body moves by the rigid
+   2-D motion that maps their new body-frame positions onto the old ones
+   (least squares, Kabsch in 2-D; one stance foot: translation only). No
+   servo motion -> no body motion.
+
+The world then resolves contacts (:mod:`smart_sim.physics`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+import math
+import threading
+
+import numpy as np
+
+from smart_bt_bridge.calibration import Calibration
+from smart_bt_bridge.kinematics import Leg
+from smart_bt_bridge.protocols import make_decoder
+
+from .camera import RobotLook
+from .exceptions import RobotModelError
+
+DEFAULT_SERVO_SPEED = 6000.0  # us/s: about 0.11 s per 60 degrees at 636.6 us/rad
+POLOLU_SPEED_UNIT = 50.0  # us/s per unit of Pololu mode's set-speed command (our model)
+STANCE_TOLERANCE = 0.002  # m
+
+
+@dataclass(frozen=True)
+class LegModel:
+    """One leg: its kinematics and the servo channels of hip, knee and ext."""
+
+    leg: Leg
+    channels: tuple[int, int, int]
+
+
+@dataclass(frozen=True)
+class RobotModel:
+    """What the simulator needs of a robot description."""
+
+    kind: str
+    body_radius: float
+    footprint_radius: float
+    marker_size: float
+    marker_height: float
+    legs: tuple[LegModel, ...]
+    calibration: Calibration
+    stand_joints: tuple[tuple[float, float, float], ...]  # per leg, the pose the robot starts in
+
+    @property
+    def channels(self) -> list[int]:
+        """Every servo channel the legs use, in leg order (hip, knee, ext)."""
+        return [c for lm in self.legs for c in lm.channels]
+
+    def look(self, marker_id: int) -> RobotLook:
+        """The camera's view of this robot."""
+        mounts = tuple(tuple(float(v) for v in lm.leg.mount) for lm in self.legs)
+        return RobotLook(marker_id, self.kind, self.body_radius, self.marker_size, self.marker_height, mounts)
+
+
+def _fit_motion(new: np.ndarray, old: np.ndarray) -> tuple[float, float, float]:
+    """Rigid 2-D (tx, ty, phi) with R(phi) @ new + t ~= old, least squares."""
+    if len(new) == 1:
+        d = old[0] - new[0]
+        return float(d[0]), float(d[1]), 0.0
+    cn, co = new.mean(axis=0), old.mean(axis=0)
+    a, b = new - cn, old - co
+    sxx = float(np.sum(a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1]))
+    sxy = float(np.sum(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]))
+    phi = math.atan2(sxy, sxx)
+    c, s = math.cos(phi), math.sin(phi)
+    tx = co[0] - (c * cn[0] - s * cn[1])
+    ty = co[1] - (s * cn[0] + c * cn[1])
+    return float(tx), float(ty), phi
+
+
+class SimRobot:
+    """The simulated state of one robot (see the module docstring)."""
+
+    def __init__(
+        self,
+        robot_id: int,
+        model: RobotModel,
+        *,
+        marker_id: int,
+        protocol: str,
+        baud: int,
+        serial_url: str = '',
+        servo_speed: float = DEFAULT_SERVO_SPEED,
+        stance_tolerance: float = STANCE_TOLERANCE,
+    ) -> None:
+        if baud <= 0:
+            raise RobotModelError(f'robot {robot_id}: baud must be > 0, not {baud}')
+        self.id = robot_id
+        self.model = model
+        self.marker_id = marker_id
+        self.protocol = protocol
+        self.baud = baud
+        self.serial_url = serial_url
+        self.servo_speed = float(servo_speed)
+        self.stance_tolerance = stance_tolerance
+        self.look = model.look(marker_id)
+        self.x = self.y = self.theta = 0.0
+        self.link_open = False  # set by the endpoint: listening
+        self.connected = False  # set by the endpoint: a client is connected
+        self._channels = model.channels
+        self._index = {c: i for i, c in enumerate(self._channels)}
+        cal = model.calibration
+        self._lo = np.array([cal.channel(c).min_us for c in self._channels])
+        self._hi = np.array([cal.channel(c).max_us for c in self._channels])
+        self._limits = [lm.leg.limits for lm in model.legs]
+        self._rx_lock = threading.Lock()
+        self._rx = bytearray()
+        self.reset_servos()
+
+    # ----------------------------------------------------------- state
+    def reset_servos(self) -> None:
+        """Servos back to the stand pose, queued bytes dropped, decoder and counters fresh."""
+        pulses = []
+        for lm, q in zip(self.model.legs, self.model.stand_joints, strict=True):
+            for c, qi in zip(lm.channels, q, strict=True):
+                pulses.append(self.model.calibration.channel(c).joint_to_pulse(qi))
+        self.pulses = np.clip(np.array(pulses, dtype=float), self._lo, self._hi)
+        self.targets = self.pulses.copy()
+        self.speeds = np.full(len(self.pulses), self.servo_speed)
+        self._budget = 0.0
+        with self._rx_lock:
+            self._rx.clear()
+            self.bytes_received = 0
+        self.bytes_processed = 0
+        self.commands = 0
+        self.decoder = make_decoder(self.protocol)
+        self.feet = self._feet()
+        self._stance = self._stance_mask(self.feet)
+        self.moving = False
+
+    @property
+    def decode_errors(self) -> int:
+        """Malformed commands seen since the last reset."""
+        return self.decoder.errors
+
+    def receive(self, data: bytes) -> None:
+        """Bytes arrived from the endpoint (any thread)."""
+        with self._rx_lock:
+            self._rx += data
+            self.bytes_received += len(data)
+
+    @property
+    def queued(self) -> int:
+        """Bytes received but not yet taken by the simulated controller."""
+        with self._rx_lock:
+            return len(self._rx)
+
+    @property
+    def busy(self) -> bool:
+        """True while bytes wait or a servo still moves (the world cannot idle)."""
+        return self.moving or self.queued > 0
+
+    # ------------------------------------------------------------ step
+    def _feet(self) -> np.ndarray:
+        cal = self.model.calibration
+        feet = np.empty((len(self.model.legs), 3))
+        k = 0
+        for i, lm in enumerate(self.model.legs):
+            q = []
+            for j, c in enumerate(lm.channels):
+                lo, hi = self._limits[i][j]
+                q.append(min(max(cal.pulse_to_joint(c, float(self.pulses[k])), lo), hi))
+                k += 1
+            feet[i] = lm.leg.fk_body(q)
+        return feet
+
+    def _stance_mask(self, feet: np.ndarray) -> np.ndarray:
+        return feet[:, 2] <= feet[:, 2].min() + self.stance_tolerance
+
+    def _take_bytes(self, dt: float) -> bytes:
+        with self._rx_lock:
+            if not self._rx:
+                self._budget = 0.0
+                return b''
+            self._budget += self.baud / 10.0 * dt
+            n = min(int(self._budget), len(self._rx))
+            self._budget -= n
+            data = bytes(self._rx[:n])
+            del self._rx[:n]
+        return data
+
+    def _apply(self, data: bytes) -> None:
+        self.bytes_processed += len(data)
+        for cmd in self.decoder.feed(data):
+            i = self._index.get(cmd.channel)
+            if i is None:
+                continue  # a channel this robot does not use: the controller drives nothing there
+            self.commands += 1
+            if cmd.command == 'set_speed':
+                self.speeds[i] = self.servo_speed if cmd.value == 0 else min(self.servo_speed,
+                                                                            cmd.value * POLOLU_SPEED_UNIT)
+            elif cmd.pulse_us is not None and cmd.command != 'set_neutral':
+                self.targets[i] = min(max(cmd.pulse_us, self._lo[i]), self._hi[i])
+
+    def step(self, dt: float) -> tuple[float, float, float] | None:
+        """Advance servos by ``dt``; return the body's motion (dx, dy, dtheta) in the arena, or ``None``."""
+        data = self._take_bytes(dt)
+        if data:
+            self._apply(data)
+        diff = self.targets - self.pulses
+        if not np.any(diff):
+            self.moving = False
+            return None
+        lim = self.speeds * dt
+        self.pulses += np.clip(diff, -lim, lim)
+        self.moving = True
+        old_feet, old_stance = self.feet, self._stance
+        self.feet = self._feet()
+        self._stance = self._stance_mask(self.feet)
+        both = old_stance & self._stance
+        use = both if both.any() else self._stance
+        tx, ty, phi = _fit_motion(self.feet[use, :2], old_feet[use, :2])
+        if tx == 0.0 and ty == 0.0 and phi == 0.0:
+            return None
+        c, s = math.cos(self.theta), math.sin(self.theta)
+        return c * tx - s * ty, s * tx + c * ty, phi
+
+    def stance_count(self) -> int:
+        """Number of feet on the ground now."""
+        return int(self._stance.sum())
+
+
+def stand_pose(legs: Sequence[Leg], reach: float, config: str = 'forward') -> tuple[tuple[float, float, float], ...]:
+    """Joint values that put every foot on the floor ``reach`` m out from its hip axis."""
+    out = []
+    for leg in legs:
+        q = leg.ik((0.0, -reach, -leg.mount[2]), config)
+        out.append((float(q[0]), float(q[1]), float(q[2])))
+    return tuple(out)
+
+
+def model_from_description(desc) -> RobotModel:
+    """A :class:`RobotModel` from a ``smart_bt_bridge.robot_config.RobotDescription``."""
+    try:
+        legs = tuple(
+            LegModel(leg.kinematics, (int(leg.channels['hip']), int(leg.channels['knee']), int(leg.channels['ext'])))
+            for leg in desc.legs
+        )
+        stand = stand_pose([lm.leg for lm in legs], desc.gait.stand_reach, desc.gait.knee)
+    except Exception as err:
+        kind = getattr(desc, 'kind', '?')
+        raise RobotModelError(f'robot kind {kind}: cannot build the simulated robot: {err}') from err
+    return RobotModel(desc.kind, desc.body_radius, desc.footprint_radius, desc.marker_size, desc.marker_height,
+                      legs, desc.calibration, stand)

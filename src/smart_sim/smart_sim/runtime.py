@@ -1,0 +1,249 @@
+"""The running simulator: world clock thread, serial endpoints, camera frames, HTTP API.
+
+:class:`Simulator` is what the ``arena`` executable runs, and what tests can
+run in-process::
+
+    sim = Simulator(SimConfig(scenario='example1', robots_file='config/robots.yaml'))
+    sim.start()
+    sim.http_port, sim.serial_url(1), sim.state()
+    sim.stop()
+
+Clock modes:
+
+- real time (default): simulated time = ``time_scale`` x wall time; steps of
+  ``dt`` are run when due; when nothing moves (no bytes, no servo motion)
+  time just advances. If the machine cannot keep up, the clock slips instead
+  of queueing steps.
+- ``fast``: the world steps as fast as it can while there is work (bytes
+  queued on a simulated serial line, a servo moving) and waits otherwise;
+  simulated time then advances only with the bytes (at the line rate,
+  ``baud / 10`` bytes per simulated second). For tests that stream poses at
+  full line rate, as the bridge does.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import os
+from pathlib import Path
+import threading
+import time
+from typing import Any
+
+from smart_bt_bridge.exceptions import ConfigError
+from smart_bt_bridge.robot_config import load_robots
+
+from .camera import CameraOptions, Renderer
+from .endpoints import Endpoints
+from .exceptions import RequestError, ScenarioError, SimError
+from .frames import FrameSource
+from .robot import DEFAULT_SERVO_SPEED, SimRobot, model_from_description
+from .scenario import load_arena, load_scenario
+from .world import DEFAULT_DT, World
+
+
+def repo_config(name: str) -> Path | None:
+    """``config/<name>`` of the repository ($SMART_ROOT or above this file), if it exists."""
+    roots = []
+    if os.environ.get('SMART_ROOT'):
+        roots.append(Path(os.environ['SMART_ROOT']))
+    roots.extend(Path(__file__).resolve().parents)
+    for root in roots:
+        cand = root / 'config' / name
+        if cand.is_file():
+            return cand
+    return None
+
+
+@dataclass
+class SimConfig:
+    """Everything the simulator is started with (the ``arena`` command line)."""
+
+    scenario: str = 'empty'
+    robots_file: str | None = None  # None: the repository's config/robots.yaml
+    arena_file: str | None = None  # None: the repository's config/arena.yaml (built-in defaults if absent)
+    http_host: str = '127.0.0.1'
+    http_port: int = 8090
+    time_scale: float = 1.0
+    fast: bool = False
+    seed: int = 0
+    dt: float = DEFAULT_DT
+    servo_speed: float = DEFAULT_SERVO_SPEED
+    camera: CameraOptions = field(default_factory=CameraOptions)
+
+
+class Simulator:
+    """World + clock + endpoints + camera + HTTP; see the module docstring."""
+
+    def __init__(self, config: SimConfig) -> None:
+        if not config.time_scale > 0:
+            raise SimError(f'time scale must be > 0, not {config.time_scale}')
+        self.config = config
+        arena_file = config.arena_file or repo_config('arena.yaml')
+        self.arena = load_arena(arena_file)
+        robots_file = config.robots_file or repo_config('robots.yaml')
+        if robots_file is None:
+            raise SimError('no robots file given and no config/robots.yaml found; pass --robots')
+        try:
+            robots_cfg = load_robots(robots_file)
+        except ConfigError as err:
+            raise SimError(str(err)) from err
+        robots = []
+        models: dict[str, Any] = {}
+        for rc in robots_cfg.robots:
+            key = (rc.kind, id(rc.description))
+            model = models.get(key) or model_from_description(rc.description)
+            models[key] = model
+            robots.append(SimRobot(rc.id, model, marker_id=rc.marker_id, protocol=rc.protocol, baud=rc.baud,
+                                   serial_url=rc.serial_url, servo_speed=config.servo_speed))
+        self.scenario = load_scenario(config.scenario, self.arena)
+        self.world = World(self.arena, robots, self.scenario, config.dt)
+        self._work = threading.Event()
+        self.endpoints = Endpoints(robots, on_data=self._work.set)
+        self.renderer = Renderer(self.arena, config.camera)
+        self.frames = FrameSource(self.renderer, self.world.scene, config.camera, seed=config.seed)
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._http = None
+        self.started_wall = time.time()
+
+    # ---------------------------------------------------------- lifecycle
+    def start(self) -> None:
+        """Bind every port and start the threads (SimError when a port is taken)."""
+        from .http_api import make_server
+
+        self.endpoints.open()
+        try:
+            self._http = make_server(self, self.config.http_host, self.config.http_port)
+        except OSError as err:
+            self.endpoints.close()
+            raise SimError(f'cannot serve HTTP on {self.config.http_host}:{self.config.http_port}: '
+                           f'{err.strerror or err}') from err
+        self.endpoints.start()
+        self.frames.start()
+        self._thread = threading.Thread(target=self._run, name='world', daemon=True)
+        self._thread.start()
+        threading.Thread(target=self._http.serve_forever, kwargs={'poll_interval': 0.2}, name='http',
+                         daemon=True).start()
+
+    def stop(self) -> None:
+        """Stop every thread and close every socket."""
+        self._stop.set()
+        self._work.set()
+        self.frames.stop()
+        if self._http is not None:
+            self._http.shutdown()
+            self._http.server_close()
+        self.endpoints.close()
+        if self._thread is not None:
+            self._thread.join(2.0)
+
+    @property
+    def http_port(self) -> int:
+        return self._http.server_address[1] if self._http is not None else 0
+
+    @property
+    def camera_url(self) -> str:
+        return f'http://{self.config.http_host}:{self.http_port}/snapshot.bmp'
+
+    def serial_url(self, robot_id: int) -> str:
+        """The URL robot ``robot_id``'s endpoint listens on (real port when the YAML said 0)."""
+        return self.endpoints.url(robot_id)
+
+    # -------------------------------------------------------------- clock
+    def _run(self) -> None:
+        w = self.world
+        if self.config.fast:
+            while not self._stop.is_set():
+                if w.needs_step:
+                    for _ in range(20):  # a batch, then let other threads have the GIL
+                        w.step()
+                        if not w.needs_step:
+                            break
+                    time.sleep(0)
+                else:
+                    self._work.wait(0.05)
+                    self._work.clear()
+            return
+        scale, dt = self.config.time_scale, w.dt
+        wall0, sim0 = time.monotonic(), w.time
+        max_lag = max(0.25, 5 * dt)
+        while not self._stop.is_set():
+            target = sim0 + (time.monotonic() - wall0) * scale
+            steps = 0
+            while w.time + dt <= target and not self._stop.is_set():
+                if w.needs_step:
+                    w.step()
+                    steps += 1
+                    if steps % 50 == 0:
+                        time.sleep(0)
+                else:
+                    w.idle_until(target)
+                    break
+            if target - w.time > max_lag:  # cannot keep up: slip the clock instead of queueing steps
+                wall0, sim0 = time.monotonic(), w.time
+            wait = (w.time + dt - target) / scale
+            self._stop.wait(min(max(wait, 0.0005), 0.05))
+
+    # ---------------------------------------------------------------- API
+    def state(self) -> dict[str, Any]:
+        """``GET /state``: the world's truth plus links and camera counters."""
+        s = self.world.state()
+        for r in s['robots']:
+            r.update(self.endpoints.status(r['id']))
+        s['camera'] = self.frames.stats()
+        s['time_scale'] = self.config.time_scale
+        s['fast'] = self.config.fast
+        return s
+
+    def reset(self, scenario: str | None) -> None:
+        """Reset to ``scenario`` (a shipped name or path; ``None`` = the current one)."""
+        try:
+            sc = self.scenario if scenario is None else load_scenario(scenario, self.arena)
+        except ScenarioError as err:
+            raise RequestError(str(err), 404 if 'unknown scenario' in str(err) else 422) from err
+        self.scenario = sc
+        self.world.reset(sc)
+        self._work.set()
+
+    def place(self, body: dict[str, Any]) -> None:
+        """``POST /place``: ``{"robot": id | "obstacle": id, "x", "y", "theta"?}``."""
+        has_r, has_o = 'robot' in body, 'obstacle' in body
+        if has_r == has_o:
+            raise RequestError('give exactly one of "robot" or "obstacle"')
+        key = 'robot' if has_r else 'obstacle'
+        oid = body[key]
+        if isinstance(oid, bool) or not isinstance(oid, int):
+            raise RequestError(f'field {key!r} must be an integer id, not {oid!r}')
+        for f in ('x', 'y'):
+            if f not in body:
+                raise RequestError(f'field {f!r} is missing')
+        if has_r:
+            self.world.place_robot(oid, body['x'], body['y'], body.get('theta'))
+        else:
+            self.world.place_obstacle(oid, body['x'], body['y'], body.get('theta'))
+        self._work.set()
+
+    @staticmethod
+    def _seconds(body: dict[str, Any]) -> float:
+        s = body.get('seconds')
+        if isinstance(s, bool) or not isinstance(s, (int, float)) or not 0 < s <= 3600:
+            raise RequestError(f'field "seconds" must be a number in (0, 3600], not {s!r}')
+        return float(s)
+
+    def fault_link(self, body: dict[str, Any]) -> float:
+        """``POST /faults/link``: close a robot's endpoint for N s; returns N."""
+        rid = body.get('robot')
+        if isinstance(rid, bool) or not isinstance(rid, int):
+            raise RequestError(f'field "robot" must be an integer robot id, not {rid!r}')
+        if rid not in self.world.robots:
+            raise RequestError(f'unknown robot {rid}; robots: {sorted(self.world.robots)}', 404)
+        seconds = self._seconds(body)
+        self.endpoints.drop(rid, seconds)
+        return seconds
+
+    def fault_camera(self, body: dict[str, Any]) -> float:
+        """``POST /faults/camera``: freeze the camera for N s; returns N."""
+        seconds = self._seconds(body)
+        self.frames.freeze(seconds)
+        return seconds

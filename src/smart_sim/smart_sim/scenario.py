@@ -1,0 +1,268 @@
+"""Arena and scenario files of the simulator.
+
+The arena file is the repository's ``config/arena.yaml`` (shared with vision
+and the planner). A scenario file says where the robots start and which box
+obstacles stand in the arena::
+
+    name: example1
+    description: free text
+    robots:                 # start poses by robot id (robots of the robots YAML)
+      - {id: 1, x: 0.3, y: 0.75, theta: 0.0}
+    obstacles:              # boxes; theta in rad, sizes and height in m
+      - {id: 1, x: 1.0, y: 0.75, theta: 0.0, size_x: 0.2, size_y: 0.4, height: 0.08, movable: false}
+    goals:                  # optional, informational (tests and demos read them)
+      1: [1.7, 0.75]
+
+Robots of the robots YAML without a start pose get a free spot along the
+arena's lower edge; scenario entries for robots that are not in the robots
+YAML are ignored (reported by :attr:`Scenario.unused_robots`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import math
+import os
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from .exceptions import ScenarioError
+
+PACKAGE = 'smart_sim'
+
+
+@dataclass(frozen=True)
+class ArenaConfig:
+    """What the simulator needs from ``config/arena.yaml``."""
+
+    length: float = 2.0
+    width: float = 1.5
+    cell: float = 0.01
+    corner_size: float = 0.10
+    corner_dictionary: str = 'DICT_4X4_50'
+    corner_positions: dict[int, tuple[float, float]] = field(
+        default_factory=lambda: {46: (0.0, 0.0), 47: (2.0, 0.0), 48: (2.0, 1.5), 49: (0.0, 1.5)}
+    )
+    camera_position: tuple[float, float, float] = (1.0, 0.75, 2.0)
+
+
+@dataclass(frozen=True)
+class RobotStart:
+    """Start pose of one robot."""
+
+    id: int
+    x: float
+    y: float
+    theta: float = 0.0
+
+
+@dataclass(frozen=True)
+class ObstacleSpec:
+    """One box obstacle of a scenario."""
+
+    id: int
+    x: float
+    y: float
+    theta: float
+    size_x: float
+    size_y: float
+    height: float = 0.06
+    movable: bool = True
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A parsed scenario file."""
+
+    name: str
+    description: str = ''
+    robots: tuple[RobotStart, ...] = ()
+    obstacles: tuple[ObstacleSpec, ...] = ()
+    goals: dict[int, tuple[float, float]] = field(default_factory=dict)
+    path: str = ''
+
+    def start_of(self, robot_id: int) -> RobotStart | None:
+        """The start pose of ``robot_id``, or ``None`` when the scenario does not place it."""
+        for r in self.robots:
+            if r.id == robot_id:
+                return r
+        return None
+
+
+# --------------------------------------------------------------------- helpers
+def _num(where: str, data: dict, key: str, default: float | None = None, positive: bool = False) -> float:
+    if key not in data:
+        if default is None:
+            raise ScenarioError(f'{where}: field {key!r} is missing')
+        return default
+    value = data[key]
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ScenarioError(f'{where}: field {key!r} must be a finite number, not {value!r}')
+    if positive and value <= 0:
+        raise ScenarioError(f'{where}: field {key!r} must be > 0, not {value!r}')
+    return float(value)
+
+
+def _int(where: str, data: dict, key: str) -> int:
+    value = data.get(key)
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ScenarioError(f'{where}: field {key!r} must be an integer, not {value!r}')
+    return value
+
+
+def _load_yaml(path: Path) -> Any:
+    try:
+        with open(path, encoding='utf-8') as f:
+            return yaml.safe_load(f)
+    except OSError as err:
+        raise ScenarioError(f'{path}: cannot read: {err.strerror or err}') from err
+    except yaml.YAMLError as err:
+        raise ScenarioError(f'{path}: not valid YAML: {err}') from err
+
+
+# --------------------------------------------------------------------- arena
+def load_arena(path: str | os.PathLike | None) -> ArenaConfig:
+    """Read an arena YAML (``config/arena.yaml`` form); ``None`` gives the defaults."""
+    if path is None:
+        return ArenaConfig()
+    p = Path(path)
+    data = _load_yaml(p)
+    if not isinstance(data, dict):
+        raise ScenarioError(f'{p}: top level must be a mapping')
+    arena = data.get('arena', {})
+    if not isinstance(arena, dict):
+        raise ScenarioError(f'{p}: field arena must be a mapping')
+    where = f'{p}: arena'
+    length = _num(where, arena, 'length', 2.0, positive=True)
+    width = _num(where, arena, 'width', 1.5, positive=True)
+    cell = _num(where, arena, 'cell', 0.01, positive=True)
+    cm = data.get('corner_markers', {}) or {}
+    if not isinstance(cm, dict):
+        raise ScenarioError(f'{p}: field corner_markers must be a mapping')
+    size = _num(f'{p}: corner_markers', cm, 'size', 0.10, positive=True)
+    dictionary = str(cm.get('dictionary', 'DICT_4X4_50'))
+    positions_raw = cm.get('positions', {46: [0.0, 0.0], 47: [length, 0.0], 48: [length, width], 49: [0.0, width]})
+    if not isinstance(positions_raw, dict):
+        raise ScenarioError(f'{p}: field corner_markers.positions must be a mapping id: [x, y]')
+    positions = {}
+    for key, xy in positions_raw.items():
+        if isinstance(key, bool) or not isinstance(key, int):
+            raise ScenarioError(f'{p}: corner_markers.positions: key {key!r} must be a marker id')
+        if (not isinstance(xy, (list, tuple)) or len(xy) != 2
+                or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in xy)):
+            raise ScenarioError(f'{p}: corner_markers.positions.{key} must be [x, y], not {xy!r}')
+        positions[key] = (float(xy[0]), float(xy[1]))
+    cam = data.get('camera', {}) or {}
+    pos = cam.get('position', [length / 2, width / 2, 2.0]) if isinstance(cam, dict) else None
+    if (not isinstance(pos, (list, tuple)) or len(pos) != 3
+            or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in pos)):
+        raise ScenarioError(f'{p}: camera.position must be [x, y, z] in metres, not {pos!r}')
+    if pos[2] <= 0.3:
+        raise ScenarioError(f'{p}: camera.position z must be above 0.3 m, not {pos[2]!r}')
+    return ArenaConfig(length, width, cell, size, dictionary, positions, (float(pos[0]), float(pos[1]), float(pos[2])))
+
+
+# --------------------------------------------------------------------- scenario
+def scenarios_dir() -> Path:
+    """Folder of the shipped scenarios: the source tree's, else the installed share folder."""
+    here = Path(__file__).resolve().parent
+    src = here.parent / 'scenarios'
+    if src.is_dir():
+        return src
+    # installed: <prefix>/lib/pythonX.Y/site-packages/smart_sim -> <prefix>/share/smart_sim/scenarios
+    for parent in here.parents:
+        cand = parent / 'share' / PACKAGE / 'scenarios'
+        if cand.is_dir():
+            return cand
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        return Path(get_package_share_directory(PACKAGE)) / 'scenarios'
+    except Exception as err:
+        raise ScenarioError(f'cannot find the scenarios folder of {PACKAGE}') from err
+
+
+def scenario_names() -> list[str]:
+    """Names of the shipped scenarios."""
+    try:
+        folder = scenarios_dir()
+    except ScenarioError:
+        return []
+    return sorted(p.stem for p in folder.glob('*.yaml') if not p.stem.startswith('robots'))
+
+
+def find_scenario(name_or_path: str) -> Path:
+    """A scenario's file from a shipped name (``example1``) or a path."""
+    p = Path(name_or_path)
+    if p.suffix in ('.yaml', '.yml') or os.sep in name_or_path:
+        if not p.is_file():
+            raise ScenarioError(f'{name_or_path}: scenario file does not exist')
+        return p
+    folder = scenarios_dir()
+    cand = folder / f'{name_or_path}.yaml'
+    if not cand.is_file():
+        raise ScenarioError(
+            f'unknown scenario {name_or_path!r}; shipped scenarios: {", ".join(scenario_names()) or "none"}'
+        )
+    return cand
+
+
+def load_scenario(name_or_path: str, arena: ArenaConfig | None = None) -> Scenario:
+    """Parse a scenario by name or path; raises :class:`ScenarioError` naming file, field and reason."""
+    arena = arena or ArenaConfig()
+    path = find_scenario(name_or_path)
+    data = _load_yaml(path)
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ScenarioError(f'{path}: top level must be a mapping')
+    name = str(data.get('name', path.stem))
+    robots = []
+    seen: set[int] = set()
+    raw_robots = data.get('robots') or []
+    if not isinstance(raw_robots, list):
+        raise ScenarioError(f'{path}: field robots must be a list')
+    for i, item in enumerate(raw_robots):
+        where = f'{path}: robots[{i}]'
+        if not isinstance(item, dict):
+            raise ScenarioError(f'{where}: must be a mapping with id, x, y, theta')
+        rid = _int(where, item, 'id')
+        if rid in seen:
+            raise ScenarioError(f'{where}: robot id {rid} placed twice')
+        seen.add(rid)
+        x, y = _num(where, item, 'x'), _num(where, item, 'y')
+        if not (0.0 < x < arena.length and 0.0 < y < arena.width):
+            raise ScenarioError(f'{where}: ({x}, {y}) is outside the {arena.length} x {arena.width} m arena')
+        robots.append(RobotStart(rid, x, y, _num(where, item, 'theta', 0.0)))
+    obstacles = []
+    seen = set()
+    raw_obs = data.get('obstacles') or []
+    if not isinstance(raw_obs, list):
+        raise ScenarioError(f'{path}: field obstacles must be a list')
+    for i, item in enumerate(raw_obs):
+        where = f'{path}: obstacles[{i}]'
+        if not isinstance(item, dict):
+            raise ScenarioError(f'{where}: must be a mapping')
+        oid = _int(where, item, 'id')
+        if oid in seen:
+            raise ScenarioError(f'{where}: obstacle id {oid} used twice')
+        seen.add(oid)
+        movable = item.get('movable', True)
+        if not isinstance(movable, bool):
+            raise ScenarioError(f'{where}: field movable must be true or false, not {movable!r}')
+        obstacles.append(ObstacleSpec(
+            oid, _num(where, item, 'x'), _num(where, item, 'y'), _num(where, item, 'theta', 0.0),
+            _num(where, item, 'size_x', positive=True), _num(where, item, 'size_y', positive=True),
+            _num(where, item, 'height', 0.06, positive=True), movable,
+        ))
+    goals = {}
+    raw_goals = data.get('goals') or {}
+    if not isinstance(raw_goals, dict):
+        raise ScenarioError(f'{path}: field goals must be a mapping robot id: [x, y]')
+    for key, xy in raw_goals.items():
+        if (isinstance(key, bool) or not isinstance(key, int) or not isinstance(xy, (list, tuple)) or len(xy) != 2):
+            raise ScenarioError(f'{path}: goals.{key}: must be robot id: [x, y]')
+        goals[key] = (float(xy[0]), float(xy[1]))
+    return Scenario(name, str(data.get('description', '')).strip(), tuple(robots), tuple(obstacles), goals, str(path))
