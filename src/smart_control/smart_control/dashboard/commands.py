@@ -1,0 +1,199 @@
+"""Commands the page sends (JSON) and the answers it gets back.
+
+The page POSTs one JSON object to ``/api/command``; :func:`parse_command`
+turns it into one of the frozen command types below or raises
+:class:`CommandError` naming the field and the reason. The node turns a
+command into a supervisor service request; its answer comes back as a
+:class:`CommandResult`.
+
+JSON forms::
+
+    {"command": "move_to",   "robot_id": 1, "x": 0.5, "y": 0.4}
+    {"command": "stop",      "robot_id": 0}                      # 0 = all robots
+    {"command": "free_ride", "robot_id": 1, "primitive": "forward", "steps": 3}
+    {"command": "run_task",  "name": "clear_path", "robot_ids": [1, 2], "x": 1.5, "y": 0.7}
+
+``primitive`` is ``forward``, ``backward``, ``left``/``turn_left``,
+``right``/``turn_right``, ``stop`` or the MotionCommand number. For
+``clear_path`` the robot ids are ``[blocked robot, helper robot]``
+(smart_msgs/srv/RunTask); the page also accepts ``"blocked"`` and ``"helper"``
+fields instead of ``robot_ids``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+import re
+from typing import Any, Protocol
+
+from .exceptions import CommandError
+
+PRIMITIVE_NAMES = {
+    'stop': 0,
+    'forward': 1,
+    'backward': 2,
+    'left': 3,
+    'turn_left': 3,
+    'right': 4,
+    'turn_right': 4,
+}
+_TASK_NAME = re.compile(r'^[A-Za-z][A-Za-z0-9_\-]{0,63}$')
+
+
+@dataclass(frozen=True)
+class MoveTo:
+    robot_id: int
+    x: float
+    y: float
+    service = 'move_to'
+
+
+@dataclass(frozen=True)
+class Stop:
+    robot_id: int  # 0 = every robot
+    service = 'stop'
+
+
+@dataclass(frozen=True)
+class FreeRide:
+    robot_id: int
+    primitive: int
+    steps: int
+    service = 'free_ride'
+
+
+@dataclass(frozen=True)
+class RunTask:
+    name: str
+    robot_ids: tuple[int, ...]
+    x: float
+    y: float
+    service = 'run_task'
+
+
+Command = MoveTo | Stop | FreeRide | RunTask
+
+
+@dataclass(frozen=True)
+class CommandResult:
+    """A supervisor's answer (or the dashboard's own reason why there is none)."""
+
+    accepted: bool
+    message: str
+    task_id: str = ''
+    error: str = ''  # '' = the supervisor answered; else 'unavailable', 'timeout', 'invalid', 'failed'
+
+    def to_json(self) -> dict:
+        return {'accepted': self.accepted, 'message': self.message, 'task_id': self.task_id, 'error': self.error}
+
+
+class CommandSink(Protocol):
+    """Who carries commands out (the node): thread-safe, returns at once."""
+
+    def submit(self, command: Command) -> Any:
+        """Start the command; return a ``concurrent.futures.Future`` of a :class:`CommandResult`."""
+        ...
+
+
+def _is_integral(value: Any) -> bool:
+    """True for an int or a float with an integer value (JSON numbers); never for bool."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return False
+    return isinstance(value, int) or (math.isfinite(value) and value == int(value))
+
+
+def _robot_id(obj: dict, field: str, allow_zero: bool = False) -> int:
+    if field not in obj:
+        raise CommandError(f'{field}: missing')
+    value = obj[field]
+    if not _is_integral(value):
+        raise CommandError(f'{field}: must be an integer robot id, got {value!r}')
+    number = int(value)
+    low = 0 if allow_zero else 1
+    if not low <= number <= 9:
+        extra = ' (0 = all robots)' if allow_zero else ''
+        raise CommandError(f'{field}: robot ids are {low}-9{extra}, got {number}')
+    return number
+
+
+def _coordinate(obj: dict, field: str) -> float:
+    if field not in obj:
+        raise CommandError(f'{field}: missing')
+    value = obj[field]
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise CommandError(f'{field}: must be a number (metres), got {value!r}')
+    f = float(value)
+    if not math.isfinite(f):
+        raise CommandError(f'{field}: must be finite, got {value!r}')
+    return f
+
+
+def _steps(obj: dict) -> int:
+    value = obj.get('steps', 1)
+    if not _is_integral(value):
+        raise CommandError(f'steps: must be an integer, got {value!r}')
+    if not 1 <= int(value) <= 255:
+        raise CommandError(f'steps: must be 1-255, got {int(value)}')
+    return int(value)
+
+
+def _primitive(obj: dict) -> int:
+    if 'primitive' not in obj:
+        raise CommandError('primitive: missing')
+    value = obj['primitive']
+    if isinstance(value, str):
+        key = value.strip().lower()
+        if key not in PRIMITIVE_NAMES:
+            raise CommandError(f'primitive: unknown {value!r}; one of {", ".join(sorted(PRIMITIVE_NAMES))}')
+        return PRIMITIVE_NAMES[key]
+    if isinstance(value, int) and not isinstance(value, bool) and 0 <= value <= 4:
+        return value
+    raise CommandError(f'primitive: must be a name or 0-4, got {value!r}')
+
+
+def parse_command(obj: Any) -> Command:
+    """The command of one JSON object from the page; raises :class:`CommandError`."""
+    if not isinstance(obj, dict):
+        raise CommandError(f'a command must be a JSON object, got {type(obj).__name__}')
+    kind = obj.get('command')
+    if kind == 'move_to':
+        return MoveTo(_robot_id(obj, 'robot_id'), _coordinate(obj, 'x'), _coordinate(obj, 'y'))
+    if kind == 'stop':
+        return Stop(_robot_id(obj, 'robot_id', allow_zero=True))
+    if kind == 'free_ride':
+        return FreeRide(_robot_id(obj, 'robot_id'), _primitive(obj), _steps(obj))
+    if kind == 'run_task':
+        name = obj.get('name')
+        if not isinstance(name, str) or not _TASK_NAME.match(name):
+            raise CommandError(f'name: must be a task net name like "clear_path", got {name!r}')
+        if 'robot_ids' in obj:
+            ids = obj['robot_ids']
+            if not isinstance(ids, list) or not ids:
+                raise CommandError(f'robot_ids: must be a non-empty list of robot ids, got {ids!r}')
+            robot_ids = tuple(_robot_id({'robot_ids': v}, 'robot_ids') for v in ids)
+        elif 'blocked' in obj or 'helper' in obj:
+            robot_ids = (_robot_id(obj, 'blocked'), _robot_id(obj, 'helper'))
+        else:
+            raise CommandError('robot_ids: missing (or give "blocked" and "helper")')
+        if len(set(robot_ids)) != len(robot_ids):
+            raise CommandError(f'robot_ids: a robot cannot take part twice, got {list(robot_ids)}')
+        x = _coordinate(obj, 'x') if 'x' in obj else 0.0
+        y = _coordinate(obj, 'y') if 'y' in obj else 0.0
+        return RunTask(name, robot_ids, x, y)
+    if kind is None:
+        raise CommandError('command: missing (move_to, stop, free_ride or run_task)')
+    raise CommandError(f'command: unknown {kind!r} (move_to, stop, free_ride or run_task)')
+
+
+def describe(command: Command) -> str:
+    """A short human text of a command, for logs and the page's result list."""
+    if isinstance(command, MoveTo):
+        return f'move robot {command.robot_id} to ({command.x:.2f}, {command.y:.2f})'
+    if isinstance(command, Stop):
+        return 'stop all robots' if command.robot_id == 0 else f'stop robot {command.robot_id}'
+    if isinstance(command, FreeRide):
+        names = {0: 'stop', 1: 'forward', 2: 'backward', 3: 'turn left', 4: 'turn right'}
+        return f'robot {command.robot_id} {names[command.primitive]} x{command.steps}'
+    ids = ', '.join(str(i) for i in command.robot_ids)
+    return f'{command.name} with robots {ids} to ({command.x:.2f}, {command.y:.2f})'
