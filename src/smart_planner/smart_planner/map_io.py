@@ -162,7 +162,7 @@ def save_map(grid: GridMap, yaml_path: str | Path) -> Path:
         'origin': [grid.origin_x, grid.origin_y, 0.0],
         'negate': 0,
         'occupied_thresh': 0.65,
-        'free_thresh': 0.25,
+        'free_thresh': 0.196,  # as map_saver: 205 (unknown) reads back as unknown
         'mode': 'trinary',
     }
     path.write_text(yaml.safe_dump(doc, sort_keys=False))
