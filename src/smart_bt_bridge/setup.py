@@ -21,6 +21,8 @@ setup(
         ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
         (f'share/{PACKAGE}', ['package.xml']),
         share('config', '*.yaml'),
+        share('moves/robot4l', '*.txt'),
+        share('moves/robot3l', '*.txt'),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
