@@ -329,3 +329,44 @@ def test_bad_parameters_are_refused(ros):
         GatewayNode(context=ros.context, parameter_overrides=[Parameter('allowlist', value=['nope'])])
     with pytest.raises(LegacyConfigError, match='nonexistent'):
         GatewayNode(context=ros.context, parameter_overrides=[Parameter('robots_file', value='/nonexistent.yaml')])
+
+
+@pytest.mark.graph
+def test_installed_gateway_and_smart_legacy_client(graph):
+    """The `gateway` executable as a process, a stand-in supervisor here, and the `smart-legacy` CLI."""
+    import subprocess
+
+    import rclpy
+    from rclpy.context import Context
+    from smart_harness import free_port
+
+    port = free_port()
+    context = Context()
+    rclpy.init(context=context)
+    supervisor = StandInSupervisor(context)
+    try:
+        graph.start('gateway', ['gateway', '--ros-args', '-p', f'port:={port}', '-p', 'service_timeout:=3.0'],
+                    ready_output='legacy gateway listening on')
+        probe = rclpy.create_node('gateway_probe', context=context)
+        wait_until(lambda: probe.count_subscribers('/smart/world') > 0, 10, 'the gateway to subscribe')
+        probe.destroy_node()
+
+        def cli(*args):
+            return subprocess.run(['smart-legacy', f'127.0.0.1:{port}', *args], capture_output=True, text=True,
+                                  timeout=30)
+
+        wait_until(lambda: supervisor.node.count_clients('/smart/move_to') > 0, 10, 'the gateway client')
+        done = wait_until(lambda: (r := cli('1', '1', '120', '80')).returncode == 0 and r, 15,
+                          'MOVE_TO to be accepted (the gateway may not have discovered the services yet)')
+        assert '1 1 , 0 , 0 %' in done.stdout and 'accepted' in done.stdout
+        assert supervisor.requests[-1][0] == 'move_to'
+        where = cli('7', '2')
+        assert where.returncode == 0 and 'not seen' in where.stdout
+        refused = cli('1', '2', '195', '0')
+        assert refused.returncode == 1 and 'status 4' in refused.stdout
+        bad = cli('x', '1')
+        assert bad.returncode == 2 and 'one digit' in bad.stderr
+        assert graph.stop('gateway') == 0
+    finally:
+        supervisor.close()
+        rclpy.try_shutdown(context=context)
