@@ -113,12 +113,15 @@ def _witness(rg: ReachabilityGraph, i: int) -> Witness:
 
 def _pump_violation(net: PetriNet, rg: ReachabilityGraph) -> Violation:
     pump = rg.pump
-    start = Witness(pump.smaller, pump.sequence).describe(net)
     again = ', '.join(net.label(t) for t in pump.repeat)
+    if pump.sequence:
+        start = f'{Witness(pump.smaller, pump.sequence).describe(net)}; from there, firing'
+    else:
+        start = f'from the initial marking {pump.smaller}, firing'
     return Violation(
         'unbounded',
-        f'the net is unbounded: {start}; then firing {again} gives {pump.larger}, which strictly covers it, '
-        f'so that sequence can be repeated forever and place(s) {_names(net, pump.growing)} grow without bound',
+        f'the net is unbounded: {start} {again} gives {pump.larger}, which strictly covers {pump.smaller}, '
+        f'so that sequence can be repeated forever and {_names(net, pump.growing)} grow(s) without bound',
         Witness(pump.larger, pump.sequence + pump.repeat))
 
 
@@ -151,8 +154,8 @@ def _soundness(net: PetriNet, structure: WorkflowStructure, rg: ReachabilityGrap
         more = f' ({len(dead)} such dead markings)' if len(dead) > 1 else ''
         violations.append(Violation(
             'option_to_complete',
-            f'option to complete fails: {w.describe(net)}, a deadlock: no transition is enabled and the sink '
-            f'place {net.label(sink)} is not marked as [o]{more}', w))
+            f'option to complete fails: {w.describe(net)}, a deadlock: no transition is enabled and it is not '
+            f'the final marking [{sink}]{more}', w))
     if rg.complete:
         ok = co_reachable(len(rg), rg.src, rg.dst, [final] if final is not None else [])
         stuck = np.nonzero(~ok)[0]
@@ -163,7 +166,8 @@ def _soundness(net: PetriNet, structure: WorkflowStructure, rg: ReachabilityGrap
                 f'option to complete fails: {w.describe(net)}, from which the final marking [{sink}] can never be '
                 f'reached (every continuation stays in markings without it)', w))
         option = not stuck.size
-        never = [t for t in rg.transitions if t not in rg.fired()]
+        fired = rg.fired()
+        never = [t for t in rg.transitions if t not in fired]
         dead_free = not never
         for t in never:
             violations.append(Violation(
@@ -346,22 +350,23 @@ def analyze(net: PetriNet, *, marking: Mapping[str, int] | None = None,
     if structure.is_wf_net:
         soundness = _soundness(net, structure, rg)
     else:
-        soundness = SoundnessResult(False, True, structure, None, None, None, None, 0, False, [])
-        violations.append(Violation('wf_structure', 'not a WF-net: ' + '; '.join(structure.problems)))
+        soundness = None
 
     bounds: dict[str, float] = dict(rg.place_bounds())
     unbounded: list[str] = []
     dead_transitions: list[str] | None = None
     if rg.complete:
         bounded: bool | None = True
-        dead_transitions = [t for t in rg.transitions if t not in rg.fired()]
+        fired = rg.fired()
+        dead_transitions = [t for t in rg.transitions if t not in fired]
     elif rg.pump is not None:
         bounded = False
         cg = coverability_graph(net, start, max_nodes=max_states)
         unbounded = cg.unbounded_places or list(rg.pump.growing)
         if not cg.cap_reached:
             bounds = cg.bounds()
-            dead_transitions = [t for t in net.transitions if t not in cg.fired()]
+            fired = cg.fired()
+            dead_transitions = [t for t in net.transitions if t not in fired]
         else:
             notes.append(f'the coverability graph reached the cap of {max_states} nodes')
         for p in unbounded:
@@ -412,6 +417,6 @@ def analyze(net: PetriNet, *, marking: Mapping[str, int] | None = None,
         if dead_transitions:
             for t in dead_transitions:
                 violations.append(Violation('dead_transition', f'transition {net.label(t)} is dead', transition=t))
-    return NetReport(net, structure, start, soundness if structure.is_wf_net else None, bounded, bound, bounds,
+    return NetReport(net, structure, start, soundness, bounded, bound, bounds,
                      unbounded, safe, live, liveness_of, len(rg), rg.cap_reached, max_states, deadlocks,
                      rg.complete, dead_transitions, violations, notes)

@@ -1,7 +1,8 @@
 """PNML import and export for P/T nets (ISO/IEC 15909-2).
 
 Reading accepts the standard form (namespace
-``http://www.pnml.org/version-2009/grammar/pnml``, net type ``.../ptnet``)
+``http://www.pnml.org/version-2009/grammar/pnml``, net type ``.../ptnet``; no namespace
+and WoPeD's ``pnml.woped.org`` are read the same)
 and what other tools write: PM4Py (no namespace, type ``.../pnmlcoremodel``,
 nodes inside a ``<page>``, ``<finalmarkings>``) and WoPeD (no namespace,
 type ``http://www.informatik.hu-berlin.de/top/pntd/ptNetb``, nodes straight
@@ -33,6 +34,9 @@ from .exceptions import NetError, PnmlError
 from .net import Marking, PetriNet
 
 PNML_NS = 'http://www.pnml.org/version-2009/grammar/pnml'
+#: WoPeD's own name for the PNML namespace (its importer maps the standard one and none onto it).
+WOPED_NS = 'pnml.woped.org'
+_PNML_NAMESPACES = (None, PNML_NS, WOPED_NS)
 PTNET_TYPE = 'http://www.pnml.org/version-2009/grammar/ptnet'
 CORE_TYPE = 'http://www.pnml.org/version-2009/grammar/pnmlcoremodel'
 WOPED_TYPES = ('http://www.informatik.hu-berlin.de/top/pntd/ptNetb',
@@ -150,8 +154,8 @@ class _Reader:
         return PnmlError(reason, node.describe(), node.line, self.source)
 
     def check_ns(self, node: XmlNode) -> None:
-        if node.ns not in (None, PNML_NS):
-            raise self.fail(node, f'element in namespace {node.ns!r}; expected {PNML_NS!r} or none')
+        if node.ns not in _PNML_NAMESPACES:
+            raise self.fail(node, f'element in namespace {node.ns!r}; expected {PNML_NS!r} (or none)')
 
     def required(self, node: XmlNode, attr: str) -> str:
         value = node.attrib.get(attr, '').strip()
@@ -184,9 +188,9 @@ class _Reader:
         extras: list[XmlNode] = []
         label_extras: dict[str, list[XmlNode]] = {}
         for child in node.children():
-            if child.tag in _HIGH_LEVEL and child.ns in (None, PNML_NS):
+            if child.tag in _HIGH_LEVEL and child.ns in _PNML_NAMESPACES:
                 raise self.fail(child, f'<{child.tag}> is a high-level net label; this is not a P/T net')
-            if child.tag in known and child.ns in (None, PNML_NS):
+            if child.tag in known and child.ns in _PNML_NAMESPACES:
                 if child.tag in labels:
                     raise self.fail(child, f'{node.describe()} has two <{child.tag}> labels')
                 labels[child.tag] = child
@@ -209,7 +213,7 @@ class _Reader:
         nodes: list[tuple[XmlNode, str | None]] = []  # place/transition/arc elements with their page
         finals: list[XmlNode] = []
         for child in el.children():
-            if child.ns not in (None, PNML_NS):
+            if child.ns not in _PNML_NAMESPACES:
                 net.extras.append(child)
             elif child.tag == 'name':
                 net.name = self.label_text(child, el)
@@ -253,7 +257,7 @@ class _Reader:
         except NetError as err:
             raise self.fail(el, str(err)) from err
         for child in el.children():
-            if child.ns not in (None, PNML_NS):
+            if child.ns not in _PNML_NAMESPACES:
                 page.extras.append(child)
             elif child.tag == 'name':
                 page.name = self.label_text(child, el)
@@ -359,7 +363,7 @@ def load_pnml(path_or_text: str | bytes | os.PathLike[str], net_id: str | None =
     if root.tag != 'pnml':
         raise reader.fail(root, 'the root element must be <pnml>')
     reader.check_ns(root)
-    nets = [c for c in root.children() if c.tag == 'net' and c.ns in (None, PNML_NS)]
+    nets = [c for c in root.children() if c.tag == 'net' and c.ns in _PNML_NAMESPACES]
     if not nets:
         raise reader.fail(root, 'the document holds no <net>')
     if net_id is not None:
@@ -392,7 +396,7 @@ class _Writer:
 
     def raw_node(self, node: XmlNode, depth: int, default_ns: str) -> None:
         """Write a kept element; namespaces re-declared where they differ from the default."""
-        ns = node.ns or PNML_NS
+        ns = PNML_NS if node.ns in _PNML_NAMESPACES else node.ns
         attrs = []
         if ns != default_ns:
             attrs.append(f'xmlns="{_esc(ns, True)}"')
