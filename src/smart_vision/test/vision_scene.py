@@ -149,10 +149,13 @@ class Renderer:
         return truth
 
 
-def nine_robot_scene(**options) -> Scene:
+def nine_robot_scene(marker_size: float = 0.06, marker_height: float = 0.10, body_radius: float = 0.07,
+                     **options) -> Scene:
     """9 robots and 6 obstacles spread over the arena (the benchmark's scene)."""
     robots = [
-        SceneRobot(i + 1, 0.35 + 0.65 * (i % 3), 0.3 + 0.45 * (i // 3), -2.5 + 0.6 * i) for i in range(9)
+        SceneRobot(i + 1, 0.35 + 0.65 * (i % 3), 0.3 + 0.45 * (i // 3), -2.5 + 0.6 * i, marker_size, marker_height,
+                   body_radius)
+        for i in range(9)
     ]
     obstacles = [
         SceneObstacle(0.68, 0.52, 0.3, 0.12, 0.08, 0.05),
@@ -160,6 +163,6 @@ def nine_robot_scene(**options) -> Scene:
         SceneObstacle(0.68, 0.98, 0.0, 0.15, 0.06, 0.04),
         SceneObstacle(1.35, 1.0, 0.7, 0.08, 0.08, 0.06),
         SceneObstacle(1.85, 0.75, 0.0, 0.06, 0.20, 0.05),
-        SceneObstacle(0.15, 0.75, 0.0, 0.08, 0.14, 0.03),
+        SceneObstacle(0.10, 0.75, 0.0, 0.08, 0.14, 0.03),
     ]
     return Scene(robots=robots, obstacles=obstacles, **options)
