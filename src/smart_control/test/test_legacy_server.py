@@ -189,6 +189,18 @@ def test_disconnect_mid_frame_and_stalled_partial_frame(server_factory):
     other.close()
 
 
+def test_half_closed_client_still_gets_its_replies(server_factory):
+    server = server_factory(backend=ThreadedBackend(delay=0.2))
+    sock = connect(server)
+    sock.sendall(encode_request(2, 1) + encode_request(7, 2) + encode_request(2, 3))
+    sock.shutdown(socket.SHUT_WR)
+    data = b''
+    while chunk := sock.recv(100):
+        data += chunk
+    assert data == b'21,0,0%' + where(2) + b'23,0,0%'
+    sock.close()
+
+
 def test_max_clients_and_allowlist(server_factory):
     server = server_factory(max_clients=2)
     a, b = connect(server), connect(server)

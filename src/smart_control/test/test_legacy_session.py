@@ -176,6 +176,14 @@ def test_refusal_mapping():
     assert status_from_refusal('robot 2 not visible') == Status.UNAVAILABLE
     assert status_from_refusal('link down') == Status.UNAVAILABLE
     assert status_from_refusal('something else') == Status.UNAVAILABLE
+    # the supervisor's own phrasing (smart_control.supervisor.core)
+    assert status_from_refusal('unknown robot 7 (robots: 1, 2)') == Status.UNKNOWN_ROBOT
+    assert status_from_refusal('goal outside the arena: (2.5, 0.1) not in [0, 2.00] x [0, 1.50] m') == 3
+    assert status_from_refusal('goal inside an obstacle: (0.5, 0.5) is within 0.08 m of obstacle 3') == 4
+    assert status_from_refusal('no path: goal outside the costmap') == Status.NO_PATH
+    assert status_from_refusal('robot not visible: world stale') == Status.UNAVAILABLE
+    assert status_from_refusal('link down: robot 2') == Status.UNAVAILABLE
+    assert status_from_refusal('parameter out of range: steps 0 (1-255)') == Status.OUT_OF_RANGE
 
 
 def test_grid_cells():

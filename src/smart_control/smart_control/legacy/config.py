@@ -53,13 +53,14 @@ def load_robot_ids(path: str) -> frozenset[int]:
     installed (it validates the whole file); otherwise reads the ids itself.
     """
     try:
+        from smart_bt_bridge.exceptions import ConfigError
         from smart_bt_bridge.robot_config import load_robots
     except ImportError:
         load_robots = None
     if load_robots is not None:
         try:
             config = load_robots(path)
-        except Exception as err:  # the bridge's ConfigError already names file, field and reason
+        except (ConfigError, OSError) as err:  # the bridge's ConfigError names file, field and reason
             raise LegacyConfigError(str(err)) from err
         return frozenset(int(robot.id) for robot in config.robots)
     data = _read_yaml(path)

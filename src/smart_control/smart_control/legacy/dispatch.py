@@ -56,13 +56,17 @@ PRIMITIVES: dict[int, int] = {
     Command.TURN_RIGHT: 4,
 }
 
-#: Refusal keywords of the supervisor → status digit. The first keyword found
-#: (case-insensitive, anywhere in the message) in this order wins; a refusal
-#: with none of them is status 5. The supervisor's messages start with one of
-#: these phrases (docs/gateway.md).
+#: Refusal keywords of the supervisor → status digit. The keyword found
+#: earliest in the message (case-insensitive) wins, so "no path: goal outside
+#: the costmap" is 4, "goal outside the arena" is 3; a refusal with none of
+#: them is status 5. These are the phrases the supervisor's refusals start with
+#: (smart_control.supervisor.core: "unknown robot 7 (robots: 1, 2)", "goal
+#: outside the arena: ...", "goal inside an obstacle: ...", "no path: ...",
+#: "robot not visible: ...", "link down: robot 2", "parameter out of range: ...").
 REFUSAL_KEYWORDS: tuple[tuple[str, Status], ...] = (
     ('unknown robot', Status.UNKNOWN_ROBOT),
     ('outside', Status.OUT_OF_RANGE),
+    ('out of range', Status.OUT_OF_RANGE),
     ('obstacle', Status.NO_PATH),
     ('no path', Status.NO_PATH),
     ('not visible', Status.UNAVAILABLE),
@@ -73,10 +77,12 @@ REFUSAL_KEYWORDS: tuple[tuple[str, Status], ...] = (
 def status_from_refusal(message: str) -> Status:
     """The status digit for a refusal message of the supervisor (``accepted == false``)."""
     text = message.lower()
+    best: tuple[int, Status] | None = None
     for keyword, status in REFUSAL_KEYWORDS:
-        if keyword in text:
-            return status
-    return Status.UNAVAILABLE
+        at = text.find(keyword)
+        if at >= 0 and (best is None or at < best[0]):
+            best = (at, status)
+    return best[1] if best is not None else Status.UNAVAILABLE
 
 
 @dataclass(frozen=True)

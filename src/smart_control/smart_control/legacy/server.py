@@ -82,6 +82,7 @@ class _Connection(asyncio.Protocol):
         self._transport: asyncio.Transport | None = None
         self.session: LegacySession | None = None
         self.peer = '?'
+        self._half_closed = False
 
     def connection_made(self, transport: asyncio.BaseTransport) -> None:
         self._transport = transport  # type: ignore[assignment]
@@ -111,11 +112,22 @@ class _Connection(asyncio.Protocol):
         if self.session is not None:
             self.session.incoming(data)
 
+    def eof_received(self) -> bool:
+        # The client shut down its sending side (``nc -N``): answer what it
+        # sent, then close. Later MOVE_TO notifications are not waited for.
+        if self.session is not None and self.session.pending:
+            self._half_closed = True
+            return True
+        return False
+
     def _send(self, data: bytes) -> None:
         transport = self._transport
         if transport is None or transport.is_closing():
             return
         transport.write(data)
+        if self._half_closed and self.session is not None and not self.session.pending:
+            transport.close()
+            return
         if transport.get_write_buffer_size() > self._server.config.max_send_buffer:
             self._server.count('dropped_slow')
             self._server.log.warning(
