@@ -1,0 +1,239 @@
+"""Task nets and their cases: a case is a token run in a sound WF-net, its transitions bound by name.
+
+A :class:`TaskNet` is a PNML net loaded with the engine
+(:mod:`smart_control.petri`), checked to be a WF-net and sound before it is
+used; an unsound net is refused with the engine's counterexample.
+
+A :class:`Case` runs one task in a net: it starts with one token in the
+source place; :meth:`Case.step` fires, in the net's order and by handler
+priority, every enabled transition whose bound handler's guard holds, runs
+the handler's action, and repeats until no transition can fire. A
+transition into the sink place ends the case with the handler's outcome
+(DONE or FAILED). Cancelling a case (preemption, stop) is a cancellation
+region over the whole net, as in YAWL: every token is removed, one is put in
+the sink, and the case ends CANCELLED.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+from smart_control.petri.analysis import check_soundness
+from smart_control.petri.exceptions import PetriError
+from smart_control.petri.net import Marking
+from smart_control.petri.pnml import load_pnml
+from smart_control.petri.workflow import check_workflow
+
+from .exceptions import NetLoadError
+from .model import FINAL_STATES, CaseState, TaskStateData
+
+Guard = Callable[[str], bool]
+Action = Callable[[str], None]
+
+
+@dataclass(frozen=True)
+class Binding:
+    """The handler bound to a transition name.
+
+    ``guard(transition_id)`` says whether the enabled transition may fire now
+    (None = always); ``action(transition_id)`` runs after it fired;
+    ``outcome`` is the case's final state when the transition puts the token
+    in the sink; ``priority``: lower is tried first among enabled transitions.
+    """
+
+    guard: Guard | None = None
+    action: Action | None = None
+    outcome: CaseState = CaseState.DONE
+    priority: int = 50
+
+
+class TaskNet:
+    """A loaded, checked WF-net: the engine's net plus its source and sink place."""
+
+    def __init__(self, name: str, net, source: str, sink: str, path: str = '') -> None:
+        self.name = name
+        self.net = net
+        self.source = source
+        self.sink = sink
+        self.path = path
+
+    @property
+    def transition_names(self) -> set[str]:
+        return {t.name or t.id for t in self.net.transitions.values()}
+
+    def name_of(self, transition_id: str) -> str:
+        t = self.net.transitions[transition_id]
+        return t.name or t.id
+
+    def label(self, place_id: str) -> str:
+        return place_id
+
+
+def check_sound(net) -> tuple[bool, str]:
+    """The engine's soundness verdict on ``net``: (sound, counterexample naming the offending marking)."""
+    result = check_soundness(net)
+    if result.sound:
+        return True, ''
+    why = result.counterexample or '; '.join(v.message for v in result.violations)
+    if not result.decided:
+        why = f'not decided ({result.reachable_markings} markings explored) {why}'.strip()
+    return False, why
+
+
+def load_task_net(path: str | Path, required: set[str] | None = None) -> TaskNet:
+    """Load the PNML WF-net at ``path``; refuse it unless it is sound and every name in ``required`` is bound.
+
+    ``required`` is the set of transition names the task's handlers know;
+    a transition with a name outside it would never fire, so it is refused.
+    """
+    path = Path(path)
+    try:
+        net = load_pnml(path)
+    except (OSError, PetriError) as err:
+        raise NetLoadError(f'{path}: cannot load the net: {err}') from err
+    wf = check_workflow(net)
+    if not wf.is_wf_net:
+        raise NetLoadError(f'{path}: not a WF-net: {"; ".join(wf.problems)}')
+    ok, why = check_sound(net)
+    if not ok:
+        raise NetLoadError(f'{path}: the net is not sound: {why}')
+    task = TaskNet(net.name or path.stem, net, wf.source, wf.sink, str(path))
+    if required is not None:
+        unbound = sorted(task.transition_names - required)
+        if unbound:
+            raise NetLoadError(
+                f'{path}: transitions with no handler: {", ".join(unbound)} (known: {", ".join(sorted(required))})'
+            )
+    return task
+
+
+class Case:
+    """One token run of a task in a :class:`TaskNet`."""
+
+    def __init__(
+        self,
+        task_id: str,
+        net: TaskNet,
+        robot_ids: list[int],
+        bindings: Mapping[str, Binding],
+        publish: Callable[[TaskStateData], None],
+        now: Callable[[], float],
+    ) -> None:
+        self.task_id = task_id
+        self.net = net
+        self.robot_ids = list(robot_ids)
+        self.bindings = dict(bindings)
+        self._publish = publish
+        self._now = now
+        self.marking = Marking({net.source: 1})
+        self.state = CaseState.RUNNING
+        self.message = ''
+        self.last_transition = ''
+        self.history: list[str] = []  # names of the transitions fired, in order
+        self.started = now()
+        self.ended: float | None = None
+        self._order = {tid: k for k, tid in enumerate(net.net.transitions)}
+        self._listeners: list[Callable[[Case], None]] = []
+        self._firing = False
+
+    # ------------------------------------------------------------------ state
+    @property
+    def final(self) -> bool:
+        return self.state in FINAL_STATES
+
+    def on_end(self, callback: Callable[[Case], None]) -> None:
+        """Call ``callback(case)`` once the case has ended."""
+        self._listeners.append(callback)
+
+    def set_state(self, state: CaseState, message: str = '') -> None:
+        """Change RUNNING/PAUSED (and its message) and publish if anything changed."""
+        if self.final:
+            return
+        if state != self.state or message != self.message:
+            self.state, self.message = state, message
+            if not self._firing:  # a firing publishes once, after its action
+                self.publish()
+
+    def publish(self) -> None:
+        self._publish(
+            TaskStateData(
+                task_id=self.task_id,
+                net=self.net.name,
+                robot_ids=list(self.robot_ids),
+                marking=dict(self.marking),
+                last_transition=self.last_transition,
+                state=self.state,
+                message=self.message,
+                stamp=self._now(),
+            )
+        )
+
+    # ------------------------------------------------------------------ firing
+    def enabled(self) -> list[str]:
+        """Enabled transition ids, by handler priority then net order."""
+        ids = self.net.net.enabled_transitions(self.marking)
+        return sorted(ids, key=lambda t: (self._binding(t).priority, self._order[t]))
+
+    def _binding(self, tid: str) -> Binding:
+        return self.bindings.get(self.net.name_of(tid), Binding(guard=lambda _t: False))
+
+    def step(self, max_firings: int = 100) -> int:
+        """Fire guarded enabled transitions until none can fire; return how many fired."""
+        fired = 0
+        while not self.final and fired < max_firings:
+            for tid in self.enabled():
+                b = self._binding(tid)
+                if b.guard is None or b.guard(tid):
+                    self._fire(tid, b)
+                    fired += 1
+                    break
+            else:
+                break
+        return fired
+
+    def fire_named(self, name: str) -> bool:
+        """Fire the first enabled transition called ``name`` (no guard); False if none is enabled."""
+        for tid in self.enabled():
+            if self.net.name_of(tid) == name:
+                self._fire(tid, self._binding(tid))
+                return True
+        return False
+
+    def _fire(self, tid: str, b: Binding) -> None:
+        self.marking = self.net.net.fire(self.marking, tid)
+        name = self.net.name_of(tid)
+        self.last_transition = name
+        self.history.append(name)
+        if b.action is not None:
+            self._firing = True
+            try:
+                b.action(tid)
+            finally:
+                self._firing = False
+        if self.final:  # the action ended the case (e.g. cancelled it)
+            return
+        if self.marking.get(self.net.sink, 0) and len(self.marking) == 1:
+            self._end(b.outcome, self.message)
+        else:
+            self.publish()
+
+    def fail(self, message: str) -> None:
+        """Set the message the next transition into the sink will end the case with."""
+        self.message = message
+
+    def cancel(self, reason: str) -> None:
+        """End the case CANCELLED (cancellation region over the whole net)."""
+        if self.final:
+            return
+        self.marking = Marking({self.net.sink: 1})
+        self.last_transition = ''
+        self._end(CaseState.CANCELLED, reason)
+
+    def _end(self, state: CaseState, message: str) -> None:
+        self.state, self.message = state, message
+        self.ended = self._now()
+        self.publish()
+        for cb in self._listeners:
+            cb(self)

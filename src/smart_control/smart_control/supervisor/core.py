@@ -1,0 +1,431 @@
+"""The supervisor: requests → task cases, world and link events → firings, the collision monitor.
+
+Single-threaded by design: the node calls every method from its executor
+thread. Nothing here blocks; the planner is reached through
+``ports.request_plan(robot_id, goal, callback)``, whose callback the node
+calls when the answer arrives (``call_async`` done callback).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+import itertools
+import math
+from pathlib import Path
+import time
+from typing import Protocol
+
+from . import geometry
+from .cases import TaskNet, load_task_net
+from .config import RobotSpec, SupervisorConfig
+from .exceptions import NetLoadError
+from .model import FINAL_STATES, LinkState, Motion, PlanResult, Primitive, TaskStateData, World
+from .tasks import ClearPathTask, CollisionTask, FreeRideTask, GotoTask, SystemTask, Task
+
+#: Task kinds and the net each runs in (net name → class).
+TASK_CLASSES: dict[str, type[Task]] = {
+    'goto': GotoTask,
+    'free_ride': FreeRideTask,
+    'collision': CollisionTask,
+    'clear_path': ClearPathTask,
+    'example1': SystemTask,
+}
+#: Tasks /smart/run_task may start (the rest start through their own service or by the supervisor).
+RUNNABLE = ('clear_path', 'goto')
+
+
+def default_nets_dir() -> Path:
+    """The task nets: the source tree's ``nets/`` if present, else share/smart_control/nets."""
+    src = Path(__file__).resolve().parents[2] / 'nets'
+    if (src / 'goto.pnml').exists():
+        return src
+    from ament_index_python.packages import get_package_share_directory
+
+    return Path(get_package_share_directory('smart_control')) / 'nets'
+
+
+def load_nets(nets_dir: Path | str) -> dict[str, TaskNet]:
+    """Load and check every task net the supervisor binds (refusing any unsound or unbound one)."""
+    nets = {}
+    for name, cls in TASK_CLASSES.items():
+        path = Path(nets_dir) / f'{name}.pnml'
+        if not path.exists():
+            raise NetLoadError(f'{path}: task net missing')
+        nets[name] = load_task_net(path, cls.handler_names())
+    return nets
+
+
+@dataclass(frozen=True)
+class Reply:
+    """The answer to a service request."""
+
+    accepted: bool
+    message: str
+    task_id: str = ''
+
+
+class Ports(Protocol):
+    """What the supervisor needs from its shell (the ROS node, or a test)."""
+
+    def publish_motion(self, motion: Motion) -> None: ...
+    def publish_path(self, robot_id: int, points: list[tuple[float, float]]) -> None: ...
+    def publish_task(self, state: TaskStateData) -> None: ...
+    def request_plan(self, robot_id: int, goal: tuple[float, float], callback: Callable[[PlanResult], None]) -> None: ...
+    def now(self) -> float: ...
+
+
+class Supervisor:
+    """Runs task cases for the robots of the robots YAML."""
+
+    def __init__(
+        self,
+        config: SupervisorConfig,
+        robots: dict[int, RobotSpec],
+        nets: dict[str, TaskNet],
+        ports: Ports,
+        arena: tuple[float, float] = (2.0, 1.5),
+        monotonic: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self.config = config
+        self.robots = dict(robots)
+        self.nets = nets
+        self.ports = ports
+        self.arena = arena
+        self.mono = monotonic
+        self.world: World | None = None
+        self.links: dict[int, LinkState] = {}
+        self.last_visible: dict[int, float] = {}  # monotonic time each robot was last seen
+        self.holds: dict[int, CollisionTask] = {}
+        self.tasks: dict[str, Task] = {}  # live cases by id
+        self.finished: dict[str, Task] = {}  # the last ended cases by id (bounded)
+        self._drivers: dict[int, Task] = {}
+        self._owners: dict[int, Task] = {}
+        self._sequence = dict.fromkeys(self.robots, 0)
+        self._ids = itertools.count(1)
+        self._disarmed: set[frozenset[int]] = set()
+        self._running = False
+        self._again = False
+        self.latencies: list[float] = []  # decision latency (s) of each motion decided on a world
+        self.system = SystemTask(self, 'system')
+        self.tasks['system'] = self.system
+
+    # ------------------------------------------------------------- plumbing
+    def now(self) -> float:
+        return self.ports.now()
+
+    def new_id(self, kind: str) -> str:
+        return f'{kind}-{next(self._ids)}'
+
+    def publish_task(self, state: TaskStateData) -> None:
+        self.ports.publish_task(state)
+
+    def publish_path(self, robot_id: int, points: list[tuple[float, float]]) -> None:
+        self.ports.publish_path(robot_id, points)
+
+    def request_plan(self, robot_id: int, goal: tuple[float, float], callback: Callable[[PlanResult], None]) -> None:
+        self.system.plans_requested += 1
+
+        def done(result: PlanResult) -> None:
+            self.system.plans_answered += 1
+            callback(result)
+            self.run()
+
+        self.ports.request_plan(robot_id, goal, done)
+
+    def driver(self, robot_id: int) -> Task | None:
+        """The live case allowed to send motion for ``robot_id``, if any."""
+        return self._drivers.get(robot_id)
+
+    def send_motion(self, task: Task, robot_id: int, primitive: Primitive, steps: int, world: World | None) -> int:
+        """Publish a motion for ``robot_id`` on behalf of ``task``; return its sequence (0 if refused)."""
+        if robot_id not in self.robots or self._drivers.get(robot_id) is not task:
+            return 0
+        self._sequence[robot_id] += 1
+        seq = self._sequence[robot_id]
+        m = Motion(robot_id, Primitive(primitive), int(steps), seq,
+                   world.stamp if world else 0.0, world.received if world else 0.0)
+        self.ports.publish_motion(m)
+        if world is not None and world.received:
+            self.latencies.append(self.mono() - world.received)
+            del self.latencies[:-5000]
+        if primitive != Primitive.STOP:
+            self.system.motions += 1
+        return seq
+
+    def stop_robot(self, robot_id: int) -> None:
+        """Publish STOP for a robot of the robots YAML (never for another id)."""
+        if robot_id not in self.robots:
+            return
+        self._sequence[robot_id] += 1
+        self.ports.publish_motion(Motion(robot_id, Primitive.STOP, 0, self._sequence[robot_id]))
+
+    def hold(self, robot_id: int, case: CollisionTask) -> None:
+        self.holds[robot_id] = case
+
+    def unhold(self, robot_id: int, case: CollisionTask) -> None:
+        if self.holds.get(robot_id) is case:
+            del self.holds[robot_id]
+
+    def safety_reason(self, robot_id: int) -> str | None:
+        """Why motion for ``robot_id`` must pause now ('world stale', 'robot not visible', 'link down'), or None."""
+        w = self.world
+        if w is None or w.stale or self.mono() - w.received > self.config.world_timeout:
+            return 'world stale'
+        r = w.robots.get(robot_id)
+        if r is None or not r.visible:
+            seen = self.last_visible.get(robot_id)
+            if seen is None or self.mono() - seen > self.config.invisible_grace or r is None:
+                return 'robot not visible'
+        link = self.links.get(robot_id)
+        if link is None or not link.connected:
+            return 'link down'
+        return None
+
+    # ------------------------------------------------------------- events
+    def on_world(self, world: World) -> None:
+        """A new WorldState (decisions use only the newest)."""
+        if self.world is not None and world.stamp < self.world.stamp:
+            return  # an older frame overtook: ignore it
+        if world.received == 0.0:
+            world = World(world.stamp, world.robots, world.obstacles, world.stale, world.arena_length,
+                          world.arena_width, world.frame_number, self.mono())
+        new_frame = self.world is None or world.frame_number != self.world.frame_number
+        self.world = world
+        if not world.stale:
+            for rid, r in world.robots.items():
+                if r.visible:
+                    self.last_visible[rid] = world.received
+        if new_frame and not world.stale:
+            self.system.frame()
+        self._collision_monitor()
+        self.run()
+
+    def on_link(self, link: LinkState) -> None:
+        if link.robot_id not in self.robots:
+            return
+        self.links[link.robot_id] = link
+        self.run()
+
+    def on_timer(self) -> None:
+        """Periodic (10 Hz): timeouts, staleness."""
+        self.run()
+
+    def run(self) -> None:
+        """Step every live case until none fires (re-entrant calls are folded in)."""
+        if self._running:
+            self._again = True
+            return
+        self._running = True
+        try:
+            for _ in range(20):
+                self._again = False
+                fired = 0
+                for task in list(self.tasks.values()):
+                    if not task.final and task is not self.system:
+                        fired += task.step()
+                fired += self.system.step()
+                if not fired and not self._again:
+                    break
+        finally:
+            self._running = False
+
+    # ------------------------------------------------------------- cases
+    def _register(self, task: Task, drives: list[int], owner: bool = True) -> None:
+        self.tasks[task.task_id] = task
+        for rid in drives:
+            self._drivers[rid] = task
+            if owner:
+                self._owners[rid] = task
+
+    def task_ended(self, task: Task) -> None:
+        self.tasks.pop(task.task_id, None)
+        self.finished[task.task_id] = task
+        while len(self.finished) > 200:
+            self.finished.pop(next(iter(self.finished)))
+        for table in (self._drivers, self._owners):
+            for rid in [r for r, t in table.items() if t is task]:
+                del table[rid]
+                if table is self._drivers and task.parent is not None and not task.parent.final:
+                    # The parent takes the robot back (e.g. the next walk of clear_path).
+                    pass
+
+    def start_child(self, parent: Task, robot_id: int, goal: tuple[float, float], **kw) -> GotoTask:
+        """Start a goto case for ``robot_id`` on behalf of ``parent`` (clear_path's walks)."""
+        child = GotoTask(self, self.new_id('goto'), robot_id, goal, parent=parent, **kw)
+        parent.children.append(child)
+        self._register(child, [robot_id], owner=False)
+        child.case.publish()
+        self._again = True
+        return child
+
+    def _preempt(self, robot_ids: list[int], reason: str) -> None:
+        for rid in robot_ids:
+            top = self._owners.get(rid)
+            if top is not None and not top.final:
+                top.cancel(reason)
+            drv = self._drivers.get(rid)
+            if drv is not None and not drv.final:
+                root = drv
+                while root.parent is not None:
+                    root = root.parent
+                root.cancel(reason)
+
+    def _check_robot(self, robot_id: int, need_visible: bool = True) -> str:
+        if robot_id not in self.robots:
+            return f'unknown robot {robot_id} (robots: {", ".join(map(str, sorted(self.robots)))})'
+        reason = self.safety_reason(robot_id)
+        if reason == 'link down':
+            return f'link down: robot {robot_id}'
+        if need_visible and reason is not None:
+            return f'{reason}: robot {robot_id}' if reason != 'world stale' else 'robot not visible: world stale'
+        return ''
+
+    def _check_goal(self, robot_id: int, x: float, y: float) -> str:
+        L, W = self.arena
+        if self.world is not None:
+            L, W = self.world.arena_length or L, self.world.arena_width or W
+        if not (math.isfinite(x) and math.isfinite(y)) or not geometry.inside_arena((x, y), L, W):
+            return f'goal outside the arena: ({x:.3f}, {y:.3f}) not in [0, {L:.2f}] x [0, {W:.2f}] m'
+        margin = self.config.goal_obstacle_margin
+        if margin < 0.0:
+            margin = self.robots[robot_id].footprint_radius
+        ob = geometry.obstacle_at((x, y), self.world.obstacles if self.world else (), margin)
+        if ob is not None:
+            return (f'goal inside an obstacle: ({x:.3f}, {y:.3f}) is within {margin:.2f} m of obstacle {ob.id} '
+                    f'at ({ob.x:.2f}, {ob.y:.2f})')
+        return ''
+
+    # ------------------------------------------------------------- services
+    def move_to(self, robot_id: int, x: float, y: float, reply: Callable[[Reply], None]) -> None:
+        """Plan, and when there is a path preempt the robot's case and walk it there; ``reply`` once."""
+        why = self._check_robot(robot_id) or self._check_goal(robot_id, x, y)
+        if why:
+            reply(Reply(False, why))
+            return
+
+        def planned(result: PlanResult) -> None:
+            if not result.success:
+                reply(Reply(False, f'no path: {result.message}'))
+                return
+            why = self._check_robot(robot_id)
+            if why:
+                reply(Reply(False, why))
+                return
+            self._preempt([robot_id], f'preempted by move_to ({x:.2f}, {y:.2f})')
+            task = GotoTask(self, self.new_id('goto'), robot_id, (x, y), initial_plan=result)
+            self._register(task, [robot_id])
+            task.case.publish()
+            reply(Reply(True, f'robot {robot_id} to ({x:.2f}, {y:.2f}): path {result.length:.2f} m', task.task_id))
+
+        self.request_plan(robot_id, (x, y), planned)
+
+    def stop(self, robot_id: int) -> Reply:
+        """Stop one robot (0 = all) now and cancel its cases."""
+        if robot_id != 0 and robot_id not in self.robots:
+            return Reply(False, f'unknown robot {robot_id}')
+        ids = sorted(self.robots) if robot_id == 0 else [robot_id]
+        self._preempt(ids, 'stopped')
+        for case in list(self.holds.values()):
+            if not case.final and (case.high in ids or case.low in ids):
+                case.cancel('stopped')
+        for rid in ids:
+            self.stop_robot(rid)
+        self.run()
+        return Reply(True, f'stopped robot{"s" if len(ids) > 1 else ""} {", ".join(map(str, ids))}')
+
+    def free_ride(self, robot_id: int, primitive: int, steps: int) -> Reply:
+        """Play one basic move ``steps`` times (preempts the robot's case)."""
+        if robot_id not in self.robots:
+            return Reply(False, f'unknown robot {robot_id}')
+        try:
+            prim = Primitive(primitive)
+        except ValueError:
+            return Reply(False, f'parameter out of range: primitive {primitive} (0-4)')
+        if prim is Primitive.STOP:
+            r = self.stop(robot_id)
+            return Reply(r.accepted, r.message)
+        if not 1 <= steps <= 255:
+            return Reply(False, f'parameter out of range: steps {steps} (1-255)')
+        link = self.links.get(robot_id)
+        if link is None or not link.connected:
+            return Reply(False, f'link down: robot {robot_id}')
+        self._preempt([robot_id], f'preempted by free_ride {prim.name}')
+        task = FreeRideTask(self, self.new_id('free_ride'), robot_id, prim, steps)
+        self._register(task, [robot_id])
+        task.case.publish()
+        self.run()
+        return Reply(True, f'robot {robot_id}: {prim.name} x{steps}', task.task_id)
+
+    def run_task(self, name: str, robot_ids: list[int], x: float, y: float) -> Reply:
+        """Start a task by net name: ``clear_path`` ([A, helper B], A's goal) or ``goto`` ([robot], goal)."""
+        if name not in RUNNABLE:
+            return Reply(False, f'unknown task {name!r} (tasks: {", ".join(RUNNABLE)})')
+        need = 2 if name == 'clear_path' else 1
+        if len(robot_ids) != need or len(set(robot_ids)) != need:
+            return Reply(False, f'task {name} needs {need} different robot ids, got {list(robot_ids)}')
+        for rid in robot_ids:
+            why = self._check_robot(rid)
+            if why:
+                return Reply(False, why)
+        why = self._check_goal(robot_ids[0], x, y)
+        if why:
+            return Reply(False, why)
+        self._preempt(list(robot_ids), f'preempted by task {name}')
+        if name == 'clear_path':
+            task: Task = ClearPathTask(self, self.new_id('clear_path'), robot_ids[0], robot_ids[1], (x, y))
+            self._register(task, [], owner=False)
+            for rid in robot_ids:
+                self._owners[rid] = task
+        else:
+            task = GotoTask(self, self.new_id('goto'), robot_ids[0], (x, y))
+            self._register(task, robot_ids)
+        task.case.publish()
+        self.run()
+        return Reply(True, f'task {name} for robots {", ".join(map(str, robot_ids))}', task.task_id)
+
+    def shutdown(self) -> None:
+        """Stop every robot, cancel the cases and end the system case."""
+        self.stop(0)
+        self.system.stopping = True
+        self.system.step()
+
+    # ------------------------------------------------------------- collisions
+    def _collision_monitor(self) -> None:
+        w = self.world
+        if w is None or w.stale:
+            return
+        ids = sorted(r for r in self.robots if r in w.robots and w.robots[r].visible)
+        for a, b in itertools.combinations(ids, 2):
+            pair = frozenset((a, b))
+            pa, pb = w.robots[a].pose, w.robots[b].pose
+            d = pa.distance_to(pb.x, pb.y)
+            if pair in self._disarmed:
+                if d >= self.config.release_distance:
+                    self._disarmed.discard(pair)
+                continue
+            if d >= self.config.collision_distance:
+                continue
+            if a in self.holds or b in self.holds:
+                continue
+            da, db = self._drivers.get(a), self._drivers.get(b)
+            closing = (isinstance(da, GotoTask) and da.heading_towards(pb.x, pb.y)) or (
+                isinstance(db, GotoTask) and db.heading_towards(pa.x, pa.y))
+            if not closing:
+                continue  # nobody walks towards the other: the step guard is enough
+            high, low = (a, b)  # lower id = higher priority
+            case = CollisionTask(self, self.new_id('collision'), high, low)
+            self._register(case, [], owner=False)
+            self._disarmed.add(pair)
+            case.case.publish()
+
+    # ------------------------------------------------------------- stats
+    def latency_stats(self) -> tuple[int, float, float]:
+        """(count, median, p95) of the decision latencies so far, seconds."""
+        xs = sorted(self.latencies)
+        if not xs:
+            return 0, math.nan, math.nan
+        return len(xs), xs[len(xs) // 2], xs[min(len(xs) - 1, int(math.ceil(0.95 * len(xs))) - 1)]
+
+    def live_cases(self) -> list[Task]:
+        return [t for t in self.tasks.values() if t.case.state not in FINAL_STATES]

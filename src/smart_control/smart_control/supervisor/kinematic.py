@@ -1,0 +1,265 @@
+"""A kinematic stand-in for world, bridge and planner around a :class:`.core.Supervisor`.
+
+Used by the supervisor's tests and its benchmark: robots execute basic moves
+by :func:`.walking.apply_step` (optionally with a per-step error), a move
+takes the robot's gait cycle time per step, the "camera" reports a
+WorldState every ``frame_period`` seconds (capture stamp = its time), the
+"bridge" reports RobotLink changes like bt_bridge, and the "planner" answers
+after ``plan_delay`` with a path from a pluggable function (straight line by
+default). Time is simulated: :meth:`KinematicWorld.advance` moves it on.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+import heapq
+import itertools
+import math
+import random
+
+from . import geometry
+from .config import RobotSpec, SupervisorConfig
+from .core import Supervisor, load_nets
+from .model import LinkState, Motion, ObstacleView, PlanResult, Pose, Primitive, RobotView, TaskStateData, World
+from .walking import GaitParams, apply_step
+
+Planner = Callable[['KinematicWorld', int, Pose, tuple[float, float]], PlanResult]
+
+
+def straight_planner(world: KinematicWorld, robot_id: int, start: Pose, goal: tuple[float, float]) -> PlanResult:
+    """A path straight from the start to the goal."""
+    return PlanResult(True, 'straight', ((start.x, start.y, 0.0), (goal[0], goal[1], 0.0)),
+                      math.hypot(goal[0] - start.x, goal[1] - start.y))
+
+
+def grid_planner(world: KinematicWorld, robot_id: int, start: Pose, goal: tuple[float, float],
+                 cell: float = 0.02) -> PlanResult:
+    """A* on a grid: obstacles grown by the robot's footprint radius, other robots by both radii."""
+    r = world.specs[robot_id].footprint_radius
+    L, W = world.arena
+    nx, ny = int(L / cell) + 1, int(W / cell) + 1
+    discs = [((o.pose.x, o.pose.y), r + o.spec.footprint_radius) for rid, o in world.robots.items() if rid != robot_id]
+
+    def free(i: int, j: int) -> bool:
+        p = (i * cell, j * cell)
+        if not geometry.inside_arena(p, L, W, r * 0.5):
+            return False
+        if geometry.obstacle_at(p, world.obstacles, r) is not None:
+            return False
+        return all(math.hypot(p[0] - c[0], p[1] - c[1]) >= rad for c, rad in discs)
+
+    s = (round(start.x / cell), round(start.y / cell))
+    g = (round(goal[0] / cell), round(goal[1] / cell))
+    if not free(*g):
+        return PlanResult(False, 'goal blocked')
+    openq = [(0.0, s)]
+    came: dict[tuple[int, int], tuple[int, int] | None] = {s: None}
+    cost = {s: 0.0}
+    steps = [(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)]
+    while openq:
+        _, cur = heapq.heappop(openq)
+        if cur == g:
+            break
+        for di, dj in steps:
+            nb = (cur[0] + di, cur[1] + dj)
+            if not (0 <= nb[0] < nx and 0 <= nb[1] < ny) or not free(*nb):
+                continue
+            c = cost[cur] + math.hypot(di, dj)
+            if c < cost.get(nb, math.inf):
+                cost[nb] = c
+                came[nb] = cur
+                heapq.heappush(openq, (c + math.hypot(g[0] - nb[0], g[1] - nb[1]), nb))
+    if g not in came:
+        return PlanResult(False, 'no path')
+    cells = []
+    node: tuple[int, int] | None = g
+    while node is not None:
+        cells.append(node)
+        node = came[node]
+    cells.reverse()
+    # Keep the cells where the direction changes (a simplified path).
+    pts = [cells[0]]
+    for a, b, c in zip(cells, cells[1:], cells[2:], strict=False):
+        if (b[0] - a[0], b[1] - a[1]) != (c[0] - b[0], c[1] - b[1]):
+            pts.append(b)
+    pts.append(cells[-1])
+    wps = [(start.x, start.y, 0.0)] + [(i * cell, j * cell, 0.0) for i, j in pts[1:-1]] + [(goal[0], goal[1], 0.0)]
+    length = sum(math.hypot(b[0] - a[0], b[1] - a[1]) for a, b in itertools.pairwise(wps))
+    return PlanResult(True, 'grid A*', tuple(wps), length)
+
+
+@dataclass
+class SimRobot:
+    spec: RobotSpec
+    pose: Pose
+    visible: bool = True
+    connected: bool = True
+    sequence: int = 0
+    primitive: int = 0
+    steps_total: int = 0
+    steps_done: int = 0
+    busy: bool = False
+    next_step_end: float = 0.0
+
+
+@dataclass
+class KinematicWorld:
+    """Simulated robots, camera, bridge and planner; ``sup`` is the supervisor under test."""
+
+    specs: dict[int, RobotSpec]
+    poses: dict[int, Pose]
+    config: SupervisorConfig = field(default_factory=SupervisorConfig)
+    nets_dir: str | None = None
+    obstacles: list[ObstacleView] = field(default_factory=list)
+    frame_period: float = 0.1
+    plan_delay: float = 0.05
+    step_noise: float = 0.0  # relative error of each step's length and turn
+    seed: int = 0
+    planner: Planner = straight_planner
+    arena: tuple[float, float] = (2.0, 1.5)
+    movable: set[int] = field(default_factory=set)  # obstacle ids the robots can push
+
+    def __post_init__(self) -> None:
+        from .core import default_nets_dir
+
+        self.t = 1000.0
+        self.rng = random.Random(self.seed)
+        self.robots = {rid: SimRobot(self.specs[rid], self.poses[rid]) for rid in self.specs}
+        self.motions: list[Motion] = []
+        self.tasks: list[TaskStateData] = []
+        self.paths: dict[int, list[tuple[float, float]]] = {}
+        self.stale = False
+        self.camera_frozen = False
+        self.min_distance = math.inf
+        self._plans: list[tuple[float, int, tuple[float, float], Callable[[PlanResult], None]]] = []
+        self._next_frame = self.t
+        self._frame = 0
+        self.sup = Supervisor(self.config, self.specs, load_nets(self.nets_dir or default_nets_dir()), self,
+                              self.arena, monotonic=lambda: self.t)
+        for rid in self.robots:
+            self._link(rid)
+
+    # ------------------------------------------------------------- ports
+    def now(self) -> float:
+        return self.t
+
+    def publish_motion(self, m: Motion) -> None:
+        self.motions.append(m)
+        r = self.robots.get(m.robot_id)
+        if r is None:
+            return
+        if not r.connected:
+            return  # the bridge refuses it
+        r.sequence = m.sequence
+        r.primitive = int(m.primitive)
+        if m.primitive == Primitive.STOP or m.steps == 0:
+            r.busy, r.steps_total, r.steps_done = False, 0, 0
+        else:
+            r.busy, r.steps_total, r.steps_done = True, m.steps, 0
+            r.next_step_end = self.t + r.spec.cycle_time
+        self._link(m.robot_id)
+
+    def publish_path(self, robot_id: int, points: list[tuple[float, float]]) -> None:
+        self.paths[robot_id] = list(points)
+
+    def publish_task(self, state: TaskStateData) -> None:
+        self.tasks.append(state)
+
+    def request_plan(self, robot_id: int, goal: tuple[float, float], callback: Callable[[PlanResult], None]) -> None:
+        self._plans.append((self.t + self.plan_delay, robot_id, goal, callback))
+
+    # ------------------------------------------------------------- simulation
+    def _link(self, rid: int) -> None:
+        r = self.robots[rid]
+        self.sup.on_link(LinkState(rid, r.connected, r.sequence, r.primitive, r.steps_done, r.steps_total, r.busy,
+                                   self.t))
+
+    def _gait(self, r: SimRobot) -> GaitParams:
+        if not self.step_noise:
+            return r.spec.gait
+        k = 1.0 + self.rng.uniform(-self.step_noise, self.step_noise)
+        return GaitParams(r.spec.gait.step_length * k, r.spec.gait.turn_angle * k)
+
+    def world_state(self) -> World:
+        robots = {rid: RobotView(rid, r.pose, r.visible) for rid, r in self.robots.items()}
+        return World(self.t, robots, tuple(self.obstacles), self.stale, self.arena[0], self.arena[1], self._frame)
+
+    def advance(self, seconds: float, dt: float = 0.02) -> None:
+        """Run the simulation for ``seconds`` of simulated time."""
+        end = self.t + seconds
+        while self.t < end - 1e-9:
+            self.t = round(self.t + dt, 9)
+            for rid, r in self.robots.items():
+                if r.busy and self.t >= r.next_step_end:
+                    r.pose = apply_step(r.pose, Primitive(r.primitive), self._gait(r))
+                    self._push(r, Primitive(r.primitive))
+                    r.steps_done += 1
+                    if r.steps_done >= r.steps_total:
+                        r.busy = False
+                    else:
+                        r.next_step_end = self.t + r.spec.cycle_time
+                    self._link(rid)
+            ids = sorted(self.robots)
+            for i, a in enumerate(ids):
+                for b in ids[i + 1:]:
+                    pa, pb = self.robots[a].pose, self.robots[b].pose
+                    self.min_distance = min(self.min_distance, pa.distance_to(pb.x, pb.y))
+            due = [p for p in self._plans if p[0] <= self.t]
+            self._plans = [p for p in self._plans if p[0] > self.t]
+            for _t, rid, goal, cb in due:
+                cb(self.planner(self, rid, self.robots[rid].pose, goal))
+                self.sup.run()
+            if self.t >= self._next_frame:
+                self._next_frame = self.t + self.frame_period
+                if not self.camera_frozen:
+                    self._frame += 1
+                    self.sup.on_world(self.world_state())
+            self.sup.on_timer()
+
+    def run_until(self, predicate: Callable[[], bool], timeout: float, what: str = 'condition') -> float:
+        """Advance until ``predicate()``; return the simulated seconds it took (AssertionError after ``timeout``)."""
+        start = self.t
+        while not predicate():
+            if self.t - start > timeout:
+                raise AssertionError(f'simulated {timeout:.0f} s passed waiting for {what}')
+            self.advance(0.1)
+        return self.t - start
+
+    def _push(self, r: SimRobot, primitive: Primitive) -> None:
+        """Movable obstacles the robot's disc overlaps are pushed along the robot's walking direction."""
+        if primitive not in (Primitive.FORWARD, Primitive.BACKWARD):
+            return
+        sign = 1.0 if primitive is Primitive.FORWARD else -1.0
+        ux, uy = sign * math.cos(r.pose.theta), sign * math.sin(r.pose.theta)
+        rad = r.spec.footprint_radius * 0.7  # the legs, not the whole footprint, touch the box
+        for k, ob in enumerate(self.obstacles):
+            if ob.id not in self.movable:
+                continue
+            for _ in range(50):
+                if geometry.point_rect_distance(ob, (r.pose.x, r.pose.y)) >= rad:
+                    break
+                ob = replace(ob, x=ob.x + 0.005 * ux, y=ob.y + 0.005 * uy)
+            self.obstacles[k] = ob
+
+    def set_link(self, rid: int, connected: bool) -> None:
+        r = self.robots[rid]
+        r.connected = connected
+        if not connected:
+            r.busy = False
+        self._link(rid)
+
+    def states_of(self, task_id: str) -> list[TaskStateData]:
+        return [s for s in self.tasks if s.task_id == task_id]
+
+    def last_state(self, task_id: str) -> TaskStateData | None:
+        states = self.states_of(task_id)
+        return states[-1] if states else None
+
+
+def default_specs() -> dict[int, RobotSpec]:
+    """Robot 1 = robot4l and robot 2 = robot3l with the shipped gait numbers (for tests and benches)."""
+    return {
+        1: RobotSpec(1, 'robot4l', 0.14, GaitParams(0.05, 0.35), 1.92),
+        2: RobotSpec(2, 'robot3l', 0.14, GaitParams(0.04, 0.30), 1.8),
+    }

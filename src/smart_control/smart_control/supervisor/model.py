@@ -1,0 +1,138 @@
+"""Domain types of the supervisor: the world as seen, robot links, motion primitives.
+
+All lengths in metres, angles in radians, times in seconds (float, the ROS
+clock's epoch: WorldState capture stamps and RobotLink stamps are comparable).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import enum
+import math
+
+
+class Primitive(enum.IntEnum):
+    """Walking primitives, numerically equal to smart_msgs/MotionCommand's constants."""
+
+    STOP = 0
+    FORWARD = 1
+    BACKWARD = 2
+    TURN_LEFT = 3
+    TURN_RIGHT = 4
+
+
+class CaseState(enum.IntEnum):
+    """Task case states, numerically equal to smart_msgs/TaskState's constants."""
+
+    RUNNING = 0
+    PAUSED = 1
+    DONE = 2
+    FAILED = 3
+    CANCELLED = 4
+
+
+FINAL_STATES = frozenset({CaseState.DONE, CaseState.FAILED, CaseState.CANCELLED})
+
+
+def wrap_angle(a: float) -> float:
+    """The angle ``a`` wrapped to (-pi, pi]."""
+    w = math.atan2(math.sin(a), math.cos(a))
+    return math.pi if w == -math.pi else w
+
+
+@dataclass(frozen=True)
+class Pose:
+    """A planar pose in the arena frame."""
+
+    x: float
+    y: float
+    theta: float = 0.0
+
+    def distance_to(self, x: float, y: float) -> float:
+        return math.hypot(x - self.x, y - self.y)
+
+
+@dataclass(frozen=True)
+class RobotView:
+    """One robot as the vision node reported it."""
+
+    id: int
+    pose: Pose
+    visible: bool
+
+
+@dataclass(frozen=True)
+class ObstacleView:
+    """One obstacle blob: centre, orientation and side lengths of its minimum-area rectangle."""
+
+    id: int
+    x: float
+    y: float
+    theta: float
+    size_x: float
+    size_y: float
+
+
+@dataclass(frozen=True)
+class World:
+    """One WorldState: capture ``stamp`` (s), robots by id, obstacles, arena size, staleness."""
+
+    stamp: float
+    robots: dict[int, RobotView]
+    obstacles: tuple[ObstacleView, ...] = ()
+    stale: bool = False
+    arena_length: float = 2.0
+    arena_width: float = 1.5
+    frame_number: int = 0
+    received: float = 0.0  # monotonic time the supervisor got it (for latency)
+
+
+@dataclass(frozen=True)
+class LinkState:
+    """One RobotLink message: the link and the move the bridge is playing."""
+
+    robot_id: int
+    connected: bool
+    sequence: int = 0
+    primitive: int = 0
+    steps_done: int = 0
+    steps_total: int = 0
+    busy: bool = False
+    stamp: float = 0.0
+
+
+@dataclass(frozen=True)
+class Motion:
+    """A motion command to publish for one robot."""
+
+    robot_id: int
+    primitive: Primitive
+    steps: int
+    sequence: int
+    world_stamp: float = 0.0  # capture stamp of the world this decision was taken on (0 = none)
+    world_received: float = 0.0  # monotonic receive time of that world (for decision latency)
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    """The planner's answer: success, message and the waypoints (x, y, planned time or 0)."""
+
+    success: bool
+    message: str
+    waypoints: tuple[tuple[float, float, float], ...] = ()
+    length: float = 0.0
+
+
+@dataclass
+class TaskStateData:
+    """A TaskState to publish."""
+
+    task_id: str
+    net: str
+    robot_ids: list[int]
+    marking: dict[str, int]
+    last_transition: str
+    state: CaseState
+    message: str = ''
+    stamp: float = 0.0
+    extra: dict[str, float] = field(default_factory=dict)

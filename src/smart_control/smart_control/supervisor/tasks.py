@@ -1,0 +1,714 @@
+"""The tasks: handler tables binding each task net's transition names to guards and actions.
+
+| net | transition | guard (fires when …) | action |
+|---|---|---|---|
+| goto | plan | always (first) | ask the planner (or take the path of the accepted request / a straight line) |
+| goto | planned | the plan came back with a path | publish the path, walk it from its first waypoint |
+| goto | no_path | the plan failed and no retry is left | – (case FAILED "no path: …") |
+| goto | wait / retry | the plan failed with retries left / the retry delay passed | wait / ask again |
+| goto | arrived | fresh pose within the arrival tolerance of the last waypoint | – (case DONE) |
+| goto | send_move | fresh pose, the walker decided a move and the step guard allows it | publish the MotionCommand |
+| goto | step_done | the bridge reports the move's sequence finished (RobotLink busy false) | need a pose captured after it |
+| goto | step_timeout | no step report within cycle time × steps + step_timeout | STOP (case FAILED) |
+| goto | blocked | the remaining path hits an obstacle/robot, or the step guard refused a step (at most every replan_interval) | replan |
+| goto | pause | world stale, robot not visible or link down | STOP, case PAUSED with the reason |
+| goto | resume | all of those are fine again | walk on (on a fresh pose) |
+| goto | give_up | paused longer than pause_timeout | – (case FAILED with the reason) |
+| goto | collision | a collision case holds the robot | STOP, case PAUSED "held by collision …" |
+| goto | release | the collision case let the robot go | replan |
+| free_ride | send_move | always | publish the basic move with its steps |
+| free_ride | done | the bridge finished that sequence | – (DONE) |
+| free_ride | link_lost | link down | – (FAILED "link down") |
+| free_ride | step_timeout | no end report in time | STOP (FAILED) |
+| collision | stop | always | hold and STOP both robots |
+| collision | replan | always | release the higher-priority robot (its goto replans) |
+| collision | wait | always | the lower-priority robot stays held |
+| collision | clear | the higher-priority robot is idle or at least release distance away | release the lower one (it replans) |
+| clear_path | survey | both robots seen | find the obstacle blocking A's straight corridor, choose the push |
+| clear_path | corridor_free / helper_go | no blocking obstacle / one found | – / B plans to the staging point |
+| clear_path | helper_ready / helper_failed | B's walk DONE / FAILED | – |
+| clear_path | push / pushed / push_failed | always / B's straight walk DONE / FAILED | B walks straight through the obstacle's place |
+| clear_path | back_off / backed_off | always / B's retreat ended | B walks backwards, then to the park point |
+| clear_path | plan / arrived / failed | always / A's goto DONE / FAILED | A's goto (plans anew) |
+| example1 | start, T1–T8, no_order, order_sent, shutdown | the live events below | – |
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+import math
+from typing import TYPE_CHECKING
+
+from . import geometry
+from .cases import Binding, Case
+from .model import CaseState, Motion, PlanResult, Pose, Primitive, World
+from .walking import Decision, Verdict, apply_step, decide
+
+if TYPE_CHECKING:
+    from .core import Supervisor
+
+
+class Task:
+    """Base of the tasks: one case, the robots it drives."""
+
+    NET = ''
+    KIND = 'task'
+
+    def __init__(self, sup: Supervisor, task_id: str, robot_ids: list[int], parent: Task | None = None) -> None:
+        self.sup = sup
+        self.task_id = task_id
+        self.robot_ids = list(robot_ids)
+        self.parent = parent
+        self.children: list[Task] = []
+        self.case = Case(task_id, sup.nets[self.NET], robot_ids, self.bindings(), sup.publish_task, sup.now)
+        self.case.on_end(self._ended)
+
+    # Handler names every task net of this kind must limit itself to.
+    @classmethod
+    def handler_names(cls) -> set[str]:
+        return set(cls._binding_names())
+
+    @classmethod
+    def _binding_names(cls) -> tuple[str, ...]:
+        return ()
+
+    def bindings(self) -> dict[str, Binding]:
+        raise NotImplementedError
+
+    @property
+    def final(self) -> bool:
+        return self.case.final
+
+    def cancel(self, reason: str) -> None:
+        """Cancel this case and its running children."""
+        for child in self.children:
+            child.cancel(reason)
+        self.case.cancel(reason)
+
+    def _ended(self, case: Case) -> None:
+        for child in self.children:
+            if not child.final:
+                child.cancel(f'parent {self.task_id} ended')
+        self.sup.task_ended(self)
+
+    def step(self) -> int:
+        return self.case.step()
+
+
+# ====================================================================== goto
+class GotoTask(Task):
+    """Plan and walk a robot to a goal, re-deciding after every step on a fresh pose."""
+
+    NET = 'goto'
+    KIND = 'goto'
+
+    def __init__(
+        self,
+        sup: Supervisor,
+        task_id: str,
+        robot_id: int,
+        goal: tuple[float, float],
+        *,
+        initial_plan: PlanResult | None = None,
+        straight: bool = False,
+        reverse: bool = False,
+        check_blocked: bool = True,
+        parent: Task | None = None,
+        purpose: str = '',
+    ) -> None:
+        self.robot_id = robot_id
+        self.goal = goal
+        self.spec = sup.robots[robot_id]
+        self.straight = straight
+        self.reverse = reverse
+        self.check_blocked = check_blocked and not straight
+        self.purpose = purpose
+        self._initial_plan = initial_plan
+        self._plan_result: PlanResult | None = None
+        self._plan_token = 0
+        self._plan_sent = -math.inf
+        self._retries = 0
+        self._retry_at = 0.0
+        self.path: list[tuple[float, float, float]] = []
+        self.index = 0
+        self._hold_until = 0.0  # space-time coordination: stay at a waypoint until its planned time
+        self._seq = 0
+        self._sent_at = 0.0
+        self._sent_steps = 0
+        self._fresh_after = -math.inf  # decisions need a world captured after this (ROS time)
+        self._pause_since = 0.0
+        self._pause_reason = ''
+        self._refused_by = ''
+        self.final_distance = math.nan
+        self.decisions = 0
+        super().__init__(sup, task_id, [robot_id], parent)
+
+    @classmethod
+    def _binding_names(cls) -> tuple[str, ...]:
+        return ('plan', 'planned', 'no_path', 'wait', 'retry', 'arrived', 'send_move', 'step_done',
+                'step_timeout', 'blocked', 'pause', 'resume', 'give_up', 'collision', 'release')
+
+    def bindings(self) -> dict[str, Binding]:
+        F = CaseState.FAILED
+        return {
+            'plan': Binding(action=self._plan),
+            'planned': Binding(guard=lambda _t: self._plan_result is not None and self._plan_result.success,
+                               action=self._take_plan),
+            'no_path': Binding(guard=lambda _t: self._plan_failed() and self._retries >= self.sup.config.plan_retries,
+                               action=self._no_path, outcome=F),
+            'wait': Binding(guard=lambda _t: self._plan_failed() and self._retries < self.sup.config.plan_retries,
+                            action=self._wait),
+            'retry': Binding(guard=lambda _t: self.sup.now() >= self._retry_at, action=lambda _t: self._request_plan()),
+            'collision': Binding(guard=lambda _t: self.robot_id in self.sup.holds, action=self._held, priority=0),
+            'release': Binding(guard=lambda _t: self.robot_id not in self.sup.holds, action=self._released),
+            'give_up': Binding(guard=self._give_up_due, action=self._give_up, outcome=F, priority=1),
+            'pause': Binding(guard=lambda _t: self.sup.safety_reason(self.robot_id) is not None,
+                             action=self._pause, priority=2),
+            'resume': Binding(guard=lambda _t: self.sup.safety_reason(self.robot_id) is None, action=self._resume),
+            'step_timeout': Binding(guard=self._step_timed_out, action=self._step_timeout, outcome=F, priority=3),
+            'step_done': Binding(guard=self._step_finished, action=self._step_done),
+            'arrived': Binding(guard=lambda _t: self._decision_is(Verdict.ARRIVED), action=self._arrived,
+                               priority=10),
+            'blocked': Binding(guard=self._blocked, action=lambda _t: self._request_plan(), priority=11),
+            'send_move': Binding(guard=self._may_move, action=self._send_move, priority=12),
+        }
+
+    # ---------------------------------------------------------------- planning
+    def _plan(self, _tid: str) -> None:
+        if self._initial_plan is not None:
+            self._plan_result, self._initial_plan = self._initial_plan, None
+            self._plan_sent = self.sup.now()
+        elif self.straight:
+            self._plan_result = PlanResult(True, 'straight line', ((self.goal[0], self.goal[1], 0.0),))
+        else:
+            self._request_plan()
+
+    def _request_plan(self) -> None:
+        self._plan_result = None
+        self._plan_token += 1
+        token = self._plan_token
+        self._plan_sent = self.sup.now()
+
+        def done(result: PlanResult) -> None:
+            if token == self._plan_token and not self.final:
+                self._plan_result = result
+
+        self.sup.request_plan(self.robot_id, self.goal, done)
+
+    def _plan_failed(self) -> bool:
+        return self._plan_result is not None and not self._plan_result.success
+
+    def _take_plan(self, _tid: str) -> None:
+        result = self._plan_result
+        self._plan_result = None
+        self._retries = 0
+        self.path = list(result.waypoints) or [(self.goal[0], self.goal[1], 0.0)]
+        self.index = 0
+        self._hold_until = 0.0
+        self.sup.publish_path(self.robot_id, [(x, y) for x, y, _ in self.path])
+        if self.case.state == CaseState.RUNNING and self.case.message:
+            self.case.set_state(CaseState.RUNNING, '')
+
+    def _no_path(self, _tid: str) -> None:
+        self.case.fail(f'no path: {self._plan_result.message}' if self._plan_result else 'no path')
+
+    def _wait(self, _tid: str) -> None:
+        self._retries += 1
+        self._retry_at = self.sup.now() + self.sup.config.retry_delay
+        self.case.set_state(CaseState.RUNNING, f'waiting to replan ({self._plan_result.message})')
+
+    # ---------------------------------------------------------------- walking
+    def _fresh_world(self) -> World | None:
+        w = self.sup.world
+        if w is None or w.stamp <= self._fresh_after or self.sup.safety_reason(self.robot_id) is not None:
+            return None
+        return w
+
+    def _decision(self) -> Decision | None:
+        """The walker's decision on the newest fresh pose (None without one, or while holding at a waypoint)."""
+        w = self._fresh_world()
+        if w is None or not self.path:
+            return None
+        now = self.sup.now()
+        if now < self._hold_until:
+            return None
+        pose = w.robots[self.robot_id].pose
+        params = self.sup.config.walk_params()
+        while True:
+            tx, ty, _t = self.path[self.index]
+            final = self.index == len(self.path) - 1
+            d = decide(pose, (tx, ty), self.spec.gait, params, final=final, reverse=self.reverse)
+            if d.verdict is not Verdict.PASSED:
+                return d
+            self.index += 1
+            # Space-time coordination: the planner's time for the next waypoint, if any, is not before now.
+            nxt = self.path[self.index][2]
+            if nxt > now + 0.5:
+                self._hold_until = nxt - 0.5
+                self.case.set_state(CaseState.RUNNING, f'waiting at a waypoint until t={nxt:.1f} (planner)')
+                return None
+
+    def _decision_is(self, verdict: Verdict) -> bool:
+        d = self._decision()
+        return d is not None and d.verdict is verdict
+
+    def _pose(self) -> Pose | None:
+        w = self.sup.world
+        return None if w is None else w.robots[self.robot_id].pose
+
+    def _step_guard(self, d: Decision) -> str:
+        """Why the step of decision ``d`` must not be taken ('' = it may): it would bring another robot too close."""
+        if d.primitive not in (Primitive.FORWARD, Primitive.BACKWARD):
+            return ''
+        w = self.sup.world
+        pose = w.robots[self.robot_id].pose
+        nxt = apply_step(pose, d.primitive, self.spec.gait, d.steps)
+        for rid, other in w.robots.items():
+            if rid == self.robot_id or rid not in self.sup.robots or not other.visible:
+                continue
+            allowance = self.sup.robots[rid].gait.step_length if self.sup.driver(rid) is not None else 0.0
+            limit = self.sup.config.safety_distance + allowance
+            d_now = pose.distance_to(other.pose.x, other.pose.y)
+            d_next = nxt.distance_to(other.pose.x, other.pose.y)
+            if d_next < limit and d_next < d_now:
+                return f'robot {rid} in the way'
+        return ''
+
+    def _may_move(self, _tid: str) -> bool:
+        d = self._decision()
+        if d is None or d.verdict is not Verdict.MOVE:
+            return False
+        why = self._step_guard(d)
+        if why:
+            if why != self._refused_by:
+                self._refused_by = why
+                self.case.set_state(CaseState.RUNNING, f'waiting: {why}')
+            return False
+        return True
+
+    def _blocked(self, _tid: str) -> bool:
+        if self.straight or self.sup.now() - self._plan_sent < self.sup.config.replan_interval:
+            return False
+        d = self._decision()
+        if d is None or d.verdict is not Verdict.MOVE:
+            return False
+        if self._step_guard(d):
+            return True
+        return self.check_blocked and self._path_blocked()
+
+    def _path_blocked(self) -> bool:
+        w = self.sup.world
+        pose = w.robots[self.robot_id].pose
+        pts = [(pose.x, pose.y)]
+        left = self.sup.config.blocked_lookahead
+        for x, y, _t in self.path[self.index:]:
+            px, py = pts[-1]
+            seg = math.hypot(x - px, y - py)
+            if seg >= left:
+                f = left / seg if seg > 0 else 0.0
+                pts.append((px + (x - px) * f, py + (y - py) * f))
+                break
+            pts.append((x, y))
+            left -= seg
+        return geometry.polyline_blocked(pts, w.obstacles, self.sup.config.blocked_clearance)
+
+    def _send_move(self, _tid: str) -> None:
+        d = self._decision()
+        w = self.sup.world
+        self._refused_by = ''
+        self.decisions += 1
+        self._seq = self.sup.send_motion(self, self.robot_id, d.primitive, d.steps, w)
+        self._sent_at = self.sup.now()
+        self._sent_steps = d.steps
+        if self.case.message and self.case.state == CaseState.RUNNING:
+            self.case.set_state(CaseState.RUNNING, '')
+
+    def _step_finished(self, _tid: str) -> bool:
+        # Our sequence played out, or a later command (e.g. a STOP) superseded it.
+        link = self.sup.links.get(self.robot_id)
+        return link is not None and link.connected and link.sequence >= self._seq and not link.busy
+
+    def _step_done(self, _tid: str) -> None:
+        link = self.sup.links[self.robot_id]
+        self._fresh_after = max(link.stamp, self._sent_at)
+        self._seq = 0
+
+    def _step_timed_out(self, _tid: str) -> bool:
+        limit = self.spec.cycle_time * max(1, self._sent_steps) + self.sup.config.step_timeout
+        return self.sup.now() - self._sent_at > limit
+
+    def _step_timeout(self, _tid: str) -> None:
+        self.sup.stop_robot(self.robot_id)
+        self.case.fail(f'the bridge did not report step {self._seq} done within '
+                       f'{self.sup.now() - self._sent_at:.1f} s')
+
+    def _arrived(self, _tid: str) -> None:
+        d = self._decision()
+        self.final_distance = d.distance if d is not None else math.nan
+        self.case.fail(f'arrived {self.final_distance * 100:.1f} cm from the goal')
+
+    # ---------------------------------------------------------------- safety
+    def _pause(self, _tid: str) -> None:
+        reason = self.sup.safety_reason(self.robot_id) or 'unsafe'
+        self.sup.stop_robot(self.robot_id)
+        self._seq = 0
+        self._pause_since = self.sup.now()
+        self._pause_reason = reason
+        self.case.set_state(CaseState.PAUSED, reason)
+
+    def _resume(self, _tid: str) -> None:
+        self._fresh_after = self.sup.now()
+        self.case.set_state(CaseState.RUNNING, '')
+
+    def _give_up_due(self, _tid: str) -> bool:
+        return self.sup.now() - self._pause_since > self.sup.config.pause_timeout
+
+    def _give_up(self, _tid: str) -> None:
+        self.case.fail(f'{self._pause_reason} for more than {self.sup.config.pause_timeout:.0f} s')
+
+    def _held(self, _tid: str) -> None:
+        self.sup.stop_robot(self.robot_id)
+        self._seq = 0
+        hold = self.sup.holds.get(self.robot_id)
+        self.case.set_state(CaseState.PAUSED, f'held by collision case {hold.task_id if hold else "?"}')
+
+    def _released(self, _tid: str) -> None:
+        self._fresh_after = self.sup.now()
+        self.case.set_state(CaseState.RUNNING, 'replanning after a collision stop')
+        self._request_plan()
+
+    def _ended(self, case: Case) -> None:
+        if self._seq:
+            self.sup.stop_robot(self.robot_id)
+        if case.state != CaseState.DONE:
+            # The outcome message was set by fail(); a DONE case keeps its "arrived" summary.
+            pass
+        self.sup.publish_path(self.robot_id, [])
+        super()._ended(case)
+
+    @property
+    def moving(self) -> bool:
+        return bool(self._seq)
+
+    @property
+    def is_held(self) -> bool:
+        """The case sits in its ``held`` place (it has stopped for a collision case)."""
+        return any(self.case.marking.get(p, 0) for p in ('held',))
+
+    def heading_towards(self, x: float, y: float) -> bool:
+        """Whether the robot's way to its current waypoint has a component towards (x, y)."""
+        pose = self._pose()
+        if pose is None or not self.path or self.final:
+            return False
+        tx, ty, _t = self.path[min(self.index, len(self.path) - 1)]
+        return (tx - pose.x) * (x - pose.x) + (ty - pose.y) * (y - pose.y) > 0.0
+
+
+# ================================================================= free ride
+class FreeRideTask(Task):
+    """One basic move played ``steps`` times, by hand (open loop)."""
+
+    NET = 'free_ride'
+    KIND = 'free_ride'
+
+    def __init__(self, sup: Supervisor, task_id: str, robot_id: int, primitive: Primitive, steps: int) -> None:
+        self.robot_id = robot_id
+        self.primitive = primitive
+        self.steps = steps
+        self._seq = 0
+        self._sent_at = 0.0
+        super().__init__(sup, task_id, [robot_id])
+
+    @classmethod
+    def _binding_names(cls) -> tuple[str, ...]:
+        return ('send_move', 'done', 'link_lost', 'step_timeout')
+
+    def bindings(self) -> dict[str, Binding]:
+        F = CaseState.FAILED
+        return {
+            'send_move': Binding(action=self._send),
+            'link_lost': Binding(guard=self._link_lost, action=lambda _t: self.case.fail('link down'), outcome=F,
+                                 priority=0),
+            'step_timeout': Binding(guard=self._timed_out, action=self._timeout, outcome=F, priority=1),
+            'done': Binding(guard=self._done, action=self._finish),
+        }
+
+    def _send(self, _tid: str) -> None:
+        self._seq = self.sup.send_motion(self, self.robot_id, self.primitive, self.steps, None)
+        self._sent_at = self.sup.now()
+
+    def _link_lost(self, _tid: str) -> bool:
+        link = self.sup.links.get(self.robot_id)
+        return link is None or not link.connected
+
+    def _done(self, _tid: str) -> bool:
+        link = self.sup.links.get(self.robot_id)
+        return link is not None and link.sequence == self._seq and not link.busy
+
+    def _finish(self, _tid: str) -> None:
+        link = self.sup.links[self.robot_id]
+        self._seq = 0
+        self.case.fail(f'{self.primitive.name} x{self.steps}: {link.steps_done} of {link.steps_total} steps played')
+
+    def _timed_out(self, _tid: str) -> bool:
+        spec = self.sup.robots[self.robot_id]
+        return self.sup.now() - self._sent_at > spec.cycle_time * self.steps + self.sup.config.step_timeout
+
+    def _timeout(self, _tid: str) -> None:
+        self.sup.stop_robot(self.robot_id)
+        self._seq = 0
+        self.case.fail('the bridge did not report the move done in time')
+
+    def _ended(self, case: Case) -> None:
+        if self._seq:
+            self.sup.stop_robot(self.robot_id)
+        super()._ended(case)
+
+    @property
+    def moving(self) -> bool:
+        return bool(self._seq)
+
+
+# ================================================================= collision
+class CollisionTask(Task):
+    """Two robots too close: both stop; the higher-priority one replans and goes, the lower one waits."""
+
+    NET = 'collision'
+    KIND = 'collision'
+
+    def __init__(self, sup: Supervisor, task_id: str, high: int, low: int) -> None:
+        self.high, self.low = high, low
+        super().__init__(sup, task_id, [high, low])
+
+    @classmethod
+    def _binding_names(cls) -> tuple[str, ...]:
+        return ('stop', 'replan', 'wait', 'clear')
+
+    def bindings(self) -> dict[str, Binding]:
+        return {
+            'stop': Binding(action=self._stop),
+            'replan': Binding(guard=lambda _t: self._stopped(self.high), action=lambda _t: self.sup.unhold(self.high, self)),
+            'wait': Binding(),
+            'clear': Binding(guard=self._clear, action=self._release_low),
+        }
+
+    def _stop(self, _tid: str) -> None:
+        for rid in (self.high, self.low):
+            self.sup.hold(rid, self)
+            self.sup.stop_robot(rid)
+        self.case.message = f'robots {self.high} and {self.low} closer than {self.sup.config.collision_distance:.2f} m'
+
+    def _stopped(self, robot_id: int) -> bool:
+        """The robot's walking case took the hold (or nothing walks it)."""
+        drv = self.sup.driver(robot_id)
+        return not isinstance(drv, GotoTask) or drv.final or drv.is_held or not drv.moving
+
+    def _clear(self, _tid: str) -> bool:
+        driver = self.sup.driver(self.high)
+        if driver is None or driver.final:
+            return True
+        w = self.sup.world
+        if w is None:
+            return False
+        a, b = w.robots[self.high], w.robots[self.low]
+        return a.pose.distance_to(b.pose.x, b.pose.y) >= self.sup.config.release_distance
+
+    def _release_low(self, _tid: str) -> None:
+        self.sup.unhold(self.low, self)
+        self.case.message = f'robot {self.high} went first, robot {self.low} waited'
+
+    def _ended(self, case: Case) -> None:
+        self.sup.unhold(self.high, self)
+        self.sup.unhold(self.low, self)
+        super()._ended(case)
+
+
+# ================================================================ clear path
+class ClearPathTask(Task):
+    """The paper's Example 2: helper B pushes the obstacle out of A's corridor, backs off; A replans and goes."""
+
+    NET = 'clear_path'
+    KIND = 'clear_path'
+
+    def __init__(self, sup: Supervisor, task_id: str, robot_a: int, robot_b: int, goal: tuple[float, float]) -> None:
+        self.a, self.b = robot_a, robot_b
+        self.goal = goal
+        self.plan: geometry.ClearPathPlan | None = None
+        self.obstacle = None
+        self._walk: GotoTask | None = None
+        self._stage = 0
+        super().__init__(sup, task_id, [robot_a, robot_b])
+
+    @classmethod
+    def _binding_names(cls) -> tuple[str, ...]:
+        return ('survey', 'corridor_free', 'helper_go', 'helper_ready', 'helper_failed', 'push', 'pushed',
+                'push_failed', 'back_off', 'backed_off', 'plan', 'arrived', 'failed')
+
+    def bindings(self) -> dict[str, Binding]:
+        F = CaseState.FAILED
+        return {
+            'survey': Binding(guard=self._can_survey, action=self._survey),
+            'corridor_free': Binding(guard=lambda _t: self.plan is None),  # no obstacle, or no way to push it
+            'helper_go': Binding(guard=lambda _t: self.plan is not None, action=self._helper_go),
+            'helper_ready': Binding(guard=lambda _t: self._walk_is(CaseState.DONE)),
+            'helper_failed': Binding(guard=self._walk_failed, action=self._failed('helper could not reach the obstacle'),
+                                     outcome=F),
+            'push': Binding(action=self._push),
+            'pushed': Binding(guard=lambda _t: self._walk_is(CaseState.DONE)),
+            'push_failed': Binding(guard=self._walk_failed, action=self._failed('push failed'), outcome=F),
+            'back_off': Binding(action=self._back_off),
+            'backed_off': Binding(guard=self._backed_off),
+            'plan': Binding(action=self._a_go),
+            'arrived': Binding(guard=lambda _t: self._walk_is(CaseState.DONE), action=self._arrived),
+            'failed': Binding(guard=self._walk_failed, action=self._failed(f'robot {self.a} did not reach its goal'),
+                              outcome=F),
+        }
+
+    def _can_survey(self, _tid: str) -> bool:
+        w = self.sup.world
+        return (w is not None and self.sup.safety_reason(self.a) is None and self.sup.safety_reason(self.b) is None)
+
+    def _survey(self, _tid: str) -> None:
+        w = self.sup.world
+        pa = w.robots[self.a].pose
+        ra = self.sup.robots[self.a].footprint_radius
+        rb = self.sup.robots[self.b].footprint_radius
+        margin = self.sup.config.clear_path_margin
+        self.obstacle = geometry.blocking_obstacle((pa.x, pa.y), self.goal, w.obstacles, ra + margin)
+        if self.obstacle is None:
+            self.plan = None
+            self.case.message = f"robot {self.a}'s corridor is free"
+            return
+        ob = self.obstacle
+        self.plan = geometry.plan_clear_path(
+            (pa.x, pa.y), self.goal, ob, w.obstacles, ra, rb, (w.arena_length, w.arena_width),
+            margin=margin, clearance=self.sup.config.clear_path_clearance,
+        )
+        p = self.plan
+        if p is None:
+            self.case.message = (f'obstacle {ob.id} at ({ob.x:.2f}, {ob.y:.2f}) blocks robot {self.a} but cannot be '
+                                 f'pushed out of its corridor; robot {self.a} tries its own way')
+            return
+        self.case.message = (f'obstacle {ob.id} at ({ob.x:.2f}, {ob.y:.2f}) blocks robot {self.a}: robot {self.b} '
+                             f'pushes it {p.mode} {p.push_distance:.2f} m towards '
+                             f'({p.push_dir[0]:.2f}, {p.push_dir[1]:.2f}) to ({p.final.x:.2f}, {p.final.y:.2f})')
+
+    def _start_walk(self, robot_id: int, goal: tuple[float, float], purpose: str, **kw) -> None:
+        self._walk = self.sup.start_child(self, robot_id, goal, purpose=purpose, **kw)
+
+    def _walk_is(self, state: CaseState) -> bool:
+        return self._walk is not None and self._walk.case.state == state
+
+    def _walk_failed(self, _tid: str) -> bool:
+        return self._walk is not None and self._walk.case.state in (CaseState.FAILED, CaseState.CANCELLED)
+
+    def _failed(self, what: str) -> Callable[[str], None]:
+        def act(_tid: str) -> None:
+            self.case.fail(f'{what}: {self._walk.case.message if self._walk else ""}')
+        return act
+
+    def _helper_go(self, _tid: str) -> None:
+        self._start_walk(self.b, self.plan.staging, 'to the far side of the obstacle')
+
+    def _push(self, _tid: str) -> None:
+        self._start_walk(self.b, self.plan.push_end, 'push', straight=True)
+
+    def _back_off(self, _tid: str) -> None:
+        w = self.sup.world
+        pb = w.robots[self.b].pose if w is not None else None
+        px, py = self.plan.push_dir
+        d = self.sup.config.back_off_distance
+        start = (pb.x, pb.y) if pb is not None else self.plan.push_end
+        self._stage = 1
+        self._start_walk(self.b, (start[0] - px * d, start[1] - py * d), 'back off', straight=True, reverse=True)
+
+    def _backed_off(self, _tid: str) -> bool:
+        if self._walk is None or not self._walk.final:
+            return False
+        if self._stage == 1 and self.plan.park is not None:
+            self._stage = 2
+            self._start_walk(self.b, self.plan.park, 'park off the corridor')
+            return False
+        return True
+
+    def _a_go(self, _tid: str) -> None:
+        self._start_walk(self.a, self.goal, 'to the goal')
+
+    def _arrived(self, _tid: str) -> None:
+        self.case.fail(f'robot {self.a} at its goal ({self._walk.case.message})')
+
+
+# ============================================================ example 1 system
+class SystemTask(Task):
+    """The paper's Example 1 net as the live system model (one case for the node's lifetime).
+
+    Live bindings: a new WorldState frame fires T2 (camera took an image, P1)
+    then T1 (image to processing, P3) and T3 (processed: scene to the kernel,
+    P4; camera waits again, P2) and T4 (kernel decides, P6). A plan request
+    fires T5 (P7: planning), its answer T6 (P9) and T7 (back to P6). A motion
+    command published fires T8 (P8: order executing); ``order_sent`` and
+    ``no_order`` hand the kernel back to P5 (ready for the next image).
+    Events the marking cannot take (e.g. a frame while a plan is pending)
+    are counted as skipped, like the paper's camera that takes no picture
+    while processing.
+    """
+
+    NET = 'example1'
+    KIND = 'system'
+
+    def __init__(self, sup: Supervisor, task_id: str) -> None:
+        self.frames = 0
+        self.plans_requested = 0
+        self.plans_answered = 0
+        self.motions = 0
+        self.skipped_frames = 0
+        self.stopping = False
+        self._last_pub = -math.inf
+        super().__init__(sup, task_id, [])
+        self.case.publish = self._throttled_publish  # type: ignore[method-assign]
+        self._raw_publish = Case.publish.__get__(self.case)
+
+    @classmethod
+    def _binding_names(cls) -> tuple[str, ...]:
+        return ('start', 'T1', 'T2', 'T3', 'T4', 'T5', 'T6', 'T7', 'T8', 'no_order', 'order_sent', 'shutdown')
+
+    def bindings(self) -> dict[str, Binding]:
+        def take(attr: str) -> Callable[[str], bool]:
+            return lambda _t: getattr(self, attr) > 0
+
+        def dec(attr: str) -> Callable[[str], None]:
+            def act(_t: str) -> None:
+                setattr(self, attr, getattr(self, attr) - 1)
+            return act
+
+        return {
+            'start': Binding(),
+            'T2': Binding(guard=take('frames'), action=dec('frames'), priority=60),
+            'T1': Binding(),
+            'T3': Binding(),
+            'T4': Binding(),
+            'T5': Binding(guard=take('plans_requested'), action=dec('plans_requested'), priority=10),
+            'T6': Binding(guard=take('plans_answered'), action=dec('plans_answered')),
+            'T7': Binding(),
+            'T8': Binding(guard=take('motions'), action=lambda _t: setattr(self, 'motions', 0), priority=20),
+            'order_sent': Binding(),
+            'no_order': Binding(guard=lambda _t: self.motions == 0 and self.plans_requested == 0, priority=90),
+            'shutdown': Binding(guard=lambda _t: self.stopping, priority=0),
+        }
+
+    def frame(self) -> None:
+        if self.frames:
+            self.skipped_frames += 1
+        self.frames = 1
+
+    def _throttled_publish(self) -> None:
+        now = self.sup.now()
+        if self.case.final or now - self._last_pub >= self.sup.config.system_publish_period:
+            self._last_pub = now
+            self.case.message = (f'frames skipped {self.skipped_frames}; plans pending {self.plans_requested}')
+            self._raw_publish()
+
+
+def motion_latency(m: Motion, published_mono: float) -> float:
+    """Decision latency of a published motion: world received → motion published (s); NaN without a world."""
+    return published_mono - m.world_received if m.world_received else math.nan
