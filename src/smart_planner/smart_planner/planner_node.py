@@ -1,0 +1,378 @@
+"""ROS 2 shell of the planner: /smart/map + /smart/world in, /smart/costmap and /smart/plan_path out."""
+
+from __future__ import annotations
+
+import array
+from dataclasses import dataclass, fields, replace
+import math
+import os
+from pathlib import Path
+
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import OccupancyGrid
+from nav_msgs.msg import Path as PathMsg
+import numpy as np
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+import yaml
+
+from smart_msgs.msg import WorldState
+from smart_msgs.srv import PlanPath
+from smart_planner import kernels
+from smart_planner.exceptions import ConfigError, MapError, MapFileError, PlannerError
+from smart_planner.grid import DEFAULT_OCCUPIED_THRESHOLD, GridMap
+from smart_planner.inflation import to_occupancy
+from smart_planner.map_io import load_map
+from smart_planner.planner import Planner, PlannerConfig, PlanResult
+
+MAP_TOPIC = '/smart/map'
+WORLD_TOPIC = '/smart/world'
+COSTMAP_TOPIC = '/smart/costmap'
+PLAN_SERVICE = '/smart/plan_path'
+FRAME = 'arena'
+
+
+@dataclass
+class PlannerNodeConfig:
+    """The planner node's parameters (see ``PARAMS``)."""
+
+    robots_file: str = ''
+    arena_file: str = ''
+    map_file: str = ''
+    occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD
+    default_robot_radius: float = 0.08
+    safety_margin: float = 0.02
+    inflation_radius: float = 0.30
+    cost_scaling_factor: float = 10.0
+    cost_travel_multiplier: float = 2.0
+    border_is_obstacle: bool = True
+    unknown_is_obstacle: bool = False
+    simplify: bool = True
+    coordination: bool = True
+    robot_speed: float = 0.05
+    coordination_step: float = 0.0
+    reservation_hold: float = 5.0
+
+
+PARAMS: dict[str, str] = {
+    'robots_file': 'robots YAML (ids, kinds; footprint radii come from the kinds); empty = config/robots.yaml',
+    'arena_file': 'arena YAML (length, width): goals outside it are refused; empty = config/arena.yaml',
+    'map_file': 'Nav2 map_server YAML (+ PGM/PNG): static map instead of /smart/map; empty = subscribe',
+    'occupied_threshold': '/smart/map cells with occupancy >= this (0-100) are obstacles',
+    'default_robot_radius': 'm, footprint radius of a robot whose kind gives none',
+    'safety_margin': 'm, added to the robot radius: impassable zone round obstacles, distance kept between robots',
+    'inflation_radius': 'm from an obstacle where the inflation cost reaches 0',
+    'cost_scaling_factor': '1/m, exponential decay of the inflation cost (Nav2)',
+    'cost_travel_multiplier': 'cell travel cost = 1 + multiplier * cost / 252 (Smac 2D)',
+    'border_is_obstacle': 'the edge of the map counts as an obstacle (robots stay inside the arena)',
+    'unknown_is_obstacle': 'cells of unknown occupancy (-1) are obstacles',
+    'simplify': 'line-of-sight simplification of the A* path into waypoints',
+    'coordination': 'time new plans around the other robots\' reserved plans (waits)',
+    'robot_speed': 'm/s, nominal walking speed used for the timing of plans',
+    'coordination_step': 'm, sampling step of the timing along a path; 0 = one map cell',
+    'reservation_hold': 's a reserved plan stays in the table after its planned end',
+}
+_PLANNER_FIELDS = {f.name for f in fields(PlannerConfig)}
+_RUNTIME = _PLANNER_FIELDS | {'occupied_threshold'}
+
+
+def _repo_file(name: str) -> str:
+    """``config/<name>`` of the repository (or $SMART_ROOT); the bare name when there is none."""
+    env = os.environ.get('SMART_ROOT')
+    candidates = [Path(env)] if env else []
+    candidates += list(Path(__file__).resolve().parents)
+    for root in candidates:
+        if (root / 'config' / name).is_file() and (root / 'src').is_dir():
+            return str(root / 'config' / name)
+    return name
+
+
+def load_radii(robots_file: str) -> dict[int, float]:
+    """Footprint radius of every robot of the robots YAML (from its kind's description)."""
+    try:
+        from smart_bt_bridge.robot_config import load_robots
+    except ImportError as err:  # pragma: no cover - declared dependency
+        raise ConfigError(f'{robots_file}: smart_bt_bridge.robot_config is not available: {err}') from err
+    try:
+        robots = load_robots(robots_file)
+    except Exception as err:  # the bridge's ConfigError names file, field and reason
+        raise ConfigError(f'robots_file {robots_file}: {err}') from err
+    return {int(r.id): float(r.description.footprint_radius) for r in robots.robots}
+
+
+def load_arena_size(arena_file: str) -> tuple[float, float]:
+    """(length, width) in metres from an arena YAML."""
+    try:
+        doc = yaml.safe_load(Path(arena_file).read_text())
+        arena = doc['arena']
+        length, width = float(arena['length']), float(arena['width'])
+    except (OSError, yaml.YAMLError, KeyError, TypeError, ValueError) as err:
+        raise ConfigError(f'arena_file {arena_file}: needs arena.length and arena.width in metres ({err})') from err
+    if not (length > 0 and width > 0):
+        raise ConfigError(f'arena_file {arena_file}: arena.length and arena.width must be > 0')
+    return length, width
+
+
+def _stamp(t: float) -> Time:
+    sec = math.floor(t)
+    return Time(sec=int(sec), nanosec=min(round((t - sec) * 1e9), 999_999_999))
+
+
+class PlannerNode(Node):
+    """Path planner: Nav2-style inflation, optimal 8-connected A*, multi-robot space-time coordination.
+
+    Parameters: see ``PARAMS`` (robots_file, arena_file, map_file,
+    occupied_threshold, default_robot_radius, safety_margin, inflation_radius,
+    cost_scaling_factor, cost_travel_multiplier, border_is_obstacle,
+    unknown_is_obstacle, simplify, coordination, robot_speed,
+    coordination_step, reservation_hold). The planning parameters can be
+    changed at run time; file parameters are read once.
+
+    Subscribes ``/smart/map`` (OccupancyGrid, transient local; not in static
+    mode, when ``map_file`` is set) and ``/smart/world`` (WorldState, reliable
+    depth 1). Publishes ``/smart/costmap`` (OccupancyGrid of the map's
+    obstacles inflated for the largest robot, Nav2 values, transient local)
+    whenever the map changes. Serves ``/smart/plan_path`` (smart_msgs/PlanPath):
+    the path in frame ``arena``; each pose's header.stamp is the planned time
+    at that waypoint when coordination makes the robot wait (0 otherwise),
+    and ``message`` says who waits where for whom. Every successful plan is
+    kept in the reservation table as that robot's latest plan.
+    """
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__('planner', **kwargs)
+        self.config = self._declare_parameters()
+        cfg = self.config
+        robots_file = cfg.robots_file or _repo_file('robots.yaml')
+        arena_file = cfg.arena_file or _repo_file('arena.yaml')
+        self.radii = load_radii(robots_file)
+        self.arena_size = load_arena_size(arena_file)
+        self.planner = Planner(self._planner_config(cfg), self.radii)
+        self._world: WorldState | None = None
+        self._static = bool(cfg.map_file)
+
+        latched = QoSProfile(
+            depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
+        )
+        self._costmap_pub = self.create_publisher(OccupancyGrid, COSTMAP_TOPIC, latched)
+        self._map_info = None
+        if self._static:
+            grid = load_map(cfg.map_file)  # MapFileError names the file and the problem
+            self._use_map(grid, None)
+        else:
+            self.create_subscription(OccupancyGrid, MAP_TOPIC, self._map_callback, latched)
+        self.create_subscription(
+            WorldState, WORLD_TOPIC, self._world_callback, QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
+        )
+        self.create_service(PlanPath, PLAN_SERVICE, self._plan_callback)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self._warm_timer = self.create_timer(0.0, self._warm_up_callback)
+        mode = f'static map {cfg.map_file}' if self._static else f'map from {MAP_TOPIC}'
+        self.get_logger().info(f'planner ready: {mode}; robots {sorted(self.radii)} from {robots_file}')
+
+    # ------------------------------------------------------------ parameters
+    def _declare_parameters(self) -> PlannerNodeConfig:
+        d = PlannerNodeConfig()
+        values = {}
+        for name, text in PARAMS.items():
+            values[name] = self.declare_parameter(name, getattr(d, name), ParameterDescriptor(description=text)).value
+        config = PlannerNodeConfig(**values)
+        self._planner_config(config)  # validates
+        return config
+
+    @staticmethod
+    def _planner_config(cfg: PlannerNodeConfig) -> PlannerConfig:
+        return PlannerConfig(**{name: getattr(cfg, name) for name in _PLANNER_FIELDS})
+
+    def _on_set_parameters(self, params) -> SetParametersResult:
+        changes = {}
+        for p in params:
+            if p.name not in PARAMS:
+                continue
+            if p.name not in _RUNTIME:
+                return SetParametersResult(successful=False, reason=f'{p.name} is read once at start')
+            changes[p.name] = p.value
+        if not changes:
+            return SetParametersResult(successful=True)
+        try:
+            new = replace(self.config, **changes)
+            planner_config = self._planner_config(new)
+        except (ConfigError, TypeError) as err:
+            return SetParametersResult(successful=False, reason=str(err))
+        if not 0 <= new.occupied_threshold <= 100:
+            return SetParametersResult(successful=False, reason='occupied_threshold must be in 0-100')
+        self.config = new
+        reservations = self.planner.reservations
+        reservations.hold = planner_config.reservation_hold
+        grid = self.planner.map
+        self.planner = Planner(planner_config, self.radii)
+        self.planner.reservations = reservations
+        if grid is not None:
+            self._use_map(grid, self._map_info)
+        return SetParametersResult(successful=True)
+
+    # ------------------------------------------------------------- callbacks
+    def _warm_up_callback(self) -> None:
+        self._warm_timer.cancel()
+        kernels.warm_up()  # compile or load the numba kernels before the first request
+
+    def _map_callback(self, msg: OccupancyGrid) -> None:
+        info = msg.info
+        if abs(info.origin.orientation.z) > 1e-6 or abs(info.origin.orientation.x) > 1e-6:
+            self.get_logger().error(
+                f'ignoring {MAP_TOPIC}: rotated maps are not supported', throttle_duration_sec=10.0
+            )
+            return
+        try:
+            data = msg.data
+            values = np.frombuffer(data, dtype=np.int8) if isinstance(data, array.array) else np.asarray(data)
+            grid = GridMap.from_occupancy(
+                values,
+                info.width, info.height, info.resolution,
+                info.origin.position.x, info.origin.position.y, self.config.occupied_threshold,
+            )
+        except MapError as err:
+            self.get_logger().error(f'ignoring {MAP_TOPIC}: {err}', throttle_duration_sec=10.0)
+            return
+        self._use_map(grid, info)
+
+    def _use_map(self, grid: GridMap, info) -> None:
+        length, width = self.arena_size
+        x0, y0, _, _ = grid.extent
+        cx, cy = grid.centre_of(np.arange(grid.width), np.arange(grid.height))
+        outside = (cx[None, :] < 0.0) | (cx[None, :] > length) | (cy[:, None] < 0.0) | (cy[:, None] > width)
+        if outside.any():  # cells beyond the arena are not floor
+            grid = replace(grid, obstacle=grid.obstacle | outside)
+        self.planner.set_map(grid)
+        self._map_info = info
+        cost = self.planner.static_costmap()
+        msg = OccupancyGrid()
+        msg.header.frame_id = FRAME
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.info.resolution = float(grid.resolution)
+        msg.info.width = grid.width
+        msg.info.height = grid.height
+        msg.info.origin.position.x = float(x0)
+        msg.info.origin.position.y = float(y0)
+        msg.info.origin.orientation.w = 1.0
+        if info is not None:
+            msg.info.map_load_time = info.map_load_time
+        data = array.array('b')
+        data.frombytes(to_occupancy(cost, grid.unknown).ravel().tobytes())
+        msg.data = data
+        self._costmap_pub.publish(msg)
+
+    def _world_callback(self, msg: WorldState) -> None:
+        self._world = msg
+
+    def _plan_callback(self, request: PlanPath.Request, response: PlanPath.Response) -> PlanPath.Response:
+        try:
+            result = self._plan(request)
+        except PlannerError as err:
+            result = PlanResult(False, str(err))
+        response.success = bool(result.success)
+        response.message = result.message
+        response.length = float(result.length) if result.success else 0.0
+        response.path = self._path_msg(result)
+        if result.success:
+            self.get_logger().info(f'robot {request.robot_id}: {result.message}')
+        else:
+            self.get_logger().warning(f'robot {request.robot_id}: {result.message}')
+        return response
+
+    # ---------------------------------------------------------------- logic
+    def _plan(self, request: PlanPath.Request) -> PlanResult:
+        rid = int(request.robot_id)
+        if rid not in self.radii:
+            return PlanResult(False, f'unknown robot {rid} (robots: {", ".join(map(str, sorted(self.radii)))})')
+        length, width = self.arena_size
+        gx, gy = float(request.goal.x), float(request.goal.y)
+        if math.isfinite(gx) and math.isfinite(gy) and not (0.0 <= gx <= length and 0.0 <= gy <= width):
+            return PlanResult(
+                False, f'goal ({gx:.3f}, {gy:.3f}) is outside the arena (x in [0, {length}], y in [0, {width}] m)'
+            )
+        world = self._world
+        others: dict[int, tuple[float, float]] = {}
+        own = None
+        if world is not None:
+            for r in world.robots:
+                seen = r.visible or r.last_seen.sec or r.last_seen.nanosec
+                if int(r.id) == rid:
+                    own = r
+                elif seen:  # not seen right now: assume it is still where it was last seen
+                    others[int(r.id)] = (float(r.pose.x), float(r.pose.y))
+        if request.use_start:
+            start = (float(request.start.x), float(request.start.y))
+        else:
+            if world is None:
+                return PlanResult(False, f'robot {rid}: no {WORLD_TOPIC} yet, so no start pose (or set use_start)')
+            if world.stale:
+                return PlanResult(False, f'robot {rid}: {WORLD_TOPIC} is stale (no camera frames): start pose unknown')
+            if own is None or not own.visible:
+                return PlanResult(False, f'robot {rid} is not visible, so its start pose is unknown')
+            start = (float(own.pose.x), float(own.pose.y))
+        now = self.get_clock().now().nanoseconds * 1e-9
+        return self.planner.plan(rid, start, (gx, gy), others, now=now)
+
+    def _path_msg(self, result: PlanResult) -> PathMsg:
+        path = PathMsg()
+        path.header.frame_id = FRAME
+        path.header.stamp = self.get_clock().now().to_msg()
+        if not result.success:
+            return path
+        pts = result.waypoints
+        timed = bool(result.waits) and result.times is not None
+        heading = 0.0
+        for i, (x, y) in enumerate(pts):
+            # Heading along the next segment that moves (the last pose keeps the previous heading).
+            for j in range(i + 1, len(pts)):
+                dx, dy = pts[j, 0] - x, pts[j, 1] - y
+                if math.hypot(dx, dy) > 1e-9:
+                    heading = math.atan2(dy, dx)
+                    break
+            pose = PoseStamped()
+            pose.header.frame_id = FRAME
+            if timed:
+                pose.header.stamp = _stamp(float(result.times[i]))
+            pose.pose.position.x = float(x)
+            pose.pose.position.y = float(y)
+            pose.pose.orientation.z = math.sin(heading / 2.0)
+            pose.pose.orientation.w = math.cos(heading / 2.0)
+            path.poses.append(pose)
+        return path
+
+
+def main(args: list[str] | None = None) -> int:
+    rclpy.init(args=args)
+    try:
+        node = PlannerNode()
+    except (PlannerError, MapFileError) as err:
+        rclpy.logging.get_logger('planner').fatal(f'cannot start: {err}')
+        rclpy.try_shutdown()
+        return 2
+    try:
+        from rclpy.experimental import EventsExecutor
+
+        executor = EventsExecutor()
+    except ImportError:  # pragma: no cover - older rclpy
+        from rclpy.executors import SingleThreadedExecutor
+
+        executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
