@@ -10,8 +10,10 @@ import urllib.request
 import pytest
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from smart_harness import free_port
+from std_srvs.srv import Trigger
 
 from smart_msgs.msg import WorldState
+from smart_msgs.srv import GetWorldState
 
 pytestmark = pytest.mark.graph
 
@@ -73,6 +75,19 @@ def test_world_matches_ground_truth(graph, ros, tmp_path: Path):
     assert math.hypot(ob.pose.x - box['x'], ob.pose.y - box['y']) < 0.02
     assert abs(ob.area - box['size_x'] * box['size_y']) < 0.25 * box['size_x'] * box['size_y']
     first_id = ob.id
+
+    # Services work across processes with the shipped DDS profile.
+    client = ros.node.create_client(GetWorldState, '/smart/world_state')
+    assert client.wait_for_service(timeout_sec=10)
+    fut = client.call_async(GetWorldState.Request())
+    ros.spin_until(fut.done, timeout=10, what='the /smart/world_state response')
+    assert fut.result().valid and [r.id for r in fut.result().world.robots] == [1, 2]
+    cal = ros.node.create_client(Trigger, '/vision/calibrate')
+    assert cal.wait_for_service(timeout_sec=10)
+    fut = cal.call_async(Trigger.Request())
+    ros.spin_until(fut.done, timeout=10, what='the /vision/calibrate response')
+    assert fut.result().success, fut.result().message
+    assert (tmp_path / 'calibration.yaml').exists()
 
     # Move robot 2 and the box: the world follows, the box keeps its id (small move) ...
     http_json(f'{base}/place', {'robot': 2, 'x': 1.6, 'y': 0.3, 'theta': 1.2})

@@ -23,7 +23,7 @@ class VisionConfig:
     """Parameters of the vision step (lengths in metres, times in seconds)."""
 
     dictionary: str = 'DICT_4X4_50'
-    full_scan_every: int = 10
+    full_scan_every: int = 1
     segmentation: SegmentationConfig = field(default_factory=SegmentationConfig)
     track_gate: float = 0.05
     track_max_missed: int = 5

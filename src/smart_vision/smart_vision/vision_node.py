@@ -63,7 +63,7 @@ class VisionNodeConfig:
     intrinsics_file: str = ''
     dictionary: str = 'DICT_4X4_50'
     stale_after: float = 0.5
-    full_scan_every: int = 10
+    full_scan_every: int = 1
     segmentation_mode: str = 'dark'
     dark_ratio: float = 0.6
     background_window: float = 0.45

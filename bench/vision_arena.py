@@ -1,0 +1,112 @@
+"""Helpers of the vision benches: run the simulated arena, fetch frames and ground truth (bench only)."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+import contextlib
+import json
+import math
+import os
+from pathlib import Path
+import re
+import shutil
+import signal
+import socket
+import subprocess
+import time
+import urllib.request
+
+import cv2
+import numpy as np
+import yaml
+
+ROOT = Path(__file__).resolve().parent.parent
+SCENARIOS = ROOT / 'src' / 'smart_sim' / 'scenarios'
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(('127.0.0.1', 0))
+        return s.getsockname()[1]
+
+
+def robots_file_with_free_ports(source: Path, dest: Path) -> Path:
+    """A copy of a robots YAML whose serial endpoints use free local ports."""
+    data = yaml.safe_load(source.read_text())
+    for r in data['robots']:
+        r['serial_url'] = f'socket://127.0.0.1:{_free_port()}'
+    dest.write_text(yaml.safe_dump(data))
+    return dest
+
+
+class Arena:
+    """A running ``arena`` process and its HTTP API."""
+
+    def __init__(self, base: str, proc: subprocess.Popen) -> None:
+        self.base = base
+        self.proc = proc
+
+    def get(self, path: str) -> bytes:
+        with urllib.request.urlopen(self.base + path, timeout=5) as resp:
+            return resp.read()
+
+    def post(self, path: str, body: dict) -> tuple[int, dict]:
+        req = urllib.request.Request(self.base + path, json.dumps(body).encode(), {'Content-Type': 'application/json'})
+        try:
+            with urllib.request.urlopen(req, timeout=5) as resp:
+                return resp.status, json.loads(resp.read())
+        except urllib.error.HTTPError as err:
+            return err.code, {}
+
+    def state(self) -> dict:
+        return json.loads(self.get('/state'))
+
+    def frame(self) -> np.ndarray:
+        return cv2.imdecode(np.frombuffer(self.get('/snapshot.bmp'), np.uint8), cv2.IMREAD_COLOR)
+
+
+@contextlib.contextmanager
+def run_arena(scenario: str, robots: Path, options: list[str] = ()) -> Iterator[Arena]:
+    """Start ``arena`` on a free HTTP port; stop it (SIGINT) afterwards."""
+    exe = shutil.which('arena')
+    if exe is None:
+        raise SystemExit('arena is not on PATH: source scripts/env.sh (after scripts/setup.sh)')
+    proc = subprocess.Popen([exe, '--scenario', scenario, '--robots', str(robots), '--http-port', '0', *options],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    base = None
+    deadline = time.monotonic() + 30
+    lines = []
+    while time.monotonic() < deadline:
+        line = proc.stdout.readline()
+        if not line:
+            break
+        lines.append(line)
+        m = re.search(r'camera: (http://\S+)/snapshot', line)
+        if m:
+            base = m.group(1)
+        if 'arena ready' in line:
+            break
+    if base is None:
+        proc.kill()
+        raise RuntimeError('arena did not start:\n' + ''.join(lines))
+    try:
+        yield Arena(base, proc)
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGINT)
+        try:
+            proc.wait(10)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+
+
+def obstacle_truth(state: dict, rows: int, cols: int, cell: float) -> np.ndarray:
+    """uint8 grid (rows along y) of the true obstacle footprints (cell centres inside a box)."""
+    gx, gy = np.meshgrid((np.arange(cols) + 0.5) * cell, (np.arange(rows) + 0.5) * cell)
+    truth = np.zeros((rows, cols), np.uint8)
+    for ob in state['obstacles']:
+        c, s = math.cos(ob['theta']), math.sin(ob['theta'])
+        dx, dy = gx - ob['x'], gy - ob['y']
+        lx, ly = c * dx + s * dy, -s * dx + c * dy
+        truth |= ((np.abs(lx) <= ob['size_x'] / 2) & (np.abs(ly) <= ob['size_y'] / 2)).astype(np.uint8)
+    return truth

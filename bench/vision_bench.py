@@ -1,0 +1,94 @@
+"""Vision step time per 1280×720 frame, 9 robots and 6 obstacles (the arena's `nine` scenario), 2 threads.
+
+    source scripts/env.sh && python bench/vision_bench.py [--frames 200]
+
+Frames come from the simulated arena (noise 3, blur 0.7, lighting 0.3; robots
+nudged between frames so the tracker has to follow). Prints median and p95 of
+the whole step and of its stages, for the shipped setting (a full marker scan on
+every frame) and for ROI tracking (full scan every 10th frame, crops around the
+last markers between), plus
+OpenCV's ArUco detector alone on the full frame as a reference.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+import random
+import sys
+import tempfile
+import time
+
+import cv2
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / 'src' / 'smart_vision'))
+sys.path.insert(0, str(ROOT / 'src' / 'smart_bt_bridge'))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from vision_arena import SCENARIOS, robots_file_with_free_ports, run_arena  # noqa: E402
+
+from smart_vision.arena import load_arena  # noqa: E402
+from smart_vision.pipeline import VisionConfig, VisionPipeline  # noqa: E402
+from smart_vision.robots import load_robot_infos  # noqa: E402
+
+
+def stats(values: list[float]) -> tuple[float, float]:
+    a = np.asarray(values) * 1e3
+    return float(np.median(a)), float(np.percentile(a, 95))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument('--frames', type=int, default=200)
+    parser.add_argument('--distinct', type=int, default=40, help='distinct arena frames fetched (cycled)')
+    args = parser.parse_args()
+    cv2.setNumThreads(2)
+    arena_cfg = load_arena(ROOT / 'config' / 'arena.yaml')
+    with tempfile.TemporaryDirectory() as d:
+        robots = robots_file_with_free_ports(SCENARIOS / 'robots9.yaml', Path(d) / 'robots9.yaml')
+        infos = load_robot_infos(robots)
+        frames = []
+        rng = random.Random(0)
+        with run_arena('nine', robots, ['--noise', '3', '--blur', '0.7', '--lighting', '0.3']) as arena:
+            start = {r['id']: r for r in arena.state()['robots']}
+            for k in range(args.distinct):
+                for rid, r in start.items():
+                    arena.post('/place', {'robot': rid, 'x': r['x'] + 0.004 * k, 'y': r['y'],
+                                          'theta': r['theta'] + rng.uniform(-0.05, 0.05)})
+                time.sleep(0.1)  # a new camera frame after the moves
+                frames.append(arena.frame())
+    seq = [frames[i % len(frames)] for i in range(args.frames)]
+    print(f'vision step per 1280x720 frame, 9 robots, 6 obstacles, cv2 threads 2, {args.frames} frames')
+    print(f'{"setting":<22} {"stage":<10} {"median ms":>10} {"p95 ms":>8}')
+    results = {}
+    for name, every in (('shipped (full scan)', 1), ('ROI, full every 10', 10)):
+        pipe = VisionPipeline(arena_cfg, infos, VisionConfig(full_scan_every=every))
+        pipe.calibrate_image(seq[0])
+        timings = []
+        for i, img in enumerate(seq):
+            res = pipe.process(img, i / 30)
+            timings.append(res.timings)
+        timings = timings[5:]
+        for stage in ('detect', 'calibrate', 'poses', 'segment', 'grid', 'total'):
+            med, p95 = stats([t[stage] for t in timings])
+            print(f'{name:<22} {stage:<10} {med:>10.2f} {p95:>8.2f}')
+        results[name] = stats([t['total'] for t in timings])[0]
+    det = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_4X4_50),
+                                  cv2.aruco.DetectorParameters())
+    raw = []
+    for img in seq[:60]:
+        gray = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
+        t0 = time.perf_counter()
+        det.detectMarkers(gray)
+        raw.append(time.perf_counter() - t0)
+    med, p95 = stats(raw)
+    print(f'{"ArUco detector alone":<22} {"detect":<10} {med:>10.2f} {p95:>8.2f}')
+    shipped, roi = results['shipped (full scan)'], results['ROI, full every 10']
+    print(f'ratio total ROI-tracking / shipped: {roi / shipped:.2f}; '
+          f'shipped / detector alone: {shipped / med:.2f}')
+
+
+if __name__ == '__main__':
+    main()
