@@ -1,6 +1,7 @@
 """Pictures of a net: Graphviz DOT text, and SVG/PNG through the ``dot`` program when it is installed.
 
-Places are circles showing their tokens (dots up to four, a number above),
+Places are circles showing their tokens (dots up to three, a number above)
+with their name beside them,
 transitions are boxes (enabled ones filled), arcs carry their weight when it
 is not 1. Labels are the names (ids when unnamed).
 """
@@ -29,7 +30,7 @@ def _tokens(count: float) -> str:
         return 'ω'
     if count == 0:
         return ''
-    if count <= 4:
+    if count <= 3:
         return '●' * int(count)
     return str(int(count))
 
@@ -39,11 +40,12 @@ def to_dot(net: PetriNet, marking: Mapping[str, int] | None = None, *, rankdir: 
     m = net.initial_marking() if marking is None else marking
     enabled = set(net.enabled_transitions(m))
     lines = [f'digraph {_quote(net.name or net.id)} {{', f'  rankdir={rankdir};',
-             '  node [fontname="Helvetica", fontsize=10];', '  edge [fontname="Helvetica", fontsize=9];']
+             '  forcelabels=true;', '  node [fontname="Helvetica", fontsize=10];',
+             '  edge [fontname="Helvetica", fontsize=9];']
     for p in net.places.values():
         tokens = _tokens(m.get(p.id, 0))
-        label = f'{tokens}\n{p.label}' if tokens else p.label
-        lines.append(f'  {_quote(p.id)} [shape=circle, width=0.5, label={_quote(label)}];')
+        lines.append(f'  {_quote(p.id)} [shape=circle, fixedsize=true, width=0.5, label={_quote(tokens)}, '
+                     f'xlabel={_quote(p.label)}];')
     for t in net.transitions.values():
         style = 'filled' if t.id in enabled else 'solid'
         lines.append(f'  {_quote(t.id)} [shape=box, style={style}, fillcolor="#9fd59f", label={_quote(t.label)}];')

@@ -479,30 +479,24 @@ def dump_pnml(net: PetriNet) -> str:
     def write_nodes(items: list[tuple[str, object]], depth: int) -> None:
         pad = '  ' * depth
         for kind, obj in items:
-            if kind == 'place':
-                w.lines.append(f'{pad}<place id="{_esc(obj.id, True)}">')
-                if obj.name:
-                    w.label('name', obj.name, obj.label_extras.get('name', []), depth + 1)
-                if obj.initial:
-                    w.label('initialMarking', str(obj.initial), obj.label_extras.get('initialMarking', []), depth + 1)
-                for node in obj.extras:
-                    w.raw_node(node, depth + 1, PNML_NS)
-                w.lines.append(f'{pad}</place>')
-            elif kind == 'transition':
-                w.lines.append(f'{pad}<transition id="{_esc(obj.id, True)}">')
-                if obj.name:
-                    w.label('name', obj.name, obj.label_extras.get('name', []), depth + 1)
-                for node in obj.extras:
-                    w.raw_node(node, depth + 1, PNML_NS)
-                w.lines.append(f'{pad}</transition>')
-            else:
-                w.lines.append(f'{pad}<arc id="{_esc(obj.id, True)}" source="{_esc(obj.source, True)}" '
-                               f'target="{_esc(obj.target, True)}">')
+            head = f'{kind} id="{_esc(obj.id, True)}"'
+            start = len(w.lines)
+            if kind == 'arc':
+                head += f' source="{_esc(obj.source, True)}" target="{_esc(obj.target, True)}"'
                 if obj.weight != 1 or 'inscription' in obj.label_extras:
                     w.label('inscription', str(obj.weight), obj.label_extras.get('inscription', []), depth + 1)
-                for node in obj.extras:
-                    w.raw_node(node, depth + 1, PNML_NS)
-                w.lines.append(f'{pad}</arc>')
+            else:
+                if obj.name:
+                    w.label('name', obj.name, obj.label_extras.get('name', []), depth + 1)
+                if kind == 'place' and obj.initial:
+                    w.label('initialMarking', str(obj.initial), obj.label_extras.get('initialMarking', []), depth + 1)
+            for node in obj.extras:
+                w.raw_node(node, depth + 1, PNML_NS)
+            if len(w.lines) == start:
+                w.lines.append(f'{pad}<{head}/>')
+            else:
+                w.lines.insert(start, f'{pad}<{head}>')
+                w.lines.append(f'{pad}</{kind}>')
 
     def write_page(page_id: str, depth: int) -> None:
         page = net.pages[page_id]
