@@ -9,9 +9,13 @@ Per robot, every world step of ``dt`` seconds:
    turns them into servo commands; malformed input is counted in
    ``decode_errors`` (the real controller flashes its red LED).
 2. **Servos.** Each position command sets a channel's target pulse (clamped
-   to the channel's mechanical limits ``min_us..max_us``). Servos slew towards
-   their targets at ``servo_speed`` us/s (Pololu mode's set-speed command, if
-   sent, lowers that for its servo: ``speed * 50`` us/s, 0 = full speed).
+   to the channel's mechanical limits ``min_us..max_us``). A servo is a
+   proportional position loop: it closes the gap to its target with time
+   constant ``time_constant`` (first order), never faster than
+   ``servo_speed`` us/s (Pololu mode's set-speed command, if sent, lowers that
+   for its servo: ``speed * 50`` us/s, 0 = full speed). Because every joint of
+   a leg converges at the same rate, a foot travels close to the straight
+   line between keyframes, as on the real robot.
 3. **Feet.** Pulses -> joint values (the robot's calibration) -> feet in the
    body frame (the leg kinematics, ``Leg.fk_body``).
 4. **Body.** The stance feet are the lowest ones (within ``stance_tolerance``
@@ -33,6 +37,7 @@ import threading
 
 import numpy as np
 
+from smart_bt_bridge import gait
 from smart_bt_bridge.calibration import Calibration
 from smart_bt_bridge.kinematics import Leg
 from smart_bt_bridge.protocols import make_decoder
@@ -42,7 +47,9 @@ from .exceptions import RobotModelError
 
 DEFAULT_SERVO_SPEED = 6000.0  # us/s: about 0.11 s per 60 degrees at 636.6 us/rad
 POLOLU_SPEED_UNIT = 50.0  # us/s per unit of Pololu mode's set-speed command (our model)
-STANCE_TOLERANCE = 0.002  # m
+STANCE_TOLERANCE = 0.0005  # m (Mini SSC's 8 us steps move a foot ~0.4 mm in z)
+SERVO_TIME_CONSTANT = 0.02  # s, the servo's position loop (first order)
+SNAP_US = 0.25  # a servo this close to its target is there
 
 
 @dataclass(frozen=True)
@@ -93,6 +100,17 @@ def _fit_motion(new: np.ndarray, old: np.ndarray) -> tuple[float, float, float]:
     return float(tx), float(ty), phi
 
 
+def stance_mask(feet: np.ndarray, tol: float = STANCE_TOLERANCE) -> np.ndarray:
+    """Which feet carry the robot (n x 3 body-frame feet -> bool mask): the lowest ones, within ``tol``.
+
+    The body is taken level (no tilt). A foot that has just lifted is still
+    counted while it is less than ``tol`` above the others; with the shipped
+    gaits that costs ~1-5 % of the stride (see docs/sim.md).
+    """
+    z = feet[:, 2]
+    return z <= z.min() + tol
+
+
 class SimRobot:
     """The simulated state of one robot (see the module docstring)."""
 
@@ -107,6 +125,7 @@ class SimRobot:
         serial_url: str = '',
         servo_speed: float = DEFAULT_SERVO_SPEED,
         stance_tolerance: float = STANCE_TOLERANCE,
+        time_constant: float = SERVO_TIME_CONSTANT,
     ) -> None:
         if baud <= 0:
             raise RobotModelError(f'robot {robot_id}: baud must be > 0, not {baud}')
@@ -118,6 +137,9 @@ class SimRobot:
         self.serial_url = serial_url
         self.servo_speed = float(servo_speed)
         self.stance_tolerance = stance_tolerance
+        self.time_constant = time_constant
+        self._gain_dt = -1.0
+        self._gain_value = 1.0
         self.look = model.look(marker_id)
         self.x = self.y = self.theta = 0.0
         self.link_open = False  # set by the endpoint: listening
@@ -190,7 +212,7 @@ class SimRobot:
         return feet
 
     def _stance_mask(self, feet: np.ndarray) -> np.ndarray:
-        return feet[:, 2] <= feet[:, 2].min() + self.stance_tolerance
+        return stance_mask(feet, self.stance_tolerance)
 
     def _take_bytes(self, dt: float) -> bytes:
         with self._rx_lock:
@@ -217,6 +239,12 @@ class SimRobot:
             elif cmd.pulse_us is not None and cmd.command != 'set_neutral':
                 self.targets[i] = min(max(cmd.pulse_us, self._lo[i]), self._hi[i])
 
+    def _gain(self, dt: float) -> float:
+        if dt != self._gain_dt:
+            self._gain_dt = dt
+            self._gain_value = 1.0 - math.exp(-dt / self.time_constant)
+        return self._gain_value
+
     def step(self, dt: float) -> tuple[float, float, float] | None:
         """Advance servos by ``dt``; return the body's motion (dx, dy, dtheta) in the arena, or ``None``."""
         data = self._take_bytes(dt)
@@ -227,7 +255,10 @@ class SimRobot:
             self.moving = False
             return None
         lim = self.speeds * dt
-        self.pulses += np.clip(diff, -lim, lim)
+        move = np.clip(diff * self._gain(dt), -lim, lim)
+        done = np.abs(diff) <= SNAP_US
+        move[done] = diff[done]
+        self.pulses += move
         self.moving = True
         old_feet, old_stance = self.feet, self._stance
         self.feet = self._feet()
@@ -261,7 +292,7 @@ def model_from_description(desc) -> RobotModel:
             LegModel(leg.kinematics, (int(leg.channels['hip']), int(leg.channels['knee']), int(leg.channels['ext'])))
             for leg in desc.legs
         )
-        stand = stand_pose([lm.leg for lm in legs], desc.gait.stand_reach, desc.gait.knee)
+        stand = tuple(tuple(float(v) for v in q) for q in gait.stand_joints(desc))
     except Exception as err:
         kind = getattr(desc, 'kind', '?')
         raise RobotModelError(f'robot kind {kind}: cannot build the simulated robot: {err}') from err
