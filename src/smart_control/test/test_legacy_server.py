@@ -189,6 +189,31 @@ def test_disconnect_mid_frame_and_stalled_partial_frame(server_factory):
     other.close()
 
 
+def test_a_flooding_client_gets_every_reply_and_others_are_served_meanwhile(server_factory):
+    server = server_factory()
+    flood, probe = connect(server), connect(server)
+    n = 150_000  # ~1 MB: several full 256 KiB reads
+    frames = (encode_request(7, 1) + encode_request(7, 2)) * (n // 2)
+    got = bytearray()
+
+    def reader():
+        while len(got) < len(frames):
+            chunk = flood.recv(1 << 16)
+            if not chunk:
+                return
+            got.extend(chunk)
+
+    t = threading.Thread(target=reader, daemon=True)
+    t.start()
+    flood.sendall(frames)
+    probe.sendall(encode_request(7, 3))
+    assert read_exact(probe, 7) == where(3)
+    t.join(30)
+    assert bytes(got) == (where(1) + where(2)) * (n // 2)
+    flood.close()
+    probe.close()
+
+
 def test_half_closed_client_still_gets_its_replies(server_factory):
     server = server_factory(backend=ThreadedBackend(delay=0.2))
     sock = connect(server)
@@ -198,6 +223,15 @@ def test_half_closed_client_still_gets_its_replies(server_factory):
     while chunk := sock.recv(100):
         data += chunk
     assert data == b'21,0,0%' + where(2) + b'23,0,0%'
+    sock.close()
+    # a big burst then EOF: every frame is still answered
+    sock = connect(server)
+    sock.sendall(encode_request(7, 1) * 5000)
+    sock.shutdown(socket.SHUT_WR)
+    data = b''
+    while chunk := sock.recv(1 << 16):
+        data += chunk
+    assert data == where(1) * 5000
     sock.close()
 
 

@@ -45,6 +45,9 @@ class ServerConfig:
     socket_send_buffer: int = 0  # SO_SNDBUF of accepted sockets; 0 = kernel default
 
 
+_SLICE = 7 * 256  # bytes of one client processed per turn of the I/O loop
+
+
 class _ThreadSafeBackend:
     """Wraps the backend's callbacks so they run on the I/O loop, whichever thread calls them."""
 
@@ -83,6 +86,8 @@ class _Connection(asyncio.Protocol):
         self.session: LegacySession | None = None
         self.peer = '?'
         self._half_closed = False
+        self._rest: memoryview | None = None  # bytes of a big read not yet processed
+        self._paused = False
 
     def connection_made(self, transport: asyncio.BaseTransport) -> None:
         self._transport = transport  # type: ignore[assignment]
@@ -109,25 +114,63 @@ class _Connection(asyncio.Protocol):
         server.count('accepted')
 
     def data_received(self, data: bytes) -> None:
-        if self.session is not None:
-            self.session.incoming(data)
+        if self.session is None:
+            return
+        if self._rest is not None:  # still working through an earlier big read
+            self._rest = memoryview(bytes(self._rest) + data)
+            return
+        self._feed(memoryview(data))
+
+    def _feed(self, data: memoryview) -> None:
+        # Take at most _SLICE bytes per turn of the loop, so one client that
+        # floods (a 256 KiB read is ~37,000 frames, ~80 ms of work) cannot hold
+        # up the others; its socket is not read meanwhile (TCP backpressure).
+        session, transport = self.session, self._transport
+        if session is None or transport is None or session.closed:
+            self._rest = None
+            return
+        if len(data) > _SLICE:
+            self._rest = data[_SLICE:]  # set first: a reply sent meanwhile must see work is left
+            if not self._paused and not transport.is_closing():
+                transport.pause_reading()
+                self._paused = True
+            asyncio.get_running_loop().call_soon(self._continue)
+            session.incoming(data[:_SLICE])
+            return
+        self._rest = None
+        session.incoming(data)
+        if self._paused and not transport.is_closing():
+            transport.resume_reading()
+            self._paused = False
+        self._finish_if_half_closed()
+
+    def _continue(self) -> None:
+        if self._rest is not None:
+            self._feed(self._rest)
 
     def eof_received(self) -> bool:
         # The client shut down its sending side (``nc -N``): answer what it
         # sent, then close. Later MOVE_TO notifications are not waited for.
-        if self.session is not None and self.session.pending:
+        if self.session is not None and (self.session.pending or self._rest is not None):
             self._half_closed = True
             return True
         return False
+
+    def _finish_if_half_closed(self) -> None:
+        transport = self._transport
+        if (self._half_closed and self._rest is None and self.session is not None and not self.session.pending
+                and transport is not None and not transport.is_closing()):
+            transport.close()
 
     def _send(self, data: bytes) -> None:
         transport = self._transport
         if transport is None or transport.is_closing():
             return
         transport.write(data)
-        if self._half_closed and self.session is not None and not self.session.pending:
-            transport.close()
-            return
+        if self._half_closed:
+            self._finish_if_half_closed()
+            if transport.is_closing():
+                return
         if transport.get_write_buffer_size() > self._server.config.max_send_buffer:
             self._server.count('dropped_slow')
             self._server.log.warning(
