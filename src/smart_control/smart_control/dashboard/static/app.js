@@ -287,8 +287,7 @@
     selTd.appendChild(radio);
     row = {
       tr, radio,
-      id: cell(tr), kind: cell(tr), x: cell(tr, 'num pose'), y: cell(tr, 'num pose'), th: cell(tr, 'num pose'),
-      vis: cell(tr), link: cell(tr, 'wrap'), task: cell(tr, 'wrap'), net: cell(tr, 'wrap'),
+      id: cell(tr), pose: cell(tr, 'num pose'), vis: cell(tr), link: cell(tr, 'wrap'), task: cell(tr, 'wrap'), net: cell(tr, 'wrap'),
     };
     const stopTd = cell(tr);
     const stop = document.createElement('button');
@@ -324,11 +323,9 @@
     const st = app.state;
     for (const r of st.robots) {
       const row = robotRow(r);
-      setText(row.id, String(r.id));
-      setText(row.kind, r.kind || '');
-      setText(row.x, fmt(r.x, 3));
-      setText(row.y, fmt(r.y, 3));
-      setText(row.th, r.theta === null ? '–' : (r.theta * 180 / Math.PI).toFixed(0));
+      setText(row.id, `${r.id} ${r.kind || ''}`.trim());
+      setText(row.pose, r.x === null ? '–'
+        : `${fmt(r.x, 3)}, ${fmt(r.y, 3)}, ${r.theta === null ? '–' : (r.theta * 180 / Math.PI).toFixed(0)}°`);
       setText(row.vis, r.visible ? 'yes' : 'no', r.visible ? 'ok' : 'bad');
       const [lt, lc] = linkText(r);
       setText(row.link, lt, lc);
