@@ -34,7 +34,7 @@ class SupervisorConfig:
     blocked_lookahead: float = 0.30  # m of the remaining path checked for new obstacles
     blocked_clearance: float = 0.05  # the path is blocked when it passes closer than this to an obstacle
     goal_obstacle_margin: float = -1.0  # goal refused this close to an obstacle; < 0 = the robot's footprint radius
-    clear_path_margin: float = 0.05  # corridor half width = A's footprint radius + this; pushed obstacle clears it by this
+    clear_path_margin: float = 0.05  # corridor half width = A's radius + this; the pushed obstacle clears it by this
     clear_path_clearance: float = 0.04  # helper's staging gap behind the obstacle
     back_off_distance: float = 0.08  # helper walks backwards this far after the push
     system_publish_period: float = 0.5  # s between TaskStates of the example1 system case

@@ -71,7 +71,9 @@ class Ports(Protocol):
     def publish_motion(self, motion: Motion) -> None: ...
     def publish_path(self, robot_id: int, points: list[tuple[float, float]]) -> None: ...
     def publish_task(self, state: TaskStateData) -> None: ...
-    def request_plan(self, robot_id: int, goal: tuple[float, float], callback: Callable[[PlanResult], None]) -> None: ...
+    def request_plan(
+        self, robot_id: int, goal: tuple[float, float], callback: Callable[[PlanResult], None]
+    ) -> None: ...
     def now(self) -> float: ...
 
 
@@ -425,7 +427,7 @@ class Supervisor:
         xs = sorted(self.latencies)
         if not xs:
             return 0, math.nan, math.nan
-        return len(xs), xs[len(xs) // 2], xs[min(len(xs) - 1, int(math.ceil(0.95 * len(xs))) - 1)]
+        return len(xs), xs[len(xs) // 2], xs[min(len(xs) - 1, math.ceil(0.95 * len(xs)) - 1)]
 
     def live_cases(self) -> list[Task]:
         return [t for t in self.tasks.values() if t.case.state not in FINAL_STATES]

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+import itertools
 import math
 
 from .model import ObstacleView
@@ -106,7 +107,7 @@ def polyline_blocked(
     """Whether a polyline passes within ``clearance`` of an obstacle, or within a disc (centre, radius)."""
     obstacles = list(obstacles)
     discs = list(discs)
-    for a, b in zip(points, points[1:], strict=False):
+    for a, b in itertools.pairwise(points):
         for ob in obstacles:
             if segment_rect_distance(ob, a, b) < clearance:
                 return True

@@ -39,7 +39,8 @@ def grid_planner(world: KinematicWorld, robot_id: int, start: Pose, goal: tuple[
     r = world.specs[robot_id].footprint_radius
     L, W = world.arena
     nx, ny = int(L / cell) + 1, int(W / cell) + 1
-    discs = [((o.pose.x, o.pose.y), r + o.spec.footprint_radius) for rid, o in world.robots.items() if rid != robot_id]
+    discs = [((o.pose.x, o.pose.y), r + o.spec.footprint_radius + 0.04)  # like smart_planner: margin + buffer
+             for rid, o in world.robots.items() if rid != robot_id]
 
     def free(i: int, j: int) -> bool:
         p = (i * cell, j * cell)

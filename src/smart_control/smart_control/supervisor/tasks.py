@@ -1,36 +1,11 @@
 """The tasks: handler tables binding each task net's transition names to guards and actions.
 
-| net | transition | guard (fires when …) | action |
-|---|---|---|---|
-| goto | plan | always (first) | ask the planner (or take the path of the accepted request / a straight line) |
-| goto | planned | the plan came back with a path | publish the path, walk it from its first waypoint |
-| goto | no_path | the plan failed and no retry is left | – (case FAILED "no path: …") |
-| goto | wait / retry | the plan failed with retries left / the retry delay passed | wait / ask again |
-| goto | arrived | fresh pose within the arrival tolerance of the last waypoint | – (case DONE) |
-| goto | send_move | fresh pose, the walker decided a move and the step guard allows it | publish the MotionCommand |
-| goto | step_done | the bridge reports the move's sequence finished (RobotLink busy false) | need a pose captured after it |
-| goto | step_timeout | no step report within cycle time × steps + step_timeout | STOP (case FAILED) |
-| goto | blocked | the remaining path hits an obstacle/robot, or the step guard refused a step (at most every replan_interval) | replan |
-| goto | pause | world stale, robot not visible or link down | STOP, case PAUSED with the reason |
-| goto | resume | all of those are fine again | walk on (on a fresh pose) |
-| goto | give_up | paused longer than pause_timeout | – (case FAILED with the reason) |
-| goto | collision | a collision case holds the robot | STOP, case PAUSED "held by collision …" |
-| goto | release | the collision case let the robot go | replan |
-| free_ride | send_move | always | publish the basic move with its steps |
-| free_ride | done | the bridge finished that sequence | – (DONE) |
-| free_ride | link_lost | link down | – (FAILED "link down") |
-| free_ride | step_timeout | no end report in time | STOP (FAILED) |
-| collision | stop | always | hold and STOP both robots |
-| collision | replan | always | release the higher-priority robot (its goto replans) |
-| collision | wait | always | the lower-priority robot stays held |
-| collision | clear | the higher-priority robot is idle or at least release distance away | release the lower one (it replans) |
-| clear_path | survey | both robots seen | find the obstacle blocking A's straight corridor, choose the push |
-| clear_path | corridor_free / helper_go | no blocking obstacle / one found | – / B plans to the staging point |
-| clear_path | helper_ready / helper_failed | B's walk DONE / FAILED | – |
-| clear_path | push / pushed / push_failed | always / B's straight walk DONE / FAILED | B walks straight through the obstacle's place |
-| clear_path | back_off / backed_off | always / B's retreat ended | B walks backwards, then to the park point |
-| clear_path | plan / arrived / failed | always / A's goto DONE / FAILED | A's goto (plans anew) |
-| example1 | start, T1–T8, no_order, order_sent, shutdown | the live events below | – |
+Each task class binds every transition name of its net (``bindings()``): a
+guard says when an enabled transition may fire, an action runs when it has
+fired, an outcome says how the case ends when the transition reaches the
+sink. The full binding table (net, transition, guard, action) is in
+docs/supervisor.md; a net edited in WoPeD loads again as long as its
+transition names stay within the table of its task.
 """
 
 from __future__ import annotations
@@ -266,7 +241,10 @@ class GotoTask(Task):
         for rid, other in w.robots.items():
             if rid == self.robot_id or rid not in self.sup.robots or not other.visible:
                 continue
-            allowance = self.sup.robots[rid].gait.step_length if self.sup.driver(rid) is not None else 0.0
+            # A robot that is playing a step may come one step closer meanwhile.
+            drv = self.sup.driver(rid)
+            moving = drv is not None and not drv.final and getattr(drv, 'moving', False)
+            allowance = self.sup.robots[rid].gait.step_length if moving else 0.0
             limit = self.sup.config.safety_distance + allowance
             d_now = pose.distance_to(other.pose.x, other.pose.y)
             d_next = nxt.distance_to(other.pose.x, other.pose.y)
@@ -487,7 +465,8 @@ class CollisionTask(Task):
     def bindings(self) -> dict[str, Binding]:
         return {
             'stop': Binding(action=self._stop),
-            'replan': Binding(guard=lambda _t: self._stopped(self.high), action=lambda _t: self.sup.unhold(self.high, self)),
+            'replan': Binding(guard=lambda _t: self._stopped(self.high),
+                              action=lambda _t: self.sup.unhold(self.high, self)),
             'wait': Binding(),
             'clear': Binding(guard=self._clear, action=self._release_low),
         }
@@ -551,8 +530,8 @@ class ClearPathTask(Task):
             'corridor_free': Binding(guard=lambda _t: self.plan is None),  # no obstacle, or no way to push it
             'helper_go': Binding(guard=lambda _t: self.plan is not None, action=self._helper_go),
             'helper_ready': Binding(guard=lambda _t: self._walk_is(CaseState.DONE)),
-            'helper_failed': Binding(guard=self._walk_failed, action=self._failed('helper could not reach the obstacle'),
-                                     outcome=F),
+            'helper_failed': Binding(guard=self._walk_failed, outcome=F,
+                                     action=self._failed('helper could not reach the obstacle')),
             'push': Binding(action=self._push),
             'pushed': Binding(guard=lambda _t: self._walk_is(CaseState.DONE)),
             'push_failed': Binding(guard=self._walk_failed, action=self._failed('push failed'), outcome=F),
