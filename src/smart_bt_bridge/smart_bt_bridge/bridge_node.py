@@ -1,0 +1,282 @@
+"""The ``bt_bridge`` node: one node for every robot of a robots YAML, one serial link each.
+
+The node is a thin shell around :class:`smart_bt_bridge.link.SerialLink`: it
+reads the robots file and the basic-move files once, starts one link (writer
+thread + bounded queue) per robot, turns ``smart_msgs/MotionCommand`` into
+:class:`~smart_bt_bridge.link.Motion` and link states into
+``smart_msgs/RobotLink`` and ``/diagnostics``. Link threads hand their states
+over through a queue and a guard condition, so every publish happens on the
+executor thread. A fault in one link never touches the others.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import queue
+import sys
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+from smart_bt_bridge.exceptions import BridgeError, ConfigError
+from smart_bt_bridge.link import LinkOptions, LinkState, Motion, SerialLink
+from smart_bt_bridge.moves import load_moves_for, to_servo_poses
+from smart_bt_bridge.robot_config import RobotsConfig, default_robots_file, load_description, load_robots
+from smart_msgs.msg import MotionCommand, RobotLink
+
+LINK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+MOTION_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+
+
+@dataclass(frozen=True)
+class BridgeConfig:
+    """The node's parameters, read once at start."""
+
+    robots_file: str
+    moves_dir: str
+    watchdog_timeout: float
+    max_silence: float
+    reconnect_backoff_min: float
+    reconnect_backoff_max: float
+    max_in_flight_bytes: int
+    queue_size: int
+    at_guard_time: float
+    poll_interval: float
+    diagnostics_period: float
+
+    def validate(self) -> None:
+        """ConfigError naming the parameter when a value is unusable."""
+        def bad(name: str, reason: str) -> ConfigError:
+            return ConfigError('parameters', name, reason)
+
+        if self.watchdog_timeout < 0 or self.max_silence < 0:
+            raise bad('watchdog_timeout', 'watchdog_timeout and max_silence must be >= 0 (0 = off)')
+        if not 0 < self.reconnect_backoff_min <= self.reconnect_backoff_max:
+            raise bad('reconnect_backoff_min', 'need 0 < reconnect_backoff_min <= reconnect_backoff_max')
+        if self.max_in_flight_bytes < 1:
+            raise bad('max_in_flight_bytes', 'must be >= 1')
+        if self.queue_size < 1:
+            raise bad('queue_size', 'must be >= 1')
+        if self.at_guard_time < 0 or not 0 < self.poll_interval <= 1.0:
+            raise bad('poll_interval', 'need at_guard_time >= 0 and 0 < poll_interval <= 1')
+        if not self.diagnostics_period > 0:
+            raise bad('diagnostics_period', 'must be > 0')
+
+    def link_options(self) -> LinkOptions:
+        return LinkOptions(
+            max_in_flight_bytes=self.max_in_flight_bytes,
+            reconnect_min=self.reconnect_backoff_min,
+            reconnect_max=self.reconnect_backoff_max,
+            watchdog_timeout=self.watchdog_timeout,
+            max_silence=self.max_silence,
+            at_guard=self.at_guard_time,
+            poll_interval=self.poll_interval,
+            queue_size=self.queue_size,
+        )
+
+
+_PARAMS: tuple[tuple[str, object, str], ...] = (
+    ('robots_file', '', 'robots YAML; empty = config/robots.yaml of the repository'),
+    ('moves_dir', '', 'folder with <kind>/<move>.txt basic moves; empty = share/smart_bt_bridge/moves, '
+                      'then the source tree'),
+    ('watchdog_timeout', 4.0, 's a walking robot may overrun its command\'s expected end before it is stopped; '
+                              '0 = off'),
+    ('max_silence', 0.0, 's without any motion command after which a walking robot is stopped; 0 = off'),
+    ('reconnect_backoff_min', 0.5, 's, first wait before reopening a failed port'),
+    ('reconnect_backoff_max', 5.0, 's, longest wait between reopen attempts (doubling)'),
+    ('max_in_flight_bytes', 32, 'bytes written but not yet carried by the line, at most'),
+    ('queue_size', 4, 'motion commands waiting per robot, at most (newest wins)'),
+    ('at_guard_time', 0.1, 's between the AT-script lines sent on connect'),
+    ('poll_interval', 0.1, 's between reads of the port (notices a closed socket)'),
+    ('diagnostics_period', 1.0, 's between /diagnostics messages'),
+)
+
+
+class BridgeNode(Node):
+    """bt_bridge: plays basic moves on every robot's serial link.
+
+    Parameters (read-only, see docs/bt_bridge.md): robots_file, moves_dir,
+    watchdog_timeout, max_silence, reconnect_backoff_min, reconnect_backoff_max,
+    max_in_flight_bytes, queue_size, at_guard_time, poll_interval, diagnostics_period.
+
+    Subscribes ``/smart/robot_<id>/motion`` (smart_msgs/MotionCommand, reliable, depth 10).
+    Publishes ``/smart/robot_<id>/link`` (smart_msgs/RobotLink, reliable, transient local,
+    depth 1) on every change, and ``/diagnostics`` (one status per link) every
+    ``diagnostics_period``. Raises ConfigError/MoveFileError at construction on a bad
+    robots file, move file or parameter.
+    """
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__('bt_bridge', **kwargs)
+        for name, default, text in _PARAMS:
+            self.declare_parameter(name, default, ParameterDescriptor(description=text, read_only=True))
+        self.add_on_set_parameters_callback(self._parameters_callback)
+        self.config = self._read_config()
+        robots_file = self.config.robots_file or str(default_robots_file())
+        self.robots: RobotsConfig = load_robots(robots_file)
+        self._states: queue.SimpleQueue[LinkState] = queue.SimpleQueue()
+        self._wake = self.create_guard_condition(self._states_callback)
+        self._link_pubs = {}
+        self.links: dict[int, SerialLink] = {}
+        moves_by_kind = {}
+        for robot in self.robots.robots:
+            if robot.kind not in moves_by_kind:
+                moves_by_kind[robot.kind] = (load_moves_for(robot.kind, self.config.moves_dir or None),
+                                             load_description(robot.kind))
+            kind_moves, kind_desc = moves_by_kind[robot.kind]
+            poses = {name: to_servo_poses(mv, robot, kind_desc) for name, mv in kind_moves.items()}
+            clamped = sum(len(p.clamped) for ps in poses.values() for p in ps)
+            if clamped:
+                self.get_logger().warning(f'robot {robot.id}: {clamped} servo targets of its moves clamped '
+                                          f'({robot.description.calibration.last_clamp})')
+            self.links[robot.id] = SerialLink(
+                robot.id, robot.serial_url, robot.baud, robot.protocol, poses,
+                at_script=robot.at_script, options=self.config.link_options(),
+                on_change=self._link_changed, log=self._link_log)
+            self._link_pubs[robot.id] = self.create_publisher(RobotLink, f'/smart/robot_{robot.id}/link', LINK_QOS)
+            self.create_subscription(MotionCommand, f'/smart/robot_{robot.id}/motion',
+                                     lambda msg, rid=robot.id: self.motion_callback(rid, msg), MOTION_QOS)
+        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.create_timer(self.config.diagnostics_period, self.diagnostics_callback)
+        for rid, link in self.links.items():
+            self._publish_link(link.state())
+            link.start()
+            self.get_logger().info(f'robot {rid}: {link.protocol} on {link.url} at {link.baud} baud')
+
+    # ----------------------------------------------------------- config
+    def _read_config(self) -> BridgeConfig:
+        p = {name: self.get_parameter(name).value for name, _d, _t in _PARAMS}
+        cfg = BridgeConfig(
+            robots_file=str(p['robots_file']), moves_dir=str(p['moves_dir']),
+            watchdog_timeout=float(p['watchdog_timeout']), max_silence=float(p['max_silence']),
+            reconnect_backoff_min=float(p['reconnect_backoff_min']),
+            reconnect_backoff_max=float(p['reconnect_backoff_max']),
+            max_in_flight_bytes=int(p['max_in_flight_bytes']), queue_size=int(p['queue_size']),
+            at_guard_time=float(p['at_guard_time']), poll_interval=float(p['poll_interval']),
+            diagnostics_period=float(p['diagnostics_period']))
+        cfg.validate()
+        return cfg
+
+    def _parameters_callback(self, params: list[Parameter]) -> SetParametersResult:
+        names = ', '.join(p.name for p in params)
+        return SetParametersResult(successful=False, reason=f'bt_bridge parameters are read at start ({names})')
+
+    # --------------------------------------------------------- callbacks
+    def motion_callback(self, robot_id: int, msg: MotionCommand) -> None:
+        """A MotionCommand for ``robot_id``: hand it to the robot's link (refused while the link is down)."""
+        if msg.robot_id != robot_id:
+            self.get_logger().warning(f'/smart/robot_{robot_id}/motion: command for robot {msg.robot_id} ignored',
+                                      throttle_duration_sec=5.0)
+            return
+        link = self.links[robot_id]
+        ok, reason = link.submit(Motion(int(msg.primitive), int(msg.steps), int(msg.sequence), time.monotonic()))
+        if not ok:
+            self.get_logger().warning(f'robot {robot_id}: motion {msg.sequence} refused: {reason}',
+                                      throttle_duration_sec=1.0)
+
+    def _link_changed(self, state: LinkState) -> None:
+        """Called from a link thread: hand the state to the executor."""
+        self._states.put(state)
+        self._wake.trigger()
+
+    def _link_log(self, level: str, text: str) -> None:
+        # rclpy caches the severity per call site: one call site per level.
+        if level == 'warn':
+            self.get_logger().warning(text)
+        else:
+            self.get_logger().info(text)
+
+    def _states_callback(self) -> None:
+        latest: dict[int, LinkState] = {}
+        while True:
+            try:
+                s = self._states.get_nowait()
+            except queue.Empty:
+                break
+            prev = latest.get(s.robot_id)
+            # Keep every step boundary and busy edge; collapse pure counter updates.
+            if prev is not None and (prev.steps_done != s.steps_done or prev.busy != s.busy
+                                     or prev.connected != s.connected or prev.sequence != s.sequence):
+                self._publish_link(prev)
+            latest[s.robot_id] = s
+        for s in latest.values():
+            self._publish_link(s)
+
+    def _publish_link(self, s: LinkState) -> None:
+        msg = RobotLink()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.robot_id = s.robot_id
+        msg.connected = s.connected
+        msg.sequence = s.sequence & 0xFFFFFFFF
+        msg.primitive = s.primitive
+        msg.steps_done = min(s.steps_done, 0xFFFF)
+        msg.steps_total = min(s.steps_total, 0xFFFF)
+        msg.busy = s.busy
+        msg.queue_depth = min(s.queue_depth, 0xFFFFFFFF)
+        msg.bytes_sent = s.bytes_sent
+        msg.reconnects = s.reconnects
+        msg.refused = s.refused
+        msg.last_error = s.last_error
+        self._link_pubs[s.robot_id].publish(msg)
+
+    def diagnostics_callback(self) -> None:
+        """One DiagnosticStatus per link."""
+        arr = DiagnosticArray()
+        arr.header.stamp = self.get_clock().now().to_msg()
+        for rid, link in self.links.items():
+            s = link.state()
+            st = DiagnosticStatus()
+            st.name = f'bt_bridge: robot {rid} link'
+            st.hardware_id = link.url
+            if not s.connected:
+                st.level, st.message = DiagnosticStatus.ERROR, f'disconnected: {s.last_error or "not open yet"}'
+            elif s.clamped or s.watchdog_stops:
+                st.level, st.message = DiagnosticStatus.WARN, 'connected (clamped targets or watchdog stops)'
+            else:
+                st.level, st.message = DiagnosticStatus.OK, 'walking' if s.busy else 'connected'
+            values = {
+                'connected': s.connected, 'bytes_sent': s.bytes_sent, 'bytes_received': s.bytes_received,
+                'queue_depth': s.queue_depth, 'reconnects': s.reconnects, 'refused': s.refused,
+                'last_error': s.last_error, 'busy': s.busy, 'sequence': s.sequence, 'steps_done': s.steps_done,
+                'steps_total': s.steps_total, 'preempted': s.preempted, 'superseded': s.superseded,
+                'watchdog_stops': s.watchdog_stops, 'clamped_targets': s.clamped, 'protocol': link.protocol,
+                'baud': link.baud,
+            }
+            st.values = [KeyValue(key=k, value=str(v).lower() if isinstance(v, bool) else str(v))
+                         for k, v in values.items()]
+            arr.status.append(st)
+        self._diag_pub.publish(arr)
+
+    def destroy_node(self) -> None:
+        for link in self.links.values():
+            link.close()
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point of ``bt_bridge``."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = BridgeNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except BridgeError as err:
+        sys.stderr.write(f'bt_bridge: {err}\n')
+        return 1
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
