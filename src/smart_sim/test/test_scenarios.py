@@ -1,0 +1,65 @@
+"""Shipped scenarios and the arena file load; bad files name file, field and reason."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from smart_bt_bridge.robot_config import load_robots
+from smart_sim.exceptions import ScenarioError
+from smart_sim.physics import Box, circle_box
+from smart_sim.scenario import find_scenario, load_arena, load_scenario, scenario_names, scenarios_dir
+
+REPO = Path(__file__).resolve().parents[3]
+
+
+def test_shipped_scenarios_are_there_and_valid():
+    names = scenario_names()
+    for name in ('empty', 'example1', 'example2', 'crossing', 'nine'):
+        assert name in names
+    arena = load_arena(REPO / 'config' / 'arena.yaml')
+    for name in names:
+        sc = load_scenario(name, arena)
+        # start poses are inside the arena and clear of every obstacle
+        for r in sc.robots:
+            assert 0.14 <= r.x <= arena.length - 0.14 and 0.14 <= r.y <= arena.width - 0.14
+            for o in sc.obstacles:
+                box = Box(o.id, o.x, o.y, o.theta, o.size_x, o.size_y)
+                assert circle_box(r.x, r.y, 0.14, box) is None, (name, r, o)
+
+
+def test_nine_has_nine_robots_six_obstacles_and_a_robots_file():
+    sc = load_scenario('nine')
+    assert len(sc.robots) == 9 and len(sc.obstacles) == 6
+    robots = load_robots(scenarios_dir() / 'robots9.yaml')
+    assert [r.id for r in robots.robots] == list(range(1, 10))
+    assert {r.kind for r in robots.robots} == {'robot4l', 'robot3l'}
+
+
+def test_arena_file_values():
+    a = load_arena(REPO / 'config' / 'arena.yaml')
+    assert (a.length, a.width) == (2.0, 1.5)
+    assert a.corner_positions[48] == (2.0, 1.5)
+    assert a.camera_position == (1.0, 0.75, 2.0)
+
+
+@pytest.mark.parametrize('text, field', [
+    ('robots: [{id: 1, x: 5.0, y: 0.5}]', 'robots[0]'),
+    ('robots: [{id: 1, x: 0.5}]', "'y'"),
+    ('obstacles: [{id: 1, x: 1, y: 1, size_x: -1, size_y: 1}]', "'size_x'"),
+    ('obstacles: [{id: 1, x: 1, y: 1, size_x: 1, size_y: 1, movable: maybe}]', 'movable'),
+    ('robots: 3', 'robots'),
+    ('[1, 2', 'YAML'),
+])
+def test_bad_scenarios_are_rejected_with_file_and_field(tmp_path, text, field):
+    p = tmp_path / 'bad.yaml'
+    p.write_text(text)
+    with pytest.raises(ScenarioError) as err:
+        load_scenario(str(p))
+    assert str(p) in str(err.value) and field in str(err.value)
+
+
+def test_unknown_scenario_lists_the_shipped_ones():
+    with pytest.raises(ScenarioError, match='example1'):
+        find_scenario('no_such_scenario')
