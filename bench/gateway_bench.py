@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Benchmark of the legacy TCP gateway: WHERE frames/s with 50 clients, and reply latency.
 
-    source scripts/env.sh && python bench/gateway_bench.py            # ~55 s
+    source scripts/env.sh && python bench/gateway_bench.py            # ~70 s
     python bench/gateway_bench.py --clients 50 --duration 10 --rate 5000
 
 Starts the installed ``gateway`` executable on a free loopback port (private
@@ -13,7 +13,9 @@ generator process (this script with ``--loadgen``). Phases:
    evenly over the clients; latency = send → reply, per frame;
 2. closed loop: every client keeps one WHERE outstanding (send, wait for the
    reply, send again): the sustained maximum;
-3. closed loop with 8 frames outstanding per client (pipelined).
+3. closed loop with 8 frames outstanding per client (pipelined);
+4. isolation: 49 clients at ``--rate`` in total while one client floods from
+   a third process (20,000 frames outstanding at a time); latencies of the 49.
 
 Prints frames/s, latency median / p95 / p99 / max for each phase, and the
 decoder's own speed (frames/s of FrameDecoder.feed, in this process) as a
@@ -56,7 +58,7 @@ class _Client(asyncio.Protocol):
         self.head = 0
         self.buf = b''
         self.transport: asyncio.Transport | None = None
-        self.waiter: asyncio.Future | None = None
+        self.event = asyncio.Event()
         self.bad = 0
 
     def connection_made(self, transport) -> None:
@@ -82,8 +84,7 @@ class _Client(asyncio.Protocol):
             lat.append((sent, now - sent))
             self.head += 1
         self.stats['replies'] += k
-        if self.waiter is not None and not self.waiter.done():
-            self.waiter.set_result(k)
+        self.event.set()
 
 
 async def _loadgen(port: int, clients: int, duration: float, mode: str, rate: float, depth: int) -> dict:
@@ -98,30 +99,28 @@ async def _loadgen(port: int, clients: int, duration: float, mode: str, rate: fl
     t_measure = t_start + warmup
     t_end = t_measure + duration
 
-    if mode == 'open':
-        period = clients / rate  # each client sends one frame every `period` s
-        offsets = [period * i / clients for i in range(clients)]
-        due = [t_start + o for o in offsets]
-        while True:
-            now = time.perf_counter()
-            if now >= t_end:
-                break
-            for i, c in enumerate(conns):
+    async def closed(c: _Client, n: int) -> None:
+        while time.perf_counter() < t_end:
+            target = c.head + n
+            c.send(n)
+            while c.head < target:
+                c.event.clear()
+                await c.event.wait()
+
+    async def open_loop(group: list[_Client]) -> None:
+        period = len(group) / rate  # each client sends one frame every `period` s
+        due = [t_start + period * i / len(group) for i in range(len(group))]
+        while (now := time.perf_counter()) < t_end:
+            for i, c in enumerate(group):
                 while due[i] <= now:
                     c.send()
                     due[i] += period
             await asyncio.sleep(0.001)
-    else:
-        async def run(c: _Client) -> None:
-            while time.perf_counter() < t_end:
-                c.waiter = loop.create_future()
-                c.send(depth)
-                got = 0
-                while got < depth:
-                    got += await c.waiter
-                    c.waiter = loop.create_future()
 
-        await asyncio.gather(*(run(c) for c in conns))
+    if mode == 'open':
+        await open_loop(conns)
+    else:
+        await asyncio.gather(*(closed(c, depth) for c in conns))
     await asyncio.sleep(0.2)  # let the last replies arrive
     # frames sent inside the measured window (after the warm-up), and their latencies
     lat = [x * 1000 for sent, x in stats['latencies'] if t_measure <= sent < t_end]
@@ -130,7 +129,7 @@ async def _loadgen(port: int, clients: int, duration: float, mode: str, rate: fl
     for c in conns:
         c.transport.close()
     return {
-        'mode': mode, 'clients': clients, 'depth': depth, 'target_rate': rate if mode == 'open' else None,
+        'mode': mode, 'clients': clients, 'depth': depth, 'target_rate': rate if mode != 'closed' else None,
         'frames_per_s': len(lat) / duration, 'replies': stats['replies'], 'bad_replies': bad + unanswered,
         'median_ms': statistics.median(lat) if lat else float('nan'),
         'p95_ms': percentile(lat, 0.95), 'p99_ms': percentile(lat, 0.99), 'max_ms': max(lat) if lat else float('nan'),
@@ -236,14 +235,25 @@ def main() -> None:
             if time.monotonic() > deadline:
                 sys.exit('gateway_bench: no /smart/world reached the gateway')
             time.sleep(0.1)
-        phases = [('open', 1, args.rate), ('open', 1, 2 * args.rate), ('closed', 1, 0.0), ('closed', 8, 0.0)]
-        for mode, depth, rate in phases:
+        def loadgen(mode: str, clients: int, depth: int, rate: float) -> subprocess.Popen:
             cmd = [sys.executable, __file__, '--loadgen', '--port', str(port), '--mode', mode, '--depth', str(depth),
-                   '--clients', str(args.clients), '--duration', str(args.duration), '--rate', str(rate)]
-            out = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=args.duration + 60)
-            if out.returncode != 0:
-                sys.exit(f'gateway_bench: load generator failed:\n{out.stderr}')
-            results.append(json.loads(out.stdout.strip().splitlines()[-1]))
+                   '--clients', str(clients), '--duration', str(args.duration), '--rate', str(rate)]
+            return subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+        def result(proc: subprocess.Popen) -> dict:
+            out, err = proc.communicate(timeout=args.duration + 60)
+            if proc.returncode != 0:
+                sys.exit(f'gateway_bench: load generator failed:\n{err}')
+            return json.loads(out.strip().splitlines()[-1])
+
+        for mode, depth, rate in [('open', 1, args.rate), ('open', 1, 2 * args.rate), ('closed', 1, 0.0),
+                                  ('closed', 8, 0.0)]:
+            results.append(result(loadgen(mode, args.clients, depth, rate)))
+        # isolation: one flooding client in its own process beside clients - 1 well-behaved ones
+        flooder = loadgen('closed', 1, 20000, 0.0)
+        others = result(loadgen('open', args.clients - 1, 1, args.rate))
+        others['flood'] = result(flooder)
+        results.append(others)
     finally:
         stop.set()
         if gateway.poll() is None:
@@ -258,10 +268,18 @@ def main() -> None:
           f'{args.duration:.0f} s per phase, load generator in its own process, {os.cpu_count()} CPUs')
     print(f'{"phase":<28} {"frames/s":>10} {"median ms":>10} {"p95 ms":>8} {"p99 ms":>8} {"max ms":>8} {"bad":>5}')
     for r in results:
-        name = (f'open loop @ {r["target_rate"]:.0f}/s' if r['mode'] == 'open'
-                else f'closed loop, {r["depth"]} in flight')
+        if 'flood' in r:
+            name = f'{r["clients"]} @ {r["target_rate"]:.0f}/s + 1 flood'
+        elif r['mode'] == 'open':
+            name = f'open loop @ {r["target_rate"]:.0f}/s'
+        elif r['mode'] == 'closed':
+            name = f'closed loop, {r["depth"]} in flight'
         print(f'{name:<28} {r["frames_per_s"]:>10.0f} {r["median_ms"]:>10.2f} {r["p95_ms"]:>8.2f} '
               f'{r["p99_ms"]:>8.2f} {r["max_ms"]:>8.1f} {r["bad_replies"]:>5}')
+    flood = results[-1]
+    print(f'(last row: the {flood["clients"]} well-behaved clients while one client, from another process, keeps '
+          f'{flood["flood"]["depth"]} frames outstanding and is answered at {flood["flood"]["frames_per_s"]:.0f} '
+          'frames/s)')
     print(f'FrameDecoder.feed alone (this process): {_decoder_speed():,.0f} frames/s')
     open_loop = results[0]
     best = max(r['frames_per_s'] for r in results)

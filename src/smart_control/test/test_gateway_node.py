@@ -366,6 +366,19 @@ def test_installed_gateway_and_smart_legacy_client(graph):
         assert refused.returncode == 1 and 'status 4' in refused.stdout
         bad = cli('x', '1')
         assert bad.returncode == 2 and 'one digit' in bad.stderr
+        # --wait-done: the CLI waits for the notification the gateway relays from /smart/tasks
+        from smart_msgs.msg import TaskState
+
+        tasks = supervisor.node.create_publisher(TaskState, '/smart/tasks', 10)
+        wait_until(lambda: tasks.get_subscription_count() > 0, 10, 'the gateway to subscribe to /smart/tasks')
+        before = supervisor.tasks.get(2)
+        waiting = subprocess.Popen(['smart-legacy', f'127.0.0.1:{port}', '1', '2', '30', '40', '--wait-done', '20'],
+                                   stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        task = wait_until(lambda: supervisor.tasks.get(2) != before and supervisor.tasks.get(2), 10, 'the MOVE_TO')
+        tasks.publish(TaskState(task_id=task, net='goto', robot_ids=[2], state=TaskState.DONE))
+        out, err = waiting.communicate(timeout=30)
+        assert waiting.returncode == 0, (out, err)
+        assert '1 2 , D , 0 %' in out and 'reached its goal' in out
         assert graph.stop('gateway') == 0
     finally:
         supervisor.close()
