@@ -17,3 +17,4 @@ vision:
     footprint_margin: 0.015     # m added to each robot's footprint radius before clearing it
     track_gate: 0.05            # m, largest jump of a tracked obstacle between frames
     track_max_missed: 5         # frames an obstacle track survives unseen
+    map_confirm_frames: 2       # a map cell flips only after this many frames in a row disagree (1 = off)

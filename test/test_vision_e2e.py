@@ -102,6 +102,12 @@ def test_world_matches_ground_truth(graph, ros, tmp_path: Path):
     ros.spin_until(fresh(moved), timeout=20, what='robot 2 and the box at their new places')
     assert latest[-1].obstacles[0].id == first_id
 
+    # A frozen camera (the same frame served again) means no new frames: stale, then fresh again.
+    http_json(f'{base}/faults/camera', {'seconds': 2.0})
+    ros.spin_until(lambda: bool(latest) and latest[-1].stale, timeout=10, what='a stale world while frozen')
+    ros.spin_until(fresh(lambda w: all(r.visible for r in w.robots)), timeout=15,
+                   what='a fresh world after the freeze')
+
     # ... and when the camera stops, the world goes stale but keeps coming.
     graph.stop('camera')
     ros.spin_until(lambda: bool(latest) and latest[-1].stale, timeout=10, what='a stale world after the camera stopped')

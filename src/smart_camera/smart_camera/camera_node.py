@@ -34,6 +34,8 @@ class CameraConfig:
     loop: bool = True
     backoff_initial: float = 0.2
     backoff_max: float = 5.0
+    use_capture_time: bool = True
+    max_clock_offset: float = 1.0
 
 
 def image_message(frame: np.ndarray, stamp_ns: int, frame_id: str) -> Image:
@@ -61,7 +63,14 @@ class CameraNode(Node):
     VideoCapture URL/file; see smart_camera.sources), ``rate`` (frames per second
     for HTTP and folder sources; VideoCapture sources run at their own rate),
     ``frame_id``, ``timeout`` (s, HTTP), ``loop`` (folder replay),
-    ``backoff_initial`` / ``backoff_max`` (s, retry delays of a failing source).
+    ``backoff_initial`` / ``backoff_max`` (s, retry delays of a failing source),
+    ``use_capture_time`` / ``max_clock_offset`` (stamp HTTP frames with the
+    camera's ``X-Capture-Wall-Time`` header when it agrees with our clock).
+
+    The stamp is the capture time: the camera's header when trusted, else the
+    time the request was sent (for VideoCapture and folders: when the read began).
+    An HTTP frame whose ``X-Frame-Index`` equals the previous one is not new
+    (camera slower than ``rate``, or frozen) and is not published.
 
     Publishes ``/smart/camera/image_raw`` (bgr8, sensor-data QoS, depth 1,
     stamp = capture time) and ``/diagnostics`` (once a second: frames, failures,
@@ -87,6 +96,8 @@ class CameraNode(Node):
         self.published = 0
         self.dropped = 0
         self.failures = 0
+        self.repeats = 0
+        self._last_index: int | None = None
         self.consecutive_failures = 0
         self.last_error = ''
         self._last_frame_time = 0.0
@@ -112,6 +123,10 @@ class CameraNode(Node):
             loop=bool(declare('loop', d.loop, 'replay a folder source in a loop')),
             backoff_initial=float(declare('backoff_initial', d.backoff_initial, 'first retry delay, s')),
             backoff_max=float(declare('backoff_max', d.backoff_max, 'largest retry delay, s')),
+            use_capture_time=bool(declare('use_capture_time', d.use_capture_time,
+                                          "stamp with the camera's X-Capture-Wall-Time header when it sends one")),
+            max_clock_offset=float(declare('max_clock_offset', d.max_clock_offset,
+                                           's, largest accepted difference between the camera clock and ours')),
         )
 
     def _on_set_parameters(self, params) -> SetParametersResult:
@@ -148,6 +163,15 @@ class CameraNode(Node):
                 backoff = min(backoff * 2.0, self.config.backoff_max)
                 next_time = time.monotonic()
                 continue
+            if self.source.frame_index is not None and self.source.frame_index == self._last_index:
+                self.repeats += 1  # the camera has no new frame (or is frozen): nothing new to publish
+                continue
+            self._last_index = self.source.frame_index
+            # Trust the camera's own clock only when it agrees with ours (same host, or synced).
+            capture = self.source.capture_ns
+            if (self.config.use_capture_time and capture is not None
+                    and abs(capture - stamp_ns) < self.config.max_clock_offset * 1e9):
+                stamp_ns = capture
             if self.consecutive_failures:
                 self.get_logger().info(f'{self.source.describe()}: frames again after {self.consecutive_failures} '
                                        'failures')
@@ -189,6 +213,7 @@ class CameraNode(Node):
             KeyValue(key='frames', value=str(self.frames)),
             KeyValue(key='published', value=str(self.published)),
             KeyValue(key='dropped', value=str(self.dropped)),
+            KeyValue(key='repeated_frames_skipped', value=str(self.repeats)),
             KeyValue(key='failures', value=str(self.failures)),
             KeyValue(key='last_error', value=self.last_error),
         ]

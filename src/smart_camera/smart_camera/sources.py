@@ -39,6 +39,10 @@ class FrameSource(ABC):
 
     def __init__(self, spec: str) -> None:
         self.spec = spec
+        # Set by sources that know them, after each read: the camera's own capture
+        # time (UNIX ns) and frame counter. None = unknown.
+        self.capture_ns: int | None = None
+        self.frame_index: int | None = None
 
     @abstractmethod
     def read(self) -> np.ndarray:
@@ -106,8 +110,24 @@ class HttpSnapshotSource(FrameSource):
                 raise SourceReadError(f'GET {self.spec}: {type(err).__name__}: {err}') from err
             if resp.status != 200:
                 raise SourceReadError(f'GET {self.spec}: HTTP {resp.status} {resp.reason}')
+            self.capture_ns, self.frame_index = self._frame_headers(resp)
             return decode_image(body, f'GET {self.spec}')
         raise SourceReadError(f'GET {self.spec}: connection closed by the server')  # pragma: no cover
+
+    @staticmethod
+    def _frame_headers(resp: http.client.HTTPResponse) -> tuple[int | None, int | None]:
+        """``X-Capture-Wall-Time`` (UNIX s) and ``X-Frame-Index`` of the response, when the camera sends them."""
+        capture = index = None
+        try:
+            value = resp.getheader('X-Capture-Wall-Time')
+            if value is not None:
+                capture = int(float(value) * 1e9)
+            value = resp.getheader('X-Frame-Index')
+            if value is not None:
+                index = int(value)
+        except ValueError:
+            return None, None
+        return capture, index
 
     def close(self) -> None:
         if self._conn is not None:

@@ -32,6 +32,8 @@ class SnapshotServer:
     def __init__(self) -> None:
         self.count = 0
         self.fail = False
+        self.frozen = False
+        self.capture_time: float | None = None
         outer = self
 
         class Handler(BaseHTTPRequestHandler):
@@ -43,12 +45,16 @@ class SnapshotServer:
                     self.send_header('Content-Length', '0')
                     self.end_headers()
                     return
-                outer.count += 1
+                if not outer.frozen:
+                    outer.count += 1
                 _ok, data = cv2.imencode('.bmp', frame(outer.count % 256))
                 body = data.tobytes()
                 self.send_response(200)
                 self.send_header('Content-Type', 'image/bmp')
                 self.send_header('Content-Length', str(len(body)))
+                self.send_header('X-Frame-Index', str(outer.count))
+                if outer.capture_time is not None:
+                    self.send_header('X-Capture-Wall-Time', f'{outer.capture_time:.6f}')
                 self.end_headers()
                 self.wfile.write(body)
 
@@ -104,12 +110,29 @@ def test_http_source_reads_and_reports_failure(server):
     src = HttpSnapshotSource(server.url)
     a, b = src.read(), src.read()
     assert a.shape == (48, 64, 3) and int(b[0, 0, 0]) == int(a[0, 0, 0]) + 1
+    assert src.frame_index == server.count and src.capture_ns is None
     server.fail = True
     with pytest.raises(SourceReadError, match='503'):
         src.read()
     dead = HttpSnapshotSource('http://127.0.0.1:9/none.bmp', timeout=0.5)
     with pytest.raises(SourceReadError, match='GET'):
         dead.read()
+
+
+def test_video_file_source(tmp_path):
+    path = tmp_path / 'clip.avi'
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*'MJPG'), 10, (64, 48))
+    if not writer.isOpened():
+        pytest.skip('this OpenCV build cannot write MJPG AVI files')
+    for i in range(5):
+        writer.write(frame(40 * i))
+    writer.release()
+    src = make_source(str(path))
+    assert isinstance(src, VideoCaptureSource)
+    got = [int(src.read()[10, 10, 0]) for _ in range(5)]
+    assert all(abs(g - 40 * i) < 12 for i, g in enumerate(got)), got
+    with pytest.raises(SourceReadError, match='no frame'):
+        src.read()
 
 
 def test_image_message_is_fast_and_exact():
@@ -148,6 +171,19 @@ def test_camera_node_publishes_retries_and_diagnoses(ros, server):
     server.fail = False
     n = len(images)
     ros.spin_until(lambda: len(images) > n + 2, timeout=10, what='images again after the source recovered')
+    # A frozen camera (same X-Frame-Index) publishes nothing new.
+    server.frozen = True
+    ros.spin_until(lambda: node.repeats > 5, timeout=10, what='repeated frames skipped')
+    n = len(images)
+    repeats = node.repeats
+    ros.spin_until(lambda: node.repeats > repeats + 10, timeout=10, what='more repeated frames')
+    assert len(images) <= n + 1  # at most the one already in flight
+    # The camera's capture time header is used when it agrees with our clock.
+    server.capture_time = time.time() - 0.25
+    server.frozen = False
+    ros.spin_until(lambda: len(images) > n + 2, timeout=10, what='images after the freeze')
+    last = images[-1].header.stamp
+    assert abs(last.sec + last.nanosec * 1e-9 - server.capture_time) < 1e-3
 
 
 def test_camera_node_rejects_bad_source(ros):

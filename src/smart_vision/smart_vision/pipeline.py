@@ -29,6 +29,7 @@ class VisionConfig:
     track_max_missed: int = 5
     footprint_memory: float = 2.0  # a robot not seen for this long no longer clears its footprint
     calibration_max_rms: float = 0.01
+    map_confirm_frames: int = 2  # a grid cell changes only after this many frames in a row disagree with it
 
 
 @dataclass
@@ -87,6 +88,8 @@ class VisionPipeline:
         self.calibration: Calibration | None = None
         self.segmenter: GridSegmenter | None = None
         self._last_grid: np.ndarray | None = None
+        self._stable: np.ndarray | None = None
+        self._disagree: np.ndarray | None = None
         self.unknown_count = 0
         self.duplicate_count = 0
         self._auto_pending = False
@@ -101,6 +104,7 @@ class VisionPipeline:
         self.calibration = calibration
         self.segmenter = GridSegmenter(self.arena, calibration, self.config.segmentation)
         self._last_grid = None
+        self._stable = None
 
     def request_auto_calibration(self) -> None:
         """Recalibrate from the corner markers seen in the coming full scans (keeps the current one meanwhile)."""
@@ -179,7 +183,7 @@ class VisionPipeline:
                 for o in self.robots
                 if o.last_seen is not None and (o.visible or stamp - o.last_seen <= self.config.footprint_memory)
             ]
-            occupied = self.segmenter.segment(image, footprints)
+            occupied = self._confirm(self.segmenter.segment(image, footprints))
             t4 = time.perf_counter()
             blobs, grid = find_blobs(occupied, self.arena.cell, self.segmenter.min_area_cells())
             tracks = self.tracker.update(blobs)
@@ -209,6 +213,20 @@ class VisionPipeline:
             timings=timings,
             calibration_event=event,
         )
+
+    def _confirm(self, raw: np.ndarray) -> np.ndarray:
+        """Temporal hysteresis: a cell flips after ``map_confirm_frames`` frames in a row disagree with it."""
+        n = self.config.map_confirm_frames
+        if n <= 1 or self._stable is None or self._stable.shape != raw.shape:
+            self._stable = raw.copy()
+            self._disagree = np.zeros(raw.shape, np.uint8)
+            return self._stable.copy()
+        differ = raw != self._stable
+        self._disagree = np.where(differ, np.minimum(self._disagree + 1, 255), 0).astype(np.uint8)
+        flip = self._disagree >= n
+        self._stable[flip] = raw[flip]
+        self._disagree[flip] = 0
+        return self._stable.copy()
 
 
 def wrap_angle(a: float) -> float:

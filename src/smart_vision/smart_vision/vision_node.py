@@ -73,6 +73,7 @@ class VisionNodeConfig:
     footprint_margin: float = 0.015
     track_gate: float = 0.05
     track_max_missed: int = 5
+    map_confirm_frames: int = 2
 
 
 PARAMS: dict[str, str] = {
@@ -92,6 +93,7 @@ PARAMS: dict[str, str] = {
     'footprint_margin': 'm added to each robot footprint radius before it is cleared from the map',
     'track_gate': 'm, largest centre jump of a tracked obstacle between frames (at least half its size)',
     'track_max_missed': 'frames an obstacle track survives without a blob',
+    'map_confirm_frames': 'a map cell changes only after this many frames in a row disagree (1 = no filter)',
 }
 
 
@@ -101,7 +103,8 @@ class VisionNode(Node):
     Parameters: see ``PARAMS`` (robots_file, arena_file, calibration_file,
     intrinsics_file, dictionary, stale_after, full_scan_every,
     segmentation_mode, dark_ratio, background_window, hsv_lower, hsv_upper,
-    min_obstacle_area, footprint_margin, track_gate, track_max_missed).
+    min_obstacle_area, footprint_margin, track_gate, track_max_missed,
+    map_confirm_frames).
 
     Subscribes ``/smart/camera/image_raw`` (sensor-data QoS, depth 1: only the
     newest frame is ever processed). Publishes ``/smart/world``
@@ -130,7 +133,8 @@ class VisionNode(Node):
         self.pipeline = VisionPipeline(
             self.arena, self.robots,
             VisionConfig(dictionary=cfg.dictionary, full_scan_every=cfg.full_scan_every, segmentation=seg,
-                         track_gate=cfg.track_gate, track_max_missed=cfg.track_max_missed),
+                         track_gate=cfg.track_gate, track_max_missed=cfg.track_max_missed,
+                         map_confirm_frames=cfg.map_confirm_frames),
             intrinsics=intrinsics,
         )
         self._saved_calibration: Calibration | None = None

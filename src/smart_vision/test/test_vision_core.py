@@ -271,3 +271,18 @@ def test_automatic_calibration_accumulates_corner_markers(arena):
     assert second.calibrated and 'calibrated' in second.calibration_event
     assert second.robots[0].visible
     assert calibrate is not None
+
+
+def test_map_hysteresis_needs_two_frames_to_change(arena):
+    empty = Renderer(Scene()).render()
+    boxed = Renderer(Scene(obstacles=[SceneObstacle(1.0, 0.7, 0.0, 0.2, 0.1)])).render()
+    pipeline = VisionPipeline(arena, [], VisionConfig(map_confirm_frames=2))
+    pipeline.calibrate_image(empty)
+    assert pipeline.process(empty, 0.0).grid.sum() == 0
+    one = pipeline.process(boxed, 0.1)
+    assert one.grid.sum() == 0 and not one.grid_changed  # a single frame is not enough
+    two = pipeline.process(boxed, 0.2)
+    assert two.grid.sum() > 150 and two.grid_changed and len(two.obstacles) == 1
+    blip = pipeline.process(empty, 0.3)
+    assert blip.grid.sum() == two.grid.sum()  # one empty frame does not clear it
+    assert pipeline.process(boxed, 0.4).grid.sum() == two.grid.sum()
