@@ -6,7 +6,7 @@ bt_bridge:
     watchdog_timeout: 4.0        # s a walking robot may run past its command's expected end (0 = off)
     max_silence: 0.0             # s without a motion command before a walking robot is stopped (0 = off)
     reconnect_backoff_min: 0.5   # s, first wait before reopening a vanished port
-    reconnect_backoff_max: 5.0   # s, longest wait (the wait doubles after each failure)
+    reconnect_backoff_max: 2.0   # s, longest wait (the wait doubles after each failure)
     max_in_flight_bytes: 32      # bytes written but not yet on the wire, at most (9600 baud: 33 ms)
     queue_size: 4                # motion commands waiting per robot (the newest wins)
     at_guard_time: 0.1           # s between AT-script lines sent on connect

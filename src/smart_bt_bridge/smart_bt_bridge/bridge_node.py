@@ -89,7 +89,7 @@ _PARAMS: tuple[tuple[str, object, str], ...] = (
                               '0 = off'),
     ('max_silence', 0.0, 's without any motion command after which a walking robot is stopped; 0 = off'),
     ('reconnect_backoff_min', 0.5, 's, first wait before reopening a failed port'),
-    ('reconnect_backoff_max', 5.0, 's, longest wait between reopen attempts (doubling)'),
+    ('reconnect_backoff_max', 2.0, 's, longest wait between reopen attempts (doubling)'),
     ('max_in_flight_bytes', 32, 'bytes written but not yet carried by the line, at most'),
     ('queue_size', 4, 'motion commands waiting per robot, at most (newest wins)'),
     ('at_guard_time', 0.1, 's between the AT-script lines sent on connect'),

@@ -70,7 +70,7 @@ class LinkOptions:
 
     max_in_flight_bytes: int = 32
     reconnect_min: float = 0.5
-    reconnect_max: float = 5.0
+    reconnect_max: float = 2.0
     watchdog_timeout: float = 4.0
     max_silence: float = 0.0
     at_guard: float = 0.1
@@ -311,8 +311,14 @@ class SerialLink:
                 raise _Preempted
 
     # ------------------------------------------------------------ thread
+    def _backoff_wait(self, seconds: float) -> None:
+        with self._cv:
+            if not self._closing:
+                self._cv.wait(seconds)
+
     def _run(self) -> None:
         backoff = self.options.reconnect_min
+        opened_at = 0.0
         while True:
             with self._cv:
                 if self._closing:
@@ -320,18 +326,18 @@ class SerialLink:
             if self._port is None:
                 try:
                     self._open()
-                    backoff = self.options.reconnect_min
+                    opened_at = self._clock()
                 except _LinkDown as err:
                     if self._closing:
                         return
                     self._link_lost(err)
+                    self._backoff_wait(backoff)
+                    backoff = min(backoff * 2.0, self.options.reconnect_max)
                     continue
                 except Exception as err:  # any open failure means "retry later"
                     self._update(connected=False, last_error=f'{type(err).__name__}: {err}')
                     self._log('warn', f'robot {self.robot_id}: cannot open {self.url}: {err}; retry in {backoff:.1f} s')
-                    with self._cv:
-                        if not self._closing:
-                            self._cv.wait(backoff)
+                    self._backoff_wait(backoff)
                     backoff = min(backoff * 2.0, self.options.reconnect_max)
                     continue
             try:
@@ -342,6 +348,12 @@ class SerialLink:
                 if self._closing:
                     return
                 self._link_lost(err)
+                # A link that was up for a while starts the backoff afresh; one that fails right
+                # after opening keeps backing off (no busy loop on a port that opens but fails).
+                if self._clock() - opened_at >= 2.0 * self.options.reconnect_max:
+                    backoff = self.options.reconnect_min
+                self._backoff_wait(backoff)
+                backoff = min(backoff * 2.0, self.options.reconnect_max)
 
     def _next_motion(self) -> Motion | None:
         with self._cv:
