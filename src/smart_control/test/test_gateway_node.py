@@ -265,22 +265,24 @@ def test_move_to_notification_goes_to_the_client_that_sent_it(gateway):
         s.close()
 
 
-def test_supervisor_missing_or_slow_is_status_5_and_others_go_on(gateway):
+def test_missing_supervisor_service_is_status_5(gateway):
     g = gateway(services=('move_to',), service_timeout=0.5)
     sock = g.connect()
     assert g.ask(sock, encode_request(2, 1)) == [b'21,5,0%']  # no /smart/stop at all
     assert g.ask(sock, encode_request(3, 1, 1, 0)) == [b'31,5,0%']
+    assert g.ask(sock, encode_request(1, 1, 1, 1)) == [b'11,0,0%']  # the one that is there still works
+    sock.close()
 
 
 def test_slow_supervisor_times_out(gateway):
     g = gateway(service_timeout=0.5)
-    g.supervisor.stop_delay = 2.0
+    g.supervisor.stop_delay = 3.0
     slow, other = g.connect(), g.connect()
     slow.sendall(encode_request(2, 1) + encode_request(7, 1))
     t0 = time.monotonic()
     assert g.ask(other, encode_request(7, 2)) == [b'72,\xff,\xff%']  # not held up by the slow call
     assert read_replies(slow, 2) == [b'21,5,0%', b'71,\xff,\xff%']  # in order, after the timeout
-    assert 0.4 < time.monotonic() - t0 < 2.0
+    assert 0.4 < time.monotonic() - t0 < 2.5  # the real answer would take 3 s
     slow.close()
     other.close()
 
