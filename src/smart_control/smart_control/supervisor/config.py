@@ -39,6 +39,7 @@ class SupervisorConfig:
     back_off_distance: float = 0.08  # helper walks backwards this far after the push
     system_publish_period: float = 0.5  # s between TaskStates of the example1 system case
     plan_timeout: float = 5.0  # s for the planner to answer
+    plan_speed: float = 0.05  # m/s the planner's timed waypoints assume (its robot_speed)
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -46,7 +47,7 @@ class SupervisorConfig:
             if isinstance(v, float) and not math.isfinite(v):
                 raise ConfigurationError(f'{f.name}: must be finite, got {v!r}')
         for name in ('arrival_tolerance', 'step_timeout', 'world_timeout', 'pause_timeout', 'safety_distance',
-                     'replan_interval', 'plan_timeout'):
+                     'replan_interval', 'plan_timeout', 'plan_speed'):
             if getattr(self, name) <= 0.0:
                 raise ConfigurationError(f'{name}: must be > 0, got {getattr(self, name)!r}')
         if self.steps_per_decision < 1 or self.max_forward_steps < 1:

@@ -216,12 +216,14 @@ class GotoTask(Task):
             if d.verdict is not Verdict.PASSED:
                 return d
             self.index += 1
-            # Space-time coordination: the planner's time for the next waypoint, if any, is not before now.
-            nxt = self.path[self.index][2]
-            if nxt > now + 0.5:
-                self._hold_until = nxt - 0.5
-                self.case.set_state(CaseState.RUNNING, f'waiting at a waypoint until t={nxt:.1f} (planner)')
-                return None
+            # Space-time coordination: the planner's time at the next waypoint (0 = none) says when to leave.
+            nx, ny, t_next = self.path[self.index]
+            if t_next > 0.0:
+                leave = t_next - math.hypot(nx - tx, ny - ty) / self.sup.config.plan_speed
+                if leave > now + 0.5:
+                    self._hold_until = leave
+                    self.case.set_state(CaseState.RUNNING, f'waiting at a waypoint for {leave - now:.1f} s (planner)')
+                    return None
 
     def _decision_is(self, verdict: Verdict) -> bool:
         d = self._decision()

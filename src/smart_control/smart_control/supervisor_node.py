@@ -1,0 +1,372 @@
+"""ROS 2 shell of the supervisor: world, links and requests in; motion, paths and task states out."""
+
+from __future__ import annotations
+
+from dataclasses import fields, replace
+import math
+import os
+from pathlib import Path
+import time
+
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Path as PathMsg
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+import rclpy
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.task import Future
+import yaml
+
+from smart_bt_bridge.exceptions import ConfigError as BridgeConfigError
+from smart_bt_bridge.robot_config import load_robots
+from smart_control.supervisor.config import SupervisorConfig, specs_from_robots_config
+from smart_control.supervisor.core import Reply, Supervisor, default_nets_dir, load_nets
+from smart_control.supervisor.exceptions import ConfigurationError, SupervisorError
+from smart_control.supervisor.model import (
+    LinkState,
+    Motion,
+    ObstacleView,
+    PlanResult,
+    Pose,
+    RobotView,
+    TaskStateData,
+    World,
+)
+from smart_msgs.msg import MotionCommand, RobotLink, TaskState, WorldState
+from smart_msgs.srv import FreeRide, MoveTo, PlanPath, RunTask, Stop
+
+FRAME = 'arena'
+
+#: Node-only parameters (the rest are the fields of SupervisorConfig).
+NODE_PARAMS: dict[str, tuple[object, str]] = {
+    'robots_file': ('', 'robots YAML (ids, kinds); empty = config/robots.yaml of the repository or share/'),
+    'arena_file': ('', 'arena YAML (length, width): goals outside are refused; empty = config/arena.yaml'),
+    'nets_dir': ('', 'folder of the task nets (*.pnml); empty = share/smart_control/nets'),
+    'timer_period': (0.1, 's between timeout checks'),
+    'latency_log_every': (50, 'log the decision latency median/p95 every this many decisions (0 = only at exit)'),
+}
+CONFIG_DOC: dict[str, str] = {
+    'arrival_tolerance': 'm, the final waypoint is reached within this distance',
+    'waypoint_tolerance': 'm, intermediate waypoints are passed within this; 0 = max(arrival, step length)',
+    'heading_slack': 'rad, heading tolerance = turn angle per step / 2 + this',
+    'steps_per_decision': 'gait cycles per walking decision',
+    'max_forward_steps': 'up to this many forward cycles in one command when far and aligned (1 = every step)',
+    'step_timeout': 's beyond cycle time x steps for the bridge to report a move done',
+    'world_timeout': 's without a WorldState that count as "world stale"',
+    'invisible_grace': 's a robot may be unseen before its case pauses ("robot not visible")',
+    'pause_timeout': 's a paused case waits before it fails with the reason',
+    'safety_distance': 'm, robot centres are never brought closer than this by a step',
+    'collision_margin': 'm, a collision case starts at safety_distance + this',
+    'release_margin': 'm, the pair is re-armed (and the waiting robot released) beyond safety_distance + this',
+    'replan_interval': 's between replans of a blocked case',
+    'plan_retries': 'failed replans of a running case before it fails with "no path"',
+    'retry_delay': 's between those replans',
+    'blocked_lookahead': 'm of the remaining path checked for new obstacles',
+    'blocked_clearance': 'm, the path is blocked when it passes closer than this to an obstacle',
+    'goal_obstacle_margin': 'm, a goal this close to an obstacle is refused; < 0 = the robot footprint radius',
+    'clear_path_margin': "m, clear_path: corridor half width = A's radius + this; the obstacle clears it by this",
+    'clear_path_clearance': "m, clear_path: the helper's gap behind the obstacle before pushing",
+    'back_off_distance': 'm, clear_path: the helper walks backwards this far after the push',
+    'system_publish_period': 's between TaskStates of the example1 system case',
+    'plan_timeout': 's for /smart/plan_path to answer',
+    'plan_speed': "m/s the planner's timed waypoints assume (the planner's robot_speed)",
+}
+_CONFIG_FIELDS = [f.name for f in fields(SupervisorConfig)]
+
+
+def _repo_file(name: str) -> str:
+    """``config/<name>`` of the repository, else of share/smart_control (installed), else the bare name."""
+    env = os.environ.get('SMART_ROOT')
+    roots = [Path(env)] if env else []
+    roots += list(Path(__file__).resolve().parents)
+    for root in roots:
+        if (root / 'config' / name).is_file() and (root / 'src').is_dir():
+            return str(root / 'config' / name)
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        p = Path(get_package_share_directory('smart_control')) / 'config' / name
+        if p.is_file():
+            return str(p)
+    except Exception:  # not installed: fall through
+        pass
+    return name
+
+
+def _arena_size(arena_file: str) -> tuple[float, float]:
+    try:
+        doc = yaml.safe_load(Path(arena_file).read_text())
+        return float(doc['arena']['length']), float(doc['arena']['width'])
+    except (OSError, yaml.YAMLError, KeyError, TypeError, ValueError) as err:
+        raise ConfigurationError(f'arena_file {arena_file}: needs arena.length and arena.width ({err})') from err
+
+
+def _secs(stamp) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def world_from_msg(msg: WorldState, received: float) -> World:
+    """WorldState → domain World (``received``: monotonic receive time)."""
+    robots = {
+        int(r.id): RobotView(int(r.id), Pose(r.pose.x, r.pose.y, r.pose.theta), bool(r.visible)) for r in msg.robots
+    }
+    obstacles = tuple(
+        ObstacleView(int(o.id), o.pose.x, o.pose.y, o.pose.theta, o.size_x, o.size_y) for o in msg.obstacles
+    )
+    return World(_secs(msg.header.stamp), robots, obstacles, bool(msg.stale), msg.arena_length or 2.0,
+                 msg.arena_width or 1.5, int(msg.frame_number), received)
+
+
+def link_from_msg(msg: RobotLink) -> LinkState:
+    return LinkState(int(msg.robot_id), bool(msg.connected), int(msg.sequence), int(msg.primitive),
+                     int(msg.steps_done), int(msg.steps_total), bool(msg.busy), _secs(msg.header.stamp))
+
+
+class SupervisorNode(Node):
+    """The supervisor: task cases in workflow Petri nets, closed-loop walking, safety and collisions.
+
+    Parameters: ``robots_file``, ``arena_file``, ``nets_dir``, ``timer_period``,
+    ``latency_log_every`` and every field of
+    :class:`smart_control.supervisor.config.SupervisorConfig` (see
+    ``CONFIG_DOC``; those can be changed at run time).
+
+    Subscribes ``/smart/world`` (WorldState, reliable depth 1) and
+    ``/smart/robot_<id>/link`` (RobotLink, reliable transient local depth 1)
+    for every robot of the robots YAML. Publishes
+    ``/smart/robot_<id>/motion`` (MotionCommand, reliable depth 10; header.stamp
+    = decision time), ``/smart/robot_<id>/path`` (nav_msgs/Path, transient
+    local) and ``/smart/tasks`` (TaskState, reliable depth 10). Serves
+    ``/smart/move_to``, ``/smart/stop``, ``/smart/free_ride``,
+    ``/smart/run_task``; calls ``/smart/plan_path`` asynchronously.
+    """
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__('supervisor', **kwargs)
+        values = {}
+        for name, (default, text) in NODE_PARAMS.items():
+            values[name] = self.declare_parameter(name, default, ParameterDescriptor(description=text)).value
+        d = SupervisorConfig()
+        cfg_values = {}
+        for name in _CONFIG_FIELDS:
+            cfg_values[name] = self.declare_parameter(
+                name, getattr(d, name), ParameterDescriptor(description=CONFIG_DOC.get(name, name))
+            ).value
+        config = SupervisorConfig(**cfg_values)
+        robots_file = values['robots_file'] or _repo_file('robots.yaml')
+        arena_file = values['arena_file'] or _repo_file('arena.yaml')
+        robots = specs_from_robots_config(load_robots(robots_file))
+        nets = load_nets(values['nets_dir'] or default_nets_dir())
+        self._latency_every = int(values['latency_log_every'])
+        self._reentrant = ReentrantCallbackGroup()
+
+        motion_qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self._motion_pubs = {rid: self.create_publisher(MotionCommand, f'/smart/robot_{rid}/motion', motion_qos)
+                             for rid in robots}
+        self._path_pubs = {rid: self.create_publisher(PathMsg, f'/smart/robot_{rid}/path', latched) for rid in robots}
+        self._task_pub = self.create_publisher(TaskState, '/smart/tasks', QoSProfile(
+            depth=10, reliability=ReliabilityPolicy.RELIABLE))
+        self._plan_client = self.create_client(PlanPath, '/smart/plan_path', callback_group=self._reentrant)
+        self._plans: dict[int, tuple[float, object]] = {}  # id → (deadline, callback)
+        self._plan_ids = 0
+
+        self.sup = Supervisor(config, robots, nets, self, _arena_size(arena_file))
+        self.create_subscription(WorldState, '/smart/world', self._world_callback,
+                                 QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE))
+        for rid in robots:
+            self.create_subscription(RobotLink, f'/smart/robot_{rid}/link', self._link_callback, latched)
+        self.create_service(MoveTo, '/smart/move_to', self._move_to_callback, callback_group=self._reentrant)
+        self.create_service(Stop, '/smart/stop', self._stop_callback)
+        self.create_service(FreeRide, '/smart/free_ride', self._free_ride_callback)
+        self.create_service(RunTask, '/smart/run_task', self._run_task_callback)
+        self.create_timer(float(values['timer_period']), self._timer_callback)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.get_logger().info(
+            f'supervisor ready: robots {sorted(robots)} from {robots_file}; nets {", ".join(sorted(nets))} '
+            f'(all sound)')
+
+    # ------------------------------------------------------------ parameters
+    def _on_set_parameters(self, params) -> SetParametersResult:
+        changes = {p.name: p.value for p in params if p.name in _CONFIG_FIELDS}
+        if any(p.name in NODE_PARAMS for p in params):
+            return SetParametersResult(successful=False, reason='file parameters are read once at start')
+        if not changes:
+            return SetParametersResult(successful=True)
+        try:
+            new = replace(self.sup.config, **changes)
+        except (ConfigurationError, TypeError) as err:
+            return SetParametersResult(successful=False, reason=str(err))
+        self.sup.config = new
+        return SetParametersResult(successful=True)
+
+    # ------------------------------------------------------------ ports
+    def now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def publish_motion(self, m: Motion) -> None:
+        pub = self._motion_pubs.get(m.robot_id)
+        if pub is None:  # never for a robot outside the robots YAML
+            return
+        msg = MotionCommand()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.header.frame_id = ''
+        msg.robot_id = m.robot_id
+        msg.primitive = int(m.primitive)
+        msg.steps = int(m.steps)
+        msg.sequence = int(m.sequence)
+        pub.publish(msg)
+        if m.world_received:
+            n = len(self.sup.latencies) + 1
+            if self._latency_every and n % self._latency_every == 0:
+                self._log_latency()
+
+    def publish_path(self, robot_id: int, points: list[tuple[float, float]]) -> None:
+        pub = self._path_pubs.get(robot_id)
+        if pub is None:
+            return
+        msg = PathMsg()
+        msg.header.frame_id = FRAME
+        msg.header.stamp = self.get_clock().now().to_msg()
+        for k, (x, y) in enumerate(points):
+            ps = PoseStamped()
+            ps.header.frame_id = FRAME
+            ps.pose.position.x, ps.pose.position.y = float(x), float(y)
+            if k + 1 < len(points):
+                h = math.atan2(points[k + 1][1] - y, points[k + 1][0] - x)
+                ps.pose.orientation.z, ps.pose.orientation.w = math.sin(h / 2), math.cos(h / 2)
+            else:
+                ps.pose.orientation.w = 1.0
+            msg.poses.append(ps)
+        pub.publish(msg)
+
+    def publish_task(self, s: TaskStateData) -> None:
+        msg = TaskState()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.task_id = s.task_id
+        msg.net = s.net
+        msg.robot_ids = [int(r) for r in s.robot_ids]
+        msg.places = list(s.marking)
+        msg.tokens = [int(v) for v in s.marking.values()]
+        msg.last_transition = s.last_transition
+        msg.state = int(s.state)
+        msg.message = s.message
+        self._task_pub.publish(msg)
+        if s.state >= 2 and s.task_id != 'system':
+            self.get_logger().info(f'{s.task_id} ({s.net}) {("DONE", "FAILED", "CANCELLED")[s.state - 2]}: '
+                                   f'{s.message}')
+
+    def request_plan(self, robot_id: int, goal: tuple[float, float], callback) -> None:
+        if not self._plan_client.service_is_ready():
+            callback(PlanResult(False, 'planner not available (/smart/plan_path)'))
+            return
+        req = PlanPath.Request()
+        req.robot_id = robot_id
+        req.use_start = False
+        req.goal.x, req.goal.y = float(goal[0]), float(goal[1])
+        self._plan_ids += 1
+        pid = self._plan_ids
+        self._plans[pid] = (time.monotonic() + self.sup.config.plan_timeout, callback)
+        future = self._plan_client.call_async(req)
+        future.add_done_callback(lambda f: self._plan_done(pid, f))
+
+    def _plan_done(self, pid: int, future) -> None:
+        entry = self._plans.pop(pid, None)
+        if entry is None:
+            return  # timed out already
+        _deadline, callback = entry
+        try:
+            resp = future.result()
+        except Exception as err:  # the service call failed (server gone)
+            callback(PlanResult(False, f'planner call failed: {err}'))
+            return
+        if resp is None:
+            callback(PlanResult(False, 'planner call failed'))
+            return
+        wps = tuple((p.pose.position.x, p.pose.position.y, _secs(p.header.stamp)) for p in resp.path.poses)
+        callback(PlanResult(bool(resp.success), resp.message, wps, float(resp.length)))
+
+    # ------------------------------------------------------------ callbacks
+    def _world_callback(self, msg: WorldState) -> None:
+        self.sup.on_world(world_from_msg(msg, time.monotonic()))
+
+    def _link_callback(self, msg: RobotLink) -> None:
+        self.sup.on_link(link_from_msg(msg))
+
+    def _timer_callback(self) -> None:
+        now = time.monotonic()
+        for pid, (deadline, callback) in list(self._plans.items()):
+            if now > deadline:
+                del self._plans[pid]
+                callback(PlanResult(False, f'planner did not answer within {self.sup.config.plan_timeout:.0f} s'))
+        self.sup.on_timer()
+
+    async def _move_to_callback(self, request: MoveTo.Request, response: MoveTo.Response) -> MoveTo.Response:
+        future: Future = Future()
+        self.sup.move_to(int(request.robot_id), float(request.x), float(request.y), future.set_result)
+        reply: Reply = await future
+        response.accepted, response.message, response.task_id = reply.accepted, reply.message, reply.task_id
+        self._log_reply('move_to', reply)
+        return response
+
+    def _stop_callback(self, request: Stop.Request, response: Stop.Response) -> Stop.Response:
+        reply = self.sup.stop(int(request.robot_id))
+        response.ok, response.message = reply.accepted, reply.message
+        return response
+
+    def _free_ride_callback(self, request: FreeRide.Request, response: FreeRide.Response) -> FreeRide.Response:
+        reply = self.sup.free_ride(int(request.robot_id), int(request.primitive), int(request.steps))
+        response.accepted, response.message, response.task_id = reply.accepted, reply.message, reply.task_id
+        self._log_reply('free_ride', reply)
+        return response
+
+    def _run_task_callback(self, request: RunTask.Request, response: RunTask.Response) -> RunTask.Response:
+        reply = self.sup.run_task(request.name, [int(r) for r in request.robot_ids], float(request.x),
+                                  float(request.y))
+        response.accepted, response.message, response.task_id = reply.accepted, reply.message, reply.task_id
+        self._log_reply(f'run_task {request.name}', reply)
+        return response
+
+    def _log_reply(self, what: str, reply: Reply) -> None:
+        if reply.accepted:
+            self.get_logger().info(f'{what}: {reply.task_id}: {reply.message}')
+        else:
+            self.get_logger().warning(f'{what} refused: {reply.message}')
+
+    def _log_latency(self) -> None:
+        n, med, p95 = self.sup.latency_stats()
+        if n:
+            self.get_logger().info(f'decision latency: n={n} median={med * 1000:.2f} ms p95={p95 * 1000:.2f} ms')
+
+    def shutdown(self) -> None:
+        """Stop every robot and end the cases (called before the node is destroyed)."""
+        self._log_latency()
+        self.sup.shutdown()
+
+
+def main(args: list[str] | None = None) -> int:
+    rclpy.init(args=args)
+    try:
+        node = SupervisorNode()
+    except (SupervisorError, BridgeConfigError, OSError) as err:  # each names the file, field and reason
+        rclpy.logging.get_logger('supervisor').fatal(f'cannot start: {err}')
+        rclpy.try_shutdown()
+        return 2
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if rclpy.ok():
+            node.shutdown()
+        else:
+            node._log_latency()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,216 @@
+"""In-process tests of the supervisor node with a fake vision, bridge and planner on the same executor."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Path as PathMsg
+import pytest
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+from smart_control.supervisor.model import Pose, Primitive
+from smart_control.supervisor.walking import GaitParams, apply_step
+from smart_control.supervisor_node import SupervisorNode
+from smart_msgs.msg import MotionCommand, RobotLink, RobotState, TaskState, WorldState
+from smart_msgs.srv import FreeRide, MoveTo, PlanPath, RunTask, Stop
+
+ROOT = Path(__file__).resolve().parents[3]
+GAIT = {1: GaitParams(0.05, 0.35), 2: GaitParams(0.04, 0.30)}
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+class FakeGraph:
+    """Vision (WorldState at 20 Hz), bridge (steps of 0.1 s, RobotLink) and planner (straight line)."""
+
+    def __init__(self, ros) -> None:
+        self.ros = ros
+        n = ros.node
+        self.poses = {1: Pose(0.5, 0.5, 0.0), 2: Pose(0.5, 1.0, 0.0)}
+        self.visible = {1: True, 2: True}
+        self.stale = False
+        self.connected = {1: True, 2: True}
+        self.moves: dict[int, list] = {1: [], 2: []}
+        self.busy: dict[int, tuple[MotionCommand, int, float] | None] = {1: None, 2: None}
+        self.tasks: list[TaskState] = []
+        self.paths: dict[int, PathMsg] = {}
+        self.frame = 0
+        self.world_pub = n.create_publisher(WorldState, '/smart/world', QoSProfile(depth=1))
+        self.link_pubs = {r: n.create_publisher(RobotLink, f'/smart/robot_{r}/link', LATCHED) for r in (1, 2)}
+        for r in (1, 2):
+            n.create_subscription(MotionCommand, f'/smart/robot_{r}/motion', self._motion, 10)
+            n.create_subscription(PathMsg, f'/smart/robot_{r}/path', lambda m, r=r: self.paths.__setitem__(r, m),
+                                  LATCHED)
+        n.create_subscription(TaskState, '/smart/tasks', self.tasks.append, 10)
+        n.create_service(PlanPath, '/smart/plan_path', self._plan)
+        n.create_timer(0.05, self._tick)
+        self.clients = {
+            'move_to': n.create_client(MoveTo, '/smart/move_to'),
+            'stop': n.create_client(Stop, '/smart/stop'),
+            'free_ride': n.create_client(FreeRide, '/smart/free_ride'),
+            'run_task': n.create_client(RunTask, '/smart/run_task'),
+        }
+        for r in (1, 2):
+            self._link(r)
+
+    def now(self) -> float:
+        return self.ros.node.get_clock().now().nanoseconds * 1e-9
+
+    def _link(self, r: int) -> None:
+        msg = RobotLink()
+        msg.header.stamp = self.ros.node.get_clock().now().to_msg()
+        msg.robot_id = r
+        msg.connected = self.connected[r]
+        b = self.busy[r]
+        last = self.moves[r][-1] if self.moves[r] else None
+        msg.sequence = last.sequence if last else 0
+        msg.busy = b is not None
+        msg.primitive = b[0].primitive if b else 0
+        msg.steps_total = b[0].steps if b else (last.steps if last else 0)
+        msg.steps_done = b[1] if b else msg.steps_total
+        self.link_pubs[r].publish(msg)
+
+    def _motion(self, msg: MotionCommand) -> None:
+        r = msg.robot_id
+        self.moves[r].append(msg)
+        if msg.primitive == 0 or msg.steps == 0:
+            self.busy[r] = None
+        else:
+            self.busy[r] = (msg, 0, self.now() + 0.1)
+        self._link(r)
+
+    def _tick(self) -> None:
+        for r in (1, 2):
+            b = self.busy[r]
+            if b is not None and self.now() >= b[2]:
+                msg, done, _ = b
+                self.poses[r] = apply_step(self.poses[r], Primitive(msg.primitive), GAIT[r])
+                done += 1
+                self.busy[r] = None if done >= msg.steps else (msg, done, self.now() + 0.1)
+                self._link(r)
+        self.frame += 1
+        w = WorldState()
+        w.header.stamp = self.ros.node.get_clock().now().to_msg()
+        w.header.frame_id = 'arena'
+        w.stale = self.stale
+        w.arena_length, w.arena_width = 2.0, 1.5
+        w.frame_number = self.frame
+        for r in (1, 2):
+            s = RobotState()
+            s.id = r
+            s.pose.x, s.pose.y, s.pose.theta = self.poses[r].x, self.poses[r].y, self.poses[r].theta
+            s.visible = self.visible[r]
+            w.robots.append(s)
+        self.world_pub.publish(w)
+
+    def _plan(self, req: PlanPath.Request, resp: PlanPath.Response) -> PlanPath.Response:
+        p = self.poses[req.robot_id]
+        if req.goal.y > 1.4:
+            resp.success, resp.message = False, 'goal unreachable (test planner)'
+            return resp
+        resp.success, resp.message = True, 'straight'
+        resp.path.header.frame_id = 'arena'
+        for x, y in ((p.x, p.y), (req.goal.x, req.goal.y)):
+            ps = PoseStamped()
+            ps.pose.position.x, ps.pose.position.y = x, y
+            resp.path.poses.append(ps)
+        resp.length = math.hypot(req.goal.x - p.x, req.goal.y - p.y)
+        return resp
+
+    def call(self, service: str, timeout: float = 5.0, **fields):
+        client = self.clients[service]
+        self.ros.spin_until(client.service_is_ready, 10, f'{service} service')
+        req = client.srv_type.Request()
+        for k, v in fields.items():
+            setattr(req, k, v)
+        fut = client.call_async(req)
+        self.ros.spin_until(fut.done, timeout, f'{service} reply')
+        return fut.result()
+
+    def last_task(self, task_id: str) -> TaskState | None:
+        states = [t for t in self.tasks if t.task_id == task_id]
+        return states[-1] if states else None
+
+
+def _start(ros, **overrides) -> tuple[SupervisorNode, FakeGraph]:
+    params = [Parameter('robots_file', value=str(ROOT / 'config' / 'robots.yaml')),
+              Parameter('arena_file', value=str(ROOT / 'config' / 'arena.yaml')),
+              Parameter('step_timeout', value=3.0)]
+    params += [Parameter(k, value=v) for k, v in overrides.items()]
+    node = SupervisorNode(context=ros.context, parameter_overrides=params)
+    ros.add(node)
+    fake = FakeGraph(ros)
+    ros.spin_until(lambda: node.sup.world is not None and len(node.sup.links) == 2, 10, 'world and links')
+    return node, fake
+
+
+def test_move_to_walks_the_robot_and_publishes_path_tasks_and_latency(ros):
+    node, fake = _start(ros)
+    resp = fake.call('move_to', robot_id=1, x=0.8, y=0.7)
+    assert resp.accepted, resp.message
+    assert resp.task_id.startswith('goto-')
+    ros.spin_until(lambda: 1 in fake.paths and len(fake.paths[1].poses) == 2, 5, 'the path')
+    ros.spin_until(lambda: (t := fake.last_task(resp.task_id)) is not None and t.state == TaskState.DONE, 30,
+                   'arrival')
+    assert fake.poses[1].distance_to(0.8, 0.7) <= 0.03
+    motions = [m for m in fake.moves[1] if m.primitive != MotionCommand.STOP]
+    assert motions and all(m.steps == 1 for m in motions)
+    seqs = [m.sequence for m in fake.moves[1]]
+    assert seqs == sorted(seqs) and len(set(seqs)) == len(seqs)
+    n, med, p95 = node.sup.latency_stats()
+    assert n == len(motions) and 0 <= med <= p95 < 0.5
+    assert fake.last_task(resp.task_id).places == ['o']
+
+
+def test_refusals_are_immediate_and_name_the_reason(ros):
+    node, fake = _start(ros)
+    assert 'unknown robot' in fake.call('move_to', robot_id=7, x=1.0, y=1.0).message
+    assert 'goal outside the arena' in fake.call('move_to', robot_id=1, x=3.0, y=1.0).message
+    r = fake.call('move_to', robot_id=1, x=1.0, y=1.45)
+    assert not r.accepted and r.message.startswith('no path') and r.task_id == ''
+    fake.connected[2] = False
+    fake._link(2)
+    ros.spin_until(lambda: not node.sup.links[2].connected, 5, 'link down seen')
+    assert 'link down' in fake.call('move_to', robot_id=2, x=1.0, y=1.0).message
+    assert 'link down' in fake.call('free_ride', robot_id=2, primitive=1, steps=2).message
+    fake.visible[1] = False
+    ros.spin_until(lambda: node.sup.safety_reason(1) == 'robot not visible', 5, 'robot 1 unseen')
+    assert 'robot not visible' in fake.call('move_to', robot_id=1, x=1.0, y=1.0).message
+    assert not fake.call('stop', robot_id=9).ok
+    assert 'unknown task' in fake.call('run_task', name='dance', robot_ids=[1], x=1.0, y=1.0).message
+    assert not [m for r in (1, 2) for m in fake.moves[r] if m.primitive != MotionCommand.STOP]
+
+
+def test_free_ride_preemption_and_stop(ros):
+    _node, fake = _start(ros)
+    ride = fake.call('free_ride', robot_id=2, primitive=MotionCommand.TURN_LEFT, steps=3)
+    assert ride.accepted
+    ros.spin_until(lambda: (t := fake.last_task(ride.task_id)) is not None and t.state == TaskState.DONE, 10,
+                   'free ride done')
+    assert fake.poses[2].theta == pytest.approx(0.9)
+    go = fake.call('move_to', robot_id=2, x=1.2, y=1.0)
+    ros.spin_until(lambda: len(fake.moves[2]) > 3, 5, 'walking')
+    again = fake.call('move_to', robot_id=2, x=0.3, y=1.2)
+    assert again.accepted
+    ros.spin_until(lambda: fake.last_task(go.task_id).state == TaskState.CANCELLED, 5, 'preempted case')
+    assert 'preempted' in fake.last_task(go.task_id).message
+    stop = fake.call('stop', robot_id=0)
+    assert stop.ok
+    ros.spin_until(lambda: fake.last_task(again.task_id).state == TaskState.CANCELLED, 5, 'stopped case')
+    ros.spin_until(lambda: fake.moves[1] and fake.moves[1][-1].primitive == MotionCommand.STOP, 5, 'STOP robot 1')
+    assert fake.moves[2][-1].primitive == MotionCommand.STOP
+
+
+def test_stale_world_pauses_and_resumes(ros):
+    _node, fake = _start(ros)
+    go = fake.call('move_to', robot_id=1, x=1.1, y=0.5)
+    ros.spin_until(lambda: len(fake.moves[1]) >= 3, 5, 'walking')
+    fake.stale = True
+    ros.spin_until(lambda: fake.last_task(go.task_id).state == TaskState.PAUSED, 5, 'pause')
+    assert fake.last_task(go.task_id).message == 'world stale'
+    ros.spin_until(lambda: fake.moves[1][-1].primitive == MotionCommand.STOP, 5, 'STOP')
+    fake.stale = False
+    ros.spin_until(lambda: fake.last_task(go.task_id).state == TaskState.DONE, 30, 'arrival after resume')
+    assert fake.poses[1].distance_to(1.1, 0.5) <= 0.03
