@@ -418,4 +418,5 @@ class SerialLink:
             start = self._clock()
             for cmd in frame.commands:
                 self._write(cmd)
+            self._update()  # publish bytes_sent once the stop pose is out
             self._wait_until(start + frame.duration)
