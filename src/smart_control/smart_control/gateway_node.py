@@ -17,6 +17,7 @@ import queue
 import sys
 import time
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType, SetParametersResult
 import rclpy
 from rclpy.exceptions import ParameterUninitializedException
@@ -119,6 +120,8 @@ class GatewayNode(Node):
     Subscribes: ``/smart/world`` (WorldState, reliable depth 1) for WHERE;
     ``/smart/tasks`` (TaskState, reliable depth 10) for MOVE_TO's end.
     Calls: ``/smart/move_to``, ``/smart/stop``, ``/smart/free_ride``.
+    Publishes: ``/diagnostics`` once a second (status ``smart/gateway``: clients, frames,
+    framing errors, rate-limited, refused, dropped, calls in flight/waiting, timeouts).
     Serves: TCP (the legacy protocol) on bind_address:port once :meth:`start` ran.
     """
 
@@ -164,6 +167,9 @@ class GatewayNode(Node):
         self.create_subscription(TaskState, '/smart/tasks', self._task_callback, 10)
         self._wakeup = self.create_guard_condition(self._work_callback)
         self.create_timer(0.1, self._timeout_callback)
+        self._diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.create_timer(1.0, self._diagnostics_callback)
+        self._timeouts = 0
         self.server: GatewayServer | None = None
 
     def _parameters_callback(self, params: list[Parameter]) -> SetParametersResult:
@@ -308,9 +314,28 @@ class GatewayNode(Node):
                 throttle_duration_sec=1.0,
             )
             pending.done(ServiceOutcome(Status.UNAVAILABLE))
+        self._timeouts += len(expired)
         if expired:
             for service in self._waiting:
                 self._pump(service)
+
+    def _diagnostics_callback(self) -> None:
+        if self.server is None or self.server.address is None:
+            return
+        snap = self.server.snapshot
+        host, port = self.server.address
+        status = DiagnosticStatus(
+            level=DiagnosticStatus.OK,
+            name='smart/gateway',
+            hardware_id=f'tcp {host}:{port}',
+            message=f'{snap["clients"]} legacy client(s)',
+        )
+        values = {**snap, 'calls_in_flight': len(self._pending),
+                  'calls_waiting': sum(len(w) for w in self._waiting.values()), 'call_timeouts': self._timeouts}
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self.get_clock().now().to_msg()
+        self._diagnostics.publish(array)
 
     def _task_callback(self, msg: TaskState) -> None:
         if msg.state not in _TERMINAL:

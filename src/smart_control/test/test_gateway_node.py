@@ -315,6 +315,23 @@ def test_100_clients_and_a_client_that_never_reads(gateway):
     half.close()
     wait_until(lambda: g.node.server.stats['closed_mid_frame'] >= 1, 5, 'the mid-frame disconnect')
     assert g.ask(socks[0], encode_request(7, 1)) == [b'71,\x0a,\x14%']
+    # the counters reach /diagnostics
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    seen = []
+    g.ros.node.create_subscription(DiagnosticArray, '/diagnostics', seen.append, 10)
+
+    def counters():
+        for array in seen[::-1]:
+            for status in array.status:
+                if status.name == 'smart/gateway':
+                    values = {kv.key: int(kv.value) for kv in status.values}
+                    if values['frames'] >= 100 * 11 and values['dropped_slow'] == 1:
+                        return values
+        return None
+
+    values = wait_until(counters, 10, 'gateway counters on /diagnostics')
+    assert values['clients'] >= 100 and values['closed_mid_frame'] >= 1
     for sock in [*socks, probe, lazy]:
         sock.close()
 

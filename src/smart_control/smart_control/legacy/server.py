@@ -190,7 +190,9 @@ class _Connection(asyncio.Protocol):
             if self.session.mid_frame:
                 self._server.count('closed_mid_frame')
             self.session.close()
-            self._server.connections.discard(self)
+            if self in self._server.connections:
+                self._server.connections.discard(self)
+                self._server.session_closed(self.session)
 
 
 class GatewayServer:
@@ -218,6 +220,9 @@ class GatewayServer:
         self.connections: set[_Connection] = set()
         self.address: tuple[str, int] | None = None
         self.stats: dict[str, int] = {'accepted': 0, 'refused': 0, 'dropped_slow': 0, 'closed_mid_frame': 0}
+        self._closed_totals = {'frames': 0, 'framing_errors': 0, 'rate_limited': 0}
+        #: Counters for monitoring, replaced whole once a second by the I/O thread (safe to read anywhere).
+        self.snapshot: dict[str, int] = {'clients': 0, **self.stats, **self._closed_totals}
 
     # ------------------------------------------------------------------ admission
     def admission_refusal(self, host: str) -> str | None:
@@ -235,6 +240,23 @@ class GatewayServer:
 
     def count(self, what: str) -> None:
         self.stats[what] = self.stats.get(what, 0) + 1
+
+    def session_closed(self, session: LegacySession) -> None:
+        totals = self._closed_totals
+        totals['frames'] += session.frames
+        totals['framing_errors'] += session.framing_errors
+        totals['rate_limited'] += session.rate_limited
+
+    def _take_snapshot(self) -> None:
+        totals = dict(self._closed_totals)
+        for conn in self.connections:
+            if conn.session is not None:
+                totals['frames'] += conn.session.frames
+                totals['framing_errors'] += conn.session.framing_errors
+                totals['rate_limited'] += conn.session.rate_limited
+        self.snapshot = {'clients': len(self.connections), **self.stats, **totals}
+        if self._loop is not None:
+            self._loop.call_later(1.0, self._take_snapshot)
 
     # ------------------------------------------------------------------ lifecycle
     def start(self, timeout: float = 10.0) -> tuple[str, int]:
@@ -274,6 +296,7 @@ class GatewayServer:
             loop.close()
             return
         self._ready.set()
+        loop.call_soon(self._take_snapshot)
         try:
             loop.run_forever()
         finally:
