@@ -83,6 +83,9 @@ _PARAMS: dict[str, tuple[int, str]] = {
 
 
 def _validate(name: str, value) -> str | None:
+    if _PARAMS[name][0] == ParameterType.PARAMETER_DOUBLE and (isinstance(value, bool)
+                                                                 or not isinstance(value, int | float)):
+        return f'{name} must be a number, not {value!r}'
     if name == 'port' and not 0 <= value <= 65535:
         return f'port must be 0-65535, not {value}'
     if name in ('max_clients', 'max_send_buffer', 'max_inflight') and value < 1:
@@ -130,7 +133,10 @@ class GatewayNode(Node):
         self.add_on_set_parameters_callback(self._parameters_callback)
         values = {}
         for name, (ptype, description) in _PARAMS.items():
-            descriptor = ParameterDescriptor(type=ptype, description=description, read_only=True)
+            if ptype == ParameterType.PARAMETER_DOUBLE:  # accept `rate_limit: 0` as well as 0.0
+                descriptor = ParameterDescriptor(description=description, read_only=True, dynamic_typing=True)
+            else:
+                descriptor = ParameterDescriptor(type=ptype, description=description, read_only=True)
             default = getattr(GatewayConfig, name)
             if name == 'allowlist':
                 try:  # a string array cannot default to [] (no type to infer): declared typed, unset
@@ -140,6 +146,8 @@ class GatewayNode(Node):
                 values[name] = tuple(value or ())
             else:
                 values[name] = self.declare_parameter(name, default, descriptor).value
+                if ptype == ParameterType.PARAMETER_DOUBLE:
+                    values[name] = float(values[name])
         self.config = GatewayConfig(**values)
 
         robots_file = self.config.robots_file or default_file('robots.yaml')

@@ -344,6 +344,11 @@ def test_bad_parameters_are_refused(ros):
 
     with pytest.raises(Exception, match='port must be 0-65535'):
         GatewayNode(context=ros.context, parameter_overrides=[Parameter('port', value=70000)])
+    with pytest.raises(Exception, match='rate_limit must be a number'):
+        GatewayNode(context=ros.context, parameter_overrides=[Parameter('rate_limit', value='fast')])
+    node = GatewayNode(context=ros.context, parameter_overrides=[Parameter('rate_limit', value=50)])
+    assert node.config.rate_limit == 50.0 and isinstance(node.config.rate_limit, float)
+    node.destroy_node()
     with pytest.raises(Exception, match='allowlist'):
         GatewayNode(context=ros.context, parameter_overrides=[Parameter('allowlist', value=['nope'])])
     with pytest.raises(LegacyConfigError, match='nonexistent'):
