@@ -1,0 +1,220 @@
+"""bt_bridge benchmarks: link utilisation, pose rate per protocol, stop latency.
+
+Run:  source scripts/env.sh && python bench/bridge_bench.py [--trials 30] [--quick]
+
+1. Link utilisation while walking at 9600 baud: a SerialLink plays FORWARD into a
+   fake endpoint (TCP server); utilisation = bytes written / (walking time x 960 B/s).
+2. Pose updates per second for a 12-servo robot per protocol: theoretical
+   (960 B/s / bytes per pose) and measured (the paced writer streams poses back to
+   back, keyframe durations of 1 ms, so the line is the limit).
+3. Stop latency: the real bt_bridge process walks a robot; the bench publishes a
+   STOP at a random moment and times the arrival of the stop pose's first byte at
+   the fake endpoint (median, p95, max), and how many walking bytes followed the STOP.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+import random
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+
+import yaml
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / 'src' / 'smart_bt_bridge'))
+sys.path.insert(0, str(ROOT / 'src' / 'smart_bt_bridge' / 'test'))
+
+from fake_endpoint import FakeEndpoint  # noqa: E402
+
+from smart_bt_bridge import protocols  # noqa: E402
+from smart_bt_bridge.link import LinkOptions, Motion, SerialLink  # noqa: E402
+from smart_bt_bridge.moves import ServoPose, load_moves_for, to_servo_poses  # noqa: E402
+from smart_bt_bridge.robot_config import RobotConfig, load_description  # noqa: E402
+
+
+def robot(kind: str, protocol: str, url: str, rid: int = 1) -> RobotConfig:
+    return RobotConfig(rid, kind, rid, url, 9600, protocol, (), load_description(kind))
+
+
+def wait_for(pred, timeout: float, what: str):
+    deadline = time.monotonic() + timeout
+    while not pred():
+        if time.monotonic() > deadline:
+            raise RuntimeError(f'timed out waiting for {what}')
+        time.sleep(0.002)
+
+
+def pct(values: list[float], q: float) -> float:
+    s = sorted(values)
+    return s[min(len(s) - 1, round(q * (len(s) - 1)))]
+
+
+def run_link(r: RobotConfig, poses: dict, steps: int, ep: FakeEndpoint) -> tuple[float, int]:
+    """Play FORWARD x steps; return (utilisation, bytes)."""
+    writes: list[tuple[float, int]] = []
+    link = SerialLink(r.id, ep.url, r.baud, r.protocol, poses, options=LinkOptions(poll_interval=0.05))
+    link.write_log = lambda t, data: writes.append((t, len(data)))
+    link.start()
+    try:
+        wait_for(lambda: link.state().connected, 10, 'connect')
+        link.submit(Motion(1, steps, 1, time.monotonic()))
+        wait_for(lambda: link.state().steps_done == steps and not link.state().busy, 60, 'walk')
+    finally:
+        link.close()
+    total = sum(n for _t, n in writes)
+    # Line time: from the first byte to the end of the last one (line model, 8N1).
+    rate = r.baud / 10.0
+    line_free = writes[0][0]
+    for t, n in writes:
+        line_free = max(line_free, t) + n / rate
+    walking = max(line_free, writes[0][0] + steps * sum(p.duration for p in poses['forward']))
+    return total / ((walking - writes[0][0]) * rate), total
+
+
+def bench_utilisation(steps: int) -> None:
+    print('== 1. link utilisation while walking (FORWARD, 9600 baud, line capacity 960 B/s)')
+    print(f'{"robot":<10}{"protocol":<10}{"B/pose":>8}{"keyframe":>10}{"bytes":>8}{"utilisation":>13}')
+    for kind, protocol in (('robot4l', 'pololu'), ('robot3l', 'mini_ssc'), ('robot4l', 'mini_ssc'),
+                           ('robot4l', 'maestro')):
+        ep = FakeEndpoint()
+        try:
+            r = robot(kind, protocol, ep.url)
+            poses = {n: to_servo_poses(m, r) for n, m in load_moves_for(kind).items()}
+            util, total = run_link(r, poses, steps, ep)
+        finally:
+            ep.close()
+        bpp = protocols.bytes_per_pose(protocol, r.description.channels())
+        kf = poses['forward'][0].duration * 1000
+        note = '  (shipped)' if (kind, protocol) in (('robot4l', 'pololu'), ('robot3l', 'mini_ssc')) else ''
+        print(f'{kind:<10}{protocol:<10}{bpp:>8}{kf:>8.0f}ms{total:>8}{util * 100:>12.1f}%{note}')
+
+
+def bench_pose_rate(seconds: float) -> None:
+    print('\n== 2. pose updates per second, 12-servo robot, 9600 baud (960 B/s)')
+    print(f'{"protocol":<10}{"B/pose":>8}{"theory/s":>10}{"measured/s":>12}{"ratio":>8}')
+    for protocol in protocols.PROTOCOLS:
+        ep = FakeEndpoint()
+        try:
+            r = robot('robot4l', protocol, ep.url)
+            base = {n: to_servo_poses(m, r) for n, m in load_moves_for('robot4l').items()}
+            # The line is the limit: 1 ms keyframes of the FORWARD poses.
+            fast = [ServoPose(0.001, p.values) for p in base['forward']]
+            n_cycles = max(1, int(seconds * 960 / (protocols.bytes_per_pose(protocol, range(12)) * len(fast))) + 1)
+            poses = {**base, 'forward': fast}
+            writes: list[tuple[float, int]] = []
+            link = SerialLink(1, ep.url, 9600, protocol, poses, options=LinkOptions(poll_interval=0.05))
+            link.write_log = lambda t, data, w=writes: w.append((t, len(data)))
+            link.start()
+            wait_for(lambda lk=link: lk.state().connected, 10, 'connect')
+            link.submit(Motion(1, n_cycles, 1, time.monotonic()))
+            wait_for(lambda lk=link, n=n_cycles: lk.state().steps_done == n, 60, 'stream')
+            link.close()
+        finally:
+            ep.close()
+        bpp = protocols.bytes_per_pose(protocol, range(12))
+        line_end = writes[0][0]
+        for t, n in writes:  # when the line has carried the last byte (8N1 line model)
+            line_end = max(line_end, t) + n / 960.0
+        measured = n_cycles * len(fast) / (line_end - writes[0][0])
+        theory = 960.0 / bpp
+        print(f'{protocol:<10}{bpp:>8}{theory:>10.1f}{measured:>12.1f}{measured / theory:>8.2f}')
+
+
+def bench_stop_latency(trials: int) -> None:
+    print(f'\n== 3. stop latency: STOP published -> first stop-pose byte at the endpoint ({trials} trials, '
+          'bt_bridge process, robot4l Pololu mode)')
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+    from smart_msgs.msg import MotionCommand, RobotLink
+
+    ep = FakeEndpoint()
+    tmp = Path(tempfile.mkdtemp(prefix='bridge_bench_'))
+    robots = tmp / 'robots.yaml'
+    robots.write_text(yaml.safe_dump({'robots': [{'id': 1, 'kind': 'robot4l', 'marker_id': 1,
+                                                  'serial_url': ep.url, 'baud': 9600, 'protocol': 'pololu'}]}))
+    proc = subprocess.Popen(['bt_bridge', '--ros-args', '-p', f'robots_file:={robots}'],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
+    ctx = Context()
+    rclpy.init(context=ctx)
+    node = rclpy.create_node('bridge_bench', context=ctx)
+    from rclpy.executors import SingleThreadedExecutor
+
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+    links: list = []
+    qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    node.create_subscription(RobotLink, '/smart/robot_1/link', links.append, qos)
+    pub = node.create_publisher(MotionCommand, '/smart/robot_1/motion', 10)
+
+    def spin_until(pred, timeout, what):
+        deadline = time.monotonic() + timeout
+        while not pred():
+            if time.monotonic() > deadline:
+                raise RuntimeError(f'timed out waiting for {what}')
+            ex.spin_once(timeout_sec=0.005)
+
+    r = robot('robot4l', 'pololu', ep.url)
+    mv = load_moves_for('robot4l')
+    stand = protocols.encode_pose('pololu', to_servo_poses(mv['stand'], r)[0].values)
+    kf_bytes = protocols.bytes_per_pose('pololu', range(12))
+    lat: list[float] = []
+    after: list[int] = []
+    rng = random.Random(1)
+    try:
+        spin_until(lambda: links and links[-1].connected and pub.get_subscription_count() > 0, 30, 'bt_bridge')
+        seq = 0
+        for _ in range(trials):
+            seq += 1
+            ep.clear()
+            pub.publish(MotionCommand(robot_id=1, primitive=MotionCommand.FORWARD, steps=100, sequence=seq))
+            spin_until(lambda: len(ep.received()) > 0, 5, 'walking')
+            t_wait = time.monotonic() + rng.uniform(0.1, 0.6)
+            spin_until(lambda t=t_wait: time.monotonic() >= t, 2, 'random moment')
+            n_before = len(ep.received())
+            seq += 1
+            t_pub = time.monotonic()
+            pub.publish(MotionCommand(robot_id=1, primitive=MotionCommand.STOP, steps=0, sequence=seq))
+            spin_until(lambda: ep.received().endswith(stand), 5, 'stand pose')
+            off = len(ep.received()) - len(stand)
+            lat.append(ep.arrival_of(off) - t_pub)
+            after.append(off - n_before)
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+        proc.send_signal(2)
+        try:
+            proc.wait(10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+        ep.close()
+    ms = [v * 1000 for v in lat]
+    print(f'latency ms: median {statistics.median(ms):.1f}, p95 {pct(ms, 0.95):.1f}, max {max(ms):.1f} '
+          f'(one keyframe = 80 ms)')
+    print(f'walking bytes after the STOP: median {statistics.median(after):.0f}, max {max(after)} '
+          f'(one keyframe = {kf_bytes} B, max_in_flight_bytes = 32)')
+
+
+def main() -> None:
+    # A private DDS domain, so colleagues' graphs on this machine cannot answer or listen.
+    os.environ['ROS_DOMAIN_ID'] = str(random.SystemRandom().randint(201, 232))
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    os.environ.pop('ROS_LOCALHOST_ONLY', None)
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--trials', type=int, default=30, help='stop-latency trials')
+    parser.add_argument('--quick', action='store_true', help='fewer steps and trials')
+    args = parser.parse_args()
+    bench_utilisation(1 if args.quick else 3)
+    bench_pose_rate(1.0 if args.quick else 3.0)
+    bench_stop_latency(5 if args.quick else args.trials)
+
+
+if __name__ == '__main__':
+    main()
