@@ -326,12 +326,20 @@ def main(argv: list[str] | None = None) -> int:
     code = 0
     try:
         t0 = time.monotonic()
-        for part in parts:
-            if stopping.is_set():
-                break
-            print(f'starting {part.name} ...', flush=True)
-            run = graph.start(part)
-            graph.wait_ready(run, args.startup_timeout)
+        # The arena (the world the nodes look at) first; then every node at
+        # once, since each spends its first seconds importing and discovering.
+        first = [p for p in parts if p.name == 'arena']
+        rest = [p for p in parts if p.name != 'arena']
+        for batch in (first, rest):
+            started = []
+            for part in batch:
+                if stopping.is_set():
+                    break
+                print(f'starting {part.name} ...', flush=True)
+                started.append(graph.start(part))
+            for run in started:
+                if not stopping.is_set():
+                    graph.wait_ready(run, args.startup_timeout)
         graph.close_probe()
         if not stopping.is_set():
             print(f'\nSMART is up ({time.monotonic() - t0:.1f} s); logs in {log_dir}', flush=True)
