@@ -17,6 +17,7 @@ from __future__ import annotations
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
+import struct
 import threading
 import time
 
@@ -26,6 +27,19 @@ import numpy as np
 from .camera import CameraOptions, Renderer, SceneView
 
 ACTIVE_FOR = 2.0  # s a request keeps the camera rendering
+
+
+def bmp_bytes(image: np.ndarray) -> bytes:
+    """A 24-bit BMP of a BGR image, written directly (one copy; faster than a generic encoder)."""
+    h, w = image.shape[:2]
+    row = (3 * w + 3) & ~3
+    size = 54 + row * h
+    buf = bytearray(size)
+    struct.pack_into('<2sIHHI', buf, 0, b'BM', size, 0, 0, 54)
+    struct.pack_into('<IiiHHIIiiII', buf, 14, 40, w, h, 1, 24, 0, row * h, 2835, 2835, 0, 0)
+    pixels = np.frombuffer(buf, np.uint8, row * h, 54).reshape(h, row)
+    pixels[:, :3 * w] = image[::-1].reshape(h, 3 * w)  # BMP rows go bottom-up
+    return bytes(buf)
 
 
 @dataclass
@@ -44,6 +58,8 @@ class Frame:
         """The frame as ``'bmp'`` or ``'jpg'`` bytes (encoded once, then cached)."""
         with self._lock:
             data = self._encoded.get(fmt)
+            if data is None and fmt == 'bmp':
+                data = self._encoded[fmt] = bmp_bytes(self.image)
             if data is None:
                 params = [cv2.IMWRITE_JPEG_QUALITY, int(jpeg_quality)] if fmt == 'jpg' else []
                 ok, buf = cv2.imencode(f'.{fmt}', self.image, params)

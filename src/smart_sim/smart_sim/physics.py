@@ -55,6 +55,11 @@ class Box:
     movable: bool = True
     moved: bool = field(default=False, repr=False)
 
+    @property
+    def reach(self) -> float:
+        """Half diagonal: no point of the box is farther from its centre."""
+        return 0.5 * math.hypot(self.size_x, self.size_y)
+
     def corners(self) -> list[tuple[float, float]]:
         """The four corners, counter-clockwise from (+x, +y) half sizes."""
         c, s = math.cos(self.theta), math.sin(self.theta)
@@ -92,8 +97,11 @@ def circle_box(cx: float, cy: float, r: float, box: Box) -> tuple[float, float, 
     they are apart (by more than :data:`CONTACT_SLOP`; a negative depth means a
     gap smaller than the slop).
     """
-    c, s = math.cos(box.theta), math.sin(box.theta)
     dx, dy = cx - box.x, cy - box.y
+    far = r + box.reach + CONTACT_SLOP
+    if dx * dx + dy * dy > far * far:  # broad phase
+        return None
+    c, s = math.cos(box.theta), math.sin(box.theta)
     lx, ly = c * dx + s * dy, -s * dx + c * dy  # circle centre in the box frame
     hx, hy = box.size_x / 2.0, box.size_y / 2.0
     qx, qy = min(max(lx, -hx), hx), min(max(ly, -hy), hy)
@@ -128,6 +136,9 @@ def _project(corners: list[tuple[float, float]], ax: float, ay: float) -> tuple[
 
 def box_box(a: Box, b: Box) -> tuple[float, float, float] | None:
     """Separating-axis test; ``(depth, nx, ny)`` with the normal from ``a`` to ``b``, or ``None``."""
+    far = a.reach + b.reach + CONTACT_SLOP
+    if (b.x - a.x) ** 2 + (b.y - a.y) ** 2 > far * far:  # broad phase
+        return None
     ca, cb = a.corners(), b.corners()
     best = None
     for theta in (a.theta, b.theta):
@@ -233,8 +244,8 @@ def resolve(
                 other.y += ny * depth * (1.0 - share)
         # pushed boxes against walls, fixed boxes, other boxes and robots
         for box in boxes:
-            if not box.movable:
-                continue
+            if not box.movable or not box.moved:
+                continue  # a box that nothing moved this step cannot have run into anything
             if _box_into_arena(box, length, width):
                 note('obstacle-wall', box.key, None, box.x, box.y)
                 changed = True
@@ -262,8 +273,6 @@ def resolve(
                 else:
                     box.x -= nx * depth
                     box.y -= ny * depth
-            if not box.moved:
-                continue
             for rb in robots:
                 hit = circle_box(rb.x, rb.y, rb.radius, box)
                 if hit is None or hit[0] <= 0.0:

@@ -16,8 +16,10 @@ Per robot, every world step of ``dt`` seconds:
    for its servo: ``speed * 50`` us/s, 0 = full speed). Because every joint of
    a leg converges at the same rate, a foot travels close to the straight
    line between keyframes, as on the real robot.
-3. **Feet.** Pulses -> joint values (the robot's calibration) -> feet in the
-   body frame (the leg kinematics, ``Leg.fk_body``).
+3. **Feet.** Pulses -> joint values (the robot's calibration, clamped to the
+   joint limits) -> feet in the body frame: the leg kinematics' closed form
+   (``Leg.fk_closed`` + ``Leg.to_body``) evaluated for all legs at once
+   (tested equal to ``Leg.fk_body``).
 4. **Body.** The stance feet are the lowest ones (within ``stance_tolerance``
    of the lowest foot, kept from the previous step when they stay on the
    ground). They do not slide on the floor, so the body moves by the rigid
@@ -85,19 +87,23 @@ class RobotModel:
 
 
 def _fit_motion(new: np.ndarray, old: np.ndarray) -> tuple[float, float, float]:
-    """Rigid 2-D (tx, ty, phi) with R(phi) @ new + t ~= old, least squares."""
-    if len(new) == 1:
-        d = old[0] - new[0]
-        return float(d[0]), float(d[1]), 0.0
-    cn, co = new.mean(axis=0), old.mean(axis=0)
-    a, b = new - cn, old - co
-    sxx = float(np.sum(a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1]))
-    sxy = float(np.sum(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]))
+    """Rigid 2-D (tx, ty, phi) with R(phi) @ new + t ~= old, least squares (Kabsch in 2-D)."""
+    pn, po = new.tolist(), old.tolist()  # a handful of points: plain floats beat numpy here
+    n = len(pn)
+    if n == 1:
+        return po[0][0] - pn[0][0], po[0][1] - pn[0][1], 0.0
+    cnx = sum(p[0] for p in pn) / n
+    cny = sum(p[1] for p in pn) / n
+    cox = sum(p[0] for p in po) / n
+    coy = sum(p[1] for p in po) / n
+    sxx = sxy = 0.0
+    for (ax, ay), (bx, by) in zip(pn, po, strict=True):
+        ax, ay, bx, by = ax - cnx, ay - cny, bx - cox, by - coy
+        sxx += ax * bx + ay * by
+        sxy += ax * by - ay * bx
     phi = math.atan2(sxy, sxx)
     c, s = math.cos(phi), math.sin(phi)
-    tx = co[0] - (c * cn[0] - s * cn[1])
-    ty = co[1] - (s * cn[0] + c * cn[1])
-    return float(tx), float(ty), phi
+    return cox - (c * cnx - s * cny), coy - (s * cnx + c * cny), phi
 
 
 def stance_mask(feet: np.ndarray, tol: float = STANCE_TOLERANCE) -> np.ndarray:
@@ -149,7 +155,7 @@ class SimRobot:
         cal = model.calibration
         self._lo = np.array([cal.channel(c).min_us for c in self._channels])
         self._hi = np.array([cal.channel(c).max_us for c in self._channels])
-        self._limits = [lm.leg.limits for lm in model.legs]
+        self._kin = self._kinematics_arrays()
         self._rx_lock = threading.Lock()
         self._rx = bytearray()
         self.reset_servos()
@@ -199,17 +205,37 @@ class SimRobot:
 
     # ------------------------------------------------------------ step
     def _feet(self) -> np.ndarray:
-        cal = self.model.calibration
-        feet = np.empty((len(self.model.legs), 3))
-        k = 0
-        for i, lm in enumerate(self.model.legs):
-            q = []
-            for j, c in enumerate(lm.channels):
-                lo, hi = self._limits[i][j]
-                q.append(min(max(cal.pulse_to_joint(c, float(self.pulses[k])), lo), hi))
-                k += 1
-            feet[i] = lm.leg.fk_body(q)
+        """Feet (n x 3, body frame) of the current pulses: calibration, limits, then the leg's closed-form FK."""
+        k = self._kin
+        q = np.clip(k['zero'] + (self.pulses - k['neutral']) / k['gain'], k['qlo'], k['qhi']).reshape(-1, 3)
+        q1, q2, q3 = q[:, 0], q[:, 1], q[:, 2]
+        length = k['l3'] + q3
+        y = -k['l1'] + length * np.sin(q2)  # Leg.fk_closed: (-y sin q1, y cos q1, z) in the leg frame
+        z = -k['l2'] - length * np.cos(q2)
+        lx, ly = -y * np.sin(q1), y * np.cos(q1)
+        feet = np.empty((len(q1), 3))
+        feet[:, 0] = k['mount'][:, 0] + k['cm'] * lx - k['sm'] * ly  # Leg.to_body: mount + Rz(yaw + pi/2) p
+        feet[:, 1] = k['mount'][:, 1] + k['sm'] * lx + k['cm'] * ly
+        feet[:, 2] = k['mount'][:, 2] + z
         return feet
+
+    def _kinematics_arrays(self) -> dict[str, np.ndarray]:
+        cal = self.model.calibration
+        chans = [cal.channel(c) for c in self._channels]
+        legs = [lm.leg for lm in self.model.legs]
+        return {
+            'zero': np.array([c.zero for c in chans]),
+            'neutral': np.array([c.neutral_us for c in chans]),
+            'gain': np.array([c.direction * c.scale for c in chans]),
+            'qlo': np.array([lim[0] for leg in legs for lim in leg.limits]),
+            'qhi': np.array([lim[1] for leg in legs for lim in leg.limits]),
+            'l1': np.array([leg.l1 for leg in legs]),
+            'l2': np.array([leg.l2 for leg in legs]),
+            'l3': np.array([leg.l3 for leg in legs]),
+            'mount': np.array([leg.mount for leg in legs], dtype=float),
+            'cm': np.array([math.cos(leg.yaw + math.pi / 2) for leg in legs]),
+            'sm': np.array([math.sin(leg.yaw + math.pi / 2) for leg in legs]),
+        }
 
     def _stance_mask(self, feet: np.ndarray) -> np.ndarray:
         return stance_mask(feet, self.stance_tolerance)

@@ -67,6 +67,7 @@ class World:
             self.collision_events: deque[dict[str, Any]] = deque(maxlen=100)
             self.min_robot_distance_since_reset: float | None = None
             self._dirty = True
+            self._boxes_placed = True
             self._resolve()
 
     def _free_spot(self, radius: float, placed: list) -> tuple[float, float]:
@@ -122,6 +123,7 @@ class World:
             if theta is not None:
                 box.theta = physics.wrap_angle(theta)
             self._dirty = True
+            self._boxes_placed = True
 
     # -------------------------------------------------------------- step
     @property
@@ -167,7 +169,8 @@ class World:
             circles.append(c)
         boxes = list(self.boxes.values())
         for b in boxes:
-            b.moved = False
+            b.moved = self._boxes_placed
+        self._boxes_placed = False
         found = physics.resolve(circles, boxes, self.arena.length, self.arena.width)
         for c in circles:
             robot = self.robots[c.key]
