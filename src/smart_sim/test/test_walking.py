@@ -93,18 +93,30 @@ def advance(before: dict, after: dict) -> tuple[float, float, float]:
 
 @pytest.mark.parametrize('cycles', [1, 3])
 def test_forward_cycles_move_a_robot4l_by_cycles_times_step_length(make_sim, tmp_path, cycles):
+    sim, cfg = make_sim(scenario_yaml(tmp_path, [(1, 0.4, 0.75, 0.0), (2, 0.4, 0.2, 0.0)]))
+    step = cfg.require(1).description.gait.step_length
+    play(sim, cfg, 1, 'forward', 1)  # lead-in: from the stand pose into the gait
+    before, after = play(sim, cfg, 1, 'forward', cycles)
+    fwd, left, dth = advance(before, after)
+    assert fwd == pytest.approx(cycles * step, rel=TOL)
+    assert abs(left) < 0.1 * cycles * step
+    assert abs(dth) < 0.02 * cycles
+    assert after['decode_errors'] == 0
+
+
+def test_forward_from_the_stand_pose(make_sim, tmp_path):
+    # the first cycle's first keyframe moves every foot from stand to its own gait phase: the feet
+    # shuffle (slip), which costs some of the first step; three cycles stay within 10 %
     sim, cfg = make_sim(scenario_yaml(tmp_path, [(1, 0.5, 0.75, 0.0), (2, 0.4, 0.2, 0.0)]))
     step = cfg.require(1).description.gait.step_length
-    before, after = play(sim, cfg, 1, 'forward', cycles)
-    fwd, left, _ = advance(before, after)
-    assert fwd == pytest.approx(cycles * step, rel=TOL)
-    assert abs(left) < 0.25 * cycles * step
-    assert after['decode_errors'] == 0
+    fwd, _, _ = advance(*play(sim, cfg, 1, 'forward', 3))
+    assert fwd == pytest.approx(3 * step, rel=TOL)
 
 
 def test_backward_walks_back(make_sim, tmp_path):
     sim, cfg = make_sim(scenario_yaml(tmp_path, [(1, 1.0, 0.75, 0.0), (2, 0.4, 0.2, 0.0)]))
     step = cfg.require(1).description.gait.step_length
+    play(sim, cfg, 1, 'backward', 1)  # lead-in
     fwd, _, _ = advance(*play(sim, cfg, 1, 'backward', 2))
     assert fwd == pytest.approx(-2 * step, rel=TOL)
 
@@ -113,6 +125,7 @@ def test_backward_walks_back(make_sim, tmp_path):
 def test_turns_robot4l(make_sim, tmp_path, primitive, sign):
     sim, cfg = make_sim(scenario_yaml(tmp_path, [(1, 1.0, 0.75, 0.0), (2, 0.4, 0.2, 0.0)]))
     angle = cfg.require(1).description.gait.turn_angle
+    play(sim, cfg, 1, primitive, 1)  # lead-in
     fwd, left, dth = advance(*play(sim, cfg, 1, primitive, 2))
     assert sign * dth == pytest.approx(2 * angle, rel=TOL)  # TURN_LEFT is counter-clockwise
     assert math.hypot(fwd, left) < 0.02  # on the spot
@@ -122,6 +135,7 @@ def test_turns_robot4l(make_sim, tmp_path, primitive, sign):
 def test_robot3l_walks_too(make_sim, tmp_path, primitive):
     sim, cfg = make_sim(scenario_yaml(tmp_path, [(1, 0.4, 0.2, 0.0), (2, 0.5, 0.75, 0.0)]))
     g = cfg.require(2).description.gait
+    play(sim, cfg, 2, primitive, 1)  # lead-in
     fwd, _, dth = advance(*play(sim, cfg, 2, primitive, 2))
     if primitive == 'forward':
         assert fwd == pytest.approx(2 * g.step_length, rel=TOL)
