@@ -108,6 +108,7 @@ class SceneView:
     time: float
     robots: list[RobotView] = field(default_factory=list)
     boxes: list[BoxView] = field(default_factory=list)
+    version: int = -1  # the world's change counter; -1 = unknown (always render)
 
 
 def _rot_x(a: float) -> np.ndarray:
@@ -157,7 +158,8 @@ class Renderer:
 
     CIRCLE_SEGMENTS = 28
 
-    def __init__(self, arena: ArenaConfig, options: CameraOptions, dictionary: int = cv2.aruco.DICT_4X4_50) -> None:
+    def __init__(self, arena: ArenaConfig, options: CameraOptions, dictionary: int = cv2.aruco.DICT_4X4_50,
+                 seed: int = 0) -> None:
         self.arena = arena
         self.options = options
         self.model = CameraModel(arena, options)
@@ -166,7 +168,7 @@ class Renderer:
         self._circle = np.array([
             (math.cos(a), math.sin(a)) for a in np.linspace(0.0, 2 * math.pi, self.CIRCLE_SEGMENTS, endpoint=False)
         ])
-        self._rng = np.random.default_rng(12345)
+        self._rng = np.random.default_rng(seed)
         self.background = self._render_background()
         self._prepare_effects()
 
@@ -254,6 +256,11 @@ class Renderer:
             self._pad = pad
 
     # ------------------------------------------------------------- frame
+    @property
+    def random_per_frame(self) -> bool:
+        """True when two renders of the same scene differ (sensor noise)."""
+        return self._noise is not None
+
     def render(self, scene: SceneView) -> np.ndarray:
         """One BGR frame of ``scene`` with the camera options applied."""
         img = self.background.copy()

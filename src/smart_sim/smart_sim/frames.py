@@ -90,7 +90,9 @@ class FrameSource:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self.rendered = 0
+        self.reused = 0
         self.dropped = 0
+        self._last_version = -2
         self.render_seconds = 0.0
 
     # ---------------------------------------------------------- lifecycle
@@ -117,12 +119,21 @@ class FrameSource:
             t0 = time.perf_counter()
             scene = self._scene()
             wall, mono = time.time(), time.monotonic()
-            image = self.renderer.render(scene)
+            last = self._frames[-1] if self._frames else None
+            same = (last is not None and scene.version >= 0 and scene.version == self._last_version
+                    and not self.renderer.random_per_frame)
+            if same:
+                # nothing moved: the same picture (and its encodings) with a new index and stamp
+                image, encoded = last.image, last._encoded
+                self.reused += 1
+            else:
+                image, encoded = self.renderer.render(scene), {}
+                self.rendered += 1
+            self._last_version = scene.version
             self.render_seconds += time.perf_counter() - t0
             with self._lock:
                 self._index += 1
-                self.rendered += 1
-                frame = Frame(self._index, scene.time, wall, mono, image)
+                frame = Frame(self._index, scene.time, wall, mono, image, encoded)
                 self._frames.append(frame)
                 keep = max(2, int(self.options.latency * self.options.fps) + 3)
                 while len(self._frames) > keep:
@@ -213,9 +224,10 @@ class FrameSource:
             now = time.monotonic()
             return {
                 'frames_rendered': self.rendered,
+                'frames_reused': self.reused,
                 'frames_dropped': self.dropped,
                 'last_frame': self._index,
                 'frozen_for': max(0.0, self._frozen_until - now) if self._frozen is not None else 0.0,
-                'render_ms_mean': 1000.0 * self.render_seconds / self.rendered if self.rendered else None,
+                'frame_ms_mean': 1000.0 * self.render_seconds / self._index if self._index else None,
                 'width': self.options.width, 'height': self.options.height, 'fps': self.options.fps,
             }

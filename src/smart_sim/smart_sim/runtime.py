@@ -100,7 +100,7 @@ class Simulator:
         self.world = World(self.arena, robots, self.scenario, config.dt)
         self._work = threading.Event()
         self.endpoints = Endpoints(robots, on_data=self._work.set)
-        self.renderer = Renderer(self.arena, config.camera)
+        self.renderer = Renderer(self.arena, config.camera, seed=config.seed)
         self.frames = FrameSource(self.renderer, self.world.scene, config.camera, seed=config.seed)
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None

@@ -37,6 +37,7 @@ class World:
         self._circles = {r.id: Circle(r.id, 0.0, 0.0, 0.0, r.model.footprint_radius) for r in self.robots.values()}
         self.time = 0.0
         self.steps = 0
+        self.version = 0  # grows whenever something the camera sees may have moved
         self.boxes: dict[int, Box] = {}
         self.scenario = scenario
         self.reset(scenario)
@@ -158,6 +159,8 @@ class World:
                 self._dirty = True
             if self._dirty:
                 self._resolve()
+            if any(r.moving for r in self.robots.values()):
+                self.version += 1  # legs move even when the body does not
             self.time += self.dt
             self.steps += 1
 
@@ -187,6 +190,7 @@ class World:
                                               'x': round(ct.x, 4), 'y': round(ct.y, 4)})
             now[key] = since
         self.contacts = now
+        self.version += 1
         d = physics.min_distance(circles)
         if d is not None and (self.min_robot_distance_since_reset is None or d < self.min_robot_distance_since_reset):
             self.min_robot_distance_since_reset = d
@@ -198,7 +202,7 @@ class World:
         with self.lock:
             robots = [RobotView(r.look, r.x, r.y, r.theta, r.feet.copy()) for r in self.robots.values()]
             boxes = [BoxView(b.x, b.y, b.theta, b.size_x, b.size_y, b.height) for b in self.boxes.values()]
-            return SceneView(self.time, robots, boxes)
+            return SceneView(self.time, robots, boxes, self.version)
 
     def state(self) -> dict[str, Any]:
         """Ground truth as a JSON-ready dict (the ``GET /state`` body)."""

@@ -330,3 +330,33 @@ def test_camera_freeze_serves_the_same_frame(make_sim):
     frozen = int(get(sim, '/snapshot.jpg')[2]['X-Frame-Index'])
     assert int(get(sim, '/snapshot.bmp')[2]['X-Frame-Index']) == frozen
     wait_until(lambda: int(get(sim, '/snapshot.bmp')[2]['X-Frame-Index']) > frozen, 5.0, 'the camera to thaw')
+
+
+def test_mjpeg_stream_sends_decodable_frames(make_sim):
+    sim, _ = make_sim('example1')
+    with urllib.request.urlopen(f'http://127.0.0.1:{sim.http_port}/stream.mjpg', timeout=5) as r:
+        assert r.headers['Content-Type'].startswith('multipart/x-mixed-replace')
+        indices, in_part, n = [], False, 0
+        while len(indices) < 2 or in_part:
+            line = r.readline()
+            if line.startswith(b'--smartframe'):
+                in_part = True
+            elif line.lower().startswith(b'content-length:'):
+                n = int(line.split(b':')[1])
+            elif line.lower().startswith(b'x-frame-index:'):
+                indices.append(int(line.split(b':')[1]))
+            elif line == b'\r\n' and in_part:  # end of this part's headers
+                img = cv2.imdecode(np.frombuffer(r.read(n), np.uint8), cv2.IMREAD_COLOR)
+                assert img.shape == (720, 1280, 3)
+                in_part = False
+    assert indices[1] > indices[0]
+
+
+def test_a_still_world_reuses_its_frame(make_sim):
+    sim, _ = make_sim('example1')
+    first = get(sim, '/snapshot.bmp')
+    wait_until(lambda: sim.frames.stats()['last_frame'] >= 5, 5.0, 'five frames')
+    second = get(sim, '/snapshot.bmp')
+    assert int(second[2]['X-Frame-Index']) > int(first[2]['X-Frame-Index'])
+    assert second[1] == first[1]
+    assert sim.frames.stats()['frames_reused'] >= 3
