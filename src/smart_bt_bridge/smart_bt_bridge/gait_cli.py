@@ -18,9 +18,18 @@ import sys
 from smart_bt_bridge import gait
 from smart_bt_bridge.exceptions import BridgeError
 from smart_bt_bridge.moves import BasicMove, Keyframe, format_move, parse_move
-from smart_bt_bridge.robot_config import RobotDescription, load_description
+from smart_bt_bridge.robot_config import RobotDescription, load_description, repo_root
 
-SOURCE_MOVES = Path(__file__).resolve().parent.parent / 'moves'
+
+def source_moves_dir() -> Path | None:
+    """The package source tree's ``moves/`` (also when run from an installed copy inside the repository)."""
+    here = Path(__file__).resolve().parent.parent / 'moves'
+    if here.is_dir():
+        return here
+    root = repo_root()
+    if root is not None and (root / 'src' / 'smart_bt_bridge' / 'moves').is_dir():
+        return root / 'src' / 'smart_bt_bridge' / 'moves'
+    return None
 
 
 def _values(desc: RobotDescription, joints, units: str) -> tuple[list[int], list[float]]:
@@ -77,12 +86,16 @@ def main(argv: list[str] | None = None) -> int:
     sub = parser.add_subparsers(dest='command', required=True)
     c = sub.add_parser('compile', help='write the basic-move files of a robot description')
     c.add_argument('robot', help='robot description YAML (or a kind name: robot4l, robot3l)')
-    c.add_argument('-o', '--out', type=Path, default=SOURCE_MOVES, help='moves folder (default: package source tree)')
+    c.add_argument('-o', '--out', type=Path, default=None, help='moves folder (default: the package source tree)')
     c.add_argument('--units', choices=('us', 'joint'), default='us')
     args = parser.parse_args(sys.argv[1:] if argv is None else argv)
+    out = args.out or source_moves_dir()
+    if out is None:
+        sys.stderr.write('smart-gait: no package source tree found; pass -o MOVES_DIR\n')
+        return 1
     try:
         desc = load_description(args.robot)
-        for p in compile_moves(desc, args.out, args.units):
+        for p in compile_moves(desc, out, args.units):
             sys.stdout.write(f'wrote {p}\n')
     except BridgeError as err:
         sys.stderr.write(f'smart-gait: {err}\n')
