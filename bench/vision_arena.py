@@ -61,8 +61,16 @@ class Arena:
     def state(self) -> dict:
         return json.loads(self.get('/state'))
 
-    def frame(self) -> np.ndarray:
-        return cv2.imdecode(np.frombuffer(self.get('/snapshot.bmp'), np.uint8), cv2.IMREAD_COLOR)
+    def frame(self, after: float | None = None, timeout: float = 5.0) -> np.ndarray:
+        """A snapshot; with ``after`` (UNIX s), the first one captured after that time."""
+        deadline = time.monotonic() + timeout
+        while True:
+            with urllib.request.urlopen(self.base + '/snapshot.bmp', timeout=5) as resp:
+                data = resp.read()
+                captured = float(resp.headers.get('X-Capture-Wall-Time') or 0.0)
+            if after is None or captured > after or time.monotonic() > deadline:
+                return cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
+            time.sleep(0.01)
 
 
 @contextlib.contextmanager
@@ -110,3 +118,23 @@ def obstacle_truth(state: dict, rows: int, cols: int, cell: float) -> np.ndarray
         lx, ly = c * dx + s * dy, -s * dx + c * dy
         truth |= ((np.abs(lx) <= ob['size_x'] / 2) & (np.abs(ly) <= ob['size_y'] / 2)).astype(np.uint8)
     return truth
+
+
+@contextlib.contextmanager
+def arena_with_free_ports(scenario: str, robots_src: Path, robots_dest: Path,
+                          options: list[str] = ()) -> Iterator[tuple[Arena, Path]]:
+    """``run_arena`` with a robots file on fresh free ports; retried when a port was taken meanwhile."""
+    for attempt in range(3):
+        robots = robots_file_with_free_ports(robots_src, robots_dest)
+        try:
+            cm = run_arena(scenario, robots, options)
+            arena = cm.__enter__()
+        except RuntimeError:
+            if attempt == 2:
+                raise
+            continue
+        try:
+            yield arena, robots
+        finally:
+            cm.__exit__(None, None, None)
+        return

@@ -27,7 +27,7 @@ sys.path.insert(0, str(ROOT / 'src' / 'smart_vision'))
 sys.path.insert(0, str(ROOT / 'src' / 'smart_bt_bridge'))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from vision_arena import SCENARIOS, robots_file_with_free_ports, run_arena  # noqa: E402
+from vision_arena import SCENARIOS, arena_with_free_ports  # noqa: E402
 
 from smart_vision.arena import load_arena  # noqa: E402
 from smart_vision.pipeline import VisionConfig, VisionPipeline  # noqa: E402
@@ -47,18 +47,17 @@ def main() -> None:
     cv2.setNumThreads(2)
     arena_cfg = load_arena(ROOT / 'config' / 'arena.yaml')
     with tempfile.TemporaryDirectory() as d:
-        robots = robots_file_with_free_ports(SCENARIOS / 'robots9.yaml', Path(d) / 'robots9.yaml')
-        infos = load_robot_infos(robots)
         frames = []
         rng = random.Random(0)
-        with run_arena('nine', robots, ['--noise', '3', '--blur', '0.7', '--lighting', '0.3']) as arena:
+        with arena_with_free_ports('nine', SCENARIOS / 'robots9.yaml', Path(d) / 'robots9.yaml',
+                                   ['--noise', '3', '--blur', '0.7', '--lighting', '0.3']) as (arena, robots):
+            infos = load_robot_infos(robots)
             start = {r['id']: r for r in arena.state()['robots']}
             for k in range(args.distinct):
                 for rid, r in start.items():
                     arena.post('/place', {'robot': rid, 'x': r['x'] + 0.004 * k, 'y': r['y'],
                                           'theta': r['theta'] + rng.uniform(-0.05, 0.05)})
-                time.sleep(0.1)  # a new camera frame after the moves
-                frames.append(arena.frame())
+                frames.append(arena.frame(after=time.time() + 0.04))  # a frame rendered after the moves
     seq = [frames[i % len(frames)] for i in range(args.frames)]
     print(f'vision step per 1280x720 frame, 9 robots, 6 obstacles, cv2 threads 2, {args.frames} frames')
     print(f'{"setting":<22} {"stage":<10} {"median ms":>10} {"p95 ms":>8}')

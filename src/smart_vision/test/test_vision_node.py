@@ -130,3 +130,27 @@ def test_saved_calibration_is_used_without_corner_markers(ros, tmp_path):
         assert second._bad_frames == 1
     finally:
         second.destroy_node()
+
+
+def test_debug_image_only_while_subscribed(ros, vision):
+    frame = Renderer(Scene(robots=ROBOTS, obstacles=[OBSTACLE])).render()
+    published: list[int] = []
+    original = vision._debug_pub.publish
+    vision._debug_pub.publish = lambda msg: (published.append(1), original(msg))
+    vision._image_callback(image_msg(frame, 1.0))
+    vision._image_callback(image_msg(frame, 1.1))
+    assert vision._valid and published == []  # nobody listens: no overlay drawn
+    debug: list[Image] = []
+    ros.node.create_subscription(Image, '/smart/vision/debug_image', debug.append, qos_profile_sensor_data)
+    ros.spin_until(lambda: vision._debug_pub.get_subscription_count() > 0, what='debug subscriber matched')
+    t = [2.0]
+
+    def got():
+        t[0] += 0.1
+        vision._image_callback(image_msg(frame, t[0]))
+        return debug
+
+    ros.spin_until(got, what='a debug image')
+    img = np.frombuffer(debug[-1].data, np.uint8).reshape(720, 1280, 3)
+    assert debug[-1].encoding == 'bgr8'
+    assert not np.array_equal(img, frame)  # the overlay is drawn
