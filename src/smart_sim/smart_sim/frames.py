@@ -1,9 +1,10 @@
 """Camera frames over time: rendering at the frame rate, caching, drops, latency, freezes.
 
-A :class:`FrameSource` renders a frame every ``1 / fps`` wall-clock seconds
-while somebody watches (a request in the last two seconds or an open
-stream); when nobody does it renders nothing, and the first request renders
-at once. Each frame is encoded at most once per format (BMP, JPEG), on
+A :class:`FrameSource` serves snapshots rendered on request, at most one per
+frame period (so a polled frame is at most ``1 / fps`` old and nobody
+watching costs nothing). While an MJPEG stream is open, or an added latency
+needs a history of frames, a frame clock renders every ``1 / fps``
+wall-clock seconds instead. Each frame is encoded at most once per format (BMP, JPEG), on
 request, and cached with the frame.
 
 Imperfections that depend on time live here (the renderer does the image
@@ -80,7 +81,7 @@ class FrameSource:
         self._scene = scene
         self._rng = np.random.default_rng(seed)
         self._lock = threading.Condition()
-        self._render_lock = threading.Lock()
+        self._render_lock = threading.RLock()
         self._frames: deque[Frame] = deque()
         self._index = 0
         self._last_request = -1e9
@@ -115,7 +116,7 @@ class FrameSource:
 
     # ------------------------------------------------------------- frames
     def _render(self) -> Frame:
-        with self._render_lock:
+        with self._render_lock:  # re-entrant: latest() may hold it already
             t0 = time.perf_counter()
             scene = self._scene()
             wall, mono = time.time(), time.monotonic()
@@ -141,8 +142,9 @@ class FrameSource:
                 self._lock.notify_all()
             return frame
 
-    def _active(self, now: float) -> bool:
-        return self._streams > 0 or now - self._last_request < ACTIVE_FOR
+    def _ticking(self, now: float) -> bool:
+        """Whether the frame clock renders: streams want every frame, added latency needs a history."""
+        return self._streams > 0 or (self.options.latency > 0.0 and now - self._last_request < ACTIVE_FOR)
 
     def _run(self) -> None:
         period = 1.0 / self.options.fps
@@ -155,7 +157,7 @@ class FrameSource:
             next_t += period
             if next_t < now:  # fell behind (loaded machine): skip ticks, never queue them
                 next_t = now + period
-            if not self._active(now):
+            if not self._ticking(now):
                 continue
             if self.options.drop > 0.0 and self._rng.random() < self.options.drop:
                 self.dropped += 1
@@ -176,17 +178,31 @@ class FrameSource:
         return self._frames[0]
 
     def latest(self) -> Frame:
-        """The frame a snapshot request gets now (renders one if the camera was idle)."""
+        """The frame a snapshot request gets now.
+
+        With the frame clock ticking (streams, added latency) that is the
+        clock's newest frame; otherwise snapshots are rendered on request,
+        at most one per frame period (requests within a period share it), so
+        a polled frame is never older than one period.
+        """
+        period = 1.0 / self.options.fps
         now = time.monotonic()
         with self._lock:
-            was_active = self._active(now)
             self._last_request = now
             frame = self._served(now)
-        if frame is None or (not was_active and self._frozen is None):
-            frame = self._render()
+            if self._frozen is not None or (frame is not None and self._ticking(now)):
+                return frame
+            if frame is not None and now - frame.mono_time < period:
+                return frame
+        with self._render_lock:  # one render per period, whoever asks first
             with self._lock:
-                frame = self._served(time.monotonic()) or frame
-        return frame
+                frame = self._served(time.monotonic())
+            if frame is not None and time.monotonic() - frame.mono_time < period:
+                return frame
+            if frame is not None and self.options.drop > 0.0 and self._rng.random() < self.options.drop:
+                self.dropped += 1
+                return frame
+            return self._render()
 
     def wait_next(self, after: int, timeout: float = 1.0) -> Frame | None:
         """For streams: the next served frame with an index above ``after`` (``None`` on timeout or stop)."""

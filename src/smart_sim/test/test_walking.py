@@ -12,6 +12,7 @@ import json
 import math
 from pathlib import Path
 import socket
+import time
 import urllib.error
 import urllib.request
 
@@ -21,6 +22,7 @@ import pytest
 from smart_harness import wait_until
 
 from smart_bt_bridge.robot_config import load_robots
+from smart_sim.camera import CameraOptions
 from smart_sim.drive import MovePlayer
 from smart_sim.physics import Box, circle_box
 from smart_sim.runtime import SimConfig, Simulator
@@ -355,8 +357,24 @@ def test_mjpeg_stream_sends_decodable_frames(make_sim):
 def test_a_still_world_reuses_its_frame(make_sim):
     sim, _ = make_sim('example1')
     first = get(sim, '/snapshot.bmp')
-    wait_until(lambda: sim.frames.stats()['last_frame'] >= 5, 5.0, 'five frames')
+    wait_until(lambda: int(get(sim, '/snapshot.bmp')[2]['X-Frame-Index']) >= 5, 5.0, 'five frames')
     second = get(sim, '/snapshot.bmp')
     assert int(second[2]['X-Frame-Index']) > int(first[2]['X-Frame-Index'])
     assert second[1] == first[1]
     assert sim.frames.stats()['frames_reused'] >= 3
+
+
+def test_camera_latency_and_drops(make_sim):
+    sim, _ = make_sim('empty', camera=CameraOptions(latency=0.3, fps=30.0))
+    get(sim, '/snapshot.bmp')
+    wait_until(lambda: sim.frames.stats()['last_frame'] >= 15, 5.0, 'the frame clock to run')
+    _, _, headers = get(sim, '/snapshot.bmp')
+    age = time.time() - float(headers['X-Capture-Wall-Time'])
+    assert 0.29 <= age < 1.0
+
+    sim2, _ = make_sim('empty', camera=CameraOptions(drop=0.5, fps=60.0))
+    seen = []
+    wait_until(lambda: seen.append(int(get(sim2, '/snapshot.bmp')[2]['X-Frame-Index'])) or len(seen) >= 40, 10.0,
+               'forty snapshots')
+    assert sim2.frames.stats()['frames_dropped'] > 0
+    assert len(set(seen)) < len(seen)  # some requests got the previous frame again
