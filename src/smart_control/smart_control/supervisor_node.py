@@ -171,6 +171,7 @@ class SupervisorNode(Node):
             depth=10, reliability=ReliabilityPolicy.RELIABLE))
         self._plan_client = self.create_client(PlanPath, '/smart/plan_path', callback_group=self._reentrant)
         self._plans: dict[int, tuple[float, object]] = {}  # id → (deadline, callback)
+        self._unsent: dict[int, PlanPath.Request] = {}  # waiting for the planner to be discovered
         self._plan_ids = 0
 
         self.sup = Supervisor(config, robots, nets, self, _arena_size(arena_file))
@@ -259,9 +260,6 @@ class SupervisorNode(Node):
                                    f'{s.message}')
 
     def request_plan(self, robot_id: int, goal: tuple[float, float], callback) -> None:
-        if not self._plan_client.service_is_ready():
-            callback(PlanResult(False, 'planner not available (/smart/plan_path)'))
-            return
         req = PlanPath.Request()
         req.robot_id = robot_id
         req.use_start = False
@@ -269,6 +267,12 @@ class SupervisorNode(Node):
         self._plan_ids += 1
         pid = self._plan_ids
         self._plans[pid] = (time.monotonic() + self.sup.config.plan_timeout, callback)
+        if self._plan_client.service_is_ready():
+            self._send_plan(pid, req)
+        else:  # the planner is not (yet) discovered: the timer sends it when it is, or times it out
+            self._unsent[pid] = req
+
+    def _send_plan(self, pid: int, req: PlanPath.Request) -> None:
         future = self._plan_client.call_async(req)
         future.add_done_callback(lambda f: self._plan_done(pid, f))
 
@@ -297,10 +301,16 @@ class SupervisorNode(Node):
 
     def _timer_callback(self) -> None:
         now = time.monotonic()
+        if self._unsent and self._plan_client.service_is_ready():
+            for pid, req in list(self._unsent.items()):
+                del self._unsent[pid]
+                self._send_plan(pid, req)
         for pid, (deadline, callback) in list(self._plans.items()):
             if now > deadline:
                 del self._plans[pid]
-                callback(PlanResult(False, f'planner did not answer within {self.sup.config.plan_timeout:.0f} s'))
+                why = 'planner not available (/smart/plan_path)' if self._unsent.pop(pid, None) else \
+                    f'planner did not answer within {self.sup.config.plan_timeout:.0f} s'
+                callback(PlanResult(False, why))
         self.sup.on_timer()
 
     async def _move_to_callback(self, request: MoveTo.Request, response: MoveTo.Response) -> MoveTo.Response:

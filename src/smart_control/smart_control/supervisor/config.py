@@ -38,7 +38,7 @@ class SupervisorConfig:
     clear_path_clearance: float = 0.04  # helper's staging gap behind the obstacle
     back_off_distance: float = 0.08  # helper walks backwards this far after the push
     system_publish_period: float = 0.5  # s between TaskStates of the example1 system case
-    plan_timeout: float = 5.0  # s for the planner to answer
+    plan_timeout: float = 10.0  # s for the planner to answer (its first plan compiles its kernels)
     plan_speed: float = 0.05  # m/s the planner's timed waypoints assume (its robot_speed)
 
     def __post_init__(self) -> None:

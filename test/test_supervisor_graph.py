@@ -1,0 +1,251 @@
+"""Whole graph on the simulated arena: arena → camera → vision → planner → supervisor → bt_bridge → arena.
+
+Each test starts the real processes on a private ROS domain with a temporary
+robots YAML (free ports), places the robots with the arena's POST /place and
+checks the outcome against the simulator's ground truth (GET /state). Robots
+walk in real time (one gait cycle ≈ 1.9 s, 4–5 cm), so goals are chosen at
+short but honest distances. Time to goal and the supervisor's decision
+latency are printed (pytest -s shows them).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+import re
+import time
+import urllib.request
+
+import pytest
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from smart_harness import free_port
+
+from smart_msgs.msg import TaskState
+from smart_msgs.srv import MoveTo, PlanPath, RunTask
+
+pytestmark = pytest.mark.graph
+ROOT = Path(__file__).resolve().parent.parent
+FINAL = (TaskState.DONE, TaskState.FAILED, TaskState.CANCELLED)
+
+
+def http_json(url: str, body: dict | None = None) -> dict:
+    data = None if body is None else json.dumps(body).encode()
+    req = urllib.request.Request(url, data=data, headers={'Content-Type': 'application/json'})
+    with urllib.request.urlopen(req, timeout=5) as resp:
+        return json.loads(resp.read())
+
+
+class Graph:
+    """The started graph: arena base URL, a task-state log and service helpers."""
+
+    def __init__(self, graph, ros, base: str) -> None:
+        self.graph, self.ros, self.base = graph, ros, base
+        self.tasks: list[TaskState] = []
+        ros.node.create_subscription(TaskState, '/smart/tasks', self.tasks.append,
+                                     QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE))
+        self.move_client = ros.node.create_client(MoveTo, '/smart/move_to')
+        self.task_client = ros.node.create_client(RunTask, '/smart/run_task')
+
+    def state(self) -> dict:
+        return http_json(f'{self.base}/state')
+
+    def place(self, **body) -> None:
+        http_json(f'{self.base}/place', body)
+
+    def truth(self, rid: int) -> dict:
+        return next(r for r in self.state()['robots'] if r['id'] == rid)
+
+    def _call(self, client, req, what: str, timeout: float = 30.0):
+        self.ros.spin_until(client.service_is_ready, 30, f'{what} service')
+        fut = client.call_async(req)
+        self.ros.spin_until(fut.done, timeout, f'{what} reply')
+        return fut.result()
+
+    def move_to(self, rid: int, x: float, y: float):
+        req = MoveTo.Request()
+        req.robot_id, req.x, req.y = rid, x, y
+        return self._call(self.move_client, req, 'move_to')
+
+    def run_task(self, name: str, rids: list[int], x: float, y: float):
+        req = RunTask.Request()
+        req.name, req.robot_ids, req.x, req.y = name, rids, x, y
+        return self._call(self.task_client, req, 'run_task')
+
+    def accepted(self, call, timeout: float = 30.0):
+        """Retry a request refused only because vision, links or the planner are still starting up."""
+        deadline = time.monotonic() + timeout
+        while True:
+            r = call()
+            transient = ('not visible', 'link down', 'world stale', 'planner not available', 'did not answer',
+                         'no map yet')
+            if r.accepted or not any(s in r.message for s in transient) or time.monotonic() > deadline:
+                return r
+            pause = time.monotonic() + 0.3
+            self.ros.spin_until(lambda pause=pause: time.monotonic() > pause, 2, 'a short pause')
+
+    def warm_up_planner(self, timeout: float = 90.0) -> None:
+        """Wait until the planner answers a plan (its first one compiles its kernels)."""
+        client = self.ros.node.create_client(PlanPath, '/smart/plan_path')
+        deadline = time.monotonic() + timeout
+        while True:
+            req = PlanPath.Request()
+            req.robot_id, req.use_start = 1, True
+            req.start.x, req.start.y, req.goal.x, req.goal.y = 0.3, 0.3, 0.5, 0.3
+            resp = self._call(client, req, 'plan_path', timeout=max(1.0, deadline - time.monotonic()))
+            if resp.success:
+                return
+            assert time.monotonic() < deadline, f'the planner did not plan: {resp.message}'
+            pause = time.monotonic() + 0.5
+            self.ros.spin_until(lambda pause=pause: time.monotonic() > pause, 2, 'a short pause')
+
+    def last(self, task_id: str) -> TaskState | None:
+        states = [t for t in self.tasks if t.task_id == task_id]
+        return states[-1] if states else None
+
+    def wait_final(self, task_ids: list[str], timeout: float, watch=None) -> dict[str, float]:
+        """Spin until every case ended; ``watch()`` is called about twice a second. Returns end times."""
+        start = time.monotonic()
+        ends: dict[str, float] = {}
+        next_watch = 0.0
+
+        def done() -> bool:
+            nonlocal next_watch
+            for t in task_ids:
+                s = self.last(t)
+                if t not in ends and s is not None and s.state in FINAL:
+                    ends[t] = time.monotonic() - start
+            if watch is not None and time.monotonic() > next_watch:
+                next_watch = time.monotonic() + 0.5
+                watch()
+            return len(ends) == len(task_ids)
+
+        self.ros.spin_until(done, timeout, f'cases {task_ids} to end')
+        return ends
+
+    def latency(self) -> tuple[int, float, float]:
+        """Stop the supervisor and read its last 'decision latency' line (n, median ms, p95 ms)."""
+        proc = self.graph.processes['supervisor']
+        self.graph.stop('supervisor')
+        found = re.findall(r'decision latency: n=(\d+) median=([\d.]+) ms p95=([\d.]+) ms', proc.output())
+        assert found, 'the supervisor logs its decision latency'
+        n, med, p95 = found[-1]
+        return int(n), float(med), float(p95)
+
+
+def start_graph(graph, ros, tmp_path: Path, scenario: str) -> Graph:
+    robots = tmp_path / 'robots.yaml'
+    robots.write_text(
+        'robots:\n'
+        f'  - {{id: 1, kind: robot4l, marker_id: 1, serial_url: "socket://127.0.0.1:{free_port()}", baud: 9600, '
+        'protocol: pololu}\n'
+        f'  - {{id: 2, kind: robot3l, marker_id: 2, serial_url: "socket://127.0.0.1:{free_port()}", baud: 9600, '
+        'protocol: mini_ssc}\n'
+    )
+    arena = graph.start('arena', ['arena', '--scenario', scenario, '--robots', str(robots), '--http-port', '0'],
+                        ready_output='arena ready')
+    camera_url = arena.wait_for_output(r'camera: (http://\S+)').group(1)
+    base = camera_url.rsplit('/', 1)[0]
+    graph.start('vision', ['vision', '--ros-args', '--params-file', str(ROOT / 'config' / 'vision.yaml'),
+                           '-p', f'robots_file:={robots}', '-p', f'calibration_file:={tmp_path / "cal.yaml"}'],
+                topics=['/smart/world'])
+    graph.start('camera', ['camera', '--ros-args', '-p', f'source:={camera_url}', '-p', 'rate:=15.0'],
+                topics=['/smart/camera/image_raw'])
+    graph.start('planner', ['planner', '--ros-args', '--params-file', str(ROOT / 'config' / 'planner.yaml'),
+                            '-p', f'robots_file:={robots}'], services=['/smart/plan_path'])
+    graph.start('bt_bridge', ['bt_bridge', '--ros-args', '--params-file', str(ROOT / 'config' / 'bt_bridge.yaml'),
+                              '-p', f'robots_file:={robots}'], topics=['/smart/robot_1/link'])
+    graph.start('supervisor', ['supervisor', '--ros-args', '--params-file', str(ROOT / 'config' / 'supervisor.yaml'),
+                               '-p', f'robots_file:={robots}', '-p', 'latency_log_every:=10'],
+                services=['/smart/move_to', '/smart/run_task'], topics=['/smart/tasks'])
+    g = Graph(graph, ros, base)
+    g.warm_up_planner()
+    return g
+
+
+def report(what: str, **numbers) -> None:
+    print(f'\n[supervisor graph] {what}: ' + ', '.join(f'{k}={v}' for k, v in numbers.items()))
+
+
+def test_move_to_brings_each_kind_around_the_box_within_3_cm(graph, ros, tmp_path):
+    g = start_graph(graph, ros, tmp_path, 'example1')
+    # example1's box: 0.2 x 0.4 m at (1.0, 0.75). Each robot's straight way grazes it: both walk around.
+    g.place(robot=1, x=0.60, y=1.00, theta=0.0)
+    g.place(robot=2, x=0.60, y=0.50, theta=0.0)
+    goals = {1: (1.40, 1.00), 2: (1.40, 0.50)}
+    replies = {rid: g.accepted(lambda rid=rid: g.move_to(rid, *goals[rid])) for rid in goals}
+    for rid, r in replies.items():
+        assert r.accepted, f'robot {rid}: {r.message}'
+    before = g.state()['collision_counts']
+    ends = g.wait_final([r.task_id for r in replies.values()], timeout=150)
+    state = g.state()
+    for rid, r in replies.items():
+        end = g.last(r.task_id)
+        assert end.state == TaskState.DONE, f'robot {rid}: {end.message}'
+        t = next(x for x in state['robots'] if x['id'] == rid)
+        err = math.hypot(t['x'] - goals[rid][0], t['y'] - goals[rid][1])
+        report(f'move_to robot {rid} ({t["kind"]})', time_to_goal_s=round(ends[r.task_id], 1),
+               error_cm=round(err * 100, 2))
+        assert err <= 0.03, f'robot {rid} ended {err * 100:.1f} cm from its goal (truth)'
+    assert state['collision_counts'] == before, f'collisions in the simulator: {state["collision_events"]}'
+    n, med, p95 = g.latency()
+    report('decision latency', n=n, median_ms=med, p95_ms=p95)
+    assert n > 10 and med < 150.0
+
+
+def test_crossing_keeps_the_safety_distance(graph, ros, tmp_path):
+    g = start_graph(graph, ros, tmp_path, 'crossing')
+    # The crossing scenario, shortened: diagonal ways that cross at the arena centre.
+    g.place(robot=1, x=0.60, y=0.42, theta=0.6)
+    g.place(robot=2, x=0.60, y=1.08, theta=-0.6)
+    goals = {1: (1.40, 1.08), 2: (1.40, 0.42)}
+    min_d = [math.inf]
+
+    def watch() -> None:
+        s = g.state()
+        a, b = s['robots'][0], s['robots'][1]
+        min_d[0] = min(min_d[0], math.hypot(a['x'] - b['x'], a['y'] - b['y']))
+
+    replies = {rid: g.accepted(lambda rid=rid: g.move_to(rid, *goals[rid])) for rid in goals}
+    for rid, r in replies.items():
+        assert r.accepted, f'robot {rid}: {r.message}'
+    ends = g.wait_final([r.task_id for r in replies.values()], timeout=170, watch=watch)
+    state = g.state()
+    for rid, r in replies.items():
+        end = g.last(r.task_id)
+        assert end.state == TaskState.DONE, f'robot {rid}: {end.message}'
+        t = next(x for x in state['robots'] if x['id'] == rid)
+        report(f'crossing robot {rid}', time_to_goal_s=round(ends[r.task_id], 1),
+               error_cm=round(100 * math.hypot(t['x'] - goals[rid][0], t['y'] - goals[rid][1]), 2))
+    collisions = [t for t in g.tasks if t.net == 'collision']
+    safety = 0.30  # config/supervisor.yaml safety_distance
+    truth_min = state.get('min_robot_distance_since_reset') or min_d[0]
+    report('crossing', min_distance_m=round(min(truth_min, min_d[0]), 3), collision_cases=len(
+        {t.task_id for t in collisions}))
+    assert min(truth_min, min_d[0]) >= safety
+    assert not [e for e in state['collision_events'] if e['kind'] == 'robot-robot']
+
+
+def test_example2_helper_clears_the_gap_and_a_reaches_its_goal(graph, ros, tmp_path):
+    g = start_graph(graph, ros, tmp_path, 'example2')
+    # example2: a wall at x = 1 with one gap, plugged by the movable box (obstacle 3). Robot 2 (A) wants to
+    # (1.70, 0.75); robot 1 (B) starts just behind the box so the test stays short.
+    g.place(robot=1, x=0.74, y=0.75, theta=0.0)
+    g.place(robot=2, x=0.42, y=0.75, theta=0.0)
+    start_box = next(o for o in g.state()['obstacles'] if o['movable'])
+    r = g.accepted(lambda: g.run_task('clear_path', [2, 1], 1.70, 0.75))
+    assert r.accepted, r.message
+    ends = g.wait_final([r.task_id], timeout=280)
+    end = g.last(r.task_id)
+    fired = [t.last_transition for t in g.tasks if t.task_id == r.task_id]
+    assert end.state == TaskState.DONE, f'{end.message}; fired {fired}'
+    for name in ('survey', 'helper_go', 'push', 'pushed', 'back_off', 'backed_off', 'plan', 'arrived'):
+        assert name in fired
+    state = g.state()
+    a = next(x for x in state['robots'] if x['id'] == 2)
+    err = math.hypot(a['x'] - 1.70, a['y'] - 0.75)
+    box = next(o for o in state['obstacles'] if o['movable'])
+    report('example2', time_to_goal_s=round(ends[r.task_id], 1), error_cm=round(err * 100, 2),
+           box_moved_m=round(math.hypot(box['x'] - start_box['x'], box['y'] - start_box['y']), 3))
+    assert err <= 0.03
+    assert box['x'] > 1.2, 'the box left the gap'
