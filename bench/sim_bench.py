@@ -88,33 +88,34 @@ class Poller(threading.Thread):
 def bench_camera(folder: Path) -> None:
     sim = Simulator(SimConfig(scenario='nine', robots_file=str(robots_file(9, folder)), http_port=0))
     scene = sim.world.scene()
-    render, bmp, cvbmp, jpg, cpu = [], [], [], [], []
+    render, bmp, cvbmp, jpg, wall = [], [], [], [], []
+    clock = time.thread_time  # CPU of this thread: what the frame costs, whatever the machine's load
     for _ in range(60):
-        t0, c0 = time.perf_counter(), time.thread_time()
+        w0, c0 = time.perf_counter(), clock()
         img = sim.renderer.render(scene)
-        t1, c1 = time.perf_counter(), time.thread_time()
+        c1, w1 = clock(), time.perf_counter()
         bmp_bytes(img)
-        t2 = time.perf_counter()
+        c2 = clock()
         cv2.imencode('.bmp', img)
-        t3 = time.perf_counter()
+        c3 = clock()
         cv2.imencode('.jpg', img, [cv2.IMWRITE_JPEG_QUALITY, 90])
-        t4 = time.perf_counter()
-        render.append(t1 - t0)
-        cpu.append(c1 - c0)
-        bmp.append(t2 - t1)
-        cvbmp.append(t3 - t2)
-        jpg.append(t4 - t3)
+        c4 = clock()
+        render.append(c1 - c0)
+        wall.append(w1 - w0)
+        bmp.append(c2 - c1)
+        cvbmp.append(c3 - c2)
+        jpg.append(c4 - c3)
     noisy = Simulator(SimConfig(scenario='nine', robots_file=str(robots_file(9, folder)), http_port=0,
                                 camera=sim.config.camera.__class__(noise=3.0, blur=0.7, lighting=0.3)))
     eff = []
     for _ in range(40):
-        t0 = time.perf_counter()
+        t0 = clock()
         noisy.renderer.render(scene)
-        eff.append(time.perf_counter() - t0)
+        eff.append(clock() - t0)
     m = statistics.median
-    print('1. camera, 1280x720, 9 robots + 6 boxes (ms per frame, median / p95)')
-    print(f'   render (wall)       {1e3 * m(render):6.2f} / {1e3 * pct(render, 95):6.2f}')
-    print(f'   render (thread CPU) {1e3 * m(cpu):6.2f} / {1e3 * pct(cpu, 95):6.2f}')
+    print('1. camera, 1280x720, 9 robots + 6 boxes (ms of thread CPU per frame, median / p95)')
+    print(f'   render              {1e3 * m(render):6.2f} / {1e3 * pct(render, 95):6.2f}   '
+          f'(wall {1e3 * m(wall):.2f} / {1e3 * pct(wall, 95):.2f})')
     print(f'   render + noise, blur, lighting {1e3 * m(eff):6.2f} / {1e3 * pct(eff, 95):6.2f}')
     print(f'   BMP (ours)          {1e3 * m(bmp):6.2f} / {1e3 * pct(bmp, 95):6.2f}')
     print(f'   BMP (cv2.imencode)  {1e3 * m(cvbmp):6.2f} / {1e3 * pct(cvbmp, 95):6.2f}')
@@ -147,17 +148,18 @@ def bench_speed(folder: Path, seconds: float) -> None:
 
         # measure a window where every robot is still busy
         time.sleep(min(seconds, 2.0))
-        w0, s0 = time.monotonic(), sim.world.time
+        w0, s0, p0 = time.monotonic(), sim.world.time, time.process_time()
         while not done() and time.monotonic() < deadline and time.monotonic() - w0 < seconds:
             time.sleep(0.05)
-        w1, s1 = time.monotonic(), sim.world.time
+        w1, s1, p1 = time.monotonic(), sim.world.time, time.process_time()
         poll.stop.set()
         poll.join()
         for p in players:
             p.close()
         frames = sim.frames.stats()['frames_rendered']
         sim.stop()
-        print(f'   {label:14s}: {(s1 - s0) / (w1 - w0):6.1f} sim s / wall s '
+        print(f'   {label:14s}: {(s1 - s0) / (w1 - w0):6.1f} sim s / wall s, '
+              f'{(s1 - s0) / max(p1 - p0, 1e-9):6.1f} sim s / CPU s of the process '
               f'(steps of {sim.world.dt * 1000:.0f} ms; {frames} frames rendered, '
               f'{len(poll.rtts) / (time.monotonic() - t0):.0f} snapshots/s served; started {t_sim0:.1f})')
 

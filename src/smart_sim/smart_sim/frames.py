@@ -30,8 +30,8 @@ from .camera import CameraOptions, Renderer, SceneView
 ACTIVE_FOR = 2.0  # s a request keeps the camera rendering
 
 
-def bmp_bytes(image: np.ndarray) -> bytes:
-    """A 24-bit BMP of a BGR image, written directly (one copy; faster than a generic encoder)."""
+def bmp_bytes(image: np.ndarray) -> bytearray:
+    """A 24-bit BMP of a BGR image, written directly: one copy of the pixels (treat it as read-only)."""
     h, w = image.shape[:2]
     row = (3 * w + 3) & ~3
     size = 54 + row * h
@@ -40,7 +40,7 @@ def bmp_bytes(image: np.ndarray) -> bytes:
     struct.pack_into('<IiiHHIIiiII', buf, 14, 40, w, h, 1, 24, 0, row * h, 2835, 2835, 0, 0)
     pixels = np.frombuffer(buf, np.uint8, row * h, 54).reshape(h, row)
     pixels[:, :3 * w] = image[::-1].reshape(h, 3 * w)  # BMP rows go bottom-up
-    return bytes(buf)
+    return buf
 
 
 @dataclass
@@ -52,10 +52,10 @@ class Frame:
     wall_time: float  # time.time() at capture
     mono_time: float
     image: np.ndarray
-    _encoded: dict[str, bytes] = field(default_factory=dict, repr=False)
+    _encoded: dict[str, bytes | bytearray] = field(default_factory=dict, repr=False)
     _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
 
-    def encoded(self, fmt: str, jpeg_quality: int = 90) -> bytes:
+    def encoded(self, fmt: str, jpeg_quality: int = 90) -> bytes | bytearray:
         """The frame as ``'bmp'`` or ``'jpg'`` bytes (encoded once, then cached)."""
         with self._lock:
             data = self._encoded.get(fmt)

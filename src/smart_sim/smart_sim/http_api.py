@@ -65,7 +65,7 @@ class _Handler(BaseHTTPRequestHandler):
         pass  # quiet: 30 snapshots a second would flood the log
 
     # ------------------------------------------------------------ replies
-    def _send(self, status: int, body: bytes, ctype: str, headers: dict[str, str] | None = None) -> None:
+    def _send(self, status: int, body: bytes | bytearray, ctype: str, headers: dict[str, str] | None = None) -> None:
         self.send_response(status)
         self.send_header('Content-Type', ctype)
         self.send_header('Content-Length', str(len(body)))
