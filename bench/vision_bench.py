@@ -4,9 +4,10 @@
 
 Frames come from the simulated arena (noise 3, blur 0.7, lighting 0.3; robots
 nudged between frames so the tracker has to follow). Prints median and p95 of
-the whole step and of its stages, for the shipped setting (a full marker scan on
-every frame) and for ROI tracking (full scan every 10th frame, crops around the
-last markers between), plus
+the whole step and of its stages, for the shipped setting (markers found on the
+half-size image, corners refined at full size, a marker the small image misses
+looked for at full size around its last place, a whole full-size scan every 30th
+frame) and for a full-size scan on every frame, plus
 OpenCV's ArUco detector alone on the full frame as a reference.
 """
 
@@ -60,19 +61,26 @@ def main() -> None:
                 frames.append(arena.frame(after=time.time() + 0.04))  # a frame rendered after the moves
     seq = [frames[i % len(frames)] for i in range(args.frames)]
     print(f'vision step per 1280x720 frame, 9 robots, 6 obstacles, cv2 threads 2, {args.frames} frames')
-    print(f'{"setting":<22} {"stage":<10} {"median ms":>10} {"p95 ms":>8}')
+    print(f'{"setting":<26} {"stage":<10} {"median ms":>10} {"p95 ms":>8}')
     results = {}
-    for name, every in (('shipped (full scan)', 1), ('ROI, full every 10', 10)):
-        pipe = VisionPipeline(arena_cfg, infos, VisionConfig(full_scan_every=every))
+    settings = (('shipped (half-size scan)', VisionConfig()),
+                ('full-size scan', VisionConfig(detect_scale=1.0)))
+    for name, config in settings:
+        pipe = VisionPipeline(arena_cfg, infos, config)
         pipe.calibrate_image(seq[0])
         timings = []
+        full_scans = recovered = 0
         for i, img in enumerate(seq):
             res = pipe.process(img, i / 30)
             timings.append(res.timings)
+            full_scans += res.full_scan
+            recovered += len(pipe.detector.last_recovered)
         timings = timings[5:]
+        print(f'{name:<26} whole-image full-size scans: {full_scans} of {len(seq)} frames; markers found only '
+              f'in their full-size window: {recovered}')
         for stage in ('detect', 'calibrate', 'poses', 'segment', 'grid', 'total'):
             med, p95 = stats([t[stage] for t in timings])
-            print(f'{name:<22} {stage:<10} {med:>10.2f} {p95:>8.2f}')
+            print(f'{name:<26} {stage:<10} {med:>10.2f} {p95:>8.2f}')
         results[name] = stats([t['total'] for t in timings])[0]
     det = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_4X4_50),
                                   cv2.aruco.DetectorParameters())
@@ -83,9 +91,9 @@ def main() -> None:
         det.detectMarkers(gray)
         raw.append(time.perf_counter() - t0)
     med, p95 = stats(raw)
-    print(f'{"ArUco detector alone":<22} {"detect":<10} {med:>10.2f} {p95:>8.2f}')
-    shipped, roi = results['shipped (full scan)'], results['ROI, full every 10']
-    print(f'ratio total ROI-tracking / shipped: {roi / shipped:.2f}; '
+    print(f'{"ArUco detector alone":<26} {"detect":<10} {med:>10.2f} {p95:>8.2f}')
+    shipped, full = results['shipped (half-size scan)'], results['full-size scan']
+    print(f'ratio total full-size / shipped: {full / shipped:.2f}; '
           f'shipped / detector alone: {shipped / med:.2f}')
 
 

@@ -7,7 +7,8 @@ vision:
     intrinsics_file: ''         # OpenCV camera YAML (camera_matrix, distortion_coefficients); empty = none
     dictionary: DICT_4X4_50
     stale_after: 0.5            # s without a frame before /smart/world says stale
-    full_scan_every: 1          # 1 = full marker scan every frame; N > 1 = ROI tracking between scans
+    detect_scale: 0.5           # find markers on the half-size image, refine corners at full size (1 = off)
+    full_scan_every: 30         # periodic full-resolution scan (also whenever a marker is lost); 0 = no periodic
     segmentation_mode: dark     # dark (dark on light floor) | hsv
     dark_ratio: 0.6             # obstacle when darker than this fraction of the local floor
     background_window: 0.45     # m, window of the local floor brightness (larger than any obstacle)

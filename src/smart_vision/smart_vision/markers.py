@@ -1,4 +1,4 @@
-"""ArUco marker detection with region-of-interest tracking, and marker → pose on the floor."""
+"""ArUco marker detection (fast downscaled scan, full-resolution corners), and marker → pose on the floor."""
 
 from __future__ import annotations
 
@@ -38,81 +38,110 @@ def aruco_dictionary(name: str) -> cv2.aruco.Dictionary:
 
 
 class MarkerDetector:
-    """Finds ArUco markers; between full scans only looks around the markers it saw last.
+    """Finds ArUco markers, fast: a scan of a downscaled image, corners refined at full resolution.
 
-    A full-image scan runs every ``full_scan_every`` frames, whenever nothing is
-    tracked, and on the frame after a tracked marker was lost; the other frames
-    run the detector on small crops around the last corners (a fraction of the
-    full-scan cost). ``full_scan_every = 1`` scans every frame.
+    With ``detect_scale`` < 1 the detector runs on the image shrunk by that
+    factor (a quarter of the pixels at 0.5) and the corners it finds are
+    refined with ``cornerSubPix`` on the full-resolution image. A marker seen
+    in the previous frame that the fast scan misses is looked for at full
+    resolution in a small window around its last corners (so it is not lost
+    for a frame). A full-resolution scan of the whole image runs on the first
+    frame and every ``full_scan_every`` frames (to find markers too small for
+    the downscaled image; 0 = only the first frame). ``detect_scale = 1``
+    always scans the whole image at full resolution.
     """
 
-    def __init__(self, dictionary: str = 'DICT_4X4_50', full_scan_every: int = 10, roi_margin: float = 1.0) -> None:
-        if full_scan_every < 1:
-            raise ConfigError(f'parameter full_scan_every: must be >= 1, got {full_scan_every}')
+    def __init__(self, dictionary: str = 'DICT_4X4_50', detect_scale: float = 0.5, full_scan_every: int = 30) -> None:
+        if not 0.2 <= detect_scale <= 1.0:
+            raise ConfigError(f'parameter detect_scale: must be in [0.2, 1], got {detect_scale}')
+        if full_scan_every < 0:
+            raise ConfigError(f'parameter full_scan_every: must be >= 0, got {full_scan_every}')
         params = cv2.aruco.DetectorParameters()
         params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
         params.cornerRefinementWinSize = 3
-        self._detector = cv2.aruco.ArucoDetector(aruco_dictionary(dictionary), params)
+        self._full = cv2.aruco.ArucoDetector(aruco_dictionary(dictionary), params)
+        # The small image's corners are refined on the full image instead.
+        self._small = cv2.aruco.ArucoDetector(aruco_dictionary(dictionary), cv2.aruco.DetectorParameters())
+        self.detect_scale = detect_scale
         self.full_scan_every = full_scan_every
-        self.roi_margin = roi_margin
-        self._last: list[MarkerDetection] = []
+        self._criteria = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 20, 0.01)
+        self._last: dict[int, MarkerDetection] = {}
         self._frames = 0
-        self._force_full = True
         self.last_was_full = False
+        self.last_recovered: list[int] = []  # ids the last frame found only in their full-resolution window
 
     def reset(self) -> None:
-        """Forget tracked markers: the next frame is a full scan."""
-        self._last = []
-        self._force_full = True
+        """Forget the markers of the previous frame."""
+        self._last = {}
 
     def detect_full(self, gray: np.ndarray) -> list[MarkerDetection]:
-        """Detect every marker in the whole image (no tracking state used or changed)."""
-        return self._run(gray, 0, 0)
+        """Detect every marker at full resolution (no state used or changed)."""
+        return self._run(self._full, gray, 1.0)
 
-    def detect(self, gray: np.ndarray, track: set[int] | None = None) -> list[MarkerDetection]:
-        """Detect markers in this frame, tracking those in ``track`` (all when None) between full scans."""
+    def detect(self, gray: np.ndarray) -> list[MarkerDetection]:
+        """Detect the markers of this frame (fast scan, full-resolution windows or scan when needed)."""
         self._frames += 1
-        full = self._force_full or not self._last or (self._frames % self.full_scan_every == 0)
-        if full:
-            found = self._run(gray, 0, 0)
+        periodic = self._frames == 1 or (self.full_scan_every > 0 and (self._frames - 1) % self.full_scan_every == 0)
+        self.last_recovered = []
+        if self.detect_scale >= 1.0 or periodic:
+            found = self._run(self._full, gray, 1.0)
+            self.last_was_full = True
         else:
-            found = self._detect_rois(gray)
-            lost = {d.marker_id for d in self._last} - {d.marker_id for d in found}
-            if lost:
-                self._force_full = True
-        if full:
-            self._force_full = False
-        self.last_was_full = full
-        self._last = [d for d in found if track is None or d.marker_id in track]
+            found = self._detect_small(gray)
+            self.last_was_full = False
+            have = {d.marker_id for d in found}
+            for marker_id, last in self._last.items():
+                if marker_id not in have:
+                    again = self._detect_window(gray, last)
+                    if again is not None:
+                        found.append(again)
+                        self.last_recovered.append(marker_id)
+        self._last = {}
+        for d in found:
+            self._last.setdefault(d.marker_id, d)
         return found
 
-    def _run(self, gray: np.ndarray, x0: int, y0: int) -> list[MarkerDetection]:
-        corners, ids, _ = self._detector.detectMarkers(gray)
+    def _run(self, detector: cv2.aruco.ArucoDetector, gray: np.ndarray, scale: float,
+             x0: int = 0, y0: int = 0) -> list[MarkerDetection]:
+        corners, ids, _ = detector.detectMarkers(gray)
         if ids is None:
             return []
-        offset = np.array([x0, y0], dtype=np.float64)
-        return [
-            MarkerDetection(int(i), np.asarray(c, dtype=np.float64).reshape(4, 2) + offset)
-            for c, i in zip(corners, ids.reshape(-1), strict=True)
-        ]
+        out = []
+        for c, i in zip(corners, ids.reshape(-1), strict=True):
+            pts = np.asarray(c, dtype=np.float64).reshape(4, 2)
+            if scale != 1.0:
+                # Pixel centres: full = (small + 0.5) / scale - 0.5.
+                pts = (pts + 0.5) / scale - 0.5
+            out.append(MarkerDetection(int(i), pts + np.array([x0, y0], dtype=np.float64)))
+        return out
 
-    def _detect_rois(self, gray: np.ndarray) -> list[MarkerDetection]:
-        h, w = gray.shape[:2]
-        found: list[MarkerDetection] = []
-        for det in self._last:
-            margin = max(12.0, self.roi_margin * det.side)
-            x0 = int(max(0, math.floor(det.corners[:, 0].min() - margin)))
-            y0 = int(max(0, math.floor(det.corners[:, 1].min() - margin)))
-            x1 = int(min(w, math.ceil(det.corners[:, 0].max() + margin)))
-            y1 = int(min(h, math.ceil(det.corners[:, 1].max() + margin)))
-            if x1 - x0 < 8 or y1 - y0 < 8:
-                continue
-            for new in self._run(gray[y0:y1, x0:x1], x0, y0):
-                if not any(
-                    f.marker_id == new.marker_id and np.linalg.norm(f.centre - new.centre) < 3.0 for f in found
-                ):
-                    found.append(new)
+    def _detect_small(self, gray: np.ndarray) -> list[MarkerDetection]:
+        s = self.detect_scale
+        small = cv2.resize(gray, None, fx=s, fy=s, interpolation=cv2.INTER_AREA)
+        found = self._run(self._small, small, s)
+        if found:
+            pts = np.concatenate([d.corners for d in found]).astype(np.float32).reshape(-1, 1, 2)
+            win = max(2, round(1.5 / s))
+            cv2.cornerSubPix(gray, pts, (win, win), (-1, -1), self._criteria)
+            pts = pts.reshape(-1, 4, 2).astype(np.float64)
+            for d, p in zip(found, pts, strict=True):
+                d.corners = p
         return found
+
+    def _detect_window(self, gray: np.ndarray, last: MarkerDetection) -> MarkerDetection | None:
+        """Look for one marker at full resolution around where it was in the previous frame."""
+        h, w = gray.shape[:2]
+        margin = max(12.0, last.side)
+        x0 = max(0, math.floor(last.corners[:, 0].min() - margin))
+        y0 = max(0, math.floor(last.corners[:, 1].min() - margin))
+        x1 = min(w, math.ceil(last.corners[:, 0].max() + margin))
+        y1 = min(h, math.ceil(last.corners[:, 1].max() + margin))
+        if x1 - x0 < 8 or y1 - y0 < 8:
+            return None
+        hits = [d for d in self._run(self._full, gray[y0:y1, x0:x1], 1.0, x0, y0) if d.marker_id == last.marker_id]
+        if not hits:
+            return None
+        return min(hits, key=lambda d: float(np.linalg.norm(d.centre - last.centre)))
 
 
 def marker_floor_corners(

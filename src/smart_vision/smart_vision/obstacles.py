@@ -119,8 +119,13 @@ class GridSegmenter:
             return fine
         return cv2.resize(fine, (self.cols, self.rows), interpolation=cv2.INTER_AREA)
 
-    def segment(self, image: np.ndarray, footprints: list[Footprint] = ()) -> np.ndarray:
-        """Occupancy grid (uint8 0 free / 1 obstacle) from a BGR or gray image, footprints cleared."""
+    def segment(
+        self, image: np.ndarray, footprints: list[Footprint] = (), gray: np.ndarray | None = None
+    ) -> np.ndarray:
+        """Occupancy grid (uint8 0 free / 1 obstacle) from a BGR or gray image, footprints cleared.
+
+        ``gray``: the image already converted to grey (saves a conversion in dark mode).
+        """
         cfg = self.config
         if cfg.mode == 'hsv':
             bgr = image if image.ndim == 3 else cv2.cvtColor(image, cv2.COLOR_GRAY2BGR)
@@ -129,7 +134,8 @@ class GridSegmenter:
             mask = cv2.inRange(hsv, np.array(cfg.hsv_lower, np.uint8), np.array(cfg.hsv_upper, np.uint8))
             self.last_sampled = cells
         else:
-            gray = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+            if gray is None:
+                gray = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
             cells = self.sample(gray)
             self.last_sampled = cells
             # Local floor brightness: the brightest cells nearby (obstacles are

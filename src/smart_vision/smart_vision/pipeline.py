@@ -23,7 +23,8 @@ class VisionConfig:
     """Parameters of the vision step (lengths in metres, times in seconds)."""
 
     dictionary: str = 'DICT_4X4_50'
-    full_scan_every: int = 1
+    detect_scale: float = 0.5
+    full_scan_every: int = 30
     segmentation: SegmentationConfig = field(default_factory=SegmentationConfig)
     track_gate: float = 0.05
     track_max_missed: int = 5
@@ -79,7 +80,7 @@ class VisionPipeline:
         self.config = config or VisionConfig()
         self.config.segmentation.validate()
         self.intrinsics = intrinsics
-        self.detector = MarkerDetector(self.config.dictionary, self.config.full_scan_every)
+        self.detector = MarkerDetector(self.config.dictionary, self.config.detect_scale, self.config.full_scan_every)
         self.tracker = BlobTracker(self.config.track_gate, self.config.track_max_missed)
         self.robots = [RobotObservation(info) for info in sorted(robots, key=lambda r: r.id)]
         self._by_marker = {obs.info.marker_id: obs for obs in self.robots}
@@ -125,24 +126,23 @@ class VisionPipeline:
         """Run the vision step on a BGR (or gray) image captured at ``stamp`` (seconds)."""
         t0 = time.perf_counter()
         gray = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
-        detections = self.detector.detect(gray, track=set(self._by_marker))
+        detections = self.detector.detect(gray)
         t1 = time.perf_counter()
         event = ''
-        if self.detector.last_was_full:
-            for d in detections:
-                if d.marker_id in self._corner_ids:
-                    self._corner_seen[d.marker_id] = d.corners
-            if (self.calibration is None or self._auto_pending) and self._corner_ids <= set(self._corner_seen):
-                self._auto_pending = False
-                try:
-                    calib = calibrate(self._corner_seen, self.arena, (gray.shape[1], gray.shape[0]),
-                                      self.intrinsics, self.config.calibration_max_rms)
-                except CalibrationError as err:
-                    event = f'automatic calibration failed: {err}'
-                    self._corner_seen.clear()
-                else:
-                    self.set_calibration(calib)
-                    event = f'calibrated from corner markers, fit error {calib.rms_error * 1000:.2f} mm'
+        for d in detections:
+            if d.marker_id in self._corner_ids:
+                self._corner_seen[d.marker_id] = d.corners
+        if (self.calibration is None or self._auto_pending) and self._corner_ids <= set(self._corner_seen):
+            self._auto_pending = False
+            try:
+                calib = calibrate(self._corner_seen, self.arena, (gray.shape[1], gray.shape[0]),
+                                  self.intrinsics, self.config.calibration_max_rms)
+            except CalibrationError as err:
+                event = f'automatic calibration failed: {err}'
+                self._corner_seen.clear()
+            else:
+                self.set_calibration(calib)
+                event = f'calibrated from corner markers, fit error {calib.rms_error * 1000:.2f} mm'
         t2 = time.perf_counter()
 
         unknown: list[int] = []
@@ -183,7 +183,7 @@ class VisionPipeline:
                 for o in self.robots
                 if o.last_seen is not None and (o.visible or stamp - o.last_seen <= self.config.footprint_memory)
             ]
-            occupied = self._confirm(self.segmenter.segment(image, footprints))
+            occupied = self._confirm(self.segmenter.segment(image, footprints, gray))
             t4 = time.perf_counter()
             blobs, grid = find_blobs(occupied, self.arena.cell, self.segmenter.min_area_cells())
             tracks = self.tracker.update(blobs)

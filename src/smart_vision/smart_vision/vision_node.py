@@ -63,7 +63,8 @@ class VisionNodeConfig:
     intrinsics_file: str = ''
     dictionary: str = 'DICT_4X4_50'
     stale_after: float = 0.5
-    full_scan_every: int = 1
+    detect_scale: float = 0.5
+    full_scan_every: int = 30
     segmentation_mode: str = 'dark'
     dark_ratio: float = 0.6
     background_window: float = 0.45
@@ -83,7 +84,8 @@ PARAMS: dict[str, str] = {
     'intrinsics_file': 'OpenCV camera YAML (camera_matrix, distortion_coefficients); empty = no lens model',
     'dictionary': 'ArUco dictionary of the markers',
     'stale_after': 's without a frame before /smart/world is published with stale = true',
-    'full_scan_every': 'frames between full-image marker scans (ROI tracking in between; 1 = always full)',
+    'detect_scale': 'markers are found on the image shrunk by this factor, corners refined at full size (1 = off)',
+    'full_scan_every': 'frames between periodic full-resolution marker scans (0 = only when a marker is lost)',
     'segmentation_mode': "'dark' (dark on light floor) or 'hsv' (colour range)",
     'dark_ratio': 'dark mode: a cell is an obstacle below this fraction of the local floor brightness',
     'background_window': 'dark mode: window (m) of the local floor brightness; larger than any obstacle',
@@ -101,7 +103,7 @@ class VisionNode(Node):
     """Finds robots and obstacles in the newest camera image.
 
     Parameters: see ``PARAMS`` (robots_file, arena_file, calibration_file,
-    intrinsics_file, dictionary, stale_after, full_scan_every,
+    intrinsics_file, dictionary, stale_after, detect_scale, full_scan_every,
     segmentation_mode, dark_ratio, background_window, hsv_lower, hsv_upper,
     min_obstacle_area, footprint_margin, track_gate, track_max_missed,
     map_confirm_frames).
@@ -132,7 +134,8 @@ class VisionNode(Node):
         )
         self.pipeline = VisionPipeline(
             self.arena, self.robots,
-            VisionConfig(dictionary=cfg.dictionary, full_scan_every=cfg.full_scan_every, segmentation=seg,
+            VisionConfig(dictionary=cfg.dictionary, detect_scale=cfg.detect_scale,
+                         full_scan_every=cfg.full_scan_every, segmentation=seg,
                          track_gate=cfg.track_gate, track_max_missed=cfg.track_max_missed,
                          map_confirm_frames=cfg.map_confirm_frames),
             intrinsics=intrinsics,

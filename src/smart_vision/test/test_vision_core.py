@@ -13,6 +13,7 @@ from vision_scene import Renderer, Scene, SceneObstacle, SceneRobot, nine_robot_
 from smart_vision.arena import load_arena, parse_arena
 from smart_vision.calibration import Calibration, Intrinsics, calibrate, load_intrinsics, parallax_correct
 from smart_vision.exceptions import CalibrationError, ConfigError
+from smart_vision.markers import MarkerDetector
 from smart_vision.obstacles import SegmentationConfig, find_blobs
 from smart_vision.pipeline import VisionConfig, VisionPipeline
 from smart_vision.robots import RobotInfo
@@ -123,18 +124,43 @@ def test_unknown_and_duplicate_markers_reported(arena):
     assert result.robots[0].visible and not result.robots[1].visible
 
 
-def test_roi_tracking_follows_moving_robot_between_full_scans(arena):
-    pipeline = VisionPipeline(arena, infos(1), VisionConfig(full_scan_every=50))
-    scans = []
-    for k in range(8):
-        x = 0.5 + 0.01 * k
-        image = Renderer(Scene(robots=[SceneRobot(1, x, 0.6, 0.1 * k)])).render()
-        result = pipeline.process(image, float(k))
-        scans.append(result.full_scan)
-        if k > 0:  # frame 0 only calibrates after its own full scan detections
-            assert result.robots[0].visible
-            assert abs(result.robots[0].x - x) < 0.004
-    assert scans[0] and not any(scans[2:])
+def test_fast_scan_matches_full_resolution(arena, nine):
+    _, _, image = nine
+    # The shipped robots' 0.08 m markers: the fast scan finds them all, corners as exact as at full size.
+    big = Renderer(nine_robot_scene(0.08, 0.12, 0.08, noise=4.0, blur=0.8, gradient=0.3)).render()
+    gray = cv2.cvtColor(big, cv2.COLOR_BGR2GRAY)
+    detector = MarkerDetector(detect_scale=0.5)
+    full = {d.marker_id: d.corners for d in detector.detect_full(gray)}
+    fast = {d.marker_id: d.corners for d in detector._detect_small(gray)}
+    assert len(full) == 13 and set(fast) == set(full)
+    diffs = [np.abs(corners - full[marker_id]).max() for marker_id, corners in fast.items()]
+    assert np.median(diffs) < 0.2 and max(diffs) < 0.5, diffs
+    # 0.06 m markers are near the small image's limit: misses are looked for at full size.
+    pipeline = VisionPipeline(arena, infos(), VisionConfig(detect_scale=0.5, full_scan_every=0))
+    pipeline.calibrate_image(image)
+    results = [pipeline.process(image, 0.1 * k) for k in range(3)]
+    assert results[0].full_scan  # the first frame is always a full-resolution scan
+    for r in results:
+        assert all(o.visible for o in r.robots)  # a marker the fast scan misses is looked for at full size
+
+
+def test_lost_marker_triggers_full_resolution_scan(arena):
+    """A marker too small for the half-size image: found by the first full scan, then in its full-size window."""
+    small = SceneRobot(1, 0.8, 0.6, 0.3, marker_size=0.035, marker_height=0.05)
+    image = Renderer(Scene(robots=[small])).render()
+    gray = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+    detector = MarkerDetector(detect_scale=0.5)
+    assert [d.marker_id for d in detector._detect_small(gray) if d.marker_id == 1] == []
+    pipeline = VisionPipeline(arena, [RobotInfo(1, 'robot3l', 1, 0.035, 0.05, 0.09)],
+                              VisionConfig(detect_scale=0.5, full_scan_every=0))
+    pipeline.calibrate_image(image)
+    results = [pipeline.process(image, 0.1 * k) for k in range(4)]
+    assert all(r.robots[0].visible for r in results)
+    assert results[0].full_scan and not any(r.full_scan for r in results[1:])
+    assert pipeline.detector.last_recovered == [1]  # found again in its full-resolution window
+    assert math.hypot(results[-1].robots[0].x - 0.8, results[-1].robots[0].y - 0.6) < 0.004
+    with pytest.raises(ConfigError, match='detect_scale'):
+        VisionPipeline(arena, [], VisionConfig(detect_scale=0.1))
 
 
 def test_obstacles_marked_and_robots_removed(arena, nine):
@@ -264,7 +290,7 @@ def test_intrinsics_yaml_and_distorted_calibration(arena, nine, tmp_path):
 def test_automatic_calibration_accumulates_corner_markers(arena):
     scene_a = Scene(show_corners=(46, 47), robots=[SceneRobot(1, 1.0, 0.7, 0.0)])
     scene_b = Scene(show_corners=(48, 49), robots=[SceneRobot(1, 1.0, 0.7, 0.0)])
-    pipeline = VisionPipeline(arena, infos(1), VisionConfig(full_scan_every=1))
+    pipeline = VisionPipeline(arena, infos(1), VisionConfig(detect_scale=1.0))
     first = pipeline.process(Renderer(scene_a).render(), 0.0)
     assert not first.calibrated and first.grid is None and not first.robots[0].visible
     second = pipeline.process(Renderer(scene_b).render(), 0.1)

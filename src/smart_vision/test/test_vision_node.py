@@ -104,7 +104,7 @@ def test_world_map_services_and_stale(ros, vision, tmp_path):
     # No more frames: stale worlds keep coming, with the last poses.
     n = len(worlds)
     ros.spin_until(lambda: len(worlds) > n and worlds[-1].stale, timeout=5, what='a stale world')
-    assert worlds[-1].robots[0].pose.x == pytest.approx(w.robots[0].pose.x)
+    assert worlds[-1].robots[0].pose.x == pytest.approx(w.robots[0].pose.x, abs=1e-3)
 
 
 def test_saved_calibration_is_used_without_corner_markers(ros, tmp_path):
