@@ -46,3 +46,67 @@ def test_gateway_with_the_real_supervisor(graph):
     assert ask(port, encode_request(7, 1)) == b'71,\xff,\xff%'  # no world
     assert 'no answer within' not in gateway.output()  # the 5s are the supervisor's refusals, not timeouts
     assert graph.stop('gateway') == 0
+
+
+def test_legacy_move_to_on_the_simulated_arena_ends_with_done(graph, tmp_path):
+    """The whole graph on the simulator: WHERE from vision, MOVE_TO → walk → `1 1 , D , 0 %` to the sender."""
+    import json
+    import time
+    import urllib.request
+
+    robots = tmp_path / 'robots.yaml'
+    robots.write_text(
+        'robots:\n'
+        f'  - {{id: 1, kind: robot4l, marker_id: 1, serial_url: "socket://127.0.0.1:{free_port()}", baud: 9600, '
+        'protocol: pololu}\n'
+    )
+    arena = graph.start('arena', ['arena', '--scenario', 'empty', '--robots', str(robots), '--http-port', '0'],
+                        ready_output='arena ready')
+    base = arena.wait_for_output(r'camera: (http://\S+)').group(1).rsplit('/', 1)[0]
+    body = json.dumps({'robot': 1, 'x': 0.50, 'y': 0.50, 'theta': 0.0}).encode()
+    urllib.request.urlopen(urllib.request.Request(f'{base}/place', data=body,
+                                                  headers={'Content-Type': 'application/json'}), timeout=5).read()
+    graph.start('vision', ['vision', '--ros-args', '--params-file', str(ROOT / 'config' / 'vision.yaml'),
+                           '-p', f'robots_file:={robots}', '-p', f'calibration_file:={tmp_path / "cal.yaml"}'],
+                topics=['/smart/world'])
+    graph.start('camera', ['camera', '--ros-args', '-p', f'source:={base}/snapshot.bmp', '-p', 'rate:=15.0'],
+                topics=['/smart/camera/image_raw'])
+    graph.start('planner', ['planner', '--ros-args', '--params-file', str(ROOT / 'config' / 'planner.yaml'),
+                            '-p', f'robots_file:={robots}'], services=['/smart/plan_path'])
+    graph.start('bt_bridge', ['bt_bridge', '--ros-args', '--params-file', str(ROOT / 'config' / 'bt_bridge.yaml'),
+                              '-p', f'robots_file:={robots}'], topics=['/smart/robot_1/link'])
+    graph.start('supervisor', ['supervisor', '--ros-args', '--params-file', str(ROOT / 'config' / 'supervisor.yaml'),
+                               '-p', f'robots_file:={robots}'], services=['/smart/move_to'])
+    port = free_port()
+    graph.start('gateway', ['gateway', '--ros-args', '-p', f'port:={port}', '-p', f'robots_file:={robots}'],
+                ready_output='legacy gateway listening on')
+
+    def where() -> tuple[int, int] | None:
+        reply = ask(port, encode_request(7, 1))
+        return None if reply[3] == 255 else (reply[3], reply[5])
+
+    cell = wait_until(where, 60, 'WHERE robot 1 to report a cell (vision sees it)')
+    assert abs(cell[0] - 50) <= 2 and abs(cell[1] - 50) <= 2, cell
+    with socket.create_connection(('127.0.0.1', port), timeout=10) as sock:
+        bystander = socket.create_connection(('127.0.0.1', port), timeout=10)
+        goal = (58, 50)  # 8 cm ahead
+        deadline = time.monotonic() + 120  # the planner's first plan may still be compiling
+        while True:
+            sock.sendall(encode_request(1, 1, *goal))
+            reply = sock.recv(7)
+            if reply == b'11,0,0%' or time.monotonic() > deadline:
+                break
+            assert reply in (b'11,5,0%', b'11,4,0%'), reply  # transient while the graph starts up
+            time.sleep(0.5)
+        assert reply == b'11,0,0%'
+        sock.settimeout(120)
+        note = b''
+        while len(note) < 7:
+            note += sock.recv(7 - len(note))
+        assert note == b'11,D,0%'
+        bystander.settimeout(0.2)
+        with pytest.raises(TimeoutError):
+            bystander.recv(7)  # the notification went to the sender only
+        bystander.close()
+    cell = where()
+    assert cell is not None and abs(cell[0] - goal[0]) <= 3 and abs(cell[1] - goal[1]) <= 3, cell
