@@ -15,7 +15,7 @@ from nav_msgs.msg import Path as PathMsg
 import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 import rclpy
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 import yaml
@@ -354,14 +354,10 @@ def main(args: list[str] | None = None) -> int:
         rclpy.logging.get_logger('planner').fatal(f'cannot start: {err}')
         rclpy.try_shutdown()
         return 2
-    try:
-        from rclpy.experimental import EventsExecutor
-
-        executor = EventsExecutor()
-    except ImportError:  # pragma: no cover - older rclpy
-        from rclpy.executors import SingleThreadedExecutor
-
-        executor = SingleThreadedExecutor()
+    # The default executor, not rclpy.experimental.EventsExecutor: with the
+    # latter, /smart/plan_path stopped answering once a transient-local
+    # /smart/map had arrived, and SIGINT did not stop the node.
+    executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
         executor.spin()
