@@ -24,7 +24,9 @@ Legs swing one at a time (``swing_fraction <= 1 / n_legs``): a robot4l always
 has at least 3 feet on the floor (4 at the hand-over instants), a robot3l at
 least 2 (3 during ``1 - 3 · swing_fraction`` of the cycle).
 
-Keyframes: the cycle is sampled at ``t_k = k · T / N``, k = 1..N
+Keyframes: the cycle (starting at phase ``gait.start_phase`` of the leg
+timing, chosen so that a move started from the stand pose drags the body as
+little as possible, see :func:`entry_slide`) is sampled at ``t_k = k · T / N``, k = 1..N
 (``N = keyframes_per_cycle``); keyframe k is the pose to reach at ``t_k``, held
 for ``T / N``. The pose at ``t_N = T`` equals the pose at 0, so cycles chain.
 Each keyframe's foot points go through IK (the description's ``gait.knee``
@@ -152,6 +154,7 @@ def _leg_state(desc: RobotDescription, offset: float, t: float) -> tuple[bool, f
 
 def swinging(desc: RobotDescription, t: float) -> np.ndarray:
     """Which legs (description order) are in swing at time ``t`` of the cycle (lift-off instant counts as stance)."""
+    t = t + desc.gait.start_phase * desc.gait.cycle_time
     out = []
     for off in _phase_offsets(desc):
         sw, s = _leg_state(desc, off, t)
@@ -160,10 +163,11 @@ def swinging(desc: RobotDescription, t: float) -> np.ndarray:
 
 
 def feet_at(desc: RobotDescription, primitive: str, t: float) -> np.ndarray:
-    """Body-frame foot points (n x 3) at time ``t`` (s) of a ``primitive`` cycle."""
+    """Body-frame foot points (n x 3) at time ``t`` (s) of a ``primitive`` cycle (t = 0: the cycle's start)."""
     if primitive not in PRIMITIVES:
         raise GaitError(f'unknown primitive {primitive!r}; expected one of {PRIMITIVES}')
     neutral = stand_feet(desc)
+    t = t + desc.gait.start_phase * desc.gait.cycle_time
     out = []
     for n, off in zip(neutral, _phase_offsets(desc), strict=True):
         sw, s = _leg_state(desc, off, t)
@@ -187,3 +191,33 @@ def generate(desc: RobotDescription, primitive: str) -> GaitCycle:
                        for k, (t, f) in enumerate(zip(times, feet, strict=True))])
     swing = np.array([swinging(desc, t) for t in times])
     return GaitCycle(desc.kind, primitive, times, np.full(n, g.cycle_time / n), feet, joints, swing)
+
+
+def entry_slide(desc: RobotDescription, primitive: str, t: float = 0.0) -> float:
+    """How far (m) the jump from the stand pose to the pose at ``t`` drags the body.
+
+    The rigid-body part (least-squares 2-D fit) of the stance feet's jump:
+    translation + rotation x 0.11 m (a foot's distance from the centre). A
+    move that starts from the stand pose jumps to its first keyframe; the
+    descriptions' ``gait.start_phase`` is chosen to keep this small
+    (:func:`best_start_phase`).
+    """
+    feet = feet_at(desc, primitive, t)
+    stand = stand_feet(desc)
+    idx = [i for i in range(len(feet)) if feet[i][2] < 1e-9]
+    a, b = stand[idx, :2], feet[idx, :2]
+    ca, cb = a.mean(axis=0), b.mean(axis=0)
+    h = (a - ca).T @ (b - cb)
+    ang = math.atan2(h[0, 1] - h[1, 0], h[0, 0] + h[1, 1])
+    r = np.array([[math.cos(ang), -math.sin(ang)], [math.sin(ang), math.cos(ang)]])
+    return float(np.linalg.norm(cb - r @ ca) + 0.11 * abs(ang))
+
+
+def best_start_phase(desc: RobotDescription) -> float:
+    """The keyframe-grid start phase (fraction of the cycle) with the smallest worst-case :func:`entry_slide`."""
+    from dataclasses import replace
+
+    n = desc.gait.keyframes_per_cycle
+    base = replace(desc, gait=replace(desc.gait, start_phase=0.0))
+    costs = [max(entry_slide(base, p, k * desc.gait.cycle_time / n) for p in PRIMITIVES) for k in range(n)]
+    return int(np.argmin(costs)) / n

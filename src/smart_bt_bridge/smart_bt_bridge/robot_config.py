@@ -100,6 +100,7 @@ class GaitParams:
     phase_order: tuple[str, ...]
     stand_reach: float
     knee: str = 'forward'
+    start_phase: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -376,6 +377,7 @@ def _parse_description(data: Any, file: str, overrides: Any = None, override_fil
         phase_order=tuple(order),
         stand_reach=rd.number(g, 'stand_reach', 'gait', positive=True),
         knee=knee,
+        start_phase=rd.number(g, 'start_phase', 'gait', default=0.0, lo=0.0, hi=1.0),
     )
     return RobotDescription(
         kind=kind,

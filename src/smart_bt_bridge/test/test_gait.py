@@ -73,14 +73,18 @@ def test_support_and_swing_heights(kind, primitive):
     assert np.all(cyc.feet[:, :, 2] >= -1e-12)
     # Each leg: stance keyframes exactly on the floor; swing above it, and while a swing foot is
     # below 5 mm it is within 1 mm (horizontally) of its lift-off or touch-down point.
+    n = len(cyc.times)
     for i in range(len(desc.legs)):
-        lifted = np.flatnonzero(~ground[:, i])
-        assert len(lifted) == n_swing - 1
+        assert np.count_nonzero(~ground[:, i]) == n_swing - 1
+        # The swing as one cyclic run of keyframes (it may wrap around the cycle's end).
+        k0 = next(k for k in range(n) if ground[k, i] and not ground[(k + 1) % n, i])  # lift-off keyframe
+        lifted = [(k0 + 1 + j) % n for j in range(n_swing - 1)]
+        assert ground[(lifted[-1] + 1) % n, i]
         heights = cyc.feet[lifted, i, 2]
         assert np.all(heights > 0)
         assert heights.max() == pytest.approx(desc.gait.lift_height, abs=2e-3)
-        lift_off = cyc.feet[lifted[0] - 1, i, :2]
-        touch_down = cyc.feet[lifted[-1] + 1, i, :2]
+        lift_off = cyc.feet[k0, i, :2]
+        touch_down = cyc.feet[(lifted[-1] + 1) % n, i, :2]
         for k in lifted:
             if cyc.feet[k, i, 2] < 0.005:
                 d = min(np.linalg.norm(cyc.feet[k, i, :2] - lift_off), np.linalg.norm(cyc.feet[k, i, :2] - touch_down))
@@ -144,3 +148,11 @@ def test_stand_pose_and_errors():
     np.testing.assert_allclose(feet[:, 2], 0.0, atol=1e-12)
     with pytest.raises(GaitError):
         gait.generate(desc, 'jump')
+
+
+@pytest.mark.parametrize('kind', KINDS)
+def test_start_phase_keeps_the_entry_slide_small(kind):
+    desc = load_description(kind)
+    assert desc.gait.start_phase == pytest.approx(gait.best_start_phase(desc), abs=1e-6)
+    worst = max(gait.entry_slide(desc, p) for p in gait.PRIMITIVES)
+    assert worst < 0.006  # a move from stand drags the body by less than 6 mm

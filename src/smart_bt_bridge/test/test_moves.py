@@ -69,7 +69,7 @@ def test_shipped_files_are_what_compile_writes(kind, tmp_path):
 def test_servo_poses_reproduce_the_gait(robot_id):
     robot = load_robots(default_robots_file()).require(robot_id)
     desc = robot.description
-    mv = moves.load_moves_for(robot.kind)['forward']
+    mv = moves.load_moves_for(robot.kind, SOURCE_MOVES)['forward']
     poses = moves.to_servo_poses(mv, robot)
     cyc = gait.generate(desc, 'forward')
     step = {'mini_ssc': 2000 / 254, 'pololu': 0.5, 'maestro': 0.25}[robot.protocol]
