@@ -164,7 +164,7 @@ segments = st.lists(st.one_of(st.tuples(st.just('frame'), valid_frames), st.tupl
                     max_size=40)
 
 
-@settings(max_examples=400, deadline=None)
+@settings(max_examples=400, deadline=None, database=None)
 @given(st.binary(max_size=400), st.lists(st.integers(1, 30), max_size=40))
 def test_any_stream_never_raises_and_chunking_does_not_matter(data, chunks):
     decoder = FrameDecoder()
@@ -175,7 +175,7 @@ def test_any_stream_never_raises_and_chunking_does_not_matter(data, chunks):
         assert isinstance(event, Frame | FramingError)
 
 
-@settings(max_examples=400, deadline=None)
+@settings(max_examples=400, deadline=None, database=None)
 @given(segments, st.lists(st.integers(1, 20), max_size=60))
 def test_frames_embedded_in_garbage_are_all_found(segs, chunks):
     for kind, data in segs:
