@@ -87,6 +87,7 @@ class RobotView:
     y: float
     theta: float
     feet: np.ndarray | None = None  # n_legs x 3 in the body frame
+    robot_id: int = 0
 
 
 @dataclass

@@ -18,6 +18,7 @@ from __future__ import annotations
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
+import json
 import struct
 import threading
 import time
@@ -53,6 +54,7 @@ class Frame:
     mono_time: float
     image: np.ndarray
     _encoded: dict[str, bytes | bytearray] = field(default_factory=dict, repr=False)
+    truth: str = ''  # JSON [[id, x, y, theta], ...] of the robots at capture
     _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
 
     def encoded(self, fmt: str, jpeg_quality: int = 90) -> bytes | bytearray:
@@ -134,7 +136,9 @@ class FrameSource:
             self.render_seconds += time.perf_counter() - t0
             with self._lock:
                 self._index += 1
-                frame = Frame(self._index, scene.time, wall, mono, image, encoded)
+                truth = json.dumps([[r.robot_id, round(r.x, 5), round(r.y, 5), round(r.theta, 5)]
+                                    for r in scene.robots], separators=(',', ':'))
+                frame = Frame(self._index, scene.time, wall, mono, image, encoded, truth)
                 self._frames.append(frame)
                 keep = max(2, int(self.options.latency * self.options.fps) + 3)
                 while len(self._frames) > keep:

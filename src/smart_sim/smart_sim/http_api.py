@@ -12,8 +12,9 @@ POST   /faults/link        ``{"robot": id, "seconds": N}``: endpoint closed for 
 POST   /faults/camera      ``{"seconds": N}``: camera serves the same frame for N s
 =====  ==================  ===================================================
 
-Image responses carry ``X-Frame-Index``, ``X-Capture-Time`` (simulated s)
-and ``X-Capture-Wall-Time`` (UNIX s). Bad requests get a 4xx with
+Image responses carry ``X-Frame-Index``, ``X-Capture-Time`` (simulated s),
+``X-Capture-Wall-Time`` (UNIX s) and ``X-Robots`` (ground truth at capture:
+JSON ``[[id, x, y, theta], ...]``, for vision tests). Bad requests get a 4xx with
 ``{"error": reason}``; the world keeps running whatever a client sends.
 """
 
@@ -112,7 +113,7 @@ class _Handler(BaseHTTPRequestHandler):
     @staticmethod
     def _frame_headers(frame: Any) -> dict[str, str]:
         return {'X-Frame-Index': str(frame.index), 'X-Capture-Time': f'{frame.sim_time:.6f}',
-                'X-Capture-Wall-Time': f'{frame.wall_time:.6f}'}
+                'X-Capture-Wall-Time': f'{frame.wall_time:.6f}', 'X-Robots': frame.truth}
 
     def _stream(self) -> None:
         sim = self.server.sim

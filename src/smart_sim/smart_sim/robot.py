@@ -158,6 +158,7 @@ class SimRobot:
         self._kin = self._kinematics_arrays()
         self._rx_lock = threading.Lock()
         self._rx = bytearray()
+        self._rx_start = 0  # bytes before this index are taken
         self.reset_servos()
 
     # ----------------------------------------------------------- state
@@ -173,6 +174,7 @@ class SimRobot:
         self._budget = 0.0
         with self._rx_lock:
             self._rx.clear()
+            self._rx_start = 0
             self.bytes_received = 0
         self.bytes_processed = 0
         self.commands = 0
@@ -196,7 +198,7 @@ class SimRobot:
     def queued(self) -> int:
         """Bytes received but not yet taken by the simulated controller."""
         with self._rx_lock:
-            return len(self._rx)
+            return len(self._rx) - self._rx_start
 
     @property
     def busy(self) -> bool:
@@ -242,14 +244,22 @@ class SimRobot:
 
     def _take_bytes(self, dt: float) -> bytes:
         with self._rx_lock:
-            if not self._rx:
+            if len(self._rx) <= self._rx_start:
                 self._budget = 0.0
                 return b''
             self._budget += self.baud / 10.0 * dt
-            n = min(int(self._budget), len(self._rx))
+            start = self._rx_start
+            n = min(int(self._budget), len(self._rx) - start)
             self._budget -= n
-            data = bytes(self._rx[:n])
-            del self._rx[:n]
+            data = bytes(self._rx[start:start + n])
+            start += n
+            if start == len(self._rx):
+                self._rx.clear()
+                start = 0
+            elif start > 65536:  # compact now and then, not every step (a long queue is costly to shift)
+                del self._rx[:start]
+                start = 0
+            self._rx_start = start
         return data
 
     def _apply(self, data: bytes) -> None:

@@ -200,7 +200,7 @@ class World:
     def scene(self) -> SceneView:
         """A copy of what the camera sees."""
         with self.lock:
-            robots = [RobotView(r.look, r.x, r.y, r.theta, r.feet.copy()) for r in self.robots.values()]
+            robots = [RobotView(r.look, r.x, r.y, r.theta, r.feet.copy(), r.id) for r in self.robots.values()]
             boxes = [BoxView(b.x, b.y, b.theta, b.size_x, b.size_y, b.height) for b in self.boxes.values()]
             return SceneView(self.time, robots, boxes, self.version)
 

@@ -162,9 +162,12 @@ def test_real_time_walk_paced_by_keyframes(make_sim, tmp_path):
     sim, cfg = make_sim(scenario_yaml(tmp_path, [(1, 0.5, 0.75, 0.0), (2, 0.4, 0.2, 0.0)]), fast=False,
                         time_scale=4.0)
     step = cfg.require(1).description.gait.step_length
-    before = robot_state(sim, 1)
     with MovePlayer(cfg.require(1), sim.serial_url(1)) as p:
-        n = p.play('forward', 2, pace=4.0)
+        n = p.play('forward', 1, pace=4.0)  # lead-in from the stand pose
+        wait_until(lambda: (r := robot_state(sim, 1))['bytes_processed'] >= n and not r['moving'], 10.0,
+                   'the lead-in to finish')
+        before = robot_state(sim, 1)
+        n += p.play('forward', 2, pace=4.0)
     wait_until(lambda: (r := robot_state(sim, 1))['bytes_processed'] >= n and not r['moving'], 10.0,
                'the walk to finish')
     fwd, _, _ = advance(before, robot_state(sim, 1))
@@ -232,6 +235,7 @@ def test_decode_errors_are_counted_and_good_commands_still_work(make_sim, tmp_pa
     assert r1['last_decode_error'] and r2['last_decode_error']
     assert r1['bytes_received'] == 13 and r2['bytes_received'] == 5
     step = cfg.require(1).description.gait.step_length
+    play(sim, cfg, 1, 'forward', 1)  # lead-in
     fwd, _, _ = advance(*play(sim, cfg, 1, 'forward', 1))
     assert fwd == pytest.approx(step, rel=TOL)
 
@@ -282,6 +286,8 @@ def test_snapshots_decode_and_show_every_marker(make_sim):
     for path in ('/snapshot.bmp', '/snapshot.jpg'):
         status, body, headers = get(sim, path)
         assert status == 200 and int(headers['X-Frame-Index']) >= 1
+        truth = {r[0]: r[1:] for r in json.loads(headers['X-Robots'])}
+        assert truth[2] == pytest.approx([0.30, 0.75, 0.0])
         img = cv2.imdecode(np.frombuffer(body, np.uint8), cv2.IMREAD_COLOR)
         assert img.shape == (720, 1280, 3)
         _, ids, _ = det.detectMarkers(img)
