@@ -384,3 +384,27 @@ def test_camera_latency_and_drops(make_sim):
                'forty snapshots')
     assert sim2.frames.stats()['frames_dropped'] > 0
     assert len(set(seen)) < len(seen)  # some requests got the previous frame again
+
+
+def test_http_survives_odd_requests(make_sim):
+    sim, _ = make_sim('empty')
+    import http.client
+
+    conn = http.client.HTTPConnection('127.0.0.1', sim.http_port, timeout=5)
+    conn.request('POST', '/place', body=b'x' * (70 * 1024))
+    r = conn.getresponse()
+    assert r.status == 413 and 'at most' in json.loads(r.read())['error']
+    conn.close()
+    conn = http.client.HTTPConnection('127.0.0.1', sim.http_port, timeout=5)
+    conn.putrequest('POST', '/reset')
+    conn.putheader('Content-Length', 'many')
+    conn.endheaders()
+    r = conn.getresponse()
+    assert r.status == 400 and json.loads(r.read())['error']
+    conn.close()
+    conn = http.client.HTTPConnection('127.0.0.1', sim.http_port, timeout=5)
+    conn.request('HEAD', '/snapshot.jpg')
+    r = conn.getresponse()
+    assert r.status == 200 and int(r.headers['Content-Length']) > 1000 and r.read() == b''
+    conn.close()
+    assert get(sim, '/state')[0] == 200
