@@ -43,9 +43,9 @@ class MarkerDetector:
     With ``detect_scale`` < 1 the detector runs on the image shrunk by that
     factor (a quarter of the pixels at 0.5) and the corners it finds are
     refined with ``cornerSubPix`` on the full-resolution image. A marker seen
-    in the previous frame that the fast scan misses is looked for at full
-    resolution in a small window around its last corners (so it is not lost
-    for a frame). A full-resolution scan of the whole image runs on the first
+    recently (within ``full_scan_every`` frames) that the fast scan misses is
+    looked for at full resolution in a window around its last corners (so it
+    is not lost for a frame). A full-resolution scan of the whole image runs on the first
     frame and every ``full_scan_every`` frames (to find markers too small for
     the downscaled image; 0 = only the first frame). ``detect_scale = 1``
     always scans the whole image at full resolution.
@@ -65,7 +65,7 @@ class MarkerDetector:
         self.detect_scale = detect_scale
         self.full_scan_every = full_scan_every
         self._criteria = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 20, 0.01)
-        self._last: dict[int, MarkerDetection] = {}
+        self._last: dict[int, tuple[MarkerDetection, int]] = {}  # id -> (last detection, frames since)
         self._frames = 0
         self.last_was_full = False
         self.last_recovered: list[int] = []  # ids the last frame found only in their full-resolution window
@@ -90,15 +90,19 @@ class MarkerDetector:
             found = self._detect_small(gray)
             self.last_was_full = False
             have = {d.marker_id for d in found}
-            for marker_id, last in self._last.items():
+            for marker_id, (last, age) in self._last.items():
                 if marker_id not in have:
-                    again = self._detect_window(gray, last)
+                    again = self._detect_window(gray, last, age)
                     if again is not None:
                         found.append(again)
                         self.last_recovered.append(marker_id)
-        self._last = {}
+        # Markers not seen are still looked for around their last place for a while.
+        memory = self.full_scan_every if self.full_scan_every > 0 else 30
+        kept = {m: (d, age + 1) for m, (d, age) in self._last.items() if age + 1 <= memory}
         for d in found:
-            self._last.setdefault(d.marker_id, d)
+            if d.marker_id not in kept or kept[d.marker_id][1] > 0:
+                kept[d.marker_id] = (d, 0)
+        self._last = kept
         return found
 
     def _run(self, detector: cv2.aruco.ArucoDetector, gray: np.ndarray, scale: float,
@@ -128,10 +132,10 @@ class MarkerDetector:
                 d.corners = p
         return found
 
-    def _detect_window(self, gray: np.ndarray, last: MarkerDetection) -> MarkerDetection | None:
-        """Look for one marker at full resolution around where it was in the previous frame."""
+    def _detect_window(self, gray: np.ndarray, last: MarkerDetection, age: int = 0) -> MarkerDetection | None:
+        """Look for one marker at full resolution around where it was ``age + 1`` frames ago."""
         h, w = gray.shape[:2]
-        margin = max(12.0, last.side)
+        margin = max(12.0, last.side) * min(4.0, 2.0 + 0.5 * age)
         x0 = max(0, math.floor(last.corners[:, 0].min() - margin))
         y0 = max(0, math.floor(last.corners[:, 1].min() - margin))
         x1 = min(w, math.ceil(last.corners[:, 0].max() + margin))
