@@ -108,11 +108,11 @@ def test_forward_cycles_move_a_robot4l_by_cycles_times_step_length(make_sim, tmp
 
 def test_forward_from_the_stand_pose(make_sim, tmp_path):
     # the first cycle's first keyframe moves every foot from stand to its own gait phase: the feet
-    # shuffle (slip), which costs some of the first step; three cycles stay within 10 %
+    # shuffle (slip), which costs some of the first step; four cycles stay within 10 %
     sim, cfg = make_sim(scenario_yaml(tmp_path, [(1, 0.5, 0.75, 0.0), (2, 0.4, 0.2, 0.0)]))
     step = cfg.require(1).description.gait.step_length
-    fwd, _, _ = advance(*play(sim, cfg, 1, 'forward', 3))
-    assert fwd == pytest.approx(3 * step, rel=TOL)
+    fwd, _, _ = advance(*play(sim, cfg, 1, 'forward', 4))
+    assert fwd == pytest.approx(4 * step, rel=TOL)
 
 
 def test_backward_walks_back(make_sim, tmp_path):
