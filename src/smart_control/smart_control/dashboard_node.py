@@ -26,6 +26,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import Image
 
 from smart_control.dashboard.commands import CommandResult, FreeRide, MoveTo, RunTask, Stop
@@ -305,8 +306,10 @@ class DashboardNode(Node):
         self.state.set_services({name: c.service_is_ready() for name, c in self._service_clients.items()})
         want = self.app.wants_camera() and not self.config.snapshot_url
         if want and self._image_sub is None:
+            # raw: the executor only copies the serialised bytes; the few frames sent to a page
+            # are deserialised in the server's worker thread.
             self._image_sub = self.create_subscription(
-                Image, self.config.image_topic, self._image_callback, self._image_qos)
+                Image, self.config.image_topic, self._image_callback, self._image_qos, raw=True)
         elif not want and self._image_sub is not None:
             self.destroy_subscription(self._image_sub)
             self._image_sub = None
@@ -352,8 +355,13 @@ class DashboardNode(Node):
                      s.message, s.hardware_id)
             for s in msg.status)
 
-    def _image_callback(self, msg: Image) -> None:
-        self.app.offer_frame(RawFrame(msg.width, msg.height, msg.encoding, msg.step, msg.data))
+    def _image_callback(self, data: bytes) -> None:
+        self.app.offer_frame(lambda: _decode_image(data))
+
+
+def _decode_image(data: bytes) -> RawFrame:
+    msg = deserialize_message(data, Image)
+    return RawFrame(msg.width, msg.height, msg.encoding, msg.step, msg.data)
 
 
 def _int8_buffer(data):

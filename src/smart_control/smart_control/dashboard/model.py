@@ -281,20 +281,25 @@ class DashboardState:
             self.revision += 1
         self._changed()
 
-    def note_camera_frame(self, width: int, height: int) -> None:
-        """A new camera frame arrived (counts towards "live" and the frame rate)."""
+    def note_camera_frame(self, width: int | None = None, height: int | None = None) -> None:
+        """A new camera frame arrived (counts towards "live" and the frame rate); size if known."""
         with self._lock:
             now = self._clock()
             cam = self._camera
             cam.last_frame = now
             cam.frames += 1
-            cam.width, cam.height = width, height
+            if width is not None and height is not None:
+                cam.width, cam.height = width, height
             cam.recent.append(now)
             cutoff = now - 2.0
             while cam.recent and cam.recent[0] < cutoff:
                 cam.recent.pop(0)
             self.revision += 1
         self._changed()
+
+    def set_camera_size(self, width: int, height: int) -> None:
+        with self._lock:
+            self._camera.width, self._camera.height = width, height
 
     def set_services(self, available: dict[str, bool]) -> None:
         with self._lock:

@@ -22,6 +22,7 @@ from __future__ import annotations
 import asyncio
 import base64
 import collections
+from collections.abc import Callable
 import concurrent.futures
 import contextlib
 from dataclasses import dataclass, field
@@ -130,7 +131,7 @@ class DashboardApp:
         self._loop: asyncio.AbstractEventLoop | None = None
         self._changed: asyncio.Event | None = None
         self._raw_lock = threading.Lock()
-        self._raw: RawFrame | None = None
+        self._raw: RawFrame | Callable[[], RawFrame] | None = None
         self._raw_seq = 0
         self._raw_done = 0
         self._last_jpeg: bytes | None = None
@@ -152,12 +153,19 @@ class DashboardApp:
         with contextlib.suppress(RuntimeError):  # the loop is closing
             loop.call_soon_threadsafe(event.set)
 
-    def offer_frame(self, frame: RawFrame) -> None:
-        """A raw camera frame from the topic (any thread); only the newest is kept."""
+    def offer_frame(self, frame: RawFrame | Callable[[], RawFrame]) -> None:
+        """A camera frame from the topic (any thread); only the newest is kept.
+
+        ``frame`` may be a callable that makes the :class:`RawFrame` (e.g. deserialises the message):
+        it is called in a worker thread, and only for the frames that are sent to a page.
+        """
         with self._raw_lock:
             self._raw = frame
             self._raw_seq += 1
-        self.state.note_camera_frame(frame.width, frame.height)
+        if isinstance(frame, RawFrame):
+            self.state.note_camera_frame(frame.width, frame.height)
+        else:
+            self.state.note_camera_frame()
 
     def wants_camera(self) -> bool:
         """True while a page is connected (the node subscribes to the images only then)."""
@@ -400,8 +408,14 @@ class DashboardApp:
             frame, self._raw_done = self._raw, self._raw_seq
         loop = asyncio.get_running_loop()
         c = self.config
-        jpeg = await loop.run_in_executor(None, lambda: encode_jpeg(to_bgr(frame), c.camera_max_width, c.jpeg_quality))
-        self._set_image_size(frame.width, frame.height)
+
+        def work() -> tuple[bytes, int, int]:
+            raw = frame if isinstance(frame, RawFrame) else frame()
+            return encode_jpeg(to_bgr(raw), c.camera_max_width, c.jpeg_quality), raw.width, raw.height
+
+        jpeg, width, height = await loop.run_in_executor(None, work)
+        self._set_image_size(width, height)
+        self.state.set_camera_size(width, height)
         return jpeg
 
     async def _fetch_snapshot(self) -> bytes | None:
