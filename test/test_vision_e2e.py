@@ -9,7 +9,7 @@ import urllib.request
 
 import pytest
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from smart_harness import free_port
+from smart_harness import free_port, wait_until
 from std_srvs.srv import Trigger
 
 from smart_msgs.msg import WorldState
@@ -111,3 +111,11 @@ def test_world_matches_ground_truth(graph, ros, tmp_path: Path):
     # ... and when the camera stops, the world goes stale but keeps coming.
     graph.stop('camera')
     ros.spin_until(lambda: bool(latest) and latest[-1].stale, timeout=10, what='a stale world after the camera stopped')
+
+
+def test_bad_settings_fail_at_start_with_a_clear_message(graph, tmp_path: Path):
+    camera = graph.start('camera', ['camera', '--ros-args', '-p', f'source:={tmp_path / "missing.avi"}'])
+    vision = graph.start('vision', ['vision', '--ros-args', '-p', 'dictionary:=DICT_9X9_1'])
+    wait_until(lambda: not camera.alive and not vision.alive, 20, 'both nodes to exit')
+    assert camera.popen.returncode == 2 and 'missing.avi' in camera.output() and 'no such file' in camera.output()
+    assert vision.popen.returncode == 2 and 'DICT_9X9_1' in vision.output()
