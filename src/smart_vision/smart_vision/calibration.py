@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 import math
+import os
 from pathlib import Path
 import time
 
@@ -154,7 +155,7 @@ class Calibration:
             'markers': [int(m) for m in self.markers],
             'created': float(self.created),
         }
-        tmp = path.with_suffix(path.suffix + '.tmp')
+        tmp = path.with_name(f'.{path.name}.{os.getpid()}.tmp')  # unique: several nodes may share the file
         tmp.write_text(
             '# pixel -> arena floor homography written by smart_vision (see docs/vision.md)\n'
             + yaml.safe_dump(data, sort_keys=False),
