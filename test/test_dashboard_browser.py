@@ -15,8 +15,10 @@ from __future__ import annotations
 from collections.abc import Iterator
 import contextlib
 import json
+import math
 import os
 from pathlib import Path
+import sys
 import threading
 import time
 import urllib.request
@@ -307,3 +309,148 @@ def test_page_reconnects_when_the_server_restarts(graph, ros, browser):
         assert page.inner_text('#conn') == 'connected'
         with contextlib.suppress(Exception):
             page.screenshot(path=str(SHOTS / 'dashboard_reconnected.png'))
+
+
+# ---------------------------------------------------------------------------- the whole graph
+def http_json(url: str, body: dict | None = None) -> dict:
+    data = None if body is None else json.dumps(body).encode()
+    req = urllib.request.Request(url, data=data, headers={'Content-Type': 'application/json'})
+    with urllib.request.urlopen(req, timeout=5) as resp:
+        return json.loads(resp.read())
+
+
+def warm_up_planner(ros, timeout: float = 90.0) -> None:
+    """Wait until the planner plans once (its first plan compiles its kernels)."""
+    from smart_msgs.srv import PlanPath
+
+    client = ros.node.create_client(PlanPath, '/smart/plan_path')
+    ros.spin_until(client.service_is_ready, 30, 'the /smart/plan_path service')
+    deadline = time.monotonic() + timeout
+    while True:
+        req = PlanPath.Request()
+        req.robot_id, req.use_start = 1, True
+        req.start.x, req.start.y, req.goal.x, req.goal.y = 0.3, 0.3, 0.5, 0.3
+        fut = client.call_async(req)
+        ros.spin_until(fut.done, max(1.0, deadline - time.monotonic()), 'a plan')
+        if fut.result().success:
+            return
+        assert time.monotonic() < deadline, f'the planner did not plan: {fut.result().message}'
+        pause = time.monotonic() + 0.5
+        ros.spin_until(lambda pause=pause: time.monotonic() > pause, 2, 'a short pause')
+
+
+def page_task(page, rid: int) -> dict | None:
+    return page.evaluate(f'(window.smartDashboard.state.robots.find(r => r.id === {rid}) || {{}}).task || null')
+
+
+def test_whole_graph_click_walks_the_robot_and_stop_all_stops(graph, ros, browser, tmp_path):
+    """arena → camera → vision → planner → supervisor → bt_bridge → arena, and the dashboard on top."""
+    SHOTS.mkdir(parents=True, exist_ok=True)
+    cfg = REPO_ROOT / 'config'
+    robots = tmp_path / 'robots.yaml'
+    robots.write_text(
+        'robots:\n'
+        f'  - {{id: 1, kind: robot4l, marker_id: 1, serial_url: "socket://127.0.0.1:{free_port()}", baud: 9600, '
+        'protocol: pololu}\n'
+        f'  - {{id: 2, kind: robot3l, marker_id: 2, serial_url: "socket://127.0.0.1:{free_port()}", baud: 9600, '
+        'protocol: mini_ssc}\n')
+    arena = graph.start('arena', ['arena', '--scenario', 'empty', '--robots', str(robots), '--http-port', '0'],
+                        ready_output='arena ready')
+    base = arena.wait_for_output(r'camera: (http://\S+)').group(1).rsplit('/', 1)[0]
+    camera_url = f'{base}/snapshot.bmp'
+    http_json(f'{base}/place', {'robot': 1, 'x': 0.60, 'y': 0.45, 'theta': 0.0})
+    http_json(f'{base}/place', {'robot': 2, 'x': 0.60, 'y': 1.05, 'theta': 0.0})
+    graph.start('vision', ['vision', '--ros-args', '--params-file', str(cfg / 'vision.yaml'),
+                           '-p', f'robots_file:={robots}', '-p', f'calibration_file:={tmp_path / "cal.yaml"}'],
+                topics=['/smart/world'])
+    graph.start('camera', ['camera', '--ros-args', '-p', f'source:={camera_url}', '-p', 'rate:=15.0'],
+                topics=['/smart/camera/image_raw'])
+    graph.start('planner', ['planner', '--ros-args', '--params-file', str(cfg / 'planner.yaml'),
+                            '-p', f'robots_file:={robots}'], services=['/smart/plan_path'])
+    graph.start('bt_bridge', ['bt_bridge', '--ros-args', '--params-file', str(cfg / 'bt_bridge.yaml'),
+                              '-p', f'robots_file:={robots}'], topics=['/smart/robot_1/link'])
+    graph.start('supervisor', ['supervisor', '--ros-args', '--params-file', str(cfg / 'supervisor.yaml'),
+                               '-p', f'robots_file:={robots}'],
+                services=['/smart/move_to', '/smart/stop'], topics=['/smart/tasks'])
+    dash = graph.start('dashboard', ['dashboard', '--ros-args', '--params-file', str(cfg / 'dashboard.yaml'),
+                                     '-p', 'port:=0', '-p', f'robots_file:={robots}'],
+                       ready_output=r'dashboard at http://')
+    url = dash.wait_for_output(r'dashboard at (http://\S+/)').group(1)
+    warm_up_planner(ros)
+
+    def truth(rid: int) -> dict:
+        return next(r for r in http_json(f'{base}/state')['robots'] if r['id'] == rid)
+
+    page = browser.new_page()
+    log = PageLog(page)
+    page.goto(url)
+    # the robots the simulator has, seen by vision, with their links up, and the camera image
+    sim_ids = sorted(r['id'] for r in http_json(f'{base}/state')['robots'])
+    page.wait_for_function(
+        'window.smartDashboard.state && window.smartDashboard.stats.frames > 0'
+        ' && window.smartDashboard.state.services.move_to'
+        ' && window.smartDashboard.state.robots.every(r => r.visible && r.link && r.link.connected)',
+        timeout=60000)
+    shown = page.evaluate('window.smartDashboard.state.robots.map(r => r.id)')
+    assert shown == sim_ids
+    for rid in sim_ids:
+        t = truth(rid)
+        r = page.evaluate(f'window.smartDashboard.state.robots.find(r => r.id === {rid})')
+        assert math.hypot(r['x'] - t['x'], r['y'] - t['y']) < 0.02, (r, t)
+
+    # click on the arena → robot 1 walks there (simulator truth)
+    goal = (0.78, 0.45)
+    page.click('#robots tbody tr[data-robot="1"] input[type=radio]')
+    t0 = time.monotonic()
+    deadline = t0 + 30
+    while True:  # vision/links may still be settling: a refusal says so, the operator clicks again
+        arena_click(page, *goal)
+        page.wait_for_function("document.querySelectorAll('#results li').length > 0")
+        first = page.inner_text('#results li:first-child')
+        if 'accepted' in first or time.monotonic() > deadline:
+            break
+        time.sleep(0.5)
+    assert 'move robot 1 to (0.78, 0.45): accepted' in first, first
+    page.wait_for_function("(() => { const r = window.smartDashboard.state.robots[0];"
+                           " return r.task && r.path.length >= 2; })()", timeout=20000)
+    page.screenshot(path=str(SHOTS / 'dashboard_graph_walking.png'), full_page=True)
+
+    def arrived() -> bool:
+        t = truth(1)
+        return math.hypot(t['x'] - goal[0], t['y'] - goal[1]) <= 0.04
+
+    wait_until(arrived, 120, 'robot 1 at the clicked goal (simulator truth)')
+    walk_time = time.monotonic() - t0
+    page.wait_for_function(
+        "window.smartDashboard.state.tasks.some(t => t.robot_ids[0] === 1 && t.state === 'DONE')", timeout=30000)
+
+    # robot 2 sent far away, then STOP ALL: it stops short of its goal, its case is cancelled
+    page.click('#robots tbody tr[data-robot="2"] input[type=radio]')
+    start2 = truth(2)
+    arena_click(page, 1.60, 1.05)
+    page.wait_for_function(
+        "document.querySelector('#results li:first-child').textContent.includes('move robot 2')", timeout=10000)
+    assert 'accepted' in page.inner_text('#results li:first-child')
+    wait_until(lambda: math.hypot(truth(2)['x'] - start2['x'], truth(2)['y'] - start2['y']) > 0.02, 60,
+               'robot 2 to start walking (simulator truth)')
+    page.click('#stop-all')
+    page.wait_for_function(
+        "document.querySelector('#results li:first-child').textContent.includes('stop all robots: accepted')",
+        timeout=10000)
+    page.wait_for_function(
+        "window.smartDashboard.state.tasks.some(t => t.robot_ids[0] === 2 && t.state === 'CANCELLED')",
+        timeout=15000)
+    last = [truth(2)]
+
+    def still() -> bool:
+        now = truth(2)
+        moved = math.hypot(now['x'] - last[0]['x'], now['y'] - last[0]['y'])
+        last[0] = now
+        return moved < 0.003
+
+    wait_until(lambda: still() and still(), 15, 'robot 2 to stand still after STOP ALL', interval=1.0)
+    end2 = truth(2)
+    assert math.hypot(end2['x'] - 1.60, end2['y'] - 1.05) > 0.5, 'robot 2 was stopped well short of its goal'
+    page.screenshot(path=str(SHOTS / 'dashboard_graph_stopped.png'), full_page=True)
+    sys.stderr.write(f'\n[dashboard graph] click → robot 1 within 4 cm of the goal in {walk_time:.1f} s\n')
+    assert log.errors == [], log.errors

@@ -119,9 +119,9 @@ def costmap_rgba(costmap: CostmapView, lethal: int = 99) -> np.ndarray:
     rgba = np.zeros((costmap.height, costmap.width, 4), dtype=np.uint8)
     inflated = (grid > 0) & (grid < lethal)
     rgba[inflated] = (255, 150, 40, 0)
-    rgba[..., 3][inflated] = (50 + grid[inflated] * 90 // max(1, lethal)).astype(np.uint8)
+    rgba[..., 3][inflated] = (30 + grid[inflated] * 60 // max(1, lethal)).astype(np.uint8)
     hard = grid >= lethal
-    rgba[hard] = (200, 30, 30, 150)
+    rgba[hard] = (200, 30, 30, 110)
     return rgba
 
 
