@@ -3,8 +3,8 @@
 name: crossing
 description: Straight paths cross at the arena centre.
 robots:
-  - {id: 1, x: 0.35, y: 0.35, theta: 0.4}
-  - {id: 2, x: 0.35, y: 1.15, theta: -0.4}
+  - {id: 1, x: 0.35, y: 0.35, theta: 0.5517}  # facing its goal
+  - {id: 2, x: 0.35, y: 1.15, theta: -0.5517}
 obstacles: []
 goals:
   1: [1.65, 1.15]
