@@ -32,7 +32,6 @@ The world then resolves contacts (:mod:`smart_sim.physics`).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from dataclasses import dataclass
 import math
 import threading
@@ -310,15 +309,6 @@ class SimRobot:
     def stance_count(self) -> int:
         """Number of feet on the ground now."""
         return int(self._stance.sum())
-
-
-def stand_pose(legs: Sequence[Leg], reach: float, config: str = 'forward') -> tuple[tuple[float, float, float], ...]:
-    """Joint values that put every foot on the floor ``reach`` m out from its hip axis."""
-    out = []
-    for leg in legs:
-        q = leg.ik((0.0, -reach, -leg.mount[2]), config)
-        out.append((float(q[0]), float(q[1]), float(q[2])))
-    return tuple(out)
 
 
 def model_from_description(desc) -> RobotModel:
