@@ -129,6 +129,18 @@ def bench_speed(folder: Path, seconds: float) -> None:
     rfile = robots_file(4, folder)
     cfg = load_robots(rfile)
     print('2. simulated seconds per wall second, 4 robots walking, /snapshot.bmp pulled at 30 fps')
+    sim = Simulator(SimConfig(scenario='empty', robots_file=str(rfile), http_port=0))
+    for r in cfg.robots:
+        for _, b in move_bytes(r, 'turn_left', 20):
+            sim.world.robots[r.id].receive(b)
+    costs = []
+    for _ in range(2000):
+        c0 = time.thread_time()
+        sim.world.step()
+        costs.append(time.thread_time() - c0)
+    step = statistics.median(costs)
+    print(f'   world step, 4 robots walking: {1e6 * step:.0f} us CPU median, {1e6 * pct(costs, 95):.0f} us p95 '
+          f'-> {sim.world.dt / step:.0f} sim s per CPU s (world alone, no camera)')
     for label, kw in (('fast mode', {'fast': True}), ('real time x20', {'time_scale': 20.0})):
         sim = Simulator(SimConfig(scenario='empty', robots_file=str(rfile), http_port=0, **kw))
         sim.start()
