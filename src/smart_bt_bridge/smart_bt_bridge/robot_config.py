@@ -10,7 +10,7 @@ API (the contract other packages code against)::
     d = r.description                    # RobotDescription (shared by all robots of a kind,
                                          # with this robot's calibration overrides applied)
     d.kind, d.body_radius, d.body_height, d.footprint_radius, d.marker_size, d.marker_height
-    d.legs                               # list[LegDescription]: name, mount, yaw (rad), l1, l2, l3,
+    d.legs                               # tuple[LegDescription, ...]: name, mount, yaw (rad), l1, l2, l3,
                                          #   channels {'hip','knee','ext'} -> servo channel, .kinematics (Leg)
     d.calibration                        # calibration.Calibration (per channel)
     d.gait                               # GaitParams
