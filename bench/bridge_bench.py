@@ -10,6 +10,7 @@ Run:  source scripts/env.sh && python bench/bridge_bench.py [--trials 30] [--qui
 3. Stop latency: the real bt_bridge process walks a robot; the bench publishes a
    STOP at a random moment and times the arrival of the stop pose's first byte at
    the fake endpoint (median, p95, max), and how many walking bytes followed the STOP.
+4. CPU of one bt_bridge process serving nine walking robots (and idle).
 """
 
 from __future__ import annotations
@@ -202,6 +203,54 @@ def bench_stop_latency(trials: int) -> None:
           f'(one keyframe = {kf_bytes} B, max_in_flight_bytes = 32)')
 
 
+def bench_cpu_nine() -> None:
+    print('\n== 4. bt_bridge CPU with nine robots (robot4l Pololu mode / robot3l Mini SSC), all walking')
+    import rclpy
+    from rclpy.context import Context
+
+    from smart_msgs.msg import MotionCommand
+
+    eps = {i: FakeEndpoint() for i in range(1, 10)}
+    tmp = Path(tempfile.mkdtemp(prefix='bridge_bench_'))
+    robots = [{'id': i, 'kind': 'robot4l' if i % 2 else 'robot3l', 'marker_id': i, 'serial_url': eps[i].url,
+               'baud': 9600, 'protocol': 'pololu' if i % 2 else 'mini_ssc'} for i in eps]
+    (tmp / 'r9.yaml').write_text(yaml.safe_dump({'robots': robots}))
+    proc = subprocess.Popen(['bt_bridge', '--ros-args', '-p', f'robots_file:={tmp / "r9.yaml"}'],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
+    ctx = Context()
+    rclpy.init(context=ctx)
+    node = rclpy.create_node('bridge_bench_cpu', context=ctx)
+    pubs = {i: node.create_publisher(MotionCommand, f'/smart/robot_{i}/motion', 10) for i in eps}
+
+    def cpu() -> float:
+        f = Path(f'/proc/{proc.pid}/stat').read_text().split()
+        return (int(f[13]) + int(f[14])) / os.sysconf('SC_CLK_TCK')
+
+    try:
+        wait_for(lambda: all(p.get_subscription_count() for p in pubs.values())
+                 and all(e.connected for e in eps.values()), 30, 'bt_bridge with nine links')
+        time.sleep(1.0)
+        c0, t0 = cpu(), time.monotonic()
+        time.sleep(3.0)
+        idle = (cpu() - c0) / (time.monotonic() - t0)
+        for i, pub in pubs.items():
+            pub.publish(MotionCommand(robot_id=i, primitive=MotionCommand.FORWARD, steps=3, sequence=1))
+        c0, t0 = cpu(), time.monotonic()
+        time.sleep(5.0)
+        walking = (cpu() - c0) / (time.monotonic() - t0)
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+        proc.send_signal(2)
+        try:
+            proc.wait(10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+        for e in eps.values():
+            e.close()
+    print(f'CPU of one core: walking {walking * 100:.1f} %, idle {idle * 100:.1f} %')
+
+
 def main() -> None:
     # A private DDS domain, so colleagues' graphs on this machine cannot answer or listen.
     os.environ['ROS_DOMAIN_ID'] = str(random.SystemRandom().randint(201, 232))
@@ -214,6 +263,7 @@ def main() -> None:
     bench_utilisation(1 if args.quick else 3)
     bench_pose_rate(1.0 if args.quick else 3.0)
     bench_stop_latency(5 if args.quick else args.trials)
+    bench_cpu_nine()
 
 
 if __name__ == '__main__':
