@@ -116,3 +116,28 @@ def test_maestro_decoder_is_strict():
 def test_unknown_protocol():
     with pytest.raises(ProtocolError):
         proto.make_decoder('ssc32')
+
+
+@pytest.mark.parametrize('protocol', proto.PROTOCOLS)
+def test_decoder_recovers_after_any_garbage(protocol):
+    from hypothesis import given, settings
+    from hypothesis import strategies as st
+
+    lo, hi = proto.value_range(protocol)
+
+    @settings(max_examples=150, deadline=None)
+    @given(garbage=st.binary(max_size=40), values=st.lists(st.integers(lo, hi), min_size=1, max_size=12),
+           cut=st.integers(1, 9))
+    def check(garbage, values, cut):
+        pose = {c: v for c, v in enumerate(values)}
+        valid = proto.encode_pose(protocol, pose)
+        dec = proto.make_decoder(protocol)
+        stream = garbage + valid
+        got = []
+        for i in range(0, len(stream), cut):
+            got += dec.feed(stream[i:i + cut])
+        tail = [(c.channel, c.value) for c in got[-len(values):]]
+        assert tail == list(pose.items())
+        assert dec.pending == 0
+
+    check()
