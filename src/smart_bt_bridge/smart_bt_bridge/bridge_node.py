@@ -11,6 +11,7 @@ executor thread. A fault in one link never touches the others.
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass
 import queue
 import sys
@@ -183,7 +184,9 @@ class BridgeNode(Node):
     def _link_changed(self, state: LinkState) -> None:
         """Called from a link thread: hand the state to the executor."""
         self._states.put(state)
-        self._wake.trigger()
+        # A link thread still finishing while the node is destroyed must not raise.
+        with contextlib.suppress(Exception):
+            self._wake.trigger()
 
     def _link_log(self, level: str, text: str) -> None:
         # rclpy caches the severity per call site: one call site per level.
