@@ -341,3 +341,32 @@ def test_scc_deep_chain_does_not_recurse():
     dst = src + 1
     comp = strongly_connected_components(n, np.append(src, n - 1), np.append(dst, 0))
     assert (comp == comp[0]).all()
+
+
+@pytest.mark.parametrize('net_factory', [
+    lambda: parallel_sequences(3, 4),
+    lambda: build('a=3 b c=1', 'a>t1 t1>b:2 b>t2 c>t2 t2>c t2>a b>t3 t3>c'),
+    lambda: load_pnml(DATA / 'unsound_deadlock.pnml'),
+    lambda: load_pnml(DATA / 'producer_unbounded.pnml'),
+])
+def test_wide_and_narrow_level_paths_agree(net_factory, monkeypatch):
+    import smart_control.petri.reachability as reach
+
+    graphs = []
+    for width in (0, 10 ** 9):  # 0: every level through numpy; huge: every level in plain Python
+        monkeypatch.setattr(reach, 'NARROW_LEVEL', width)
+        net = net_factory()
+        rg = reachability_graph(net, max_states=5000)
+        graphs.append((len(rg), rg.states.tolist(), rg.parent.tolist(), sorted(zip(
+            rg.src.tolist(), rg.trans.tolist(), rg.dst.tolist(), strict=True)), rg.pump))
+    assert graphs[0] == graphs[1]
+
+
+def test_deep_narrow_state_space():
+    net = build('p=100000 q', 'p>t t>q')
+    rg = reachability_graph(net)
+    assert len(rg) == 100001 and rg.complete
+    assert [rg.marking(i) for i in rg.dead_markings()] == [Marking(q=100000)]
+    grow = build('p=30000 q', 'p>t t>q:2')  # adds a token per step: checked for pumps, none exists
+    rg = reachability_graph(grow)
+    assert len(rg) == 30001 and rg.pump is None

@@ -42,8 +42,10 @@ def test_check_json_fields():
     assert doc['is_wf_net'] is True and doc['sound'] is False
     assert doc['bounded'] is True and doc['bound'] == 1 and doc['safe'] is True and doc['live'] is False
     assert doc['reachable_markings'] == 8 and doc['cap_reached'] is False
-    assert doc['deadlocks'] == [{'marking': {'d': 1, 'e': 1}, 'marking_text': '[d, e]',
-                                 'sequence': ['split', 'ta', 'alt', 'tb']}]
+    [dl] = doc['deadlocks']
+    assert dl['marking'] == {'d': 1, 'e': 1} and dl['marking_text'] == '[d, e]'
+    net = load_pnml(DATA / 'unsound_deadlock.pnml')
+    assert len(dl['sequence']) == 4 and net.fire_sequence(Marking(i=1), dl['sequence']) == Marking(d=1, e=1)
     assert doc['dead_transitions'] == []
     assert 'deadlock' in doc['counterexample']
     assert doc['violations'][0]['property'] == 'option_to_complete'

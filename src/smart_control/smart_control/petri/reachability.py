@@ -10,11 +10,13 @@ Unboundedness is detected while exploring (``detect_unbounded``): a new
 marking M' that strictly covers a marking M on its own BFS-tree path
 (M < M') proves the net unbounded (the sequence M → M' can be repeated).
 By König's and Dickson's lemmas every unbounded net has such a pair on some
-BFS-tree branch, so exploration of an unbounded net always stops.
+BFS-tree branch, so exploration of an unbounded net stops (see
+:class:`_PumpFinder` for how the search is pruned and bounded).
 """
 
 from __future__ import annotations
 
+from array import array
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -155,24 +157,262 @@ def _grow(buf: np.ndarray, need: int) -> np.ndarray:
     return new
 
 
-def _find_pump(states: np.ndarray, parent: np.ndarray, lo: int, hi: int) -> tuple[int, int] | None:
-    """First (ancestor, state) with ancestor < state among new states lo..hi-1, walking BFS-tree paths."""
-    cur = np.arange(lo, hi)
-    rows = states[lo:hi]
-    anc = parent[lo:hi].copy()
-    while cur.size:
-        keep = anc >= 0
-        if not keep.all():
-            cur, rows, anc = cur[keep], rows[keep], anc[keep]
-            if not cur.size:
+#: Ancestor steps of the unboundedness check done in full; past them only a window is searched.
+PUMP_FULL_STEPS = 20_000
+#: Ancestors searched per new marking once PUMP_FULL_STEPS are used up.
+PUMP_WINDOW = 32
+#: Candidate sets smaller than this are searched in plain Python.
+PUMP_SMALL = 16
+
+
+class _PumpFinder:
+    """Finds M < M' with M on the BFS-tree path of a new marking M'.
+
+    Two exact prunings: (1) M ≤ M' for an ancestor M implies M' ≥ the
+    componentwise minimum of its path, so markings failing that are skipped;
+    (2) M < M' needs total(M) < total(M'), so the walk up stops at the first
+    ancestor whose path-minimum total is already ≥ total(M'). Nets whose
+    transitions never add tokens (every row of C sums to ≤ 0) are bounded by
+    M⁰'s total and are not searched at all. To stay linear on deep state
+    spaces, after :data:`PUMP_FULL_STEPS` steps only the nearest
+    :data:`PUMP_WINDOW` ancestors are searched; a pump with a longer loop is
+    then stopped by the state cap (reported as "unknown"), not by this check.
+    """
+
+    def __init__(self, incidence: np.ndarray, states: np.ndarray) -> None:
+        self.needed = bool(incidence.size) and bool((incidence.sum(axis=1) > 0).any())
+        self.total = np.zeros(1024, dtype=np.int64)
+        self.path_min = np.zeros(1024, dtype=np.int64)
+        self.total[0] = self.path_min[0] = int(states[0].sum())
+        self.row_min = np.empty_like(states) if self.needed else states[:0]
+        if self.needed:
+            self.row_min[0] = states[0]
+        self.steps = 0
+        self.windowed = False
+
+    def find(self, states: np.ndarray, parent: np.ndarray, lo: int, hi: int) -> tuple[int, int] | None:
+        self.total = _grow(self.total, hi)
+        self.path_min = _grow(self.path_min, hi)
+        par = parent[lo:hi]
+        tot = states[lo:hi].sum(axis=1, dtype=np.int64)
+        self.total[lo:hi] = tot
+        self.path_min[lo:hi] = np.minimum(self.path_min[par], tot)
+        if not self.needed:
+            return None
+        self.row_min = _grow(self.row_min, hi)
+        rows = states[lo:hi]
+        pmin = self.row_min[par]
+        self.row_min[lo:hi] = np.minimum(pmin, rows)
+        cand = np.nonzero((tot > self.path_min[par]) & np.all(rows >= pmin, axis=1))[0] + lo
+        if cand.size < PUMP_SMALL:
+            return self._walk_python(states, parent, cand.tolist())
+        return self._walk_numpy(states, parent, cand)
+
+    def _limit(self, depth: int) -> bool:
+        self.steps += 1
+        if self.steps >= PUMP_FULL_STEPS:
+            self.windowed = True
+        return self.windowed and depth >= PUMP_WINDOW
+
+    def _walk_python(self, states: np.ndarray, parent: np.ndarray, cand: list[int]) -> tuple[int, int] | None:
+        total, path_min = self.total, self.path_min
+        for c in cand:
+            t_c = int(total[c])
+            row = states[c]
+            a = int(parent[c])
+            depth = 0
+            while a >= 0 and path_min[a] < t_c:
+                if total[a] < t_c and bool(np.all(row >= states[a])):
+                    return a, c
+                a = int(parent[a])
+                depth += 1
+                if self._limit(depth):
+                    break
+        return None
+
+    def _walk_numpy(self, states: np.ndarray, parent: np.ndarray, cand: np.ndarray) -> tuple[int, int] | None:
+        anc = parent[cand]
+        depth = 0
+        while cand.size:
+            keep = (anc >= 0) & (self.path_min[np.maximum(anc, 0)] < self.total[cand])
+            if not keep.all():
+                cand, anc = cand[keep], anc[keep]
+                if not cand.size:
+                    break
+            rows, arows = states[cand], states[anc]
+            hit = np.all(rows >= arows, axis=1) & np.any(rows > arows, axis=1)
+            if hit.any():
+                k = int(np.argmax(hit))
+                return int(anc[k]), int(cand[k])
+            anc = parent[anc]
+            depth += 1
+            if self._limit(depth):
                 break
-        arows = states[anc]
-        hit = np.all(rows >= arows, axis=1) & np.any(rows > arows, axis=1)
-        if hit.any():
-            k = int(np.argmax(hit))
-            return int(anc[k]), int(cur[k])
-        anc = parent[anc]
-    return None
+        return None
+
+
+#: BFS levels with fewer markings than this are expanded in plain Python (numpy's per-call cost
+#: would dominate on deep, narrow state spaces such as long sequences).
+NARROW_LEVEL = 48
+
+
+class _Explorer:
+    """State of one breadth-first exploration (see :func:`reachability_graph`)."""
+
+    def __init__(self, cn: CompiledNet, m0: np.ndarray, max_states: int, detect_unbounded: bool) -> None:
+        self.cn = cn
+        self.max_states = max_states
+        self.detect = detect_unbounded
+        n_p = len(cn.places)
+        top_weight = int(cn.post.max()) if cn.post.size else 0
+        small = int(m0.max(initial=0)) + top_weight * max_states < 2**31 - 1
+        self.dtype = np.int32 if small else np.int64
+        self.code = 'i' if small else 'q'  # array.array type code giving the same key bytes
+        self.narrow_ok = array(self.code).itemsize == np.dtype(self.dtype).itemsize
+        self.states = np.empty((1024, n_p), dtype=self.dtype)
+        self.states[0] = m0
+        self.parent = np.full(1024, -1, dtype=np.int64)
+        self.parent_t = np.full(1024, -1, dtype=np.int64)
+        self.index: dict[bytes, int] = {self.states[0].tobytes(): 0}
+        self.deltas = cn.incidence.astype(self.dtype)
+        self.void = np.dtype((np.void, max(1, n_p) * np.dtype(self.dtype).itemsize))
+        # plain-Python form of the net for narrow levels
+        self.py_pre = [list(zip(cn.pre_idx[j].tolist(), cn.pre_w[j].tolist(), strict=True))
+                       for j in range(len(cn.transitions))]
+        self.py_delta = [[(k, int(d)) for k, d in enumerate(cn.incidence[j].tolist()) if d]
+                         for j in range(len(cn.transitions))]
+        self.pumps = _PumpFinder(cn.incidence, self.states)
+        self.srcs: list[np.ndarray] = []
+        self.trans: list[np.ndarray] = []
+        self.dsts: list[np.ndarray] = []
+        self.count = 1
+        self.cap_reached = False
+        self.pump: tuple[int, int] | None = None
+        self.expanded = 0
+
+    def _store(self, rows: np.ndarray, src: np.ndarray, tr: np.ndarray, lo: int) -> None:
+        """Append new markings (already numbered count_before..count-1)."""
+        hi = self.count
+        first = hi - len(rows)
+        self.states = _grow(self.states, hi)
+        self.parent = _grow(self.parent, hi)
+        self.parent_t = _grow(self.parent_t, hi)
+        self.states[first:hi] = rows
+        self.parent[first:hi] = src
+        self.parent_t[first:hi] = tr
+        if self.detect:
+            self.pump = self.pumps.find(self.states, self.parent, first, hi)
+
+    def wide_level(self, lo: int, hi: int) -> None:
+        """Expand states[lo:hi] with numpy."""
+        cn = self.cn
+        frontier = self.states[lo:hi]
+        parts, part_src, part_t = [], [], []
+        for j in range(len(cn.transitions)):
+            idx = cn.pre_idx[j]
+            if idx.size:
+                ok = np.nonzero(np.all(frontier[:, idx] >= cn.pre_w[j], axis=1))[0]
+            else:
+                ok = np.arange(hi - lo)
+            if ok.size:
+                parts.append(frontier[ok] + self.deltas[j])
+                part_src.append(ok + lo)
+                part_t.append(np.full(ok.size, j, dtype=np.int64))
+        self.expanded = hi
+        if not parts:
+            return
+        esrc = np.concatenate(part_src)
+        # successors in (source, transition) order, as the narrow path produces them
+        perm = np.argsort(esrc, kind='stable')
+        esrc = esrc[perm]
+        etr = np.concatenate(part_t)[perm]
+        succ = np.ascontiguousarray(np.concatenate(parts)[perm])
+        uniq, first, inverse = np.unique(succ.view(self.void).ravel(), return_index=True, return_inverse=True)
+        # keep first-appearance order so the BFS numbering is deterministic
+        order = np.argsort(first, kind='stable')
+        ufirst = first[order]
+        new_u: list[int] = []
+        ids: list[int] = []
+        get = self.index.get
+        for u, key in enumerate(uniq[order].tolist()):
+            j = get(key)
+            if j is None:
+                if self.count >= self.max_states:
+                    self.cap_reached = True
+                    j = -1
+                else:
+                    j = self.count
+                    self.index[key] = j
+                    self.count += 1
+                    new_u.append(u)
+            ids.append(j)
+        rank = np.empty(len(uniq), dtype=np.int64)
+        rank[order] = np.arange(len(uniq))
+        edst = np.array(ids, dtype=np.int64)[rank[inverse.ravel()]]
+        keep = edst >= 0
+        if not keep.all():
+            esrc, etr, edst = esrc[keep], etr[keep], edst[keep]
+            self.expanded = lo  # this level lost successors: only earlier levels are fully expanded
+        self.srcs.append(esrc)
+        self.trans.append(etr)
+        self.dsts.append(edst)
+        if new_u:
+            pick = ufirst[np.array(new_u, dtype=np.int64)]
+            self._store(succ[pick], esrc[pick], etr[pick], lo)
+
+    def narrow_level(self, lo: int, hi: int) -> None:
+        """Expand states[lo:hi] in plain Python (same numbering and keys as the wide path)."""
+        code = self.code
+        get = self.index.get
+        src_l: list[int] = []
+        tr_l: list[int] = []
+        dst_l: list[int] = []
+        new_rows: list[list[int]] = []
+        new_src: list[int] = []
+        new_tr: list[int] = []
+        lost = False
+        for i, row in enumerate(self.states[lo:hi].tolist(), start=lo):
+            for j, pre in enumerate(self.py_pre):
+                if any(row[k] < w for k, w in pre):
+                    continue
+                succ = row.copy()
+                for k, d in self.py_delta[j]:
+                    succ[k] += d
+                key = array(code, succ).tobytes()
+                target = get(key)
+                if target is None:
+                    if self.count >= self.max_states:
+                        self.cap_reached = True
+                        lost = True
+                        continue
+                    target = self.count
+                    self.index[key] = target
+                    self.count += 1
+                    new_rows.append(succ)
+                    new_src.append(i)
+                    new_tr.append(j)
+                src_l.append(i)
+                tr_l.append(j)
+                dst_l.append(target)
+        self.expanded = lo if lost else hi
+        if src_l:
+            self.srcs.append(np.array(src_l, dtype=np.int64))
+            self.trans.append(np.array(tr_l, dtype=np.int64))
+            self.dsts.append(np.array(dst_l, dtype=np.int64))
+        if new_rows:
+            self._store(np.array(new_rows, dtype=self.dtype), np.array(new_src, dtype=np.int64),
+                        np.array(new_tr, dtype=np.int64), lo)
+
+    def run(self) -> None:
+        lo, hi = 0, 1  # the current BFS level is states[lo:hi]
+        while lo < hi:
+            if self.narrow_ok and hi - lo < NARROW_LEVEL:
+                self.narrow_level(lo, hi)
+            else:
+                self.wide_level(lo, hi)
+            lo, hi = hi, self.count
+            if self.cap_reached or self.pump is not None:
+                break
 
 
 def reachability_graph(net: PetriNet, marking: Mapping[str, int] | None = None, *,
@@ -188,96 +428,14 @@ def reachability_graph(net: PetriNet, marking: Mapping[str, int] | None = None, 
         raise NetError(f'max_states must be >= 1, got {max_states}')
     cn = compiled or CompiledNet(net)
     m0 = cn.vector(net.initial_marking() if marking is None else marking)
-    n_p, n_t = len(cn.places), len(cn.transitions)
-    top_weight = int(cn.post.max()) if cn.post.size else 0
-    small = int(m0.max(initial=0)) + top_weight * max_states < 2**31 - 1
-    dtype = np.int32 if small else np.int64
-    states = np.empty((1024, n_p), dtype=dtype)
-    states[0] = m0
-    parent = np.full(1024, -1, dtype=np.int64)
-    parent_t = np.full(1024, -1, dtype=np.int64)
-    index: dict[bytes, int] = {states[0].tobytes(): 0}
-    deltas = cn.incidence.astype(dtype)
-    void = np.dtype((np.void, max(1, n_p) * np.dtype(dtype).itemsize))
-    srcs: list[np.ndarray] = []
-    trans: list[np.ndarray] = []
-    dsts: list[np.ndarray] = []
-    lo, hi = 0, 1  # current BFS level = states[lo:hi]
-    count = 1
-    cap_reached = False
-    pump: tuple[int, int] | None = None
-    expanded = 0
-    while lo < hi:
-        frontier = states[lo:hi]
-        parts, part_src, part_t = [], [], []
-        for j in range(n_t):
-            idx = cn.pre_idx[j]
-            if idx.size:
-                ok = np.nonzero(np.all(frontier[:, idx] >= cn.pre_w[j], axis=1))[0]
-            else:
-                ok = np.arange(hi - lo)
-            if ok.size:
-                parts.append(frontier[ok] + deltas[j])
-                part_src.append(ok + lo)
-                part_t.append(np.full(ok.size, j, dtype=np.int64))
-        expanded = hi
-        if not parts:
-            lo = hi
-            break
-        succ = np.ascontiguousarray(np.concatenate(parts))
-        esrc = np.concatenate(part_src)
-        etr = np.concatenate(part_t)
-        keys = succ.view(void).ravel()
-        uniq, first, inverse = np.unique(keys, return_index=True, return_inverse=True)
-        # keep first-appearance order so the BFS numbering is deterministic
-        order = np.argsort(first, kind='stable')
-        ukeys = uniq[order].tolist()
-        ufirst = first[order]
-        target = np.empty(len(ukeys), dtype=np.int64)
-        new_u: list[int] = []
-        get = index.get
-        ids: list[int] = []
-        for u, key in enumerate(ukeys):
-            j = get(key)
-            if j is None:
-                if count >= max_states:
-                    cap_reached = True
-                    j = -1
-                else:
-                    j = count
-                    index[key] = j
-                    count += 1
-                    new_u.append(u)
-            ids.append(j)
-        target[:] = ids
-        rank = np.empty(len(uniq), dtype=np.int64)
-        rank[order] = np.arange(len(uniq))
-        edst = target[rank[inverse.ravel()]]
-        keep = edst >= 0
-        if not keep.all():
-            esrc, etr, edst = esrc[keep], etr[keep], edst[keep]
-            expanded = lo  # this level lost successors: only earlier levels are fully expanded
-        srcs.append(esrc)
-        trans.append(etr)
-        dsts.append(edst)
-        if new_u:
-            pick = ufirst[np.array(new_u, dtype=np.int64)]
-            states = _grow(states, count)
-            parent = _grow(parent, count)
-            parent_t = _grow(parent_t, count)
-            states[hi:count] = succ[pick]
-            parent[hi:count] = esrc[pick]
-            parent_t[hi:count] = etr[pick]
-            if detect_unbounded:
-                pump = _find_pump(states, parent, hi, count)
-        lo, hi = hi, count
-        if cap_reached or pump is not None:
-            break
+    ex = _Explorer(cn, m0, max_states, detect_unbounded)
+    ex.run()
+    n = ex.count
     empty = np.zeros(0, dtype=np.int64)
     return ReachabilityGraph(
-        cn, states[:count], parent[:count], parent_t[:count],
-        np.concatenate(srcs) if srcs else empty, np.concatenate(trans) if trans else empty,
-        np.concatenate(dsts) if dsts else empty, index, expanded, cap_reached, pump, max_states)
+        cn, ex.states[:n], ex.parent[:n], ex.parent_t[:n],
+        np.concatenate(ex.srcs) if ex.srcs else empty, np.concatenate(ex.trans) if ex.trans else empty,
+        np.concatenate(ex.dsts) if ex.dsts else empty, ex.index, ex.expanded, ex.cap_reached, ex.pump, max_states)
 
 
 def strongly_connected_components(n: int, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
