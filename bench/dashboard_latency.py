@@ -29,6 +29,7 @@ import math
 import os
 from pathlib import Path
 import random
+import signal
 import statistics
 import sys
 import tempfile
@@ -143,9 +144,10 @@ def arm(page, rid: int, x: float, y: float, tol: float) -> None:
                   '.then(t => {{ window.__hit = t; }}); undefined')
 
 
-def shown_at(page) -> float:
-    """Wall time (s) of that draw."""
-    return page.wait_for_function('window.__hit', timeout=15000).json_value() / 1000.0
+def shown_at(page) -> tuple[float, float]:
+    """Wall times (s) when that state message arrived in the page and when it was drawn."""
+    hit = page.wait_for_function('window.__hit', timeout=15000).json_value()
+    return hit['received'] / 1000.0, hit['drawn'] / 1000.0
 
 
 def rates(page, seconds: float) -> tuple[float, float]:
@@ -192,26 +194,30 @@ def run_sim(graph: ProcessGraph, context, watcher: Watcher, trials: int, tmp: Pa
     page = open_page(context, url)
     page.wait_for_function('window.smartDashboard.state.robots.every(r => r.visible)', timeout=60000)
     spots = [(0.7, 0.5), (1.2, 0.6)]
-    total, vision_part, dash_part = [], [], []
+    total, vision_part, dash_part, browser_part = [], [], [], []
+    rng = random.Random(1)
     for i in range(trials):
+        time.sleep(rng.uniform(0.0, 0.2))  # so the trials do not lock onto the push cadence
         x, y = spots[i % 2]
         arm(page, 1, x, y, 0.01)
         watcher.hit = None
         watcher.target = (1, x, y)
         t0 = time.time()
         http_json(f'{base}/place', {'robot': 1, 'x': x, 'y': y, 'theta': 0.3})
-        t_page = shown_at(page)
+        t_msg, t_page = shown_at(page)
         wait_until(lambda: watcher.hit is not None, 5, 'the world to show the robot')
         total.append(t_page - t0)
         vision_part.append(watcher.hit - t0)
-        dash_part.append(t_page - watcher.hit)
+        dash_part.append(t_msg - watcher.hit)
+        browser_part.append(t_page - t_msg)
     state_rate, frame_rate = rates(page, 5.0)
     page.close()
     cpu_with, cpu_without = measure_cpu(context, url, dash.popen.pid, 5.0)
     print('== sim: arena POST /place -> camera -> vision -> dashboard -> page draw')
     print(summary('place -> shown in the page', total))
     print(summary('  place -> /smart/world (camera + vision)', vision_part))
-    print(summary('  /smart/world -> page draw (dashboard+browser)', dash_part))
+    print(summary('  /smart/world -> state message in the page', dash_part))
+    print(summary('  state message -> drawn (browser)', browser_part))
     print(f'{"page updates (state messages)":<44} {state_rate:6.1f} /s   (update_rate 20)')
     print(f'{"camera frames in the page":<44} {frame_rate:6.1f} /s   (camera_rate 5)')
     print(f'{"dashboard CPU, one page open":<44} {cpu_with:6.1f} %')
@@ -245,20 +251,24 @@ def run_fake(graph: ProcessGraph, context, watcher: Watcher, trials: int) -> Non
     t = threading.Thread(target=publisher, daemon=True)
     t.start()
     page.wait_for_function('window.smartDashboard.state.world.received', timeout=30000)
-    lat = []
+    lat, msg_lat = [], []
+    rng = random.Random(2)
     for i in range(trials):
+        time.sleep(rng.uniform(0.0, 0.2))  # so the trials do not lock onto the push cadence
         x, y = (0.6 + 0.01 * i, 0.5) if i % 2 == 0 else (0.9 + 0.01 * i, 0.55)
         arm(page, 1, x, y, 0.001)
         with lock:
             poses[1] = (x, y, 0.0)
             sent.pop((x, y), None)
-        shown = shown_at(page)
+        received, shown = shown_at(page)
         lat.append(shown - sent[(x, y)])
+        msg_lat.append(received - sent[(x, y)])
     state_rate, _ = rates(page, 5.0)
     stop.set()
     t.join(2)
     print('== fake: /smart/world published by this script (30 Hz) -> dashboard -> page draw')
     print(summary('/smart/world publish -> page draw', lat))
+    print(summary('  publish -> state message in the page', msg_lat))
     print(f'{"page updates (state messages)":<44} {state_rate:6.1f} /s   (world at 30 Hz, update_rate 20)')
     page.close()
     graph.stop('dashboard-fake')
@@ -273,6 +283,11 @@ def main() -> int:
         print(f'Chromium not found at {CHROMIUM}: apt-get install -y chromium', file=sys.stderr)
         return 2
     from playwright.sync_api import sync_playwright
+
+    def terminate(signum, frame):  # SIGTERM (e.g. timeout): still stop the started processes
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, terminate)
 
     with tempfile.TemporaryDirectory() as tmpdir:
         tmp = Path(tmpdir)

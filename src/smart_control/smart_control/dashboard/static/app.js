@@ -102,6 +102,7 @@
         app.state = msg;
         app.stats.states += 1;
         app.stats.lastStateAt = Date.now();
+        if (app.watchers.length) noteArrivals(msg, app.stats.lastStateAt);
         if (app.selected === null && msg.robots.length) app.selected = msg.robots[0].id;
         renderSide();
         scheduleDraw();
@@ -247,11 +248,19 @@
     }
   }
 
+  function near(w, r) {
+    return w.id === r.id && r.x !== null && Math.hypot(r.x - w.x, r.y - w.y) <= w.tol;
+  }
+  function noteArrivals(st, now) {
+    for (const w of app.watchers) {
+      if (w.received === undefined && st.robots.some((r) => near(w, r))) w.received = now;
+    }
+  }
   function notifyWatchers(r, now) {
     if (!app.watchers.length) return;
     app.watchers = app.watchers.filter((w) => {
-      if (w.id === r.id && Math.hypot(r.x - w.x, r.y - w.y) <= w.tol) {
-        w.resolve(now);
+      if (near(w, r)) {
+        w.resolve({ received: w.received === undefined ? now : w.received, drawn: now });
         return false;
       }
       return true;
@@ -628,7 +637,8 @@
     toArena: (u, v) => toArena(u, v),
     select,
     send,
-    // Resolves with Date.now() of the first draw that shows robot `id` within `tol` m of (x, y).
+    // Resolves with {received, drawn}: Date.now() when the first state message with robot `id`
+    // within `tol` m of (x, y) arrived, and when a draw first showed it (for benchmarks).
     whenRobotNear(id, x, y, tol) {
       return new Promise((resolve) => app.watchers.push({ id, x, y, tol, resolve }));
     },
