@@ -316,6 +316,9 @@ class NetReport:
         }
 
 
+#: Cap of the Karp–Miller graph ``analyze`` builds for an unbounded net (pure Python, ~0.1 ms a node).
+MAX_COVERABILITY_NODES = 100_000
+
 #: Deadlocks listed in a report (the count of all of them is in the message).
 MAX_LISTED_DEADLOCKS = 10
 
@@ -361,14 +364,15 @@ def analyze(net: PetriNet, *, marking: Mapping[str, int] | None = None,
         dead_transitions = [t for t in rg.transitions if t not in fired]
     elif rg.pump is not None:
         bounded = False
-        cg = coverability_graph(net, start, max_nodes=max_states)
+        cg = coverability_graph(net, start, max_nodes=min(max_states, MAX_COVERABILITY_NODES))
         unbounded = cg.unbounded_places or list(rg.pump.growing)
         if not cg.cap_reached:
             bounds = cg.bounds()
             fired = cg.fired()
             dead_transitions = [t for t in net.transitions if t not in fired]
         else:
-            notes.append(f'the coverability graph reached the cap of {max_states} nodes')
+            notes.append(f'the coverability graph reached the cap of {min(max_states, MAX_COVERABILITY_NODES)} '
+                         f'nodes: the unbounded places listed may be incomplete, dead transitions are not decided')
         for p in unbounded:
             bounds[p] = float('inf')
     else:

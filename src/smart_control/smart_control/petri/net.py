@@ -15,6 +15,7 @@ from __future__ import annotations
 from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 import math
+from numbers import Integral
 from typing import Any
 
 from .exceptions import NetError, NotEnabledError
@@ -37,8 +38,10 @@ class Marking(Mapping[str, int]):
         items.update(kw)
         clean: dict[str, int] = {}
         for place, count in items.items():
-            if count != OMEGA and (not isinstance(count, int) or isinstance(count, bool)):
-                raise NetError(f'marking of place {place!r}: token count must be an integer, got {count!r}')
+            if count != OMEGA:
+                if not isinstance(count, Integral) or isinstance(count, bool):
+                    raise NetError(f'marking of place {place!r}: token count must be an integer, got {count!r}')
+                count = int(count)
             if count < 0:
                 raise NetError(f'marking of place {place!r}: token count must be >= 0, got {count}')
             if count:
