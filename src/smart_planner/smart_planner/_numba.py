@@ -17,24 +17,29 @@ from pathlib import Path
 from typing import Any
 
 
-def _choose_cache_dir() -> None:
+def choose_cache_dir(package_dir: Path | None = None) -> str | None:
+    """Set ``NUMBA_CACHE_DIR`` to a user cache when the package directory is not writable; return it.
+
+    Leaves an explicit ``NUMBA_CACHE_DIR`` alone. Must run before numba is imported to take effect.
+    """
     if os.environ.get('NUMBA_CACHE_DIR'):
-        return
-    here = Path(__file__).resolve().parent
+        return os.environ['NUMBA_CACHE_DIR']
+    here = package_dir or Path(__file__).resolve().parent
     pycache = here / '__pycache__'
     target = pycache if pycache.is_dir() else here
     if os.access(target, os.W_OK):
-        return
+        return None
     base = Path(os.environ.get('XDG_CACHE_HOME') or Path.home() / '.cache')
     cache = base / 'smart_planner' / 'numba'
     try:
         cache.mkdir(parents=True, exist_ok=True)
     except OSError:
-        return  # numba then falls back to its own user-wide locator
+        return None  # numba then falls back to its own user-wide locator
     os.environ['NUMBA_CACHE_DIR'] = str(cache)
+    return str(cache)
 
 
-_choose_cache_dir()
+choose_cache_dir()
 
 try:
     import numba

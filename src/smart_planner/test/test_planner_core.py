@@ -161,3 +161,39 @@ def test_occupancy_grid_conversion() -> None:
     assert grid.obstacle[1, 1] and grid.unknown[1, 2] and grid.obstacle.sum() == 1
     assert grid.cell_of(1.0 + 0.06, 2.0 + 0.06) == (1, 1)
     assert grid.extent == (1.0, 2.0, 1.2, 2.15)
+
+
+def test_numba_cache_goes_to_the_user_cache_when_the_package_is_read_only(tmp_path, monkeypatch) -> None:
+    import os
+
+    from smart_planner import _numba
+
+    monkeypatch.delenv('NUMBA_CACHE_DIR', raising=False)
+    monkeypatch.setenv('XDG_CACHE_HOME', str(tmp_path / 'cache'))
+    monkeypatch.setattr(os, 'access', lambda path, mode: False)  # as for a read-only install (we may be root)
+    chosen = _numba.choose_cache_dir(tmp_path / 'pkg')
+    assert chosen == str(tmp_path / 'cache' / 'smart_planner' / 'numba')
+    assert os.environ['NUMBA_CACHE_DIR'] == chosen and (tmp_path / 'cache' / 'smart_planner' / 'numba').is_dir()
+    monkeypatch.setenv('NUMBA_CACHE_DIR', '/explicit')
+    assert _numba.choose_cache_dir(tmp_path / 'pkg') == '/explicit'
+
+
+def test_nine_robots_plan_quickly() -> None:
+    import time
+
+    planner = Planner(PlannerConfig(), {i: 0.14 for i in range(1, 10)})
+    planner.set_map(_arena(wall=False))
+    robots = {1: (0.25, 0.75)}
+    robots.update({i: (0.3 + 0.4 * ((i - 2) % 4), 0.2 if i < 6 else 1.3) for i in range(2, 10)})
+    robots[9] = (1.0, 0.95)  # in the way: the path has to pass below it
+    t0 = time.perf_counter()
+    result = planner.plan(1, robots[1], (1.75, 0.75), robots, now=0.0)
+    elapsed = time.perf_counter() - t0
+    assert result.success, result.message
+    for rid, (x, y) in robots.items():
+        if rid == 1:
+            continue
+        dense = np.concatenate([np.linspace(a, b, 200) for a, b in zip(result.waypoints[:-1], result.waypoints[1:],
+                                                                         strict=True)])
+        assert np.min(np.hypot(dense[:, 0] - x, dense[:, 1] - y)) >= 0.14 + 0.14 + 0.02 - 0.01
+    assert elapsed < 2.0

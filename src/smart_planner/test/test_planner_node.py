@@ -179,3 +179,16 @@ def test_service_round_trip(ros, tmp_path) -> None:
     rtt, plan = statistics.median(rtts) * 1e3, statistics.median(plans) * 1e3
     print(f'\nplan_path round trip, default executor: median {rtt:.2f} ms (planning alone {plan:.2f} ms)')
     assert rtt < 500.0
+
+
+def test_parameters_are_validated_at_run_time(ros, tmp_path) -> None:
+    map_yaml = save_map(_box_map(), tmp_path / 'box.yaml')
+    node = _node(ros, map_file=str(map_yaml))
+    bad = node.set_parameters([Parameter('safety_margin', value=-0.5)])[0]
+    assert not bad.successful and 'safety_margin' in bad.reason
+    fixed = node.set_parameters([Parameter('map_file', value='other.yaml')])[0]
+    assert not fixed.successful and 'read once' in fixed.reason
+    ok = node.set_parameters([Parameter('inflation_radius', value=0.4), Parameter('robot_speed', value=0.1)])
+    assert all(r.successful for r in ok)
+    assert node.planner.config.inflation_radius == 0.4 and node.planner.config.robot_speed == 0.1
+    assert node.planner.map is not None, 'the map survives a parameter change'
