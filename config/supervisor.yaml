@@ -19,8 +19,8 @@ supervisor:
     collision_margin: 0.12          # m, a collision case starts at safety_distance + this
     release_margin: 0.2             # m, the pair is re-armed (and the waiting robot released) beyond safety_distance + this
     replan_interval: 2.0            # s between replans of a blocked case
-    plan_retries: 3                 # failed replans of a running case before it fails with "no path"
-    retry_delay: 1.0                # s between those replans
+    plan_retries: 5                 # failed replans of a running case before it fails with "no path"
+    retry_delay: 2.0                # s between those replans
     blocked_lookahead: 0.3          # m of the remaining path checked for new obstacles
     blocked_clearance: 0.05         # m, the path is blocked when it passes closer than this to an obstacle
     goal_obstacle_margin: -1.0      # m, a goal this close to an obstacle is refused; < 0 = the robot footprint radius

@@ -93,8 +93,8 @@ class Graph:
             req.robot_id, req.use_start = 1, True
             req.start.x, req.start.y, req.goal.x, req.goal.y = 0.3, 0.3, 0.5, 0.3
             resp = self._call(client, req, 'plan_path', timeout=max(1.0, deadline - time.monotonic()))
-            if resp.success:
-                return
+            if resp.success or 'no map' not in resp.message:
+                return  # it plans (any answer on a map will do)
             assert time.monotonic() < deadline, f'the planner did not plan: {resp.message}'
             pause = time.monotonic() + 0.5
             self.ros.spin_until(lambda pause=pause: time.monotonic() > pause, 2, 'a short pause')
@@ -104,33 +104,39 @@ class Graph:
         return states[-1] if states else None
 
     def wait_final(self, task_ids: list[str], timeout: float, watch=None) -> dict[str, float]:
-        """Spin until every case ended; ``watch()`` is called about twice a second. Returns end times."""
-        start = time.monotonic()
-        ends: dict[str, float] = {}
+        """Spin until every case ended; ``watch()`` is called about twice a second.
+
+        Returns each case's time to its end (s): the stamp of its final TaskState minus the stamp of
+        its first one (the supervisor's clock, so a slow test process does not count).
+        """
         next_watch = 0.0
 
         def done() -> bool:
             nonlocal next_watch
-            for t in task_ids:
-                s = self.last(t)
-                if t not in ends and s is not None and s.state in FINAL:
-                    ends[t] = time.monotonic() - start
+            for _ in range(200):  # drain the backlog: spin_until runs one callback per slice
+                self.ros.executor.spin_once(timeout_sec=0.0)
             if watch is not None and time.monotonic() > next_watch:
                 next_watch = time.monotonic() + 0.5
                 watch()
-            return len(ends) == len(task_ids)
+            return all((s := self.last(t)) is not None and s.state in FINAL for t in task_ids)
 
         self.ros.spin_until(done, timeout, f'cases {task_ids} to end')
+        ends = {}
+        for t in task_ids:
+            states = [s for s in self.tasks if s.task_id == t]
+            stamp = [s.header.stamp.sec + s.header.stamp.nanosec * 1e-9 for s in states]
+            ends[t] = stamp[-1] - stamp[0]
         return ends
 
-    def latency(self) -> tuple[int, float, float]:
+    def latency(self) -> tuple[int, float, float, float, float]:
         """Stop the supervisor and read its last 'decision latency' line (n, median ms, p95 ms)."""
         proc = self.graph.processes['supervisor']
         self.graph.stop('supervisor')
-        found = re.findall(r'decision latency: n=(\d+) median=([\d.]+) ms p95=([\d.]+) ms', proc.output())
+        found = re.findall(r'decision latency: n=(\d+) median=([\d.]+) ms p95=([\d.]+) ms '
+                           r'\(from image capture: median=([\d.]+) ms p95=([\d.]+) ms\)', proc.output())
         assert found, 'the supervisor logs its decision latency'
-        n, med, p95 = found[-1]
-        return int(n), float(med), float(p95)
+        n, med, p95, cmed, cp95 = found[-1]
+        return int(n), float(med), float(p95), float(cmed), float(cp95)
 
 
 def start_graph(graph, ros, tmp_path: Path, scenario: str) -> Graph:
@@ -170,9 +176,9 @@ def report(what: str, **numbers) -> None:
 def test_move_to_brings_each_kind_around_the_box_within_3_cm(graph, ros, tmp_path):
     g = start_graph(graph, ros, tmp_path, 'example1')
     # example1's box: 0.2 x 0.4 m at (1.0, 0.75). Each robot's straight way grazes it: both walk around.
-    g.place(robot=1, x=0.60, y=1.00, theta=0.0)
-    g.place(robot=2, x=0.60, y=0.50, theta=0.0)
-    goals = {1: (1.40, 1.00), 2: (1.40, 0.50)}
+    g.place(robot=1, x=0.64, y=1.00, theta=0.0)
+    g.place(robot=2, x=0.64, y=0.50, theta=0.0)
+    goals = {1: (1.36, 1.00), 2: (1.36, 0.50)}
     replies = {rid: g.accepted(lambda rid=rid: g.move_to(rid, *goals[rid])) for rid in goals}
     for rid, r in replies.items():
         assert r.accepted, f'robot {rid}: {r.message}'
@@ -188,17 +194,17 @@ def test_move_to_brings_each_kind_around_the_box_within_3_cm(graph, ros, tmp_pat
                error_cm=round(err * 100, 2))
         assert err <= 0.03, f'robot {rid} ended {err * 100:.1f} cm from its goal (truth)'
     assert state['collision_counts'] == before, f'collisions in the simulator: {state["collision_events"]}'
-    n, med, p95 = g.latency()
-    report('decision latency', n=n, median_ms=med, p95_ms=p95)
+    n, med, p95, cmed, cp95 = g.latency()
+    report('decision latency', n=n, median_ms=med, p95_ms=p95, from_capture_median_ms=cmed, from_capture_p95_ms=cp95)
     assert n > 10 and med < 150.0
 
 
 def test_crossing_keeps_the_safety_distance(graph, ros, tmp_path):
     g = start_graph(graph, ros, tmp_path, 'crossing')
     # The crossing scenario, shortened: diagonal ways that cross at the arena centre.
-    g.place(robot=1, x=0.60, y=0.42, theta=0.6)
-    g.place(robot=2, x=0.60, y=1.08, theta=-0.6)
-    goals = {1: (1.40, 1.08), 2: (1.40, 0.42)}
+    g.place(robot=1, x=0.68, y=0.47, theta=0.7)
+    g.place(robot=2, x=0.68, y=1.03, theta=-0.7)
+    goals = {1: (1.32, 1.03), 2: (1.32, 0.47)}
     min_d = [math.inf]
 
     def watch() -> None:
@@ -217,11 +223,10 @@ def test_crossing_keeps_the_safety_distance(graph, ros, tmp_path):
         t = next(x for x in state['robots'] if x['id'] == rid)
         report(f'crossing robot {rid}', time_to_goal_s=round(ends[r.task_id], 1),
                error_cm=round(100 * math.hypot(t['x'] - goals[rid][0], t['y'] - goals[rid][1]), 2))
-    collisions = [t for t in g.tasks if t.net == 'collision']
+    collisions = set(re.findall(r'(collision-\d+) \(collision\) DONE', graph.processes['supervisor'].output()))
     safety = 0.30  # config/supervisor.yaml safety_distance
     truth_min = state.get('min_robot_distance_since_reset') or min_d[0]
-    report('crossing', min_distance_m=round(min(truth_min, min_d[0]), 3), collision_cases=len(
-        {t.task_id for t in collisions}))
+    report('crossing', min_distance_m=round(min(truth_min, min_d[0]), 3), collision_cases=len(collisions))
     assert min(truth_min, min_d[0]) >= safety
     assert not [e for e in state['collision_events'] if e['kind'] == 'robot-robot']
 

@@ -348,7 +348,9 @@ class SupervisorNode(Node):
     def _log_latency(self) -> None:
         n, med, p95 = self.sup.latency_stats()
         if n:
-            self.get_logger().info(f'decision latency: n={n} median={med * 1000:.2f} ms p95={p95 * 1000:.2f} ms')
+            _n, cmed, cp95 = self.sup.latency_stats(capture=True)
+            self.get_logger().info(f'decision latency: n={n} median={med * 1000:.2f} ms p95={p95 * 1000:.2f} ms '
+                                   f'(from image capture: median={cmed * 1000:.1f} ms p95={cp95 * 1000:.1f} ms)')
 
     def shutdown(self) -> None:
         """Stop every robot and end the cases (called before the node is destroyed)."""

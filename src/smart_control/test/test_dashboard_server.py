@@ -239,3 +239,43 @@ def test_threaded_server_starts_stops_and_reports_a_busy_port():
         server.stop()
     with socket.socket() as s:
         assert s.connect_ex(('127.0.0.1', server.port)) != 0  # closed
+
+
+def test_snapshot_url_frames_are_forwarded_and_a_frozen_camera_goes_stale():
+    """snapshot_url mode: JPEGs are passed on as they are, BMPs re-encoded, the same bytes again = no frame."""
+    from aiohttp import web
+    import cv2
+
+    from smart_control.dashboard.model import StateConfig
+
+    img = np.zeros((360, 640, 3), np.uint8)
+    frames = {'body': cv2.imencode('.jpg', img)[1].tobytes(), 'type': 'image/jpeg'}
+
+    async def snapshot(request):
+        return web.Response(body=frames['body'], content_type=frames['type'])
+
+    async def body():
+        camera_app = web.Application()
+        camera_app.router.add_get('/snapshot', snapshot)
+        async with TestServer(camera_app) as camera:
+            state = DashboardState([RobotInfo(1)], config=StateConfig(camera_stale_after=0.3))
+            app = DashboardApp(ServerConfig(port=0, camera_rate=30.0, camera_max_width=800,
+                                            snapshot_url=str(camera.make_url('/snapshot'))), state)
+            async with TestClient(TestServer(app.make_app())) as client:
+                ws = await client.ws_connect('/ws')
+                first = await receive_until(ws, lambda m: isinstance(m, bytes))
+                assert first == frames['body']  # forwarded untouched
+                await receive_until(ws, lambda m: is_state(m) and m['camera']['status'] == 'live')
+                # the camera freezes: same bytes every time → stale
+                s = await receive_until(ws, lambda m: is_state(m) and m['camera']['status'] == 'stale')
+                assert s['camera']['width'] == 640
+                assert any(a.startswith('camera stale') for a in s['alerts'])
+                # a new frame, as BMP and wider than camera_max_width: re-encoded and shrunk
+                big = np.full((600, 1000, 3), 77, np.uint8)
+                frames['body'], frames['type'] = cv2.imencode('.bmp', big)[1].tobytes(), 'image/bmp'
+                jpeg = await receive_until(ws, lambda m: isinstance(m, bytes))
+                assert jpeg_size(jpeg) == (800, 480)
+                view = await receive_until(ws, lambda m: isinstance(m, dict) and m.get('type') == 'view')
+                assert (view['view']['width'], view['view']['height']) == (1000, 600)
+
+    asyncio.run(body())

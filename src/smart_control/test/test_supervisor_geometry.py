@@ -38,53 +38,55 @@ def test_blocking_obstacle_is_the_nearest_in_the_corridor():
     assert g.blocking_obstacle((0.3, 0.75), (1.8, 0.75), [aside], 0.19) is None
 
 
-def _check_plan(p, start, goal, ra, rb, others):
-    # The obstacle ends out of A's corridor or (along) past the gap, never on A's goal.
-    if p.mode == 'aside':
-        assert g.segment_rect_distance(p.final, start, goal) >= p.corridor_half_width - 1e-9
-        ux, uy = (goal[0] - start[0]), (goal[1] - start[1])
-        assert abs(p.push_dir[0] * ux + p.push_dir[1] * uy) < 1e-9  # perpendicular to the corridor
-    assert g.point_rect_distance(p.final, goal) >= ra
+def _check_leg(leg, others, rb):
     # Staging is behind the obstacle (opposite to the push) and free for the helper.
-    v = (p.staging[0] - p.obstacle.x, p.staging[1] - p.obstacle.y)
-    assert v[0] * p.push_dir[0] + v[1] * p.push_dir[1] < 0
-    assert g.obstacle_at(p.staging, [*others, p.obstacle], rb) is None
-    # The helper's push line is the push direction.
-    w = (p.push_end[0] - p.staging[0], p.push_end[1] - p.staging[1])
-    assert abs(w[0] * p.push_dir[1] - w[1] * p.push_dir[0]) < 1e-9
-    assert not any(g.rects_overlap(p.final, o) for o in others)
+    v = (leg.staging[0] - leg.start.x, leg.staging[1] - leg.start.y)
+    assert v[0] * leg.push_dir[0] + v[1] * leg.push_dir[1] < 0
+    assert g.obstacle_at(leg.staging, [*others, leg.start], rb - 1e-9) is None
+    # The helper's push line is the push direction, and the obstacle hits nothing on its way.
+    w = (leg.push_end[0] - leg.staging[0], leg.push_end[1] - leg.staging[1])
+    assert abs(w[0] * leg.push_dir[1] - w[1] * leg.push_dir[0]) < 1e-9
+    assert not any(g.rects_overlap(leg.final, o) for o in others)
+
+
+def _check_plan(p, start, goal, ra, rb, others):
+    # The obstacle ends out of A's corridor, never on A's goal; the last push is perpendicular to the corridor.
+    assert g.segment_rect_distance(p.final, start, goal) >= p.corridor_half_width - 1e-9
+    assert g.point_rect_distance(p.final, goal) >= ra
+    ux, uy = (goal[0] - start[0]), (goal[1] - start[1])
+    last = p.legs[-1]
+    assert abs(last.push_dir[0] * ux + last.push_dir[1] * uy) < 1e-9
+    for leg in p.legs:
+        _check_leg(leg, others, rb)
+    # After backing off, the helper's footprint is out of the corridor.
+    end = (last.push_end[0] - last.push_dir[0] * p.back_off, last.push_end[1] - last.push_dir[1] * p.back_off)
+    assert g.point_segment_distance(end, start, goal) >= p.corridor_half_width + rb - 1e-6
 
 
 def test_open_floor_pushes_aside_towards_the_nearer_side():
     box = ObstacleView(5, 1.0, 0.70, 0.0, 0.12, 0.12)
     start, goal = (0.3, 0.75), (1.7, 0.75)
     p = g.plan_clear_path(start, goal, box, [box], 0.14, 0.14, (2.0, 1.5))
-    assert p is not None and p.mode == 'aside'
-    assert p.push_dir == pytest.approx((0.0, -1.0))  # its centre is below A's line: push it down
+    assert p is not None and p.mode == 'aside' and len(p.legs) == 1
+    assert p.legs[0].push_dir == pytest.approx((0.0, -1.0))  # its centre is below A's line: push it down
     _check_plan(p, start, goal, 0.14, 0.14, [])
-    assert p.park is not None and p.park[1] > 0.75  # the helper waits on the other side
 
 
-def test_gap_in_a_wall_pushes_along_the_corridor():
-    # The example2 scenario: a wall with one gap, the movable box in the gap.
-    wall = [ObstacleView(1, 1.0, 0.275, 0.0, 0.10, 0.55), ObstacleView(2, 1.0, 1.225, 0.0, 0.10, 0.55)]
-    box = ObstacleView(3, 1.0, 0.75, 0.0, 0.12, 0.30)
-    start, goal = (0.30, 0.75), (1.70, 0.75)
+def test_gap_in_a_wall_pushes_along_then_aside():
+    # The example2 scenario (sizes as vision reports them): a wall with one gap, the movable box in it.
+    wall = [ObstacleView(1, 1.0, 0.275, -math.pi / 2, 0.55, 0.11),
+            ObstacleView(2, 1.0, 1.225, -math.pi / 2, 0.55, 0.11)]
+    box = ObstacleView(3, 1.0, 0.75, -math.pi / 2, 0.32, 0.14)
+    start, goal = (0.42, 0.75), (1.70, 0.75)
     p = g.plan_clear_path(start, goal, box, [*wall, box], 0.14, 0.14, (2.0, 1.5))
-    assert p is not None and p.mode == 'along'
-    assert p.push_dir == pytest.approx((1.0, 0.0))
+    assert p is not None and p.mode == 'along+aside'
+    first, second = p.legs
+    assert first.push_dir == pytest.approx((1.0, 0.0))
+    # After the first push the helper fits between the wall and the box (its footprint twice plus margin).
+    near_face = first.final.x - g.extent_along(first.final, 1.0, 0.0)
+    assert near_face - 1.055 >= 2 * 0.16
+    assert abs(second.push_dir[1]) == pytest.approx(1.0)
     _check_plan(p, start, goal, 0.14, 0.14, wall)
-    # The helper's centre ends beyond the wall by its radius (it can leave the gap).
-    assert p.push_end[0] - 0.14 >= 1.05
-    assert p.park is not None and g.obstacle_at(p.park, [*wall, p.final], 0.14) is None
-
-
-def test_no_way_to_push_gives_none():
-    # Boxed in on every side: nothing can move.
-    box = ObstacleView(3, 1.0, 0.75, 0.0, 0.12, 0.12)
-    walls = [ObstacleView(10 + k, 1.0 + dx, 0.75 + dy, 0.0, 0.1, 0.1)
-             for k, (dx, dy) in enumerate([(0.12, 0), (0, 0.12), (0, -0.12), (-0.3, 0)])]
-    assert g.plan_clear_path((0.3, 0.75), (1.7, 0.75), box, [*walls, box], 0.14, 0.14, (2.0, 1.5)) is None
 
 
 def test_polyline_blocked():

@@ -206,9 +206,10 @@ def test_clear_path_helper_pushes_the_box_out_of_the_gap_and_a_gets_through():
     assert world.robots[2].pose.distance_to(1.70, 0.75) <= 0.03
     moved = world.obstacles[-1]
     assert moved.x > 1.3, 'the box left the gap'
+    assert abs(moved.y - 0.75) > 0.19 + 0.15, "and A's corridor"
     fired = [s.last_transition for s in world.states_of(r.task_id)]
-    for name in ('survey', 'helper_go', 'helper_ready', 'push', 'pushed', 'back_off', 'backed_off', 'plan',
-                 'arrived'):
+    for name in ('survey', 'helper_go', 'helper_ready', 'push', 'pushed', 'reposition', 'back_off', 'backed_off',
+                 'plan', 'arrived'):
         assert name in fired
     # The helper's walks are child goto cases, all ended.
     children = {s.task_id for s in world.tasks if s.net == 'goto'}

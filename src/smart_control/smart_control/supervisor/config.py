@@ -29,8 +29,8 @@ class SupervisorConfig:
     collision_margin: float = 0.12  # a collision case starts at safety_distance + this
     release_margin: float = 0.20  # ... and its pair is re-armed beyond safety_distance + this
     replan_interval: float = 2.0  # s between replans of one case when its path is blocked
-    plan_retries: int = 3  # failed replans of a running case before it fails with "no path"
-    retry_delay: float = 1.0  # s between those replans
+    plan_retries: int = 5  # failed replans of a running case before it fails with "no path"
+    retry_delay: float = 2.0  # s between those replans
     blocked_lookahead: float = 0.30  # m of the remaining path checked for new obstacles
     blocked_clearance: float = 0.05  # the path is blocked when it passes closer than this to an obstacle
     goal_obstacle_margin: float = -1.0  # goal refused this close to an obstacle; < 0 = the robot's footprint radius

@@ -108,7 +108,8 @@ class Supervisor:
         self._disarmed: set[frozenset[int]] = set()
         self._running = False
         self._again = False
-        self.latencies: list[float] = []  # decision latency (s) of each motion decided on a world
+        self.latencies: list[float] = []  # decision latency (s): world received → motion published
+        self.capture_latencies: list[float] = []  # image capture stamp → motion published (s)
         self.system = SystemTask(self, 'system')
         self.tasks['system'] = self.system
 
@@ -150,7 +151,9 @@ class Supervisor:
         self.ports.publish_motion(m)
         if world is not None and world.received:
             self.latencies.append(self.mono() - world.received)
+            self.capture_latencies.append(self.now() - world.stamp)
             del self.latencies[:-5000]
+            del self.capture_latencies[:-5000]
         if primitive != Primitive.STOP:
             self.system.motions += 1
         return seq
@@ -422,9 +425,9 @@ class Supervisor:
             case.case.publish()
 
     # ------------------------------------------------------------- stats
-    def latency_stats(self) -> tuple[int, float, float]:
-        """(count, median, p95) of the decision latencies so far, seconds."""
-        xs = sorted(self.latencies)
+    def latency_stats(self, capture: bool = False) -> tuple[int, float, float]:
+        """(count, median, p95) of the decision latencies so far (from capture with ``capture``), seconds."""
+        xs = sorted(self.capture_latencies if capture else self.latencies)
         if not xs:
             return 0, math.nan, math.nan
         return len(xs), xs[len(xs) // 2], xs[min(len(xs) - 1, math.ceil(0.95 * len(xs)) - 1)]

@@ -142,27 +142,44 @@ def moved(ob: ObstacleView, dx: float, dy: float) -> ObstacleView:
 
 
 @dataclass(frozen=True)
+class PushLeg:
+    """One straight push: the helper walks from ``staging`` to ``push_end`` along ``push_dir``.
+
+    ``start``/``final``: the obstacle before and after the push; ``distance``: how far it moves.
+    """
+
+    start: ObstacleView
+    final: ObstacleView
+    push_dir: Point
+    distance: float
+    staging: Point
+    push_end: Point
+
+
+@dataclass(frozen=True)
 class ClearPathPlan:
     """How the helper clears robot A's corridor (the paper's Example 2).
 
-    ``mode``: 'aside' (pushed perpendicular to A's corridor) or 'along' (pushed
-    along it, away from A, e.g. out of a gap in a wall); ``push_dir``: unit
-    push direction; ``push_distance``: how far the obstacle moves;
-    ``staging``: where helper B stands behind the obstacle; ``push_end``: B's
-    centre when the push is done; ``park``: where B waits off A's corridor
-    (None: no free spot found, B only backs off); ``final``: the obstacle
-    where it ends.
+    ``mode``: 'aside' (one push perpendicular to A's corridor) or 'along+aside'
+    (first along the corridor, away from A, e.g. out of a gap in a wall, far
+    enough for the helper to walk round it; then aside). ``legs``: the pushes
+    in order; ``back_off``: how far the helper then walks backwards, against
+    the last push, to leave A's corridor; ``final``: where the obstacle ends.
     """
 
     obstacle: ObstacleView
     mode: str
-    push_dir: Point
-    push_distance: float
-    staging: Point
-    push_end: Point
-    park: Point | None
-    final: ObstacleView
+    legs: tuple[PushLeg, ...]
+    back_off: float
     corridor_half_width: float
+
+    @property
+    def final(self) -> ObstacleView:
+        return self.legs[-1].final
+
+    @property
+    def push_distance(self) -> float:
+        return sum(leg.distance for leg in self.legs)
 
 
 def blocking_obstacle(
@@ -199,6 +216,77 @@ def _sweep_free(ob: ObstacleView, ux: float, uy: float, dist: float, others: Seq
     return True
 
 
+def _leg(ob: ObstacleView, px: float, py: float, dist: float, others: Sequence[ObstacleView],
+         helper_radius: float, clearance: float, arena: tuple[float, float]) -> PushLeg | None:
+    """The push of ``ob`` by ``dist`` along (px, py), or None when staging, sweep or push line is not free."""
+    e = extent_along(ob, px, py)
+    final = moved(ob, px * dist, py * dist)
+    behind = e + helper_radius + clearance
+    staging = (ob.x - px * behind, ob.y - py * behind)
+    push_end = (final.x - px * (e + helper_radius), final.y - py * (e + helper_radius))
+    if dist <= 0.0 or not _free_disc(staging, helper_radius, [*others, ob], arena):
+        return None
+    if not _inside_arena_rect(final, arena) or not _sweep_free(ob, px, py, dist, others):
+        return None
+    if polyline_blocked([staging, push_end], others, helper_radius * 0.9):
+        return None
+    return PushLeg(ob, final, (px, py), dist, staging, push_end)
+
+
+def _aside(ob: ObstacleView, start: Point, u: Point, half_width: float, margin: float,
+           others: Sequence[ObstacleView], helper_radius: float, clearance: float,
+           arena: tuple[float, float], goal: Point, robot_radius: float) -> PushLeg | None:
+    """Push ``ob`` perpendicular to the corridor (the side it already leans to first) until it clears it."""
+    nx, ny = -u[1], u[0]
+    offset = (ob.x - start[0]) * nx + (ob.y - start[1]) * ny
+    if abs(offset) > 1e-3:
+        sides = (1.0, -1.0) if offset > 0.0 else (-1.0, 1.0)
+    else:  # on the line: towards the side with more room
+        up = _room(ob.x, ob.y, nx, ny, arena)
+        down = _room(ob.x, ob.y, -nx, -ny, arena)
+        sides = (1.0, -1.0) if up >= down else (-1.0, 1.0)
+    for sign in sides:
+        px, py = sign * nx, sign * ny
+        e = extent_along(ob, px, py)
+        leg = _leg(ob, px, py, max(0.0, half_width + e + margin - offset * sign), others, helper_radius,
+                   clearance, arena)
+        if leg is not None and point_rect_distance(leg.final, goal) >= robot_radius + margin:
+            return leg
+    return None
+
+
+def _back_off(leg: PushLeg, start: Point, u: Point, half_width: float, helper_radius: float,
+              others: Sequence[ObstacleView], arena: tuple[float, float], minimum: float) -> float:
+    """How far the helper walks backwards after ``leg`` to have its footprint out of A's corridor."""
+    nx, ny = -u[1], u[0]
+    px, py = leg.push_dir
+    along_n = px * nx + py * ny  # the push is perpendicular to the corridor: +-1
+    off = ((leg.push_end[0] - start[0]) * nx + (leg.push_end[1] - start[1]) * ny) * along_n
+    need = max(minimum, off + half_width + helper_radius + 0.02)
+    # Never further back than the free floor allows.
+    step = 0.01
+    d = 0.0
+    obstacles = [*others, leg.final]
+    while d + step <= need:
+        p = (leg.push_end[0] - px * (d + step), leg.push_end[1] - py * (d + step))
+        if not inside_arena(p, arena[0], arena[1], helper_radius) or \
+                obstacle_at(p, obstacles, helper_radius * 0.9) is not None:
+            break
+        d += step
+    return max(d, min(minimum, need))
+
+
+def _room(x: float, y: float, ux: float, uy: float, arena: tuple[float, float]) -> float:
+    """Free length from (x, y) along (ux, uy) to the arena border."""
+    ts = []
+    for coord, u, hi in ((x, ux, arena[0]), (y, uy, arena[1])):
+        if u > 1e-9:
+            ts.append((hi - coord) / u)
+        elif u < -1e-9:
+            ts.append(-coord / u)
+    return min(ts) if ts else math.inf
+
+
 def plan_clear_path(
     start: Point,
     goal: Point,
@@ -209,78 +297,52 @@ def plan_clear_path(
     arena: tuple[float, float],
     margin: float = 0.05,
     clearance: float = 0.04,
+    back_off: float = 0.04,
 ) -> ClearPathPlan | None:
     """Choose how the helper pushes ``obstacle`` out of robot A's corridor start→goal (None: no way found).
 
-    The corridor's half width is A's footprint radius plus ``margin``.
-    Candidates, in order: perpendicular to the corridor towards the side the
-    obstacle's centre lies on, then the other side (the obstacle ends
-    ``margin`` beyond the corridor), then along the corridor away from A
-    (for an obstacle plugging a gap: pushed until helper and A can leave the
-    gap, but not onto A's goal). A candidate is taken when the helper's
+    The corridor's half width is A's footprint radius plus ``margin``. First
+    choice: one push perpendicular to the corridor, towards the side the
+    obstacle's centre lies on, else the other side; the obstacle ends
+    ``margin`` beyond the corridor. When neither is possible (the obstacle
+    plugs a gap between other obstacles), the obstacle is first pushed along
+    the corridor, away from A, until the helper can walk round it between it
+    and the gap, and then aside. A push is taken only when the helper's
     staging point is free, the obstacle's sweep hits no other obstacle and
-    stays in the arena, and the helper's push line is clear of the others.
+    stays in the arena, and the helper's push line is clear. The helper then
+    backs off (walks backwards) until its footprint has left the corridor.
     """
     others = [o for o in others if o.id != obstacle.id]
     dx, dy = goal[0] - start[0], goal[1] - start[1]
     L = math.hypot(dx, dy) or 1.0
-    ux, uy = dx / L, dy / L
-    nx, ny = -uy, ux  # left normal of the corridor
-    offset = (obstacle.x - start[0]) * nx + (obstacle.y - start[1]) * ny
+    u = (dx / L, dy / L)
     half_width = robot_radius + margin
-    side = 1.0 if offset >= 0.0 else -1.0
-    candidates: list[tuple[str, float, float, float]] = []
-    for sign in (side, -side):
-        px, py = sign * nx, sign * ny
-        e = extent_along(obstacle, px, py)
-        candidates.append(('aside', px, py, max(0.0, half_width + e + margin - offset * sign)))
-    # Along the corridor: past every other obstacle that narrows the helper's push line.
-    e_u = extent_along(obstacle, ux, uy)
-    c_along = (obstacle.x - start[0]) * ux + (obstacle.y - start[1]) * uy
-    reach = helper_radius + robot_radius + margin
-    exit_along = c_along
+    leg = _aside(obstacle, start, u, half_width, margin, others, helper_radius, clearance, arena, goal,
+                 robot_radius)
+    if leg is not None:
+        return ClearPathPlan(obstacle, 'aside', (leg,),
+                             _back_off(leg, start, u, half_width, helper_radius, others, arena, back_off),
+                             half_width)
+    # Along the corridor: past every other obstacle near the push line, leaving a channel the
+    # helper fits through (its inflated footprint twice, plus margin) to get round the obstacle.
+    e_u = extent_along(obstacle, *u)
+    c_along = (obstacle.x - start[0]) * u[0] + (obstacle.y - start[1]) * u[1]
+    far = None
     for o in others:
-        if point_segment_distance((o.x, o.y), (obstacle.x, obstacle.y), goal) < reach + max(o.size_x, o.size_y):
-            far = max((cx - start[0]) * ux + (cy - start[1]) * uy for cx, cy in rect_corners(o))
-            if far > c_along - e_u:
-                exit_along = max(exit_along, far + helper_radius + margin + e_u + helper_radius)
-    goal_along = L
-    max_along = goal_along - (e_u + robot_radius + margin)
-    if exit_along > c_along and exit_along <= max_along:
-        candidates.append(('along', ux, uy, exit_along - c_along))
-    elif exit_along == c_along:
-        candidates.append(('along', ux, uy, max(0.0, min(max_along - c_along, 2.0 * e_u + 2.0 * margin))))
-    for mode, px, py, dist in candidates:
-        e = extent_along(obstacle, px, py)
-        final = moved(obstacle, px * dist, py * dist)
-        behind = e + helper_radius + clearance
-        staging = (obstacle.x - px * behind, obstacle.y - py * behind)
-        contact = e + helper_radius
-        push_end = (final.x - px * contact, final.y - py * contact)
-        if dist <= 0.0 or not _free_disc(staging, helper_radius, [*others, obstacle], arena):
-            continue
-        if not _inside_arena_rect(final, arena) or not _sweep_free(obstacle, px, py, dist, others):
-            continue
-        if polyline_blocked([staging, push_end], others, helper_radius * 0.9):
-            continue
-        if point_rect_distance(final, goal) < robot_radius + margin:
-            continue
-        park = _park(start, ux, uy, nx, ny, push_end, half_width, helper_radius, margin, [*others, final], arena,
-                     prefer=-1.0 if mode == 'aside' and (px * nx + py * ny) > 0 else 1.0)
-        return ClearPathPlan(obstacle, mode, (px, py), dist, staging, push_end, park, final, half_width)
-    return None
-
-
-def _park(start: Point, ux: float, uy: float, nx: float, ny: float, near: Point, half_width: float,
-          helper_radius: float, margin: float, obstacles: Sequence[ObstacleView],
-          arena: tuple[float, float], prefer: float) -> Point | None:
-    """A free spot for the helper beside A's corridor, level with ``near`` (the preferred side first)."""
-    along = (near[0] - start[0]) * ux + (near[1] - start[1]) * uy
-    base = (start[0] + ux * along, start[1] + uy * along)
-    off = half_width + helper_radius + margin
-    for extra in (0.0, 0.05, 0.10, -0.05, -0.10, 0.15, 0.20):
-        for sign in (prefer, -prefer):
-            p = (base[0] + ux * extra + sign * nx * off, base[1] + uy * extra + sign * ny * off)
-            if _free_disc(p, helper_radius + 0.02, obstacles, arena):
-                return p
-    return None
+        if point_segment_distance((o.x, o.y), (obstacle.x, obstacle.y), goal) < (
+                helper_radius + robot_radius + margin + max(o.size_x, o.size_y)):
+            o_far = max((cx - start[0]) * u[0] + (cy - start[1]) * u[1] for cx, cy in rect_corners(o))
+            if o_far > c_along - e_u:
+                far = o_far if far is None else max(far, o_far)
+    if far is None:
+        return None
+    target = far + 2.0 * (helper_radius + 0.02) + 2.0 * margin + e_u
+    first = _leg(obstacle, u[0], u[1], target - c_along, others, helper_radius, clearance, arena)
+    if first is None:
+        return None
+    second = _aside(first.final, start, u, half_width, margin, others, helper_radius, clearance, arena, goal,
+                    robot_radius)
+    if second is None:
+        return None
+    return ClearPathPlan(obstacle, 'along+aside', (first, second),
+                         _back_off(second, start, u, half_width, helper_radius, others, arena, back_off), half_width)

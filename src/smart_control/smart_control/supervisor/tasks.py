@@ -114,6 +114,7 @@ class GotoTask(Task):
         self._pause_since = 0.0
         self._pause_reason = ''
         self._refused_by = ''
+        self._patient_until = 0.0
         self.final_distance = math.nan
         self.decisions = 0
         super().__init__(sup, task_id, [robot_id], parent)
@@ -129,10 +130,9 @@ class GotoTask(Task):
             'plan': Binding(action=self._plan),
             'planned': Binding(guard=lambda _t: self._plan_result is not None and self._plan_result.success,
                                action=self._take_plan),
-            'no_path': Binding(guard=lambda _t: self._plan_failed() and self._retries >= self.sup.config.plan_retries,
+            'no_path': Binding(guard=lambda _t: self._plan_failed() and not self._may_retry(),
                                action=self._no_path, outcome=F),
-            'wait': Binding(guard=lambda _t: self._plan_failed() and self._retries < self.sup.config.plan_retries,
-                            action=self._wait),
+            'wait': Binding(guard=lambda _t: self._plan_failed() and self._may_retry(), action=self._wait),
             'retry': Binding(guard=lambda _t: self.sup.now() >= self._retry_at, action=lambda _t: self._request_plan()),
             'collision': Binding(guard=lambda _t: self.robot_id in self.sup.holds, action=self._held, priority=0),
             'release': Binding(guard=lambda _t: self.robot_id not in self.sup.holds, action=self._released),
@@ -169,6 +169,10 @@ class GotoTask(Task):
                 self._plan_result = result
 
         self.sup.request_plan(self.robot_id, self.goal, done)
+
+    def _may_retry(self) -> bool:
+        # After a collision stop the other robot's old plan may still be reserved: be patient for a while.
+        return self._retries < self.sup.config.plan_retries or self.sup.now() < self._patient_until
 
     def _plan_failed(self) -> bool:
         return self._plan_result is not None and not self._plan_result.success
@@ -354,6 +358,7 @@ class GotoTask(Task):
 
     def _released(self, _tid: str) -> None:
         self._fresh_after = self.sup.now()
+        self._patient_until = self.sup.now() + self.sup.config.pause_timeout
         self.case.set_state(CaseState.RUNNING, 'replanning after a collision stop')
         self._request_plan()
 
@@ -458,6 +463,7 @@ class CollisionTask(Task):
 
     def __init__(self, sup: Supervisor, task_id: str, high: int, low: int) -> None:
         self.high, self.low = high, low
+        self._hold_planned = False
         super().__init__(sup, task_id, [high, low])
 
     @classmethod
@@ -467,7 +473,7 @@ class CollisionTask(Task):
     def bindings(self) -> dict[str, Binding]:
         return {
             'stop': Binding(action=self._stop),
-            'replan': Binding(guard=lambda _t: self._stopped(self.high),
+            'replan': Binding(guard=lambda _t: self._stopped(self.high) and self._hold_planned,
                               action=lambda _t: self.sup.unhold(self.high, self)),
             'wait': Binding(),
             'clear': Binding(guard=self._clear, action=self._release_low),
@@ -477,6 +483,17 @@ class CollisionTask(Task):
         for rid in (self.high, self.low):
             self.sup.hold(rid, self)
             self.sup.stop_robot(rid)
+        # The waiting robot's plan is no longer what it does: plan it "stay where you are", so that the
+        # planner's reservations (space-time coordination) see it standing when the other one replans.
+        w = self.sup.world
+        low = w.robots.get(self.low) if w is not None else None
+        if low is None or not low.visible:
+            self._hold_planned = True
+        else:
+            self.sup.request_plan(self.low, (low.pose.x, low.pose.y), self._hold_plan_done)
+
+    def _hold_plan_done(self, _result: PlanResult) -> None:
+        self._hold_planned = True
         self.case.message = f'robots {self.high} and {self.low} closer than {self.sup.config.collision_distance:.2f} m'
 
     def _stopped(self, robot_id: int) -> bool:
@@ -516,46 +533,49 @@ class ClearPathTask(Task):
         self.goal = goal
         self.plan: geometry.ClearPathPlan | None = None
         self.obstacle = None
+        self.leg = 0  # index of the push being prepared / played
         self._walk: GotoTask | None = None
-        self._stage = 0
+        self._chain: list[tuple[tuple[float, float], dict]] = []  # walks still to start in this place
         super().__init__(sup, task_id, [robot_a, robot_b])
 
     @classmethod
     def _binding_names(cls) -> tuple[str, ...]:
         return ('survey', 'corridor_free', 'helper_go', 'helper_ready', 'helper_failed', 'push', 'pushed',
-                'push_failed', 'back_off', 'backed_off', 'plan', 'arrived', 'failed')
+                'push_failed', 'reposition', 'back_off', 'backed_off', 'plan', 'arrived', 'failed')
 
     def bindings(self) -> dict[str, Binding]:
         F = CaseState.FAILED
+        more = lambda _t: self.plan is not None and self.leg + 1 < len(self.plan.legs)  # noqa: E731
         return {
             'survey': Binding(guard=self._can_survey, action=self._survey),
             'corridor_free': Binding(guard=lambda _t: self.plan is None),  # no obstacle, or no way to push it
             'helper_go': Binding(guard=lambda _t: self.plan is not None, action=self._helper_go),
-            'helper_ready': Binding(guard=lambda _t: self._walk_is(CaseState.DONE)),
+            'helper_ready': Binding(guard=lambda _t: self._walks_done(CaseState.DONE)),
             'helper_failed': Binding(guard=self._walk_failed, outcome=F,
                                      action=self._failed('helper could not reach the obstacle')),
             'push': Binding(action=self._push),
-            'pushed': Binding(guard=lambda _t: self._walk_is(CaseState.DONE)),
+            'pushed': Binding(guard=lambda _t: self._walks_done(CaseState.DONE)),
             'push_failed': Binding(guard=self._walk_failed, action=self._failed('push failed'), outcome=F),
-            'back_off': Binding(action=self._back_off),
-            'backed_off': Binding(guard=self._backed_off),
+            'reposition': Binding(guard=more, action=self._reposition, priority=10),
+            'back_off': Binding(guard=lambda _t: not more(_t), action=self._back_off, priority=11),
+            'backed_off': Binding(guard=lambda _t: self._walks_done(None)),
             'plan': Binding(action=self._a_go),
-            'arrived': Binding(guard=lambda _t: self._walk_is(CaseState.DONE), action=self._arrived),
+            'arrived': Binding(guard=lambda _t: self._walks_done(CaseState.DONE), action=self._arrived),
             'failed': Binding(guard=self._walk_failed, action=self._failed(f'robot {self.a} did not reach its goal'),
                               outcome=F),
         }
 
     def _can_survey(self, _tid: str) -> bool:
         w = self.sup.world
-        return (w is not None and self.sup.safety_reason(self.a) is None and self.sup.safety_reason(self.b) is None)
+        return w is not None and self.sup.safety_reason(self.a) is None and self.sup.safety_reason(self.b) is None
 
     def _survey(self, _tid: str) -> None:
         w = self.sup.world
         pa = w.robots[self.a].pose
         ra = self.sup.robots[self.a].footprint_radius
         rb = self.sup.robots[self.b].footprint_radius
-        margin = self.sup.config.clear_path_margin
-        self.obstacle = geometry.blocking_obstacle((pa.x, pa.y), self.goal, w.obstacles, ra + margin)
+        cfg = self.sup.config
+        self.obstacle = geometry.blocking_obstacle((pa.x, pa.y), self.goal, w.obstacles, ra + cfg.clear_path_margin)
         if self.obstacle is None:
             self.plan = None
             self.case.message = f"robot {self.a}'s corridor is free"
@@ -563,22 +583,36 @@ class ClearPathTask(Task):
         ob = self.obstacle
         self.plan = geometry.plan_clear_path(
             (pa.x, pa.y), self.goal, ob, w.obstacles, ra, rb, (w.arena_length, w.arena_width),
-            margin=margin, clearance=self.sup.config.clear_path_clearance,
+            margin=cfg.clear_path_margin, clearance=cfg.clear_path_clearance, back_off=cfg.back_off_distance,
         )
         p = self.plan
         if p is None:
             self.case.message = (f'obstacle {ob.id} at ({ob.x:.2f}, {ob.y:.2f}) blocks robot {self.a} but cannot be '
                                  f'pushed out of its corridor; robot {self.a} tries its own way')
             return
+        legs = '; '.join(f'{leg.distance:.2f} m towards ({leg.push_dir[0]:.2f}, {leg.push_dir[1]:.2f})'
+                         for leg in p.legs)
         self.case.message = (f'obstacle {ob.id} at ({ob.x:.2f}, {ob.y:.2f}) blocks robot {self.a}: robot {self.b} '
-                             f'pushes it {p.mode} {p.push_distance:.2f} m towards '
-                             f'({p.push_dir[0]:.2f}, {p.push_dir[1]:.2f}) to ({p.final.x:.2f}, {p.final.y:.2f})')
+                             f'pushes it {p.mode}: {legs}, to ({p.final.x:.2f}, {p.final.y:.2f})')
 
-    def _start_walk(self, robot_id: int, goal: tuple[float, float], purpose: str, **kw) -> None:
-        self._walk = self.sup.start_child(self, robot_id, goal, purpose=purpose, **kw)
+    # A place may need several walks in a row (e.g. back a little, then plan round): run them as a chain.
+    def _start_walks(self, walks: list[tuple[int, tuple[float, float], dict]]) -> None:
+        self._chain = list(walks)
+        self._next_walk()
 
-    def _walk_is(self, state: CaseState) -> bool:
-        return self._walk is not None and self._walk.case.state == state
+    def _next_walk(self) -> None:
+        rid, goal, kw = self._chain.pop(0)
+        self._walk = self.sup.start_child(self, rid, goal, **kw)
+
+    def _walks_done(self, state: CaseState | None) -> bool:
+        """The current chain of walks ended (DONE, or in any way when ``state`` is None)."""
+        w = self._walk
+        if w is None or not w.final:
+            return False
+        if self._chain and (w.case.state == CaseState.DONE or state is None):
+            self._next_walk()
+            return False
+        return state is None or w.case.state == state
 
     def _walk_failed(self, _tid: str) -> bool:
         return self._walk is not None and self._walk.case.state in (CaseState.FAILED, CaseState.CANCELLED)
@@ -589,31 +623,34 @@ class ClearPathTask(Task):
         return act
 
     def _helper_go(self, _tid: str) -> None:
-        self._start_walk(self.b, self.plan.staging, 'to the far side of the obstacle')
+        self.leg = 0
+        self._start_walks([(self.b, self.plan.legs[0].staging, {'purpose': 'to the far side of the obstacle'})])
 
     def _push(self, _tid: str) -> None:
-        self._start_walk(self.b, self.plan.push_end, 'push', straight=True)
+        leg = self.plan.legs[self.leg]
+        self._start_walks([(self.b, leg.push_end, {'purpose': f'push {self.leg + 1}', 'straight': True})])
 
-    def _back_off(self, _tid: str) -> None:
+    def _back_point(self, d: float) -> tuple[float, float]:
         w = self.sup.world
         pb = w.robots[self.b].pose if w is not None else None
-        px, py = self.plan.push_dir
-        d = self.sup.config.back_off_distance
-        start = (pb.x, pb.y) if pb is not None else self.plan.push_end
-        self._stage = 1
-        self._start_walk(self.b, (start[0] - px * d, start[1] - py * d), 'back off', straight=True, reverse=True)
+        leg = self.plan.legs[self.leg]
+        start = (pb.x, pb.y) if pb is not None else leg.push_end
+        return (start[0] - leg.push_dir[0] * d, start[1] - leg.push_dir[1] * d)
 
-    def _backed_off(self, _tid: str) -> bool:
-        if self._walk is None or not self._walk.final:
-            return False
-        if self._stage == 1 and self.plan.park is not None:
-            self._stage = 2
-            self._start_walk(self.b, self.plan.park, 'park off the corridor')
-            return False
-        return True
+    def _reposition(self, _tid: str) -> None:
+        back = self._back_point(self.sup.config.back_off_distance)
+        self.leg += 1
+        self._start_walks([
+            (self.b, back, {'purpose': 'step back from the obstacle', 'straight': True, 'reverse': True}),
+            (self.b, self.plan.legs[self.leg].staging, {'purpose': 'round the obstacle to its side'}),
+        ])
+
+    def _back_off(self, _tid: str) -> None:
+        self._start_walks([(self.b, self._back_point(self.plan.back_off),
+                            {'purpose': "back off out of the corridor", 'straight': True, 'reverse': True})])
 
     def _a_go(self, _tid: str) -> None:
-        self._start_walk(self.a, self.goal, 'to the goal')
+        self._start_walks([(self.a, self.goal, {'purpose': 'to the goal'})])
 
     def _arrived(self, _tid: str) -> None:
         self.case.fail(f'robot {self.a} at its goal ({self._walk.case.message})')
