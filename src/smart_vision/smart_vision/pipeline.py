@@ -126,17 +126,26 @@ class VisionPipeline:
         """Run the vision step on a BGR (or gray) image captured at ``stamp`` (seconds)."""
         t0 = time.perf_counter()
         gray = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+        event = ''
+        size = (gray.shape[1], gray.shape[0])
+        if self.calibration is not None and self.calibration.image_size != size:
+            # The camera's resolution changed: the homography no longer applies.
+            event = (f'image size changed from {self.calibration.image_size[0]}x{self.calibration.image_size[1]} '
+                     f'to {size[0]}x{size[1]}: recalibrating')
+            self.calibration = None
+            self.segmenter = None
+            self._stable = None
+            self._corner_seen.clear()
+            self.detector.reset()
         detections = self.detector.detect(gray)
         t1 = time.perf_counter()
-        event = ''
         for d in detections:
             if d.marker_id in self._corner_ids:
                 self._corner_seen[d.marker_id] = d.corners
         if (self.calibration is None or self._auto_pending) and self._corner_ids <= set(self._corner_seen):
             self._auto_pending = False
             try:
-                calib = calibrate(self._corner_seen, self.arena, (gray.shape[1], gray.shape[0]),
-                                  self.intrinsics, self.config.calibration_max_rms)
+                calib = calibrate(self._corner_seen, self.arena, size, self.intrinsics, self.config.calibration_max_rms)
             except CalibrationError as err:
                 event = f'automatic calibration failed: {err}'
                 self._corner_seen.clear()

@@ -312,3 +312,17 @@ def test_map_hysteresis_needs_two_frames_to_change(arena):
     blip = pipeline.process(empty, 0.3)
     assert blip.grid.sum() == two.grid.sum()  # one empty frame does not clear it
     assert pipeline.process(boxed, 0.4).grid.sum() == two.grid.sum()
+
+
+def test_new_image_size_recalibrates(arena):
+    robot = SceneRobot(1, 1.2, 0.5, 0.7)
+    big = Renderer(Scene(robots=[robot])).render()
+    small = Renderer(Scene(robots=[robot], size=(960, 540))).render()
+    pipeline = VisionPipeline(arena, infos(1))
+    pipeline.calibrate_image(big)
+    first = pipeline.process(small, 0.0)
+    assert 'image size changed' in first.calibration_event or first.calibrated
+    result = pipeline.process(small, 0.1)
+    assert result.calibrated and pipeline.calibration.image_size == (960, 540)
+    assert result.robots[0].visible
+    assert math.hypot(result.robots[0].x - 1.2, result.robots[0].y - 0.5) < 0.005
