@@ -14,6 +14,7 @@ Prints median / p95 latency, the vision step time, and frames received, per sett
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 from pathlib import Path
@@ -98,7 +99,7 @@ def pct(values: list[float], q: float) -> float:
     return s[min(len(s) - 1, round(q * (len(s) - 1)))] if s else float('nan')
 
 
-def run_setting(name: str, profile: Path | None, frames: Path, robots: Path, tmp: Path, args) -> dict:
+def run_setting(name: str, profile: Path | None, frames: str, robots: Path, tmp: Path, args) -> dict:
     env = dict(os.environ)
     env['ROS_DOMAIN_ID'] = str(random.SystemRandom().randint(100, 200))
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
@@ -137,6 +138,7 @@ def main() -> None:
     parser.add_argument('--seconds', type=float, default=10.0)
     parser.add_argument('--fps', type=float, default=30.0)
     parser.add_argument('--settings', default='shipped,default,shm_only,udp_only')
+    parser.add_argument('--source', choices=('folder', 'arena'), default='folder')
     parser.add_argument('--probe', action='store_true', help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.probe:
@@ -156,20 +158,35 @@ def main() -> None:
             cv2.imwrite(str(frames / f'{k:03d}.bmp'), Renderer(scene).render())
         robots = tmp / 'robots9.yaml'
         robots.write_text(ROBOTS_YAML)
-        print(f'capture -> /smart/world latency, {args.fps:g} fps, 1280x720 bgr8, {args.seconds:g} s per setting')
-        print(f'{"setting":<10} {"frames":>6} {"median ms":>10} {"p95 ms":>8} {"vision ms":>10} {"transport ms":>13}')
-        for name in args.settings.split(','):
-            if name == 'shipped':
-                profile = ROOT / 'config' / 'fastdds.xml'
-            elif name == 'default':
-                profile = None
-            else:
-                profile = tmp / f'{name}.xml'
-                profile.write_text(CANDIDATES[name])
-            r = run_setting(name, profile, frames, robots, tmp, args)
-            lat, proc = r['latency'], r['processing']
-            med, p95, vis = pct(lat, 0.5) * 1e3, pct(lat, 0.95) * 1e3, pct(proc, 0.5) * 1e3
-            print(f'{name:<10} {len(lat):>6} {med:>10.1f} {p95:>8.1f} {vis:>10.1f} {med - vis:>13.1f}', flush=True)
+        with contextlib.ExitStack() as stack:
+            source = str(frames)
+            if args.source == 'arena':
+                sys.path.insert(0, str(Path(__file__).resolve().parent))
+                from vision_arena import SCENARIOS, arena_with_free_ports
+
+                arena, robots = stack.enter_context(arena_with_free_ports(
+                    'nine', SCENARIOS / 'robots9.yaml', tmp / 'robots9-arena.yaml', ['--fps', str(args.fps)]))
+                source = f'{arena.base}/snapshot.bmp'
+            report(args, source, robots, tmp)
+
+
+def report(args, source: str, robots: Path, tmp: Path) -> None:
+    """Run every setting against one source and print a table."""
+    print(f'capture -> /smart/world latency, {args.fps:g} fps, 1280x720 bgr8, {args.seconds:g} s per setting, '
+          f'source {args.source}')
+    print(f'{"setting":<10} {"frames":>6} {"median ms":>10} {"p95 ms":>8} {"vision ms":>10} {"rest ms":>8}')
+    for name in args.settings.split(','):
+        if name == 'shipped':
+            profile = ROOT / 'config' / 'fastdds.xml'
+        elif name == 'default':
+            profile = None
+        else:
+            profile = tmp / f'{name}.xml'
+            profile.write_text(CANDIDATES[name])
+        r = run_setting(name, profile, source, robots, tmp, args)
+        lat, proc = r['latency'], r['processing']
+        med, p95, vis = pct(lat, 0.5) * 1e3, pct(lat, 0.95) * 1e3, pct(proc, 0.5) * 1e3
+        print(f'{name:<10} {len(lat):>6} {med:>10.1f} {p95:>8.1f} {vis:>10.1f} {med - vis:>8.1f}', flush=True)
 
 
 if __name__ == '__main__':
