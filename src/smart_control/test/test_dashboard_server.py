@@ -273,9 +273,10 @@ def test_snapshot_url_frames_are_forwarded_and_a_frozen_camera_goes_stale():
                 # a new frame, as BMP and wider than camera_max_width: re-encoded and shrunk
                 big = np.full((600, 1000, 3), 77, np.uint8)
                 frames['body'], frames['type'] = cv2.imencode('.bmp', big)[1].tobytes(), 'image/bmp'
-                jpeg = await receive_until(ws, lambda m: isinstance(m, bytes))
-                assert jpeg_size(jpeg) == (800, 480)
+                # the new size's view comes first, then the frame
                 view = await receive_until(ws, lambda m: isinstance(m, dict) and m.get('type') == 'view')
                 assert (view['view']['width'], view['view']['height']) == (1000, 600)
+                jpeg = await receive_until(ws, lambda m: isinstance(m, bytes))
+                assert jpeg_size(jpeg) == (800, 480)
 
     asyncio.run(body())

@@ -227,7 +227,8 @@ class DashboardApp:
             with contextlib.suppress(asyncio.CancelledError):
                 await t
         for c in list(self.clients):
-            await c.ws.close(code=1001, message=b'server shutting down')
+            with contextlib.suppress(TimeoutError, ConnectionError):
+                await asyncio.wait_for(c.ws.close(code=1001, message=b'server shutting down'), 2.0)
         if self._session is not None:
             await self._session.close()
 

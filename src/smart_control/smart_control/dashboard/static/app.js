@@ -231,11 +231,14 @@
       ctx.strokeStyle = !r.visible ? '#8b949e' : (r.link && !r.link.connected ? '#f85149' : '#3fb950');
       ctx.stroke();
       ctx.setLineDash([]);
-      const [hu, hv] = toView(r.x + Math.cos(r.theta) * r.footprint * 1.3, r.y + Math.sin(r.theta) * r.footprint * 1.3);
-      ctx.beginPath();
-      ctx.moveTo(u, v);
-      ctx.lineTo(hu, hv);
-      ctx.stroke();
+      if (r.theta !== null) {
+        const reach = (r.footprint || 0.1) * 1.3;
+        const [hu, hv] = toView(r.x + Math.cos(r.theta) * reach, r.y + Math.sin(r.theta) * reach);
+        ctx.beginPath();
+        ctx.moveTo(u, v);
+        ctx.lineTo(hu, hv);
+        ctx.stroke();
+      }
       ctx.font = `bold ${Math.max(12, Math.round(k * 0.05))}px system-ui, sans-serif`;
       ctx.fillStyle = '#fff';
       ctx.strokeStyle = '#000';
