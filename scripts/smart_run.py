@@ -138,7 +138,8 @@ def build_parts(args: argparse.Namespace) -> tuple[list[Part], dict[str, str]]:
     parts += [
         Part('bt_bridge', 'smart_bt_bridge.bridge_node', ['bt_bridge', *node_args('bt_bridge', common)],
              topics=[f'/smart/robot_{i}/link' for i in ids]),
-        Part('camera', 'smart_camera.camera_node', ['camera', *node_args('camera', {'source': camera_source})],
+        Part('camera', 'smart_camera.camera_node',
+             ['camera', *node_args('camera', {'source': camera_source, 'rate': str(args.camera_rate)})],
              topics=['/smart/camera/image_raw']),
         Part('vision', 'smart_vision.vision_node', ['vision', *node_args('vision', common)],
              topics=['/smart/world'], services=['/smart/world_state']),
@@ -270,6 +271,7 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     p.add_argument('--arena-port', type=int, default=8090)
     p.add_argument('--gateway-port', type=int, default=5555)
     p.add_argument('--dashboard-port', type=int, default=8080)
+    p.add_argument('--camera-rate', type=float, default=30.0, help='camera frames per second (default 30)')
     p.add_argument('--time-scale', type=float, default=1.0, help='simulated seconds per wall second')
     p.add_argument('--log-dir', default=None, help='folder for the logs (default log/run/<time>)')
     p.add_argument('--startup-timeout', type=float, default=60.0)
