@@ -256,3 +256,18 @@ def test_bad_parameters_are_refused(ros, tmp_path):
     bad.write_text('robots: [{id: 12, kind: robot4l}]\n')
     with pytest.raises(DashboardConfigError, match=r'robots\.yaml'):
         DashboardNode(context=ros.context, parameter_overrides=[Parameter('robots_file', value=str(bad))])
+
+
+@pytest.mark.parametrize(('name', 'value', 'match'), [
+    ('port', 70000, 'port must be 0-65535'),
+    ('update_rate', 0.0, 'update_rate must be positive'),
+    ('jpeg_quality', 0, 'jpeg_quality must be 1-100'),
+    ('image_corners', [1.0, 2.0], 'image_corners needs 8 numbers'),
+])
+def test_out_of_range_parameters_are_refused_at_start(ros, name, value, match):
+    from rclpy.exceptions import InvalidParameterValueException
+
+    from smart_control.dashboard_node import DashboardNode
+
+    with pytest.raises(InvalidParameterValueException, match=match):
+        DashboardNode(context=ros.context, parameter_overrides=[Parameter(name, value=value)])
