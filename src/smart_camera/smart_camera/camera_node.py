@@ -144,6 +144,7 @@ class CameraNode(Node):
     def _capture_loop(self) -> None:
         backoff = self.config.backoff_initial
         next_time = time.monotonic()
+        repeats_in_row = 0
         while not self._stop.is_set():
             if self.source.paced:
                 delay = next_time - time.monotonic()
@@ -164,8 +165,14 @@ class CameraNode(Node):
                 next_time = time.monotonic()
                 continue
             if self.source.frame_index is not None and self.source.frame_index == self._last_index:
-                self.repeats += 1  # the camera has no new frame (or is frozen): nothing new to publish
+                # The camera has no new frame yet (or is frozen): nothing to publish. Ask again soon,
+                # a few times, so a camera running at our rate but out of phase is not halved.
+                self.repeats += 1
+                repeats_in_row += 1
+                if repeats_in_row <= 3:
+                    next_time = time.monotonic() + 0.25 / self.config.rate
                 continue
+            repeats_in_row = 0
             self._last_index = self.source.frame_index
             # Trust the camera's own clock only when it agrees with ours (same host, or synced).
             capture = self.source.capture_ns
