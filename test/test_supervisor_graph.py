@@ -21,7 +21,7 @@ import pytest
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from smart_harness import free_port
 
-from smart_msgs.msg import TaskState
+from smart_msgs.msg import TaskState, WorldState
 from smart_msgs.srv import MoveTo, PlanPath, RunTask
 
 pytestmark = pytest.mark.graph
@@ -44,8 +44,29 @@ class Graph:
         self.tasks: list[TaskState] = []
         ros.node.create_subscription(TaskState, '/smart/tasks', self.tasks.append,
                                      QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE))
+        self.worlds: list[WorldState] = []
+        ros.node.create_subscription(WorldState, '/smart/world', self._world,
+                                     QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE))
         self.move_client = ros.node.create_client(MoveTo, '/smart/move_to')
         self.task_client = ros.node.create_client(RunTask, '/smart/run_task')
+
+    def _world(self, msg: WorldState) -> None:
+        self.worlds.append(msg)
+        del self.worlds[:-20]
+
+    def settle(self, timeout: float = 30.0) -> None:
+        """Wait until vision agrees with the truth (robots where placed, as many obstacles) for 5 frames."""
+        truth = self.state()
+        want = {r['id']: (r['x'], r['y']) for r in truth['robots']}
+
+        def agrees(w: WorldState) -> bool:
+            if w.stale or len(w.obstacles) != len(truth['obstacles']):
+                return False
+            return all(r.visible and math.hypot(r.pose.x - want[r.id][0], r.pose.y - want[r.id][1]) < 0.02
+                       for r in w.robots)
+
+        self.ros.spin_until(lambda: len(self.worlds) >= 5 and all(agrees(w) for w in self.worlds[-5:]), timeout,
+                            'vision to agree with the placed robots and obstacles')
 
     def state(self) -> dict:
         return http_json(f'{self.base}/state')
@@ -179,6 +200,7 @@ def test_move_to_brings_each_kind_around_the_box_within_3_cm(graph, ros, tmp_pat
     g.place(robot=1, x=0.64, y=1.00, theta=0.0)
     g.place(robot=2, x=0.64, y=0.50, theta=0.0)
     goals = {1: (1.36, 1.00), 2: (1.36, 0.50)}
+    g.settle()
     replies = {rid: g.accepted(lambda rid=rid: g.move_to(rid, *goals[rid])) for rid in goals}
     for rid, r in replies.items():
         assert r.accepted, f'robot {rid}: {r.message}'
@@ -205,6 +227,7 @@ def test_crossing_keeps_the_safety_distance(graph, ros, tmp_path):
     g.place(robot=1, x=0.68, y=0.47, theta=0.7)
     g.place(robot=2, x=0.68, y=1.03, theta=-0.7)
     goals = {1: (1.32, 1.03), 2: (1.32, 0.47)}
+    g.settle()
     min_d = [math.inf]
 
     def watch() -> None:
@@ -237,13 +260,15 @@ def test_example2_helper_clears_the_gap_and_a_reaches_its_goal(graph, ros, tmp_p
     # (1.70, 0.75); robot 1 (B) starts just behind the box so the test stays short.
     g.place(robot=1, x=0.74, y=0.75, theta=0.0)
     g.place(robot=2, x=0.42, y=0.75, theta=0.0)
+    g.settle()
     start_box = next(o for o in g.state()['obstacles'] if o['movable'])
     r = g.accepted(lambda: g.run_task('clear_path', [2, 1], 1.70, 0.75))
     assert r.accepted, r.message
     ends = g.wait_final([r.task_id], timeout=280)
     end = g.last(r.task_id)
     fired = [t.last_transition for t in g.tasks if t.task_id == r.task_id]
-    assert end.state == TaskState.DONE, f'{end.message}; fired {fired}'
+    said = [t.message for t in g.tasks if t.task_id == r.task_id]
+    assert end.state == TaskState.DONE, f'{end.message}; fired {fired}; said {said}'
     for name in ('survey', 'helper_go', 'push', 'pushed', 'back_off', 'backed_off', 'plan', 'arrived'):
         assert name in fired
     state = g.state()
