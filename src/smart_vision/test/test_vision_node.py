@@ -154,3 +154,29 @@ def test_debug_image_only_while_subscribed(ros, vision):
     img = np.frombuffer(debug[-1].data, np.uint8).reshape(720, 1280, 3)
     assert debug[-1].encoding == 'bgr8'
     assert not np.array_equal(img, frame)  # the overlay is drawn
+
+
+def test_only_the_newest_frame_is_processed(ros, vision):
+    frame = Renderer(Scene(robots=ROBOTS)).render()
+    pub = ros.node.create_publisher(Image, '/smart/camera/image_raw', qos_profile_sensor_data)
+    worlds: list[WorldState] = []
+    ros.node.create_subscription(WorldState, '/smart/world', worlds.append,
+                                 QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE))
+    ros.spin_until(lambda: pub.get_subscription_count() > 0, what='vision subscribed')
+    warm = [0.0]
+
+    def warmed():  # first frames: discovery and calibration
+        warm[0] += 0.01
+        pub.publish(image_msg(frame, 50.0 + warm[0]))
+        ros.executor.spin_once(timeout_sec=0.05)
+        return any(not w.stale and w.robots[0].visible for w in worlds)
+
+    ros.spin_until(warmed, what='a first processed frame')
+    worlds.clear()
+    # A burst far faster than the node processes: it must skip to the newest, never work through a queue.
+    for k in range(12):
+        pub.publish(image_msg(frame, 100.0 + k))
+    ros.spin_until(lambda: any(w.header.stamp.sec == 111 for w in worlds), what='the newest frame processed')
+    processed = [w.header.stamp.sec for w in worlds if not w.stale and w.header.stamp.sec >= 100]
+    assert processed[-1] == 111
+    assert len(processed) <= 3, processed
