@@ -250,7 +250,13 @@ class VisionNode(Node):
                 self.get_logger().warning(f'saved calibration is for {saved.image_size}, images are '
                                           f'{image.shape[1]}x{image.shape[0]}: ignored')
         stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-        result = self.pipeline.process(image, stamp)
+        try:
+            result = self.pipeline.process(image, stamp)
+        except (VisionError, cv2.error) as err:  # one bad frame must not end the node
+            self._bad_frames += 1
+            self._last_error = f'frame {msg.width}x{msg.height} {msg.encoding}: {err}'
+            self.get_logger().error(self._last_error, throttle_duration_sec=5.0)
+            return
         self._frames += 1
         self._last_frame_time = time.monotonic()
         self._last_image = image
@@ -431,6 +437,7 @@ class VisionNode(Node):
             KeyValue(key='unknown_markers_seen', value=str(self.pipeline.unknown_count)),
             KeyValue(key='duplicate_markers_seen', value=str(self.pipeline.duplicate_count)),
             KeyValue(key='bad_frames', value=str(self._bad_frames)),
+            KeyValue(key='last_error', value=self._last_error),
             KeyValue(key='last_processing_ms', value=f'{res.timings["total"] * 1000:.2f}' if res else ''),
         ]
         arr = DiagnosticArray()
