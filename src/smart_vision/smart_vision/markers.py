@@ -60,8 +60,11 @@ class MarkerDetector:
         params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
         params.cornerRefinementWinSize = 3
         self._full = cv2.aruco.ArucoDetector(aruco_dictionary(dictionary), params)
-        # The small image's corners are refined on the full image instead.
-        self._small = cv2.aruco.ArucoDetector(aruco_dictionary(dictionary), cv2.aruco.DetectorParameters())
+        # The small image's corners are refined on the full image instead. Its cells are only
+        # ~3 px: unwarping each candidate at 8 px per cell (default 4) reads their bits reliably.
+        small = cv2.aruco.DetectorParameters()
+        small.perspectiveRemovePixelPerCell = 8
+        self._small = cv2.aruco.ArucoDetector(aruco_dictionary(dictionary), small)
         self.detect_scale = detect_scale
         self.full_scan_every = full_scan_every
         self._criteria = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 20, 0.01)
