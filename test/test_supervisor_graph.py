@@ -197,9 +197,9 @@ def report(what: str, **numbers) -> None:
 def test_move_to_brings_each_kind_around_the_box_within_3_cm(graph, ros, tmp_path):
     g = start_graph(graph, ros, tmp_path, 'example1')
     # example1's box: 0.2 x 0.4 m at (1.0, 0.75). Each robot's straight way grazes it: both walk around.
-    g.place(robot=1, x=0.64, y=1.00, theta=0.0)
-    g.place(robot=2, x=0.64, y=0.50, theta=0.0)
-    goals = {1: (1.36, 1.00), 2: (1.36, 0.50)}
+    g.place(robot=1, x=0.68, y=1.00, theta=0.0)
+    g.place(robot=2, x=0.68, y=0.50, theta=0.0)
+    goals = {1: (1.32, 1.00), 2: (1.32, 0.50)}
     g.settle()
     replies = {rid: g.accepted(lambda rid=rid: g.move_to(rid, *goals[rid])) for rid in goals}
     for rid, r in replies.items():
