@@ -6,7 +6,7 @@ vision:
     calibration_file: ''        # empty = $ROS_HOME/smart/vision_calibration.yaml (~/.ros/...)
     intrinsics_file: ''         # OpenCV camera YAML (camera_matrix, distortion_coefficients); empty = none
     dictionary: DICT_4X4_50
-    stale_after: 0.5            # s without a frame before /smart/world says stale
+    stale_after: 0.3            # s without a frame before /smart/world says stale (robots stop within 0.5 s)
     detect_scale: 0.5           # find markers on the half-size image, refine corners at full size (1 = off)
     full_scan_every: 30         # periodic full-resolution scan (also whenever a marker is lost); 0 = no periodic
     segmentation_mode: dark     # dark (dark on light floor) | hsv

@@ -111,7 +111,7 @@ class VisionNode(Node):
     Subscribes ``/smart/camera/image_raw`` (sensor-data QoS, depth 1: only the
     newest frame is ever processed). Publishes ``/smart/world``
     (smart_msgs/WorldState, reliable depth 1) per frame, and with
-    ``stale = true`` at 10 Hz while no frame arrived for ``stale_after``;
+    ``stale = true`` at 20 Hz while no frame arrived for ``stale_after``;
     ``/smart/map`` (OccupancyGrid, transient local) when it changes;
     ``/smart/vision/debug_image`` only while subscribed; ``/diagnostics``.
     Services: ``~/calibrate`` (std_srvs/Trigger: recalibrate from the corner
@@ -161,7 +161,7 @@ class VisionNode(Node):
         self.create_subscription(Image, IMAGE_TOPIC, self._image_callback, image_qos)
         self.create_service(Trigger, '~/calibrate', self._calibrate_callback)
         self.create_service(GetWorldState, '/smart/world_state', self._world_state_callback)
-        self.create_timer(0.1, self._stale_callback)
+        self.create_timer(0.05, self._stale_callback)  # stale noticed within 50 ms of stale_after
         self.create_timer(1.0, self._diagnostics_callback)
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
