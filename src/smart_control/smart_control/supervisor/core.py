@@ -251,9 +251,6 @@ class Supervisor:
         for table in (self._drivers, self._owners):
             for rid in [r for r, t in table.items() if t is task]:
                 del table[rid]
-                if table is self._drivers and task.parent is not None and not task.parent.final:
-                    # The parent takes the robot back (e.g. the next walk of clear_path).
-                    pass
 
     def start_child(self, parent: Task, robot_id: int, goal: tuple[float, float], **kw) -> GotoTask:
         """Start a goto case for ``robot_id`` on behalf of ``parent`` (clear_path's walks)."""

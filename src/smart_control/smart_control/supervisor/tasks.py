@@ -365,9 +365,6 @@ class GotoTask(Task):
     def _ended(self, case: Case) -> None:
         if self._seq:
             self.sup.stop_robot(self.robot_id)
-        if case.state != CaseState.DONE:
-            # The outcome message was set by fail(); a DONE case keeps its "arrived" summary.
-            pass
         self.sup.publish_path(self.robot_id, [])
         super()._ended(case)
 
