@@ -10,6 +10,7 @@ dashboard:
     command_timeout: 5.0      # s to wait for the supervisor's answer
     snapshot_url: ''          # e.g. http://127.0.0.1:8090/snapshot.jpg to show the simulator's camera directly
     image_topic: /smart/camera/image_raw
+    corner_markers: true      # map the view with the arena's corner markers once the camera shows them
     pixels_per_metre: 0.0     # 0 = the arena width + 0.2 m fills the image height (the simulated camera)
     camera_stale_after: 2.0
     world_stale_after: 2.0

@@ -16,6 +16,7 @@ from pathlib import Path
 import queue
 import sys
 
+import cv2
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import OccupancyGrid
 from nav_msgs.msg import Path as PathMsg
@@ -29,6 +30,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import Image
 
+from smart_control.dashboard.calibration import CornerCalibrator
 from smart_control.dashboard.commands import CommandResult, FreeRide, MoveTo, RunTask, Stop
 from smart_control.dashboard.config import default_config_file, default_nets_dir, load_arena
 from smart_control.dashboard.exceptions import DashboardConfigError, DashboardError
@@ -75,6 +77,7 @@ class DashboardConfig:
     snapshot_url: str = ''
     image_topic: str = '/smart/camera/image_raw'
     image_corners: tuple[float, ...] = ()
+    corner_markers: bool = True
     pixels_per_metre: float = 0.0
     camera_stale_after: float = 2.0
     world_stale_after: float = 2.0
@@ -100,6 +103,9 @@ _PARAMS: dict[str, tuple[int, str]] = {
     'image_corners': (ParameterType.PARAMETER_DOUBLE_ARRAY,
                       'u, v image pixels of the arena corners (0,0) (L,0) (L,W) (0,W); empty = a camera '
                       'straight above camera.position of the arena file.'),
+    'corner_markers': (ParameterType.PARAMETER_BOOL,
+                       'Find the arena corner markers of the arena file in the camera image and map the view '
+                       'with them (a tilted camera); until they are found, and when false, the overhead geometry.'),
     'pixels_per_metre': (ParameterType.PARAMETER_DOUBLE,
                          'Scale of the overhead view; 0 = the arena width + 0.2 m fills the image height.'),
     'camera_stale_after': (ParameterType.PARAMETER_DOUBLE, 'Seconds without a frame before "camera stale".'),
@@ -149,7 +155,7 @@ class DashboardNode(Node):
 
     Parameters: bind_address, port, update_rate, camera_rate, camera_max_width,
     jpeg_quality, command_timeout, snapshot_url, image_topic, image_corners,
-    pixels_per_metre, camera_stale_after, world_stale_after, task_keep,
+    corner_markers, pixels_per_metre, camera_stale_after, world_stale_after, task_keep,
     robots_file, arena_file, nets_dir (see docs/dashboard.md).
 
     Subscribes: ``/smart/world`` (reliable, depth 1); ``/smart/costmap``
@@ -191,6 +197,11 @@ class DashboardNode(Node):
             StateConfig(camera_stale_after=cfg.camera_stale_after, world_stale_after=cfg.world_stale_after,
                         task_keep=cfg.task_keep))
         nets_dir = Path(cfg.nets_dir) if cfg.nets_dir else default_nets_dir()
+        calibrator = None
+        if cfg.corner_markers and arena.corner_markers and arena.corner_marker_size > 0:
+            if not hasattr(cv2.aruco, arena.dictionary):
+                raise DashboardConfigError(f'{arena_file}: corner_markers.dictionary: unknown {arena.dictionary!r}')
+            calibrator = CornerCalibrator(arena.corner_markers, arena.corner_marker_size, arena.dictionary)
         self.app = DashboardApp(
             ServerConfig(
                 bind_address=cfg.bind_address, port=cfg.port, update_rate=cfg.update_rate,
@@ -198,7 +209,8 @@ class DashboardNode(Node):
                 command_timeout=cfg.command_timeout, snapshot_url=cfg.snapshot_url,
                 camera_x=arena.camera_x, camera_y=arena.camera_y, pixels_per_metre=cfg.pixels_per_metre,
                 image_corners=cfg.image_corners),
-            self.state, sink=self, nets=NetLibrary(nets_dir), logger=_LoggerAdapter(self.get_logger()))
+            self.state, sink=self, nets=NetLibrary(nets_dir), logger=_LoggerAdapter(self.get_logger()),
+            calibrator=calibrator)
         self.server: DashboardServer | None = None
 
         reliable = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)

@@ -325,3 +325,81 @@ def test_graph_from_engine_reads_pre_and_post_when_there_are_no_arcs():
 
     g = graph_from_engine('n', Net())
     assert set(g.arcs) == {('i', 't', 1), ('t', 'o', 3)}
+
+
+# ---------------------------------------------------------------------------- corner markers
+CORNERS = {46: (0.0, 0.0), 47: (2.0, 0.0), 48: (2.0, 1.5), 49: (0.0, 1.5)}
+TILTED = Homography.from_points([(0, 0), (2, 0), (2, 1.5), (0, 1.5)], [(150, 650), (1150, 690), (1080, 90), (200, 50)])
+
+
+def tilted_arena_image(skip=()) -> np.ndarray:
+    """A light floor seen through TILTED, with the corner markers drawn flat at the corners (size 0.10 m)."""
+    img = np.full((720, 1280), 215, np.uint8)
+    d = cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_4X4_50)
+    px, s = 240, 0.10
+    for mid, (cx, cy) in CORNERS.items():
+        if mid in skip:
+            continue
+        marker = cv2.aruco.generateImageMarker(d, mid, px)
+        # marker pixel (u, v) -> arena: corner 0 (top left) at (cx - s/2, cy + s/2), +u along +x, +v along -y
+        local = np.array([[s / px, 0, cx - s / 2], [0, -s / px, cy + s / 2], [0, 0, 1]])
+        m = TILTED.matrix @ local
+        warped = cv2.warpPerspective(marker, m, (1280, 720), flags=cv2.INTER_LINEAR)
+        mask = cv2.warpPerspective(np.full_like(marker, 255), m, (1280, 720), flags=cv2.INTER_NEAREST)
+        img[mask > 0] = warped[mask > 0]
+    return cv2.cvtColor(img, cv2.COLOR_GRAY2BGR)
+
+
+def test_corner_markers_give_the_floor_homography_of_a_tilted_camera():
+    from smart_control.dashboard.calibration import CornerCalibrator
+
+    cal = CornerCalibrator(CORNERS, 0.10)
+    h, ids = cal.detect(tilted_arena_image())
+    assert ids == [46, 47, 48, 49]
+    for x, y in [(0.0, 0.0), (1.0, 0.75), (1.7, 0.2), (0.3, 1.4)]:
+        assert math.dist(h.project(x, y), TILTED.project(x, y)) < 1.5
+    h3, ids3 = cal.detect(tilted_arena_image(skip=(48,)))  # one corner hidden (a robot stands on it)
+    assert ids3 == [46, 47, 49] and math.dist(h3.project(1.0, 0.75), TILTED.project(1.0, 0.75)) < 2.0
+    assert cal.detect(tilted_arena_image(skip=(46, 47, 48)))[0] is None  # one marker is not enough
+    assert cal.detect(np.full((100, 100, 3), 200, np.uint8)) == (None, [])
+
+
+def test_load_arena_reads_the_corner_markers():
+    from smart_control.dashboard.config import default_config_file
+
+    info = load_arena(default_config_file('arena.yaml'))
+    assert info.corner_markers == CORNERS and info.corner_marker_size == 0.10 and info.dictionary == 'DICT_4X4_50'
+
+
+def test_the_server_view_follows_the_corner_markers_in_the_camera_image():
+    import asyncio
+
+    from aiohttp.test_utils import TestClient, TestServer
+
+    from smart_control.dashboard.calibration import CornerCalibrator
+    from smart_control.dashboard.server import DashboardApp, ServerConfig
+
+    state = DashboardState([RobotInfo(1)])
+    app = DashboardApp(ServerConfig(port=0, camera_rate=30.0), state, calibrator=CornerCalibrator(CORNERS, 0.10))
+    img = tilted_arena_image()
+
+    async def next_view(ws) -> dict:
+        import time
+
+        deadline = time.monotonic() + 5.0
+        while True:
+            msg = await ws.receive(timeout=max(0.01, deadline - time.monotonic()))
+            if isinstance(msg.data, str) and json.loads(msg.data).get('type') in ('hello', 'view'):
+                return json.loads(msg.data)['view']
+
+    async def body():
+        async with TestClient(TestServer(app.make_app())) as client:
+            ws = await client.ws_connect('/ws')
+            assert (await next_view(ws))['source'].startswith('overhead')
+            app.offer_frame(RawFrame(1280, 720, 'bgr8', 1280 * 3, img.tobytes()))
+            view = await next_view(ws)
+            assert view['source'] == 'corner markers 46, 47, 48, 49'
+            p = np.array(view['H']) @ np.array([1.0, 0.75, 1.0])
+            assert math.dist(p[:2] / p[2], TILTED.project(1.0, 0.75)) < 1.5
+
+    asyncio.run(body())

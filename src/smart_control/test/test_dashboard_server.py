@@ -280,3 +280,4 @@ def test_snapshot_url_frames_are_forwarded_and_a_frozen_camera_goes_stale():
                 assert jpeg_size(jpeg) == (800, 480)
 
     asyncio.run(body())
+

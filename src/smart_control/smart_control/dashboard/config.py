@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import contextlib
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 import math
 import os
 from pathlib import Path
@@ -60,6 +60,9 @@ class ArenaInfo:
     width: float
     camera_x: float
     camera_y: float
+    corner_markers: dict[int, tuple[float, float]] = field(default_factory=dict)
+    corner_marker_size: float = 0.0
+    dictionary: str = 'DICT_4X4_50'
 
 
 def load_arena(path: str | os.PathLike) -> ArenaInfo:
@@ -93,4 +96,18 @@ def load_arena(path: str | os.PathLike) -> ArenaInfo:
         cx, cy = float(position[0]), float(position[1])
     else:
         raise DashboardConfigError(f'{path}: camera.position: must be [x, y, z] in metres, got {position!r}')
-    return ArenaInfo(length, width, cx, cy)
+    markers: dict[int, tuple[float, float]] = {}
+    size = 0.0
+    dictionary = 'DICT_4X4_50'
+    cm = data.get('corner_markers')
+    if cm is not None:
+        if not isinstance(cm, dict) or not isinstance(cm.get('positions'), dict):
+            raise DashboardConfigError(f'{path}: corner_markers: must have positions {{id: [x, y]}}')
+        size = number(cm, 'size', 'corner_markers')
+        dictionary = str(cm.get('dictionary', dictionary))
+        for key, pos in cm['positions'].items():
+            if (not isinstance(key, int) or not isinstance(pos, list) or len(pos) != 2
+                    or not all(isinstance(v, int | float) and not isinstance(v, bool) for v in pos)):
+                raise DashboardConfigError(f'{path}: corner_markers.positions.{key}: must be id: [x, y], got {pos!r}')
+            markers[key] = (float(pos[0]), float(pos[1]))
+    return ArenaInfo(length, width, cx, cy, markers, size, dictionary)

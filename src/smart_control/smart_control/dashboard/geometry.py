@@ -87,9 +87,10 @@ class View:
     width: int
     height: int
     homography: Homography
+    source: str = ''  # how the homography was found, for the page
 
     def to_json(self) -> dict:
-        return {'width': self.width, 'height': self.height, 'H': self.homography.as_list()}
+        return {'width': self.width, 'height': self.height, 'H': self.homography.as_list(), 'source': self.source}
 
 
 def overhead_homography(

@@ -96,13 +96,19 @@ def jpeg_size(data: bytes) -> tuple[int, int] | None:
     return None
 
 
-def decode_to_jpeg(data: bytes, max_width: int = 960, quality: int = 70) -> tuple[bytes, int, int]:
-    """Any image file OpenCV reads (BMP, PNG, JPEG) → (JPEG bytes, original width, original height)."""
+def decode_to_jpeg(data: bytes, max_width: int = 960, quality: int = 70,
+                   calibrator=None) -> tuple[bytes, int, int, tuple | None]:
+    """Any image file OpenCV reads (BMP, PNG, JPEG) → (JPEG, original width, height, corner detection or None).
+
+    ``calibrator`` (a :class:`.calibration.CornerCalibrator`), when given, looks for the
+    corner markers in the full-size image.
+    """
     img = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_COLOR)
     if img is None:
         raise ImageError(f'the snapshot ({len(data)} bytes) is not an image OpenCV can read')
     h, w = img.shape[:2]
-    return encode_jpeg(img, max_width, quality), w, h
+    found = calibrator.detect(img) if calibrator is not None else None
+    return encode_jpeg(img, max_width, quality), w, h, found
 
 
 def costmap_rgba(costmap: CostmapView, lethal: int = 99) -> np.ndarray:

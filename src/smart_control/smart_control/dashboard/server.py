@@ -29,15 +29,19 @@ from dataclasses import dataclass, field
 import hashlib
 import json
 import logging
+import math
 from pathlib import Path
 import threading
 import time
 
 from aiohttp import ClientSession, ClientTimeout, WSMsgType, web
+import cv2
+import numpy as np
 
+from .calibration import CornerCalibrator
 from .commands import CommandResult, CommandSink, describe, parse_command
 from .exceptions import CommandError, DashboardError, ImageError
-from .geometry import View, corners_homography, overhead_homography
+from .geometry import Homography, View, corners_homography, overhead_homography
 from .model import DashboardState
 from .nets import NetLibrary
 from .render import RawFrame, costmap_png, decode_to_jpeg, encode_jpeg, jpeg_size, to_bgr
@@ -65,6 +69,7 @@ class ServerConfig:
     pixels_per_metre: float = 0.0  # 0 = fit the arena width + 0.2 m into the image height
     image_corners: tuple[float, ...] = ()  # u,v of arena corners (0,0) (L,0) (L,W) (0,W); overrides the above
     costmap_scale: float = 0.5  # costmap overlay resolution relative to the view
+    calibrate_every: float = 10.0  # s between corner-marker detections once found (1 s until then)
     static_dir: Path = field(default_factory=lambda: STATIC_DIR)
 
 
@@ -120,8 +125,14 @@ class DashboardApp:
         sink: CommandSink | None = None,
         nets: NetLibrary | None = None,
         logger: logging.Logger | None = None,
+        calibrator: CornerCalibrator | None = None,
     ) -> None:
         self.config = config
+        # image_corners, when given, win over the markers
+        self.calibrator = None if config.image_corners else calibrator
+        self._detected: Homography | None = None
+        self._detected_ids: list[int] = []
+        self._next_detect = 0.0
         self.state = state
         self.sink = sink
         self.nets = nets or NetLibrary(None)
@@ -176,10 +187,12 @@ class DashboardApp:
         c = self.config
         if c.image_corners:
             h = corners_homography(self.state.arena_length, self.state.arena_width, c.image_corners)
-        else:
-            h = overhead_homography(c.camera_x, c.camera_y, width, height, self.state.arena_width,
-                                    c.pixels_per_metre)
-        return View(width, height, h)
+            return View(width, height, h, 'image_corners parameter')
+        if self._detected is not None:
+            ids = ', '.join(str(i) for i in self._detected_ids)
+            return View(width, height, self._detected, f'corner markers {ids}')
+        h = overhead_homography(c.camera_x, c.camera_y, width, height, self.state.arena_width, c.pixels_per_metre)
+        return View(width, height, h, 'overhead camera (camera.position)')
 
     def _view_message(self) -> str:
         return json.dumps({'type': 'view', 'view': self._view.to_json()})
@@ -188,8 +201,8 @@ class DashboardApp:
     def view(self) -> View:
         return self._view
 
-    def _set_image_size(self, width: int, height: int) -> None:
-        if (width, height) == (self._view.width, self._view.height):
+    def _set_image_size(self, width: int, height: int, force: bool = False) -> None:
+        if (width, height) == (self._view.width, self._view.height) and not force:
             return
         self._view = self._make_view(width, height)
         self._view_text = self._view_message()
@@ -410,14 +423,45 @@ class DashboardApp:
         loop = asyncio.get_running_loop()
         c = self.config
 
-        def work() -> tuple[bytes, int, int]:
-            raw = frame if isinstance(frame, RawFrame) else frame()
-            return encode_jpeg(to_bgr(raw), c.camera_max_width, c.jpeg_quality), raw.width, raw.height
+        calibrator = self._calibrator_due()
 
-        jpeg, width, height = await loop.run_in_executor(None, work)
+        def work() -> tuple[bytes, int, int, tuple | None]:
+            raw = frame if isinstance(frame, RawFrame) else frame()
+            bgr = to_bgr(raw)
+            found = calibrator.detect(bgr) if calibrator is not None else None
+            return encode_jpeg(bgr, c.camera_max_width, c.jpeg_quality), raw.width, raw.height, found
+
+        jpeg, width, height, found = await loop.run_in_executor(None, work)
+        self._apply_detection(found, width, height)
         self._set_image_size(width, height)
         self.state.set_camera_size(width, height)
         return jpeg
+
+    def _calibrator_due(self) -> CornerCalibrator | None:
+        """The calibrator, when a corner-marker detection is due on this frame."""
+        if self.calibrator is None or time.monotonic() < self._next_detect:
+            return None
+        return self.calibrator
+
+    def _apply_detection(self, found: tuple | None, width: int, height: int) -> None:
+        if found is None:
+            return
+        h, ids = found
+        now = time.monotonic()
+        if h is None:
+            self._next_detect = now + 1.0
+            return
+        self._next_detect = now + self.config.calibrate_every
+        corners = [(0.0, 0.0), (self.state.arena_length, 0.0), (self.state.arena_length, self.state.arena_width),
+                   (0.0, self.state.arena_width)]
+        if self._detected is not None:
+            moved = max(math.dist(self._detected.project(*p), h.project(*p)) for p in corners)
+            if moved < 1.0 and ids == self._detected_ids:
+                return  # the same calibration: no new view for the pages
+        if self._detected is None:
+            self.log.info('view from corner markers %s', ', '.join(str(i) for i in ids))
+        self._detected, self._detected_ids = h, ids
+        self._set_image_size(width, height, force=True)
 
     async def _fetch_snapshot(self) -> bytes | None:
         assert self._session is not None
@@ -439,12 +483,18 @@ class DashboardApp:
         self._last_digest = digest
         size = jpeg_size(data)
         c = self.config
+        loop = asyncio.get_running_loop()
+        calibrator = self._calibrator_due()
         if size is not None and size[0] <= c.camera_max_width:
             w, h = size
             jpeg = data
+            if calibrator is not None:
+                found = await loop.run_in_executor(None, _detect_in_file, calibrator, data)
+                self._apply_detection(found, w, h)
         else:
-            loop = asyncio.get_running_loop()
-            jpeg, w, h = await loop.run_in_executor(None, decode_to_jpeg, data, c.camera_max_width, c.jpeg_quality)
+            jpeg, w, h, found = await loop.run_in_executor(
+                None, decode_to_jpeg, data, c.camera_max_width, c.jpeg_quality, calibrator)
+            self._apply_detection(found, w, h)
         self._set_image_size(w, h)
         self.state.note_camera_frame(w, h)
         return jpeg
@@ -454,6 +504,11 @@ class DashboardApp:
         if now - self._last_warning > 10.0:
             self._last_warning = now
             self.log.warning(text)
+
+
+def _detect_in_file(calibrator: CornerCalibrator, data: bytes) -> tuple | None:
+    img = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_GRAYSCALE)
+    return None if img is None else calibrator.detect(img)
 
 
 class DashboardServer:

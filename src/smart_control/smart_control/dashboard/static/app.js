@@ -44,6 +44,7 @@
   function setView(view) {
     app.view = view;
     app.Hinv = invert3(view.H);
+    $('view-source').textContent = view.source ? `view: ${view.source}` : '';
     if (canvas.width !== view.width || canvas.height !== view.height) {
       canvas.width = view.width;
       canvas.height = view.height;
