@@ -65,8 +65,10 @@ def test_arrival_tolerance_and_final_step():
     d = decide(Pose(0, 0, 0), (0.0299, 0.0), ROBOT4L, WalkParams())
     assert d.primitive == Primitive.FORWARD
     # ...but not one that overshoots.
-    assert decide(Pose(0, 0, 0), (0.02, 0.0), ROBOT4L, WalkParams()).verdict is Verdict.ARRIVED
-    # Not facing it, within tolerance: arrived without turning.
+    assert decide(Pose(0, 0, 0), (0.024, 0.0), ROBOT4L, WalkParams()).verdict is Verdict.ARRIVED
+    # Not facing it, within tolerance: turn to face it when a step would then get closer...
+    assert decide(Pose(0, 0, 1.5), (0.029, 0.0), ROBOT4L, WalkParams()).primitive == Primitive.TURN_RIGHT
+    # ...else arrived without turning.
     assert decide(Pose(0, 0, 1.5), (0.02, 0.0), ROBOT4L, WalkParams()).verdict is Verdict.ARRIVED
     # Intermediate waypoints are passed with the looser tolerance (one step length).
     assert decide(Pose(0, 0, 0), (0.045, 0.0), ROBOT4L, WalkParams(), final=False).verdict is Verdict.PASSED
@@ -89,6 +91,8 @@ def test_converges_within_3_cm_from_many_starts(gait, noise):
         target = (rng.uniform(0, 2), rng.uniform(0, 1.5))
         end, n, _ = walk(start, target, gait, noise=noise, seed=k)
         assert end.distance_to(*target) <= 0.03 + 1e-9
+        if not noise:  # facing the goal at the end, whole steps get within about half a step
+            assert end.distance_to(*target) <= 0.6 * gait.step_length
         # No dithering: about distance/step forward moves plus half a turn's worth of turn steps, plus slack.
         dist = start.distance_to(*target)
         assert n <= dist / (gait.step_length * (1 - noise)) + math.pi / gait.turn_angle + 12

@@ -10,8 +10,9 @@ Rules, with ``s`` the step length and ``a`` the turn angle per step of the
 robot's gait:
 
 - the final waypoint is reached when the distance is at most
-  ``arrival_tolerance`` (3 cm by default) and one more step would not get
-  clearly closer (by ``improve_margin``), or when, facing it, no forward step
+  ``arrival_tolerance`` (3 cm by default) and one more step (after turning
+  to face it) would not get closer (by ``improve_margin``, 2 mm), or when,
+  facing it, no forward step
   can bring the robot closer (distance about s/2 or less: a walking robot
   cannot do part of a step, so choose the tolerance >= s/2); intermediate
   waypoints are passed within ``waypoint_tolerance`` (default
@@ -56,7 +57,7 @@ class WalkParams:
     heading_slack: float = 0.02  # rad added to turn_angle / 2
     steps: int = 1  # gait cycles per decision
     max_forward_steps: int = 1  # >1 lets a well-aligned robot far from the waypoint take several steps
-    improve_margin: float = 0.008  # within tolerance, one more step is taken if it gets this much closer
+    improve_margin: float = 0.002  # within tolerance, one more step is taken if it gets this much closer
 
     def __post_init__(self) -> None:
         if not self.arrival_tolerance > 0.0:
@@ -112,8 +113,11 @@ def decide(
     err = wrap_angle(math.atan2(ty - pose.y, tx - pose.x) - facing) if d > 1e-9 else 0.0
     htol = heading_tolerance(gait, params)
     if d <= tol:
-        if final and abs(err) <= htol:
-            # Within tolerance but facing the goal: one more step still gets clearly closer? Take it.
+        # Within tolerance: would one more (aimed) step still get closer? Then face the goal and take it.
+        if final and d - abs(d - s) > params.improve_margin:
+            if abs(err) > htol:
+                turn = Primitive.TURN_LEFT if err > 0.0 else Primitive.TURN_RIGHT
+                return Decision(Verdict.MOVE, turn, 1, d, err)
             after = math.sqrt(max(0.0, d * d + s * s - 2.0 * d * s * math.cos(err)))
             if after < d - params.improve_margin:
                 return Decision(Verdict.MOVE, Primitive.BACKWARD if reverse else Primitive.FORWARD, 1, d, err)
