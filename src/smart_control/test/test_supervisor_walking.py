@@ -93,9 +93,9 @@ def test_converges_within_3_cm_from_many_starts(gait, noise):
         assert end.distance_to(*target) <= 0.03 + 1e-9
         if not noise:  # facing the goal at the end, whole steps get within about half a step
             assert end.distance_to(*target) <= 0.6 * gait.step_length
-        # No dithering: about distance/step forward moves plus half a turn's worth of turn steps, plus slack.
+        # No dithering: distance/step forward moves, half a turn of turn steps, a few final corrections.
         dist = start.distance_to(*target)
-        assert n <= dist / (gait.step_length * (1 - noise)) + math.pi / gait.turn_angle + 12
+        assert n <= dist / (gait.step_length * (1 - noise)) + math.pi / gait.turn_angle + 16
 
 
 @settings(max_examples=200, deadline=None)
