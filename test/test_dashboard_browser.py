@@ -230,12 +230,16 @@ def test_page_against_stand_ins(graph, ros, browser):
             ' && window.smartDashboard.state.services.move_to && window.smartDashboard.stats.frames > 0',
             timeout=20000)
         # the robots the world has, with link status and the current task
+        page.wait_for_function(
+            "document.querySelector('#robots tbody tr[data-robot=\"1\"]').textContent.includes('goto-9')"
+            " && document.querySelector('#robots tbody tr[data-robot=\"2\"]').textContent.includes('down')",
+            timeout=10000)
         rows = page.locator('#robots tbody tr')
         assert rows.count() == 2
-        assert 'robot4l' in rows.nth(0).inner_text() and 'goto-9' in rows.nth(0).inner_text()
-        assert 'down' in rows.nth(1).inner_text()
+        assert 'robot4l' in rows.nth(0).inner_text() and 'robot3l' in rows.nth(1).inner_text()
         page.wait_for_function("document.querySelector('#alerts').textContent.includes('robot 2 link down')")
-        assert 'camera live' in page.inner_text('#camera-status')
+        page.wait_for_function("document.querySelector('#camera-status').textContent.includes('camera live')",
+                               timeout=10000)
         page.wait_for_selector('.task[data-task="goto-9"] svg .place.marked', timeout=10000)  # net drawn, marked
 
         # the page's projection agrees with the homography of /api/view
