@@ -158,3 +158,15 @@ def test_real_process_exit_codes(tmp_path):
             assert json.loads(done.stdout)['sound'] is (code == 0)
         else:
             assert 'not a P/T net type' in done.stderr
+
+
+def test_dot_text_and_render_errors(tmp_path):
+    from smart_control.petri import OMEGA, PetriError, render, to_dot
+
+    net = load_pnml(DATA / 'producer_unbounded.pnml')
+    text = to_dot(net, {'idle': 1, 'buffer': OMEGA})
+    assert '"buffer" [shape=circle, fixedsize=true, width=0.5, label="ω"' in text
+    assert 'label="2"' in text  # the weight of buffer -> consume
+    with pytest.raises(PetriError, match='unknown picture format'):
+        render(net, tmp_path / 'x.bmp')
+    assert render(net, tmp_path / 'x.gv').read_text() == to_dot(net)

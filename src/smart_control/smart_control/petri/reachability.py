@@ -290,7 +290,7 @@ class _Explorer:
         self.pump: tuple[int, int] | None = None
         self.expanded = 0
 
-    def _store(self, rows: np.ndarray, src: np.ndarray, tr: np.ndarray, lo: int) -> None:
+    def _store(self, rows: np.ndarray, src: np.ndarray, tr: np.ndarray) -> None:
         """Append new markings (already numbered count_before..count-1)."""
         hi = self.count
         first = hi - len(rows)
@@ -358,7 +358,7 @@ class _Explorer:
         self.dsts.append(edst)
         if new_u:
             pick = ufirst[np.array(new_u, dtype=np.int64)]
-            self._store(succ[pick], esrc[pick], etr[pick], lo)
+            self._store(succ[pick], esrc[pick], etr[pick])
 
     def narrow_level(self, lo: int, hi: int) -> None:
         """Expand states[lo:hi] in plain Python (same numbering and keys as the wide path)."""
@@ -401,7 +401,7 @@ class _Explorer:
             self.dsts.append(np.array(dst_l, dtype=np.int64))
         if new_rows:
             self._store(np.array(new_rows, dtype=self.dtype), np.array(new_src, dtype=np.int64),
-                        np.array(new_tr, dtype=np.int64), lo)
+                        np.array(new_tr, dtype=np.int64))
 
     def run(self) -> None:
         lo, hi = 0, 1  # the current BFS level is states[lo:hi]
