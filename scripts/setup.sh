@@ -42,6 +42,7 @@ command -v cmake >/dev/null 2>&1 || need+=(cmake)
 command -v cc >/dev/null 2>&1 || need+=(gcc)
 command -v c++ >/dev/null 2>&1 || need+=(g++)
 [ -x /usr/bin/chromium ] || [ "${SMART_NO_BROWSER:-0}" = 1 ] || need+=(chromium)
+command -v dot >/dev/null 2>&1 || need+=(graphviz)
 if [ ${#need[@]} -gt 0 ]; then
   if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
     echo "installing with apt: ${need[*]}"
@@ -53,6 +54,7 @@ if [ ${#need[@]} -gt 0 ]; then
       case "$p" in
         chromium) echo "note: Chromium (/usr/bin/chromium) is missing: the dashboard's browser tests will fail" \
                        "until you install it (apt-get install chromium), or set SMART_NO_BROWSER=1 to silence this" ;;
+        graphviz) echo "note: Graphviz (dot) is missing: smart-petri draw can write DOT but not SVG/PNG" ;;
         *) fail "'$p' is missing; install it (Debian/Ubuntu: sudo apt-get install $p)" ;;
       esac
     done
