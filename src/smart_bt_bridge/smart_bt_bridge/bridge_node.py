@@ -88,7 +88,8 @@ _PARAMS: tuple[tuple[str, object, str], ...] = (
                       'then the source tree'),
     ('watchdog_timeout', 4.0, 's a walking robot may overrun its command\'s expected end before it is stopped; '
                               '0 = off'),
-    ('max_silence', 0.0, 's without any motion command after which a walking robot is stopped; 0 = off'),
+    ('max_silence', 3.0, 's without any motion command or keep-alive (same sequence) after which a walking '
+                         'robot is stopped; never within its first gait cycle; 0 = off'),
     ('reconnect_backoff_min', 0.5, 's, first wait before reopening a failed port'),
     ('reconnect_backoff_max', 2.0, 's, longest wait between reopen attempts (doubling)'),
     ('max_in_flight_bytes', 32, 'bytes written but not yet carried by the line, at most'),
@@ -177,7 +178,9 @@ class BridgeNode(Node):
             return
         link = self.links[robot_id]
         ok, reason = link.submit(Motion(int(msg.primitive), int(msg.steps), int(msg.sequence), time.monotonic()))
-        if not ok:
+        if ok and reason:  # a keep-alive: refreshes the silence watchdog, the move plays on
+            self.get_logger().debug(f'robot {robot_id}: motion {msg.sequence}: {reason}')
+        elif not ok:
             self.get_logger().warning(f'robot {robot_id}: motion {msg.sequence} refused: {reason}',
                                       throttle_duration_sec=1.0)
 
@@ -248,7 +251,8 @@ class BridgeNode(Node):
                 'queue_depth': s.queue_depth, 'reconnects': s.reconnects, 'refused': s.refused,
                 'last_error': s.last_error, 'busy': s.busy, 'sequence': s.sequence, 'steps_done': s.steps_done,
                 'steps_total': s.steps_total, 'preempted': s.preempted, 'superseded': s.superseded,
-                'watchdog_stops': s.watchdog_stops, 'clamped_targets': s.clamped, 'protocol': link.protocol,
+                'watchdog_stops': s.watchdog_stops, 'keepalives': s.keepalives, 'clamped_targets': s.clamped,
+                'protocol': link.protocol,
                 'baud': link.baud,
             }
             st.values = [KeyValue(key=k, value=str(v).lower() if isinstance(v, bool) else str(v))

@@ -26,7 +26,18 @@ Behaviour:
   ``watchdog: ...``) when it is still walking ``watchdog_timeout`` s after the
   expected end of its command (receipt + steps x cycle time): the motion
   stream has stalled (a slow or flapping link). With ``max_silence`` > 0 it is
-  also stopped after that many seconds without any command while walking.
+  also stopped when no command *and no keep-alive* came for ``max_silence`` s
+  while walking; the first gait cycle of a move is never cut by this rule (a
+  one-step command needs no refresh even when a cycle is longer than
+  ``max_silence``), so silence only counts from ``max(last command or
+  keep-alive + max_silence, move start + one cycle)``.
+- **Keep-alives.** A walking command (primitive != STOP, steps > 0) whose
+  sequence (!= 0) equals that of the move being played (or waiting in the
+  queue) is a keep-alive: it refreshes the silence watchdog and neither
+  preempts nor restarts the move. One with the sequence of the last move that
+  already ended (finished, preempted or stopped) is dropped, so a late
+  keep-alive never replays a finished move. Sequence 0, STOP and any other
+  sequence keep the preempting semantics.
 - **Connect / reconnect.** On connect the optional AT script is sent (each
   line + CR, ``at_guard`` s apart). A port that fails (open error, write error,
   EOF on read — the input is polled every ``poll_interval`` s) is closed and
@@ -100,6 +111,7 @@ class LinkState:
     preempted: int = 0
     superseded: int = 0
     clamped: int = 0
+    keepalives: int = 0
 
 
 @dataclass(frozen=True)
@@ -165,6 +177,9 @@ class SerialLink:
         self._port: Any = None
         self._line_free = 0.0
         self._remaining_frames = 0
+        self._walk_seq = 0  # sequence of the last walking move started (0 = none): keep-alives match it
+        self._walk_busy = False  # that move is still playing
+        self._heard_at = 0.0  # last command or keep-alive for that move (clock time)
         self._thread = threading.Thread(target=self._run, name=f'bt_link_{robot_id}', daemon=True)
         self._ever_connected = False
         self.write_log: Callable[[float, bytes], None] | None = None  # hook for benchmarks: (time, bytes) per write
@@ -194,7 +209,12 @@ class SerialLink:
         return sum(f.duration for f in self._frames.get(name, self._frames[STAND]))
 
     def submit(self, motion: Motion) -> tuple[bool, str]:
-        """Queue a command; (False, reason) when the link is down or the primitive is unknown."""
+        """Queue a command; (False, reason) when the link is down or the primitive is unknown.
+
+        A keep-alive (see the module docstring) is not queued: it returns
+        ``(True, 'keep-alive')`` when it refreshed the move being played or
+        queued, ``(True, 'keep-alive for an ended move')`` when it was dropped.
+        """
         if motion.primitive != STOP and motion.primitive not in PRIMITIVE_CODES:
             return False, f'unknown primitive {motion.primitive}'
         if motion.primitive != STOP and motion.steps > 0 and PRIMITIVE_CODES[motion.primitive] not in self._frames:
@@ -204,6 +224,8 @@ class SerialLink:
                 self._state = replace(self._state, refused=self._state.refused + 1)
                 state = self._state
                 accepted = False
+            elif (kept := self._keep_alive_locked(motion)) is not None:
+                return True, kept
             else:
                 if len(self._pending) >= self.options.queue_size:
                     self._pending.popleft()
@@ -215,6 +237,22 @@ class SerialLink:
             self._on_change(state)
             return False, f'link to robot {self.robot_id} is down ({state.last_error or "not connected"})'
         return True, ''
+
+    def _keep_alive_locked(self, motion: Motion) -> str | None:
+        """Under ``_cv``: handle ``motion`` as a keep-alive if it is one (return the outcome), else None."""
+        if motion.sequence == 0 or motion.primitive == STOP or motion.steps <= 0:
+            return None
+        if self._pending and self._pending[-1].sequence == motion.sequence:
+            outcome = 'keep-alive'  # the move waits to start; it keeps its own receipt time
+        elif motion.sequence != self._walk_seq:
+            return None
+        elif self._walk_busy and not self._pending:
+            self._heard_at = motion.received or self._clock()
+            outcome = 'keep-alive'
+        else:  # the move ended (or another command is about to preempt it): never replay it
+            outcome = 'keep-alive for an ended move'
+        self._state = replace(self._state, keepalives=self._state.keepalives + 1)
+        return outcome
 
     # ------------------------------------------------------------ state
     def _update(self, **changes: Any) -> None:
@@ -383,7 +421,10 @@ class SerialLink:
         received = motion.received or self._clock()
         watchdog = self.options.watchdog_timeout
         overrun_at = received + motion.steps * cycle + watchdog if watchdog > 0 else float('inf')
-        silence_at = received + self.options.max_silence if self.options.max_silence > 0 else float('inf')
+        max_silence = self.options.max_silence
+        first_cycle_end = self._clock() + cycle  # silence never cuts the first cycle of a move
+        with self._cv:
+            self._walk_seq, self._walk_busy, self._heard_at = motion.sequence, True, received
         self._remaining_frames = motion.steps * len(frames)
         self._update(sequence=motion.sequence, primitive=motion.primitive, steps_done=0, steps_total=motion.steps,
                      busy=True, queue_depth=self._remaining_frames)
@@ -391,10 +432,13 @@ class SerialLink:
             for step in range(motion.steps):
                 for frame in frames:
                     start = self._clock()
-                    if start > overrun_at or start > silence_at:
+                    heard = self._heard_at
+                    silent = max_silence > 0 and start > max(heard + max_silence, first_cycle_end)
+                    if start > overrun_at or silent:
                         why = (f'watchdog: still walking {start - received:.1f} s after command {motion.sequence} '
                                f'(expected {motion.steps * cycle:.1f} s)' if start > overrun_at else
-                               f'watchdog: no motion command for {start - received:.1f} s while walking')
+                               f'watchdog: no motion command or keep-alive for {start - heard:.1f} s while walking '
+                               f'(command {motion.sequence})')
                         self._log('warn', f'robot {self.robot_id}: {why}; stopping')
                         self._remaining_frames = 0
                         self._update(busy=False, primitive=STOP, queue_depth=0, last_error=why,
@@ -412,6 +456,9 @@ class SerialLink:
         except _Preempted:
             self._remaining_frames = 0
             self._update(busy=False, queue_depth=0, preempted=self._state.preempted + 1)
+        finally:
+            with self._cv:
+                self._walk_busy = False
 
     def _send_stand(self) -> None:
         for frame in self._frames[STAND]:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 import sys
+import time
 
 import pytest
 from rclpy.parameter import Parameter
@@ -218,3 +219,72 @@ def test_bad_robots_file_fails_at_start(ros, tmp_path):
                                              'protocol': 'rs485'}]}))
     with pytest.raises(ConfigError, match=r'robots\[0\].protocol'):
         BridgeNode(context=ros.context, parameter_overrides=[Parameter('robots_file', value=str(p))])
+
+
+def _publish(h: Harness, rid: int, primitive: int, steps: int, sequence: int) -> float:
+    m = h.MotionCommand()
+    m.robot_id, m.primitive, m.steps, m.sequence = rid, primitive, steps, sequence
+    h.pubs[rid].publish(m)
+    return time.monotonic()
+
+
+def test_keepalives_keep_a_move_walking_and_silence_stops_it(ros, tmp_path, endpoints):
+    max_silence, period, keyframe = 1.0, 0.3, 0.08
+    h = Harness(ros, tmp_path, {1: endpoints[1]}, max_silence=max_silence)
+    h.wait_connected(1)
+    robot = h.robots.require(1)
+    frames = move_bytes(robot, 'forward')
+    stand = move_bytes(robot, 'stand')[0]
+    stream = b''.join(frames) * 20
+    seq = h.send(1, 1, 20)  # FORWARD x20: 38 s on one command
+    ros.spin_until(lambda: (s := h.last(1)) and s.sequence == seq and s.busy, 5, 'walking')
+    # Keep-alives (same command, same sequence) for well past max(max_silence, one cycle).
+    walk_until = time.monotonic() + 3.5
+    last = [0.0]
+
+    def keep_alive_until_done():
+        now = time.monotonic()
+        if now - last[0] >= period:
+            last[0] = _publish(h, 1, 1, 20, seq)
+        return now >= walk_until
+
+    sizes = []
+    ros.spin_until(lambda: (sizes.append(len(endpoints[1].received())), keep_alive_until_done())[1], 10,
+                   'walking with keep-alives')
+    t_last = last[0]
+    got = endpoints[1].received()
+    assert stream.startswith(got), 'a keep-alive restarted the move or a stop pose was sent'
+    assert sizes[-1] > sizes[len(sizes) // 2] > sizes[0]  # bytes kept flowing
+    s = h.last(1)
+    assert s.sequence == seq and s.busy and s.steps_done >= 1 and 'watchdog' not in s.last_error
+    st = h.node.links[1].state()
+    assert st.preempted == 0 and st.keepalives >= 8
+    # Keep-alives stop: the stand pose follows within max_silence + one keyframe.
+    ros.spin_until(lambda: endpoints[1].received().endswith(stand), max_silence + 3, 'stand pose after silence')
+    got = endpoints[1].received()
+    walked = got[:-len(stand)]
+    assert stream.startswith(walked)
+    stopped = endpoints[1].arrival_of(len(walked))
+    assert t_last + max_silence - 0.02 <= stopped <= t_last + max_silence + keyframe + 0.25
+    ros.spin_until(lambda: (s := h.last(1)) and not s.busy and 'keep-alive' in s.last_error, 5, 'watchdog state')
+
+
+def test_one_step_is_never_cut_and_late_keepalive_does_not_replay(ros, tmp_path, endpoints):
+    # max_silence shorter than a cycle (1.92 s): the first cycle is never cut.
+    h = Harness(ros, tmp_path, {1: endpoints[1]}, max_silence=0.5)
+    h.wait_connected(1)
+    robot = h.robots.require(1)
+    want = b''.join(move_bytes(robot, 'forward'))
+    seq = h.send(1, 1, 1)
+    ros.spin_until(lambda: (s := h.last(1)) and s.sequence == seq and s.steps_done == 1 and not s.busy,
+                   10, 'the step to finish')
+    assert h.last(1).last_error == '' and h.node.links[1].state().watchdog_stops == 0
+    ros.spin_until(lambda: len(endpoints[1].received()) >= len(want), 5, 'bytes')
+    # A keep-alive that arrives after its move ended is dropped: the move is not played again.
+    _publish(h, 1, 1, 1, seq)
+    ros.spin_until(lambda: h.node.links[1].state().keepalives == 1, 5, 'late keep-alive handled')
+    assert endpoints[1].received() == want
+    # A different sequence still starts a move.
+    seq2 = h.send(1, 1, 1)
+    ros.spin_until(lambda: (s := h.last(1)) and s.sequence == seq2 and s.steps_done == 1 and not s.busy,
+                   10, 'the second step')
