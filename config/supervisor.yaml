@@ -30,3 +30,4 @@ supervisor:
     system_publish_period: 0.5      # s between TaskStates of the example1 system case
     plan_timeout: 10.0              # s for /smart/plan_path to answer
     plan_speed: 0.05                # m/s the planner's timed waypoints assume (the planner's robot_speed)
+    keepalive_period: 1.0           # s between republishes of a walking command while it plays (bridge keep-alive; 0 = off)

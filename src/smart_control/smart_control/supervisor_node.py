@@ -72,6 +72,8 @@ CONFIG_DOC: dict[str, str] = {
     'system_publish_period': 's between TaskStates of the example1 system case',
     'plan_timeout': 's for /smart/plan_path to answer',
     'plan_speed': "m/s the planner's timed waypoints assume (the planner's robot_speed)",
+    'keepalive_period': "s between republishes of a walking command while the robot plays it (the bridge's "
+                        "keep-alive: same sequence); 0 = off",
 }
 _CONFIG_FIELDS = [f.name for f in fields(SupervisorConfig)]
 

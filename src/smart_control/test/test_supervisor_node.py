@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 from pathlib import Path
 
@@ -33,6 +34,7 @@ class FakeGraph:
         self.stale = False
         self.connected = {1: True, 2: True}
         self.moves: dict[int, list] = {1: [], 2: []}
+        self.keepalives: dict[int, list[tuple[float, MotionCommand]]] = {1: [], 2: []}
         self.busy: dict[int, tuple[MotionCommand, int, float] | None] = {1: None, 2: None}
         self.tasks: list[TaskState] = []
         self.paths: dict[int, PathMsg] = {}
@@ -74,6 +76,10 @@ class FakeGraph:
 
     def _motion(self, msg: MotionCommand) -> None:
         r = msg.robot_id
+        last = self.moves[r][-1] if self.moves[r] else None
+        if msg.sequence and msg.primitive and msg.steps and last is not None and last.sequence == msg.sequence:
+            self.keepalives[r].append((self.now(), msg))  # like bt_bridge: never restarts the move
+            return
         self.moves[r].append(msg)
         if msg.primitive == 0 or msg.steps == 0:
             self.busy[r] = None
@@ -214,3 +220,28 @@ def test_stale_world_pauses_and_resumes(ros):
     fake.stale = False
     ros.spin_until(lambda: fake.last_task(go.task_id).state == TaskState.DONE, 30, 'arrival after resume')
     assert fake.poses[1].distance_to(1.1, 0.5) <= 0.03
+
+
+def test_free_ride_keepalives_same_sequence_at_the_period_then_none(ros):
+    period = 0.3
+    node, fake = _start(ros, keepalive_period=period, timer_period=0.05)
+    ride = fake.call('free_ride', robot_id=1, primitive=MotionCommand.FORWARD, steps=25)  # 2.5 s (fake steps)
+    assert ride.accepted
+    ros.spin_until(lambda: (t := fake.last_task(ride.task_id)) is not None and t.state == TaskState.DONE, 10,
+                   'free ride done')
+    [cmd] = fake.moves[1]
+    kas = fake.keepalives[1]
+    assert len(kas) >= 4
+    for _t, m in kas:
+        assert (m.robot_id, m.primitive, m.steps, m.sequence) == (cmd.robot_id, cmd.primitive, cmd.steps,
+                                                                 cmd.sequence)
+    gaps = sorted(b[0] - a[0] for a, b in itertools.pairwise(kas))
+    median = gaps[len(gaps) // 2]
+    assert period * 0.8 <= median <= period * 1.6, gaps
+    # None after the ride ended (the robot is idle; the supervisor keeps spinning).
+    ros.spin_until(lambda: not node.sup.keepalives, 2, 'keep-alive disarmed')
+    n, seen = len(fake.keepalives[1]), node.sup.keepalives_sent
+    until = fake.now() + 3 * period
+    ros.spin_until(lambda: fake.now() >= until, 5, 'three periods')
+    assert len(fake.keepalives[1]) == n and node.sup.keepalives_sent == seen
+    assert node.sup.latency_stats()[0] == 0  # a free ride takes no world-based decision; keep-alives are none

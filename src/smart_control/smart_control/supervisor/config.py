@@ -40,6 +40,7 @@ class SupervisorConfig:
     system_publish_period: float = 0.5  # s between TaskStates of the example1 system case
     plan_timeout: float = 10.0  # s for the planner to answer (its first plan compiles its kernels)
     plan_speed: float = 0.05  # m/s the planner's timed waypoints assume (its robot_speed)
+    keepalive_period: float = 1.0  # s between republishes of a walking command while it plays (0 = off)
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -52,6 +53,8 @@ class SupervisorConfig:
                 raise ConfigurationError(f'{name}: must be > 0, got {getattr(self, name)!r}')
         if self.steps_per_decision < 1 or self.max_forward_steps < 1:
             raise ConfigurationError('steps_per_decision, max_forward_steps: must be >= 1')
+        if self.keepalive_period < 0:
+            raise ConfigurationError(f'keepalive_period: must be >= 0 (0 = off), got {self.keepalive_period!r}')
         if self.plan_retries < 0:
             raise ConfigurationError(f'plan_retries: must be >= 0, got {self.plan_retries}')
 

@@ -31,6 +31,19 @@ TASK_CLASSES: dict[str, type[Task]] = {
     'clear_path': ClearPathTask,
     'example1': SystemTask,
 }
+
+
+@dataclass
+class KeepAlive:
+    """A walking command being played for a robot: republished every ``keepalive_period`` until it ends."""
+
+    motion: Motion  # the command as first published (world fields cleared: a keep-alive is no decision)
+    task: Task  # the case that sent it
+    next_at: float  # monotonic time of the next republish
+    give_up_at: float  # monotonic time after which the bridge surely reported it done (no more republishes)
+    sent: int = 0  # republishes so far
+
+
 #: Tasks /smart/run_task may start (the rest start through their own service or by the supervisor).
 RUNNABLE = ('clear_path', 'goto')
 
@@ -104,6 +117,8 @@ class Supervisor:
         self._drivers: dict[int, Task] = {}
         self._owners: dict[int, Task] = {}
         self._sequence = dict.fromkeys(self.robots, 0)
+        self.keepalives: dict[int, KeepAlive] = {}  # robot id → its walking command still playing
+        self.keepalives_sent = 0  # keep-alive republishes (not decisions: not in the latency statistics)
         self._ids = itertools.count(1)
         self._disarmed: set[frozenset[int]] = set()
         self._running = False
@@ -156,12 +171,40 @@ class Supervisor:
             del self.capture_latencies[:-5000]
         if primitive != Primitive.STOP:
             self.system.motions += 1
+        self._arm_keepalive(task, m)
         return seq
+
+    def _arm_keepalive(self, task: Task, m: Motion) -> None:
+        """Remember a walking command so that it is republished while the robot plays it (or forget it)."""
+        period = self.config.keepalive_period
+        if m.primitive == Primitive.STOP or m.steps <= 0 or period <= 0:
+            self.keepalives.pop(m.robot_id, None)
+            return
+        spec = self.robots[m.robot_id]
+        now = self.mono()
+        self.keepalives[m.robot_id] = KeepAlive(
+            Motion(m.robot_id, m.primitive, m.steps, m.sequence), task, now + period,
+            now + spec.cycle_time * m.steps + self.config.step_timeout)
+
+    def _keepalive_tick(self) -> None:
+        """Republish each robot's walking command that is due (same sequence and fields: the bridge's keep-alive)."""
+        now = self.mono()
+        period = self.config.keepalive_period
+        for rid, ka in list(self.keepalives.items()):
+            if period <= 0 or now > ka.give_up_at or ka.task.final:
+                del self.keepalives[rid]
+            elif now >= ka.next_at:
+                self.ports.publish_motion(ka.motion)
+                ka.sent += 1
+                self.keepalives_sent += 1
+                # Fixed rate from the last due time; after a long stall, restart from now.
+                ka.next_at = ka.next_at + period if ka.next_at + period > now else now + period
 
     def stop_robot(self, robot_id: int) -> None:
         """Publish STOP for a robot of the robots YAML (never for another id)."""
         if robot_id not in self.robots:
             return
+        self.keepalives.pop(robot_id, None)
         self._sequence[robot_id] += 1
         self.ports.publish_motion(Motion(robot_id, Primitive.STOP, 0, self._sequence[robot_id]))
 
@@ -210,11 +253,15 @@ class Supervisor:
         if link.robot_id not in self.robots:
             return
         self.links[link.robot_id] = link
+        ka = self.keepalives.get(link.robot_id)
+        if ka is not None and (not link.connected or (link.sequence == ka.motion.sequence and not link.busy)):
+            del self.keepalives[link.robot_id]  # the move ended (done, preempted, watchdog) or the link dropped it
         self.run()
 
     def on_timer(self) -> None:
-        """Periodic (10 Hz): timeouts, staleness."""
+        """Periodic (10 Hz): timeouts, staleness, keep-alives."""
         self.run()
+        self._keepalive_tick()
 
     def run(self) -> None:
         """Step every live case until none fires (re-entrant calls are folded in)."""
@@ -251,6 +298,8 @@ class Supervisor:
         for table in (self._drivers, self._owners):
             for rid in [r for r, t in table.items() if t is task]:
                 del table[rid]
+        for rid in [r for r, ka in self.keepalives.items() if ka.task is task]:
+            del self.keepalives[rid]
 
     def start_child(self, parent: Task, robot_id: int, goal: tuple[float, float], **kw) -> GotoTask:
         """Start a goto case for ``robot_id`` on behalf of ``parent`` (clear_path's walks)."""

@@ -7,6 +7,13 @@ WorldState every ``frame_period`` seconds (capture stamp = its time), the
 "bridge" reports RobotLink changes like bt_bridge, and the "planner" answers
 after ``plan_delay`` with a path from a pluggable function (straight line by
 default). Time is simulated: :meth:`KinematicWorld.advance` moves it on.
+
+Like bt_bridge, a walking command with the sequence of the move being played
+is a keep-alive (recorded in ``keepalives``, not in ``motions``; it never
+restarts the move), and with ``max_silence`` > 0 a walking robot stops when
+neither a command nor a keep-alive came for that long (never within the first
+cycle). ``supervisor_alive = False`` stands for a killed supervisor process:
+``advance`` then no longer calls it.
 """
 
 from __future__ import annotations
@@ -102,6 +109,9 @@ class SimRobot:
     steps_done: int = 0
     busy: bool = False
     next_step_end: float = 0.0
+    heard_at: float = 0.0  # last command or keep-alive of the move being played
+    first_cycle_end: float = 0.0
+    silence_stops: int = 0
 
 
 @dataclass
@@ -120,6 +130,7 @@ class KinematicWorld:
     planner: Planner = straight_planner
     arena: tuple[float, float] = (2.0, 1.5)
     movable: set[int] = field(default_factory=set)  # obstacle ids the robots can push
+    max_silence: float = 0.0  # the bridge's silence watchdog (s; 0 = off)
 
     def __post_init__(self) -> None:
         from .core import default_nets_dir
@@ -128,6 +139,8 @@ class KinematicWorld:
         self.rng = random.Random(self.seed)
         self.robots = {rid: SimRobot(self.specs[rid], self.poses[rid]) for rid in self.specs}
         self.motions: list[Motion] = []
+        self.keepalives: list[tuple[float, Motion]] = []  # (time, command) of each keep-alive received
+        self.supervisor_alive = True
         self.tasks: list[TaskStateData] = []
         self.paths: dict[int, list[tuple[float, float]]] = {}
         self.stale = False
@@ -146,8 +159,14 @@ class KinematicWorld:
         return self.t
 
     def publish_motion(self, m: Motion) -> None:
-        self.motions.append(m)
         r = self.robots.get(m.robot_id)
+        if (r is not None and r.connected and m.sequence != 0 and m.primitive != Primitive.STOP and m.steps > 0
+                and m.sequence == r.sequence):
+            self.keepalives.append((self.t, m))  # a keep-alive: refreshes the silence watchdog only
+            if r.busy:
+                r.heard_at = self.t
+            return
+        self.motions.append(m)
         if r is None:
             return
         if not r.connected:
@@ -159,6 +178,7 @@ class KinematicWorld:
         else:
             r.busy, r.steps_total, r.steps_done = True, m.steps, 0
             r.next_step_end = self.t + r.spec.cycle_time
+            r.heard_at, r.first_cycle_end = self.t, r.next_step_end
         self._link(m.robot_id)
 
     def publish_path(self, robot_id: int, points: list[tuple[float, float]]) -> None:
@@ -173,6 +193,8 @@ class KinematicWorld:
     # ------------------------------------------------------------- simulation
     def _link(self, rid: int) -> None:
         r = self.robots[rid]
+        if not self.supervisor_alive:
+            return
         self.sup.on_link(LinkState(rid, r.connected, r.sequence, r.primitive, r.steps_done, r.steps_total, r.busy,
                                    self.t))
 
@@ -192,6 +214,10 @@ class KinematicWorld:
         while self.t < end - 1e-9:
             self.t = round(self.t + dt, 9)
             for rid, r in self.robots.items():
+                if (r.busy and self.max_silence > 0
+                        and self.t > max(r.heard_at + self.max_silence, r.first_cycle_end)):
+                    r.busy, r.primitive, r.silence_stops = False, int(Primitive.STOP), r.silence_stops + 1
+                    self._link(rid)
                 if r.busy and self.t >= r.next_step_end:
                     r.pose = apply_step(r.pose, Primitive(r.primitive), self._gait(r))
                     self._push(r, Primitive(r.primitive))
@@ -208,6 +234,8 @@ class KinematicWorld:
                     self.min_distance = min(self.min_distance, pa.distance_to(pb.x, pb.y))
             due = [p for p in self._plans if p[0] <= self.t]
             self._plans = [p for p in self._plans if p[0] > self.t]
+            if not self.supervisor_alive:
+                continue
             for _t, rid, goal, cb in due:
                 cb(self.planner(self, rid, self.robots[rid].pose, goal))
                 self.sup.run()
