@@ -265,6 +265,7 @@ def test_keepalives_keep_a_move_walking_and_silence_stops_it(ros, tmp_path, endp
     walked = got[:-len(stand)]
     assert stream.startswith(walked)
     stopped = endpoints[1].arrival_of(len(walked))
+    print(f'stand pose {stopped - t_last:.3f} s after the last keep-alive (max_silence {max_silence} s)')
     assert t_last + max_silence - 0.02 <= stopped <= t_last + max_silence + keyframe + 0.25
     ros.spin_until(lambda: (s := h.last(1)) and not s.busy and 'keep-alive' in s.last_error, 5, 'watchdog state')
 
