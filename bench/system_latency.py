@@ -26,6 +26,7 @@ from __future__ import annotations
 import argparse
 import bisect
 import math
+import os
 from pathlib import Path
 import random
 import re
@@ -64,7 +65,15 @@ def main() -> int:
     ap.add_argument('--seconds', type=float, default=60.0, help='measurement time once all robots walk')
     ap.add_argument('--scenario', default='nine')
     ap.add_argument('--fps', type=float, default=30.0, help='camera rate')
+    ap.add_argument('--walk-timeout', type=float, default=90.0,
+                    help='s to wait for every robot to walk before measuring anyway')
     args = ap.parse_args()
+
+    # A private DDS domain: other graphs on this machine (tests, colleagues' runs on domain 0)
+    # must neither see our 2.7 MB images nor feed us their worlds.
+    os.environ['ROS_DOMAIN_ID'] = os.environ.get('SMART_BENCH_DOMAIN_ID', str(random.SystemRandom().randint(100, 200)))
+    print(f'load average at start: {os.getloadavg()[0]:.2f} {os.getloadavg()[1]:.2f} {os.getloadavg()[2]:.2f} '
+          f'(ROS_DOMAIN_ID {os.environ["ROS_DOMAIN_ID"]})', flush=True)
 
     import rclpy
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -137,10 +146,15 @@ def main() -> int:
     rng = random.Random(1)
     active: dict[int, str] = {}
 
+    refused: dict[int, int] = {}
+
     def send(rid: int) -> None:
         # A goal near the robot (the nine-robot arena is crowded: far goals are often cut off).
+        # A refused goal is retried with another direction next second, shorter each time
+        # (down to 10 cm), so that every robot walks.
         px, py = poses.get(rid, (1.0, 0.75))
-        angle, dist = rng.uniform(-3.1416, 3.1416), rng.uniform(0.15, 0.3)
+        shrink = 0.8 ** min(refused.get(rid, 0), 5)
+        angle, dist = rng.uniform(-3.1416, 3.1416), rng.uniform(0.15, 0.3) * shrink + 0.1 * (1 - shrink)
         x = min(1.8, max(0.2, px + dist * math.cos(angle)))
         y = min(1.3, max(0.2, py + dist * math.sin(angle)))
         fut = client.call_async(MoveTo.Request(robot_id=rid, x=x, y=y))
@@ -149,8 +163,10 @@ def main() -> int:
             res = f.result()
             if res is not None and res.accepted:
                 active[rid] = res.task_id
+                refused[rid] = 0
             else:
                 active.pop(rid, None)
+                refused[rid] = refused.get(rid, 0) + 1
 
         fut.add_done_callback(done)
 
@@ -168,7 +184,7 @@ def main() -> int:
                     active[rid] = 'pending'
                     send(rid)
             walking = {m[2] for m in motions if m[4] != 0 and m[0] > time.time() - 10}
-            if measuring_from is None and (len(walking) >= len(ids) - 1 or now - t_start > 60):
+            if measuring_from is None and (len(walking) >= len(ids) or now - t_start > args.walk_timeout):
                 measuring_from = time.time()
                 print(f'{len(walking)} robots walking; measuring for {args.seconds:.0f} s', flush=True)
         if measuring_from is not None and time.time() - measuring_from > args.seconds:
@@ -181,6 +197,7 @@ def main() -> int:
     cap_to_world = [x[0] - x[1] for x in w]
     vision = [x[2] for x in w]
     world_to_decision, decision_to_rx, cap_to_motion, to_bridge = [], [], [], []
+    cap_to_motion_on_world = []  # decided within 5 ms of a world's arrival (likely in reaction to it)
     for rx, decided, rid, seq, _prim in ms:
         i = bisect.bisect_right(rx_times, decided) - 1
         if i < 0:
@@ -189,8 +206,11 @@ def main() -> int:
         world_to_decision.append(decided - wrx)
         decision_to_rx.append(rx - decided)
         cap_to_motion.append(rx - cap)
+        if decided - wrx < 0.005:
+            cap_to_motion_on_world.append(rx - cap)
         if (rid, seq) in link_start:
             to_bridge.append(link_start[(rid, seq)] - decided)
+    walked = sorted({x[2] for x in ms})
     frames = [x[3] for x in w]
     duration = w[-1][0] - w[0][0] if len(w) > 1 else float('nan')
     third = max(1, len(cap_to_world) // 3)
@@ -205,8 +225,10 @@ def main() -> int:
     print(line('world received -> decision', world_to_decision))
     print(line('decision -> command received', decision_to_rx))
     print(line('CAPTURE -> MOTION COMMAND', cap_to_motion))
+    print(line('  decided <5 ms after a world', cap_to_motion_on_world))
     print(line('decision -> bridge playing', to_bridge))
-    print(f'  walking commands measured: {len(ms)}')
+    print(f'  walking commands measured: {len(ms)} for {len(walked)} of {len(ids)} robots {walked}')
+    print(f'  load average at end: {os.getloadavg()[0]:.2f} {os.getloadavg()[1]:.2f} {os.getloadavg()[2]:.2f}')
     sup = [ln for ln in (tmp / 'logs' / 'supervisor.log').read_text().splitlines() if 'decision latency' in ln]
     if sup:
         print('  supervisor\'s own count:', re.sub(r'^.*?decision latency', 'decision latency', sup[-1]))
