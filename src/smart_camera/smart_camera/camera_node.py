@@ -39,8 +39,11 @@ class CameraConfig:
 
 
 def image_message(frame: np.ndarray, stamp_ns: int, frame_id: str) -> Image:
-    """A bgr8 Image of ``frame``; ``data`` is filled from the buffer in one copy (no Python list)."""
-    frame = np.ascontiguousarray(frame)
+    """A bgr8 Image of ``frame``; ``data`` is filled in one copy of the pixels (no Python list).
+
+    ``frame`` may be a strided view (a bottom-up BMP's reversed rows): its pixels are then
+    copied straight into the message's buffer instead of first into a contiguous array.
+    """
     msg = Image()
     sec, nsec = divmod(stamp_ns, 1_000_000_000)
     msg.header.stamp.sec = sec
@@ -50,8 +53,12 @@ def image_message(frame: np.ndarray, stamp_ns: int, frame_id: str) -> Image:
     msg.encoding = 'bgr8'
     msg.is_bigendian = 0
     msg.step = msg.width * 3
-    data = array.array('B')
-    data.frombytes(memoryview(frame).cast('B'))
+    if frame.flags.c_contiguous:
+        data = array.array('B')
+        data.frombytes(memoryview(frame).cast('B'))
+    else:
+        data = array.array('B', bytes(frame.size))
+        np.frombuffer(data, np.uint8).reshape(frame.shape)[...] = frame
     msg.data = data
     return msg
 
@@ -73,8 +80,9 @@ class CameraNode(Node):
     (camera slower than ``rate``, or frozen) and is not published.
 
     Publishes ``/smart/camera/image_raw`` (bgr8, sensor-data QoS, depth 1,
-    stamp = capture time) and ``/diagnostics`` (once a second: frames, failures,
-    last error). A frame not yet published when a newer one arrives is dropped.
+    stamp = capture time) straight from the capture thread, and ``/diagnostics`` (once a
+    second: frames, failures, last error). Nothing queues: each frame is published as soon
+    as it is read, and the depth-1 QoS keeps only the newest for a slow reader.
     """
 
     def __init__(self, **kwargs) -> None:
@@ -90,18 +98,16 @@ class CameraNode(Node):
         self._pub = self.create_publisher(Image, IMAGE_TOPIC, qos)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self._lock = threading.Lock()
-        self._latest: Image | None = None
         self._stop = threading.Event()
         self.frames = 0
         self.published = 0
-        self.dropped = 0
+        self.dropped = 0  # kept in the diagnostics; frames are published as read, none is dropped any more
         self.failures = 0
         self.repeats = 0
         self._last_index: int | None = None
         self.consecutive_failures = 0
         self.last_error = ''
         self._last_frame_time = 0.0
-        self._guard = self.create_guard_condition(self._frame_ready_callback)
         self.create_timer(1.0, self._diagnostics_callback)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._thread = threading.Thread(target=self._capture_loop, name='camera-capture', daemon=True)
@@ -186,21 +192,23 @@ class CameraNode(Node):
             backoff = self.config.backoff_initial
             msg = image_message(frame, stamp_ns, self.config.frame_id)
             with self._lock:
-                if self._latest is not None:
-                    self.dropped += 1
-                self._latest = msg
                 self.frames += 1
                 self._last_frame_time = time.monotonic()
-            self._guard.trigger()
+            # Published right here (rclpy publishers are thread-safe): handing the frame to the
+            # executor thread cost a wake-up and a GIL hand-over per frame (docs/latency.md).
+            # Depth-1 best-effort QoS: a reader that is behind gets the newest frame only.
+            try:
+                self._pub.publish(msg)
+            except Exception as err:  # rclpy raises plain exceptions once the context is shut down
+                if self._stop.is_set() or not rclpy.ok():
+                    break
+                self.failures += 1
+                self.last_error = f'publish: {err}'
+                continue
+            self.published += 1
         self.source.close()
 
     # ------------------------------------------------------------ executor side
-    def _frame_ready_callback(self) -> None:
-        with self._lock:
-            msg, self._latest = self._latest, None
-        if msg is not None:
-            self._pub.publish(msg)
-            self.published += 1
 
     def _diagnostics_callback(self) -> None:
         status = DiagnosticStatus()

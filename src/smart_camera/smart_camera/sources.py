@@ -20,6 +20,7 @@ from abc import ABC, abstractmethod
 import http.client
 from pathlib import Path
 import ssl
+import struct
 import urllib.parse
 
 import cv2
@@ -56,8 +57,39 @@ class FrameSource(ABC):
         return f'{self.kind} {self.spec}'
 
 
+def bmp_view(data: bytes | bytearray | memoryview) -> np.ndarray | None:
+    """An uncompressed 24-bit BMP as a BGR (H, W, 3) view of ``data`` (no copy); ``None`` for any other file.
+
+    The rows of a bottom-up BMP are returned as a reversed view (negative stride): whoever
+    needs contiguous pixels copies once (``image_message`` copies straight into the message).
+    ``cv2.imdecode`` would copy the 2.7 MB of a 720p frame once more and take ~2 ms.
+    """
+    if len(data) < 54 or data[:2] != b'BM':
+        return None
+    offset, header_size = struct.unpack_from('<II', data, 10)
+    if header_size < 40:
+        return None
+    width, height, planes, bpp, compression = struct.unpack_from('<iiHHI', data, 18)
+    if planes != 1 or bpp != 24 or compression != 0 or width <= 0 or height == 0:
+        return None
+    rows = abs(height)
+    stride = (3 * width + 3) & ~3
+    if offset + stride * rows > len(data):
+        return None
+    pixels = np.frombuffer(data, np.uint8, stride * rows, offset).reshape(rows, stride)[:, : 3 * width]
+    pixels = pixels.reshape(rows, width, 3)
+    return pixels[::-1] if height > 0 else pixels
+
+
 def decode_image(data: bytes, what: str) -> np.ndarray:
-    """Decode an encoded image (BMP, JPEG, PNG…) to BGR; raise SourceReadError when it is not one."""
+    """Decode an encoded image (BMP, JPEG, PNG…) to BGR; raise SourceReadError when it is not one.
+
+    24-bit BMPs (the simulator's and many IP cameras' snapshots) come back as a view of
+    ``data`` (see ``bmp_view``), everything else through ``cv2.imdecode``.
+    """
+    view = bmp_view(data)
+    if view is not None:
+        return view
     image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
     if image is None:
         raise SourceReadError(f'{what}: the {len(data)} bytes received are not an image OpenCV can decode')

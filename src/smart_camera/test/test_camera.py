@@ -16,7 +16,14 @@ from sensor_msgs.msg import Image
 
 from smart_camera.camera_node import CameraNode, image_message
 from smart_camera.exceptions import SourceConfigError, SourceReadError
-from smart_camera.sources import FolderSource, HttpSnapshotSource, VideoCaptureSource, make_source
+from smart_camera.sources import (
+    FolderSource,
+    HttpSnapshotSource,
+    VideoCaptureSource,
+    bmp_view,
+    decode_image,
+    make_source,
+)
 
 
 def frame(value: int, w: int = 64, h: int = 48) -> np.ndarray:
@@ -144,6 +151,30 @@ def test_image_message_is_fast_and_exact():
     assert msg.encoding == 'bgr8' and msg.step == 3840 and len(msg.data) == img.size
     assert np.array_equal(np.frombuffer(msg.data, np.uint8).reshape(720, 1280, 3), img)
     assert elapsed < 0.05  # a list would take ~60 ms; one buffer copy is well under a millisecond
+
+
+@pytest.mark.parametrize('w', [64, 63])  # 63: rows padded to 4 bytes
+def test_bmp_fast_path_matches_opencv(w, tmp_path):
+    img = np.random.default_rng(w).integers(0, 255, (17, w, 3), dtype=np.uint8)
+    ok, enc = cv2.imencode('.bmp', img)
+    assert ok
+    data = enc.tobytes()
+    view = bmp_view(data)
+    assert view is not None and np.array_equal(view, img)
+    assert np.array_equal(view, cv2.imdecode(enc, cv2.IMREAD_COLOR))
+    # a top-down BMP (negative height) is read the right way up too
+    top_down = bytearray(data)
+    top_down[22:26] = (-17).to_bytes(4, 'little', signed=True)
+    assert np.array_equal(bmp_view(bytes(top_down)), img[::-1])
+    # the message gets exactly the pixels, from the strided view
+    msg = image_message(decode_image(data, 'x'), 0, 'camera')
+    assert np.array_equal(np.frombuffer(msg.data, np.uint8).reshape(17, w, 3), img)
+    # anything else goes to OpenCV (PNG) or is refused
+    ok, png = cv2.imencode('.png', img)
+    assert bmp_view(png.tobytes()) is None and np.array_equal(decode_image(png.tobytes(), 'x'), img)
+    assert bmp_view(data[:60]) is None
+    with pytest.raises(SourceReadError):
+        decode_image(b'BM' + bytes(10), 'x')
 
 
 def test_camera_node_publishes_retries_and_diagnoses(ros, server):
