@@ -35,9 +35,11 @@ Behaviour:
   sequence (!= 0) equals that of the move being played (or waiting in the
   queue) is a keep-alive: it refreshes the silence watchdog and neither
   preempts nor restarts the move. One with the sequence of the last move that
-  already ended (finished, preempted or stopped) is dropped, so a late
-  keep-alive never replays a finished move. Sequence 0, STOP and any other
-  sequence keep the preempting semantics.
+  already ended (finished, preempted or stopped) less than ``max_silence`` s
+  ago (3 s when off) is dropped, so a late keep-alive never replays a finished
+  move; later than that it is a new command (a restarted publisher may reuse
+  the number). Sequence 0, STOP and any other sequence keep the preempting
+  semantics.
 - **Connect / reconnect.** On connect the optional AT script is sent (each
   line + CR, ``at_guard`` s apart). A port that fails (open error, write error,
   EOF on read — the input is polled every ``poll_interval`` s) is closed and
@@ -180,6 +182,7 @@ class SerialLink:
         self._walk_seq = 0  # sequence of the last walking move started (0 = none): keep-alives match it
         self._walk_busy = False  # that move is still playing
         self._heard_at = 0.0  # last command or keep-alive for that move (clock time)
+        self._walk_ended_at = 0.0  # when that move ended (clock time)
         self._thread = threading.Thread(target=self._run, name=f'bt_link_{robot_id}', daemon=True)
         self._ever_connected = False
         self.write_log: Callable[[float, bytes], None] | None = None  # hook for benchmarks: (time, bytes) per write
@@ -249,10 +252,17 @@ class SerialLink:
         elif self._walk_busy and not self._pending:
             self._heard_at = motion.received or self._clock()
             outcome = 'keep-alive'
-        else:  # the move ended (or another command is about to preempt it): never replay it
+        elif self._pending or self._clock() - self._walk_ended_at <= self._stale_window():
+            # The move ended a moment ago (or another command is about to preempt it): never replay it.
             outcome = 'keep-alive for an ended move'
+        else:
+            return None  # long after: a new command that reuses the number (e.g. a restarted publisher)
         self._state = replace(self._state, keepalives=self._state.keepalives + 1)
         return outcome
+
+    def _stale_window(self) -> float:
+        """How long after a move ended a command with its sequence still counts as a late keep-alive (s)."""
+        return self.options.max_silence if self.options.max_silence > 0 else 3.0
 
     # ------------------------------------------------------------ state
     def _update(self, **changes: Any) -> None:
@@ -458,7 +468,7 @@ class SerialLink:
             self._update(busy=False, queue_depth=0, preempted=self._state.preempted + 1)
         finally:
             with self._cv:
-                self._walk_busy = False
+                self._walk_busy, self._walk_ended_at = False, self._clock()
 
     def _send_stand(self) -> None:
         for frame in self._frames[STAND]:

@@ -272,7 +272,7 @@ def test_keepalives_keep_a_move_walking_and_silence_stops_it(ros, tmp_path, endp
 
 def test_one_step_is_never_cut_and_late_keepalive_does_not_replay(ros, tmp_path, endpoints):
     # max_silence shorter than a cycle (1.92 s): the first cycle is never cut.
-    h = Harness(ros, tmp_path, {1: endpoints[1]}, max_silence=0.5)
+    h = Harness(ros, tmp_path, {1: endpoints[1]}, max_silence=1.0)
     h.wait_connected(1)
     robot = h.robots.require(1)
     want = b''.join(move_bytes(robot, 'forward'))
@@ -285,6 +285,12 @@ def test_one_step_is_never_cut_and_late_keepalive_does_not_replay(ros, tmp_path,
     _publish(h, 1, 1, 1, seq)
     ros.spin_until(lambda: h.node.links[1].state().keepalives == 1, 5, 'late keep-alive handled')
     assert endpoints[1].received() == want
+    # Long after the end (> max_silence) the same number is a new command again (a restarted publisher).
+    later = time.monotonic() + 1.2
+    ros.spin_until(lambda: time.monotonic() >= later, 5, 'the stale window to pass')
+    _publish(h, 1, 1, 1, seq)
+    ros.spin_until(lambda: len(endpoints[1].received()) >= 2 * len(want), 10, 'the step played again')
+    assert endpoints[1].received() == want * 2
     # A different sequence still starts a move.
     seq2 = h.send(1, 1, 1)
     ros.spin_until(lambda: (s := h.last(1)) and s.sequence == seq2 and s.steps_done == 1 and not s.busy,
