@@ -29,6 +29,11 @@ import numpy as np
 from .camera import CameraOptions, Renderer, SceneView
 
 ACTIVE_FOR = 2.0  # s a request keeps the camera rendering
+# A snapshot request renders a new frame once the newest is this fraction of a frame period
+# old. Not 1.0: a client polling at the frame rate asks a little less than one period after
+# the frame was stamped (the frame is stamped after its request arrived), so with 1.0 every
+# other poll got the previous frame again and a 30 Hz camera node saw ~23 new frames a second.
+RENDER_AFTER = 0.75
 
 
 def bmp_bytes(image: np.ndarray) -> bytearray:
@@ -186,10 +191,11 @@ class FrameSource:
 
         With the frame clock ticking (streams, added latency) that is the
         clock's newest frame; otherwise snapshots are rendered on request,
-        at most one per frame period (requests within a period share it), so
-        a polled frame is never older than one period.
+        at most one per ``RENDER_AFTER`` frame period (requests within that
+        share a frame), so a polled frame is never older than one period and
+        a client polling at the frame rate gets a new frame each time.
         """
-        period = 1.0 / self.options.fps
+        period = RENDER_AFTER / self.options.fps
         now = time.monotonic()
         with self._lock:
             self._last_request = now
