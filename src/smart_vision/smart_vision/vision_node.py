@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import array
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 import math
 import os
 from pathlib import Path
@@ -19,7 +19,9 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import Image
+from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
 from smart_msgs.msg import Obstacle, RobotState, WorldState
@@ -27,6 +29,7 @@ from smart_msgs.srv import GetWorldState
 from smart_vision.arena import load_arena
 from smart_vision.calibration import Calibration, load_intrinsics
 from smart_vision.exceptions import CalibrationError, VisionError
+from smart_vision.image_cdr import CdrImage, parse_image_cdr
 from smart_vision.obstacles import OCCUPIED, SegmentationConfig
 from smart_vision.pipeline import FrameResult, VisionConfig, VisionPipeline
 from smart_vision.robots import load_robot_infos
@@ -158,7 +161,8 @@ class VisionNode(Node):
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         image_qos = QoSProfile(depth=1, reliability=qos_profile_sensor_data.reliability,
                                durability=qos_profile_sensor_data.durability)
-        self.create_subscription(Image, IMAGE_TOPIC, self._image_callback, image_qos)
+        # raw: the serialized bytes, read by image_cdr without copying the pixels (docs/latency.md)
+        self.create_subscription(Image, IMAGE_TOPIC, self._raw_image_callback, image_qos, raw=True)
         self.create_service(Trigger, '~/calibrate', self._calibrate_callback)
         self.create_service(GetWorldState, '/smart/world_state', self._world_state_callback)
         self.create_timer(0.05, self._stale_callback)  # stale noticed within 50 ms of stale_after
@@ -232,7 +236,23 @@ class VisionNode(Node):
             img = cv2.cvtColor(img, cv2.COLOR_RGBA2BGR)
         return img
 
-    def _image_callback(self, msg: Image) -> None:
+    def _raw_image_callback(self, data: bytes) -> None:
+        """A serialized Image: the header fields parsed, the pixels a view of ``data``."""
+        try:
+            view = parse_image_cdr(data)
+        except VisionError as err:
+            self._bad_frames += 1
+            self._last_error = str(err)
+            self.get_logger().warning(str(err), throttle_duration_sec=5.0)
+            return
+        if view is None:  # not little-endian CDR: the usual (copying) way
+            self._image_callback(deserialize_message(data, Image))
+            return
+        header = Header(frame_id=view.header.frame_id)
+        header.stamp.sec, header.stamp.nanosec = view.header.stamp.sec, view.header.stamp.nanosec
+        self._image_callback(replace(view, header=header))
+
+    def _image_callback(self, msg: Image | CdrImage) -> None:
         try:
             image = self.image_array(msg)
         except VisionError as err:
