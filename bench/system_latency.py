@@ -75,6 +75,7 @@ def main() -> int:
     print(f'load average at start: {os.getloadavg()[0]:.2f} {os.getloadavg()[1]:.2f} {os.getloadavg()[2]:.2f} '
           f'(ROS_DOMAIN_ID {os.environ["ROS_DOMAIN_ID"]})', flush=True)
 
+    from diagnostic_msgs.msg import DiagnosticArray
     import rclpy
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
@@ -126,6 +127,17 @@ def main() -> int:
             if r.visible:
                 poses[r.id] = (r.pose.x, r.pose.y)
 
+    stage_samples: dict[str, list[float]] = {}  # camera / vision stage medians, one per diagnostics message
+
+    def on_diag(m: DiagnosticArray) -> None:
+        if measuring_from is None:
+            return
+        for st in m.status:
+            if st.name in ('smart/camera', 'smart/vision'):
+                for kv in st.values:
+                    if kv.key.startswith('capture_to_') and kv.value:
+                        stage_samples.setdefault(kv.key, []).append(float(kv.value))
+
     def on_motion(m: MotionCommand) -> None:
         motions.append((time.time(), stamp(m.header), m.robot_id, m.sequence, m.primitive))
 
@@ -135,6 +147,7 @@ def main() -> int:
 
     reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
     node.create_subscription(WorldState, '/smart/world', on_world, reliable)
+    node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, 50)
     node.create_subscription(TaskState, '/smart/tasks', lambda m: tasks.__setitem__(m.task_id, m), reliable)
     for rid in ids:
         node.create_subscription(MotionCommand, f'/smart/robot_{rid}/motion', on_motion, reliable)
@@ -144,6 +157,7 @@ def main() -> int:
     client = node.create_client(MoveTo, '/smart/move_to')
     client.wait_for_service(timeout_sec=30)
     rng = random.Random(1)
+    measuring_from = None
     active: dict[int, str] = {}
 
     refused: dict[int, int] = {}
@@ -172,7 +186,6 @@ def main() -> int:
 
     t_start = time.monotonic()
     next_check = 0.0
-    measuring_from = None
     while True:
         rclpy.spin_once(node, timeout_sec=0.01)
         now = time.monotonic()
@@ -220,6 +233,11 @@ def main() -> int:
           f'(frame numbers {frames[0]}..{frames[-1]}: {frames[-1] - frames[0] + 1} captured)')
     print(f'  backlog check: capture->world median first third {pct(cap_to_world[:third], 50) * 1000:.1f} ms, '
           f'last third {pct(cap_to_world[-third:], 50) * 1000:.1f} ms')
+    for key, label in (('capture_to_read_ms', 'capture -> camera has the frame'),
+                       ('capture_to_published_ms', 'capture -> camera published'),
+                       ('capture_to_image_taken_ms', 'capture -> vision has the image')):
+        vals = stage_samples.get(key, [])
+        print(f'  {label:<34} (median of {len(vals)} per-second medians) {pct(vals, 50):7.2f} ms')
     print(line('capture -> /smart/world received', cap_to_world))
     print(line('  of which vision processing', vision))
     print(line('world received -> decision', world_to_decision))

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import array
+from collections import deque
 from dataclasses import dataclass
+import statistics
 import threading
 import time
 
@@ -104,6 +106,8 @@ class CameraNode(Node):
         self.dropped = 0  # kept in the diagnostics; frames are published as read, none is dropped any more
         self.failures = 0
         self.repeats = 0
+        # (stamp → frame read, stamp → published) of the last frames, s: where the capture time goes
+        self._stage_times: deque[tuple[float, float]] = deque(maxlen=300)
         self._last_index: int | None = None
         self.consecutive_failures = 0
         self.last_error = ''
@@ -190,6 +194,7 @@ class CameraNode(Node):
                                        'failures')
             self.consecutive_failures = 0
             backoff = self.config.backoff_initial
+            read_ns = time.time_ns()
             msg = image_message(frame, stamp_ns, self.config.frame_id)
             with self._lock:
                 self.frames += 1
@@ -206,6 +211,7 @@ class CameraNode(Node):
                 self.last_error = f'publish: {err}'
                 continue
             self.published += 1
+            self._stage_times.append(((read_ns - stamp_ns) * 1e-9, (time.time_ns() - stamp_ns) * 1e-9))
         self.source.close()
 
     # ------------------------------------------------------------ executor side
@@ -231,11 +237,21 @@ class CameraNode(Node):
             KeyValue(key='repeated_frames_skipped', value=str(self.repeats)),
             KeyValue(key='failures', value=str(self.failures)),
             KeyValue(key='last_error', value=self.last_error),
+            *self._stage_values(),
         ]
         arr = DiagnosticArray()
         arr.header.stamp = self.get_clock().now().to_msg()
         arr.status = [status]
         self._diag_pub.publish(arr)
+
+    def _stage_values(self) -> list[KeyValue]:
+        """Medians over the last frames of capture stamp → frame read and → published (ms)."""
+        stages = list(self._stage_times)
+        if not stages:
+            return []
+        return [KeyValue(key='capture_to_read_ms', value=f'{statistics.median(s[0] for s in stages) * 1000:.2f}'),
+                KeyValue(key='capture_to_published_ms',
+                         value=f'{statistics.median(s[1] for s in stages) * 1000:.2f}')]
 
     def destroy_node(self) -> None:
         self._stop.set()

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import array
+from collections import deque
 from dataclasses import dataclass, replace
 import math
 import os
 from pathlib import Path
+import statistics
 import time
 
 import cv2
@@ -180,6 +182,7 @@ class VisionNode(Node):
         self._last_image: np.ndarray | None = None
         self._last_result: FrameResult | None = None
         self._bad_frames = 0
+        self._image_ages: deque[float] = deque(maxlen=300)  # capture stamp → image taken here, s
         self._last_error = ''
         self._calibration_message = 'not calibrated yet'
         self._started = time.monotonic()
@@ -238,6 +241,7 @@ class VisionNode(Node):
 
     def _raw_image_callback(self, data: bytes) -> None:
         """A serialized Image: the header fields parsed, the pixels a view of ``data``."""
+        received = time.time()
         try:
             view = parse_image_cdr(data)
         except VisionError as err:
@@ -248,6 +252,7 @@ class VisionNode(Node):
         if view is None:  # not little-endian CDR: the usual (copying) way
             self._image_callback(deserialize_message(data, Image))
             return
+        self._image_ages.append(received - (view.header.stamp.sec + view.header.stamp.nanosec * 1e-9))
         header = Header(frame_id=view.header.frame_id)
         header.stamp.sec, header.stamp.nanosec = view.header.stamp.sec, view.header.stamp.nanosec
         self._image_callback(replace(view, header=header))
@@ -460,6 +465,9 @@ class VisionNode(Node):
             KeyValue(key='last_error', value=self._last_error),
             KeyValue(key='last_processing_ms', value=f'{res.timings["total"] * 1000:.2f}' if res else ''),
         ]
+        if self._image_ages:
+            status.values.append(KeyValue(key='capture_to_image_taken_ms',
+                                          value=f'{statistics.median(self._image_ages) * 1000:.2f}'))
         arr = DiagnosticArray()
         arr.header.stamp = self.get_clock().now().to_msg()
         arr.status = [status]
