@@ -8,6 +8,7 @@ Fixtures:
 
 from __future__ import annotations
 
+import hashlib
 import os
 from pathlib import Path
 import random
@@ -25,8 +26,13 @@ sys.path.insert(0, str(ROOT / 'test'))
 # One fresh DDS domain per test session, discovery on this host only, set
 # before anything creates a participant so the test process and every child
 # process share it.
+# With pytest-xdist every worker is its own session: the workers share one
+# random base (from the run's uid) and add their index, so they never meet.
 if 'SMART_TEST_DOMAIN_ID' in os.environ:
     os.environ['ROS_DOMAIN_ID'] = os.environ['SMART_TEST_DOMAIN_ID']
+elif 'PYTEST_XDIST_WORKER' in os.environ:
+    base = 1 + int(hashlib.sha256(os.environ.get('PYTEST_XDIST_TESTRUNUID', '').encode()).hexdigest(), 16) % 180
+    os.environ['ROS_DOMAIN_ID'] = str(base + int(os.environ['PYTEST_XDIST_WORKER'].lstrip('gw') or 0))
 else:
     os.environ['ROS_DOMAIN_ID'] = str(random.SystemRandom().randint(1, 200))
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'

@@ -215,7 +215,9 @@ def bench_cpu_nine() -> None:
     robots = [{'id': i, 'kind': 'robot4l' if i % 2 else 'robot3l', 'marker_id': i, 'serial_url': eps[i].url,
                'baud': 9600, 'protocol': 'pololu' if i % 2 else 'mini_ssc'} for i in eps]
     (tmp / 'r9.yaml').write_text(yaml.safe_dump({'robots': robots}))
-    proc = subprocess.Popen(['bt_bridge', '--ros-args', '-p', f'robots_file:={tmp / "r9.yaml"}'],
+    # max_silence off: this bench sends each walk once, without keep-alives.
+    proc = subprocess.Popen(['bt_bridge', '--ros-args', '-p', f'robots_file:={tmp / "r9.yaml"}',
+                             '-p', 'max_silence:=0.0'],
                             stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
     ctx = Context()
     rclpy.init(context=ctx)

@@ -116,7 +116,7 @@ if [ "$ROS_MODE" = venv ]; then
     pyinc="$("$VENV/bin/python" -c 'import sysconfig; print(sysconfig.get_paths()["include"])')"
     npinc="$("$VENV/bin/python" -c 'import numpy; print(numpy.get_include())')"
     [ -f "$pyinc/Python.h" ] || fail "no Python.h in $pyinc (on Debian: apt-get install python3-dev)"
-    grep -rlE '/opt/python/cp[0-9]+-cp[0-9]+' "$VENV/share" --include='*.cmake' 2>/dev/null |
+    { grep -rlE '/opt/python/cp[0-9]+-cp[0-9]+' "$VENV/share" --include='*.cmake' 2>/dev/null || true; } |
       xargs -r sed -i -E \
         -e "s#/opt/python/cp[0-9]+-cp[0-9]+/lib/python3\.[0-9]+/site-packages/numpy/_core/include#${npinc}#g" \
         -e "s#/opt/python/cp[0-9]+-cp[0-9]+/include/python3\.[0-9]+#${pyinc}#g"

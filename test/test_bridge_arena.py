@@ -6,6 +6,7 @@ import json
 import math
 from pathlib import Path
 import re
+import time
 import urllib.request
 
 import pytest
@@ -60,9 +61,17 @@ def test_robots_walk_from_bridge_bytes_and_a_link_fault_heals(graph, ros, tmp_pa
         before = truth(rid)
         seq[0] += 1
         s = seq[0]
-        pubs[rid].publish(MotionCommand(robot_id=rid, primitive=primitive, steps=steps, sequence=s))
-        ros.spin_until(lambda: (m := links[rid][-1]).sequence == s and m.steps_done == steps and not m.busy,
-                       10 + 3 * steps, f'robot {rid} to finish {steps} steps')
+        cmd = MotionCommand(robot_id=rid, primitive=primitive, steps=steps, sequence=s)
+        pubs[rid].publish(cmd)
+        sent = [time.monotonic()]
+
+        def finished() -> bool:
+            if time.monotonic() - sent[0] >= 1.0:  # keep-alive: the same command within max_silence
+                pubs[rid].publish(cmd)
+                sent[0] = time.monotonic()
+            return (m := links[rid][-1]).sequence == s and m.steps_done == steps and not m.busy
+
+        ros.spin_until(finished, 10 + 3 * steps, f'robot {rid} to finish {steps} steps')
         after = truth(rid)
         c, sn = math.cos(before['theta']), math.sin(before['theta'])
         dx, dy = after['x'] - before['x'], after['y'] - before['y']
