@@ -2,7 +2,8 @@
 
 Each test starts the real processes on a private ROS domain with a temporary
 robots YAML (free ports), places the robots with the arena's POST /place and
-checks the outcome against the simulator's ground truth (GET /state). Robots
+checks the outcome against the simulator's ground truth (GET /state). Walking
+each robot kind around a box with `smart move` is in test_system_e2e.py. Robots
 walk in real time (one gait cycle ≈ 1.9 s, 4–5 cm), so goals are chosen at
 short but honest distances. Time to goal and the supervisor's decision
 latency are printed (pytest -s shows them).
@@ -194,33 +195,6 @@ def report(what: str, **numbers) -> None:
     print(f'\n[supervisor graph] {what}: ' + ', '.join(f'{k}={v}' for k, v in numbers.items()))
 
 
-def test_move_to_brings_each_kind_around_the_box_within_3_cm(graph, ros, tmp_path):
-    g = start_graph(graph, ros, tmp_path, 'example1')
-    # example1's box: 0.2 x 0.4 m at (1.0, 0.75). Each robot's straight way grazes it: both walk around.
-    g.place(robot=1, x=0.68, y=1.00, theta=0.0)
-    g.place(robot=2, x=0.68, y=0.50, theta=0.0)
-    goals = {1: (1.32, 1.00), 2: (1.32, 0.50)}
-    g.settle()
-    replies = {rid: g.accepted(lambda rid=rid: g.move_to(rid, *goals[rid])) for rid in goals}
-    for rid, r in replies.items():
-        assert r.accepted, f'robot {rid}: {r.message}'
-    before = g.state()['collision_counts']
-    ends = g.wait_final([r.task_id for r in replies.values()], timeout=150)
-    state = g.state()
-    for rid, r in replies.items():
-        end = g.last(r.task_id)
-        assert end.state == TaskState.DONE, f'robot {rid}: {end.message}'
-        t = next(x for x in state['robots'] if x['id'] == rid)
-        err = math.hypot(t['x'] - goals[rid][0], t['y'] - goals[rid][1])
-        report(f'move_to robot {rid} ({t["kind"]})', time_to_goal_s=round(ends[r.task_id], 1),
-               error_cm=round(err * 100, 2))
-        assert err <= 0.03, f'robot {rid} ended {err * 100:.1f} cm from its goal (truth)'
-    assert state['collision_counts'] == before, f'collisions in the simulator: {state["collision_events"]}'
-    n, med, p95, cmed, cp95 = g.latency()
-    report('decision latency', n=n, median_ms=med, p95_ms=p95, from_capture_median_ms=cmed, from_capture_p95_ms=cp95)
-    assert n > 10 and med < 150.0
-
-
 def test_crossing_keeps_the_safety_distance(graph, ros, tmp_path):
     g = start_graph(graph, ros, tmp_path, 'crossing')
     # The crossing scenario, shortened: diagonal ways that cross at the arena centre.
@@ -252,6 +226,9 @@ def test_crossing_keeps_the_safety_distance(graph, ros, tmp_path):
     report('crossing', min_distance_m=round(min(truth_min, min_d[0]), 3), collision_cases=len(collisions))
     assert min(truth_min, min_d[0]) >= safety
     assert not [e for e in state['collision_events'] if e['kind'] == 'robot-robot']
+    n, med, p95, cmed, cp95 = g.latency()
+    report('decision latency', n=n, median_ms=med, p95_ms=p95, from_capture_median_ms=cmed, from_capture_p95_ms=cp95)
+    assert n > 10 and med < 150.0
 
 
 def test_example2_helper_clears_the_gap_and_a_reaches_its_goal(graph, ros, tmp_path):

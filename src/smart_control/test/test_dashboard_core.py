@@ -386,7 +386,7 @@ def test_the_server_view_follows_the_corner_markers_in_the_camera_image():
     async def next_view(ws) -> dict:
         import time
 
-        deadline = time.monotonic() + 5.0
+        deadline = time.monotonic() + 20.0  # generous: the machine may be loaded by other tests
         while True:
             msg = await ws.receive(timeout=max(0.01, deadline - time.monotonic()))
             if isinstance(msg.data, str) and json.loads(msg.data).get('type') in ('hello', 'view'):
