@@ -36,6 +36,8 @@ import yaml
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIG = ROOT / 'config'
+MAX_RESTARTS = 5  # times a part that died while the graph runs is started again
+RESTART_DELAY = 2.0  # s before it is
 
 
 class RunError(Exception):
@@ -61,6 +63,7 @@ class Running:
     popen: subprocess.Popen
     log_path: Path
     lines: list[str] = field(default_factory=list)
+    restarts: int = 0
 
 
 def port_in_use(port: int, host: str = '127.0.0.1') -> bool:
@@ -174,12 +177,14 @@ class Graph:
         self.running: list[Running] = []
         self._probe = None
 
-    def start(self, part: Part) -> Running:
+    def start(self, part: Part, restart: int = 0) -> Running:
         log_path = self.log_dir / f'{part.name}.log'
-        log = open(log_path, 'w', encoding='utf-8')  # noqa: SIM115 - closed by the pump thread
+        log = open(log_path, 'a' if restart else 'w', encoding='utf-8')  # noqa: SIM115 - closed by the pump thread
+        if restart:
+            log.write(f'\n===== restart {restart} of {part.name} =====\n')
         popen = subprocess.Popen(part.argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                                  text=True, bufsize=1, start_new_session=True)
-        run = Running(part, popen, log_path)
+        run = Running(part, popen, log_path, restarts=restart)
 
         def pump() -> None:
             assert popen.stdout is not None
@@ -259,6 +264,11 @@ class Graph:
             if run.popen.poll() is not None:
                 return run
         return None
+
+    def restart(self, dead: Running) -> Running:
+        """Start a part again in place of its exited process (same log file, appended)."""
+        self.running.remove(dead)
+        return self.start(dead.part, restart=dead.restarts + 1)
 
 
 def parse_args(argv: list[str]) -> argparse.Namespace:
@@ -352,14 +362,26 @@ def main(argv: list[str] | None = None) -> int:
                   'Ctrl-C stops everything.', flush=True)
         if args.exit_when_ready:
             stopping.set()
+        # A part that dies while the graph runs is reported and started again
+        # (up to MAX_RESTARTS times): one crashed node must not take down the
+        # rest, which keep the robots safe meanwhile (bt_bridge stops a robot
+        # whose motion stream goes silent).
         while not stopping.is_set():
             dead = graph.first_exited()
             if dead is not None:
-                tail = ''.join(dead.lines[-15:])
-                print(f'{dead.part.name} exited with code {dead.popen.returncode}; stopping the graph. '
-                      f'Its log ({dead.log_path}) ends:\n{tail}', file=sys.stderr, flush=True)
-                code = 1
-                break
+                tail = ''.join(dead.lines[-10:])
+                if dead.restarts >= MAX_RESTARTS:
+                    print(f'{dead.part.name} exited with code {dead.popen.returncode} after {dead.restarts} '
+                          f'restarts; stopping the graph. Its log ({dead.log_path}) ends:\n{tail}',
+                          file=sys.stderr, flush=True)
+                    code = 1
+                    break
+                print(f'{dead.part.name} exited with code {dead.popen.returncode}; starting it again '
+                      f'(restart {dead.restarts + 1} of {MAX_RESTARTS}). Its log ({dead.log_path}) ends:\n{tail}',
+                      file=sys.stderr, flush=True)
+                stopping.wait(RESTART_DELAY)
+                if not stopping.is_set():
+                    graph.restart(dead)
             stopping.wait(0.5)
     except RunError as err:
         print(f'run.sh: {err}', file=sys.stderr, flush=True)
