@@ -121,11 +121,11 @@ def moved_since(sys_: System, rid: int, start: dict, distance: float) -> bool:
 def test_smart_move_both_kinds_around_the_box_then_legacy_move_and_where(graph, tmp_path):
     s = System(graph, tmp_path, 'example1')
     # example1's box is 0.2 x 0.4 m at (1.0, 0.75): both straight ways graze it, so both walk around it.
-    s.place(robot=1, x=0.64, y=1.00, theta=0.0)
-    s.place(robot=2, x=0.64, y=0.50, theta=0.0)
+    s.place(robot=1, x=0.68, y=1.00, theta=0.0)
+    s.place(robot=2, x=0.68, y=0.50, theta=0.0)
     s.wait_visible()
     before = s.state()['collision_counts']
-    goals = {1: (1.36, 1.00), 2: (1.36, 0.50)}
+    goals = {1: (1.32, 1.00), 2: (1.32, 0.50)}
     t0 = time.monotonic()
     procs = {rid: s.move(rid, *goal) for rid, goal in goals.items()}
     results = {rid: finish(p, 200) for rid, p in procs.items()}
@@ -142,7 +142,7 @@ def test_smart_move_both_kinds_around_the_box_then_legacy_move_and_where(graph, 
 
     # A legacy GUI client: MOVE_TO robot 1 by 10 cells in y, the accepted reply, the done notification,
     # then WHERE reports the goal cell.
-    gx, gy = 136, 110
+    gx, gy = 132, 110
     res = s.legacy('1', '1', str(gx), str(gy), '--wait-done', '90')
     assert res.returncode == 0, res.stdout + res.stderr
     assert '1 1 , 0 , 0 %' in res.stdout, res.stdout  # accepted
