@@ -15,7 +15,9 @@ import json
 import math
 from pathlib import Path
 import re
+import subprocess
 import time
+from types import SimpleNamespace
 import urllib.request
 
 import pytest
@@ -191,6 +193,16 @@ def start_graph(graph, ros, tmp_path: Path, scenario: str) -> Graph:
     return g
 
 
+def smart_task(name: str, robots: list[int], x: float, y: float) -> SimpleNamespace:
+    """`smart task NAME ROBOT... --goal X Y` (the CLI): its verdict and task id."""
+    res = subprocess.run(['smart', '--timeout', '10', 'task', name, *map(str, robots), '--goal', str(x), str(y)],
+                         capture_output=True, text=True, timeout=60)
+    out = (res.stdout + res.stderr).strip()
+    task = re.search(r'\(task (\S+)\)', out)
+    return SimpleNamespace(accepted=res.returncode == 0 and out.startswith('accepted'), message=out,
+                           task_id=task.group(1) if task else '')
+
+
 def report(what: str, **numbers) -> None:
     print(f'\n[supervisor graph] {what}: ' + ', '.join(f'{k}={v}' for k, v in numbers.items()))
 
@@ -239,7 +251,8 @@ def test_example2_helper_clears_the_gap_and_a_reaches_its_goal(graph, ros, tmp_p
     g.place(robot=2, x=0.42, y=0.75, theta=0.0)
     g.settle()
     start_box = next(o for o in g.state()['obstacles'] if o['movable'])
-    r = g.accepted(lambda: g.run_task('clear_path', [2, 1], 1.70, 0.75))
+    # Started the way a user does: `smart task clear_path BLOCKED HELPER --goal X Y`.
+    r = g.accepted(lambda: smart_task('clear_path', [2, 1], 1.70, 0.75))
     assert r.accepted, r.message
     ends = g.wait_final([r.task_id], timeout=280)
     end = g.last(r.task_id)
