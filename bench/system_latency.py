@@ -138,7 +138,17 @@ def main() -> int:
                     if kv.key.startswith('capture_to_') and kv.value:
                         stage_samples.setdefault(kv.key, []).append(float(kv.value))
 
+    seen_commands: set[tuple[int, int]] = set()
+    repeats = [0]
+
     def on_motion(m: MotionCommand) -> None:
+        # The supervisor republishes a playing walking command every keepalive_period (the bridge's
+        # keep-alive) with the same sequence: a repeat, not a decision, so only the first one counts.
+        key = (m.robot_id, m.sequence)
+        if m.sequence and key in seen_commands:
+            repeats[0] += 1
+            return
+        seen_commands.add(key)
         motions.append((time.time(), stamp(m.header), m.robot_id, m.sequence, m.primitive))
 
     def on_link(m: RobotLink) -> None:
@@ -245,7 +255,8 @@ def main() -> int:
     print(line('CAPTURE -> MOTION COMMAND', cap_to_motion))
     print(line('  decided <5 ms after a world', cap_to_motion_on_world))
     print(line('decision -> bridge playing', to_bridge))
-    print(f'  walking commands measured: {len(ms)} for {len(walked)} of {len(ids)} robots {walked}')
+    print(f'  walking commands measured: {len(ms)} for {len(walked)} of {len(ids)} robots {walked} '
+          f'({repeats[0]} keep-alive repeats of a sequence not counted)')
     print(f'  load average at end: {os.getloadavg()[0]:.2f} {os.getloadavg()[1]:.2f} {os.getloadavg()[2]:.2f}')
     sup = [ln for ln in (tmp / 'logs' / 'supervisor.log').read_text().splitlines() if 'decision latency' in ln]
     if sup:
