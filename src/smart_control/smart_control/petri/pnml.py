@@ -31,7 +31,7 @@ from pathlib import Path
 from xml.parsers import expat
 
 from .exceptions import NetError, PnmlError
-from .net import Marking, PetriNet
+from .net import Marking, Page, PetriNet
 
 PNML_NS = 'http://www.pnml.org/version-2009/grammar/pnml'
 #: WoPeD's own name for the PNML namespace (its importer maps the standard one and none onto it).
@@ -80,6 +80,11 @@ class XmlNode:
 
 
 # -- reading ---------------------------------------------------------------------------------
+
+
+def _label_children(label: XmlNode) -> list[XmlNode]:
+    """A label's children other than its text (graphics, toolspecific), kept for re-export."""
+    return [c for c in label.children() if c.tag not in ('text', 'value')]
 
 
 def _parse_xml(data: bytes, source: str) -> XmlNode:
@@ -171,6 +176,13 @@ class _Reader:
             raise self.fail(label, f'label of {owner.describe()} has no <text>')
         return text.text().strip()
 
+    def read_name(self, target: PetriNet | Page, label: XmlNode, owner: XmlNode) -> None:
+        """The <name> label of a net or page: its text, and its other children kept for re-export."""
+        target.name = self.label_text(label, owner)
+        kept = _label_children(label)
+        if kept:
+            target.label_extras['name'] = kept
+
     def label_int(self, label: XmlNode, owner: XmlNode, minimum: int, what: str) -> int:
         raw = self.label_text(label, owner)
         try:
@@ -194,7 +206,7 @@ class _Reader:
                 if child.tag in labels:
                     raise self.fail(child, f'{node.describe()} has two <{child.tag}> labels')
                 labels[child.tag] = child
-                kept = [c for c in child.children() if c.tag not in ('text', 'value')]
+                kept = _label_children(child)
                 if kept:
                     label_extras[child.tag] = kept
             else:
@@ -216,10 +228,7 @@ class _Reader:
             if child.ns not in _PNML_NAMESPACES:
                 net.extras.append(child)
             elif child.tag == 'name':
-                net.name = self.label_text(child, el)
-                kept = [c for c in child.children() if c.tag not in ('text', 'value')]
-                if kept:
-                    net.label_extras['name'] = kept
+                self.read_name(net, child, el)
             elif child.tag == 'page':
                 self.read_page(net, child, None, nodes)
             elif child.tag in ('place', 'transition', 'arc', 'referencePlace', 'referenceTransition'):
@@ -260,10 +269,7 @@ class _Reader:
             if child.ns not in _PNML_NAMESPACES:
                 page.extras.append(child)
             elif child.tag == 'name':
-                page.name = self.label_text(child, el)
-                kept = [c for c in child.children() if c.tag not in ('text', 'value')]
-                if kept:
-                    page.label_extras['name'] = kept
+                self.read_name(page, child, el)
             elif child.tag == 'page':
                 self.read_page(net, child, page_id, nodes)
             elif child.tag in ('place', 'transition', 'arc', 'referencePlace', 'referenceTransition'):
