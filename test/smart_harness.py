@@ -17,6 +17,7 @@ from __future__ import annotations
 from collections.abc import Callable, Iterable, Sequence
 import contextlib
 from dataclasses import dataclass, field
+import json
 import os
 from pathlib import Path
 import re
@@ -27,6 +28,7 @@ import subprocess
 import threading
 import time
 from typing import Any
+import urllib.request
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 ARTIFACTS = REPO_ROOT / 'artifacts'
@@ -54,6 +56,14 @@ def wait_until(
         if time.monotonic() >= deadline:
             raise WaitTimeout(f'timed out after {timeout:.1f} s waiting for {what}')
         time.sleep(interval)
+
+
+def http_json(url: str, body: dict | None = None) -> dict:
+    """GET ``url`` (or POST ``body`` as JSON) and return the decoded JSON answer, e.g. the arena's ``/state``."""
+    data = None if body is None else json.dumps(body).encode()
+    req = urllib.request.Request(url, data=data, headers={'Content-Type': 'application/json'})
+    with urllib.request.urlopen(req, timeout=5) as resp:
+        return json.loads(resp.read())
 
 
 def free_port() -> int:

@@ -11,18 +11,16 @@ latency are printed (pytest -s shows them).
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 import re
 import subprocess
 import time
 from types import SimpleNamespace
-import urllib.request
 
 import pytest
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from smart_harness import free_port
+from smart_harness import free_port, http_json
 
 from smart_msgs.msg import TaskState, WorldState
 from smart_msgs.srv import MoveTo, PlanPath, RunTask
@@ -30,13 +28,6 @@ from smart_msgs.srv import MoveTo, PlanPath, RunTask
 pytestmark = pytest.mark.graph
 ROOT = Path(__file__).resolve().parent.parent
 FINAL = (TaskState.DONE, TaskState.FAILED, TaskState.CANCELLED)
-
-
-def http_json(url: str, body: dict | None = None) -> dict:
-    data = None if body is None else json.dumps(body).encode()
-    req = urllib.request.Request(url, data=data, headers={'Content-Type': 'application/json'})
-    with urllib.request.urlopen(req, timeout=5) as resp:
-        return json.loads(resp.read())
 
 
 class Graph:

@@ -18,22 +18,14 @@ import re
 import signal
 import subprocess
 import time
-import urllib.request
 
 import pytest
-from smart_harness import free_port, wait_until
+from smart_harness import free_port, http_json, wait_until
 
 pytestmark = pytest.mark.graph
 ROOT = Path(__file__).resolve().parent.parent
 RUN_SH = ROOT / 'scripts' / 'run.sh'
 TRANSIENT = ('not visible', 'link down', 'world stale', 'planner', 'did not answer', 'no map', 'not available')
-
-
-def http_json(url: str, body: dict | None = None) -> dict:
-    data = None if body is None else json.dumps(body).encode()
-    req = urllib.request.Request(url, data=data, headers={'Content-Type': 'application/json'})
-    with urllib.request.urlopen(req, timeout=5) as resp:
-        return json.loads(resp.read())
 
 
 class System:
