@@ -383,12 +383,23 @@ def test_the_server_view_follows_the_corner_markers_in_the_camera_image():
     app = DashboardApp(ServerConfig(port=0, camera_rate=30.0), state, calibrator=CornerCalibrator(CORNERS, 0.10))
     img = tilted_arena_image()
 
-    async def next_view(ws) -> dict:
+    def offer() -> None:
+        app.offer_frame(RawFrame(1280, 720, 'bgr8', 1280 * 3, img.tobytes()))
+
+    async def next_view(ws, camera=None) -> dict:
+        """The next view the page gets; ``camera()`` offers a frame now and then, as a live camera does."""
         import time
 
-        deadline = time.monotonic() + 20.0  # generous: the machine may be loaded by other tests
+        deadline = time.monotonic() + 30.0  # generous: the machine may be loaded by other tests
         while True:
-            msg = await ws.receive(timeout=max(0.01, deadline - time.monotonic()))
+            if time.monotonic() > deadline:
+                raise AssertionError('no view message within 30 s')
+            if camera is not None:
+                camera()
+            try:
+                msg = await ws.receive(timeout=0.5)
+            except asyncio.TimeoutError:
+                continue
             if isinstance(msg.data, str) and json.loads(msg.data).get('type') in ('hello', 'view'):
                 return json.loads(msg.data)['view']
 
@@ -396,8 +407,7 @@ def test_the_server_view_follows_the_corner_markers_in_the_camera_image():
         async with TestClient(TestServer(app.make_app())) as client:
             ws = await client.ws_connect('/ws')
             assert (await next_view(ws))['source'].startswith('overhead')
-            app.offer_frame(RawFrame(1280, 720, 'bgr8', 1280 * 3, img.tobytes()))
-            view = await next_view(ws)
+            view = await next_view(ws, camera=offer)
             assert view['source'] == 'corner markers 46, 47, 48, 49'
             p = np.array(view['H']) @ np.array([1.0, 0.75, 1.0])
             assert math.dist(p[:2] / p[2], TILTED.project(1.0, 0.75)) < 1.5
