@@ -57,7 +57,10 @@ def test_bt_bridge_process_walks_and_stops(graph, ros, tmp_path, endpoint):
     assert endpoint.received() == fwd
     pub.publish(MotionCommand(robot_id=3, primitive=MotionCommand.STOP, steps=0, sequence=12))
     ros.spin_until(lambda: endpoint.received() == fwd + stand, 5, 'the stand pose')
+    # The link reports the stop pose's bytes after they are on the wire: wait for that report.
+    ros.spin_until(lambda: links[-1].bytes_sent >= len(fwd) + len(stand), 5, 'the link reporting the stand pose')
     assert links[-1].bytes_sent == len(fwd) + len(stand)
+    assert endpoint.received() == fwd + stand
 
 
 def test_bt_bridge_rejects_a_bad_robots_file(tmp_path):
