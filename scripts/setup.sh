@@ -198,6 +198,12 @@ export RMW_IMPLEMENTATION=\${RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}
 if [ -f "$ROOT/config/fastdds.xml" ]; then
   export FASTRTPS_DEFAULT_PROFILES_FILE=\${FASTRTPS_DEFAULT_PROFILES_FILE:-"$ROOT/config/fastdds.xml"}
 fi
+# glibc malloc: serve buffers up to 64 MiB from the heap and keep freed heap
+# memory, so the 2.7 MB image buffers each frame are not fresh mmap()ed pages
+# that fault in again (capture -> world 5-6 ms shorter; docs/latency.md).
+export MALLOC_MMAP_THRESHOLD_=\${MALLOC_MMAP_THRESHOLD_:-67108864}
+export MALLOC_TRIM_THRESHOLD_=\${MALLOC_TRIM_THRESHOLD_:-268435456}
+export MALLOC_TOP_PAD_=\${MALLOC_TOP_PAD_:-33554432}
 export PYTHONUNBUFFERED=1
 EOF
 

@@ -38,6 +38,10 @@ ROOT = Path(__file__).resolve().parent.parent
 CONFIG = ROOT / 'config'
 MAX_RESTARTS = 5  # times a part that died while the graph runs is started again
 RESTART_DELAY = 2.0  # s before it is
+# Niceness of the parts off the image → command path (planner, gateway, dashboard). They read
+# every /smart/world too; at the same priority they wake with the supervisor on each world and
+# take its core. Lower priority only orders the CPU: they still get all the idle time.
+BACKGROUND_NICE = 10
 
 
 class RunError(Exception):
@@ -55,6 +59,7 @@ class Part:
     services: list[str] = field(default_factory=list)
     ready_line: str | None = None
     tcp_port: int | None = None
+    nice: int = 0  # added to the process's niceness (0 = the image → command path)
 
 
 @dataclass
@@ -147,15 +152,15 @@ def build_parts(args: argparse.Namespace) -> tuple[list[Part], dict[str, str]]:
         Part('vision', 'smart_vision.vision_node', ['vision', *node_args('vision', common)],
              topics=['/smart/world'], services=['/smart/world_state']),
         Part('planner', 'smart_planner.planner_node', ['planner', *node_args('planner', common)],
-             services=['/smart/plan_path']),
+             services=['/smart/plan_path'], nice=BACKGROUND_NICE),
         Part('supervisor', 'smart_control.supervisor_node', ['supervisor', *node_args('supervisor', common)],
              services=['/smart/move_to', '/smart/stop', '/smart/free_ride', '/smart/run_task']),
         Part('gateway', 'smart_control.gateway_node',
              ['gateway', *node_args('gateway', {**common, 'port': str(args.gateway_port)})],
-             tcp_port=args.gateway_port),
+             tcp_port=args.gateway_port, nice=BACKGROUND_NICE),
         Part('dashboard', 'smart_control.dashboard_node',
              ['dashboard', *node_args('dashboard', {**common, 'port': str(args.dashboard_port)})],
-             tcp_port=args.dashboard_port),
+             tcp_port=args.dashboard_port, nice=BACKGROUND_NICE),
     ]
     info['gateway (legacy 7-byte TCP)'] = f'127.0.0.1:{args.gateway_port}'
     info['dashboard'] = f'http://127.0.0.1:{args.dashboard_port}/'
@@ -182,7 +187,8 @@ class Graph:
         log = open(log_path, 'a' if restart else 'w', encoding='utf-8')  # noqa: SIM115 - closed by the pump thread
         if restart:
             log.write(f'\n===== restart {restart} of {part.name} =====\n')
-        popen = subprocess.Popen(part.argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+        argv = ['nice', '-n', str(part.nice), *part.argv] if part.nice else part.argv
+        popen = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                                  text=True, bufsize=1, start_new_session=True)
         run = Running(part, popen, log_path, restarts=restart)
 

@@ -10,6 +10,7 @@ in test_supervisor_graph.py.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -237,6 +238,20 @@ def test_ctrl_c_stops_everything_and_a_second_run_starts_at_once(graph, tmp_path
     pids = [int(p) for p in subprocess.run(['pgrep', '-f', str(s.robots_file)], capture_output=True,
                                            text=True).stdout.split()]
     assert len(pids) >= 8, f'the graph has its processes: {pids}'
+    # The parts off the image -> command path run at a lower priority; every part gets the
+    # malloc settings of scripts/env.sh (docs/latency.md).
+    nice = {}
+    for pid in pids:
+        with contextlib.suppress(OSError):
+            argv = Path(f'/proc/{pid}/cmdline').read_bytes().split(b'\0')
+            environ = Path(f'/proc/{pid}/environ').read_bytes().split(b'\0')
+            fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+            exe = next((Path(a.decode()).name for a in argv if b'/install/lib/' in a), None)
+            if exe:
+                nice[exe] = int(fields[16])
+                assert any(e.startswith(b'MALLOC_MMAP_THRESHOLD_=') for e in environ), exe
+    assert nice == {'arena': 0, 'bt_bridge': 0, 'vision': 0, 'supervisor': 0,
+                    'planner': 10, 'gateway': 10, 'dashboard': 10}, nice
     code = graph.stop('run.sh', timeout=30)
     assert code == 0, s.proc.output()
     left = subprocess.run(['pgrep', '-f', str(s.robots_file)], capture_output=True, text=True).stdout.split()
