@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-import array
 from collections import deque
 from dataclasses import dataclass
 import statistics
+import struct
 import threading
 import time
 
@@ -40,29 +40,42 @@ class CameraConfig:
     max_clock_offset: float = 1.0
 
 
-def image_message(frame: np.ndarray, stamp_ns: int, frame_id: str) -> Image:
-    """A bgr8 Image of ``frame``; ``data`` is filled in one copy of the pixels (no Python list).
+def _cdr_align(out: bytearray, n: int) -> None:
+    """Pad ``out`` so the next field starts at a multiple of ``n`` (counted after the 4-byte encapsulation)."""
+    out += bytes((-(len(out) - 4)) % n)
 
-    ``frame`` may be a strided view (a bottom-up BMP's reversed rows): its pixels are then
-    copied straight into the message's buffer instead of first into a contiguous array.
+
+def _cdr_string(out: bytearray, text: str) -> None:
+    raw = text.encode() + b'\0'
+    _cdr_align(out, 4)
+    out += struct.pack('<I', len(raw))
+    out += raw
+
+
+def image_cdr(frame: np.ndarray, stamp_ns: int, frame_id: str) -> bytes:
+    """The serialized bgr8 ``sensor_msgs/Image`` of ``frame`` (plain CDR, little endian), ready to publish.
+
+    Publishing these bytes (``Publisher.publish(bytes)``) skips rclpy's Python → C message
+    conversion and the CDR serialization, two more copies of the 2.7 MB of a 720p frame:
+    the pixels are copied once, from ``frame`` (a view of the snapshot) into the bytes.
+    The same bytes as ``rclpy.serialization.serialize_message`` of that Image (padding zeroed).
     """
-    msg = Image()
+    if frame.ndim != 3 or frame.shape[2] != 3 or frame.dtype != np.uint8:
+        raise ValueError(f'a bgr8 frame is (height, width, 3) uint8, not {frame.shape} {frame.dtype}')
+    height, width = int(frame.shape[0]), int(frame.shape[1])
     sec, nsec = divmod(stamp_ns, 1_000_000_000)
-    msg.header.stamp.sec = sec
-    msg.header.stamp.nanosec = nsec
-    msg.header.frame_id = frame_id
-    msg.height, msg.width = int(frame.shape[0]), int(frame.shape[1])
-    msg.encoding = 'bgr8'
-    msg.is_bigendian = 0
-    msg.step = msg.width * 3
-    if frame.flags.c_contiguous:
-        data = array.array('B')
-        data.frombytes(memoryview(frame).cast('B'))
-    else:
-        data = array.array('B', bytes(frame.size))
-        np.frombuffer(data, np.uint8).reshape(frame.shape)[...] = frame
-    msg.data = data
-    return msg
+    head = bytearray(b'\x00\x01\x00\x00')  # encapsulation: plain CDR, little endian
+    head += struct.pack('<iI', sec, nsec)
+    _cdr_string(head, frame_id)
+    _cdr_align(head, 4)
+    head += struct.pack('<II', height, width)
+    _cdr_string(head, 'bgr8')
+    head += b'\x00'  # is_bigendian
+    _cdr_align(head, 4)
+    head += struct.pack('<II', width * 3, frame.size)  # step, then the length of data
+    if not frame.flags.c_contiguous:  # e.g. a bottom-up BMP's reversed rows, or padded rows
+        frame = np.ascontiguousarray(frame)
+    return b''.join((head, memoryview(frame).cast('B')))
 
 
 class CameraNode(Node):
@@ -195,7 +208,7 @@ class CameraNode(Node):
             self.consecutive_failures = 0
             backoff = self.config.backoff_initial
             read_ns = time.time_ns()
-            msg = image_message(frame, stamp_ns, self.config.frame_id)
+            msg = image_cdr(frame, stamp_ns, self.config.frame_id)
             with self._lock:
                 self.frames += 1
                 self._last_frame_time = time.monotonic()

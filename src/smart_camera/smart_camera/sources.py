@@ -61,7 +61,7 @@ def bmp_view(data: bytes | bytearray | memoryview) -> np.ndarray | None:
     """An uncompressed 24-bit BMP as a BGR (H, W, 3) view of ``data`` (no copy); ``None`` for any other file.
 
     The rows of a bottom-up BMP are returned as a reversed view (negative stride): whoever
-    needs contiguous pixels copies once (``image_message`` copies straight into the message).
+    needs contiguous pixels copies once (``camera_node.image_cdr`` copies straight into the serialized message).
     ``cv2.imdecode`` would copy the 2.7 MB of a 720p frame once more and take ~2 ms.
     """
     if len(data) < 54 or data[:2] != b'BM':

@@ -12,9 +12,10 @@ import numpy as np
 import pytest
 from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data
+from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import Image
 
-from smart_camera.camera_node import CameraNode, image_message
+from smart_camera.camera_node import CameraNode, image_cdr
 from smart_camera.exceptions import SourceConfigError, SourceReadError
 from smart_camera.sources import (
     FolderSource,
@@ -142,15 +143,22 @@ def test_video_file_source(tmp_path):
         src.read()
 
 
-def test_image_message_is_fast_and_exact():
-    img = np.random.default_rng(0).integers(0, 255, (720, 1280, 3), dtype=np.uint8)
-    t0 = time.perf_counter()
-    msg = image_message(img, 1_500_000_123, 'camera')
-    elapsed = time.perf_counter() - t0
-    assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (1, 500_000_123)
-    assert msg.encoding == 'bgr8' and msg.step == 3840 and len(msg.data) == img.size
-    assert np.array_equal(np.frombuffer(msg.data, np.uint8).reshape(720, 1280, 3), img)
-    assert elapsed < 0.05  # a list would take ~60 ms; one buffer copy is well under a millisecond
+@pytest.mark.parametrize(('h', 'w', 'frame_id'), [(720, 1280, 'camera'), (17, 63, 'cam'), (5, 7, '')])
+def test_image_cdr_is_what_rclpy_serializes(h, w, frame_id):
+    img = np.random.default_rng(w).integers(0, 255, (h, w, 3), dtype=np.uint8)
+    data = image_cdr(img, 1_500_000_123, frame_id)
+    msg = Image(height=h, width=w, encoding='bgr8', is_bigendian=0, step=3 * w, data=img.tobytes())
+    msg.header.stamp.sec, msg.header.stamp.nanosec, msg.header.frame_id = 1, 500_000_123, frame_id
+    ref = serialize_message(msg)  # its alignment padding bytes are not zeroed: compare the fields
+    assert len(data) == len(ref) and data[:4] == ref[:4] and data[-img.size:] == ref[-img.size:]
+    back = deserialize_message(data, Image)
+    assert (back.header.stamp.sec, back.header.stamp.nanosec, back.header.frame_id) == (1, 500_000_123, frame_id)
+    assert (back.height, back.width, back.encoding, back.is_bigendian, back.step) == (h, w, 'bgr8', 0, 3 * w)
+    assert np.array_equal(np.frombuffer(back.data, np.uint8).reshape(h, w, 3), img)
+    # a strided view (bottom-up BMP rows) gives the same bytes as its contiguous copy
+    assert image_cdr(img[::-1], 0, frame_id) == image_cdr(np.ascontiguousarray(img[::-1]), 0, frame_id)
+    with pytest.raises(ValueError, match='bgr8'):
+        image_cdr(img[:, :, 0], 0, frame_id)
 
 
 @pytest.mark.parametrize('w', [64, 63])  # 63: rows padded to 4 bytes
@@ -167,7 +175,7 @@ def test_bmp_fast_path_matches_opencv(w, tmp_path):
     top_down[22:26] = (-17).to_bytes(4, 'little', signed=True)
     assert np.array_equal(bmp_view(bytes(top_down)), img[::-1])
     # the message gets exactly the pixels, from the strided view
-    msg = image_message(decode_image(data, 'x'), 0, 'camera')
+    msg = deserialize_message(image_cdr(decode_image(data, 'x'), 0, 'camera'), Image)
     assert np.array_equal(np.frombuffer(msg.data, np.uint8).reshape(17, w, 3), img)
     # anything else goes to OpenCV (PNG) or is refused
     ok, png = cv2.imencode('.png', img)

@@ -37,15 +37,19 @@ RENDER_AFTER = 0.75
 
 
 def bmp_bytes(image: np.ndarray) -> bytearray:
-    """A 24-bit BMP of a BGR image, written directly: one copy of the pixels (treat it as read-only)."""
+    """A 24-bit top-down BMP of a BGR image, written directly: one copy of the pixels (treat it as read-only).
+
+    Top-down (negative height, as the BMP format allows): the rows are in image order, so a
+    reader gets the pixels as one contiguous block (the camera node publishes them with one copy).
+    """
     h, w = image.shape[:2]
     row = (3 * w + 3) & ~3
     size = 54 + row * h
     buf = bytearray(size)
     struct.pack_into('<2sIHHI', buf, 0, b'BM', size, 0, 0, 54)
-    struct.pack_into('<IiiHHIIiiII', buf, 14, 40, w, h, 1, 24, 0, row * h, 2835, 2835, 0, 0)
+    struct.pack_into('<IiiHHIIiiII', buf, 14, 40, w, -h, 1, 24, 0, row * h, 2835, 2835, 0, 0)
     pixels = np.frombuffer(buf, np.uint8, row * h, 54).reshape(h, row)
-    pixels[:, :3 * w] = image[::-1].reshape(h, 3 * w)  # BMP rows go bottom-up
+    pixels[:, :3 * w] = image.reshape(h, 3 * w)
     return buf
 
 
