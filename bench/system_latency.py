@@ -10,13 +10,16 @@ arrives), and listens for ``--seconds`` to:
 - ``/smart/robot_<id>/motion``: decision time (header.stamp) and arrival;
 - ``/smart/robot_<id>/link``: when the bridge starts playing a command.
 
-A motion command is caused by the newest world the supervisor had when it
-decided, i.e. the newest ``/smart/world`` received here before the command's
-decision stamp (both processes on one clock). Printed: medians and p95 of
-capture → world received, vision time, world → decision, decision → command
-received, capture → command (the target: ≤ 25 ms median, ≤ 50 ms p95), command →
-bridge playing, and frames processed per second with the latency of the first
-and last third of the run (no backlog: they stay equal).
+The supervisor writes one line per walking command decided on a world
+(``--param supervisor:decision_log:=…``: robot, sequence, the world's frame
+number and capture stamp, the decision stamp, which is the command's
+header.stamp set just before ``publish()``). So each command is attributed to
+the very world it was decided on, and the headline is exactly what issue 11
+asks for: **capture stamp → the command being published** (target ≤ 25 ms
+median, ≤ 50 ms p95). Also printed: capture → world received here, vision
+time, capture → command received here, command → bridge playing, the share of
+commands decided on the newest world, and frames processed per second with the
+latency of the first and last third of the run (no backlog: they stay equal).
 
     source scripts/env.sh && python bench/system_latency.py [--seconds 60] [--fps 30]
 """
@@ -90,9 +93,11 @@ def main() -> int:
     robots_file = tmp / 'robots9.yaml'
     robots_file.write_text(yaml.safe_dump(robots))
     ids = [r['id'] for r in robots['robots']]
+    decision_log = tmp / 'decisions.csv'
     cmd = [str(ROOT / 'scripts/run.sh'), '--scenario', args.scenario, '--robots', str(robots_file),
            '--arena-port', str(free_port()), '--gateway-port', str(free_port()),
-           '--dashboard-port', str(free_port()), '--log-dir', str(tmp / 'logs'), '--camera-rate', str(args.fps)]
+           '--dashboard-port', str(free_port()), '--log-dir', str(tmp / 'logs'), '--camera-rate', str(args.fps),
+           '--param', f'supervisor:decision_log:={decision_log}']
     print('starting:', ' '.join(cmd), flush=True)
     run = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
     out_lines: list[str] = []
@@ -219,18 +224,25 @@ def main() -> int:
     rx_times = [x[0] for x in worlds]
     cap_to_world = [x[0] - x[1] for x in w]
     vision = [x[2] for x in w]
-    world_to_decision, decision_to_rx, cap_to_motion, to_bridge = [], [], [], []
-    cap_to_motion_on_world = []  # decided within 5 ms of a world's arrival (likely in reaction to it)
+    # (robot, sequence) -> (world frame, capture stamp, decision stamp), from the supervisor
+    decided_on: dict[tuple[int, int], tuple[int, float, float]] = {}
+    for row in decision_log.read_text().splitlines()[1:]:
+        rid_s, seq_s, _prim, _steps, frame_s, cap_s, dec_s = row.split(',')
+        decided_on[(int(rid_s), int(seq_s))] = (int(frame_s), float(cap_s), float(dec_s))
+    cap_to_published, cap_to_rx, published_to_rx, to_bridge = [], [], [], []
+    on_newest, unattributed = 0, 0
     for rx, decided, rid, seq, _prim in ms:
-        i = bisect.bisect_right(rx_times, decided) - 1
-        if i < 0:
+        src = decided_on.get((rid, seq))
+        if src is None:  # e.g. a free ride (no world): not a reaction to an image
+            unattributed += 1
             continue
-        wrx, cap, _p, _f = worlds[i]
-        world_to_decision.append(decided - wrx)
-        decision_to_rx.append(rx - decided)
-        cap_to_motion.append(rx - cap)
-        if decided - wrx < 0.005:
-            cap_to_motion_on_world.append(rx - cap)
+        frame, cap, dec = src
+        cap_to_published.append(dec - cap)
+        cap_to_rx.append(rx - cap)
+        published_to_rx.append(rx - decided)
+        i = bisect.bisect_right(rx_times, decided) - 1
+        if i >= 0 and worlds[i][3] <= frame:
+            on_newest += 1  # no newer world had reached this process when the command was decided
         if (rid, seq) in link_start:
             to_bridge.append(link_start[(rid, seq)] - decided)
     walked = sorted({x[2] for x in ms})
@@ -250,13 +262,14 @@ def main() -> int:
         print(f'  {label:<34} (median of {len(vals)} per-second medians) {pct(vals, 50):7.2f} ms')
     print(line('capture -> /smart/world received', cap_to_world))
     print(line('  of which vision processing', vision))
-    print(line('world received -> decision', world_to_decision))
-    print(line('decision -> command received', decision_to_rx))
-    print(line('CAPTURE -> MOTION COMMAND', cap_to_motion))
-    print(line('  decided <5 ms after a world', cap_to_motion_on_world))
+    print(line('CAPTURE -> MOTION COMMAND PUBLISHED', cap_to_published))
+    print(line('  capture -> command received here', cap_to_rx))
+    print(line('  published -> received here', published_to_rx))
     print(line('decision -> bridge playing', to_bridge))
+    print(f'  decided on the newest world received here: {on_newest} of {len(cap_to_published)} '
+          f'(the others: a newer world was already on its way to the supervisor)')
     print(f'  walking commands measured: {len(ms)} for {len(walked)} of {len(ids)} robots {walked} '
-          f'({repeats[0]} keep-alive repeats of a sequence not counted)')
+          f'({repeats[0]} keep-alive repeats of a sequence not counted; {unattributed} not decided on a world)')
     print(f'  load average at end: {os.getloadavg()[0]:.2f} {os.getloadavg()[1]:.2f} {os.getloadavg()[2]:.2f}')
     sup = [ln for ln in (tmp / 'logs' / 'supervisor.log').read_text().splitlines() if 'decision latency' in ln]
     if sup:

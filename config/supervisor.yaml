@@ -6,6 +6,7 @@ supervisor:
     nets_dir: ''                    # folder of the task nets (*.pnml); empty = share/smart_control/nets
     timer_period: 0.1               # s between timeout checks
     latency_log_every: 50           # log the decision latency median/p95 every this many decisions (0 = only at exit)
+    decision_log: ''                # CSV file: one line per motion command decided on a world (docs/latency.md); empty = off
     arrival_tolerance: 0.03         # m, the final waypoint is reached within this distance
     waypoint_tolerance: 0.0         # m, intermediate waypoints are passed within this; 0 = max(arrival, step length)
     heading_slack: 0.02             # rad, heading tolerance = turn angle per step / 2 + this

@@ -164,6 +164,14 @@ def build_parts(args: argparse.Namespace) -> tuple[list[Part], dict[str, str]]:
     ]
     info['gateway (legacy 7-byte TCP)'] = f'127.0.0.1:{args.gateway_port}'
     info['dashboard'] = f'http://127.0.0.1:{args.dashboard_port}/'
+    by_name = {part.name: part for part in parts if '--ros-args' in part.argv}
+    for override in args.param:
+        node, _, assignment = override.partition(':')
+        name, sep, _value = assignment.partition(':=')
+        if node not in by_name or not sep or not re.fullmatch(r'[A-Za-z_][A-Za-z0-9_.]*', name):
+            raise RunError(f'--param {override!r}: expected NODE:NAME:=VALUE with NODE one of '
+                           f'{" ".join(by_name)}')
+        by_name[node].argv += ['-p', assignment]  # after the node's own -p: this one wins
     return parts, info
 
 
@@ -292,6 +300,9 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     p.add_argument('--log-dir', default=None, help='folder for the logs (default log/run/<time>)')
     p.add_argument('--startup-timeout', type=float, default=60.0)
     p.add_argument('--exit-when-ready', action='store_true', help='stop everything once the graph is up (a check)')
+    p.add_argument('--param', action='append', default=[], metavar='NODE:NAME:=VALUE',
+                   help='override one ROS parameter of one node for this run, e.g. '
+                        'supervisor:decision_log:=/tmp/decisions.csv (repeatable)')
     args = p.parse_args(argv)
     if args.robots is None:
         robots = None

@@ -46,7 +46,10 @@ NODE_PARAMS: dict[str, tuple[object, str]] = {
     'nets_dir': ('', 'folder of the task nets (*.pnml); empty = share/smart_control/nets'),
     'timer_period': (0.1, 's between timeout checks'),
     'latency_log_every': (50, 'log the decision latency median/p95 every this many decisions (0 = only at exit)'),
+    'decision_log': ('', 'CSV file to append a line to per motion command decided on a world (robot, sequence, '
+                         'primitive, steps, world frame, its capture stamp, the decision stamp); empty = off'),
 }
+DECISION_LOG_HEADER = 'robot_id,sequence,primitive,steps,world_frame,capture_stamp,decision_stamp\n'
 CONFIG_DOC: dict[str, str] = {
     'arrival_tolerance': 'm, the final waypoint is reached within this distance',
     'waypoint_tolerance': 'm, intermediate waypoints are passed within this; 0 = max(arrival, step length)',
@@ -161,6 +164,15 @@ class SupervisorNode(Node):
         robots = specs_from_robots_config(load_robots(robots_file))
         nets = load_nets(values['nets_dir'] or default_nets_dir())
         self._latency_every = int(values['latency_log_every'])
+        self._decision_log = None
+        if values['decision_log']:
+            path = Path(values['decision_log'])
+            try:
+                self._decision_log = open(path, 'a', buffering=1, encoding='utf-8')  # noqa: SIM115 - closed in shutdown
+            except OSError as err:
+                raise SupervisorError(f'decision_log {path}: cannot open: {err.strerror}') from err
+            if self._decision_log.tell() == 0:
+                self._decision_log.write(DECISION_LOG_HEADER)
         self._reentrant = ReentrantCallbackGroup()
 
         motion_qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
@@ -214,13 +226,17 @@ class SupervisorNode(Node):
         if pub is None:  # never for a robot outside the robots YAML
             return
         msg = MotionCommand()
-        msg.header.stamp = self.get_clock().now().to_msg()
+        decided = self.get_clock().now()
+        msg.header.stamp = decided.to_msg()
         msg.header.frame_id = ''
         msg.robot_id = m.robot_id
         msg.primitive = int(m.primitive)
         msg.steps = int(m.steps)
         msg.sequence = int(m.sequence)
         pub.publish(msg)
+        if self._decision_log is not None and m.world_stamp:
+            self._decision_log.write(f'{m.robot_id},{m.sequence},{int(m.primitive)},{m.steps},{m.world_frame},'
+                                     f'{m.world_stamp:.6f},{decided.nanoseconds * 1e-9:.6f}\n')
         if m.world_received:
             n = len(self.sup.latencies) + 1
             if self._latency_every and n % self._latency_every == 0:
@@ -358,6 +374,9 @@ class SupervisorNode(Node):
         """Stop every robot and end the cases (called before the node is destroyed)."""
         self._log_latency()
         self.sup.shutdown()
+        if self._decision_log is not None:
+            self._decision_log.close()
+            self._decision_log = None
 
 
 def main(args: list[str] | None = None) -> int:

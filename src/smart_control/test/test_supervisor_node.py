@@ -12,6 +12,7 @@ import pytest
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
+from smart_control.supervisor.exceptions import SupervisorError
 from smart_control.supervisor.model import Pose, Primitive
 from smart_control.supervisor.walking import GaitParams, apply_step
 from smart_control.supervisor_node import SupervisorNode
@@ -168,6 +169,35 @@ def test_move_to_walks_the_robot_and_publishes_path_tasks_and_latency(ros):
     n, med, p95 = node.sup.latency_stats()
     assert n == len(motions) and 0 <= med <= p95 < 0.5
     assert fake.last_task(resp.task_id).places == ['o']
+
+
+def test_decision_log_has_a_line_per_command_decided_on_a_world(ros, tmp_path):
+    log = tmp_path / 'decisions.csv'
+    node, fake = _start(ros, decision_log=str(log))
+    resp = fake.call('move_to', robot_id=1, x=0.8, y=0.7)
+    assert resp.accepted, resp.message
+    ros.spin_until(lambda: (t := fake.last_task(resp.task_id)) is not None and t.state == TaskState.DONE, 30,
+                   'arrival')
+    node.shutdown()
+    lines = log.read_text().splitlines()
+    assert lines[0] == 'robot_id,sequence,primitive,steps,world_frame,capture_stamp,decision_stamp'
+    rows = [line.split(',') for line in lines[1:]]
+    walking = [m for m in fake.moves[1] if m.primitive != MotionCommand.STOP]
+    assert [(int(r[0]), int(r[1]), int(r[2]), int(r[3])) for r in rows] == [
+        (1, m.sequence, m.primitive, m.steps) for m in walking]
+    for r, m in zip(rows, walking, strict=True):
+        decided = m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
+        assert float(r[6]) == pytest.approx(decided, abs=2e-6)  # the command's own stamp
+        assert 0 < int(r[4]) <= fake.frame and 0 <= decided - float(r[5]) < 1.0
+
+
+def test_a_decision_log_that_cannot_be_opened_is_a_clear_error(ros, tmp_path):
+    bad = tmp_path / 'no such folder' / 'decisions.csv'
+    with pytest.raises(SupervisorError, match=f'decision_log {bad}: cannot open: No such file'):
+        SupervisorNode(context=ros.context, parameter_overrides=[
+            Parameter('robots_file', value=str(ROOT / 'config' / 'robots.yaml')),
+            Parameter('arena_file', value=str(ROOT / 'config' / 'arena.yaml')),
+            Parameter('decision_log', value=str(bad))])
 
 
 def test_refusals_are_immediate_and_name_the_reason(ros):

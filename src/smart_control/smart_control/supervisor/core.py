@@ -161,8 +161,8 @@ class Supervisor:
             return 0
         self._sequence[robot_id] += 1
         seq = self._sequence[robot_id]
-        m = Motion(robot_id, Primitive(primitive), int(steps), seq,
-                   world.stamp if world else 0.0, world.received if world else 0.0)
+        m = Motion(robot_id, Primitive(primitive), int(steps), seq, world.stamp if world else 0.0,
+                   world.received if world else 0.0, world.frame_number if world else 0)
         self.ports.publish_motion(m)
         if world is not None and world.received:
             self.latencies.append(self.mono() - world.received)

@@ -111,6 +111,7 @@ class Motion:
     sequence: int
     world_stamp: float = 0.0  # capture stamp of the world this decision was taken on (0 = none)
     world_received: float = 0.0  # monotonic receive time of that world (for decision latency)
+    world_frame: int = 0  # frame number of that world
 
 
 @dataclass(frozen=True)
