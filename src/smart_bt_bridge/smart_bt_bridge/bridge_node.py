@@ -20,6 +20,7 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 import rclpy
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -141,9 +142,14 @@ class BridgeNode(Node):
                 robot.id, robot.serial_url, robot.baud, robot.protocol, poses,
                 at_script=robot.at_script, options=self.config.link_options(),
                 on_change=self._link_changed, log=self._link_log)
-            self._link_pubs[robot.id] = self.create_publisher(RobotLink, f'/smart/robot_{robot.id}/link', LINK_QOS)
+            # No QoS-event handlers on the 2 x 9 per-robot topics: each would be two more waitables
+            # the executor rebuilds its wait set with on every wake-up (see supervisor_node.py).
+            self._link_pubs[robot.id] = self.create_publisher(
+                RobotLink, f'/smart/robot_{robot.id}/link', LINK_QOS,
+                event_callbacks=PublisherEventCallbacks(use_default_callbacks=False))
             self.create_subscription(MotionCommand, f'/smart/robot_{robot.id}/motion',
-                                     lambda msg, rid=robot.id: self.motion_callback(rid, msg), MOTION_QOS)
+                                     lambda msg, rid=robot.id: self.motion_callback(rid, msg), MOTION_QOS,
+                                     event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_timer(self.config.diagnostics_period, self.diagnostics_callback)
         for rid, link in self.links.items():

@@ -22,6 +22,7 @@ from nav_msgs.msg import OccupancyGrid
 from nav_msgs.msg import Path as PathMsg
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType, SetParametersResult
 import rclpy
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.exceptions import ParameterUninitializedException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -221,9 +222,13 @@ class DashboardNode(Node):
         self.create_subscription(TaskState, '/smart/tasks', self._task_callback, 10)
         self.create_subscription(DiagnosticArray, '/diagnostics', self._diagnostics_callback, 10)
         for r in self.robots:
+            # No QoS-event handlers on the per-robot topics (waitables rebuilt on every wake-up,
+            # see supervisor_node.py).
             self.create_subscription(PathMsg, f'/smart/robot_{r.id}/path',
-                                     lambda msg, rid=r.id: self._path_callback(rid, msg), latched)
-            self.create_subscription(RobotLink, f'/smart/robot_{r.id}/link', self._link_callback, latched)
+                                     lambda msg, rid=r.id: self._path_callback(rid, msg), latched,
+                                     event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
+            self.create_subscription(RobotLink, f'/smart/robot_{r.id}/link', self._link_callback, latched,
+                                     event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
         self._image_qos = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
                                      reliability=ReliabilityPolicy.BEST_EFFORT,
                                      durability=DurabilityPolicy.VOLATILE)

@@ -13,6 +13,7 @@ from nav_msgs.msg import Path as PathMsg
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 import rclpy
 from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -38,6 +39,20 @@ from smart_msgs.msg import MotionCommand, RobotLink, TaskState, WorldState
 from smart_msgs.srv import FreeRide, MoveTo, PlanPath, RunTask, Stop
 
 FRAME = 'arena'
+
+# Per-robot topics (9 of each) get no QoS-event handlers: rclpy's default ones (a log line on
+# incompatible QoS) are two waitables per publisher or subscription that the executor rebuilds
+# its wait set with on every wake-up (supervisor: 60 waitables, spin_once 0.41 -> 0.18 ms).
+# DESIGN.md fixes these topics' QoS; a tool that subscribes with an incompatible one (ros2 topic
+# echo) still logs the mismatch with its own default handler.
+
+
+def _quiet_pub() -> PublisherEventCallbacks:
+    return PublisherEventCallbacks(use_default_callbacks=False)
+
+
+def _quiet_sub() -> SubscriptionEventCallbacks:
+    return SubscriptionEventCallbacks(use_default_callbacks=False)
 
 #: Node-only parameters (the rest are the fields of SupervisorConfig).
 NODE_PARAMS: dict[str, tuple[object, str]] = {
@@ -178,9 +193,12 @@ class SupervisorNode(Node):
         motion_qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self._motion_pubs = {rid: self.create_publisher(MotionCommand, f'/smart/robot_{rid}/motion', motion_qos)
+        self._motion_pubs = {rid: self.create_publisher(MotionCommand, f'/smart/robot_{rid}/motion', motion_qos,
+                                                        event_callbacks=_quiet_pub())
                              for rid in robots}
-        self._path_pubs = {rid: self.create_publisher(PathMsg, f'/smart/robot_{rid}/path', latched) for rid in robots}
+        self._path_pubs = {rid: self.create_publisher(PathMsg, f'/smart/robot_{rid}/path', latched,
+                                                      event_callbacks=_quiet_pub())
+                           for rid in robots}
         self._task_pub = self.create_publisher(TaskState, '/smart/tasks', QoSProfile(
             depth=10, reliability=ReliabilityPolicy.RELIABLE))
         self._plan_client = self.create_client(PlanPath, '/smart/plan_path', callback_group=self._reentrant)
@@ -192,7 +210,8 @@ class SupervisorNode(Node):
         self.create_subscription(WorldState, '/smart/world', self._world_callback,
                                  QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE))
         for rid in robots:
-            self.create_subscription(RobotLink, f'/smart/robot_{rid}/link', self._link_callback, latched)
+            self.create_subscription(RobotLink, f'/smart/robot_{rid}/link', self._link_callback, latched,
+                                     event_callbacks=_quiet_sub())
         self.create_service(MoveTo, '/smart/move_to', self._move_to_callback, callback_group=self._reentrant)
         self.create_service(Stop, '/smart/stop', self._stop_callback)
         self.create_service(FreeRide, '/smart/free_ride', self._free_ride_callback)
