@@ -73,6 +73,24 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+# The two robot kinds of the shipped robots YAML, each with the protocol it uses there.
+ROBOT_KINDS = {'robot4l': 'pololu', 'robot3l': 'mini_ssc'}
+
+
+def write_robots(path: Path, ports: Sequence[int] | None = None,
+                 kinds: Sequence[str] = ('robot4l', 'robot3l')) -> Path:
+    """Write a robots YAML at ``path``: robot ``i`` (from 1) of ``kinds[i-1]``, marker ``i``, 9600 baud,
+    its serial link on ``socket://127.0.0.1:<ports[i-1]>`` (default: a free port each)."""
+    if ports is None:
+        ports = [free_port() for _ in kinds]
+    lines = ['robots:']
+    for rid, (kind, port) in enumerate(zip(kinds, ports, strict=True), start=1):
+        lines.append(f'  - {{id: {rid}, kind: {kind}, marker_id: {rid}, serial_url: "socket://127.0.0.1:{port}", '
+                     f'baud: 9600, protocol: {ROBOT_KINDS[kind]}}}')
+    path.write_text('\n'.join(lines) + '\n')
+    return path
+
+
 @dataclass
 class ManagedProcess:
     """One started executable, its log file and a reader thread that keeps its output."""
@@ -260,3 +278,22 @@ class ProcessGraph:
         for proc in self.history:
             parts.append(f'----- {proc.name} ({" ".join(proc.argv)}) -----\n{proc.output()}')
         return '\n'.join(parts)
+
+
+def start_pipeline(graph: ProcessGraph, robots: Path, camera_url: str, calibration_file: Path,
+                   supervisor_args: Sequence[str] = ()) -> None:
+    """Start vision, camera (15 fps from ``camera_url``), planner, bt_bridge and supervisor with the
+    shipped parameter files and ``robots``, each waited for; ``supervisor_args``: more ``-p`` for it."""
+    cfg = REPO_ROOT / 'config'
+    graph.start('vision', ['vision', '--ros-args', '--params-file', str(cfg / 'vision.yaml'),
+                           '-p', f'robots_file:={robots}', '-p', f'calibration_file:={calibration_file}'],
+                topics=['/smart/world'])
+    graph.start('camera', ['camera', '--ros-args', '-p', f'source:={camera_url}', '-p', 'rate:=15.0'],
+                topics=['/smart/camera/image_raw'])
+    graph.start('planner', ['planner', '--ros-args', '--params-file', str(cfg / 'planner.yaml'),
+                            '-p', f'robots_file:={robots}'], services=['/smart/plan_path'])
+    graph.start('bt_bridge', ['bt_bridge', '--ros-args', '--params-file', str(cfg / 'bt_bridge.yaml'),
+                              '-p', f'robots_file:={robots}'], topics=['/smart/robot_1/link'])
+    graph.start('supervisor', ['supervisor', '--ros-args', '--params-file', str(cfg / 'supervisor.yaml'),
+                               '-p', f'robots_file:={robots}', *supervisor_args],
+                services=['/smart/move_to', '/smart/stop', '/smart/run_task'], topics=['/smart/tasks'])

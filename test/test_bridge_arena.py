@@ -10,7 +10,7 @@ import time
 import urllib.request
 
 import pytest
-from smart_harness import free_port
+from smart_harness import free_port, write_robots
 
 from smart_bt_bridge.robot_config import load_description
 
@@ -31,13 +31,7 @@ def test_robots_walk_from_bridge_bytes_and_a_link_fault_heals(graph, ros, tmp_pa
     from smart_msgs.msg import MotionCommand, RobotLink
 
     ports = [free_port(), free_port()]
-    robots = tmp_path / 'robots.yaml'
-    robots.write_text(
-        'robots:\n'
-        f'  - {{id: 1, kind: robot4l, marker_id: 1, serial_url: "socket://127.0.0.1:{ports[0]}", baud: 9600, '
-        'protocol: pololu}\n'
-        f'  - {{id: 2, kind: robot3l, marker_id: 2, serial_url: "socket://127.0.0.1:{ports[1]}", baud: 9600, '
-        'protocol: mini_ssc}\n')
+    robots = write_robots(tmp_path / 'robots.yaml', ports)
     arena = graph.start('arena', ['arena', '--scenario', 'empty', '--robots', str(robots), '--http-port', '0'],
                         ready_output=r'^arena ready$')
     base = re.search(r'^camera: (http://127\.0\.0\.1:\d+)/snapshot\.bmp$', arena.output(), re.M).group(1)

@@ -25,7 +25,7 @@ import urllib.request
 
 import numpy as np
 import pytest
-from smart_harness import ARTIFACTS, REPO_ROOT, free_port, wait_until
+from smart_harness import ARTIFACTS, REPO_ROOT, free_port, start_pipeline, wait_until, write_robots
 
 CHROMIUM = os.environ.get('SMART_CHROMIUM', '/usr/bin/chromium')
 CHROMIUM_ARGS = [
@@ -351,31 +351,14 @@ def test_whole_graph_click_walks_the_robot_and_stop_all_stops(graph, ros, browse
     """arena → camera → vision → planner → supervisor → bt_bridge → arena, and the dashboard on top."""
     SHOTS.mkdir(parents=True, exist_ok=True)
     cfg = REPO_ROOT / 'config'
-    robots = tmp_path / 'robots.yaml'
-    robots.write_text(
-        'robots:\n'
-        f'  - {{id: 1, kind: robot4l, marker_id: 1, serial_url: "socket://127.0.0.1:{free_port()}", baud: 9600, '
-        'protocol: pololu}\n'
-        f'  - {{id: 2, kind: robot3l, marker_id: 2, serial_url: "socket://127.0.0.1:{free_port()}", baud: 9600, '
-        'protocol: mini_ssc}\n')
+    robots = write_robots(tmp_path / 'robots.yaml')
     arena = graph.start('arena', ['arena', '--scenario', 'empty', '--robots', str(robots), '--http-port', '0'],
                         ready_output='arena ready')
     base = arena.wait_for_output(r'camera: (http://\S+)').group(1).rsplit('/', 1)[0]
     camera_url = f'{base}/snapshot.bmp'
     http_json(f'{base}/place', {'robot': 1, 'x': 0.60, 'y': 0.45, 'theta': 0.0})
     http_json(f'{base}/place', {'robot': 2, 'x': 0.60, 'y': 1.05, 'theta': 0.0})
-    graph.start('vision', ['vision', '--ros-args', '--params-file', str(cfg / 'vision.yaml'),
-                           '-p', f'robots_file:={robots}', '-p', f'calibration_file:={tmp_path / "cal.yaml"}'],
-                topics=['/smart/world'])
-    graph.start('camera', ['camera', '--ros-args', '-p', f'source:={camera_url}', '-p', 'rate:=15.0'],
-                topics=['/smart/camera/image_raw'])
-    graph.start('planner', ['planner', '--ros-args', '--params-file', str(cfg / 'planner.yaml'),
-                            '-p', f'robots_file:={robots}'], services=['/smart/plan_path'])
-    graph.start('bt_bridge', ['bt_bridge', '--ros-args', '--params-file', str(cfg / 'bt_bridge.yaml'),
-                              '-p', f'robots_file:={robots}'], topics=['/smart/robot_1/link'])
-    graph.start('supervisor', ['supervisor', '--ros-args', '--params-file', str(cfg / 'supervisor.yaml'),
-                               '-p', f'robots_file:={robots}'],
-                services=['/smart/move_to', '/smart/stop'], topics=['/smart/tasks'])
+    start_pipeline(graph, robots, camera_url, tmp_path / 'cal.yaml')
     dash = graph.start('dashboard', ['dashboard', '--ros-args', '--params-file', str(cfg / 'dashboard.yaml'),
                                      '-p', 'port:=0', '-p', f'robots_file:={robots}'],
                        ready_output=r'dashboard at http://')

@@ -10,24 +10,14 @@ import urllib.request
 import cv2
 import numpy as np
 import pytest
-from smart_harness import free_port, wait_until
+from smart_harness import free_port, wait_until, write_robots
 
 pytestmark = pytest.mark.graph
 
 
-def write_robots(tmp_path, ports):
-    lines = ['robots:']
-    for rid, (kind, proto) in enumerate((('robot4l', 'pololu'), ('robot3l', 'mini_ssc')), start=1):
-        lines.append(f'  - {{id: {rid}, kind: {kind}, marker_id: {rid}, '
-                     f'serial_url: "socket://127.0.0.1:{ports[rid - 1]}", baud: 9600, protocol: {proto}}}')
-    p = tmp_path / 'robots.yaml'
-    p.write_text('\n'.join(lines) + '\n')
-    return p
-
-
 def test_arena_prints_its_urls_serves_and_stops_cleanly(graph, tmp_path):
     ports = [free_port(), 0]  # a fixed port as the bridge's YAML would have, and "any"
-    robots = write_robots(tmp_path, ports)
+    robots = write_robots(tmp_path / 'robots.yaml', ports)
     proc = graph.start('arena', ['arena', '--scenario', 'example2', '--robots', str(robots), '--http-port', '0',
                                  '--time-scale', '2'], ready_output=r'^arena ready$')
     out = proc.output()
@@ -62,7 +52,7 @@ def test_arena_prints_its_urls_serves_and_stops_cleanly(graph, tmp_path):
 
 
 def test_arena_fails_clearly_on_a_bad_scenario(graph, tmp_path):
-    robots = write_robots(tmp_path, [0, 0])
+    robots = write_robots(tmp_path / 'robots.yaml', [0, 0])
     proc = graph.start('arena', ['arena', '--scenario', 'no_such_place', '--robots', str(robots),
                                  '--http-port', '0'])
     wait_until(lambda: not proc.alive, 20.0, 'arena to exit')

@@ -20,7 +20,7 @@ from types import SimpleNamespace
 
 import pytest
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from smart_harness import free_port, http_json
+from smart_harness import http_json, start_pipeline, write_robots
 
 from smart_msgs.msg import TaskState, WorldState
 from smart_msgs.srv import MoveTo, PlanPath, RunTask
@@ -155,30 +155,12 @@ class Graph:
 
 
 def start_graph(graph, ros, tmp_path: Path, scenario: str) -> Graph:
-    robots = tmp_path / 'robots.yaml'
-    robots.write_text(
-        'robots:\n'
-        f'  - {{id: 1, kind: robot4l, marker_id: 1, serial_url: "socket://127.0.0.1:{free_port()}", baud: 9600, '
-        'protocol: pololu}\n'
-        f'  - {{id: 2, kind: robot3l, marker_id: 2, serial_url: "socket://127.0.0.1:{free_port()}", baud: 9600, '
-        'protocol: mini_ssc}\n'
-    )
+    robots = write_robots(tmp_path / 'robots.yaml')
     arena = graph.start('arena', ['arena', '--scenario', scenario, '--robots', str(robots), '--http-port', '0'],
                         ready_output='arena ready')
     camera_url = arena.wait_for_output(r'camera: (http://\S+)').group(1)
     base = camera_url.rsplit('/', 1)[0]
-    graph.start('vision', ['vision', '--ros-args', '--params-file', str(ROOT / 'config' / 'vision.yaml'),
-                           '-p', f'robots_file:={robots}', '-p', f'calibration_file:={tmp_path / "cal.yaml"}'],
-                topics=['/smart/world'])
-    graph.start('camera', ['camera', '--ros-args', '-p', f'source:={camera_url}', '-p', 'rate:=15.0'],
-                topics=['/smart/camera/image_raw'])
-    graph.start('planner', ['planner', '--ros-args', '--params-file', str(ROOT / 'config' / 'planner.yaml'),
-                            '-p', f'robots_file:={robots}'], services=['/smart/plan_path'])
-    graph.start('bt_bridge', ['bt_bridge', '--ros-args', '--params-file', str(ROOT / 'config' / 'bt_bridge.yaml'),
-                              '-p', f'robots_file:={robots}'], topics=['/smart/robot_1/link'])
-    graph.start('supervisor', ['supervisor', '--ros-args', '--params-file', str(ROOT / 'config' / 'supervisor.yaml'),
-                               '-p', f'robots_file:={robots}', '-p', 'latency_log_every:=10'],
-                services=['/smart/move_to', '/smart/run_task'], topics=['/smart/tasks'])
+    start_pipeline(graph, robots, camera_url, tmp_path / 'cal.yaml', supervisor_args=['-p', 'latency_log_every:=10'])
     g = Graph(graph, ros, base)
     g.warm_up_planner()
     return g

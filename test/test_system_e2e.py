@@ -21,7 +21,7 @@ import subprocess
 import time
 
 import pytest
-from smart_harness import free_port, http_json, wait_until
+from smart_harness import free_port, http_json, wait_until, write_robots
 
 pytestmark = pytest.mark.graph
 ROOT = Path(__file__).resolve().parent.parent
@@ -34,14 +34,7 @@ class System:
 
     def __init__(self, graph, tmp_path: Path, scenario: str) -> None:
         self.graph = graph
-        self.robots_file = tmp_path / 'robots.yaml'
-        self.robots_file.write_text(
-            'robots:\n'
-            f'  - {{id: 1, kind: robot4l, marker_id: 1, serial_url: "socket://127.0.0.1:{free_port()}", '
-            'baud: 9600, protocol: pololu}\n'
-            f'  - {{id: 2, kind: robot3l, marker_id: 2, serial_url: "socket://127.0.0.1:{free_port()}", '
-            'baud: 9600, protocol: mini_ssc}\n'
-        )
+        self.robots_file = write_robots(tmp_path / 'robots.yaml')
         self.arena_port, self.gateway_port, self.dashboard_port = free_port(), free_port(), free_port()
         self.log_dir = tmp_path / 'run-logs'
         self.proc = graph.start(

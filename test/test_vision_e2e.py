@@ -9,7 +9,7 @@ import urllib.request
 
 import pytest
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from smart_harness import free_port, wait_until
+from smart_harness import wait_until, write_robots
 from std_srvs.srv import Trigger
 
 from smart_msgs.msg import WorldState
@@ -30,14 +30,7 @@ def angle_diff(a: float, b: float) -> float:
 
 
 def test_world_matches_ground_truth(graph, ros, tmp_path: Path):
-    robots = tmp_path / 'robots.yaml'
-    robots.write_text(
-        'robots:\n'
-        f'  - {{id: 1, kind: robot4l, marker_id: 1, serial_url: "socket://127.0.0.1:{free_port()}", baud: 9600, '
-        'protocol: pololu}\n'
-        f'  - {{id: 2, kind: robot3l, marker_id: 2, serial_url: "socket://127.0.0.1:{free_port()}", baud: 9600, '
-        'protocol: mini_ssc}\n'
-    )
+    robots = write_robots(tmp_path / 'robots.yaml')
     arena = graph.start('arena', ['arena', '--scenario', 'example1', '--robots', str(robots), '--http-port', '0',
                                   '--noise', '3', '--blur', '0.7', '--lighting', '0.3'],
                         ready_output='arena ready')

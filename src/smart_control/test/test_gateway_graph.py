@@ -11,7 +11,7 @@ from pathlib import Path
 import socket
 
 import pytest
-from smart_harness import free_port, wait_until
+from smart_harness import free_port, start_pipeline, wait_until, write_robots
 
 from smart_control.legacy.codec import encode_request
 
@@ -54,29 +54,14 @@ def test_legacy_move_to_on_the_simulated_arena_ends_with_done(graph, tmp_path):
     import time
     import urllib.request
 
-    robots = tmp_path / 'robots.yaml'
-    robots.write_text(
-        'robots:\n'
-        f'  - {{id: 1, kind: robot4l, marker_id: 1, serial_url: "socket://127.0.0.1:{free_port()}", baud: 9600, '
-        'protocol: pololu}\n'
-    )
+    robots = write_robots(tmp_path / 'robots.yaml', kinds=['robot4l'])
     arena = graph.start('arena', ['arena', '--scenario', 'empty', '--robots', str(robots), '--http-port', '0'],
                         ready_output='arena ready')
     base = arena.wait_for_output(r'camera: (http://\S+)').group(1).rsplit('/', 1)[0]
     body = json.dumps({'robot': 1, 'x': 0.50, 'y': 0.50, 'theta': 0.0}).encode()
     urllib.request.urlopen(urllib.request.Request(f'{base}/place', data=body,
                                                   headers={'Content-Type': 'application/json'}), timeout=5).read()
-    graph.start('vision', ['vision', '--ros-args', '--params-file', str(ROOT / 'config' / 'vision.yaml'),
-                           '-p', f'robots_file:={robots}', '-p', f'calibration_file:={tmp_path / "cal.yaml"}'],
-                topics=['/smart/world'])
-    graph.start('camera', ['camera', '--ros-args', '-p', f'source:={base}/snapshot.bmp', '-p', 'rate:=15.0'],
-                topics=['/smart/camera/image_raw'])
-    graph.start('planner', ['planner', '--ros-args', '--params-file', str(ROOT / 'config' / 'planner.yaml'),
-                            '-p', f'robots_file:={robots}'], services=['/smart/plan_path'])
-    graph.start('bt_bridge', ['bt_bridge', '--ros-args', '--params-file', str(ROOT / 'config' / 'bt_bridge.yaml'),
-                              '-p', f'robots_file:={robots}'], topics=['/smart/robot_1/link'])
-    graph.start('supervisor', ['supervisor', '--ros-args', '--params-file', str(ROOT / 'config' / 'supervisor.yaml'),
-                               '-p', f'robots_file:={robots}'], services=['/smart/move_to'])
+    start_pipeline(graph, robots, f'{base}/snapshot.bmp', tmp_path / 'cal.yaml')
     port = free_port()
     graph.start('gateway', ['gateway', '--ros-args', '-p', f'port:={port}', '-p', f'robots_file:={robots}'],
                 ready_output='legacy gateway listening on')
