@@ -19,6 +19,7 @@ import argparse
 import os
 from pathlib import Path
 import random
+import signal
 import statistics
 import subprocess
 import sys
@@ -127,6 +128,19 @@ def bench_pose_rate(seconds: float) -> None:
         print(f'{protocol:<10}{bpp:>8}{theory:>10.1f}{measured:>12.1f}{measured / theory:>8.2f}')
 
 
+def stop_bridge(proc: subprocess.Popen, node, ctx) -> None:
+    """End the bench's ROS node and context, then the bt_bridge process (SIGINT, SIGKILL after 10 s)."""
+    import rclpy
+
+    node.destroy_node()
+    rclpy.try_shutdown(context=ctx)
+    proc.send_signal(signal.SIGINT)
+    try:
+        proc.wait(10)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+
+
 def bench_stop_latency(trials: int) -> None:
     print(f'\n== 3. stop latency: STOP published -> first stop-pose byte at the endpoint ({trials} trials, '
           'bt_bridge process, robot4l Pololu mode)')
@@ -188,13 +202,7 @@ def bench_stop_latency(trials: int) -> None:
             lat.append(ep.arrival_of(off) - t_pub)
             after.append(off - n_before)
     finally:
-        node.destroy_node()
-        rclpy.try_shutdown(context=ctx)
-        proc.send_signal(2)
-        try:
-            proc.wait(10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
+        stop_bridge(proc, node, ctx)
         ep.close()
     ms = [v * 1000 for v in lat]
     print(f'latency ms: median {statistics.median(ms):.1f}, p95 {pct(ms, 0.95):.1f}, max {max(ms):.1f} '
@@ -241,13 +249,7 @@ def bench_cpu_nine() -> None:
         time.sleep(5.0)
         walking = (cpu() - c0) / (time.monotonic() - t0)
     finally:
-        node.destroy_node()
-        rclpy.try_shutdown(context=ctx)
-        proc.send_signal(2)
-        try:
-            proc.wait(10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
+        stop_bridge(proc, node, ctx)
         for e in eps.values():
             e.close()
     print(f'CPU of one core: walking {walking * 100:.1f} %, idle {idle * 100:.1f} %')
