@@ -114,6 +114,32 @@ class Graph:
             pause = time.monotonic() + 0.5
             self.ros.spin_until(lambda pause=pause: time.monotonic() > pause, 2, 'a short pause')
 
+    def warm_up_supervisor(self, timeout: float = 30.0) -> None:
+        """Repeat a request the supervisor refuses (unknown robot, unknown task) until its reply arrives.
+
+        Right after the supervisor starts, Fast DDS can drop a reply whose reader it has not
+        matched yet ("failed to send response (timeout)" in its log): the call never completes.
+        A refusal has no effect, so repeating it until one comes back is safe; the test's own
+        requests then find the reply path matched.
+        """
+        move = MoveTo.Request()
+        move.robot_id = 0
+        task = RunTask.Request()
+        task.name = '(none)'
+        for client, req, what in ((self.move_client, move, 'move_to'), (self.task_client, task, 'run_task')):
+            deadline = time.monotonic() + timeout
+            self.ros.spin_until(client.service_is_ready, timeout, f'{what} service')
+            while True:
+                fut = client.call_async(req)
+                try:
+                    resp = self.ros.spin_until(fut.done, 2.0, f'{what} reply') and fut.result()
+                except AssertionError:
+                    client.remove_pending_request(fut)
+                    assert time.monotonic() < deadline, f'{what}: no reply within {timeout:.0f} s'
+                    continue
+                assert not resp.accepted and 'unknown' in resp.message, resp.message
+                break
+
     def last(self, task_id: str) -> TaskState | None:
         states = [t for t in self.tasks if t.task_id == task_id]
         return states[-1] if states else None
@@ -163,6 +189,7 @@ def start_graph(graph, ros, tmp_path: Path, scenario: str) -> Graph:
     start_pipeline(graph, robots, camera_url, tmp_path / 'cal.yaml', supervisor_args=['-p', 'latency_log_every:=10'])
     g = Graph(graph, ros, base)
     g.warm_up_planner()
+    g.warm_up_supervisor()
     return g
 
 
