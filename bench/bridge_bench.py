@@ -29,15 +29,16 @@ import time
 import yaml
 
 ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / 'src' / 'smart_common'))
 sys.path.insert(0, str(ROOT / 'src' / 'smart_bt_bridge'))
 sys.path.insert(0, str(ROOT / 'src' / 'smart_bt_bridge' / 'test'))
 
 from fake_endpoint import FakeEndpoint  # noqa: E402
 
-from smart_bt_bridge import protocols  # noqa: E402
 from smart_bt_bridge.link import LinkOptions, Motion, SerialLink  # noqa: E402
-from smart_bt_bridge.moves import ServoPose, load_moves_for, to_servo_poses  # noqa: E402
-from smart_bt_bridge.robot_config import RobotConfig, load_description  # noqa: E402
+from smart_common import protocols  # noqa: E402
+from smart_common.moves import ServoPose, load_moves_for, to_servo_poses  # noqa: E402
+from smart_common.robot_config import RobotConfig, load_description  # noqa: E402
 
 
 def robot(kind: str, protocol: str, url: str, rid: int = 1) -> RobotConfig:

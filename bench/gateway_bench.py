@@ -174,8 +174,8 @@ def _world_publisher(stop: threading.Event) -> None:
 
 
 def _decoder_speed() -> float:
-    sys.path.insert(0, str(ROOT / 'src' / 'smart_control'))
-    from smart_control.legacy.codec import FrameDecoder
+    sys.path.insert(0, str(ROOT / 'src' / 'smart_gateway'))
+    from smart_gateway.codec import FrameDecoder
 
     chunk = WHERE_1 * 1000
     decoder = FrameDecoder()

@@ -1,4 +1,4 @@
-"""Benchmark: WF-net soundness, smart_control.petri against PM4Py's check (Woflan), on the same PNML files.
+"""Benchmark: WF-net soundness, smart_petri against PM4Py's check (Woflan), on the same PNML files.
 
 The nets are sound WF-nets made of parallel branches of sequences
 (``parallel_sequences(branches, 9)``: 10**branches + 2 reachable markings),
@@ -27,10 +27,10 @@ import tempfile
 import time
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / 'src' / 'smart_control'))
+sys.path.insert(0, str(ROOT / 'src' / 'smart_petri'))
 
-from smart_control.petri import Marking, check_soundness, load_pnml, save_pnml  # noqa: E402
-from smart_control.petri.examples import parallel_sequences  # noqa: E402
+from smart_petri import Marking, check_soundness, load_pnml, save_pnml  # noqa: E402
+from smart_petri.examples import parallel_sequences  # noqa: E402
 
 PM4PY_CHILD = r'''
 import contextlib, io, json, sys, time

@@ -31,12 +31,12 @@ import threading
 import time
 
 ROOT = Path(__file__).resolve().parent.parent
-for pkg in ('smart_sim', 'smart_bt_bridge'):
+for pkg in ('smart_sim', 'smart_common'):
     sys.path.insert(0, str(ROOT / 'src' / pkg))
 
 import cv2  # noqa: E402
 
-from smart_bt_bridge.robot_config import load_robots  # noqa: E402
+from smart_common.robot_config import load_robots  # noqa: E402
 from smart_sim.drive import MovePlayer, move_bytes  # noqa: E402
 from smart_sim.frames import bmp_bytes  # noqa: E402
 from smart_sim.runtime import SimConfig, Simulator  # noqa: E402
@@ -190,7 +190,7 @@ def bench_cpu(folder: Path, seconds: float) -> None:
     rfile.write_text(text)
     cfg = load_robots(rfile)
     env = dict(os.environ)
-    env['PYTHONPATH'] = os.pathsep.join([str(ROOT / 'src' / 'smart_sim'), str(ROOT / 'src' / 'smart_bt_bridge'),
+    env['PYTHONPATH'] = os.pathsep.join([str(ROOT / 'src' / 'smart_sim'), str(ROOT / 'src' / 'smart_common'),
                                          env.get('PYTHONPATH', '')])
     proc = subprocess.Popen([sys.executable, '-m', 'smart_sim.arena', '--scenario', 'nine', '--robots', str(rfile),
                              '--http-port', '0'], stdout=subprocess.PIPE, text=True, env=env)

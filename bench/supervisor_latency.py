@@ -24,6 +24,8 @@ import time
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / 'src' / 'smart_control'))
+sys.path.insert(0, str(ROOT / 'src' / 'smart_petri'))
+sys.path.insert(0, str(ROOT / 'src' / 'smart_common'))
 
 from smart_control.supervisor.config import RobotSpec, SupervisorConfig  # noqa: E402
 from smart_control.supervisor.core import default_nets_dir, load_nets  # noqa: E402

@@ -32,6 +32,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / 'src' / 'smart_vision'))
+sys.path.insert(0, str(ROOT / 'src' / 'smart_common'))
 sys.path.insert(0, str(ROOT / 'src' / 'smart_bt_bridge'))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 

@@ -2,7 +2,7 @@
 bt_bridge:
   ros__parameters:
     robots_file: ''              # empty = config/robots.yaml of the repository
-    moves_dir: ''                # empty = share/smart_bt_bridge/moves, then the package source tree
+    moves_dir: ''                # empty = share/smart_common/moves, then the package source tree
     watchdog_timeout: 4.0        # s a walking robot may run past its command's expected end (0 = off)
     max_silence: 3.0             # s without a motion command or keep-alive before a walking robot is stopped
                                  # (never within a move's first gait cycle; 0 = off)

@@ -1,4 +1,4 @@
-# Default parameters of the legacy TCP gateway (smart_control `gateway`).
+# Default parameters of the legacy TCP gateway (smart_gateway `gateway`).
 # See docs/gateway.md for the protocol and every parameter.
 gateway:
   ros__parameters:

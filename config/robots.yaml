@@ -1,7 +1,7 @@
 # The robots of the SMART arena, one entry per robot. The same file is read
 # by bt_bridge (serial links), the simulated arena (bodies and endpoints),
 # vision (marker ids), the planner (footprints) and the supervisor.
-# `kind` names a robot description shipped in smart_bt_bridge
+# `kind` names a robot description shipped in smart_common
 # (config/<kind>.yaml: legs, servo channels and calibration, gait).
 # Fields (docs/robot_model.md): id 1-9, kind robot4l|robot3l, marker_id
 # (ArUco DICT_4X4_50, 0-45), serial_url (anything serial.serial_for_url opens:

@@ -155,10 +155,10 @@ def build_parts(args: argparse.Namespace) -> tuple[list[Part], dict[str, str]]:
              services=['/smart/plan_path'], nice=BACKGROUND_NICE),
         Part('supervisor', 'smart_control.supervisor_node', ['supervisor', *node_args('supervisor', common)],
              services=['/smart/move_to', '/smart/stop', '/smart/free_ride', '/smart/run_task']),
-        Part('gateway', 'smart_control.gateway_node',
+        Part('gateway', 'smart_gateway.gateway_node',
              ['gateway', *node_args('gateway', {**common, 'port': str(args.gateway_port)})],
              tcp_port=args.gateway_port, nice=BACKGROUND_NICE),
-        Part('dashboard', 'smart_control.dashboard_node',
+        Part('dashboard', 'smart_dashboard.dashboard_node',
              ['dashboard', *node_args('dashboard', {**common, 'port': str(args.dashboard_port)})],
              tcp_port=args.dashboard_port, nice=BACKGROUND_NICE),
     ]

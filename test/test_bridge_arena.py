@@ -12,7 +12,7 @@ import urllib.request
 import pytest
 from smart_harness import free_port, write_robots
 
-from smart_bt_bridge.robot_config import load_description
+from smart_common.robot_config import load_description
 
 ROOT = Path(__file__).resolve().parent.parent
 pytestmark = pytest.mark.graph

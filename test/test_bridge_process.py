@@ -14,9 +14,9 @@ sys.path.insert(0, str(ROOT / 'src' / 'smart_bt_bridge' / 'test'))
 
 from fake_endpoint import FakeEndpoint  # noqa: E402
 
-from smart_bt_bridge import protocols  # noqa: E402
-from smart_bt_bridge.moves import load_moves_for, to_servo_poses  # noqa: E402
-from smart_bt_bridge.robot_config import load_robots  # noqa: E402
+from smart_common import protocols  # noqa: E402
+from smart_common.moves import load_moves_for, to_servo_poses  # noqa: E402
+from smart_common.robot_config import load_robots  # noqa: E402
 
 pytestmark = pytest.mark.graph
 

@@ -3,12 +3,14 @@
 <package format="3">
   <name>smart_bt_bridge</name>
   <version>0.1.0</version>
-  <description>Robot model (leg kinematics, gait), Pololu servo protocols and the Bluetooth-serial bridge node.</description>
+  <description>The Bluetooth-serial links to the robots' servo controllers and the bt_bridge node.</description>
   <maintainer email="smart@example.com">SMART developers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>smart_msgs</exec_depend>
+  <exec_depend>smart_common</exec_depend>
+  <exec_depend>smart_ros</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>python3-serial</exec_depend>
   <exec_depend>python3-yaml</exec_depend>

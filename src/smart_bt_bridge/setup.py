@@ -20,21 +20,16 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
         (f'share/{PACKAGE}', ['package.xml']),
-        share('config', '*.yaml'),
-        share('moves/robot4l', '*.txt'),
-        share('moves/robot3l', '*.txt'),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
     maintainer='SMART developers',
     maintainer_email='smart@example.com',
-    description='Robot model (leg kinematics, gait), Pololu servo protocols and the Bluetooth-serial bridge node.',
+    description='The Bluetooth-serial links to the robots\' servo controllers and the bt_bridge node.',
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
             'bt_bridge = smart_bt_bridge.bridge_node:main',
-            'smart-leg = smart_bt_bridge.leg_cli:main',
-            'smart-gait = smart_bt_bridge.gait_cli:main',
         ],
     },
 )

@@ -3,7 +3,7 @@
 <package format="3">
   <name>smart_control</name>
   <version>0.1.0</version>
-  <description>Petri-net engine and task nets, the supervisor, the legacy TCP gateway, the operator dashboard and the smart CLI.</description>
+  <description>The supervisor (task nets, cases, cooperation) and the smart command-line client.</description>
   <maintainer email="smart@example.com">SMART developers</maintainer>
   <license>Apache-2.0</license>
 
@@ -16,8 +16,9 @@
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <exec_depend>python3-aiohttp</exec_depend>
-  <exec_depend>smart_bt_bridge</exec_depend>
+  <exec_depend>smart_common</exec_depend>
+  <exec_depend>smart_petri</exec_depend>
+  <exec_depend>smart_ros</exec_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>

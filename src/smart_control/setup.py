@@ -20,23 +20,18 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
         (f'share/{PACKAGE}', ['package.xml']),
-        share('config', '*.yaml'),
         share('nets', '*.pnml'),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
     maintainer='SMART developers',
     maintainer_email='smart@example.com',
-    description='Petri nets and task nets, supervisor, legacy TCP gateway, dashboard and the smart CLI.',
+    description='The supervisor (task nets, cases, cooperation) and the smart command-line client.',
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
             'supervisor = smart_control.supervisor_node:main',
-            'gateway = smart_control.gateway_node:main',
-            'dashboard = smart_control.dashboard_node:main',
             'smart = smart_control.cli:main',
-            'smart-petri = smart_control.petri.cli:main',
-            'smart-legacy = smart_control.legacy.client:main',
         ],
     },
 )

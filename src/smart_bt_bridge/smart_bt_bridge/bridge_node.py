@@ -26,10 +26,10 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-from smart_bt_bridge.exceptions import BridgeError, ConfigError
 from smart_bt_bridge.link import LinkOptions, LinkState, Motion, SerialLink
-from smart_bt_bridge.moves import load_moves_for, to_servo_poses
-from smart_bt_bridge.robot_config import RobotsConfig, default_robots_file, load_description, load_robots
+from smart_common.exceptions import ConfigError, ModelError
+from smart_common.moves import load_moves_for, to_servo_poses
+from smart_common.robot_config import RobotsConfig, default_robots_file, load_description, load_robots
 from smart_msgs.msg import MotionCommand, RobotLink
 
 LINK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -85,7 +85,7 @@ class BridgeConfig:
 
 _PARAMS: tuple[tuple[str, object, str], ...] = (
     ('robots_file', '', 'robots YAML; empty = config/robots.yaml of the repository'),
-    ('moves_dir', '', 'folder with <kind>/<move>.txt basic moves; empty = share/smart_bt_bridge/moves, '
+    ('moves_dir', '', 'folder with <kind>/<move>.txt basic moves; empty = share/smart_common/moves, '
                       'then the source tree'),
     ('watchdog_timeout', 4.0, 's a walking robot may overrun its command\'s expected end before it is stopped; '
                               '0 = off'),
@@ -281,7 +281,7 @@ def main(args: list[str] | None = None) -> int:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except BridgeError as err:
+    except ModelError as err:
         sys.stderr.write(f'bt_bridge: {err}\n')
         return 1
     finally:

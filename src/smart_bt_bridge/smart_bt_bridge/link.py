@@ -60,9 +60,9 @@ from typing import Any
 
 import serial
 
-from smart_bt_bridge import protocols
-from smart_bt_bridge.gait import PRIMITIVE_CODES, STAND
-from smart_bt_bridge.moves import ServoPose
+from smart_common import protocols
+from smart_common.gait import PRIMITIVE_CODES, STAND
+from smart_common.moves import ServoPose
 
 STOP = 0
 

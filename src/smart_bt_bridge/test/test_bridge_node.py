@@ -15,9 +15,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from fake_endpoint import FakeEndpoint
 
-from smart_bt_bridge import protocols
-from smart_bt_bridge.moves import load_moves_for, to_servo_poses
-from smart_bt_bridge.robot_config import load_robots
+from smart_common import protocols
+from smart_common.moves import load_moves_for, to_servo_poses
+from smart_common.robot_config import load_robots
 
 LINK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
@@ -212,7 +212,7 @@ def test_diagnostics(ros, tmp_path, endpoints):
 
 def test_bad_robots_file_fails_at_start(ros, tmp_path):
     from smart_bt_bridge.bridge_node import BridgeNode
-    from smart_bt_bridge.exceptions import ConfigError
+    from smart_common.exceptions import ConfigError
 
     p = tmp_path / 'robots.yaml'
     p.write_text(yaml.safe_dump({'robots': [{'id': 1, 'kind': 'robot4l', 'serial_url': 'loop://',

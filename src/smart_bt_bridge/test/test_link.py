@@ -8,10 +8,10 @@ import time
 import pytest
 import serial
 
-from smart_bt_bridge import protocols
 from smart_bt_bridge.link import LinkOptions, Motion, SerialLink
-from smart_bt_bridge.moves import load_moves_for, to_servo_poses
-from smart_bt_bridge.robot_config import default_robots_file, load_robots
+from smart_common import protocols
+from smart_common.moves import load_moves_for, to_servo_poses
+from smart_common.robot_config import default_robots_file, load_robots
 
 
 def wait_for(pred, timeout: float, what: str):

@@ -20,8 +20,8 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
 import yaml
 
-from smart_bt_bridge.exceptions import ConfigError as BridgeConfigError
-from smart_bt_bridge.robot_config import load_robots
+from smart_common.exceptions import ConfigError as BridgeConfigError
+from smart_common.robot_config import load_robots
 from smart_control.supervisor.config import SupervisorConfig, specs_from_robots_config
 from smart_control.supervisor.core import Reply, Supervisor, default_nets_dir, load_nets
 from smart_control.supervisor.exceptions import ConfigurationError, SupervisorError

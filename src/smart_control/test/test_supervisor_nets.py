@@ -6,11 +6,11 @@ from pathlib import Path
 
 import pytest
 
-from smart_control.petri import Marking, load_pnml
 from smart_control.supervisor.cases import Binding, Case, load_task_net
 from smart_control.supervisor.core import TASK_CLASSES, default_nets_dir, load_nets
 from smart_control.supervisor.exceptions import NetLoadError
 from smart_control.supervisor.model import CaseState
+from smart_petri import Marking, load_pnml
 
 NETS = default_nets_dir()
 

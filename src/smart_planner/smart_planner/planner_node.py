@@ -94,9 +94,9 @@ def _repo_file(name: str) -> str:
 def load_radii(robots_file: str) -> dict[int, float]:
     """Footprint radius of every robot of the robots YAML (from its kind's description)."""
     try:
-        from smart_bt_bridge.robot_config import load_robots
+        from smart_common.robot_config import load_robots
     except ImportError as err:  # pragma: no cover - declared dependency
-        raise ConfigError(f'{robots_file}: smart_bt_bridge.robot_config is not available: {err}') from err
+        raise ConfigError(f'{robots_file}: smart_common.robot_config is not available: {err}') from err
     try:
         robots = load_robots(robots_file)
     except Exception as err:  # the bridge's ConfigError names file, field and reason

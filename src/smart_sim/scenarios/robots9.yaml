@@ -1,4 +1,4 @@
-# Nine robots for the `nine` scenario and benchmarks (robots.yaml format of smart_bt_bridge).
+# Nine robots for the `nine` scenario and benchmarks (robots.yaml format of smart_common).
 # Odd ids are four-legged (Pololu mode), even ids three-legged (Mini SSC mode).
 robots:
   - id: 1

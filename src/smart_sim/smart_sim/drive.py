@@ -9,8 +9,8 @@ without the ROS graph::
     player.close()
 
 The bytes are exactly what the bridge sends: the shipped basic-move files of
-the robot's kind (``smart_bt_bridge.moves``), converted with the robot's
-calibration and encoded with its protocol (``smart_bt_bridge.protocols``).
+the robot's kind (``smart_common.moves``), converted with the robot's
+calibration and encoded with its protocol (``smart_common.protocols``).
 """
 
 from __future__ import annotations
@@ -18,9 +18,9 @@ from __future__ import annotations
 import socket
 import time
 
-from smart_bt_bridge import protocols
-from smart_bt_bridge.moves import ServoPose, load_moves_for, to_servo_poses
-from smart_bt_bridge.robot_config import RobotConfig
+from smart_common import protocols
+from smart_common.moves import ServoPose, load_moves_for, to_servo_poses
+from smart_common.robot_config import RobotConfig
 
 from .endpoints import parse_socket_url
 

@@ -5,7 +5,7 @@ Per robot, every world step of ``dt`` seconds:
 1. **Serial line.** Bytes received from the TCP endpoint wait in a FIFO; the
    controller takes at most ``baud / 10 * dt`` of them per step (8N1 framing),
    so a client that writes faster than the line just queues, as with a real
-   Bluetooth adapter. The robot's strict decoder (``smart_bt_bridge.protocols``)
+   Bluetooth adapter. The robot's strict decoder (``smart_common.protocols``)
    turns them into servo commands; malformed input is counted in
    ``decode_errors`` (the real controller flashes its red LED).
 2. **Servos.** Each position command sets a channel's target pulse (clamped
@@ -38,10 +38,10 @@ import threading
 
 import numpy as np
 
-from smart_bt_bridge import gait
-from smart_bt_bridge.calibration import Calibration
-from smart_bt_bridge.kinematics import Leg
-from smart_bt_bridge.protocols import make_decoder
+from smart_common import gait
+from smart_common.calibration import Calibration
+from smart_common.kinematics import Leg
+from smart_common.protocols import make_decoder
 
 from .camera import RobotLook
 from .exceptions import RobotModelError
@@ -312,7 +312,7 @@ class SimRobot:
 
 
 def model_from_description(desc) -> RobotModel:
-    """A :class:`RobotModel` from a ``smart_bt_bridge.robot_config.RobotDescription``."""
+    """A :class:`RobotModel` from a ``smart_common.robot_config.RobotDescription``."""
     try:
         legs = tuple(
             LegModel(leg.kinematics, (int(leg.channels['hip']), int(leg.channels['knee']), int(leg.channels['ext'])))

@@ -30,8 +30,8 @@ import threading
 import time
 from typing import Any
 
-from smart_bt_bridge.exceptions import ConfigError
-from smart_bt_bridge.robot_config import load_robots
+from smart_common.exceptions import ConfigError
+from smart_common.robot_config import load_robots
 
 from .camera import CameraOptions, Renderer
 from .endpoints import Endpoints

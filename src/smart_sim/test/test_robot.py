@@ -8,8 +8,8 @@ import cv2
 import numpy as np
 import pytest
 
-from smart_bt_bridge import protocols
-from smart_bt_bridge.robot_config import load_description
+from smart_common import protocols
+from smart_common.robot_config import load_description
 from smart_sim.frames import bmp_bytes
 from smart_sim.robot import SimRobot, _fit_motion, model_from_description, stance_mask
 

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from smart_bt_bridge.robot_config import load_robots
+from smart_common.robot_config import load_robots
 from smart_sim.exceptions import ScenarioError
 from smart_sim.physics import Box, circle_box
 from smart_sim.scenario import find_scenario, load_arena, load_scenario, scenario_names, scenarios_dir

@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 from smart_harness import wait_until
 
-from smart_bt_bridge.robot_config import load_robots
+from smart_common.robot_config import load_robots
 from smart_sim.camera import CameraOptions
 from smart_sim.drive import MovePlayer
 from smart_sim.physics import Box, circle_box

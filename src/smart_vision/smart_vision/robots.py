@@ -1,7 +1,7 @@
 """What the vision core needs to know about each robot, from the robots YAML.
 
-The robots file and the robot descriptions are owned by smart_bt_bridge
-(``smart_bt_bridge.robot_config``); this module only picks out the fields
+The robots file and the robot descriptions are owned by smart_common
+(``smart_common.robot_config``); this module only picks out the fields
 vision uses.
 """
 
@@ -27,15 +27,15 @@ class RobotInfo:
 
 
 def load_robot_infos(path: str | Path) -> list[RobotInfo]:
-    """Load the robots YAML through smart_bt_bridge.robot_config; robots ordered by id.
+    """Load the robots YAML through smart_common.robot_config; robots ordered by id.
 
     Raises ConfigError (of smart_vision) wrapping the bridge's ConfigError, and
     when two robots share a marker id.
     """
     try:
-        from smart_bt_bridge.robot_config import load_robots
+        from smart_common.robot_config import load_robots
     except ImportError as err:
-        raise ConfigError(f'{path}: cannot load robots: smart_bt_bridge.robot_config is not available ({err})') from err
+        raise ConfigError(f'{path}: cannot load robots: smart_common.robot_config is not available ({err})') from err
     try:
         config = load_robots(path)
     except Exception as err:  # the bridge's ConfigError; its message names file, field, reason

@@ -44,7 +44,7 @@ DEBUG_TOPIC = '/smart/vision/debug_image'
 
 def _repo_config(name: str) -> str:
     try:
-        from smart_bt_bridge.robot_config import repo_root
+        from smart_common.robot_config import repo_root
     except ImportError:
         root = None
     else:

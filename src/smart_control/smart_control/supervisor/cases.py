@@ -1,7 +1,7 @@
 """Task nets and their cases: a case is a token run in a sound WF-net, its transitions bound by name.
 
 A :class:`TaskNet` is a PNML net loaded with the engine
-(:mod:`smart_control.petri`), checked to be a WF-net and sound before it is
+(:mod:`smart_petri`), checked to be a WF-net and sound before it is
 used; an unsound net is refused with the engine's counterexample.
 
 A :class:`Case` runs one task in a net: it starts with one token in the
@@ -20,11 +20,11 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
-from smart_control.petri.analysis import check_soundness
-from smart_control.petri.exceptions import PetriError
-from smart_control.petri.net import Marking
-from smart_control.petri.pnml import load_pnml
-from smart_control.petri.workflow import check_workflow
+from smart_petri.analysis import check_soundness
+from smart_petri.exceptions import PetriError
+from smart_petri.net import Marking
+from smart_petri.pnml import load_pnml
+from smart_petri.workflow import check_workflow
 
 from .exceptions import NetLoadError
 from .model import FINAL_STATES, CaseState, TaskStateData

@@ -88,7 +88,7 @@ class RobotSpec:
 
 
 def specs_from_robots_config(robots_config) -> dict[int, RobotSpec]:
-    """RobotSpecs from a ``smart_bt_bridge.robot_config.RobotsConfig``."""
+    """RobotSpecs from a ``smart_common.robot_config.RobotsConfig``."""
     out = {}
     for r in robots_config.robots:
         d = r.description

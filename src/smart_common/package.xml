@@ -1,0 +1,17 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>smart_common</name>
+  <version>0.1.0</version>
+  <description>The robot model and the files every part reads (no ROS): robots and robot kinds, kinematics, gait, Pololu protocols, basic moves, calibration, the arena file, config discovery and the shared enums.</description>
+  <maintainer email="smart@example.com">SMART developers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

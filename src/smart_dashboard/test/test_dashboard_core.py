@@ -1,0 +1,415 @@
+"""Dashboard core without ROS or a browser: geometry, commands, state model, pictures, net layout."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import cv2
+import numpy as np
+import pytest
+
+from smart_dashboard.commands import FreeRide, MoveTo, RunTask, Stop, describe, parse_command
+from smart_dashboard.config import load_arena
+from smart_dashboard.exceptions import CommandError, DashboardConfigError, ImageError
+from smart_dashboard.geometry import Homography, corners_homography, overhead_homography
+from smart_dashboard.model import (
+    CostmapView,
+    DashboardState,
+    DiagView,
+    LinkView,
+    ObstacleView,
+    RobotInfo,
+    RobotPose,
+    StateConfig,
+    TaskView,
+    WorldView,
+)
+from smart_dashboard.nets import NetGraph, NetLibrary, graph_from_engine, layout, places_layout
+from smart_dashboard.render import RawFrame, costmap_png, encode_jpeg, jpeg_size, to_bgr
+
+
+# ---------------------------------------------------------------------------- geometry
+def test_overhead_homography_matches_the_simulated_camera():
+    h = overhead_homography(1.0, 0.75, 1280, 720, arena_width=1.5)
+    assert h.project(1.0, 0.75) == pytest.approx((640.0, 360.0))
+    s = 720 / 1.7  # the band y in [-0.1, 1.6] fills the height
+    u, v = h.project(1.5, 1.0)
+    assert u == pytest.approx(640 + 0.5 * s)
+    assert v == pytest.approx(360 - 0.25 * s)  # +y is up in the image
+    assert h.project(0.0, 1.6)[1] == pytest.approx(0.0)
+    assert h.project(0.0, -0.1)[1] == pytest.approx(720.0)
+
+
+def test_homography_from_points_round_trips():
+    arena = [(0, 0), (2, 0), (2, 1.5), (0, 1.5)]
+    image = [(100, 650), (1180, 690), (1100, 40), (160, 80)]  # a tilted camera
+    h = Homography.from_points(arena, image)
+    for (x, y), (u, v) in zip(arena, image, strict=True):
+        assert h.project(x, y) == pytest.approx((u, v), abs=1e-6)
+    for x, y in [(0.3, 0.2), (1.7, 1.1), (1.0, 0.75)]:
+        assert h.unproject(*h.project(x, y)) == pytest.approx((x, y), abs=1e-9)
+
+
+def test_corners_homography_rejects_bad_input():
+    with pytest.raises(DashboardConfigError, match='8 numbers'):
+        corners_homography(2.0, 1.5, [1, 2, 3])
+    with pytest.raises(DashboardConfigError, match=r'degenerate|singular'):
+        corners_homography(2.0, 1.5, [0, 0, 1, 1, 2, 2, 3, 3])
+    with pytest.raises(DashboardConfigError, match='image size'):
+        overhead_homography(1, 1, 0, 720, 1.5)
+
+
+def test_load_arena_reads_the_shipped_file_and_names_bad_fields(tmp_path):
+    from smart_dashboard.config import default_config_file
+
+    info = load_arena(default_config_file('arena.yaml'))
+    assert (info.length, info.width, info.camera_x, info.camera_y) == (2.0, 1.5, 1.0, 0.75)
+    bad = tmp_path / 'arena.yaml'
+    bad.write_text('arena: {length: two, width: 1.5}\n')
+    with pytest.raises(DashboardConfigError, match=r'arena\.length: must be a number'):
+        load_arena(bad)
+    with pytest.raises(DashboardConfigError, match='cannot read'):
+        load_arena(tmp_path / 'missing.yaml')
+
+
+# ---------------------------------------------------------------------------- commands
+def test_parse_every_command_form():
+    assert parse_command({'command': 'move_to', 'robot_id': 1, 'x': 0.5, 'y': 0.25}) == MoveTo(1, 0.5, 0.25)
+    assert parse_command({'command': 'stop', 'robot_id': 0}) == Stop(0)
+    assert parse_command({'command': 'free_ride', 'robot_id': 2, 'primitive': 'left', 'steps': 3}) == FreeRide(2, 3, 3)
+    assert parse_command({'command': 'free_ride', 'robot_id': 2, 'primitive': 1}) == FreeRide(2, 1, 1)
+    assert parse_command({'command': 'run_task', 'name': 'clear_path', 'robot_ids': [1, 2], 'x': 1.5, 'y': 0.7}) == \
+        RunTask('clear_path', (1, 2), 1.5, 0.7)
+    assert parse_command({'command': 'run_task', 'name': 'clear_path', 'blocked': 2, 'helper': 1}) == \
+        RunTask('clear_path', (2, 1), 0.0, 0.0)
+    assert parse_command({'command': 'move_to', 'robot_id': 3.0, 'x': 1, 'y': 1}).robot_id == 3
+    assert describe(Stop(0)) == 'stop all robots'
+    assert describe(MoveTo(1, 0.5, 0.25)) == 'move robot 1 to (0.50, 0.25)'
+
+
+@pytest.mark.parametrize(
+    ('body', 'match'),
+    [
+        ([1, 2], 'must be a JSON object'),
+        ({}, 'command: missing'),
+        ({'command': 'jump'}, "unknown 'jump'"),
+        ({'command': 'move_to', 'x': 1, 'y': 1}, 'robot_id: missing'),
+        ({'command': 'move_to', 'robot_id': 0, 'x': 1, 'y': 1}, 'robot ids are 1-9'),
+        ({'command': 'move_to', 'robot_id': 10, 'x': 1, 'y': 1}, 'robot ids are 1-9'),
+        ({'command': 'move_to', 'robot_id': True, 'x': 1, 'y': 1}, 'integer robot id'),
+        ({'command': 'move_to', 'robot_id': 1.5, 'x': 1, 'y': 1}, 'integer robot id'),
+        ({'command': 'move_to', 'robot_id': '1', 'x': 1, 'y': 1}, 'integer robot id'),
+        ({'command': 'move_to', 'robot_id': 1, 'x': float('nan'), 'y': 1}, 'x: must be finite'),
+        ({'command': 'move_to', 'robot_id': 1, 'x': 'a', 'y': 1}, 'x: must be a number'),
+        ({'command': 'move_to', 'robot_id': 1, 'x': 1}, 'y: missing'),
+        ({'command': 'stop', 'robot_id': -1}, r'0-9 \(0 = all robots\)'),
+        ({'command': 'free_ride', 'robot_id': 1, 'primitive': 'fly'}, "unknown 'fly'"),
+        ({'command': 'free_ride', 'robot_id': 1, 'primitive': 9}, 'name or 0-4'),
+        ({'command': 'free_ride', 'robot_id': 1, 'primitive': 'forward', 'steps': 0}, 'steps: must be 1-255'),
+        ({'command': 'free_ride', 'robot_id': 1, 'primitive': 'forward', 'steps': 2.5}, 'steps: must be an integer'),
+        ({'command': 'free_ride', 'robot_id': 1, 'primitive': 'forward', 'steps': float('inf')}, 'steps'),
+        ({'command': 'run_task', 'name': 'x y', 'robot_ids': [1]}, 'name: must be a task net name'),
+        ({'command': 'run_task', 'name': 'clear_path', 'robot_ids': []}, 'non-empty list'),
+        ({'command': 'run_task', 'name': 'clear_path', 'robot_ids': [1, 1]}, 'cannot take part twice'),
+        ({'command': 'run_task', 'name': 'clear_path'}, 'robot_ids: missing'),
+    ],
+)
+def test_bad_commands_are_refused_with_the_field(body, match):
+    with pytest.raises(CommandError, match=match):
+        parse_command(body)
+
+
+# ---------------------------------------------------------------------------- state model
+class FakeClock:
+    def __init__(self) -> None:
+        self.now = 100.0
+
+    def __call__(self) -> float:
+        return self.now
+
+
+def make_state(clock=None, **config):
+    robots = [RobotInfo(1, 'robot4l', 1, 0.12), RobotInfo(2, 'robot3l', 2, 0.1)]
+    return DashboardState(robots, 2.0, 1.5, StateConfig(**config), clock=clock or FakeClock())
+
+
+def world(*poses, stale=False, obstacles=()):
+    return WorldView(5.0, tuple(poses), tuple(obstacles), stale, 7, 2.0, 1.5)
+
+
+def test_snapshot_lists_every_configured_robot_before_any_world():
+    snap = make_state().snapshot()
+    assert [r['id'] for r in snap['robots']] == [1, 2]
+    assert snap['robots'][0]['kind'] == 'robot4l' and snap['robots'][0]['x'] is None
+    assert 'no world state from vision yet' in snap['alerts']
+    assert 'supervisor not available' in snap['alerts']
+    json.dumps(snap, allow_nan=False)
+
+
+def test_world_links_paths_and_alerts():
+    clock = FakeClock()
+    state = make_state(clock)
+    seen = []
+    state.add_listener(lambda: seen.append(state.revision))
+    outline = ((0.9, 0.65), (1.1, 0.65), (1.0, 0.8))
+    state.update_world(world(RobotPose(1, 0.5, 0.4, 1.0, True), RobotPose(2, 1.5, 1.0, float('nan'), False),
+                             obstacles=[ObstacleView(3, 1.0, 0.7, 0.1, 0.2, 0.1, outline)]))
+    state.update_link(LinkView(1, True, busy=True, primitive=1, steps_done=1, steps_total=4))
+    state.update_link(LinkView(2, False, last_error='connection refused'))
+    state.update_path(1, [(0.5, 0.4), (1.2, 0.3)])
+    state.set_services({'move_to': True, 'stop': True, 'free_ride': True, 'run_task': True})
+    assert seen == sorted(seen) and len(seen) == 5
+    snap = state.snapshot()
+    r1, r2 = snap['robots']
+    assert (r1['x'], r1['y'], r1['theta'], r1['visible']) == (0.5, 0.4, 1.0, True)
+    assert r1['link']['primitive'] == 'FORWARD' and r1['link']['steps_done'] == 1
+    assert r1['path'] == [[0.5, 0.4], [1.2, 0.3]]
+    assert r2['theta'] is None  # NaN never reaches JSON
+    assert snap['obstacles'][0]['outline'][2] == [1.0, 0.8]
+    assert 'robot 2 link down' in snap['alerts']
+    assert 'robot 2 not visible' in snap['alerts']
+    assert 'robot 1 link down' not in snap['alerts']
+    assert 'supervisor not available' not in snap['alerts']
+    json.dumps(snap, allow_nan=False)
+
+
+def test_camera_and_world_staleness_follow_the_clock():
+    clock = FakeClock()
+    state = make_state(clock, camera_stale_after=2.0, world_stale_after=1.0)
+    assert state.snapshot()['camera']['status'] == 'off'
+    state.set_camera_enabled(True, 'topic')
+    assert state.snapshot()['camera']['status'] == 'waiting'
+    for _ in range(5):
+        clock.now += 0.1
+        state.note_camera_frame(1280, 720)
+    state.update_world(world(RobotPose(1, 0.5, 0.4, 0.0, True)))
+    snap = state.snapshot()
+    assert snap['camera']['status'] == 'live'
+    assert snap['camera']['fps'] == pytest.approx(10.0, abs=0.5)
+    assert not any('stale' in a for a in snap['alerts'])
+    clock.now += 2.5
+    snap = state.snapshot()
+    assert snap['camera']['status'] == 'stale'
+    assert any(a.startswith('camera stale') for a in snap['alerts'])
+    assert any(a.startswith('world stale') for a in snap['alerts'])
+    state.update_world(world(RobotPose(1, 0.5, 0.4, 0.0, True), stale=True))
+    assert 'world stale (vision gets no camera frames)' in state.snapshot()['alerts']
+
+
+def test_current_task_and_pruning_of_finished_tasks():
+    clock = FakeClock()
+    state = make_state(clock, task_keep=10.0)
+    state.update_task(TaskView('clear-1', 'clear_path', (2, 1), (('helper_pushing', 1),), 'push', 0))
+    state.update_task(TaskView('goto-1', 'goto', (1,), (('stepping', 1), ('zero', 0)), 'step', 0))
+    snap = state.snapshot()
+    robots = {r['id']: r for r in snap['robots']}
+    assert robots[1]['task']['task_id'] == 'goto-1'  # its own task wins over helping
+    assert robots[1]['task']['marking'] == {'stepping': 1}
+    assert robots[2]['task']['task_id'] == 'clear-1'
+    state.update_task(TaskView('goto-1', 'goto', (1,), (('o', 1),), 'arrived', 2))
+    robots = {r['id']: r for r in state.snapshot()['robots']}
+    assert robots[1]['task']['task_id'] == 'clear-1'
+    assert [t['task_id'] for t in state.snapshot()['tasks']] == ['clear-1', 'goto-1']  # active first
+    clock.now += 11.0
+    assert [t['task_id'] for t in state.snapshot()['tasks']] == ['clear-1']
+
+
+def test_diagnostics_match_the_right_robot():
+    state = make_state()
+    state.update_diagnostics([DiagView('bt_bridge: robot_12 link', 2, 'closed'),
+                              DiagView('bt_bridge: robot_1 link', 0, 'open')])
+    snap = state.snapshot()
+    assert snap['robots'][0]['diagnostic']['message'] == 'open'
+    assert snap['robots'][1]['diagnostic'] is None
+    state.update_diagnostics([DiagView('bt_bridge: robot_2 link', 2, 'port closed')])
+    assert 'robot 2 link down' in state.snapshot()['alerts']
+
+
+# ---------------------------------------------------------------------------- pictures
+@pytest.mark.parametrize('encoding', ['bgr8', 'rgb8', 'bgra8', 'rgba8', 'mono8'])
+def test_to_bgr_converts_each_encoding(encoding):
+    ch = {'bgr8': 3, 'rgb8': 3, 'bgra8': 4, 'rgba8': 4, 'mono8': 1}[encoding]
+    img = np.zeros((4, 5, ch), np.uint8)
+    img[..., 0] = 200
+    padded = np.zeros((4, 5 * ch + 3), np.uint8)  # step longer than a row
+    padded[:, : 5 * ch] = img.reshape(4, 5 * ch)
+    out = to_bgr(RawFrame(5, 4, encoding, 5 * ch + 3, padded.tobytes()))
+    assert out.shape == (4, 5, 3)
+    expected_blue = 0 if encoding in ('rgb8', 'rgba8') else 200
+    assert out[0, 0, 0] == expected_blue
+
+
+def test_to_bgr_refuses_what_it_cannot_show():
+    with pytest.raises(ImageError, match='not supported'):
+        to_bgr(RawFrame(2, 2, '16UC1', 4, bytes(8)))
+    with pytest.raises(ImageError, match='bytes'):
+        to_bgr(RawFrame(4, 4, 'bgr8', 12, bytes(10)))
+
+
+def test_jpeg_is_shrunk_and_its_size_read_without_decoding():
+    img = np.random.default_rng(0).integers(0, 255, (720, 1280, 3), dtype=np.uint8)
+    data = encode_jpeg(img, max_width=640, quality=60)
+    assert jpeg_size(data) == (640, 360)
+    decoded = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
+    assert decoded.shape == (360, 640, 3)
+    assert jpeg_size(b'BM not a jpeg') is None
+
+
+def test_costmap_overlay_lands_where_the_homography_says():
+    h = overhead_homography(1.0, 0.75, 1280, 720, 1.5)
+    grid = np.zeros((150, 200), np.int8)
+    grid[40:60, 140:160] = 100  # lethal square around x = 1.5, y = 0.5
+    png = costmap_png(CostmapView(200, 150, 0.01, 0.0, 0.0, grid.tobytes()), h, 1280, 720, scale=0.5)
+    rgba = cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_UNCHANGED)
+    assert rgba.shape == (360, 640, 4)
+    u, v = h.project(1.5, 0.5)
+    assert rgba[round(v / 2), round(u / 2), 3] > 100  # opaque there
+    u, v = h.project(0.5, 1.0)
+    assert rgba[round(v / 2), round(u / 2), 3] == 0  # clear elsewhere
+    with pytest.raises(ImageError, match='cells'):
+        costmap_png(CostmapView(10, 10, 0.01, 0, 0, bytes(5)), h, 1280, 720)
+
+
+# ---------------------------------------------------------------------------- nets
+def test_layout_puts_a_workflow_in_layers_and_marks_back_arcs():
+    g = NetGraph('n', (('i', 'start'), ('p', 'busy'), ('o', 'end')), (('t1', 'go'), ('t2', 'done'), ('t3', 'retry')),
+                 (('i', 't1', 1), ('t1', 'p', 1), ('p', 't2', 1), ('t2', 'o', 1), ('p', 't3', 1), ('t3', 'i', 2)))
+    out = layout(g)
+    x = {n['id']: n['x'] for n in out['places'] + out['transitions']}
+    assert x['i'] < x['t1'] < x['p'] < x['t2'] < x['o']
+    back = {(a['source'], a['target']) for a in out['arcs'] if a['back']}
+    assert back == {('t3', 'i')}
+    assert {a['weight'] for a in out['arcs']} == {1, 2}
+    assert out['source'] == 'pnml'
+
+
+def test_shipped_nets_are_drawn_from_pnml_with_the_engine():
+    from smart_dashboard.config import default_nets_dir
+    from smart_petri import load_pnml
+
+    nets_dir = default_nets_dir()
+    assert nets_dir is not None, 'the task nets (src/smart_control/nets/*.pnml) are missing'
+    pnml = sorted(nets_dir.glob('*.pnml'))
+    assert pnml
+    lib = NetLibrary(nets_dir)
+    for path in pnml:
+        net = load_pnml(path)
+        out = lib.get(path.stem)
+        assert out['source'] == 'pnml'
+        assert {p['id'] for p in out['places']} == set(net.places)
+        assert {t['id'] for t in out['transitions']} == set(net.transitions)
+        assert len(out['arcs']) == len(net.arcs)
+        assert all(math.isfinite(n['x']) and math.isfinite(n['y']) for n in out['places'] + out['transitions'])
+
+
+def test_fallback_picture_is_the_places_seen():
+    lib = NetLibrary(None)
+    assert lib.note_places('mystery', ['a', 'b'])
+    assert not lib.note_places('mystery', ['a'])
+    out = lib.get('mystery')
+    assert out['source'] == 'places' and [p['id'] for p in out['places']] == ['a', 'b']
+    assert out['places'][0]['x'] < out['places'][1]['x']
+    assert places_layout('x', [])['places'] == []
+
+
+def test_graph_from_engine_reads_pre_and_post_when_there_are_no_arcs():
+    class T:
+        def __init__(self, tid, pre, post):
+            self.id, self.name, self.pre, self.post = tid, tid, pre, post
+
+    class Net:
+        def __init__(self) -> None:
+            self.places = ['i', 'o']
+            self.transitions = [T('t', {'i': 1}, {'o': 3})]
+
+    g = graph_from_engine('n', Net())
+    assert set(g.arcs) == {('i', 't', 1), ('t', 'o', 3)}
+
+
+# ---------------------------------------------------------------------------- corner markers
+CORNERS = {46: (0.0, 0.0), 47: (2.0, 0.0), 48: (2.0, 1.5), 49: (0.0, 1.5)}
+TILTED = Homography.from_points([(0, 0), (2, 0), (2, 1.5), (0, 1.5)], [(150, 650), (1150, 690), (1080, 90), (200, 50)])
+
+
+def tilted_arena_image(skip=()) -> np.ndarray:
+    """A light floor seen through TILTED, with the corner markers drawn flat at the corners (size 0.10 m)."""
+    img = np.full((720, 1280), 215, np.uint8)
+    d = cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_4X4_50)
+    px, s = 240, 0.10
+    for mid, (cx, cy) in CORNERS.items():
+        if mid in skip:
+            continue
+        marker = cv2.aruco.generateImageMarker(d, mid, px)
+        # marker pixel (u, v) -> arena: corner 0 (top left) at (cx - s/2, cy + s/2), +u along +x, +v along -y
+        local = np.array([[s / px, 0, cx - s / 2], [0, -s / px, cy + s / 2], [0, 0, 1]])
+        m = TILTED.matrix @ local
+        warped = cv2.warpPerspective(marker, m, (1280, 720), flags=cv2.INTER_LINEAR)
+        mask = cv2.warpPerspective(np.full_like(marker, 255), m, (1280, 720), flags=cv2.INTER_NEAREST)
+        img[mask > 0] = warped[mask > 0]
+    return cv2.cvtColor(img, cv2.COLOR_GRAY2BGR)
+
+
+def test_corner_markers_give_the_floor_homography_of_a_tilted_camera():
+    from smart_dashboard.calibration import CornerCalibrator
+
+    cal = CornerCalibrator(CORNERS, 0.10)
+    h, ids = cal.detect(tilted_arena_image())
+    assert ids == [46, 47, 48, 49]
+    for x, y in [(0.0, 0.0), (1.0, 0.75), (1.7, 0.2), (0.3, 1.4)]:
+        assert math.dist(h.project(x, y), TILTED.project(x, y)) < 1.5
+    h3, ids3 = cal.detect(tilted_arena_image(skip=(48,)))  # one corner hidden (a robot stands on it)
+    assert ids3 == [46, 47, 49] and math.dist(h3.project(1.0, 0.75), TILTED.project(1.0, 0.75)) < 2.0
+    assert cal.detect(tilted_arena_image(skip=(46, 47, 48)))[0] is None  # one marker is not enough
+    assert cal.detect(np.full((100, 100, 3), 200, np.uint8)) == (None, [])
+
+
+def test_load_arena_reads_the_corner_markers():
+    from smart_dashboard.config import default_config_file
+
+    info = load_arena(default_config_file('arena.yaml'))
+    assert info.corner_markers == CORNERS and info.corner_marker_size == 0.10 and info.dictionary == 'DICT_4X4_50'
+
+
+def test_the_server_view_follows_the_corner_markers_in_the_camera_image():
+    import asyncio
+
+    from aiohttp.test_utils import TestClient, TestServer
+
+    from smart_dashboard.calibration import CornerCalibrator
+    from smart_dashboard.server import DashboardApp, ServerConfig
+
+    state = DashboardState([RobotInfo(1)])
+    app = DashboardApp(ServerConfig(port=0, camera_rate=30.0), state, calibrator=CornerCalibrator(CORNERS, 0.10))
+    img = tilted_arena_image()
+
+    def offer() -> None:
+        app.offer_frame(RawFrame(1280, 720, 'bgr8', 1280 * 3, img.tobytes()))
+
+    async def next_view(ws, camera=None) -> dict:
+        """The next view the page gets; ``camera()`` offers a frame now and then, as a live camera does."""
+        import time
+
+        deadline = time.monotonic() + 30.0  # generous: the machine may be loaded by other tests
+        while True:
+            if time.monotonic() > deadline:
+                raise AssertionError('no view message within 30 s')
+            if camera is not None:
+                camera()
+            try:
+                msg = await ws.receive(timeout=0.5)
+            except asyncio.TimeoutError:
+                continue
+            if isinstance(msg.data, str) and json.loads(msg.data).get('type') in ('hello', 'view'):
+                return json.loads(msg.data)['view']
+
+    async def body():
+        async with TestClient(TestServer(app.make_app())) as client:
+            ws = await client.ws_connect('/ws')
+            assert (await next_view(ws))['source'].startswith('overhead')
+            view = await next_view(ws, camera=offer)
+            assert view['source'] == 'corner markers 46, 47, 48, 49'
+            p = np.array(view['H']) @ np.array([1.0, 0.75, 1.0])
+            assert math.dist(p[:2] / p[2], TILTED.project(1.0, 0.75)) < 1.5
+
+    asyncio.run(body())

@@ -1,0 +1,283 @@
+"""The dashboard's aiohttp server without ROS: routes, WebSocket pushes, commands, camera frames."""
+
+from __future__ import annotations
+
+import asyncio
+import concurrent.futures
+import json
+import socket
+import time
+import urllib.request
+
+from aiohttp import WSMsgType
+from aiohttp.test_utils import TestClient, TestServer
+import numpy as np
+import pytest
+
+from smart_dashboard.commands import CommandResult, MoveTo, Stop
+from smart_dashboard.exceptions import DashboardError
+from smart_dashboard.model import DashboardState, LinkView, RobotInfo, RobotPose, TaskView, WorldView
+from smart_dashboard.nets import NetLibrary
+from smart_dashboard.render import RawFrame, jpeg_size
+from smart_dashboard.server import DashboardApp, DashboardServer, ServerConfig
+
+
+class FakeSink:
+    """Stands in for the node: answers at once, later, or never."""
+
+    def __init__(self, mode: str = 'accept') -> None:
+        self.mode = mode
+        self.commands = []
+
+    def submit(self, command):
+        self.commands.append(command)
+        future = concurrent.futures.Future()
+        if self.mode == 'accept':
+            future.set_result(CommandResult(True, 'walking', 'goto-7'))
+        elif self.mode == 'refuse':
+            future.set_result(CommandResult(False, 'goal inside an obstacle'))
+        return future  # mode 'never': no answer
+
+
+def make_app(sink=None, **config):
+    state = DashboardState([RobotInfo(1, 'robot4l', 1, 0.12), RobotInfo(2, 'robot3l', 2, 0.1)])
+    cfg = ServerConfig(port=0, **config)
+    return DashboardApp(cfg, state, sink, NetLibrary(None))
+
+
+def run(coro_fn, app):
+    async def main():
+        async with TestClient(TestServer(app.make_app())) as client:
+            return await coro_fn(client)
+
+    return asyncio.run(main())
+
+
+async def receive_until(ws, predicate, timeout=5.0):
+    """Messages of the WebSocket until one satisfies ``predicate``; that one (JSON dict or bytes)."""
+    deadline = time.monotonic() + timeout
+    while True:
+        left = deadline - time.monotonic()
+        if left <= 0:
+            raise AssertionError('timed out waiting for a WebSocket message')
+        msg = await ws.receive(timeout=left)
+        if msg.type == WSMsgType.TEXT:
+            value = json.loads(msg.data)
+        elif msg.type == WSMsgType.BINARY:
+            value = msg.data
+        else:
+            raise AssertionError(f'WebSocket closed: {msg}')
+        if predicate(value):
+            return value
+
+
+def is_state(m):
+    return isinstance(m, dict) and m.get('type') == 'state'
+
+
+def test_page_and_static_files_are_served():
+    async def body(client):
+        r = await client.get('/')
+        assert r.status == 200 and 'text/html' in r.headers['Content-Type']
+        text = await r.text()
+        assert '/static/app.js' in text and 'stop-all' in text
+        assert 'http://' not in text and 'https://' not in text  # works offline: nothing from elsewhere
+        for name in ('app.js', 'style.css'):
+            r = await client.get(f'/static/{name}')
+            assert r.status == 200
+            assert 'https://' not in await r.text()
+        r = await client.get('/api/view')
+        view = await r.json()
+        assert (view['width'], view['height']) == (1280, 720)
+
+    run(body, make_app())
+
+
+def test_websocket_says_hello_then_pushes_each_change():
+    app = make_app()
+
+    async def body(client):
+        ws = await client.ws_connect('/ws')
+        hello = await receive_until(ws, lambda m: isinstance(m, dict))
+        assert hello['type'] == 'hello' and [r['id'] for r in hello['robots']] == [1, 2]
+        assert len(hello['view']['H']) == 3
+        first = await receive_until(ws, is_state)
+        assert first['camera']['status'] == 'waiting'  # a page is connected: the camera is wanted
+        assert app.wants_camera()
+        app.state.update_world(WorldView(1.0, (RobotPose(1, 0.3, 0.2, 0.5, True),), (), False, 1, 2.0, 1.5))
+        s = await receive_until(ws, lambda m: is_state(m) and m['robots'][0]['x'] == 0.3)
+        assert s['robots'][0]['visible'] is True
+        app.state.update_link(LinkView(2, False))
+        s = await receive_until(ws, lambda m: is_state(m) and 'robot 2 link down' in m['alerts'])
+        await ws.close()
+        await asyncio.sleep(0)
+        deadline = time.monotonic() + 2
+        while app.wants_camera() and time.monotonic() < deadline:
+            await asyncio.sleep(0.01)
+        assert not app.wants_camera()
+
+    run(body, app)
+
+
+def test_pushes_are_rate_limited_and_a_burst_ends_in_the_last_state():
+    app = make_app(update_rate=10.0)
+
+    async def body(client):
+        ws = await client.ws_connect('/ws')
+        await receive_until(ws, is_state)
+        t0 = time.monotonic()
+        for i in range(200):
+            app.state.update_world(WorldView(1.0, (RobotPose(1, i / 1000, 0.2, 0.0, True),), (), False, i, 2.0, 1.5))
+            await asyncio.sleep(0.002)
+        elapsed = time.monotonic() - t0
+        last = await receive_until(ws, lambda m: is_state(m) and m['world']['frame_number'] == 199)
+        assert last['robots'][0]['x'] == 0.199
+        states = app.stats['states']
+        # at most one push per 1/update_rate, plus the first and the last
+        assert states <= elapsed * 10.0 + 3, (states, elapsed)
+
+    run(body, app)
+
+
+def test_camera_frames_go_only_to_connected_pages():
+    app = make_app(camera_rate=50.0, camera_max_width=640)
+    img = np.full((720, 1280, 3), 90, np.uint8)
+
+    async def body(client):
+        app.offer_frame(RawFrame(1280, 720, 'bgr8', 1280 * 3, img.tobytes()))
+        await asyncio.sleep(0.1)
+        assert app.stats['frames'] == 0  # nobody watching: nothing encoded
+        ws = await client.ws_connect('/ws')
+        app.offer_frame(RawFrame(1280, 720, 'bgr8', 1280 * 3, img.tobytes()))
+        frame = await receive_until(ws, lambda m: isinstance(m, bytes))
+        assert jpeg_size(frame) == (640, 360)  # shrunk for the page; the view keeps the camera's size
+        r = await client.get('/api/camera.jpg')
+        assert r.status == 200 and r.headers['Content-Type'] == 'image/jpeg'
+        view = await (await client.get('/api/view')).json()
+        assert (view['width'], view['height']) == (1280, 720)
+        # a different camera size changes the view and tells the page
+        small = np.full((480, 640, 3), 90, np.uint8)
+        app.offer_frame(RawFrame(640, 480, 'bgr8', 640 * 3, small.tobytes()))
+        msg = await receive_until(ws, lambda m: isinstance(m, dict) and m.get('type') == 'view')
+        assert (msg['view']['width'], msg['view']['height']) == (640, 480)
+
+    run(body, app)
+
+
+def test_commands_get_the_supervisors_answer():
+    sink = FakeSink('accept')
+
+    async def body(client):
+        r = await client.post('/api/command', json={'command': 'move_to', 'robot_id': 1, 'x': 0.5, 'y': 0.4})
+        assert r.status == 200
+        reply = await r.json()
+        assert reply == {'accepted': True, 'message': 'walking', 'task_id': 'goto-7', 'error': '',
+                         'command': 'move robot 1 to (0.50, 0.40)'}
+        r = await client.post('/api/command', json={'command': 'stop', 'robot_id': 0})
+        assert (await r.json())['accepted'] is True
+        r = await client.post('/api/command', json={'command': 'move_to', 'robot_id': 12, 'x': 0.5, 'y': 0.4})
+        assert r.status == 400
+        assert 'robot ids are 1-9' in (await r.json())['message']
+        r = await client.post('/api/command', data=b'{not json')
+        assert r.status == 400 and 'not JSON' in (await r.json())['message']
+
+    run(body, make_app(sink))
+    assert sink.commands == [MoveTo(1, 0.5, 0.4), Stop(0)]
+
+
+def test_refusal_timeout_and_no_supervisor_are_reported():
+    async def refused(client):
+        r = await client.post('/api/command', json={'command': 'move_to', 'robot_id': 1, 'x': 0.5, 'y': 0.4})
+        assert r.status == 200
+        reply = await r.json()
+        assert reply['accepted'] is False and reply['message'] == 'goal inside an obstacle'
+
+    async def timeout(client):
+        r = await client.post('/api/command', json={'command': 'stop', 'robot_id': 1})
+        assert r.status == 504
+        assert 'no answer from /smart/stop within 0.2 s' in (await r.json())['message']
+
+    async def unavailable(client):
+        r = await client.post('/api/command', json={'command': 'stop', 'robot_id': 1})
+        assert r.status == 503 and (await r.json())['error'] == 'unavailable'
+
+    run(refused, make_app(FakeSink('refuse')))
+    run(timeout, make_app(FakeSink('never'), command_timeout=0.2))
+    run(unavailable, make_app(None))
+
+
+def test_net_layouts_are_sent_for_running_tasks():
+    app = make_app()
+
+    async def body(client):
+        ws = await client.ws_connect('/ws')
+        await receive_until(ws, is_state)
+        app.state.update_task(TaskView('goto-1', 'goto', (1,), (('planning', 1),), '', 0))
+        net = await receive_until(ws, lambda m: isinstance(m, dict) and m.get('type') == 'net')
+        assert net['name'] == 'goto' and [p['id'] for p in net['layout']['places']] == ['planning']
+        r = await client.get('/api/nets/goto')
+        assert (await r.json())['name'] == 'goto'
+
+    run(body, app)
+
+
+def test_threaded_server_starts_stops_and_reports_a_busy_port():
+    app = make_app()
+    server = DashboardServer(app)
+    server.start()
+    try:
+        with urllib.request.urlopen(server.url + 'api/health', timeout=5) as r:
+            assert json.load(r)['ok'] is True
+        app.state.update_link(LinkView(1, True))  # from another thread: must not break anything
+        with urllib.request.urlopen(server.url + 'api/state', timeout=5) as r:
+            assert json.load(r)['robots'][0]['link']['connected'] is True
+        busy = make_app()
+        busy.config.port = server.port
+        with pytest.raises(DashboardError, match=f'cannot serve on 127.0.0.1:{server.port}'):
+            DashboardServer(busy).start()
+    finally:
+        server.stop()
+    with socket.socket() as s:
+        assert s.connect_ex(('127.0.0.1', server.port)) != 0  # closed
+
+
+def test_snapshot_url_frames_are_forwarded_and_a_frozen_camera_goes_stale():
+    """snapshot_url mode: JPEGs are passed on as they are, BMPs re-encoded, the same bytes again = no frame."""
+    from aiohttp import web
+    import cv2
+
+    from smart_dashboard.model import StateConfig
+
+    img = np.zeros((360, 640, 3), np.uint8)
+    frames = {'body': cv2.imencode('.jpg', img)[1].tobytes(), 'type': 'image/jpeg'}
+
+    async def snapshot(request):
+        return web.Response(body=frames['body'], content_type=frames['type'])
+
+    async def body():
+        camera_app = web.Application()
+        camera_app.router.add_get('/snapshot', snapshot)
+        async with TestServer(camera_app) as camera:
+            state = DashboardState([RobotInfo(1)], config=StateConfig(camera_stale_after=0.3))
+            app = DashboardApp(ServerConfig(port=0, camera_rate=30.0, camera_max_width=800,
+                                            snapshot_url=str(camera.make_url('/snapshot'))), state)
+            async with TestClient(TestServer(app.make_app())) as client:
+                ws = await client.ws_connect('/ws')
+                first = await receive_until(ws, lambda m: isinstance(m, bytes))
+                assert first == frames['body']  # forwarded untouched
+                await receive_until(ws, lambda m: is_state(m) and m['camera']['status'] == 'live')
+                # the camera freezes: same bytes every time → stale
+                s = await receive_until(ws, lambda m: is_state(m) and m['camera']['status'] == 'stale')
+                assert s['camera']['width'] == 640
+                assert any(a.startswith('camera stale') for a in s['alerts'])
+                # a new frame, as BMP and wider than camera_max_width: re-encoded and shrunk
+                big = np.full((600, 1000, 3), 77, np.uint8)
+                frames['body'], frames['type'] = cv2.imencode('.bmp', big)[1].tobytes(), 'image/bmp'
+                # the new size's view comes first, then the frame
+                view = await receive_until(ws, lambda m: isinstance(m, dict) and m.get('type') == 'view')
+                assert (view['view']['width'], view['view']['height']) == (1000, 600)
+                jpeg = await receive_until(ws, lambda m: isinstance(m, bytes))
+                assert jpeg_size(jpeg) == (800, 480)
+
+    asyncio.run(body())
+

@@ -1,0 +1,121 @@
+"""The Petri-net engine of SMART: P/T nets, WF-nets, PNML, analysis (no ROS).
+
+Stable API (import from ``smart_petri``)
+================================================
+
+Model (:mod:`.net`)
+-------------------
+``PetriNet(net_id='net', name=None)`` — a P/T net N = (P, T, F, W) with an
+initial marking M⁰.
+
+- ``add_place(id, name=None, initial=0, page=None) -> Place``
+- ``add_transition(id, name=None, page=None) -> Transition``
+- ``add_arc(source, target, weight=1, arc_id=None, page=None) -> Arc`` — place → transition or
+  transition → place, weight ∈ ℕ⁺; a second arc between the same pair is refused.
+- ``places: dict[id, Place]``, ``transitions: dict[id, Transition]``, ``arcs: dict[id, Arc]``
+  (insertion order = the order of marking vectors, ``place_ids`` / ``transition_ids``).
+- ``Place(id, name, initial, page)``, ``Transition(id, name, page)``, ``Arc(id, source, target, weight, page)``;
+  ``.label`` = name if set, else id. ``net.label(node)`` = ``'name (id)'`` for messages.
+- Ids are unique across the whole net (PNML's rule) and are what every API takes; names are
+  free labels, possibly shared: ``net.transitions_named(name) -> list[Transition]`` (the
+  supervisor binds handlers by transition name).
+- ``preset(node) -> {node: weight}`` (•t for a transition = its input places; •p for a place = its
+  input transitions), ``postset(node)`` (t•, p•), ``arc(source, target) -> Arc | None``.
+
+Markings
+--------
+``Marking`` — immutable, hashable ``Mapping[place_id, int]``; zero entries are dropped,
+``m['p']`` is 0 for an unmarked place; ``str(m)`` is multiset notation ``[i]``, ``[p1, 2·p3]``.
+``Marking({'p1': 1})`` or ``Marking(p1=1)``. ``net.initial_marking()``, ``net.set_initial(m)``,
+``net.marking_vector(m) -> tuple`` / ``net.marking_from_vector(v)``. ``OMEGA`` (= inf) is ω.
+
+Firing rule (the paper's): t is enabled in M iff M(p) ≥ W(p, t) for all p ∈ •t; firing gives
+M' = M − W(•t, t) + W(t, t•).
+
+- ``net.enabled(m, t) -> bool``, ``net.enabled_transitions(m) -> list[id]`` (net order)
+- ``net.fire(m, t) -> Marking`` (raises ``NotEnabledError`` naming the short places),
+  ``net.fire_sequence(m, [t...])``, ``net.is_dead(m)``
+
+WF-nets (:mod:`.workflow`)
+--------------------------
+``check_workflow(net) -> WorkflowStructure(is_wf_net, source, sink, problems: list[str])``
+(one source place, one sink place, every node on a path from source to sink ⇔ N̄ strongly
+connected); ``.initial_marking()`` = [i], ``.final_marking()`` = [o].
+``short_circuit(net) -> PetriNet`` adds t* (o → i).
+
+PNML (:mod:`.pnml`)
+-------------------
+``load_pnml(path_or_text, net_id=None) -> PetriNet`` (a path, or PNML text: a str starting with
+``<`` or bytes); ``dump_pnml(net) -> str``; ``save_pnml(net, path)``. Bad input raises
+``PnmlError`` (``.element``, ``.line``, ``.reason``, ``.source``); nothing is half-loaded.
+
+Soundness and analysis (:mod:`.analysis`)
+-----------------------------------------
+``check_soundness(net, *, max_states=1_000_000) -> SoundnessResult`` — van der Aalst soundness
+from [i]: ``sound: bool`` (True only when proven), ``decided``, ``option_to_complete``,
+``proper_completion``, ``no_dead_transitions``, ``bounded`` (each bool or None),
+``reachable_markings``, ``cap_reached``, ``violations: list[Violation(property, message, witness,
+transition)]`` and ``counterexample: str`` (human-readable, empty when sound). A ``Witness`` is a
+marking with the shortest firing sequence (transition ids) reaching it.
+
+``analyze(net, *, marking=None, max_states=...) -> NetReport`` — everything ``smart-petri check``
+prints (``.to_dict()`` is its JSON, ``.ok`` its exit status).
+
+Lower level: ``reachability_graph(net, marking=None, *, max_states, detect_unbounded=True)``,
+``coverability_graph(net, marking=None, *, max_nodes)`` (Karp–Miller, ω),
+``strongly_connected_components(n, src, dst)``.
+
+Pictures (:mod:`.dot`)
+----------------------
+``to_dot(net, marking=None) -> str``; ``render(net, path, marking=None)`` writes .dot, or .svg/.png
+through Graphviz ``dot`` (raises ``GraphvizMissingError`` when ``dot`` is not installed).
+
+Errors (:mod:`.exceptions`)
+---------------------------
+``PetriError`` ⊃ ``NetError`` (bad structure or marking), ``NotEnabledError``, ``PnmlError``,
+``GraphvizMissingError``.
+"""
+
+from .analysis import NetReport, SoundnessResult, Violation, Witness, analyze, check_soundness
+from .coverability import CoverabilityGraph, coverability_graph
+from .dot import render, to_dot
+from .exceptions import GraphvizMissingError, NetError, NotEnabledError, PetriError, PnmlError
+from .net import OMEGA, Arc, Marking, Page, PetriNet, Place, Transition
+from .pnml import dump_pnml, load_pnml, save_pnml
+from .reachability import DEFAULT_MAX_STATES, ReachabilityGraph, reachability_graph, strongly_connected_components
+from .workflow import WorkflowStructure, check_workflow, short_circuit
+
+__all__ = [
+    'DEFAULT_MAX_STATES',
+    'OMEGA',
+    'Arc',
+    'CoverabilityGraph',
+    'GraphvizMissingError',
+    'Marking',
+    'NetError',
+    'NetReport',
+    'NotEnabledError',
+    'Page',
+    'PetriError',
+    'PetriNet',
+    'Place',
+    'PnmlError',
+    'ReachabilityGraph',
+    'SoundnessResult',
+    'Transition',
+    'Violation',
+    'Witness',
+    'WorkflowStructure',
+    'analyze',
+    'check_soundness',
+    'check_workflow',
+    'coverability_graph',
+    'dump_pnml',
+    'load_pnml',
+    'reachability_graph',
+    'render',
+    'save_pnml',
+    'short_circuit',
+    'strongly_connected_components',
+    'to_dot',
+]

@@ -1,0 +1,372 @@
+"""Analyses on hand-built nets with known answers: soundness, boundedness, safeness, deadlocks, liveness."""
+
+from __future__ import annotations
+
+from collections import deque
+from pathlib import Path
+import random
+
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+import numpy as np
+import pytest
+
+from smart_petri import (
+    OMEGA,
+    Marking,
+    NetError,
+    PetriNet,
+    analyze,
+    check_soundness,
+    coverability_graph,
+    load_pnml,
+    reachability_graph,
+    strongly_connected_components,
+)
+from smart_petri.examples import parallel_sequences
+
+DATA = Path(__file__).parent / 'data' / 'petri'
+
+
+def build(places: str, arcs: str, net_id: str = 'n') -> PetriNet:
+    """Places 'i=1 a b', arcs 'i>t1 t1>a:2 ...' (transitions are created from the arcs)."""
+    net = PetriNet(net_id)
+    for item in places.split():
+        pid, _, m = item.partition('=')
+        net.add_place(pid, initial=int(m or 0))
+    for item in arcs.split():
+        ends, _, w = item.partition(':')
+        s, t = ends.split('>')
+        for node in (s, t):
+            if node not in net.places and node not in net.transitions:
+                net.add_transition(node)
+        net.add_arc(s, t, int(w or 1))
+    return net
+
+
+def replay(net: PetriNet, sequence: list[str], start: Marking) -> Marking:
+    return net.fire_sequence(start, sequence)
+
+
+# -- soundness ---------------------------------------------------------------------------------
+
+
+def test_sound_parallel_net():
+    net = parallel_sequences(3, 4)
+    r = check_soundness(net)
+    assert r.sound and r.decided and bool(r)
+    assert r.option_to_complete and r.proper_completion and r.no_dead_transitions and r.bounded
+    assert r.reachable_markings == 5 ** 3 + 2
+    assert r.counterexample == '' and r.violations == []
+
+
+def test_unsound_by_deadlock():
+    net = load_pnml(DATA / 'unsound_deadlock.pnml')
+    r = check_soundness(net)
+    assert not r.sound and r.decided
+    assert r.option_to_complete is False
+    assert r.proper_completion is True and r.no_dead_transitions is True
+    assert [v.property for v in r.violations] == ['option_to_complete']
+    w = r.violations[0].witness
+    assert w.marking == Marking(d=1, e=1)
+    assert replay(net, w.sequence, Marking(i=1)) == w.marking
+    assert net.is_dead(w.marking)
+    assert 'deadlock' in r.counterexample and '[d, e]' in r.counterexample
+
+
+def test_unsound_by_improper_completion():
+    net = load_pnml(DATA / 'unsound_improper.pnml')
+    r = check_soundness(net)
+    assert not r.sound
+    assert r.proper_completion is False
+    v = next(v for v in r.violations if v.property == 'proper_completion')
+    assert v.witness.marking['o'] == 1 and v.witness.marking.total() == 2
+    assert replay(net, v.witness.sequence, Marking(i=1)) == v.witness.marking
+    assert 'proper completion fails' in r.counterexample
+
+
+def test_unsound_by_dead_transition():
+    net = load_pnml(DATA / 'unsound_dead_transition.pnml')
+    r = check_soundness(net)
+    assert not r.sound
+    assert r.option_to_complete is True and r.proper_completion is True
+    assert r.no_dead_transitions is False
+    assert [(v.property, v.transition) for v in r.violations] == [('dead_transition', 't3')]
+    assert 't3 is dead' in r.counterexample
+
+
+def test_unsound_by_livelock_without_deadlock():
+    # choose "a": the token cycles q <-> q2 forever and can never leave (exit needs r too)
+    net = build('i=1 q q2 r o', 'i>a a>q i>b b>q b>r q>spin spin>q2 q2>back back>q q>exit r>exit exit>o')
+    r = check_soundness(net)
+    assert not r.sound
+    assert r.option_to_complete is False and r.proper_completion is True and r.no_dead_transitions is True
+    v = r.violations[0]
+    assert v.property == 'option_to_complete' and 'can never be reached' in v.message
+    assert v.witness.sequence == ['a'] and v.witness.marking == Marking(q=1)
+
+
+def test_unbounded_wf_net_is_unsound():
+    net = build('i o p x', 'i>t1 t1>p p>gen gen>p gen>x p>t2 x>t2 t2>o')
+    r = check_soundness(net)
+    assert not r.sound and r.bounded is False
+    v = next(v for v in r.violations if v.property == 'unbounded')
+    assert 'x' in v.message and 'gen' in v.message
+    assert replay(net, v.witness.sequence, Marking(i=1)) == v.witness.marking
+
+
+def test_not_a_wf_net_is_unsound_with_the_reason():
+    net = build('i=1 o extra', 'i>t t>o t>extra')
+    r = check_soundness(net)
+    assert not r.sound and not r.is_wf_net
+    assert r.violations[0].property == 'wf_structure'
+    assert 'sink' in r.counterexample and 'extra' in r.counterexample
+
+
+def test_soundness_uses_i_not_the_file_marking():
+    net = parallel_sequences(2, 2)
+    net.set_initial({'i': 3})  # three cases at once would not properly complete, but soundness is from [i]
+    assert check_soundness(net).sound
+    report = analyze(net)
+    assert report.sound and any('not used' in n for n in report.notes)
+
+
+def test_state_cap_gives_an_undecided_verdict():
+    net = parallel_sequences(4, 9)
+    r = check_soundness(net, max_states=500)
+    assert not r.sound and not r.decided and r.cap_reached
+    assert r.reachable_markings == 500
+    assert r.violations[-1].property == 'undecided' and 'cap' in r.counterexample
+    assert r.option_to_complete is None and r.no_dead_transitions is None
+
+
+def test_violation_found_before_the_cap_decides():
+    # two token copies race: improper completion shows at depth 3, the rest of the state space is big
+    big = parallel_sequences(4, 9)
+    big.add_transition('leak')
+    big.add_arc('b0_p1', 'leak')
+    big.add_arc('leak', 'o')
+    r = check_soundness(big, max_states=200)
+    assert r.cap_reached and r.decided and not r.sound
+    assert r.proper_completion is False
+
+
+def test_max_states_must_be_positive():
+    with pytest.raises(NetError):
+        reachability_graph(parallel_sequences(1, 1), max_states=0)
+
+
+def test_hundred_thousand_states():
+    net = parallel_sequences(5, 9)
+    r = check_soundness(net)
+    assert r.sound and r.reachable_markings == 10 ** 5 + 2
+
+
+# -- boundedness, safeness, deadlocks, liveness on ordinary nets --------------------------------
+
+
+def test_bounded_with_bound_and_not_safe():
+    net = load_pnml(DATA / 'iso_pages_weighted.pnml')
+    report = analyze(net)
+    assert report.bounded and report.bound == 3 and report.safe is False
+    assert report.place_bounds['parts'] == 3
+    assert report.sound and report.ok
+
+
+def test_safe_live_cyclic_net():
+    report = analyze(load_pnml(DATA / 'camera_processing.pnml'))
+    assert not report.structure.is_wf_net
+    assert report.bounded and report.bound == 1 and report.safe
+    assert report.live is True and report.deadlocks == [] and report.dead_transitions == []
+    assert report.ok and report.counterexample == ''
+
+
+def test_unbounded_net_with_omega():
+    net = load_pnml(DATA / 'producer_unbounded.pnml')
+    report = analyze(net)
+    assert report.bounded is False and report.safe is False and report.bound is None
+    assert report.unbounded_places == ['buffer']
+    assert report.dead_transitions == []
+    assert not report.ok
+    assert any(v.property == 'unbounded' for v in report.violations)
+    cg = coverability_graph(net)
+    assert not cg.cap_reached and cg.bounded is False
+    assert cg.unbounded_places == ['buffer']
+    assert any(cg.marking(i)['buffer'] == OMEGA and cg.marking(i)['idle'] == 1 for i in range(len(cg.nodes)))
+    assert str(cg.marking(len(cg.nodes) - 1)).count('ω') == 1
+
+
+def test_coverability_graph_of_a_bounded_net_is_its_reachability_graph():
+    net = parallel_sequences(2, 3)
+    cg = coverability_graph(net)
+    rg = reachability_graph(net)
+    assert cg.bounded is True
+    assert {net.marking_from_vector(n) for n in cg.nodes} == {rg.marking(i) for i in range(len(rg))}
+    assert len(cg.edges) == len(rg.src)
+
+
+def test_coverability_dead_transition_in_unbounded_net():
+    net = build('a=1 buf never', 'a>gen gen>a gen>buf buf>use never>use use>buf')
+    report = analyze(net)
+    assert report.bounded is False
+    assert report.dead_transitions == ['use']
+    assert report.live is False
+
+
+def test_deadlock_with_firing_sequence():
+    net = build('a=1 b c', 'a>t1 t1>b b>t2 t2>a a>t3 t3>c')
+    report = analyze(net)
+    assert report.live is False and report.bounded
+    assert len(report.deadlocks) == 1
+    w = report.deadlocks[0]
+    assert w.marking == Marking(c=1) and w.sequence == ['t3']
+    assert report.violations[0].property == 'not_live'
+
+
+def test_not_live_without_deadlock():
+    # start fires once, then the net cycles between p and q forever: deadlock-free, start is not live
+    net = build('s=1 p q', 's>start start>p p>go go>q q>back back>p')
+    report = analyze(net)
+    assert report.deadlocks == [] and report.bounded
+    assert report.live is False
+    v = next(v for v in report.violations if v.property == 'not_live')
+    assert v.transition == 'start' and 'can never fire again' in v.message
+
+
+def test_live_wf_net_means_short_circuit_live():
+    assert analyze(parallel_sequences(2, 2)).live is True
+    assert analyze(load_pnml(DATA / 'unsound_dead_transition.pnml')).live is False
+
+
+def test_reachability_state_cap_report():
+    report = analyze(parallel_sequences(3, 9), max_states=100)
+    assert report.cap_reached and report.reachable_markings == 100
+    assert report.bounded is None and report.live is None and report.dead_transitions is None
+    assert not report.ok
+
+
+def test_report_json_has_the_issue_fields():
+    doc = analyze(load_pnml(DATA / 'unsound_deadlock.pnml')).to_dict()
+    for key in ('places', 'transitions', 'arcs', 'is_wf_net', 'sound', 'bounded', 'bound', 'safe', 'live',
+                'reachable_markings', 'cap_reached', 'deadlocks', 'dead_transitions', 'counterexample'):
+        assert key in doc
+    assert doc['sound'] is False and doc['deadlocks'][0]['marking'] == {'d': 1, 'e': 1}
+
+
+# -- the engine against a plain reference -----------------------------------------------------
+
+
+def reference_reachability(net: PetriNet, start: Marking, limit: int = 3000):
+    seen = {start: 0}
+    edges = []
+    todo = deque([start])
+    while todo:
+        m = todo.popleft()
+        for t in net.enabled_transitions(m):
+            m2 = net.fire(m, t)
+            if m2 not in seen:
+                if len(seen) >= limit:
+                    return None
+                seen[m2] = len(seen)
+                todo.append(m2)
+            edges.append((seen[m], t, seen[m2]))
+    return seen, edges
+
+
+@st.composite
+def random_nets(draw):
+    n_p = draw(st.integers(1, 5))
+    n_t = draw(st.integers(1, 5))
+    net = PetriNet('r')
+    for p in range(n_p):
+        net.add_place(f'p{p}', initial=draw(st.integers(0, 2)))
+    for t in range(n_t):
+        net.add_transition(f't{t}')
+    for t in range(n_t):
+        for p in range(n_p):
+            kind = draw(st.sampled_from(['none', 'none', 'in', 'out', 'both']))
+            if kind in ('in', 'both'):
+                net.add_arc(f'p{p}', f't{t}', draw(st.integers(1, 2)))
+            if kind in ('out', 'both'):
+                net.add_arc(f't{t}', f'p{p}', draw(st.integers(1, 2)))
+    return net
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(random_nets())
+def test_reachability_matches_reference(net):
+    rg = reachability_graph(net, max_states=3000)
+    ref = reference_reachability(net, net.initial_marking())
+    if rg.pump is not None:
+        # proof of unboundedness: replaying it gives a strictly larger marking
+        pump = rg.pump
+        start = net.initial_marking()
+        assert net.fire_sequence(start, pump.sequence) == pump.smaller
+        assert net.fire_sequence(pump.smaller, pump.repeat) == pump.larger
+        assert pump.larger.covers(pump.smaller) and pump.larger != pump.smaller
+        assert coverability_graph(net, max_nodes=20000).bounded is not True
+        return
+    assert ref is not None, 'bounded per the engine, but the reference explodes'
+    seen, edges = ref
+    assert {rg.marking(i) for i in range(len(rg))} == set(seen)
+    got = {(rg.marking(int(s)), rg.transitions[int(t)], rg.marking(int(d)))
+           for s, t, d in zip(rg.src, rg.trans, rg.dst, strict=True)}
+    inv = {i: m for m, i in seen.items()}
+    assert got == {(inv[s], t, inv[d]) for s, t, d in edges}
+    for i in range(len(rg)):
+        assert net.fire_sequence(net.initial_marking(), rg.path(i)) == rg.marking(i)
+    assert coverability_graph(net).bounded is True
+
+
+def test_scc_matches_transitive_closure():
+    rng = random.Random(7)
+    for _ in range(30):
+        n = rng.randint(1, 25)
+        k = rng.randint(0, 3 * n)
+        src = np.array([rng.randrange(n) for _ in range(k)], dtype=np.int64)
+        dst = np.array([rng.randrange(n) for _ in range(k)], dtype=np.int64)
+        comp = strongly_connected_components(n, src, dst)
+        reach = np.eye(n, dtype=bool)
+        for s, d in zip(src, dst, strict=True):
+            reach[s, d] = True
+        for m in range(n):  # Floyd–Warshall closure
+            reach |= reach[:, [m]] & reach[[m], :]
+        same = reach & reach.T
+        assert ((comp[:, None] == comp[None, :]) == same).all()
+
+
+def test_scc_deep_chain_does_not_recurse():
+    n = 200_000
+    src = np.arange(n - 1, dtype=np.int64)
+    dst = src + 1
+    comp = strongly_connected_components(n, np.append(src, n - 1), np.append(dst, 0))
+    assert (comp == comp[0]).all()
+
+
+@pytest.mark.parametrize('net_factory', [
+    lambda: parallel_sequences(3, 4),
+    lambda: build('a=3 b c=1', 'a>t1 t1>b:2 b>t2 c>t2 t2>c t2>a b>t3 t3>c'),
+    lambda: load_pnml(DATA / 'unsound_deadlock.pnml'),
+    lambda: load_pnml(DATA / 'producer_unbounded.pnml'),
+])
+def test_wide_and_narrow_level_paths_agree(net_factory, monkeypatch):
+    import smart_petri.reachability as reach
+
+    graphs = []
+    for width in (0, 10 ** 9):  # 0: every level through numpy; huge: every level in plain Python
+        monkeypatch.setattr(reach, 'NARROW_LEVEL', width)
+        net = net_factory()
+        rg = reachability_graph(net, max_states=5000)
+        graphs.append((len(rg), rg.states.tolist(), rg.parent.tolist(), sorted(zip(
+            rg.src.tolist(), rg.trans.tolist(), rg.dst.tolist(), strict=True)), rg.pump))
+    assert graphs[0] == graphs[1]
+
+
+def test_deep_narrow_state_space():
+    net = build('p=100000 q', 'p>t t>q')
+    rg = reachability_graph(net)
+    assert len(rg) == 100001 and rg.complete
+    assert [rg.marking(i) for i in rg.dead_markings()] == [Marking(q=100000)]
+    grow = build('p=30000 q', 'p>t t>q:2')  # adds a token per step: checked for pumps, none exists
+    rg = reachability_graph(grow)
+    assert len(rg) == 30001 and rg.pump is None
