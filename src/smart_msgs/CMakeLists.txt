@@ -7,6 +7,7 @@ find_package(builtin_interfaces REQUIRED)
 find_package(std_msgs REQUIRED)
 find_package(geometry_msgs REQUIRED)
 find_package(nav_msgs REQUIRED)
+find_package(action_msgs REQUIRED)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/RobotState.msg"
@@ -15,13 +16,17 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/MotionCommand.msg"
   "msg/TaskState.msg"
   "msg/RobotLink.msg"
+  "msg/Reason.msg"
   "srv/MoveTo.srv"
   "srv/Stop.srv"
   "srv/FreeRide.srv"
   "srv/RunTask.srv"
   "srv/PlanPath.srv"
   "srv/GetWorldState.srv"
-  DEPENDENCIES builtin_interfaces std_msgs geometry_msgs nav_msgs
+  "srv/LoadTask.srv"
+  "action/Navigate.action"
+  "action/RunTask.action"
+  DEPENDENCIES builtin_interfaces std_msgs geometry_msgs nav_msgs action_msgs
 )
 
 ament_export_dependencies(rosidl_default_runtime)

@@ -9,7 +9,7 @@ uint8 TURN_RIGHT=4
 # stamp = when the command was decided (for latency measurement);
 # frame_id unused.
 std_msgs/Header header
-# Robot id, 1-9; must be in the robots YAML or the command is ignored.
+# Robot id, 1-45; must be in the robots YAML or the command is ignored.
 uint8 robot_id
 # One of the constants above. STOP ends any running move at once and sends
 # the robot's stand pose; a new primitive preempts the running one.

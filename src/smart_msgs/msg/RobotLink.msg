@@ -6,7 +6,7 @@
 
 # stamp = time of the change.
 std_msgs/Header header
-# Robot id, 1-9.
+# Robot id, 1-45.
 uint8 robot_id
 # True while the serial port is open (for Bluetooth: the rfcomm link is up).
 bool connected

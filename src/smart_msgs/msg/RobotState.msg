@@ -1,6 +1,6 @@
 # One robot as the vision node sees it, in the `arena` frame.
 
-# Robot id, 1-9 (the legacy protocol carries one digit); 0 is never a robot.
+# Robot id, 1-45 (the legacy gateway addresses 1-9 only); 0 is never a robot.
 uint8 id
 # Robot kind from the robots YAML: "robot4l" or "robot3l"; empty if unknown.
 string kind

@@ -12,7 +12,7 @@ std_msgs/Header header
 string task_id
 # Name of the Petri net the case runs in, e.g. "goto", "clear_path".
 string net
-# Robots taking part, ids 1-9; the first is the robot the task is for.
+# Robots taking part, ids 1-45; the first is the robot the task is for.
 uint8[] robot_ids
 # Current marking: places[i] holds tokens[i] tokens; places with 0 tokens
 # are left out.
