@@ -3,17 +3,18 @@
 A thin shell around :mod:`smart_dashboard`: it converts ROS messages
 into the core's plain types, and turns the page's commands into asynchronous
 calls of the supervisor's services. The HTTP server runs on its own asyncio
-loop in a thread; commands come from it through a queue and a guard
-condition, so every ROS call happens in the executor thread and none blocks.
+loop in a thread; its commands reach the executor thread through
+:class:`smart_ros.service_bridge.ServiceBridge`, so every ROS call happens
+there and none blocks.
 """
 
 from __future__ import annotations
 
 import concurrent.futures
+import contextlib
 from dataclasses import dataclass, fields
 import math
 from pathlib import Path
-import queue
 import sys
 
 import cv2
@@ -55,6 +56,8 @@ from smart_msgs.srv import FreeRide as FreeRideSrv
 from smart_msgs.srv import MoveTo as MoveToSrv
 from smart_msgs.srv import RunTask as RunTaskSrv
 from smart_msgs.srv import Stop as StopSrv
+from smart_ros.exceptions import ServiceCallError, ServiceTimeoutError, ServiceUnavailableError
+from smart_ros.service_bridge import ServiceBridge
 
 _SERVICES = {
     'move_to': (MoveToSrv, '/smart/move_to'),
@@ -235,8 +238,7 @@ class DashboardNode(Node):
         self._image_sub = None
 
         self._service_clients = {name: self.create_client(srv, topic) for name, (srv, topic) in _SERVICES.items()}
-        self._work: queue.SimpleQueue = queue.SimpleQueue()
-        self._wakeup = self.create_guard_condition(self._work_callback)
+        self._bridge = ServiceBridge(self)
         self.create_timer(0.5, self._housekeeping_callback)
 
     def _parameters_callback(self, params: list[Parameter]) -> SetParametersResult:
@@ -263,34 +265,19 @@ class DashboardNode(Node):
         if self.server is not None:
             self.server.stop()
             self.server = None
+        self._bridge.close()
         super().destroy_node()
 
     # ------------------------------------------------------------------ commands (any thread)
     def submit(self, command) -> concurrent.futures.Future:
-        """Queue a command for the executor thread; the future gets its :class:`CommandResult`."""
-        future: concurrent.futures.Future = concurrent.futures.Future()
-        self._work.put((command, future))
-        self._wakeup.trigger()
-        return future
-
-    # ------------------------------------------------------------------ executor thread
-    def _work_callback(self) -> None:
-        while True:
-            try:
-                command, future = self._work.get_nowait()
-            except queue.Empty:
-                return
-            if not future.set_running_or_notify_cancel():
-                continue  # the page's request timed out already
-            client = self._service_clients[command.service]
-            if not client.service_is_ready():
-                future.set_result(CommandResult(
-                    False, f'{client.srv_name} is not available (is the supervisor running?)', error='unavailable'))
-                continue
-            request = self._request(command)
-            ros_future = client.call_async(request)
-            ros_future.add_done_callback(
-                lambda done, future=future, command=command: self._response_callback(command, done, future))
+        """Call the command's service (never blocks); the future gets its :class:`CommandResult`."""
+        result: concurrent.futures.Future = concurrent.futures.Future()
+        call = self._bridge.call(
+            self._service_clients[command.service], self._request(command), self.config.command_timeout,
+            done=lambda done: self._response_callback(command, done, result))
+        # The page gave up (its own timeout): a call still waiting in the bridge is not sent.
+        result.add_done_callback(lambda f: f.cancelled() and call.cancel())
+        return result
 
     @staticmethod
     def _request(command):
@@ -304,20 +291,26 @@ class DashboardNode(Node):
             return RunTaskSrv.Request(name=command.name, robot_ids=list(command.robot_ids), x=command.x, y=command.y)
         raise DashboardError(f'unknown command {command!r}')
 
-    def _response_callback(self, command, done, future: concurrent.futures.Future) -> None:
-        if future.done():
+    # ------------------------------------------------------------------ executor thread
+    @staticmethod
+    def _response_callback(command, done: concurrent.futures.Future, result: concurrent.futures.Future) -> None:
+        if result.done():
             return
         try:
             response = done.result()
-        except Exception as err:  # the call failed (shutdown): the page still gets an answer
-            future.set_result(CommandResult(False, f'/smart/{command.service} failed: {err}', error='failed'))
-            return
-        if response is None:
-            future.set_result(CommandResult(False, f'/smart/{command.service} gave no answer', error='failed'))
-        elif isinstance(command, Stop):
-            future.set_result(CommandResult(bool(response.ok), response.message))
+        except ServiceUnavailableError as err:
+            answer = CommandResult(False, f'{err} (is the supervisor running?)', error='unavailable')
+        except ServiceTimeoutError as err:
+            answer = CommandResult(False, str(err), error='timeout')
+        except ServiceCallError as err:  # the call failed (shutdown): the page still gets an answer
+            answer = CommandResult(False, f'/smart/{command.service} failed: {err}', error='failed')
         else:
-            future.set_result(CommandResult(bool(response.accepted), response.message, response.task_id))
+            if isinstance(command, Stop):
+                answer = CommandResult(bool(response.ok), response.message)
+            else:
+                answer = CommandResult(bool(response.accepted), response.message, response.task_id)
+        with contextlib.suppress(concurrent.futures.InvalidStateError):  # cancelled by the page meanwhile
+            result.set_result(answer)
 
     def _housekeeping_callback(self) -> None:
         self.state.set_services({name: c.service_is_ready() for name, c in self._service_clients.items()})

@@ -3,19 +3,17 @@
 The protocol and the TCP server live in :mod:`smart_gateway` (no ROS);
 this node is the backend they call: it answers WHERE from the latest
 ``/smart/world`` and turns MOVE_TO, STOP and the free-ride commands into
-asynchronous service calls, handing work between the I/O thread and the
-executor through a queue and a guard condition.
+asynchronous service calls through :class:`smart_ros.service_bridge.ServiceBridge`
+(the I/O thread hands them to the executor; none blocks it).
 """
 
 from __future__ import annotations
 
-from collections import OrderedDict, deque
+from collections import OrderedDict
 from collections.abc import Callable
+import concurrent.futures
 from dataclasses import dataclass
-import itertools
-import queue
 import sys
-import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType, SetParametersResult
@@ -32,6 +30,8 @@ from smart_gateway.exceptions import LegacyConfigError, LegacyError
 from smart_gateway.server import GatewayServer, ServerConfig
 from smart_msgs.msg import TaskState, WorldState
 from smart_msgs.srv import FreeRide, MoveTo, Stop
+from smart_ros.exceptions import ServiceCallError, ServiceTimeoutError, ServiceUnavailableError
+from smart_ros.service_bridge import ServiceBridge
 
 _TERMINAL = {TaskState.DONE, TaskState.FAILED, TaskState.CANCELLED}
 
@@ -104,15 +104,6 @@ def _validate(name: str, value) -> str | None:
     return None
 
 
-@dataclass
-class _Pending:
-    deadline: float
-    request: ServiceRequest
-    done: Callable[[ServiceOutcome], None]
-    task_ended: Callable[[bool], None] | None
-    future: object = None
-
-
 class GatewayNode(Node):
     """Legacy 7-byte TCP gateway (node name ``gateway``).
 
@@ -157,11 +148,6 @@ class GatewayNode(Node):
         self._robots_file, self._arena_file = robots_file, arena_file
 
         self._cells: dict[int, tuple[int, int]] = {}  # replaced whole on every world: read by the I/O thread
-        self._work: queue.SimpleQueue = queue.SimpleQueue()
-        self._pending: dict[int, _Pending] = {}  # in flight, by call id
-        self._waiting: dict[str, deque[_Pending]] = {name: deque() for name in ('move_to', 'stop', 'free_ride')}
-        self._inflight: dict[str, int] = dict.fromkeys(self._waiting, 0)
-        self._ids = itertools.count(1)
         self._watch: dict[str, Callable[[bool], None]] = {}
         self._ended: OrderedDict[str, bool] = OrderedDict()  # task ends seen before their MoveTo response
 
@@ -173,11 +159,11 @@ class GatewayNode(Node):
         reliable = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
         self.create_subscription(WorldState, '/smart/world', self._world_callback, reliable)
         self.create_subscription(TaskState, '/smart/tasks', self._task_callback, 10)
-        self._wakeup = self.create_guard_condition(self._work_callback)
-        self.create_timer(0.1, self._timeout_callback)
+        # A service's request queue is only as deep as its QoS (10 by default): more outstanding
+        # requests than that would be dropped unanswered, so the bridge holds the rest back.
+        self._bridge = ServiceBridge(self, max_inflight=self.config.max_inflight)
         self._diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_timer(1.0, self._diagnostics_callback)
-        self._timeouts = 0
         self.server: GatewayServer | None = None
 
     def _parameters_callback(self, params: list[Parameter]) -> SetParametersResult:
@@ -214,6 +200,7 @@ class GatewayNode(Node):
         if self.server is not None:
             self.server.stop()
             self.server = None
+        self._bridge.close()
         super().destroy_node()
 
     # ------------------------------------------------------------------ backend (I/O thread)
@@ -227,65 +214,43 @@ class GatewayNode(Node):
         done: Callable[[ServiceOutcome], None],
         task_ended: Callable[[bool], None] | None,
     ) -> None:
-        """Queue a supervisor call for the executor thread (any thread may call this)."""
-        self._work.put((request, done, task_ended))
-        self._wakeup.trigger()
+        """Call the supervisor for a legacy frame (any thread may call this; it never blocks)."""
+        if request.service == 'move_to':
+            msg = MoveTo.Request(robot_id=request.robot_id, x=request.x, y=request.y)
+        elif request.service == 'stop':
+            msg = Stop.Request(robot_id=request.robot_id)
+        else:
+            msg = FreeRide.Request(robot_id=request.robot_id, primitive=request.primitive, steps=request.steps)
+        self._bridge.call(
+            self._service_clients[request.service], msg, self.config.service_timeout,
+            done=lambda future: self._response_callback(request, future, done, task_ended))
 
     # ------------------------------------------------------------------ executor thread
-    def _work_callback(self) -> None:
-        deadline = time.monotonic() + self.config.service_timeout
-        touched = set()
-        while True:
-            try:
-                request, done, task_ended = self._work.get_nowait()
-            except queue.Empty:
-                break
-            self._waiting[request.service].append(_Pending(deadline, request, done, task_ended))
-            touched.add(request.service)
-        for service in touched:
-            self._pump(service)
-
-    def _pump(self, service: str) -> None:
-        """Send waiting calls of ``service`` while fewer than max_inflight are outstanding.
-
-        A service's request queue is only as deep as its QoS (10 by default):
-        more outstanding requests than that would be dropped unanswered.
-        """
-        waiting = self._waiting[service]
-        client = self._service_clients[service]
-        while waiting and self._inflight[service] < self.config.max_inflight:
-            pending = waiting.popleft()
-            if not client.service_is_ready():
-                self.get_logger().warning(
-                    f'{client.srv_name} is not available: answering status 5', throttle_duration_sec=5.0
-                )
-                pending.done(ServiceOutcome(Status.UNAVAILABLE))
-                continue
-            request = pending.request
-            if service == 'move_to':
-                msg = MoveTo.Request(robot_id=request.robot_id, x=request.x, y=request.y)
-            elif service == 'stop':
-                msg = Stop.Request(robot_id=request.robot_id)
-            else:
-                msg = FreeRide.Request(robot_id=request.robot_id, primitive=request.primitive, steps=request.steps)
-            pid = next(self._ids)
-            self._pending[pid] = pending
-            self._inflight[service] += 1
-            pending.future = client.call_async(msg)
-            pending.future.add_done_callback(lambda future, pid=pid: self._response_callback(pid, future))
-
-    def _response_callback(self, pid: int, future) -> None:
-        pending = self._pending.pop(pid, None)
-        if pending is None:
-            return  # already answered by the timeout
-        service = pending.request.service
-        self._inflight[service] -= 1
-        self._pump(service)
+    def _response_callback(
+        self,
+        request: ServiceRequest,
+        future: concurrent.futures.Future,
+        done: Callable[[ServiceOutcome], None],
+        task_ended: Callable[[bool], None] | None,
+    ) -> None:
+        service = request.service
         try:
             response = future.result()
-        except Exception as err:  # the call itself failed (e.g. shutdown): the client still gets an answer
+        except ServiceUnavailableError as err:
+            self.get_logger().warning(f'{err}: answering status 5', throttle_duration_sec=5.0)
+            done(ServiceOutcome(Status.UNAVAILABLE))
+            return
+        except ServiceTimeoutError:
+            self.get_logger().warning(
+                f'{service} for robot {request.robot_id}: no answer within {self.config.service_timeout} s, '
+                'answering status 5',
+                throttle_duration_sec=1.0,
+            )
+            done(ServiceOutcome(Status.UNAVAILABLE))
+            return
+        except ServiceCallError as err:  # the call itself failed (e.g. shutdown): the client still gets an answer
             self.get_logger().warning(f'{service} failed: {err}')
-            pending.done(ServiceOutcome(Status.UNAVAILABLE))
+            done(ServiceOutcome(Status.UNAVAILABLE))
             return
         if service == 'stop':
             ok, message, task_id = response.ok, response.message, ''
@@ -293,39 +258,16 @@ class GatewayNode(Node):
             ok, message = response.accepted, response.message
             task_id = response.task_id if service == 'move_to' else ''
         if not ok:
-            pending.done(ServiceOutcome(status_from_refusal(message)))
+            done(ServiceOutcome(status_from_refusal(message)))
             return
-        pending.done(ServiceOutcome(Status.ACCEPTED, task_id))
-        if pending.task_ended is not None:
+        done(ServiceOutcome(Status.ACCEPTED, task_id))
+        if task_ended is not None:
             if not task_id:
                 self.get_logger().warning('move_to accepted without a task_id: no done/failed notification')
             elif task_id in self._ended:
-                pending.task_ended(self._ended.pop(task_id))
+                task_ended(self._ended.pop(task_id))
             else:
-                self._watch[task_id] = pending.task_ended
-
-    def _timeout_callback(self) -> None:
-        now = time.monotonic()
-        expired: list[_Pending] = []
-        for pid in [pid for pid, p in self._pending.items() if p.deadline <= now]:
-            pending = self._pending.pop(pid)
-            self._service_clients[pending.request.service].remove_pending_request(pending.future)
-            self._inflight[pending.request.service] -= 1
-            expired.append(pending)
-        for waiting in self._waiting.values():
-            while waiting and waiting[0].deadline <= now:  # FIFO with one timeout: oldest first
-                expired.append(waiting.popleft())
-        for pending in expired:
-            self.get_logger().warning(
-                f'{pending.request.service} for robot {pending.request.robot_id}: no answer within '
-                f'{self.config.service_timeout} s, answering status 5',
-                throttle_duration_sec=1.0,
-            )
-            pending.done(ServiceOutcome(Status.UNAVAILABLE))
-        self._timeouts += len(expired)
-        if expired:
-            for service in self._waiting:
-                self._pump(service)
+                self._watch[task_id] = task_ended
 
     def _diagnostics_callback(self) -> None:
         if self.server is None or self.server.address is None:
@@ -338,8 +280,8 @@ class GatewayNode(Node):
             hardware_id=f'tcp {host}:{port}',
             message=f'{snap["clients"]} legacy client(s)',
         )
-        values = {**snap, 'calls_in_flight': len(self._pending),
-                  'calls_waiting': sum(len(w) for w in self._waiting.values()), 'call_timeouts': self._timeouts}
+        values = {**snap, 'calls_in_flight': self._bridge.in_flight(), 'calls_waiting': self._bridge.waiting(),
+                  'call_timeouts': self._bridge.timeouts}
         status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
         array = DiagnosticArray(status=[status])
         array.header.stamp = self.get_clock().now().to_msg()
@@ -353,7 +295,8 @@ class GatewayNode(Node):
         if callback is not None:
             callback(reached)
             return
-        if any(p.request.service == 'move_to' for p in self._pending.values()):
+        move_to = self._service_clients['move_to']
+        if self._bridge.in_flight(move_to) or self._bridge.waiting(move_to):
             self._ended[msg.task_id] = reached  # its MoveTo response may still be on the way
             while len(self._ended) > 256:
                 self._ended.popitem(last=False)
