@@ -22,6 +22,8 @@ fields instead of ``robot_ids``.
 
 from __future__ import annotations
 
+import asyncio
+import concurrent.futures
 from dataclasses import dataclass
 import math
 import re
@@ -197,3 +199,23 @@ def describe(command: Command) -> str:
         return f'robot {command.robot_id} {names[command.primitive]} x{command.steps}'
     ids = ', '.join(str(i) for i in command.robot_ids)
     return f'{command.name} with robots {ids} to ({command.x:.2f}, {command.y:.2f})'
+
+
+def http_status(result: CommandResult) -> int:
+    """The HTTP status of an answer: 200 when the supervisor answered (accepted or refused)."""
+    return {'': 200, 'invalid': 400, 'unavailable': 503, 'timeout': 504}.get(result.error, 500)
+
+
+async def relay(sink: CommandSink | None, command: Command, timeout: float) -> CommandResult:
+    """Hand ``command`` to ``sink`` and await its answer (in an asyncio loop) for at most ``timeout`` s."""
+    if sink is None:
+        return CommandResult(False, 'no supervisor connection in this dashboard', error='unavailable')
+    future: concurrent.futures.Future = sink.submit(command)
+    try:
+        return await asyncio.wait_for(asyncio.wrap_future(future), timeout)
+    except TimeoutError:
+        future.cancel()
+        return CommandResult(False, f'no answer from /smart/{command.service} within {timeout:g} s',
+                             error='timeout')
+    except Exception as err:
+        return CommandResult(False, f'/smart/{command.service} failed: {err}', error='failed')

@@ -318,11 +318,6 @@ class DashboardState:
                 del self._tasks[key]
 
     # ------------------------------------------------------------ reading
-    def camera_status(self, now: float | None = None) -> dict:
-        now = self._clock() if now is None else now
-        with self._lock:
-            return self._camera_json(now)
-
     def _camera_json(self, now: float) -> dict:
         cam = self._camera
         if not cam.enabled:

@@ -1,0 +1,84 @@
+"""The dashboard's HTTP routes: thin handlers over the parts :class:`~.server.DashboardApp` composes.
+
+- ``GET /`` the page; ``GET /static/…`` its script and style.
+- ``GET /ws`` the WebSocket (:mod:`.websocket`).
+- ``POST /api/command`` one command (:mod:`.commands`) → the supervisor's
+  answer ``{"accepted", "message", "task_id", "error", "command"}``; HTTP 200
+  when the supervisor answered (accepted or not), 400 for a malformed command,
+  503 when the service is not available, 504 when it did not answer in time.
+- ``GET /api/state``, ``GET /api/view``, ``GET /api/nets/{name}``,
+  ``GET /api/camera.jpg`` (the last JPEG sent), ``GET /api/health``.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+from typing import TYPE_CHECKING
+
+from aiohttp import web
+
+from .commands import CommandResult, describe, http_status, parse_command, relay
+from .exceptions import CommandError
+
+if TYPE_CHECKING:
+    from .server import DashboardApp
+
+
+class Routes:
+    """The request handlers of one :class:`~.server.DashboardApp`."""
+
+    def __init__(self, app: DashboardApp) -> None:
+        self.app = app
+
+    def add_to(self, web_app: web.Application) -> None:
+        router = web_app.router
+        router.add_get('/', self.index)
+        router.add_get('/ws', self.websocket)
+        router.add_post('/api/command', self.command)
+        router.add_get('/api/state', self.state)
+        router.add_get('/api/view', self.view)
+        router.add_get('/api/nets/{name}', self.net)
+        router.add_get('/api/camera.jpg', self.camera)
+        router.add_get('/api/health', self.health)
+        router.add_static('/static/', self.app.config.static_dir, append_version=False)
+
+    async def index(self, request: web.Request) -> web.StreamResponse:
+        return web.FileResponse(self.app.config.static_dir / 'index.html', headers={'Cache-Control': 'no-cache'})
+
+    async def websocket(self, request: web.Request) -> web.WebSocketResponse:
+        return await self.app.hub.serve(request, json.dumps(self.app.hello()))
+
+    async def state(self, request: web.Request) -> web.Response:
+        return web.json_response(self.app.state.snapshot())
+
+    async def view(self, request: web.Request) -> web.Response:
+        return web.json_response(self.app.view.to_json())
+
+    async def health(self, request: web.Request) -> web.Response:
+        return web.json_response({'ok': True, 'clients': self.app.hub.client_count, 'stats': dict(self.app.stats)})
+
+    async def net(self, request: web.Request) -> web.Response:
+        loop = asyncio.get_running_loop()
+        return web.json_response(await loop.run_in_executor(None, self.app.nets.get, request.match_info['name']))
+
+    async def camera(self, request: web.Request) -> web.Response:
+        jpeg = self.app.camera.last_jpeg
+        if jpeg is None:
+            return web.json_response({'error': 'no camera frame yet'}, status=404)
+        return web.Response(body=jpeg, content_type='image/jpeg', headers={'Cache-Control': 'no-store'})
+
+    async def command(self, request: web.Request) -> web.Response:
+        try:
+            command = parse_command(await request.json())
+        except (json.JSONDecodeError, UnicodeDecodeError) as err:
+            result = CommandResult(False, f'the request body is not JSON: {err}', error='invalid')
+            return web.json_response(result.to_json(), status=400)
+        except CommandError as err:
+            return web.json_response(CommandResult(False, str(err), error='invalid').to_json(), status=400)
+        text = describe(command)
+        self.app.stats[f'command_{command.service}'] += 1
+        result = await relay(self.app.sink, command, self.app.config.command_timeout)
+        if self.app.sink is not None:
+            self.app.log.info('%s: %s (%s)', text, 'accepted' if result.accepted else 'refused', result.message)
+        return web.json_response({**result.to_json(), 'command': text}, status=http_status(result))
