@@ -18,12 +18,10 @@ import sys
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 import rclpy
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from smart_bt_bridge.link import LinkOptions, LinkState, Motion, SerialLink
@@ -31,6 +29,8 @@ from smart_common.exceptions import ConfigError, ModelError
 from smart_common.moves import load_moves_for, to_servo_poses
 from smart_common.robot_config import RobotsConfig, default_robots_file, load_description, load_robots
 from smart_msgs.msg import MotionCommand, RobotLink
+from smart_ros.param_spec import param
+from smart_ros.params import ParameterError, declare_config
 
 LINK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 MOTION_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
@@ -38,37 +38,35 @@ MOTION_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 
 @dataclass(frozen=True)
 class BridgeConfig:
-    """The node's parameters, read once at start."""
+    """The node's parameters, all read once at start (docs/bt_bridge.md)."""
 
-    robots_file: str
-    moves_dir: str
-    watchdog_timeout: float
-    max_silence: float
-    reconnect_backoff_min: float
-    reconnect_backoff_max: float
-    max_in_flight_bytes: int
-    queue_size: int
-    at_guard_time: float
-    poll_interval: float
-    diagnostics_period: float
+    robots_file: str = param('', 'robots YAML; empty = config/robots.yaml of the repository')
+    moves_dir: str = param('', 'folder with <kind>/<move>.txt basic moves; empty = share/smart_common/moves, then '
+                               'the source tree')
+    watchdog_timeout: float = param(4.0, "time a walking robot may overrun its command's expected end before it "
+                                         'is stopped; 0 = off', unit='s', range=(0.0, None))
+    max_silence: float = param(3.0, 'time without any motion command or keep-alive (same sequence) after which a '
+                                    'walking robot is stopped; never within its first gait cycle; 0 = off',
+                               unit='s', range=(0.0, None))
+    reconnect_backoff_min: float = param(0.5, 'first wait before reopening a failed port', unit='s',
+                                         range=(0.0, None), min_exclusive=True)
+    reconnect_backoff_max: float = param(2.0, 'longest wait between reopen attempts (the wait doubles); at least '
+                                              'reconnect_backoff_min', unit='s', range=(0.0, None),
+                                         min_exclusive=True)
+    max_in_flight_bytes: int = param(32, 'bytes written but not yet carried by the line, at most (9600 baud: '
+                                         '33 ms)', unit='B', range=(1, None))
+    queue_size: int = param(4, 'motion commands waiting per robot, at most (the newest wins)', range=(1, None))
+    at_guard_time: float = param(0.1, 'time between the AT-script lines sent on connect', unit='s',
+                                 range=(0.0, None))
+    poll_interval: float = param(0.1, 'time between reads of the port (notices a closed socket)', unit='s',
+                                 range=(0.0, 1.0), min_exclusive=True)
+    diagnostics_period: float = param(1.0, 'time between /diagnostics messages', unit='s', range=(0.0, None),
+                                      min_exclusive=True)
 
-    def validate(self) -> None:
-        """ConfigError naming the parameter when a value is unusable."""
-        def bad(name: str, reason: str) -> ConfigError:
-            return ConfigError('parameters', name, reason)
-
-        if self.watchdog_timeout < 0 or self.max_silence < 0:
-            raise bad('watchdog_timeout', 'watchdog_timeout and max_silence must be >= 0 (0 = off)')
-        if not 0 < self.reconnect_backoff_min <= self.reconnect_backoff_max:
-            raise bad('reconnect_backoff_min', 'need 0 < reconnect_backoff_min <= reconnect_backoff_max')
-        if self.max_in_flight_bytes < 1:
-            raise bad('max_in_flight_bytes', 'must be >= 1')
-        if self.queue_size < 1:
-            raise bad('queue_size', 'must be >= 1')
-        if self.at_guard_time < 0 or not 0 < self.poll_interval <= 1.0:
-            raise bad('poll_interval', 'need at_guard_time >= 0 and 0 < poll_interval <= 1')
-        if not self.diagnostics_period > 0:
-            raise bad('diagnostics_period', 'must be > 0')
+    def __post_init__(self) -> None:
+        if self.reconnect_backoff_min > self.reconnect_backoff_max:
+            raise ConfigError('parameters', 'reconnect_backoff_min',
+                              'need reconnect_backoff_min <= reconnect_backoff_max')
 
     def link_options(self) -> LinkOptions:
         return LinkOptions(
@@ -83,28 +81,10 @@ class BridgeConfig:
         )
 
 
-_PARAMS: tuple[tuple[str, object, str], ...] = (
-    ('robots_file', '', 'robots YAML; empty = config/robots.yaml of the repository'),
-    ('moves_dir', '', 'folder with <kind>/<move>.txt basic moves; empty = share/smart_common/moves, '
-                      'then the source tree'),
-    ('watchdog_timeout', 4.0, 's a walking robot may overrun its command\'s expected end before it is stopped; '
-                              '0 = off'),
-    ('max_silence', 3.0, 's without any motion command or keep-alive (same sequence) after which a walking '
-                         'robot is stopped; never within its first gait cycle; 0 = off'),
-    ('reconnect_backoff_min', 0.5, 's, first wait before reopening a failed port'),
-    ('reconnect_backoff_max', 2.0, 's, longest wait between reopen attempts (doubling)'),
-    ('max_in_flight_bytes', 32, 'bytes written but not yet carried by the line, at most'),
-    ('queue_size', 4, 'motion commands waiting per robot, at most (newest wins)'),
-    ('at_guard_time', 0.1, 's between the AT-script lines sent on connect'),
-    ('poll_interval', 0.1, 's between reads of the port (notices a closed socket)'),
-    ('diagnostics_period', 1.0, 's between /diagnostics messages'),
-)
-
-
 class BridgeNode(Node):
     """bt_bridge: plays basic moves on every robot's serial link.
 
-    Parameters (read-only, see docs/bt_bridge.md): robots_file, moves_dir,
+    Parameters (the fields of :class:`BridgeConfig`, read-only, see docs/bt_bridge.md): robots_file, moves_dir,
     watchdog_timeout, max_silence, reconnect_backoff_min, reconnect_backoff_max,
     max_in_flight_bytes, queue_size, at_guard_time, poll_interval, diagnostics_period.
 
@@ -117,10 +97,7 @@ class BridgeNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__('bt_bridge', **kwargs)
-        for name, default, text in _PARAMS:
-            self.declare_parameter(name, default, ParameterDescriptor(description=text, read_only=True))
-        self.add_on_set_parameters_callback(self._parameters_callback)
-        self.config = self._read_config()
+        self.config: BridgeConfig = declare_config(self, BridgeConfig)
         robots_file = self.config.robots_file or str(default_robots_file())
         self.robots: RobotsConfig = load_robots(robots_file)
         self._states: queue.SimpleQueue[LinkState] = queue.SimpleQueue()
@@ -156,24 +133,6 @@ class BridgeNode(Node):
             self._publish_link(link.state())
             link.start()
             self.get_logger().info(f'robot {rid}: {link.protocol} on {link.url} at {link.baud} baud')
-
-    # ----------------------------------------------------------- config
-    def _read_config(self) -> BridgeConfig:
-        p = {name: self.get_parameter(name).value for name, _d, _t in _PARAMS}
-        cfg = BridgeConfig(
-            robots_file=str(p['robots_file']), moves_dir=str(p['moves_dir']),
-            watchdog_timeout=float(p['watchdog_timeout']), max_silence=float(p['max_silence']),
-            reconnect_backoff_min=float(p['reconnect_backoff_min']),
-            reconnect_backoff_max=float(p['reconnect_backoff_max']),
-            max_in_flight_bytes=int(p['max_in_flight_bytes']), queue_size=int(p['queue_size']),
-            at_guard_time=float(p['at_guard_time']), poll_interval=float(p['poll_interval']),
-            diagnostics_period=float(p['diagnostics_period']))
-        cfg.validate()
-        return cfg
-
-    def _parameters_callback(self, params: list[Parameter]) -> SetParametersResult:
-        names = ', '.join(p.name for p in params)
-        return SetParametersResult(successful=False, reason=f'bt_bridge parameters are read at start ({names})')
 
     # --------------------------------------------------------- callbacks
     def motion_callback(self, robot_id: int, msg: MotionCommand) -> None:
@@ -281,7 +240,7 @@ def main(args: list[str] | None = None) -> int:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except ModelError as err:
+    except (ModelError, ParameterError) as err:
         sys.stderr.write(f'bt_bridge: {err}\n')
         return 1
     finally:

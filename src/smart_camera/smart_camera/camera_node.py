@@ -11,7 +11,6 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -21,23 +20,33 @@ from sensor_msgs.msg import Image
 
 from smart_camera.exceptions import SourceConfigError, SourceReadError
 from smart_camera.sources import FrameSource, make_source
+from smart_ros.param_spec import param
+from smart_ros.params import ParameterError, declare_config
 
 IMAGE_TOPIC = '/smart/camera/image_raw'
 
 
 @dataclass
 class CameraConfig:
-    """The camera node's parameters."""
+    """The camera node's parameters (docs/vision.md); rate, frame_id, backoffs and clock use may change at run
+    time (the capture thread reads them on every frame)."""
 
-    source: str = ''
-    rate: float = 30.0
-    frame_id: str = 'camera'
-    timeout: float = 2.0
-    loop: bool = True
-    backoff_initial: float = 0.2
-    backoff_max: float = 5.0
-    use_capture_time: bool = True
-    max_clock_offset: float = 1.0
+    source: str = param('', 'http(s) snapshot URL (one GET per frame), a folder of images (or folder:PATH), a '
+                            'device index (0), a video file or a stream URL for OpenCV VideoCapture (cv: prefix '
+                            'forces VideoCapture for an http MJPEG stream)')
+    rate: float = param(30.0, 'frames per second for HTTP and folder sources (VideoCapture sources run at their '
+                              'own rate)', unit='1/s', range=(0.0, None), min_exclusive=True, read_only=False)
+    frame_id: str = param('camera', 'header.frame_id of the images', read_only=False)
+    timeout: float = param(2.0, 'HTTP connect/read timeout', unit='s', range=(0.0, None), min_exclusive=True)
+    loop: bool = param(True, 'replay a folder source in a loop (false: stop with an error at its end)')
+    backoff_initial: float = param(0.2, 'first retry delay of a failing source (doubled per failure)', unit='s',
+                                   range=(0.0, None), min_exclusive=True, read_only=False)
+    backoff_max: float = param(5.0, 'largest retry delay', unit='s', range=(0.0, None), min_exclusive=True,
+                               read_only=False)
+    use_capture_time: bool = param(True, "stamp HTTP frames with the camera's X-Capture-Wall-Time header when it "
+                                         'sends one and it agrees with our clock', read_only=False)
+    max_clock_offset: float = param(1.0, 'largest accepted difference between the camera clock and ours',
+                                    unit='s', range=(0.0, None), read_only=False)
 
 
 def _cdr_align(out: bytearray, n: int) -> None:
@@ -81,13 +90,9 @@ def image_cdr(frame: np.ndarray, stamp_ns: int, frame_id: str) -> bytes:
 class CameraNode(Node):
     """Reads frames from one source in its own thread and publishes the newest.
 
-    Parameters: ``source`` (http(s) snapshot URL, folder of images, device index,
-    VideoCapture URL/file; see smart_camera.sources), ``rate`` (frames per second
-    for HTTP and folder sources; VideoCapture sources run at their own rate),
-    ``frame_id``, ``timeout`` (s, HTTP), ``loop`` (folder replay),
-    ``backoff_initial`` / ``backoff_max`` (s, retry delays of a failing source),
-    ``use_capture_time`` / ``max_clock_offset`` (stamp HTTP frames with the
-    camera's ``X-Capture-Wall-Time`` header when it agrees with our clock).
+    Parameters: the fields of :class:`CameraConfig` (source, rate, frame_id,
+    timeout, loop, backoff_initial, backoff_max, use_capture_time,
+    max_clock_offset; described there and in docs/vision.md).
 
     The stamp is the capture time: the camera's header when trusted, else the
     time the request was sent (for VideoCapture and folders: when the read began).
@@ -102,7 +107,7 @@ class CameraNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__('camera', **kwargs)
-        self.config = self._declare_parameters()
+        self.config: CameraConfig = declare_config(self, CameraConfig)
         self.source: FrameSource = make_source(self.config.source, self.config.timeout, self.config.loop)
         qos = QoSProfile(
             history=qos_profile_sensor_data.history,
@@ -126,42 +131,9 @@ class CameraNode(Node):
         self.last_error = ''
         self._last_frame_time = 0.0
         self.create_timer(1.0, self._diagnostics_callback)
-        self.add_on_set_parameters_callback(self._on_set_parameters)
         self._thread = threading.Thread(target=self._capture_loop, name='camera-capture', daemon=True)
         self._thread.start()
         self.get_logger().info(f'camera: publishing {self.source.describe()} on {IMAGE_TOPIC}')
-
-    def _declare_parameters(self) -> CameraConfig:
-        d = CameraConfig()
-
-        def declare(name: str, default, text: str):
-            return self.declare_parameter(name, default, ParameterDescriptor(description=text)).value
-
-        return CameraConfig(
-            source=str(declare('source', d.source, 'http(s) snapshot URL, image folder, device index or VideoCapture '
-                                                   'URL/file')),
-            rate=float(declare('rate', d.rate, 'frames per second for HTTP and folder sources')),
-            frame_id=str(declare('frame_id', d.frame_id, 'header.frame_id of the images')),
-            timeout=float(declare('timeout', d.timeout, 'HTTP timeout, s')),
-            loop=bool(declare('loop', d.loop, 'replay a folder source in a loop')),
-            backoff_initial=float(declare('backoff_initial', d.backoff_initial, 'first retry delay, s')),
-            backoff_max=float(declare('backoff_max', d.backoff_max, 'largest retry delay, s')),
-            use_capture_time=bool(declare('use_capture_time', d.use_capture_time,
-                                          "stamp with the camera's X-Capture-Wall-Time header when it sends one")),
-            max_clock_offset=float(declare('max_clock_offset', d.max_clock_offset,
-                                           's, largest accepted difference between the camera clock and ours')),
-        )
-
-    def _on_set_parameters(self, params) -> SetParametersResult:
-        for p in params:
-            if p.name == 'rate' and not (isinstance(p.value, (int, float)) and p.value > 0):
-                return SetParametersResult(successful=False, reason='rate must be > 0')
-            if p.name in ('source', 'timeout', 'loop'):
-                return SetParametersResult(successful=False, reason=f'{p.name} is read once at start')
-        for p in params:
-            if p.name == 'rate':
-                self.config.rate = float(p.value)
-        return SetParametersResult(successful=True)
 
     # ------------------------------------------------------------ capture thread
     def _capture_loop(self) -> None:
@@ -284,6 +256,10 @@ def main(args: list[str] | None = None) -> int:
         node = CameraNode()
     except SourceConfigError as err:
         rclpy.logging.get_logger('camera').fatal(f'bad camera source: {err}')
+        rclpy.try_shutdown()
+        return 2
+    except ParameterError as err:
+        rclpy.logging.get_logger('camera').fatal(f'cannot start: {err}')
         rclpy.try_shutdown()
         return 2
     try:

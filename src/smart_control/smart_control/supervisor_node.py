@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import fields, replace
+from dataclasses import dataclass
 import math
 import os
 from pathlib import Path
@@ -10,7 +10,6 @@ import time
 
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path as PathMsg
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 import rclpy
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
@@ -37,6 +36,8 @@ from smart_control.supervisor.model import (
 )
 from smart_msgs.msg import MotionCommand, RobotLink, TaskState, WorldState
 from smart_msgs.srv import FreeRide, MoveTo, PlanPath, RunTask, Stop
+from smart_ros.param_spec import param
+from smart_ros.params import ParameterError, declare_config
 
 FRAME = 'arena'
 
@@ -54,46 +55,24 @@ def _quiet_pub() -> PublisherEventCallbacks:
 def _quiet_sub() -> SubscriptionEventCallbacks:
     return SubscriptionEventCallbacks(use_default_callbacks=False)
 
-#: Node-only parameters (the rest are the fields of SupervisorConfig).
-NODE_PARAMS: dict[str, tuple[object, str]] = {
-    'robots_file': ('', 'robots YAML (ids, kinds); empty = config/robots.yaml of the repository or share/'),
-    'arena_file': ('', 'arena YAML (length, width): goals outside are refused; empty = config/arena.yaml'),
-    'nets_dir': ('', 'folder of the task nets (*.pnml); empty = share/smart_control/nets'),
-    'timer_period': (0.1, 's between timeout checks'),
-    'latency_log_every': (50, 'log the decision latency median/p95 every this many decisions (0 = only at exit)'),
-    'decision_log': ('', 'CSV file to append a line to per motion command decided on a world (robot, sequence, '
-                         'primitive, steps, world frame, its capture stamp, the decision stamp); empty = off'),
-}
+
+@dataclass(frozen=True)
+class SupervisorNodeConfig:
+    """The node's own parameters, read once at start (the rest are the fields of SupervisorConfig)."""
+
+    robots_file: str = param('', 'robots YAML (ids, kinds); empty = config/robots.yaml of the repository or share/')
+    arena_file: str = param('', 'arena YAML (length, width): goals outside are refused; empty = config/arena.yaml')
+    nets_dir: str = param('', 'folder of the task nets (*.pnml); empty = share/smart_control/nets')
+    timer_period: float = param(0.1, 'time between timeout checks', unit='s', range=(0.0, None),
+                                min_exclusive=True)
+    latency_log_every: int = param(50, 'log the decision latency median/p95 every this many decisions (0 = only '
+                                       'at exit)', range=(0, None))
+    decision_log: str = param('', 'CSV file to append a line to per motion command decided on a world (robot, '
+                                  'sequence, primitive, steps, world frame, its capture stamp, the decision stamp; '
+                                  'docs/latency.md); empty = off')
+
+
 DECISION_LOG_HEADER = 'robot_id,sequence,primitive,steps,world_frame,capture_stamp,decision_stamp\n'
-CONFIG_DOC: dict[str, str] = {
-    'arrival_tolerance': 'm, the final waypoint is reached within this distance',
-    'waypoint_tolerance': 'm, intermediate waypoints are passed within this; 0 = max(arrival, step length)',
-    'heading_slack': 'rad, heading tolerance = turn angle per step / 2 + this',
-    'steps_per_decision': 'gait cycles per walking decision',
-    'max_forward_steps': 'up to this many forward cycles in one command when far and aligned (1 = every step)',
-    'step_timeout': 's beyond cycle time x steps for the bridge to report a move done',
-    'world_timeout': 's without a WorldState that count as "world stale"',
-    'invisible_grace': 's a robot may be unseen before its case pauses ("robot not visible")',
-    'pause_timeout': 's a paused case waits before it fails with the reason',
-    'safety_distance': 'm, robot centres are never brought closer than this by a step',
-    'collision_margin': 'm, a collision case starts at safety_distance + this',
-    'release_margin': 'm, the pair is re-armed (and the waiting robot released) beyond safety_distance + this',
-    'replan_interval': 's between replans of a blocked case',
-    'plan_retries': 'failed replans of a running case before it fails with "no path"',
-    'retry_delay': 's between those replans',
-    'blocked_lookahead': 'm of the remaining path checked for new obstacles',
-    'blocked_clearance': 'm, the path is blocked when it passes closer than this to an obstacle',
-    'goal_obstacle_margin': 'm, a goal this close to an obstacle is refused; < 0 = the robot footprint radius',
-    'clear_path_margin': "m, clear_path: corridor half width = A's radius + this; the obstacle clears it by this",
-    'clear_path_clearance': "m, clear_path: the helper's gap behind the obstacle before pushing",
-    'back_off_distance': 'm, clear_path: the helper walks backwards this far after the push',
-    'system_publish_period': 's between TaskStates of the example1 system case',
-    'plan_timeout': 's for /smart/plan_path to answer',
-    'plan_speed': "m/s the planner's timed waypoints assume (the planner's robot_speed)",
-    'keepalive_period': "s between republishes of a walking command while the robot plays it (the bridge's "
-                        "keep-alive: same sequence); 0 = off",
-}
-_CONFIG_FIELDS = [f.name for f in fields(SupervisorConfig)]
 
 
 def _repo_file(name: str) -> str:
@@ -147,10 +126,10 @@ def link_from_msg(msg: RobotLink) -> LinkState:
 class SupervisorNode(Node):
     """The supervisor: task cases in workflow Petri nets, closed-loop walking, safety and collisions.
 
-    Parameters: ``robots_file``, ``arena_file``, ``nets_dir``, ``timer_period``,
-    ``latency_log_every`` and every field of
-    :class:`smart_control.supervisor.config.SupervisorConfig` (see
-    ``CONFIG_DOC``; those can be changed at run time).
+    Parameters: the fields of :class:`SupervisorNodeConfig` (robots_file,
+    arena_file, nets_dir, timer_period, latency_log_every, decision_log; read
+    once) and of :class:`smart_control.supervisor.config.SupervisorConfig`
+    (changeable at run time); docs/supervisor.md lists them.
 
     Subscribes ``/smart/world`` (WorldState, reliable depth 1) and
     ``/smart/robot_<id>/link`` (RobotLink, reliable transient local depth 1)
@@ -164,24 +143,16 @@ class SupervisorNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__('supervisor', **kwargs)
-        values = {}
-        for name, (default, text) in NODE_PARAMS.items():
-            values[name] = self.declare_parameter(name, default, ParameterDescriptor(description=text)).value
-        d = SupervisorConfig()
-        cfg_values = {}
-        for name in _CONFIG_FIELDS:
-            cfg_values[name] = self.declare_parameter(
-                name, getattr(d, name), ParameterDescriptor(description=CONFIG_DOC.get(name, name))
-            ).value
-        config = SupervisorConfig(**cfg_values)
-        robots_file = values['robots_file'] or _repo_file('robots.yaml')
-        arena_file = values['arena_file'] or _repo_file('arena.yaml')
+        node_config: SupervisorNodeConfig = declare_config(self, SupervisorNodeConfig)
+        config: SupervisorConfig = declare_config(self, SupervisorConfig, on_change=self._config_changed)
+        robots_file = node_config.robots_file or _repo_file('robots.yaml')
+        arena_file = node_config.arena_file or _repo_file('arena.yaml')
         robots = specs_from_robots_config(load_robots(robots_file))
-        nets = load_nets(values['nets_dir'] or default_nets_dir())
-        self._latency_every = int(values['latency_log_every'])
+        nets = load_nets(node_config.nets_dir or default_nets_dir())
+        self._latency_every = node_config.latency_log_every
         self._decision_log = None
-        if values['decision_log']:
-            path = Path(values['decision_log'])
+        if node_config.decision_log:
+            path = Path(node_config.decision_log)
             try:
                 self._decision_log = open(path, 'a', buffering=1, encoding='utf-8')  # noqa: SIM115 - closed in shutdown
             except OSError as err:
@@ -216,25 +187,15 @@ class SupervisorNode(Node):
         self.create_service(Stop, '/smart/stop', self._stop_callback)
         self.create_service(FreeRide, '/smart/free_ride', self._free_ride_callback)
         self.create_service(RunTask, '/smart/run_task', self._run_task_callback)
-        self.create_timer(float(values['timer_period']), self._timer_callback)
-        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.create_timer(node_config.timer_period, self._timer_callback)
         self.get_logger().info(
             f'supervisor ready: robots {sorted(robots)} from {robots_file}; nets {", ".join(sorted(nets))} '
             f'(all sound)')
 
     # ------------------------------------------------------------ parameters
-    def _on_set_parameters(self, params) -> SetParametersResult:
-        changes = {p.name: p.value for p in params if p.name in _CONFIG_FIELDS}
-        if any(p.name in NODE_PARAMS for p in params):
-            return SetParametersResult(successful=False, reason='file parameters are read once at start')
-        if not changes:
-            return SetParametersResult(successful=True)
-        try:
-            new = replace(self.sup.config, **changes)
-        except (ConfigurationError, TypeError) as err:
-            return SetParametersResult(successful=False, reason=str(err))
+    def _config_changed(self, new: SupervisorConfig, _names: frozenset[str]) -> None:
+        """An accepted run-time change (validated by SupervisorConfig): the supervisor uses it from now on."""
         self.sup.config = new
-        return SetParametersResult(successful=True)
 
     # ------------------------------------------------------------ ports
     def now(self) -> float:
@@ -402,7 +363,8 @@ def main(args: list[str] | None = None) -> int:
     rclpy.init(args=args)
     try:
         node = SupervisorNode()
-    except (SupervisorError, BridgeConfigError, OSError) as err:  # each names the file, field and reason
+    # each names the file (or parameter), field and reason
+    except (SupervisorError, BridgeConfigError, OSError, ParameterError) as err:
         rclpy.logging.get_logger('supervisor').fatal(f'cannot start: {err}')
         rclpy.try_shutdown()
         return 2

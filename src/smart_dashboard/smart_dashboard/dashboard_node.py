@@ -10,7 +10,7 @@ condition, so every ROS call happens in the executor thread and none blocks.
 from __future__ import annotations
 
 import concurrent.futures
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 import math
 from pathlib import Path
 import queue
@@ -20,13 +20,10 @@ import cv2
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import OccupancyGrid
 from nav_msgs.msg import Path as PathMsg
-from rcl_interfaces.msg import ParameterDescriptor, ParameterType, SetParametersResult
 import rclpy
 from rclpy.event_handler import SubscriptionEventCallbacks
-from rclpy.exceptions import ParameterUninitializedException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import Image
@@ -55,6 +52,8 @@ from smart_msgs.srv import FreeRide as FreeRideSrv
 from smart_msgs.srv import MoveTo as MoveToSrv
 from smart_msgs.srv import RunTask as RunTaskSrv
 from smart_msgs.srv import Stop as StopSrv
+from smart_ros.param_spec import param
+from smart_ros.params import ParameterError, declare_config
 
 _SERVICES = {
     'move_to': (MoveToSrv, '/smart/move_to'),
@@ -64,75 +63,52 @@ _SERVICES = {
 }
 
 
+def _corners_reason(value: tuple[float, ...]) -> str | None:
+    if value and len(value) != 8:
+        return f'needs 8 numbers (u, v of four corners), got {len(value)}'
+    return None
+
+
 @dataclass(frozen=True)
 class DashboardConfig:
-    """The dashboard's parameters, read once at start-up."""
+    """The dashboard's parameters, read once at start-up (docs/dashboard.md)."""
 
-    bind_address: str = '127.0.0.1'
-    port: int = 8080
-    update_rate: float = 20.0
-    camera_rate: float = 5.0
-    camera_max_width: int = 960
-    jpeg_quality: int = 70
-    command_timeout: float = 5.0
-    snapshot_url: str = ''
-    image_topic: str = '/smart/camera/image_raw'
-    image_corners: tuple[float, ...] = ()
-    corner_markers: bool = True
-    pixels_per_metre: float = 0.0
-    camera_stale_after: float = 2.0
-    world_stale_after: float = 2.0
-    task_keep: float = 30.0
-    robots_file: str = ''
-    arena_file: str = ''
-    nets_dir: str = ''
-
-
-_PARAMS: dict[str, tuple[int, str]] = {
-    'bind_address': (ParameterType.PARAMETER_STRING,
-                     'Address to serve the page on; 127.0.0.1 = this host only, 0.0.0.0 = every interface.'),
-    'port': (ParameterType.PARAMETER_INTEGER, 'HTTP port; 0 = any free port (logged at start-up).'),
-    'update_rate': (ParameterType.PARAMETER_DOUBLE, 'Most state pushes per second to each page.'),
-    'camera_rate': (ParameterType.PARAMETER_DOUBLE, 'Most camera frames per second to each page.'),
-    'camera_max_width': (ParameterType.PARAMETER_INTEGER, 'Frames wider than this (px) are shrunk first.'),
-    'jpeg_quality': (ParameterType.PARAMETER_INTEGER, 'JPEG quality of the camera frames, 1-100.'),
-    'command_timeout': (ParameterType.PARAMETER_DOUBLE, 'Seconds to wait for a supervisor answer.'),
-    'snapshot_url': (ParameterType.PARAMETER_STRING,
-                     'Fetch camera frames from this HTTP URL (e.g. the simulator\'s /snapshot.jpg) '
-                     'instead of subscribing to image_topic; empty = use the topic.'),
-    'image_topic': (ParameterType.PARAMETER_STRING, 'sensor_msgs/Image topic (sensor-data QoS).'),
-    'image_corners': (ParameterType.PARAMETER_DOUBLE_ARRAY,
-                      'u, v image pixels of the arena corners (0,0) (L,0) (L,W) (0,W); empty = a camera '
-                      'straight above camera.position of the arena file.'),
-    'corner_markers': (ParameterType.PARAMETER_BOOL,
-                       'Find the arena corner markers of the arena file in the camera image and map the view '
-                       'with them (a tilted camera); until they are found, and when false, the overhead geometry.'),
-    'pixels_per_metre': (ParameterType.PARAMETER_DOUBLE,
-                         'Scale of the overhead view; 0 = the arena width + 0.2 m fills the image height.'),
-    'camera_stale_after': (ParameterType.PARAMETER_DOUBLE, 'Seconds without a frame before "camera stale".'),
-    'world_stale_after': (ParameterType.PARAMETER_DOUBLE, 'Seconds without /smart/world before "world stale".'),
-    'task_keep': (ParameterType.PARAMETER_DOUBLE, 'Seconds a finished task stays on the page.'),
-    'robots_file': (ParameterType.PARAMETER_STRING, 'Robots YAML; empty = config/robots.yaml.'),
-    'arena_file': (ParameterType.PARAMETER_STRING, 'Arena YAML; empty = config/arena.yaml.'),
-    'nets_dir': (ParameterType.PARAMETER_STRING, 'Folder of the task nets (PNML); empty = share/smart_control/nets.'),
-}
-
-
-def _validate(name: str, value) -> str | None:
-    if name == 'port' and not 0 <= value <= 65535:
-        return f'port must be 0-65535, not {value}'
-    if name in ('update_rate', 'camera_rate', 'command_timeout', 'camera_stale_after', 'world_stale_after') \
-            and not value > 0:
-        return f'{name} must be positive, not {value}'
-    if name == 'jpeg_quality' and not 1 <= value <= 100:
-        return f'jpeg_quality must be 1-100, not {value}'
-    if name == 'camera_max_width' and value < 0:
-        return f'camera_max_width must be 0 (no limit) or more, not {value}'
-    if name in ('pixels_per_metre', 'task_keep') and value < 0:
-        return f'{name} must be 0 or more, not {value}'
-    if name == 'image_corners' and value and len(value) != 8:
-        return f'image_corners needs 8 numbers (u, v of four corners), got {len(value)}'
-    return None
+    bind_address: str = param('127.0.0.1', 'address to serve the page on; 127.0.0.1 = this host only, 0.0.0.0 = '
+                                           'every interface')
+    port: int = param(8080, 'HTTP port; 0 = any free port (logged: dashboard at http://...)', range=(0, 65535))
+    update_rate: float = param(20.0, 'most state pushes per second to each page', unit='1/s', range=(0.0, None),
+                               min_exclusive=True)
+    camera_rate: float = param(5.0, 'most camera frames per second to each page (JPEG, only while a page is '
+                                    'open)', unit='1/s', range=(0.0, None), min_exclusive=True)
+    camera_max_width: int = param(960, 'frames wider than this are shrunk before JPEG encoding; 0 = no limit',
+                                  unit='px', range=(0, None))
+    jpeg_quality: int = param(70, 'JPEG quality of the camera frames', range=(1, 100))
+    command_timeout: float = param(5.0, "time to wait for the supervisor's answer", unit='s', range=(0.0, None),
+                                   min_exclusive=True)
+    snapshot_url: str = param('', "fetch camera frames (JPEG/BMP) from this HTTP URL (e.g. the simulator's "
+                                  '/snapshot.jpg) instead of subscribing to image_topic; empty = use the topic')
+    image_topic: str = param('/smart/camera/image_raw', 'sensor_msgs/Image topic (sensor-data QoS; bgr8, rgb8, '
+                                                        'bgra8, rgba8, mono8)')
+    image_corners: tuple[float, ...] = param((), 'u, v image pixels of the arena corners (0,0) (L,0) (L,W) (0,W), '
+                                                 'for a tilted real camera (overrides the markers); unset = a '
+                                                 'camera straight above camera.position of the arena file',
+                                             unit='px', check=_corners_reason,
+                                             example='[u0, v0, u1, v1, u2, v2, u3, v3]')
+    corner_markers: bool = param(True, 'find the arena corner markers of the arena file in the camera image and '
+                                       'map the view with them (a tilted camera); until they are found, and when '
+                                       'false, the overhead geometry')
+    pixels_per_metre: float = param(0.0, 'scale of the overhead view; 0 = the arena width + 0.2 m fills the image '
+                                         'height (the simulated camera)', unit='px/m', range=(0.0, None))
+    camera_stale_after: float = param(2.0, 'time without a frame before "camera stale"', unit='s',
+                                      range=(0.0, None), min_exclusive=True)
+    world_stale_after: float = param(2.0, 'time without /smart/world before "world stale"', unit='s',
+                                     range=(0.0, None), min_exclusive=True)
+    task_keep: float = param(30.0, 'time a finished task stays on the page (at most 20 finished)', unit='s',
+                             range=(0.0, None))
+    robots_file: str = param('', 'robots YAML; empty = config/robots.yaml')
+    arena_file: str = param('', 'arena YAML; empty = config/arena.yaml')
+    nets_dir: str = param('', "folder of the task nets (PNML); empty = the source tree's nets/, else "
+                              'share/smart_control/nets')
 
 
 def _time(stamp) -> float:
@@ -154,7 +130,7 @@ def load_robot_infos(path: str) -> list[RobotInfo]:
 class DashboardNode(Node):
     """The operator's web page (node name ``dashboard``).
 
-    Parameters: bind_address, port, update_rate, camera_rate, camera_max_width,
+    Parameters (the fields of :class:`DashboardConfig`): bind_address, port, update_rate, camera_rate, camera_max_width,
     jpeg_quality, command_timeout, snapshot_url, image_topic, image_corners,
     corner_markers, pixels_per_metre, camera_stale_after, world_stale_after, task_keep,
     robots_file, arena_file, nets_dir (see docs/dashboard.md).
@@ -172,20 +148,7 @@ class DashboardNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__('dashboard', **kwargs)
-        self.add_on_set_parameters_callback(self._parameters_callback)
-        values = {}
-        for f in fields(DashboardConfig):
-            ptype, description = _PARAMS[f.name]
-            descriptor = ParameterDescriptor(type=ptype, description=description, read_only=True)
-            if f.name == 'image_corners':
-                try:
-                    value = self.declare_parameter(f.name, Parameter.Type.DOUBLE_ARRAY, descriptor).value
-                except ParameterUninitializedException:
-                    value = None
-                values[f.name] = tuple(float(v) for v in (value or ()))
-            else:
-                values[f.name] = self.declare_parameter(f.name, f.default, descriptor).value
-        self.config = DashboardConfig(**values)
+        self.config: DashboardConfig = declare_config(self, DashboardConfig)
         cfg = self.config
 
         robots_file = cfg.robots_file or str(default_config_file('robots.yaml'))
@@ -238,14 +201,6 @@ class DashboardNode(Node):
         self._work: queue.SimpleQueue = queue.SimpleQueue()
         self._wakeup = self.create_guard_condition(self._work_callback)
         self.create_timer(0.5, self._housekeeping_callback)
-
-    def _parameters_callback(self, params: list[Parameter]) -> SetParametersResult:
-        for param in params:
-            if param.name in _PARAMS:
-                reason = _validate(param.name, param.value)
-                if reason is not None:
-                    return SetParametersResult(successful=False, reason=reason)
-        return SetParametersResult(successful=True)
 
     # ------------------------------------------------------------------ server
     def start(self) -> str:
@@ -421,7 +376,7 @@ def main(args: list[str] | None = None) -> None:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except DashboardError as err:
+    except (DashboardError, ParameterError) as err:
         sys.stderr.write(f'dashboard: {err}\n')
         sys.exit(2)
     finally:

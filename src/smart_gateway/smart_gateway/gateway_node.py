@@ -18,12 +18,9 @@ import sys
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import ParameterDescriptor, ParameterType, SetParametersResult
 import rclpy
-from rclpy.exceptions import ParameterUninitializedException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from smart_gateway.config import default_file, load_grid, load_robot_ids, parse_allowlist
@@ -32,76 +29,50 @@ from smart_gateway.exceptions import LegacyConfigError, LegacyError
 from smart_gateway.server import GatewayServer, ServerConfig
 from smart_msgs.msg import TaskState, WorldState
 from smart_msgs.srv import FreeRide, MoveTo, Stop
+from smart_ros.param_spec import param
+from smart_ros.params import ParameterError, declare_config
 
 _TERMINAL = {TaskState.DONE, TaskState.FAILED, TaskState.CANCELLED}
 
 
+def _allowlist_reason(value: tuple[str, ...]) -> str | None:
+    try:
+        parse_allowlist(list(value))
+    except LegacyConfigError as err:
+        return f'is not valid: {err}'
+    return None
+
+
 @dataclass(frozen=True)
 class GatewayConfig:
-    """The gateway's parameters, read once at start-up."""
+    """The gateway's parameters, read once at start-up (docs/gateway.md)."""
 
-    bind_address: str = '127.0.0.1'
-    port: int = 5555
-    max_clients: int = 64
-    rate_limit: float = 200.0
-    rate_burst: float = 100.0
-    allowlist: tuple[str, ...] = ()
-    max_send_buffer: int = 65536
-    socket_send_buffer: int = 0
-    service_timeout: float = 5.0
-    max_inflight: int = 8
-    where_max_age: float = 2.0
-    robots_file: str = ''
-    arena_file: str = ''
-
-
-_PARAMS: dict[str, tuple[int, str]] = {
-    'bind_address': (ParameterType.PARAMETER_STRING,
-                     'Address to listen on; 127.0.0.1 = this host only, 0.0.0.0 = every interface.'),
-    'port': (ParameterType.PARAMETER_INTEGER, 'TCP port; 0 = any free port (printed at start-up).'),
-    'max_clients': (ParameterType.PARAMETER_INTEGER, 'Connections over this number are closed at once.'),
-    'rate_limit': (ParameterType.PARAMETER_DOUBLE,
-                   'Frames per second per client on average; frames over it get status 8. 0 = no limit.'),
-    'rate_burst': (ParameterType.PARAMETER_DOUBLE, 'Frames a client may send at once above rate_limit.'),
-    'allowlist': (ParameterType.PARAMETER_STRING_ARRAY,
-                  'Client IP addresses or CIDR networks allowed to connect; unset or empty = everyone.'),
-    'max_send_buffer': (ParameterType.PARAMETER_INTEGER,
-                        'Bytes of unsent replies after which a client that does not read is dropped.'),
-    'socket_send_buffer': (ParameterType.PARAMETER_INTEGER,
-                           'SO_SNDBUF of client sockets in bytes; 0 = kernel default (autotuned).'),
-    'service_timeout': (ParameterType.PARAMETER_DOUBLE,
-                        'Seconds to wait for the supervisor before answering status 5.'),
-    'max_inflight': (ParameterType.PARAMETER_INTEGER,
-                     'Calls to one supervisor service outstanding at once; more wait in the gateway (the '
-                     "service's request queue, depth 10 by default, would drop them)."),
-    'where_max_age': (ParameterType.PARAMETER_DOUBLE,
-                      'WHERE reports a robot not visible in the latest world at its last pose if it was seen '
-                      'at most this many seconds before that world; older → 255, 255.'),
-    'robots_file': (ParameterType.PARAMETER_STRING, 'Robots YAML (robot ids); empty = config/robots.yaml.'),
-    'arena_file': (ParameterType.PARAMETER_STRING, 'Arena YAML (grid cell size); empty = config/arena.yaml.'),
-}
-
-
-def _validate(name: str, value) -> str | None:
-    if _PARAMS[name][0] == ParameterType.PARAMETER_DOUBLE and (isinstance(value, bool)
-                                                                 or not isinstance(value, int | float)):
-        return f'{name} must be a number, not {value!r}'
-    if name == 'port' and not 0 <= value <= 65535:
-        return f'port must be 0-65535, not {value}'
-    if name in ('max_clients', 'max_send_buffer', 'max_inflight') and value < 1:
-        return f'{name} must be at least 1, not {value}'
-    if name == 'socket_send_buffer' and value < 0:
-        return f'socket_send_buffer must be 0 or more bytes, not {value}'
-    if name in ('rate_limit', 'where_max_age') and value < 0:
-        return f'{name} must be 0 or more, not {value}'
-    if name in ('rate_burst', 'service_timeout') and not value > 0:
-        return f'{name} must be positive, not {value}'
-    if name == 'allowlist':
-        try:
-            parse_allowlist(list(value or ()))
-        except LegacyConfigError as err:
-            return str(err)
-    return None
+    bind_address: str = param('127.0.0.1', 'address to listen on; 127.0.0.1 = this host only, 0.0.0.0 = every '
+                                           'interface (opens it to the network)')
+    port: int = param(5555, 'TCP port; 0 = any free port (logged at start-up)', range=(0, 65535))
+    max_clients: int = param(64, 'connections over this number are closed at once', range=(1, None))
+    rate_limit: float = param(200.0, 'frames per second per client on average (token bucket); frames over it get '
+                                     'status 8; 0 = no limit', unit='1/s', range=(0.0, None))
+    rate_burst: float = param(100.0, 'frames a client may send at once above rate_limit (bucket size)',
+                              range=(0.0, None), min_exclusive=True)
+    allowlist: tuple[str, ...] = param((), 'client IP addresses or CIDR networks allowed to connect; unset or '
+                                           'empty = everyone', check=_allowlist_reason,
+                                       example='["127.0.0.1", "192.168.1.0/24"]')
+    max_send_buffer: int = param(65536, 'bytes of unsent replies after which a client that does not read is '
+                                        'dropped', unit='B', range=(1, None))
+    socket_send_buffer: int = param(0, 'SO_SNDBUF of client sockets; 0 = kernel default (autotuned)', unit='B',
+                                    range=(0, None))
+    service_timeout: float = param(5.0, 'time to wait for the supervisor before answering status 5', unit='s',
+                                   range=(0.0, None), min_exclusive=True)
+    max_inflight: int = param(8, "calls to one supervisor service outstanding at once; more wait in the gateway "
+                                 "(the service's request queue, depth 10 by default, would drop them)",
+                              range=(1, None))
+    where_max_age: float = param(2.0, 'WHERE reports a robot not visible in the latest world at its last pose if '
+                                      'it was seen at most this long before that world; older: 255, 255',
+                                 unit='s', range=(0.0, None))
+    robots_file: str = param('', 'robots YAML (robot ids); empty = config/robots.yaml ($SMART_ROOT, the checkout, '
+                                 'or share/)')
+    arena_file: str = param('', 'arena YAML (grid cell size); empty = config/arena.yaml')
 
 
 @dataclass
@@ -116,7 +87,7 @@ class _Pending:
 class GatewayNode(Node):
     """Legacy 7-byte TCP gateway (node name ``gateway``).
 
-    Parameters: bind_address, port, max_clients, rate_limit, rate_burst,
+    Parameters (the fields of :class:`GatewayConfig`): bind_address, port, max_clients, rate_limit, rate_burst,
     allowlist, max_send_buffer, socket_send_buffer, service_timeout,
     max_inflight, where_max_age, robots_file, arena_file (see docs/gateway.md).
 
@@ -130,25 +101,7 @@ class GatewayNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__('gateway', **kwargs)
-        self.add_on_set_parameters_callback(self._parameters_callback)
-        values = {}
-        for name, (ptype, description) in _PARAMS.items():
-            if ptype == ParameterType.PARAMETER_DOUBLE:  # accept `rate_limit: 0` as well as 0.0
-                descriptor = ParameterDescriptor(description=description, read_only=True, dynamic_typing=True)
-            else:
-                descriptor = ParameterDescriptor(type=ptype, description=description, read_only=True)
-            default = getattr(GatewayConfig, name)
-            if name == 'allowlist':
-                try:  # a string array cannot default to [] (no type to infer): declared typed, unset
-                    value = self.declare_parameter(name, Parameter.Type.STRING_ARRAY, descriptor).value
-                except ParameterUninitializedException:
-                    value = None
-                values[name] = tuple(value or ())
-            else:
-                values[name] = self.declare_parameter(name, default, descriptor).value
-                if ptype == ParameterType.PARAMETER_DOUBLE:
-                    values[name] = float(values[name])
-        self.config = GatewayConfig(**values)
+        self.config: GatewayConfig = declare_config(self, GatewayConfig)
 
         robots_file = self.config.robots_file or default_file('robots.yaml')
         arena_file = self.config.arena_file or default_file('arena.yaml')
@@ -179,14 +132,6 @@ class GatewayNode(Node):
         self.create_timer(1.0, self._diagnostics_callback)
         self._timeouts = 0
         self.server: GatewayServer | None = None
-
-    def _parameters_callback(self, params: list[Parameter]) -> SetParametersResult:
-        for param in params:
-            if param.name in _PARAMS:
-                reason = _validate(param.name, param.value)
-                if reason is not None:
-                    return SetParametersResult(successful=False, reason=reason)
-        return SetParametersResult(successful=True)
 
     # ------------------------------------------------------------------ server
     def start(self) -> tuple[str, int]:
@@ -379,7 +324,7 @@ def main(args: list[str] | None = None) -> None:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except LegacyError as err:
+    except (LegacyError, ParameterError) as err:
         rclpy.logging.get_logger('gateway').fatal(str(err))
         failed = True
     finally:

@@ -13,7 +13,6 @@ from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import OccupancyGrid
 from nav_msgs.msg import Path as PathMsg
 import numpy as np
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
@@ -28,6 +27,8 @@ from smart_planner.grid import DEFAULT_OCCUPIED_THRESHOLD, GridMap
 from smart_planner.inflation import to_occupancy
 from smart_planner.map_io import load_map
 from smart_planner.planner import Planner, PlannerConfig, PlanResult
+from smart_ros.param_spec import param
+from smart_ros.params import ParameterError, declare_config
 
 MAP_TOPIC = '/smart/map'
 WORLD_TOPIC = '/smart/world'
@@ -38,46 +39,42 @@ FRAME = 'arena'
 
 @dataclass
 class PlannerNodeConfig:
-    """The planner node's parameters (see ``PARAMS``)."""
+    """The planner node's parameters (docs/planner.md): the files are read once, the rest may change at run time."""
 
-    robots_file: str = ''
-    arena_file: str = ''
-    map_file: str = ''
-    occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD
-    default_robot_radius: float = 0.08
-    safety_margin: float = 0.02
-    inflation_radius: float = 0.30
-    cost_scaling_factor: float = 10.0
-    cost_travel_multiplier: float = 2.0
-    border_is_obstacle: bool = True
-    unknown_is_obstacle: bool = False
-    simplify: bool = True
-    coordination: bool = True
-    robot_speed: float = 0.05
-    coordination_step: float = 0.0
-    reservation_hold: float = 5.0
+    robots_file: str = param('', 'robots YAML (ids, kinds; footprint radii come from the kinds); empty = '
+                                 'config/robots.yaml')
+    arena_file: str = param('', 'arena YAML (length, width): goals outside it are refused, cells outside are '
+                                'obstacles; empty = config/arena.yaml')
+    map_file: str = param('', 'Nav2 map_server YAML (+ PGM/PNG): static map instead of /smart/map; empty = '
+                              'subscribe to /smart/map')
+    occupied_threshold: int = param(DEFAULT_OCCUPIED_THRESHOLD, '/smart/map cells with occupancy at or above '
+                                                                'this are obstacles', range=(0, 100),
+                                    read_only=False)
+    default_robot_radius: float = param(0.08, 'footprint radius of a robot whose kind gives none', unit='m',
+                                        range=(0.0, None), read_only=False)
+    safety_margin: float = param(0.02, 'added to the robot radius: impassable zone round obstacles, distance kept '
+                                       'between robots', unit='m', range=(0.0, None), read_only=False)
+    inflation_radius: float = param(0.30, 'distance from an obstacle where the inflation cost reaches 0', unit='m',
+                                    range=(0.0, None), read_only=False)
+    cost_scaling_factor: float = param(10.0, 'exponential decay of the inflation cost (Nav2)', unit='1/m',
+                                       range=(0.0, None), read_only=False)
+    cost_travel_multiplier: float = param(2.0, 'cell travel cost = 1 + multiplier * cost / 252 (Smac 2D)',
+                                          range=(0.0, None), read_only=False)
+    border_is_obstacle: bool = param(True, 'the edge of the map counts as an obstacle (robots stay inside the '
+                                           'arena)', read_only=False)
+    unknown_is_obstacle: bool = param(False, 'cells of unknown occupancy (-1) are obstacles', read_only=False)
+    simplify: bool = param(True, 'line-of-sight simplification of the A* path into waypoints', read_only=False)
+    coordination: bool = param(True, "time new plans around the other robots' reserved plans (waits)",
+                               read_only=False)
+    robot_speed: float = param(0.05, 'nominal walking speed used for the timing of plans', unit='m/s',
+                               range=(0.0, None), min_exclusive=True, read_only=False)
+    coordination_step: float = param(0.0, 'sampling step of the timing along a path; 0 = one map cell', unit='m',
+                                     range=(0.0, None), read_only=False)
+    reservation_hold: float = param(5.0, 'time a reserved plan stays in the table after its planned end', unit='s',
+                                    range=(0.0, None), read_only=False)
 
 
-PARAMS: dict[str, str] = {
-    'robots_file': 'robots YAML (ids, kinds; footprint radii come from the kinds); empty = config/robots.yaml',
-    'arena_file': 'arena YAML (length, width): goals outside it are refused; empty = config/arena.yaml',
-    'map_file': 'Nav2 map_server YAML (+ PGM/PNG): static map instead of /smart/map; empty = subscribe',
-    'occupied_threshold': '/smart/map cells with occupancy >= this (0-100) are obstacles',
-    'default_robot_radius': 'm, footprint radius of a robot whose kind gives none',
-    'safety_margin': 'm, added to the robot radius: impassable zone round obstacles, distance kept between robots',
-    'inflation_radius': 'm from an obstacle where the inflation cost reaches 0',
-    'cost_scaling_factor': '1/m, exponential decay of the inflation cost (Nav2)',
-    'cost_travel_multiplier': 'cell travel cost = 1 + multiplier * cost / 252 (Smac 2D)',
-    'border_is_obstacle': 'the edge of the map counts as an obstacle (robots stay inside the arena)',
-    'unknown_is_obstacle': 'cells of unknown occupancy (-1) are obstacles',
-    'simplify': 'line-of-sight simplification of the A* path into waypoints',
-    'coordination': 'time new plans around the other robots\' reserved plans (waits)',
-    'robot_speed': 'm/s, nominal walking speed used for the timing of plans',
-    'coordination_step': 'm, sampling step of the timing along a path; 0 = one map cell',
-    'reservation_hold': 's a reserved plan stays in the table after its planned end',
-}
 _PLANNER_FIELDS = {f.name for f in fields(PlannerConfig)}
-_RUNTIME = _PLANNER_FIELDS | {'occupied_threshold'}
 
 
 def _repo_file(name: str) -> str:
@@ -125,7 +122,7 @@ def _stamp(t: float) -> Time:
 class PlannerNode(Node):
     """Path planner: Nav2-style inflation, optimal 8-connected A*, multi-robot space-time coordination.
 
-    Parameters: see ``PARAMS`` (robots_file, arena_file, map_file,
+    Parameters: the fields of :class:`PlannerNodeConfig` (robots_file, arena_file, map_file,
     occupied_threshold, default_robot_radius, safety_margin, inflation_radius,
     cost_scaling_factor, cost_travel_multiplier, border_is_obstacle,
     unknown_is_obstacle, simplify, coordination, robot_speed,
@@ -145,7 +142,7 @@ class PlannerNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__('planner', **kwargs)
-        self.config = self._declare_parameters()
+        self.config: PlannerNodeConfig = declare_config(self, PlannerNodeConfig, on_change=self._config_changed)
         cfg = self.config
         robots_file = cfg.robots_file or _repo_file('robots.yaml')
         arena_file = cfg.arena_file or _repo_file('arena.yaml')
@@ -169,43 +166,21 @@ class PlannerNode(Node):
             WorldState, WORLD_TOPIC, self._world_callback, QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
         )
         self.create_service(PlanPath, PLAN_SERVICE, self._plan_callback)
-        self.add_on_set_parameters_callback(self._on_set_parameters)
         self._warm_timer = self.create_timer(0.0, self._warm_up_callback)
         mode = f'static map {cfg.map_file}' if self._static else f'map from {MAP_TOPIC}'
         self.get_logger().info(f'planner ready: {mode}; robots {sorted(self.radii)} from {robots_file}')
 
     # ------------------------------------------------------------ parameters
-    def _declare_parameters(self) -> PlannerNodeConfig:
-        d = PlannerNodeConfig()
-        values = {}
-        for name, text in PARAMS.items():
-            values[name] = self.declare_parameter(name, getattr(d, name), ParameterDescriptor(description=text)).value
-        config = PlannerNodeConfig(**values)
-        self._planner_config(config)  # validates
-        return config
-
     @staticmethod
     def _planner_config(cfg: PlannerNodeConfig) -> PlannerConfig:
         return PlannerConfig(**{name: getattr(cfg, name) for name in _PLANNER_FIELDS})
 
-    def _on_set_parameters(self, params) -> SetParametersResult:
-        changes = {}
-        for p in params:
-            if p.name not in PARAMS:
-                continue
-            if p.name not in _RUNTIME:
-                return SetParametersResult(successful=False, reason=f'{p.name} is read once at start')
-            changes[p.name] = p.value
-        if not changes:
-            return SetParametersResult(successful=True)
+    def _config_changed(self, new: PlannerNodeConfig, _names: frozenset[str]) -> str | None:
+        """A run-time change: a new Planner with the same reservations and map (None = accepted)."""
         try:
-            new = replace(self.config, **changes)
             planner_config = self._planner_config(new)
-        except (ConfigError, TypeError) as err:
-            return SetParametersResult(successful=False, reason=str(err))
-        if not 0 <= new.occupied_threshold <= 100:
-            return SetParametersResult(successful=False, reason='occupied_threshold must be in 0-100')
-        self.config = new
+        except ConfigError as err:
+            return str(err)
         reservations = self.planner.reservations
         reservations.hold = planner_config.reservation_hold
         grid = self.planner.map
@@ -213,7 +188,7 @@ class PlannerNode(Node):
         self.planner.reservations = reservations
         if grid is not None:
             self._use_map(grid, self._map_info)
-        return SetParametersResult(successful=True)
+        return None
 
     # ------------------------------------------------------------- callbacks
     def _warm_up_callback(self) -> None:
@@ -350,7 +325,7 @@ def main(args: list[str] | None = None) -> int:
     rclpy.init(args=args)
     try:
         node = PlannerNode()
-    except (PlannerError, MapFileError) as err:
+    except (PlannerError, MapFileError, ParameterError) as err:
         rclpy.logging.get_logger('planner').fatal(f'cannot start: {err}')
         rclpy.try_shutdown()
         return 2

@@ -187,7 +187,7 @@ def test_parameters_are_validated_at_run_time(ros, tmp_path) -> None:
     bad = node.set_parameters([Parameter('safety_margin', value=-0.5)])[0]
     assert not bad.successful and 'safety_margin' in bad.reason
     fixed = node.set_parameters([Parameter('map_file', value='other.yaml')])[0]
-    assert not fixed.successful and 'read once' in fixed.reason
+    assert not fixed.successful and 'read-only' in fixed.reason
     ok = node.set_parameters([Parameter('inflation_radius', value=0.4), Parameter('robot_speed', value=0.1)])
     assert all(r.successful for r in ok)
     assert node.planner.config.inflation_radius == 0.4 and node.planner.config.robot_speed == 0.1

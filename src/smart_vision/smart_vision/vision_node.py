@@ -16,7 +16,6 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point32
 from nav_msgs.msg import OccupancyGrid
 import numpy as np
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -28,6 +27,8 @@ from std_srvs.srv import Trigger
 
 from smart_msgs.msg import Obstacle, RobotState, WorldState
 from smart_msgs.srv import GetWorldState
+from smart_ros.param_spec import param
+from smart_ros.params import ParameterError, declare_config
 from smart_vision.arena import load_arena
 from smart_vision.calibration import Calibration, load_intrinsics
 from smart_vision.exceptions import CalibrationError, VisionError
@@ -60,54 +61,46 @@ def default_calibration_file() -> str:
 
 @dataclass
 class VisionNodeConfig:
-    """The vision node's parameters (see the VisionNode docstring)."""
+    """The vision node's parameters (docs/vision.md); only stale_after may change at run time."""
 
-    robots_file: str = ''
-    arena_file: str = ''
-    calibration_file: str = ''
-    intrinsics_file: str = ''
-    dictionary: str = 'DICT_4X4_50'
-    stale_after: float = 0.5
-    detect_scale: float = 0.5
-    full_scan_every: int = 30
-    segmentation_mode: str = 'dark'
-    dark_ratio: float = 0.6
-    background_window: float = 0.45
-    hsv_lower: tuple[int, int, int] = (0, 0, 0)
-    hsv_upper: tuple[int, int, int] = (180, 255, 80)
-    min_obstacle_area: float = 0.0004
-    footprint_margin: float = 0.015
-    track_gate: float = 0.05
-    track_max_missed: int = 5
-    map_confirm_frames: int = 2
-
-
-PARAMS: dict[str, str] = {
-    'robots_file': 'robots YAML (marker ids, kinds); empty = config/robots.yaml',
-    'arena_file': 'arena YAML (size, grid cell, corner markers, camera position); empty = config/arena.yaml',
-    'calibration_file': 'where the homography is saved and reloaded; empty = $ROS_HOME/smart/vision_calibration.yaml',
-    'intrinsics_file': 'OpenCV camera YAML (camera_matrix, distortion_coefficients); empty = no lens model',
-    'dictionary': 'ArUco dictionary of the markers',
-    'stale_after': 's without a frame before /smart/world is published with stale = true',
-    'detect_scale': 'markers are found on the image shrunk by this factor, corners refined at full size (1 = off)',
-    'full_scan_every': 'frames between periodic full-resolution marker scans (0 = only when a marker is lost)',
-    'segmentation_mode': "'dark' (dark on light floor) or 'hsv' (colour range)",
-    'dark_ratio': 'dark mode: a cell is an obstacle below this fraction of the local floor brightness',
-    'background_window': 'dark mode: window (m) of the local floor brightness; larger than any obstacle',
-    'hsv_lower': 'hsv mode: lower H, S, V bound (OpenCV ranges: H 0-180)',
-    'hsv_upper': 'hsv mode: upper H, S, V bound',
-    'min_obstacle_area': 'm², smaller blobs are noise',
-    'footprint_margin': 'm added to each robot footprint radius before it is cleared from the map',
-    'track_gate': 'm, largest centre jump of a tracked obstacle between frames (at least half its size)',
-    'track_max_missed': 'frames an obstacle track survives without a blob',
-    'map_confirm_frames': 'a map cell changes only after this many frames in a row disagree (1 = no filter)',
-}
+    robots_file: str = param('', 'robots YAML (marker ids, kinds: marker size and height, footprint); empty = '
+                                 'config/robots.yaml of the repository')
+    arena_file: str = param('', 'arena YAML (size, grid cell, corner markers, camera position); empty = '
+                                'config/arena.yaml of the repository')
+    calibration_file: str = param('', 'where the homography is saved and reloaded; empty = '
+                                      '$ROS_HOME/smart/vision_calibration.yaml (~/.ros/...)')
+    intrinsics_file: str = param('', 'OpenCV camera YAML (camera_matrix, distortion_coefficients); empty = no '
+                                     'lens model')
+    dictionary: str = param('DICT_4X4_50', 'ArUco dictionary of the markers (any cv2.aruco DICT_* name)')
+    stale_after: float = param(0.5, 'time without a frame before /smart/world is published with stale = true',
+                               unit='s', range=(0.0, None), min_exclusive=True, read_only=False)
+    detect_scale: float = param(0.5, 'markers are found on the image shrunk by this factor, corners refined at '
+                                     'full size (1 = off)')
+    full_scan_every: int = param(30, 'frames between periodic full-resolution marker scans (also whenever a '
+                                     'marker is lost); 0 = no periodic scan', unit='frames')
+    segmentation_mode: str = param('dark', 'obstacles: dark (dark on a light floor) or hsv (colour range)',
+                                   choices=('dark', 'hsv'))
+    dark_ratio: float = param(0.6, 'dark mode: a cell is an obstacle below this fraction of the local floor '
+                                   'brightness', range=(0.0, 1.0), min_exclusive=True)
+    background_window: float = param(0.45, 'dark mode: window of the local floor brightness; larger than any '
+                                            'obstacle', unit='m', range=(0.0, None), min_exclusive=True)
+    hsv_lower: tuple[int, int, int] = param((0, 0, 0), 'hsv mode: lower H, S, V bound (OpenCV ranges: H 0-180)',
+                                            range=(0, 255))
+    hsv_upper: tuple[int, int, int] = param((180, 255, 80), 'hsv mode: upper H, S, V bound', range=(0, 255))
+    min_obstacle_area: float = param(0.0004, 'smaller blobs are noise', unit='m²', range=(0.0, None))
+    footprint_margin: float = param(0.015, "added to each robot's footprint radius before it is cleared from the "
+                                           'map', unit='m', range=(0.0, None))
+    track_gate: float = param(0.05, 'largest centre jump of a tracked obstacle between frames (at least half its '
+                                    'size)', unit='m')
+    track_max_missed: int = param(5, 'frames an obstacle track survives without a blob', unit='frames')
+    map_confirm_frames: int = param(2, 'a map cell changes only after this many frames in a row disagree (1 = no '
+                                       'filter)', unit='frames')
 
 
 class VisionNode(Node):
     """Finds robots and obstacles in the newest camera image.
 
-    Parameters: see ``PARAMS`` (robots_file, arena_file, calibration_file,
+    Parameters: the fields of :class:`VisionNodeConfig` (robots_file, arena_file, calibration_file,
     intrinsics_file, dictionary, stale_after, detect_scale, full_scan_every,
     segmentation_mode, dark_ratio, background_window, hsv_lower, hsv_upper,
     min_obstacle_area, footprint_margin, track_gate, track_max_missed,
@@ -126,7 +119,7 @@ class VisionNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__('vision', **kwargs)
-        self.config = self._declare_parameters()
+        self.config: VisionNodeConfig = declare_config(self, VisionNodeConfig)
         cfg = self.config
         self.arena = load_arena(cfg.arena_file or _repo_config('arena.yaml'))
         self.robots = load_robot_infos(cfg.robots_file or _repo_config('robots.yaml'))
@@ -169,7 +162,6 @@ class VisionNode(Node):
         self.create_service(GetWorldState, '/smart/world_state', self._world_state_callback)
         self.create_timer(0.05, self._stale_callback)  # stale noticed within 50 ms of stale_after
         self.create_timer(1.0, self._diagnostics_callback)
-        self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self._world = WorldState()
         self._world.header.frame_id = 'arena'
@@ -190,34 +182,6 @@ class VisionNode(Node):
             f'vision: {len(self.robots)} robots, arena {self.arena.length} x {self.arena.width} m, '
             f'calibration file {self.calibration_file}'
         )
-
-    # ------------------------------------------------------------ parameters
-    def _declare_parameters(self) -> VisionNodeConfig:
-        d = VisionNodeConfig()
-        values = {}
-        for name, text in PARAMS.items():
-            default = getattr(d, name)
-            if isinstance(default, tuple):
-                default = list(default)
-            values[name] = self.declare_parameter(name, default, ParameterDescriptor(description=text)).value
-        values['hsv_lower'] = tuple(int(v) for v in values['hsv_lower'])
-        values['hsv_upper'] = tuple(int(v) for v in values['hsv_upper'])
-        config = VisionNodeConfig(**values)
-        if config.stale_after <= 0:
-            raise VisionError(f'parameter stale_after: must be > 0, got {config.stale_after}')
-        return config
-
-    def _on_set_parameters(self, params) -> SetParametersResult:
-        for p in params:
-            if p.name == 'stale_after':
-                if not (isinstance(p.value, (int, float)) and p.value > 0):
-                    return SetParametersResult(successful=False, reason='stale_after must be > 0')
-            elif p.name in PARAMS:
-                return SetParametersResult(successful=False, reason=f'{p.name} is read once at start')
-        for p in params:
-            if p.name == 'stale_after':
-                self.config.stale_after = float(p.value)
-        return SetParametersResult(successful=True)
 
     # ------------------------------------------------------------ frames
     @staticmethod
@@ -479,7 +443,7 @@ def main(args: list[str] | None = None) -> int:
     cv2.setNumThreads(2)
     try:
         node = VisionNode()
-    except VisionError as err:
+    except (VisionError, ParameterError) as err:
         rclpy.logging.get_logger('vision').fatal(f'cannot start: {err}')
         rclpy.try_shutdown()
         return 2

@@ -2,61 +2,76 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
-import math
+from dataclasses import dataclass
+
+from smart_ros.param_spec import param, validate
 
 from .exceptions import ConfigurationError
 from .walking import GaitParams, WalkParams
 
 
+def _dyn(default: float | int, description: str, **kw: object) -> object:
+    """A supervisor parameter: every one may change at run time."""
+    return param(default, description, read_only=False, **kw)
+
+
 @dataclass(frozen=True)
 class SupervisorConfig:
-    """Every tunable of the supervisor; the node's ROS parameters have the same names.
+    """Every tunable of the supervisor; the node's ROS parameters have the same names (docs/supervisor.md).
 
-    Distances in m, angles in rad, times in s.
+    Distances in m, angles in rad, times in s. All may be changed at run time.
     """
 
-    arrival_tolerance: float = 0.03  # final waypoint reached within this distance
-    waypoint_tolerance: float = 0.0  # intermediate waypoints; 0 = max(arrival_tolerance, step length)
-    heading_slack: float = 0.02  # heading tolerance = turn angle / 2 + this
-    steps_per_decision: int = 1  # gait cycles per turn/forward decision
-    max_forward_steps: int = 1  # up to this many forward cycles when far and aligned (1 = re-decide every step)
-    step_timeout: float = 8.0  # s beyond the robot's gait cycle time for the bridge to report a step done
-    world_timeout: float = 1.0  # no WorldState for this long counts as "world stale"
-    invisible_grace: float = 0.3  # a robot unseen this long counts as "robot not visible"
-    pause_timeout: float = 10.0  # a paused case fails after this long
-    safety_distance: float = 0.30  # robot centres never closer than this (two 0.14 m footprints + 2 cm)
-    collision_margin: float = 0.12  # a collision case starts at safety_distance + this
-    release_margin: float = 0.20  # ... and its pair is re-armed beyond safety_distance + this
-    replan_interval: float = 2.0  # s between replans of one case when its path is blocked
-    plan_retries: int = 5  # failed replans of a running case before it fails with "no path"
-    retry_delay: float = 2.0  # s between those replans
-    blocked_lookahead: float = 0.30  # m of the remaining path checked for new obstacles
-    blocked_clearance: float = 0.05  # the path is blocked when it passes closer than this to an obstacle
-    goal_obstacle_margin: float = -1.0  # goal refused this close to an obstacle; < 0 = the robot's footprint radius
-    clear_path_margin: float = 0.05  # corridor half width = A's radius + this; the pushed obstacle clears it by this
-    clear_path_clearance: float = 0.04  # helper's staging gap behind the obstacle
-    back_off_distance: float = 0.08  # helper walks backwards this far after the push
-    system_publish_period: float = 0.5  # s between TaskStates of the example1 system case
-    plan_timeout: float = 10.0  # s for the planner to answer (its first plan compiles its kernels)
-    plan_speed: float = 0.05  # m/s the planner's timed waypoints assume (its robot_speed)
-    keepalive_period: float = 1.0  # s between republishes of a walking command while it plays (0 = off)
+    arrival_tolerance: float = _dyn(0.03, 'the final waypoint is reached within this distance', unit='m',
+                                    range=(0.0, None), min_exclusive=True)
+    waypoint_tolerance: float = _dyn(0.0, 'intermediate waypoints are passed within this; 0 = max(arrival, step '
+                                          'length)', unit='m')
+    heading_slack: float = _dyn(0.02, 'heading tolerance = turn angle per step / 2 + this', unit='rad')
+    steps_per_decision: int = _dyn(1, 'gait cycles per walking decision', range=(1, None))
+    max_forward_steps: int = _dyn(1, 'up to this many forward cycles in one command when far and aligned (1 = '
+                                     're-decide every step)', range=(1, None))
+    step_timeout: float = _dyn(8.0, "time beyond the robot's gait cycle time x steps for the bridge to report a "
+                                    'move done', unit='s', range=(0.0, None), min_exclusive=True)
+    world_timeout: float = _dyn(1.0, 'time without a WorldState that counts as "world stale"', unit='s',
+                                range=(0.0, None), min_exclusive=True)
+    invisible_grace: float = _dyn(0.3, 'time a robot may be unseen before its case pauses ("robot not visible")',
+                                  unit='s')
+    pause_timeout: float = _dyn(10.0, 'time a paused case waits before it fails with the reason', unit='s',
+                                range=(0.0, None), min_exclusive=True)
+    safety_distance: float = _dyn(0.30, 'robot centres are never brought closer than this by a step (two 0.14 m '
+                                        'footprints + 2 cm)', unit='m', range=(0.0, None), min_exclusive=True)
+    collision_margin: float = _dyn(0.12, 'a collision case starts at safety_distance + this', unit='m')
+    release_margin: float = _dyn(0.20, 'the pair is re-armed (and the waiting robot released) beyond '
+                                       'safety_distance + this', unit='m')
+    replan_interval: float = _dyn(2.0, 'time between replans of a blocked case', unit='s', range=(0.0, None),
+                                  min_exclusive=True)
+    plan_retries: int = _dyn(5, 'failed replans of a running case before it fails with "no path"',
+                             range=(0, None))
+    retry_delay: float = _dyn(2.0, 'time between those replans', unit='s')
+    blocked_lookahead: float = _dyn(0.30, 'length of the remaining path checked for new obstacles', unit='m')
+    blocked_clearance: float = _dyn(0.05, 'the path is blocked when it passes closer than this to an obstacle',
+                                    unit='m')
+    goal_obstacle_margin: float = _dyn(-1.0, "a goal this close to an obstacle is refused; < 0 = the robot's "
+                                             'footprint radius', unit='m')
+    clear_path_margin: float = _dyn(0.05, "clear_path: corridor half width = A's radius + this; the pushed "
+                                          'obstacle clears it by this', unit='m')
+    clear_path_clearance: float = _dyn(0.04, "clear_path: the helper's gap behind the obstacle before pushing",
+                                       unit='m')
+    back_off_distance: float = _dyn(0.08, 'clear_path: the helper walks backwards this far after the push',
+                                    unit='m')
+    system_publish_period: float = _dyn(0.5, 'time between TaskStates of the example1 system case', unit='s')
+    plan_timeout: float = _dyn(10.0, 'time for /smart/plan_path to answer (its first plan compiles its kernels)',
+                               unit='s', range=(0.0, None), min_exclusive=True)
+    plan_speed: float = _dyn(0.05, "speed the planner's timed waypoints assume (the planner's robot_speed)",
+                             unit='m/s', range=(0.0, None), min_exclusive=True)
+    keepalive_period: float = _dyn(1.0, 'time between republishes of a walking command while the robot plays it '
+                                        "(the bridge's keep-alive: same sequence); 0 = off", unit='s',
+                                   range=(0.0, None))
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if isinstance(v, float) and not math.isfinite(v):
-                raise ConfigurationError(f'{f.name}: must be finite, got {v!r}')
-        for name in ('arrival_tolerance', 'step_timeout', 'world_timeout', 'pause_timeout', 'safety_distance',
-                     'replan_interval', 'plan_timeout', 'plan_speed'):
-            if getattr(self, name) <= 0.0:
-                raise ConfigurationError(f'{name}: must be > 0, got {getattr(self, name)!r}')
-        if self.steps_per_decision < 1 or self.max_forward_steps < 1:
-            raise ConfigurationError('steps_per_decision, max_forward_steps: must be >= 1')
-        if self.keepalive_period < 0:
-            raise ConfigurationError(f'keepalive_period: must be >= 0 (0 = off), got {self.keepalive_period!r}')
-        if self.plan_retries < 0:
-            raise ConfigurationError(f'plan_retries: must be >= 0, got {self.plan_retries}')
+        problems = validate(self)  # types, finiteness and the ranges of the fields' metadata
+        if problems:
+            raise ConfigurationError('; '.join(problems))
 
     @property
     def collision_distance(self) -> float:
