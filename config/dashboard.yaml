@@ -1,21 +1,44 @@
 # Parameters of the dashboard node (the operator's web page); see docs/dashboard.md.
+# Comments generated from the config dataclasses: python -m smart_ros.params --write-docs
 dashboard:
   ros__parameters:
-    bind_address: 127.0.0.1   # loopback only; 0.0.0.0 opens the page to the network
+    # address to serve the page on; 127.0.0.1 = this host only, 0.0.0.0 = every interface
+    bind_address: 127.0.0.1
+    # HTTP port; 0 = any free port (logged: dashboard at http://...) [0–65535]
     port: 8080
-    update_rate: 20.0         # most state pushes per second to each page
-    camera_rate: 5.0          # most camera frames per second to each page (JPEG, only while a page is open)
-    camera_max_width: 960     # px; wider frames are shrunk before encoding
+    # most state pushes per second to each page [1/s; > 0]
+    update_rate: 20.0
+    # most camera frames per second to each page (JPEG, only while a page is open) [1/s; > 0]
+    camera_rate: 5.0
+    # frames wider than this are shrunk before JPEG encoding; 0 = no limit [px; ≥ 0]
+    camera_max_width: 960
+    # JPEG quality of the camera frames [1–100]
     jpeg_quality: 70
-    command_timeout: 5.0      # s to wait for the supervisor's answer
-    snapshot_url: ''          # e.g. http://127.0.0.1:8090/snapshot.jpg to show the simulator's camera directly
+    # time to wait for the supervisor's answer [s; > 0]
+    command_timeout: 5.0
+    # fetch camera frames (JPEG/BMP) from this HTTP URL (e.g. the simulator's /snapshot.jpg) instead of
+    # subscribing to image_topic; empty = use the topic
+    snapshot_url: ''
+    # sensor_msgs/Image topic (sensor-data QoS; bgr8, rgb8, bgra8, rgba8, mono8)
     image_topic: /smart/camera/image_raw
-    corner_markers: true      # map the view with the arena's corner markers once the camera shows them
-    pixels_per_metre: 0.0     # 0 = the arena width + 0.2 m fills the image height (the simulated camera)
+    # u, v image pixels of the arena corners (0,0) (L,0) (L,W) (0,W), for a tilted real camera (overrides the
+    # markers); unset = a camera straight above camera.position of the arena file [px]
+    # image_corners: [u0, v0, u1, v1, u2, v2, u3, v3]
+    # find the arena corner markers of the arena file in the camera image and map the view with them (a tilted
+    # camera); until they are found, and when false, the overhead geometry
+    corner_markers: true
+    # scale of the overhead view; 0 = the arena width + 0.2 m fills the image height (the simulated camera)
+    # [px/m; ≥ 0]
+    pixels_per_metre: 0.0
+    # time without a frame before "camera stale" [s; > 0]
     camera_stale_after: 2.0
+    # time without /smart/world before "world stale" [s; > 0]
     world_stale_after: 2.0
-    task_keep: 30.0           # s a finished task stays listed
-    robots_file: ''           # '' = config/robots.yaml
-    arena_file: ''            # '' = config/arena.yaml
-    nets_dir: ''              # '' = share/smart_control/nets
-    # image_corners: [u0, v0, u1, v1, u2, v2, u3, v3]  # arena corners in the image, for a tilted real camera
+    # time a finished task stays on the page (at most 20 finished) [s; ≥ 0]
+    task_keep: 30.0
+    # robots YAML; empty = config/robots.yaml
+    robots_file: ''
+    # arena YAML; empty = config/arena.yaml
+    arena_file: ''
+    # folder of the task nets (PNML); empty = the source tree's nets/, else share/smart_control/nets
+    nets_dir: ''

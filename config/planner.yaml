@@ -1,19 +1,38 @@
 # Parameters of the planner node (smart_planner); see docs/planner.md.
+# Comments generated from the config dataclasses: python -m smart_ros.params --write-docs
 planner:
   ros__parameters:
-    robots_file: ''            # empty = config/robots.yaml (footprint radii from the robot kinds)
-    arena_file: ''             # empty = config/arena.yaml (goals outside the arena are refused)
-    map_file: ''               # Nav2 map_server YAML for a static map; empty = subscribe to /smart/map
-    occupied_threshold: 65     # /smart/map occupancy (0-100) at or above which a cell is an obstacle
-    default_robot_radius: 0.08 # m, for a robot whose kind gives no footprint radius
-    safety_margin: 0.02        # m, robot radius + margin = impassable zone; also kept between robots
-    inflation_radius: 0.30     # m from an obstacle where the inflation cost reaches 0
-    cost_scaling_factor: 10.0  # 1/m, exponential decay of the inflation cost (Nav2)
-    cost_travel_multiplier: 2.0  # cell travel cost = 1 + multiplier * cost / 252
-    border_is_obstacle: true   # the arena's edge is an obstacle
-    unknown_is_obstacle: false # unknown cells (-1) are free
-    simplify: true             # line-of-sight simplification into waypoints
-    coordination: true         # time plans around other robots' reserved plans
-    robot_speed: 0.05          # m/s, nominal walking speed for the timing
-    coordination_step: 0.0     # m, 0 = one map cell
-    reservation_hold: 5.0      # s a plan stays reserved after its planned end
+    # robots YAML (ids, kinds; footprint radii come from the kinds); empty = config/robots.yaml
+    robots_file: ''
+    # arena YAML (length, width): goals outside it are refused, cells outside are obstacles; empty =
+    # config/arena.yaml
+    arena_file: ''
+    # Nav2 map_server YAML (+ PGM/PNG): static map instead of /smart/map; empty = subscribe to /smart/map
+    map_file: ''
+    # /smart/map cells with occupancy at or above this are obstacles [0–100; run time]
+    occupied_threshold: 65
+    # footprint radius of a robot whose kind gives none [m; ≥ 0; run time]
+    default_robot_radius: 0.08
+    # added to the robot radius: impassable zone round obstacles, distance kept between robots [m; ≥ 0; run
+    # time]
+    safety_margin: 0.02
+    # distance from an obstacle where the inflation cost reaches 0 [m; ≥ 0; run time]
+    inflation_radius: 0.3
+    # exponential decay of the inflation cost (Nav2) [1/m; ≥ 0; run time]
+    cost_scaling_factor: 10.0
+    # cell travel cost = 1 + multiplier * cost / 252 (Smac 2D) [≥ 0; run time]
+    cost_travel_multiplier: 2.0
+    # the edge of the map counts as an obstacle (robots stay inside the arena) [run time]
+    border_is_obstacle: true
+    # cells of unknown occupancy (-1) are obstacles [run time]
+    unknown_is_obstacle: false
+    # line-of-sight simplification of the A* path into waypoints [run time]
+    simplify: true
+    # time new plans around the other robots' reserved plans (waits) [run time]
+    coordination: true
+    # nominal walking speed used for the timing of plans [m/s; > 0; run time]
+    robot_speed: 0.05
+    # sampling step of the timing along a path; 0 = one map cell [m; ≥ 0; run time]
+    coordination_step: 0.0
+    # time a reserved plan stays in the table after its planned end [s; ≥ 0; run time]
+    reservation_hold: 5.0

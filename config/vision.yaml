@@ -1,21 +1,43 @@
 # Default parameters of the vision node (smart_vision); see docs/vision.md.
+# Comments generated from the config dataclasses: python -m smart_ros.params --write-docs
 vision:
   ros__parameters:
-    robots_file: ''             # empty = config/robots.yaml of the repository
-    arena_file: ''              # empty = config/arena.yaml of the repository
-    calibration_file: ''        # empty = $ROS_HOME/smart/vision_calibration.yaml (~/.ros/...)
-    intrinsics_file: ''         # OpenCV camera YAML (camera_matrix, distortion_coefficients); empty = none
+    # robots YAML (marker ids, kinds: marker size and height, footprint); empty = config/robots.yaml of the
+    # repository
+    robots_file: ''
+    # arena YAML (size, grid cell, corner markers, camera position); empty = config/arena.yaml of the
+    # repository
+    arena_file: ''
+    # where the homography is saved and reloaded; empty = $ROS_HOME/smart/vision_calibration.yaml (~/.ros/...)
+    calibration_file: ''
+    # OpenCV camera YAML (camera_matrix, distortion_coefficients); empty = no lens model
+    intrinsics_file: ''
+    # ArUco dictionary of the markers (any cv2.aruco DICT_* name)
     dictionary: DICT_4X4_50
-    stale_after: 0.3            # s without a frame before /smart/world says stale (robots stop within 0.5 s)
-    detect_scale: 0.5           # find markers on the half-size image, refine corners at full size (1 = off)
-    full_scan_every: 30         # periodic full-resolution scan (also whenever a marker is lost); 0 = no periodic
-    segmentation_mode: dark     # dark (dark on light floor) | hsv
-    dark_ratio: 0.6             # obstacle when darker than this fraction of the local floor
-    background_window: 0.45     # m, window of the local floor brightness (larger than any obstacle)
-    hsv_lower: [0, 0, 0]        # hsv mode: H (0-180), S, V lower bound
-    hsv_upper: [180, 255, 80]   # hsv mode: upper bound
-    min_obstacle_area: 0.0004   # m², smaller blobs are noise
-    footprint_margin: 0.015     # m added to each robot's footprint radius before clearing it
-    track_gate: 0.05            # m, largest jump of a tracked obstacle between frames
-    track_max_missed: 5         # frames an obstacle track survives unseen
-    map_confirm_frames: 2       # a map cell flips only after this many frames in a row disagree (1 = off)
+    # time without a frame before /smart/world is published with stale = true [s; > 0; run time]
+    stale_after: 0.3
+    # markers are found on the image shrunk by this factor, corners refined at full size (1 = off)
+    detect_scale: 0.5
+    # frames between periodic full-resolution marker scans (also whenever a marker is lost); 0 = no periodic
+    # scan [frames]
+    full_scan_every: 30
+    # obstacles: dark (dark on a light floor) or hsv (colour range) [dark, hsv]
+    segmentation_mode: dark
+    # dark mode: a cell is an obstacle below this fraction of the local floor brightness [(0, 1]]
+    dark_ratio: 0.6
+    # dark mode: window of the local floor brightness; larger than any obstacle [m; > 0]
+    background_window: 0.45
+    # hsv mode: lower H, S, V bound (OpenCV ranges: H 0-180) [0–255; 3 items]
+    hsv_lower: [0, 0, 0]
+    # hsv mode: upper H, S, V bound [0–255; 3 items]
+    hsv_upper: [180, 255, 80]
+    # smaller blobs are noise [m²; ≥ 0]
+    min_obstacle_area: 0.0004
+    # added to each robot's footprint radius before it is cleared from the map [m; ≥ 0]
+    footprint_margin: 0.015
+    # largest centre jump of a tracked obstacle between frames (at least half its size) [m]
+    track_gate: 0.05
+    # frames an obstacle track survives without a blob [frames]
+    track_max_missed: 5
+    # a map cell changes only after this many frames in a row disagree (1 = no filter) [frames]
+    map_confirm_frames: 2

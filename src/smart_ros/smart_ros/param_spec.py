@@ -22,6 +22,7 @@ from collections.abc import Callable, Iterable, Mapping
 from dataclasses import MISSING, dataclass, field, fields, is_dataclass
 import functools
 import math
+import textwrap
 import types
 import typing
 from typing import Any
@@ -263,8 +264,9 @@ def yaml_value(value: Any) -> str:
     if isinstance(value, bool):
         return 'true' if value else 'false'
     if isinstance(value, str):
-        plain = value and value.strip() == value and not any(c in value for c in ':#{}[],&*!|>\'"%@`') \
-            and value.lower() not in ('true', 'false', 'yes', 'no', 'on', 'off', 'null', '~')
+        plain = (value and value.strip() == value and value[0] not in '-?:,[]{}#&*!|>\'"%@`'
+                 and ': ' not in value and ' #' not in value and not value.endswith(':')
+                 and value.lower() not in ('true', 'false', 'yes', 'no', 'on', 'off', 'null', '~'))
         if plain:
             try:
                 float(value)
@@ -309,11 +311,12 @@ def render_yaml(node: str, classes: Iterable[type], values: Mapping[str, Any], h
     an unset parameter without a value is written commented out, with its example.
     """
     lines = [f'# {line}'.rstrip() for line in header.splitlines()]
-    lines += ['# Comments generated from the config dataclasses: python -m smart_ros.params --write',
+    lines += ['# Comments generated from the config dataclasses: python -m smart_ros.params --write-docs',
               f'{node}:', '  ros__parameters:']
     for cls in classes:
         for s in specs(cls):
-            lines.append(f'    # {_comment(s)}')
+            lines += textwrap.wrap(_comment(s), 110, initial_indent='    # ', subsequent_indent='    # ',
+                                   break_on_hyphens=False, break_long_words=False)
             if s.name in values:
                 lines.append(f'    {s.name}: {yaml_value(values[s.name])}')
             elif s.unset:
