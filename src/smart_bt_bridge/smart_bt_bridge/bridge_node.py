@@ -92,7 +92,7 @@ class BridgeNode(Node):
     Publishes ``/smart/robot_<id>/link`` (smart_msgs/RobotLink, reliable, transient local,
     depth 1) on every change, and ``/diagnostics`` (one status per link) every
     ``diagnostics_period``. Raises ConfigError/MoveFileError at construction on a bad
-    robots file, move file or parameter.
+    robots file or move file, ParameterError on a bad parameter value.
     """
 
     def __init__(self, **kwargs) -> None:

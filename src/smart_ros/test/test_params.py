@@ -236,3 +236,16 @@ def test_two_configs_on_one_node_keep_to_their_own_parameters(ros):
     other = declare_config(node, Other)
     ok = node.set_parameters_atomically([Parameter('extra', value=2), Parameter('level', value=4)])
     assert ok.successful and (other.extra, cfg.level) == (2, 4)
+
+
+def test_the_metadata_part_and_a_core_config_import_without_rclpy():
+    import os
+    import subprocess
+    import sys
+
+    code = ("import sys; sys.modules['rclpy'] = None\n"  # any import of rclpy now fails
+            'import smart_ros.param_spec, smart_control.supervisor.config\n'
+            "assert smart_control.supervisor.config.SupervisorConfig(plan_speed=0.1).plan_speed == 0.1\n")
+    done = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, timeout=60,
+                          env={**os.environ, 'PYTHONPATH': ':'.join(sys.path)})
+    assert done.returncode == 0, done.stderr
