@@ -30,6 +30,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from smart_ros.param_spec import (
+    KIND_NAMES,
     ParamSpec,
     check_file_values,
     check_value,
@@ -57,8 +58,11 @@ OnChange = Callable[[Any, frozenset[str]], str | None]
 class ParameterError(InvalidParameterValueException):
     """A parameter value refused at start: names the node, the parameter, the value and the reason."""
 
+    UNKNOWN = object()  # the value rclpy refused before we saw it (its reason quotes it)
+
     def __init__(self, node: str, name: str, value: Any, reason: str) -> None:
-        Exception.__init__(self, f'node {node}: parameter {name} = {value!r} refused: {reason}')
+        shown = '' if value is self.UNKNOWN else f' = {value!r}'
+        Exception.__init__(self, f'node {node}: parameter {name}{shown} refused: {reason}')
         self.node, self.name, self.value, self.reason = node, name, value, reason
 
 
@@ -94,8 +98,8 @@ def _declare_one(node: Node, spec: ParamSpec) -> Any:
         try:
             value = node.declare_parameter(spec.name, _ARRAY_TYPES[spec.kind], descriptor_of(spec)).value
         except (InvalidParameterValueException, InvalidParameterTypeException) as err:
-            raise ParameterError(name, spec.name, '?', f'{spec.name} must be a {spec.kind.removesuffix("[]")} '
-                                                       f'array ({err})') from err
+            raise ParameterError(name, spec.name, ParameterError.UNKNOWN,
+                                 f'{spec.name} must be a {KIND_NAMES[spec.kind]} ({err})') from err
     else:
         default = list(spec.default) if spec.container is not None else spec.default
         # Declared loosely first, so a bad value is refused below with our reason rather than rclpy's,

@@ -155,7 +155,7 @@ def test_declare_reads_defaults_and_overrides(ros):
     ({'level': 99}, r'node bad: parameter level = 99 refused: level must be 0-10, not 99'),
     ({'enabled': 1}, r'parameter enabled = 1 refused: enabled must be true or false'),
     ({'steps': 5}, r'steps must be even, not 5'),
-    ({'hosts': [1, 2]}, r'parameter hosts .*must be a str array'),
+    ({'hosts': [1, 2]}, r'parameter hosts refused: hosts must be a string array \(.*INTEGER_ARRAY'),
 ])
 def test_a_bad_value_at_start_is_a_clear_error(ros, overrides, match):
     node = _node(ros, 'bad', **overrides)
