@@ -21,6 +21,7 @@ ROOT = Path(__file__).resolve().parent
 for pkg in sorted((ROOT / 'src').iterdir()):
     if (pkg / 'setup.py').exists():
         sys.path.insert(0, str(pkg))
+sys.path.insert(0, str(ROOT / 'scripts'))  # smart_graph, the process graph of run.sh and the harness
 sys.path.insert(0, str(ROOT / 'test'))
 
 # One fresh DDS domain per test session, discovery on this host only, set
