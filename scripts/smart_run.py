@@ -15,91 +15,43 @@ Real hardware (camera URL and serial ports from a lab file)::
     scripts/run.sh --hardware config/my_lab.yaml
 """
 
+# The command line on top of scripts/smart_graph.py, which owns the node table and the process
+# supervisor (test/smart_harness.py uses it too). Not in the docstring: that is the --help text.
+
 from __future__ import annotations
 
 import argparse
-import contextlib
-from dataclasses import dataclass, field
-import importlib.util
-import os
 from pathlib import Path
 import re
 import signal
-import socket
-import subprocess
 import sys
 import threading
 import time
 from urllib.parse import urlparse
 
-import yaml
+if str(Path(__file__).resolve().parent) not in sys.path:
+    sys.path.insert(0, str(Path(__file__).resolve().parent))  # smart_graph beside this file, however it is loaded
 
-ROOT = Path(__file__).resolve().parent.parent
-CONFIG = ROOT / 'config'
-MAX_RESTARTS = 5  # times a part that died while the graph runs is started again
-RESTART_DELAY = 2.0  # s before it is
-# Niceness of the parts off the image → command path (planner, gateway, dashboard). They read
-# every /smart/world too; at the same priority they wake with the supervisor on each world and
-# take its core. Lower priority only orders the CPU: they still get all the idle time.
-BACKGROUND_NICE = 10
+from smart_graph import (
+    BACKGROUND_NICE,
+    CONFIG,
+    MAX_RESTARTS,
+    ROOT,
+    STOP_GRACE,
+    Graph,
+    GraphError,
+    Part,
+    Process,
+    arena_part,
+    load_yaml,
+    node_part,
+    port_in_use,
+    robot_ids,
+)
 
+__all__ = ['BACKGROUND_NICE', 'RunError', 'build_parts', 'main', 'parse_args']
 
-class RunError(Exception):
-    """The graph could not be started; the message says why."""
-
-
-@dataclass
-class Part:
-    """One process of the graph."""
-
-    name: str
-    module: str  # python module whose main() the executable runs (to tell a missing part)
-    argv: list[str]
-    topics: list[str] = field(default_factory=list)
-    services: list[str] = field(default_factory=list)
-    ready_line: str | None = None
-    tcp_port: int | None = None
-    nice: int = 0  # added to the process's niceness (0 = the image → command path)
-
-
-@dataclass
-class Running:
-    part: Part
-    popen: subprocess.Popen
-    log_path: Path
-    lines: list[str] = field(default_factory=list)
-    restarts: int = 0
-
-
-def port_in_use(port: int, host: str = '127.0.0.1') -> bool:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.settimeout(0.2)
-        return s.connect_ex((host, port)) == 0
-
-
-def load_yaml(path: Path, what: str) -> dict:
-    try:
-        data = yaml.safe_load(path.read_text())
-    except OSError as err:
-        raise RunError(f'cannot read {what} {path}: {err.strerror}') from err
-    except yaml.YAMLError as err:
-        raise RunError(f'{what} {path} is not valid YAML: {err}') from err
-    if not isinstance(data, dict):
-        raise RunError(f'{what} {path} must be a YAML mapping')
-    return data
-
-
-def robot_ids(robots_file: Path) -> list[int]:
-    data = load_yaml(robots_file, 'robots file')
-    robots = data.get('robots')
-    if not isinstance(robots, list) or not robots:
-        raise RunError(f'{robots_file}: field "robots" must be a non-empty list')
-    ids = []
-    for i, entry in enumerate(robots):
-        if not isinstance(entry, dict) or not isinstance(entry.get('id'), int):
-            raise RunError(f'{robots_file}: robots[{i}].id must be a whole number 1-9')
-        ids.append(entry['id'])
-    return ids
+RunError = GraphError  # the graph could not be started; the message says why
 
 
 def serial_ports(robots_file: Path) -> list[int]:
@@ -110,16 +62,6 @@ def serial_ports(robots_file: Path) -> list[int]:
         if url.scheme == 'socket' and url.hostname in ('127.0.0.1', 'localhost') and url.port:
             ports.append(url.port)
     return ports
-
-
-def node_args(name: str, params: dict[str, str], params_file: Path | None = None) -> list[str]:
-    args = ['--ros-args']
-    pf = params_file or CONFIG / f'{name}.yaml'
-    if pf.exists():
-        args += ['--params-file', str(pf)]
-    for key, value in params.items():
-        args += ['-p', f'{key}:={value}']
-    return args
 
 
 def build_parts(args: argparse.Namespace) -> tuple[list[Part], dict[str, str]]:
@@ -139,28 +81,18 @@ def build_parts(args: argparse.Namespace) -> tuple[list[Part], dict[str, str]]:
         info['camera'] = camera_source
     else:
         camera_source = f'http://127.0.0.1:{args.arena_port}/snapshot.bmp'
-        arena_argv = ['arena', '--scenario', args.scenario, '--robots', str(robots_file), '--arena', str(arena_file),
-                      '--http-port', str(args.arena_port), '--time-scale', str(args.time_scale)]
-        parts.append(Part('arena', 'smart_sim.arena', arena_argv, ready_line=r'arena ready', tcp_port=args.arena_port))
+        parts.append(arena_part(['--scenario', args.scenario, '--robots', str(robots_file), '--arena', str(arena_file),
+                                 '--http-port', str(args.arena_port), '--time-scale', str(args.time_scale)],
+                                args.arena_port))
         info['simulated arena'] = f'http://127.0.0.1:{args.arena_port}/state (truth), {camera_source}'
     parts += [
-        Part('bt_bridge', 'smart_bt_bridge.bridge_node', ['bt_bridge', *node_args('bt_bridge', common)],
-             topics=[f'/smart/robot_{i}/link' for i in ids]),
-        Part('camera', 'smart_camera.camera_node',
-             ['camera', *node_args('camera', {'source': camera_source, 'rate': str(args.camera_rate)})],
-             topics=['/smart/camera/image_raw']),
-        Part('vision', 'smart_vision.vision_node', ['vision', *node_args('vision', common)],
-             topics=['/smart/world'], services=['/smart/world_state']),
-        Part('planner', 'smart_planner.planner_node', ['planner', *node_args('planner', common)],
-             services=['/smart/plan_path'], nice=BACKGROUND_NICE),
-        Part('supervisor', 'smart_control.supervisor_node', ['supervisor', *node_args('supervisor', common)],
-             services=['/smart/move_to', '/smart/stop', '/smart/free_ride', '/smart/run_task']),
-        Part('gateway', 'smart_gateway.gateway_node',
-             ['gateway', *node_args('gateway', {**common, 'port': str(args.gateway_port)})],
-             tcp_port=args.gateway_port, nice=BACKGROUND_NICE),
-        Part('dashboard', 'smart_dashboard.dashboard_node',
-             ['dashboard', *node_args('dashboard', {**common, 'port': str(args.dashboard_port)})],
-             tcp_port=args.dashboard_port, nice=BACKGROUND_NICE),
+        node_part('bt_bridge', common, robot_ids=ids),
+        node_part('camera', {'source': camera_source, 'rate': str(args.camera_rate)}),
+        node_part('vision', common),
+        node_part('planner', common),
+        node_part('supervisor', common),
+        node_part('gateway', {**common, 'port': str(args.gateway_port)}),
+        node_part('dashboard', {**common, 'port': str(args.dashboard_port)}),
     ]
     info['gateway (legacy 7-byte TCP)'] = f'127.0.0.1:{args.gateway_port}'
     info['dashboard'] = f'http://127.0.0.1:{args.dashboard_port}/'
@@ -173,116 +105,6 @@ def build_parts(args: argparse.Namespace) -> tuple[list[Part], dict[str, str]]:
                            f'{" ".join(by_name)}')
         by_name[node].argv += ['-p', assignment]  # after the node's own -p: this one wins
     return parts, info
-
-
-def available(part: Part) -> bool:
-    try:
-        return importlib.util.find_spec(part.module) is not None
-    except ModuleNotFoundError:
-        return False
-
-
-class Graph:
-    """The running processes, their logs, and the clean stop."""
-
-    def __init__(self, log_dir: Path) -> None:
-        self.log_dir = log_dir
-        self.running: list[Running] = []
-        self._probe = None
-
-    def start(self, part: Part, restart: int = 0) -> Running:
-        log_path = self.log_dir / f'{part.name}.log'
-        log = open(log_path, 'a' if restart else 'w', encoding='utf-8')  # noqa: SIM115 - closed by the pump thread
-        if restart:
-            log.write(f'\n===== restart {restart} of {part.name} =====\n')
-        argv = ['nice', '-n', str(part.nice), *part.argv] if part.nice else part.argv
-        popen = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                 text=True, bufsize=1, start_new_session=True)
-        run = Running(part, popen, log_path, restarts=restart)
-
-        def pump() -> None:
-            assert popen.stdout is not None
-            with log:
-                for line in popen.stdout:
-                    log.write(line)
-                    log.flush()
-                    run.lines.append(line)
-
-        threading.Thread(target=pump, daemon=True).start()
-        self.running.append(run)
-        return run
-
-    def probe(self):
-        if self._probe is None:
-            import rclpy
-
-            rclpy.init()
-            self._probe = rclpy.create_node('smart_run_probe')
-        return self._probe
-
-    def wait_ready(self, run: Running, timeout: float) -> None:
-        part = run.part
-        deadline = time.monotonic() + timeout
-        rx = re.compile(part.ready_line) if part.ready_line else None
-        while True:
-            if run.popen.poll() is not None:
-                tail = ''.join(run.lines[-15:])
-                raise RunError(f'{part.name} exited with code {run.popen.returncode}; its log ({run.log_path}) ends:\n'
-                               f'{tail}')
-            ok = True
-            if rx is not None:
-                ok = any(rx.search(line) for line in list(run.lines))
-            if ok and part.tcp_port is not None:
-                ok = port_in_use(part.tcp_port)
-            if ok and (part.topics or part.services):
-                node = self.probe()
-                ok = all(node.count_publishers(t) > 0 for t in part.topics)
-                if ok and part.services:
-                    names = {n for n, _ in node.get_service_names_and_types()}
-                    ok = all(s in names for s in part.services)
-            if ok:
-                return
-            if time.monotonic() > deadline:
-                what = part.ready_line or ', '.join(part.topics + part.services) or f'port {part.tcp_port}'
-                raise RunError(f'{part.name} did not come up within {timeout:.0f} s (waiting for {what}); '
-                               f'see {run.log_path}')
-            time.sleep(0.05)
-
-    def close_probe(self) -> None:
-        if self._probe is not None:
-            import rclpy
-
-            self._probe.destroy_node()
-            rclpy.try_shutdown()
-            self._probe = None
-
-    def stop(self, grace: float = 10.0) -> None:
-        for run in reversed(self.running):
-            if run.popen.poll() is None:
-                with contextlib.suppress(ProcessLookupError):
-                    os.killpg(run.popen.pid, signal.SIGINT)
-        deadline = time.monotonic() + grace
-        for run in reversed(self.running):
-            left = max(0.1, deadline - time.monotonic())
-            try:
-                run.popen.wait(left)
-            except subprocess.TimeoutExpired:
-                print(f'{run.part.name} did not stop on SIGINT within {grace:.0f} s: killing it', flush=True)
-                with contextlib.suppress(ProcessLookupError):
-                    os.killpg(run.popen.pid, signal.SIGKILL)
-                run.popen.wait(5)
-        self.close_probe()
-
-    def first_exited(self) -> Running | None:
-        for run in self.running:
-            if run.popen.poll() is not None:
-                return run
-        return None
-
-    def restart(self, dead: Running) -> Running:
-        """Start a part again in place of its exited process (same log file, appended)."""
-        self.running.remove(dead)
-        return self.start(dead.part, restart=dead.restarts + 1)
 
 
 def parse_args(argv: list[str]) -> argparse.Namespace:
@@ -314,6 +136,18 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     return args
 
 
+def report_exit(dead: Process, restarting: bool) -> None:
+    """Tell the user that a part exited, and whether it is started again."""
+    if restarting:
+        print(f'{dead.name} exited with code {dead.returncode}; starting it again '
+              f'(restart {dead.restarts + 1} of {MAX_RESTARTS}). Its log ({dead.log_path}) ends:\n{dead.tail(10)}',
+              file=sys.stderr, flush=True)
+    else:
+        print(f'{dead.name} exited with code {dead.returncode} after {dead.restarts} '
+              f'restarts; stopping the graph. Its log ({dead.log_path}) ends:\n{dead.tail(10)}',
+              file=sys.stderr, flush=True)
+
+
 def main(argv: list[str] | None = None) -> int:
     try:
         args = parse_args(sys.argv[1:] if argv is None else argv)
@@ -321,8 +155,8 @@ def main(argv: list[str] | None = None) -> int:
     except RunError as err:
         print(f'run.sh: {err}', file=sys.stderr)
         return 2
-    missing = [p for p in parts if not available(p)]
-    parts = [p for p in parts if available(p)]
+    missing = [p for p in parts if not p.available()]
+    parts = [p for p in parts if p.available()]
     busy = [p for p in parts if p.tcp_port and port_in_use(p.tcp_port)]
     if not args.hardware:
         busy_serial = [port for port in serial_ports(Path(args.robots)) if port_in_use(port)]
@@ -383,29 +217,15 @@ def main(argv: list[str] | None = None) -> int:
         # (up to MAX_RESTARTS times): one crashed node must not take down the
         # rest, which keep the robots safe meanwhile (bt_bridge stops a robot
         # whose motion stream goes silent).
-        while not stopping.is_set():
-            dead = graph.first_exited()
-            if dead is not None:
-                tail = ''.join(dead.lines[-10:])
-                if dead.restarts >= MAX_RESTARTS:
-                    print(f'{dead.part.name} exited with code {dead.popen.returncode} after {dead.restarts} '
-                          f'restarts; stopping the graph. Its log ({dead.log_path}) ends:\n{tail}',
-                          file=sys.stderr, flush=True)
-                    code = 1
-                    break
-                print(f'{dead.part.name} exited with code {dead.popen.returncode}; starting it again '
-                      f'(restart {dead.restarts + 1} of {MAX_RESTARTS}). Its log ({dead.log_path}) ends:\n{tail}',
-                      file=sys.stderr, flush=True)
-                stopping.wait(RESTART_DELAY)
-                if not stopping.is_set():
-                    graph.restart(dead)
-            stopping.wait(0.5)
+        if not graph.watch(stopping, max_restarts=MAX_RESTARTS, on_exit=report_exit):
+            code = 1
     except RunError as err:
         print(f'run.sh: {err}', file=sys.stderr, flush=True)
         code = 1
     finally:
         print('stopping ...', flush=True)
-        graph.stop()
+        graph.stop_all(STOP_GRACE, on_kill=lambda proc: print(
+            f'{proc.name} did not stop on SIGINT within {STOP_GRACE:.0f} s: killing it', flush=True))
         print('stopped', flush=True)
     return code
 
