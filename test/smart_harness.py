@@ -5,7 +5,8 @@ Used through the fixtures of the repository's ``conftest.py``:
 - ``graph``: a :class:`ProcessGraph` that starts named executables (the ones on
   PATH after ``source scripts/env.sh``) as real processes, waits until their
   topics/services are visible, and stops them with SIGINT then SIGKILL. Their
-  logs are printed when the test fails.
+  logs are printed when the test fails. The processes themselves are run by
+  ``scripts/smart_graph.py``, the module behind ``scripts/run.sh``.
 - ``ros``: rclpy initialised for an in-process node test, with a node to use.
 
 Nothing here sleeps a fixed time and then asserts: every wait polls a
@@ -14,24 +15,23 @@ condition until a deadline and fails with what it was waiting for.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 import contextlib
-from dataclasses import dataclass, field
 import json
-import os
 from pathlib import Path
 import re
-import shutil
-import signal
 import socket
-import subprocess
-import threading
+import sys
 import time
 from typing import Any
 import urllib.request
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 ARTIFACTS = REPO_ROOT / 'artifacts'
+if str(REPO_ROOT / 'scripts') not in sys.path:
+    sys.path.insert(0, str(REPO_ROOT / 'scripts'))  # the process-graph module run.sh uses
+
+from smart_graph import Graph, GraphError, NotReady, Part, Process, node_part, robot_ids  # noqa: E402
 
 
 class WaitTimeout(AssertionError):
@@ -91,56 +91,46 @@ def write_robots(path: Path, ports: Sequence[int] | None = None,
     return path
 
 
-@dataclass
-class ManagedProcess:
-    """One started executable, its log file and a reader thread that keeps its output."""
-
-    name: str
-    argv: list[str]
-    popen: subprocess.Popen
-    log_path: Path
-    lines: list[str] = field(default_factory=list)
-    _lock: threading.Lock = field(default_factory=threading.Lock)
-
-    def output(self) -> str:
-        with self._lock:
-            return ''.join(self.lines)
+class ManagedProcess(Process):
+    """One started executable, its log file and its output (a :class:`smart_graph.Process`)."""
 
     def wait_for_output(self, pattern: str, timeout: float = 30.0) -> re.Match:
         """Wait until a line of the process's output matches ``pattern``; return the match."""
-        rx = re.compile(pattern)
+        with _as_test_failure():
+            return self.wait_for_line(pattern, timeout)
 
-        def find() -> re.Match | None:
-            with self._lock:
-                for line in self.lines:
-                    m = rx.search(line)
-                    if m:
-                        return m
-            if self.popen.poll() is not None:
-                raise AssertionError(
-                    f'{self.name} exited with {self.popen.returncode} before printing '
-                    f'{pattern!r}; its output:\n{self.output()}'
-                )
-            return None
 
-        return wait_until(find, timeout, f'{self.name} to print {pattern!r}')
+@contextlib.contextmanager
+def _as_test_failure() -> Iterator[None]:
+    """The graph module's errors as test failures: a deadline is a :class:`WaitTimeout`."""
+    try:
+        yield
+    except NotReady as err:
+        raise WaitTimeout(str(err)) from err
+    except GraphError as err:
+        raise AssertionError(str(err)) from err
 
-    @property
-    def alive(self) -> bool:
-        return self.popen.poll() is None
+
+class _TestGraph(Graph):
+    """The graph of one test: its processes are :class:`ManagedProcess` (with ``wait_for_output``)."""
+
+    process_class = ManagedProcess
 
 
 class ProcessGraph:
-    """Starts executables as real processes and stops them all at the end of a test."""
+    """Starts executables as real processes and stops them all at the end of a test.
+
+    A test-facing front of :class:`smart_graph.Graph` (start, readiness, stop,
+    logs): processes by name, every process started kept for the logs. Every
+    part runs at the test's priority (``nice`` is a run.sh choice).
+    """
 
     def __init__(self, log_dir: Path, env: dict[str, str] | None = None) -> None:
         self.log_dir = log_dir
-        self.log_dir.mkdir(parents=True, exist_ok=True)
-        self.env = dict(os.environ if env is None else env)
+        self._graph = _TestGraph(log_dir, env, honour_nice=False)
+        self.env = self._graph.env
         self.processes: dict[str, ManagedProcess] = {}
         self.history: list[ManagedProcess] = []  # every process started, for the logs
-        self._probe = None  # rclpy node used to look at the graph, created on demand
-        self._probe_context = None
 
     # ------------------------------------------------------------------ start
     def start(
@@ -154,60 +144,27 @@ class ProcessGraph:
         ready_output: str | None = None,
         timeout: float = 30.0,
     ) -> ManagedProcess:
-        """Start ``argv`` as process ``name``; wait for its topics, services or output line.
+        """Start ``argv`` as process ``name``; wait (one deadline) for its topics, services and output line.
 
         ``argv[0]`` is looked up on PATH (the project's executables are there
         after ``source scripts/env.sh``).
         """
-        if name in self.processes:
-            raise ValueError(f'a process named {name!r} is already running')
-        exe = shutil.which(argv[0]) or argv[0]
-        penv = dict(self.env)
-        if env:
-            penv.update(env)
-        log_path = self.log_dir / f'{name}.log'
-        popen = subprocess.Popen(
-            [exe, *argv[1:]],
-            stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT,
-            stdin=subprocess.DEVNULL,
-            env=penv,
-            text=True,
-            bufsize=1,
-            start_new_session=True,
-        )
-        proc = ManagedProcess(name, list(argv), popen, log_path)
-        self.processes[name] = proc
+        return self.start_part(Part(name, list(argv), topics=list(topics), services=list(services),
+                                    ready_line=ready_output, env=env), timeout)
+
+    def start_part(self, part: Part, timeout: float = 30.0) -> ManagedProcess:
+        """Start a :class:`smart_graph.Part` (e.g. from :func:`smart_graph.node_part`) and wait until it is ready."""
+        if part.name in self.processes:
+            raise ValueError(f'a process named {part.name!r} is already running')
+        with _as_test_failure():
+            proc = self._graph.start(part)
+        self.processes[part.name] = proc
         self.history.append(proc)
-        threading.Thread(target=self._pump, args=(proc,), daemon=True).start()
-        if ready_output:
-            proc.wait_for_output(ready_output, timeout)
-        self.wait_for_graph(topics=topics, services=services, timeout=timeout, process=proc)
+        with _as_test_failure():
+            self._graph.wait_ready(proc, timeout)
         return proc
 
-    @staticmethod
-    def _pump(proc: ManagedProcess) -> None:
-        assert proc.popen.stdout is not None
-        with open(proc.log_path, 'w', encoding='utf-8') as log:
-            for line in proc.popen.stdout:
-                log.write(line)
-                log.flush()
-                with proc._lock:
-                    proc.lines.append(line)
-
     # ------------------------------------------------------------------ graph
-    def _probe_node(self):
-        if self._probe is None:
-            import rclpy
-            from rclpy.context import Context
-
-            self._probe_context = Context()
-            rclpy.init(context=self._probe_context)
-            self._probe = rclpy.create_node(
-                f'smart_test_probe_{os.getpid()}', context=self._probe_context
-            )
-        return self._probe
-
     def wait_for_graph(
         self,
         *,
@@ -217,61 +174,22 @@ class ProcessGraph:
         process: ManagedProcess | None = None,
     ) -> None:
         """Wait until every named topic has a publisher and every service is offered."""
-        topics, services = list(topics), list(services)
-        if not topics and not services:
-            return
-        node = self._probe_node()
-
-        def visible() -> bool:
-            if process is not None and not process.alive:
-                raise AssertionError(
-                    f'{process.name} exited with {process.popen.returncode}; its output:\n'
-                    f'{process.output()}'
-                )
-            have_topics = {
-                t for t in topics if node.count_publishers(t) > 0
-            }
-            have_services = {s for s, _ in node.get_service_names_and_types()}
-            return len(have_topics) == len(topics) and all(s in have_services for s in services)
-
-        wait_until(visible, timeout, f'topics {topics} and services {services}', interval=0.05)
+        with _as_test_failure():
+            self._graph.wait_for_ros(list(topics), list(services), timeout, process)
 
     # ------------------------------------------------------------------ stop
     def stop(self, name: str, timeout: float = 10.0) -> int:
         """SIGINT the process (its whole session), then SIGKILL after ``timeout``; return its code."""
-        proc = self.processes.pop(name)
-        return self._stop(proc, timeout)
-
-    @staticmethod
-    def _stop(proc: ManagedProcess, timeout: float) -> int:
-        if proc.popen.poll() is None:
-            with contextlib.suppress(ProcessLookupError):
-                os.killpg(proc.popen.pid, signal.SIGINT)
-            try:
-                proc.popen.wait(timeout)
-            except subprocess.TimeoutExpired:
-                with contextlib.suppress(ProcessLookupError):
-                    os.killpg(proc.popen.pid, signal.SIGKILL)
-                proc.popen.wait(5)
-        return proc.popen.returncode
+        return self._graph.stop(self.processes.pop(name), timeout)
 
     def kill(self, name: str) -> None:
         """SIGKILL a process at once (a crash, for fault tests)."""
-        proc = self.processes[name]
-        with contextlib.suppress(ProcessLookupError):
-            os.killpg(proc.popen.pid, signal.SIGKILL)
-        proc.popen.wait(5)
+        self._graph.kill(self.processes[name])
 
     def stop_all(self) -> None:
-        for name in list(self.processes)[::-1]:
-            proc = self.processes[name]
-            self._stop(proc, 10.0)
-        if self._probe is not None:
-            import rclpy
-
-            self._probe.destroy_node()
-            rclpy.try_shutdown(context=self._probe_context)
-            self._probe = None
+        """Stop every process still running (SIGINT to all, SIGKILL after 10 s) and the probe node."""
+        self._graph.stop_all(10.0)
+        self.processes.clear()
 
     def logs(self) -> str:
         parts = []
@@ -283,17 +201,11 @@ class ProcessGraph:
 def start_pipeline(graph: ProcessGraph, robots: Path, camera_url: str, calibration_file: Path,
                    supervisor_args: Sequence[str] = ()) -> None:
     """Start vision, camera (15 fps from ``camera_url``), planner, bt_bridge and supervisor with the
-    shipped parameter files and ``robots``, each waited for; ``supervisor_args``: more ``-p`` for it."""
-    cfg = REPO_ROOT / 'config'
-    graph.start('vision', ['vision', '--ros-args', '--params-file', str(cfg / 'vision.yaml'),
-                           '-p', f'robots_file:={robots}', '-p', f'calibration_file:={calibration_file}'],
-                topics=['/smart/world'])
-    graph.start('camera', ['camera', '--ros-args', '-p', f'source:={camera_url}', '-p', 'rate:=15.0'],
-                topics=['/smart/camera/image_raw'])
-    graph.start('planner', ['planner', '--ros-args', '--params-file', str(cfg / 'planner.yaml'),
-                            '-p', f'robots_file:={robots}'], services=['/smart/plan_path'])
-    graph.start('bt_bridge', ['bt_bridge', '--ros-args', '--params-file', str(cfg / 'bt_bridge.yaml'),
-                              '-p', f'robots_file:={robots}'], topics=['/smart/robot_1/link'])
-    graph.start('supervisor', ['supervisor', '--ros-args', '--params-file', str(cfg / 'supervisor.yaml'),
-                               '-p', f'robots_file:={robots}', *supervisor_args],
-                services=['/smart/move_to', '/smart/stop', '/smart/run_task'], topics=['/smart/tasks'])
+    shipped parameter files and ``robots``, each waited for (the readiness checks of run.sh's node
+    table); ``supervisor_args``: more ``-p`` for it."""
+    robots_param = {'robots_file': str(robots)}
+    graph.start_part(node_part('vision', {**robots_param, 'calibration_file': str(calibration_file)}))
+    graph.start_part(node_part('camera', {'source': camera_url, 'rate': '15.0'}, shipped_params=False))
+    graph.start_part(node_part('planner', robots_param))
+    graph.start_part(node_part('bt_bridge', robots_param, robot_ids=robot_ids(robots)))
+    graph.start_part(node_part('supervisor', robots_param, extra_args=supervisor_args))
