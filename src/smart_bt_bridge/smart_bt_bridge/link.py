@@ -1,11 +1,20 @@
 """One robot's serial link (no ROS): a writer thread that plays basic moves, paced to the baud rate.
 
-:class:`SerialLink` owns the port of one robot (opened with
-``serial.serial_for_url`` — ``/dev/rfcomm0``, ``/dev/ttyUSB0``, ``socket://host:port``,
-``loop://``), a bounded command queue and one writer thread. The node calls
-:meth:`SerialLink.submit` from its executor thread; the writer thread calls the
-``on_change`` callback with a :class:`LinkState` after every change (the node
-hands it over to its executor).
+:class:`SerialLink` owns one robot's bounded command queue and its writer
+thread, and puts together the two parts that do the work:
+
+- :class:`smart_bt_bridge.port.PacedPort`: port I/O (opened with
+  ``serial.serial_for_url`` — ``/dev/rfcomm0``, ``/dev/ttyUSB0``,
+  ``socket://host:port``, ``loop://``) and byte pacing to the line rate;
+- :class:`smart_bt_bridge.player.MovePlayer`: move playback, the watchdog and
+  keep-alives (the rule is :func:`smart_common.motion.classify`).
+
+The link itself does the queue, preemption, the AT script, reconnects and the
+state. The node calls :meth:`SerialLink.submit` from its executor thread; the
+writer thread calls the ``on_change`` callback with a :class:`LinkState` after
+every change (the node hands it over to its executor). Every wait of the
+writer thread (pacing, keyframe holds, backoff) is a wait on the link's
+condition variable, so :meth:`SerialLink.close` ends it at once.
 
 Behaviour:
 
@@ -52,7 +61,6 @@ from __future__ import annotations
 
 from collections import deque
 from collections.abc import Callable, Mapping, Sequence
-import contextlib
 from dataclasses import dataclass, replace
 import threading
 import time
@@ -60,21 +68,13 @@ from typing import Any
 
 import serial
 
-from smart_common import protocols
-from smart_common.gait import PRIMITIVE_CODES, STAND
+from smart_common.motion import STOP, Verdict
 from smart_common.moves import ServoPose
 
-STOP = 0
+from .player import Motion, MovePlayer, Preempted, encode_frames
+from .port import LinkDown, PacedPort
 
-
-@dataclass(frozen=True)
-class Motion:
-    """A command for one robot: primitive (MotionCommand constants), steps, sequence, receipt time."""
-
-    primitive: int
-    steps: int
-    sequence: int = 0
-    received: float = 0.0
+__all__ = ['STOP', 'LinkOptions', 'LinkState', 'Motion', 'SerialLink', 'encode_frames']
 
 
 @dataclass(frozen=True)
@@ -116,27 +116,23 @@ class LinkState:
     keepalives: int = 0
 
 
-@dataclass(frozen=True)
-class _Frame:
-    duration: float
-    commands: tuple[bytes, ...]
+class _WriterIO:
+    """The link as the player sees it (:class:`smart_bt_bridge.player.Playback`), on the writer thread."""
 
-    @property
-    def size(self) -> int:
-        return sum(len(c) for c in self.commands)
+    def __init__(self, link: SerialLink) -> None:
+        self._link = link
 
+    def write(self, data: bytes) -> None:
+        self._link._write(data)
 
-class _LinkDown(Exception):
-    """The port failed; the writer reconnects."""
+    def check_preempt(self) -> None:
+        self._link._check_preempt()
 
+    def wait_until(self, deadline: float) -> None:
+        self._link._wait_until(deadline)
 
-class _Preempted(Exception):
-    """A new command is waiting."""
-
-
-def encode_frames(protocol: str, poses: Sequence[ServoPose]) -> list[_Frame]:
-    """Basic-move poses as atomic wire commands per keyframe."""
-    return [_Frame(p.duration, tuple(protocols.encode_pose_commands(protocol, p.values))) for p in poses]
+    def report(self, *, publish: bool = True, count: str = '', **changes: Any) -> None:
+        self._link._report(publish, count, changes)
 
 
 class SerialLink:
@@ -162,32 +158,36 @@ class SerialLink:
         self.baud = baud
         self.protocol = protocol
         self.options = options or LinkOptions()
-        self._frames = {name: encode_frames(protocol, poses) for name, poses in moves.items()}
-        if STAND not in self._frames:
-            raise ValueError(f'robot {robot_id}: moves lack the {STAND!r} pose')
-        self._clamped = sum(len(p.clamped) for poses in moves.values() for p in poses)
+        self._log = log or (lambda _level, _msg: None)
+        self._clock = clock
+        frames = {name: encode_frames(protocol, poses) for name, poses in moves.items()}
+        self._player = MovePlayer(robot_id, frames, watchdog_timeout=self.options.watchdog_timeout,
+                                  max_silence=self.options.max_silence, clock=clock, log=self._log)
+        self._port = PacedPort(url, baud, max_in_flight_bytes=self.options.max_in_flight_bytes,
+                               write_timeout=self.options.write_timeout, clock=clock, sleep=self._pause,
+                               opener=opener)
+        self.rate = self._port.rate  # bytes per second on an 8N1 line
+        clamped = sum(len(p.clamped) for poses in moves.values() for p in poses)
         self._at_script = tuple(at_script)
         self._on_change = on_change or (lambda _s: None)
-        self._log = log or (lambda _level, _msg: None)
-        self._opener = opener
-        self._clock = clock
-        self.rate = baud / 10.0  # bytes per second on an 8N1 line
         self._cv = threading.Condition()
         self._pending: deque[Motion] = deque()
         self._closing = False
-        self._state = LinkState(robot_id, clamped=self._clamped)
-        self._port: Any = None
-        self._line_free = 0.0
-        self._remaining_frames = 0
-        self._walk_seq = 0  # sequence of the last walking move started (0 = none): keep-alives match it
-        self._walk_busy = False  # that move is still playing
-        self._heard_at = 0.0  # last command or keep-alive for that move (clock time)
-        self._walk_ended_at = 0.0  # when that move ended (clock time)
+        self._state = LinkState(robot_id, clamped=clamped)
+        self._io = _WriterIO(self)
         self._thread = threading.Thread(target=self._run, name=f'bt_link_{robot_id}', daemon=True)
         self._ever_connected = False
-        self.write_log: Callable[[float, bytes], None] | None = None  # hook for benchmarks: (time, bytes) per write
 
     # ------------------------------------------------------------- public
+    @property
+    def write_log(self) -> Callable[[float, bytes], None] | None:
+        """Hook for benchmarks: called with (time, bytes) per write."""
+        return self._port.write_log
+
+    @write_log.setter
+    def write_log(self, hook: Callable[[float, bytes], None] | None) -> None:
+        self._port.write_log = hook
+
     def start(self) -> None:
         """Start the writer thread (it opens the port)."""
         self._thread.start()
@@ -199,7 +199,7 @@ class SerialLink:
             self._cv.notify_all()
         if self._thread.is_alive():
             self._thread.join(timeout)
-        self._close_port()
+        self._port.close()
 
     def state(self) -> LinkState:
         """The current state snapshot."""
@@ -208,8 +208,7 @@ class SerialLink:
 
     def cycle_time(self, primitive: int) -> float:
         """Duration (s) of one step of ``primitive``."""
-        name = PRIMITIVE_CODES.get(primitive, STAND)
-        return sum(f.duration for f in self._frames.get(name, self._frames[STAND]))
+        return self._player.cycle_time(primitive)
 
     def submit(self, motion: Motion) -> tuple[bool, str]:
         """Queue a command; (False, reason) when the link is down or the primitive is unknown.
@@ -218,18 +217,20 @@ class SerialLink:
         ``(True, 'keep-alive')`` when it refreshed the move being played or
         queued, ``(True, 'keep-alive for an ended move')`` when it was dropped.
         """
-        if motion.primitive != STOP and motion.primitive not in PRIMITIVE_CODES:
-            return False, f'unknown primitive {motion.primitive}'
-        if motion.primitive != STOP and motion.steps > 0 and PRIMITIVE_CODES[motion.primitive] not in self._frames:
-            return False, f'no basic move for {PRIMITIVE_CODES[motion.primitive]}'
+        why = self._player.can_play(motion)
+        if why:
+            return False, why
         with self._cv:
             if not self._state.connected:
                 self._state = replace(self._state, refused=self._state.refused + 1)
                 state = self._state
                 accepted = False
-            elif (kept := self._keep_alive_locked(motion)) is not None:
-                return True, kept
             else:
+                queued = self._pending[-1].sequence if self._pending else None
+                verdict = self._player.keep_alive(motion, queued)
+                if verdict is not Verdict.COMMAND:
+                    self._state = replace(self._state, keepalives=self._state.keepalives + 1)
+                    return True, Verdict.LATE.value if verdict is Verdict.LATE else Verdict.KEEPALIVE.value
                 if len(self._pending) >= self.options.queue_size:
                     self._pending.popleft()
                     self._state = replace(self._state, superseded=self._state.superseded + 1)
@@ -241,29 +242,6 @@ class SerialLink:
             return False, f'link to robot {self.robot_id} is down ({state.last_error or "not connected"})'
         return True, ''
 
-    def _keep_alive_locked(self, motion: Motion) -> str | None:
-        """Under ``_cv``: handle ``motion`` as a keep-alive if it is one (return the outcome), else None."""
-        if motion.sequence == 0 or motion.primitive == STOP or motion.steps <= 0:
-            return None
-        if self._pending and self._pending[-1].sequence == motion.sequence:
-            outcome = 'keep-alive'  # the move waits to start; it keeps its own receipt time
-        elif motion.sequence != self._walk_seq:
-            return None
-        elif self._walk_busy and not self._pending:
-            self._heard_at = motion.received or self._clock()
-            outcome = 'keep-alive'
-        elif self._pending or self._clock() - self._walk_ended_at <= self._stale_window():
-            # The move ended a moment ago (or another command is about to preempt it): never replay it.
-            outcome = 'keep-alive for an ended move'
-        else:
-            return None  # long after: a new command that reuses the number (e.g. a restarted publisher)
-        self._state = replace(self._state, keepalives=self._state.keepalives + 1)
-        return outcome
-
-    def _stale_window(self) -> float:
-        """How long after a move ended a command with its sequence still counts as a late keep-alive (s)."""
-        return self.options.max_silence if self.options.max_silence > 0 else 3.0
-
     # ------------------------------------------------------------ state
     def _update(self, **changes: Any) -> None:
         with self._cv:
@@ -271,80 +249,63 @@ class SerialLink:
             state = self._state
         self._on_change(state)
 
+    def _report(self, publish: bool, count: str, changes: dict[str, Any]) -> None:
+        with self._cv:
+            if count:
+                changes[count] = getattr(self._state, count) + 1
+            self._state = replace(self._state, **changes)
+            state = self._state
+        if publish:
+            self._on_change(state)
+
     # ------------------------------------------------------------- port
     def _open(self) -> None:
-        port = self._opener(self.url, baudrate=self.baud, timeout=0, write_timeout=self.options.write_timeout)
-        self._port = port
-        self._line_free = self._clock()
+        self._port.open()
         reconnects = self._state.reconnects + (1 if self._ever_connected else 0)
         self._ever_connected = True
         self._update(connected=True, reconnects=reconnects)
         self._log('info', f'robot {self.robot_id}: link {self.url} open')
         for line in self._at_script:
             self._write(line.encode('ascii', errors='replace') + b'\r')
-            self._sleep_interruptible(self.options.at_guard, preempt=False)
+            self._wait_until(self._clock() + self.options.at_guard, preempt=False)
             self._poll_input()
 
-    def _close_port(self) -> None:
-        port, self._port = self._port, None
-        if port is not None:
-            with contextlib.suppress(Exception):  # closing a broken port may fail in many ways
-                port.close()
-
     def _link_lost(self, err: BaseException) -> None:
-        self._close_port()
+        self._port.close()
         with self._cv:
             dropped = len(self._pending)
             self._pending.clear()
-        self._remaining_frames = 0
         self._update(connected=False, busy=False, queue_depth=0, last_error=f'{type(err).__name__}: {err}')
         self._log('warn', f'robot {self.robot_id}: link {self.url} lost ({err}); {dropped} queued command(s) dropped')
 
     def _poll_input(self) -> None:
         """Read whatever the controller sent (and notice EOF: a closed socket)."""
-        if self._port is None:
-            raise _LinkDown('port closed')
-        try:
-            data = self._port.read(4096)
-        except (serial.SerialException, OSError) as err:
-            raise _LinkDown(str(err)) from err
+        data = self._port.read()
         if data:
             self._update(bytes_received=self._state.bytes_received + len(data))
 
     def _write(self, data: bytes) -> None:
         """Write one atomic command once the line has room for it."""
-        n = len(data)
-        limit = self.options.max_in_flight_bytes
-        while True:
-            now = self._clock()
-            in_flight = max(0.0, self._line_free - now) * self.rate
-            if in_flight <= 1e-9 or in_flight + n <= limit:
-                break
-            time.sleep((in_flight + n - limit) / self.rate if n <= limit else in_flight / self.rate)
-        try:
-            self._port.write(data)
-        except (serial.SerialException, OSError) as err:
-            raise _LinkDown(str(err)) from err
-        now = self._clock()
-        if self.write_log is not None:
-            self.write_log(now, data)
-        self._line_free = max(self._line_free, now) + n / self.rate
+        self._port.write(data)
         with self._cv:
-            self._state = replace(self._state, bytes_sent=self._state.bytes_sent + n)
+            self._state = replace(self._state, bytes_sent=self._state.bytes_sent + len(data))
 
     # ----------------------------------------------------------- waits
-    def _sleep_interruptible(self, seconds: float, preempt: bool = True) -> None:
-        deadline = self._clock() + seconds
-        self._wait_until(deadline, preempt)
+    def _pause(self, seconds: float) -> None:
+        """The port's pacing wait: interrupted (LinkDown) when the link closes."""
+        with self._cv:
+            if self._closing:
+                raise LinkDown('closing')
+            self._cv.wait(seconds)
 
     def _wait_until(self, deadline: float, preempt: bool = True) -> None:
-        """Wait until ``deadline`` polling the input; raise _Preempted as soon as a command waits."""
+        """Wait until ``deadline`` polling the input; raise Preempted as soon as a command waits."""
         while True:
             with self._cv:
                 if self._closing:
-                    raise _LinkDown('closing')
+                    raise LinkDown('closing')
                 if preempt and self._pending:
-                    raise _Preempted
+                    raise Preempted
                 left = deadline - self._clock()
                 if left <= 0:
                     return
@@ -354,9 +315,9 @@ class SerialLink:
     def _check_preempt(self) -> None:
         with self._cv:
             if self._closing:
-                raise _LinkDown('closing')
+                raise LinkDown('closing')
             if self._pending:
-                raise _Preempted
+                raise Preempted
 
     # ------------------------------------------------------------ thread
     def _backoff_wait(self, seconds: float) -> None:
@@ -371,11 +332,11 @@ class SerialLink:
             with self._cv:
                 if self._closing:
                     return
-            if self._port is None:
+            if not self._port.is_open:
                 try:
                     self._open()
                     opened_at = self._clock()
-                except _LinkDown as err:
+                except LinkDown as err:
                     if self._closing:
                         return
                     self._link_lost(err)
@@ -391,8 +352,8 @@ class SerialLink:
             try:
                 motion = self._next_motion()
                 if motion is not None:
-                    self._play(motion)
-            except _LinkDown as err:
+                    self._player.play(motion, self._io)
+            except LinkDown as err:
                 if self._closing:
                     return
                 self._link_lost(err)
@@ -417,63 +378,3 @@ class SerialLink:
         if motion is None:
             self._poll_input()
         return motion
-
-    def _play(self, motion: Motion) -> None:
-        stop = motion.primitive == STOP or motion.steps <= 0
-        if stop:
-            self._update(sequence=motion.sequence, primitive=STOP, steps_done=0, steps_total=0, busy=False,
-                         queue_depth=0)
-            with contextlib.suppress(_Preempted):  # a newer command cuts the stand pose's hold time short
-                self._send_stand()
-            return
-        frames = self._frames[PRIMITIVE_CODES[motion.primitive]]
-        cycle = sum(f.duration for f in frames)
-        received = motion.received or self._clock()
-        watchdog = self.options.watchdog_timeout
-        overrun_at = received + motion.steps * cycle + watchdog if watchdog > 0 else float('inf')
-        max_silence = self.options.max_silence
-        first_cycle_end = self._clock() + cycle  # silence never cuts the first cycle of a move
-        with self._cv:
-            self._walk_seq, self._walk_busy, self._heard_at = motion.sequence, True, received
-        self._remaining_frames = motion.steps * len(frames)
-        self._update(sequence=motion.sequence, primitive=motion.primitive, steps_done=0, steps_total=motion.steps,
-                     busy=True, queue_depth=self._remaining_frames)
-        try:
-            for step in range(motion.steps):
-                for frame in frames:
-                    start = self._clock()
-                    heard = self._heard_at
-                    silent = max_silence > 0 and start > max(heard + max_silence, first_cycle_end)
-                    if start > overrun_at or silent:
-                        why = (f'watchdog: still walking {start - received:.1f} s after command {motion.sequence} '
-                               f'(expected {motion.steps * cycle:.1f} s)' if start > overrun_at else
-                               f'watchdog: no motion command or keep-alive for {start - heard:.1f} s while walking '
-                               f'(command {motion.sequence})')
-                        self._log('warn', f'robot {self.robot_id}: {why}; stopping')
-                        self._remaining_frames = 0
-                        self._update(busy=False, primitive=STOP, queue_depth=0, last_error=why,
-                                     watchdog_stops=self._state.watchdog_stops + 1)
-                        self._send_stand()
-                        return
-                    for cmd in frame.commands:
-                        self._check_preempt()
-                        self._write(cmd)
-                    self._remaining_frames -= 1
-                    with self._cv:
-                        self._state = replace(self._state, queue_depth=self._remaining_frames)
-                    self._wait_until(start + frame.duration)
-                self._update(steps_done=step + 1, busy=step + 1 < motion.steps, queue_depth=self._remaining_frames)
-        except _Preempted:
-            self._remaining_frames = 0
-            self._update(busy=False, queue_depth=0, preempted=self._state.preempted + 1)
-        finally:
-            with self._cv:
-                self._walk_busy, self._walk_ended_at = False, self._clock()
-
-    def _send_stand(self) -> None:
-        for frame in self._frames[STAND]:
-            start = self._clock()
-            for cmd in frame.commands:
-                self._write(cmd)
-            self._update()  # publish bytes_sent once the stop pose is out
-            self._wait_until(start + frame.duration)
