@@ -1,6 +1,6 @@
 """Supervisor benchmark: decision time of the core (world in → motions out) and net loading.
 
-Runs the supervisor core on its kinematic stand-in (no ROS): N robots walk to
+Runs the supervisor core on its kinematic stand-in (src/smart_control/test/kinematic_world.py, no ROS): N robots walk to
 goals while WorldStates arrive at 15 Hz; the wall-clock time of each
 ``Supervisor.on_world`` call that published a motion is a decision latency
 (world received → motion published, without ROS transport). Also times the
@@ -26,10 +26,13 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / 'src' / 'smart_control'))
 sys.path.insert(0, str(ROOT / 'src' / 'smart_petri'))
 sys.path.insert(0, str(ROOT / 'src' / 'smart_common'))
+sys.path.insert(0, str(ROOT / 'src' / 'smart_planner'))
+sys.path.insert(0, str(ROOT / 'src' / 'smart_control' / 'test'))  # kinematic_world: test support
+
+from kinematic_world import KinematicWorld, grid_planner  # noqa: E402
 
 from smart_control.supervisor.config import RobotSpec, SupervisorConfig  # noqa: E402
 from smart_control.supervisor.core import default_nets_dir, load_nets  # noqa: E402
-from smart_control.supervisor.kinematic import KinematicWorld, grid_planner  # noqa: E402
 from smart_control.supervisor.model import Pose  # noqa: E402
 from smart_control.supervisor.walking import GaitParams, WalkParams, decide  # noqa: E402
 

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import itertools
 
+from kinematic_world import KinematicWorld, default_specs
 import pytest
 
 from smart_control.supervisor.config import SupervisorConfig
-from smart_control.supervisor.kinematic import KinematicWorld, default_specs
 from smart_control.supervisor.model import CaseState, Pose, Primitive
 
 FINAL = (CaseState.DONE, CaseState.FAILED, CaseState.CANCELLED)

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import math
 
+from kinematic_world import KinematicWorld, default_specs, grid_planner
 import pytest
 
 from smart_control.supervisor.config import SupervisorConfig
-from smart_control.supervisor.kinematic import KinematicWorld, default_specs, grid_planner
 from smart_control.supervisor.model import CaseState, ObstacleView, PlanResult, Pose, Primitive
 
 FINAL = (CaseState.DONE, CaseState.FAILED, CaseState.CANCELLED)

@@ -1,18 +1,21 @@
-"""A kinematic stand-in for world, bridge and planner around a :class:`.core.Supervisor`.
+"""A kinematic stand-in for world, bridge and planner around a supervisor core (test support, no ROS).
 
-Used by the supervisor's tests and its benchmark: robots execute basic moves
-by :func:`.walking.apply_step` (optionally with a per-step error), a move
-takes the robot's gait cycle time per step, the "camera" reports a
-WorldState every ``frame_period`` seconds (capture stamp = its time), the
-"bridge" reports RobotLink changes like bt_bridge, and the "planner" answers
-after ``plan_delay`` with a path from a pluggable function (straight line by
-default). Time is simulated: :meth:`KinematicWorld.advance` moves it on.
+Used by the supervisor's tests and its benchmark (bench/supervisor_latency.py):
+robots execute basic moves by :func:`smart_control.supervisor.walking.apply_step`
+(optionally with a per-step error), a move takes the robot's gait cycle time
+per step, the "camera" reports a WorldState every ``frame_period`` seconds
+(capture stamp = its time), the "bridge" reports RobotLink changes like
+bt_bridge, and the "planner" answers after ``plan_delay`` with a path from a
+pluggable function: a straight line by default, or :func:`grid_planner`,
+smart_planner's own planner core on a grid of the world's obstacles. Time is
+simulated: :meth:`KinematicWorld.advance` moves it on.
 
-Like bt_bridge, a walking command with the sequence of the move being played
-is a keep-alive (recorded in ``keepalives``, not in ``motions``; it never
-restarts the move), and with ``max_silence`` > 0 a walking robot stops when
-neither a command nor a keep-alive came for that long (never within the first
-cycle). ``supervisor_alive = False`` stands for a killed supervisor process:
+The "bridge" applies bt_bridge's rules from smart_common.motion: a walking
+command with the sequence of the move being played is a keep-alive
+(:func:`~smart_common.motion.classify`; recorded in ``keepalives``, not in
+``motions``; it never restarts the move), and with ``max_silence`` > 0 a
+walking robot stops past :func:`~smart_common.motion.silence_deadline`.
+``supervisor_alive = False`` stands for a killed supervisor process:
 ``advance`` then no longer calls it.
 """
 
@@ -20,18 +23,34 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
-import heapq
-import itertools
 import math
 import random
 
-from . import geometry
-from .config import RobotSpec, SupervisorConfig
-from .core import Supervisor, load_nets
-from .model import LinkState, Motion, ObstacleView, PlanResult, Pose, Primitive, RobotView, TaskStateData, World
-from .walking import GaitParams, apply_step
+import numpy as np
+
+from smart_common.motion import LastMove, Verdict, classify, silence_deadline, stale_window
+from smart_control.supervisor import geometry
+from smart_control.supervisor.config import RobotSpec, SupervisorConfig
+from smart_control.supervisor.core import Supervisor, default_nets_dir, load_nets
+from smart_control.supervisor.model import (
+    LinkState,
+    Motion,
+    ObstacleView,
+    PlanResult,
+    Pose,
+    Primitive,
+    RobotView,
+    TaskStateData,
+    World,
+)
+from smart_control.supervisor.walking import GaitParams, apply_step
+from smart_planner.grid import GridMap
+from smart_planner.planner import Planner as PlannerCore
+from smart_planner.planner import PlannerConfig
 
 Planner = Callable[['KinematicWorld', int, Pose, tuple[float, float]], PlanResult]
+
+GRID_CELL = 0.01  # m, the grid planner's map resolution (vision's default map cell)
 
 
 def straight_planner(world: KinematicWorld, robot_id: int, start: Pose, goal: tuple[float, float]) -> PlanResult:
@@ -40,61 +59,36 @@ def straight_planner(world: KinematicWorld, robot_id: int, start: Pose, goal: tu
                       math.hypot(goal[0] - start.x, goal[1] - start.y))
 
 
-def grid_planner(world: KinematicWorld, robot_id: int, start: Pose, goal: tuple[float, float],
-                 cell: float = 0.02) -> PlanResult:
-    """A* on a grid: obstacles grown by the robot's footprint radius, other robots by both radii."""
-    r = world.specs[robot_id].footprint_radius
-    L, W = world.arena
-    nx, ny = int(L / cell) + 1, int(W / cell) + 1
-    discs = [((o.pose.x, o.pose.y), r + o.spec.footprint_radius + 0.04)  # like smart_planner: margin + buffer
-             for rid, o in world.robots.items() if rid != robot_id]
+def obstacle_grid(obstacles: list[ObstacleView], arena: tuple[float, float], cell: float = GRID_CELL) -> GridMap:
+    """The obstacles' rectangles as a smart_planner grid of the arena (what vision's /smart/map would hold)."""
+    grid = GridMap.empty(arena[0], arena[1], cell)
+    cx, cy = grid.centre_of(np.arange(grid.width), np.arange(grid.height))
+    dx, dy = cx[None, :], cy[:, None]
+    occupied = np.zeros((grid.height, grid.width), dtype=bool)
+    for ob in obstacles:
+        c, s = math.cos(ob.theta), math.sin(ob.theta)
+        lx = c * (dx - ob.x) + s * (dy - ob.y)
+        ly = -s * (dx - ob.x) + c * (dy - ob.y)
+        occupied |= (np.abs(lx) <= ob.size_x / 2.0) & (np.abs(ly) <= ob.size_y / 2.0)
+    return GridMap(occupied, cell)
 
-    def free(i: int, j: int) -> bool:
-        p = (i * cell, j * cell)
-        if not geometry.inside_arena(p, L, W, r * 0.5):
-            return False
-        if geometry.obstacle_at(p, world.obstacles, r) is not None:
-            return False
-        return all(math.hypot(p[0] - c[0], p[1] - c[1]) >= rad for c, rad in discs)
 
-    s = (round(start.x / cell), round(start.y / cell))
-    g = (round(goal[0] / cell), round(goal[1] / cell))
-    if not free(*g):
-        return PlanResult(False, 'goal blocked')
-    openq = [(0.0, s)]
-    came: dict[tuple[int, int], tuple[int, int] | None] = {s: None}
-    cost = {s: 0.0}
-    steps = [(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)]
-    while openq:
-        _, cur = heapq.heappop(openq)
-        if cur == g:
-            break
-        for di, dj in steps:
-            nb = (cur[0] + di, cur[1] + dj)
-            if not (0 <= nb[0] < nx and 0 <= nb[1] < ny) or not free(*nb):
-                continue
-            c = cost[cur] + math.hypot(di, dj)
-            if c < cost.get(nb, math.inf):
-                cost[nb] = c
-                came[nb] = cur
-                heapq.heappush(openq, (c + math.hypot(g[0] - nb[0], g[1] - nb[1]), nb))
-    if g not in came:
-        return PlanResult(False, 'no path')
-    cells = []
-    node: tuple[int, int] | None = g
-    while node is not None:
-        cells.append(node)
-        node = came[node]
-    cells.reverse()
-    # Keep the cells where the direction changes (a simplified path).
-    pts = [cells[0]]
-    for a, b, c in zip(cells, cells[1:], cells[2:], strict=False):
-        if (b[0] - a[0], b[1] - a[1]) != (c[0] - b[0], c[1] - b[1]):
-            pts.append(b)
-    pts.append(cells[-1])
-    wps = [(start.x, start.y, 0.0)] + [(i * cell, j * cell, 0.0) for i, j in pts[1:-1]] + [(goal[0], goal[1], 0.0)]
-    length = sum(math.hypot(b[0] - a[0], b[1] - a[1]) for a, b in itertools.pairwise(wps))
-    return PlanResult(True, 'grid A*', tuple(wps), length)
+def grid_planner(world: KinematicWorld, robot_id: int, start: Pose, goal: tuple[float, float]) -> PlanResult:
+    """smart_planner's core (inflation, A*, simplification; no timing) on the world's current obstacles.
+
+    The other robots are obstacles at their current poses, as the planner node
+    passes them from the WorldState.
+    """
+    key = tuple(world.obstacles)
+    if world.planner_map_key != key:
+        world.planner_core.set_map(obstacle_grid(world.obstacles, world.arena))
+        world.planner_map_key = key
+    others = {rid: (r.pose.x, r.pose.y) for rid, r in world.robots.items() if rid != robot_id}
+    result = world.planner_core.plan(robot_id, (start.x, start.y), goal, others, now=world.t)
+    if not result.success:
+        return PlanResult(False, result.message)
+    wps = tuple((float(x), float(y), 0.0) for x, y in result.waypoints)
+    return PlanResult(True, result.message, wps, float(result.length))
 
 
 @dataclass
@@ -110,7 +104,8 @@ class SimRobot:
     busy: bool = False
     next_step_end: float = 0.0
     heard_at: float = 0.0  # last command or keep-alive of the move being played
-    first_cycle_end: float = 0.0
+    started_at: float = 0.0  # when that move started
+    last: LastMove = field(default_factory=LastMove)  # the latest walking move, for keep-alives
     silence_stops: int = 0
 
 
@@ -133,8 +128,6 @@ class KinematicWorld:
     max_silence: float = 0.0  # the bridge's silence watchdog (s; 0 = off)
 
     def __post_init__(self) -> None:
-        from .core import default_nets_dir
-
         self.t = 1000.0
         self.rng = random.Random(self.seed)
         self.robots = {rid: SimRobot(self.specs[rid], self.poses[rid]) for rid in self.specs}
@@ -149,6 +142,9 @@ class KinematicWorld:
         self._plans: list[tuple[float, int, tuple[float, float], Callable[[PlanResult], None]]] = []
         self._next_frame = self.t
         self._frame = 0
+        self.planner_core = PlannerCore(PlannerConfig(coordination=False),
+                                        {rid: spec.footprint_radius for rid, spec in self.specs.items()})
+        self.planner_map_key: tuple | None = None
         self.sup = Supervisor(self.config, self.specs, load_nets(self.nets_dir or default_nets_dir()), self,
                               self.arena, monotonic=lambda: self.t)
         for rid in self.robots:
@@ -160,17 +156,20 @@ class KinematicWorld:
 
     def publish_motion(self, m: Motion) -> None:
         r = self.robots.get(m.robot_id)
-        if (r is not None and r.connected and m.sequence != 0 and m.primitive != Primitive.STOP and m.steps > 0
-                and m.sequence == r.sequence):
-            self.keepalives.append((self.t, m))  # a keep-alive: refreshes the silence watchdog only
-            if r.busy:
-                r.heard_at = self.t
-            return
+        if r is not None and r.connected:
+            verdict = classify(int(m.primitive), m.steps, m.sequence, r.last, self.t,
+                               window=stale_window(self.max_silence))
+            if verdict is not Verdict.COMMAND:
+                self.keepalives.append((self.t, m))  # refreshes the silence watchdog only, or is dropped
+                if verdict is Verdict.KEEPALIVE:
+                    r.heard_at = self.t
+                return
         self.motions.append(m)
         if r is None:
             return
         if not r.connected:
             return  # the bridge refuses it
+        self._end_move(r)  # preempted
         r.sequence = m.sequence
         r.primitive = int(m.primitive)
         if m.primitive == Primitive.STOP or m.steps == 0:
@@ -178,8 +177,13 @@ class KinematicWorld:
         else:
             r.busy, r.steps_total, r.steps_done = True, m.steps, 0
             r.next_step_end = self.t + r.spec.cycle_time
-            r.heard_at, r.first_cycle_end = self.t, r.next_step_end
+            r.heard_at, r.started_at = self.t, self.t
+            r.last = LastMove(m.sequence, True)
         self._link(m.robot_id)
+
+    def _end_move(self, r: SimRobot) -> None:
+        r.busy = False
+        r.last = r.last.ended(self.t)
 
     def publish_path(self, robot_id: int, points: list[tuple[float, float]]) -> None:
         self.paths[robot_id] = list(points)
@@ -214,16 +218,17 @@ class KinematicWorld:
         while self.t < end - 1e-9:
             self.t = round(self.t + dt, 9)
             for rid, r in self.robots.items():
-                if (r.busy and self.max_silence > 0
-                        and self.t > max(r.heard_at + self.max_silence, r.first_cycle_end)):
-                    r.busy, r.primitive, r.silence_stops = False, int(Primitive.STOP), r.silence_stops + 1
+                if r.busy and self.t > silence_deadline(r.heard_at, r.started_at, r.spec.cycle_time,
+                                                        self.max_silence):
+                    self._end_move(r)
+                    r.primitive, r.silence_stops = int(Primitive.STOP), r.silence_stops + 1
                     self._link(rid)
                 if r.busy and self.t >= r.next_step_end:
                     r.pose = apply_step(r.pose, Primitive(r.primitive), self._gait(r))
                     self._push(r, Primitive(r.primitive))
                     r.steps_done += 1
                     if r.steps_done >= r.steps_total:
-                        r.busy = False
+                        self._end_move(r)
                     else:
                         r.next_step_end = self.t + r.spec.cycle_time
                     self._link(rid)
@@ -275,7 +280,7 @@ class KinematicWorld:
         r = self.robots[rid]
         r.connected = connected
         if not connected:
-            r.busy = False
+            self._end_move(r)
         self._link(rid)
 
     def states_of(self, task_id: str) -> list[TaskStateData]:
