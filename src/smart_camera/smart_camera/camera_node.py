@@ -116,7 +116,6 @@ class CameraNode(Node):
         self._stop = threading.Event()
         self.frames = 0
         self.published = 0
-        self.dropped = 0  # kept in the diagnostics; frames are published as read, none is dropped any more
         self.failures = 0
         self.repeats = 0
         # (stamp → frame read, stamp → published) of the last frames, s: where the capture time goes
@@ -246,7 +245,6 @@ class CameraNode(Node):
         status.values = [
             KeyValue(key='frames', value=str(self.frames)),
             KeyValue(key='published', value=str(self.published)),
-            KeyValue(key='dropped', value=str(self.dropped)),
             KeyValue(key='repeated_frames_skipped', value=str(self.repeats)),
             KeyValue(key='failures', value=str(self.failures)),
             KeyValue(key='last_error', value=self.last_error),

@@ -26,7 +26,7 @@ import math
 import numpy as np
 
 from . import kernels
-from .coordination import ReservationTable, Schedule, ScheduleError, Trajectory, Wait, schedule
+from .coordination import ReservationTable, ScheduleError, Trajectory, Wait, schedule
 from .exceptions import ConfigError
 from .grid import GridMap
 from .inflation import INSCRIBED, LETHAL, InflationParams, inflate, travel_costs
@@ -299,13 +299,6 @@ class Planner:
         i = int(np.argmin(d2))
         return int(xs[i]), int(ys[i])
 
-    def costmap_for(
-        self, robot_id: int, start: tuple[float, float], robots: dict[int, tuple[float, float]]
-    ) -> np.ndarray:
-        """Nav2 cost grid robot_id plans on (the other robots as obstacles)."""
-        others = {rid: p for rid, p in robots.items() if rid != robot_id}
-        return self._costs(robot_id, start, others)[1]
-
 
 def _dedupe(pts: np.ndarray) -> np.ndarray:
     """Drop consecutive duplicate points (keeps at least the first and last)."""
@@ -316,10 +309,3 @@ def _dedupe(pts: np.ndarray) -> np.ndarray:
     if out.shape[0] == 1:
         out = np.concatenate([out, pts[-1:]])
     return out
-
-
-def timed_schedule(result: PlanResult) -> Schedule | None:
-    """The schedule of a successful coordinated result (None otherwise)."""
-    if not result.success or result.times is None:
-        return None
-    return Schedule(result.waypoints, result.times, result.waits)

@@ -20,7 +20,7 @@ from . import geometry
 from .cases import TaskNet, load_task_net
 from .config import RobotSpec, SupervisorConfig
 from .exceptions import NetLoadError
-from .model import FINAL_STATES, LinkState, Motion, PlanResult, Primitive, TaskStateData, World
+from .model import LinkState, Motion, PlanResult, Primitive, TaskStateData, World
 from .tasks import ClearPathTask, CollisionTask, FreeRideTask, GotoTask, SystemTask, Task
 
 #: Task kinds and the net each runs in (net name → class).
@@ -477,6 +477,3 @@ class Supervisor:
         if not xs:
             return 0, math.nan, math.nan
         return len(xs), xs[len(xs) // 2], xs[min(len(xs) - 1, math.ceil(0.95 * len(xs)) - 1)]
-
-    def live_cases(self) -> list[Task]:
-        return [t for t in self.tasks.values() if t.case.state not in FINAL_STATES]

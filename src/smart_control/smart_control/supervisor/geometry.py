@@ -177,10 +177,6 @@ class ClearPathPlan:
     def final(self) -> ObstacleView:
         return self.legs[-1].final
 
-    @property
-    def push_distance(self) -> float:
-        return sum(leg.distance for leg in self.legs)
-
 
 def blocking_obstacle(
     start: Point, goal: Point, obstacles: Iterable[ObstacleView], half_width: float

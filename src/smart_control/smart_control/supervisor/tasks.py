@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING
 
 from . import geometry
 from .cases import Binding, Case
-from .model import CaseState, Motion, PlanResult, Pose, Primitive, World
+from .model import CaseState, PlanResult, Pose, Primitive, World
 from .walking import Decision, Verdict, apply_step, decide
 
 if TYPE_CHECKING:
@@ -722,8 +722,3 @@ class SystemTask(Task):
             self._last_pub = now
             self.case.message = (f'frames skipped {self.skipped_frames}; plans pending {self.plans_requested}')
             self._raw_publish()
-
-
-def motion_latency(m: Motion, published_mono: float) -> float:
-    """Decision latency of a published motion: world received → motion published (s); NaN without a world."""
-    return published_mono - m.world_received if m.world_received else math.nan
