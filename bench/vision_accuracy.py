@@ -38,7 +38,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from vision_arena import SCENARIOS, arena_with_free_ports, obstacle_truth  # noqa: E402
 
-from smart_vision.arena import load_arena  # noqa: E402
+from smart_common.arena import load_arena  # noqa: E402
 from smart_vision.calibration import load_intrinsics  # noqa: E402
 from smart_vision.pipeline import VisionPipeline  # noqa: E402
 from smart_vision.robots import load_robot_infos  # noqa: E402

@@ -31,7 +31,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from vision_arena import SCENARIOS, arena_with_free_ports  # noqa: E402
 
-from smart_vision.arena import load_arena  # noqa: E402
+from smart_common.arena import load_arena  # noqa: E402
 from smart_vision.pipeline import VisionConfig, VisionPipeline  # noqa: E402
 from smart_vision.robots import load_robot_infos  # noqa: E402
 

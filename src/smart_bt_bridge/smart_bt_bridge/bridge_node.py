@@ -29,7 +29,8 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from smart_bt_bridge.link import LinkOptions, LinkState, Motion, SerialLink
 from smart_common.exceptions import ConfigError, ModelError
 from smart_common.moves import load_moves_for, to_servo_poses
-from smart_common.robot_config import RobotsConfig, default_robots_file, load_description, load_robots
+from smart_common.paths import config_file
+from smart_common.robot_config import RobotsConfig, load_description, load_robots
 from smart_msgs.msg import MotionCommand, RobotLink
 
 LINK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -121,7 +122,7 @@ class BridgeNode(Node):
             self.declare_parameter(name, default, ParameterDescriptor(description=text, read_only=True))
         self.add_on_set_parameters_callback(self._parameters_callback)
         self.config = self._read_config()
-        robots_file = self.config.robots_file or str(default_robots_file())
+        robots_file = self.config.robots_file or str(config_file('robots.yaml'))
         self.robots: RobotsConfig = load_robots(robots_file)
         self._states: queue.SimpleQueue[LinkState] = queue.SimpleQueue()
         self._wake = self.create_guard_condition(self._states_callback)

@@ -11,7 +11,8 @@ import serial
 from smart_bt_bridge.link import LinkOptions, Motion, SerialLink
 from smart_common import protocols
 from smart_common.moves import load_moves_for, to_servo_poses
-from smart_common.robot_config import default_robots_file, load_robots
+from smart_common.paths import config_file
+from smart_common.robot_config import load_robots
 
 
 def wait_for(pred, timeout: float, what: str):
@@ -27,7 +28,7 @@ def wait_for(pred, timeout: float, what: str):
 
 @pytest.fixture
 def robot():
-    return load_robots(default_robots_file()).require(1)
+    return load_robots(config_file('robots.yaml')).require(1)
 
 
 def poses_for(robot):
@@ -90,7 +91,7 @@ def test_pacing_never_exceeds_bytes_in_flight(robot):
 
 
 def test_at_script_on_connect_over_loop():
-    robot = load_robots(default_robots_file()).require(2)
+    robot = load_robots(config_file('robots.yaml')).require(2)
     states = []
     link = SerialLink(2, 'loop://', 9600, robot.protocol, poses_for(robot), at_script=('AT', 'AT*AMBR=9600'),
                       options=LinkOptions(at_guard=0.01, poll_interval=0.02), on_change=states.append)

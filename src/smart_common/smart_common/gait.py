@@ -45,17 +45,18 @@ import math
 
 import numpy as np
 
+from smart_common.enums import WALKING
 from smart_common.exceptions import GaitError, KinematicsError
 from smart_common.kinematics import rot_z
 from smart_common.robot_config import RobotDescription
 
-PRIMITIVES = ('forward', 'backward', 'turn_left', 'turn_right')
+PRIMITIVES = tuple(p.move_name for p in WALKING)
 """Walking primitives, as named in basic-move files (MotionCommand FORWARD..TURN_RIGHT)."""
 
 STAND = 'stand'
 """The STOP pose's file name."""
 
-PRIMITIVE_CODES = {1: 'forward', 2: 'backward', 3: 'turn_left', 4: 'turn_right'}
+PRIMITIVE_CODES = {int(p): p.move_name for p in WALKING}
 """smart_msgs/MotionCommand primitive constants -> primitive names (0 = STOP)."""
 
 

@@ -18,17 +18,15 @@ import sys
 from smart_common import gait
 from smart_common.exceptions import ModelError
 from smart_common.moves import BasicMove, Keyframe, format_move, parse_move
-from smart_common.robot_config import RobotDescription, load_description, repo_root
+from smart_common.paths import repo_root
+from smart_common.robot_config import PACKAGE, RobotDescription, load_description
 
 
 def source_moves_dir() -> Path | None:
-    """The package source tree's ``moves/`` (also when run from an installed copy inside the repository)."""
-    here = Path(__file__).resolve().parent.parent / 'moves'
-    if here.is_dir():
-        return here
+    """The source tree's ``moves/`` of smart_common (also when run from an installed copy inside the checkout)."""
     root = repo_root()
-    if root is not None and (root / 'src' / 'smart_common' / 'moves').is_dir():
-        return root / 'src' / 'smart_common' / 'moves'
+    if root is not None and (root / 'src' / PACKAGE / 'moves').is_dir():
+        return root / 'src' / PACKAGE / 'moves'
     return None
 
 

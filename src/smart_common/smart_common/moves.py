@@ -27,12 +27,14 @@ Errors raise :class:`MoveFileError` with file, line and reason.
 from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
+import contextlib
 from dataclasses import dataclass
 import math
 import os
 from pathlib import Path
 
-from smart_common.exceptions import CalibrationError, MoveFileError
+from smart_common.exceptions import CalibrationError, ConfigError, MoveFileError
+from smart_common.paths import data_dir
 from smart_common.robot_config import PACKAGE, RobotConfig, RobotDescription, load_description
 
 UNITS = ('us', 'joint')
@@ -183,17 +185,10 @@ def format_move(move: BasicMove, header: Iterable[str] = ()) -> str:
 
 
 def moves_dirs(extra: str | os.PathLike | None = None) -> list[Path]:
-    """Where basic-move files are looked up, in order: ``extra``, share/smart_common/moves, the source tree."""
-    out: list[Path] = []
-    if extra:
-        out.append(Path(extra))
-    try:
-        from ament_index_python.packages import get_package_share_directory
-
-        out.append(Path(get_package_share_directory(PACKAGE)) / 'moves')
-    except Exception:  # ament index missing or package not installed
-        pass
-    out.append(Path(__file__).resolve().parent.parent / 'moves')
+    """Where basic-move files are looked up, in order: ``extra``, then smart_common's ``moves/`` data folder."""
+    out: list[Path] = [Path(extra)] if extra else []
+    with contextlib.suppress(ConfigError):  # neither a source tree nor installed: only ``extra``
+        out.append(data_dir(PACKAGE, 'moves'))
     return out
 
 

@@ -48,42 +48,10 @@ from smart_common import protocols
 from smart_common.calibration import Calibration, ChannelCalibration
 from smart_common.exceptions import ConfigError
 from smart_common.kinematics import CONFIGURATIONS, JOINT_NAMES, Leg
+from smart_common.paths import data_dir
 
 KINDS = ('robot4l', 'robot3l')
 PACKAGE = 'smart_common'
-
-
-# ------------------------------------------------------------------- paths
-def package_config_dir() -> Path:
-    """The package's ``kinds/`` folder: the source tree's if present, else share/smart_common/kinds."""
-    src = Path(__file__).resolve().parent.parent / 'kinds'
-    if (src / 'robot4l.yaml').exists():
-        return src
-    try:
-        from ament_index_python.packages import get_package_share_directory
-
-        return Path(get_package_share_directory(PACKAGE)) / 'kinds'
-    except Exception:  # ament index missing or package not installed
-        return src
-
-
-def repo_root() -> Path | None:
-    """The repository root (a folder with ``config/robots.yaml`` and ``src/``) above this file, or $SMART_ROOT."""
-    for parent in Path(__file__).resolve().parents:
-        if (parent / 'config' / 'robots.yaml').exists() and (parent / 'src').is_dir():
-            return parent
-    env = os.environ.get('SMART_ROOT')
-    if env and (Path(env) / 'config' / 'robots.yaml').exists():
-        return Path(env)
-    return None
-
-
-def default_robots_file() -> Path:
-    """``config/robots.yaml`` of the repository (the shipped robots file)."""
-    root = repo_root()
-    if root is None:
-        raise ConfigError('robots.yaml', 'robots_file', 'no default robots file found; pass robots_file')
-    return root / 'config' / 'robots.yaml'
 
 
 # ------------------------------------------------------------ dataclasses
@@ -395,8 +363,8 @@ def _parse_description(data: Any, file: str, overrides: Any = None, override_fil
 
 
 def description_file(kind: str) -> Path:
-    """Path of the shipped description of ``kind``."""
-    return package_config_dir() / f'{kind}.yaml'
+    """Path of the shipped description of ``kind`` (smart_common's ``kinds/<kind>.yaml``)."""
+    return data_dir(PACKAGE, 'kinds') / f'{kind}.yaml'
 
 
 def load_description(kind_or_path: str | os.PathLike, *, overrides: Any = None, override_file: str = '',

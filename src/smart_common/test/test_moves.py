@@ -10,7 +10,8 @@ from smart_common.exceptions import MoveFileError
 from smart_common.gait_cli import compile_moves
 from smart_common.gait_cli import main as gait_main
 from smart_common.leg_cli import main as leg_main
-from smart_common.robot_config import default_robots_file, load_description, load_robots
+from smart_common.paths import config_file
+from smart_common.robot_config import load_description, load_robots
 
 SOURCE_MOVES = Path(moves.__file__).resolve().parent.parent / 'moves'
 GOOD = """# a comment
@@ -67,7 +68,7 @@ def test_shipped_files_are_what_compile_writes(kind, tmp_path):
 
 @pytest.mark.parametrize('robot_id', [1, 2])
 def test_servo_poses_reproduce_the_gait(robot_id):
-    robot = load_robots(default_robots_file()).require(robot_id)
+    robot = load_robots(config_file('robots.yaml')).require(robot_id)
     desc = robot.description
     mv = moves.load_moves_for(robot.kind, SOURCE_MOVES)['forward']
     poses = moves.to_servo_poses(mv, robot)
@@ -84,7 +85,7 @@ def test_servo_poses_reproduce_the_gait(robot_id):
 
 
 def test_clamped_values_are_reported(tmp_path):
-    robot = load_robots(default_robots_file()).require(1)
+    robot = load_robots(config_file('robots.yaml')).require(1)
     text = 'units us\nchannels ' + ' '.join(map(str, range(12))) + '\n80 ' + ' '.join(['2900'] + ['1500'] * 11)
     poses = moves.to_servo_poses(moves.parse_move(text, 'x.txt'), robot)
     assert poses[0].clamped == (0,) and poses[0].values[0] == 4400

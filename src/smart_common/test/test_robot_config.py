@@ -6,11 +6,12 @@ import pytest
 import yaml
 
 from smart_common.exceptions import ConfigError
-from smart_common.robot_config import default_robots_file, load_description, load_robots
+from smart_common.paths import config_file
+from smart_common.robot_config import load_description, load_robots
 
 
 def test_shipped_robots_file():
-    cfg = load_robots(default_robots_file())
+    cfg = load_robots(config_file('robots.yaml'))
     assert [r.id for r in cfg.robots] == [1, 2]
     r1, r2 = cfg.by_id(1), cfg.by_id(2)
     assert (r1.kind, r1.protocol, r1.serial_url) == ('robot4l', 'pololu', 'socket://127.0.0.1:7001')

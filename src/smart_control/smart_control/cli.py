@@ -24,13 +24,14 @@ import sys
 import time
 from typing import Any
 
+from smart_common.enums import FINAL_STATES, PRIMITIVE_ALIASES, Primitive, state_name
+
 EXIT_OK = 0
 EXIT_REFUSED = 1
 EXIT_UNAVAILABLE = 2
 
-PRIMITIVES = {'forward': 1, 'backward': 2, 'left': 3, 'right': 4}
-STATE_NAMES = {0: 'RUNNING', 1: 'PAUSED', 2: 'DONE', 3: 'FAILED', 4: 'CANCELLED'}
-FINAL_STATES = {2, 3, 4}
+#: The directions of ``smart free-ride`` (the walking primitives; left/right for the turns).
+PRIMITIVES = {'forward': Primitive.FORWARD, 'backward': Primitive.BACKWARD} | PRIMITIVE_ALIASES
 
 
 class GraphUnavailable(Exception):
@@ -162,7 +163,7 @@ class Client:
 def format_task(msg: Any) -> str:
     marking = ', '.join(f'{p}:{t}' if t != 1 else p for p, t in zip(msg.places, msg.tokens, strict=False))
     robots = ','.join(str(r) for r in msg.robot_ids)
-    line = f'{msg.task_id:<16} {msg.net:<12} robots {robots:<5} {STATE_NAMES.get(msg.state, msg.state):<9} [{marking}]'
+    line = f'{msg.task_id:<16} {msg.net:<12} robots {robots:<5} {state_name(msg.state):<9} [{marking}]'
     if msg.last_transition:
         line += f' after {msg.last_transition}'
     if msg.message:
@@ -271,7 +272,7 @@ def run(args: argparse.Namespace, out: Callable[[str], None]) -> int:
             out(f'{"stopped" if res.ok else "refused"}: {res.message}')
             return EXIT_OK if res.ok else EXIT_REFUSED
         if args.command == 'ride':
-            req = FreeRide.Request(robot_id=args.robot, primitive=PRIMITIVES[args.direction], steps=args.steps)
+            req = FreeRide.Request(robot_id=args.robot, primitive=int(PRIMITIVES[args.direction]), steps=args.steps)
             res = client.call(FreeRide, '/smart/free_ride', req)
             out(f'{"accepted" if res.accepted else "refused"}: {res.message}')
             return EXIT_OK if res.accepted else EXIT_REFUSED

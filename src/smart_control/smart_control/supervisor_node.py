@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from dataclasses import fields, replace
 import math
-import os
 from pathlib import Path
 import time
 
@@ -18,9 +17,11 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
-import yaml
 
+from smart_common.arena import DEFAULT_LENGTH, DEFAULT_WIDTH, load_arena
+from smart_common.enums import state_name
 from smart_common.exceptions import ConfigError as BridgeConfigError
+from smart_common.paths import config_file
 from smart_common.robot_config import load_robots
 from smart_control.supervisor.config import SupervisorConfig, specs_from_robots_config
 from smart_control.supervisor.core import Reply, Supervisor, default_nets_dir, load_nets
@@ -96,33 +97,6 @@ CONFIG_DOC: dict[str, str] = {
 _CONFIG_FIELDS = [f.name for f in fields(SupervisorConfig)]
 
 
-def _repo_file(name: str) -> str:
-    """``config/<name>`` of the repository, else of share/smart_control (installed), else the bare name."""
-    env = os.environ.get('SMART_ROOT')
-    roots = [Path(env)] if env else []
-    roots += list(Path(__file__).resolve().parents)
-    for root in roots:
-        if (root / 'config' / name).is_file() and (root / 'src').is_dir():
-            return str(root / 'config' / name)
-    try:
-        from ament_index_python.packages import get_package_share_directory
-
-        p = Path(get_package_share_directory('smart_control')) / 'config' / name
-        if p.is_file():
-            return str(p)
-    except Exception:  # not installed: fall through
-        pass
-    return name
-
-
-def _arena_size(arena_file: str) -> tuple[float, float]:
-    try:
-        doc = yaml.safe_load(Path(arena_file).read_text())
-        return float(doc['arena']['length']), float(doc['arena']['width'])
-    except (OSError, yaml.YAMLError, KeyError, TypeError, ValueError) as err:
-        raise ConfigurationError(f'arena_file {arena_file}: needs arena.length and arena.width ({err})') from err
-
-
 def _secs(stamp) -> float:
     return stamp.sec + stamp.nanosec * 1e-9
 
@@ -135,8 +109,8 @@ def world_from_msg(msg: WorldState, received: float) -> World:
     obstacles = tuple(
         ObstacleView(int(o.id), o.pose.x, o.pose.y, o.pose.theta, o.size_x, o.size_y) for o in msg.obstacles
     )
-    return World(_secs(msg.header.stamp), robots, obstacles, bool(msg.stale), msg.arena_length or 2.0,
-                 msg.arena_width or 1.5, int(msg.frame_number), received)
+    return World(_secs(msg.header.stamp), robots, obstacles, bool(msg.stale),
+                 msg.arena_length or DEFAULT_LENGTH, msg.arena_width or DEFAULT_WIDTH, int(msg.frame_number), received)
 
 
 def link_from_msg(msg: RobotLink) -> LinkState:
@@ -174,8 +148,8 @@ class SupervisorNode(Node):
                 name, getattr(d, name), ParameterDescriptor(description=CONFIG_DOC.get(name, name))
             ).value
         config = SupervisorConfig(**cfg_values)
-        robots_file = values['robots_file'] or _repo_file('robots.yaml')
-        arena_file = values['arena_file'] or _repo_file('arena.yaml')
+        robots_file = values['robots_file'] or str(config_file('robots.yaml'))
+        arena = load_arena(values['arena_file'] or config_file('arena.yaml'))
         robots = specs_from_robots_config(load_robots(robots_file))
         nets = load_nets(values['nets_dir'] or default_nets_dir())
         self._latency_every = int(values['latency_log_every'])
@@ -206,7 +180,7 @@ class SupervisorNode(Node):
         self._unsent: dict[int, PlanPath.Request] = {}  # waiting for the planner to be discovered
         self._plan_ids = 0
 
-        self.sup = Supervisor(config, robots, nets, self, _arena_size(arena_file))
+        self.sup = Supervisor(config, robots, nets, self, arena.size)
         self.create_subscription(WorldState, '/smart/world', self._world_callback,
                                  QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE))
         for rid in robots:
@@ -293,7 +267,7 @@ class SupervisorNode(Node):
         msg.message = s.message
         self._task_pub.publish(msg)
         if s.state >= 2 and s.task_id != 'system':
-            self.get_logger().info(f'{s.task_id} ({s.net}) {("DONE", "FAILED", "CANCELLED")[s.state - 2]}: '
+            self.get_logger().info(f'{s.task_id} ({s.net}) {state_name(s.state)}: '
                                    f'{s.message}')
 
     def request_plan(self, robot_id: int, goal: tuple[float, float], callback) -> None:

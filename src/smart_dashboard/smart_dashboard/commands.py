@@ -27,17 +27,12 @@ import math
 import re
 from typing import Any, Protocol
 
+from smart_common.enums import PRIMITIVE_ALIASES, Primitive
+
 from .exceptions import CommandError
 
-PRIMITIVE_NAMES = {
-    'stop': 0,
-    'forward': 1,
-    'backward': 2,
-    'left': 3,
-    'turn_left': 3,
-    'right': 4,
-    'turn_right': 4,
-}
+#: Names the page may send for a primitive: smart_msgs/MotionCommand's, lower case, and 'left'/'right'.
+PRIMITIVE_NAMES = {p.name.lower(): int(p) for p in Primitive} | {k: int(p) for k, p in PRIMITIVE_ALIASES.items()}
 _TASK_NAME = re.compile(r'^[A-Za-z][A-Za-z0-9_\-]{0,63}$')
 
 
@@ -147,7 +142,7 @@ def _primitive(obj: dict) -> int:
         if key not in PRIMITIVE_NAMES:
             raise CommandError(f'primitive: unknown {value!r}; one of {", ".join(sorted(PRIMITIVE_NAMES))}')
         return PRIMITIVE_NAMES[key]
-    if isinstance(value, int) and not isinstance(value, bool) and 0 <= value <= 4:
+    if isinstance(value, int) and not isinstance(value, bool) and value in Primitive.__members__.values():
         return value
     raise CommandError(f'primitive: must be a name or 0-4, got {value!r}')
 

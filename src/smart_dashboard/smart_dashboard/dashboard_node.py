@@ -31,9 +31,11 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import Image
 
+from smart_common.arena import load_arena
+from smart_common.exceptions import ConfigError, ModelError
+from smart_common.paths import config_file, data_dir
 from smart_dashboard.calibration import CornerCalibrator
 from smart_dashboard.commands import CommandResult, FreeRide, MoveTo, RunTask, Stop
-from smart_dashboard.config import default_config_file, default_nets_dir, load_arena
 from smart_dashboard.exceptions import DashboardConfigError, DashboardError
 from smart_dashboard.model import (
     CostmapView,
@@ -188,8 +190,8 @@ class DashboardNode(Node):
         self.config = DashboardConfig(**values)
         cfg = self.config
 
-        robots_file = cfg.robots_file or str(default_config_file('robots.yaml'))
-        arena_file = cfg.arena_file or str(default_config_file('arena.yaml'))
+        robots_file = cfg.robots_file or str(config_file('robots.yaml'))
+        arena_file = cfg.arena_file or str(config_file('arena.yaml'))
         arena = load_arena(arena_file)
         self.robots = load_robot_infos(robots_file)
         self._files = (robots_file, arena_file)
@@ -197,18 +199,23 @@ class DashboardNode(Node):
             self.robots, arena.length, arena.width,
             StateConfig(camera_stale_after=cfg.camera_stale_after, world_stale_after=cfg.world_stale_after,
                         task_keep=cfg.task_keep))
-        nets_dir = Path(cfg.nets_dir) if cfg.nets_dir else default_nets_dir()
+        try:
+            nets_dir: Path | None = Path(cfg.nets_dir) if cfg.nets_dir else data_dir('smart_control', 'nets')
+        except ConfigError as err:
+            self.get_logger().warning(f'{err}: nets are drawn from their task states only')
+            nets_dir = None
         calibrator = None
-        if cfg.corner_markers and arena.corner_markers and arena.corner_marker_size > 0:
+        if cfg.corner_markers:
             if not hasattr(cv2.aruco, arena.dictionary):
                 raise DashboardConfigError(f'{arena_file}: corner_markers.dictionary: unknown {arena.dictionary!r}')
-            calibrator = CornerCalibrator(arena.corner_markers, arena.corner_marker_size, arena.dictionary)
+            calibrator = CornerCalibrator(arena.corner_positions, arena.corner_size, arena.dictionary)
         self.app = DashboardApp(
             ServerConfig(
                 bind_address=cfg.bind_address, port=cfg.port, update_rate=cfg.update_rate,
                 camera_rate=cfg.camera_rate, camera_max_width=cfg.camera_max_width, jpeg_quality=cfg.jpeg_quality,
                 command_timeout=cfg.command_timeout, snapshot_url=cfg.snapshot_url,
-                camera_x=arena.camera_x, camera_y=arena.camera_y, pixels_per_metre=cfg.pixels_per_metre,
+                camera_x=arena.camera_position[0], camera_y=arena.camera_position[1],
+                pixels_per_metre=cfg.pixels_per_metre,
                 image_corners=cfg.image_corners),
             self.state, sink=self, nets=NetLibrary(nets_dir), logger=_LoggerAdapter(self.get_logger()),
             calibrator=calibrator)
@@ -421,7 +428,7 @@ def main(args: list[str] | None = None) -> None:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except DashboardError as err:
+    except (DashboardError, ModelError) as err:  # ModelError: smart_common's config and arena files
         sys.stderr.write(f'dashboard: {err}\n')
         sys.exit(2)
     finally:

@@ -16,10 +16,9 @@ import math
 import threading
 import time
 
-#: Names of the TaskState.state constants, by value.
-TASK_STATES = {0: 'RUNNING', 1: 'PAUSED', 2: 'DONE', 3: 'FAILED', 4: 'CANCELLED'}
-#: Names of the MotionCommand primitives, by value.
-PRIMITIVES = {0: 'STOP', 1: 'FORWARD', 2: 'BACKWARD', 3: 'TURN_LEFT', 4: 'TURN_RIGHT'}
+from smart_common.arena import DEFAULT_LENGTH, DEFAULT_WIDTH
+from smart_common.enums import primitive_name, state_name
+
 #: diagnostic_msgs/DiagnosticStatus levels.
 DIAG_LEVELS = {0: 'OK', 1: 'WARN', 2: 'ERROR', 3: 'STALE'}
 #: Supervisor services the dashboard calls, by command name.
@@ -107,7 +106,7 @@ class TaskView:
 
     @property
     def state_name(self) -> str:
-        return TASK_STATES.get(self.state, f'STATE_{self.state}')
+        return state_name(self.state)
 
     @property
     def active(self) -> bool:
@@ -177,8 +176,8 @@ class DashboardState:
     def __init__(
         self,
         robots: Iterable[RobotInfo],
-        arena_length: float = 2.0,
-        arena_width: float = 1.5,
+        arena_length: float = DEFAULT_LENGTH,
+        arena_width: float = DEFAULT_WIDTH,
         config: StateConfig | None = None,
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
@@ -435,7 +434,7 @@ class DashboardState:
         return {
             'connected': link.connected,
             'busy': link.busy,
-            'primitive': PRIMITIVES.get(link.primitive, str(link.primitive)),
+            'primitive': primitive_name(link.primitive),
             'steps_done': link.steps_done,
             'steps_total': link.steps_total,
             'sequence': link.sequence,

@@ -9,8 +9,10 @@ import cv2
 import numpy as np
 import pytest
 
+from smart_common.arena import load_arena
+from smart_common.exceptions import ConfigError
+from smart_common.paths import config_file, data_dir
 from smart_dashboard.commands import FreeRide, MoveTo, RunTask, Stop, describe, parse_command
-from smart_dashboard.config import load_arena
 from smart_dashboard.exceptions import CommandError, DashboardConfigError, ImageError
 from smart_dashboard.geometry import Homography, corners_homography, overhead_homography
 from smart_dashboard.model import (
@@ -61,15 +63,13 @@ def test_corners_homography_rejects_bad_input():
 
 
 def test_load_arena_reads_the_shipped_file_and_names_bad_fields(tmp_path):
-    from smart_dashboard.config import default_config_file
-
-    info = load_arena(default_config_file('arena.yaml'))
-    assert (info.length, info.width, info.camera_x, info.camera_y) == (2.0, 1.5, 1.0, 0.75)
+    info = load_arena(config_file('arena.yaml'))
+    assert (info.length, info.width, *info.camera_position[:2]) == (2.0, 1.5, 1.0, 0.75)
     bad = tmp_path / 'arena.yaml'
     bad.write_text('arena: {length: two, width: 1.5}\n')
-    with pytest.raises(DashboardConfigError, match=r'arena\.length: must be a number'):
+    with pytest.raises(ConfigError, match=r'arena\.length: must be a number'):
         load_arena(bad)
-    with pytest.raises(DashboardConfigError, match='cannot read'):
+    with pytest.raises(ConfigError, match='cannot read'):
         load_arena(tmp_path / 'missing.yaml')
 
 
@@ -285,11 +285,9 @@ def test_layout_puts_a_workflow_in_layers_and_marks_back_arcs():
 
 
 def test_shipped_nets_are_drawn_from_pnml_with_the_engine():
-    from smart_dashboard.config import default_nets_dir
     from smart_petri import load_pnml
 
-    nets_dir = default_nets_dir()
-    assert nets_dir is not None, 'the task nets (src/smart_control/nets/*.pnml) are missing'
+    nets_dir = data_dir('smart_control', 'nets')
     pnml = sorted(nets_dir.glob('*.pnml'))
     assert pnml
     lib = NetLibrary(nets_dir)
@@ -365,10 +363,8 @@ def test_corner_markers_give_the_floor_homography_of_a_tilted_camera():
 
 
 def test_load_arena_reads_the_corner_markers():
-    from smart_dashboard.config import default_config_file
-
-    info = load_arena(default_config_file('arena.yaml'))
-    assert info.corner_markers == CORNERS and info.corner_marker_size == 0.10 and info.dictionary == 'DICT_4X4_50'
+    info = load_arena(config_file('arena.yaml'))
+    assert info.corner_positions == CORNERS and info.corner_size == 0.10 and info.dictionary == 'DICT_4X4_50'
 
 
 def test_the_server_view_follows_the_corner_markers_in_the_camera_image():

@@ -2,35 +2,12 @@
 
 from __future__ import annotations
 
-import contextlib
 import ipaddress
-import os
-from pathlib import Path
 
 import yaml
 
 from .dispatch import Grid
 from .exceptions import LegacyConfigError
-
-
-def default_file(name: str) -> str:
-    """Where the shared ``config/<name>`` is: $SMART_ROOT, the checkout around this file, or share/."""
-    candidates: list[Path] = []
-    root = os.environ.get('SMART_ROOT')
-    if root:
-        candidates.append(Path(root) / 'config' / name)
-    candidates.extend(parent / 'config' / name for parent in Path(__file__).resolve().parents)
-    try:
-        from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
-
-        with contextlib.suppress(PackageNotFoundError):
-            candidates.append(Path(get_package_share_directory('smart_control')) / 'config' / name)
-    except ImportError:
-        pass
-    for candidate in candidates:
-        if candidate.is_file():
-            return str(candidate)
-    return str(Path('config') / name)
 
 
 def _read_yaml(path: str) -> dict:
@@ -79,18 +56,15 @@ def load_robot_ids(path: str) -> frozenset[int]:
 
 
 def load_grid(path: str) -> Grid:
-    """The legacy grid from an arena YAML: ``arena.cell`` (default 0.01 m), ``arena.length``, ``arena.width``."""
-    data = _read_yaml(path)
-    arena = data.get('arena', {})
-    if not isinstance(arena, dict):
-        raise LegacyConfigError(f'{path}: field arena: must be a mapping')
-    values: dict[str, float] = {}
-    for field, default in (('cell', 0.01), ('length', 2.0), ('width', 1.5)):
-        value = arena.get(field, default)
-        if isinstance(value, bool) or not isinstance(value, int | float) or not value > 0:
-            raise LegacyConfigError(f'{path}: field arena.{field}: must be a positive number of metres, not {value!r}')
-        values[field] = float(value)
-    return Grid(cell=values['cell'], length=values['length'], width=values['width'])
+    """The legacy grid (cell, length, width) of an arena YAML, read by smart_common.arena."""
+    from smart_common.arena import load_arena
+    from smart_common.exceptions import ConfigError
+
+    try:
+        arena = load_arena(path)
+    except ConfigError as err:  # names file, field and reason
+        raise LegacyConfigError(str(err)) from err
+    return Grid(cell=arena.cell, length=arena.length, width=arena.width)
 
 
 def parse_allowlist(entries: list[str] | tuple[str, ...]) -> tuple[ipaddress.IPv4Network | ipaddress.IPv6Network, ...]:

@@ -20,6 +20,9 @@ from enum import IntEnum
 import math
 from typing import Protocol
 
+from smart_common.arena import DEFAULT_CELL, DEFAULT_LENGTH, DEFAULT_WIDTH
+from smart_common.enums import Primitive
+
 from .codec import NOT_SEEN, Frame, encode_notification, encode_reply, encode_where
 
 
@@ -48,12 +51,10 @@ class Command(IntEnum):
     WHERE = 7
 
 
-#: Free-ride commands → smart_msgs/MotionCommand primitive values (FORWARD=1 … TURN_RIGHT=4).
-PRIMITIVES: dict[int, int] = {
-    Command.FORWARD: 1,
-    Command.BACKWARD: 2,
-    Command.TURN_LEFT: 3,
-    Command.TURN_RIGHT: 4,
+#: Free-ride commands → smart_msgs/MotionCommand primitives (the commands' names are the primitives').
+PRIMITIVES: dict[int, Primitive] = {
+    command: Primitive[command.name]
+    for command in (Command.FORWARD, Command.BACKWARD, Command.TURN_LEFT, Command.TURN_RIGHT)
 }
 
 #: Refusal keywords of the supervisor → status digit. The keyword found
@@ -93,9 +94,9 @@ class Grid:
     a cell stands for its centre, ``((X + 0.5) cell, (Y + 0.5) cell)``.
     """
 
-    cell: float = 0.01
-    length: float = 2.0
-    width: float = 1.5
+    cell: float = DEFAULT_CELL
+    length: float = DEFAULT_LENGTH
+    width: float = DEFAULT_WIDTH
 
     @property
     def nx(self) -> int:

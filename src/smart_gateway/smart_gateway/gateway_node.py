@@ -26,14 +26,17 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-from smart_gateway.config import default_file, load_grid, load_robot_ids, parse_allowlist
+from smart_common.enums import FINAL_STATES
+from smart_common.exceptions import ModelError
+from smart_common.paths import config_file
+from smart_gateway.config import load_grid, load_robot_ids, parse_allowlist
 from smart_gateway.dispatch import Grid, ServiceOutcome, ServiceRequest, Status, status_from_refusal
 from smart_gateway.exceptions import LegacyConfigError, LegacyError
 from smart_gateway.server import GatewayServer, ServerConfig
 from smart_msgs.msg import TaskState, WorldState
 from smart_msgs.srv import FreeRide, MoveTo, Stop
 
-_TERMINAL = {TaskState.DONE, TaskState.FAILED, TaskState.CANCELLED}
+_TERMINAL = FINAL_STATES
 
 
 @dataclass(frozen=True)
@@ -150,8 +153,8 @@ class GatewayNode(Node):
                     values[name] = float(values[name])
         self.config = GatewayConfig(**values)
 
-        robots_file = self.config.robots_file or default_file('robots.yaml')
-        arena_file = self.config.arena_file or default_file('arena.yaml')
+        robots_file = self.config.robots_file or str(config_file('robots.yaml'))
+        arena_file = self.config.arena_file or str(config_file('arena.yaml'))
         self.robot_ids = load_robot_ids(robots_file)
         self.grid: Grid = load_grid(arena_file)
         self._robots_file, self._arena_file = robots_file, arena_file
@@ -379,7 +382,7 @@ def main(args: list[str] | None = None) -> None:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except LegacyError as err:
+    except (LegacyError, ModelError) as err:  # ModelError: smart_common's config lookup
         rclpy.logging.get_logger('gateway').fatal(str(err))
         failed = True
     finally:

@@ -5,8 +5,6 @@ from __future__ import annotations
 import array
 from dataclasses import dataclass, fields, replace
 import math
-import os
-from pathlib import Path
 
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped
@@ -18,8 +16,10 @@ import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-import yaml
 
+from smart_common.arena import load_arena
+from smart_common.exceptions import ModelError
+from smart_common.paths import config_file
 from smart_msgs.msg import WorldState
 from smart_msgs.srv import PlanPath
 from smart_planner import kernels
@@ -80,17 +80,6 @@ _PLANNER_FIELDS = {f.name for f in fields(PlannerConfig)}
 _RUNTIME = _PLANNER_FIELDS | {'occupied_threshold'}
 
 
-def _repo_file(name: str) -> str:
-    """``config/<name>`` of the repository (or $SMART_ROOT); the bare name when there is none."""
-    env = os.environ.get('SMART_ROOT')
-    candidates = [Path(env)] if env else []
-    candidates += list(Path(__file__).resolve().parents)
-    for root in candidates:
-        if (root / 'config' / name).is_file() and (root / 'src').is_dir():
-            return str(root / 'config' / name)
-    return name
-
-
 def load_radii(robots_file: str) -> dict[int, float]:
     """Footprint radius of every robot of the robots YAML (from its kind's description)."""
     try:
@@ -102,19 +91,6 @@ def load_radii(robots_file: str) -> dict[int, float]:
     except Exception as err:  # the bridge's ConfigError names file, field and reason
         raise ConfigError(f'robots_file {robots_file}: {err}') from err
     return {int(r.id): float(r.description.footprint_radius) for r in robots.robots}
-
-
-def load_arena_size(arena_file: str) -> tuple[float, float]:
-    """(length, width) in metres from an arena YAML."""
-    try:
-        doc = yaml.safe_load(Path(arena_file).read_text())
-        arena = doc['arena']
-        length, width = float(arena['length']), float(arena['width'])
-    except (OSError, yaml.YAMLError, KeyError, TypeError, ValueError) as err:
-        raise ConfigError(f'arena_file {arena_file}: needs arena.length and arena.width in metres ({err})') from err
-    if not (length > 0 and width > 0):
-        raise ConfigError(f'arena_file {arena_file}: arena.length and arena.width must be > 0')
-    return length, width
 
 
 def _stamp(t: float) -> Time:
@@ -147,10 +123,10 @@ class PlannerNode(Node):
         super().__init__('planner', **kwargs)
         self.config = self._declare_parameters()
         cfg = self.config
-        robots_file = cfg.robots_file or _repo_file('robots.yaml')
-        arena_file = cfg.arena_file or _repo_file('arena.yaml')
+        robots_file = cfg.robots_file or str(config_file('robots.yaml'))
+        arena_file = cfg.arena_file or config_file('arena.yaml')
         self.radii = load_radii(robots_file)
-        self.arena_size = load_arena_size(arena_file)
+        self.arena_size = load_arena(arena_file).size
         self.planner = Planner(self._planner_config(cfg), self.radii)
         self._world: WorldState | None = None
         self._static = bool(cfg.map_file)
@@ -350,7 +326,7 @@ def main(args: list[str] | None = None) -> int:
     rclpy.init(args=args)
     try:
         node = PlannerNode()
-    except (PlannerError, MapFileError) as err:
+    except (PlannerError, MapFileError, ModelError) as err:  # ModelError: smart_common's config and arena files
         rclpy.logging.get_logger('planner').fatal(f'cannot start: {err}')
         rclpy.try_shutdown()
         return 2

@@ -34,7 +34,7 @@ import math
 import cv2
 import numpy as np
 
-from .scenario import ArenaConfig
+from smart_common.arena import ArenaConfig
 
 FLOOR_BGR = (206, 210, 212)
 SURROUND_BGR = (78, 74, 70)

@@ -24,13 +24,13 @@ Clock modes:
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-import os
-from pathlib import Path
 import threading
 import time
 from typing import Any
 
+from smart_common.arena import load_arena
 from smart_common.exceptions import ConfigError
+from smart_common.paths import config_file
 from smart_common.robot_config import load_robots
 
 from .camera import CameraOptions, Renderer
@@ -38,21 +38,8 @@ from .endpoints import Endpoints
 from .exceptions import RequestError, ScenarioError, SimError
 from .frames import FrameSource
 from .robot import DEFAULT_SERVO_SPEED, SimRobot, model_from_description
-from .scenario import load_arena, load_scenario
+from .scenario import load_scenario
 from .world import DEFAULT_DT, World
-
-
-def repo_config(name: str) -> Path | None:
-    """``config/<name>`` of the repository ($SMART_ROOT or above this file), if it exists."""
-    roots = []
-    if os.environ.get('SMART_ROOT'):
-        roots.append(Path(os.environ['SMART_ROOT']))
-    roots.extend(Path(__file__).resolve().parents)
-    for root in roots:
-        cand = root / 'config' / name
-        if cand.is_file():
-            return cand
-    return None
 
 
 @dataclass
@@ -60,8 +47,8 @@ class SimConfig:
     """Everything the simulator is started with (the ``arena`` command line)."""
 
     scenario: str = 'empty'
-    robots_file: str | None = None  # None: the repository's config/robots.yaml
-    arena_file: str | None = None  # None: the repository's config/arena.yaml (built-in defaults if absent)
+    robots_file: str | None = None  # None: config/robots.yaml (smart_common.paths.config_file)
+    arena_file: str | None = None  # None: config/arena.yaml (smart_common.paths.config_file)
     http_host: str = '127.0.0.1'
     http_port: int = 8090
     time_scale: float = 1.0
@@ -79,13 +66,9 @@ class Simulator:
         if not config.time_scale > 0:
             raise SimError(f'time scale must be > 0, not {config.time_scale}')
         self.config = config
-        arena_file = config.arena_file or repo_config('arena.yaml')
-        self.arena = load_arena(arena_file)
-        robots_file = config.robots_file or repo_config('robots.yaml')
-        if robots_file is None:
-            raise SimError('no robots file given and no config/robots.yaml found; pass --robots')
         try:
-            robots_cfg = load_robots(robots_file)
+            self.arena = load_arena(config.arena_file or config_file('arena.yaml'))
+            robots_cfg = load_robots(config.robots_file or config_file('robots.yaml'))
         except ConfigError as err:
             raise SimError(str(err)) from err
         robots = []

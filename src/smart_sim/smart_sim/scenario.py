@@ -1,7 +1,7 @@
 """Arena and scenario files of the simulator.
 
-The arena file is the repository's ``config/arena.yaml`` (shared with vision
-and the planner). A scenario file says where the robots start and which box
+The arena file (``config/arena.yaml``) is read by :mod:`smart_common.arena`
+(shared with vision and the planner). A scenario file says where the robots start and which box
 obstacles stand in the arena::
 
     name: example1
@@ -28,24 +28,13 @@ from typing import Any
 
 import yaml
 
+from smart_common.arena import ArenaConfig
+from smart_common.exceptions import ConfigError
+from smart_common.paths import data_dir
+
 from .exceptions import ScenarioError
 
 PACKAGE = 'smart_sim'
-
-
-@dataclass(frozen=True)
-class ArenaConfig:
-    """What the simulator needs from ``config/arena.yaml``."""
-
-    length: float = 2.0
-    width: float = 1.5
-    cell: float = 0.01
-    corner_size: float = 0.10
-    corner_dictionary: str = 'DICT_4X4_50'
-    corner_positions: dict[int, tuple[float, float]] = field(
-        default_factory=lambda: {46: (0.0, 0.0), 47: (2.0, 0.0), 48: (2.0, 1.5), 49: (0.0, 1.5)}
-    )
-    camera_position: tuple[float, float, float] = (1.0, 0.75, 2.0)
 
 
 @dataclass(frozen=True)
@@ -122,66 +111,13 @@ def _load_yaml(path: Path) -> Any:
         raise ScenarioError(f'{path}: not valid YAML: {err}') from err
 
 
-# --------------------------------------------------------------------- arena
-def load_arena(path: str | os.PathLike | None) -> ArenaConfig:
-    """Read an arena YAML (``config/arena.yaml`` form); ``None`` gives the defaults."""
-    if path is None:
-        return ArenaConfig()
-    p = Path(path)
-    data = _load_yaml(p)
-    if not isinstance(data, dict):
-        raise ScenarioError(f'{p}: top level must be a mapping')
-    arena = data.get('arena', {})
-    if not isinstance(arena, dict):
-        raise ScenarioError(f'{p}: field arena must be a mapping')
-    where = f'{p}: arena'
-    length = _num(where, arena, 'length', 2.0, positive=True)
-    width = _num(where, arena, 'width', 1.5, positive=True)
-    cell = _num(where, arena, 'cell', 0.01, positive=True)
-    cm = data.get('corner_markers', {}) or {}
-    if not isinstance(cm, dict):
-        raise ScenarioError(f'{p}: field corner_markers must be a mapping')
-    size = _num(f'{p}: corner_markers', cm, 'size', 0.10, positive=True)
-    dictionary = str(cm.get('dictionary', 'DICT_4X4_50'))
-    positions_raw = cm.get('positions', {46: [0.0, 0.0], 47: [length, 0.0], 48: [length, width], 49: [0.0, width]})
-    if not isinstance(positions_raw, dict):
-        raise ScenarioError(f'{p}: field corner_markers.positions must be a mapping id: [x, y]')
-    positions = {}
-    for key, xy in positions_raw.items():
-        if isinstance(key, bool) or not isinstance(key, int):
-            raise ScenarioError(f'{p}: corner_markers.positions: key {key!r} must be a marker id')
-        if (not isinstance(xy, (list, tuple)) or len(xy) != 2
-                or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in xy)):
-            raise ScenarioError(f'{p}: corner_markers.positions.{key} must be [x, y], not {xy!r}')
-        positions[key] = (float(xy[0]), float(xy[1]))
-    cam = data.get('camera', {}) or {}
-    pos = cam.get('position', [length / 2, width / 2, 2.0]) if isinstance(cam, dict) else None
-    if (not isinstance(pos, (list, tuple)) or len(pos) != 3
-            or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in pos)):
-        raise ScenarioError(f'{p}: camera.position must be [x, y, z] in metres, not {pos!r}')
-    if pos[2] <= 0.3:
-        raise ScenarioError(f'{p}: camera.position z must be above 0.3 m, not {pos[2]!r}')
-    return ArenaConfig(length, width, cell, size, dictionary, positions, (float(pos[0]), float(pos[1]), float(pos[2])))
-
-
 # --------------------------------------------------------------------- scenario
 def scenarios_dir() -> Path:
     """Folder of the shipped scenarios: the source tree's, else the installed share folder."""
-    here = Path(__file__).resolve().parent
-    src = here.parent / 'scenarios'
-    if src.is_dir():
-        return src
-    # installed: <prefix>/lib/pythonX.Y/site-packages/smart_sim -> <prefix>/share/smart_sim/scenarios
-    for parent in here.parents:
-        cand = parent / 'share' / PACKAGE / 'scenarios'
-        if cand.is_dir():
-            return cand
     try:
-        from ament_index_python.packages import get_package_share_directory
-
-        return Path(get_package_share_directory(PACKAGE)) / 'scenarios'
-    except Exception as err:
-        raise ScenarioError(f'cannot find the scenarios folder of {PACKAGE}') from err
+        return data_dir(PACKAGE, 'scenarios')
+    except ConfigError as err:
+        raise ScenarioError(str(err)) from err
 
 
 def scenario_names() -> list[str]:

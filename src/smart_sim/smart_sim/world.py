@@ -14,12 +14,14 @@ import math
 import threading
 from typing import Any
 
+from smart_common.arena import ArenaConfig
+
 from . import physics
 from .camera import BoxView, RobotView, SceneView
 from .exceptions import RequestError
 from .physics import Box, Circle
 from .robot import SimRobot
-from .scenario import ArenaConfig, Scenario
+from .scenario import Scenario
 
 DEFAULT_DT = 0.01
 

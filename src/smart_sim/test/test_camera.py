@@ -9,8 +9,8 @@ import cv2
 import numpy as np
 import pytest
 
+from smart_common.arena import load_arena
 from smart_sim.camera import BoxView, CameraModel, CameraOptions, Renderer, RobotLook, RobotView, SceneView
-from smart_sim.scenario import load_arena
 
 REPO = Path(__file__).resolve().parents[3]
 ARENA = load_arena(REPO / 'config' / 'arena.yaml')

@@ -6,10 +6,11 @@ from pathlib import Path
 
 import pytest
 
+from smart_common.arena import load_arena
 from smart_common.robot_config import load_robots
 from smart_sim.exceptions import ScenarioError
 from smart_sim.physics import Box, circle_box
-from smart_sim.scenario import find_scenario, load_arena, load_scenario, scenario_names, scenarios_dir
+from smart_sim.scenario import find_scenario, load_scenario, scenario_names, scenarios_dir
 
 REPO = Path(__file__).resolve().parents[3]
 

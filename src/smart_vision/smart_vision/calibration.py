@@ -19,7 +19,7 @@ import cv2
 import numpy as np
 import yaml
 
-from smart_vision.arena import ArenaConfig
+from smart_common.arena import ArenaConfig
 from smart_vision.exceptions import CalibrationError, ConfigError
 
 

@@ -17,7 +17,7 @@ import math
 import cv2
 import numpy as np
 
-from smart_vision.arena import ArenaConfig
+from smart_common.arena import ArenaConfig
 from smart_vision.calibration import Calibration
 from smart_vision.exceptions import ConfigError
 

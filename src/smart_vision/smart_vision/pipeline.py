@@ -9,7 +9,7 @@ import time
 import cv2
 import numpy as np
 
-from smart_vision.arena import ArenaConfig
+from smart_common.arena import ArenaConfig
 from smart_vision.calibration import Calibration, Intrinsics, calibrate
 from smart_vision.exceptions import CalibrationError
 from smart_vision.markers import MarkerDetection, MarkerDetector, marker_pose

@@ -26,9 +26,11 @@ from sensor_msgs.msg import Image
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
+from smart_common.arena import load_arena
+from smart_common.exceptions import ModelError
+from smart_common.paths import config_file
 from smart_msgs.msg import Obstacle, RobotState, WorldState
 from smart_msgs.srv import GetWorldState
-from smart_vision.arena import load_arena
 from smart_vision.calibration import Calibration, load_intrinsics
 from smart_vision.exceptions import CalibrationError, VisionError
 from smart_vision.image_cdr import CdrImage, parse_image_cdr
@@ -40,16 +42,6 @@ IMAGE_TOPIC = '/smart/camera/image_raw'
 WORLD_TOPIC = '/smart/world'
 MAP_TOPIC = '/smart/map'
 DEBUG_TOPIC = '/smart/vision/debug_image'
-
-
-def _repo_config(name: str) -> str:
-    try:
-        from smart_common.robot_config import repo_root
-    except ImportError:
-        root = None
-    else:
-        root = repo_root()
-    return str(root / 'config' / name) if root is not None else name
 
 
 def default_calibration_file() -> str:
@@ -128,8 +120,8 @@ class VisionNode(Node):
         super().__init__('vision', **kwargs)
         self.config = self._declare_parameters()
         cfg = self.config
-        self.arena = load_arena(cfg.arena_file or _repo_config('arena.yaml'))
-        self.robots = load_robot_infos(cfg.robots_file or _repo_config('robots.yaml'))
+        self.arena = load_arena(cfg.arena_file or config_file('arena.yaml'))
+        self.robots = load_robot_infos(cfg.robots_file or str(config_file('robots.yaml')))
         intrinsics = load_intrinsics(cfg.intrinsics_file) if cfg.intrinsics_file else None
         self.calibration_file = Path(cfg.calibration_file or default_calibration_file())
         seg = SegmentationConfig(
@@ -479,7 +471,7 @@ def main(args: list[str] | None = None) -> int:
     cv2.setNumThreads(2)
     try:
         node = VisionNode()
-    except VisionError as err:
+    except (VisionError, ModelError) as err:  # ModelError: smart_common's config, arena and robots files
         rclpy.logging.get_logger('vision').fatal(f'cannot start: {err}')
         rclpy.try_shutdown()
         return 2

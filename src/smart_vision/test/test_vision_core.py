@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 from vision_scene import Renderer, Scene, SceneObstacle, SceneRobot, nine_robot_scene
 
-from smart_vision.arena import load_arena, parse_arena
+from smart_common.arena import load_arena, parse_arena
+from smart_common.exceptions import ConfigError as ArenaConfigError
 from smart_vision.calibration import Calibration, Intrinsics, calibrate, load_intrinsics, parallax_correct
 from smart_vision.exceptions import CalibrationError, ConfigError
 from smart_vision.markers import MarkerDetector
@@ -43,14 +44,14 @@ def nine():
 
 
 def test_arena_file_errors_name_field(tmp_path):
-    with pytest.raises(ConfigError, match=r'arena\.length'):
+    with pytest.raises(ArenaConfigError, match=r'arena\.length'):
         parse_arena({'arena': {'length': -1, 'width': 1}, 'corner_markers': {}, 'camera': {}}, 'a.yaml')
     bad = tmp_path / 'arena.yaml'
     bad.write_text('arena: {length: 2, width: 1.5}\ncorner_markers: {size: 0.1, positions: {46: [0, 0]}}\n'
                    'camera: {position: [1, 1, 2]}\n')
-    with pytest.raises(ConfigError, match=r'arena.yaml.*corner_markers.positions'):
+    with pytest.raises(ArenaConfigError, match=r'arena.yaml.*corner_markers.positions'):
         load_arena(bad)
-    with pytest.raises(ConfigError, match='cannot read'):
+    with pytest.raises(ArenaConfigError, match='cannot read'):
         load_arena(tmp_path / 'missing.yaml')
 
 

@@ -16,6 +16,9 @@ from pathlib import Path
 import time
 from typing import Protocol
 
+from smart_common.arena import ArenaConfig
+from smart_common.paths import data_dir
+
 from . import geometry
 from .cases import TaskNet, load_task_net
 from .config import RobotSpec, SupervisorConfig
@@ -49,13 +52,8 @@ RUNNABLE = ('clear_path', 'goto')
 
 
 def default_nets_dir() -> Path:
-    """The task nets: the source tree's ``nets/`` if present, else share/smart_control/nets."""
-    src = Path(__file__).resolve().parents[2] / 'nets'
-    if (src / 'goto.pnml').exists():
-        return src
-    from ament_index_python.packages import get_package_share_directory
-
-    return Path(get_package_share_directory('smart_control')) / 'nets'
+    """The shipped task nets: smart_control's ``nets/`` data folder (source tree, else share/)."""
+    return data_dir('smart_control', 'nets')
 
 
 def load_nets(nets_dir: Path | str) -> dict[str, TaskNet]:
@@ -99,7 +97,7 @@ class Supervisor:
         robots: dict[int, RobotSpec],
         nets: dict[str, TaskNet],
         ports: Ports,
-        arena: tuple[float, float] = (2.0, 1.5),
+        arena: tuple[float, float] = ArenaConfig().size,
         monotonic: Callable[[], float] = time.monotonic,
     ) -> None:
         self.config = config

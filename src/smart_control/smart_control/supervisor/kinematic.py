@@ -25,6 +25,8 @@ import itertools
 import math
 import random
 
+from smart_common.arena import ArenaConfig
+
 from . import geometry
 from .config import RobotSpec, SupervisorConfig
 from .core import Supervisor, load_nets
@@ -128,7 +130,7 @@ class KinematicWorld:
     step_noise: float = 0.0  # relative error of each step's length and turn
     seed: int = 0
     planner: Planner = straight_planner
-    arena: tuple[float, float] = (2.0, 1.5)
+    arena: tuple[float, float] = ArenaConfig().size
     movable: set[int] = field(default_factory=set)  # obstacle ids the robots can push
     max_silence: float = 0.0  # the bridge's silence watchdog (s; 0 = off)
 

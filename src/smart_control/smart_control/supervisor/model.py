@@ -7,31 +7,15 @@ clock's epoch: WorldState capture stamps and RobotLink stamps are comparable).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-import enum
 import math
 
+from smart_common.arena import DEFAULT_LENGTH, DEFAULT_WIDTH
+from smart_common.enums import FINAL_STATES as FINAL_STATES  # re-exported for the supervisor's modules
+from smart_common.enums import Primitive as Primitive
+from smart_common.enums import TaskStateCode
 
-class Primitive(enum.IntEnum):
-    """Walking primitives, numerically equal to smart_msgs/MotionCommand's constants."""
-
-    STOP = 0
-    FORWARD = 1
-    BACKWARD = 2
-    TURN_LEFT = 3
-    TURN_RIGHT = 4
-
-
-class CaseState(enum.IntEnum):
-    """Task case states, numerically equal to smart_msgs/TaskState's constants."""
-
-    RUNNING = 0
-    PAUSED = 1
-    DONE = 2
-    FAILED = 3
-    CANCELLED = 4
-
-
-FINAL_STATES = frozenset({CaseState.DONE, CaseState.FAILED, CaseState.CANCELLED})
+#: The supervisor's names of smart_common's enums (task case states are TaskState's).
+CaseState = TaskStateCode
 
 
 def wrap_angle(a: float) -> float:
@@ -81,8 +65,8 @@ class World:
     robots: dict[int, RobotView]
     obstacles: tuple[ObstacleView, ...] = ()
     stale: bool = False
-    arena_length: float = 2.0
-    arena_width: float = 1.5
+    arena_length: float = DEFAULT_LENGTH
+    arena_width: float = DEFAULT_WIDTH
     frame_number: int = 0
     received: float = 0.0  # monotonic time the supervisor got it (for latency)
 
