@@ -61,10 +61,11 @@ from typing import Any
 import serial
 
 from smart_common import protocols
+from smart_common.enums import Primitive
 from smart_common.gait import PRIMITIVE_CODES, STAND
 from smart_common.moves import ServoPose
 
-STOP = 0
+STOP = int(Primitive.STOP)
 
 
 @dataclass(frozen=True)
