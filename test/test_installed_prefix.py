@@ -82,6 +82,18 @@ def test_config_and_data_come_from_the_copied_share(prefix):
     assert Path(found['smart_sim scenarios']) == share / 'smart_sim' / 'scenarios'
 
 
+def test_without_ament_prefix_path_the_share_folder_is_found_above_site_packages(prefix):
+    env = clean_env(prefix)
+    del env['AMENT_PREFIX_PATH']
+    code = 'from smart_common.paths import config_file, data_dir\n' \
+           'print(config_file("arena.yaml")); print(data_dir("smart_control", "nets"))'
+    out = subprocess.run([sys.executable, '-c', code], cwd=prefix.parent, env=env, capture_output=True, text=True,
+                         timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert [Path(p) for p in out.stdout.split()] == [prefix / 'share' / 'smart_common' / 'config' / 'arena.yaml',
+                                                    prefix / 'share' / 'smart_control' / 'nets']
+
+
 def test_a_missing_config_names_the_share_folder(prefix):
     code = 'from smart_common.paths import config_file\nconfig_file("nothing.yaml")'
     out = subprocess.run([sys.executable, '-c', code], cwd=prefix.parent, env=clean_env(prefix),

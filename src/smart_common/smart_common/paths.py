@@ -61,7 +61,8 @@ def share_dir(package: str) -> Path | None:
     except ImportError:
         pass
     else:
-        with contextlib.suppress(PackageNotFoundError, ValueError):
+        # OSError: AMENT_PREFIX_PATH unset (the walk below still finds a prefix around this module)
+        with contextlib.suppress(PackageNotFoundError, ValueError, OSError):
             return Path(get_package_share_directory(package))
     for share in _prefix_shares():
         if (share / package / 'package.xml').is_file():

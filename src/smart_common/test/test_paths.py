@@ -65,3 +65,8 @@ def test_share_dir_falls_back_to_ament_prefix_path(monkeypatch, tmp_path):
     monkeypatch.setenv('AMENT_PREFIX_PATH', str(tmp_path))
     assert share_dir('smart_fake') == tmp_path / 'share' / 'smart_fake'
     assert data_dir('smart_fake', 'data') == tmp_path / 'share' / 'smart_fake' / 'data'
+
+
+def test_share_dir_without_ament_prefix_path_walks_up_from_the_module(monkeypatch):
+    monkeypatch.delenv('AMENT_PREFIX_PATH', raising=False)
+    assert share_dir('smart_no_such_package') is None  # no error although ament_index has no search path
