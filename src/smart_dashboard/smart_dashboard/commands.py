@@ -188,7 +188,7 @@ def describe(command: Command) -> str:
     if isinstance(command, Stop):
         return 'stop all robots' if command.robot_id == 0 else f'stop robot {command.robot_id}'
     if isinstance(command, FreeRide):
-        names = {0: 'stop', 1: 'forward', 2: 'backward', 3: 'turn left', 4: 'turn right'}
-        return f'robot {command.robot_id} {names[command.primitive]} x{command.steps}'
+        name = Primitive(command.primitive).move_name.replace('_', ' ')
+        return f'robot {command.robot_id} {name} x{command.steps}'
     ids = ', '.join(str(i) for i in command.robot_ids)
     return f'{command.name} with robots {ids} to ({command.x:.2f}, {command.y:.2f})'

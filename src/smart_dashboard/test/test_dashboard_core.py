@@ -86,6 +86,7 @@ def test_parse_every_command_form():
     assert parse_command({'command': 'move_to', 'robot_id': 3.0, 'x': 1, 'y': 1}).robot_id == 3
     assert describe(Stop(0)) == 'stop all robots'
     assert describe(MoveTo(1, 0.5, 0.25)) == 'move robot 1 to (0.50, 0.25)'
+    assert describe(FreeRide(2, 3, 4)) == 'robot 2 turn left x4'
 
 
 @pytest.mark.parametrize(
