@@ -28,7 +28,9 @@ from dataclasses import dataclass
 import enum
 import math
 
-STOP = 0
+from smart_common.enums import Primitive
+
+STOP = int(Primitive.STOP)
 """smart_msgs/MotionCommand's STOP primitive."""
 
 DEFAULT_STALE_WINDOW = 3.0

@@ -28,6 +28,7 @@ import random
 
 import numpy as np
 
+from smart_common.arena import ArenaConfig
 from smart_common.motion import LastMove, Verdict, classify, silence_deadline, stale_window
 from smart_control.supervisor import geometry
 from smart_control.supervisor.config import RobotSpec, SupervisorConfig
@@ -123,7 +124,7 @@ class KinematicWorld:
     step_noise: float = 0.0  # relative error of each step's length and turn
     seed: int = 0
     planner: Planner = straight_planner
-    arena: tuple[float, float] = (2.0, 1.5)
+    arena: tuple[float, float] = ArenaConfig().size
     movable: set[int] = field(default_factory=set)  # obstacle ids the robots can push
     max_silence: float = 0.0  # the bridge's silence watchdog (s; 0 = off)
 

@@ -29,17 +29,12 @@ import math
 import re
 from typing import Any, Protocol
 
+from smart_common.enums import PRIMITIVE_ALIASES, Primitive
+
 from .exceptions import CommandError
 
-PRIMITIVE_NAMES = {
-    'stop': 0,
-    'forward': 1,
-    'backward': 2,
-    'left': 3,
-    'turn_left': 3,
-    'right': 4,
-    'turn_right': 4,
-}
+#: Names the page may send for a primitive: smart_msgs/MotionCommand's, lower case, and 'left'/'right'.
+PRIMITIVE_NAMES = {p.name.lower(): int(p) for p in Primitive} | {k: int(p) for k, p in PRIMITIVE_ALIASES.items()}
 _TASK_NAME = re.compile(r'^[A-Za-z][A-Za-z0-9_\-]{0,63}$')
 
 
@@ -149,7 +144,7 @@ def _primitive(obj: dict) -> int:
         if key not in PRIMITIVE_NAMES:
             raise CommandError(f'primitive: unknown {value!r}; one of {", ".join(sorted(PRIMITIVE_NAMES))}')
         return PRIMITIVE_NAMES[key]
-    if isinstance(value, int) and not isinstance(value, bool) and 0 <= value <= 4:
+    if isinstance(value, int) and not isinstance(value, bool) and value in Primitive.__members__.values():
         return value
     raise CommandError(f'primitive: must be a name or 0-4, got {value!r}')
 
@@ -195,8 +190,8 @@ def describe(command: Command) -> str:
     if isinstance(command, Stop):
         return 'stop all robots' if command.robot_id == 0 else f'stop robot {command.robot_id}'
     if isinstance(command, FreeRide):
-        names = {0: 'stop', 1: 'forward', 2: 'backward', 3: 'turn left', 4: 'turn right'}
-        return f'robot {command.robot_id} {names[command.primitive]} x{command.steps}'
+        name = Primitive(command.primitive).move_name.replace('_', ' ')
+        return f'robot {command.robot_id} {name} x{command.steps}'
     ids = ', '.join(str(i) for i in command.robot_ids)
     return f'{command.name} with robots {ids} to ({command.x:.2f}, {command.y:.2f})'
 

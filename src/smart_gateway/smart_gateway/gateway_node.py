@@ -21,7 +21,10 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-from smart_gateway.config import default_file, load_grid, load_robot_ids, parse_allowlist
+from smart_common.enums import FINAL_STATES
+from smart_common.exceptions import ModelError
+from smart_common.paths import config_file
+from smart_gateway.config import load_grid, load_robot_ids, parse_allowlist
 from smart_gateway.dispatch import Grid, ServiceOutcome, ServiceRequest, Status, status_from_refusal
 from smart_gateway.exceptions import LegacyConfigError, LegacyError
 from smart_gateway.server import GatewayServer, ServerConfig
@@ -32,7 +35,7 @@ from smart_ros.param_spec import param
 from smart_ros.params import ParameterError, declare_config
 from smart_ros.service_bridge import ServiceBridge
 
-_TERMINAL = {TaskState.DONE, TaskState.FAILED, TaskState.CANCELLED}
+_TERMINAL = FINAL_STATES
 
 
 def _allowlist_reason(value: tuple[str, ...]) -> str | None:
@@ -94,8 +97,8 @@ class GatewayNode(Node):
         super().__init__('gateway', **kwargs)
         self.config: GatewayConfig = declare_config(self, GatewayConfig)
 
-        robots_file = self.config.robots_file or default_file('robots.yaml')
-        arena_file = self.config.arena_file or default_file('arena.yaml')
+        robots_file = self.config.robots_file or str(config_file('robots.yaml'))
+        arena_file = self.config.arena_file or str(config_file('arena.yaml'))
         self.robot_ids = load_robot_ids(robots_file)
         self.grid: Grid = load_grid(arena_file)
         self._robots_file, self._arena_file = robots_file, arena_file
@@ -267,7 +270,7 @@ def main(args: list[str] | None = None) -> None:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except (LegacyError, ParameterError) as err:
+    except (LegacyError, ParameterError, ModelError) as err:
         rclpy.logging.get_logger('gateway').fatal(str(err))
         failed = True
     finally:
