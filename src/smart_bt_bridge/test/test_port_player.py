@@ -9,7 +9,8 @@ from smart_bt_bridge.player import Motion, MovePlayer, Preempted, Watchdog, enco
 from smart_bt_bridge.port import LinkDown, PacedPort
 from smart_common.motion import Verdict
 from smart_common.moves import load_moves_for, to_servo_poses
-from smart_common.robot_config import default_robots_file, load_robots
+from smart_common.paths import config_file
+from smart_common.robot_config import load_robots
 
 T0 = 100.0
 
@@ -145,7 +146,7 @@ class FakePlayback:
 
 @pytest.fixture(scope='module')
 def frames():
-    robot = load_robots(default_robots_file()).require(1)  # robot4l, Pololu mode: 72 B per 80 ms keyframe
+    robot = load_robots(config_file('robots.yaml')).require(1)  # robot4l, Pololu mode: 72 B per 80 ms keyframe
     return {n: encode_frames(robot.protocol, to_servo_poses(m, robot)) for n, m in load_moves_for(robot.kind).items()}
 
 
