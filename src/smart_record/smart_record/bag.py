@@ -148,6 +148,7 @@ class BagWriter:
         self.last_ns: int | None = None
         self.bytes_written = 0
         self._last_checkpoint = time.monotonic()
+        self._dirty = False
         self.closed = False
         self._write_metadata()
 
@@ -169,6 +170,7 @@ class BagWriter:
         except OSError as err:
             raise _os_error(self.path, err) from err
         self.topics[topic] = TopicInfo(topic, msgtype, qos, type_hash)
+        self._dirty = True
 
     def write(self, topic: str, log_time_ns: int, data: bytes | memoryview) -> None:
         """Append one serialized message of a declared topic."""
@@ -179,6 +181,7 @@ class BagWriter:
             self._writer.add_message(channel, log_time_ns, bytes(data), log_time_ns, 0)
         except OSError as err:
             raise _os_error(self.path, err) from err
+        self._dirty = True
         info = self.topics[topic]
         info.count += 1
         self.bytes_written += len(data)
@@ -190,6 +193,9 @@ class BagWriter:
     def checkpoint(self) -> None:
         """Close the open chunk, push it to the OS and rewrite ``metadata.yaml`` for what is on disk."""
         self._last_checkpoint = time.monotonic()
+        if not self._dirty:
+            return
+        self._dirty = False
         try:
             self._writer.flush()
             self._write_metadata()

@@ -9,10 +9,10 @@ import shutil
 
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
-import numpy as np
 import pytest
 from rosbags.rosbag2 import Reader
 from smart_record.exceptions import BagError
+from smart_record.samples import image_cdr, world_cdr
 
 from smart_record import bag
 
@@ -20,31 +20,6 @@ from smart_record import bag
 @pytest.fixture(scope='module')
 def store():
     return bag.smart_typestore()
-
-
-def world_cdr(store, stamp_ns: int, frame: int, x: float) -> bytes:
-    t = store.types
-    header = t['std_msgs/msg/Header'](stamp=t['builtin_interfaces/msg/Time'](sec=stamp_ns // 10**9,
-                                                                               nanosec=stamp_ns % 10**9),
-                                      frame_id='arena')
-    robot = t['smart_msgs/msg/RobotState'](id=1, kind='robot4l', marker_id=1,
-                                           pose=t['geometry_msgs/msg/Pose2D'](x=x, y=0.5, theta=0.1), visible=True,
-                                           last_seen=header.stamp)
-    world = t['smart_msgs/msg/WorldState'](header=header, robots=[robot], obstacles=[], stale=False,
-                                           arena_length=2.0, arena_width=1.5, frame_number=frame,
-                                           processing_time=0.01)
-    return bytes(store.serialize_cdr(world, 'smart_msgs/msg/WorldState'))
-
-
-def image_cdr(store, stamp_ns: int) -> bytes:
-    t = store.types
-    header = t['std_msgs/msg/Header'](stamp=t['builtin_interfaces/msg/Time'](sec=stamp_ns // 10**9,
-                                                                               nanosec=stamp_ns % 10**9),
-                                      frame_id='camera')
-    pixels = np.full((72, 128, 3), stamp_ns % 251, dtype=np.uint8)
-    img = t['sensor_msgs/msg/Image'](header=header, height=72, width=128, encoding='bgr8', is_bigendian=0,
-                                     step=128 * 3, data=pixels.reshape(-1))
-    return bytes(store.serialize_cdr(img, 'sensor_msgs/msg/Image'))
 
 
 def write_small(store, path: Path, worlds: int = 20, images: int = 10, close: bool = True) -> bag.BagWriter:

@@ -1,0 +1,123 @@
+"""The recorder core: a queue that never blocks the callbacks, counted drops, JPEG images, disk errors."""
+
+from __future__ import annotations
+
+import threading
+
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+import numpy as np
+import pytest
+from smart_harness import wait_until
+from smart_record.exceptions import DiskFullError
+from smart_record.recorder import COMPRESSED_TOPIC, IMAGE_TOPIC, Recorder, RecorderConfig
+from smart_record.samples import image_cdr, world_cdr
+
+from smart_record import bag
+
+
+@pytest.fixture(scope='module')
+def store():
+    return bag.smart_typestore()
+
+
+class GatedWriter(bag.BagWriter):
+    """A BagWriter whose writes wait for a gate (a slow disk), or fail once ``fail`` is set."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.gate = threading.Event()
+        self.fail: OSError | None = None
+
+    def write(self, topic, log_time_ns, data) -> None:
+        self.gate.wait(10)
+        if self.fail is not None:
+            raise DiskFullError(f'disk full while writing {self.path}: the recording ends here')
+        super().write(topic, log_time_ns, data)
+
+
+def make(tmp_path, store, **config) -> tuple[Recorder, list[GatedWriter]]:
+    made: list[GatedWriter] = []
+
+    def factory(path, s, **kw):
+        made.append(GatedWriter(path, s, **kw))
+        return made[-1]
+
+    rec = Recorder(tmp_path / 'rec', RecorderConfig(**config), store, writer_factory=factory)
+    return rec, made
+
+
+def test_a_full_queue_drops_and_counts_and_never_blocks(store, tmp_path):
+    rec, (writer,) = make(tmp_path, store, queue_messages=5, images='raw')
+    rec.add_topic('/smart/world', 'smart_msgs/msg/WorldState', [bag.Qos(depth=1)])
+    accepted = [rec.offer('/smart/world', world_cdr(store, i, i, 0.1), log_time_ns=i + 1) for i in range(20)]
+    # the writer thread holds one message while its disk is stuck, the queue the next five
+    assert accepted.count(True) in (5, 6)
+    stats = rec.stats()
+    assert stats.topics['/smart/world'].received == 20
+    assert stats.topics['/smart/world'].dropped == 20 - accepted.count(True)
+    writer.gate.set()
+    final = rec.stop()
+    assert final.state == 'stopped'
+    assert final.topics['/smart/world'].written == accepted.count(True)
+    assert bag.topic_table(tmp_path / 'rec')['/smart/world'].count == accepted.count(True)
+    assert 'dropped 1' in final.summary()
+
+
+def test_images_are_recorded_as_jpeg_compressed_images(store, tmp_path):
+    rec, (writer,) = make(tmp_path, store, images='jpeg', jpeg_quality=95)
+    writer.gate.set()
+    assert rec.add_topic(IMAGE_TOPIC, 'sensor_msgs/msg/Image', [bag.SENSOR_QOS]) == COMPRESSED_TOPIC
+    for i in range(5):
+        assert rec.offer(IMAGE_TOPIC, image_cdr(store, 1000 + i), log_time_ns=1000 + i)
+    assert rec.stop().topics[IMAGE_TOPIC].written == 5
+    mcap_file = next((tmp_path / 'rec').glob('*.mcap'))
+    with open(mcap_file, 'rb') as f:
+        got = list(make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages())
+    assert [c.topic for _, c, _, _ in got] == [COMPRESSED_TOPIC] * 5
+    import cv2
+    msg = got[2][3]
+    assert msg.format == 'bgr8; jpeg compressed bgr8' and msg.header.stamp.nanosec == 1002
+    pixels = cv2.imdecode(np.frombuffer(bytes(msg.data), np.uint8), cv2.IMREAD_COLOR)
+    assert pixels.shape == (72, 128, 3) and abs(int(pixels.mean()) - 1002 % 251) <= 2
+
+
+def test_image_rate_keeps_one_image_per_period_and_counts_the_rest_as_skipped(store, tmp_path):
+    rec, (writer,) = make(tmp_path, store, images='raw', image_rate=10.0)
+    writer.gate.set()
+    rec.add_topic(IMAGE_TOPIC, 'sensor_msgs/msg/Image', [bag.SENSOR_QOS])
+    for i in range(30):  # 30 frames/s for one second
+        rec.offer(IMAGE_TOPIC, image_cdr(store, i), log_time_ns=int(i * 1e9 / 30))
+    stats = rec.stop().topics[IMAGE_TOPIC]
+    assert stats.written == 10 and stats.skipped == 20 and stats.dropped == 0
+
+
+def test_images_none_records_no_camera(store, tmp_path):
+    rec, _ = make(tmp_path, store, images='none')
+    assert rec.add_topic(IMAGE_TOPIC, 'sensor_msgs/msg/Image', [bag.SENSOR_QOS]) is None
+    rec.stop()
+
+
+def test_a_full_disk_stops_the_recording_keeps_what_was_written_and_says_why(store, tmp_path):
+    rec, (writer,) = make(tmp_path, store, checkpoint_interval=0.05)
+    writer.gate.set()
+    rec.add_topic('/smart/world', 'smart_msgs/msg/WorldState', [bag.Qos(depth=1)])
+    for i in range(10):
+        rec.offer('/smart/world', world_cdr(store, i, i, 0.1), log_time_ns=i + 1)
+    wait_until(lambda: rec.stats().written == 10, 5, 'the first ten messages written')
+
+    def checkpointed() -> bool:
+        topic = bag.topic_table(tmp_path / 'rec').get('/smart/world')
+        return topic is not None and topic.count == 10
+
+    wait_until(checkpointed, 5, 'a checkpoint of the ten')
+    writer.fail = OSError(28, 'No space left on device')
+    rec.offer('/smart/world', world_cdr(store, 11, 11, 0.1), log_time_ns=12)
+    wait_until(lambda: rec.stats().state == 'error', 5, 'the recorder to stop on the full disk')
+    assert not rec.offer('/smart/world', world_cdr(store, 12, 12, 0.1), log_time_ns=13)
+    stats = rec.stop()
+    assert stats.state == 'error' and 'disk full' in stats.error
+    assert stats.topics['/smart/world'].written == 10 and stats.topics['/smart/world'].dropped == 2
+    frames = [store.deserialize_cdr(m.data, m.msgtype).frame_number
+              for m in bag.iter_messages(tmp_path / 'rec')]
+    assert frames == list(range(10))
