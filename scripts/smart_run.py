@@ -162,6 +162,7 @@ def build_parts(args: argparse.Namespace) -> tuple[list[Part], dict[str, str]]:
              ['dashboard', *node_args('dashboard', {**common, 'port': str(args.dashboard_port)})],
              tcp_port=args.dashboard_port, nice=BACKGROUND_NICE),
     ]
+    parts = recording_parts(args, parts, info)
     info['gateway (legacy 7-byte TCP)'] = f'127.0.0.1:{args.gateway_port}'
     info['dashboard'] = f'http://127.0.0.1:{args.dashboard_port}/'
     by_name = {part.name: part for part in parts if '--ros-args' in part.argv}
@@ -173,6 +174,33 @@ def build_parts(args: argparse.Namespace) -> tuple[list[Part], dict[str, str]]:
                            f'{" ".join(by_name)}')
         by_name[node].argv += ['-p', assignment]  # after the node's own -p: this one wins
     return parts, info
+
+
+# --- recordings (smart_record, docs/recording.md): --record DIR, --replay DIR, --foxglove ---------
+def recording_parts(args: argparse.Namespace, parts: list[Part], info: dict[str, str]) -> list[Part]:
+    """The graph with a recorder, a replay in place of the arena and camera, a Foxglove server."""
+    if args.replay:  # the recorded camera drives vision, planner, supervisor; no simulator, no robots
+        parts = [p for p in parts if p.name not in ('arena', 'camera', 'bt_bridge')]
+        info.pop('simulated arena', None)
+        parts.append(Part('replay', 'smart_record.replay_node',
+                          ['replay', *node_args('replay', {'bag': str(Path(args.replay).resolve()),
+                                                           'topics': '[/smart/camera/image_raw]',
+                                                           'wait_for_subscribers': '60.0',
+                                                           'exit_when_done': 'false'})],
+                          topics=['/smart/camera/image_raw']))
+        info['replaying'] = str(Path(args.replay).resolve())
+    if args.record:
+        parts.append(Part('recorder', 'smart_record.recorder_node',
+                          ['recorder', *node_args('recorder', {'output': str(Path(args.record).resolve()),
+                                                               'images': args.record_images})],
+                          services=['/smart/recorder/stop'], nice=BACKGROUND_NICE))
+        info['recording into'] = f'{Path(args.record).resolve()} (images: {args.record_images})'
+    if args.foxglove:
+        parts.append(Part('foxglove', 'smart_record.foxglove_node',
+                          ['foxglove', *node_args('foxglove', {'port': str(args.foxglove_port)})],
+                          tcp_port=args.foxglove_port, nice=BACKGROUND_NICE))
+        info['foxglove (WebSocket)'] = f'ws://127.0.0.1:{args.foxglove_port}'
+    return parts
 
 
 def available(part: Part) -> bool:
@@ -303,6 +331,12 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     p.add_argument('--param', action='append', default=[], metavar='NODE:NAME:=VALUE',
                    help='override one ROS parameter of one node for this run, e.g. '
                         'supervisor:decision_log:=/tmp/decisions.csv (repeatable)')
+    p.add_argument('--record', metavar='DIR', help='record the run into this rosbag2 folder (MCAP)')
+    p.add_argument('--record-images', choices=('none', 'jpeg', 'raw'), default='jpeg',
+                   help='camera images in the recording (default jpeg)')
+    p.add_argument('--replay', metavar='DIR', help='run on a recording\'s camera images instead of the arena')
+    p.add_argument('--foxglove', action='store_true', help='serve the live graph to Foxglove (WebSocket)')
+    p.add_argument('--foxglove-port', type=int, default=8765)
     args = p.parse_args(argv)
     if args.robots is None:
         robots = None

@@ -18,6 +18,7 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>smart_common</exec_depend>
   <exec_depend>smart_petri</exec_depend>
+  <exec_depend>smart_record</exec_depend>
   <exec_depend>smart_ros</exec_depend>
   <test_depend>python3-pytest</test_depend>
 

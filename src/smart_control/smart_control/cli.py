@@ -9,6 +9,7 @@ Each subcommand is one request with a timeout, the equivalent of a
     smart task NAME ROBOT... [--goal X Y]  /smart/run_task (e.g. clear_path BLOCKED HELPER)
     smart world [--json]              /smart/world_state
     smart watch                       /smart/tasks, until Ctrl-C
+    smart record DIR | replay DIR | report DIR   recordings (smart_record.cli)
 
 Exit codes: 0 done/accepted, 1 refused or the task failed, 2 the graph is not
 running (no such service or topic within the timeout) or bad arguments.
@@ -107,7 +108,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--json', action='store_true', help='print JSON instead of a table')
 
     sub.add_parser('watch', help='print task state changes until Ctrl-C')
+    _add_record_parsers(sub)
     return parser
+
+
+# ---------------------------------------------------------------------- recordings (smart_record)
+def _add_record_parsers(sub) -> None:
+    try:
+        from smart_record.cli import add_parsers
+    except ImportError:  # smart_record not built: the other verbs work without it
+        return
+    add_parsers(sub)
+
+
+def _run_record(args: argparse.Namespace, out: Callable[[str], None]) -> int:
+    from smart_record.cli import run as record_run
+
+    return record_run(args, out)
 
 
 # ---------------------------------------------------------------------- ROS side
@@ -314,6 +331,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(line, flush=True)
 
     try:
+        if args.command in ('record', 'replay', 'report'):
+            return _run_record(args, out)
         return run(args, out)
     except GraphUnavailable as err:
         print(f'smart: {err}', file=sys.stderr)

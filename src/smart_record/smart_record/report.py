@@ -1,0 +1,386 @@
+"""The report of a recording (no ROS): what happened, as numbers (JSON, text) and pictures (PNG).
+
+:func:`analyse` reads ``/smart/world``, ``/smart/tasks``, the robots'
+``path``, ``motion`` and ``link`` topics of a recording; :func:`write_report`
+writes beside the recording (``<dir>.report.json``, ``<dir>.report.txt``,
+``<dir>.arena.png``, ``<dir>.distance.png``). Times are seconds from the first
+message of the recording. Drawing uses OpenCV (already a dependency).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import itertools
+import json
+import math
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from smart_record import bag
+
+STATE_NAMES = {0: 'RUNNING', 1: 'PAUSED', 2: 'DONE', 3: 'FAILED', 4: 'CANCELLED'}
+FINAL = {2, 3, 4}
+STOP = 0
+# Robots closer than this (centre to centre) count as a collision: two footprints of 0.10 m radius.
+COLLISION_DISTANCE = 0.20
+COLOURS = [(200, 80, 30), (40, 140, 230), (60, 170, 60), (180, 60, 180), (30, 180, 200), (90, 90, 200),
+           (160, 120, 40), (40, 80, 160), (120, 160, 90)]  # BGR, one per robot / task
+
+
+def _secs(stamp) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+@dataclass
+class Task:
+    task_id: str
+    net: str
+    robots: list[int]
+    start: float
+    end: float | None = None
+    outcome: str = 'RUNNING'
+    message: str = ''
+    goal: tuple[float, float] | None = None
+    planned_length: float | None = None
+    walked_length: float = 0.0
+    final_distance: float | None = None
+    distance: list[tuple[float, float]] = field(default_factory=list)  # (t, distance to goal)
+
+    def to_dict(self) -> dict:
+        return {'task_id': self.task_id, 'net': self.net, 'robots': self.robots, 'outcome': self.outcome,
+                'start_s': round(self.start, 3), 'end_s': None if self.end is None else round(self.end, 3),
+                'duration_s': None if self.end is None else round(self.end - self.start, 3),
+                'goal': None if self.goal is None else [round(v, 4) for v in self.goal],
+                'planned_length_m': None if self.planned_length is None else round(self.planned_length, 4),
+                'walked_length_m': round(self.walked_length, 4),
+                'final_distance_m': None if self.final_distance is None else round(self.final_distance, 4),
+                'message': self.message}
+
+
+@dataclass
+class Report:
+    path: str
+    duration: float = 0.0
+    topics: dict[str, int] = field(default_factory=dict)
+    arena: tuple[float, float] = (2.0, 1.5)
+    trajectories: dict[int, list[tuple[float, float, float, float]]] = field(default_factory=dict)  # t, x, y, th
+    obstacles_first: list[tuple[float, float, float, float, float]] = field(default_factory=list)
+    obstacles_last: list[tuple[float, float, float, float, float]] = field(default_factory=list)
+    tasks: list[Task] = field(default_factory=list)
+    min_robot_distance: dict | None = None
+    collisions: list[dict] = field(default_factory=list)
+    link_drops: dict[int, int] = field(default_factory=dict)
+    stale_periods: list[tuple[float, float]] = field(default_factory=list)
+    commands: dict[int, dict[str, int]] = field(default_factory=dict)
+    latencies_ms: list[float] = field(default_factory=list)
+    worlds: int = 0
+
+    def summary(self) -> dict:
+        lat = np.array(self.latencies_ms) if self.latencies_ms else None
+        return {
+            'recording': self.path,
+            'duration_s': round(self.duration, 3),
+            'topics': self.topics,
+            'worlds': self.worlds,
+            'tasks': [t.to_dict() for t in self.tasks],
+            'robots': {
+                str(rid): {'path_length_m': round(path_length(traj), 4), 'poses': len(traj),
+                           'commands': self.commands.get(rid, {}).get('walk', 0),
+                           'stops': self.commands.get(rid, {}).get('stop', 0),
+                           'link_drops': self.link_drops.get(rid, 0)}
+                for rid, traj in sorted(self.trajectories.items())
+            },
+            'min_robot_distance': self.min_robot_distance,
+            'collisions': self.collisions,
+            'link_drops': sum(self.link_drops.values()),
+            'stale_periods': [{'start_s': round(a, 3), 'end_s': round(b, 3), 'duration_s': round(b - a, 3)}
+                              for a, b in self.stale_periods],
+            'capture_to_command_ms': None if lat is None else {
+                'count': int(lat.size), **{f'p{q}': round(float(np.percentile(lat, q)), 2) for q in (50, 90, 95, 99)},
+                'max': round(float(lat.max()), 2)},
+        }
+
+
+def path_length(points) -> float:
+    return float(sum(math.hypot(b[1] - a[1], b[2] - a[2]) for a, b in itertools.pairwise(points)))
+
+
+def _poly_length(xy: list[tuple[float, float]]) -> float:
+    return float(sum(math.hypot(b[0] - a[0], b[1] - a[1]) for a, b in itertools.pairwise(xy)))
+
+
+def analyse(path: Path | str, store=None, collision_distance: float = COLLISION_DISTANCE) -> Report:
+    """Read a recording and work out its tasks, trajectories and events."""
+    store = store if store is not None else bag.smart_typestore()
+    path = Path(path)
+    rep = Report(str(path))
+    t0: int | None = None
+    tasks: dict[str, Task] = {}
+    paths: dict[int, list[tuple[float, list[tuple[float, float]]]]] = {}  # robot → (t, waypoints)
+    worlds: list[tuple[float, int, dict[int, tuple[float, float, float]]]] = []  # (t log, capture ns, poses)
+    world_times: list[tuple[int, float]] = []  # (log ns, capture s): for latency attribution
+    commands: list[tuple[int, int, int, float, int]] = []  # log ns, robot, primitive, decision s, sequence
+    link_state: dict[int, bool] = {}
+    stale_since: float | None = None
+    for msg in bag.iter_messages(path):
+        t0 = msg.log_time_ns if t0 is None else t0
+        t = (msg.log_time_ns - t0) * 1e-9
+        rep.topics[msg.topic] = rep.topics.get(msg.topic, 0) + 1
+        rep.duration = max(rep.duration, t)
+        if msg.topic == '/smart/world':
+            w = store.deserialize_cdr(msg.data, msg.msgtype)
+            rep.worlds += 1
+            rep.arena = (w.arena_length or rep.arena[0], w.arena_width or rep.arena[1])
+            poses = {int(r.id): (r.pose.x, r.pose.y, r.pose.theta) for r in w.robots if r.visible}
+            worlds.append((t, _secs(w.header.stamp), poses))
+            world_times.append((msg.log_time_ns, _secs(w.header.stamp)))
+            for rid, (x, y, th) in poses.items():
+                rep.trajectories.setdefault(rid, []).append((t, x, y, th))
+            obstacles = [(o.pose.x, o.pose.y, o.pose.theta, o.size_x, o.size_y) for o in w.obstacles]
+            if obstacles and not rep.obstacles_first:
+                rep.obstacles_first = obstacles
+            if obstacles:
+                rep.obstacles_last = obstacles
+            if w.stale and stale_since is None:
+                stale_since = t
+            elif not w.stale and stale_since is not None:
+                rep.stale_periods.append((stale_since, t))
+                stale_since = None
+        elif msg.topic == '/smart/tasks':
+            m = store.deserialize_cdr(msg.data, msg.msgtype)
+            task = tasks.get(m.task_id)
+            if task is None:
+                task = tasks[m.task_id] = Task(m.task_id, m.net, [int(r) for r in m.robot_ids], t)
+            task.outcome = STATE_NAMES.get(int(m.state), str(m.state))
+            task.message = m.message
+            if int(m.state) in FINAL and task.end is None:
+                task.end = t
+        elif msg.topic.endswith('/path') and msg.topic.startswith('/smart/robot_'):
+            m = store.deserialize_cdr(msg.data, msg.msgtype)
+            rid = int(msg.topic.split('/')[2].removeprefix('robot_'))
+            paths.setdefault(rid, []).append((t, [(p.pose.position.x, p.pose.position.y) for p in m.poses]))
+        elif msg.topic.endswith('/motion') and msg.topic.startswith('/smart/robot_'):
+            m = store.deserialize_cdr(msg.data, msg.msgtype)
+            commands.append((msg.log_time_ns, int(m.robot_id), int(m.primitive), _secs(m.header.stamp),
+                             int(m.sequence)))
+        elif msg.topic.endswith('/link') and msg.topic.startswith('/smart/robot_'):
+            m = store.deserialize_cdr(msg.data, msg.msgtype)
+            rid = int(m.robot_id)
+            if link_state.get(rid) and not m.connected:
+                rep.link_drops[rid] = rep.link_drops.get(rid, 0) + 1
+            link_state[rid] = bool(m.connected)
+    if stale_since is not None:
+        rep.stale_periods.append((stale_since, rep.duration))
+    for rid in link_state:
+        rep.link_drops.setdefault(rid, 0)
+
+    _commands(rep, commands, world_times)
+    _robot_distances(rep, worlds, collision_distance)
+    for task in tasks.values():
+        _task_goal(task, paths, rep.trajectories, rep.duration)
+    rep.tasks = sorted(tasks.values(), key=lambda k: k.start)
+    return rep
+
+
+def _commands(rep: Report, commands, world_times) -> None:
+    """Commands per robot (a repeat of the same sequence is a keep-alive, no decision), and their latency:
+    decision stamp minus the capture stamp of the newest world recorded before the command."""
+    seen: set[tuple[int, int]] = set()
+    times = [w[0] for w in world_times]
+    for log_ns, rid, primitive, decided, seq in commands:
+        counts = rep.commands.setdefault(rid, {'walk': 0, 'stop': 0})
+        if primitive == STOP:
+            counts['stop'] += 1
+            continue
+        if (rid, seq) in seen:
+            continue
+        seen.add((rid, seq))
+        counts['walk'] += 1
+        i = int(np.searchsorted(times, log_ns)) - 1
+        if i >= 0 and decided > 0:
+            latency = (decided - world_times[i][1]) * 1e3
+            if 0 <= latency < 5000:
+                rep.latencies_ms.append(latency)
+
+
+def _robot_distances(rep: Report, worlds, collision_distance: float) -> None:
+    best: dict | None = None
+    touching: dict[tuple[int, int], float] = {}
+    for t, _capture, poses in worlds:
+        ids = sorted(poses)
+        for i, a in enumerate(ids):
+            for b in ids[i + 1:]:
+                d = math.hypot(poses[a][0] - poses[b][0], poses[a][1] - poses[b][1])
+                if best is None or d < best['distance_m']:
+                    best = {'distance_m': round(d, 4), 't_s': round(t, 3), 'robots': [a, b]}
+                if d < collision_distance and (a, b) not in touching:
+                    touching[(a, b)] = t
+                    rep.collisions.append({'t_s': round(t, 3), 'robots': [a, b], 'distance_m': round(d, 4),
+                                           'x': round((poses[a][0] + poses[b][0]) / 2, 4),
+                                           'y': round((poses[a][1] + poses[b][1]) / 2, 4)})
+                elif d >= collision_distance:
+                    touching.pop((a, b), None)
+    rep.min_robot_distance = best
+
+
+def _task_goal(task: Task, paths, trajectories, duration: float) -> None:
+    """The task's robot (its first), goal (end of its last path in the task) and distance to it over time."""
+    if not task.robots:
+        return
+    rid = task.robots[0]
+    end = task.end if task.end is not None else duration
+    during = [(t, wps) for t, wps in paths.get(rid, []) if task.start - 0.5 <= t <= end and wps]
+    if not during:
+        return
+    task.goal = during[-1][1][-1]
+    task.planned_length = _poly_length(during[0][1])
+    traj = [p for p in trajectories.get(rid, []) if task.start <= p[0] <= end]
+    task.walked_length = path_length(traj)
+    task.distance = [(t, math.hypot(x - task.goal[0], y - task.goal[1])) for t, x, y, _ in traj]
+    if task.distance:
+        task.final_distance = task.distance[-1][1]
+
+
+# ---------------------------------------------------------------------- text
+def summary_text(summary: dict) -> str:
+    lines = [f'recording {summary["recording"]}: {summary["duration_s"]:.1f} s, {summary["worlds"]} worlds']
+    for t in summary['tasks']:
+        dur = '-' if t['duration_s'] is None else f'{t["duration_s"]:.1f} s'
+        plan = '-' if t['planned_length_m'] is None else f'{t["planned_length_m"]:.3f} m'
+        lines.append(f'task {t["task_id"]} ({t["net"]}, robots {",".join(map(str, t["robots"]))}): '
+                     f'{t["outcome"]} after {dur}; walked {t["walked_length_m"]:.3f} m, planned {plan}')
+    for rid, r in summary['robots'].items():
+        lines.append(f'robot {rid}: walked {r["path_length_m"]:.3f} m, {r["commands"]} commands, '
+                     f'{r["stops"]} stops, {r["link_drops"]} link drops')
+    mrd = summary['min_robot_distance']
+    if mrd:
+        lines.append(f'closest robots: {mrd["robots"][0]} and {mrd["robots"][1]} at {mrd["distance_m"]:.3f} m '
+                     f'(t = {mrd["t_s"]:.1f} s); collisions: {len(summary["collisions"])}')
+    stale = summary['stale_periods']
+    lines.append(f'stale periods: {len(stale)}' + (f' ({sum(s["duration_s"] for s in stale):.1f} s)' if stale
+                                                     else ''))
+    lat = summary['capture_to_command_ms']
+    if lat:
+        lines.append(f'capture -> command: p50 {lat["p50"]:.1f} ms, p95 {lat["p95"]:.1f} ms, '
+                     f'max {lat["max"]:.1f} ms over {lat["count"]} commands')
+    return '\n'.join(lines) + '\n'
+
+
+# ---------------------------------------------------------------------- pictures
+SCALE = 400  # px per metre
+MARGIN = 40
+
+
+def _px(x: float, y: float, height_m: float) -> tuple[int, int]:
+    return round(MARGIN + x * SCALE), round(MARGIN + (height_m - y) * SCALE)  # y up
+
+
+def _obstacle_corners(o, height_m: float) -> np.ndarray:
+    x, y, th, sx, sy = o
+    c, s = math.cos(th), math.sin(th)
+    pts = [(x + c * dx - s * dy, y + s * dx + c * dy) for dx, dy in
+           ((sx / 2, sy / 2), (-sx / 2, sy / 2), (-sx / 2, -sy / 2), (sx / 2, -sy / 2))]
+    return np.array([_px(px, py, height_m) for px, py in pts], np.int32)
+
+
+def draw_arena(rep: Report) -> np.ndarray:
+    length, width = rep.arena
+    img = np.full((int(width * SCALE) + 2 * MARGIN + 60, int(length * SCALE) + 2 * MARGIN, 3), 255, np.uint8)
+    for i in range(int(length * 10) + 1):
+        cv2.line(img, _px(i / 10, 0, width), _px(i / 10, width, width), (235, 235, 235), 1)
+    for j in range(int(width * 10) + 1):
+        cv2.line(img, _px(0, j / 10, width), _px(length, j / 10, width), (235, 235, 235), 1)
+    cv2.rectangle(img, _px(0, width, width), _px(length, 0, width), (0, 0, 0), 2)
+    for o in rep.obstacles_first:
+        cv2.fillPoly(img, [_obstacle_corners(o, width)], (170, 170, 170))
+    for o in rep.obstacles_last:  # where the obstacles ended (a pushed box moved)
+        cv2.polylines(img, [_obstacle_corners(o, width)], True, (80, 80, 80), 2)
+    for k, (rid, traj) in enumerate(sorted(rep.trajectories.items())):
+        colour = COLOURS[k % len(COLOURS)]
+        pts = np.array([_px(x, y, width) for _, x, y, _ in traj], np.int32)
+        if len(pts) > 1:
+            cv2.polylines(img, [pts], False, colour, 2, cv2.LINE_AA)
+        if len(pts):
+            cv2.circle(img, tuple(pts[0]), 7, colour, 2, cv2.LINE_AA)
+            _, x, y, th = traj[-1]
+            tip = _px(x + 0.06 * math.cos(th), y + 0.06 * math.sin(th), width)
+            cv2.circle(img, tuple(pts[-1]), 7, colour, -1, cv2.LINE_AA)
+            cv2.arrowedLine(img, tuple(pts[-1]), tip, colour, 2, cv2.LINE_AA, tipLength=0.4)
+            cv2.putText(img, f'R{rid}', (int(pts[-1][0]) + 9, int(pts[-1][1]) - 9), cv2.FONT_HERSHEY_SIMPLEX, 0.5,
+                        colour, 1, cv2.LINE_AA)
+    for k, task in enumerate(rep.tasks):
+        if task.goal is None:
+            continue
+        gx, gy = _px(task.goal[0], task.goal[1], width)
+        colour = COLOURS[sorted(rep.trajectories).index(task.robots[0]) % len(COLOURS)] \
+            if task.robots and task.robots[0] in rep.trajectories else (0, 0, 0)
+        cv2.drawMarker(img, (gx, gy), colour, cv2.MARKER_CROSS, 18, 2)
+        cv2.putText(img, f'goal {k + 1}', (gx + 8, gy + 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, colour, 1,
+                    cv2.LINE_AA)
+    for c in rep.collisions:
+        cx, cy = _px(c['x'], c['y'], width)
+        cv2.circle(img, (cx, cy), 14, (0, 0, 230), 2, cv2.LINE_AA)
+        cv2.drawMarker(img, (cx, cy), (0, 0, 230), cv2.MARKER_TILTED_CROSS, 14, 2)
+    y0 = int(width * SCALE) + 2 * MARGIN + 10
+    cv2.putText(img, 'o start   * end (heading)   + goal   grey: obstacles at start, outline: at end   '
+                'red: robots closer than the collision distance', (MARGIN, y0), cv2.FONT_HERSHEY_SIMPLEX, 0.42,
+                (60, 60, 60), 1, cv2.LINE_AA)
+    cv2.putText(img, f'{Path(rep.path).name}: {rep.duration:.1f} s, {len(rep.tasks)} tasks, arena '
+                f'{length:g} x {width:g} m, grid 0.1 m', (MARGIN, y0 + 22), cv2.FONT_HERSHEY_SIMPLEX, 0.45,
+                (0, 0, 0), 1, cv2.LINE_AA)
+    return img
+
+
+def draw_distance(rep: Report, size: tuple[int, int] = (900, 450)) -> np.ndarray:
+    """Distance to goal over time, one line per task with a goal."""
+    w, h = size
+    left, right, top, bottom = 70, 20, 30, 60
+    img = np.full((h, w, 3), 255, np.uint8)
+    series = [(k, t) for k, t in enumerate(rep.tasks) if t.distance]
+    t_max = max(rep.duration, 1e-3)
+    d_max = max([d for _, t in series for _, d in t.distance], default=0.1) * 1.1 or 0.1
+
+    def px(t: float, d: float) -> tuple[int, int]:
+        return int(left + t / t_max * (w - left - right)), int(h - bottom - d / d_max * (h - top - bottom))
+
+    cv2.rectangle(img, px(0, d_max), px(t_max, 0), (0, 0, 0), 1)
+    for i in range(6):
+        d = d_max * i / 5
+        cv2.line(img, px(0, d), px(t_max, d), (230, 230, 230), 1)
+        cv2.putText(img, f'{d:.2f}', (8, px(0, d)[1] + 4), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
+    for i in range(11):
+        t = t_max * i / 10
+        cv2.putText(img, f'{t:.0f}', (px(t, 0)[0] - 8, h - bottom + 18), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0),
+                    1, cv2.LINE_AA)
+    cv2.putText(img, 'time [s]', (w // 2 - 30, h - 12), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
+    cv2.putText(img, 'distance to goal [m]', (left, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
+    for n, (k, task) in enumerate(series):
+        colour = COLOURS[k % len(COLOURS)]
+        pts = np.array([px(t, d) for t, d in task.distance], np.int32)
+        cv2.polylines(img, [pts], False, colour, 2, cv2.LINE_AA)
+        label = f'{task.task_id} (robot {task.robots[0]}): {task.outcome}'
+        cv2.putText(img, label, (w - right - 330, top + 18 + 18 * n), cv2.FONT_HERSHEY_SIMPLEX, 0.45, colour, 1,
+                    cv2.LINE_AA)
+    if not series:
+        cv2.putText(img, 'no task with a goal in this recording', (left + 20, h // 2), cv2.FONT_HERSHEY_SIMPLEX,
+                    0.6, (0, 0, 0), 1, cv2.LINE_AA)
+    return img
+
+
+def write_report(path: Path | str, out_dir: Path | str | None = None) -> dict[str, Path]:
+    """Analyse a recording and write its report files beside it (or into ``out_dir``); return their paths."""
+    path = Path(path).resolve()
+    rep = analyse(path)
+    out = Path(out_dir) if out_dir else path.parent
+    out.mkdir(parents=True, exist_ok=True)
+    stem = out / path.name
+    files = {'json': Path(f'{stem}.report.json'), 'text': Path(f'{stem}.report.txt'),
+             'arena': Path(f'{stem}.arena.png'), 'distance': Path(f'{stem}.distance.png')}
+    summary = rep.summary()
+    files['json'].write_text(json.dumps(summary, indent=2) + '\n', encoding='utf-8')
+    files['text'].write_text(summary_text(summary), encoding='utf-8')
+    cv2.imwrite(str(files['arena']), draw_arena(rep))
+    cv2.imwrite(str(files['distance']), draw_distance(rep))
+    return files
