@@ -180,7 +180,8 @@ def analyse(path: Path | str, store=None, collision_distance: float = COLLISION_
     _robot_distances(rep, worlds, collision_distance)
     for task in tasks.values():
         _task_goal(task, paths, rep.trajectories, rep.duration)
-    rep.tasks = sorted(tasks.values(), key=lambda k: k.start)
+    # the supervisor's own status case ('system') has no robots: no task of the run
+    rep.tasks = sorted((t for t in tasks.values() if t.robots), key=lambda k: k.start)
     return rep
 
 
