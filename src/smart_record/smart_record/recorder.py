@@ -2,9 +2,13 @@
 
 :meth:`Recorder.offer` never blocks: a message that does not fit the queue
 (``queue_messages`` messages or ``queue_bytes`` bytes) is dropped and counted
-per topic. The writer thread turns camera images into JPEG
-``sensor_msgs/CompressedImage`` when asked (``images='jpeg'``), writes through
-:class:`~smart_record.bag.BagWriter`, which checkpoints every half second. An
+per topic. Camera images have a queue of their own (``image_queue`` frames)
+and a thread of their own that turns them into JPEG
+``sensor_msgs/CompressedImage`` when asked (``images='jpeg'``) and hands at
+most two at a time to the writer, so images that cannot keep up are dropped
+(counted) without ever crowding out the small messages. The writer thread
+writes through :class:`~smart_record.bag.BagWriter`, which checkpoints every
+half second. An
 error of the disk (full, unwritable) stops the recording, keeps what was
 written and is reported in :meth:`Recorder.stats`; the caller keeps running.
 """
@@ -35,8 +39,9 @@ class RecorderConfig:
     images: str = 'jpeg'  # none | jpeg | raw
     image_rate: float = 0.0  # images kept per second, 0 = every frame
     jpeg_quality: int = 90
-    queue_messages: int = 300
-    queue_bytes: int = 256 * 1024 * 1024
+    queue_messages: int = 2000  # messages other than images waiting for the disk
+    queue_bytes: int = 64 * 1024 * 1024
+    image_queue: int = 8  # camera images waiting for the image thread (2.7 MB each)
     checkpoint_interval: float = 0.5
 
     def validate(self) -> None:
@@ -46,8 +51,8 @@ class RecorderConfig:
             raise RecordError(f'jpeg_quality must be 1-100, not {self.jpeg_quality}')
         if self.image_rate < 0:
             raise RecordError(f'image_rate must be >= 0, not {self.image_rate}')
-        if self.queue_messages < 1 or self.queue_bytes < 1:
-            raise RecordError('queue_messages and queue_bytes must be positive')
+        if self.queue_messages < 1 or self.queue_bytes < 1 or self.image_queue < 1:
+            raise RecordError('queue_messages, queue_bytes and image_queue must be positive')
 
 
 @dataclass
@@ -123,15 +128,22 @@ class Recorder:
         self._writer = factory(path, self.store, checkpoint_interval=config.checkpoint_interval)  # may raise BagError
         self._io_lock = threading.Lock()  # the BagWriter's; taken before _lock, never while offer waits
         self._lock = threading.Lock()
-        self._ready = threading.Condition(self._lock)
-        self._queue: deque[tuple[str, int, bytes]] = deque()
+        self._ready = threading.Condition(self._lock)  # the writer's queue has work (or stop)
+        self._image_ready = threading.Condition(self._lock)  # an image waits (or stop)
+        self._room = threading.Condition(self._lock)  # the writer took an image
+        self._queue: deque[tuple[str, str, int, bytes]] = deque()  # topic, target topic, log time, data
         self._queued_bytes = 0
+        self._images: deque[tuple[int, bytes]] = deque()
+        self._images_in_queue = 0
         self._stats: dict[str, TopicStats] = {}
         self._state = 'recording'
         self._error = ''
         self._stopping = False
+        self._images_done = False
         self._last_image_ns: int | None = None
+        self._image_thread = threading.Thread(target=self._run_images, name='recorder-images', daemon=True)
         self._thread = threading.Thread(target=self._run, name='recorder-writer', daemon=True)
+        self._image_thread.start()
         self._thread.start()
 
     # ------------------------------------------------------------ topics
@@ -177,52 +189,90 @@ class Recorder:
                     stats.skipped += 1
                     return False
                 self._last_image_ns = now
-            if (self._state != 'recording' or len(self._queue) >= self.config.queue_messages
+            if self._state != 'recording':
+                stats.dropped += 1
+                return False
+            if topic == IMAGE_TOPIC:
+                if len(self._images) >= self.config.image_queue:
+                    stats.dropped += 1
+                    return False
+                self._images.append((now, data))
+                self._image_ready.notify()
+                return True
+            if (len(self._queue) >= self.config.queue_messages
                     or self._queued_bytes + len(data) > self.config.queue_bytes):
                 stats.dropped += 1
                 return False
-            self._queue.append((topic, now, data))
+            self._queue.append((topic, topic, now, data))
             self._queued_bytes += len(data)
             self._ready.notify()
         return True
+
+    # ------------------------------------------------------------ image thread
+    def _run_images(self) -> None:
+        jpeg = self.config.images == 'jpeg'
+        target = COMPRESSED_TOPIC if jpeg else IMAGE_TOPIC
+        while True:
+            with self._lock:
+                while not self._images and not self._stopping:
+                    self._image_ready.wait()
+                if not self._images:
+                    self._images_done = True
+                    self._ready.notify()
+                    return
+                stamp, data = self._images.popleft()
+            if jpeg:
+                try:
+                    data = image_to_jpeg(self.store, data, self.config.jpeg_quality)  # OpenCV frees the GIL
+                except RecordError as err:
+                    with self._lock:
+                        self._stats[IMAGE_TOPIC].dropped += 1
+                        self._error = str(err)
+                    continue
+            with self._lock:
+                while self._images_in_queue >= 2 and self._state == 'recording':
+                    self._room.wait(1.0)
+                if self._state != 'recording':
+                    self._stats[IMAGE_TOPIC].dropped += 1
+                    continue
+                self._queue.append((IMAGE_TOPIC, target, stamp, data))
+                self._images_in_queue += 1
+                self._ready.notify()
 
     # ------------------------------------------------------------ writer thread
     def _run(self) -> None:
         while True:
             with self._lock:
-                if not self._queue and not self._stopping:
+                if not self._queue and not (self._stopping and self._images_done):
                     self._ready.wait(self.config.checkpoint_interval)
                 item = None
                 if self._queue:
                     item = self._queue.popleft()
-                    self._queued_bytes -= len(item[2])
-                elif self._stopping:
+                    if item[0] == IMAGE_TOPIC:
+                        self._images_in_queue -= 1
+                        self._room.notify()
+                    else:
+                        self._queued_bytes -= len(item[3])
+                elif self._stopping and self._images_done:
                     return
                 recording = self._state == 'recording'
             if recording:
                 self._write(item)
 
-    def _write(self, item: tuple[str, int, bytes] | None) -> None:
+    def _write(self, item: tuple[str, str, int, bytes] | None) -> None:
         """Write one message (None: nothing came for a while, checkpoint what was written)."""
         try:
             with self._io_lock:
                 if item is None:
                     self._writer.checkpoint()
                     return
-                topic, stamp, data = item
-                target = topic
-                if topic == IMAGE_TOPIC and self.config.images == 'jpeg':
-                    data = image_to_jpeg(self.store, data, self.config.jpeg_quality)  # OpenCV frees the GIL
-                    target = COMPRESSED_TOPIC
+                _, target, stamp, data = item
                 self._writer.write(target, stamp, data)
-        except RecordError as err:
+        except BagError as err:
             with self._lock:
                 if item is not None:  # the message that met the error is lost
                     self._stats[item[0]].dropped += 1
-                if isinstance(err, BagError):
-                    self._fail(str(err))
-                else:
-                    self._error = str(err)
+                self._fail(str(err))
             return
         if item is not None:
             with self._lock:
@@ -232,10 +282,15 @@ class Recorder:
         """Called with the lock held: stop recording, keep what is on disk, count what was queued as dropped."""
         self._state = 'error'
         self._error = message
-        for topic, _, _ in self._queue:
-            self._stats[topic].dropped += 1
+        for item in self._queue:
+            self._stats[item[0]].dropped += 1
+        if self._images:
+            self._stats[IMAGE_TOPIC].dropped += len(self._images)
         self._queue.clear()
+        self._images.clear()
         self._queued_bytes = 0
+        self._images_in_queue = 0
+        self._room.notify_all()
         self._writer.abort()
 
     # ------------------------------------------------------------ control
@@ -243,14 +298,17 @@ class Recorder:
         with self._lock:
             return RecorderStats(self._state, self.path, self._error,
                                  {k: TopicStats(**vars(v)) for k, v in self._stats.items()},
-                                 self._writer.bytes_written, len(self._queue))
+                                 self._writer.bytes_written, len(self._queue) + len(self._images))
 
     def stop(self, timeout: float = 30.0) -> RecorderStats:
         """Write what is queued, close the recording (summary, footer, metadata) and return the counts."""
         with self._lock:
             self._stopping = True
             self._ready.notify()
-        self._thread.join(timeout)
+            self._image_ready.notify()
+        deadline = time.monotonic() + timeout
+        self._image_thread.join(timeout)
+        self._thread.join(max(0.1, deadline - time.monotonic()))
         with self._lock:
             if self._thread.is_alive():  # the disk is too slow: what is still queued is dropped, counted
                 self._fail(f'the writer did not finish within {timeout:g} s')

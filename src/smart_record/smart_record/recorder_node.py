@@ -42,8 +42,9 @@ class RecorderNodeConfig:
     images: str = 'jpeg'
     image_rate: float = 0.0
     jpeg_quality: int = 90
-    queue_messages: int = 300
-    queue_mb: float = 256.0
+    queue_messages: int = 2000
+    queue_mb: float = 64.0
+    image_queue: int = 8
 
 
 def message_class(type_name: str):
@@ -84,7 +85,8 @@ class RecorderNode(Node):
     ``exit_on_error`` (the ``smart record`` command: end on a disk error),
     ``include`` / ``exclude`` (topic regexes), ``discovery_period`` (s),
     ``images`` (``none`` | ``jpeg`` | ``raw``), ``image_rate`` (images per
-    second, 0 = all), ``jpeg_quality``, ``queue_messages``, ``queue_mb``.
+    second, 0 = all), ``jpeg_quality``, ``queue_messages``, ``queue_mb`` (the
+    write queue of everything but images), ``image_queue`` (images waiting).
 
     Publishes ``/smart/recorder/status`` (``std_msgs/String``, JSON: state,
     path, written, dropped per topic; latched). Services
@@ -128,6 +130,7 @@ class RecorderNode(Node):
             jpeg_quality=int(declare('jpeg_quality', d.jpeg_quality, 'JPEG quality 1-100')),
             queue_messages=int(declare('queue_messages', d.queue_messages, 'messages the write queue holds')),
             queue_mb=float(declare('queue_mb', d.queue_mb, 'MB the write queue holds')),
+            image_queue=int(declare('image_queue', d.image_queue, 'camera images waiting to be encoded/written')),
         )
 
     # ------------------------------------------------------------ recording
@@ -139,7 +142,7 @@ class RecorderNode(Node):
         path = next_free(Path(self.config.output).expanduser().resolve())
         rc = RecorderConfig(images=self.config.images, image_rate=self.config.image_rate,
                             jpeg_quality=self.config.jpeg_quality, queue_messages=self.config.queue_messages,
-                            queue_bytes=int(self.config.queue_mb * 1e6))
+                            queue_bytes=int(self.config.queue_mb * 1e6), image_queue=self.config.image_queue)
         try:
             self._recorder = Recorder(path, rc)
         except RecordError as err:

@@ -311,27 +311,38 @@ def draw_arena(rep: Report) -> np.ndarray:
             cv2.arrowedLine(img, tuple(pts[-1]), tip, colour, 2, cv2.LINE_AA, tipLength=0.4)
             cv2.putText(img, f'R{rid}', (int(pts[-1][0]) + 9, int(pts[-1][1]) - 9), cv2.FONT_HERSHEY_SIMPLEX, 0.5,
                         colour, 1, cv2.LINE_AA)
+    goals: dict[tuple[int, int], list[int]] = {}  # goals 1 cm apart are one goal with all its task numbers
     for k, task in enumerate(rep.tasks):
-        if task.goal is None:
-            continue
-        gx, gy = _px(task.goal[0], task.goal[1], width)
-        colour = COLOURS[sorted(rep.trajectories).index(task.robots[0]) % len(COLOURS)] \
-            if task.robots and task.robots[0] in rep.trajectories else (0, 0, 0)
-        cv2.drawMarker(img, (gx, gy), colour, cv2.MARKER_CROSS, 18, 2)
-        cv2.putText(img, f'goal {k + 1}', (gx + 8, gy + 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, colour, 1,
-                    cv2.LINE_AA)
+        if task.goal is not None:
+            goals.setdefault((round(task.goal[0] * 100), round(task.goal[1] * 100)), []).append(k)
+    for (gx_cm, gy_cm), ks in goals.items():
+        gx, gy = _px(gx_cm / 100, gy_cm / 100, width)
+        first = rep.tasks[ks[0]]
+        colour = COLOURS[sorted(rep.trajectories).index(first.robots[0]) % len(COLOURS)] \
+            if first.robots[0] in rep.trajectories else (0, 0, 0)
+        cv2.circle(img, (gx, gy), 12, colour, 1, cv2.LINE_AA)
+        cv2.drawMarker(img, (gx, gy), colour, cv2.MARKER_CROSS, 30, 1, cv2.LINE_AA)
+        label = 'goal of task ' + ', '.join(str(k + 1) for k in ks)
+        cv2.putText(img, label, (gx + 14, gy + 20), cv2.FONT_HERSHEY_SIMPLEX, 0.45, colour, 1, cv2.LINE_AA)
     for c in rep.collisions:
         cx, cy = _px(c['x'], c['y'], width)
         cv2.circle(img, (cx, cy), 14, (0, 0, 230), 2, cv2.LINE_AA)
         cv2.drawMarker(img, (cx, cy), (0, 0, 230), cv2.MARKER_TILTED_CROSS, 14, 2)
     y0 = int(width * SCALE) + 2 * MARGIN + 10
-    cv2.putText(img, 'o start   * end (heading)   + goal   grey: obstacles at start, outline: at end   '
-                'red: robots closer than the collision distance', (MARGIN, y0), cv2.FONT_HERSHEY_SIMPLEX, 0.42,
+    cv2.putText(img, 'ring: start   dot + arrow: end and heading   cross: goal   grey: obstacles at start, '
+                'outline: at end   red: robots too close', (MARGIN, y0), cv2.FONT_HERSHEY_SIMPLEX, 0.42,
                 (60, 60, 60), 1, cv2.LINE_AA)
     cv2.putText(img, f'{Path(rep.path).name}: {rep.duration:.1f} s, {len(rep.tasks)} tasks, arena '
                 f'{length:g} x {width:g} m, grid 0.1 m', (MARGIN, y0 + 22), cv2.FONT_HERSHEY_SIMPLEX, 0.45,
                 (0, 0, 0), 1, cv2.LINE_AA)
     return img
+
+
+def nice_step(span: float, ticks: int = 6) -> float:
+    """A step of 1, 2 or 5 times a power of ten giving at most ``ticks`` intervals over ``span``."""
+    raw = max(span, 1e-9) / ticks
+    power = 10 ** math.floor(math.log10(raw))
+    return next(m * power for m in (1, 2, 5, 10) if m * power >= raw)
 
 
 def draw_distance(rep: Report, size: tuple[int, int] = (900, 450)) -> np.ndarray:
@@ -347,13 +358,15 @@ def draw_distance(rep: Report, size: tuple[int, int] = (900, 450)) -> np.ndarray
         return int(left + t / t_max * (w - left - right)), int(h - bottom - d / d_max * (h - top - bottom))
 
     cv2.rectangle(img, px(0, d_max), px(t_max, 0), (0, 0, 0), 1)
-    for i in range(6):
-        d = d_max * i / 5
+    d_step, t_step = nice_step(d_max), nice_step(t_max, 10)
+    for i in range(int(d_max / d_step) + 1):
+        d = i * d_step
         cv2.line(img, px(0, d), px(t_max, d), (230, 230, 230), 1)
         cv2.putText(img, f'{d:.2f}', (8, px(0, d)[1] + 4), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
-    for i in range(11):
-        t = t_max * i / 10
-        cv2.putText(img, f'{t:.0f}', (px(t, 0)[0] - 8, h - bottom + 18), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0),
+    for i in range(int(t_max / t_step) + 1):
+        t = i * t_step
+        cv2.line(img, px(t, 0), px(t, d_max), (240, 240, 240), 1)
+        cv2.putText(img, f'{t:g}', (px(t, 0)[0] - 8, h - bottom + 18), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0),
                     1, cv2.LINE_AA)
     cv2.putText(img, 'time [s]', (w // 2 - 30, h - 12), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
     cv2.putText(img, 'distance to goal [m]', (left, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
@@ -361,7 +374,7 @@ def draw_distance(rep: Report, size: tuple[int, int] = (900, 450)) -> np.ndarray
         colour = COLOURS[k % len(COLOURS)]
         pts = np.array([px(t, d) for t, d in task.distance], np.int32)
         cv2.polylines(img, [pts], False, colour, 2, cv2.LINE_AA)
-        label = f'{task.task_id} (robot {task.robots[0]}): {task.outcome}'
+        label = f'task {k + 1}: {task.task_id} (robot {task.robots[0]}) {task.outcome}'
         cv2.putText(img, label, (w - right - 330, top + 18 + 18 * n), cv2.FONT_HERSHEY_SIMPLEX, 0.45, colour, 1,
                     cv2.LINE_AA)
     if not series:

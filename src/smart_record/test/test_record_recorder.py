@@ -64,6 +64,25 @@ def test_a_full_queue_drops_and_counts_and_never_blocks(store, tmp_path):
     assert 'dropped 1' in final.summary()
 
 
+def test_images_that_cannot_keep_up_are_dropped_without_crowding_out_small_messages(store, tmp_path):
+    rec, (writer,) = make(tmp_path, store, images='raw', image_queue=4)
+    rec.add_topic(IMAGE_TOPIC, 'sensor_msgs/msg/Image', [bag.SENSOR_QOS])
+    rec.add_topic('/smart/world', 'smart_msgs/msg/WorldState', [bag.Qos(depth=1)])
+    for i in range(30):  # the disk is stuck: images pile up
+        rec.offer(IMAGE_TOPIC, image_cdr(store, i), log_time_ns=2 * i + 1)
+        rec.offer('/smart/world', world_cdr(store, i, i, 0.1), log_time_ns=2 * i + 2)
+    stats = rec.stats()
+    assert stats.topics['/smart/world'].dropped == 0
+    # at most: one image being written, two handed to the writer, one in the image thread, four queued
+    assert stats.topics[IMAGE_TOPIC].dropped >= 30 - 8
+    writer.gate.set()
+    final = rec.stop()
+    assert final.topics['/smart/world'].written == 30
+    images = final.topics[IMAGE_TOPIC]
+    assert images.written + images.dropped == images.received == 30
+    assert bag.topic_table(tmp_path / 'rec')[IMAGE_TOPIC].count == images.written
+
+
 def test_images_are_recorded_as_jpeg_compressed_images(store, tmp_path):
     rec, (writer,) = make(tmp_path, store, images='jpeg', jpeg_quality=95)
     writer.gate.set()
