@@ -30,6 +30,8 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import Image
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
 
 from smart_dashboard.calibration import CornerCalibrator
 from smart_dashboard.commands import CommandResult, FreeRide, MoveTo, RunTask, Stop
@@ -48,6 +50,7 @@ from smart_dashboard.model import (
     WorldView,
 )
 from smart_dashboard.nets import NetLibrary
+from smart_dashboard.recording import RecordingControl, add_routes
 from smart_dashboard.render import RawFrame
 from smart_dashboard.server import DashboardApp, DashboardServer, ServerConfig
 from smart_msgs.msg import RobotLink, TaskState, WorldState
@@ -237,6 +240,7 @@ class DashboardNode(Node):
         self._service_clients = {name: self.create_client(srv, topic) for name, (srv, topic) in _SERVICES.items()}
         self._work: queue.SimpleQueue = queue.SimpleQueue()
         self._wakeup = self.create_guard_condition(self._work_callback)
+        self._init_recording(latched)
         self.create_timer(0.5, self._housekeeping_callback)
 
     def _parameters_callback(self, params: list[Parameter]) -> SetParametersResult:
@@ -330,6 +334,41 @@ class DashboardNode(Node):
         elif not want and self._image_sub is not None:
             self.destroy_subscription(self._image_sub)
             self._image_sub = None
+
+    # ------------------------------------------------------------------ record button (recording.py)
+    def _init_recording(self, latched: QoSProfile) -> None:
+        self.recording = RecordingControl(self._record_request, timeout=self.config.command_timeout)
+        self.app.route_hooks.append(lambda app: add_routes(app, self.recording))
+        self.create_subscription(String, '/smart/recorder/status', lambda m: self.recording.update(m.data), latched)
+        self._record_clients = {a: self.create_client(Trigger, f'/smart/recorder/{a}') for a in ('start', 'stop')}
+        self._record_work: queue.SimpleQueue = queue.SimpleQueue()
+        self._record_wakeup = self.create_guard_condition(self._record_work_callback)
+
+    def _record_request(self, action: str) -> concurrent.futures.Future:
+        """Any thread: ask the recorder to start or stop; the future gets (ok, message)."""
+        future: concurrent.futures.Future = concurrent.futures.Future()
+        self._record_work.put((action, future))
+        self._record_wakeup.trigger()
+        return future
+
+    def _record_work_callback(self) -> None:
+        while not self._record_work.empty():
+            action, future = self._record_work.get_nowait()
+            if not future.set_running_or_notify_cancel():
+                continue
+            client = self._record_clients[action]
+            if not client.service_is_ready():
+                future.set_result((False, f'{client.srv_name} is not available'))
+                continue
+
+            def done(f, future=future) -> None:
+                try:
+                    res = f.result()
+                    future.set_result((bool(res.success), res.message))
+                except Exception as err:  # the call failed (shutdown): the page still gets an answer
+                    future.set_result((False, f'the recorder failed: {err}'))
+
+            client.call_async(Trigger.Request()).add_done_callback(done)
 
     # ------------------------------------------------------------------ subscriptions
     def _world_callback(self, msg: WorldState) -> None:

@@ -15,6 +15,7 @@ Routes:
   503 when the service is not available, 504 when it did not answer in time.
 - ``GET /api/state``, ``GET /api/view``, ``GET /api/nets/{name}``,
   ``GET /api/camera.jpg`` (the last JPEG sent), ``GET /api/health``.
+- ``GET|POST /api/recording``: the record button (:mod:`.recording`, added through ``route_hooks``).
 """
 
 from __future__ import annotations
@@ -138,6 +139,7 @@ class DashboardApp:
         self.nets = nets or NetLibrary(None)
         self.log = logger or logging.getLogger(__name__)
         self.clients: set[_Client] = set()
+        self.route_hooks: list[Callable[[web.Application], None]] = []  # more routes, e.g. recording.py's
         self.client_count = 0  # read from other threads
         self._loop: asyncio.AbstractEventLoop | None = None
         self._changed: asyncio.Event | None = None
@@ -222,6 +224,8 @@ class DashboardApp:
         app.router.add_get('/api/camera.jpg', self._api_camera)
         app.router.add_get('/api/health', self._api_health)
         app.router.add_static('/static/', self.config.static_dir, append_version=False)
+        for add_routes in self.route_hooks:
+            add_routes(app)
         app.cleanup_ctx.append(self._background)
         return app
 
