@@ -1,0 +1,68 @@
+"""The ``smart record | replay | report`` verbs: arguments to node command lines, and the report."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import pytest
+from smart_record.cli import add_parsers, run
+from smart_record.samples import world_cdr
+
+from smart_record import bag
+
+
+def parse(*argv: str) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(prog='smart')
+    add_parsers(parser.add_subparsers(dest='command', required=True))
+    return parser.parse_args(list(argv))
+
+
+def small_recording(path) -> None:
+    store = bag.smart_typestore()
+    w = bag.BagWriter(path, store)
+    w.add_topic('/smart/world', 'smart_msgs/msg/WorldState', [bag.Qos(depth=1)])
+    for i in range(5):
+        w.write('/smart/world', 10**18 + i * 10**8, world_cdr(store, 10**18 + i * 10**8, i, 0.1 * i))
+    w.close()
+
+
+def test_record_runs_the_recorder_node_with_the_options(tmp_path):
+    ran: list[list[str]] = []
+    code = run(parse('record', str(tmp_path / 'r'), '--images', 'raw', '--image-rate', '5'), print,
+               exec_=lambda argv: ran.append(argv) or 0)
+    assert code == 0 and ran[0][0] == 'recorder'
+    assert {f'output:={tmp_path / "r"}', 'images:=raw', 'image_rate:=5.0', 'exit_on_error:=true'} <= set(ran[0])
+
+
+def test_record_refuses_an_existing_folder_and_replay_a_missing_recording(tmp_path):
+    said: list[str] = []
+    assert run(parse('record', str(tmp_path)), said.append, exec_=lambda argv: 0) == 1
+    assert 'exists already' in said[-1]
+    assert run(parse('replay', str(tmp_path / 'nothing')), said.append, exec_=lambda argv: 0) == 1
+    assert 'not a recording' in said[-1]
+
+
+def test_replay_passes_rate_start_and_topics(tmp_path):
+    small_recording(tmp_path / 'r')
+    ran: list[list[str]] = []
+    run(parse('replay', str(tmp_path / 'r'), '--rate', '2', '--start', '1.5', '--topics', '/smart/world', '/a'),
+        print, exec_=lambda argv: ran.append(argv) or 0)
+    assert ran[0][0] == 'replay' and {'rate:=2.0', 'start:=1.5', 'topics:=[/smart/world,/a]'} <= set(ran[0])
+
+
+def test_report_writes_its_files_and_prints_the_summary(tmp_path):
+    small_recording(tmp_path / 'r')
+    said: list[str] = []
+    assert run(parse('report', str(tmp_path / 'r'), '--json'), said.append) == 0
+    summary = json.loads(said[0])
+    assert summary['worlds'] == 5 and summary['robots']['1']['path_length_m'] == pytest.approx(0.4)
+    for suffix in ('.arena.png', '.distance.png', '.report.json', '.report.txt'):
+        assert (tmp_path / f'r{suffix}').stat().st_size > 0
+
+
+def test_reindex_says_how_many_messages_it_kept(tmp_path):
+    small_recording(tmp_path / 'r')
+    said: list[str] = []
+    assert run(parse('record', '--reindex', str(tmp_path / 'r')), said.append) == 0
+    assert said == [f'{tmp_path / "r"}: 5 messages on 1 topics, complete']
