@@ -236,7 +236,8 @@ def _task_goal(task: Task, paths, trajectories, duration: float) -> None:
     if not during:
         return
     task.goal = during[-1][1][-1]
-    task.planned_length = _poly_length(during[0][1])
+    planned = [wps for _, wps in during if len(wps) >= 2]  # a one-pose path is a stop, not a plan
+    task.planned_length = _poly_length(planned[0]) if planned else None
     traj = [p for p in trajectories.get(rid, []) if task.start <= p[0] <= end]
     task.walked_length = path_length(traj)
     task.distance = [(t, math.hypot(x - task.goal[0], y - task.goal[1])) for t, x, y, _ in traj]
@@ -348,9 +349,10 @@ def nice_step(span: float, ticks: int = 6) -> float:
 def draw_distance(rep: Report, size: tuple[int, int] = (900, 450)) -> np.ndarray:
     """Distance to goal over time, one line per task with a goal."""
     w, h = size
-    left, right, top, bottom = 70, 20, 30, 60
-    img = np.full((h, w, 3), 255, np.uint8)
     series = [(k, t) for k, t in enumerate(rep.tasks) if t.distance]
+    left, right, top, bottom = 70, 20, 40 + 18 * len(series), 60  # the legend above the plot
+    h += 18 * len(series)
+    img = np.full((h, w, 3), 255, np.uint8)
     t_max = max(rep.duration, 1e-3)
     d_max = max([d for _, t in series for _, d in t.distance], default=0.1) * 1.1 or 0.1
 
@@ -375,8 +377,7 @@ def draw_distance(rep: Report, size: tuple[int, int] = (900, 450)) -> np.ndarray
         pts = np.array([px(t, d) for t, d in task.distance], np.int32)
         cv2.polylines(img, [pts], False, colour, 2, cv2.LINE_AA)
         label = f'task {k + 1}: {task.task_id} (robot {task.robots[0]}) {task.outcome}'
-        cv2.putText(img, label, (w - right - 330, top + 18 + 18 * n), cv2.FONT_HERSHEY_SIMPLEX, 0.45, colour, 1,
-                    cv2.LINE_AA)
+        cv2.putText(img, label, (left + 200, 20 + 18 * n), cv2.FONT_HERSHEY_SIMPLEX, 0.45, colour, 1, cv2.LINE_AA)
     if not series:
         cv2.putText(img, 'no task with a goal in this recording', (left + 20, h // 2), cv2.FONT_HERSHEY_SIMPLEX,
                     0.6, (0, 0, 0), 1, cv2.LINE_AA)
