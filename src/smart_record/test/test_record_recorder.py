@@ -102,7 +102,7 @@ def test_images_are_recorded_as_jpeg_compressed_images(store, tmp_path):
 
 
 def test_image_rate_keeps_one_image_per_period_and_counts_the_rest_as_skipped(store, tmp_path):
-    rec, (writer,) = make(tmp_path, store, images='raw', image_rate=10.0)
+    rec, (writer,) = make(tmp_path, store, images='raw', image_rate=10.0, image_queue=30)  # no queue drops here
     writer.gate.set()
     rec.add_topic(IMAGE_TOPIC, 'sensor_msgs/msg/Image', [bag.SENSOR_QOS])
     for i in range(30):  # 30 frames/s for one second
