@@ -86,6 +86,10 @@ NODES: dict[str, NodeSpec] = {spec.executable: spec for spec in (
              services=('/smart/move_to', '/smart/stop', '/smart/free_ride', '/smart/run_task')),
     NodeSpec('gateway', 'smart_gateway.gateway_node', port_param='port', nice=BACKGROUND_NICE),
     NodeSpec('dashboard', 'smart_dashboard.dashboard_node', port_param='port', nice=BACKGROUND_NICE),
+    # optional parts (scripts/run.sh --record, --replay, --foxglove; docs/recording.md)
+    NodeSpec('recorder', 'smart_record.recorder_node', services=('/smart/recorder/stop',), nice=BACKGROUND_NICE),
+    NodeSpec('replay', 'smart_record.replay_node', topics=('/smart/camera/image_raw',)),
+    NodeSpec('foxglove', 'smart_record.foxglove_node', port_param='port', nice=BACKGROUND_NICE),
 )}
 ARENA_MODULE = 'smart_sim.arena'
 ARENA_READY = r'arena ready'

@@ -28,6 +28,8 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import Image
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
 
 from smart_common.arena import load_arena
 from smart_common.exceptions import ConfigError, ModelError
@@ -48,6 +50,7 @@ from smart_dashboard.model import (
     WorldView,
 )
 from smart_dashboard.nets import NetLibrary
+from smart_dashboard.recording import RecordingControl, add_routes
 from smart_dashboard.render import RawFrame
 from smart_dashboard.server import DashboardApp, DashboardServer, ServerConfig
 from smart_msgs.msg import RobotLink, TaskState, WorldState
@@ -209,6 +212,7 @@ class DashboardNode(Node):
 
         self._service_clients = {name: self.create_client(srv, topic) for name, (srv, topic) in _SERVICES.items()}
         self._bridge = ServiceBridge(self)
+        self._init_recording(latched)
         self.create_timer(0.5, self._housekeeping_callback)
 
     # ------------------------------------------------------------------ server
@@ -285,6 +289,28 @@ class DashboardNode(Node):
         elif not want and self._image_sub is not None:
             self.destroy_subscription(self._image_sub)
             self._image_sub = None
+
+    # ------------------------------------------------------------------ record button (recording.py)
+    def _init_recording(self, latched: QoSProfile) -> None:
+        self.recording = RecordingControl(self._record_request, timeout=self.config.command_timeout)
+        self.app.route_hooks.append(lambda app: add_routes(app, self.recording))
+        self.create_subscription(String, '/smart/recorder/status', lambda m: self.recording.update(m.data), latched)
+        self._record_clients = {a: self.create_client(Trigger, f'/smart/recorder/{a}') for a in ('start', 'stop')}
+
+    def _record_request(self, action: str) -> concurrent.futures.Future:
+        """Any thread: ask the recorder to start or stop (through the service bridge); the future gets (ok, message)."""
+        answer: concurrent.futures.Future = concurrent.futures.Future()
+
+        def done(f: concurrent.futures.Future) -> None:
+            try:
+                res = f.result()
+                answer.set_result((bool(res.success), res.message))
+            except ServiceCallError as err:  # not available, timed out, shutting down: the page still gets an answer
+                answer.set_result((False, str(err)))
+
+        call = self._bridge.call(self._record_clients[action], Trigger.Request(), self.config.command_timeout)
+        call.add_done_callback(done)
+        return answer
 
     # ------------------------------------------------------------------ subscriptions
     def _world_callback(self, msg: WorldState) -> None:

@@ -13,6 +13,7 @@ Server → page on ``/ws``: ``hello`` on connect, ``state`` at most
 second, ``view``, ``costmap`` and ``net`` when they change; binary frames with
 one JPEG each, only while a page is connected. :class:`DashboardServer` runs
 the app on a private asyncio loop in a daemon thread.
+- :mod:`.recording` ``GET|POST /api/recording``, the record button (added through ``route_hooks``).
 """
 
 from __future__ import annotations
@@ -100,6 +101,7 @@ class DashboardApp:
             snapshot_url=c.snapshot_url, logger=self.log)
         self.costmap = CostmapLayer(state.costmap, c.costmap_scale, self.log)
         self.routes = Routes(self)
+        self.route_hooks: list[Callable[[web.Application], None]] = []  # more routes, e.g. recording.py's
         self._loop: asyncio.AbstractEventLoop | None = None
         self._changed: asyncio.Event | None = None
         state.add_listener(self.notify)
@@ -141,6 +143,8 @@ class DashboardApp:
     def make_app(self) -> web.Application:
         app = web.Application(client_max_size=64 * 1024)
         self.routes.add_to(app)
+        for add_routes in self.route_hooks:
+            add_routes(app)
         app.cleanup_ctx.append(self._background)
         return app
 
