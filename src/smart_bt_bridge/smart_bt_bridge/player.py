@@ -95,12 +95,17 @@ class Watchdog:
         """A keep-alive arrived at ``t``."""
         self.heard_at = t
 
-    def reason(self, now: float) -> str:
-        """Why the move must stop at ``now`` ('' = it may go on)."""
+    def reason(self, now: float, first_cycle: bool = False) -> str:
+        """Why the move must stop at ``now`` ('' = it may go on).
+
+        ``first_cycle``: a keyframe of the move's first gait cycle is being sent.
+        Silence never cuts it, also when a loaded machine plays the cycle slower
+        than its nominal time (the time rule alone would cut its last keyframes).
+        """
         if now > self.overrun_at:
             return (f'watchdog: still walking {now - self.received:.1f} s after command {self.sequence} '
                     f'(expected {self.expected:.1f} s)')
-        if now > silence_deadline(self.heard_at, self.started, self.cycle, self.max_silence):
+        if not first_cycle and now > silence_deadline(self.heard_at, self.started, self.cycle, self.max_silence):
             return (f'watchdog: no motion command or keep-alive for {now - self.heard_at:.1f} s while walking '
                     f'(command {self.sequence})')
         return ''
@@ -180,7 +185,7 @@ class MovePlayer:
                 for frame in frames:
                     start = self._clock()
                     with self._lock:
-                        why = watchdog.reason(start)
+                        why = watchdog.reason(start, first_cycle=step == 0)
                     if why:
                         self._log('warn', f'robot {self.robot_id}: {why}; stopping')
                         io.report(busy=False, primitive=STOP, queue_depth=0, last_error=why, count='watchdog_stops')

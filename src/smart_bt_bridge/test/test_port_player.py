@@ -238,6 +238,10 @@ def test_watchdog_rules_on_plain_numbers():
     assert w.reason(12.41) == '' and 'for 2.4 s' in w.reason(12.43)  # never before the first cycle's end
     w.heard(12.3)
     assert w.reason(13.3) == '' and w.reason(13.31) != ''
+    # A first cycle played late (a loaded machine) is still never cut by silence; overrun still applies.
+    w = Watchdog(Motion(1, 1, 9), received=10.0, started=10.5, cycle=1.92, timeout=1.0, max_silence=1.0)
+    assert w.reason(12.6, first_cycle=True) == '' and 'for 2.6 s' in w.reason(12.6)
+    assert 'still walking' in w.reason(13.0, first_cycle=True)
 
 
 def test_preemption_between_whole_commands(frames):
