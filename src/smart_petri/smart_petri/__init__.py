@@ -51,7 +51,7 @@ PNML (:mod:`.pnml`)
 
 Soundness and analysis (:mod:`.analysis`)
 -----------------------------------------
-``check_soundness(net, *, max_states=1_000_000) -> SoundnessResult`` — van der Aalst soundness
+``check_soundness(net, *, max_states=2_000_000) -> SoundnessResult`` — van der Aalst soundness
 from [i]: ``sound: bool`` (True only when proven), ``decided``, ``option_to_complete``,
 ``proper_completion``, ``no_dead_transitions``, ``bounded`` (each bool or None),
 ``reachable_markings``, ``cap_reached``, ``violations: list[Violation(property, message, witness,

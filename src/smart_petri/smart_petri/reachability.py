@@ -1,32 +1,57 @@
-"""Reachability graph of a P/T net: breadth-first, vectorised per level.
+"""Reachability graph of a P/T net: breadth first, vectorised per level.
 
-Markings are rows of an integer numpy array in :attr:`PetriNet.place_ids`
-order; a dict from the row's bytes to its index deduplicates them. Each BFS
-level is expanded one transition at a time with numpy (enabled rows, then
-``rows + Δt``), so the Python work per level is proportional to the number of
-distinct successors, not to |states| × |T|.
+Markings are rows of one compact integer array (uint8 while every count fits
+in a byte, widened to uint16, uint32 or int64 as soon as a count needs it), in
+:attr:`PetriNet.place_ids` order, found through an open-addressing hash table
+of row numbers (:class:`_StateSet`). The hash of a marking is linear in its
+token counts (Σ M(p)·w_p mod 2⁶⁴ with fixed random odd w_p), so a successor's
+hash is its source's plus the transition's: no row is hashed twice. Equal
+hashes are always confirmed on the rows, so a collision costs time, never a
+wrong answer.
 
-Unboundedness is detected while exploring (``detect_unbounded``): a new
-marking M' that strictly covers a marking M on its own BFS-tree path
-(M < M') proves the net unbounded (the sequence M → M' can be repeated).
-By König's and Dickson's lemmas every unbounded net has such a pair on some
-BFS-tree branch, so exploration of an unbounded net stops (see
-:class:`_PumpFinder` for how the search is pruned and bounded).
+Wide BFS levels are expanded with numpy, one transition at a time (enabled
+rows, then rows + Δt on the columns t changes); narrow levels (< 48 markings:
+long sequences, counters) in plain Python with the same hashes, the same
+table and the same numbering, because numpy's per-call cost would dominate
+there. Edges are stored per source in BFS order (offsets, target, transition).
+
+Unboundedness is decided while exploring (``detect_unbounded``), by
+Karp–Miller's criterion: a new marking M' that strictly covers a marking M on
+its own BFS-tree path (M < M') proves the net unbounded (the firings from M to
+M' can be repeated forever). By König's and Dickson's lemmas every unbounded
+net has such a pair on some branch of its BFS tree, and every new marking is
+compared with *all* its ancestors that can be smaller, whatever the depth, so
+exploration stops at the first level that shows a pump. See
+:class:`_PumpFinder` for the exact prunings that keep this cheap.
 """
 
 from __future__ import annotations
 
-from array import array
 from collections.abc import Mapping
 from dataclasses import dataclass
+from functools import cached_property
+import random
 
 import numpy as np
 
 from .exceptions import NetError
+from .invariants import covered_places
 from .net import Marking, PetriNet
 
 #: Default limit on the number of reachable markings explored.
-DEFAULT_MAX_STATES = 1_000_000
+DEFAULT_MAX_STATES = 2_000_000
+
+#: BFS levels with fewer markings than this are expanded in plain Python (numpy's per-call cost
+#: would dominate on deep, narrow state spaces such as long sequences).
+NARROW_LEVEL = 48
+
+#: Pump candidate sets smaller than this are searched in plain Python.
+PUMP_SMALL = 16
+
+_MASK = (1 << 64) - 1
+_MIX = 0x9E3779B97F4A7C15  # Fibonacci hashing: the table slot is the top bits of h·_MIX
+_HASH_SEED = 0x5EED_C0DE
+_STORAGE = (np.uint8, np.uint16, np.uint32, np.int64)
 
 
 @dataclass(frozen=True)
@@ -40,8 +65,20 @@ class Pump:
     growing: list[str]  # places with larger(p) > smaller(p)
 
 
+def _storage_dtype(top: int) -> np.dtype:
+    """The narrowest storage type holding token counts up to ``top``."""
+    for dt in _STORAGE:
+        if top <= np.iinfo(dt).max:
+            return np.dtype(dt)
+    raise NetError(f'a place holds {top} tokens, more than 2**63 - 1')
+
+
+def _linear_hash(values: list[int], weights: list[int]) -> int:
+    return sum(v * w for v, w in zip(values, weights, strict=True)) & _MASK
+
+
 class CompiledNet:
-    """The net as arrays: per-transition input places/weights and the change vector Δt = W(t,·) − W(·,t)."""
+    """The net as arrays: per-transition input places/weights, the change vector Δt = W(t,·) − W(·,t), hashes."""
 
     def __init__(self, net: PetriNet) -> None:
         self.net = net
@@ -60,11 +97,161 @@ class CompiledNet:
         self.incidence = self.post - self.pre
         self.pre_idx = [np.nonzero(self.pre[j])[0] for j in range(n_t)]
         self.pre_w = [self.pre[j, self.pre_idx[j]] for j in range(n_t)]
+        self.delta_idx = [np.nonzero(self.incidence[j])[0] for j in range(n_t)]
+        self.delta_val = [self.incidence[j, self.delta_idx[j]] for j in range(n_t)]
         self.pos = pos
+        # plain-Python form for narrow levels
+        self.py_pre = [list(zip(self.pre_idx[j].tolist(), self.pre_w[j].tolist(), strict=True)) for j in range(n_t)]
+        self.py_delta = [list(zip(self.delta_idx[j].tolist(), self.delta_val[j].tolist(), strict=True))
+                         for j in range(n_t)]
+        rng = random.Random(_HASH_SEED)
+        self.hash_weights = [rng.getrandbits(64) | 1 for _ in range(n_p)]
+        inc = self.incidence.tolist()
+        self.t_hash_py = [_linear_hash(row, self.hash_weights) for row in inc]
+        self.t_hash = np.array(self.t_hash_py, dtype=np.uint64)
+        self.t_sum = self.incidence.sum(axis=1) if n_p else np.zeros(n_t, dtype=np.int64)
+        #: places in the support of a semi-positive P-invariant: no pump can change them.
+        self.covered = covered_places(self.incidence)
+        self.key_weights = [w if c else 0 for w, c in zip(self.hash_weights, self.covered.tolist(), strict=True)]
+        self.t_key = np.array([_linear_hash(row, self.key_weights) for row in inc], dtype=np.uint64)
+        #: a pump needs a transition that adds tokens and a place no invariant covers.
+        self.pump_possible = bool(n_t) and bool((self.t_sum > 0).any()) and not bool(self.covered.all())
 
     def vector(self, marking: Mapping[str, int]) -> np.ndarray:
         """A marking as an int64 vector."""
         return np.array(self.net.marking_vector(marking), dtype=np.int64)
+
+    def hash_of(self, values: list[int]) -> int:
+        """The table hash of a marking given as a list of counts in place order."""
+        return _linear_hash(values, self.hash_weights)
+
+
+def _grow(buf: np.ndarray, need: int, fill: int | None = None) -> np.ndarray:
+    if need <= len(buf):
+        return buf
+    size = max(need, 2 * len(buf))
+    new = np.empty((size, *buf.shape[1:]), dtype=buf.dtype)
+    new[: len(buf)] = buf
+    if fill is not None:
+        new[len(buf):] = fill
+    return new
+
+
+class _StateSet:
+    """Markings as rows of one integer array, indexed by an open-addressing (linear probing) hash table.
+
+    ``table[slot]`` is a row number or -1; the table is kept at most half full.
+    Rows are only appended, so a row number is a marking's state number.
+    """
+
+    def __init__(self, n_places: int, dtype: np.dtype) -> None:
+        self.states = np.empty((1024, n_places), dtype=dtype)
+        self.hashes = np.empty(1024, dtype=np.uint64)
+        self.count = 0
+        self._bits = 11
+        self._table = np.full(1 << self._bits, -1, dtype=np.int64)
+
+    @property
+    def maxval(self) -> int:
+        """Largest token count the storage type holds."""
+        return int(np.iinfo(self.states.dtype).max)
+
+    def widen(self, top: int) -> None:
+        """Switch to a storage type that holds ``top``."""
+        self.states = self.states.astype(_storage_dtype(top))
+
+    def nbytes(self) -> int:
+        """Bytes held by the rows, hashes and table."""
+        return self.states.nbytes + self.hashes.nbytes + self._table.nbytes
+
+    def _slots(self, h: np.ndarray) -> np.ndarray:
+        return ((h * np.uint64(_MIX)) >> np.uint64(64 - self._bits)).astype(np.int64)
+
+    def lookup(self, h: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """Row number of each of the given markings, -1 where absent."""
+        out = np.full(len(h), -1, dtype=np.int64)
+        todo = np.arange(len(h))
+        slot = self._slots(h)
+        mask = (1 << self._bits) - 1
+        while todo.size:
+            occ = self._table[slot]
+            filled = occ >= 0
+            if not filled.all():
+                todo, slot, occ = todo[filled], slot[filled], occ[filled]
+            if not todo.size:
+                break
+            found = self.hashes[occ] == h[todo]
+            cand = np.nonzero(found)[0]
+            if cand.size:
+                equal = np.all(self.states[occ[cand]] == rows[todo[cand]], axis=1)
+                found[cand[~equal]] = False  # same hash, other marking: keep probing
+                out[todo[found]] = occ[found]
+            rest = ~found
+            todo, slot = todo[rest], (slot[rest] + 1) & mask
+        return out
+
+    def add(self, h: np.ndarray, rows: np.ndarray) -> None:
+        """Append markings known to be absent and distinct."""
+        first = self.count
+        self.count += len(h)
+        self.states = _grow(self.states, self.count)
+        self.hashes = _grow(self.hashes, self.count)
+        self.states[first:self.count] = rows
+        self.hashes[first:self.count] = h
+        if 2 * self.count > len(self._table):
+            self._rebuild()
+        else:
+            self._insert(np.arange(first, self.count))
+
+    def _rebuild(self) -> None:
+        while 2 * self.count > (1 << self._bits):
+            self._bits += 1
+        self._table = np.full(1 << self._bits, -1, dtype=np.int64)
+        self._insert(np.arange(self.count))
+
+    def _insert(self, idx: np.ndarray) -> None:
+        slot = self._slots(self.hashes[idx])
+        mask = (1 << self._bits) - 1
+        while idx.size:
+            free = np.nonzero(self._table[slot] < 0)[0]
+            placed = np.zeros(idx.size, dtype=bool)
+            if free.size:
+                _, win = np.unique(slot[free], return_index=True)  # one row per free slot
+                won = free[win]
+                self._table[slot[won]] = idx[won]
+                placed[won] = True
+            idx, slot = idx[~placed], (slot[~placed] + 1) & mask
+
+    def find_one(self, h: int, row: list[int]) -> int:
+        """Row number of one marking (a list of counts), -1 if absent (plain Python)."""
+        mask = (1 << self._bits) - 1
+        s = ((h * _MIX) & _MASK) >> (64 - self._bits)
+        table, hashes = self._table, self.hashes
+        while True:
+            j = table.item(s)
+            if j < 0:
+                return -1
+            if hashes.item(j) == h and self.states[j].tolist() == row:
+                return j
+            s = (s + 1) & mask
+
+    def add_one(self, h: int, row: list[int]) -> int:
+        """Append one marking known to be absent; its row number."""
+        i = self.count
+        self.count += 1
+        self.states = _grow(self.states, self.count)
+        self.hashes = _grow(self.hashes, self.count)
+        self.states[i] = row
+        self.hashes[i] = h
+        if 2 * self.count > len(self._table):
+            self._rebuild()
+            return i
+        mask = (1 << self._bits) - 1
+        s = ((h * _MIX) & _MASK) >> (64 - self._bits)
+        while self._table.item(s) >= 0:
+            s = (s + 1) & mask
+        self._table[s] = i
+        return i
 
 
 class ReachabilityGraph:
@@ -72,32 +259,44 @@ class ReachabilityGraph:
 
     Attributes:
         states: (n × |P|) array, row i = marking i; row 0 = M⁰. Rows are in BFS
-            order, so :meth:`path` gives a shortest firing sequence.
-        src, trans, dst: edge arrays (marking ``src[k]`` --``transitions[trans[k]]``--> ``dst[k]``).
+            order, so :meth:`path` gives a shortest firing sequence. The dtype is
+            the narrowest unsigned type that holds every count seen (uint8 for a
+            safe net), int64 past 2³²−1.
+        src, trans, dst: edge arrays (marking ``src[k]`` --``transitions[trans[k]]``--> ``dst[k]``),
+            sorted by source; ``offsets[i]:offsets[i+1]`` are the edges leaving marking i.
         expanded: markings ``0 .. expanded-1`` have all their successors in the graph.
+        depth: BFS levels expanded (every marking within ``depth`` firings of M⁰ is in the
+            graph unless ``cap_reached``).
         cap_reached: exploration stopped at ``max_states``.
         pump: set when the net was found unbounded (exploration stopped there).
     """
 
-    def __init__(self, compiled: CompiledNet, states: np.ndarray, parent: np.ndarray, parent_t: np.ndarray,
-                 src: np.ndarray, trans: np.ndarray, dst: np.ndarray, index: dict[bytes, int], expanded: int,
+    def __init__(self, compiled: CompiledNet, store: _StateSet, parent: np.ndarray, parent_t: np.ndarray,
+                 offsets: np.ndarray, trans: np.ndarray, dst: np.ndarray, expanded: int, depth: int,
                  cap_reached: bool, pump_pair: tuple[int, int] | None, max_states: int) -> None:
         self.compiled = compiled
         self.net = compiled.net
         self.places = compiled.places
         self.transitions = compiled.transitions
-        self.states = states
+        self._store = store
+        self.states = store.states[: store.count]
         self.parent = parent
         self.parent_t = parent_t
-        self.src = src
+        self.offsets = offsets
         self.trans = trans
         self.dst = dst
-        self._index = index
         self.expanded = expanded
+        self.depth = depth
         self.cap_reached = cap_reached
         self.max_states = max_states
         self._pump_pair = pump_pair
         self.pump = self._make_pump() if pump_pair else None
+
+    @cached_property
+    def src(self) -> np.ndarray:
+        """Source marking of each edge (computed from :attr:`offsets` on first use)."""
+        dtype = np.int32 if len(self.states) < 2**31 else np.int64
+        return np.repeat(np.arange(len(self.states), dtype=dtype), np.diff(self.offsets))
 
     @property
     def complete(self) -> bool:
@@ -109,13 +308,14 @@ class ReachabilityGraph:
 
     def marking(self, i: int) -> Marking:
         """Marking number i."""
-        row = self.states[i]
-        return Marking({p: int(row[k]) for k, p in enumerate(self.places) if row[k]})
+        row = self.states[i].tolist()
+        return Marking({p: v for p, v in zip(self.places, row, strict=True) if v})
 
     def index(self, marking: Mapping[str, int]) -> int | None:
         """Index of a marking in the graph, or None if it was not reached."""
-        vec = np.array(self.net.marking_vector(marking), dtype=self.states.dtype)
-        return self._index.get(vec.tobytes())
+        vec = list(self.net.marking_vector(marking))
+        i = self._store.find_one(self.compiled.hash_of(vec), vec)
+        return None if i < 0 or i >= len(self.states) else i
 
     def path(self, i: int) -> list[str]:
         """A shortest firing sequence (transition ids) from M⁰ to marking i."""
@@ -125,10 +325,13 @@ class ReachabilityGraph:
             i = int(self.parent[i])
         return [self.transitions[t] for t in reversed(seq)]
 
+    def out_degree(self) -> np.ndarray:
+        """Number of edges leaving each marking."""
+        return np.diff(self.offsets)
+
     def dead_markings(self) -> list[int]:
         """Indices of expanded markings with no successor (in BFS order)."""
-        out = np.bincount(self.src, minlength=len(self.states))[: self.expanded]
-        return [int(i) for i in np.nonzero(out == 0)[0]]
+        return [int(i) for i in np.nonzero(self.out_degree()[: self.expanded] == 0)[0]]
 
     def fired(self) -> set[str]:
         """Transitions that label some edge."""
@@ -139,6 +342,12 @@ class ReachabilityGraph:
         top = self.states.max(axis=0) if len(self.states) else np.zeros(len(self.places), dtype=np.int64)
         return {p: int(top[k]) for k, p in enumerate(self.places)}
 
+    def bytes_per_marking(self) -> float:
+        """Bytes held by the graph's arrays (markings, hashes, table, tree, edges) per marking."""
+        held = (self._store.nbytes() + self.parent.nbytes + self.parent_t.nbytes + self.offsets.nbytes
+                + self.trans.nbytes + self.dst.nbytes)
+        return held / max(1, len(self.states))
+
     def _make_pump(self) -> Pump:
         lo, hi = self._pump_pair
         hi_path = self.path(hi)
@@ -148,271 +357,288 @@ class ReachabilityGraph:
         return Pump(small, large, lo_path, hi_path[len(lo_path):], growing)
 
 
-def _grow(buf: np.ndarray, need: int) -> np.ndarray:
-    if need <= len(buf):
-        return buf
-    size = max(need, 2 * len(buf))
-    new = np.empty((size, *buf.shape[1:]), dtype=buf.dtype)
-    new[: len(buf)] = buf
-    return new
-
-
-#: Ancestor steps of the unboundedness check done in full; past them only a window is searched.
-PUMP_FULL_STEPS = 20_000
-#: Ancestors searched per new marking once PUMP_FULL_STEPS are used up.
-PUMP_WINDOW = 32
-#: Candidate sets smaller than this are searched in plain Python.
-PUMP_SMALL = 16
-
-
 class _PumpFinder:
-    """Finds M < M' with M on the BFS-tree path of a new marking M'.
+    """Finds, for new markings M', an ancestor M on the BFS-tree path with M < M' (Karp–Miller's criterion).
 
-    Two exact prunings: (1) M ≤ M' for an ancestor M implies M' ≥ the
-    componentwise minimum of its path, so markings failing that are skipped;
-    (2) M < M' needs total(M) < total(M'), so the walk up stops at the first
-    ancestor whose path-minimum total is already ≥ total(M'). Nets whose
-    transitions never add tokens (every row of C sums to ≤ 0) are bounded by
-    M⁰'s total and are not searched at all. To stay linear on deep state
-    spaces, after :data:`PUMP_FULL_STEPS` steps only the nearest
-    :data:`PUMP_WINDOW` ancestors are searched; a pump with a longer loop is
-    then stopped by the state cap (reported as "unknown"), not by this check.
+    Every ancestor is searched, whatever the depth; three exact filters make
+    that cheap:
+
+    - nothing is searched when no transition adds tokens (every row of C sums
+      to ≤ 0) or when every place is covered by a semi-positive P-invariant
+      (structurally bounded, :mod:`.invariants`);
+    - M < M' needs total(M) < total(M'): each marking keeps a pointer to its
+      nearest ancestor with a smaller total, and the walk jumps along these,
+      skipping whole runs of ancestors whose totals are too large;
+    - M ≤ M' with M' reachable from M needs M = M' on every covered place, so
+      an ancestor is compared row by row only when the hashes of the covered
+      parts agree.
     """
 
-    def __init__(self, incidence: np.ndarray, states: np.ndarray) -> None:
-        self.needed = bool(incidence.size) and bool((incidence.sum(axis=1) > 0).any())
+    def __init__(self, cn: CompiledNet, m0: list[int]) -> None:
+        self.cn = cn
         self.total = np.zeros(1024, dtype=np.int64)
-        self.path_min = np.zeros(1024, dtype=np.int64)
-        self.total[0] = self.path_min[0] = int(states[0].sum())
-        self.row_min = np.empty_like(states) if self.needed else states[:0]
-        if self.needed:
-            self.row_min[0] = states[0]
-        self.steps = 0
-        self.windowed = False
+        self.key = np.zeros(1024, dtype=np.uint64)
+        self.smaller = np.full(1024, -1, dtype=np.int64)  # nearest ancestor with a smaller total
+        self.total[0] = sum(m0)
+        self.key[0] = _linear_hash(m0, cn.key_weights)
 
-    def find(self, states: np.ndarray, parent: np.ndarray, lo: int, hi: int) -> tuple[int, int] | None:
+    def add(self, states: np.ndarray, parent: np.ndarray, parent_t: np.ndarray, lo: int,
+            hi: int) -> tuple[int, int] | None:
+        """Record markings lo..hi-1 (their tree edges already set); a pump (ancestor, marking) if one shows."""
         self.total = _grow(self.total, hi)
-        self.path_min = _grow(self.path_min, hi)
+        self.key = _grow(self.key, hi)
+        self.smaller = _grow(self.smaller, hi, -1)
         par = parent[lo:hi]
-        tot = states[lo:hi].sum(axis=1, dtype=np.int64)
+        tr = parent_t[lo:hi]
+        tot = self.total[par] + self.cn.t_sum[tr]
         self.total[lo:hi] = tot
-        self.path_min[lo:hi] = np.minimum(self.path_min[par], tot)
-        if not self.needed:
-            return None
-        self.row_min = _grow(self.row_min, hi)
-        rows = states[lo:hi]
-        pmin = self.row_min[par]
-        self.row_min[lo:hi] = np.minimum(pmin, rows)
-        cand = np.nonzero((tot > self.path_min[par]) & np.all(rows >= pmin, axis=1))[0] + lo
+        self.key[lo:hi] = self.key[par] + self.cn.t_key[tr]
+        self.smaller[lo:hi] = self._jump(par, tot)
+        cand = np.arange(lo, hi)
         if cand.size < PUMP_SMALL:
             return self._walk_python(states, parent, cand.tolist())
         return self._walk_numpy(states, parent, cand)
 
-    def _limit(self, depth: int) -> bool:
-        self.steps += 1
-        if self.steps >= PUMP_FULL_STEPS:
-            self.windowed = True
-        return self.windowed and depth >= PUMP_WINDOW
-
-    def _walk_python(self, states: np.ndarray, parent: np.ndarray, cand: list[int]) -> tuple[int, int] | None:
-        total, path_min = self.total, self.path_min
-        for c in cand:
-            t_c = int(total[c])
-            row = states[c]
-            a = int(parent[c])
-            depth = 0
-            while a >= 0 and path_min[a] < t_c:
-                if total[a] < t_c and bool(np.all(row >= states[a])):
-                    return a, c
-                a = int(parent[a])
-                depth += 1
-                if self._limit(depth):
-                    break
-        return None
+    def _jump(self, a: np.ndarray, tot: np.ndarray) -> np.ndarray:
+        """From ancestors a, the nearest ancestor-or-self of each with total < tot (or -1)."""
+        a = a.copy()
+        while True:
+            live = np.nonzero(a >= 0)[0]
+            big = live[self.total[a[live]] >= tot[live]]
+            if not big.size:
+                return a
+            a[big] = self.smaller[a[big]]
 
     def _walk_numpy(self, states: np.ndarray, parent: np.ndarray, cand: np.ndarray) -> tuple[int, int] | None:
-        anc = parent[cand]
-        depth = 0
+        tot, key = self.total[cand], self.key[cand]
+        a = self.smaller[cand]
+        best: tuple[int, int] | None = None
         while cand.size:
-            keep = (anc >= 0) & (self.path_min[np.maximum(anc, 0)] < self.total[cand])
-            if not keep.all():
-                cand, anc = cand[keep], anc[keep]
+            live = a >= 0
+            if best is not None:
+                live &= cand < best[1]
+            if not live.all():
+                cand, a, tot, key = cand[live], a[live], tot[live], key[live]
                 if not cand.size:
                     break
-            rows, arows = states[cand], states[anc]
-            hit = np.all(rows >= arows, axis=1) & np.any(rows > arows, axis=1)
-            if hit.any():
-                k = int(np.argmax(hit))
-                return int(anc[k]), int(cand[k])
-            anc = parent[anc]
-            depth += 1
-            if self._limit(depth):
-                break
+            same = np.nonzero(self.key[a] == key)[0]
+            if same.size:
+                le = np.all(states[a[same]] <= states[cand[same]], axis=1)
+                if le.any():
+                    k = same[np.argmax(le)]  # the first hit in this round has the smallest marking number
+                    if best is None or cand[k] < best[1]:
+                        best = (int(a[k]), int(cand[k]))
+            a = self._jump(parent[a], tot)
+        return best
+
+    def _walk_python(self, states: np.ndarray, parent: np.ndarray, cand: list[int]) -> tuple[int, int] | None:
+        total, key, smaller = self.total, self.key, self.smaller
+        for c in cand:
+            t_c, k_c = total.item(c), key.item(c)
+            row = None
+            a = smaller.item(c)
+            while a >= 0:
+                if key.item(a) == k_c:
+                    if row is None:
+                        row = states[c]
+                    if bool(np.all(states[a] <= row)):
+                        return a, c
+                a = parent.item(a)
+                while a >= 0 and total.item(a) >= t_c:
+                    a = smaller.item(a)
         return None
 
 
-#: BFS levels with fewer markings than this are expanded in plain Python (numpy's per-call cost
-#: would dominate on deep, narrow state spaces such as long sequences).
-NARROW_LEVEL = 48
+#: Rows compared at once when checking hash groups (bounds the temporary memory).
+_CHUNK = 1 << 16
+
+
+def _rows_equal(rows: np.ndarray, other: np.ndarray) -> bool:
+    """True iff rows[k] == rows[other[k]] for every k (compared chunk by chunk)."""
+    for a in range(0, len(rows), _CHUNK):
+        b = a + _CHUNK
+        if not np.array_equal(rows[a:b], rows[other[a:b]]):
+            return False
+    return True
 
 
 class _Explorer:
     """State of one breadth-first exploration (see :func:`reachability_graph`)."""
 
-    def __init__(self, cn: CompiledNet, m0: np.ndarray, max_states: int, detect_unbounded: bool) -> None:
+    def __init__(self, cn: CompiledNet, m0: list[int], max_states: int, detect_unbounded: bool) -> None:
         self.cn = cn
         self.max_states = max_states
-        self.detect = detect_unbounded
-        n_p = len(cn.places)
-        top_weight = int(cn.post.max()) if cn.post.size else 0
-        small = int(m0.max(initial=0)) + top_weight * max_states < 2**31 - 1
-        self.dtype = np.int32 if small else np.int64
-        self.code = 'i' if small else 'q'  # array.array type code giving the same key bytes
-        self.narrow_ok = array(self.code).itemsize == np.dtype(self.dtype).itemsize
-        self.states = np.empty((1024, n_p), dtype=self.dtype)
-        self.states[0] = m0
-        self.parent = np.full(1024, -1, dtype=np.int64)
-        self.parent_t = np.full(1024, -1, dtype=np.int64)
-        self.index: dict[bytes, int] = {self.states[0].tobytes(): 0}
-        self.deltas = cn.incidence.astype(self.dtype)
-        self.void = np.dtype((np.void, max(1, n_p) * np.dtype(self.dtype).itemsize))
-        # plain-Python form of the net for narrow levels
-        self.py_pre = [list(zip(cn.pre_idx[j].tolist(), cn.pre_w[j].tolist(), strict=True))
-                       for j in range(len(cn.transitions))]
-        self.py_delta = [[(k, int(d)) for k, d in enumerate(cn.incidence[j].tolist()) if d]
-                         for j in range(len(cn.transitions))]
-        self.pumps = _PumpFinder(cn.incidence, self.states)
-        self.srcs: list[np.ndarray] = []
+        self.store = _StateSet(len(cn.places), _storage_dtype(max(m0, default=0)))
+        self.store.add_one(cn.hash_of(m0), m0)
+        self._t_dtype = np.int16 if len(cn.transitions) < 2**15 else np.int32
+        self._s_dtype = np.int32 if max_states < 2**31 else np.int64
+        self.parent = np.full(1024, -1, dtype=self._s_dtype)
+        self.parent_t = np.full(1024, -1, dtype=self._t_dtype)
+        self.pumps = _PumpFinder(cn, m0) if detect_unbounded and cn.pump_possible else None
+        self.counts: list[np.ndarray] = []  # out-degree of each expanded marking, level by level
         self.trans: list[np.ndarray] = []
         self.dsts: list[np.ndarray] = []
-        self.count = 1
         self.cap_reached = False
         self.pump: tuple[int, int] | None = None
         self.expanded = 0
+        self.depth = 0
 
-    def _store(self, rows: np.ndarray, src: np.ndarray, tr: np.ndarray) -> None:
-        """Append new markings (already numbered count_before..count-1)."""
-        hi = self.count
-        first = hi - len(rows)
-        self.states = _grow(self.states, hi)
-        self.parent = _grow(self.parent, hi)
-        self.parent_t = _grow(self.parent_t, hi)
-        self.states[first:hi] = rows
+    def _record(self, lo: int, hi: int, counts: np.ndarray, tr: np.ndarray, dst: np.ndarray, lost: bool) -> None:
+        self.expanded = lo if lost else hi  # a level that lost successors is not fully expanded
+        self.counts.append(counts.astype(np.int64, copy=False))
+        self.trans.append(tr.astype(self._t_dtype))
+        self.dsts.append(dst.astype(self._s_dtype))
+
+    def _tree(self, first: int, src: np.ndarray, tr: np.ndarray) -> None:
+        """Tree edges of the markings first..count-1, and the pump check on them."""
+        hi = self.store.count
+        self.parent = _grow(self.parent, hi, -1)
+        self.parent_t = _grow(self.parent_t, hi, -1)
         self.parent[first:hi] = src
         self.parent_t[first:hi] = tr
-        if self.detect:
-            self.pump = self.pumps.find(self.states, self.parent, first, hi)
+        if self.pumps is not None and hi > first:
+            self.pump = self.pumps.add(self.store.states, self.parent, self.parent_t, first, hi)
 
     def wide_level(self, lo: int, hi: int) -> None:
-        """Expand states[lo:hi] with numpy."""
-        cn = self.cn
-        frontier = self.states[lo:hi]
-        parts, part_src, part_t = [], [], []
+        """Expand markings lo..hi-1 with numpy."""
+        cn, store = self.cn, self.store
+        frontier = store.states[lo:hi]
+        fh = store.hashes[lo:hi]
+        parts, part_src, part_t, part_h = [], [], [], []
         for j in range(len(cn.transitions)):
             idx = cn.pre_idx[j]
             if idx.size:
                 ok = np.nonzero(np.all(frontier[:, idx] >= cn.pre_w[j], axis=1))[0]
             else:
                 ok = np.arange(hi - lo)
-            if ok.size:
-                parts.append(frontier[ok] + self.deltas[j])
-                part_src.append(ok + lo)
-                part_t.append(np.full(ok.size, j, dtype=np.int64))
-        self.expanded = hi
+            if not ok.size:
+                continue
+            rows = frontier[ok]
+            cols = cn.delta_idx[j]
+            if cols.size:
+                vals = rows[:, cols].astype(np.int64) + cn.delta_val[j]
+                top = int(vals.max())
+                if top > store.maxval:
+                    store.widen(top)
+                if rows.dtype != store.states.dtype:
+                    rows = rows.astype(store.states.dtype)
+                rows[:, cols] = vals
+            parts.append(rows)
+            part_src.append(ok)
+            part_t.append(np.full(ok.size, j, dtype=np.int64))
+            part_h.append(fh[ok] + cn.t_hash[j])
         if not parts:
+            self._record(lo, hi, np.zeros(hi - lo, dtype=np.int64), np.zeros(0), np.zeros(0), False)
             return
-        esrc = np.concatenate(part_src)
-        # successors in (source, transition) order, as the narrow path produces them
-        perm = np.argsort(esrc, kind='stable')
-        esrc = esrc[perm]
-        etr = np.concatenate(part_t)[perm]
-        succ = np.ascontiguousarray(np.concatenate(parts)[perm])
-        uniq, first, inverse = np.unique(succ.view(self.void).ravel(), return_index=True, return_inverse=True)
-        # keep first-appearance order so the BFS numbering is deterministic
-        order = np.argsort(first, kind='stable')
-        ufirst = first[order]
-        new_u: list[int] = []
-        ids: list[int] = []
-        get = self.index.get
-        for u, key in enumerate(uniq[order].tolist()):
-            j = get(key)
-            if j is None:
-                if self.count >= self.max_states:
-                    self.cap_reached = True
-                    j = -1
-                else:
-                    j = self.count
-                    self.index[key] = j
-                    self.count += 1
-                    new_u.append(u)
-            ids.append(j)
-        rank = np.empty(len(uniq), dtype=np.int64)
-        rank[order] = np.arange(len(uniq))
-        edst = np.array(ids, dtype=np.int64)[rank[inverse.ravel()]]
-        keep = edst >= 0
-        if not keep.all():
-            esrc, etr, edst = esrc[keep], etr[keep], edst[keep]
-            self.expanded = lo  # this level lost successors: only earlier levels are fully expanded
-        self.srcs.append(esrc)
-        self.trans.append(etr)
-        self.dsts.append(edst)
-        if new_u:
-            pick = ufirst[np.array(new_u, dtype=np.int64)]
-            self._store(succ[pick], esrc[pick], etr[pick])
+        src = np.concatenate(part_src)
+        # successors in (source, transition) order, as the narrow path produces them; the rows are not
+        # moved, only their positions (perm) are sorted
+        perm = np.argsort(src, kind='stable')
+        src = src[perm]
+        tr = np.concatenate(part_t)[perm]
+        succ = np.concatenate(parts).astype(store.states.dtype, copy=False)
+        h = np.concatenate(part_h)[perm]
+        del parts, part_src, part_t, part_h
+        _, first, inverse = np.unique(h, return_index=True, return_inverse=True)
+        inverse = inverse.ravel()
+        rep_of = np.empty(len(perm), dtype=np.int64)
+        rep_of[perm] = perm[first[inverse]]  # row of the first successor with the same hash
+        if not _rows_equal(succ, rep_of):
+            # two different successors with the same 64-bit hash: this level goes the exact slow way
+            self.narrow_level(lo, hi)
+            return
+        order = np.argsort(first, kind='stable')  # first-appearance order: deterministic numbering
+        reps = first[order]
+        ids = store.lookup(h[reps], succ[perm[reps]])
+        new = np.nonzero(ids < 0)[0]
+        lost = False
+        room = self.max_states - store.count
+        if new.size > room:
+            self.cap_reached = lost = True
+            new = new[:room]
+        start = store.count
+        if new.size:
+            store.add(h[reps[new]], succ[perm[reps[new]]])
+            ids[new] = np.arange(start, store.count)
+        tree_src, tree_t = src[reps[new]] + lo, tr[reps[new]]
+        rank = np.empty(len(order), dtype=np.int64)
+        rank[order] = np.arange(len(order))
+        dst = ids[rank[inverse]]
+        if lost:
+            keep = dst >= 0
+            src, tr, dst = src[keep], tr[keep], dst[keep]
+        self._record(lo, hi, np.bincount(src, minlength=hi - lo), tr, dst, lost)
+        if new.size:
+            self._tree(start, tree_src, tree_t)
 
     def narrow_level(self, lo: int, hi: int) -> None:
-        """Expand states[lo:hi] in plain Python (same numbering and keys as the wide path)."""
-        code = self.code
-        get = self.index.get
-        src_l: list[int] = []
+        """Expand markings lo..hi-1 in plain Python (same hashes, table and numbering as the wide path)."""
+        cn, store = self.cn, self.store
+        find, add = store.find_one, store.add_one
+        t_hash = cn.t_hash_py
+        maxval = store.maxval
+        counts = [0] * (hi - lo)
         tr_l: list[int] = []
         dst_l: list[int] = []
-        new_rows: list[list[int]] = []
         new_src: list[int] = []
         new_tr: list[int] = []
+        start = store.count
         lost = False
-        for i, row in enumerate(self.states[lo:hi].tolist(), start=lo):
-            for j, pre in enumerate(self.py_pre):
+        rows = store.states[lo:hi].tolist()
+        hashes = store.hashes[lo:hi].tolist()
+        for i, (row, h) in enumerate(zip(rows, hashes, strict=True)):
+            for j, pre in enumerate(cn.py_pre):
                 if any(row[k] < w for k, w in pre):
                     continue
                 succ = row.copy()
-                for k, d in self.py_delta[j]:
+                for k, d in cn.py_delta[j]:
                     succ[k] += d
-                key = array(code, succ).tobytes()
-                target = get(key)
-                if target is None:
-                    if self.count >= self.max_states:
-                        self.cap_reached = True
-                        lost = True
+                hs = (h + t_hash[j]) & _MASK
+                target = find(hs, succ)
+                if target < 0:
+                    if store.count >= self.max_states:
+                        self.cap_reached = lost = True
                         continue
-                    target = self.count
-                    self.index[key] = target
-                    self.count += 1
-                    new_rows.append(succ)
-                    new_src.append(i)
+                    top = max(succ)
+                    if top > maxval:
+                        store.widen(top)
+                        maxval = store.maxval
+                    target = add(hs, succ)
+                    new_src.append(lo + i)
                     new_tr.append(j)
-                src_l.append(i)
+                counts[i] += 1
                 tr_l.append(j)
                 dst_l.append(target)
-        self.expanded = lo if lost else hi
-        if src_l:
-            self.srcs.append(np.array(src_l, dtype=np.int64))
-            self.trans.append(np.array(tr_l, dtype=np.int64))
-            self.dsts.append(np.array(dst_l, dtype=np.int64))
-        if new_rows:
-            self._store(np.array(new_rows, dtype=self.dtype), np.array(new_src, dtype=np.int64),
-                        np.array(new_tr, dtype=np.int64))
+        self._record(lo, hi, np.array(counts, dtype=np.int64), np.array(tr_l, dtype=np.int64),
+                     np.array(dst_l, dtype=np.int64), lost)
+        if new_src:
+            self._tree(start, np.array(new_src, dtype=np.int64), np.array(new_tr, dtype=np.int64))
 
     def run(self) -> None:
-        lo, hi = 0, 1  # the current BFS level is states[lo:hi]
+        lo, hi = 0, 1  # the current BFS level is markings lo..hi-1
         while lo < hi:
-            if self.narrow_ok and hi - lo < NARROW_LEVEL:
+            if hi - lo < NARROW_LEVEL:
                 self.narrow_level(lo, hi)
             else:
                 self.wide_level(lo, hi)
-            lo, hi = hi, self.count
+            self.depth += 1
+            lo, hi = hi, self.store.count
             if self.cap_reached or self.pump is not None:
                 break
+
+    def graph(self) -> ReachabilityGraph:
+        n = self.store.count
+        counts = np.zeros(n, dtype=np.int64)
+        if self.counts:
+            done = np.concatenate(self.counts)
+            counts[: len(done)] = done
+        offsets = np.zeros(n + 1, dtype=np.int64)
+        np.cumsum(counts, out=offsets[1:])
+        trans = np.concatenate(self.trans) if self.trans else np.zeros(0, dtype=self._t_dtype)
+        dst = np.concatenate(self.dsts) if self.dsts else np.zeros(0, dtype=self._s_dtype)
+        self.counts, self.trans, self.dsts = [], [], []
+        return ReachabilityGraph(self.cn, self.store, self.parent[:n], self.parent_t[:n], offsets, trans, dst,
+                                 self.expanded, self.depth, self.cap_reached, self.pump, self.max_states)
 
 
 def reachability_graph(net: PetriNet, marking: Mapping[str, int] | None = None, *,
@@ -427,15 +653,10 @@ def reachability_graph(net: PetriNet, marking: Mapping[str, int] | None = None, 
     if max_states < 1:
         raise NetError(f'max_states must be >= 1, got {max_states}')
     cn = compiled or CompiledNet(net)
-    m0 = cn.vector(net.initial_marking() if marking is None else marking)
+    m0 = [int(v) for v in cn.vector(net.initial_marking() if marking is None else marking)]
     ex = _Explorer(cn, m0, max_states, detect_unbounded)
     ex.run()
-    n = ex.count
-    empty = np.zeros(0, dtype=np.int64)
-    return ReachabilityGraph(
-        cn, ex.states[:n], ex.parent[:n], ex.parent_t[:n],
-        np.concatenate(ex.srcs) if ex.srcs else empty, np.concatenate(ex.trans) if ex.trans else empty,
-        np.concatenate(ex.dsts) if ex.dsts else empty, ex.index, ex.expanded, ex.cap_reached, ex.pump, max_states)
+    return ex.graph()
 
 
 def strongly_connected_components(n: int, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
@@ -499,9 +720,9 @@ def co_reachable(n: int, src: np.ndarray, dst: np.ndarray, targets: list[int]) -
     seen = np.zeros(n, dtype=bool)
     if not targets:
         return seen
-    order = np.argsort(dst, kind='stable')
-    preds = src[order]
-    start = np.searchsorted(dst[order], np.arange(n + 1))
+    preds = src[np.argsort(dst, kind='stable')]  # sources grouped by target
+    start = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(np.bincount(dst, minlength=n), out=start[1:])
     frontier = np.unique(np.array(targets, dtype=np.int64))
     seen[frontier] = True
     while frontier.size:
