@@ -33,3 +33,38 @@ def parallel_sequences(branches: int, length: int, net_id: str | None = None) ->
         net.add_arc(prev, 'join')
     net.add_arc('join', 'o')
     return net
+
+
+def pumped_parallel(branches: int, length: int, *, pump_at: int = 1, loop: int = 1, weight: int = 1,
+                    xor: bool = False, net_id: str | None = None) -> PetriNet:
+    """An unbounded, hence unsound, WF-net: :func:`parallel_sequences` with a pump in branch 0.
+
+    A loop of ``loop`` transitions leaves place ``b0_p<pump_at>`` and comes back to it; its first
+    transition also puts ``weight`` tokens on place ``x``, which the join consumes one at a time.
+    The loop interleaves with the other branches. With ``xor`` the parallel block is one side of
+    an exclusive choice at i; the other side is a single transition ``skip`` from i to o.
+    """
+    if not 0 <= pump_at <= length or loop < 1 or weight < 1:
+        raise ValueError('need 0 <= pump_at <= length, loop >= 1 and weight >= 1')
+    net = parallel_sequences(branches, length, net_id or f'pumped_{branches}x{length}_loop{loop}_w{weight}'
+                             + ('_xor' if xor else ''))
+    net.add_place('x', 'produced')
+    at = f'b0_p{pump_at}'
+    prev = at
+    for k in range(1, loop + 1):
+        t = f'pump{k}'
+        nxt = at if k == loop else f'loop{k}'
+        net.add_transition(t, f'pump step {k}')
+        if nxt != at:
+            net.add_place(nxt)
+        net.add_arc(prev, t)
+        net.add_arc(t, nxt)
+        if k == 1:
+            net.add_arc(t, 'x', weight)
+        prev = nxt
+    net.add_arc('x', 'join')
+    if xor:
+        net.add_transition('skip', 'skip')
+        net.add_arc('i', 'skip')
+        net.add_arc('skip', 'o')
+    return net

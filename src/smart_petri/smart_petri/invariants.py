@@ -24,41 +24,68 @@ import numpy as np
 MAX_FARKAS_ROWS = 4000
 
 
-def _normalise(row: list[int]) -> tuple[int, ...]:
-    g = 0
-    for v in row:
-        g = gcd(g, v)
-    return tuple(v // g for v in row) if g > 1 else tuple(row)
+def _combine(a: int, r: dict[int, int], b: int, q: dict[int, int]) -> dict[int, int]:
+    out = {k: a * v for k, v in r.items()}
+    for k, v in q.items():
+        w = out.get(k, 0) + b * v
+        if w:
+            out[k] = w
+        else:
+            out.pop(k, None)
+    return out
 
 
 def semi_positive_invariants(incidence: np.ndarray, max_rows: int = MAX_FARKAS_ROWS) -> list[tuple[int, ...]] | None:
-    """Generators of the semi-positive P-invariants of a |T| × |P| incidence matrix; None if it gave up."""
+    """Generators of the semi-positive P-invariants of a |T| × |P| incidence matrix; None if it gave up.
+
+    Rows are sparse (dicts), and an index from each transition to the rows that still have a
+    non-zero entry for it keeps every step proportional to the rows it combines.
+    """
     n_t, n_p = incidence.shape
-    cols = incidence.T.tolist()  # per place: its column of Δ (one entry per transition)
-    # each row: (the remaining Δ entries, the combination of places as a vector)
-    rows: set[tuple[tuple[int, ...], tuple[int, ...]]] = set()
+    delta: dict[int, dict[int, int]] = {}  # row id -> its remaining Δ entries {transition: value}
+    comb: dict[int, dict[int, int]] = {}  # row id -> the combination of places {place: coefficient}
+    by_t: list[set[int]] = [set() for _ in range(n_t)]
+    cols = incidence.T.tolist()
     for p in range(n_p):
-        unit = [0] * n_p
-        unit[p] = 1
-        rows.add((tuple(cols[p]), tuple(unit)))
+        delta[p] = {j: v for j, v in enumerate(cols[p]) if v}
+        comb[p] = {p: 1}
+        for j in delta[p]:
+            by_t[j].add(p)
+    next_id = n_p
     for j in range(n_t):
-        keep, pos, neg = [], [], []
-        for r in rows:
-            v = r[0][j]
-            (keep if v == 0 else pos if v > 0 else neg).append(r)
-        if len(keep) + len(pos) * len(neg) > max_rows:
+        hit = by_t[j]
+        pos = [r for r in hit if delta[r][j] > 0]
+        neg = [r for r in hit if delta[r][j] < 0]
+        if len(delta) - len(hit) + len(pos) * len(neg) > max_rows:
             return None
-        new = set(keep)
-        for dp, yp in pos:
-            a = dp[j]
-            for dn, yn in neg:
-                b = -dn[j]
-                combo = _normalise([b * x + a * z for x, z in zip(dp + yp, dn + yn, strict=True)])
-                new.add((combo[:n_t], combo[n_t:]))
-        rows = new
-    invariants = sorted(y for _, y in rows)
-    for y in invariants:  # exact check: y·Δt = 0 for every t
-        if any(sum(c * w for c, w in zip(col, y, strict=True)) for col in incidence.tolist()):
+        for r in list(hit):  # these rows leave; their combinations replace them
+            for k in delta[r]:
+                if k != j:
+                    by_t[k].discard(r)
+        for rp in pos:
+            a = delta[rp][j]
+            for rn in neg:
+                b = -delta[rn][j]
+                d = _combine(b, delta[rp], a, delta[rn])
+                y = _combine(b, comb[rp], a, comb[rn])
+                g = 0
+                for v in (*d.values(), *y.values()):
+                    g = gcd(g, v)
+                if g > 1:
+                    d = {k: v // g for k, v in d.items()}
+                    y = {k: v // g for k, v in y.items()}
+                delta[next_id], comb[next_id] = d, y
+                for k in d:
+                    by_t[k].add(next_id)
+                next_id += 1
+        for r in hit:
+            del delta[r], comb[r]
+        by_t[j] = set()
+    invariants = sorted({tuple(y.get(p, 0) for p in range(n_p)) for y in comb.values()})
+    if invariants:  # exact check: y·Δt = 0 for every t (object arithmetic when int64 could overflow)
+        big = max(abs(v) for y in invariants for v in y) >= 2**31
+        ys = np.array(invariants, dtype=object if big else np.int64)
+        if (incidence.astype(object if big else np.int64) @ ys.T != 0).any():
             return None
     return invariants
 

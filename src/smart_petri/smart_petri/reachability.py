@@ -360,25 +360,29 @@ class ReachabilityGraph:
 class _PumpFinder:
     """Finds, for new markings M', an ancestor M on the BFS-tree path with M < M' (Karp–Miller's criterion).
 
-    Every ancestor is searched, whatever the depth; three exact filters make
-    that cheap:
+    Every ancestor is searched, whatever the depth; exact filters make that cheap:
 
     - nothing is searched when no transition adds tokens (every row of C sums
       to ≤ 0) or when every place is covered by a semi-positive P-invariant
       (structurally bounded, :mod:`.invariants`);
-    - M < M' needs total(M) < total(M'): each marking keeps a pointer to its
-      nearest ancestor with a smaller total, and the walk jumps along these,
-      skipping whole runs of ancestors whose totals are too large;
     - M ≤ M' with M' reachable from M needs M = M' on every covered place, so
-      an ancestor is compared row by row only when the hashes of the covered
-      parts agree.
+      only ancestors with the same *key* (a hash of the covered part; 0 when no
+      place is covered) can be smaller, and M < M' needs total(M) < total(M').
+      So the ancestors sought are those whose pair (key, total), ordered
+      lexicographically, lies in [(key', 0), (key', total')). Each marking keeps
+      pointers to its nearest ancestor with a smaller pair and to its nearest
+      ancestor with a larger pair. Walking up, an ancestor above the range is
+      left by its smaller-pair pointer (everything skipped is at least as large,
+      so above the range too), one below the range by its larger-pair pointer;
+      only ancestors in the range are compared row by row.
     """
 
     def __init__(self, cn: CompiledNet, m0: list[int]) -> None:
         self.cn = cn
         self.total = np.zeros(1024, dtype=np.int64)
         self.key = np.zeros(1024, dtype=np.uint64)
-        self.smaller = np.full(1024, -1, dtype=np.int64)  # nearest ancestor with a smaller total
+        self.down = np.full(1024, -1, dtype=np.int64)  # nearest ancestor with a smaller (key, total)
+        self.up = np.full(1024, -1, dtype=np.int64)  # nearest ancestor with a larger (key, total)
         self.total[0] = sum(m0)
         self.key[0] = _linear_hash(m0, cn.key_weights)
 
@@ -387,65 +391,88 @@ class _PumpFinder:
         """Record markings lo..hi-1 (their tree edges already set); a pump (ancestor, marking) if one shows."""
         self.total = _grow(self.total, hi)
         self.key = _grow(self.key, hi)
-        self.smaller = _grow(self.smaller, hi, -1)
-        par = parent[lo:hi]
+        self.down = _grow(self.down, hi, -1)
+        self.up = _grow(self.up, hi, -1)
+        par = parent[lo:hi].astype(np.int64)
         tr = parent_t[lo:hi]
-        tot = self.total[par] + self.cn.t_sum[tr]
-        self.total[lo:hi] = tot
-        self.key[lo:hi] = self.key[par] + self.cn.t_key[tr]
-        self.smaller[lo:hi] = self._jump(par, tot)
+        tc = self.total[par] + self.cn.t_sum[tr]
+        kc = self.key[par] + self.cn.t_key[tr]
+        self.total[lo:hi] = tc
+        self.key[lo:hi] = kc
+        self.down[lo:hi] = self._pointer(par, kc, tc, self.down, smaller=True)
+        self.up[lo:hi] = self._pointer(par, kc, tc, self.up, smaller=False)
         cand = np.arange(lo, hi)
         if cand.size < PUMP_SMALL:
             return self._walk_python(states, parent, cand.tolist())
         return self._walk_numpy(states, parent, cand)
 
-    def _jump(self, a: np.ndarray, tot: np.ndarray) -> np.ndarray:
-        """From ancestors a, the nearest ancestor-or-self of each with total < tot (or -1)."""
+    def _pointer(self, a: np.ndarray, kc: np.ndarray, tc: np.ndarray, jump: np.ndarray,
+                 smaller: bool) -> np.ndarray:
+        """From ancestors a, the nearest ancestor-or-self with (key, total) < (kc, tc) (> if not smaller)."""
         a = a.copy()
         while True:
             live = np.nonzero(a >= 0)[0]
-            big = live[self.total[a[live]] >= tot[live]]
-            if not big.size:
+            ka, ta, k, t = self.key[a[live]], self.total[a[live]], kc[live], tc[live]
+            if smaller:
+                bad = (ka > k) | ((ka == k) & (ta >= t))
+            else:
+                bad = (ka < k) | ((ka == k) & (ta <= t))
+            bad = live[bad]
+            if not bad.size:
                 return a
-            a[big] = self.smaller[a[big]]
+            a[bad] = jump[a[bad]]
+
+    def _settle(self, a: np.ndarray, kc: np.ndarray, tc: np.ndarray) -> np.ndarray:
+        """Move each a up to the nearest ancestor-or-self in its range [(kc, 0), (kc, tc))."""
+        a = a.copy()
+        while True:
+            live = np.nonzero(a >= 0)[0]
+            ka, ta, k = self.key[a[live]], self.total[a[live]], kc[live]
+            high = live[(ka > k) | ((ka == k) & (ta >= tc[live]))]
+            low = live[ka < k]
+            if not high.size and not low.size:
+                return a
+            a[high] = self.down[a[high]]
+            a[low] = self.up[a[low]]
 
     def _walk_numpy(self, states: np.ndarray, parent: np.ndarray, cand: np.ndarray) -> tuple[int, int] | None:
-        tot, key = self.total[cand], self.key[cand]
-        a = self.smaller[cand]
+        kc, tc = self.key[cand], self.total[cand]
+        a = self._settle(parent[cand].astype(np.int64), kc, tc)
         best: tuple[int, int] | None = None
         while cand.size:
             live = a >= 0
             if best is not None:
                 live &= cand < best[1]
             if not live.all():
-                cand, a, tot, key = cand[live], a[live], tot[live], key[live]
+                cand, a, kc, tc = cand[live], a[live], kc[live], tc[live]
                 if not cand.size:
                     break
-            same = np.nonzero(self.key[a] == key)[0]
-            if same.size:
-                le = np.all(states[a[same]] <= states[cand[same]], axis=1)
-                if le.any():
-                    k = same[np.argmax(le)]  # the first hit in this round has the smallest marking number
-                    if best is None or cand[k] < best[1]:
-                        best = (int(a[k]), int(cand[k]))
-            a = self._jump(parent[a], tot)
+            le = np.all(states[a] <= states[cand], axis=1)  # a is in range: same key, smaller total
+            if le.any():
+                k = int(np.argmax(le))  # the first hit in this round has the smallest marking number
+                if best is None or cand[k] < best[1]:
+                    best = (int(a[k]), int(cand[k]))
+            a = self._settle(parent[a].astype(np.int64), kc, tc)
         return best
 
     def _walk_python(self, states: np.ndarray, parent: np.ndarray, cand: list[int]) -> tuple[int, int] | None:
-        total, key, smaller = self.total, self.key, self.smaller
+        total, key, down, up = self.total, self.key, self.down, self.up
         for c in cand:
             t_c, k_c = total.item(c), key.item(c)
             row = None
-            a = smaller.item(c)
+            a = parent.item(c)
             while a >= 0:
-                if key.item(a) == k_c:
+                k_a = key.item(a)
+                if k_a > k_c or (k_a == k_c and total.item(a) >= t_c):
+                    a = down.item(a)
+                elif k_a < k_c:
+                    a = up.item(a)
+                else:
                     if row is None:
                         row = states[c]
                     if bool(np.all(states[a] <= row)):
                         return a, c
-                a = parent.item(a)
-                while a >= 0 and total.item(a) >= t_c:
-                    a = smaller.item(a)
+                    a = parent.item(a)
         return None
 
 

@@ -1,4 +1,6 @@
-"""Analyses on hand-built nets with known answers: soundness, boundedness, safeness, deadlocks, liveness."""
+"""Analyses on hand-built nets with known answers: soundness, boundedness, safeness, deadlocks, liveness;
+the exploration engine: hash table (also under forced collisions), storage widening, P-invariants,
+Karp–Miller pumps on interleaved nets, the coverability graph against a one-node-at-a-time reference."""
 
 from __future__ import annotations
 
@@ -23,7 +25,10 @@ from smart_petri import (
     reachability_graph,
     strongly_connected_components,
 )
-from smart_petri.examples import parallel_sequences
+from smart_petri.examples import parallel_sequences, pumped_parallel
+from smart_petri.invariants import covered_places, semi_positive_invariants
+import smart_petri.reachability as reach
+from smart_petri.reachability import CompiledNet
 
 DATA = Path(__file__).parent / 'data' / 'petri'
 
@@ -370,3 +375,222 @@ def test_deep_narrow_state_space():
     grow = build('p=30000 q', 'p>t t>q:2')  # adds a token per step: checked for pumps, none exists
     rg = reachability_graph(grow)
     assert len(rg) == 30001 and rg.pump is None
+
+
+def graph_of(rg):
+    return (len(rg), rg.states.tolist(), rg.parent.tolist(), rg.parent_t.tolist(), rg.offsets.tolist(),
+            rg.trans.tolist(), rg.dst.tolist(), rg.pump)
+
+
+# -- hash table and storage --------------------------------------------------------------------
+
+
+def test_every_hash_equal_still_gives_the_exact_graph(monkeypatch):
+    """With all hash weights 0 every marking collides: rows decide, the graph is the same."""
+    nets = [parallel_sequences(3, 3), build('a=3 b c=1', 'a>t1 t1>b:2 b>t2 c>t2 t2>c t2>a b>t3 t3>c'),
+            pumped_parallel(2, 3, pump_at=1, loop=2)]
+    for net in nets:
+        normal = graph_of(reachability_graph(net, max_states=5000))
+        original = CompiledNet.__init__
+
+        def zero_weights(self, n, original=original):
+            original(self, n)
+            self.hash_weights = [0] * len(self.places)
+            self.t_hash_py = [0] * len(self.transitions)
+            self.t_hash = np.zeros(len(self.transitions), dtype=np.uint64)
+
+        monkeypatch.setattr(CompiledNet, '__init__', zero_weights)
+        for width in (0, 10 ** 9):  # every level through numpy (falls back: collisions), every level in Python
+            monkeypatch.setattr(reach, 'NARROW_LEVEL', width)
+            assert graph_of(reachability_graph(net, max_states=5000)) == normal
+        monkeypatch.undo()
+
+
+def test_storage_is_one_byte_per_place_for_a_safe_net():
+    rg = reachability_graph(parallel_sequences(4, 9))
+    assert rg.states.dtype == np.uint8 and len(rg) == 10 ** 4 + 2
+    assert rg.bytes_per_marking() < 300
+
+
+@pytest.mark.parametrize('width', [0, 10 ** 9])
+def test_storage_widens_when_a_count_passes_a_byte_and_two(width, monkeypatch):
+    monkeypatch.setattr(reach, 'NARROW_LEVEL', width)
+    net = build('a=1 b', 'a>t t>a t>b:300 b>u u>b')  # b grows by 300 per firing of t: unbounded
+    rg = reachability_graph(net, detect_unbounded=False, max_states=400)
+    assert rg.states.dtype == np.uint32 and int(rg.states.max()) >= 70_000
+    assert rg.marking(len(rg) - 1)['b'] == int(rg.states[-1, 1])
+    for i in (1, 100, len(rg) - 1):
+        assert net.fire_sequence(Marking(a=1), rg.path(i)) == rg.marking(i)
+        assert rg.index(rg.marking(i)) == i
+
+
+def test_index_of_an_unreached_marking_is_none():
+    rg = reachability_graph(parallel_sequences(2, 2))
+    assert rg.index(Marking(o=2)) is None and rg.index(Marking(i=1)) == 0
+
+
+# -- P-invariants ------------------------------------------------------------------------------
+
+
+def test_invariants_of_parallel_branches_cover_every_place():
+    net = parallel_sequences(3, 2)
+    cn = CompiledNet(net)
+    invs = semi_positive_invariants(cn.incidence)
+    assert len(invs) == 3
+    for y in invs:
+        assert not (cn.incidence @ np.array(y)).any()
+    assert covered_places(cn.incidence).all() and not cn.pump_possible
+
+
+def test_a_producer_place_is_not_covered():
+    cn = CompiledNet(build('a=1 buf', 'a>gen gen>a gen>buf buf>use'))
+    assert covered_places(cn.incidence).tolist() == [True, False] and cn.pump_possible
+
+
+def test_farkas_gives_up_with_no_covered_place():
+    cn = CompiledNet(parallel_sequences(3, 2))
+    assert semi_positive_invariants(cn.incidence, max_rows=2) is None
+    assert not covered_places(cn.incidence, max_rows=2).any()
+
+
+# -- unboundedness: pumps interleaved with concurrent branches ---------------------------------
+
+PUMPS = [
+    dict(branches=3, length=9, pump_at=5, loop=4),
+    dict(branches=4, length=9, pump_at=3, loop=6),
+    dict(branches=5, length=6, pump_at=2, loop=5, weight=2),
+    dict(branches=6, length=4, pump_at=2, loop=3),
+    dict(branches=6, length=9, pump_at=4, loop=8),
+    dict(branches=6, length=9, pump_at=9, loop=3, weight=3, xor=True),
+    dict(branches=6, length=4, pump_at=0, loop=9, xor=True),
+    dict(branches=3, length=3, pump_at=3, loop=1, weight=5, xor=True),
+]
+
+
+@pytest.mark.parametrize('shape', PUMPS, ids=lambda s: '-'.join(f'{k}{v}' for k, v in s.items()))
+def test_interleaved_pump_is_found_early_with_its_sequence(shape):
+    net = pumped_parallel(**shape)
+    r = check_soundness(net)
+    assert not r.sound and r.decided and r.bounded is False and not r.cap_reached
+    # found long before the state cap: a few BFS levels past the loop (the old 32-ancestor window
+    # after 20 000 steps needed the cap of 10^6 on such nets)
+    assert r.reachable_markings < 25_000
+    v = next(v for v in r.violations if v.property == 'unbounded')
+    rg = reachability_graph(net, Marking(i=1))
+    pump = rg.pump
+    assert net.fire_sequence(Marking(i=1), pump.sequence) == pump.smaller
+    assert net.fire_sequence(pump.smaller, pump.repeat) == pump.larger
+    assert pump.larger.covers(pump.smaller) and pump.larger != pump.smaller and 'x' in pump.growing
+    assert any(t.startswith('pump') for t in pump.repeat)
+    assert v.witness.sequence == pump.sequence + pump.repeat
+
+
+def test_small_interleaved_pump_is_reported_by_analyze_with_omega():
+    net = pumped_parallel(3, 3, pump_at=1, loop=2)
+    report = analyze(net)
+    assert report.bounded is False and report.unbounded_places == ['x'] and not report.ok
+    assert report.dead_transitions == []
+    assert any(v.property == 'unbounded' for v in report.violations)
+
+
+def test_pump_with_a_1000_step_loop_is_found_whatever_the_depth():
+    # s0 -> s1 -> ... -> s999 -> back -> s0 puts a token on x: the smaller marking [s0] is 1000 levels
+    # above [s0, x] on the tree (the old 32-ancestor window missed such a loop)
+    places = 'i=1 ' + ' '.join(f's{k}' for k in range(1000)) + ' x'
+    arcs = 'i>t0 t0>s0 ' + ' '.join(f's{k}>t{k + 1} t{k + 1}>s{k + 1}' for k in range(999))
+    arcs += ' s999>back back>s0 back>x'
+    net = build(places, arcs)
+    rg = reachability_graph(net)
+    assert rg.pump is not None and len(rg) == 1002
+    assert rg.pump.smaller == Marking(s0=1) and rg.pump.larger == Marking(s0=1, x=1)
+    assert rg.pump.sequence == ['t0'] and len(rg.pump.repeat) == 1000 and rg.pump.repeat[-1] == 'back'
+
+
+def test_bounded_deep_net_with_an_uncovered_place_has_no_pump():
+    # every firing of gen moves a token from a to x and adds one on b, which eat takes back: bounded
+    # (x <= 400), 401·402/2 markings, 800 levels deep, and b is covered by no P-invariant
+    net = build('a=400 x b', 'a>gen gen>x gen>b b>eat x>eat eat>x')
+    assert CompiledNet(net).covered.tolist() == [True, True, False]
+    rg = reachability_graph(net)
+    assert rg.complete and rg.pump is None and len(rg) == 401 * 402 // 2 and rg.depth == 801
+
+
+# -- coverability graph against the one-node-at-a-time construction ----------------------------
+
+
+def reference_coverability(net: PetriNet, max_nodes: int = 20000):
+    """Karp–Miller, one node at a time, with acceleration against every ancestor."""
+    places = net.place_ids
+    pos = {p: i for i, p in enumerate(places)}
+    pre = {t: [(pos[p], w) for p, w in net.preset(t).items()] for t in net.transitions}
+    delta = {}
+    for t in net.transitions:
+        change = {}
+        for p, w in net.preset(t).items():
+            change[pos[p]] = change.get(pos[p], 0) - w
+        for p, w in net.postset(t).items():
+            change[pos[p]] = change.get(pos[p], 0) + w
+        delta[t] = [(k, d) for k, d in change.items() if d]
+    root = tuple(net.marking_vector(net.initial_marking()))
+    nodes, parent, index, edges = [root], [-1], {root: 0}, []
+    todo = deque([0])
+    while todo:
+        i = todo.popleft()
+        m = nodes[i]
+        for t in net.transitions:
+            if any(m[k] < w for k, w in pre[t]):
+                continue
+            new = list(m)
+            for k, d in delta[t]:
+                if new[k] != OMEGA:
+                    new[k] += d
+            changed = True
+            while changed:
+                changed = False
+                a = i
+                while a >= 0:
+                    anc = nodes[a]
+                    pairs = list(zip(new, anc, strict=True))
+                    if all(x >= y for x, y in pairs) and any(x > y for x, y in pairs):
+                        for k, (x, y) in enumerate(pairs):
+                            if x > y and x != OMEGA:
+                                new[k] = OMEGA
+                                changed = True
+                    a = parent[a]
+            key = tuple(new)
+            j = index.get(key)
+            if j is None:
+                if len(nodes) >= max_nodes:
+                    return None
+                j = len(nodes)
+                nodes.append(key)
+                parent.append(i)
+                index[key] = j
+                todo.append(j)
+            edges.append((i, t, j))
+    return nodes, edges
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(random_nets())
+def test_coverability_graph_matches_reference(net):
+    ref = reference_coverability(net)
+    if ref is None:
+        return
+    cg = coverability_graph(net)
+    assert cg.nodes == ref[0] and cg.edges == ref[1] and not cg.cap_reached
+
+
+@settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(random_nets(), st.integers(1, 3))
+def test_pump_verdict_matches_karp_miller(net, extra):
+    net.add_transition('feed')  # sometimes make a producer
+    net.add_arc('feed', 'p0', extra)
+    net.add_arc('p0', 'feed')
+    rg = reachability_graph(net, max_states=3000)
+    cg = coverability_graph(net, max_nodes=20000)
+    if rg.pump is not None:
+        assert cg.bounded is False
+    elif rg.complete:
+        assert cg.bounded is True
+        assert reference_reachability(net, net.initial_marking()) is not None

@@ -16,7 +16,8 @@ from smart_petri import check_soundness, dump_pnml, load_pnml
 from smart_petri.cli import main
 
 PKG = Path(__file__).resolve().parents[1]
-SHIPPED = sorted((PKG / 'nets').glob('*.pnml'))
+# the supervisor's nets (read as files: smart_petri does not depend on smart_control)
+SHIPPED = sorted((PKG.parent / 'smart_control' / 'nets').glob('*.pnml'))
 FIXTURES = [PKG / 'test' / 'data' / 'petri' / f'{name}.pnml' for name in ('woped_xor_and', 'pm4py_tau',
                                                                             'iso_pages_weighted')]
 
@@ -36,3 +37,4 @@ def test_net_passes_smart_petri_check(path):
 
 def test_fixtures_exist():
     assert all(p.exists() for p in FIXTURES)
+    assert len(SHIPPED) >= 5, 'the shipped nets were not found'  # they moved once and the glob found nothing
