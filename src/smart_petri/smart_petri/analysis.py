@@ -26,6 +26,7 @@ from .reachability import (
     reachability_graph,
     strongly_connected_components,
 )
+from .stubborn import reduced_deadlock
 from .workflow import WorkflowStructure, check_workflow, short_circuit
 
 
@@ -175,10 +176,26 @@ def _soundness(net: PetriNet, structure: WorkflowStructure, rg: ReachabilityGrap
                 f'reachable from [{structure.source}]', transition=t))
     decided = rg.complete or bool(violations)
     if not decided:
+        # the cap stopped the full search: a stubborn-set reduced search still finds every deadlock
+        final_row = list(net.marking_vector(structure.final_marking()))
+        found = reduced_deadlock(rg.compiled, rg.states[0].tolist(), final_row, rg.max_states)
+        if found is not None:
+            row, seq, explored, _ = found
+            w = Witness(net.marking_from_vector(row), [rg.transitions[t] for t in seq])
+            option = False
+            violations.append(Violation(
+                'option_to_complete',
+                f'option to complete fails: {w.describe(net)}, a deadlock: no transition is enabled and it is not '
+                f'the final marking [{sink}] (found by the partial-order reduced search, {explored} markings, '
+                f'after the full search reached its cap; the sequence need not be the shortest)', w))
+            decided = True
+    if not decided:
         violations.append(Violation(
             'undecided',
-            f'soundness not decided: the state cap of {rg.max_states} markings was reached before a verdict '
-            f'(no violation among the markings explored); raise max_states'))
+            f'soundness not decided: the state cap of {rg.max_states} markings was reached before a verdict. '
+            f'Explored: every marking within {max(rg.depth - 1, 0)} firings of [{structure.source}] and some at '
+            f'{rg.depth}; among them no improper completion, no deadlock, no pump (M < M\' on a path), and the '
+            f'partial-order reduced search found no deadlock either; raise max_states'))
     sound = rg.complete and not violations
     return SoundnessResult(sound, decided, structure, option, proper, dead_free, bounded, len(rg),
                            rg.cap_reached, violations)

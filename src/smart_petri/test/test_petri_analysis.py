@@ -156,6 +156,47 @@ def test_violation_found_before_the_cap_decides():
     assert r.proper_completion is False
 
 
+def detour_net(branches: int = 4) -> PetriNet:
+    """parallel_sequences(branches, 9) where branch 0 may give up half way and end the case alone."""
+    bad = parallel_sequences(branches, 9, 'detour')
+    bad.add_place('stuck')
+    bad.add_transition('detour')
+    bad.add_transition('give_up')
+    bad.add_arc('b0_p5', 'detour')
+    bad.add_arc('detour', 'stuck')
+    bad.add_arc('stuck', 'give_up')
+    bad.add_arc('give_up', 'o')
+    return bad
+
+
+def test_reduced_search_finds_the_deadlock_the_capped_full_search_missed():
+    net = detour_net(6)
+    r = check_soundness(net, max_states=300)  # the full BFS stops after 5 firings
+    assert r.cap_reached and r.decided and not r.sound and r.option_to_complete is False
+    v = next(v for v in r.violations if v.property == 'option_to_complete')
+    assert 'partial-order reduced search' in v.message
+    end = net.fire_sequence(Marking(i=1), v.witness.sequence)
+    assert end == v.witness.marking and net.is_dead(end) and end != Marking(o=1)
+    assert end['o'] == 1 and end['b1_p9'] == 1
+
+
+def test_reduced_search_finds_no_deadlock_in_a_sound_net_and_says_what_was_explored():
+    r = check_soundness(parallel_sequences(6, 9), max_states=300)
+    assert not r.decided and r.violations[-1].property == 'undecided'
+    # levels of 1, 1, 6, 21, 56, 126 markings fit in 300; the next one (252) does not
+    assert 'within 5 firings' in r.counterexample and 'no pump' in r.counterexample
+
+
+def test_reduced_state_space_is_small_on_concurrent_branches():
+    from smart_petri.stubborn import reduced_deadlock
+
+    cn = CompiledNet(detour_net(6))
+    start = list(cn.net.marking_vector(Marking(i=1)))
+    row, seq, explored, capped = reduced_deadlock(cn, start, None, 10 ** 6)
+    assert not capped and explored < 200  # the full state space has more than 10^6 markings
+    assert cn.net.fire_sequence(Marking(i=1), [cn.transitions[t] for t in seq]) == cn.net.marking_from_vector(row)
+
+
 def test_max_states_must_be_positive():
     with pytest.raises(NetError):
         reachability_graph(parallel_sequences(1, 1), max_states=0)
