@@ -61,9 +61,12 @@ marking with the shortest firing sequence (transition ids) reaching it.
 ``analyze(net, *, marking=None, max_states=...) -> NetReport`` — everything ``smart-petri check``
 prints (``.to_dict()`` is its JSON, ``.ok`` its exit status).
 
-Lower level: ``reachability_graph(net, marking=None, *, max_states, detect_unbounded=True)``,
+Lower level: ``reachability_graph(net, marking=None, *, max_states, detect_unbounded=True)``
+(``ReachabilityGraph``: ``states`` rows in BFS order, ``src``/``trans``/``dst`` edges,
+``offsets``, ``path(i)``, ``index(m)``, ``depth``, ``cap_reached``, ``pump``),
 ``coverability_graph(net, marking=None, *, max_nodes)`` (Karp–Miller, ω),
-``strongly_connected_components(n, src, dst)``.
+``strongly_connected_components(n, src, dst)``; ``smart_petri.invariants.covered_places``,
+``smart_petri.stubborn.reduced_deadlock``; generated nets in ``smart_petri.examples``.
 
 Pictures (:mod:`.dot`)
 ----------------------

@@ -212,7 +212,7 @@ def coverability_graph(net: PetriNet, marking: Mapping[str, int] | None = None, 
         dsts.append(found[keep])
         lo, hi = hi, store.count
     n = store.count
-    return CoverabilityGraph(net, cn.places, cn.transitions, store.states[:n].copy(), parent[:n], _cat(srcs),
+    return CoverabilityGraph(net, cn.places, cn.transitions, store.states[:n], parent[:n], _cat(srcs),
                              _cat(trs), _cat(dsts), cap_reached)
 
 

@@ -68,3 +68,22 @@ def pumped_parallel(branches: int, length: int, *, pump_at: int = 1, loop: int =
         net.add_arc('i', 'skip')
         net.add_arc('skip', 'o')
     return net
+
+
+def parallel_with_detour(branches: int, length: int = 9, at: int = 5, net_id: str | None = None) -> PetriNet:
+    """An unsound, bounded WF-net: :func:`parallel_sequences` where branch 0 may give up half way.
+
+    From ``b0_p<at>``, ``detour`` and ``give_up`` put a token on o while the other branches still
+    run (improper completion); they then end in a deadlock (the join never fires).
+    """
+    if not 0 <= at <= length:
+        raise ValueError('need 0 <= at <= length')
+    net = parallel_sequences(branches, length, net_id or f'parallel_{branches}x{length}_detour')
+    net.add_place('stuck')
+    net.add_transition('detour', 'detour')
+    net.add_transition('give_up', 'give up')
+    net.add_arc(f'b0_p{at}', 'detour')
+    net.add_arc('detour', 'stuck')
+    net.add_arc('stuck', 'give_up')
+    net.add_arc('give_up', 'o')
+    return net

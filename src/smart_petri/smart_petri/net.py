@@ -239,7 +239,9 @@ class PetriNet:
         if not isinstance(weight, int) or isinstance(weight, bool) or weight < 1:
             raise NetError(f'{what}: weight must be an integer >= 1, got {weight!r}')
         if (source, target) in self._arc_between:
-            raise NetError(f'{what}: duplicates arc {self._arc_between[(source, target)]!r}')
+            # parallel arcs are refused, not merged (docs/petri.md): one arc with the summed weight says the same
+            raise NetError(f'{what}: duplicates arc {self._arc_between[(source, target)]!r} (parallel arcs are not '
+                           f'merged: give one arc the sum of their weights as its inscription)')
         self._check_page(arc_id, page)
         arc = Arc(arc_id, source, target, weight, page)
         self.arcs[arc_id] = arc

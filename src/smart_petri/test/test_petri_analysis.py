@@ -25,7 +25,7 @@ from smart_petri import (
     reachability_graph,
     strongly_connected_components,
 )
-from smart_petri.examples import parallel_sequences, pumped_parallel
+from smart_petri.examples import parallel_sequences, parallel_with_detour, pumped_parallel
 from smart_petri.invariants import covered_places, semi_positive_invariants
 import smart_petri.reachability as reach
 from smart_petri.reachability import CompiledNet
@@ -156,21 +156,8 @@ def test_violation_found_before_the_cap_decides():
     assert r.proper_completion is False
 
 
-def detour_net(branches: int = 4) -> PetriNet:
-    """parallel_sequences(branches, 9) where branch 0 may give up half way and end the case alone."""
-    bad = parallel_sequences(branches, 9, 'detour')
-    bad.add_place('stuck')
-    bad.add_transition('detour')
-    bad.add_transition('give_up')
-    bad.add_arc('b0_p5', 'detour')
-    bad.add_arc('detour', 'stuck')
-    bad.add_arc('stuck', 'give_up')
-    bad.add_arc('give_up', 'o')
-    return bad
-
-
 def test_reduced_search_finds_the_deadlock_the_capped_full_search_missed():
-    net = detour_net(6)
+    net = parallel_with_detour(6)
     r = check_soundness(net, max_states=300)  # the full BFS stops after 5 firings
     assert r.cap_reached and r.decided and not r.sound and r.option_to_complete is False
     v = next(v for v in r.violations if v.property == 'option_to_complete')
@@ -190,7 +177,7 @@ def test_reduced_search_finds_no_deadlock_in_a_sound_net_and_says_what_was_explo
 def test_reduced_state_space_is_small_on_concurrent_branches():
     from smart_petri.stubborn import reduced_deadlock
 
-    cn = CompiledNet(detour_net(6))
+    cn = CompiledNet(parallel_with_detour(6))
     start = list(cn.net.marking_vector(Marking(i=1)))
     row, seq, explored, capped = reduced_deadlock(cn, start, None, 10 ** 6)
     assert not capped and explored < 200  # the full state space has more than 10^6 markings
