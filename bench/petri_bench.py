@@ -102,10 +102,12 @@ def timed_cli(path: Path) -> dict[str, float] | None:
     wall = re.search(r'Elapsed \(wall clock\) time \(h:mm:ss or m:ss\): (?:(\d+):)?(\d+):([\d.]+)', done.stderr)
     rss = re.search(r'Maximum resident set size \(kbytes\): (\d+)', done.stderr)
     user = re.search(r'User time \(seconds\): ([\d.]+)', done.stderr)
+    system = re.search(r'System time \(seconds\): ([\d.]+)', done.stderr)
     if not wall or not rss:
         return None
     seconds = int(wall.group(1) or 0) * 3600 + int(wall.group(2)) * 60 + float(wall.group(3))
     return {'wall': seconds, 'rss_mb': int(rss.group(1)) / 1024, 'user': float(user.group(1)) if user else 0.0,
+            'sys': float(system.group(1)) if system else 0.0,
             'exit': done.returncode, 'pass': 'result: PASS' in done.stdout}
 
 
@@ -197,8 +199,10 @@ def main() -> int:
                 print('/usr/bin/time -v smart-petri check: /usr/bin/time not available')
             else:
                 print(f'/usr/bin/time -v smart-petri check {biggest_sound.name}: wall {run["wall"]:.2f} s, '
-                      f'user {run["user"]:.2f} s, max RSS {run["rss_mb"]:.0f} MB, exit {run["exit"]}, '
+                      f'CPU {run["user"]:.2f} s user + {run["sys"]:.2f} s sys, max RSS {run["rss_mb"]:.0f} MB, '
+                      f'exit {run["exit"]}, '
                       f'{"PASS" if run["pass"] else "FAIL"}')
+    print(machine_reference().replace('machine:', 'machine at the end:'))
     if largest_done is not None:
         print(f'PM4Py: largest sound net it finished in the limit: {largest_done[0]} in {largest_done[1]:.2f} s')
     print('times include reading the PNML file; ratio = PM4Py seconds / our median seconds (same run); '
