@@ -27,6 +27,9 @@ import numpy as np
 from .net import OMEGA, Marking, PetriNet
 from .reachability import DEFAULT_MAX_STATES, CompiledNet, _grow, _linear_hash, _rows_equal, _StateSet
 
+#: Sources expanded at once in a level (rows are int64 here: smaller chunks than the reachability engine's).
+CHUNK = 1 << 12
+
 #: ω in the integer rows (far above any real count; ω + Δ is put back to ω).
 _OMEGA_ROW = 1 << 62
 
@@ -143,73 +146,76 @@ def coverability_graph(net: PetriNet, marking: Mapping[str, int] | None = None, 
     cap_reached = False
     lo, hi = 0, 1
     while lo < hi and not cap_reached:
-        frontier = store.states[lo:hi]
-        parts, part_src, part_t = [], [], []
-        for j in range(len(cn.transitions)):
-            idx = cn.pre_idx[j]
-            ok = np.nonzero(np.all(frontier[:, idx] >= cn.pre_w[j], axis=1))[0] if idx.size else np.arange(hi - lo)
-            if not ok.size:
+        chunk = CHUNK
+        for c0 in range(lo, hi, chunk):  # sources in order: the numbering of the whole level
+            c1 = min(hi, c0 + chunk)
+            frontier = store.states[c0:c1]
+            parts, part_src, part_t = [], [], []
+            for j in range(len(cn.transitions)):
+                idx = cn.pre_idx[j]
+                ok = np.nonzero(np.all(frontier[:, idx] >= cn.pre_w[j], axis=1))[0] if idx.size else np.arange(c1 - c0)
+                if not ok.size:
+                    continue
+                rows = frontier[ok].copy()
+                cols = cn.delta_idx[j]
+                if cols.size:
+                    sub = rows[:, cols]
+                    rows[:, cols] = np.where(sub >= _OMEGA_ROW, _OMEGA_ROW, sub + cn.delta_val[j])
+                parts.append(rows)
+                part_src.append(ok + c0)
+                part_t.append(np.full(ok.size, j, dtype=np.int64))
+            if not parts:
                 continue
-            rows = frontier[ok].copy()
-            cols = cn.delta_idx[j]
-            if cols.size:
-                sub = rows[:, cols]
-                rows[:, cols] = np.where(sub >= _OMEGA_ROW, _OMEGA_ROW, sub + cn.delta_val[j])
-            parts.append(rows)
-            part_src.append(ok + lo)
-            part_t.append(np.full(ok.size, j, dtype=np.int64))
-        if not parts:
-            break
-        src = np.concatenate(part_src)
-        perm = np.argsort(src, kind='stable')
-        src = src[perm]
-        tr = np.concatenate(part_t)[perm]
-        rows = np.concatenate(parts)[perm]
-        row_key = key[src] + t_key[tr]
-        _accelerate(rows, src, store.states, parent, key, row_key)
-        # number the successors in (source, transition) order, merging equal ones
-        h = (rows.astype(np.uint64) * weights).sum(axis=1, dtype=np.uint64) if len(cn.places) else \
-            np.zeros(len(rows), dtype=np.uint64)
-        _, first, inverse = np.unique(h, return_index=True, return_inverse=True)
-        inverse = inverse.ravel()
-        if _rows_equal(rows, first[inverse]):
-            order = np.argsort(first, kind='stable')
-            reps = first[order]
-            ids = store.lookup(h[reps], rows[reps])
-            new = np.nonzero(ids < 0)[0]
-            if new.size > max_nodes - store.count:
-                cap_reached = True
-                new = new[: max_nodes - store.count]
-            begin = store.count
-            if new.size:
-                store.add(h[reps[new]], rows[reps[new]])
-                ids[new] = np.arange(begin, store.count)
-                parent = _grow(parent, store.count, -1)
-                key = _grow(key, store.count)
-                parent[begin:store.count] = src[reps[new]]
-                key[begin:store.count] = row_key[reps[new]]
-            rank = np.empty(len(order), dtype=np.int64)
-            rank[order] = np.arange(len(order))
-            found = ids[rank[inverse]]
-        else:  # two different successors with the same 64-bit hash: one at a time, exactly
-            found = np.full(len(rows), -1, dtype=np.int64)
-            for k in range(len(rows)):
-                row = rows[k].tolist()
-                j = store.find_one(int(h[k]), row)
-                if j < 0:
-                    if store.count >= max_nodes:
-                        cap_reached = True
-                        continue
-                    j = store.add_one(int(h[k]), row)
+            src = np.concatenate(part_src)
+            perm = np.argsort(src, kind='stable')
+            src = src[perm]
+            tr = np.concatenate(part_t)[perm]
+            rows = np.concatenate(parts)[perm]
+            row_key = key[src] + t_key[tr]
+            _accelerate(rows, src, store.states, parent, key, row_key)
+            # number the successors in (source, transition) order, merging equal ones
+            h = (rows.astype(np.uint64) * weights).sum(axis=1, dtype=np.uint64) if len(cn.places) else \
+                np.zeros(len(rows), dtype=np.uint64)
+            _, first, inverse = np.unique(h, return_index=True, return_inverse=True)
+            inverse = inverse.ravel()
+            if _rows_equal(rows, first[inverse]):
+                order = np.argsort(first, kind='stable')
+                reps = first[order]
+                ids = store.lookup(h[reps], rows[reps])
+                new = np.nonzero(ids < 0)[0]
+                if new.size > max_nodes - store.count:
+                    cap_reached = True
+                    new = new[: max_nodes - store.count]
+                begin = store.count
+                if new.size:
+                    store.add(h[reps[new]], rows[reps[new]])
+                    ids[new] = np.arange(begin, store.count)
                     parent = _grow(parent, store.count, -1)
                     key = _grow(key, store.count)
-                    parent[j] = src[k]
-                    key[j] = row_key[k]
-                found[k] = j
-        keep = found >= 0
-        srcs.append(src[keep])
-        trs.append(tr[keep])
-        dsts.append(found[keep])
+                    parent[begin:store.count] = src[reps[new]]
+                    key[begin:store.count] = row_key[reps[new]]
+                rank = np.empty(len(order), dtype=np.int64)
+                rank[order] = np.arange(len(order))
+                found = ids[rank[inverse]]
+            else:  # two different successors with the same 64-bit hash: one at a time, exactly
+                found = np.full(len(rows), -1, dtype=np.int64)
+                for k in range(len(rows)):
+                    row = rows[k].tolist()
+                    j = store.find_one(int(h[k]), row)
+                    if j < 0:
+                        if store.count >= max_nodes:
+                            cap_reached = True
+                            continue
+                        j = store.add_one(int(h[k]), row)
+                        parent = _grow(parent, store.count, -1)
+                        key = _grow(key, store.count)
+                        parent[j] = src[k]
+                        key[j] = row_key[k]
+                    found[k] = j
+            keep = found >= 0
+            srcs.append(src[keep])
+            trs.append(tr[keep])
+            dsts.append(found[keep])
         lo, hi = hi, store.count
     n = store.count
     return CoverabilityGraph(net, cn.places, cn.transitions, store.states[:n], parent[:n], _cat(srcs),

@@ -476,6 +476,9 @@ class _PumpFinder:
         return None
 
 
+#: Sources expanded at once in a wide level (bounds the temporary memory).
+WIDE_CHUNK = 1 << 14
+
 #: Rows compared at once when checking hash groups (bounds the temporary memory).
 _CHUNK = 1 << 16
 
@@ -523,11 +526,21 @@ class _Explorer:
         self.parent_t = _grow(self.parent_t, hi, -1)
         self.parent[first:hi] = src
         self.parent_t[first:hi] = tr
-        if self.pumps is not None and hi > first:
+        if self.pumps is not None and hi > first and self.pump is None:
             self.pump = self.pumps.add(self.store.states, self.parent, self.parent_t, first, hi)
 
     def wide_level(self, lo: int, hi: int) -> None:
-        """Expand markings lo..hi-1 with numpy."""
+        """Expand markings lo..hi-1 with numpy, :data:`WIDE_CHUNK` sources at a time (bounds the temporaries).
+
+        Chunks go in source order, so the numbering is the one of the whole level at once.
+        """
+        lost = False
+        for a in range(lo, hi, WIDE_CHUNK):
+            self._wide_chunk(a, min(hi, a + WIDE_CHUNK))
+            lost = lost or self.expanded < min(hi, a + WIDE_CHUNK)
+        self.expanded = lo if lost else hi
+
+    def _wide_chunk(self, lo: int, hi: int) -> None:
         cn, store = self.cn, self.store
         frontier = store.states[lo:hi]
         fh = store.hashes[lo:hi]

@@ -386,13 +386,15 @@ def test_wide_and_narrow_level_paths_agree(net_factory, monkeypatch):
     import smart_petri.reachability as reach
 
     graphs = []
-    for width in (0, 10 ** 9):  # 0: every level through numpy; huge: every level in plain Python
+    # 0: every level through numpy (also in chunks of 3 sources); huge: every level in plain Python
+    for width, chunk in ((0, 1 << 14), (0, 3), (10 ** 9, 1 << 14)):
         monkeypatch.setattr(reach, 'NARROW_LEVEL', width)
+        monkeypatch.setattr(reach, 'WIDE_CHUNK', chunk)
         net = net_factory()
         rg = reachability_graph(net, max_states=5000)
         graphs.append((len(rg), rg.states.tolist(), rg.parent.tolist(), sorted(zip(
             rg.src.tolist(), rg.trans.tolist(), rg.dst.tolist(), strict=True)), rg.pump))
-    assert graphs[0] == graphs[1]
+    assert graphs[0] == graphs[1] == graphs[2]
 
 
 def test_deep_narrow_state_space():
@@ -607,6 +609,15 @@ def test_coverability_graph_matches_reference(net):
         return
     cg = coverability_graph(net)
     assert cg.nodes == ref[0] and cg.edges == ref[1] and not cg.cap_reached
+    import smart_petri.coverability as cov
+
+    saved = cov.CHUNK
+    cov.CHUNK = 2  # levels in chunks of two sources: the same graph
+    try:
+        chunked = coverability_graph(net)
+    finally:
+        cov.CHUNK = saved
+    assert chunked.nodes == ref[0] and chunked.edges == ref[1]
 
 
 @settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
