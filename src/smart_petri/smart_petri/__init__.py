@@ -51,7 +51,7 @@ PNML (:mod:`.pnml`)
 
 Soundness and analysis (:mod:`.analysis`)
 -----------------------------------------
-``check_soundness(net, *, max_states=1_000_000) -> SoundnessResult`` — van der Aalst soundness
+``check_soundness(net, *, max_states=2_000_000) -> SoundnessResult`` — van der Aalst soundness
 from [i]: ``sound: bool`` (True only when proven), ``decided``, ``option_to_complete``,
 ``proper_completion``, ``no_dead_transitions``, ``bounded`` (each bool or None),
 ``reachable_markings``, ``cap_reached``, ``violations: list[Violation(property, message, witness,
@@ -61,9 +61,12 @@ marking with the shortest firing sequence (transition ids) reaching it.
 ``analyze(net, *, marking=None, max_states=...) -> NetReport`` — everything ``smart-petri check``
 prints (``.to_dict()`` is its JSON, ``.ok`` its exit status).
 
-Lower level: ``reachability_graph(net, marking=None, *, max_states, detect_unbounded=True)``,
+Lower level: ``reachability_graph(net, marking=None, *, max_states, detect_unbounded=True)``
+(``ReachabilityGraph``: ``states`` rows in BFS order, ``src``/``trans``/``dst`` edges,
+``offsets``, ``path(i)``, ``index(m)``, ``depth``, ``cap_reached``, ``pump``),
 ``coverability_graph(net, marking=None, *, max_nodes)`` (Karp–Miller, ω),
-``strongly_connected_components(n, src, dst)``.
+``strongly_connected_components(n, src, dst)``; ``smart_petri.invariants.covered_places``,
+``smart_petri.stubborn.reduced_deadlock``; generated nets in ``smart_petri.examples``.
 
 Pictures (:mod:`.dot`)
 ----------------------
