@@ -334,7 +334,7 @@ class NetReport:
 
 
 #: Cap of the Karp–Miller graph ``analyze`` builds for an unbounded net (pure Python, ~0.1 ms a node).
-MAX_COVERABILITY_NODES = 100_000
+MAX_COVERABILITY_NODES = 20_000  # report details only: the verdict and the pump come from the reachability search
 
 #: Deadlocks listed in a report (the count of all of them is in the message).
 MAX_LISTED_DEADLOCKS = 10
