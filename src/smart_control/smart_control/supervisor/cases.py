@@ -20,6 +20,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
+from smart_common.reasons import Reason
 from smart_petri.analysis import check_soundness
 from smart_petri.exceptions import PetriError
 from smart_petri.net import Marking
@@ -130,6 +131,8 @@ class Case:
         self.marking = Marking({net.source: 1})
         self.state = CaseState.RUNNING
         self.message = ''
+        self.reason = Reason.OK  # why it ended (OK when DONE; set by fail, cancel and abort)
+        self._fail_reason = Reason.TASK_FAILED
         self.last_transition = ''
         self.history: list[str] = []  # names of the transitions fired, in order
         self.started = now()
@@ -167,6 +170,7 @@ class Case:
                 state=self.state,
                 message=self.message,
                 stamp=self._now(),
+                reason=self.reason,
             )
         )
 
@@ -219,20 +223,31 @@ class Case:
         else:
             self.publish()
 
-    def fail(self, message: str) -> None:
-        """Set the message the next transition into the sink will end the case with."""
+    def note(self, message: str) -> None:
+        """Set the message the case reports (and ends with, when the next transition reaches the sink)."""
         self.message = message
 
-    def cancel(self, reason: str) -> None:
-        """End the case CANCELLED (cancellation region over the whole net)."""
+    def fail(self, message: str, reason: Reason = Reason.TASK_FAILED) -> None:
+        """Set the message and reason the next transition into the sink ends the case with, if FAILED."""
+        self.message = message
+        self._fail_reason = reason
+
+    def cancel(self, reason: str, code: Reason = Reason.CANCELLED) -> None:
+        """End the case CANCELLED (cancellation region over the whole net); ``code``: CANCELLED or PREEMPTED."""
+        self.abort(CaseState.CANCELLED, reason, code)
+
+    def abort(self, state: CaseState, message: str, reason: Reason) -> None:
+        """End the case now in ``state`` (FAILED or CANCELLED): every token removed, one put in the sink."""
         if self.final:
             return
         self.marking = Marking({self.net.sink: 1})
         self.last_transition = ''
-        self._end(CaseState.CANCELLED, reason)
+        self._fail_reason = reason
+        self._end(state, message)
 
     def _end(self, state: CaseState, message: str) -> None:
         self.state, self.message = state, message
+        self.reason = Reason.OK if state == CaseState.DONE else self._fail_reason
         self.ended = self._now()
         self.publish()
         for cb in self._listeners:

@@ -137,3 +137,4 @@ class TaskStateData:
     message: str = ''
     stamp: float = 0.0
     extra: dict[str, float] = field(default_factory=dict)
+    reason: int = 0  # smart_common.reasons.Reason: why the case ended (OK while running or when DONE)

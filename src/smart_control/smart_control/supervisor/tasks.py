@@ -14,6 +14,8 @@ from collections.abc import Callable
 import math
 from typing import TYPE_CHECKING
 
+from smart_common.reasons import Reason
+
 from . import geometry
 from .cases import Binding, Case
 from .model import CaseState, Motion, PlanResult, Pose, Primitive, World
@@ -35,8 +37,12 @@ class Task:
         self.robot_ids = list(robot_ids)
         self.parent = parent
         self.children: list[Task] = []
-        self.case = Case(task_id, sup.nets[self.NET], robot_ids, self.bindings(), sup.publish_task, sup.now)
+        self.case = self._make_case(task_id, robot_ids)
         self.case.on_end(self._ended)
+
+    def _make_case(self, task_id: str, robot_ids: list[int]) -> Case:
+        return Case(task_id, self.sup.nets[self.NET], robot_ids, self.bindings(), self.sup.publish_task,
+                    self.sup.now)
 
     # Handler names every task net of this kind must limit itself to.
     @classmethod
@@ -54,11 +60,11 @@ class Task:
     def final(self) -> bool:
         return self.case.final
 
-    def cancel(self, reason: str) -> None:
-        """Cancel this case and its running children."""
+    def cancel(self, reason: str, code: Reason = Reason.CANCELLED) -> None:
+        """Cancel this case and its running children (``code``: CANCELLED, or PREEMPTED by a newer request)."""
         for child in self.children:
-            child.cancel(reason)
-        self.case.cancel(reason)
+            child.cancel(reason, code)
+        self.case.cancel(reason, code)
 
     def _ended(self, case: Case) -> None:
         for child in self.children:
@@ -189,7 +195,7 @@ class GotoTask(Task):
             self.case.set_state(CaseState.RUNNING, '')
 
     def _no_path(self, _tid: str) -> None:
-        self.case.fail(f'no path: {self._plan_result.message}' if self._plan_result else 'no path')
+        self.case.fail(f'no path: {self._plan_result.message}' if self._plan_result else 'no path', Reason.NO_PATH)
 
     def _wait(self, _tid: str) -> None:
         self._retries += 1
@@ -329,7 +335,7 @@ class GotoTask(Task):
     def _arrived(self, _tid: str) -> None:
         d = self._decision()
         self.final_distance = d.distance if d is not None else math.nan
-        self.case.fail(f'arrived {self.final_distance * 100:.1f} cm from the goal')
+        self.case.note(f'arrived {self.final_distance * 100:.1f} cm from the goal')
 
     # ---------------------------------------------------------------- safety
     def _pause(self, _tid: str) -> None:
@@ -348,7 +354,9 @@ class GotoTask(Task):
         return self.sup.now() - self._pause_since > self.sup.config.pause_timeout
 
     def _give_up(self, _tid: str) -> None:
-        self.case.fail(f'{self._pause_reason} for more than {self.sup.config.pause_timeout:.0f} s')
+        code = {'link down': Reason.LINK_DOWN, 'world stale': Reason.WORLD_STALE}.get(self._pause_reason,
+                                                                                     Reason.NOT_VISIBLE)
+        self.case.fail(f'{self._pause_reason} for more than {self.sup.config.pause_timeout:.0f} s', code)
 
     def _held(self, _tid: str) -> None:
         self.sup.stop_robot(self.robot_id)
@@ -409,8 +417,8 @@ class FreeRideTask(Task):
         F = CaseState.FAILED
         return {
             'send_move': Binding(action=self._send),
-            'link_lost': Binding(guard=self._link_lost, action=lambda _t: self.case.fail('link down'), outcome=F,
-                                 priority=0),
+            'link_lost': Binding(guard=self._link_lost, action=lambda _t: self.case.fail('link down', Reason.LINK_DOWN),
+                                 outcome=F, priority=0),
             'step_timeout': Binding(guard=self._timed_out, action=self._timeout, outcome=F, priority=1),
             'done': Binding(guard=self._done, action=self._finish),
         }
@@ -430,7 +438,7 @@ class FreeRideTask(Task):
     def _finish(self, _tid: str) -> None:
         link = self.sup.links[self.robot_id]
         self._seq = 0
-        self.case.fail(f'{self.primitive.name} x{self.steps}: {link.steps_done} of {link.steps_total} steps played')
+        self.case.note(f'{self.primitive.name} x{self.steps}: {link.steps_done} of {link.steps_total} steps played')
 
     def _timed_out(self, _tid: str) -> bool:
         spec = self.sup.robots[self.robot_id]
@@ -616,7 +624,9 @@ class ClearPathTask(Task):
 
     def _failed(self, what: str) -> Callable[[str], None]:
         def act(_tid: str) -> None:
-            self.case.fail(f'{what}: {self._walk.case.message if self._walk else ""}')
+            walk = self._walk
+            self.case.fail(f'{what}: {walk.case.message if walk else ""}',
+                           walk.case.reason if walk is not None and walk.case.reason else Reason.TASK_FAILED)
         return act
 
     def _helper_go(self, _tid: str) -> None:
@@ -650,7 +660,7 @@ class ClearPathTask(Task):
         self._start_walks([(self.a, self.goal, {'purpose': 'to the goal'})])
 
     def _arrived(self, _tid: str) -> None:
-        self.case.fail(f'robot {self.a} at its goal ({self._walk.case.message})')
+        self.case.note(f'robot {self.a} at its goal ({self._walk.case.message})')
 
 
 # ============================================================ example 1 system
