@@ -248,12 +248,11 @@ class NetTask(Task):
         name = self.plan.transitions[tid].name or tid
         self._fired[name] = self._fired.get(name, 0) + 1
         now = self.sup.now()
-        for p in self.plan.net.preset(tid):
-            if not self.case.marking.get(p, 0):
-                self._marked_since.pop(p, None)
-                run = self.runs.pop(p, None)
-                if run is not None and run.state is RunState.RUNNING:
-                    run.stop()
+        for p in self.plan.net.preset(tid):  # the token left: its action ends (stopped if it still runs)
+            self._marked_since.pop(p, None)
+            run = self.runs.pop(p, None)
+            if run is not None and run.state is RunState.RUNNING:
+                run.stop()
         for p in self.plan.net.postset(tid):
             self._marked_since[p] = now
             call = self.plan.actions.get(p)

@@ -46,6 +46,9 @@ ACTIONS: dict[str, tuple[tuple[str, ...], ...]] = {
     'clear_path': (('role', 'role', 'point'), ('role', 'role', 'float', 'float')),
 }
 
+#: Actions that drive only some of their robots (argument positions); the others are only watched.
+DRIVES: dict[str, tuple[int, ...]] = {'follow': (0,)}
+
 #: Guards (conditions on transitions): name → accepted argument type lists.
 GUARDS: dict[str, tuple[tuple[str, ...], ...]] = {
     'near': (('role', 'role', 'float'),),
@@ -272,7 +275,7 @@ def parse_transition_label(text: str) -> TransitionLabel:
     return TransitionLabel(m.group('name').strip(), parse_guard(guard) if guard is not None else None, out)
 
 
-_CALL_SHAPE = re.compile(r'^\s*[A-Za-z_]\w*\s*\(.*\)\s*$')
+_CALL_SHAPE = re.compile(r'^\s*[A-Za-z_]\w*\(.*\)\s*$')  # `name(`: an action; `text (note)`: a plain place
 
 
 # ---------------------------------------------------------------- the checked net
@@ -445,8 +448,10 @@ def check_call(call: Call, table: Mapping[str, tuple[tuple[str, ...], ...]], wha
 
 
 def robots_of(call: Call, roles: tuple[str, ...]) -> list[str]:
-    """The roles an action occupies (a robot does one thing at a time)."""
-    return [a.name for a in call.args if isinstance(a, Word) and a.name in roles]
+    """The roles an action drives (a robot does one thing at a time; ``follow`` only watches its leader)."""
+    keep = DRIVES.get(call.name)
+    return [a.name for k, a in enumerate(call.args)
+            if isinstance(a, Word) and a.name in roles and (keep is None or k in keep)]
 
 
 def _concurrency(plan: PlanNet, max_markings: int = 20000) -> list[tuple[str, str]]:
