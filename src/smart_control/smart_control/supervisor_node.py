@@ -321,10 +321,10 @@ class SupervisorNode(Node):
         try:
             resp = future.result()
         except Exception as err:  # the service call failed (server gone)
-            callback(PlanResult(False, f'planner call failed: {err}'))
+            callback(PlanResult(False, f'planner call failed: {err}', answered=False))
             return
         if resp is None:
-            callback(PlanResult(False, 'planner call failed'))
+            callback(PlanResult(False, 'planner call failed', answered=False))
             return
         wps = tuple((p.pose.position.x, p.pose.position.y, _secs(p.header.stamp)) for p in resp.path.poses)
         callback(PlanResult(bool(resp.success), resp.message, wps, float(resp.length)))
@@ -347,7 +347,7 @@ class SupervisorNode(Node):
                 del self._plans[pid]
                 why = 'planner not available (/smart/plan_path)' if self._unsent.pop(pid, None) else \
                     f'planner did not answer within {self.sup.config.plan_timeout:.0f} s'
-                callback(PlanResult(False, why))
+                callback(PlanResult(False, why, answered=False))
         self.sup.on_timer()
 
     async def _move_to_callback(self, request: MoveTo.Request, response: MoveTo.Response) -> MoveTo.Response:

@@ -315,3 +315,20 @@ def test_run_task_of_a_user_net_checks_roles_and_parameters(tmp_path: Path):
     r = world.sup.run_task('rendezvous', [1, 2], 0, 0, ['a=2.5,0.5', 'b=1,1'])
     assert not r.accepted and r.reason == Reason.OUT_OF_ARENA
     assert not world.motions
+
+
+def test_nets_saved_by_woped_and_pm4py_load_with_these_labels(tmp_path: Path):
+    data = Path(__file__).resolve().parents[2] / 'smart_petri' / 'test' / 'data' / 'petri'
+    woped = (data / 'woped_xor_and.pnml').read_text()
+    for old, new in (('<text>start</text>', '<text>start; roles A, B</text>'),
+                     ('<text>left busy</text>', '<text>goto(A, 0.5, 0.5)</text>'),
+                     ('<text>right busy</text>', '<text>ride(B, forward, 2)</text>')):
+        assert old in woped
+        woped = woped.replace(old, new)
+    path = tmp_path / 'woped_user.pnml'
+    path.write_text(woped)
+    plan = check_plan(path)
+    assert plan.name == 'woped_user' and plan.roles == ('A', 'B')
+    assert sorted(str(c) for c in plan.actions.values()) == ['goto(A, 0.5, 0.5)', 'ride(B, forward, 2)']
+    pm4py = check_plan(data / 'pm4py_tau.pnml')  # PM4Py's labels are plain names: a net without actions
+    assert pm4py.actions == {} and pm4py.kind(next(iter(pm4py.transitions))) == 'plain'

@@ -434,7 +434,8 @@ class Supervisor:
 
         def planned(result: PlanResult) -> None:
             if not result.success:
-                reply(_refuse(Reason.NO_PATH, f'no path: {result.message}'))
+                reply(_refuse(Reason.NO_PATH, f'no path: {result.message}') if result.answered else
+                      _refuse(Reason.NOT_READY, f'no plan: {result.message}'))
                 return
             why = self._check_robot(robot_id)
             if why:
@@ -587,6 +588,10 @@ class Supervisor:
             return _refuse(Reason.INVALID_NET, f'refused: {err}')
         if plan.name in TASK_CLASSES:
             return _refuse(Reason.BAD_ARGUMENT, f'refused: the name {plan.name!r} is a built-in task; rename the net')
+        running = [t.task_id for t in self.tasks.values() if isinstance(t, NetTask) and t.plan.name == plan.name]
+        if running:
+            return _refuse(Reason.BUSY, f'refused: task {plan.name} has running cases ({", ".join(running)}); '
+                                        'stop them before replacing the net')
         replaced = plan.name in self.plans
         self.plans[plan.name] = plan
         return Reply(True, f'{"replaced" if replaced else "loaded"} {plan.summary}', name=plan.name)

@@ -122,6 +122,7 @@ class PlanResult:
     message: str
     waypoints: tuple[tuple[float, float, float], ...] = ()
     length: float = 0.0
+    answered: bool = True  # False: the planner is not available or did not answer (not a "no path")
 
 
 @dataclass
