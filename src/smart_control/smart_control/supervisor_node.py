@@ -23,7 +23,7 @@ import yaml
 from smart_common.exceptions import ConfigError as BridgeConfigError
 from smart_common.robot_config import load_robots
 from smart_control.supervisor.config import SupervisorConfig, specs_from_robots_config
-from smart_control.supervisor.core import Reply, Supervisor, default_nets_dir, load_nets
+from smart_control.supervisor.core import Reply, Supervisor, default_nets_dir, load_nets, load_plans
 from smart_control.supervisor.exceptions import ConfigurationError, SupervisorError
 from smart_control.supervisor.model import (
     LinkState,
@@ -36,7 +36,7 @@ from smart_control.supervisor.model import (
     World,
 )
 from smart_msgs.msg import MotionCommand, RobotLink, TaskState, WorldState
-from smart_msgs.srv import FreeRide, MoveTo, PlanPath, RunTask, Stop
+from smart_msgs.srv import FreeRide, LoadTask, MoveTo, PlanPath, RunTask, Stop
 
 FRAME = 'arena'
 
@@ -59,6 +59,9 @@ NODE_PARAMS: dict[str, tuple[object, str]] = {
     'robots_file': ('', 'robots YAML (ids, kinds); empty = config/robots.yaml of the repository or share/'),
     'arena_file': ('', 'arena YAML (length, width): goals outside are refused; empty = config/arena.yaml'),
     'nets_dir': ('', 'folder of the task nets (*.pnml); empty = share/smart_control/nets'),
+    'task_dirs': ('', "folders of users' task nets (*.pnml, the plan language of docs/task_nets.md), separated by "
+                      "':'; loaded after the shipped examples (nets/examples), a later one replaces one of the "
+                      'same name'),
     'timer_period': (0.1, 's between timeout checks'),
     'latency_log_every': (50, 'log the decision latency median/p95 every this many decisions (0 = only at exit)'),
     'decision_log': ('', 'CSV file to append a line to per motion command decided on a world (robot, sequence, '
@@ -147,7 +150,7 @@ def link_from_msg(msg: RobotLink) -> LinkState:
 class SupervisorNode(Node):
     """The supervisor: task cases in workflow Petri nets, closed-loop walking, safety and collisions.
 
-    Parameters: ``robots_file``, ``arena_file``, ``nets_dir``, ``timer_period``,
+    Parameters: ``robots_file``, ``arena_file``, ``nets_dir``, ``task_dirs``, ``timer_period``,
     ``latency_log_every`` and every field of
     :class:`smart_control.supervisor.config.SupervisorConfig` (see
     ``CONFIG_DOC``; those can be changed at run time).
@@ -159,7 +162,10 @@ class SupervisorNode(Node):
     = decision time), ``/smart/robot_<id>/path`` (nav_msgs/Path, transient
     local) and ``/smart/tasks`` (TaskState, reliable depth 10). Serves
     ``/smart/move_to``, ``/smart/stop``, ``/smart/free_ride``,
-    ``/smart/run_task``; calls ``/smart/plan_path`` asynchronously.
+    ``/smart/run_task`` (built-in tasks and users' task nets, with ``parameters``),
+    ``/smart/load_task`` (check and load a task net at run time); every
+    response carries a ``reason`` constant. Calls ``/smart/plan_path``
+    asynchronously.
     """
 
     def __init__(self, **kwargs) -> None:
@@ -177,7 +183,10 @@ class SupervisorNode(Node):
         robots_file = values['robots_file'] or _repo_file('robots.yaml')
         arena_file = values['arena_file'] or _repo_file('arena.yaml')
         robots = specs_from_robots_config(load_robots(robots_file))
-        nets = load_nets(values['nets_dir'] or default_nets_dir())
+        nets_dir = Path(values['nets_dir']) if values['nets_dir'] else default_nets_dir()
+        nets = load_nets(nets_dir)
+        task_dirs = [nets_dir / 'examples', *(Path(d) for d in str(values['task_dirs']).split(os.pathsep) if d)]
+        plans, refused = load_plans([d for d in task_dirs if d.is_dir()])
         self._latency_every = int(values['latency_log_every'])
         self._decision_log = None
         if values['decision_log']:
@@ -206,7 +215,7 @@ class SupervisorNode(Node):
         self._unsent: dict[int, PlanPath.Request] = {}  # waiting for the planner to be discovered
         self._plan_ids = 0
 
-        self.sup = Supervisor(config, robots, nets, self, _arena_size(arena_file))
+        self.sup = Supervisor(config, robots, nets, self, _arena_size(arena_file), plans=plans)
         self.create_subscription(WorldState, '/smart/world', self._world_callback,
                                  QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE))
         for rid in robots:
@@ -216,11 +225,14 @@ class SupervisorNode(Node):
         self.create_service(Stop, '/smart/stop', self._stop_callback)
         self.create_service(FreeRide, '/smart/free_ride', self._free_ride_callback)
         self.create_service(RunTask, '/smart/run_task', self._run_task_callback)
+        self.create_service(LoadTask, '/smart/load_task', self._load_task_callback)
         self.create_timer(float(values['timer_period']), self._timer_callback)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.get_logger().info(
             f'supervisor ready: robots {sorted(robots)} from {robots_file}; nets {", ".join(sorted(nets))} '
-            f'(all sound)')
+            f'(all sound); task nets {", ".join(sorted(plans)) or "none"}')
+        for line in refused:
+            self.get_logger().error(f'task net refused: {line}')
 
     # ------------------------------------------------------------ parameters
     def _on_set_parameters(self, params) -> SetParametersResult:
@@ -355,25 +367,35 @@ class SupervisorNode(Node):
         self.sup.move_to(int(request.robot_id), float(request.x), float(request.y), future.set_result)
         reply: Reply = await future
         response.accepted, response.message, response.task_id = reply.accepted, reply.message, reply.task_id
+        response.reason = int(reply.reason)
         self._log_reply('move_to', reply)
         return response
 
     def _stop_callback(self, request: Stop.Request, response: Stop.Response) -> Stop.Response:
         reply = self.sup.stop(int(request.robot_id))
-        response.ok, response.message = reply.accepted, reply.message
+        response.ok, response.message, response.reason = reply.accepted, reply.message, int(reply.reason)
         return response
 
     def _free_ride_callback(self, request: FreeRide.Request, response: FreeRide.Response) -> FreeRide.Response:
         reply = self.sup.free_ride(int(request.robot_id), int(request.primitive), int(request.steps))
         response.accepted, response.message, response.task_id = reply.accepted, reply.message, reply.task_id
+        response.reason = int(reply.reason)
         self._log_reply('free_ride', reply)
         return response
 
     def _run_task_callback(self, request: RunTask.Request, response: RunTask.Response) -> RunTask.Response:
         reply = self.sup.run_task(request.name, [int(r) for r in request.robot_ids], float(request.x),
-                                  float(request.y))
+                                  float(request.y), list(request.parameters))
         response.accepted, response.message, response.task_id = reply.accepted, reply.message, reply.task_id
+        response.reason = int(reply.reason)
         self._log_reply(f'run_task {request.name}', reply)
+        return response
+
+    def _load_task_callback(self, request: LoadTask.Request, response: LoadTask.Response) -> LoadTask.Response:
+        reply = self.sup.load_task(pnml=request.pnml, path=request.path)
+        response.accepted, response.message, response.name = reply.accepted, reply.message, reply.name
+        response.reason = int(reply.reason)
+        self._log_reply(f'load_task {request.path or "(text)"}', reply)
         return response
 
     def _log_reply(self, what: str, reply: Reply) -> None:

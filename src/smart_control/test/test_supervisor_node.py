@@ -12,12 +12,13 @@ import pytest
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
+from smart_common.reasons import Reason
 from smart_control.supervisor.exceptions import SupervisorError
 from smart_control.supervisor.model import Pose, Primitive
 from smart_control.supervisor.walking import GaitParams, apply_step
 from smart_control.supervisor_node import SupervisorNode
 from smart_msgs.msg import MotionCommand, RobotLink, RobotState, TaskState, WorldState
-from smart_msgs.srv import FreeRide, MoveTo, PlanPath, RunTask, Stop
+from smart_msgs.srv import FreeRide, LoadTask, MoveTo, PlanPath, RunTask, Stop
 
 ROOT = Path(__file__).resolve().parents[3]
 GAIT = {1: GaitParams(0.05, 0.35), 2: GaitParams(0.04, 0.30)}
@@ -54,6 +55,7 @@ class FakeGraph:
             'stop': n.create_client(Stop, '/smart/stop'),
             'free_ride': n.create_client(FreeRide, '/smart/free_ride'),
             'run_task': n.create_client(RunTask, '/smart/run_task'),
+            'load_task': n.create_client(LoadTask, '/smart/load_task'),
         }
         for r in (1, 2):
             self._link(r)
@@ -217,6 +219,46 @@ def test_refusals_are_immediate_and_name_the_reason(ros):
     assert not fake.call('stop', robot_id=9).ok
     assert 'unknown task' in fake.call('run_task', name='dance', robot_ids=[1], x=1.0, y=1.0).message
     assert not [m for r in (1, 2) for m in fake.moves[r] if m.primitive != MotionCommand.STOP]
+
+
+USER_NET = '''<?xml version="1.0"?>
+<pnml xmlns="http://www.pnml.org/version-2009/grammar/pnml">
+  <net id="hop" type="http://www.pnml.org/version-2009/grammar/ptnet"><name><text>hop</text></name><page id="pg">
+    <place id="i"><name><text>start; roles A; param to: point</text></name>
+      <initialMarking><text>1</text></initialMarking></place>
+    <place id="walk"><name><text>goto(A, $to)</text></name></place>
+    <place id="o"><name><text>end</text></name></place>
+    <transition id="t_go"><name><text>go</text></name></transition>
+    <transition id="t_end"><name><text>there [done]</text></name></transition>
+    <arc id="a1" source="i" target="t_go"/><arc id="a2" source="t_go" target="walk"/>
+    <arc id="a3" source="walk" target="t_end"/><arc id="a4" source="t_end" target="o"/>
+  </page></net>
+</pnml>
+'''
+
+
+def test_task_dirs_load_task_and_run_task_with_parameters(ros, tmp_path):
+    folder = tmp_path / 'tasks'
+    folder.mkdir()
+    (folder / 'hop.pnml').write_text(USER_NET)
+    (folder / 'broken.pnml').write_text(USER_NET.replace('goto(A, $to)', 'goto(A, $to, 1)').replace('hop', 'broken'))
+    node, fake = _start(ros, task_dirs=str(folder))
+    assert 'hop' in node.sup.plans and 'patrol' in node.sup.plans and 'broken' not in node.sup.plans
+    r = fake.call('run_task', name='hop', robot_ids=[1], parameters=['to=0.5,0.5'])
+    assert (not r.accepted and r.reason == Reason.GOAL_IN_OBSTACLE) or r.accepted, r.message
+    r = fake.call('run_task', name='hop', robot_ids=[1], parameters=['to=far'])
+    assert not r.accepted and r.reason == Reason.BAD_ARGUMENT and 'point' in r.message
+    r = fake.call('run_task', name='hop', robot_ids=[1], parameters=['to=0.8,0.5'])
+    assert r.accepted and r.reason == Reason.OK, r.message
+    ros.spin_until(lambda: (t := fake.last_task(r.task_id)) is not None and t.state == TaskState.DONE, 30,
+                   'the hop to end')
+    assert fake.poses[1].distance_to(0.8, 0.5) <= 0.03
+    bad = fake.call('load_task', pnml=USER_NET.replace('goto(A, $to)', 'fly(A)'))
+    assert not bad.accepted and bad.reason == Reason.INVALID_NET and "walk: unknown action 'fly'" in bad.message
+    good = fake.call('load_task', path=str(folder / 'hop.pnml'))
+    assert good.accepted and good.name == 'hop' and good.reason == Reason.OK
+    assert fake.call('move_to', robot_id=7, x=1.0, y=1.0).reason == Reason.UNKNOWN_ROBOT
+    assert fake.call('stop', robot_id=9).reason == Reason.UNKNOWN_ROBOT
 
 
 def test_free_ride_preemption_and_stop(ros):
