@@ -21,6 +21,7 @@ setup(
         ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
         (f'share/{PACKAGE}', ['package.xml']),
         share('nets', '*.pnml'),
+        share('nets/examples', '*.pnml'),
     ],
     install_requires=['setuptools'],
     zip_safe=True,

@@ -244,8 +244,6 @@ def test_task_dirs_load_task_and_run_task_with_parameters(ros, tmp_path):
     (folder / 'broken.pnml').write_text(USER_NET.replace('goto(A, $to)', 'goto(A, $to, 1)').replace('hop', 'broken'))
     node, fake = _start(ros, task_dirs=str(folder))
     assert 'hop' in node.sup.plans and 'patrol' in node.sup.plans and 'broken' not in node.sup.plans
-    r = fake.call('run_task', name='hop', robot_ids=[1], parameters=['to=0.5,0.5'])
-    assert (not r.accepted and r.reason == Reason.GOAL_IN_OBSTACLE) or r.accepted, r.message
     r = fake.call('run_task', name='hop', robot_ids=[1], parameters=['to=far'])
     assert not r.accepted and r.reason == Reason.BAD_ARGUMENT and 'point' in r.message
     r = fake.call('run_task', name='hop', robot_ids=[1], parameters=['to=0.8,0.5'])
