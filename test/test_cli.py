@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import os
+from pathlib import Path
 import random
 import subprocess
 import sys
 import threading
 
 import pytest
+
+EXAMPLES = Path(__file__).resolve().parent.parent / 'src' / 'smart_control' / 'nets' / 'examples'
 
 SUBCOMMANDS = [
     ['move', '1', '0.5', '0.4'],
@@ -19,6 +22,7 @@ SUBCOMMANDS = [
     ['world'],
     ['world', '--json'],
     ['watch'],
+    ['task', 'load', str(EXAMPLES / 'patrol.pnml')],
 ]
 
 
@@ -69,7 +73,7 @@ def test_bad_arguments_are_refused_by_the_parser(args):
 def stand_in_supervisor(ros):
     """MoveTo/Stop/FreeRide/RunTask/GetWorldState services in this process, spun in a thread."""
     from smart_msgs.msg import RobotState, TaskState
-    from smart_msgs.srv import FreeRide, GetWorldState, MoveTo, RunTask, Stop
+    from smart_msgs.srv import FreeRide, GetWorldState, LoadTask, MoveTo, RunTask, Stop
 
     requests: list = []
     tasks = ros.node.create_publisher(TaskState, '/smart/tasks', 10)
@@ -105,6 +109,13 @@ def stand_in_supervisor(ros):
         res.accepted, res.message, res.task_id = True, 'started', 'clear_path-1'
         return res
 
+    def load_task(req, res):
+        requests.append(('load_task', req))
+        ok = 'fly(' not in req.pnml
+        res.accepted, res.reason, res.name = ok, 0 if ok else 14, 'patrol' if ok else ''
+        res.message = 'loaded task net patrol' if ok else "walking: unknown action 'fly'"
+        return res
+
     def world_state(req, res):
         res.valid = True
         res.world.frame_number = 7
@@ -117,6 +128,7 @@ def stand_in_supervisor(ros):
     ros.node.create_service(FreeRide, '/smart/free_ride', free_ride)
     ros.node.create_service(RunTask, '/smart/run_task', run_task)
     ros.node.create_service(GetWorldState, '/smart/world_state', world_state)
+    ros.node.create_service(LoadTask, '/smart/load_task', load_task)
     stop_flag = threading.Event()
 
     def spin():
@@ -169,3 +181,32 @@ def test_move_wait_reports_the_end_of_the_task(stand_in_supervisor):
 
 if __name__ == '__main__':
     sys.exit(pytest.main([__file__, '-v']))
+
+
+def test_task_check_is_offline_with_the_exit_codes_of_smart_petri(tmp_path):
+    res = smart('task', 'check', str(EXAMPLES / 'rendezvous.pnml'), env=lonely_env())
+    assert res.returncode == 0 and res.stdout.startswith('ok: task net rendezvous: sound WF-net'), res
+    bad = tmp_path / 'bad.pnml'
+    bad.write_text((EXAMPLES / 'rendezvous.pnml').read_text().replace('goto(B, $b)', 'goto(C, $b)'))
+    res = smart('task', 'check', str(bad))
+    assert res.returncode == 1 and "b_walks: goto(C, $b): unknown role 'C'" in res.stdout, res
+    broken = tmp_path / 'broken.pnml'
+    broken.write_text('<pnml><net')
+    res = smart('task', 'check', str(broken))
+    assert res.returncode == 2 and 'cannot load the net' in res.stdout and 'Traceback' not in res.stderr
+
+
+def test_task_load_and_parameters_reach_the_services(stand_in_supervisor, tmp_path):
+    requests = stand_in_supervisor
+    res = smart('--timeout', '10', 'task', 'load', str(EXAMPLES / 'patrol.pnml'))
+    assert res.returncode == 0 and 'loaded' in res.stdout and '(as patrol)' in res.stdout, res
+    kind, req = requests[-1]
+    assert kind == 'load_task' and req.pnml == (EXAMPLES / 'patrol.pnml').read_text() and req.path == ''
+    bad = tmp_path / 'bad.pnml'
+    bad.write_text((EXAMPLES / 'patrol.pnml').read_text().replace('goto(', 'fly('))
+    res = smart('--timeout', '10', 'task', 'load', str(bad))
+    assert res.returncode == 1 and "refused: walking: unknown action 'fly'" in res.stdout
+    res = smart('--timeout', '10', 'task', 'patrol', '1', '--param', 'points=0.5,0.5;0.8,0.5', '--param', 'laps=1')
+    assert res.returncode == 0, res
+    req = requests[-1][1]
+    assert req.name == 'patrol' and list(req.parameters) == ['points=0.5,0.5;0.8,0.5', 'laps=1']

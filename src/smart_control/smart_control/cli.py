@@ -6,12 +6,17 @@ Each subcommand is one request with a timeout, the equivalent of a
     smart move ID X Y [--wait]        /smart/move_to     (metres, arena frame)
     smart stop [ID]                   /smart/stop        (no ID or 0 = all robots)
     smart ride ID DIRECTION STEPS     /smart/free_ride   (forward|backward|left|right)
-    smart task NAME ROBOT... [--goal X Y]  /smart/run_task (e.g. clear_path BLOCKED HELPER)
+    smart task NAME ROBOT... [--goal X Y] [--param NAME=VALUE]...  /smart/run_task
+                                      (e.g. clear_path BLOCKED HELPER; patrol 1 --param points=0.5,0.5;0.8,0.5)
+    smart task check FILE.pnml        check a task net offline (no graph): the verdict
+    smart task load FILE.pnml         /smart/load_task: check and load it into the running supervisor
     smart world [--json]              /smart/world_state
     smart watch                       /smart/tasks, until Ctrl-C
 
 Exit codes: 0 done/accepted, 1 refused or the task failed, 2 the graph is not
-running (no such service or topic within the timeout) or bad arguments.
+running (no such service or topic within the timeout) or bad arguments. For
+``task check`` as ``smart-petri check``: 0 the net passes, 1 it is refused (the
+verdict names the element and the reason), 2 the file cannot be read or parsed.
 """
 
 from __future__ import annotations
@@ -20,6 +25,7 @@ import argparse
 from collections.abc import Callable, Sequence
 import json
 import math
+from pathlib import Path
 import sys
 import time
 from typing import Any
@@ -100,6 +106,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('name', help='task net name, e.g. clear_path')
     p.add_argument('robots', type=_robot_id, nargs='+', help='robot ids taking part (clear_path: blocked, helper)')
     p.add_argument('--goal', type=_metres, nargs=2, metavar=('X', 'Y'), default=(0.0, 0.0))
+    p.add_argument('--param', action='append', default=[], metavar='NAME=VALUE',
+                   help="a task net parameter, e.g. points=0.5,0.5;0.8,0.5 (repeatable)")
     p.add_argument('--wait', action='store_true', help='wait until the task ends; exit 0 only if it is DONE')
     p.add_argument('--wait-timeout', type=float, default=300.0)
 
@@ -276,7 +284,8 @@ def run(args: argparse.Namespace, out: Callable[[str], None]) -> int:
             out(f'{"accepted" if res.accepted else "refused"}: {res.message}')
             return EXIT_OK if res.accepted else EXIT_REFUSED
         if args.command == 'task':
-            req = RunTask.Request(name=args.name, robot_ids=list(args.robots), x=args.goal[0], y=args.goal[1])
+            req = RunTask.Request(name=args.name, robot_ids=list(args.robots), x=args.goal[0], y=args.goal[1],
+                                  parameters=list(args.param))
             watcher = TaskWatcher(client) if args.wait else None
             res = client.call(RunTask, '/smart/run_task', req)
             out(_verdict(res.accepted, res.message, res.task_id))
@@ -301,6 +310,52 @@ def run(args: argparse.Namespace, out: Callable[[str], None]) -> int:
         client.close()
 
 
+TASK_FILE_VERBS = ('check', 'load')
+
+
+def build_task_file_parser() -> argparse.ArgumentParser:
+    """``smart [--timeout S] task check|load FILE.pnml``."""
+    parser = argparse.ArgumentParser(prog='smart task', description='Check a task net, or load it into the graph.')
+    parser.add_argument('--timeout', type=float, default=3.0)
+    parser.add_argument('task', choices=['task'])
+    parser.add_argument('verb', choices=TASK_FILE_VERBS,
+                        help='check: offline, no graph; load: /smart/load_task of the running supervisor')
+    parser.add_argument('file', help='the PNML file of the task net')
+    return parser
+
+
+def check_task_file(path: str, out: Callable[[str], None]) -> int:
+    """The load-time verdict on a task net, offline: 0 passes, 1 refused, 2 unreadable."""
+    from smart_control.supervisor.plan_language import PlanError, check_plan
+
+    try:
+        plan = check_plan(Path(path))
+    except PlanError as err:
+        out(f'refused: {path}: {err}')
+        return EXIT_UNAVAILABLE if err.unreadable else EXIT_REFUSED
+    out(f'ok: {plan.summary}')
+    return EXIT_OK
+
+
+def load_task_file(client: Client, path: str, out: Callable[[str], None]) -> int:
+    from smart_msgs.srv import LoadTask
+
+    try:
+        text = Path(path).read_text(encoding='utf-8')
+    except (OSError, UnicodeDecodeError) as err:
+        out(f'refused: {path}: cannot read: {err}')
+        return EXIT_UNAVAILABLE
+    res = client.call(LoadTask, '/smart/load_task', LoadTask.Request(pnml=text))
+    out(f'{"loaded" if res.accepted else "refused"}: {res.message}' + (f' (as {res.name})' if res.name else ''))
+    return EXIT_OK if res.accepted else EXIT_REFUSED
+
+
+def _is_task_file_command(argv: list[str]) -> bool:
+    """``task check FILE`` / ``task load FILE`` (a task net cannot be called check or load)."""
+    k = argv.index('task') if 'task' in argv else -1
+    return k >= 0 and k + 1 < len(argv) and argv[k + 1] in TASK_FILE_VERBS
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     try:
         from rclpy.utilities import remove_ros_args
@@ -308,11 +363,27 @@ def main(argv: Sequence[str] | None = None) -> int:
         argv = remove_ros_args(list(sys.argv if argv is None else ['smart', *argv]))[1:]
     except ImportError:
         argv = list(sys.argv[1:] if argv is None else argv)
-    args = build_parser().parse_args(argv)
 
     def out(line: str) -> None:
         print(line, flush=True)
 
+    if _is_task_file_command(argv):
+        fargs = build_task_file_parser().parse_args(argv)
+        if fargs.verb == 'check':
+            return check_task_file(fargs.file, out)
+        try:
+            client = Client(fargs.timeout)
+        except Exception as err:  # rclpy cannot start: no graph to load into
+            print(f'smart: {err}', file=sys.stderr)
+            return EXIT_UNAVAILABLE
+        try:
+            return load_task_file(client, fargs.file, out)
+        except GraphUnavailable as err:
+            print(f'smart: {err}', file=sys.stderr)
+            return EXIT_UNAVAILABLE
+        finally:
+            client.close()
+    args = build_parser().parse_args(argv)
     try:
         return run(args, out)
     except GraphUnavailable as err:

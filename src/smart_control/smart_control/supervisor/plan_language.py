@@ -70,9 +70,10 @@ COMPLETION_GUARDS = frozenset({'done', 'failed'})
 class PlanError(Exception):
     """A task net refused at load, or parameters refused at start: ``problems`` lists (element, reason)."""
 
-    def __init__(self, problems: list[tuple[str, str]], counterexample: str = '') -> None:
+    def __init__(self, problems: list[tuple[str, str]], counterexample: str = '', unreadable: bool = False) -> None:
         self.problems = list(problems)
         self.counterexample = counterexample
+        self.unreadable = unreadable  # the file could not be read or parsed as PNML (not a verdict on a net)
         super().__init__('; '.join(f'{el}: {why}' if el else why for el, why in self.problems))
 
 
@@ -491,7 +492,8 @@ def check_plan(source: str | Path | bytes, name: str | None = None) -> PlanNet:
     try:
         net = load_pnml(source)
     except (OSError, PetriError) as err:
-        raise PlanError([(getattr(err, 'element', '') or '', f'cannot load the net: {err}')]) from err
+        raise PlanError([(getattr(err, 'element', '') or '', f'cannot load the net: {err}')],
+                        unreadable=True) from err
     wf = check_workflow(net)
     if not wf.is_wf_net:
         raise PlanError([('', f'not a WF-net: {p}') for p in wf.problems])
@@ -506,10 +508,12 @@ def check_plan(source: str | Path | bytes, name: str | None = None) -> PlanNet:
             problems.append((tid, f'label "{t.name}": {err}'))
     tnames = {lab.name for lab in tlabels.values() if lab.name}
     actions: dict[str, Call] = {}
+    action_shaped: set[str] = set()  # places labelled as actions, valid or not
     for pid, p in net.places.items():
         label = (p.name or '').strip()
         if pid == wf.source or not _CALL_SHAPE.match(label):
             continue  # a plain place (any description)
+        action_shaped.add(pid)
         if pid == wf.sink:
             problems.append((pid, f'the sink place cannot run an action ("{label}")'))
             continue
@@ -525,7 +529,7 @@ def check_plan(source: str | Path | bytes, name: str | None = None) -> PlanNet:
     for tid, lab in tlabels.items():
         if lab.guard is None:
             continue
-        action_inputs = [p for p in net.preset(tid) if p in actions]
+        action_inputs = [p for p in net.preset(tid) if p in action_shaped]
         for atom in atoms(lab.guard):
             problems.extend((tid, w) for w in check_call(atom, GUARDS, 'guard', roles, params, tnames))
             if atom.name in COMPLETION_GUARDS and not action_inputs:
