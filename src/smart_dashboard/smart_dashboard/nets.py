@@ -1,6 +1,7 @@
 """Pictures of the task nets: a layered layout of places and transitions for the page to draw.
 
-A net comes from its PNML file (``<nets_dir>/<name>.pnml``) read with the
+A net comes from its PNML file (``<nets_dir>/<name>.pnml``, or
+``<nets_dir>/examples/<name>.pnml`` for the shipped example task nets) read with the
 project's Petri-net engine (:func:`smart_petri.load_pnml`). When the
 engine or the file is not there, the page still gets a picture: the places
 seen in that net's TaskState markings, in a row, without transitions.
@@ -199,8 +200,10 @@ class NetLibrary:
     def _load_pnml(self, name: str) -> dict | None:
         if self._dir is None:
             return None
-        path = self._dir / f'{name}.pnml'
-        if not path.is_file():
+        # The shipped task nets, then the shipped examples of users' task nets (docs/task_nets.md).
+        path = next((p for p in (self._dir / f'{name}.pnml', self._dir / 'examples' / f'{name}.pnml')
+                     if p.is_file()), None)
+        if path is None:
             return None
         try:
             from smart_petri import load_pnml

@@ -303,6 +303,15 @@ def test_shipped_nets_are_drawn_from_pnml_with_the_engine():
         assert all(math.isfinite(n['x']) and math.isfinite(n['y']) for n in out['places'] + out['transitions'])
 
 
+def test_example_task_nets_are_drawn_with_their_labels():
+    from smart_dashboard.config import default_nets_dir
+
+    lib = NetLibrary(default_nets_dir())
+    out = lib.get('escort')
+    assert out['source'] == 'pnml'
+    assert {p['id'] for p in out['places']} == {'i', 'a_walks', 'b_follows', 'a_there', 'o'}
+
+
 def test_fallback_picture_is_the_places_seen():
     lib = NetLibrary(None)
     assert lib.note_places('mystery', ['a', 'b'])
