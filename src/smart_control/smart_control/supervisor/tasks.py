@@ -18,7 +18,7 @@ from smart_common.reasons import Reason
 
 from . import geometry
 from .cases import Binding, Case
-from .model import CaseState, Motion, PlanResult, Pose, Primitive, World
+from .model import FINAL_STATES, CaseState, Motion, PlanResult, Pose, Primitive, TaskStateData, World
 from .walking import Decision, Verdict, apply_step, decide
 
 if TYPE_CHECKING:
@@ -690,8 +690,10 @@ class SystemTask(Task):
         self.stopping = False
         self._last_pub = -math.inf
         super().__init__(sup, task_id, [])
-        self.case.publish = self._throttled_publish  # type: ignore[method-assign]
-        self._raw_publish = Case.publish.__get__(self.case)
+
+    def _make_case(self, task_id: str, robot_ids: list[int]) -> Case:
+        return Case(task_id, self.sup.nets[self.NET], robot_ids, self.bindings(), self._throttled_publish,
+                    self.sup.now)
 
     @classmethod
     def _binding_names(cls) -> tuple[str, ...]:
@@ -726,12 +728,14 @@ class SystemTask(Task):
             self.skipped_frames += 1
         self.frames = 1
 
-    def _throttled_publish(self) -> None:
+    def _throttled_publish(self, state: TaskStateData) -> None:
+        """The system case publishes at most every ``system_publish_period`` (and always its end)."""
         now = self.sup.now()
-        if self.case.final or now - self._last_pub >= self.sup.config.system_publish_period:
+        if state.state in FINAL_STATES or now - self._last_pub >= self.sup.config.system_publish_period:
             self._last_pub = now
-            self.case.message = (f'frames skipped {self.skipped_frames}; plans pending {self.plans_requested}')
-            self._raw_publish()
+            self.case.message = f'frames skipped {self.skipped_frames}; plans pending {self.plans_requested}'
+            state.message = self.case.message
+            self.sup.publish_task(state)
 
 
 def motion_latency(m: Motion, published_mono: float) -> float:
