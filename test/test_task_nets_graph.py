@@ -13,7 +13,6 @@ from __future__ import annotations
 import math
 from pathlib import Path
 import sys
-import time
 
 import pytest
 from smart_harness import ARTIFACTS, ProcessGraph, start_pipeline, write_robots
@@ -108,11 +107,11 @@ def test_gatekeeper_b_waits_for_a(lab):
     place(lab, r1=(0.25, 0.30, 0.0), r2=(0.25, 1.15, 0.0))
     b_start = lab.truth(2)
     moved_early = []
-    req_sent = time.monotonic()
+    case: list[str] = []
 
-    def watch_b() -> None:  # B must not move while A has not passed the gate
-        mine = [t for t in lab.tasks if t.net == 'lab_gatekeeper' and t.header.stamp.sec >= int(req_sent) - 1]
-        if mine and 'passed' not in mine[-1].places and 'b_goes' not in mine[-1].places:
+    def watch_b() -> None:  # B must not move while the case runs and A has not passed the gate
+        mine = [t for t in lab.tasks if case and t.task_id == case[0]]
+        if mine and mine[-1].state == TaskState.RUNNING and not {'passed', 'b_goes'} & set(mine[-1].places):
             b = lab.truth(2)
             moved_early.append(math.hypot(b['x'] - b_start['x'], b['y'] - b_start['y']) > 0.01)
 
@@ -121,6 +120,7 @@ def test_gatekeeper_b_waits_for_a(lab):
     req.parameters = ['gate=0.33,0.30', 'a_goal=0.41,0.30', 'b_goal=0.33,1.15']
     r = lab.accepted(lambda: lab._call(lab.task_client, req, 'run_task'))
     assert r.accepted, r.message
+    case.append(r.task_id)
     ends = lab.wait_final([r.task_id], timeout=100, watch=watch_b)
     end = lab.last(r.task_id)
     fired = [t.last_transition for t in lab.tasks if t.task_id == r.task_id and t.last_transition]
