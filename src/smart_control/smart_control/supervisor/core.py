@@ -23,6 +23,7 @@ from .cases import TaskNet, load_task_net
 from .config import RobotSpec, SupervisorConfig
 from .exceptions import NetLoadError
 from .model import FINAL_STATES, LinkState, Motion, PlanResult, Primitive, TaskStateData, World
+from .monitors import KeepAlives, LatencyStats
 from .net_tasks import NetTask
 from .plan_language import PlanError, PlanNet, bind_parameters, check_plan, parse_assignments
 from .tasks import ClearPathTask, CollisionTask, FreeRideTask, GotoTask, SystemTask, Task
@@ -35,17 +36,6 @@ TASK_CLASSES: dict[str, type[Task]] = {
     'clear_path': ClearPathTask,
     'example1': SystemTask,
 }
-
-
-@dataclass
-class KeepAlive:
-    """A walking command being played for a robot: republished every ``keepalive_period`` until it ends."""
-
-    motion: Motion  # the command as first published (world fields cleared: a keep-alive is no decision)
-    task: Task  # the case that sent it
-    next_at: float  # monotonic time of the next republish
-    give_up_at: float  # monotonic time after which the bridge surely reported it done (no more republishes)
-    sent: int = 0  # republishes so far
 
 
 #: Tasks /smart/run_task may start (the rest start through their own service or by the supervisor).
@@ -157,14 +147,12 @@ class Supervisor:
         self._drivers: dict[int, Task] = {}
         self._owners: dict[int, Task] = {}
         self._sequence = dict.fromkeys(self.robots, 0)
-        self.keepalives: dict[int, KeepAlive] = {}  # robot id → its walking command still playing
-        self.keepalives_sent = 0  # keep-alive republishes (not decisions: not in the latency statistics)
+        self.keepalives = KeepAlives()  # robot id → its walking command still playing
         self._ids = itertools.count(1)
         self._disarmed: set[frozenset[int]] = set()
         self._running = False
         self._again = False
-        self.latencies: list[float] = []  # decision latency (s): world received → motion published
-        self.capture_latencies: list[float] = []  # image capture stamp → motion published (s)
+        self.latency = LatencyStats()
         self.system = SystemTask(self, 'system')
         self.tasks['system'] = self.system
 
@@ -219,40 +207,12 @@ class Supervisor:
                    world.received if world else 0.0, world.frame_number if world else 0)
         self.ports.publish_motion(m)
         if world is not None and world.received:
-            self.latencies.append(self.mono() - world.received)
-            self.capture_latencies.append(self.now() - world.stamp)
-            del self.latencies[:-5000]
-            del self.capture_latencies[:-5000]
+            self.latency.add(self.mono() - world.received, self.now() - world.stamp)
         if primitive != Primitive.STOP:
             self.system.motions += 1
-        self._arm_keepalive(task, m)
+        self.keepalives.arm(task, m, self.config.keepalive_period,
+                            self.robots[robot_id].cycle_time * m.steps + self.config.step_timeout, self.mono())
         return seq
-
-    def _arm_keepalive(self, task: Task, m: Motion) -> None:
-        """Remember a walking command so that it is republished while the robot plays it (or forget it)."""
-        period = self.config.keepalive_period
-        if m.primitive == Primitive.STOP or m.steps <= 0 or period <= 0:
-            self.keepalives.pop(m.robot_id, None)
-            return
-        spec = self.robots[m.robot_id]
-        now = self.mono()
-        self.keepalives[m.robot_id] = KeepAlive(
-            Motion(m.robot_id, m.primitive, m.steps, m.sequence), task, now + period,
-            now + spec.cycle_time * m.steps + self.config.step_timeout)
-
-    def _keepalive_tick(self) -> None:
-        """Republish each robot's walking command that is due (same sequence and fields: the bridge's keep-alive)."""
-        now = self.mono()
-        period = self.config.keepalive_period
-        for rid, ka in list(self.keepalives.items()):
-            if period <= 0 or now > ka.give_up_at or ka.task.final:
-                del self.keepalives[rid]
-            elif now >= ka.next_at:
-                self.ports.publish_motion(ka.motion)
-                ka.sent += 1
-                self.keepalives_sent += 1
-                # Fixed rate from the last due time; after a long stall, restart from now.
-                ka.next_at = ka.next_at + period if ka.next_at + period > now else now + period
 
     def stop_robot(self, robot_id: int) -> None:
         """Publish STOP for a robot of the robots YAML (never for another id)."""
@@ -307,15 +267,13 @@ class Supervisor:
         if link.robot_id not in self.robots:
             return
         self.links[link.robot_id] = link
-        ka = self.keepalives.get(link.robot_id)
-        if ka is not None and (not link.connected or (link.sequence == ka.motion.sequence and not link.busy)):
-            del self.keepalives[link.robot_id]  # the move ended (done, preempted, watchdog) or the link dropped it
+        self.keepalives.on_link(link)
         self.run()
 
     def on_timer(self) -> None:
         """Periodic (10 Hz): timeouts, staleness, keep-alives."""
         self.run()
-        self._keepalive_tick()
+        self.keepalives.tick(self.mono(), self.config.keepalive_period, self.ports.publish_motion)
 
     def run(self) -> None:
         """Step every live case until none fires (re-entrant calls are folded in)."""
@@ -352,8 +310,7 @@ class Supervisor:
         for table in (self._drivers, self._owners):
             for rid in [r for r, t in table.items() if t is task]:
                 del table[rid]
-        for rid in [r for r, ka in self.keepalives.items() if ka.task is task]:
-            del self.keepalives[rid]
+        self.keepalives.forget_owner(task)
 
     def start_child(self, parent: Task, robot_id: int, goal: tuple[float, float], **kw) -> GotoTask:
         """Start a goto case for ``robot_id`` on behalf of ``parent`` (clear_path's walks, a net's goto)."""
@@ -634,10 +591,15 @@ class Supervisor:
     # ------------------------------------------------------------- stats
     def latency_stats(self, capture: bool = False) -> tuple[int, float, float]:
         """(count, median, p95) of the decision latencies so far (from capture with ``capture``), seconds."""
-        xs = sorted(self.capture_latencies if capture else self.latencies)
-        if not xs:
-            return 0, math.nan, math.nan
-        return len(xs), xs[len(xs) // 2], xs[min(len(xs) - 1, math.ceil(0.95 * len(xs)) - 1)]
+        return self.latency.stats(capture)
+
+    @property
+    def latencies(self) -> list[float]:
+        return self.latency.decision
+
+    @property
+    def keepalives_sent(self) -> int:
+        return self.keepalives.sent
 
     def live_cases(self) -> list[Task]:
         return [t for t in self.tasks.values() if t.case.state not in FINAL_STATES]
