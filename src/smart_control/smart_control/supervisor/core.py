@@ -23,7 +23,7 @@ from .cases import TaskNet, load_task_net
 from .config import RobotSpec, SupervisorConfig
 from .exceptions import NetLoadError
 from .model import FINAL_STATES, LinkState, Motion, PlanResult, Primitive, TaskStateData, World
-from .monitors import KeepAlives, LatencyStats
+from .monitors import CollisionMonitor, KeepAlives, LatencyStats
 from .net_tasks import NetTask
 from .plan_language import PlanError, PlanNet, bind_parameters, check_plan, parse_assignments
 from .tasks import ClearPathTask, CollisionTask, FreeRideTask, GotoTask, SystemTask, Task
@@ -149,7 +149,7 @@ class Supervisor:
         self._sequence = dict.fromkeys(self.robots, 0)
         self.keepalives = KeepAlives()  # robot id → its walking command still playing
         self._ids = itertools.count(1)
-        self._disarmed: set[frozenset[int]] = set()
+        self.collisions = CollisionMonitor()
         self._running = False
         self._again = False
         self.latency = LatencyStats()
@@ -562,30 +562,17 @@ class Supervisor:
     # ------------------------------------------------------------- collisions
     def _collision_monitor(self) -> None:
         w = self.world
-        if w is None or w.stale:
+        if w is None:
             return
-        ids = sorted(r for r in self.robots if r in w.robots and w.robots[r].visible)
-        for a, b in itertools.combinations(ids, 2):
-            pair = frozenset((a, b))
-            pa, pb = w.robots[a].pose, w.robots[b].pose
-            d = pa.distance_to(pb.x, pb.y)
-            if pair in self._disarmed:
-                if d >= self.config.release_distance:
-                    self._disarmed.discard(pair)
-                continue
-            if d >= self.config.collision_distance:
-                continue
-            if a in self.holds or b in self.holds:
-                continue
-            da, db = self._drivers.get(a), self._drivers.get(b)
-            closing = (isinstance(da, GotoTask) and da.heading_towards(pb.x, pb.y)) or (
-                isinstance(db, GotoTask) and db.heading_towards(pa.x, pa.y))
-            if not closing:
-                continue  # nobody walks towards the other: the step guard is enough
-            high, low = (a, b)  # lower id = higher priority
+
+        def closing(a: int, b: int) -> bool:
+            drv, other = self._drivers.get(a), w.robots[b].pose
+            return isinstance(drv, GotoTask) and drv.heading_towards(other.x, other.y)
+
+        for high, low in self.collisions.scan(w, self.robots, self.config.collision_distance,
+                                              self.config.release_distance, lambda r: r in self.holds, closing):
             case = CollisionTask(self, self.new_id('collision'), high, low)
             self._register(case, [], owner=False)
-            self._disarmed.add(pair)
             case.case.publish()
 
     # ------------------------------------------------------------- stats

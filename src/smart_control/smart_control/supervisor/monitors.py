@@ -1,4 +1,4 @@
-"""Small parts of the supervisor with one job each: walking-command keep-alives, decision-latency statistics.
+"""Small parts of the supervisor with one job each: keep-alives, latency statistics, the collision monitor.
 
 Both are plain objects the :class:`.core.Supervisor` owns; neither knows
 the tasks beyond the opaque ``owner`` a keep-alive is armed for.
@@ -6,11 +6,12 @@ the tasks beyond the opaque ``owner`` a keep-alive is armed for.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
+import itertools
 import math
 
-from .model import LinkState, Motion, Primitive
+from .model import LinkState, Motion, Primitive, World
 
 
 @dataclass
@@ -83,3 +84,41 @@ class LatencyStats:
         if not xs:
             return 0, math.nan, math.nan
         return len(xs), xs[len(xs) // 2], xs[min(len(xs) - 1, math.ceil(0.95 * len(xs)) - 1)]
+
+
+class CollisionMonitor:
+    """Finds pairs of robots that came too close while one walks towards the other (a collision case each).
+
+    A pair is *armed* until a case starts for it, then disarmed until the two
+    are ``release_distance`` apart again, so one approach gives one case.
+    """
+
+    def __init__(self) -> None:
+        self._disarmed: set[frozenset[int]] = set()
+
+    def scan(self, world: World, robot_ids: Iterable[int], collision_distance: float, release_distance: float,
+             held: Callable[[int], bool], closing: Callable[[int, int], bool]) -> list[tuple[int, int]]:
+        """The (higher-priority, lower-priority) pairs that need a collision case now (lower id = higher).
+
+        ``held(rid)``: the robot is already held by a collision case; ``closing(a, b)``: robot a's walk
+        heads towards robot b. The pairs returned are disarmed.
+        """
+        if world.stale:
+            return []
+        ids = sorted(r for r in robot_ids if r in world.robots and world.robots[r].visible)
+        out = []
+        for a, b in itertools.combinations(ids, 2):
+            pair = frozenset((a, b))
+            pa, pb = world.robots[a].pose, world.robots[b].pose
+            d = pa.distance_to(pb.x, pb.y)
+            if pair in self._disarmed:
+                if d >= release_distance:
+                    self._disarmed.discard(pair)
+                continue
+            if d >= collision_distance or held(a) or held(b):
+                continue
+            if not (closing(a, b) or closing(b, a)):
+                continue  # nobody walks towards the other: the step guard is enough
+            self._disarmed.add(pair)
+            out.append((a, b))
+        return out
