@@ -8,6 +8,9 @@ supervisor:
     arena_file: ''
     # folder of the task nets (*.pnml); empty = share/smart_control/nets
     nets_dir: ''
+    # folders of users' task nets (*.pnml, the plan language of docs/task_nets.md), separated by ':'; loaded
+    # after the shipped examples (nets/examples), a later one replaces one of the same name
+    task_dirs: ''
     # time between timeout checks [s; > 0]
     timer_period: 0.1
     # log the decision latency median/p95 every this many decisions (0 = only at exit) [≥ 0]

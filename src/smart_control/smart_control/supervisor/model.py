@@ -106,6 +106,7 @@ class PlanResult:
     message: str
     waypoints: tuple[tuple[float, float, float], ...] = ()
     length: float = 0.0
+    answered: bool = True  # False: the planner is not available or did not answer (not a "no path")
 
 
 @dataclass
@@ -121,3 +122,4 @@ class TaskStateData:
     message: str = ''
     stamp: float = 0.0
     extra: dict[str, float] = field(default_factory=dict)
+    reason: int = 0  # smart_common.reasons.Reason: why the case ended (OK while running or when DONE)
