@@ -22,6 +22,7 @@ import yaml
 
 from smart_common.exceptions import ConfigError as BridgeConfigError
 from smart_common.robot_config import load_robots
+from smart_control.actions import SupervisorActions
 from smart_control.supervisor.config import SupervisorConfig, specs_from_robots_config
 from smart_control.supervisor.core import Reply, Supervisor, default_nets_dir, load_nets
 from smart_control.supervisor.exceptions import ConfigurationError, SupervisorError
@@ -159,7 +160,9 @@ class SupervisorNode(Node):
     = decision time), ``/smart/robot_<id>/path`` (nav_msgs/Path, transient
     local) and ``/smart/tasks`` (TaskState, reliable depth 10). Serves
     ``/smart/move_to``, ``/smart/stop``, ``/smart/free_ride``,
-    ``/smart/run_task``; calls ``/smart/plan_path`` asynchronously.
+    ``/smart/run_task``; offers the actions ``/smart/navigate`` and
+    ``/smart/task`` (:mod:`smart_control.actions`); calls
+    ``/smart/plan_path`` asynchronously.
     """
 
     def __init__(self, **kwargs) -> None:
@@ -206,7 +209,9 @@ class SupervisorNode(Node):
         self._unsent: dict[int, PlanPath.Request] = {}  # waiting for the planner to be discovered
         self._plan_ids = 0
 
+        self._actions: SupervisorActions | None = None  # the ports below feed it once it exists
         self.sup = Supervisor(config, robots, nets, self, _arena_size(arena_file))
+        self._actions = SupervisorActions(self, self.sup)
         self.create_subscription(WorldState, '/smart/world', self._world_callback,
                                  QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE))
         for rid in robots:
@@ -279,6 +284,8 @@ class SupervisorNode(Node):
                 ps.pose.orientation.w = 1.0
             msg.poses.append(ps)
         pub.publish(msg)
+        if self._actions is not None:
+            self._actions.on_path(robot_id, points)
 
     def publish_task(self, s: TaskStateData) -> None:
         msg = TaskState()
@@ -292,6 +299,8 @@ class SupervisorNode(Node):
         msg.state = int(s.state)
         msg.message = s.message
         self._task_pub.publish(msg)
+        if self._actions is not None:
+            self._actions.on_task(s)
         if s.state >= 2 and s.task_id != 'system':
             self.get_logger().info(f'{s.task_id} ({s.net}) {("DONE", "FAILED", "CANCELLED")[s.state - 2]}: '
                                    f'{s.message}')
@@ -388,6 +397,12 @@ class SupervisorNode(Node):
             _n, cmed, cp95 = self.sup.latency_stats(capture=True)
             self.get_logger().info(f'decision latency: n={n} median={med * 1000:.2f} ms p95={p95 * 1000:.2f} ms '
                                    f'(from image capture: median={cmed * 1000:.1f} ms p95={cp95 * 1000:.1f} ms)')
+
+    def destroy_node(self) -> None:
+        if self._actions is not None:
+            self._actions.destroy()
+            self._actions = None
+        super().destroy_node()
 
     def shutdown(self) -> None:
         """Stop every robot and end the cases (called before the node is destroyed)."""
