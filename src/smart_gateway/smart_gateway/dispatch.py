@@ -8,7 +8,7 @@ WHERE is answered synchronously from :meth:`Backend.where`.
 
 Check order for every frame: command id (status 1), robot id (status 2),
 parameter range (status 3), then the backend (0, or the status mapped from the
-supervisor's refusal). WHERE never carries a status: an unknown or unseen
+supervisor's refusal reason by ``STATUS_OF_REASON``). WHERE never carries a status: an unknown or unseen
 robot is answered ``7 R , 255 , 255 %``.
 """
 
@@ -19,6 +19,8 @@ from dataclasses import dataclass
 from enum import IntEnum
 import math
 from typing import Protocol
+
+from smart_common.reasons import Reason
 
 from .codec import NOT_SEEN, Frame, encode_notification, encode_reply, encode_where
 
@@ -56,33 +58,37 @@ PRIMITIVES: dict[int, int] = {
     Command.TURN_RIGHT: 4,
 }
 
-#: Refusal keywords of the supervisor → status digit. The keyword found
-#: earliest in the message (case-insensitive) wins, so "no path: goal outside
-#: the costmap" is 4, "goal outside the arena" is 3; a refusal with none of
-#: them is status 5. These are the phrases the supervisor's refusals start with
-#: (smart_control.supervisor.core: "unknown robot 7 (robots: 1, 2)", "goal
-#: outside the arena: ...", "goal inside an obstacle: ...", "no path: ...",
-#: "robot not visible: ...", "link down: robot 2", "parameter out of range: ...").
-REFUSAL_KEYWORDS: tuple[tuple[str, Status], ...] = (
-    ('unknown robot', Status.UNKNOWN_ROBOT),
-    ('outside', Status.OUT_OF_RANGE),
-    ('out of range', Status.OUT_OF_RANGE),
-    ('obstacle', Status.NO_PATH),
-    ('no path', Status.NO_PATH),
-    ('not visible', Status.UNAVAILABLE),
-    ('link down', Status.UNAVAILABLE),
-)
+#: The supervisor's refusal reason (smart_msgs/Reason, the response's ``reason``) → status digit.
+#: The table in docs/gateway.md is this one. The message text is never read: rewording a
+#: refusal cannot change the protocol. A reason not in the table (none on a refusal: a
+#: supervisor that gives no reason, or one newer than this table) is status 5.
+STATUS_OF_REASON: dict[Reason, Status] = {
+    Reason.OK: Status.ACCEPTED,
+    Reason.UNKNOWN_ROBOT: Status.UNKNOWN_ROBOT,
+    Reason.OUT_OF_ARENA: Status.OUT_OF_RANGE,
+    Reason.BAD_ARGUMENT: Status.OUT_OF_RANGE,
+    Reason.GOAL_IN_OBSTACLE: Status.NO_PATH,
+    Reason.NO_PATH: Status.NO_PATH,
+    Reason.NOT_VISIBLE: Status.UNAVAILABLE,
+    Reason.LINK_DOWN: Status.UNAVAILABLE,
+    Reason.WORLD_STALE: Status.UNAVAILABLE,
+    Reason.BUSY: Status.UNAVAILABLE,
+    Reason.NOT_READY: Status.UNAVAILABLE,
+    Reason.UNKNOWN_TASK: Status.UNAVAILABLE,
+    Reason.INVALID_NET: Status.UNAVAILABLE,
+    Reason.PREEMPTED: Status.UNAVAILABLE,
+    Reason.CANCELLED: Status.UNAVAILABLE,
+    Reason.TASK_FAILED: Status.UNAVAILABLE,
+}
 
 
-def status_from_refusal(message: str) -> Status:
-    """The status digit for a refusal message of the supervisor (``accepted == false``)."""
-    text = message.lower()
-    best: tuple[int, Status] | None = None
-    for keyword, status in REFUSAL_KEYWORDS:
-        at = text.find(keyword)
-        if at >= 0 and (best is None or at < best[0]):
-            best = (at, status)
-    return best[1] if best is not None else Status.UNAVAILABLE
+def status_from_refusal(reason: int) -> Status:
+    """The status digit for a refusal (``accepted == false``) with the supervisor's ``reason`` constant."""
+    try:
+        status = STATUS_OF_REASON[Reason(reason)]
+    except (ValueError, KeyError):
+        return Status.UNAVAILABLE
+    return Status.UNAVAILABLE if status is Status.ACCEPTED else status  # a refusal is never 'accepted'
 
 
 @dataclass(frozen=True)

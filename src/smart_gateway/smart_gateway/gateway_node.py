@@ -253,12 +253,12 @@ class GatewayNode(Node):
             done(ServiceOutcome(Status.UNAVAILABLE))
             return
         if service == 'stop':
-            ok, message, task_id = response.ok, response.message, ''
+            ok, task_id = response.ok, ''
         else:
-            ok, message = response.accepted, response.message
+            ok = response.accepted
             task_id = response.task_id if service == 'move_to' else ''
         if not ok:
-            done(ServiceOutcome(status_from_refusal(message)))
+            done(ServiceOutcome(status_from_refusal(response.reason)))
             return
         done(ServiceOutcome(Status.ACCEPTED, task_id))
         if task_ended is not None:

@@ -22,9 +22,10 @@ def _stamp(t: float):
 class StandInSupervisor:
     """Offers /smart/move_to, /smart/stop, /smart/free_ride like the supervisor, in its own executor thread.
 
-    MOVE_TO: x > 1.9 m → 'no path'; robot 3+ → 'unknown robot'; else accepted, task 'goto-N'.
+    MOVE_TO: x > 1.9 m → reason NO_PATH; robot 3+ → UNKNOWN_ROBOT; else accepted, task 'goto-N'.
     STOP: robot 1 takes ``stop_delay`` s to answer (to test the gateway's timeout).
-    FREE_RIDE: robot 2 → 'link down'.
+    FREE_RIDE: robot 2 → LINK_DOWN. The refusal messages say nothing the gateway could read a
+    status from (it maps the reason constant, never the text).
     """
 
     def __init__(self, context, services=('move_to', 'stop', 'free_ride')) -> None:
@@ -59,10 +60,12 @@ class StandInSupervisor:
 
     def _move_to(self, request, response):
         self.requests.append(('move_to', (request.robot_id, request.x, request.y)))
+        from smart_msgs.msg import Reason
+
         if request.robot_id not in (1, 2):
-            response.accepted, response.message = False, f'unknown robot {request.robot_id}'
+            response.accepted, response.reason, response.message = False, Reason.UNKNOWN_ROBOT, 'nope'
         elif request.x > 1.9:
-            response.accepted, response.message = False, 'no path to the goal'
+            response.accepted, response.reason, response.message = False, Reason.NO_PATH, 'link down (not really)'
         else:
             self._n += 1
             response.accepted, response.message, response.task_id = True, 'walking', f'goto-{self._n}'
@@ -79,7 +82,9 @@ class StandInSupervisor:
     def _free_ride(self, request, response):
         self.requests.append(('free_ride', (request.robot_id, request.primitive, request.steps)))
         if request.robot_id == 2:
-            response.accepted, response.message = False, 'robot 2: link down'
+            from smart_msgs.msg import Reason
+
+            response.accepted, response.reason, response.message = False, Reason.LINK_DOWN, 'no path (not really)'
         else:
             response.accepted, response.message, response.task_id = True, 'ok', 'ride-1'
         return response
@@ -190,14 +195,14 @@ def test_every_command_id(gateway):
     assert g.supervisor.requests[-1][0] == 'move_to'
     rid, x, y = g.supervisor.requests[-1][1]
     assert (rid, round(x, 4), round(y, 4)) == (1, 1.205, 0.805)
-    assert g.ask(sock, encode_request(1, 2, 195, 10)) == [b'12,4,0%']  # 'no path' → 4
+    assert g.ask(sock, encode_request(1, 2, 195, 10)) == [b'12,4,0%']  # NO_PATH → 4
     assert g.ask(sock, encode_request(2, 1)) == [b'21,0,0%']
     assert g.ask(sock, encode_request(2, 0)) == [b'20,0,0%']
     assert g.supervisor.requests[-1] == ('stop', 0)
     for command, primitive in ((3, 1), (4, 2), (5, 3), (6, 4)):
         assert g.ask(sock, encode_request(command, 1, 4, 0)) == [bytes([48 + command]) + b'1,0,0%']
         assert g.supervisor.requests[-1] == ('free_ride', (1, primitive, 4))
-    assert g.ask(sock, encode_request(3, 2, 4, 0)) == [b'32,5,0%']  # 'link down' → 5
+    assert g.ask(sock, encode_request(3, 2, 4, 0)) == [b'32,5,0%']  # LINK_DOWN → 5
     # WHERE from the latest world, no service involved
     n = len(g.supervisor.requests)
     assert g.ask(sock, encode_request(7, 1)) == [b'71,\xff,\xff%']  # no world yet

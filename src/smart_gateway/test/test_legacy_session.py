@@ -6,9 +6,11 @@ from pathlib import Path
 
 import pytest
 
+from smart_common.reasons import Reason
 from smart_gateway.codec import encode_request
 from smart_gateway.config import load_grid, load_robot_ids, parse_allowlist
 from smart_gateway.dispatch import (
+    STATUS_OF_REASON,
     Dispatcher,
     Grid,
     ServiceOutcome,
@@ -168,22 +170,37 @@ def test_token_bucket_without_limit():
     assert all(bucket.take() for _ in range(10_000))
 
 
-def test_refusal_mapping():
-    assert status_from_refusal('unknown robot 7') == Status.UNKNOWN_ROBOT
-    assert status_from_refusal('Goal outside the arena') == Status.OUT_OF_RANGE
-    assert status_from_refusal('goal inside an obstacle') == Status.NO_PATH
-    assert status_from_refusal('no path: blocked') == Status.NO_PATH
-    assert status_from_refusal('robot 2 not visible') == Status.UNAVAILABLE
-    assert status_from_refusal('link down') == Status.UNAVAILABLE
-    assert status_from_refusal('something else') == Status.UNAVAILABLE
-    # the supervisor's own phrasing (smart_control.supervisor.core)
-    assert status_from_refusal('unknown robot 7 (robots: 1, 2)') == Status.UNKNOWN_ROBOT
-    assert status_from_refusal('goal outside the arena: (2.5, 0.1) not in [0, 2.00] x [0, 1.50] m') == 3
-    assert status_from_refusal('goal inside an obstacle: (0.5, 0.5) is within 0.08 m of obstacle 3') == 4
-    assert status_from_refusal('no path: goal outside the costmap') == Status.NO_PATH
-    assert status_from_refusal('robot not visible: world stale') == Status.UNAVAILABLE
-    assert status_from_refusal('link down: robot 2') == Status.UNAVAILABLE
-    assert status_from_refusal('parameter out of range: steps 0 (1-255)') == Status.OUT_OF_RANGE
+#: The table of docs/gateway.md, row by row: every Reason constant and its status digit.
+REASON_DIGITS = [
+    (Reason.UNKNOWN_ROBOT, 2), (Reason.OUT_OF_ARENA, 3), (Reason.BAD_ARGUMENT, 3), (Reason.GOAL_IN_OBSTACLE, 4),
+    (Reason.NO_PATH, 4), (Reason.NOT_VISIBLE, 5), (Reason.LINK_DOWN, 5), (Reason.WORLD_STALE, 5),
+    (Reason.BUSY, 5), (Reason.NOT_READY, 5), (Reason.UNKNOWN_TASK, 5), (Reason.INVALID_NET, 5),
+    (Reason.PREEMPTED, 5), (Reason.CANCELLED, 5), (Reason.TASK_FAILED, 5),
+]
+
+
+@pytest.mark.parametrize(('reason', 'digit'), REASON_DIGITS, ids=lambda v: getattr(v, 'name', str(v)))
+def test_refusal_reason_to_status_digit(reason, digit):
+    assert status_from_refusal(int(reason)) == digit
+    assert STATUS_OF_REASON[reason] == digit
+
+
+def test_the_table_covers_every_reason_and_odd_values_are_5():
+    assert set(STATUS_OF_REASON) == set(Reason)
+    assert {r for r, _ in REASON_DIGITS} == set(Reason) - {Reason.OK}
+    assert status_from_refusal(int(Reason.OK)) == Status.UNAVAILABLE  # a refusal without a reason
+    assert status_from_refusal(200) == Status.UNAVAILABLE  # a reason newer than the table
+
+
+def test_the_mapping_reads_no_text():
+    import inspect
+
+    from smart_gateway import dispatch, gateway_node
+
+    assert 'message' not in inspect.signature(status_from_refusal).parameters
+    source = inspect.getsource(gateway_node.GatewayNode._response_callback)
+    assert 'status_from_refusal(response.reason)' in source and '.message' not in source
+    assert not hasattr(dispatch, 'REFUSAL_KEYWORDS')
 
 
 def test_grid_cells():
