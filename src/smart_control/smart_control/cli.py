@@ -4,22 +4,39 @@ Each subcommand is one request with a timeout, the equivalent of a
 ``ros2 service call`` (the README lists both side by side)::
 
     smart move ID X Y [--wait]        /smart/move_to     (metres, arena frame)
+                                      --wait: the /smart/navigate action
     smart stop [ID]                   /smart/stop        (no ID or 0 = all robots)
     smart ride ID DIRECTION STEPS     /smart/free_ride   (forward|backward|left|right)
     smart task NAME ROBOT... [--goal X Y]  /smart/run_task (e.g. clear_path BLOCKED HELPER)
-    smart world [--json]              /smart/world_state
+                                      --wait: the /smart/task action
+    smart world                       /smart/world_state
     smart watch                       /smart/tasks, until Ctrl-C
 
-Exit codes: 0 done/accepted, 1 refused or the task failed, 2 the graph is not
-running (no such service or topic within the timeout) or bad arguments.
+Every verb takes ``--json``: one JSON object per line instead of text. With
+``--wait`` a feedback line is printed per change of the case, and Ctrl-C
+cancels the goal (the robots stop). Output into a closed pipe (``smart world |
+head -1``) ends the command quietly.
+
+Exit codes (README.md): 0 accepted/done, 1 refused or the goal did not
+succeed, 2 the graph is not running (no such service, topic or action within
+the timeout) or bad arguments, 130 a ``--wait`` goal cancelled with Ctrl-C.
+
+A request is sent once the service is discovered and its reply path works:
+right after the graph started, DDS may drop a reply whose reader the server
+has not matched yet, so the client first repeats a harmless probe of the same
+service (a request the supervisor refuses without effect, e.g. robot 0) until
+one is answered (``Client.call``); requests that are safe to repeat (stop,
+world) are simply repeated.
 """
 
 from __future__ import annotations
 
 import argparse
 from collections.abc import Callable, Sequence
+import contextlib
 import json
 import math
+import os
 import sys
 import time
 from typing import Any
@@ -27,6 +44,10 @@ from typing import Any
 EXIT_OK = 0
 EXIT_REFUSED = 1
 EXIT_UNAVAILABLE = 2
+EXIT_INTERRUPTED = 130
+
+#: Seconds a request (or probe) may go unanswered before a safe one is sent again.
+RETRY_SLICE = 1.0
 
 PRIMITIVES = {'forward': 1, 'backward': 2, 'left': 3, 'right': 4}
 STATE_NAMES = {0: 'RUNNING', 1: 'PAUSED', 2: 'DONE', 3: 'FAILED', 4: 'CANCELLED'}
@@ -80,33 +101,37 @@ def build_parser() -> argparse.ArgumentParser:
         '--timeout', type=float, default=3.0, help='seconds to wait for the graph to answer (default 3)'
     )
     sub = parser.add_subparsers(dest='command', required=True, metavar='COMMAND')
+    fmt = argparse.ArgumentParser(add_help=False)
+    fmt.add_argument('--json', action='store_true', help='print JSON (one object per line) instead of text')
 
-    p = sub.add_parser('move', help='plan a path and walk a robot to X Y (metres, arena frame)')
+    p = sub.add_parser('move', parents=[fmt], help='plan a path and walk a robot to X Y (metres, arena frame)')
     p.add_argument('robot', type=_robot_id, help='robot id 1-9')
     p.add_argument('x', type=_metres)
     p.add_argument('y', type=_metres)
-    p.add_argument('--wait', action='store_true', help='wait until the task ends; exit 0 only if it is DONE')
+    p.add_argument('--wait', action='store_true', help='walk with the /smart/navigate action, print its feedback '
+                   'until it ends; exit 0 only if it succeeds; Ctrl-C cancels it')
     p.add_argument('--wait-timeout', type=float, default=300.0, help='seconds to wait with --wait (default 300)')
 
-    p = sub.add_parser('stop', help='stop a robot now and cancel its tasks (no id or 0: all robots)')
+    p = sub.add_parser('stop', parents=[fmt], help='stop a robot now and cancel its tasks (no id or 0: all robots)')
     p.add_argument('robot', type=_robot_or_all, nargs='?', default=0, help='robot id 1-9, or 0/all (default)')
 
-    p = sub.add_parser('ride', help='free ride: repeat one basic move')
+    p = sub.add_parser('ride', parents=[fmt], help='free ride: repeat one basic move')
     p.add_argument('robot', type=_robot_id)
     p.add_argument('direction', choices=sorted(PRIMITIVES))
     p.add_argument('steps', type=_steps, help='gait cycles, 1-255')
 
-    p = sub.add_parser('task', help='start a named (cooperative) task, e.g. clear_path BLOCKED HELPER --goal X Y')
+    p = sub.add_parser('task', parents=[fmt],
+                       help='start a named (cooperative) task, e.g. clear_path BLOCKED HELPER --goal X Y')
     p.add_argument('name', help='task net name, e.g. clear_path')
     p.add_argument('robots', type=_robot_id, nargs='+', help='robot ids taking part (clear_path: blocked, helper)')
     p.add_argument('--goal', type=_metres, nargs=2, metavar=('X', 'Y'), default=(0.0, 0.0))
-    p.add_argument('--wait', action='store_true', help='wait until the task ends; exit 0 only if it is DONE')
+    p.add_argument('--wait', action='store_true', help='run it with the /smart/task action, print a line per '
+                   'marking change until it ends; exit 0 only if it succeeds; Ctrl-C cancels it')
     p.add_argument('--wait-timeout', type=float, default=300.0)
 
-    p = sub.add_parser('world', help='print the latest world state')
-    p.add_argument('--json', action='store_true', help='print JSON instead of a table')
+    sub.add_parser('world', parents=[fmt], help='print the latest world state')
 
-    sub.add_parser('watch', help='print task state changes until Ctrl-C')
+    sub.add_parser('watch', parents=[fmt], help='print task state changes until Ctrl-C')
     return parser
 
 
@@ -117,10 +142,12 @@ class Client:
     def __init__(self, timeout: float) -> None:
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
+        from rclpy.signals import SignalHandlerOptions
 
         self._rclpy = rclpy
         self.timeout = timeout
-        rclpy.init()
+        # No rclpy signal handlers: Ctrl-C is a KeyboardInterrupt and the context stays up to send a cancel.
+        rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
         self.node = rclpy.create_node(f'smart_cli_{int(time.time() * 1000) % 1000000}')
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(self.node)
@@ -130,15 +157,64 @@ class Client:
         self.node.destroy_node()
         self._rclpy.try_shutdown()
 
-    def call(self, srv_type: Any, name: str, request: Any) -> Any:
+    def _answer(self, client: Any, request: Any, within: float) -> Any:
+        """Send ``request`` once; its response, or None when none came within ``within`` s."""
+        future = client.call_async(request)
+        self.executor.spin_until_future_complete(future, timeout_sec=within)
+        if future.done():
+            return future.result()
+        client.remove_pending_request(future)
+        return None
+
+    def call(self, srv_type: Any, name: str, request: Any, *, probe: Any = None, idempotent: bool = False) -> Any:
+        """Call a service and return its response (GraphUnavailable if it is not there or never answers).
+
+        Right after the server started, its reply may be dropped before DDS matched our reader. A
+        request that is safe to repeat (``idempotent``) is sent again every RETRY_SLICE s; for
+        any other one, ``probe`` (a request the server refuses without effect) is repeated until it
+        is answered, which proves the reply path, then ``request`` is sent once.
+        """
         client = self.node.create_client(srv_type, name)
+        deadline = time.monotonic() + self.timeout
         if not client.wait_for_service(timeout_sec=self.timeout):
             raise GraphUnavailable(f'{name} is not available: is the SMART graph running? (scripts/run.sh)')
-        future = client.call_async(request)
-        self.executor.spin_until_future_complete(future, timeout_sec=self.timeout)
-        if not future.done():
+        first = probe if probe is not None else request if idempotent else None
+        while first is not None:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise GraphUnavailable(f'{name} did not answer within {self.timeout:g} s')
+            response = self._answer(client, first, min(RETRY_SLICE, left))
+            if response is not None:
+                if first is request:
+                    return response
+                break
+        response = self._answer(client, request, max(0.0, deadline - time.monotonic()) if probe is not None
+                                else self.timeout)
+        if response is None:
             raise GraphUnavailable(f'{name} did not answer within {self.timeout:g} s')
-        return future.result()
+        return response
+
+    def action_client(self, action_type: Any, name: str, probe: Any) -> Any:
+        """An ActionClient whose server is there and answers: ``probe`` (a goal it refuses at once) is
+        sent until its goal response arrives (see :meth:`call`)."""
+        from rclpy.action import ActionClient
+
+        client = ActionClient(self.node, action_type, name)
+        deadline = time.monotonic() + self.timeout
+        if not client.wait_for_server(timeout_sec=self.timeout):
+            raise GraphUnavailable(f'{name} is not available: is the SMART graph running? (scripts/run.sh)')
+        while True:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise GraphUnavailable(f'{name} did not answer within {self.timeout:g} s')
+            future = client.send_goal_async(probe)
+            self.executor.spin_until_future_complete(future, timeout_sec=min(RETRY_SLICE, left))
+            if future.done():
+                return client
+
+    def spin_until(self, future: Any, timeout: float) -> bool:
+        self.executor.spin_until_future_complete(future, timeout_sec=timeout)
+        return future.done()
 
     def subscribe_tasks(self, callback: Callable[[Any], None]) -> None:
         from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -225,75 +301,174 @@ def format_world(data: dict[str, Any]) -> str:
     return '\n'.join(lines)
 
 
-class TaskWatcher:
-    """Buffers /smart/tasks from before a request is sent, so no state change of its task is missed."""
-
-    def __init__(self, client: Client) -> None:
-        self._client = client
-        self._seen: list[Any] = []
-        client.subscribe_tasks(self._seen.append)
-
-    def wait(self, task_id: str, wait_timeout: float, out: Callable[[str], None]) -> int:
-        """Print the task's state changes until it ends; 0 if it is DONE."""
-        deadline = time.monotonic() + wait_timeout
-        printed = 0
-        while True:
-            mine = [m for m in self._seen if m.task_id == task_id]
-            for msg in mine[printed:]:
-                out(format_task(msg))
-            printed = len(mine)
-            if mine and mine[-1].state in FINAL_STATES:
-                return EXIT_OK if mine[-1].state == 2 else EXIT_REFUSED
-            if time.monotonic() > deadline:
-                out(f'task {task_id} did not end within {wait_timeout:g} s')
-                return EXIT_REFUSED
-            self._client.spin_once(0.1)
+def task_to_dict(msg: Any) -> dict[str, Any]:
+    return {
+        'task_id': msg.task_id,
+        'net': msg.net,
+        'robot_ids': [int(r) for r in msg.robot_ids],
+        'state': STATE_NAMES.get(msg.state, str(msg.state)),
+        'marking': {p: int(t) for p, t in zip(msg.places, msg.tokens, strict=False)},
+        'last_transition': msg.last_transition,
+        'message': msg.message,
+    }
 
 
-def _verdict(accepted: bool, message: str, task_id: str = '') -> str:
-    return f'{"accepted" if accepted else "refused"}: {message}' + (f' (task {task_id})' if task_id else '')
+def reason_label(code: int) -> str:
+    """The name of a smart_msgs/Reason constant, e.g. 'no_path'."""
+    from smart_common.reasons import Reason
+
+    try:
+        return Reason(int(code)).label
+    except ValueError:
+        return f'reason_{int(code)}'
+
+
+def verdict(accepted: bool, reason: int, message: str, task_id: str = '') -> dict[str, Any]:
+    """A service's answer: accepted, reason constant (and its name), message, task id."""
+    return {'accepted': bool(accepted), 'reason': int(reason), 'reason_name': reason_label(reason),
+            'message': message, 'task_id': task_id}
+
+
+def format_verdict(v: dict[str, Any]) -> str:
+    head = 'accepted' if v['accepted'] else f'refused ({v["reason_name"]})'
+    return f'{head}: {v["message"]}' + (f' (task {v["task_id"]})' if v['task_id'] else '')
+
+
+def feedback_to_dict(fb: Any) -> dict[str, Any]:
+    """A Navigate or RunTask feedback as a dict."""
+    d: dict[str, Any] = {'task_id': fb.task_id, 'state': STATE_NAMES.get(fb.state, str(fb.state))}
+    if hasattr(fb, 'distance_remaining'):
+        d.update(distance_remaining=fb.distance_remaining, time_remaining=fb.time_remaining, marking=fb.marking,
+                 replans=int(fb.replans))
+    else:
+        d.update(marking={p: int(t) for p, t in zip(fb.places, fb.tokens, strict=False)},
+                 last_transition=fb.last_transition)
+    return d
+
+
+def format_feedback(d: dict[str, Any]) -> str:
+    if 'distance_remaining' in d:
+        left = 'distance unknown' if d['distance_remaining'] < 0 else \
+            f'{d["distance_remaining"]:.3f} m left, ~{max(0.0, d["time_remaining"]):.0f} s'
+        return f'{d["task_id"]:<16} {d["state"]:<9} {d["marking"]} {left}, replans {d["replans"]}'
+    marking = ', '.join(p if t == 1 else f'{p}:{t}' for p, t in d['marking'].items())
+    after = f' after {d["last_transition"]}' if d['last_transition'] else ''
+    return f'{d["task_id"]:<16} {d["state"]:<9} [{marking}]{after}'
+
+
+
+
+def result_to_dict(status: int, result: Any) -> dict[str, Any]:
+    from action_msgs.msg import GoalStatus
+
+    names = {GoalStatus.STATUS_SUCCEEDED: 'SUCCEEDED', GoalStatus.STATUS_CANCELED: 'CANCELED',
+             GoalStatus.STATUS_ABORTED: 'ABORTED'}
+    d = {'status': names.get(status, str(status)), 'outcome': STATE_NAMES.get(result.outcome, ''),
+         'reason': int(result.reason), 'reason_name': reason_label(result.reason), 'message': result.message,
+         'task_id': result.task_id}
+    if hasattr(result, 'final_error'):
+        d['final_error'] = result.final_error
+    return d
+
+
+def format_result(d: dict[str, Any]) -> str:
+    line = f'{d["status"]} ({d["reason_name"]}): {d["message"] or d["outcome"]}'
+    if d['task_id']:
+        line += f' (task {d["task_id"]})'
+    if d.get('final_error', -1.0) >= 0:
+        line += f', {d["final_error"]:.3f} m from the goal'
+    return line
+
+
+def run_goal(client: Client, action_client: Any, goal: Any, args: argparse.Namespace,
+             out: Callable[[str], None]) -> int:
+    """Send an action goal, print its feedback and result; Ctrl-C cancels it. 0 only if it succeeded."""
+    from action_msgs.msg import GoalStatus
+
+    def feedback(msg: Any) -> None:
+        d = feedback_to_dict(msg.feedback)
+        out(json.dumps(d) if args.json else format_feedback(d))
+
+    sent = action_client.send_goal_async(goal, feedback_callback=feedback)
+    if not client.spin_until(sent, client.timeout):
+        raise GraphUnavailable(f'{action_client._action_name}: no goal response within {client.timeout:g} s')
+    handle = sent.result()
+    if not handle.accepted:
+        out(json.dumps({'status': 'REJECTED'}) if args.json else 'REJECTED by the action server')
+        return EXIT_REFUSED
+    result = handle.get_result_async()
+    cancel = ''  # why the goal is cancelled: 'interrupt' (Ctrl-C) or 'timeout' (--wait-timeout)
+    try:
+        if not client.spin_until(result, args.wait_timeout):
+            cancel = 'timeout'
+            out(f'the goal did not end within {args.wait_timeout:g} s: cancelling it')
+    except KeyboardInterrupt:
+        cancel = 'interrupt'
+    code = EXIT_INTERRUPTED if cancel == 'interrupt' else EXIT_REFUSED
+    if cancel:  # cancel, and wait (for the timeout) for the result that says so
+        with contextlib.suppress(KeyboardInterrupt):
+            client.spin_until(handle.cancel_goal_async(), client.timeout)
+            client.spin_until(result, client.timeout)
+        if not result.done():
+            return code
+    res = result.result()
+    d = result_to_dict(res.status, res.result)
+    out(json.dumps(d) if args.json else format_result(d))
+    if cancel:
+        return code
+    return EXIT_OK if res.status == GoalStatus.STATUS_SUCCEEDED else EXIT_REFUSED
 
 
 def run(args: argparse.Namespace, out: Callable[[str], None]) -> int:
+    from smart_msgs.action import Navigate
+    from smart_msgs.action import RunTask as RunTaskAction
     from smart_msgs.srv import FreeRide, GetWorldState, MoveTo, RunTask, Stop
+
+    def show(v: dict[str, Any]) -> None:
+        out(json.dumps(v) if args.json else format_verdict(v))
 
     client = Client(args.timeout)
     try:
         if args.command == 'move':
-            watcher = TaskWatcher(client) if args.wait else None
-            res = client.call(MoveTo, '/smart/move_to', MoveTo.Request(robot_id=args.robot, x=args.x, y=args.y))
-            out(_verdict(res.accepted, res.message, res.task_id))
-            if not res.accepted:
-                return EXIT_REFUSED
-            return watcher.wait(res.task_id, args.wait_timeout, out) if watcher else EXIT_OK
+            if args.wait:  # robot 0 is refused at once (unknown robot): a probe without effect
+                action = client.action_client(Navigate, '/smart/navigate', Navigate.Goal(robot_id=0))
+                return run_goal(client, action, Navigate.Goal(robot_id=args.robot, x=args.x, y=args.y), args, out)
+            res = client.call(MoveTo, '/smart/move_to', MoveTo.Request(robot_id=args.robot, x=args.x, y=args.y),
+                              probe=MoveTo.Request(robot_id=0))
+            show(verdict(res.accepted, res.reason, res.message, res.task_id))
+            return EXIT_OK if res.accepted else EXIT_REFUSED
         if args.command == 'stop':
-            res = client.call(Stop, '/smart/stop', Stop.Request(robot_id=args.robot))
-            out(f'{"stopped" if res.ok else "refused"}: {res.message}')
+            res = client.call(Stop, '/smart/stop', Stop.Request(robot_id=args.robot), idempotent=True)
+            v = verdict(res.ok, res.reason, res.message)
+            out(json.dumps(v) if args.json else f'{"stopped" if res.ok else "refused"}: {res.message}')
             return EXIT_OK if res.ok else EXIT_REFUSED
         if args.command == 'ride':
             req = FreeRide.Request(robot_id=args.robot, primitive=PRIMITIVES[args.direction], steps=args.steps)
-            res = client.call(FreeRide, '/smart/free_ride', req)
-            out(f'{"accepted" if res.accepted else "refused"}: {res.message}')
+            res = client.call(FreeRide, '/smart/free_ride', req, probe=FreeRide.Request(robot_id=0, primitive=1,
+                                                                                         steps=1))
+            show(verdict(res.accepted, res.reason, res.message, res.task_id))
             return EXIT_OK if res.accepted else EXIT_REFUSED
         if args.command == 'task':
+            if args.wait:  # a nameless task is refused at once (unknown task): a probe without effect
+                action = client.action_client(RunTaskAction, '/smart/task', RunTaskAction.Goal(name=''))
+                goal = RunTaskAction.Goal(name=args.name, robot_ids=list(args.robots), x=args.goal[0], y=args.goal[1])
+                return run_goal(client, action, goal, args, out)
             req = RunTask.Request(name=args.name, robot_ids=list(args.robots), x=args.goal[0], y=args.goal[1])
-            watcher = TaskWatcher(client) if args.wait else None
-            res = client.call(RunTask, '/smart/run_task', req)
-            out(_verdict(res.accepted, res.message, res.task_id))
-            if not res.accepted:
-                return EXIT_REFUSED
-            return watcher.wait(res.task_id, args.wait_timeout, out) if watcher else EXIT_OK
+            res = client.call(RunTask, '/smart/run_task', req, probe=RunTask.Request(name=''))
+            show(verdict(res.accepted, res.reason, res.message, res.task_id))
+            return EXIT_OK if res.accepted else EXIT_REFUSED
         if args.command == 'world':
-            res = client.call(GetWorldState, '/smart/world_state', GetWorldState.Request())
+            res = client.call(GetWorldState, '/smart/world_state', GetWorldState.Request(), idempotent=True)
             if not res.valid:
-                out('no world state yet: the vision node has not processed a frame')
+                out(json.dumps({'valid': False}) if args.json else
+                    'no world state yet: the vision node has not processed a frame')
                 return EXIT_REFUSED
             data = world_to_dict(res.world)
-            out(json.dumps(data, indent=2) if args.json else format_world(data))
+            out(json.dumps(data) if args.json else format_world(data))
             return EXIT_OK
         if args.command == 'watch':
             client.wait_for_publisher('/smart/tasks')
-            client.subscribe_tasks(lambda msg: out(format_task(msg)))
+            client.subscribe_tasks(lambda msg: out(json.dumps(task_to_dict(msg)) if args.json else format_task(msg)))
             while True:
                 client.spin_once(0.2)
         raise ValueError(f'unknown command {args.command}')
@@ -319,6 +494,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f'smart: {err}', file=sys.stderr)
         return EXIT_UNAVAILABLE
     except KeyboardInterrupt:
+        return EXIT_OK
+    except BrokenPipeError:
+        # The reader went away (`smart world | head -1`): what it wanted is printed. Point stdout at
+        # /dev/null so that the interpreter's final flush does not raise again.
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
         return EXIT_OK
 
 
