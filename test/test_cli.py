@@ -319,12 +319,14 @@ def test_move_wait_prints_feedback_and_the_result(stand_in):
     res = smart('--timeout', '10', 'move', '1', '0.5', '0.4', '--wait')
     assert res.returncode == 0, res
     lines = res.stdout.splitlines()
-    assert [line for line in lines if 'm left' in line][:3] and '0.300 m left' in res.stdout
-    assert lines[-1].startswith('SUCCEEDED (ok): arrived 1.0 cm from the goal (task goto-7), 0.010 m from the goal')
+    assert '0.300 m left' in lines[1] and all('m left' in line for line in lines[1:-1])
+    assert lines[0] == 'accepted: /smart/navigate goal (task goto-7)'
+    assert lines[-1] == 'SUCCEEDED (DONE, ok): arrived 1.0 cm from the goal (task goto-7), 0.010 m from the goal'
     assert [g[1].robot_id for g in stand_in.goals] == [1]  # the probe goal (robot 0) started nothing
     res = smart('--timeout', '10', 'move', '1', '0.5', '0.4', '--wait', '--json')
     fb = [json.loads(line) for line in res.stdout.splitlines()]
-    assert [d['distance_remaining'] for d in fb[:-1]] == pytest.approx([0.3, 0.2, 0.1])
+    left = [d['distance_remaining'] for d in fb[:-1]]  # the last feedback may come after the result: not shown
+    assert left and left == pytest.approx([0.3, 0.2, 0.1][:len(left)])
     assert fb[-1]['status'] == 'SUCCEEDED' and fb[-1]['final_error'] == pytest.approx(0.01)
 
 
@@ -332,8 +334,8 @@ def test_ctrl_c_cancels_a_waiting_goal(stand_in):
     proc = subprocess.Popen(['smart', '--timeout', '10', 'move', '2', '0.5', '0.4', '--wait'],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        first = proc.stdout.readline()  # the first feedback: the goal is running
-        assert 'm left' in first, first
+        first = proc.stdout.readline()  # the goal is running
+        assert first.startswith('accepted') and 'goto-7' in first, first
         proc.send_signal(signal.SIGINT)
         out, err = proc.communicate(timeout=30)
     finally:
@@ -341,7 +343,7 @@ def test_ctrl_c_cancels_a_waiting_goal(stand_in):
             proc.kill()
     assert proc.returncode == 130, (out, err)
     assert stand_in.cancels == 1
-    assert 'CANCELED (cancelled): stopped' in out and 'Traceback' not in err
+    assert 'CANCELED (CANCELLED, cancelled): stopped' in out and 'Traceback' not in err
 
 
 def test_watch_json_lines_and_ctrl_c_is_exit_0(stand_in):

@@ -119,7 +119,7 @@ def test_smart_move_both_kinds_around_the_box_then_legacy_move_and_where(graph, 
     state = s.state()
     for rid, (code, out) in results.items():
         assert code == 0, f'smart move {rid}: {out}'
-        assert 'DONE' in out
+        assert 'SUCCEEDED (DONE' in out
         truth = next(r for r in state['robots'] if r['id'] == rid)
         err = math.hypot(truth['x'] - goals[rid][0], truth['y'] - goals[rid][1])
         print(f'\n[system] smart move robot {rid} ({truth["kind"]}): error {err * 100:.1f} cm; both in {elapsed:.0f} s')

@@ -372,7 +372,7 @@ def result_to_dict(status: int, result: Any) -> dict[str, Any]:
 
 
 def format_result(d: dict[str, Any]) -> str:
-    line = f'{d["status"]} ({d["reason_name"]}): {d["message"] or d["outcome"]}'
+    line = f'{d["status"]} ({d["outcome"]}, {d["reason_name"]}): {d["message"]}'
     if d['task_id']:
         line += f' (task {d["task_id"]})'
     if d.get('final_error', -1.0) >= 0:
@@ -380,18 +380,23 @@ def format_result(d: dict[str, Any]) -> str:
     return line
 
 
-def run_goal(client: Client, action_client: Any, goal: Any, args: argparse.Namespace,
+def run_goal(client: Client, action_client: Any, name: str, goal: Any, args: argparse.Namespace,
              out: Callable[[str], None]) -> int:
     """Send an action goal, print its feedback and result; Ctrl-C cancels it. 0 only if it succeeded."""
     from action_msgs.msg import GoalStatus
 
+    started = []
+
     def feedback(msg: Any) -> None:
         d = feedback_to_dict(msg.feedback)
+        if not args.json and not started:  # the case runs: the same first line as without --wait
+            out(f'accepted: {name} goal (task {d["task_id"]})')
+        started.append(d['task_id'])
         out(json.dumps(d) if args.json else format_feedback(d))
 
     sent = action_client.send_goal_async(goal, feedback_callback=feedback)
     if not client.spin_until(sent, client.timeout):
-        raise GraphUnavailable(f'{action_client._action_name}: no goal response within {client.timeout:g} s')
+        raise GraphUnavailable(f'{name}: no goal response within {client.timeout:g} s')
     handle = sent.result()
     if not handle.accepted:
         out(json.dumps({'status': 'REJECTED'}) if args.json else 'REJECTED by the action server')
@@ -411,6 +416,8 @@ def run_goal(client: Client, action_client: Any, goal: Any, args: argparse.Names
             client.spin_until(result, client.timeout)
         if not result.done():
             return code
+    for _ in range(5):  # feedback (a topic) may still be on its way when the result (a service) is in
+        client.spin_once(0.02)
     res = result.result()
     d = result_to_dict(res.status, res.result)
     out(json.dumps(d) if args.json else format_result(d))
@@ -432,7 +439,8 @@ def run(args: argparse.Namespace, out: Callable[[str], None]) -> int:
         if args.command == 'move':
             if args.wait:  # robot 0 is refused at once (unknown robot): a probe without effect
                 action = client.action_client(Navigate, '/smart/navigate', Navigate.Goal(robot_id=0))
-                return run_goal(client, action, Navigate.Goal(robot_id=args.robot, x=args.x, y=args.y), args, out)
+                goal = Navigate.Goal(robot_id=args.robot, x=args.x, y=args.y)
+                return run_goal(client, action, '/smart/navigate', goal, args, out)
             res = client.call(MoveTo, '/smart/move_to', MoveTo.Request(robot_id=args.robot, x=args.x, y=args.y),
                               probe=MoveTo.Request(robot_id=0))
             show(verdict(res.accepted, res.reason, res.message, res.task_id))
@@ -452,7 +460,7 @@ def run(args: argparse.Namespace, out: Callable[[str], None]) -> int:
             if args.wait:  # a nameless task is refused at once (unknown task): a probe without effect
                 action = client.action_client(RunTaskAction, '/smart/task', RunTaskAction.Goal(name=''))
                 goal = RunTaskAction.Goal(name=args.name, robot_ids=list(args.robots), x=args.goal[0], y=args.goal[1])
-                return run_goal(client, action, goal, args, out)
+                return run_goal(client, action, '/smart/task', goal, args, out)
             req = RunTask.Request(name=args.name, robot_ids=list(args.robots), x=args.goal[0], y=args.goal[1])
             res = client.call(RunTask, '/smart/run_task', req, probe=RunTask.Request(name=''))
             show(verdict(res.accepted, res.reason, res.message, res.task_id))
