@@ -29,6 +29,8 @@ import math
 import re
 from typing import Any, Protocol
 
+from smart_common.reasons import Reason
+
 from .exceptions import CommandError
 
 PRIMITIVE_NAMES = {
@@ -85,9 +87,19 @@ class CommandResult:
     message: str
     task_id: str = ''
     error: str = ''  # '' = the supervisor answered; else 'unavailable', 'timeout', 'invalid', 'failed'
+    reason: int = 0  # the supervisor's smart_msgs/Reason constant (the page shows its name, never parses text)
 
     def to_json(self) -> dict:
-        return {'accepted': self.accepted, 'message': self.message, 'task_id': self.task_id, 'error': self.error}
+        return {'accepted': self.accepted, 'message': self.message, 'task_id': self.task_id, 'error': self.error,
+                'reason': self.reason, 'reason_name': reason_name(self.reason)}
+
+
+def reason_name(code: int) -> str:
+    """The lower-case name of a smart_msgs/Reason constant ('no_path'), or 'reason_N' for an unknown one."""
+    try:
+        return Reason(code).label
+    except ValueError:
+        return f'reason_{code}'
 
 
 class CommandSink(Protocol):

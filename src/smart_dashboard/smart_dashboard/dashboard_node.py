@@ -306,9 +306,10 @@ class DashboardNode(Node):
             answer = CommandResult(False, f'/smart/{command.service} failed: {err}', error='failed')
         else:
             if isinstance(command, Stop):
-                answer = CommandResult(bool(response.ok), response.message)
+                answer = CommandResult(bool(response.ok), response.message, reason=int(response.reason))
             else:
-                answer = CommandResult(bool(response.accepted), response.message, response.task_id)
+                answer = CommandResult(bool(response.accepted), response.message, response.task_id,
+                                       reason=int(response.reason))
         with contextlib.suppress(concurrent.futures.InvalidStateError):  # cancelled by the page meanwhile
             result.set_result(answer)
 

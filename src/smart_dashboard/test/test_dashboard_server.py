@@ -14,6 +14,7 @@ from aiohttp.test_utils import TestClient, TestServer
 import numpy as np
 import pytest
 
+from smart_common.reasons import Reason
 from smart_dashboard.commands import CommandResult, MoveTo, Stop
 from smart_dashboard.exceptions import DashboardError
 from smart_dashboard.model import DashboardState, LinkView, RobotInfo, RobotPose, TaskView, WorldView
@@ -35,7 +36,7 @@ class FakeSink:
         if self.mode == 'accept':
             future.set_result(CommandResult(True, 'walking', 'goto-7'))
         elif self.mode == 'refuse':
-            future.set_result(CommandResult(False, 'goal inside an obstacle'))
+            future.set_result(CommandResult(False, 'goal inside an obstacle', reason=int(Reason.GOAL_IN_OBSTACLE)))
         return future  # mode 'never': no answer
 
 
@@ -172,7 +173,7 @@ def test_commands_get_the_supervisors_answer():
         assert r.status == 200
         reply = await r.json()
         assert reply == {'accepted': True, 'message': 'walking', 'task_id': 'goto-7', 'error': '',
-                         'command': 'move robot 1 to (0.50, 0.40)'}
+                         'reason': 0, 'reason_name': 'ok', 'command': 'move robot 1 to (0.50, 0.40)'}
         r = await client.post('/api/command', json={'command': 'stop', 'robot_id': 0})
         assert (await r.json())['accepted'] is True
         r = await client.post('/api/command', json={'command': 'move_to', 'robot_id': 12, 'x': 0.5, 'y': 0.4})
@@ -191,6 +192,7 @@ def test_refusal_timeout_and_no_supervisor_are_reported():
         assert r.status == 200
         reply = await r.json()
         assert reply['accepted'] is False and reply['message'] == 'goal inside an obstacle'
+        assert (reply['reason'], reply['reason_name']) == (Reason.GOAL_IN_OBSTACLE, 'goal_in_obstacle')
 
     async def timeout(client):
         r = await client.post('/api/command', json={'command': 'stop', 'robot_id': 1})

@@ -541,7 +541,9 @@
     }
     const what = reply.command || command.command;
     const accepted = reply.accepted === true;
-    logResult(`${what}: ${accepted ? 'accepted' : 'refused'}${reply.message ? ' — ' + reply.message : ''}`,
+    // The verdict comes from the reason constant; the message is only shown.
+    const verdict = accepted ? 'accepted' : (reply.reason ? `refused (${reply.reason_name})` : 'refused');
+    logResult(`${what}: ${verdict}${reply.message ? ' — ' + reply.message : ''}`,
       accepted ? 'ok' : 'bad');
     return reply;
   }
