@@ -18,6 +18,7 @@ from __future__ import annotations
 from collections import OrderedDict
 from dataclasses import dataclass, field
 import inspect
+import math
 from typing import Any
 
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
@@ -26,8 +27,8 @@ from rclpy.node import Node
 from rclpy.task import Future
 
 from smart_common.reasons import Reason
-from smart_control.goals import Ending, GoalTrack, end_reason, ending, marking_text
-from smart_control.supervisor.model import CaseState, TaskStateData
+from smart_control.goals import Ending, GoalTrack, end_reason, ending, marking_text, turn_steps
+from smart_control.supervisor.model import CaseState, Primitive, TaskStateData
 from smart_msgs.action import Navigate
 from smart_msgs.action import RunTask as RunTaskAction
 
@@ -68,6 +69,8 @@ class SupervisorActions:
         self._goals: dict[str, _Goal] = {}  # task id → live goal
         self._pending: dict[bytes, _Goal] = {}  # goal id → goal waiting for the supervisor's answer
         self._recent: OrderedDict[str, TaskStateData] = OrderedDict()  # task id → final state
+        self._turning: dict[bytes, _Goal] = {}  # goal id → navigate goal turning to its final heading
+        self._world_waiters: list[tuple[float, Future]] = []  # (capture stamp to beat, future of the world)
         self._takes_parameters = 'parameters' in inspect.signature(sup.run_task).parameters
         group = ReentrantCallbackGroup()
         self._servers = [
@@ -106,11 +109,14 @@ class SupervisorActions:
         return GoalResponse.ACCEPT  # refusals end the goal with their reason (a rejection carries none)
 
     def _cancel_callback(self, handle: Any) -> CancelResponse:
-        goal = self._pending.get(bytes(handle.goal_id.uuid))
-        if goal is None:
-            goal = next((g for g in self._goals.values() if g.handle is handle), None)
+        key = bytes(handle.goal_id.uuid)
+        goal = self._pending.get(key) or next((g for g in self._goals.values() if g.handle is handle), None)
+        turning = self._turning.get(key)  # arrived, turning to its heading
+        if turning is not None:
+            turning.track.cancel_requested = True  # no further turn
         if goal is None or goal.track.final:
-            return CancelResponse.REJECT  # unknown, or its case has ended already (the result is on its way)
+            # Unknown, or its case ended already (the result is on its way); between two turns: no more turns.
+            return CancelResponse.ACCEPT if turning is not None else CancelResponse.REJECT
         goal.track.cancel_requested = True
         if goal.track.task_id:
             self._stop_robots(goal)
@@ -122,9 +128,8 @@ class SupervisorActions:
         spec = self._sup.robots.get(rid)
         speed = spec.gait.step_length / spec.cycle_time if spec is not None and spec.cycle_time > 0 else 0.0
         goal = _Goal('navigate', handle, GoalTrack([rid], (float(req.x), float(req.y)), speed))
-        if req.use_heading:
-            return self._refused(goal, Navigate.Result(), Reason.BAD_ARGUMENT,
-                                 'a final heading (use_heading) is not supported yet')
+        if req.use_heading and not math.isfinite(req.theta):
+            return self._refused(goal, Navigate.Result(), Reason.BAD_ARGUMENT, f'heading not finite: {req.theta}')
         answer: Future = Future()
         key = bytes(handle.goal_id.uuid)
         self._pending[key] = goal
@@ -135,7 +140,79 @@ class SupervisorActions:
             return self._refused(goal, Navigate.Result(), reply_reason(reply), reply.message)
         self._start(goal, reply.task_id)
         await goal.ended
+        if req.use_heading and goal.track.state == CaseState.DONE and not goal.track.cancel_requested:
+            await self._turn_to(goal, float(req.theta))
         return self._finish(goal, Navigate.Result())
+
+    async def _turn_to(self, goal: _Goal, theta: float) -> None:
+        """After arrival: turn on the spot (free-ride turns, on a pose seen after each) towards ``theta``.
+
+        Each round turns by whole gait cycles from the pose in a world captured after the previous
+        turn ended; it stops when the heading is within half a cycle's turn, after three rounds,
+        or when a turn does not end DONE (its state and reason become the goal's).
+        """
+        rid = goal.track.robot_ids[0]
+        spec = self._sup.robots[rid]
+        self._goals.pop(goal.track.task_id, None)  # its case ended: a cancel now belongs to the turn
+        key = bytes(goal.handle.goal_id.uuid)
+        self._turning[key] = goal
+        try:
+            await self._turns(goal, rid, spec, theta)
+        finally:
+            self._turning.pop(key, None)
+
+    async def _turns(self, goal: _Goal, rid: int, spec: Any, theta: float) -> None:
+        for _ in range(3):
+            if goal.track.cancel_requested:
+                return
+            pose = await self._fresh_pose(rid)
+            if pose is None:
+                return
+            direction, cycles = turn_steps(pose.theta, theta, spec.gait.turn_angle)
+            if cycles == 0:
+                return
+            prim = Primitive.TURN_LEFT if direction > 0 else Primitive.TURN_RIGHT
+            reply = self._sup.free_ride(rid, int(prim), cycles)
+            if not reply.accepted:
+                t = goal.track
+                t.state, t.message = CaseState.FAILED, f'turning to the heading: {reply.message}'
+                t.reason = int(reply_reason(reply)) or int(Reason.TASK_FAILED)
+                return
+            turn = _Goal('navigate', goal.handle, GoalTrack([rid], goal.track.goal, goal.track.speed))
+            turn.track.cancel_requested = goal.track.cancel_requested
+            self._start(turn, reply.task_id)
+            await turn.ended
+            self._goals.pop(reply.task_id, None)
+            goal.track.cancel_requested = turn.track.cancel_requested
+            if turn.track.state != CaseState.DONE:
+                goal.track.state, goal.track.message = turn.track.state, turn.track.message
+                goal.track.reason = turn.track.reason
+                goal.track.task_id = turn.track.task_id
+                return
+
+    async def _fresh_pose(self, robot_id: int) -> Any:
+        """The robot's pose in the first world captured after now (None if it is not seen within 5 s)."""
+        after = self._node.get_clock().now().nanoseconds * 1e-9
+        future: Future = Future()
+        self._world_waiters.append((after, future))
+        world = await future
+        if world is None:
+            return None
+        r = world.robots.get(robot_id)
+        return r.pose if r is not None and r.visible else None
+
+    def on_world(self, world: Any) -> None:
+        """Every world the supervisor takes (the node's world callback): wakes the turns waiting for one."""
+        now = self._node.get_clock().now().nanoseconds * 1e-9
+        keep = []
+        for after, future in self._world_waiters:
+            if world.stamp > after:
+                future.set_result(world)
+            elif now - after > 5.0:
+                future.set_result(None)
+            else:
+                keep.append((after, future))
+        self._world_waiters = keep
 
     async def _task_callback(self, handle: Any) -> RunTaskAction.Result:
         req = handle.request

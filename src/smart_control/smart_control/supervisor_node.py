@@ -340,7 +340,10 @@ class SupervisorNode(Node):
 
     # ------------------------------------------------------------ callbacks
     def _world_callback(self, msg: WorldState) -> None:
-        self.sup.on_world(world_from_msg(msg, time.monotonic()))
+        world = world_from_msg(msg, time.monotonic())
+        self.sup.on_world(world)
+        if self._actions is not None:
+            self._actions.on_world(world)
 
     def _link_callback(self, msg: RobotLink) -> None:
         self.sup.on_link(link_from_msg(msg))

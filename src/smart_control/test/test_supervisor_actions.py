@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 import importlib.util
 import itertools
+import math
 from pathlib import Path
 
 from action_msgs.msg import GoalStatus
@@ -183,9 +184,25 @@ def test_refused_goals_end_aborted_with_the_reason(ros, reason):
         actions.destroy()
 
 
-def test_a_final_heading_is_refused_as_a_bad_argument(ros):
+@pytest.mark.parametrize('theta', [1.2, -2.0])
+def test_a_final_heading_turns_the_robot_on_the_spot(ros, theta):
+    node, fake = _start(ros)
+    client = ActionClient(ros.node, Navigate, '/smart/navigate')
+    goal = Goal(ros, client, Navigate.Goal(robot_id=1, x=0.8, y=0.7, use_heading=True, theta=theta))
+    status, result = goal.result(60)
+    assert status == GoalStatus.STATUS_SUCCEEDED, result
+    assert result.final_error <= 0.03 and result.task_id.startswith('goto-')
+    half_turn = node.sup.robots[1].gait.turn_angle / 2
+    assert abs(math.remainder(fake.poses[1].theta - theta, math.tau)) <= half_turn + 0.02, fake.poses[1]
+    turns = [m.primitive for m in fake.moves[1] if m.primitive in (MotionCommand.TURN_LEFT, MotionCommand.TURN_RIGHT)]
+    assert turns, 'it turned on the spot'
+    assert any(f.task_id.startswith('free_ride-') for f in goal.feedback)  # feedback while turning
+
+
+def test_a_heading_that_is_not_finite_is_a_bad_argument(ros):
     _node, fake = _start(ros)
     client = ActionClient(ros.node, Navigate, '/smart/navigate')
-    status, result = Goal(ros, client, Navigate.Goal(robot_id=1, x=0.8, y=0.7, use_heading=True)).result()
+    status, result = Goal(ros, client, Navigate.Goal(robot_id=1, x=0.8, y=0.7, use_heading=True,
+                                                     theta=math.nan)).result()
     assert status == GoalStatus.STATUS_ABORTED and result.reason == Reason.BAD_ARGUMENT
     assert not [m for m in fake.moves[1] if m.primitive]
