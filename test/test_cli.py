@@ -22,6 +22,8 @@ SUBCOMMANDS = [
     ['world'],
     ['world', '--json'],
     ['watch'],
+    ['move', '1', '0.5', '0.4', '--wait'],
+    ['task', 'clear_path', '2', '1', '--wait', '--json'],
 ]
 
 
