@@ -107,6 +107,14 @@ def moved_since(sys_: System, rid: int, start: dict, distance: float) -> bool:
 def test_smart_move_both_kinds_around_the_box_then_legacy_move_and_where(graph, tmp_path):
     s = System(graph, tmp_path, 'example1')
     # example1's box is 0.2 x 0.4 m at (1.0, 0.75): both straight ways graze it, so both walk around it.
+    # The first calls right after "SMART is up" are answered (no time-out while DDS matches the new
+    # client's reply reader): exit 0 for stop, 1 (refused, not 2) for a robot that is not there.
+    first = s.smart('stop')
+    assert first.returncode == 0 and first.stdout.startswith('stopped'), first
+    first = s.smart('move', '9', '1.0', '1.0', '--json')
+    assert first.returncode == 1 and not json.loads(first.stdout)['accepted'], first
+    first = s.smart('task', '(none)', '1', '--wait', '--json')
+    assert first.returncode == 1 and json.loads(first.stdout.splitlines()[-1])['status'] == 'ABORTED', first
     s.place(robot=1, x=0.68, y=1.00, theta=0.0)
     s.place(robot=2, x=0.68, y=0.50, theta=0.0)
     s.wait_visible()
