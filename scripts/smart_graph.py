@@ -83,7 +83,8 @@ NODES: dict[str, NodeSpec] = {spec.executable: spec for spec in (
     NodeSpec('vision', 'smart_vision.vision_node', topics=('/smart/world',), services=('/smart/world_state',)),
     NodeSpec('planner', 'smart_planner.planner_node', services=('/smart/plan_path',), nice=BACKGROUND_NICE),
     NodeSpec('supervisor', 'smart_control.supervisor_node', topics=('/smart/tasks',),
-             services=('/smart/move_to', '/smart/stop', '/smart/free_ride', '/smart/run_task')),
+             services=('/smart/move_to', '/smart/stop', '/smart/free_ride', '/smart/run_task',
+                       '/smart/navigate/_action/send_goal', '/smart/task/_action/send_goal')),
     NodeSpec('gateway', 'smart_gateway.gateway_node', port_param='port', nice=BACKGROUND_NICE),
     NodeSpec('dashboard', 'smart_dashboard.dashboard_node', port_param='port', nice=BACKGROUND_NICE),
     # optional parts (scripts/run.sh --record, --replay, --foxglove; docs/recording.md)

@@ -23,6 +23,7 @@ from smart_common.enums import state_name
 from smart_common.exceptions import ConfigError as BridgeConfigError
 from smart_common.paths import config_file
 from smart_common.robot_config import load_robots
+from smart_control.actions import SupervisorActions
 from smart_control.supervisor.config import SupervisorConfig, specs_from_robots_config
 from smart_control.supervisor.core import Reply, Supervisor, default_nets_dir, load_nets, load_plans
 from smart_control.supervisor.exceptions import SupervisorError
@@ -119,7 +120,8 @@ class SupervisorNode(Node):
     ``/smart/run_task`` (built-in tasks and users' task nets, with ``parameters``),
     ``/smart/load_task`` (check and load a task net at run time); every
     response carries a ``reason`` constant. Calls ``/smart/plan_path``
-    asynchronously.
+    asynchronously. Offers the actions ``/smart/navigate`` and ``/smart/task``
+    (:mod:`smart_control.actions`).
     """
 
     def __init__(self, **kwargs) -> None:
@@ -161,7 +163,9 @@ class SupervisorNode(Node):
         self._unsent: dict[int, PlanPath.Request] = {}  # waiting for the planner to be discovered
         self._plan_ids = 0
 
+        self._actions: SupervisorActions | None = None  # the ports below feed it once it exists
         self.sup = Supervisor(config, robots, nets, self, arena.size, plans=plans)
+        self._actions = SupervisorActions(self, self.sup)
         self.create_subscription(WorldState, '/smart/world', self._world_callback,
                                  QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE))
         for rid in robots:
@@ -227,6 +231,8 @@ class SupervisorNode(Node):
                 ps.pose.orientation.w = 1.0
             msg.poses.append(ps)
         pub.publish(msg)
+        if self._actions is not None:
+            self._actions.on_path(robot_id, points)
 
     def publish_task(self, s: TaskStateData) -> None:
         msg = TaskState()
@@ -240,6 +246,8 @@ class SupervisorNode(Node):
         msg.state = int(s.state)
         msg.message = s.message
         self._task_pub.publish(msg)
+        if self._actions is not None:
+            self._actions.on_task(s)
         if s.state >= 2 and s.task_id != 'system':
             self.get_logger().info(f'{s.task_id} ({s.net}) {state_name(s.state)}: '
                                    f'{s.message}')
@@ -279,7 +287,10 @@ class SupervisorNode(Node):
 
     # ------------------------------------------------------------ callbacks
     def _world_callback(self, msg: WorldState) -> None:
-        self.sup.on_world(world_from_msg(msg, time.monotonic()))
+        world = world_from_msg(msg, time.monotonic())
+        self.sup.on_world(world)
+        if self._actions is not None:
+            self._actions.on_world(world)
 
     def _link_callback(self, msg: RobotLink) -> None:
         self.sup.on_link(link_from_msg(msg))
@@ -346,6 +357,12 @@ class SupervisorNode(Node):
             _n, cmed, cp95 = self.sup.latency_stats(capture=True)
             self.get_logger().info(f'decision latency: n={n} median={med * 1000:.2f} ms p95={p95 * 1000:.2f} ms '
                                    f'(from image capture: median={cmed * 1000:.1f} ms p95={cp95 * 1000:.1f} ms)')
+
+    def destroy_node(self) -> None:
+        if self._actions is not None:
+            self._actions.destroy()
+            self._actions = None
+        super().destroy_node()
 
     def shutdown(self) -> None:
         """Stop every robot and end the cases (called before the node is destroyed)."""

@@ -30,6 +30,7 @@ import re
 from typing import Any, Protocol
 
 from smart_common.enums import PRIMITIVE_ALIASES, Primitive
+from smart_common.reasons import Reason
 
 from .exceptions import CommandError
 
@@ -80,9 +81,19 @@ class CommandResult:
     message: str
     task_id: str = ''
     error: str = ''  # '' = the supervisor answered; else 'unavailable', 'timeout', 'invalid', 'failed'
+    reason: int = 0  # the supervisor's smart_msgs/Reason constant (the page shows its name, never parses text)
 
     def to_json(self) -> dict:
-        return {'accepted': self.accepted, 'message': self.message, 'task_id': self.task_id, 'error': self.error}
+        return {'accepted': self.accepted, 'message': self.message, 'task_id': self.task_id, 'error': self.error,
+                'reason': self.reason, 'reason_name': reason_name(self.reason)}
+
+
+def reason_name(code: int) -> str:
+    """The lower-case name of a smart_msgs/Reason constant ('no_path'), or 'reason_N' for an unknown one."""
+    try:
+        return Reason(code).label
+    except ValueError:
+        return f'reason_{code}'
 
 
 class CommandSink(Protocol):
