@@ -173,7 +173,7 @@ class StandIn:
     def _run_task(self, req, res):
         from smart_msgs.msg import Reason
 
-        if req.name not in ('clear_path', 'patrol'):
+        if req.name not in ('clear_path', 'lab_patrol'):
             return self._refuse(res, Reason.UNKNOWN_TASK, f'unknown task {req.name!r}')
         self.requests.append(('run_task', req))
         res.accepted, res.message, res.task_id = True, 'started', 'clear_path-1'
@@ -415,10 +415,10 @@ def test_task_load_and_parameters_reach_the_services(stand_in, tmp_path):
     bad.write_text((EXAMPLES / 'patrol.pnml').read_text().replace('goto(', 'fly('))
     res = smart('--timeout', '10', 'task', 'load', str(bad))
     assert res.returncode == 1 and "walking: unknown action 'fly'" in res.stdout, res
-    res = smart('--timeout', '10', 'task', 'patrol', '1', '--param', 'points=0.5,0.5;0.8,0.5', '--param', 'laps=1')
+    res = smart('--timeout', '10', 'task', 'lab_patrol', '1', '--param', 'points=0.5,0.5;0.8,0.5', '--param', 'laps=1')
     assert res.returncode == 0, res
     kind, req = stand_in.requests[-1]
-    assert kind == 'run_task' and req.name == 'patrol' and list(req.parameters) == ['points=0.5,0.5;0.8,0.5', 'laps=1']
+    assert kind == 'run_task' and req.name == 'lab_patrol' and list(req.parameters) == ['points=0.5,0.5;0.8,0.5', 'laps=1']
 
 if __name__ == '__main__':
     sys.exit(pytest.main([__file__, '-v']))
