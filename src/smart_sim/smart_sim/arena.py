@@ -57,7 +57,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--scenario', default='empty', help='shipped scenario name or YAML path (default: empty)')
     p.add_argument('--robots', default=None, help='robots YAML (default: config/robots.yaml of the repository)')
     p.add_argument('--arena', default=None, help='arena YAML (default: config/arena.yaml of the repository)')
-    p.add_argument('--http-host', default='127.0.0.1')
+    p.add_argument('--http-host', default='127.0.0.1', help='address the HTTP camera and API listen on')
+    p.add_argument('--serial-host', default=None,
+                   help="address every robot's serial endpoint listens on (default: the host of its serial_url)")
     p.add_argument('--http-port', type=int, default=8090, help='HTTP port, 0 = any free port (default 8090)')
     p.add_argument('--time-scale', type=float, default=1.0, help='simulated seconds per wall second (default 1)')
     p.add_argument('--fast', action='store_true',
@@ -90,7 +92,8 @@ def config_from_args(args: argparse.Namespace) -> SimConfig:
         jpeg_quality=args.jpeg_quality,
     )
     return SimConfig(scenario=args.scenario, robots_file=args.robots, arena_file=args.arena,
-                     http_host=args.http_host, http_port=args.http_port, time_scale=args.time_scale,
+                     http_host=args.http_host, http_port=args.http_port,
+                     serial_host=args.serial_host, time_scale=args.time_scale,
                      fast=args.fast, seed=args.seed, dt=args.dt, servo_speed=args.servo_speed, camera=cam)
 
 

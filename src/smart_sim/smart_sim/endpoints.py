@@ -48,11 +48,13 @@ class _Link:
 class Endpoints:
     """Listening sockets of every robot and the thread that serves them."""
 
-    def __init__(self, robots: list[SimRobot], on_data: Callable[[], None] | None = None) -> None:
+    def __init__(self, robots: list[SimRobot], on_data: Callable[[], None] | None = None,
+                 bind_host: str | None = None) -> None:
+        """``bind_host``: the address every endpoint listens on instead of its URL's host (the port stays)."""
         self._links: dict[int, _Link] = {}
         for r in robots:
             host, port = parse_socket_url(r.serial_url)
-            self._links[r.id] = _Link(r, host, port)
+            self._links[r.id] = _Link(r, bind_host or host, port)
         self._sel = selectors.DefaultSelector()
         self._lock = threading.Lock()
         self._on_data = on_data or (lambda: None)

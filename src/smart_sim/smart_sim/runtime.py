@@ -64,6 +64,7 @@ class SimConfig:
     arena_file: str | None = None  # None: the repository's config/arena.yaml (built-in defaults if absent)
     http_host: str = '127.0.0.1'
     http_port: int = 8090
+    serial_host: str | None = None  # None: each robot's endpoint listens on its serial_url's host
     time_scale: float = 1.0
     fast: bool = False
     seed: int = 0
@@ -99,7 +100,7 @@ class Simulator:
         self.scenario = load_scenario(config.scenario, self.arena)
         self.world = World(self.arena, robots, self.scenario, config.dt)
         self._work = threading.Event()
-        self.endpoints = Endpoints(robots, on_data=self._work.set)
+        self.endpoints = Endpoints(robots, on_data=self._work.set, bind_host=config.serial_host)
         self.renderer = Renderer(self.arena, config.camera, seed=config.seed)
         self.frames = FrameSource(self.renderer, self.world.scene, config.camera, seed=config.seed)
         self._stop = threading.Event()

@@ -408,3 +408,16 @@ def test_http_survives_odd_requests(make_sim):
     assert r.status == 200 and int(r.headers['Content-Length']) > 1000 and r.read() == b''
     conn.close()
     assert get(sim, '/state')[0] == 200
+
+
+def test_serial_host_moves_every_endpoint_to_that_address_with_the_urls_port(make_sim):
+    # 127.0.0.2 is loopback too on Linux, but a socket bound there does not answer on 127.0.0.1.
+    sim, _ = make_sim(serial_host='127.0.0.2')
+    for rid in sorted(sim.world.robots):
+        url = sim.serial_url(rid)
+        assert url.startswith('socket://127.0.0.2:'), url
+        port = int(url.rsplit(':', 1)[1])
+        with socket.create_connection(('127.0.0.2', port), timeout=2):
+            pass
+        with socket.socket() as s:
+            assert s.connect_ex(('127.0.0.1', port)) != 0, f'robot {rid} also answers on 127.0.0.1:{port}'
