@@ -24,3 +24,8 @@ camera:
     use_capture_time: true
     # largest accepted difference between the camera clock and ours [s; ≥ 0; run time]
     max_clock_offset: 1.0
+    # also publish each frame as JPEG (sensor_msgs/CompressedImage) on /smart/camera/image_raw/compressed, for
+    # vision on another host; encoded only while something subscribes
+    publish_compressed: false
+    # JPEG quality of the compressed image [1–100; run time]
+    jpeg_quality: 80

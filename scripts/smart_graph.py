@@ -101,7 +101,8 @@ class Part:
     topics: list[str] = field(default_factory=list)
     services: list[str] = field(default_factory=list)
     ready_line: str | None = None  # regex a line of its output matches
-    tcp_port: int | None = None  # accepts connections on 127.0.0.1
+    tcp_port: int | None = None  # accepts connections on tcp_host
+    tcp_host: str = '127.0.0.1'
     nice: int = 0  # added to the process's niceness (0 = the image → command path)
     env: dict[str, str] | None = None  # on top of the graph's environment
 
@@ -144,9 +145,10 @@ def node_part(name: str, params: Mapping[str, str] = {}, *, robot_ids: Iterable[
                 nice=spec.nice)
 
 
-def arena_part(argv_tail: Sequence[str], http_port: int) -> Part:
-    """The simulated arena (no ROS): ``arena`` with ``argv_tail``, up when it says so and serves ``http_port``."""
-    return Part('arena', ['arena', *argv_tail], module=ARENA_MODULE, ready_line=ARENA_READY, tcp_port=http_port)
+def arena_part(argv_tail: Sequence[str], http_port: int, host: str = '127.0.0.1') -> Part:
+    """The simulated arena (no ROS): ``arena`` with ``argv_tail``, up when it says so and serves ``host:http_port``."""
+    return Part('arena', ['arena', *argv_tail], module=ARENA_MODULE, ready_line=ARENA_READY, tcp_port=http_port,
+                tcp_host=host)
 
 
 # ---------------------------------------------------------------- config files
@@ -330,7 +332,7 @@ class Graph:
                 raise proc.exited_error()
             ok = rx is None or proc.find_line(rx) is not None
             if ok and part.tcp_port is not None:
-                ok = port_in_use(part.tcp_port)
+                ok = port_in_use(part.tcp_port, part.tcp_host)
             if ok:
                 ok = self.ros_visible(part.topics, part.services)
             if ok:

@@ -13,6 +13,12 @@ Simulated arena (default)::
 Real hardware (camera URL and serial ports from a lab file)::
 
     scripts/run.sh --hardware config/my_lab.yaml
+
+Part of the graph on each of two hosts (same ROS_DOMAIN_ID; docs/deployment.md)::
+
+    scripts/run.sh --role camera-host --arena-host 0.0.0.0 --peers CONTROL_HOST_ADDR
+    scripts/run.sh --role control-host --robots lab_robots.yaml --peers CAMERA_HOST_ADDR
+    scripts/run.sh --only camera,vision    or    --except dashboard,gateway
 """
 
 # The command line on top of scripts/smart_graph.py, which owns the node table and the process
@@ -21,6 +27,7 @@ Real hardware (camera URL and serial ports from a lab file)::
 from __future__ import annotations
 
 import argparse
+import os
 from pathlib import Path
 import re
 import signal
@@ -36,6 +43,7 @@ from smart_graph import (
     BACKGROUND_NICE,
     CONFIG,
     MAX_RESTARTS,
+    NODES,
     ROOT,
     STOP_GRACE,
     Graph,
@@ -49,9 +57,45 @@ from smart_graph import (
     robot_ids,
 )
 
-__all__ = ['BACKGROUND_NICE', 'RunError', 'build_parts', 'main', 'parse_args']
+__all__ = ['BACKGROUND_NICE', 'PART_NAMES', 'ROLES', 'RunError', 'build_parts', 'dds_env', 'main', 'parse_args',
+           'selected_parts']
 
 RunError = GraphError  # the graph could not be started; the message says why
+
+PART_NAMES = ('arena', 'bt_bridge', 'camera', 'vision', 'planner', 'supervisor', 'gateway', 'dashboard')
+# What each host of a two-host lab runs (docs/deployment.md): the camera host keeps the raw image on its
+# shared memory (camera and vision side by side, the simulated arena with them); only the world, the map and
+# the commands cross the link.
+ROLES = {
+    'all': PART_NAMES,
+    'camera-host': ('arena', 'camera', 'vision'),
+    'control-host': ('bt_bridge', 'planner', 'supervisor', 'gateway', 'dashboard'),
+}
+
+
+def _names(text: str, option: str) -> set[str]:
+    names = {n.strip() for n in text.split(',') if n.strip()}
+    unknown = sorted(names - set(PART_NAMES))
+    if unknown or not names:
+        raise RunError(f'{option} {text!r}: expected a comma-separated list of {",".join(PART_NAMES)}')
+    return names
+
+
+def selected_parts(args: argparse.Namespace) -> set[str]:
+    """The names of the parts this host runs: ``--only``, all but ``--except``, or the ``--role``'s."""
+    if args.only is not None:
+        return _names(args.only, '--only')
+    if args.except_ is not None:
+        return set(PART_NAMES) - _names(args.except_, '--except')
+    return set(ROLES[args.role])
+
+
+def dds_env(args: argparse.Namespace) -> dict[str, str]:
+    """The DDS discovery variables ``--peers`` sets for every part (empty: the caller's environment)."""
+    if not args.peers:
+        return {}
+    peers = [p.strip() for p in args.peers.replace(';', ',').split(',') if p.strip()]
+    return {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET', 'ROS_STATIC_PEERS': ';'.join(peers)}
 
 
 def serial_ports(robots_file: Path) -> list[int]:
@@ -72,6 +116,7 @@ def build_parts(args: argparse.Namespace) -> tuple[list[Part], dict[str, str]]:
     common = {'robots_file': str(robots_file), 'arena_file': str(arena_file)}
     info: dict[str, str] = {}
     parts: list[Part] = []
+    wanted = selected_parts(args)
     if args.hardware:
         lab = load_yaml(Path(args.hardware), 'hardware file')
         source = lab.get('camera', {}).get('source') if isinstance(lab.get('camera'), dict) else None
@@ -80,30 +125,45 @@ def build_parts(args: argparse.Namespace) -> tuple[list[Part], dict[str, str]]:
         camera_source = str(source)
         info['camera'] = camera_source
     else:
-        camera_source = f'http://127.0.0.1:{args.arena_port}/snapshot.bmp'
-        parts.append(arena_part(['--scenario', args.scenario, '--robots', str(robots_file), '--arena', str(arena_file),
-                                 '--http-port', str(args.arena_port), '--time-scale', str(args.time_scale)],
-                                args.arena_port))
-        info['simulated arena'] = f'http://127.0.0.1:{args.arena_port}/state (truth), {camera_source}'
+        # The camera fetches from the arena's address; 0.0.0.0 (listen everywhere) is reached on loopback.
+        reach = '127.0.0.1' if args.arena_host in ('0.0.0.0', '') else args.arena_host
+        camera_source = f'http://{reach}:{args.arena_port}/snapshot.bmp'
+        tail = ['--scenario', args.scenario, '--robots', str(robots_file), '--arena', str(arena_file),
+                '--http-port', str(args.arena_port), '--time-scale', str(args.time_scale)]
+        if args.arena_host != '127.0.0.1':
+            tail += ['--http-host', args.arena_host, '--serial-host', args.arena_host]
+        parts.append(arena_part(tail, args.arena_port, reach))
+        info['simulated arena'] = f'http://{reach}:{args.arena_port}/state (truth), {camera_source}'
+    camera_params = {'source': camera_source, 'rate': str(args.camera_rate)}
+    vision_params = dict(common)
+    if args.image_transport == 'compressed':
+        camera_params['publish_compressed'] = 'true'
+        vision_params['image_transport'] = 'compressed'
     parts += [
         node_part('bt_bridge', common, robot_ids=ids),
-        node_part('camera', {'source': camera_source, 'rate': str(args.camera_rate)}),
-        node_part('vision', common),
+        node_part('camera', camera_params),
+        node_part('vision', vision_params),
         node_part('planner', common),
         node_part('supervisor', common),
         node_part('gateway', {**common, 'port': str(args.gateway_port)}),
         node_part('dashboard', {**common, 'port': str(args.dashboard_port)}),
     ]
-    info['gateway (legacy 7-byte TCP)'] = f'127.0.0.1:{args.gateway_port}'
-    info['dashboard'] = f'http://127.0.0.1:{args.dashboard_port}/'
+    parts = [part for part in parts if part.name in wanted]
+    if 'gateway' in wanted:
+        info['gateway (legacy 7-byte TCP)'] = f'127.0.0.1:{args.gateway_port}'
+    if 'dashboard' in wanted:
+        info['dashboard'] = f'http://127.0.0.1:{args.dashboard_port}/'
+    if dds_env(args):
+        info['DDS peers'] = dds_env(args)['ROS_STATIC_PEERS']
     by_name = {part.name: part for part in parts if '--ros-args' in part.argv}
     for override in args.param:
         node, _, assignment = override.partition(':')
         name, sep, _value = assignment.partition(':=')
-        if node not in by_name or not sep or not re.fullmatch(r'[A-Za-z_][A-Za-z0-9_.]*', name):
+        if node not in NODES or not sep or not re.fullmatch(r'[A-Za-z_][A-Za-z0-9_.]*', name):
             raise RunError(f'--param {override!r}: expected NODE:NAME:=VALUE with NODE one of '
-                           f'{" ".join(by_name)}')
-        by_name[node].argv += ['-p', assignment]  # after the node's own -p: this one wins
+                           f'{" ".join(NODES)}')
+        if node in by_name:  # a node another host runs: the same command line serves both hosts
+            by_name[node].argv += ['-p', assignment]  # after the node's own -p: this one wins
     return parts, info
 
 
@@ -115,6 +175,21 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     p.add_argument('--robots', default=None, help='robots YAML (default config/robots.yaml, or the lab file\'s)')
     p.add_argument('--arena', default=str(CONFIG / 'arena.yaml'), help='arena YAML (default config/arena.yaml)')
     p.add_argument('--arena-port', type=int, default=8090)
+    p.add_argument('--arena-host', default='127.0.0.1', metavar='ADDR',
+                   help='address the simulated arena listens on, HTTP camera and robots\' serial endpoints '
+                        '(default 127.0.0.1; 0.0.0.0 or this host\'s address when bt_bridge runs elsewhere)')
+    which = p.add_mutually_exclusive_group()
+    which.add_argument('--role', choices=sorted(ROLES), default='all',
+                       help='the parts of one host: camera-host = arena, camera, vision; control-host = '
+                            'bt_bridge, planner, supervisor, gateway, dashboard (default all)')
+    which.add_argument('--only', metavar='PART,...', help=f'start only these parts ({",".join(PART_NAMES)})')
+    which.add_argument('--except', dest='except_', metavar='PART,...', help='start every part but these')
+    p.add_argument('--peers', metavar='ADDR[,ADDR]',
+                   help='DDS discovery across hosts: ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET and '
+                        'ROS_STATIC_PEERS=these addresses for every part (default: the environment\'s)')
+    p.add_argument('--image-transport', choices=('raw', 'compressed'), default='raw',
+                   help='raw: bgr8 Image (shared memory on one host); compressed: the camera also publishes '
+                        'JPEG and vision reads that (vision on another host than the camera)')
     p.add_argument('--gateway-port', type=int, default=5555)
     p.add_argument('--dashboard-port', type=int, default=8080)
     p.add_argument('--camera-rate', type=float, default=30.0, help='camera frames per second (default 30)')
@@ -157,8 +232,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     missing = [p for p in parts if not p.available()]
     parts = [p for p in parts if p.available()]
-    busy = [p for p in parts if p.tcp_port and port_in_use(p.tcp_port)]
-    if not args.hardware:
+    busy = [p for p in parts if p.tcp_port and port_in_use(p.tcp_port, p.tcp_host)]
+    if not args.hardware and any(p.name == 'arena' for p in parts):
         busy_serial = [port for port in serial_ports(Path(args.robots)) if port_in_use(port)]
         if busy_serial:
             print(f'run.sh: serial ports {busy_serial} are in use: is another SMART graph running?', file=sys.stderr)
@@ -178,7 +253,7 @@ def main(argv: list[str] | None = None) -> int:
     for part in missing:
         print(f'missing: {part.name} ({part.module} is not built yet): not started', flush=True)
 
-    graph = Graph(log_dir)
+    graph = Graph(log_dir, env={**os.environ, **dds_env(args)})
     stopping = threading.Event()
 
     def on_signal(signum, frame):
@@ -208,6 +283,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f'\nSMART is up ({time.monotonic() - t0:.1f} s); logs in {log_dir}', flush=True)
             for key, value in info.items():
                 print(f'  {key:<28} {value}')
+            print(f'  {"parts of this host":<28} {" ".join(p.name for p in parts)}')
             print('\nTry:  source scripts/env.sh; smart world; smart move 1 1.5 0.75 --wait; smart stop\n'
                   f'      smart-legacy 127.0.0.1:{args.gateway_port} 7 1 0 0    (WHERE robot 1, legacy protocol)\n'
                   'Ctrl-C stops everything.', flush=True)

@@ -42,3 +42,53 @@ def test_only_the_parts_off_the_image_to_command_path_run_at_lower_priority():
                     'planner': smart_run.BACKGROUND_NICE, 'gateway': smart_run.BACKGROUND_NICE,
                     'dashboard': smart_run.BACKGROUND_NICE}
     assert smart_run.BACKGROUND_NICE > 0
+
+
+def test_the_two_roles_split_the_graph_and_all_is_both():
+    camera = set(parts_of('--role', 'camera-host'))
+    control = set(parts_of('--role', 'control-host'))
+    assert camera == {'arena', 'camera', 'vision'}
+    assert control == {'bt_bridge', 'planner', 'supervisor', 'gateway', 'dashboard'}
+    assert camera | control == set(parts_of()) == set(parts_of('--role', 'all')) == set(smart_run.PART_NAMES)
+
+
+def test_only_and_except_pick_parts_by_name_and_refuse_unknown_ones():
+    assert set(parts_of('--only', 'camera,vision')) == {'camera', 'vision'}
+    assert set(parts_of('--except', 'dashboard,gateway')) == set(smart_run.PART_NAMES) - {'dashboard', 'gateway'}
+    with pytest.raises(smart_run.RunError, match='comma-separated list of arena,bt_bridge'):
+        parts_of('--only', 'camera,cameraa')
+    with pytest.raises(SystemExit):  # one way of choosing at a time
+        parts_of('--only', 'camera', '--role', 'camera-host')
+
+
+def test_a_param_for_a_node_of_the_other_host_is_accepted_and_not_applied():
+    parts = parts_of('--role', 'camera-host', '--param', 'supervisor:decision_log:=/tmp/d.csv',
+                     '--param', 'vision:stale_after:=1.5')
+    assert 'supervisor' not in parts
+    assert parts['vision'].argv[-2:] == ['-p', 'stale_after:=1.5']
+
+
+def test_arena_host_moves_the_arena_and_the_camera_source():
+    parts = parts_of('--arena-host', '198.18.0.1', '--arena-port', '8091')
+    arena = parts['arena'].argv
+    assert arena[arena.index('--http-host') + 1] == '198.18.0.1'
+    assert arena[arena.index('--serial-host') + 1] == '198.18.0.1'
+    assert (parts['arena'].tcp_host, parts['arena'].tcp_port) == ('198.18.0.1', 8091)
+    assert 'source:=http://198.18.0.1:8091/snapshot.bmp' in parts['camera'].argv
+    local = parts_of()  # the single-host default: loopback, no bind options
+    assert '--http-host' not in local['arena'].argv and '--serial-host' not in local['arena'].argv
+    assert 'source:=http://127.0.0.1:8090/snapshot.bmp' in local['camera'].argv
+
+
+def test_image_transport_compressed_turns_on_jpeg_in_camera_and_vision_and_raw_is_the_default():
+    parts = parts_of('--image-transport', 'compressed')
+    assert 'publish_compressed:=true' in parts['camera'].argv
+    assert 'image_transport:=compressed' in parts['vision'].argv
+    default = parts_of()
+    assert not any('compressed' in a for p in default.values() for a in p.argv)
+
+
+def test_peers_set_subnet_discovery_and_static_peers():
+    assert smart_run.dds_env(smart_run.parse_args([])) == {}
+    env = smart_run.dds_env(smart_run.parse_args(['--peers', '198.18.0.2, 10.0.0.7']))
+    assert env == {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET', 'ROS_STATIC_PEERS': '198.18.0.2;10.0.0.7'}

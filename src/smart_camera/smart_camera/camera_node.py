@@ -1,4 +1,4 @@
-"""The camera node: one image source → ``/smart/camera/image_raw`` (sensor_msgs/Image, bgr8)."""
+"""The camera node: one image source → ``/smart/camera/image_raw`` (sensor_msgs/Image, bgr8), and JPEG on request."""
 
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ import struct
 import threading
 import time
 
+import cv2
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
 import rclpy
@@ -16,7 +17,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from rclpy.time import Time
-from sensor_msgs.msg import Image
+from sensor_msgs.msg import CompressedImage, Image
 
 from smart_camera.exceptions import SourceConfigError, SourceReadError
 from smart_camera.sources import FrameSource, make_source
@@ -24,6 +25,8 @@ from smart_ros.param_spec import param
 from smart_ros.params import ParameterError, declare_config
 
 IMAGE_TOPIC = '/smart/camera/image_raw'
+COMPRESSED_TOPIC = IMAGE_TOPIC + '/compressed'  # image_transport's name for the JPEG of the same image
+JPEG_FORMAT = 'bgr8; jpeg compressed bgr8'  # what image_transport's compressed plugin writes in ``format``
 
 
 @dataclass
@@ -47,6 +50,10 @@ class CameraConfig:
                                          'sends one and it agrees with our clock', read_only=False)
     max_clock_offset: float = param(1.0, 'largest accepted difference between the camera clock and ours',
                                     unit='s', range=(0.0, None), read_only=False)
+    publish_compressed: bool = param(False, 'also publish each frame as JPEG (sensor_msgs/CompressedImage) on '
+                                            '/smart/camera/image_raw/compressed, for vision on another host; '
+                                            'encoded only while something subscribes')
+    jpeg_quality: int = param(80, 'JPEG quality of the compressed image', range=(1, 100), read_only=False)
 
 
 def _cdr_align(out: bytearray, n: int) -> None:
@@ -87,6 +94,26 @@ def image_cdr(frame: np.ndarray, stamp_ns: int, frame_id: str) -> bytes:
     return b''.join((head, memoryview(frame).cast('B')))
 
 
+def compressed_cdr(jpeg: bytes | memoryview, stamp_ns: int, frame_id: str, fmt: str = JPEG_FORMAT) -> bytes:
+    """The serialized ``sensor_msgs/CompressedImage`` of encoded bytes (plain CDR, little endian)."""
+    sec, nsec = divmod(stamp_ns, 1_000_000_000)
+    head = bytearray(b'\x00\x01\x00\x00')
+    head += struct.pack('<iI', sec, nsec)
+    _cdr_string(head, frame_id)
+    _cdr_string(head, fmt)
+    _cdr_align(head, 4)
+    head += struct.pack('<I', len(jpeg))
+    return b''.join((head, jpeg))
+
+
+def encode_jpeg(frame: np.ndarray, quality: int) -> memoryview:
+    """``frame`` (bgr8) as JPEG bytes at ``quality`` (1-100); ValueError when OpenCV refuses it."""
+    ok, buf = cv2.imencode('.jpg', frame, (cv2.IMWRITE_JPEG_QUALITY, int(quality)))
+    if not ok:
+        raise ValueError(f'JPEG encoding of a {frame.shape} frame failed')
+    return memoryview(buf).cast('B')
+
+
 class CameraNode(Node):
     """Reads frames from one source in its own thread and publishes the newest.
 
@@ -100,9 +127,12 @@ class CameraNode(Node):
     (camera slower than ``rate``, or frozen) and is not published.
 
     Publishes ``/smart/camera/image_raw`` (bgr8, sensor-data QoS, depth 1,
-    stamp = capture time) straight from the capture thread, and ``/diagnostics`` (once a
-    second: frames, failures, last error). Nothing queues: each frame is published as soon
-    as it is read, and the depth-1 QoS keeps only the newest for a slow reader.
+    stamp = capture time) straight from the capture thread; with ``publish_compressed``
+    also ``/smart/camera/image_raw/compressed`` (sensor_msgs/CompressedImage, JPEG at
+    ``jpeg_quality``, same stamp and QoS), encoded only while it has a subscriber; and
+    ``/diagnostics`` (once a second: frames, failures, last error, JPEG size and time).
+    Nothing queues: each frame is published as soon as it is read, and the depth-1 QoS
+    keeps only the newest for a slow reader.
     """
 
     def __init__(self, **kwargs) -> None:
@@ -116,6 +146,10 @@ class CameraNode(Node):
             durability=qos_profile_sensor_data.durability,
         )
         self._pub = self.create_publisher(Image, IMAGE_TOPIC, qos)
+        self._jpeg_pub = (self.create_publisher(CompressedImage, COMPRESSED_TOPIC, qos)
+                          if self.config.publish_compressed else None)
+        self._jpeg_stats: deque[tuple[int, float]] = deque(maxlen=300)  # (bytes, encode s) of the last JPEGs
+        self.compressed = 0
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self._lock = threading.Lock()
         self._stop = threading.Event()
@@ -197,7 +231,34 @@ class CameraNode(Node):
                 continue
             self.published += 1
             self._stage_times.append(((read_ns - stamp_ns) * 1e-9, (time.time_ns() - stamp_ns) * 1e-9))
+            # After the raw image, so a reader on this host waits for no encoding; only while someone
+            # (vision on another host) subscribes: the count is a local look-up, the encoding ~5-10 ms.
+            if (self._jpeg_pub is not None and self._jpeg_pub.get_subscription_count() > 0
+                    and not self._publish_jpeg(frame, stamp_ns)):
+                break
         self.source.close()
+
+    def _publish_jpeg(self, frame: np.ndarray, stamp_ns: int) -> bool:
+        """Encode and publish one JPEG; False when the context is gone (the capture loop ends)."""
+        t0 = time.perf_counter()
+        try:
+            jpeg = encode_jpeg(frame, self.config.jpeg_quality)
+        except (ValueError, cv2.error) as err:
+            self.failures += 1
+            self.last_error = f'jpeg: {err}'
+            return True
+        encoded = time.perf_counter() - t0
+        try:
+            self._jpeg_pub.publish(compressed_cdr(jpeg, stamp_ns, self.config.frame_id))
+        except Exception as err:  # as for the raw image: plain exceptions once the context is shut down
+            if self._stop.is_set() or not rclpy.ok():
+                return False
+            self.failures += 1
+            self.last_error = f'publish compressed: {err}'
+            return True
+        self.compressed += 1
+        self._jpeg_stats.append((len(jpeg), encoded))
+        return True
 
     # ------------------------------------------------------------ executor side
 
@@ -223,6 +284,7 @@ class CameraNode(Node):
             KeyValue(key='failures', value=str(self.failures)),
             KeyValue(key='last_error', value=self.last_error),
             *self._stage_values(),
+            *self._jpeg_values(),
         ]
         arr = DiagnosticArray()
         arr.header.stamp = self.get_clock().now().to_msg()
@@ -237,6 +299,17 @@ class CameraNode(Node):
         return [KeyValue(key='capture_to_read_ms', value=f'{statistics.median(s[0] for s in stages) * 1000:.2f}'),
                 KeyValue(key='capture_to_published_ms',
                          value=f'{statistics.median(s[1] for s in stages) * 1000:.2f}')]
+
+    def _jpeg_values(self) -> list[KeyValue]:
+        """JPEGs published, and the median size (bytes) and encoding time (ms) of the last ones."""
+        stats = list(self._jpeg_stats)
+        if self._jpeg_pub is None:
+            return []
+        values = [KeyValue(key='compressed_published', value=str(self.compressed))]
+        if stats:
+            values += [KeyValue(key='jpeg_bytes', value=str(int(statistics.median(s[0] for s in stats)))),
+                       KeyValue(key='jpeg_encode_ms', value=f'{statistics.median(s[1] for s in stats) * 1000:.2f}')]
+        return values
 
     def destroy_node(self) -> None:
         self._stop.set()

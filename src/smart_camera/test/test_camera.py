@@ -13,9 +13,9 @@ import pytest
 from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data
 from rclpy.serialization import deserialize_message, serialize_message
-from sensor_msgs.msg import Image
+from sensor_msgs.msg import CompressedImage, Image
 
-from smart_camera.camera_node import CameraNode, image_cdr
+from smart_camera.camera_node import JPEG_FORMAT, CameraNode, compressed_cdr, encode_jpeg, image_cdr
 from smart_camera.exceptions import SourceConfigError, SourceReadError
 from smart_camera.sources import (
     FolderSource,
@@ -228,3 +228,54 @@ def test_camera_node_publishes_retries_and_diagnoses(ros, server):
 def test_camera_node_rejects_bad_source(ros):
     with pytest.raises(SourceConfigError):
         CameraNode(context=ros.context, parameter_overrides=[Parameter('source', value='/no/such/video.mp4')])
+
+
+@pytest.mark.parametrize('frame_id', ['camera', 'cam', ''])
+def test_compressed_cdr_is_a_compressed_image_rclpy_reads(frame_id):
+    img = frame(90, 64, 48)
+    jpeg = encode_jpeg(img, 85)
+    data = compressed_cdr(jpeg, 2_000_000_007, frame_id)
+    back = deserialize_message(data, CompressedImage)
+    assert (back.header.stamp.sec, back.header.stamp.nanosec, back.header.frame_id) == (2, 7, frame_id)
+    assert back.format == JPEG_FORMAT
+    assert bytes(back.data) == bytes(jpeg)
+    ref = CompressedImage(format=JPEG_FORMAT, data=bytes(jpeg))
+    ref.header.stamp.sec, ref.header.stamp.nanosec, ref.header.frame_id = 2, 7, frame_id
+    assert len(serialize_message(ref)) == len(data)
+    decoded = cv2.imdecode(np.frombuffer(back.data, np.uint8), cv2.IMREAD_COLOR)
+    assert decoded.shape == img.shape and np.abs(decoded.astype(int) - img).mean() < 3
+
+
+def test_camera_node_encodes_jpeg_only_while_subscribed(ros, server):
+    node = CameraNode(context=ros.context, parameter_overrides=[
+        Parameter('source', value=server.url), Parameter('rate', value=50.0),
+        Parameter('publish_compressed', value=True), Parameter('jpeg_quality', value=70),
+    ])
+    ros.add(node)
+    images: list[Image] = []
+    ros.node.create_subscription(Image, '/smart/camera/image_raw', images.append, qos_profile_sensor_data)
+    ros.spin_until(lambda: len(images) >= 5, what='five raw images')
+    assert node.compressed == 0  # nobody subscribed to the JPEG yet: nothing encoded
+    jpegs: list[CompressedImage] = []
+    ros.node.create_subscription(CompressedImage, '/smart/camera/image_raw/compressed', jpegs.append,
+                                 qos_profile_sensor_data)
+    ros.spin_until(lambda: len(jpegs) >= 3, what='three JPEG images')
+    msg = jpegs[-1]
+    assert msg.format == JPEG_FORMAT and msg.header.frame_id == 'camera'
+    decoded = cv2.imdecode(np.frombuffer(msg.data, np.uint8), cv2.IMREAD_COLOR)
+    assert decoded.shape == (48, 64, 3)
+    # the same frame as a raw image of the same stamp (the raw one is published first)
+    ros.spin_until(lambda: any(i.header.stamp == msg.header.stamp for i in images), what='the raw twin')
+    raw = next(i for i in images if i.header.stamp == msg.header.stamp)
+    pixels = np.frombuffer(raw.data, np.uint8).reshape(48, 64, 3)
+    assert np.abs(decoded.astype(int) - pixels).mean() < 4
+    assert node._jpeg_values()[0].value != '0'
+
+
+def test_camera_without_publish_compressed_offers_no_jpeg_topic(ros, server):
+    node = CameraNode(context=ros.context, parameter_overrides=[Parameter('source', value=server.url)])
+    ros.add(node)
+    images: list[Image] = []
+    ros.node.create_subscription(Image, '/smart/camera/image_raw', images.append, qos_profile_sensor_data)
+    ros.spin_until(lambda: len(images) >= 2, what='two raw images')
+    assert ros.node.count_publishers('/smart/camera/image_raw/compressed') == 0

@@ -21,7 +21,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rclpy.serialization import deserialize_message
-from sensor_msgs.msg import Image
+from sensor_msgs.msg import CompressedImage, Image
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 
@@ -38,6 +38,7 @@ from smart_vision.pipeline import FrameResult, VisionConfig, VisionPipeline
 from smart_vision.robots import load_robot_infos
 
 IMAGE_TOPIC = '/smart/camera/image_raw'
+COMPRESSED_TOPIC = IMAGE_TOPIC + '/compressed'
 WORLD_TOPIC = '/smart/world'
 MAP_TOPIC = '/smart/map'
 DEBUG_TOPIC = '/smart/vision/debug_image'
@@ -93,8 +94,18 @@ class VisionNodeConfig:
     track_gate: float = param(0.05, 'largest centre jump of a tracked obstacle between frames (at least half its '
                                     'size)', unit='m')
     track_max_missed: int = param(5, 'frames an obstacle track survives without a blob', unit='frames')
+    image_transport: str = param('raw', 'raw: /smart/camera/image_raw (bgr8, shared memory on the camera\'s host); '
+                                        'compressed: /smart/camera/image_raw/compressed (JPEG, for vision on '
+                                        'another host than the camera)', choices=('raw', 'compressed'))
     map_confirm_frames: int = param(2, 'a map cell changes only after this many frames in a row disagree (1 = no '
                                        'filter)', unit='frames')
+
+
+@dataclass(frozen=True)
+class _Frame:
+    """What the messages built from a frame take from its image message: the header."""
+
+    header: Header
 
 
 class VisionNode(Node):
@@ -156,8 +167,11 @@ class VisionNode(Node):
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         image_qos = QoSProfile(depth=1, reliability=qos_profile_sensor_data.reliability,
                                durability=qos_profile_sensor_data.durability)
-        # raw: the serialized bytes, read by image_cdr without copying the pixels (docs/latency.md)
-        self.create_subscription(Image, IMAGE_TOPIC, self._raw_image_callback, image_qos, raw=True)
+        if cfg.image_transport == 'compressed':
+            self.create_subscription(CompressedImage, COMPRESSED_TOPIC, self._compressed_callback, image_qos)
+        else:
+            # raw: the serialized bytes, read by image_cdr without copying the pixels (docs/latency.md)
+            self.create_subscription(Image, IMAGE_TOPIC, self._raw_image_callback, image_qos, raw=True)
         self.create_service(Trigger, '~/calibrate', self._calibrate_callback)
         self.create_service(GetWorldState, '/smart/world_state', self._world_state_callback)
         self.create_timer(0.05, self._stale_callback)  # stale noticed within 50 ms of stale_after
@@ -175,6 +189,7 @@ class VisionNode(Node):
         self._last_result: FrameResult | None = None
         self._bad_frames = 0
         self._image_ages: deque[float] = deque(maxlen=300)  # capture stamp → image taken here, s
+        self._decode_times: deque[float] = deque(maxlen=300)  # JPEG decoding, s
         self._last_error = ''
         self._calibration_message = 'not calibrated yet'
         self._started = time.monotonic()
@@ -221,6 +236,20 @@ class VisionNode(Node):
         header.stamp.sec, header.stamp.nanosec = view.header.stamp.sec, view.header.stamp.nanosec
         self._image_callback(replace(view, header=header))
 
+    def _compressed_callback(self, msg: CompressedImage) -> None:
+        """A JPEG (or PNG) frame from another host: decoded, then processed as a raw one."""
+        received = time.time()
+        self._image_ages.append(received - (msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9))
+        t0 = time.perf_counter()
+        image = cv2.imdecode(np.frombuffer(msg.data, np.uint8), cv2.IMREAD_COLOR)
+        if image is None:
+            self._bad_frames += 1
+            self._last_error = f'compressed image ({msg.format!r}, {len(msg.data)} bytes) could not be decoded'
+            self.get_logger().warning(self._last_error, throttle_duration_sec=5.0)
+            return
+        self._decode_times.append(time.perf_counter() - t0)
+        self._process(image, msg.header, f'compressed {msg.format}')
+
     def _image_callback(self, msg: Image | CdrImage) -> None:
         try:
             image = self.image_array(msg)
@@ -229,6 +258,11 @@ class VisionNode(Node):
             self._last_error = str(err)
             self.get_logger().warning(str(err), throttle_duration_sec=5.0)
             return
+        self._process(image, msg.header, f'{msg.width}x{msg.height} {msg.encoding}')
+
+    def _process(self, image: np.ndarray, header: Header, what: str) -> None:
+        """One frame (BGR or gray) with its camera header: the pipeline, then world, map, debug image."""
+        msg = _Frame(header)
         if self.pipeline.calibration is None and self._saved_calibration is not None:
             saved, self._saved_calibration = self._saved_calibration, None
             if saved.image_size == (image.shape[1], image.shape[0]):
@@ -243,7 +277,7 @@ class VisionNode(Node):
             result = self.pipeline.process(image, stamp)
         except (VisionError, cv2.error) as err:  # one bad frame must not end the node
             self._bad_frames += 1
-            self._last_error = f'frame {msg.width}x{msg.height} {msg.encoding}: {err}'
+            self._last_error = f'frame {what}: {err}'
             self.get_logger().error(self._last_error, throttle_duration_sec=5.0)
             return
         self._frames += 1
@@ -290,7 +324,7 @@ class VisionNode(Node):
         r.marker_id = info.marker_id
         return r
 
-    def _world_msg(self, result: FrameResult, image: Image) -> WorldState:
+    def _world_msg(self, result: FrameResult, image: _Frame) -> WorldState:
         w = WorldState()
         w.header.stamp = image.header.stamp
         w.header.frame_id = 'arena'
@@ -320,7 +354,7 @@ class VisionNode(Node):
             w.obstacles.append(o)
         return w
 
-    def _grid_msg(self, grid: np.ndarray, image: Image) -> OccupancyGrid:
+    def _grid_msg(self, grid: np.ndarray, image: _Frame) -> OccupancyGrid:
         m = OccupancyGrid()
         m.header.stamp = image.header.stamp
         m.header.frame_id = 'arena'
@@ -334,7 +368,7 @@ class VisionNode(Node):
         m.data = data
         return m
 
-    def _debug_msg(self, image: np.ndarray, result: FrameResult, src: Image) -> Image:
+    def _debug_msg(self, image: np.ndarray, result: FrameResult, src: _Frame) -> Image:
         canvas = image.copy() if image.ndim == 3 else cv2.cvtColor(image, cv2.COLOR_GRAY2BGR)
         calib = self.pipeline.calibration
         if result.detections:
@@ -432,6 +466,9 @@ class VisionNode(Node):
         if self._image_ages:
             status.values.append(KeyValue(key='capture_to_image_taken_ms',
                                           value=f'{statistics.median(self._image_ages) * 1000:.2f}'))
+        if self._decode_times:
+            status.values.append(KeyValue(key='jpeg_decode_ms',
+                                          value=f'{statistics.median(self._decode_times) * 1000:.2f}'))
         arr = DiagnosticArray()
         arr.header.stamp = self.get_clock().now().to_msg()
         arr.status = [status]

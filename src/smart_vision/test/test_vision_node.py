@@ -180,3 +180,48 @@ def test_only_the_newest_frame_is_processed(ros, vision):
     processed = [w.header.stamp.sec for w in worlds if not w.stale and w.header.stamp.sec >= 100]
     assert processed[-1] == 111
     assert len(processed) <= 3, processed
+
+
+def test_compressed_transport_reads_jpeg_and_ignores_raw(ros, tmp_path):
+    import cv2
+    from sensor_msgs.msg import CompressedImage
+
+    node = VisionNode(context=ros.context, parameter_overrides=[
+        Parameter('robots_file', value=str(ROOT / 'config' / 'robots.yaml')),
+        Parameter('arena_file', value=str(ROOT / 'config' / 'arena.yaml')),
+        Parameter('calibration_file', value=str(tmp_path / 'calib.yaml')),
+        Parameter('image_transport', value='compressed'),
+    ])
+    ros.add(node)
+    frame = Renderer(Scene(robots=ROBOTS, obstacles=[OBSTACLE], noise=3.0)).render()
+    ok, jpeg = cv2.imencode('.jpg', frame, (cv2.IMWRITE_JPEG_QUALITY, 80))
+    assert ok
+    raw_pub = ros.node.create_publisher(Image, '/smart/camera/image_raw', qos_profile_sensor_data)
+    pub = ros.node.create_publisher(CompressedImage, '/smart/camera/image_raw/compressed', qos_profile_sensor_data)
+    worlds: list[WorldState] = []
+    ros.node.create_subscription(WorldState, '/smart/world', worlds.append,
+                                 QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+    ros.spin_until(lambda: pub.get_subscription_count() > 0, what='vision subscribed to the JPEG')
+    assert raw_pub.get_subscription_count() == 0  # the raw image is not read at all
+    t = [200.0]
+
+    def fresh_visible():
+        t[0] += 0.033
+        msg = CompressedImage(format='bgr8; jpeg compressed bgr8', data=jpeg.tobytes())
+        msg.header.stamp.sec, msg.header.stamp.nanosec = int(t[0]), int((t[0] % 1) * 1e9)
+        pub.publish(msg)
+        ros.executor.spin_once(timeout_sec=0.05)
+        return worlds and not worlds[-1].stale and all(r.visible for r in worlds[-1].robots)
+
+    ros.spin_until(fresh_visible, timeout=20, what='a world with both robots visible from JPEG frames')
+    w = worlds[-1]
+    for r, truth in zip(w.robots, ROBOTS, strict=True):
+        assert math.hypot(r.pose.x - truth.x, r.pose.y - truth.y) < 0.006
+    stamp = w.header.stamp.sec + w.header.stamp.nanosec * 1e-9
+    assert 200.0 < stamp <= t[0] + 1e-6  # the JPEG's capture stamp, as for a raw image
+    assert node._decode_times
+    # Bytes that are no image are counted, not fatal.
+    bad = node._bad_frames
+    pub.publish(CompressedImage(format='jpeg', data=b'not a jpeg'))
+    ros.spin_until(lambda: node._bad_frames > bad, what='the bad frame counted')
+    assert 'could not be decoded' in node._last_error
