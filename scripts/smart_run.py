@@ -62,6 +62,7 @@ __all__ = ['BACKGROUND_NICE', 'PART_NAMES', 'ROLES', 'RunError', 'build_parts', 
 
 RunError = GraphError  # the graph could not be started; the message says why
 
+REMOTE_WORLD_TIMEOUT = 0.3  # s: supervisor's world_timeout when vision runs on another host (= vision's stale_after)
 PART_NAMES = ('arena', 'bt_bridge', 'camera', 'vision', 'planner', 'supervisor', 'gateway', 'dashboard')
 # What each host of a two-host lab runs (docs/deployment.md): the camera host keeps the raw image on its
 # shared memory (camera and vision side by side, the simulated arena with them); only the world, the map and
@@ -149,6 +150,10 @@ def build_parts(args: argparse.Namespace) -> tuple[list[Part], dict[str, str]]:
         node_part('dashboard', {**common, 'port': str(args.dashboard_port)}),
     ]
     parts = [part for part in parts if part.name in wanted]
+    if 'supervisor' in wanted and 'vision' not in wanted:
+        # Vision on another host: its stale flag cannot cross a cut link, so the supervisor's own
+        # "no WorldState for world_timeout" is what stops the robots; as short as vision's stale_after.
+        next(p for p in parts if p.name == 'supervisor').argv += ['-p', f'world_timeout:={REMOTE_WORLD_TIMEOUT}']
     if 'gateway' in wanted:
         info['gateway (legacy 7-byte TCP)'] = f'127.0.0.1:{args.gateway_port}'
     if 'dashboard' in wanted:

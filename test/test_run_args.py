@@ -50,6 +50,10 @@ def test_the_two_roles_split_the_graph_and_all_is_both():
     assert camera == {'arena', 'camera', 'vision'}
     assert control == {'bt_bridge', 'planner', 'supervisor', 'gateway', 'dashboard'}
     assert camera | control == set(parts_of()) == set(parts_of('--role', 'all')) == set(smart_run.PART_NAMES)
+    # without vision beside it the supervisor must notice a silent link by itself, quickly
+    sup = parts_of('--role', 'control-host', '--param', 'supervisor:world_timeout:=0.5')['supervisor'].argv
+    assert sup[-4:] == ['-p', f'world_timeout:={smart_run.REMOTE_WORLD_TIMEOUT}', '-p', 'world_timeout:=0.5']
+    assert not any('world_timeout' in a for a in parts_of()['supervisor'].argv)
 
 
 def test_only_and_except_pick_parts_by_name_and_refuse_unknown_ones():
