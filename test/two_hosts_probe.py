@@ -1,11 +1,13 @@
 """A listener on one "host" of the two-host test: prints what it sees as JSON lines, one per event.
 
-    python test/two_hosts_probe.py ROBOT_ID [ROBOT_ID ...]
+    python test/two_hosts_probe.py ROBOT_ID [ROBOT_ID ...] [--bytes TOPIC ...]
 
 Lines: ``{"ready": true}`` once subscribed; ``{"motion": t, "robot": id,
 "primitive": p, "seq": s}`` per motion command; ``{"world": t, "stale": b,
 "capture": c}`` for every 10th world and every stale one (t: wall clock on
-receipt, c: the world's capture stamp). Stops on SIGINT.
+receipt, c: the world's capture stamp). With ``--bytes``: the named topics are
+also read serialized (``raw=True``) and ``{"bytes": t, "topics": {name: [messages,
+bytes]}}`` is printed once a second (totals so far). Stops on SIGINT.
 """
 
 from __future__ import annotations
@@ -41,7 +43,31 @@ def main(argv: list[str]) -> int:
             out({'world': time.time(), 'stale': bool(w.stale),
                  'capture': w.header.stamp.sec + w.header.stamp.nanosec * 1e-9})
 
-    for rid in (int(a) for a in argv):
+    ids, topics = (argv[:argv.index('--bytes')], argv[argv.index('--bytes') + 1:]) if '--bytes' in argv \
+        else (argv, [])
+    totals: dict[str, list[int]] = {}
+    if topics:
+        from rclpy.qos import qos_profile_sensor_data
+        from rosidl_runtime_py.utilities import get_message
+
+        best_effort = QoSProfile(depth=1, reliability=qos_profile_sensor_data.reliability)
+        wanted = set(topics)
+        types: dict[str, str] = {}
+        deadline = time.monotonic() + 20
+        while wanted - set(types) and time.monotonic() < deadline:  # the types, from discovery
+            rclpy.spin_once(node, timeout_sec=0.2)
+            types = {n: ts[0] for n, ts in node.get_topic_names_and_types() if n in wanted and ts}
+        for name, type_name in types.items():
+            totals[name] = [0, 0]
+            qos = best_effort if 'image' in name else QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+
+            def count(data: bytes, name: str = name) -> None:
+                totals[name][0] += 1
+                totals[name][1] += len(data)
+
+            node.create_subscription(get_message(type_name), name, count, qos, raw=True)
+        node.create_timer(1.0, lambda: out({'bytes': time.time(), 'topics': totals}))
+    for rid in (int(a) for a in ids):
         node.create_subscription(MotionCommand, f'/smart/robot_{rid}/motion', on_motion, reliable)
     node.create_subscription(WorldState, '/smart/world', on_world, QoSProfile(depth=10,
                              reliability=ReliabilityPolicy.RELIABLE))
