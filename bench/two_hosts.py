@@ -138,12 +138,14 @@ CONTROL_TOPICS = ['/smart/world', '/smart/map', '/smart/costmap', '/diagnostics'
 IMAGE_TOPICS = ['/smart/camera/image_raw', '/smart/camera/image_raw/compressed']
 
 
-def two_hosts_bench(seconds: float, tmp: Path, use_netem: bool) -> None:
+def two_hosts_bench(seconds: float, tmp: Path, use_netem: bool, layouts: str) -> None:
     from smart_graph import Graph, Part
     from two_hosts_net import NetemUnavailable, NetnsUnavailable, TwoHosts
 
     print(f'\n=== 2. two hosts (network namespaces, veth), robot 1 walking, {seconds:.0f} s per layout ===')
     for title, (cam_args, ctl_args) in LAYOUTS.items():
+        if title[0] not in layouts:
+            continue
         try:
             net = TwoHosts()
         except NetnsUnavailable as err:
@@ -209,7 +211,8 @@ def one_layout(net, graph, tmp, tag, cam_args, ctl_args, seconds, use_netem, Par
     wait = time.monotonic() + 60
     while not any('"motion"' in ln and '"primitive": 0' not in ln for ln in ctl_probe.output().splitlines()):
         if time.monotonic() > wait:
-            print('    robot 1 never got a walking command')
+            print(f'    robot 1 never got a walking command ({res.stdout.strip()}); control host probe:\n'
+                  f'{ctl_probe.tail(5)}; supervisor log {tmp / f"ctl-{tag}" / "supervisor.log"}')
             return
         time.sleep(0.2)
 
@@ -252,13 +255,14 @@ def main() -> int:
     p.add_argument('--seconds', type=float, default=20.0)
     p.add_argument('--no-hosts', action='store_true', help='only the JPEG part (no root needed)')
     p.add_argument('--no-jpeg', action='store_true', help='only the two-host part')
+    p.add_argument('--layouts', default='abc', help='which two-host layouts to run (default abc)')
     p.add_argument('--no-netem', action='store_true', help='plain link even where tc netem exists')
     args = p.parse_args()
     with tempfile.TemporaryDirectory() as d:
         if not args.no_jpeg:
             jpeg_bench(args.frames, Path(d))
         if not args.no_hosts:
-            two_hosts_bench(args.seconds, Path(d), not args.no_netem)
+            two_hosts_bench(args.seconds, Path(d), not args.no_netem, args.layouts)
     print(f'\n  load average at end: {" ".join(f"{v:.2f}" for v in os.getloadavg())}')
     return 0
 

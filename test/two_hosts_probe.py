@@ -47,8 +47,9 @@ def main(argv: list[str]) -> int:
         else (argv, [])
     totals: dict[str, list[int]] = {}
     if topics:
+        import importlib
+
         from rclpy.qos import qos_profile_sensor_data
-        from rosidl_runtime_py.utilities import get_message
 
         best_effort = QoSProfile(depth=1, reliability=qos_profile_sensor_data.reliability)
         wanted = set(topics)
@@ -61,11 +62,13 @@ def main(argv: list[str]) -> int:
             totals[name] = [0, 0]
             qos = best_effort if 'image' in name else QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 
-            def count(data: bytes, name: str = name) -> None:
+            def count_bytes(data: bytes, name: str = name) -> None:
                 totals[name][0] += 1
                 totals[name][1] += len(data)
 
-            node.create_subscription(get_message(type_name), name, count, qos, raw=True)
+            package, _, message = type_name.partition('/msg/')  # 'smart_msgs/msg/WorldState'
+            msg_type = getattr(importlib.import_module(f'{package}.msg'), message)
+            node.create_subscription(msg_type, name, count_bytes, qos, raw=True)
         node.create_timer(1.0, lambda: out({'bytes': time.time(), 'topics': totals}))
     for rid in (int(a) for a in ids):
         node.create_subscription(MotionCommand, f'/smart/robot_{rid}/motion', on_motion, reliable)
