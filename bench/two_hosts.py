@@ -9,10 +9,11 @@
    error against the arena's ground truth (median, p95) and detection rate, next
    to the raw image. Reference: ArUco detection alone on one full frame.
 2. Two hosts (root: two network namespaces joined by a veth pair,
-   test/two_hosts_net.py), three layouts, each with robot 1 walking for
-   ``--seconds``: (a) ``--role camera-host`` / ``--role control-host`` (the
-   image stays on the camera host, the world crosses); (b) vision on the control
-   host reading the raw image across the link; (c) the same with
+   test/two_hosts_net.py), four layouts, each with robot 1 walking for
+   ``--seconds``: (0) the whole graph on one host, the baseline; (a)
+   ``--role camera-host`` / ``--role control-host`` (the image stays on the
+   camera host, the world crosses); (b) vision on the control host reading
+   the raw image across the link; (c) the same with
    ``--image-transport compressed``. For each: capture -> motion command
    published (the supervisor's decision log; one machine, one clock), bytes per
    second on the link each way (the veth counters), and per topic the messages
@@ -127,6 +128,7 @@ def jpeg_bench(frames: int, tmp: Path) -> None:
 
 # ------------------------------------------------------------------ 2. two hosts
 LAYOUTS = {
+    '0) baseline: every part on the camera host (one host, shared memory)': (['--role', 'all'], None),
     'a) roles: image on the camera host, world across': (['--role', 'camera-host'], ['--role', 'control-host']),
     'b) vision on the control host, raw image across': (['--only', 'arena,camera'], ['--except', 'arena,camera']),
     'c) vision on the control host, JPEG q80 across': (['--only', 'arena,camera', '--image-transport', 'compressed'],
@@ -172,14 +174,20 @@ def one_layout(net, graph, tmp, tag, cam_args, ctl_args, seconds, use_netem, Par
                         f'  - {{id: 2, kind: robot3l, marker_id: 2, serial_url: "socket://{cam.addr}:7102", '
                         'baud: 9600, protocol: mini_ssc}\n')
         robots[host.addr] = path
+    log_param = ['--param', f'supervisor:decision_log:={decisions}']
+    single = ctl_args is None  # the baseline: the whole graph on one host
     cam_run = graph.start(Part('camera-host', cam.argv(
         [str(RUN_SH), *cam_args, '--scenario', 'empty', '--robots', str(robots[cam.addr]), '--arena-host', cam.addr,
-         '--peers', ctl.addr, '--log-dir', str(tmp / f'cam-{tag}')])))
-    ctl_run = graph.start(Part('control-host', ctl.argv(
-        [str(RUN_SH), *ctl_args, '--robots', str(robots[ctl.addr]), '--peers', cam.addr, '--arena-host', cam.addr,
-         '--log-dir', str(tmp / f'ctl-{tag}'), '--param', f'supervisor:decision_log:={decisions}'])))
+         '--peers', ctl.addr, '--log-dir', str(tmp / f'cam-{tag}'), *(log_param if single else [])])))
+    if not single:
+        ctl_run = graph.start(Part('control-host', ctl.argv(
+            [str(RUN_SH), *ctl_args, '--robots', str(robots[ctl.addr]), '--peers', cam.addr, '--arena-host',
+             cam.addr, '--log-dir', str(tmp / f'ctl-{tag}'), *log_param])))
     cam_run.wait_for_line('SMART is up', 240)
-    ctl_run.wait_for_line('SMART is up', 240)
+    if single:
+        ctl, ctl_run = cam, cam_run  # commands and the control probe on the one host
+    else:
+        ctl_run.wait_for_line('SMART is up', 240)
     env_ctl = {**graph.env, **ctl.dds_env()}
     probe = [sys.executable, str(ROOT / 'test' / 'two_hosts_probe.py')]
     ctl_probe = graph.start(Part('probe-ctl', ctl.enter(ctl_run.pid, [*probe, '1', '--bytes', *CONTROL_TOPICS]),
@@ -189,7 +197,9 @@ def one_layout(net, graph, tmp, tag, cam_args, ctl_args, seconds, use_netem, Par
     state = f'http://{cam.addr}:8090'
     cam.http_json(f'{state}/place', {'robot': 1, 'x': 0.30, 'y': 0.40, 'theta': 0.0})
     netem = ''
-    if use_netem:
+    if single:
+        netem = 'none (one host)'
+    elif use_netem:
         try:
             for host in (cam, ctl):
                 host.netem(20, 1)
@@ -233,8 +243,9 @@ def one_layout(net, graph, tmp, tag, cam_args, ctl_args, seconds, use_netem, Par
             lat.append(float(dec) - float(cap))
     print(f'    capture -> command published: median {pct(lat, 50) * 1000:.0f} ms, p95 {pct(lat, 95) * 1000:.0f} ms '
           f'({len(lat)} commands)')
-    print(f'    link: camera host -> control host {(b1["cam"] - b0["cam"]) / dt / 1e6:.2f} MB/s, '
-          f'control -> camera {(b1["ctl"] - b0["ctl"]) / dt / 1e3:.1f} kB/s')
+    if not single:
+        print(f'    link: camera host -> control host {(b1["cam"] - b0["cam"]) / dt / 1e6:.2f} MB/s, '
+              f'control -> camera {(b1["ctl"] - b0["ctl"]) / dt / 1e3:.1f} kB/s')
     for key, where in (('p_cam', 'camera host'), ('p_ctl', 'control host')):
         dtp = b1[key]['bytes'] - b0[key]['bytes']
         for name, (n1, by1) in sorted(b1[key]['topics'].items()):
@@ -242,7 +253,7 @@ def one_layout(net, graph, tmp, tag, cam_args, ctl_args, seconds, use_netem, Par
             if n1 - n0 and dtp > 0:
                 print(f'    {name:<38} {(n1 - n0) / dtp:6.1f} msg/s {(by1 - by0) / dtp / 1e3:9.1f} kB/s '
                       f'({(by1 - by0) / max(1, n1 - n0) / 1e3:.1f} kB each; one reader on the {where})')
-    for host in (cam, ctl):
+    for host in (net.camera, net.control):
         host.clear_netem()
     for name in ('probe-ctl', 'probe-cam'):
         proc = next(p for p in graph.running if p.name == name)
@@ -255,7 +266,7 @@ def main() -> int:
     p.add_argument('--seconds', type=float, default=20.0)
     p.add_argument('--no-hosts', action='store_true', help='only the JPEG part (no root needed)')
     p.add_argument('--no-jpeg', action='store_true', help='only the two-host part')
-    p.add_argument('--layouts', default='abc', help='which two-host layouts to run (default abc)')
+    p.add_argument('--layouts', default='0abc', help='which layouts to run (default 0abc)')
     p.add_argument('--no-netem', action='store_true', help='plain link even where tc netem exists')
     args = p.parse_args()
     with tempfile.TemporaryDirectory() as d:
