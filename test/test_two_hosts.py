@@ -77,7 +77,7 @@ class Probe:
         return [r for r in self.records() if 'world' in r and r['world'] >= since]
 
 
-def test_two_hosts_walk_link_cut_and_netem(graph, hosts, tmp_path):
+def test_two_hosts_walk_link_cut_and_netem(hosts, graph, tmp_path):  # hosts first: removed after the processes stop
     cam, ctl = hosts.camera, hosts.control
     decisions = tmp_path / 'decisions.csv'
     camera_run = graph.start('camera-host', cam.argv(
