@@ -418,7 +418,8 @@ def test_task_load_and_parameters_reach_the_services(stand_in, tmp_path):
     res = smart('--timeout', '10', 'task', 'lab_patrol', '1', '--param', 'points=0.5,0.5;0.8,0.5', '--param', 'laps=1')
     assert res.returncode == 0, res
     kind, req = stand_in.requests[-1]
-    assert kind == 'run_task' and req.name == 'lab_patrol' and list(req.parameters) == ['points=0.5,0.5;0.8,0.5', 'laps=1']
+    assert kind == 'run_task' and req.name == 'lab_patrol'
+    assert list(req.parameters) == ['points=0.5,0.5;0.8,0.5', 'laps=1']
 
 if __name__ == '__main__':
     sys.exit(pytest.main([__file__, '-v']))
