@@ -1,0 +1,223 @@
+#!/usr/bin/env python3
+"""The whole graph's CPU budget: per-node CPU, worlds/s and latencies, idle, walking and under a busy core.
+
+For each mode it starts ``scripts/run.sh`` (a private ROS_DOMAIN_ID, free ports)
+with ``bench/system_latency.py``'s pieces, then over ``--seconds``:
+
+- samples every process of the graph from ``/proc/<pid>/stat`` (utime + stime
+  at the start and end of the window; each part is a session leader, named by
+  its executable, and its children count with it), printed in % of one core;
+- counts the worlds received (worlds/s) and takes capture → world received
+  and capture → motion command published (the supervisor's decision log);
+- times OpenCV's ArUco detector alone (``detectMarkers`` on one full 1280×720
+  frame from the simulated arena's camera, median of ``--aruco-runs``, same
+  cv2 thread count as vision) right after the window, in the same run, and
+  prints vision's CPU per processed frame beside it and the ratio.
+
+Modes (``--modes``, default all three): ``idle`` (``example1``, nothing moves),
+``walking`` (``nine``: every robot keeps getting goals near it), ``busy``
+(walking with ``--busy`` busy-loop processes taking cores). "product" is every
+node but ``arena`` (the simulator) and the runner. The machine's load average
+is printed beside each mode: on a shared machine the numbers are noisy.
+
+    source scripts/env.sh && python bench/graph_cpu.py [--modes idle,walking,busy] [--seconds 30]
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass
+import os
+from pathlib import Path
+import subprocess
+import sys
+import time
+import urllib.request
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from system_latency import (
+    ROOT,
+    LatencyProbe,
+    latencies,
+    load_average,
+    pct,
+    private_domain,
+    start_graph,
+)
+
+NODE_NAMES = ('arena', 'camera', 'vision', 'planner', 'supervisor', 'bt_bridge', 'gateway', 'dashboard')
+NOT_PRODUCT = ('arena', 'runner')
+TICK = os.sysconf('SC_CLK_TCK')
+SCENARIOS = ROOT / 'src' / 'smart_sim' / 'scenarios'
+
+
+@dataclass(frozen=True)
+class Mode:
+    name: str
+    scenario: str
+    robots: Path
+    walk: bool
+    busy: int = 0
+
+
+def proc_table() -> dict[int, tuple[int, int, float]]:
+    """pid -> (parent pid, session id, CPU seconds used) for every process we can read."""
+    table = {}
+    for entry in os.listdir('/proc'):
+        if not entry.isdigit():
+            continue
+        try:
+            raw = Path(f'/proc/{entry}/stat').read_text()
+        except OSError:  # gone meanwhile
+            continue
+        fields = raw[raw.rindex(')') + 2:].split()  # after "pid (comm) "; comm may hold spaces
+        # fields[0] is state (field 3 of stat): ppid is 4, session 6, utime 14, stime 15
+        table[int(entry)] = (int(fields[1]), int(fields[3]), (int(fields[11]) + int(fields[12])) / TICK)
+    return table
+
+
+def part_name(pid: int) -> str:
+    """The graph part a session leader runs: the first word of its command line that names a node."""
+    try:
+        words = Path(f'/proc/{pid}/cmdline').read_bytes().split(b'\0')
+    except OSError:
+        return f'pid {pid}'
+    for word in words:
+        base = os.path.basename(word.decode(errors='replace'))
+        if base in NODE_NAMES:
+            return base
+    return f'pid {pid}'
+
+
+def graph_cpu(root_pid: int) -> dict[int, tuple[str, float]]:
+    """pid -> (part name, CPU seconds) for the runner and every descendant of it."""
+    table = proc_table()
+    children: dict[int, list[int]] = {}
+    for pid, (ppid, _sid, _cpu) in table.items():
+        children.setdefault(ppid, []).append(pid)
+    names: dict[int, str] = {}
+    todo = [root_pid]
+    while todo:
+        pid = todo.pop()
+        if pid not in table:
+            continue
+        sid = table[pid][1]
+        if pid == root_pid:
+            names[pid] = 'runner'
+        elif sid == pid:  # a part: session leader
+            names[pid] = part_name(pid)
+        else:  # a child of a part
+            names[pid] = names.get(table[pid][0], 'runner')
+        todo += children.get(pid, [])
+    return {pid: (name, table[pid][2]) for pid, name in names.items()}
+
+
+def aruco_alone(arena_port: int, runs: int) -> float:
+    """Median s of cv2.aruco detectMarkers on one full frame of the simulated camera."""
+    import cv2
+    import numpy as np
+
+    cv2.setNumThreads(2)  # as vision_node
+    with urllib.request.urlopen(f'http://127.0.0.1:{arena_port}/snapshot.bmp', timeout=10) as resp:
+        img = cv2.imdecode(np.frombuffer(resp.read(), np.uint8), cv2.IMREAD_COLOR)
+    gray = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
+    det = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_4X4_50),
+                                  cv2.aruco.DetectorParameters())
+    times = []
+    for _ in range(runs):
+        t0 = time.perf_counter()
+        det.detectMarkers(gray)
+        times.append(time.perf_counter() - t0)
+    return pct(times, 50)
+
+
+def run_mode(mode: Mode, args: argparse.Namespace) -> bool:
+    import rclpy
+
+    print(f'\n##### mode {mode.name}: scenario {mode.scenario}, {"walking" if mode.walk else "idle"}'
+          f'{f", {mode.busy} busy-loop processes" if mode.busy else ""}; load average {load_average()}', flush=True)
+    run = start_graph(mode.scenario, mode.robots, args.fps)
+    if run is None:
+        return False
+    busy = [subprocess.Popen([sys.executable, '-c', 'while True: pass']) for _ in range(mode.busy)]
+    rclpy.init()
+    probe = LatencyProbe(run.ids)
+    before: dict[int, tuple[str, float]] = {}
+    load_start = ['']
+    try:
+        def start() -> None:
+            before.update(graph_cpu(run.popen.pid))
+            load_start[0] = load_average()
+
+        t0 = probe.run(args.seconds, walk=mode.walk, walk_timeout=args.walk_timeout, settle=args.settle,
+                       on_start=start)
+        after = graph_cpu(run.popen.pid)
+        window = time.time() - t0
+        load_end = load_average()
+        aruco = aruco_alone(run.arena_port, args.aruco_runs)
+        r = latencies(probe, run.decision_log)
+    finally:
+        for p in busy:
+            p.kill()
+            p.wait()
+        probe.close()
+        rclpy.shutdown()
+        run.stop()
+    cpu: dict[str, float] = {}
+    for pid, (name, used) in after.items():
+        if pid in before:  # a process started in the window (a restart) is not counted
+            cpu[name] = cpu.get(name, 0.0) + used - before[pid][1]
+    frames = len(r['worlds'])
+    captured = r['worlds'][-1][3] - r['worlds'][0][3] + 1 if frames > 1 else 0
+    print(f'=== {mode.name}: {mode.scenario}, {len(run.ids)} robots, camera {args.fps:g} fps, '
+          f'window {window:.1f} s; load average {load_start[0]} at start, {load_end} at end ===')
+    print(f'  {"process":<12} {"CPU % of a core":>16}')
+    for name in sorted(cpu, key=lambda n: -cpu[n]):
+        print(f'  {name:<12} {100 * cpu[name] / window:>16.1f}')
+    product = sum(v for n, v in cpu.items() if n not in NOT_PRODUCT)
+    print(f'  {"PRODUCT":<12} {100 * product / window:>16.1f}   (every node but arena and the runner)')
+    print(f'  worlds/s {frames / window:.1f}  ({frames} worlds; frame numbers span {captured}: '
+          f'{max(0, captured - frames)} frames dropped)')
+    for key, label in (('cap_to_world', 'capture -> world received'),
+                       ('cap_to_published', 'capture -> command published'),
+                       ('vision', 'vision processing (its stamp)')):
+        ms = [v * 1e3 for v in r[key]]
+        print(f'  {label:<32} n={len(ms):>5}  median {pct(ms, 50):7.1f} ms  p95 {pct(ms, 95):7.1f} ms')
+    vision_per_frame = cpu.get('vision', float('nan')) / frames if frames else float('nan')
+    print(f'  ArUco alone on one full 1280x720 frame (median of {args.aruco_runs}): {aruco * 1e3:.2f} ms')
+    print(f'  vision CPU per frame: {vision_per_frame * 1e3:.2f} ms = {vision_per_frame / aruco:.2f} x ArUco alone')
+    return True
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument('--modes', default='idle,walking,busy', help='comma-separated: idle, walking, busy')
+    ap.add_argument('--seconds', type=float, default=30.0, help='measurement window per mode')
+    ap.add_argument('--fps', type=float, default=30.0, help='camera rate')
+    ap.add_argument('--busy', type=int, default=1, help='busy-loop processes in the busy mode')
+    ap.add_argument('--scenario', default='nine', help='scenario of the walking modes')
+    ap.add_argument('--robots', default=str(SCENARIOS / 'robots9.yaml'), help='robots file of the walking modes')
+    ap.add_argument('--walk-timeout', type=float, default=45.0,
+                    help='s to wait for every robot to walk before measuring anyway')
+    ap.add_argument('--settle', type=float, default=5.0, help='s after start-up before the idle window')
+    ap.add_argument('--aruco-runs', type=int, default=30)
+    args = ap.parse_args()
+    modes = {
+        'idle': Mode('idle', 'example1', ROOT / 'config' / 'robots.yaml', walk=False),
+        'walking': Mode('walking', args.scenario, Path(args.robots), walk=True),
+        'busy': Mode('busy', args.scenario, Path(args.robots), walk=True, busy=args.busy),
+    }
+    wanted = [m.strip() for m in args.modes.split(',') if m.strip()]
+    unknown = [m for m in wanted if m not in modes]
+    if unknown:
+        ap.error(f'unknown modes {unknown}: choose from {", ".join(modes)}')
+    print(f'ROS_DOMAIN_ID {private_domain()}; {os.cpu_count()} CPUs; load average {load_average()}', flush=True)
+    ok = True
+    for name in wanted:
+        ok = run_mode(modes[name], args) and ok
+    return 0 if ok else 1
+
+
+if __name__ == '__main__':
+    sys.exit(main())
