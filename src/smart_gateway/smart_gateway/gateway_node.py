@@ -31,6 +31,7 @@ from smart_gateway.server import GatewayServer, ServerConfig
 from smart_msgs.msg import TaskState, WorldState
 from smart_msgs.srv import FreeRide, MoveTo, Stop
 from smart_ros.exceptions import ServiceCallError, ServiceTimeoutError, ServiceUnavailableError
+from smart_ros.latest import LatestMessage
 from smart_ros.param_spec import param
 from smart_ros.params import ParameterError, declare_config
 from smart_ros.service_bridge import ServiceBridge
@@ -85,7 +86,7 @@ class GatewayNode(Node):
     allowlist, max_send_buffer, socket_send_buffer, service_timeout,
     max_inflight, where_max_age, robots_file, arena_file (see docs/gateway.md).
 
-    Subscribes: ``/smart/world`` (WorldState, reliable depth 1) for WHERE;
+    Subscribes: ``/smart/world`` (WorldState, reliable depth 1, raw: decoded only when WHERE reads it);
     ``/smart/tasks`` (TaskState, reliable depth 10) for MOVE_TO's end.
     Calls: ``/smart/move_to``, ``/smart/stop``, ``/smart/free_ride``.
     Publishes: ``/diagnostics`` once a second (status ``smart/gateway``: clients, frames,
@@ -103,7 +104,9 @@ class GatewayNode(Node):
         self.grid: Grid = load_grid(arena_file)
         self._robots_file, self._arena_file = robots_file, arena_file
 
-        self._cells: dict[int, tuple[int, int]] = {}  # replaced whole on every world: read by the I/O thread
+        # The newest world kept serialised: WHERE (the I/O thread) decodes it when it asks, so the
+        # 30 worlds a second cost the executor a byte copy each, not a message build.
+        self._world: LatestMessage[dict[int, tuple[int, int]]] = LatestMessage(WorldState, self._cells_of)
         self._watch: dict[str, Callable[[bool], None]] = {}
         self._ended: OrderedDict[str, bool] = OrderedDict()  # task ends seen before their MoveTo response
 
@@ -113,7 +116,7 @@ class GatewayNode(Node):
             'free_ride': self.create_client(FreeRide, '/smart/free_ride'),
         }
         reliable = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
-        self.create_subscription(WorldState, '/smart/world', self._world_callback, reliable)
+        self.create_subscription(WorldState, '/smart/world', self._world.callback, reliable, raw=True)
         self.create_subscription(TaskState, '/smart/tasks', self._task_callback, 10)
         # A service's request queue is only as deep as its QoS (10 by default): more outstanding
         # requests than that would be dropped unanswered, so the bridge holds the rest back.
@@ -154,7 +157,7 @@ class GatewayNode(Node):
     # ------------------------------------------------------------------ backend (I/O thread)
     def where(self, robot_id: int) -> tuple[int, int] | None:
         """The robot's cell from the latest world (a dict read; never blocks)."""
-        return self._cells.get(robot_id)
+        return (self._world.get() or {}).get(robot_id)
 
     def call(
         self,
@@ -249,14 +252,15 @@ class GatewayNode(Node):
             while len(self._ended) > 256:
                 self._ended.popitem(last=False)
 
-    def _world_callback(self, msg: WorldState) -> None:
+    def _cells_of(self, msg: WorldState) -> dict[int, tuple[int, int]]:
+        """The cells of the robots seen in ``msg`` (or seen lately enough: where_max_age)."""
         stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
         cells: dict[int, tuple[int, int]] = {}
         for robot in msg.robots:
             seen = robot.last_seen.sec + robot.last_seen.nanosec * 1e-9
             if robot.visible or (seen > 0 and stamp - seen <= self.config.where_max_age):
                 cells[robot.id] = self.grid.cell_of(robot.pose.x, robot.pose.y)
-        self._cells = cells
+        return cells
 
 
 def main(args: list[str] | None = None) -> None:
