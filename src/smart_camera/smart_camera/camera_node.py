@@ -102,7 +102,8 @@ class CameraNode(Node):
     Publishes ``/smart/camera/image_raw`` (bgr8, sensor-data QoS, depth 1,
     stamp = capture time) straight from the capture thread, and ``/diagnostics`` (once a
     second: frames, failures, last error). Nothing queues: each frame is published as soon
-    as it is read, and the depth-1 QoS keeps only the newest for a slow reader.
+    as it is read, and the depth-1 QoS keeps only the newest for a slow reader. While nothing
+    subscribes to the image, frames are read (the source stays watched) but not published.
     """
 
     def __init__(self, **kwargs) -> None:
@@ -121,6 +122,7 @@ class CameraNode(Node):
         self._stop = threading.Event()
         self.frames = 0
         self.published = 0
+        self.unread = 0  # frames read while nothing subscribed to the image (not published)
         self.failures = 0
         self.repeats = 0
         # (stamp → frame read, stamp → published) of the last frames, s: where the capture time goes
@@ -179,10 +181,15 @@ class CameraNode(Node):
             self.consecutive_failures = 0
             backoff = self.config.backoff_initial
             read_ns = time.time_ns()
-            msg = image_cdr(frame, stamp_ns, self.config.frame_id)
             with self._lock:
                 self.frames += 1
                 self._last_frame_time = time.monotonic()
+            if self._pub.get_subscription_count() == 0:
+                # No reader: the 2.7 MB copy into a message would be thrown away. The frame still
+                # counts (the camera is alive); the first reader gets the next frame.
+                self.unread += 1
+                continue
+            msg = image_cdr(frame, stamp_ns, self.config.frame_id)
             # Published right here (rclpy publishers are thread-safe): handing the frame to the
             # executor thread cost a wake-up and a GIL hand-over per frame (docs/latency.md).
             # Depth-1 best-effort QoS: a reader that is behind gets the newest frame only.
@@ -217,6 +224,7 @@ class CameraNode(Node):
         status.values = [
             KeyValue(key='frames', value=str(self.frames)),
             KeyValue(key='published', value=str(self.published)),
+            KeyValue(key='unread_not_published', value=str(self.unread)),
             KeyValue(key='repeated_frames_skipped', value=str(self.repeats)),
             KeyValue(key='failures', value=str(self.failures)),
             KeyValue(key='last_error', value=self.last_error),

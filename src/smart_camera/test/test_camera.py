@@ -228,3 +228,15 @@ def test_camera_node_publishes_retries_and_diagnoses(ros, server):
 def test_camera_node_rejects_bad_source(ros):
     with pytest.raises(SourceConfigError):
         CameraNode(context=ros.context, parameter_overrides=[Parameter('source', value='/no/such/video.mp4')])
+
+
+def test_camera_node_publishes_only_while_someone_subscribes(ros, server):
+    node = CameraNode(context=ros.context, parameter_overrides=[
+        Parameter('source', value=server.url), Parameter('rate', value=50.0)])
+    ros.add(node)
+    ros.spin_until(lambda: node.unread >= 5, timeout=10, what='frames read with no subscriber')
+    assert node.published == 0
+    images: list[Image] = []
+    ros.node.create_subscription(Image, '/smart/camera/image_raw', images.append, qos_profile_sensor_data)
+    ros.spin_until(lambda: len(images) >= 3, timeout=10, what='images once subscribed')
+    assert node.frames >= node.unread + node.published
