@@ -140,7 +140,7 @@ class DashboardNode(Node):
     corner_markers, pixels_per_metre, camera_stale_after, world_stale_after, task_keep,
     robots_file, arena_file, nets_dir (see docs/dashboard.md).
 
-    Subscribes: ``/smart/world`` (reliable, depth 1); ``/smart/costmap``
+    Subscribes: ``/smart/world`` (reliable, depth 1, raw: built only when a page gets it); ``/smart/costmap``
     (reliable, transient local); ``/smart/robot_<id>/path`` (reliable,
     transient local) and ``/smart/robot_<id>/link`` (RobotLink, reliable,
     transient local) per robot of the robots YAML; ``/smart/tasks`` (reliable,
@@ -190,7 +190,8 @@ class DashboardNode(Node):
         reliable = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self.create_subscription(WorldState, '/smart/world', self._world_callback, reliable)
+        # raw: the executor only copies the bytes; a world is built when a page is sent one.
+        self.create_subscription(WorldState, '/smart/world', self._world_callback, reliable, raw=True)
         self.create_subscription(OccupancyGrid, '/smart/costmap', self._costmap_callback, latched)
         self.create_subscription(TaskState, '/smart/tasks', self._task_callback, 10)
         self.create_subscription(DiagnosticArray, '/diagnostics', self._diagnostics_callback, 10)
@@ -287,17 +288,8 @@ class DashboardNode(Node):
             self._image_sub = None
 
     # ------------------------------------------------------------------ subscriptions
-    def _world_callback(self, msg: WorldState) -> None:
-        robots = tuple(
-            RobotPose(r.id, r.pose.x, r.pose.y, r.pose.theta, r.visible, r.kind, _time(r.last_seen))
-            for r in msg.robots)
-        obstacles = tuple(
-            ObstacleView(o.id, o.pose.x, o.pose.y, o.pose.theta, o.size_x, o.size_y,
-                         tuple((p.x, p.y) for p in o.outline.points))
-            for o in msg.obstacles)
-        self.state.update_world(WorldView(
-            _time(msg.header.stamp), robots, obstacles, msg.stale, msg.frame_number,
-            msg.arena_length, msg.arena_width))
+    def _world_callback(self, data: bytes) -> None:
+        self.state.update_world(lambda: _world_view(deserialize_message(data, WorldState)))
 
     def _costmap_callback(self, msg: OccupancyGrid) -> None:
         info = msg.info
@@ -329,6 +321,20 @@ class DashboardNode(Node):
 
     def _image_callback(self, data: bytes) -> None:
         self.app.offer_frame(lambda: _decode_image(data))
+
+
+def _world_view(msg: WorldState) -> WorldView:
+    """The page's view of one /smart/world message."""
+    robots = tuple(
+        RobotPose(r.id, r.pose.x, r.pose.y, r.pose.theta, r.visible, r.kind, _time(r.last_seen))
+        for r in msg.robots)
+    obstacles = tuple(
+        ObstacleView(o.id, o.pose.x, o.pose.y, o.pose.theta, o.size_x, o.size_y,
+                     tuple((p.x, p.y) for p in o.outline.points))
+        for o in msg.obstacles)
+    return WorldView(
+        _time(msg.header.stamp), robots, obstacles, msg.stale, msg.frame_number,
+        msg.arena_length, msg.arena_width)
 
 
 def _decode_image(data: bytes) -> RawFrame:

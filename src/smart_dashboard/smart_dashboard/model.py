@@ -212,23 +212,46 @@ class DashboardState:
     @property
     def robot_ids(self) -> list[int]:
         with self._lock:
+            self._world_locked()  # a robot first seen in the world counts
             return list(self._robots)
 
     def robot_infos(self) -> list[RobotInfo]:
         with self._lock:
+            self._world_locked()
             return list(self._robots.values())
 
-    def update_world(self, world: WorldView) -> None:
+    def update_world(self, world: WorldView | Callable[[], WorldView]) -> None:
+        """A new world, or a function that makes it (called only when the world is read).
+
+        The node passes a function of the still-serialised message: 30 worlds a second, of
+        which only those a page gets (at most ``update_rate`` a second, none with no page)
+        are ever built.
+        """
         with self._lock:
             self._world = _Timed(world, self._clock())
-            for r in world.robots:
-                if r.id not in self._robots:
-                    self._robots[r.id] = RobotInfo(r.id, r.kind)
-            self._robots = dict(sorted(self._robots.items()))
-            if world.arena_length > 0 and world.arena_width > 0:
-                self.arena_length, self.arena_width = world.arena_length, world.arena_width
+            if not callable(world):
+                self._apply_world_locked(world)
             self.revision += 1
         self._changed()
+
+    def _world_locked(self) -> WorldView | None:
+        """The newest world (built now if it came as a function); call with the lock held."""
+        if self._world is None:
+            return None
+        world = self._world.value
+        if callable(world):
+            world = world()
+            self._world = _Timed(world, self._world.received)
+            self._apply_world_locked(world)
+        return world
+
+    def _apply_world_locked(self, world: WorldView) -> None:
+        for r in world.robots:
+            if r.id not in self._robots:
+                self._robots[r.id] = RobotInfo(r.id, r.kind)
+        self._robots = dict(sorted(self._robots.items()))
+        if world.arena_length > 0 and world.arena_width > 0:
+            self.arena_length, self.arena_width = world.arena_length, world.arena_width
 
     def update_link(self, link: LinkView) -> None:
         with self._lock:
@@ -345,7 +368,7 @@ class DashboardState:
         now = self._clock() if now is None else now
         with self._lock:
             self._prune_tasks(now)
-            world = self._world.value if self._world else None
+            world = self._world_locked()
             world_age = now - self._world.received if self._world else None
             poses = {r.id: r for r in world.robots} if world else {}
             tasks = sorted(

@@ -106,10 +106,10 @@ class DashboardApp:
 
     # ---------------------------------------------------------------- any thread
     def notify(self) -> None:
-        """Something changed (any thread): wake the broadcaster."""
+        """Something changed (any thread): wake the broadcaster, if a page is there to be sent it."""
         loop, event = self._loop, self._changed
-        if loop is None or event is None or loop.is_closed():
-            return
+        if loop is None or event is None or loop.is_closed() or self.hub.client_count == 0:
+            return  # no page: waking the loop 30 times a second would only find no one to send to
         with contextlib.suppress(RuntimeError):  # the loop is closing
             loop.call_soon_threadsafe(event.set)
 

@@ -410,3 +410,29 @@ def test_the_server_view_follows_the_corner_markers_in_the_camera_image():
             assert math.dist(p[:2] / p[2], TILTED.project(1.0, 0.75)) < 1.5
 
     asyncio.run(body())
+
+
+def test_a_world_given_as_a_function_is_built_only_when_read_and_once():
+    clock = FakeClock()
+    state = make_state(clock)
+    built = []
+
+    def make(frame: int):
+        def build():
+            built.append(frame)
+            return world(RobotPose(1, 0.5, 0.4, 0.0, True), RobotPose(7, 1.0, 1.0, 0.0, True))
+        return build
+
+    seen = []
+    state.add_listener(lambda: seen.append(state.revision))
+    state.update_world(make(1))
+    state.update_world(make(2))  # replaces the first unread: it is never built
+    assert built == [] and len(seen) == 2  # each still counts as a change
+    clock.now += 0.5
+    snap = state.snapshot()
+    assert built == [2]
+    assert [r['id'] for r in snap['robots']] == [1, 2, 7]  # 7 is only in the world
+    assert snap['world']['age'] == pytest.approx(0.5)  # from when it arrived, not when it was built
+    state.snapshot()
+    assert state.robot_ids == [1, 2, 7]
+    assert built == [2]
