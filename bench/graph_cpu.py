@@ -11,8 +11,8 @@ with ``bench/system_latency.py``'s pieces, then over ``--seconds``:
   and capture → motion command published (the supervisor's decision log);
 - times OpenCV's ArUco detector alone (``detectMarkers`` on one full 1280×720
   frame from the simulated arena's camera, median of ``--aruco-runs``, same
-  cv2 thread count as vision) right after the window, in the same run, and
-  prints vision's CPU per processed frame beside it and the ratio.
+  CPU time of one OpenCV thread) right after the window, in the same run,
+  and prints vision's CPU per processed frame beside it and the ratio.
 
 Modes (``--modes``, default all three): ``idle`` (``example1``, nothing moves),
 ``walking`` (``nine``: every robot keeps getting goals near it), ``busy``
@@ -113,23 +113,32 @@ def graph_cpu(root_pid: int) -> dict[int, tuple[str, float]]:
     return {pid: (name, table[pid][2]) for pid, name in names.items()}
 
 
-def aruco_alone(arena_port: int, runs: int) -> float:
-    """Median s of cv2.aruco detectMarkers on one full frame of the simulated camera."""
+def aruco_alone(arena_port: int, runs: int) -> tuple[float, float]:
+    """Median (CPU s, wall s) of cv2.aruco detectMarkers on one full frame of the simulated camera.
+
+    One OpenCV thread and CPU time, so the figure is what the detector costs, not how long it
+    waited for a core on a loaded machine (vision's figure is CPU time too).
+    """
     import cv2
     import numpy as np
 
-    cv2.setNumThreads(2)  # as vision_node
     with urllib.request.urlopen(f'http://127.0.0.1:{arena_port}/snapshot.bmp', timeout=10) as resp:
         img = cv2.imdecode(np.frombuffer(resp.read(), np.uint8), cv2.IMREAD_COLOR)
     gray = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
     det = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_4X4_50),
                                   cv2.aruco.DetectorParameters())
-    times = []
-    for _ in range(runs):
-        t0 = time.perf_counter()
-        det.detectMarkers(gray)
-        times.append(time.perf_counter() - t0)
-    return pct(times, 50)
+    threads = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    cpu, wall = [], []
+    try:
+        for _ in range(runs):
+            c0, t0 = time.thread_time(), time.perf_counter()
+            det.detectMarkers(gray)
+            cpu.append(time.thread_time() - c0)
+            wall.append(time.perf_counter() - t0)
+    finally:
+        cv2.setNumThreads(threads)
+    return pct(cpu, 50), pct(wall, 50)
 
 
 def run_mode(mode: Mode, args: argparse.Namespace) -> bool:
@@ -155,7 +164,7 @@ def run_mode(mode: Mode, args: argparse.Namespace) -> bool:
         after = graph_cpu(run.popen.pid)
         window = time.time() - t0
         load_end = load_average()
-        aruco = aruco_alone(run.arena_port, args.aruco_runs)
+        aruco, aruco_wall = aruco_alone(run.arena_port, args.aruco_runs)
         r = latencies(probe, run.decision_log)
     finally:
         for p in busy:
@@ -185,7 +194,8 @@ def run_mode(mode: Mode, args: argparse.Namespace) -> bool:
         ms = [v * 1e3 for v in r[key]]
         print(f'  {label:<32} n={len(ms):>5}  median {pct(ms, 50):7.1f} ms  p95 {pct(ms, 95):7.1f} ms')
     vision_per_frame = cpu.get('vision', float('nan')) / frames if frames else float('nan')
-    print(f'  ArUco alone on one full 1280x720 frame (median of {args.aruco_runs}): {aruco * 1e3:.2f} ms')
+    print(f'  ArUco alone on one full 1280x720 frame (1 thread, median of {args.aruco_runs}): '
+          f'{aruco * 1e3:.2f} ms CPU ({aruco_wall * 1e3:.2f} ms wall)')
     print(f'  vision CPU per frame: {vision_per_frame * 1e3:.2f} ms = {vision_per_frame / aruco:.2f} x ArUco alone')
     return True
 

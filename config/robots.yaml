@@ -3,7 +3,7 @@
 # vision (marker ids), the planner (footprints) and the supervisor.
 # `kind` names a robot description shipped in smart_common
 # (config/<kind>.yaml: legs, servo channels and calibration, gait).
-# Fields (docs/robot_model.md): id 1-9, kind robot4l|robot3l, marker_id
+# Fields (docs/robot_model.md): id 1-45 (the legacy gateway reaches 1-9), kind robot4l|robot3l, marker_id
 # (ArUco DICT_4X4_50, 0-45), serial_url (anything serial.serial_for_url opens:
 # /dev/rfcomm0, /dev/ttyUSB0, socket://host:port), baud, protocol
 # mini_ssc|pololu|maestro; optional at_script (lines sent on connect, e.g.

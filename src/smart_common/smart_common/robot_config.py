@@ -20,7 +20,7 @@ API (the contract other packages code against)::
 The robots YAML (``config/robots.yaml``)::
 
     robots:
-      - id: 1                  # 1..9, unique
+      - id: 1                  # 1..45, unique (the legacy gateway reaches 1..9)
         kind: robot4l          # a description in smart_common's kinds/<kind>.yaml
         marker_id: 1           # ArUco DICT_4X4_50 id, 0..45, unique
         serial_url: socket://127.0.0.1:7001   # anything serial.serial_for_url opens
@@ -51,6 +51,7 @@ from smart_common.kinematics import CONFIGURATIONS, JOINT_NAMES, Leg
 from smart_common.paths import data_dir
 
 KINDS = ('robot4l', 'robot3l')
+MAX_ROBOT_ID = 45  # robot ids 1-45 on ROS interfaces (DESIGN.md); marker ids 46-49 are the arena corners
 PACKAGE = 'smart_common'
 
 
@@ -392,7 +393,7 @@ def load_robots(path: str | os.PathLike) -> RobotsConfig:
     for i, entry in enumerate(raw):
         p = f'robots[{i}]'
         m = rd.mapping(entry, p)
-        rid = rd.integer(m, 'id', p, lo=1, hi=9)
+        rid = rd.integer(m, 'id', p, lo=1, hi=MAX_ROBOT_ID)
         if any(r.id == rid for r in robots):
             raise rd.fail(f'{p}.id', f'duplicate robot id {rid}')
         kind = rd.string(m, 'kind', p)

@@ -45,8 +45,14 @@ def write(tmp_path: Path, data) -> Path:
 GOOD = {'id': 1, 'kind': 'robot4l', 'marker_id': 1, 'serial_url': 'loop://', 'baud': 9600, 'protocol': 'pololu'}
 
 
+def test_robot_ids_go_up_to_45(tmp_path):
+    entries = [{**GOOD, 'id': i, 'marker_id': i, 'serial_url': f'socket://127.0.0.1:{7000 + i}'} for i in (1, 10, 45)]
+    assert [r.id for r in load_robots(write(tmp_path, {'robots': entries})).robots] == [1, 10, 45]
+
+
 @pytest.mark.parametrize('change, field, reason', [
-    ({'id': 12}, 'robots[0].id', 'outside'),
+    ({'id': 46}, 'robots[0].id', 'outside'),
+    ({'id': 0}, 'robots[0].id', 'outside'),
     ({'kind': 'robot6l'}, 'robots[0].kind', 'unknown kind'),
     ({'protocol': 'ssc32'}, 'robots[0].protocol', 'unknown protocol'),
     ({'baud': 'fast'}, 'robots[0].baud', 'integer'),

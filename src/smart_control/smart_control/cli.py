@@ -25,6 +25,7 @@ import time
 from typing import Any
 
 from smart_common.enums import FINAL_STATES, PRIMITIVE_ALIASES, Primitive, state_name
+from smart_common.robot_config import MAX_ROBOT_ID
 
 EXIT_OK = 0
 EXIT_REFUSED = 1
@@ -42,9 +43,9 @@ def _robot_id(text: str) -> int:
     try:
         value = int(text)
     except ValueError as err:
-        raise argparse.ArgumentTypeError(f'robot id must be a number 1-9, not {text!r}') from err
-    if not 1 <= value <= 9:
-        raise argparse.ArgumentTypeError(f'robot id must be 1-9, not {value}')
+        raise argparse.ArgumentTypeError(f'robot id must be a number 1-{MAX_ROBOT_ID}, not {text!r}') from err
+    if not 1 <= value <= MAX_ROBOT_ID:
+        raise argparse.ArgumentTypeError(f'robot id must be 1-{MAX_ROBOT_ID}, not {value}')
     return value
 
 
@@ -83,14 +84,15 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest='command', required=True, metavar='COMMAND')
 
     p = sub.add_parser('move', help='plan a path and walk a robot to X Y (metres, arena frame)')
-    p.add_argument('robot', type=_robot_id, help='robot id 1-9')
+    p.add_argument('robot', type=_robot_id, help=f'robot id 1-{MAX_ROBOT_ID}')
     p.add_argument('x', type=_metres)
     p.add_argument('y', type=_metres)
     p.add_argument('--wait', action='store_true', help='wait until the task ends; exit 0 only if it is DONE')
     p.add_argument('--wait-timeout', type=float, default=300.0, help='seconds to wait with --wait (default 300)')
 
     p = sub.add_parser('stop', help='stop a robot now and cancel its tasks (no id or 0: all robots)')
-    p.add_argument('robot', type=_robot_or_all, nargs='?', default=0, help='robot id 1-9, or 0/all (default)')
+    p.add_argument('robot', type=_robot_or_all, nargs='?', default=0,
+                   help=f'robot id 1-{MAX_ROBOT_ID}, or 0/all (default)')
 
     p = sub.add_parser('ride', help='free ride: repeat one basic move')
     p.add_argument('robot', type=_robot_id)

@@ -30,6 +30,7 @@ import re
 from typing import Any, Protocol
 
 from smart_common.enums import PRIMITIVE_ALIASES, Primitive
+from smart_common.robot_config import MAX_ROBOT_ID
 
 from .exceptions import CommandError
 
@@ -108,9 +109,9 @@ def _robot_id(obj: dict, field: str, allow_zero: bool = False) -> int:
         raise CommandError(f'{field}: must be an integer robot id, got {value!r}')
     number = int(value)
     low = 0 if allow_zero else 1
-    if not low <= number <= 9:
+    if not low <= number <= MAX_ROBOT_ID:
         extra = ' (0 = all robots)' if allow_zero else ''
-        raise CommandError(f'{field}: robot ids are {low}-9{extra}, got {number}')
+        raise CommandError(f'{field}: robot ids are {low}-{MAX_ROBOT_ID}{extra}, got {number}')
     return number
 
 

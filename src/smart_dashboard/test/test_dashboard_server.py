@@ -175,9 +175,9 @@ def test_commands_get_the_supervisors_answer():
                          'command': 'move robot 1 to (0.50, 0.40)'}
         r = await client.post('/api/command', json={'command': 'stop', 'robot_id': 0})
         assert (await r.json())['accepted'] is True
-        r = await client.post('/api/command', json={'command': 'move_to', 'robot_id': 12, 'x': 0.5, 'y': 0.4})
+        r = await client.post('/api/command', json={'command': 'move_to', 'robot_id': 46, 'x': 0.5, 'y': 0.4})
         assert r.status == 400
-        assert 'robot ids are 1-9' in (await r.json())['message']
+        assert 'robot ids are 1-45' in (await r.json())['message']
         r = await client.post('/api/command', data=b'{not json')
         assert r.status == 400 and 'not JSON' in (await r.json())['message']
 

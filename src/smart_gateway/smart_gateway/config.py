@@ -24,7 +24,8 @@ def _read_yaml(path: str) -> dict:
 
 
 def load_robot_ids(path: str) -> frozenset[int]:
-    """The robot ids of a robots YAML (``robots: [{id: N, ...}]``), each 1-9.
+    """The robot ids of a robots YAML (``robots: [{id: N, ...}]``), each 1-45 (the
+    legacy protocol reaches only 1-9: frames carry one digit).
 
     Uses ``smart_common.robot_config.load_robots`` when that module is
     installed (it validates the whole file); otherwise reads the ids itself.
@@ -47,8 +48,8 @@ def load_robot_ids(path: str) -> frozenset[int]:
     ids: set[int] = set()
     for index, robot in enumerate(robots):
         rid = robot.get('id') if isinstance(robot, dict) else None
-        if isinstance(rid, bool) or not isinstance(rid, int) or not 1 <= rid <= 9:
-            raise LegacyConfigError(f'{path}: field robots[{index}].id: must be an integer 1-9, not {rid!r}')
+        if isinstance(rid, bool) or not isinstance(rid, int) or not 1 <= rid <= 45:
+            raise LegacyConfigError(f'{path}: field robots[{index}].id: must be an integer 1-45, not {rid!r}')
         if rid in ids:
             raise LegacyConfigError(f'{path}: field robots[{index}].id: robot {rid} appears twice')
         ids.add(rid)

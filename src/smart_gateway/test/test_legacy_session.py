@@ -199,7 +199,7 @@ def test_config_files(tmp_path):
     grid = load_grid(str(REPO / 'config' / 'arena.yaml'))
     assert grid.cell == pytest.approx(0.01)
     bad = tmp_path / 'robots.yaml'
-    bad.write_text('robots:\n  - id: 12\n')
+    bad.write_text('robots:\n  - id: 46\n')
     with pytest.raises(LegacyConfigError, match=r'robots\.yaml.*id'):
         load_robot_ids(str(bad))
     bad_arena = tmp_path / 'arena.yaml'
