@@ -21,6 +21,8 @@ node but ``arena`` (the simulator) and the runner. The machine's load average
 is printed beside each mode: on a shared machine the numbers are noisy.
 
     source scripts/env.sh && python bench/graph_cpu.py [--modes idle,walking,busy] [--seconds 30]
+    python bench/graph_cpu.py --modes walking --scenario forty \
+        --robots src/smart_sim/scenarios/robots40.yaml --arena config/arena_large.yaml   # 40 robots
 """
 
 from __future__ import annotations
@@ -33,6 +35,8 @@ import subprocess
 import sys
 import time
 import urllib.request
+
+import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
@@ -59,6 +63,7 @@ class Mode:
     robots: Path
     walk: bool
     busy: int = 0
+    arena: Path = ROOT / 'config' / 'arena.yaml'
 
 
 def proc_table() -> dict[int, tuple[int, int, float]]:
@@ -146,12 +151,13 @@ def run_mode(mode: Mode, args: argparse.Namespace) -> bool:
 
     print(f'\n##### mode {mode.name}: scenario {mode.scenario}, {"walking" if mode.walk else "idle"}'
           f'{f", {mode.busy} busy-loop processes" if mode.busy else ""}; load average {load_average()}', flush=True)
-    run = start_graph(mode.scenario, mode.robots, args.fps)
+    run = start_graph(mode.scenario, mode.robots, args.fps, arena=mode.arena)
     if run is None:
         return False
     busy = [subprocess.Popen([sys.executable, '-c', 'while True: pass']) for _ in range(mode.busy)]
     rclpy.init()
-    probe = LatencyProbe(run.ids)
+    size = yaml.safe_load(mode.arena.read_text())['arena']
+    probe = LatencyProbe(run.ids, (float(size['length']), float(size['width'])))
     before: dict[int, tuple[str, float]] = {}
     load_start = ['']
     try:
@@ -208,6 +214,7 @@ def main() -> int:
     ap.add_argument('--busy', type=int, default=1, help='busy-loop processes in the busy mode')
     ap.add_argument('--scenario', default='nine', help='scenario of the walking modes')
     ap.add_argument('--robots', default=str(SCENARIOS / 'robots9.yaml'), help='robots file of the walking modes')
+    ap.add_argument('--arena', default=str(ROOT / 'config' / 'arena.yaml'), help='arena file of the walking modes')
     ap.add_argument('--walk-timeout', type=float, default=45.0,
                     help='s to wait for every robot to walk before measuring anyway')
     ap.add_argument('--settle', type=float, default=5.0, help='s after start-up before the idle window')
@@ -215,8 +222,8 @@ def main() -> int:
     args = ap.parse_args()
     modes = {
         'idle': Mode('idle', 'example1', ROOT / 'config' / 'robots.yaml', walk=False),
-        'walking': Mode('walking', args.scenario, Path(args.robots), walk=True),
-        'busy': Mode('busy', args.scenario, Path(args.robots), walk=True, busy=args.busy),
+        'walking': Mode('walking', args.scenario, Path(args.robots), walk=True, arena=Path(args.arena)),
+        'busy': Mode('busy', args.scenario, Path(args.robots), walk=True, busy=args.busy, arena=Path(args.arena)),
     }
     wanted = [m.strip() for m in args.modes.split(',') if m.strip()]
     unknown = [m for m in wanted if m not in modes]

@@ -104,7 +104,7 @@ class GraphRun:
 
 
 def start_graph(scenario: str, robots_template: Path, fps: float, extra: list[str] | None = None,
-                timeout: float = 180.0) -> GraphRun | None:
+                timeout: float = 180.0, arena: Path | None = None) -> GraphRun | None:
     """Start ``scripts/run.sh`` on free ports (serial ports too) and wait until it says it is up.
 
     None (with its output on stderr) when it exits or is not up within ``timeout``.
@@ -121,7 +121,8 @@ def start_graph(scenario: str, robots_template: Path, fps: float, extra: list[st
     cmd = [str(ROOT / 'scripts/run.sh'), '--scenario', scenario, '--robots', str(robots_file),
            '--arena-port', str(arena_port), '--gateway-port', str(free_port()),
            '--dashboard-port', str(free_port()), '--log-dir', str(tmp / 'logs'), '--camera-rate', str(fps),
-           '--param', f'supervisor:decision_log:={decision_log}', *(extra or [])]
+           '--param', f'supervisor:decision_log:={decision_log}',
+           *(['--arena', str(arena)] if arena else []), *(extra or [])]
     print('starting:', ' '.join(cmd), flush=True)
     popen = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                              start_new_session=True)
@@ -148,7 +149,7 @@ class LatencyProbe:
     Needs ``rclpy.init()`` first (in the graph's ROS_DOMAIN_ID).
     """
 
-    def __init__(self, ids: list[int]) -> None:
+    def __init__(self, ids: list[int], size: tuple[float, float] = (2.0, 1.5)) -> None:
         from diagnostic_msgs.msg import DiagnosticArray
         import rclpy
         from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -159,6 +160,7 @@ class LatencyProbe:
         self._rclpy = rclpy
         self._move_to = MoveTo
         self.ids = ids
+        self._size = size  # arena length, width (m): goals stay 0.2 m inside
         self.node = rclpy.create_node('smart_latency_bench')
         self.worlds: list[tuple[float, float, float, int]] = []  # (received, capture stamp, processing, frame)
         self.motions: list[tuple[float, float, int, int, int]] = []  # (received, decided, robot, seq, primitive)
@@ -227,8 +229,8 @@ class LatencyProbe:
         px, py = self.poses.get(rid, (1.0, 0.75))
         shrink = 0.8 ** min(self._refused.get(rid, 0), 5)
         angle, dist = self._rng.uniform(-3.1416, 3.1416), self._rng.uniform(0.15, 0.3) * shrink + 0.1 * (1 - shrink)
-        x = min(1.8, max(0.2, px + dist * math.cos(angle)))
-        y = min(1.3, max(0.2, py + dist * math.sin(angle)))
+        x = min(self._size[0] - 0.2, max(0.2, px + dist * math.cos(angle)))
+        y = min(self._size[1] - 0.2, max(0.2, py + dist * math.sin(angle)))
         fut = self._client.call_async(self._move_to.Request(robot_id=rid, x=x, y=y))
 
         def done(f, rid=rid) -> None:

@@ -19,8 +19,9 @@ def test_shipped_scenarios_are_there_and_valid():
     names = scenario_names()
     for name in ('empty', 'example1', 'example2', 'crossing', 'nine'):
         assert name in names
-    arena = load_arena(REPO / 'config' / 'arena.yaml')
+    arenas = {'forty': load_arena(REPO / 'config' / 'arena_large.yaml')}  # the others: the shipped arena
     for name in names:
+        arena = arenas.get(name, load_arena(REPO / 'config' / 'arena.yaml'))
         sc = load_scenario(name, arena)
         # start poses are inside the arena and clear of every obstacle
         for r in sc.robots:
@@ -36,6 +37,20 @@ def test_nine_has_nine_robots_six_obstacles_and_a_robots_file():
     robots = load_robots(scenarios_dir() / 'robots9.yaml')
     assert [r.id for r in robots.robots] == list(range(1, 10))
     assert {r.kind for r in robots.robots} == {'robot4l', 'robot3l'}
+
+
+def test_forty_robots_on_the_large_arena_apart_and_a_robots_file():
+    arena = load_arena(REPO / 'config' / 'arena_large.yaml')
+    assert (arena.length, arena.width) == (3.0, 2.0) and arena.corner_positions[48] == (3.0, 2.0)
+    sc = load_scenario('forty', arena)
+    assert sorted(r.id for r in sc.robots) == list(range(1, 41))
+    for a in sc.robots:
+        for b in sc.robots:
+            if a.id < b.id:
+                assert (a.x - b.x) ** 2 + (a.y - b.y) ** 2 >= 0.3 ** 2, (a, b)  # two footprints apart
+    robots = load_robots(scenarios_dir() / 'robots40.yaml')
+    assert [r.id for r in robots.robots] == list(range(1, 41))
+    assert [r.marker_id for r in robots.robots] == list(range(1, 41))  # corners 46-49 stay free
 
 
 def test_arena_file_values():
