@@ -2,6 +2,9 @@
 
     source scripts/env.sh && python bench/vision_bench.py [--frames 200]
 
+The CPU lines are process CPU time (all threads) per frame, steadier than wall
+time on a loaded machine, and their ratio to the detector alone's.
+
 Frames come from the simulated arena (noise 3, blur 0.7, lighting 0.3; robots
 nudged between frames so the tracker has to follow). Prints median and p95 of
 the whole step and of its stages, for the shipped setting (markers found on the
@@ -64,6 +67,7 @@ def main() -> None:
     print(f'vision step per 1280x720 frame, 9 robots, 6 obstacles, cv2 threads 2, {args.frames} frames')
     print(f'{"setting":<26} {"stage":<10} {"median ms":>10} {"p95 ms":>8}')
     results = {}
+    cpu_results = {}
     settings = (('shipped (half-size scan)', VisionConfig()),
                 ('full-size scan', VisionConfig(detect_scale=1.0)))
     for name, config in settings:
@@ -71,8 +75,11 @@ def main() -> None:
         pipe.calibrate_image(seq[0])
         timings = []
         full_scans = recovered = 0
+        cpu = []
         for i, img in enumerate(seq):
+            c0 = time.process_time()
             res = pipe.process(img, i / 30)
+            cpu.append(time.process_time() - c0)
             timings.append(res.timings)
             full_scans += res.full_scan
             recovered += len(pipe.detector.last_recovered)
@@ -83,16 +90,23 @@ def main() -> None:
             med, p95 = stats([t[stage] for t in timings])
             print(f'{name:<26} {stage:<10} {med:>10.2f} {p95:>8.2f}')
         results[name] = stats([t['total'] for t in timings])[0]
+        cpu_results[name] = float(np.median(cpu[5:]))
+        print(f'{name:<26} {"CPU":<10} {cpu_results[name] * 1e3:>10.2f}')
     det = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_4X4_50),
                                   cv2.aruco.DetectorParameters())
-    raw = []
+    raw, raw_cpu = [], []
     for img in seq[:60]:
         gray = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         det.detectMarkers(gray)
         raw.append(time.perf_counter() - t0)
+        raw_cpu.append(time.process_time() - c0)
     med, p95 = stats(raw)
     print(f'{"ArUco detector alone":<26} {"detect":<10} {med:>10.2f} {p95:>8.2f}')
+    aruco_cpu = float(np.median(raw_cpu))
+    print(f'{"ArUco detector alone":<26} {"CPU":<10} {aruco_cpu * 1e3:>10.2f}')
+    for name, value in cpu_results.items():
+        print(f'CPU per frame / ArUco alone CPU, {name}: {value / aruco_cpu:.2f}')
     shipped, full = results['shipped (half-size scan)'], results['full-size scan']
     print(f'ratio total full-size / shipped: {full / shipped:.2f}; '
           f'shipped / detector alone: {shipped / med:.2f}')
