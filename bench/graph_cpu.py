@@ -187,11 +187,13 @@ def run_mode(mode: Mode, args: argparse.Namespace) -> bool:
     captured = r['worlds'][-1][3] - r['worlds'][0][3] + 1 if frames > 1 else 0
     print(f'=== {mode.name}: {mode.scenario}, {len(run.ids)} robots, camera {args.fps:g} fps, '
           f'window {window:.1f} s; load average {load_start[0]} at start, {load_end} at end ===')
-    print(f'  {"process":<12} {"CPU % of a core":>16}')
+    # Per world too: the rate differs between runs on a loaded machine, and most costs follow it.
+    print(f'  {"process":<12} {"CPU % of a core":>16} {"CPU ms per world":>17}')
     for name in sorted(cpu, key=lambda n: -cpu[n]):
-        print(f'  {name:<12} {100 * cpu[name] / window:>16.1f}')
+        print(f'  {name:<12} {100 * cpu[name] / window:>16.1f} {1e3 * cpu[name] / max(1, frames):>17.2f}')
     product = sum(v for n, v in cpu.items() if n not in NOT_PRODUCT)
-    print(f'  {"PRODUCT":<12} {100 * product / window:>16.1f}   (every node but arena and the runner)')
+    print(f'  {"PRODUCT":<12} {100 * product / window:>16.1f} {1e3 * product / max(1, frames):>17.2f}'
+          '   (every node but arena and the runner)')
     print(f'  worlds/s {frames / window:.1f}  ({frames} worlds; frame numbers span {captured}: '
           f'{max(0, captured - frames)} frames dropped)')
     for key, label in (('cap_to_world', 'capture -> world received'),
