@@ -7,7 +7,8 @@ with ``bench/system_latency.py``'s pieces, then over ``--seconds``:
 - samples every process of the graph from ``/proc/<pid>/stat`` (utime + stime
   at the start and end of the window; each part is a session leader, named by
   its executable, and its children count with it), printed in % of one core;
-- counts the worlds received (worlds/s) and takes capture → world received
+- counts the worlds received (worlds/s) against the frames the camera published
+  (its diagnostics), and takes capture → world received
   and capture → motion command published (the supervisor's decision log);
 - times OpenCV's ArUco detector alone (``detectMarkers`` on one full 1280×720
   frame from the simulated arena's camera, median of ``--aruco-runs``, same
@@ -184,7 +185,9 @@ def run_mode(mode: Mode, args: argparse.Namespace) -> bool:
         if pid in before:  # a process started in the window (a restart) is not counted
             cpu[name] = cpu.get(name, 0.0) + used - before[pid][1]
     frames = len(r['worlds'])
-    captured = r['worlds'][-1][3] - r['worlds'][0][3] + 1 if frames > 1 else 0
+    # The camera's own count (its diagnostics, once a second): world frame numbers are vision's.
+    pub = probe.camera_published
+    camera_rate = (pub[-1][1] - pub[0][1]) / (pub[-1][0] - pub[0][0]) if len(pub) > 1 else float('nan')
     print(f'=== {mode.name}: {mode.scenario}, {len(run.ids)} robots, camera {args.fps:g} fps, '
           f'window {window:.1f} s; load average {load_start[0]} at start, {load_end} at end ===')
     # Per world too: the rate differs between runs on a loaded machine, and most costs follow it.
@@ -194,8 +197,11 @@ def run_mode(mode: Mode, args: argparse.Namespace) -> bool:
     product = sum(v for n, v in cpu.items() if n not in NOT_PRODUCT)
     print(f'  {"PRODUCT":<12} {100 * product / window:>16.1f} {1e3 * product / max(1, frames):>17.2f}'
           '   (every node but arena and the runner)')
-    print(f'  worlds/s {frames / window:.1f}  ({frames} worlds; frame numbers span {captured}: '
-          f'{max(0, captured - frames)} frames dropped)')
+    print(f'  worlds/s {frames / window:.1f}  (camera published {camera_rate:.1f} frames/s: '
+          f'{100 * max(0.0, 1 - frames / window / camera_rate):.0f} % of them not processed)')
+    third = max(1, len(r['cap_to_world']) // 3)
+    print(f'  backlog check (queued frames would make it grow): capture -> world median first third '
+          f'{pct(r["cap_to_world"][:third], 50) * 1e3:.1f} ms, last third {pct(r["cap_to_world"][-third:], 50) * 1e3:.1f} ms')
     for key, label in (('cap_to_world', 'capture -> world received'),
                        ('cap_to_published', 'capture -> command published'),
                        ('vision', 'vision processing (its stamp)')):

@@ -168,6 +168,7 @@ class LatencyProbe:
         self.tasks: dict[str, Any] = {}
         self.poses: dict[int, tuple[float, float]] = {}
         self.stage_samples: dict[str, list[float]] = {}  # camera / vision stage medians, one per diagnostics message
+        self.camera_published: list[tuple[float, int]] = []  # (received, the camera's published count)
         self.repeats = 0
         self.measuring_from: float | None = None
         self._seen_commands: set[tuple[int, int]] = set()
@@ -203,6 +204,10 @@ class LatencyProbe:
         if self.measuring_from is None:
             return
         for st in m.status:
+            if st.name == 'smart/camera':
+                for kv in st.values:
+                    if kv.key == 'published' and kv.value.isdigit():
+                        self.camera_published.append((time.time(), int(kv.value)))
             if st.name in ('smart/camera', 'smart/vision'):
                 for kv in st.values:
                     if kv.key.startswith('capture_to_') and kv.value:
