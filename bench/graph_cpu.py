@@ -200,8 +200,9 @@ def run_mode(mode: Mode, args: argparse.Namespace) -> bool:
     print(f'  worlds/s {frames / window:.1f}  (camera published {camera_rate:.1f} frames/s: '
           f'{100 * max(0.0, 1 - frames / window / camera_rate):.0f} % of them not processed)')
     third = max(1, len(r['cap_to_world']) // 3)
+    first, last = pct(r['cap_to_world'][:third], 50), pct(r['cap_to_world'][-third:], 50)
     print(f'  backlog check (queued frames would make it grow): capture -> world median first third '
-          f'{pct(r["cap_to_world"][:third], 50) * 1e3:.1f} ms, last third {pct(r["cap_to_world"][-third:], 50) * 1e3:.1f} ms')
+          f'{first * 1e3:.1f} ms, last third {last * 1e3:.1f} ms')
     for key, label in (('cap_to_world', 'capture -> world received'),
                        ('cap_to_published', 'capture -> command published'),
                        ('vision', 'vision processing (its stamp)')):
