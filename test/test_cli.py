@@ -55,7 +55,8 @@ def test_graph_not_running_is_one_line_and_exit_2(args):
 
 @pytest.mark.parametrize(
     'args',
-    [['move', '12', '0', '0'], ['move', '1', 'x', '0'], ['ride', '1', 'sideways', '2'], ['ride', '1', 'forward', '0']],
+    [['move', '46', '0', '0'], ['move', '0', '0', '0'], ['move', '1', 'x', '0'], ['ride', '1', 'sideways', '2'],
+     ['ride', '1', 'forward', '0']],
     ids=lambda a: ' '.join(a),
 )
 def test_bad_arguments_are_refused_by_the_parser(args):
