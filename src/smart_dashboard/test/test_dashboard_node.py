@@ -189,7 +189,7 @@ def test_commands_reach_the_supervisor_and_its_answers_come_back(ros):
     assert body['accepted'] and body['task_id'] == 'clear_path-1'
     status, body = call({'command': 'stop', 'robot_id': 0})
     assert body['accepted'] and body['message'] == 'stopped'
-    status, body = call({'command': 'stop', 'robot_id': 11})
+    status, body = call({'command': 'stop', 'robot_id': 46})  # ids are 1-45
     assert status == 400
     kinds = [k for k, _ in supervisor.requests]
     assert kinds == ['move_to', 'move_to', 'free_ride', 'run_task', 'stop']
