@@ -133,6 +133,8 @@ class CameraNode(Node):
     ``/diagnostics`` (once a second: frames, failures, last error, JPEG size and time).
     Nothing queues: each frame is published as soon as it is read, and the depth-1 QoS
     keeps only the newest for a slow reader.
+    While nothing subscribes to the raw image, frames are read (the source stays watched)
+    but not published.
     """
 
     def __init__(self, **kwargs) -> None:
@@ -155,6 +157,7 @@ class CameraNode(Node):
         self._stop = threading.Event()
         self.frames = 0
         self.published = 0
+        self.unread = 0  # frames read while nothing subscribed to the image (not published)
         self.failures = 0
         self.repeats = 0
         # (stamp → frame read, stamp → published) of the last frames, s: where the capture time goes
@@ -213,27 +216,35 @@ class CameraNode(Node):
             self.consecutive_failures = 0
             backoff = self.config.backoff_initial
             read_ns = time.time_ns()
-            msg = image_cdr(frame, stamp_ns, self.config.frame_id)
             with self._lock:
                 self.frames += 1
                 self._last_frame_time = time.monotonic()
-            # Published right here (rclpy publishers are thread-safe): handing the frame to the
-            # executor thread cost a wake-up and a GIL hand-over per frame (docs/latency.md).
-            # Depth-1 best-effort QoS: a reader that is behind gets the newest frame only.
-            try:
-                self._pub.publish(msg)
-            except Exception as err:  # rclpy raises plain exceptions once the context is shut down
-                if self._stop.is_set() or not rclpy.ok():
-                    break
-                self.failures += 1
-                self.last_error = f'publish: {err}'
+            raw_wanted = self._pub.get_subscription_count() > 0
+            # The JPEG only while someone (vision on another host) subscribes: the count is a local
+            # look-up, the encoding ~5-10 ms. It does not depend on a raw reader on this host.
+            jpeg_wanted = self._jpeg_pub is not None and self._jpeg_pub.get_subscription_count() > 0
+            if not raw_wanted and not jpeg_wanted:
+                # No reader: the 2.7 MB copy into a message would be thrown away. The frame still
+                # counts (the camera is alive); the first reader gets the next frame.
+                self.unread += 1
                 continue
-            self.published += 1
-            self._stage_times.append(((read_ns - stamp_ns) * 1e-9, (time.time_ns() - stamp_ns) * 1e-9))
-            # After the raw image, so a reader on this host waits for no encoding; only while someone
-            # (vision on another host) subscribes: the count is a local look-up, the encoding ~5-10 ms.
-            if (self._jpeg_pub is not None and self._jpeg_pub.get_subscription_count() > 0
-                    and not self._publish_jpeg(frame, stamp_ns)):
+            if raw_wanted:
+                msg = image_cdr(frame, stamp_ns, self.config.frame_id)
+                # Published right here (rclpy publishers are thread-safe): handing the frame to the
+                # executor thread cost a wake-up and a GIL hand-over per frame (docs/latency.md).
+                # Depth-1 best-effort QoS: a reader that is behind gets the newest frame only.
+                try:
+                    self._pub.publish(msg)
+                except Exception as err:  # rclpy raises plain exceptions once the context is shut down
+                    if self._stop.is_set() or not rclpy.ok():
+                        break
+                    self.failures += 1
+                    self.last_error = f'publish: {err}'
+                    continue
+                self.published += 1
+                self._stage_times.append(((read_ns - stamp_ns) * 1e-9, (time.time_ns() - stamp_ns) * 1e-9))
+            # After the raw image, so a reader on this host waits for no encoding.
+            if jpeg_wanted and not self._publish_jpeg(frame, stamp_ns):
                 break
         self.source.close()
 
@@ -278,6 +289,7 @@ class CameraNode(Node):
         status.values = [
             KeyValue(key='frames', value=str(self.frames)),
             KeyValue(key='published', value=str(self.published)),
+            KeyValue(key='unread_not_published', value=str(self.unread)),
             KeyValue(key='repeated_frames_skipped', value=str(self.repeats)),
             KeyValue(key='failures', value=str(self.failures)),
             KeyValue(key='last_error', value=self.last_error),

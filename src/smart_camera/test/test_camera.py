@@ -279,3 +279,28 @@ def test_camera_without_publish_compressed_offers_no_jpeg_topic(ros, server):
     ros.node.create_subscription(Image, '/smart/camera/image_raw', images.append, qos_profile_sensor_data)
     ros.spin_until(lambda: len(images) >= 2, what='two raw images')
     assert ros.node.count_publishers('/smart/camera/image_raw/compressed') == 0
+
+
+def test_camera_node_publishes_only_while_someone_subscribes(ros, server):
+    node = CameraNode(context=ros.context, parameter_overrides=[
+        Parameter('source', value=server.url), Parameter('rate', value=50.0)])
+    ros.add(node)
+    ros.spin_until(lambda: node.unread >= 5, timeout=10, what='frames read with no subscriber')
+    assert node.published == 0
+    images: list[Image] = []
+    ros.node.create_subscription(Image, '/smart/camera/image_raw', images.append, qos_profile_sensor_data)
+    ros.spin_until(lambda: len(images) >= 3, timeout=10, what='images once subscribed')
+    assert node.frames >= node.unread + node.published
+
+
+def test_jpeg_is_published_for_a_remote_reader_without_a_raw_reader(ros, server):
+    # The camera host of a two-host set-up: vision (and so the raw reader) is on the other host.
+    node = CameraNode(context=ros.context, parameter_overrides=[
+        Parameter('source', value=server.url), Parameter('rate', value=50.0),
+        Parameter('publish_compressed', value=True)])
+    ros.add(node)
+    jpegs: list[CompressedImage] = []
+    ros.node.create_subscription(CompressedImage, '/smart/camera/image_raw/compressed', jpegs.append,
+                                 qos_profile_sensor_data)
+    ros.spin_until(lambda: len(jpegs) >= 3, timeout=10, what='JPEG images with no raw reader')
+    assert node.published == 0 and node.compressed >= 3
