@@ -39,7 +39,7 @@ else:
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.pop('ROS_LOCALHOST_ONLY', None)
 
-from smart_harness import ARTIFACTS, ProcessGraph  # noqa: E402
+from smart_harness import ARTIFACTS, ProcessGraph, RosFixture  # noqa: E402
 
 
 @pytest.hookimpl(tryfirst=True, hookwrapper=True)
@@ -61,46 +61,6 @@ def graph(request):
         if failed is not None and failed.failed:
             sys.stderr.write(f'\n===== process logs of {request.node.nodeid} =====\n{g.logs()}\n')
         g.stop_all()
-
-
-class RosFixture:
-    """rclpy initialised in its own context, a node, and a bounded spin helper."""
-
-    def __init__(self) -> None:
-        import rclpy
-        from rclpy.context import Context
-        from rclpy.executors import SingleThreadedExecutor
-
-        self.rclpy = rclpy
-        self.context = Context()
-        rclpy.init(context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.node = rclpy.create_node(f'smart_test_{os.getpid()}', context=self.context)
-        self.executor.add_node(self.node)
-
-    def add(self, node) -> None:
-        """Spin another node (e.g. the node under test) in this fixture's executor."""
-        self.executor.add_node(node)
-
-    def spin_until(self, predicate, timeout: float = 10.0, what: str = 'condition'):
-        """Spin in short slices until ``predicate()`` is truthy; fail after ``timeout`` s."""
-        import time
-
-        deadline = time.monotonic() + timeout
-        while True:
-            value = predicate()
-            if value:
-                return value
-            if time.monotonic() >= deadline:
-                raise AssertionError(f'timed out after {timeout:.1f} s waiting for {what}')
-            self.executor.spin_once(timeout_sec=0.02)
-
-    def close(self) -> None:
-        for node in list(self.executor.get_nodes()):
-            self.executor.remove_node(node)
-            node.destroy_node()
-        self.executor.shutdown()
-        self.rclpy.try_shutdown(context=self.context)
 
 
 @pytest.fixture

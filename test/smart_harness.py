@@ -18,6 +18,7 @@ from __future__ import annotations
 from collections.abc import Callable, Iterable, Iterator, Sequence
 import contextlib
 import json
+import os
 from pathlib import Path
 import re
 import socket
@@ -209,3 +210,43 @@ def start_pipeline(graph: ProcessGraph, robots: Path, camera_url: str, calibrati
     graph.start_part(node_part('planner', robots_param))
     graph.start_part(node_part('bt_bridge', robots_param, robot_ids=robot_ids(robots)))
     graph.start_part(node_part('supervisor', robots_param, extra_args=supervisor_args))
+
+
+class RosFixture:
+    """rclpy initialised in its own context, a node, and a bounded spin helper."""
+
+    def __init__(self) -> None:
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+
+        self.rclpy = rclpy
+        self.context = Context()
+        rclpy.init(context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.node = rclpy.create_node(f'smart_test_{os.getpid()}', context=self.context)
+        self.executor.add_node(self.node)
+
+    def add(self, node) -> None:
+        """Spin another node (e.g. the node under test) in this fixture's executor."""
+        self.executor.add_node(node)
+
+    def spin_until(self, predicate, timeout: float = 10.0, what: str = 'condition'):
+        """Spin in short slices until ``predicate()`` is truthy; fail after ``timeout`` s."""
+        import time
+
+        deadline = time.monotonic() + timeout
+        while True:
+            value = predicate()
+            if value:
+                return value
+            if time.monotonic() >= deadline:
+                raise AssertionError(f'timed out after {timeout:.1f} s waiting for {what}')
+            self.executor.spin_once(timeout_sec=0.02)
+
+    def close(self) -> None:
+        for node in list(self.executor.get_nodes()):
+            self.executor.remove_node(node)
+            node.destroy_node()
+        self.executor.shutdown()
+        self.rclpy.try_shutdown(context=self.context)

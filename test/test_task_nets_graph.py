@@ -28,7 +28,7 @@ EXAMPLES = Path(__file__).resolve().parent.parent / 'src' / 'smart_control' / 'n
 @pytest.fixture(scope='module')
 def lab(tmp_path_factory):
     """One graph on the example2 arena with a task folder holding the examples renamed ``lab_<name>``."""
-    from conftest import RosFixture
+    from smart_harness import RosFixture
 
     tmp = tmp_path_factory.mktemp('task_nets')
     folder = tmp / 'tasks'

@@ -39,12 +39,13 @@ from __future__ import annotations
 
 import argparse
 from collections.abc import Callable, Sequence
-import contextlib
 import json
 import math
 import os
 from pathlib import Path
+import signal
 import sys
+import threading
 import time
 from typing import Any
 
@@ -411,8 +412,6 @@ def format_result(d: dict[str, Any]) -> str:
 def run_goal(client: Client, action_client: Any, name: str, goal: Any, args: argparse.Namespace,
              out: Callable[[str], None]) -> int:
     """Send an action goal, print its feedback and result; Ctrl-C cancels it. 0 only if it succeeded."""
-    from action_msgs.msg import GoalStatus
-
     started = []
 
     def feedback(msg: Any) -> None:
@@ -422,26 +421,54 @@ def run_goal(client: Client, action_client: Any, name: str, goal: Any, args: arg
         started.append(d['task_id'])
         out(json.dumps(d) if args.json else format_feedback(d))
 
+    # Ctrl-C sets a flag that the waits below check between short spins: a KeyboardInterrupt raised
+    # inside rclpy's executor can leave it unable to spin again, and the cancel would never be sent.
+    interrupted = threading.Event()
+    previous = signal.signal(signal.SIGINT, lambda _signum, _frame: interrupted.set())
+    try:
+        return _run_goal(client, action_client, name, goal, args, out, feedback, interrupted)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def _run_goal(client: Client, action_client: Any, name: str, goal: Any, args: argparse.Namespace,
+              out: Callable[[str], None], feedback: Callable[[Any], None], interrupted: threading.Event) -> int:
+    from action_msgs.msg import GoalStatus
+
+    def wait(future: Any, timeout: float, *, interruptible: bool = True) -> bool:
+        deadline = time.monotonic() + timeout
+        while not future.done() and time.monotonic() < deadline:
+            if interruptible and interrupted.is_set():
+                raise KeyboardInterrupt
+            client.spin_once(0.05)
+        return future.done()
+
     sent = action_client.send_goal_async(goal, feedback_callback=feedback)
-    if not client.spin_until(sent, client.timeout):
-        raise GraphUnavailable(f'{name}: no goal response within {client.timeout:g} s')
-    handle = sent.result()
-    if not handle.accepted:
-        out(json.dumps({'status': 'REJECTED'}) if args.json else 'REJECTED by the action server')
-        return EXIT_REFUSED
-    result = handle.get_result_async()
+    handle = None
     cancel = ''  # why the goal is cancelled: 'interrupt' (Ctrl-C) or 'timeout' (--wait-timeout)
     try:
-        if not client.spin_until(result, args.wait_timeout):
+        if not wait(sent, client.timeout):
+            raise GraphUnavailable(f'{name}: no goal response within {client.timeout:g} s')
+        handle = sent.result()
+        if not handle.accepted:
+            out(json.dumps({'status': 'REJECTED'}) if args.json else 'REJECTED by the action server')
+            return EXIT_REFUSED
+        result = handle.get_result_async()
+        if not wait(result, args.wait_timeout):
             cancel = 'timeout'
             out(f'the goal did not end within {args.wait_timeout:g} s: cancelling it')
     except KeyboardInterrupt:
         cancel = 'interrupt'
+        if handle is None:  # Ctrl-C while the goal was being sent (its feedback may already be printed)
+            if wait(sent, client.timeout, interruptible=False):
+                handle = sent.result()
+            if handle is None or not handle.accepted:
+                return EXIT_INTERRUPTED
+            result = handle.get_result_async()
     code = EXIT_INTERRUPTED if cancel == 'interrupt' else EXIT_REFUSED
     if cancel:  # cancel, and wait (for the timeout) for the result that says so
-        with contextlib.suppress(KeyboardInterrupt):
-            client.spin_until(handle.cancel_goal_async(), client.timeout)
-            client.spin_until(result, client.timeout)
+        wait(handle.cancel_goal_async(), client.timeout, interruptible=False)
+        wait(result, client.timeout, interruptible=False)
         if not result.done():
             return code
     for _ in range(5):  # feedback (a topic) may still be on its way when the result (a service) is in

@@ -303,9 +303,9 @@ def test_shipped_nets_are_drawn_from_pnml_with_the_engine():
 
 
 def test_example_task_nets_are_drawn_with_their_labels():
-    from smart_dashboard.config import default_nets_dir
+    from smart_common.paths import data_dir
 
-    lib = NetLibrary(default_nets_dir())
+    lib = NetLibrary(data_dir('smart_control', 'nets'))
     out = lib.get('escort')
     assert out['source'] == 'pnml'
     assert {p['id'] for p in out['places']} == {'i', 'a_walks', 'b_follows', 'a_there', 'o'}
