@@ -2,8 +2,19 @@
 # Comments generated from the config dataclasses: python -m smart_ros.params --write-docs
 dashboard:
   ros__parameters:
-    # address to serve the page on; 127.0.0.1 = this host only, 0.0.0.0 = every interface
+    # address to serve the page on; 127.0.0.1 = this host only, 0.0.0.0 = every interface; anything but
+    # 127.0.0.1, ::1 or localhost needs a token
     bind_address: 127.0.0.1
+    # access token (at least 16 characters): once in the URL (?token=...), then a cookie, or an Authorization:
+    # Bearer header; empty = none, allowed only when bound to this host (scripts/run.sh generates one)
+    token: ''
+    # with a token: the page, its state and the camera without the token (commands still need it)
+    public_reads: false
+    # commands per second per client on average (token bucket; stops have their own); over it HTTP 429; 0 = no
+    # limit [1/s; ≥ 0]
+    command_rate: 10.0
+    # commands a client may send at once above command_rate (bucket size) [> 0]
+    command_burst: 20.0
     # HTTP port; 0 = any free port (logged: dashboard at http://...) [0–65535]
     port: 8080
     # most state pushes per second to each page [1/s; > 0]

@@ -2,7 +2,8 @@
 # Comments generated from the config dataclasses: python -m smart_ros.params --write-docs
 gateway:
   ros__parameters:
-    # address to listen on; 127.0.0.1 = this host only, 0.0.0.0 = every interface (opens it to the network)
+    # address to listen on; 127.0.0.1 = this host only, 0.0.0.0 = every interface (opens it to the network);
+    # anything but 127.0.0.1, ::1 or localhost needs an allowlist
     bind_address: 127.0.0.1
     # TCP port; 0 = any free port (logged at start-up) [0–65535]
     port: 5555
@@ -13,7 +14,8 @@ gateway:
     rate_limit: 200.0
     # frames a client may send at once above rate_limit (bucket size) [> 0]
     rate_burst: 100.0
-    # client IP addresses or CIDR networks allowed to connect; unset or empty = everyone
+    # client IP addresses or CIDR networks allowed to connect (others are logged and closed); unset or empty =
+    # everyone, allowed only when bound to this host
     # allowlist: ["127.0.0.1", "192.168.1.0/24"]
     # bytes of unsent replies after which a client that does not read is dropped [B; ≥ 1]
     max_send_buffer: 65536

@@ -59,6 +59,7 @@ class Part:
     services: list[str] = field(default_factory=list)
     ready_line: str | None = None
     tcp_port: int | None = None
+    tcp_host: str = '127.0.0.1'  # where to look for tcp_port (the part's bind address when it is not loopback)
     nice: int = 0  # added to the process's niceness (0 = the image → command path)
 
 
@@ -172,7 +173,50 @@ def build_parts(args: argparse.Namespace) -> tuple[list[Part], dict[str, str]]:
             raise RunError(f'--param {override!r}: expected NODE:NAME:=VALUE with NODE one of '
                            f'{" ".join(by_name)}')
         by_name[node].argv += ['-p', assignment]  # after the node's own -p: this one wins
+    for name in ('gateway', 'dashboard'):
+        if name in by_name:
+            by_name[name].tcp_host = reachable_host(param_value(by_name[name].argv, 'bind_address', '127.0.0.1'))
+    if 'dashboard' in by_name:
+        info['dashboard'] = dashboard_access(by_name['dashboard'], args)
     return parts, info
+
+
+def param_value(argv: list[str], name: str, default: str) -> str:
+    """The value a node will get for ``name``: its last ``-p name:=V``, else its parameters file's, else default."""
+    value: object = default
+    for i, arg in enumerate(argv[:-1]):
+        if arg == '--params-file':
+            with contextlib.suppress(OSError, yaml.YAMLError, AttributeError, TypeError):
+                doc = yaml.safe_load(Path(argv[i + 1]).read_text())
+                node = next(iter(doc.values()))
+                value = node['ros__parameters'].get(name, value)
+    for i, arg in enumerate(argv[:-1]):
+        if arg == '-p' and argv[i + 1].startswith(f'{name}:='):
+            value = argv[i + 1].partition(':=')[2]
+    return str(value)
+
+
+def reachable_host(bind: str) -> str:
+    return '127.0.0.1' if bind in ('', '0.0.0.0', '::', 'localhost') else bind
+
+
+def dashboard_access(part: Part, args: argparse.Namespace) -> str:
+    """Give the dashboard its token (--token, else a generated one when it is exposed); the URL to tell."""
+    from smart_ros.access import generate_token, is_local_bind, token_problem
+
+    bind = param_value(part.argv, 'bind_address', '127.0.0.1')
+    token, note = args.token, ''
+    if token and token_problem(token):
+        raise RunError(f'--token: {token_problem(token)}')
+    if not token and not is_local_bind(bind):
+        token, note = generate_token(), ' (token generated for this run; --token TOKEN keeps one)'
+    host = part.tcp_host if ':' not in part.tcp_host else f'[{part.tcp_host}]'
+    url = f'http://{host}:{args.dashboard_port}/'
+    if not token:
+        return url
+    part.argv += ['-p', f'token:={token}']
+    where = ' on every interface' if bind in ('', '0.0.0.0', '::') else ''
+    return f'{url}?token={token}{where}{note}'
 
 
 def available(part: Part) -> bool:
@@ -233,7 +277,7 @@ class Graph:
             if rx is not None:
                 ok = any(rx.search(line) for line in list(run.lines))
             if ok and part.tcp_port is not None:
-                ok = port_in_use(part.tcp_port)
+                ok = port_in_use(part.tcp_port, part.tcp_host)
             if ok and (part.topics or part.services):
                 node = self.probe()
                 ok = all(node.count_publishers(t) > 0 for t in part.topics)
@@ -295,6 +339,9 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     p.add_argument('--arena-port', type=int, default=8090)
     p.add_argument('--gateway-port', type=int, default=5555)
     p.add_argument('--dashboard-port', type=int, default=8080)
+    p.add_argument('--token', default='', help='access token of the dashboard (needed when it binds anything but '
+                                             '127.0.0.1, e.g. --param dashboard:bind_address:=0.0.0.0; generated '
+                                             'and printed if not given)')
     p.add_argument('--camera-rate', type=float, default=30.0, help='camera frames per second (default 30)')
     p.add_argument('--time-scale', type=float, default=1.0, help='simulated seconds per wall second')
     p.add_argument('--log-dir', default=None, help='folder for the logs (default log/run/<time>)')
@@ -323,7 +370,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     missing = [p for p in parts if not available(p)]
     parts = [p for p in parts if available(p)]
-    busy = [p for p in parts if p.tcp_port and port_in_use(p.tcp_port)]
+    busy = [p for p in parts if p.tcp_port and port_in_use(p.tcp_port, p.tcp_host)]
     if not args.hardware:
         busy_serial = [port for port in serial_ports(Path(args.robots)) if port_in_use(port)]
         if busy_serial:

@@ -21,6 +21,7 @@ from pathlib import Path
 import sys
 import threading
 import time
+import urllib.error
 import urllib.request
 
 import numpy as np
@@ -207,12 +208,13 @@ class StandIns:
         self._thread.join(5)
 
 
-def start_dashboard(graph, port: int = 0, name: str = 'dashboard') -> str:
+def start_dashboard(graph, port: int = 0, name: str = 'dashboard', params: tuple[str, ...] = ()) -> str:
     proc = graph.start(name, [
         'dashboard', '--ros-args', '-p', f'port:={port}',
         '-p', f'robots_file:={REPO_ROOT / "config" / "robots.yaml"}',
         '-p', f'arena_file:={REPO_ROOT / "config" / "arena.yaml"}',
         '-p', 'camera_stale_after:=1.5',
+        *(arg for p in params for arg in ('-p', p)),
     ], ready_output=r'dashboard at http://')
     return proc.wait_for_output(r'dashboard at (http://\S+/)').group(1)
 
@@ -293,6 +295,52 @@ def test_page_against_stand_ins(graph, ros, browser):
         sim.camera_on = False
         page.wait_for_function("document.querySelector('#camera-status').textContent.includes('camera stale')",
                                timeout=10000)
+        assert log.errors == [], log.errors
+
+
+def post_command(url: str, body: dict, headers: dict | None = None) -> tuple[int, dict]:
+    req = urllib.request.Request(url + 'api/command', data=json.dumps(body).encode(),
+                                 headers={'Content-Type': 'application/json', **(headers or {})})
+    try:
+        with urllib.request.urlopen(req, timeout=5) as resp:
+            return resp.status, json.loads(resp.read())
+    except urllib.error.HTTPError as err:
+        return err.code, json.loads(err.read())
+
+
+def test_a_dashboard_on_a_non_loopback_address_needs_its_token(graph, ros, browser):
+    """Bound to 127.0.0.2 (not 127.0.0.1: needs a token, touches no real network): no token, no commands."""
+    token = 'browser-test-token-0123456789'
+    url = start_dashboard(graph, params=('bind_address:=127.0.0.2', f'token:={token}'))
+    assert url.startswith('http://127.0.0.2:')
+    with StandIns(ros) as sim:
+        status, reply = post_command(url, {'command': 'stop', 'robot_id': 0})
+        assert status == 401 and reply['error'] == 'unauthorized'
+        status, _ = post_command(url, {'command': 'stop', 'robot_id': 0}, {'Authorization': 'Bearer wrong-token'})
+        assert status == 403
+        page = browser.new_page()
+        response = page.goto(url)
+        assert response.status == 401 and 'access token' in page.content()
+        # a script in a page of the dashboard's origin, without the cookie: refused too
+        status = page.evaluate("""async () => (await fetch('/api/command', {method: 'POST',
+            headers: {'Content-Type': 'application/json'},
+            body: JSON.stringify({command: 'stop', robot_id: 0})})).status""")
+        assert status == 401
+        assert sim.of('stop') == []
+
+        log = PageLog(page)
+        response = page.goto(f'{url}?token={token}')
+        assert response.status == 200 and page.url == url  # redirected: the token left the address bar
+        cookie = next(c for c in browser.cookies() if c['name'] == 'smart_token')
+        assert cookie['httpOnly'] and cookie['sameSite'] == 'Strict'
+        page.wait_for_function('window.smartDashboard.stats.connected && window.smartDashboard.state'
+                               ' && window.smartDashboard.state.services.stop', timeout=20000)
+        page.click('#stop-all')
+        wait_until(lambda: sim.of('stop'), 10, 'the stop of the page with the cookie')
+        assert [s.robot_id for s in sim.of('stop')] == [0]
+        page.wait_for_function("document.querySelector('#results').textContent.includes('stop all robots: accepted')")
+        status, reply = post_command(url, {'command': 'stop', 'robot_id': 1}, {'Authorization': f'Bearer {token}'})
+        assert status == 200 and reply['accepted'] is True
         assert log.errors == [], log.errors
 
 

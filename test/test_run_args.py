@@ -42,3 +42,34 @@ def test_only_the_parts_off_the_image_to_command_path_run_at_lower_priority():
                     'planner': smart_run.BACKGROUND_NICE, 'gateway': smart_run.BACKGROUND_NICE,
                     'dashboard': smart_run.BACKGROUND_NICE}
     assert smart_run.BACKGROUND_NICE > 0
+
+
+def test_a_loopback_dashboard_gets_no_token():
+    parts, info = smart_run.build_parts(smart_run.parse_args([]))
+    dash = next(p for p in parts if p.name == 'dashboard')
+    assert not any(a.startswith('token:=') for a in dash.argv)
+    assert info['dashboard'] == 'http://127.0.0.1:8080/'
+    assert dash.tcp_host == '127.0.0.1'
+
+
+def test_an_exposed_dashboard_gets_a_generated_token_shown_in_its_url():
+    args = smart_run.parse_args(['--param', 'dashboard:bind_address:=127.0.0.2', '--dashboard-port', '8181'])
+    parts, info = smart_run.build_parts(args)
+    dash = next(p for p in parts if p.name == 'dashboard')
+    tokens = [a.partition(':=')[2] for a in dash.argv if a.startswith('token:=')]
+    assert len(tokens) == 1 and len(tokens[0]) >= 16
+    assert info['dashboard'].startswith(f'http://127.0.0.2:8181/?token={tokens[0]} (token generated')
+    assert dash.tcp_host == '127.0.0.2'  # where run.sh looks for its port
+    _parts, info2 = smart_run.build_parts(args)
+    assert tokens[0] not in info2['dashboard']  # a fresh one each run
+
+
+def test_a_given_token_is_passed_on_and_a_weak_one_refused():
+    token = 'our-lab-token-for-today-1234'
+    parts, info = smart_run.build_parts(smart_run.parse_args(
+        ['--token', token, '--param', 'dashboard:bind_address:=0.0.0.0']))
+    dash = next(p for p in parts if p.name == 'dashboard')
+    assert f'token:={token}' in dash.argv
+    assert info['dashboard'] == f'http://127.0.0.1:8080/?token={token} on every interface'
+    with pytest.raises(smart_run.RunError, match='--token: must be at least 16 characters'):
+        smart_run.build_parts(smart_run.parse_args(['--token', 'abc']))

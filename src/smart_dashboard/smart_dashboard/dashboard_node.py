@@ -29,6 +29,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import Image
 
+from smart_dashboard.access import AccessConfig
 from smart_dashboard.calibration import CornerCalibrator
 from smart_dashboard.commands import CommandResult, FreeRide, MoveTo, RunTask, Stop
 from smart_dashboard.config import default_config_file, default_nets_dir, load_arena
@@ -53,6 +54,7 @@ from smart_msgs.srv import FreeRide as FreeRideSrv
 from smart_msgs.srv import MoveTo as MoveToSrv
 from smart_msgs.srv import RunTask as RunTaskSrv
 from smart_msgs.srv import Stop as StopSrv
+from smart_ros.access import token_problem
 from smart_ros.exceptions import ServiceCallError, ServiceTimeoutError, ServiceUnavailableError
 from smart_ros.param_spec import param
 from smart_ros.params import ParameterError, declare_config
@@ -66,6 +68,10 @@ _SERVICES = {
 }
 
 
+def _token_reason(value: str) -> str | None:
+    return token_problem(value)
+
+
 def _corners_reason(value: tuple[float, ...]) -> str | None:
     if value and len(value) != 8:
         return f'needs 8 numbers (u, v of four corners), got {len(value)}'
@@ -77,7 +83,16 @@ class DashboardConfig:
     """The dashboard's parameters, read once at start-up (docs/dashboard.md)."""
 
     bind_address: str = param('127.0.0.1', 'address to serve the page on; 127.0.0.1 = this host only, 0.0.0.0 = '
-                                           'every interface')
+                                           'every interface; anything but 127.0.0.1, ::1 or localhost needs a token')
+    token: str = param('', 'access token (at least 16 characters): once in the URL (?token=...), then a cookie, '
+                           'or an Authorization: Bearer header; empty = none, allowed only when bound to this host '
+                           '(scripts/run.sh generates one)', check=_token_reason)
+    public_reads: bool = param(False, 'with a token: the page, its state and the camera without the token '
+                                      '(commands still need it)')
+    command_rate: float = param(10.0, 'commands per second per client on average (token bucket; stops have their '
+                                      'own); over it HTTP 429; 0 = no limit', unit='1/s', range=(0.0, None))
+    command_burst: float = param(20.0, 'commands a client may send at once above command_rate (bucket size)',
+                                 range=(0.0, None), min_exclusive=True)
     port: int = param(8080, 'HTTP port; 0 = any free port (logged: dashboard at http://...)', range=(0, 65535))
     update_rate: float = param(20.0, 'most state pushes per second to each page', unit='1/s', range=(0.0, None),
                                min_exclusive=True)
@@ -133,7 +148,8 @@ def load_robot_infos(path: str) -> list[RobotInfo]:
 class DashboardNode(Node):
     """The operator's web page (node name ``dashboard``).
 
-    Parameters (the fields of :class:`DashboardConfig`): bind_address, port, update_rate, camera_rate, camera_max_width,
+    Parameters (the fields of :class:`DashboardConfig`): bind_address, token, public_reads, command_rate,
+    command_burst, port, update_rate, camera_rate, camera_max_width,
     jpeg_quality, command_timeout, snapshot_url, image_topic, image_corners,
     corner_markers, pixels_per_metre, camera_stale_after, world_stale_after, task_keep,
     robots_file, arena_file, nets_dir (see docs/dashboard.md).
@@ -175,7 +191,8 @@ class DashboardNode(Node):
                 camera_rate=cfg.camera_rate, camera_max_width=cfg.camera_max_width, jpeg_quality=cfg.jpeg_quality,
                 command_timeout=cfg.command_timeout, snapshot_url=cfg.snapshot_url,
                 camera_x=arena.camera_x, camera_y=arena.camera_y, pixels_per_metre=cfg.pixels_per_metre,
-                image_corners=cfg.image_corners),
+                image_corners=cfg.image_corners,
+                access=AccessConfig(cfg.token, cfg.public_reads, cfg.command_rate, cfg.command_burst)),
             self.state, sink=self, nets=NetLibrary(nets_dir), logger=_LoggerAdapter(self.get_logger()),
             calibrator=calibrator)
         self.server: DashboardServer | None = None
@@ -211,8 +228,11 @@ class DashboardNode(Node):
         self.server.start()
         robots_file, arena_file = self._files
         source = self.config.snapshot_url or self.config.image_topic
+        access = ''
+        if self.config.token:
+            access = 'token required' + (' for commands' if self.config.public_reads else '') + '; '
         self.get_logger().info(
-            f'dashboard at {self.server.url} (robots {[r.id for r in self.robots]} from {robots_file}, '
+            f'dashboard at {self.server.url} ({access}robots {[r.id for r in self.robots]} from {robots_file}, '
             f'arena from {arena_file}, camera from {source})')
         return self.server.url
 

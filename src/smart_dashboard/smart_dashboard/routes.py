@@ -5,7 +5,8 @@
 - ``POST /api/command`` one command (:mod:`.commands`) → the supervisor's
   answer ``{"accepted", "message", "task_id", "error", "command"}``; HTTP 200
   when the supervisor answered (accepted or not), 400 for a malformed command,
-  503 when the service is not available, 504 when it did not answer in time.
+  503 when the service is not available, 504 when it did not answer in time;
+  401/403/415/429 from :mod:`.access` (no or wrong token, not JSON, too many).
 - ``GET /api/state``, ``GET /api/view``, ``GET /api/nets/{name}``,
   ``GET /api/camera.jpg`` (the last JPEG sent), ``GET /api/health``.
 """
@@ -18,7 +19,7 @@ from typing import TYPE_CHECKING
 
 from aiohttp import web
 
-from .commands import CommandResult, describe, http_status, parse_command, relay
+from .commands import CommandResult, Stop, describe, http_status, parse_command, relay
 from .exceptions import CommandError
 
 if TYPE_CHECKING:
@@ -56,7 +57,8 @@ class Routes:
         return web.json_response(self.app.view.to_json())
 
     async def health(self, request: web.Request) -> web.Response:
-        return web.json_response({'ok': True, 'clients': self.app.hub.client_count, 'stats': dict(self.app.stats)})
+        stats = {**self.app.stats, 'refused': self.app.access.refused}
+        return web.json_response({'ok': True, 'clients': self.app.hub.client_count, 'stats': stats})
 
     async def net(self, request: web.Request) -> web.Response:
         loop = asyncio.get_running_loop()
@@ -76,6 +78,10 @@ class Routes:
             return web.json_response(result.to_json(), status=400)
         except CommandError as err:
             return web.json_response(CommandResult(False, str(err), error='invalid').to_json(), status=400)
+        limited = self.app.access.allow_command(request, isinstance(command, Stop))
+        if limited is not None:
+            self.app.stats['rate_limited'] += 1
+            return limited
         text = describe(command)
         self.app.stats[f'command_{command.service}'] += 1
         result = await relay(self.app.sink, command, self.app.config.command_timeout)

@@ -30,11 +30,14 @@ import time
 
 from aiohttp import web
 
+from smart_ros.access import is_local_bind, token_problem
+
+from .access import AccessConfig, AccessControl
 from .calibration import CornerCalibrator
 from .camera_feed import CameraFeed
 from .commands import CommandSink
 from .costmap_layer import CostmapLayer
-from .exceptions import DashboardError
+from .exceptions import DashboardConfigError, DashboardError
 from .geometry import View
 from .model import DashboardState
 from .nets import NetLibrary
@@ -68,6 +71,18 @@ class ServerConfig:
     costmap_scale: float = 0.5  # costmap overlay resolution relative to the view
     calibrate_every: float = 10.0  # s between corner-marker detections once found (1 s until then)
     static_dir: Path = field(default_factory=lambda: STATIC_DIR)
+    access: AccessConfig = field(default_factory=AccessConfig)  # token, public reads, command rate (see .access)
+
+
+def exposure_problem(config: ServerConfig) -> str | None:
+    """Why the server must not start with ``config`` (a bad token, or exposed without one), or None."""
+    problem = token_problem(config.access.token)
+    if problem is not None:
+        return f'token: {problem}'
+    if not is_local_bind(config.bind_address) and not config.access.token:
+        return (f'bind_address {config.bind_address!r} is reachable from other hosts: set token (scripts/run.sh '
+                'generates one), or bind 127.0.0.1')
+    return None
 
 
 class DashboardApp:
@@ -100,6 +115,7 @@ class DashboardApp:
             snapshot_url=c.snapshot_url, logger=self.log)
         self.costmap = CostmapLayer(state.costmap, c.costmap_scale, self.log)
         self.routes = Routes(self)
+        self.access = AccessControl(c.access)
         self._loop: asyncio.AbstractEventLoop | None = None
         self._changed: asyncio.Event | None = None
         state.add_listener(self.notify)
@@ -139,7 +155,7 @@ class DashboardApp:
 
     # ---------------------------------------------------------------- the loop
     def make_app(self) -> web.Application:
-        app = web.Application(client_max_size=64 * 1024)
+        app = web.Application(client_max_size=64 * 1024, middlewares=[self.access.middleware])
         self.routes.add_to(app)
         app.cleanup_ctx.append(self._background)
         return app
@@ -220,7 +236,14 @@ class DashboardServer:
         self._stop: asyncio.Event | None = None
 
     def start(self, timeout: float = 10.0) -> None:
-        """Bind and serve; return once listening. Raises :class:`DashboardError` if it cannot bind."""
+        """Bind and serve; return once listening.
+
+        Raises :class:`DashboardConfigError` when exposed without a token
+        (:func:`exposure_problem`), :class:`DashboardError` if it cannot bind.
+        """
+        problem = exposure_problem(self.app.config)
+        if problem is not None:
+            raise DashboardConfigError(problem)
         self._thread = threading.Thread(target=self._run, name='dashboard-http', daemon=True)
         self._thread.start()
         if not self._ready.wait(timeout):

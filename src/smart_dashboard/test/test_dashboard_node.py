@@ -271,3 +271,31 @@ def test_out_of_range_parameters_are_refused_at_start(ros, name, value, match):
 
     with pytest.raises(InvalidParameterValueException, match=match):
         DashboardNode(context=ros.context, parameter_overrides=[Parameter(name, value=value)])
+
+
+def test_token_parameters_exposed_bind_and_weak_token(ros):
+    from rclpy.exceptions import InvalidParameterValueException
+
+    from smart_dashboard.dashboard_node import DashboardNode
+    from smart_dashboard.exceptions import DashboardConfigError
+
+    with pytest.raises(InvalidParameterValueException, match='token must be at least 16 characters'):
+        DashboardNode(context=ros.context, parameter_overrides=[Parameter('token', value='secret')])
+    node = DashboardNode(context=ros.context, parameter_overrides=[
+        Parameter('port', value=0), Parameter('bind_address', value='127.0.0.2')])
+    try:
+        with pytest.raises(DashboardConfigError, match=r"bind_address '127\.0\.0\.2' is reachable from other hosts"):
+            node.start()
+    finally:
+        node.destroy_node()
+    token = 'lab-token-0123456789abcdef'
+    node, url = start_dashboard(ros, bind_address='127.0.0.2', token=token, command_rate=2.0, command_burst=1.0)
+    assert url.startswith('http://127.0.0.2:')
+    assert node.app.config.access.token == token
+    assert (node.app.config.access.rate, node.app.config.access.burst) == (2.0, 1.0)
+    with pytest.raises(urllib.error.HTTPError) as info:
+        urllib.request.urlopen(url + 'api/state', timeout=5)
+    assert info.value.code == 401
+    req = urllib.request.Request(url + 'api/state', headers={'Authorization': f'Bearer {token}'})
+    with urllib.request.urlopen(req, timeout=5) as r:
+        assert r.status == 200

@@ -178,7 +178,7 @@ def test_commands_get_the_supervisors_answer():
         r = await client.post('/api/command', json={'command': 'move_to', 'robot_id': 12, 'x': 0.5, 'y': 0.4})
         assert r.status == 400
         assert 'robot ids are 1-9' in (await r.json())['message']
-        r = await client.post('/api/command', data=b'{not json')
+        r = await client.post('/api/command', data=b'{not json', headers={'Content-Type': 'application/json'})
         assert r.status == 400 and 'not JSON' in (await r.json())['message']
 
     run(body, make_app(sink))

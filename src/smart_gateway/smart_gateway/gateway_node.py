@@ -48,15 +48,17 @@ class GatewayConfig:
     """The gateway's parameters, read once at start-up (docs/gateway.md)."""
 
     bind_address: str = param('127.0.0.1', 'address to listen on; 127.0.0.1 = this host only, 0.0.0.0 = every '
-                                           'interface (opens it to the network)')
+                                           'interface (opens it to the network); anything but 127.0.0.1, ::1 or '
+                                           'localhost needs an allowlist')
     port: int = param(5555, 'TCP port; 0 = any free port (logged at start-up)', range=(0, 65535))
     max_clients: int = param(64, 'connections over this number are closed at once', range=(1, None))
     rate_limit: float = param(200.0, 'frames per second per client on average (token bucket); frames over it get '
                                      'status 8; 0 = no limit', unit='1/s', range=(0.0, None))
     rate_burst: float = param(100.0, 'frames a client may send at once above rate_limit (bucket size)',
                               range=(0.0, None), min_exclusive=True)
-    allowlist: tuple[str, ...] = param((), 'client IP addresses or CIDR networks allowed to connect; unset or '
-                                           'empty = everyone', check=_allowlist_reason,
+    allowlist: tuple[str, ...] = param((), 'client IP addresses or CIDR networks allowed to connect (others are '
+                                           'logged and closed); unset or empty = everyone, allowed only when '
+                                           'bound to this host', check=_allowlist_reason,
                                        example='["127.0.0.1", "192.168.1.0/24"]')
     max_send_buffer: int = param(65536, 'bytes of unsent replies after which a client that does not read is '
                                         'dropped', unit='B', range=(1, None))

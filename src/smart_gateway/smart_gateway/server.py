@@ -11,7 +11,12 @@ Isolation between clients:
 - garbage, a stalled partial frame or a disconnect mid-frame only touch that
   client's session;
 - connections over ``max_clients`` or from outside the allowlist are closed
-  right after accept.
+  right after accept (and logged).
+
+Exposure: bound to anything but 127.0.0.1, ::1 or localhost
+(:func:`smart_ros.access.is_local_bind`), the server refuses to start without
+an allowlist: an open legacy port would let anyone on the network drive the
+robots.
 """
 
 from __future__ import annotations
@@ -26,8 +31,10 @@ import socket
 import threading
 from typing import Any
 
+from smart_ros.access import is_local_bind
+
 from .dispatch import Backend, Dispatcher, ServiceOutcome, ServiceRequest
-from .exceptions import LegacyError
+from .exceptions import LegacyConfigError, LegacyError
 from .session import LegacySession
 
 
@@ -40,9 +47,17 @@ class ServerConfig:
     max_clients: int = 64
     rate_limit: float = 200.0
     rate_burst: float = 100.0
-    allowlist: tuple[Any, ...] = ()  # ipaddress networks; empty = anyone
+    allowlist: tuple[Any, ...] = ()  # ipaddress networks; empty = anyone (only when bound to this host)
     max_send_buffer: int = 65536
     socket_send_buffer: int = 0  # SO_SNDBUF of accepted sockets; 0 = kernel default
+
+
+def exposure_problem(config: ServerConfig) -> str | None:
+    """Why the server must not start with ``config`` (exposed without an allowlist), or None."""
+    if not is_local_bind(config.bind_address) and not config.allowlist:
+        return (f'bind_address {config.bind_address!r} is reachable from other hosts: set allowlist to the '
+                'client networks allowed to connect (e.g. ["192.168.1.0/24"]), or bind 127.0.0.1')
+    return None
 
 
 _SLICE = 7 * 256  # bytes of one client processed per turn of the I/O loop
@@ -260,7 +275,14 @@ class GatewayServer:
 
     # ------------------------------------------------------------------ lifecycle
     def start(self, timeout: float = 10.0) -> tuple[str, int]:
-        """Start the I/O thread; return the (host, port) it listens on. Raises LegacyError if it cannot bind."""
+        """Start the I/O thread; return the (host, port) it listens on.
+
+        Raises :class:`LegacyConfigError` when exposed without an allowlist
+        (:func:`exposure_problem`), :class:`LegacyError` when it cannot bind.
+        """
+        problem = exposure_problem(self.config)
+        if problem is not None:
+            raise LegacyConfigError(problem)
         self._thread = threading.Thread(target=self._run, name='legacy-gateway-io', daemon=True)
         self._thread.start()
         if not self._ready.wait(timeout):

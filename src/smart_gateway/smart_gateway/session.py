@@ -15,36 +15,12 @@ from collections import deque
 from collections.abc import Callable
 import time
 
+from smart_ros.access import TokenBucket
+
 from .codec import MALFORMED_REPLY, Frame, FrameDecoder
 from .dispatch import Dispatcher
 
-
-class TokenBucket:
-    """Rate limit: ``rate`` frames per second on average, bursts of up to ``burst``; rate <= 0 = no limit."""
-
-    __slots__ = ('_clock', '_last', '_tokens', 'burst', 'rate')
-
-    def __init__(self, rate: float, burst: float, clock: Callable[[], float] = time.monotonic) -> None:
-        self.rate = float(rate)
-        self.burst = max(float(burst), 1.0)
-        self._clock = clock
-        self._tokens = self.burst
-        self._last = clock()
-
-    def take(self) -> bool:
-        """Spend one token; False when the client is over its rate."""
-        if self.rate <= 0:
-            return True
-        now = self._clock()
-        tokens = self._tokens + (now - self._last) * self.rate
-        self._last = now
-        if tokens > self.burst:
-            tokens = self.burst
-        if tokens >= 1.0:
-            self._tokens = tokens - 1.0
-            return True
-        self._tokens = tokens
-        return False
+__all__ = ['LegacySession', 'TokenBucket']
 
 
 class LegacySession:

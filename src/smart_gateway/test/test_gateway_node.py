@@ -407,3 +407,26 @@ def test_installed_gateway_and_smart_legacy_client(graph):
     finally:
         supervisor.close()
         rclpy.try_shutdown(context=context)
+
+
+def test_gateway_node_exposed_without_an_allowlist_does_not_start(ros):
+    from rclpy.parameter import Parameter
+
+    from smart_gateway.exceptions import LegacyConfigError
+    from smart_gateway.gateway_node import GatewayNode
+
+    node = GatewayNode(context=ros.context, parameter_overrides=[
+        Parameter('port', value=0), Parameter('bind_address', value='0.0.0.0')])
+    try:
+        with pytest.raises(LegacyConfigError, match='set allowlist'):
+            node.start()
+    finally:
+        node.destroy_node()
+    node = GatewayNode(context=ros.context, parameter_overrides=[
+        Parameter('port', value=0), Parameter('bind_address', value='127.0.0.2'),
+        Parameter('allowlist', value=['127.0.0.0/8'])])
+    try:
+        host, _port = node.start()
+        assert host == '127.0.0.2'
+    finally:
+        node.destroy_node()
