@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 import math
 import os
 from pathlib import Path
@@ -21,6 +21,7 @@ import yaml
 
 from smart_common.exceptions import ConfigError as BridgeConfigError
 from smart_common.robot_config import load_robots
+from smart_control.freshness import FreshnessWatchdog
 from smart_control.supervisor.config import SupervisorConfig, specs_from_robots_config
 from smart_control.supervisor.core import Reply, Supervisor, default_nets_dir, load_nets
 from smart_control.supervisor.exceptions import ConfigurationError, SupervisorError
@@ -65,6 +66,10 @@ class SupervisorNodeConfig:
     nets_dir: str = param('', 'folder of the task nets (*.pnml); empty = share/smart_control/nets')
     timer_period: float = param(0.1, 'time between timeout checks', unit='s', range=(0.0, None),
                                 min_exclusive=True)
+    fresh_timeout: float = param(0.25, "time without a fresh world (new frame, not stale) after which the "
+                                       "supervisor treats the world as stale by itself, without waiting for "
+                                       "vision's stale flag (a safety stop under CPU load); 0 = off", unit='s',
+                                 range=(0.0, None))
     latency_log_every: int = param(50, 'log the decision latency median/p95 every this many decisions (0 = only '
                                        'at exit)', range=(0, None))
     decision_log: str = param('', 'CSV file to append a line to per motion command decided on a world (robot, '
@@ -127,7 +132,7 @@ class SupervisorNode(Node):
     """The supervisor: task cases in workflow Petri nets, closed-loop walking, safety and collisions.
 
     Parameters: the fields of :class:`SupervisorNodeConfig` (robots_file,
-    arena_file, nets_dir, timer_period, latency_log_every, decision_log; read
+    arena_file, nets_dir, timer_period, fresh_timeout, latency_log_every, decision_log; read
     once) and of :class:`smart_control.supervisor.config.SupervisorConfig`
     (changeable at run time); docs/supervisor.md lists them.
 
@@ -188,6 +193,9 @@ class SupervisorNode(Node):
         self.create_service(FreeRide, '/smart/free_ride', self._free_ride_callback)
         self.create_service(RunTask, '/smart/run_task', self._run_task_callback)
         self.create_timer(node_config.timer_period, self._timer_callback)
+        # Its own timer, checked often and cheaply: the safety stop does not wait for vision or the 10 Hz timer.
+        self._freshness = FreshnessWatchdog(node_config.fresh_timeout)
+        self.create_timer(0.02, self._freshness_callback)
         self.get_logger().info(
             f'supervisor ready: robots {sorted(robots)} from {robots_file}; nets {", ".join(sorted(nets))} '
             f'(all sound)')
@@ -292,7 +300,15 @@ class SupervisorNode(Node):
 
     # ------------------------------------------------------------ callbacks
     def _world_callback(self, msg: WorldState) -> None:
-        self.sup.on_world(world_from_msg(msg, time.monotonic()))
+        now = time.monotonic()
+        self._freshness.on_world(bool(msg.stale), int(msg.frame_number), now)
+        self.sup.on_world(world_from_msg(msg, now))
+
+    def _freshness_callback(self) -> None:
+        world = self.sup.world
+        if self._freshness.due(time.monotonic()) and world is not None and not world.stale:
+            self.get_logger().warning(f'no fresh world for {self._freshness.timeout:.2f} s: stopping walking robots')
+            self.sup.on_world(replace(world, stale=True, received=time.monotonic()))
 
     def _link_callback(self, msg: RobotLink) -> None:
         self.sup.on_link(link_from_msg(msg))

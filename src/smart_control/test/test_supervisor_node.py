@@ -33,6 +33,7 @@ class FakeGraph:
         self.poses = {1: Pose(0.5, 0.5, 0.0), 2: Pose(0.5, 1.0, 0.0)}
         self.visible = {1: True, 2: True}
         self.stale = False
+        self.silent = False  # no world at all (a vision that never gets to say "stale")
         self.connected = {1: True, 2: True}
         self.moves: dict[int, list] = {1: [], 2: []}
         self.keepalives: dict[int, list[tuple[float, MotionCommand]]] = {1: [], 2: []}
@@ -97,6 +98,8 @@ class FakeGraph:
                 done += 1
                 self.busy[r] = None if done >= msg.steps else (msg, done, self.now() + 0.1)
                 self._link(r)
+        if self.silent:
+            return
         self.frame += 1
         w = WorldState()
         w.header.stamp = self.ros.node.get_clock().now().to_msg()
@@ -250,6 +253,22 @@ def test_stale_world_pauses_and_resumes(ros):
     fake.stale = False
     ros.spin_until(lambda: fake.last_task(go.task_id).state == TaskState.DONE, 30, 'arrival after resume')
     assert fake.poses[1].distance_to(1.1, 0.5) <= 0.03
+
+
+def test_no_fresh_world_stops_walking_robots_without_visions_stale_flag(ros):
+    # world_timeout far away: only the node's own freshness watchdog can stop the robot
+    node, fake = _start(ros, world_timeout=60.0, fresh_timeout=0.25)
+    go = fake.call('move_to', robot_id=1, x=1.1, y=0.5)
+    ros.spin_until(lambda: len(fake.moves[1]) >= 3, 5, 'walking')
+    fake.silent = True
+    # within 5 s: well before world_timeout (60 s)
+    ros.spin_until(lambda: fake.moves[1][-1].primitive == MotionCommand.STOP, 5, 'STOP')
+    ros.spin_until(lambda: fake.last_task(go.task_id).state == TaskState.PAUSED, 5, 'pause')
+    assert fake.last_task(go.task_id).message == 'world stale'
+    assert node._freshness.outages == 1
+    fake.silent = False
+    ros.spin_until(lambda: fake.last_task(go.task_id).state == TaskState.DONE, 30, 'arrival after resume')
+    assert node._freshness.outages == 1
 
 
 def test_free_ride_keepalives_same_sequence_at_the_period_then_none(ros):

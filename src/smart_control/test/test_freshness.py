@@ -1,0 +1,32 @@
+"""The supervisor's freshness watchdog (pure)."""
+
+from __future__ import annotations
+
+from smart_control.freshness import FreshnessWatchdog
+
+
+def test_fires_once_per_outage_after_the_timeout():
+    w = FreshnessWatchdog(0.25)
+    assert not w.due(100.0)  # no world yet: nothing to call stale
+    w.on_world(False, 1, 10.0)
+    assert not w.due(10.25)
+    assert w.due(10.26)
+    assert not w.due(11.0)  # once
+    w.on_world(False, 2, 11.1)
+    assert not w.due(11.3)
+    assert w.due(11.4) and w.outages == 2
+
+
+def test_stale_worlds_and_repeated_frames_are_not_fresh():
+    w = FreshnessWatchdog(0.25)
+    w.on_world(False, 5, 0.0)
+    w.on_world(True, 6, 0.2)  # vision's stale republish
+    w.on_world(False, 5, 0.2)  # the same frame again
+    assert w.fresh_at == 0.0
+    assert w.due(0.3)
+
+
+def test_zero_timeout_is_off():
+    w = FreshnessWatchdog(0.0)
+    w.on_world(False, 1, 0.0)
+    assert not w.due(1e9)
