@@ -218,6 +218,13 @@ class _Reader:
             raise self.fail(path, f'expected a mapping, got {type(value).__name__}')
         return value
 
+    def known(self, m: dict, keys: tuple[str, ...], path: str) -> None:
+        """Refuse a key outside ``keys`` (a typo would otherwise fall back to a default without a word)."""
+        for key in m:
+            if key not in keys:
+                where = f'{path}.{key}' if path and path != '-' else str(key)
+                raise self.fail(where, f'unknown field; expected one of {", ".join(keys)}')
+
     def get(self, m: dict, key: str, path: str, default: Any = ...) -> Any:
         if key not in m:
             if default is ...:
@@ -409,6 +416,9 @@ def load_description(kind_or_path: str | os.PathLike, *, overrides: Any = None, 
     return _parse_description(_read_yaml(path), str(path), overrides, override_file, override_path)
 
 
+ROBOT_FIELDS = ('id', 'kind', 'marker_id', 'serial_url', 'baud', 'protocol', 'at_script', 'calibration')
+
+
 def load_robots(path: str | os.PathLike) -> RobotsConfig:
     """Read and validate a robots YAML; ConfigError(file, field, reason) on any problem."""
     path = Path(path)
@@ -416,6 +426,7 @@ def load_robots(path: str | os.PathLike) -> RobotsConfig:
     rd = _Reader(file)
     data = _read_yaml(path)
     top = rd.mapping(data, '-')
+    rd.known(top, ('robots',), '-')
     raw = rd.get(top, 'robots', '')
     if not isinstance(raw, list) or not raw:
         raise rd.fail('robots', 'expected a non-empty list of robots')
@@ -424,6 +435,7 @@ def load_robots(path: str | os.PathLike) -> RobotsConfig:
     for i, entry in enumerate(raw):
         p = f'robots[{i}]'
         m = rd.mapping(entry, p)
+        rd.known(m, ROBOT_FIELDS, p)
         rid = rd.integer(m, 'id', p, lo=1, hi=9)
         if any(r.id == rid for r in robots):
             raise rd.fail(f'{p}.id', f'duplicate robot id {rid}')
