@@ -87,6 +87,10 @@ def _label_children(label: XmlNode) -> list[XmlNode]:
     return [c for c in label.children() if c.tag not in ('text', 'value')]
 
 
+#: Deepest element nesting read (a real net is < 10 deep; the reader and writer recurse per level).
+MAX_DEPTH = 200
+
+
 def _parse_xml(data: bytes, source: str) -> XmlNode:
     parser = expat.ParserCreate(namespace_separator=' ')
     root: list[XmlNode] = []
@@ -99,6 +103,9 @@ def _parse_xml(data: bytes, source: str) -> XmlNode:
         return None, name
 
     def start(name: str, attrs: dict[str, str]) -> None:
+        if len(stack) >= MAX_DEPTH:
+            raise PnmlError(f'elements nested more than {MAX_DEPTH} deep (<{split(name)[1]}>)', source=source,
+                            line=parser.CurrentLineNumber)
         ns, local = split(name)
         node = XmlNode(local, ns, dict(attrs), [], parser.CurrentLineNumber)
         if stack:
