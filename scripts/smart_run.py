@@ -145,7 +145,8 @@ def build_parts(args: argparse.Namespace) -> tuple[list[Part], dict[str, str]]:
         parts.append(Part('arena', 'smart_sim.arena', arena_argv, ready_line=r'arena ready', tcp_port=args.arena_port))
         info['simulated arena'] = f'http://127.0.0.1:{args.arena_port}/state (truth), {camera_source}'
     parts += [
-        Part('bt_bridge', 'smart_bt_bridge.bridge_node', ['bt_bridge', *node_args('bt_bridge', common)],
+        Part('bt_bridge', 'smart_bt_bridge.bridge_node',
+             ['bt_bridge', *node_args('bt_bridge', {'robots_file': common['robots_file']})],  # no arena_file
              topics=[f'/smart/robot_{i}/link' for i in ids]),
         Part('camera', 'smart_camera.camera_node',
              ['camera', *node_args('camera', {'source': camera_source, 'rate': str(args.camera_rate)})],

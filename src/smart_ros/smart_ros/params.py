@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 from collections.abc import Callable
 from dataclasses import dataclass, is_dataclass, replace
+import difflib
 import importlib
 from pathlib import Path
 import re
@@ -114,6 +115,34 @@ def _declare_one(node: Node, spec: ParamSpec) -> Any:
     return convert(spec, value)
 
 
+_ROS_PARAMETERS = frozenset({'use_sim_time', 'start_type_description_service'})
+
+
+def _refuse_unknown_overrides(node: Node, cls: type) -> None:
+    """A value from a parameters file or ``-p`` for a name no config of this node has (a typo): refused.
+
+    Only for the nodes of :data:`NODES` (their full list of config classes is known), once the
+    last of their classes is declared.
+    """
+    name = node.get_name()
+    entry = next((e for e in NODES if e.node == name), None)
+    if entry is None:
+        return
+    classes = entry.config_classes()
+    if cls is not classes[-1]:
+        return
+    known = {s.name for c in classes for s in specs(c)}
+    overrides = getattr(node, '_parameter_overrides', {}) or {}
+    unknown = sorted(k for k in overrides
+                     if k not in known and k not in _ROS_PARAMETERS and not k.startswith('qos_overrides.'))
+    if unknown:
+        close = {k: difflib.get_close_matches(k, known, 1) for k in unknown}
+        hint = '; '.join(f'{k}: did you mean {m[0]}?' for k, m in close.items() if m)
+        raise ParameterError(name, unknown[0], ParameterError.UNKNOWN,
+                             f'unknown parameter(s) {", ".join(unknown)} (from a parameters file or -p)'
+                             + (f'; {hint}' if hint else ''))
+
+
 def declare_config(node: Node, cls: type, on_change: OnChange | None = None) -> Any:
     """Declare every field of config dataclass ``cls`` as a parameter of ``node``; the config instance.
 
@@ -131,6 +160,7 @@ def declare_config(node: Node, cls: type, on_change: OnChange | None = None) -> 
         raise TypeError(f'{cls.__name__} is frozen: its run-time parameters {dynamic} need an on_change hook')
     by_name = {s.name: s for s in all_specs}
     config = cls(**{s.name: _declare_one(node, s) for s in all_specs})
+    _refuse_unknown_overrides(node, cls)
     state = {'config': config}
 
     def callback(params: list[Parameter]) -> SetParametersResult:

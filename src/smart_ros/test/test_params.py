@@ -249,3 +249,22 @@ def test_the_metadata_part_and_a_core_config_import_without_rclpy():
     done = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, timeout=60,
                           env={**os.environ, 'PYTHONPATH': ':'.join(sys.path)})
     assert done.returncode == 0, done.stderr
+
+
+def test_an_unknown_parameter_of_a_shipped_node_is_refused_with_a_suggestion(ros):
+    from rclpy.node import Node
+
+    from smart_gateway.gateway_node import GatewayConfig
+
+    node = Node('gateway', context=ros.context, parameter_overrides=[Parameter('rate_limt', value=5.0)])
+    try:
+        with pytest.raises(ParameterError, match='unknown parameter.*rate_limt.*did you mean rate_limit'):
+            declare_config(node, GatewayConfig)
+    finally:
+        node.destroy_node()
+    node = Node('gateway', context=ros.context, parameter_overrides=[Parameter('use_sim_time', value=False),
+                                                                      Parameter('rate_limit', value=5.0)])
+    try:
+        assert declare_config(node, GatewayConfig).rate_limit == 5.0  # ROS's own parameters pass
+    finally:
+        node.destroy_node()
