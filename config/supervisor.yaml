@@ -11,7 +11,8 @@ supervisor:
     # time between timeout checks [s; > 0]
     timer_period: 0.1
     # time without a fresh world (new frame, not stale) after which the supervisor treats the world as stale
-    # by itself, without waiting for vision's stale flag (a safety stop under CPU load); 0 = off [s; ≥ 0]
+    # by itself, without waiting for vision's stale flag (a safety stop under CPU load); counted from the
+    # capture stamp when the clocks agree, at least 0.15 s after the arrival; 0 = off [s; ≥ 0]
     fresh_timeout: 0.25
     # log the decision latency median/p95 every this many decisions (0 = only at exit) [≥ 0]
     latency_log_every: 50

@@ -68,7 +68,9 @@ class SupervisorNodeConfig:
                                 min_exclusive=True)
     fresh_timeout: float = param(0.25, "time without a fresh world (new frame, not stale) after which the "
                                        "supervisor treats the world as stale by itself, without waiting for "
-                                       "vision's stale flag (a safety stop under CPU load); 0 = off", unit='s',
+                                       "vision's stale flag (a safety stop under CPU load); counted from the "
+                                       "capture stamp when the clocks agree, at least 0.15 s after the arrival; "
+                                       "0 = off", unit='s',
                                  range=(0.0, None))
     latency_log_every: int = param(50, 'log the decision latency median/p95 every this many decisions (0 = only '
                                        'at exit)', range=(0, None))
@@ -301,7 +303,8 @@ class SupervisorNode(Node):
     # ------------------------------------------------------------ callbacks
     def _world_callback(self, msg: WorldState) -> None:
         now = time.monotonic()
-        self._freshness.on_world(bool(msg.stale), int(msg.frame_number), now)
+        latency = time.time() - _secs(msg.header.stamp)  # capture → here, on the wall clocks
+        self._freshness.on_world(bool(msg.stale), int(msg.frame_number), now, latency)
         self.sup.on_world(world_from_msg(msg, now))
 
     def _freshness_callback(self) -> None:

@@ -30,3 +30,19 @@ def test_zero_timeout_is_off():
     w = FreshnessWatchdog(0.0)
     w.on_world(False, 1, 0.0)
     assert not w.due(1e9)
+
+
+def test_a_late_world_leaves_less_of_the_timeout_down_to_the_floor():
+    w = FreshnessWatchdog(0.25, floor=0.1)  # floor given: the default is 0.15
+    w.on_world(False, 1, 10.0, latency=0.05)  # captured 50 ms ago: stale 250 ms after the capture
+    assert not w.due(10.19) and w.due(10.21)
+    w.on_world(False, 2, 20.0, latency=0.4)  # very late: still the floor after its arrival
+    assert not w.due(20.09) and w.due(20.11)
+
+
+def test_an_implausible_latency_is_ignored():
+    w = FreshnessWatchdog(0.25)
+    w.on_world(False, 1, 10.0, latency=-3.0)  # the camera's clock is behind ours
+    assert not w.due(10.24) and w.due(10.26)
+    w.on_world(False, 2, 20.0, latency=7.0)  # or ahead
+    assert not w.due(20.24) and w.due(20.26)

@@ -258,7 +258,7 @@ def test_an_unknown_parameter_of_a_shipped_node_is_refused_with_a_suggestion(ros
 
     node = Node('gateway', context=ros.context, parameter_overrides=[Parameter('rate_limt', value=5.0)])
     try:
-        with pytest.raises(ParameterError, match='unknown parameter.*rate_limt.*did you mean rate_limit'):
+        with pytest.raises(ParameterError, match=r'unknown parameter.*rate_limt.*did you mean rate_limit'):
             declare_config(node, GatewayConfig)
     finally:
         node.destroy_node()
