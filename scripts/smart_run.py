@@ -13,20 +13,25 @@ Simulated arena (default)::
 Real hardware (camera URL and serial ports from a lab file)::
 
     scripts/run.sh --hardware config/my_lab.yaml
+
+Part of the graph on each of two hosts (same ROS_DOMAIN_ID; docs/deployment.md)::
+
+    scripts/run.sh --role camera-host --arena-host 0.0.0.0 --peers CONTROL_HOST_ADDR
+    scripts/run.sh --role control-host --robots lab_robots.yaml --peers CAMERA_HOST_ADDR
+    scripts/run.sh --only camera,vision    or    --except dashboard,gateway
 """
+
+# The command line on top of scripts/smart_graph.py, which owns the node table and the process
+# supervisor (test/smart_harness.py uses it too). Not in the docstring: that is the --help text.
 
 from __future__ import annotations
 
 import argparse
 import contextlib
-from dataclasses import dataclass, field
-import importlib.util
 import os
 from pathlib import Path
 import re
 import signal
-import socket
-import subprocess
 import sys
 import threading
 import time
@@ -34,73 +39,67 @@ from urllib.parse import urlparse
 
 import yaml
 
-ROOT = Path(__file__).resolve().parent.parent
-CONFIG = ROOT / 'config'
-MAX_RESTARTS = 5  # times a part that died while the graph runs is started again
-RESTART_DELAY = 2.0  # s before it is
-# Niceness of the parts off the image → command path (planner, gateway, dashboard). They read
-# every /smart/world too; at the same priority they wake with the supervisor on each world and
-# take its core. Lower priority only orders the CPU: they still get all the idle time.
-BACKGROUND_NICE = 10
+if str(Path(__file__).resolve().parent) not in sys.path:
+    sys.path.insert(0, str(Path(__file__).resolve().parent))  # smart_graph beside this file, however it is loaded
+
+from smart_graph import (
+    BACKGROUND_NICE,
+    CONFIG,
+    MAX_RESTARTS,
+    NODES,
+    ROOT,
+    STOP_GRACE,
+    Graph,
+    GraphError,
+    Part,
+    Process,
+    arena_part,
+    load_yaml,
+    node_part,
+    port_in_use,
+    robot_ids,
+)
+
+__all__ = ['BACKGROUND_NICE', 'PART_NAMES', 'ROLES', 'RunError', 'build_parts', 'dds_env', 'main', 'parse_args',
+           'selected_parts']
+
+RunError = GraphError  # the graph could not be started; the message says why
+
+REMOTE_WORLD_TIMEOUT = 0.3  # s: supervisor's world_timeout when vision runs on another host (= vision's stale_after)
+PART_NAMES = ('arena', 'bt_bridge', 'camera', 'vision', 'planner', 'supervisor', 'gateway', 'dashboard')
+# What each host of a two-host lab runs (docs/deployment.md): the camera host keeps the raw image on its
+# shared memory (camera and vision side by side, the simulated arena with them); only the world, the map and
+# the commands cross the link.
+ROLES = {
+    'all': PART_NAMES,
+    'camera-host': ('arena', 'camera', 'vision'),
+    'control-host': ('bt_bridge', 'planner', 'supervisor', 'gateway', 'dashboard'),
+}
 
 
-class RunError(Exception):
-    """The graph could not be started; the message says why."""
+def _names(text: str, option: str) -> set[str]:
+    names = {n.strip() for n in text.split(',') if n.strip()}
+    unknown = sorted(names - set(PART_NAMES))
+    if unknown or not names:
+        raise RunError(f'{option} {text!r}: expected a comma-separated list of {",".join(PART_NAMES)}')
+    return names
 
 
-@dataclass
-class Part:
-    """One process of the graph."""
-
-    name: str
-    module: str  # python module whose main() the executable runs (to tell a missing part)
-    argv: list[str]
-    topics: list[str] = field(default_factory=list)
-    services: list[str] = field(default_factory=list)
-    ready_line: str | None = None
-    tcp_port: int | None = None
-    tcp_host: str = '127.0.0.1'  # where to look for tcp_port (the part's bind address when it is not loopback)
-    nice: int = 0  # added to the process's niceness (0 = the image → command path)
+def selected_parts(args: argparse.Namespace) -> set[str]:
+    """The names of the parts this host runs: ``--only``, all but ``--except``, or the ``--role``'s."""
+    if args.only is not None:
+        return _names(args.only, '--only')
+    if args.except_ is not None:
+        return set(PART_NAMES) - _names(args.except_, '--except')
+    return set(ROLES[args.role])
 
 
-@dataclass
-class Running:
-    part: Part
-    popen: subprocess.Popen
-    log_path: Path
-    lines: list[str] = field(default_factory=list)
-    restarts: int = 0
-
-
-def port_in_use(port: int, host: str = '127.0.0.1') -> bool:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.settimeout(0.2)
-        return s.connect_ex((host, port)) == 0
-
-
-def load_yaml(path: Path, what: str) -> dict:
-    try:
-        data = yaml.safe_load(path.read_text())
-    except OSError as err:
-        raise RunError(f'cannot read {what} {path}: {err.strerror}') from err
-    except yaml.YAMLError as err:
-        raise RunError(f'{what} {path} is not valid YAML: {err}') from err
-    if not isinstance(data, dict):
-        raise RunError(f'{what} {path} must be a YAML mapping')
-    return data
-
-
-def robot_ids(robots_file: Path) -> list[int]:
-    data = load_yaml(robots_file, 'robots file')
-    robots = data.get('robots')
-    if not isinstance(robots, list) or not robots:
-        raise RunError(f'{robots_file}: field "robots" must be a non-empty list')
-    ids = []
-    for i, entry in enumerate(robots):
-        if not isinstance(entry, dict) or not isinstance(entry.get('id'), int):
-            raise RunError(f'{robots_file}: robots[{i}].id must be a whole number 1-9')
-        ids.append(entry['id'])
-    return ids
+def dds_env(args: argparse.Namespace) -> dict[str, str]:
+    """The DDS discovery variables ``--peers`` sets for every part (empty: the caller's environment)."""
+    if not args.peers:
+        return {}
+    peers = [p.strip() for p in args.peers.replace(';', ',').split(',') if p.strip()]
+    return {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET', 'ROS_STATIC_PEERS': ';'.join(peers)}
 
 
 def serial_ports(robots_file: Path) -> list[int]:
@@ -113,16 +112,6 @@ def serial_ports(robots_file: Path) -> list[int]:
     return ports
 
 
-def node_args(name: str, params: dict[str, str], params_file: Path | None = None) -> list[str]:
-    args = ['--ros-args']
-    pf = params_file or CONFIG / f'{name}.yaml'
-    if pf.exists():
-        args += ['--params-file', str(pf)]
-    for key, value in params.items():
-        args += ['-p', f'{key}:={value}']
-    return args
-
-
 def build_parts(args: argparse.Namespace) -> tuple[list[Part], dict[str, str]]:
     """The processes to start, and what to tell the user about where things are."""
     robots_file = Path(args.robots).resolve()
@@ -131,6 +120,7 @@ def build_parts(args: argparse.Namespace) -> tuple[list[Part], dict[str, str]]:
     common = {'robots_file': str(robots_file), 'arena_file': str(arena_file)}
     info: dict[str, str] = {}
     parts: list[Part] = []
+    wanted = selected_parts(args)
     if args.hardware:
         lab = load_yaml(Path(args.hardware), 'hardware file')
         source = lab.get('camera', {}).get('source') if isinstance(lab.get('camera'), dict) else None
@@ -139,41 +129,50 @@ def build_parts(args: argparse.Namespace) -> tuple[list[Part], dict[str, str]]:
         camera_source = str(source)
         info['camera'] = camera_source
     else:
-        camera_source = f'http://127.0.0.1:{args.arena_port}/snapshot.bmp'
-        arena_argv = ['arena', '--scenario', args.scenario, '--robots', str(robots_file), '--arena', str(arena_file),
-                      '--http-port', str(args.arena_port), '--time-scale', str(args.time_scale)]
-        parts.append(Part('arena', 'smart_sim.arena', arena_argv, ready_line=r'arena ready', tcp_port=args.arena_port))
-        info['simulated arena'] = f'http://127.0.0.1:{args.arena_port}/state (truth), {camera_source}'
+        # The camera fetches from the arena's address; 0.0.0.0 (listen everywhere) is reached on loopback.
+        reach = '127.0.0.1' if args.arena_host in ('0.0.0.0', '') else args.arena_host
+        camera_source = f'http://{reach}:{args.arena_port}/snapshot.bmp'
+        tail = ['--scenario', args.scenario, '--robots', str(robots_file), '--arena', str(arena_file),
+                '--http-port', str(args.arena_port), '--time-scale', str(args.time_scale)]
+        if args.arena_host != '127.0.0.1':
+            tail += ['--http-host', args.arena_host, '--serial-host', args.arena_host]
+        parts.append(arena_part(tail, args.arena_port, reach))
+        info['simulated arena'] = f'http://{reach}:{args.arena_port}/state (truth), {camera_source}'
+    camera_params = {'source': camera_source, 'rate': str(args.camera_rate)}
+    vision_params = dict(common)
+    if args.image_transport == 'compressed':
+        camera_params['publish_compressed'] = 'true'
+        vision_params['image_transport'] = 'compressed'
     parts += [
-        Part('bt_bridge', 'smart_bt_bridge.bridge_node',
-             ['bt_bridge', *node_args('bt_bridge', {'robots_file': common['robots_file']})],  # no arena_file
-             topics=[f'/smart/robot_{i}/link' for i in ids]),
-        Part('camera', 'smart_camera.camera_node',
-             ['camera', *node_args('camera', {'source': camera_source, 'rate': str(args.camera_rate)})],
-             topics=['/smart/camera/image_raw']),
-        Part('vision', 'smart_vision.vision_node', ['vision', *node_args('vision', common)],
-             topics=['/smart/world'], services=['/smart/world_state']),
-        Part('planner', 'smart_planner.planner_node', ['planner', *node_args('planner', common)],
-             services=['/smart/plan_path'], nice=BACKGROUND_NICE),
-        Part('supervisor', 'smart_control.supervisor_node', ['supervisor', *node_args('supervisor', common)],
-             services=['/smart/move_to', '/smart/stop', '/smart/free_ride', '/smart/run_task']),
-        Part('gateway', 'smart_gateway.gateway_node',
-             ['gateway', *node_args('gateway', {**common, 'port': str(args.gateway_port)})],
-             tcp_port=args.gateway_port, nice=BACKGROUND_NICE),
-        Part('dashboard', 'smart_dashboard.dashboard_node',
-             ['dashboard', *node_args('dashboard', {**common, 'port': str(args.dashboard_port)})],
-             tcp_port=args.dashboard_port, nice=BACKGROUND_NICE),
+        node_part('bt_bridge', {'robots_file': common['robots_file']}, robot_ids=ids),  # no arena_file
+        node_part('camera', camera_params),
+        node_part('vision', vision_params),
+        node_part('planner', common),
+        node_part('supervisor', common),
+        node_part('gateway', {**common, 'port': str(args.gateway_port)}),
+        node_part('dashboard', {**common, 'port': str(args.dashboard_port)}),
     ]
-    info['gateway (legacy 7-byte TCP)'] = f'127.0.0.1:{args.gateway_port}'
-    info['dashboard'] = f'http://127.0.0.1:{args.dashboard_port}/'
+    parts = [part for part in parts if part.name in wanted]
+    parts = recording_parts(args, parts, info)
+    if 'supervisor' in wanted and 'vision' not in wanted:
+        # Vision on another host: its stale flag cannot cross a cut link, so the supervisor's own
+        # "no WorldState for world_timeout" is what stops the robots; as short as vision's stale_after.
+        next(p for p in parts if p.name == 'supervisor').argv += ['-p', f'world_timeout:={REMOTE_WORLD_TIMEOUT}']
+    if 'gateway' in wanted:
+        info['gateway (legacy 7-byte TCP)'] = f'127.0.0.1:{args.gateway_port}'
+    if 'dashboard' in wanted:
+        info['dashboard'] = f'http://127.0.0.1:{args.dashboard_port}/'
+    if dds_env(args):
+        info['DDS peers'] = dds_env(args)['ROS_STATIC_PEERS']
     by_name = {part.name: part for part in parts if '--ros-args' in part.argv}
     for override in args.param:
         node, _, assignment = override.partition(':')
         name, sep, _value = assignment.partition(':=')
-        if node not in by_name or not sep or not re.fullmatch(r'[A-Za-z_][A-Za-z0-9_.]*', name):
+        if node not in NODES or not sep or not re.fullmatch(r'[A-Za-z_][A-Za-z0-9_.]*', name):
             raise RunError(f'--param {override!r}: expected NODE:NAME:=VALUE with NODE one of '
-                           f'{" ".join(by_name)}')
-        by_name[node].argv += ['-p', assignment]  # after the node's own -p: this one wins
+                           f'{" ".join(NODES)}')
+        if node in by_name:  # a node another host runs: the same command line serves both hosts
+            by_name[node].argv += ['-p', assignment]  # after the node's own -p: this one wins
     for name in ('gateway', 'dashboard'):
         if name in by_name:
             by_name[name].tcp_host = reachable_host(param_value(by_name[name].argv, 'bind_address', '127.0.0.1'))
@@ -220,114 +219,24 @@ def dashboard_access(part: Part, args: argparse.Namespace) -> str:
     return f'{url}?token={token}{where}{note}'
 
 
-def available(part: Part) -> bool:
-    try:
-        return importlib.util.find_spec(part.module) is not None
-    except ModuleNotFoundError:
-        return False
-
-
-class Graph:
-    """The running processes, their logs, and the clean stop."""
-
-    def __init__(self, log_dir: Path) -> None:
-        self.log_dir = log_dir
-        self.running: list[Running] = []
-        self._probe = None
-
-    def start(self, part: Part, restart: int = 0) -> Running:
-        log_path = self.log_dir / f'{part.name}.log'
-        log = open(log_path, 'a' if restart else 'w', encoding='utf-8')  # noqa: SIM115 - closed by the pump thread
-        if restart:
-            log.write(f'\n===== restart {restart} of {part.name} =====\n')
-        argv = ['nice', '-n', str(part.nice), *part.argv] if part.nice else part.argv
-        popen = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                 text=True, bufsize=1, start_new_session=True)
-        run = Running(part, popen, log_path, restarts=restart)
-
-        def pump() -> None:
-            assert popen.stdout is not None
-            with log:
-                for line in popen.stdout:
-                    log.write(line)
-                    log.flush()
-                    run.lines.append(line)
-
-        threading.Thread(target=pump, daemon=True).start()
-        self.running.append(run)
-        return run
-
-    def probe(self):
-        if self._probe is None:
-            import rclpy
-
-            rclpy.init()
-            self._probe = rclpy.create_node('smart_run_probe')
-        return self._probe
-
-    def wait_ready(self, run: Running, timeout: float) -> None:
-        part = run.part
-        deadline = time.monotonic() + timeout
-        rx = re.compile(part.ready_line) if part.ready_line else None
-        while True:
-            if run.popen.poll() is not None:
-                tail = ''.join(run.lines[-15:])
-                raise RunError(f'{part.name} exited with code {run.popen.returncode}; its log ({run.log_path}) ends:\n'
-                               f'{tail}')
-            ok = True
-            if rx is not None:
-                ok = any(rx.search(line) for line in list(run.lines))
-            if ok and part.tcp_port is not None:
-                ok = port_in_use(part.tcp_port, part.tcp_host)
-            if ok and (part.topics or part.services):
-                node = self.probe()
-                ok = all(node.count_publishers(t) > 0 for t in part.topics)
-                if ok and part.services:
-                    names = {n for n, _ in node.get_service_names_and_types()}
-                    ok = all(s in names for s in part.services)
-            if ok:
-                return
-            if time.monotonic() > deadline:
-                what = part.ready_line or ', '.join(part.topics + part.services) or f'port {part.tcp_port}'
-                raise RunError(f'{part.name} did not come up within {timeout:.0f} s (waiting for {what}); '
-                               f'see {run.log_path}')
-            time.sleep(0.05)
-
-    def close_probe(self) -> None:
-        if self._probe is not None:
-            import rclpy
-
-            self._probe.destroy_node()
-            rclpy.try_shutdown()
-            self._probe = None
-
-    def stop(self, grace: float = 10.0) -> None:
-        for run in reversed(self.running):
-            if run.popen.poll() is None:
-                with contextlib.suppress(ProcessLookupError):
-                    os.killpg(run.popen.pid, signal.SIGINT)
-        deadline = time.monotonic() + grace
-        for run in reversed(self.running):
-            left = max(0.1, deadline - time.monotonic())
-            try:
-                run.popen.wait(left)
-            except subprocess.TimeoutExpired:
-                print(f'{run.part.name} did not stop on SIGINT within {grace:.0f} s: killing it', flush=True)
-                with contextlib.suppress(ProcessLookupError):
-                    os.killpg(run.popen.pid, signal.SIGKILL)
-                run.popen.wait(5)
-        self.close_probe()
-
-    def first_exited(self) -> Running | None:
-        for run in self.running:
-            if run.popen.poll() is not None:
-                return run
-        return None
-
-    def restart(self, dead: Running) -> Running:
-        """Start a part again in place of its exited process (same log file, appended)."""
-        self.running.remove(dead)
-        return self.start(dead.part, restart=dead.restarts + 1)
+# --- recordings (smart_record, docs/recording.md): --record DIR, --replay DIR, --foxglove ---------
+def recording_parts(args: argparse.Namespace, parts: list[Part], info: dict[str, str]) -> list[Part]:
+    """The graph with a recorder, a replay in place of the arena and camera, a Foxglove server."""
+    if args.replay:  # the recorded camera drives vision, planner, supervisor; no simulator, no robots
+        parts = [p for p in parts if p.name not in ('arena', 'camera', 'bt_bridge')]
+        info.pop('simulated arena', None)
+        parts.append(node_part('replay', {'bag': str(Path(args.replay).resolve()),
+                                          'topics': '[/smart/camera/image_raw]',
+                                          'wait_for_subscribers': '60.0', 'exit_when_done': 'false'}))
+        info['replaying'] = str(Path(args.replay).resolve())
+    if args.record:
+        parts.append(node_part('recorder', {'output': str(Path(args.record).resolve()),
+                                            'images': args.record_images}))
+        info['recording into'] = f'{Path(args.record).resolve()} (images: {args.record_images})'
+    if args.foxglove:
+        parts.append(node_part('foxglove', {'port': str(args.foxglove_port)}))
+        info['foxglove (WebSocket)'] = f'ws://127.0.0.1:{args.foxglove_port}'
+    return parts
 
 
 def parse_args(argv: list[str]) -> argparse.Namespace:
@@ -338,6 +247,21 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     p.add_argument('--robots', default=None, help='robots YAML (default config/robots.yaml, or the lab file\'s)')
     p.add_argument('--arena', default=str(CONFIG / 'arena.yaml'), help='arena YAML (default config/arena.yaml)')
     p.add_argument('--arena-port', type=int, default=8090)
+    p.add_argument('--arena-host', default='127.0.0.1', metavar='ADDR',
+                   help='address the simulated arena listens on, HTTP camera and robots\' serial endpoints '
+                        '(default 127.0.0.1; 0.0.0.0 or this host\'s address when bt_bridge runs elsewhere)')
+    which = p.add_mutually_exclusive_group()
+    which.add_argument('--role', choices=sorted(ROLES), default='all',
+                       help='the parts of one host: camera-host = arena, camera, vision; control-host = '
+                            'bt_bridge, planner, supervisor, gateway, dashboard (default all)')
+    which.add_argument('--only', metavar='PART,...', help=f'start only these parts ({",".join(PART_NAMES)})')
+    which.add_argument('--except', dest='except_', metavar='PART,...', help='start every part but these')
+    p.add_argument('--peers', metavar='ADDR[,ADDR]',
+                   help='DDS discovery across hosts: ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET and '
+                        'ROS_STATIC_PEERS=these addresses for every part (default: the environment\'s)')
+    p.add_argument('--image-transport', choices=('raw', 'compressed'), default='raw',
+                   help='raw: bgr8 Image (shared memory on one host); compressed: the camera also publishes '
+                        'JPEG and vision reads that (vision on another host than the camera)')
     p.add_argument('--gateway-port', type=int, default=5555)
     p.add_argument('--dashboard-port', type=int, default=8080)
     p.add_argument('--token', default='', help='access token of the dashboard (needed when it binds anything but '
@@ -351,6 +275,12 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     p.add_argument('--param', action='append', default=[], metavar='NODE:NAME:=VALUE',
                    help='override one ROS parameter of one node for this run, e.g. '
                         'supervisor:decision_log:=/tmp/decisions.csv (repeatable)')
+    p.add_argument('--record', metavar='DIR', help='record the run into this rosbag2 folder (MCAP)')
+    p.add_argument('--record-images', choices=('none', 'jpeg', 'raw'), default='jpeg',
+                   help='camera images in the recording (default jpeg)')
+    p.add_argument('--replay', metavar='DIR', help='run on a recording\'s camera images instead of the arena')
+    p.add_argument('--foxglove', action='store_true', help='serve the live graph to Foxglove (WebSocket)')
+    p.add_argument('--foxglove-port', type=int, default=8765)
     args = p.parse_args(argv)
     if args.robots is None:
         robots = None
@@ -362,6 +292,18 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     return args
 
 
+def report_exit(dead: Process, restarting: bool) -> None:
+    """Tell the user that a part exited, and whether it is started again."""
+    if restarting:
+        print(f'{dead.name} exited with code {dead.returncode}; starting it again '
+              f'(restart {dead.restarts + 1} of {MAX_RESTARTS}). Its log ({dead.log_path}) ends:\n{dead.tail(10)}',
+              file=sys.stderr, flush=True)
+    else:
+        print(f'{dead.name} exited with code {dead.returncode} after {dead.restarts} '
+              f'restarts; stopping the graph. Its log ({dead.log_path}) ends:\n{dead.tail(10)}',
+              file=sys.stderr, flush=True)
+
+
 def main(argv: list[str] | None = None) -> int:
     try:
         args = parse_args(sys.argv[1:] if argv is None else argv)
@@ -369,10 +311,10 @@ def main(argv: list[str] | None = None) -> int:
     except RunError as err:
         print(f'run.sh: {err}', file=sys.stderr)
         return 2
-    missing = [p for p in parts if not available(p)]
-    parts = [p for p in parts if available(p)]
+    missing = [p for p in parts if not p.available()]
+    parts = [p for p in parts if p.available()]
     busy = [p for p in parts if p.tcp_port and port_in_use(p.tcp_port, p.tcp_host)]
-    if not args.hardware:
+    if not args.hardware and any(p.name == 'arena' for p in parts):
         busy_serial = [port for port in serial_ports(Path(args.robots)) if port_in_use(port)]
         if busy_serial:
             print(f'run.sh: serial ports {busy_serial} are in use: is another SMART graph running?', file=sys.stderr)
@@ -392,7 +334,7 @@ def main(argv: list[str] | None = None) -> int:
     for part in missing:
         print(f'missing: {part.name} ({part.module} is not built yet): not started', flush=True)
 
-    graph = Graph(log_dir)
+    graph = Graph(log_dir, env={**os.environ, **dds_env(args)})
     stopping = threading.Event()
 
     def on_signal(signum, frame):
@@ -422,6 +364,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f'\nSMART is up ({time.monotonic() - t0:.1f} s); logs in {log_dir}', flush=True)
             for key, value in info.items():
                 print(f'  {key:<28} {value}')
+            print(f'  {"parts of this host":<28} {" ".join(p.name for p in parts)}')
             print('\nTry:  source scripts/env.sh; smart world; smart move 1 1.5 0.75 --wait; smart stop\n'
                   f'      smart-legacy 127.0.0.1:{args.gateway_port} 7 1 0 0    (WHERE robot 1, legacy protocol)\n'
                   'Ctrl-C stops everything.', flush=True)
@@ -431,29 +374,15 @@ def main(argv: list[str] | None = None) -> int:
         # (up to MAX_RESTARTS times): one crashed node must not take down the
         # rest, which keep the robots safe meanwhile (bt_bridge stops a robot
         # whose motion stream goes silent).
-        while not stopping.is_set():
-            dead = graph.first_exited()
-            if dead is not None:
-                tail = ''.join(dead.lines[-10:])
-                if dead.restarts >= MAX_RESTARTS:
-                    print(f'{dead.part.name} exited with code {dead.popen.returncode} after {dead.restarts} '
-                          f'restarts; stopping the graph. Its log ({dead.log_path}) ends:\n{tail}',
-                          file=sys.stderr, flush=True)
-                    code = 1
-                    break
-                print(f'{dead.part.name} exited with code {dead.popen.returncode}; starting it again '
-                      f'(restart {dead.restarts + 1} of {MAX_RESTARTS}). Its log ({dead.log_path}) ends:\n{tail}',
-                      file=sys.stderr, flush=True)
-                stopping.wait(RESTART_DELAY)
-                if not stopping.is_set():
-                    graph.restart(dead)
-            stopping.wait(0.5)
+        if not graph.watch(stopping, max_restarts=MAX_RESTARTS, on_exit=report_exit):
+            code = 1
     except RunError as err:
         print(f'run.sh: {err}', file=sys.stderr, flush=True)
         code = 1
     finally:
         print('stopping ...', flush=True)
-        graph.stop()
+        graph.stop_all(STOP_GRACE, on_kill=lambda proc: print(
+            f'{proc.name} did not stop on SIGINT within {STOP_GRACE:.0f} s: killing it', flush=True))
         print('stopped', flush=True)
     return code
 

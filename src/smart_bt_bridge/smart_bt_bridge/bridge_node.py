@@ -27,7 +27,8 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from smart_bt_bridge.link import LinkOptions, LinkState, Motion, SerialLink
 from smart_common.exceptions import ConfigError, ModelError
 from smart_common.moves import load_moves_for, to_servo_poses
-from smart_common.robot_config import RobotsConfig, default_robots_file, load_description, load_robots
+from smart_common.paths import config_file
+from smart_common.robot_config import RobotsConfig, load_description, load_robots
 from smart_msgs.msg import MotionCommand, RobotLink
 from smart_ros.param_spec import param
 from smart_ros.params import ParameterError, declare_config
@@ -98,7 +99,7 @@ class BridgeNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__('bt_bridge', **kwargs)
         self.config: BridgeConfig = declare_config(self, BridgeConfig)
-        robots_file = self.config.robots_file or str(default_robots_file())
+        robots_file = self.config.robots_file or str(config_file('robots.yaml'))
         self.robots: RobotsConfig = load_robots(robots_file)
         self._states: queue.SimpleQueue[LinkState] = queue.SimpleQueue()
         self._wake = self.create_guard_condition(self._states_callback)

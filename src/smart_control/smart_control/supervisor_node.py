@@ -17,14 +17,17 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
-import yaml
 
+from smart_common.arena import DEFAULT_LENGTH, DEFAULT_WIDTH, load_arena
+from smart_common.enums import state_name
 from smart_common.exceptions import ConfigError as BridgeConfigError
+from smart_common.paths import config_file
 from smart_common.robot_config import load_robots
+from smart_control.actions import SupervisorActions
 from smart_control.freshness import FreshnessWatchdog
 from smart_control.supervisor.config import SupervisorConfig, specs_from_robots_config
-from smart_control.supervisor.core import Reply, Supervisor, default_nets_dir, load_nets
-from smart_control.supervisor.exceptions import ConfigurationError, SupervisorError
+from smart_control.supervisor.core import Reply, Supervisor, default_nets_dir, load_nets, load_plans
+from smart_control.supervisor.exceptions import SupervisorError
 from smart_control.supervisor.model import (
     LinkState,
     Motion,
@@ -36,7 +39,7 @@ from smart_control.supervisor.model import (
     World,
 )
 from smart_msgs.msg import MotionCommand, RobotLink, TaskState, WorldState
-from smart_msgs.srv import FreeRide, MoveTo, PlanPath, RunTask, Stop
+from smart_msgs.srv import FreeRide, LoadTask, MoveTo, PlanPath, RunTask, Stop
 from smart_ros.param_spec import param
 from smart_ros.params import ParameterError, declare_config
 
@@ -64,6 +67,9 @@ class SupervisorNodeConfig:
     robots_file: str = param('', 'robots YAML (ids, kinds); empty = config/robots.yaml of the repository or share/')
     arena_file: str = param('', 'arena YAML (length, width): goals outside are refused; empty = config/arena.yaml')
     nets_dir: str = param('', 'folder of the task nets (*.pnml); empty = share/smart_control/nets')
+    task_dirs: str = param('', "folders of users' task nets (*.pnml, the plan language of docs/task_nets.md), "
+                                "separated by ':'; loaded after the shipped examples (nets/examples), a later one "
+                                'replaces one of the same name')
     timer_period: float = param(0.1, 'time between timeout checks', unit='s', range=(0.0, None),
                                 min_exclusive=True)
     fresh_timeout: float = param(0.25, "time without a fresh world (new frame, not stale) after which the "
@@ -82,33 +88,6 @@ class SupervisorNodeConfig:
 DECISION_LOG_HEADER = 'robot_id,sequence,primitive,steps,world_frame,capture_stamp,decision_stamp\n'
 
 
-def _repo_file(name: str) -> str:
-    """``config/<name>`` of the repository, else of share/smart_control (installed), else the bare name."""
-    env = os.environ.get('SMART_ROOT')
-    roots = [Path(env)] if env else []
-    roots += list(Path(__file__).resolve().parents)
-    for root in roots:
-        if (root / 'config' / name).is_file() and (root / 'src').is_dir():
-            return str(root / 'config' / name)
-    try:
-        from ament_index_python.packages import get_package_share_directory
-
-        p = Path(get_package_share_directory('smart_control')) / 'config' / name
-        if p.is_file():
-            return str(p)
-    except Exception:  # not installed: fall through
-        pass
-    return name
-
-
-def _arena_size(arena_file: str) -> tuple[float, float]:
-    try:
-        doc = yaml.safe_load(Path(arena_file).read_text())
-        return float(doc['arena']['length']), float(doc['arena']['width'])
-    except (OSError, yaml.YAMLError, KeyError, TypeError, ValueError) as err:
-        raise ConfigurationError(f'arena_file {arena_file}: needs arena.length and arena.width ({err})') from err
-
-
 def _secs(stamp) -> float:
     return stamp.sec + stamp.nanosec * 1e-9
 
@@ -121,8 +100,8 @@ def world_from_msg(msg: WorldState, received: float) -> World:
     obstacles = tuple(
         ObstacleView(int(o.id), o.pose.x, o.pose.y, o.pose.theta, o.size_x, o.size_y) for o in msg.obstacles
     )
-    return World(_secs(msg.header.stamp), robots, obstacles, bool(msg.stale), msg.arena_length or 2.0,
-                 msg.arena_width or 1.5, int(msg.frame_number), received)
+    return World(_secs(msg.header.stamp), robots, obstacles, bool(msg.stale),
+                 msg.arena_length or DEFAULT_LENGTH, msg.arena_width or DEFAULT_WIDTH, int(msg.frame_number), received)
 
 
 def link_from_msg(msg: RobotLink) -> LinkState:
@@ -134,7 +113,7 @@ class SupervisorNode(Node):
     """The supervisor: task cases in workflow Petri nets, closed-loop walking, safety and collisions.
 
     Parameters: the fields of :class:`SupervisorNodeConfig` (robots_file,
-    arena_file, nets_dir, timer_period, fresh_timeout, latency_log_every, decision_log; read
+    arena_file, nets_dir, task_dirs, timer_period, fresh_timeout, latency_log_every, decision_log; read
     once) and of :class:`smart_control.supervisor.config.SupervisorConfig`
     (changeable at run time); docs/supervisor.md lists them.
 
@@ -145,17 +124,24 @@ class SupervisorNode(Node):
     = decision time), ``/smart/robot_<id>/path`` (nav_msgs/Path, transient
     local) and ``/smart/tasks`` (TaskState, reliable depth 10). Serves
     ``/smart/move_to``, ``/smart/stop``, ``/smart/free_ride``,
-    ``/smart/run_task``; calls ``/smart/plan_path`` asynchronously.
+    ``/smart/run_task`` (built-in tasks and users' task nets, with ``parameters``),
+    ``/smart/load_task`` (check and load a task net at run time); every
+    response carries a ``reason`` constant. Calls ``/smart/plan_path``
+    asynchronously. Offers the actions ``/smart/navigate`` and ``/smart/task``
+    (:mod:`smart_control.actions`).
     """
 
     def __init__(self, **kwargs) -> None:
         super().__init__('supervisor', **kwargs)
         node_config: SupervisorNodeConfig = declare_config(self, SupervisorNodeConfig)
         config: SupervisorConfig = declare_config(self, SupervisorConfig, on_change=self._config_changed)
-        robots_file = node_config.robots_file or _repo_file('robots.yaml')
-        arena_file = node_config.arena_file or _repo_file('arena.yaml')
+        robots_file = node_config.robots_file or str(config_file('robots.yaml'))
+        arena = load_arena(node_config.arena_file or config_file('arena.yaml'))
         robots = specs_from_robots_config(load_robots(robots_file))
-        nets = load_nets(node_config.nets_dir or default_nets_dir())
+        nets_dir = Path(node_config.nets_dir) if node_config.nets_dir else default_nets_dir()
+        nets = load_nets(nets_dir)
+        task_dirs = [nets_dir / 'examples', *(Path(d) for d in node_config.task_dirs.split(os.pathsep) if d)]
+        plans, refused = load_plans([d for d in task_dirs if d.is_dir()])
         self._latency_every = node_config.latency_log_every
         self._decision_log = None
         if node_config.decision_log:
@@ -184,7 +170,9 @@ class SupervisorNode(Node):
         self._unsent: dict[int, PlanPath.Request] = {}  # waiting for the planner to be discovered
         self._plan_ids = 0
 
-        self.sup = Supervisor(config, robots, nets, self, _arena_size(arena_file))
+        self._actions: SupervisorActions | None = None  # the ports below feed it once it exists
+        self.sup = Supervisor(config, robots, nets, self, arena.size, plans=plans)
+        self._actions = SupervisorActions(self, self.sup)
         self.create_subscription(WorldState, '/smart/world', self._world_callback,
                                  QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE))
         for rid in robots:
@@ -194,13 +182,16 @@ class SupervisorNode(Node):
         self.create_service(Stop, '/smart/stop', self._stop_callback)
         self.create_service(FreeRide, '/smart/free_ride', self._free_ride_callback)
         self.create_service(RunTask, '/smart/run_task', self._run_task_callback)
+        self.create_service(LoadTask, '/smart/load_task', self._load_task_callback)
         self.create_timer(node_config.timer_period, self._timer_callback)
         # Its own timer, checked often and cheaply: the safety stop does not wait for vision or the 10 Hz timer.
         self._freshness = FreshnessWatchdog(node_config.fresh_timeout)
         self.create_timer(0.02, self._freshness_callback)
         self.get_logger().info(
             f'supervisor ready: robots {sorted(robots)} from {robots_file}; nets {", ".join(sorted(nets))} '
-            f'(all sound)')
+            f'(all sound); task nets {", ".join(sorted(plans)) or "none"}')
+        for line in refused:
+            self.get_logger().error(f'task net refused: {line}')
 
     # ------------------------------------------------------------ parameters
     def _config_changed(self, new: SupervisorConfig, _names: frozenset[str]) -> None:
@@ -250,6 +241,8 @@ class SupervisorNode(Node):
                 ps.pose.orientation.w = 1.0
             msg.poses.append(ps)
         pub.publish(msg)
+        if self._actions is not None:
+            self._actions.on_path(robot_id, points)
 
     def publish_task(self, s: TaskStateData) -> None:
         msg = TaskState()
@@ -263,8 +256,10 @@ class SupervisorNode(Node):
         msg.state = int(s.state)
         msg.message = s.message
         self._task_pub.publish(msg)
+        if self._actions is not None:
+            self._actions.on_task(s)
         if s.state >= 2 and s.task_id != 'system':
-            self.get_logger().info(f'{s.task_id} ({s.net}) {("DONE", "FAILED", "CANCELLED")[s.state - 2]}: '
+            self.get_logger().info(f'{s.task_id} ({s.net}) {state_name(s.state)}: '
                                    f'{s.message}')
 
     def request_plan(self, robot_id: int, goal: tuple[float, float], callback) -> None:
@@ -292,10 +287,10 @@ class SupervisorNode(Node):
         try:
             resp = future.result()
         except Exception as err:  # the service call failed (server gone)
-            callback(PlanResult(False, f'planner call failed: {err}'))
+            callback(PlanResult(False, f'planner call failed: {err}', answered=False))
             return
         if resp is None:
-            callback(PlanResult(False, 'planner call failed'))
+            callback(PlanResult(False, 'planner call failed', answered=False))
             return
         wps = tuple((p.pose.position.x, p.pose.position.y, _secs(p.header.stamp)) for p in resp.path.poses)
         callback(PlanResult(bool(resp.success), resp.message, wps, float(resp.length)))
@@ -305,7 +300,10 @@ class SupervisorNode(Node):
         now = time.monotonic()
         latency = time.time() - _secs(msg.header.stamp)  # capture → here, on the wall clocks
         self._freshness.on_world(bool(msg.stale), int(msg.frame_number), now, latency)
-        self.sup.on_world(world_from_msg(msg, now))
+        world = world_from_msg(msg, now)
+        self.sup.on_world(world)
+        if self._actions is not None:
+            self._actions.on_world(world)
 
     def _freshness_callback(self) -> None:
         world = self.sup.world
@@ -327,7 +325,7 @@ class SupervisorNode(Node):
                 del self._plans[pid]
                 why = 'planner not available (/smart/plan_path)' if self._unsent.pop(pid, None) else \
                     f'planner did not answer within {self.sup.config.plan_timeout:.0f} s'
-                callback(PlanResult(False, why))
+                callback(PlanResult(False, why, answered=False))
         self.sup.on_timer()
 
     async def _move_to_callback(self, request: MoveTo.Request, response: MoveTo.Response) -> MoveTo.Response:
@@ -335,25 +333,35 @@ class SupervisorNode(Node):
         self.sup.move_to(int(request.robot_id), float(request.x), float(request.y), future.set_result)
         reply: Reply = await future
         response.accepted, response.message, response.task_id = reply.accepted, reply.message, reply.task_id
+        response.reason = int(reply.reason)
         self._log_reply('move_to', reply)
         return response
 
     def _stop_callback(self, request: Stop.Request, response: Stop.Response) -> Stop.Response:
         reply = self.sup.stop(int(request.robot_id))
-        response.ok, response.message = reply.accepted, reply.message
+        response.ok, response.message, response.reason = reply.accepted, reply.message, int(reply.reason)
         return response
 
     def _free_ride_callback(self, request: FreeRide.Request, response: FreeRide.Response) -> FreeRide.Response:
         reply = self.sup.free_ride(int(request.robot_id), int(request.primitive), int(request.steps))
         response.accepted, response.message, response.task_id = reply.accepted, reply.message, reply.task_id
+        response.reason = int(reply.reason)
         self._log_reply('free_ride', reply)
         return response
 
     def _run_task_callback(self, request: RunTask.Request, response: RunTask.Response) -> RunTask.Response:
         reply = self.sup.run_task(request.name, [int(r) for r in request.robot_ids], float(request.x),
-                                  float(request.y))
+                                  float(request.y), list(request.parameters))
         response.accepted, response.message, response.task_id = reply.accepted, reply.message, reply.task_id
+        response.reason = int(reply.reason)
         self._log_reply(f'run_task {request.name}', reply)
+        return response
+
+    def _load_task_callback(self, request: LoadTask.Request, response: LoadTask.Response) -> LoadTask.Response:
+        reply = self.sup.load_task(pnml=request.pnml, path=request.path)
+        response.accepted, response.message, response.name = reply.accepted, reply.message, reply.name
+        response.reason = int(reply.reason)
+        self._log_reply(f'load_task {request.path or "(text)"}', reply)
         return response
 
     def _log_reply(self, what: str, reply: Reply) -> None:
@@ -368,6 +376,12 @@ class SupervisorNode(Node):
             _n, cmed, cp95 = self.sup.latency_stats(capture=True)
             self.get_logger().info(f'decision latency: n={n} median={med * 1000:.2f} ms p95={p95 * 1000:.2f} ms '
                                    f'(from image capture: median={cmed * 1000:.1f} ms p95={cp95 * 1000:.1f} ms)')
+
+    def destroy_node(self) -> None:
+        if self._actions is not None:
+            self._actions.destroy()
+            self._actions = None
+        super().destroy_node()
 
     def shutdown(self) -> None:
         """Stop every robot and end the cases (called before the node is destroyed)."""

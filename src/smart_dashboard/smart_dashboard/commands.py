@@ -29,17 +29,14 @@ import math
 import re
 from typing import Any, Protocol
 
+from smart_common.enums import PRIMITIVE_ALIASES, Primitive
+from smart_common.reasons import Reason
+from smart_common.robot_config import MAX_ROBOT_ID
+
 from .exceptions import CommandError
 
-PRIMITIVE_NAMES = {
-    'stop': 0,
-    'forward': 1,
-    'backward': 2,
-    'left': 3,
-    'turn_left': 3,
-    'right': 4,
-    'turn_right': 4,
-}
+#: Names the page may send for a primitive: smart_msgs/MotionCommand's, lower case, and 'left'/'right'.
+PRIMITIVE_NAMES = {p.name.lower(): int(p) for p in Primitive} | {k: int(p) for k, p in PRIMITIVE_ALIASES.items()}
 _TASK_NAME = re.compile(r'^[A-Za-z][A-Za-z0-9_\-]{0,63}$')
 
 
@@ -85,9 +82,19 @@ class CommandResult:
     message: str
     task_id: str = ''
     error: str = ''  # '' = the supervisor answered; else 'unavailable', 'timeout', 'invalid', 'failed'
+    reason: int = 0  # the supervisor's smart_msgs/Reason constant (the page shows its name, never parses text)
 
     def to_json(self) -> dict:
-        return {'accepted': self.accepted, 'message': self.message, 'task_id': self.task_id, 'error': self.error}
+        return {'accepted': self.accepted, 'message': self.message, 'task_id': self.task_id, 'error': self.error,
+                'reason': self.reason, 'reason_name': reason_name(self.reason)}
+
+
+def reason_name(code: int) -> str:
+    """The lower-case name of a smart_msgs/Reason constant ('no_path'), or 'reason_N' for an unknown one."""
+    try:
+        return Reason(code).label
+    except ValueError:
+        return f'reason_{code}'
 
 
 class CommandSink(Protocol):
@@ -113,9 +120,9 @@ def _robot_id(obj: dict, field: str, allow_zero: bool = False) -> int:
         raise CommandError(f'{field}: must be an integer robot id, got {value!r}')
     number = int(value)
     low = 0 if allow_zero else 1
-    if not low <= number <= 9:
+    if not low <= number <= MAX_ROBOT_ID:
         extra = ' (0 = all robots)' if allow_zero else ''
-        raise CommandError(f'{field}: robot ids are {low}-9{extra}, got {number}')
+        raise CommandError(f'{field}: robot ids are {low}-{MAX_ROBOT_ID}{extra}, got {number}')
     return number
 
 
@@ -149,7 +156,7 @@ def _primitive(obj: dict) -> int:
         if key not in PRIMITIVE_NAMES:
             raise CommandError(f'primitive: unknown {value!r}; one of {", ".join(sorted(PRIMITIVE_NAMES))}')
         return PRIMITIVE_NAMES[key]
-    if isinstance(value, int) and not isinstance(value, bool) and 0 <= value <= 4:
+    if isinstance(value, int) and not isinstance(value, bool) and value in Primitive.__members__.values():
         return value
     raise CommandError(f'primitive: must be a name or 0-4, got {value!r}')
 
@@ -195,8 +202,8 @@ def describe(command: Command) -> str:
     if isinstance(command, Stop):
         return 'stop all robots' if command.robot_id == 0 else f'stop robot {command.robot_id}'
     if isinstance(command, FreeRide):
-        names = {0: 'stop', 1: 'forward', 2: 'backward', 3: 'turn left', 4: 'turn right'}
-        return f'robot {command.robot_id} {names[command.primitive]} x{command.steps}'
+        name = Primitive(command.primitive).move_name.replace('_', ' ')
+        return f'robot {command.robot_id} {name} x{command.steps}'
     ids = ', '.join(str(i) for i in command.robot_ids)
     return f'{command.name} with robots {ids} to ({command.x:.2f}, {command.y:.2f})'
 

@@ -28,11 +28,15 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import Image
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
 
+from smart_common.arena import load_arena
+from smart_common.exceptions import ConfigError, ModelError
+from smart_common.paths import config_file, data_dir
 from smart_dashboard.access import AccessConfig
 from smart_dashboard.calibration import CornerCalibrator
 from smart_dashboard.commands import CommandResult, FreeRide, MoveTo, RunTask, Stop
-from smart_dashboard.config import default_config_file, default_nets_dir, load_arena
 from smart_dashboard.exceptions import DashboardConfigError, DashboardError
 from smart_dashboard.model import (
     CostmapView,
@@ -47,6 +51,7 @@ from smart_dashboard.model import (
     WorldView,
 )
 from smart_dashboard.nets import NetLibrary
+from smart_dashboard.recording import RecordingControl, add_routes
 from smart_dashboard.render import RawFrame
 from smart_dashboard.server import DashboardApp, DashboardServer, ServerConfig
 from smart_msgs.msg import RobotLink, TaskState, WorldState
@@ -154,7 +159,7 @@ class DashboardNode(Node):
     corner_markers, pixels_per_metre, camera_stale_after, world_stale_after, task_keep,
     robots_file, arena_file, nets_dir (see docs/dashboard.md).
 
-    Subscribes: ``/smart/world`` (reliable, depth 1); ``/smart/costmap``
+    Subscribes: ``/smart/world`` (reliable, depth 1, raw: built only when a page gets it); ``/smart/costmap``
     (reliable, transient local); ``/smart/robot_<id>/path`` (reliable,
     transient local) and ``/smart/robot_<id>/link`` (RobotLink, reliable,
     transient local) per robot of the robots YAML; ``/smart/tasks`` (reliable,
@@ -170,8 +175,8 @@ class DashboardNode(Node):
         self.config: DashboardConfig = declare_config(self, DashboardConfig)
         cfg = self.config
 
-        robots_file = cfg.robots_file or str(default_config_file('robots.yaml'))
-        arena_file = cfg.arena_file or str(default_config_file('arena.yaml'))
+        robots_file = cfg.robots_file or str(config_file('robots.yaml'))
+        arena_file = cfg.arena_file or str(config_file('arena.yaml'))
         arena = load_arena(arena_file)
         self.robots = load_robot_infos(robots_file)
         self._files = (robots_file, arena_file)
@@ -179,18 +184,23 @@ class DashboardNode(Node):
             self.robots, arena.length, arena.width,
             StateConfig(camera_stale_after=cfg.camera_stale_after, world_stale_after=cfg.world_stale_after,
                         task_keep=cfg.task_keep))
-        nets_dir = Path(cfg.nets_dir) if cfg.nets_dir else default_nets_dir()
+        try:
+            nets_dir: Path | None = Path(cfg.nets_dir) if cfg.nets_dir else data_dir('smart_control', 'nets')
+        except ConfigError as err:
+            self.get_logger().warning(f'{err}: nets are drawn from their task states only')
+            nets_dir = None
         calibrator = None
-        if cfg.corner_markers and arena.corner_markers and arena.corner_marker_size > 0:
+        if cfg.corner_markers:
             if not hasattr(cv2.aruco, arena.dictionary):
                 raise DashboardConfigError(f'{arena_file}: corner_markers.dictionary: unknown {arena.dictionary!r}')
-            calibrator = CornerCalibrator(arena.corner_markers, arena.corner_marker_size, arena.dictionary)
+            calibrator = CornerCalibrator(arena.corner_positions, arena.corner_size, arena.dictionary)
         self.app = DashboardApp(
             ServerConfig(
                 bind_address=cfg.bind_address, port=cfg.port, update_rate=cfg.update_rate,
                 camera_rate=cfg.camera_rate, camera_max_width=cfg.camera_max_width, jpeg_quality=cfg.jpeg_quality,
                 command_timeout=cfg.command_timeout, snapshot_url=cfg.snapshot_url,
-                camera_x=arena.camera_x, camera_y=arena.camera_y, pixels_per_metre=cfg.pixels_per_metre,
+                camera_x=arena.camera_position[0], camera_y=arena.camera_position[1],
+                pixels_per_metre=cfg.pixels_per_metre,
                 image_corners=cfg.image_corners,
                 access=AccessConfig(cfg.token, cfg.public_reads, cfg.command_rate, cfg.command_burst)),
             self.state, sink=self, nets=NetLibrary(nets_dir), logger=_LoggerAdapter(self.get_logger()),
@@ -200,7 +210,8 @@ class DashboardNode(Node):
         reliable = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self.create_subscription(WorldState, '/smart/world', self._world_callback, reliable)
+        # raw: the executor only copies the bytes; a world is built when a page is sent one.
+        self.create_subscription(WorldState, '/smart/world', self._world_callback, reliable, raw=True)
         self.create_subscription(OccupancyGrid, '/smart/costmap', self._costmap_callback, latched)
         self.create_subscription(TaskState, '/smart/tasks', self._task_callback, 10)
         self.create_subscription(DiagnosticArray, '/diagnostics', self._diagnostics_callback, 10)
@@ -219,6 +230,7 @@ class DashboardNode(Node):
 
         self._service_clients = {name: self.create_client(srv, topic) for name, (srv, topic) in _SERVICES.items()}
         self._bridge = ServiceBridge(self)
+        self._init_recording(latched)
         self.create_timer(0.5, self._housekeeping_callback)
 
     # ------------------------------------------------------------------ server
@@ -281,9 +293,10 @@ class DashboardNode(Node):
             answer = CommandResult(False, f'/smart/{command.service} failed: {err}', error='failed')
         else:
             if isinstance(command, Stop):
-                answer = CommandResult(bool(response.ok), response.message)
+                answer = CommandResult(bool(response.ok), response.message, reason=int(response.reason))
             else:
-                answer = CommandResult(bool(response.accepted), response.message, response.task_id)
+                answer = CommandResult(bool(response.accepted), response.message, response.task_id,
+                                       reason=int(response.reason))
         with contextlib.suppress(concurrent.futures.InvalidStateError):  # cancelled by the page meanwhile
             result.set_result(answer)
 
@@ -299,18 +312,31 @@ class DashboardNode(Node):
             self.destroy_subscription(self._image_sub)
             self._image_sub = None
 
+    # ------------------------------------------------------------------ record button (recording.py)
+    def _init_recording(self, latched: QoSProfile) -> None:
+        self.recording = RecordingControl(self._record_request, timeout=self.config.command_timeout)
+        self.app.route_hooks.append(lambda app: add_routes(app, self.recording))
+        self.create_subscription(String, '/smart/recorder/status', lambda m: self.recording.update(m.data), latched)
+        self._record_clients = {a: self.create_client(Trigger, f'/smart/recorder/{a}') for a in ('start', 'stop')}
+
+    def _record_request(self, action: str) -> concurrent.futures.Future:
+        """Any thread: ask the recorder to start or stop (through the service bridge); the future gets (ok, message)."""
+        answer: concurrent.futures.Future = concurrent.futures.Future()
+
+        def done(f: concurrent.futures.Future) -> None:
+            try:
+                res = f.result()
+                answer.set_result((bool(res.success), res.message))
+            except ServiceCallError as err:  # not available, timed out, shutting down: the page still gets an answer
+                answer.set_result((False, str(err)))
+
+        call = self._bridge.call(self._record_clients[action], Trigger.Request(), self.config.command_timeout)
+        call.add_done_callback(done)
+        return answer
+
     # ------------------------------------------------------------------ subscriptions
-    def _world_callback(self, msg: WorldState) -> None:
-        robots = tuple(
-            RobotPose(r.id, r.pose.x, r.pose.y, r.pose.theta, r.visible, r.kind, _time(r.last_seen))
-            for r in msg.robots)
-        obstacles = tuple(
-            ObstacleView(o.id, o.pose.x, o.pose.y, o.pose.theta, o.size_x, o.size_y,
-                         tuple((p.x, p.y) for p in o.outline.points))
-            for o in msg.obstacles)
-        self.state.update_world(WorldView(
-            _time(msg.header.stamp), robots, obstacles, msg.stale, msg.frame_number,
-            msg.arena_length, msg.arena_width))
+    def _world_callback(self, data: bytes) -> None:
+        self.state.update_world(lambda: _world_view(deserialize_message(data, WorldState)))
 
     def _costmap_callback(self, msg: OccupancyGrid) -> None:
         info = msg.info
@@ -342,6 +368,20 @@ class DashboardNode(Node):
 
     def _image_callback(self, data: bytes) -> None:
         self.app.offer_frame(lambda: _decode_image(data))
+
+
+def _world_view(msg: WorldState) -> WorldView:
+    """The page's view of one /smart/world message."""
+    robots = tuple(
+        RobotPose(r.id, r.pose.x, r.pose.y, r.pose.theta, r.visible, r.kind, _time(r.last_seen))
+        for r in msg.robots)
+    obstacles = tuple(
+        ObstacleView(o.id, o.pose.x, o.pose.y, o.pose.theta, o.size_x, o.size_y,
+                     tuple((p.x, p.y) for p in o.outline.points))
+        for o in msg.obstacles)
+    return WorldView(
+        _time(msg.header.stamp), robots, obstacles, msg.stale, msg.frame_number,
+        msg.arena_length, msg.arena_width)
 
 
 def _decode_image(data: bytes) -> RawFrame:
@@ -389,7 +429,7 @@ def main(args: list[str] | None = None) -> None:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except (DashboardError, ParameterError) as err:
+    except (DashboardError, ParameterError, ModelError) as err:
         sys.stderr.write(f'dashboard: {err}\n')
         sys.exit(2)
     finally:

@@ -13,6 +13,7 @@ Server → page on ``/ws``: ``hello`` on connect, ``state`` at most
 second, ``view``, ``costmap`` and ``net`` when they change; binary frames with
 one JPEG each, only while a page is connected. :class:`DashboardServer` runs
 the app on a private asyncio loop in a daemon thread.
+- :mod:`.recording` ``GET|POST /api/recording``, the record button (added through ``route_hooks``).
 """
 
 from __future__ import annotations
@@ -116,16 +117,17 @@ class DashboardApp:
         self.costmap = CostmapLayer(state.costmap, c.costmap_scale, self.log)
         self.routes = Routes(self)
         self.access = AccessControl(c.access)
+        self.route_hooks: list[Callable[[web.Application], None]] = []  # more routes, e.g. recording.py's
         self._loop: asyncio.AbstractEventLoop | None = None
         self._changed: asyncio.Event | None = None
         state.add_listener(self.notify)
 
     # ---------------------------------------------------------------- any thread
     def notify(self) -> None:
-        """Something changed (any thread): wake the broadcaster."""
+        """Something changed (any thread): wake the broadcaster, if a page is there to be sent it."""
         loop, event = self._loop, self._changed
-        if loop is None or event is None or loop.is_closed():
-            return
+        if loop is None or event is None or loop.is_closed() or self.hub.client_count == 0:
+            return  # no page: waking the loop 30 times a second would only find no one to send to
         with contextlib.suppress(RuntimeError):  # the loop is closing
             loop.call_soon_threadsafe(event.set)
 
@@ -157,6 +159,8 @@ class DashboardApp:
     def make_app(self) -> web.Application:
         app = web.Application(client_max_size=64 * 1024, middlewares=[self.access.middleware])
         self.routes.add_to(app)
+        for add_routes in self.route_hooks:
+            add_routes(app)
         app.cleanup_ctx.append(self._background)
         return app
 

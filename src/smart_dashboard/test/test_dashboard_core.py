@@ -9,8 +9,10 @@ import cv2
 import numpy as np
 import pytest
 
+from smart_common.arena import load_arena
+from smart_common.exceptions import ConfigError
+from smart_common.paths import config_file, data_dir
 from smart_dashboard.commands import FreeRide, MoveTo, RunTask, Stop, describe, parse_command
-from smart_dashboard.config import load_arena
 from smart_dashboard.exceptions import CommandError, DashboardConfigError, ImageError
 from smart_dashboard.geometry import Homography, corners_homography, overhead_homography
 from smart_dashboard.model import (
@@ -61,15 +63,13 @@ def test_corners_homography_rejects_bad_input():
 
 
 def test_load_arena_reads_the_shipped_file_and_names_bad_fields(tmp_path):
-    from smart_dashboard.config import default_config_file
-
-    info = load_arena(default_config_file('arena.yaml'))
-    assert (info.length, info.width, info.camera_x, info.camera_y) == (2.0, 1.5, 1.0, 0.75)
+    info = load_arena(config_file('arena.yaml'))
+    assert (info.length, info.width, *info.camera_position[:2]) == (2.0, 1.5, 1.0, 0.75)
     bad = tmp_path / 'arena.yaml'
     bad.write_text('arena: {length: two, width: 1.5}\n')
-    with pytest.raises(DashboardConfigError, match=r'arena\.length: must be a number'):
+    with pytest.raises(ConfigError, match=r'arena\.length: must be a number'):
         load_arena(bad)
-    with pytest.raises(DashboardConfigError, match='cannot read'):
+    with pytest.raises(ConfigError, match='cannot read'):
         load_arena(tmp_path / 'missing.yaml')
 
 
@@ -86,6 +86,7 @@ def test_parse_every_command_form():
     assert parse_command({'command': 'move_to', 'robot_id': 3.0, 'x': 1, 'y': 1}).robot_id == 3
     assert describe(Stop(0)) == 'stop all robots'
     assert describe(MoveTo(1, 0.5, 0.25)) == 'move robot 1 to (0.50, 0.25)'
+    assert describe(FreeRide(2, 3, 4)) == 'robot 2 turn left x4'
 
 
 @pytest.mark.parametrize(
@@ -95,15 +96,15 @@ def test_parse_every_command_form():
         ({}, 'command: missing'),
         ({'command': 'jump'}, "unknown 'jump'"),
         ({'command': 'move_to', 'x': 1, 'y': 1}, 'robot_id: missing'),
-        ({'command': 'move_to', 'robot_id': 0, 'x': 1, 'y': 1}, 'robot ids are 1-9'),
-        ({'command': 'move_to', 'robot_id': 10, 'x': 1, 'y': 1}, 'robot ids are 1-9'),
+        ({'command': 'move_to', 'robot_id': 0, 'x': 1, 'y': 1}, 'robot ids are 1-45'),
+        ({'command': 'move_to', 'robot_id': 46, 'x': 1, 'y': 1}, 'robot ids are 1-45'),
         ({'command': 'move_to', 'robot_id': True, 'x': 1, 'y': 1}, 'integer robot id'),
         ({'command': 'move_to', 'robot_id': 1.5, 'x': 1, 'y': 1}, 'integer robot id'),
         ({'command': 'move_to', 'robot_id': '1', 'x': 1, 'y': 1}, 'integer robot id'),
         ({'command': 'move_to', 'robot_id': 1, 'x': float('nan'), 'y': 1}, 'x: must be finite'),
         ({'command': 'move_to', 'robot_id': 1, 'x': 'a', 'y': 1}, 'x: must be a number'),
         ({'command': 'move_to', 'robot_id': 1, 'x': 1}, 'y: missing'),
-        ({'command': 'stop', 'robot_id': -1}, r'0-9 \(0 = all robots\)'),
+        ({'command': 'stop', 'robot_id': -1}, r'0-45 \(0 = all robots\)'),
         ({'command': 'free_ride', 'robot_id': 1, 'primitive': 'fly'}, "unknown 'fly'"),
         ({'command': 'free_ride', 'robot_id': 1, 'primitive': 9}, 'name or 0-4'),
         ({'command': 'free_ride', 'robot_id': 1, 'primitive': 'forward', 'steps': 0}, 'steps: must be 1-255'),
@@ -285,11 +286,9 @@ def test_layout_puts_a_workflow_in_layers_and_marks_back_arcs():
 
 
 def test_shipped_nets_are_drawn_from_pnml_with_the_engine():
-    from smart_dashboard.config import default_nets_dir
     from smart_petri import load_pnml
 
-    nets_dir = default_nets_dir()
-    assert nets_dir is not None, 'the task nets (src/smart_control/nets/*.pnml) are missing'
+    nets_dir = data_dir('smart_control', 'nets')
     pnml = sorted(nets_dir.glob('*.pnml'))
     assert pnml
     lib = NetLibrary(nets_dir)
@@ -301,6 +300,15 @@ def test_shipped_nets_are_drawn_from_pnml_with_the_engine():
         assert {t['id'] for t in out['transitions']} == set(net.transitions)
         assert len(out['arcs']) == len(net.arcs)
         assert all(math.isfinite(n['x']) and math.isfinite(n['y']) for n in out['places'] + out['transitions'])
+
+
+def test_example_task_nets_are_drawn_with_their_labels():
+    from smart_dashboard.config import default_nets_dir
+
+    lib = NetLibrary(default_nets_dir())
+    out = lib.get('escort')
+    assert out['source'] == 'pnml'
+    assert {p['id'] for p in out['places']} == {'i', 'a_walks', 'b_follows', 'a_there', 'o'}
 
 
 def test_fallback_picture_is_the_places_seen():
@@ -365,10 +373,8 @@ def test_corner_markers_give_the_floor_homography_of_a_tilted_camera():
 
 
 def test_load_arena_reads_the_corner_markers():
-    from smart_dashboard.config import default_config_file
-
-    info = load_arena(default_config_file('arena.yaml'))
-    assert info.corner_markers == CORNERS and info.corner_marker_size == 0.10 and info.dictionary == 'DICT_4X4_50'
+    info = load_arena(config_file('arena.yaml'))
+    assert info.corner_positions == CORNERS and info.corner_size == 0.10 and info.dictionary == 'DICT_4X4_50'
 
 
 def test_the_server_view_follows_the_corner_markers_in_the_camera_image():
@@ -413,3 +419,29 @@ def test_the_server_view_follows_the_corner_markers_in_the_camera_image():
             assert math.dist(p[:2] / p[2], TILTED.project(1.0, 0.75)) < 1.5
 
     asyncio.run(body())
+
+
+def test_a_world_given_as_a_function_is_built_only_when_read_and_once():
+    clock = FakeClock()
+    state = make_state(clock)
+    built = []
+
+    def make(frame: int):
+        def build():
+            built.append(frame)
+            return world(RobotPose(1, 0.5, 0.4, 0.0, True), RobotPose(7, 1.0, 1.0, 0.0, True))
+        return build
+
+    seen = []
+    state.add_listener(lambda: seen.append(state.revision))
+    state.update_world(make(1))
+    state.update_world(make(2))  # replaces the first unread: it is never built
+    assert built == [] and len(seen) == 2  # each still counts as a change
+    clock.now += 0.5
+    snap = state.snapshot()
+    assert built == [2]
+    assert [r['id'] for r in snap['robots']] == [1, 2, 7]  # 7 is only in the world
+    assert snap['world']['age'] == pytest.approx(0.5)  # from when it arrived, not when it was built
+    state.snapshot()
+    assert state.robot_ids == [1, 2, 7]
+    assert built == [2]

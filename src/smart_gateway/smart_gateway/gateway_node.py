@@ -21,18 +21,22 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-from smart_gateway.config import default_file, load_grid, load_robot_ids, parse_allowlist
+from smart_common.enums import FINAL_STATES
+from smart_common.exceptions import ModelError
+from smart_common.paths import config_file
+from smart_gateway.config import load_grid, load_robot_ids, parse_allowlist
 from smart_gateway.dispatch import Grid, ServiceOutcome, ServiceRequest, Status, status_from_refusal
 from smart_gateway.exceptions import LegacyConfigError, LegacyError
 from smart_gateway.server import GatewayServer, ServerConfig
 from smart_msgs.msg import TaskState, WorldState
 from smart_msgs.srv import FreeRide, MoveTo, Stop
 from smart_ros.exceptions import ServiceCallError, ServiceTimeoutError, ServiceUnavailableError
+from smart_ros.latest import LatestMessage
 from smart_ros.param_spec import param
 from smart_ros.params import ParameterError, declare_config
 from smart_ros.service_bridge import ServiceBridge
 
-_TERMINAL = {TaskState.DONE, TaskState.FAILED, TaskState.CANCELLED}
+_TERMINAL = FINAL_STATES
 
 
 def _allowlist_reason(value: tuple[str, ...]) -> str | None:
@@ -84,7 +88,7 @@ class GatewayNode(Node):
     allowlist, max_send_buffer, socket_send_buffer, service_timeout,
     max_inflight, where_max_age, robots_file, arena_file (see docs/gateway.md).
 
-    Subscribes: ``/smart/world`` (WorldState, reliable depth 1) for WHERE;
+    Subscribes: ``/smart/world`` (WorldState, reliable depth 1, raw: decoded only when WHERE reads it);
     ``/smart/tasks`` (TaskState, reliable depth 10) for MOVE_TO's end.
     Calls: ``/smart/move_to``, ``/smart/stop``, ``/smart/free_ride``.
     Publishes: ``/diagnostics`` once a second (status ``smart/gateway``: clients, frames,
@@ -96,13 +100,15 @@ class GatewayNode(Node):
         super().__init__('gateway', **kwargs)
         self.config: GatewayConfig = declare_config(self, GatewayConfig)
 
-        robots_file = self.config.robots_file or default_file('robots.yaml')
-        arena_file = self.config.arena_file or default_file('arena.yaml')
+        robots_file = self.config.robots_file or str(config_file('robots.yaml'))
+        arena_file = self.config.arena_file or str(config_file('arena.yaml'))
         self.robot_ids = load_robot_ids(robots_file)
         self.grid: Grid = load_grid(arena_file)
         self._robots_file, self._arena_file = robots_file, arena_file
 
-        self._cells: dict[int, tuple[int, int]] = {}  # replaced whole on every world: read by the I/O thread
+        # The newest world kept serialised: WHERE (the I/O thread) decodes it when it asks, so the
+        # 30 worlds a second cost the executor a byte copy each, not a message build.
+        self._world: LatestMessage[dict[int, tuple[int, int]]] = LatestMessage(WorldState, self._cells_of)
         self._watch: dict[str, Callable[[bool], None]] = {}
         self._ended: OrderedDict[str, bool] = OrderedDict()  # task ends seen before their MoveTo response
 
@@ -112,7 +118,7 @@ class GatewayNode(Node):
             'free_ride': self.create_client(FreeRide, '/smart/free_ride'),
         }
         reliable = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
-        self.create_subscription(WorldState, '/smart/world', self._world_callback, reliable)
+        self.create_subscription(WorldState, '/smart/world', self._world.callback, reliable, raw=True)
         self.create_subscription(TaskState, '/smart/tasks', self._task_callback, 10)
         # A service's request queue is only as deep as its QoS (10 by default): more outstanding
         # requests than that would be dropped unanswered, so the bridge holds the rest back.
@@ -153,7 +159,7 @@ class GatewayNode(Node):
     # ------------------------------------------------------------------ backend (I/O thread)
     def where(self, robot_id: int) -> tuple[int, int] | None:
         """The robot's cell from the latest world (a dict read; never blocks)."""
-        return self._cells.get(robot_id)
+        return (self._world.get() or {}).get(robot_id)
 
     def call(
         self,
@@ -200,12 +206,12 @@ class GatewayNode(Node):
             done(ServiceOutcome(Status.UNAVAILABLE))
             return
         if service == 'stop':
-            ok, message, task_id = response.ok, response.message, ''
+            ok, task_id = response.ok, ''
         else:
-            ok, message = response.accepted, response.message
+            ok = response.accepted
             task_id = response.task_id if service == 'move_to' else ''
         if not ok:
-            done(ServiceOutcome(status_from_refusal(message)))
+            done(ServiceOutcome(status_from_refusal(response.reason)))
             return
         done(ServiceOutcome(Status.ACCEPTED, task_id))
         if task_ended is not None:
@@ -248,14 +254,15 @@ class GatewayNode(Node):
             while len(self._ended) > 256:
                 self._ended.popitem(last=False)
 
-    def _world_callback(self, msg: WorldState) -> None:
+    def _cells_of(self, msg: WorldState) -> dict[int, tuple[int, int]]:
+        """The cells of the robots seen in ``msg`` (or seen lately enough: where_max_age)."""
         stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
         cells: dict[int, tuple[int, int]] = {}
         for robot in msg.robots:
             seen = robot.last_seen.sec + robot.last_seen.nanosec * 1e-9
             if robot.visible or (seen > 0 and stamp - seen <= self.config.where_max_age):
                 cells[robot.id] = self.grid.cell_of(robot.pose.x, robot.pose.y)
-        self._cells = cells
+        return cells
 
 
 def main(args: list[str] | None = None) -> None:
@@ -269,7 +276,7 @@ def main(args: list[str] | None = None) -> None:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except (LegacyError, ParameterError) as err:
+    except (LegacyError, ParameterError, ModelError) as err:
         rclpy.logging.get_logger('gateway').fatal(str(err))
         failed = True
     finally:
