@@ -109,8 +109,8 @@ def _marker_id(file: str, key: Any) -> int:
 
 def parse_arena(data: Any, file: str = '<arena>') -> ArenaConfig:
     """Validate the parsed YAML of an arena file; ConfigError(file, field, reason) on bad input."""
-    if data is None:
-        data = {}
+    if data is None:  # an empty (or truncated to nothing) file: never silently the defaults
+        raise ConfigError(file, '-', 'the file is empty; it must hold a mapping with arena, corner_markers, camera')
     if not isinstance(data, dict):
         raise ConfigError(file, '-', 'the file must hold a mapping with arena, corner_markers, camera')
     arena = _section(file, data, 'arena')

@@ -19,7 +19,7 @@ GOOD = 'robots:\n  - {id: 1, kind: robot4l, marker_id: 1, serial_url: "socket://
     ('id a string', GOOD.replace('id: 1,', 'id: "one",'), 'robots[0].id', "expected an integer, got 'one'"),
     ('id a float', GOOD.replace('id: 1,', 'id: 1.5,'), 'robots[0].id', 'expected an integer, got 1.5'),
     ('id a bool', GOOD.replace('id: 1,', 'id: true,'), 'robots[0].id', 'expected an integer, got True'),
-    ('id out of range', GOOD.replace('id: 1,', 'id: 46,'), 'robots[0].id', '46 outside 1..9'),
+    ('id out of range', GOOD.replace('id: 1,', 'id: 46,'), 'robots[0].id', '46 outside 1..45'),
     ('baud NaN', GOOD.replace('baud: 9600', 'baud: .nan'), 'robots[0].baud', 'expected an integer, got nan'),
     ('baud a word', GOOD.replace('baud: 9600', 'baud: fast'), 'robots[0].baud', "expected an integer, got 'fast'"),
     ('unknown robot field', GOOD.replace('baud: 9600', 'bawd: 9600'), 'robots[0].bawd', 'unknown field'),
@@ -41,7 +41,7 @@ def test_bad_robots_file_is_refused_naming_field_and_reason(tmp_path, name, text
 
 
 def test_the_shipped_robots_files_still_load():
-    from smart_common.robot_config import repo_root
+    from smart_common.paths import repo_root
 
     root = repo_root()
     assert root is not None

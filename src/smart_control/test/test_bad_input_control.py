@@ -21,9 +21,9 @@ _start = _tests._start
 
 NAN, INF = math.nan, math.inf
 BAD = [
-    ('move_to', {'robot_id': 1, 'x': NAN, 'y': 0.5}, 'goal outside the arena: (nan'),
-    ('move_to', {'robot_id': 1, 'x': 0.5, 'y': INF}, 'outside the arena'),
-    ('move_to', {'robot_id': 1, 'x': -INF, 'y': 0.5}, 'goal outside the arena: (-inf'),
+    ('move_to', {'robot_id': 1, 'x': NAN, 'y': 0.5}, 'goal not finite: (nan'),
+    ('move_to', {'robot_id': 1, 'x': 0.5, 'y': INF}, 'goal not finite'),
+    ('move_to', {'robot_id': 1, 'x': -INF, 'y': 0.5}, 'goal not finite: (-inf'),
     ('move_to', {'robot_id': 1, 'x': -0.5, 'y': 0.5}, 'outside the arena'),
     ('move_to', {'robot_id': 1, 'x': 1e308, 'y': 0.5}, 'outside the arena'),
     ('move_to', {'robot_id': 0, 'x': 0.5, 'y': 0.5}, 'unknown robot'),
@@ -37,7 +37,7 @@ BAD = [
     ('run_task', {'name': 'clear_path', 'robot_ids': [], 'x': 1.0, 'y': 1.0}, 'needs 2 different robot ids'),
     ('run_task', {'name': 'clear_path', 'robot_ids': [1, 1], 'x': 1.0, 'y': 1.0}, 'needs 2 different robot ids'),
     ('run_task', {'name': 'clear_path', 'robot_ids': [1, 7], 'x': 1.0, 'y': 1.0}, 'unknown robot'),
-    ('run_task', {'name': 'clear_path', 'robot_ids': [1, 2], 'x': NAN, 'y': 1.0}, 'goal outside the arena'),
+    ('run_task', {'name': 'clear_path', 'robot_ids': [1, 2], 'x': NAN, 'y': 1.0}, 'goal not finite'),
     ('stop', {'robot_id': 9}, 'unknown robot'),
 ]
 

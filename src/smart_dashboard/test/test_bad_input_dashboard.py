@@ -11,10 +11,10 @@ from aiohttp import WSMsgType
 from aiohttp.test_utils import TestClient, TestServer
 import pytest
 
+from smart_common.arena import load_arena
+from smart_common.exceptions import ConfigError
 from smart_dashboard.access import AccessConfig
 from smart_dashboard.commands import CommandResult
-from smart_dashboard.config import load_arena
-from smart_dashboard.exceptions import DashboardConfigError
 from smart_dashboard.model import DashboardState, RobotInfo, RobotPose, WorldView
 from smart_dashboard.nets import NetLibrary
 from smart_dashboard.server import DashboardApp, ServerConfig
@@ -57,8 +57,8 @@ def run(body, app):
     (b'{"command": "move_to", "robot_id": 1, "x": NaN, "y": 0.4}', 400, 'x: must be finite'),
     (b'{"command": "move_to", "robot_id": 1, "x": Infinity, "y": 0.4}', 400, 'x: must be finite'),
     (b'{"command": "move_to", "robot_id": 1, "x": "0.5", "y": 0.4}', 400, 'x: must be a number'),
-    (b'{"command": "move_to", "robot_id": 0, "x": 0.5, "y": 0.4}', 400, 'robot_id: robot ids are 1-9'),
-    (b'{"command": "move_to", "robot_id": 1e300, "x": 0.5, "y": 0.4}', 400, 'robot_id: robot ids are 1-9'),
+    (b'{"command": "move_to", "robot_id": 0, "x": 0.5, "y": 0.4}', 400, 'robot_id: robot ids are 1-45'),
+    (b'{"command": "move_to", "robot_id": 1e300, "x": 0.5, "y": 0.4}', 400, 'robot_id: robot ids are 1-45'),
     (b'{"command": "move_to", "robot_id": true, "x": 0.5, "y": 0.4}', 400, 'robot_id: must be an integer'),
     (b'{"command": "free_ride", "robot_id": 1, "primitive": "fly"}', 400, "primitive: unknown 'fly'"),
     (b'{"command": "free_ride", "robot_id": 1, "primitive": 1, "steps": 0}', 400, 'steps: must be 1-255'),
@@ -66,7 +66,7 @@ def run(body, app):
     (b'{"command": "run_task", "name": "", "robot_ids": [1, 2]}', 400, 'name: must be a task net name'),
     (b'{"command": "run_task", "name": "clear_path", "robot_ids": []}', 400, 'robot_ids: must be a non-empty'),
     (b'{"command": "run_task", "name": "clear_path", "robot_ids": [1, 1]}', 400, 'cannot take part twice'),
-    (b'{"command": "stop", "robot_id": -1}', 400, 'robot_id: robot ids are 0-9'),
+    (b'{"command": "stop", "robot_id": -1}', 400, 'robot_id: robot ids are 0-45'),
 ])
 def test_a_bad_command_is_refused_with_the_field_and_reason_and_never_reaches_the_supervisor(body, status, reason):
     sink = Sink()
@@ -149,15 +149,15 @@ def test_a_websocket_flood_neither_stalls_the_server_nor_other_pages():
 
 @pytest.mark.parametrize(('text', 'reason'), [
     ('arena: {length: 2.0, width:', 'not valid YAML'),
-    ('', 'arena: missing'),
+    ('', 'the file is empty'),
     ('arena: {length: two, width: 1.5}', 'arena.length: must be a number'),
     ('arena: {length: .nan, width: 1.5}', 'arena.length: must be a number'),
-    ('arena: {length: -2.0, width: 1.5}', 'must be positive'),
-    ('arena: {length: 2.0, width: 1.5}\ncamera: {position: north}', 'camera.position: must be [x, y, z]'),
+    ('arena: {length: -2.0, width: 1.5}', 'arena.length: must be > 0'),
+    ('arena: {length: 2.0, width: 1.5}\ncamera: {position: north}', 'camera.position: expected a list of 3 numbers'),
 ])
 def test_a_bad_arena_file_is_refused_naming_the_field(tmp_path, text, reason):
     path = tmp_path / 'arena.yaml'
     path.write_text(text)
-    with pytest.raises(DashboardConfigError, match=r'arena\.yaml') as info:
+    with pytest.raises(ConfigError, match=r'arena\.yaml') as info:
         load_arena(path)
     assert reason in str(info.value)
