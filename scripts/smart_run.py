@@ -27,6 +27,7 @@ Part of the graph on each of two hosts (same ROS_DOMAIN_ID; docs/deployment.md):
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 from pathlib import Path
 import re
@@ -35,6 +36,8 @@ import sys
 import threading
 import time
 from urllib.parse import urlparse
+
+import yaml
 
 if str(Path(__file__).resolve().parent) not in sys.path:
     sys.path.insert(0, str(Path(__file__).resolve().parent))  # smart_graph beside this file, however it is loaded
@@ -141,7 +144,7 @@ def build_parts(args: argparse.Namespace) -> tuple[list[Part], dict[str, str]]:
         camera_params['publish_compressed'] = 'true'
         vision_params['image_transport'] = 'compressed'
     parts += [
-        node_part('bt_bridge', common, robot_ids=ids),
+        node_part('bt_bridge', {'robots_file': common['robots_file']}, robot_ids=ids),  # no arena_file
         node_part('camera', camera_params),
         node_part('vision', vision_params),
         node_part('planner', common),
@@ -170,7 +173,50 @@ def build_parts(args: argparse.Namespace) -> tuple[list[Part], dict[str, str]]:
                            f'{" ".join(NODES)}')
         if node in by_name:  # a node another host runs: the same command line serves both hosts
             by_name[node].argv += ['-p', assignment]  # after the node's own -p: this one wins
+    for name in ('gateway', 'dashboard'):
+        if name in by_name:
+            by_name[name].tcp_host = reachable_host(param_value(by_name[name].argv, 'bind_address', '127.0.0.1'))
+    if 'dashboard' in by_name:
+        info['dashboard'] = dashboard_access(by_name['dashboard'], args)
     return parts, info
+
+
+def param_value(argv: list[str], name: str, default: str) -> str:
+    """The value a node will get for ``name``: its last ``-p name:=V``, else its parameters file's, else default."""
+    value: object = default
+    for i, arg in enumerate(argv[:-1]):
+        if arg == '--params-file':
+            with contextlib.suppress(OSError, yaml.YAMLError, AttributeError, TypeError):
+                doc = yaml.safe_load(Path(argv[i + 1]).read_text())
+                node = next(iter(doc.values()))
+                value = node['ros__parameters'].get(name, value)
+    for i, arg in enumerate(argv[:-1]):
+        if arg == '-p' and argv[i + 1].startswith(f'{name}:='):
+            value = argv[i + 1].partition(':=')[2]
+    return str(value)
+
+
+def reachable_host(bind: str) -> str:
+    return '127.0.0.1' if bind in ('', '0.0.0.0', '::', 'localhost') else bind
+
+
+def dashboard_access(part: Part, args: argparse.Namespace) -> str:
+    """Give the dashboard its token (--token, else a generated one when it is exposed); the URL to tell."""
+    from smart_ros.access import generate_token, is_local_bind, token_problem
+
+    bind = param_value(part.argv, 'bind_address', '127.0.0.1')
+    token, note = args.token, ''
+    if token and token_problem(token):
+        raise RunError(f'--token: {token_problem(token)}')
+    if not token and not is_local_bind(bind):
+        token, note = generate_token(), ' (token generated for this run; --token TOKEN keeps one)'
+    host = part.tcp_host if ':' not in part.tcp_host else f'[{part.tcp_host}]'
+    url = f'http://{host}:{args.dashboard_port}/'
+    if not token:
+        return url
+    part.argv += ['-p', f'token:={token}']
+    where = ' on every interface' if bind in ('', '0.0.0.0', '::') else ''
+    return f'{url}?token={token}{where}{note}'
 
 
 # --- recordings (smart_record, docs/recording.md): --record DIR, --replay DIR, --foxglove ---------
@@ -218,6 +264,9 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
                         'JPEG and vision reads that (vision on another host than the camera)')
     p.add_argument('--gateway-port', type=int, default=5555)
     p.add_argument('--dashboard-port', type=int, default=8080)
+    p.add_argument('--token', default='', help='access token of the dashboard (needed when it binds anything but '
+                                             '127.0.0.1, e.g. --param dashboard:bind_address:=0.0.0.0; generated '
+                                             'and printed if not given)')
     p.add_argument('--camera-rate', type=float, default=30.0, help='camera frames per second (default 30)')
     p.add_argument('--time-scale', type=float, default=1.0, help='simulated seconds per wall second')
     p.add_argument('--log-dir', default=None, help='folder for the logs (default log/run/<time>)')
