@@ -31,22 +31,17 @@ import os
 from pathlib import Path
 import random
 import signal
-import socket
 import subprocess
 import sys
 import threading
 import time
 import urllib.request
 
+from system_latency import free_port
+
 ROOT = Path(__file__).resolve().parent.parent
 BOUND = 0.5
 STARTS = {1: (0.35, 0.45, 0.0), 2: (0.35, 1.05, 0.0)}
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(('127.0.0.1', 0))
-        return s.getsockname()[1]
 
 
 def pct(values: list[float], q: float) -> float:
