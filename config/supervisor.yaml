@@ -16,7 +16,7 @@ supervisor:
     # time without a fresh world (new frame, not stale) after which the supervisor treats the world as stale
     # by itself, without waiting for vision's stale flag (a safety stop under CPU load); counted from the
     # capture stamp when the clocks agree, at least 0.15 s after the arrival; 0 = off [s; ≥ 0]
-    fresh_timeout: 0.25
+    fresh_timeout: 0.35
     # log the decision latency median/p95 every this many decisions (0 = only at exit) [≥ 0]
     latency_log_every: 50
     # CSV file to append a line to per motion command decided on a world (robot, sequence, primitive, steps,

@@ -72,7 +72,7 @@ class SupervisorNodeConfig:
                                 'replaces one of the same name')
     timer_period: float = param(0.1, 'time between timeout checks', unit='s', range=(0.0, None),
                                 min_exclusive=True)
-    fresh_timeout: float = param(0.25, "time without a fresh world (new frame, not stale) after which the "
+    fresh_timeout: float = param(0.35, "time without a fresh world (new frame, not stale) after which the "
                                        "supervisor treats the world as stale by itself, without waiting for "
                                        "vision's stale flag (a safety stop under CPU load); counted from the "
                                        "capture stamp when the clocks agree, at least 0.15 s after the arrival; "
