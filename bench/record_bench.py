@@ -31,6 +31,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / 'test'))
 sys.path.insert(0, str(ROOT / 'src' / 'smart_record'))
 
+from reference import reference_loop  # noqa: E402 - bench/ is on sys.path when run as a script
 from smart_harness import free_port, write_robots  # noqa: E402
 from smart_record.report import summary_text, write_report  # noqa: E402
 
@@ -67,6 +68,7 @@ def main() -> int:
             str(free_port()), '--log-dir', str(out / 'logs'), '--record', str(recording), '--record-images',
             args.images]
     print(f'load average at start: {os.getloadavg()}', flush=True)
+    print(f'reference: pure-Python loop of 2e6 additions {reference_loop():.3f} s', flush=True)
     run = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env,
                            start_new_session=True)
     try:

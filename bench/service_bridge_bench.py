@@ -28,6 +28,8 @@ import time
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / 'src' / 'smart_ros'))
 
+from reference import reference_loop  # noqa: E402 - bench/ is on sys.path when run as a script
+
 
 def spin_in_thread(executor, stop: threading.Event) -> threading.Thread:
     def run():
@@ -43,6 +45,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--calls', type=int, default=500)
     args = parser.parse_args()
+    print(f'reference: pure-Python loop of 2e6 additions {reference_loop():.3f} s', flush=True)
     os.environ.setdefault('ROS_DOMAIN_ID', str(random.SystemRandom().randint(1, 200)))
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 

@@ -37,6 +37,7 @@ import threading
 import time
 import urllib.request
 
+from reference import reference_loop
 from system_latency import free_port
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -56,15 +57,6 @@ def http_json(url: str, body: dict | None = None) -> dict:
     req = urllib.request.Request(url, data=data, headers={'Content-Type': 'application/json'})
     with urllib.request.urlopen(req, timeout=5) as resp:
         return json.loads(resp.read())
-
-
-def reference_loop() -> float:
-    """Seconds for a fixed pure-Python loop (2e6 additions): the CPU this process gets."""
-    t0 = time.perf_counter()
-    total = 0
-    for i in range(2_000_000):
-        total += i
-    return time.perf_counter() - t0
 
 
 def summary(name: str, values: list[float]) -> str:
