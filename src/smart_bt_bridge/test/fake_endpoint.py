@@ -1,10 +1,13 @@
-"""A fake serial endpoint for tests and benchmarks: a TCP server that records what a link writes."""
+"""Fakes for tests and benchmarks: a TCP serial endpoint that records what a link writes, and a recording port."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 import socket
 import threading
 import time
+
+import serial
 
 
 class FakeEndpoint:
@@ -101,3 +104,27 @@ class FakeEndpoint:
         if self._server is not None:
             self._server.close()
             self._server = None
+
+
+class RecordingPort:
+    """A port stand-in that records (clock time, bytes) per write and can fail on demand."""
+
+    def __init__(self, clock: Callable[[], float] = time.monotonic) -> None:
+        self.clock = clock
+        self.writes: list[tuple[float, bytes]] = []
+        self.fail = False
+        self.closed = False
+
+    def write(self, data: bytes) -> int:
+        if self.fail:
+            raise serial.SerialException('device vanished')
+        self.writes.append((self.clock(), bytes(data)))
+        return len(data)
+
+    def read(self, _n: int) -> bytes:
+        if self.fail:
+            raise serial.SerialException('socket disconnected')
+        return b''
+
+    def close(self) -> None:
+        self.closed = True

@@ -5,6 +5,7 @@ from __future__ import annotations
 import itertools
 import time
 
+from fake_endpoint import RecordingPort
 import pytest
 import serial
 
@@ -33,29 +34,6 @@ def robot():
 
 def poses_for(robot):
     return {n: to_servo_poses(m, robot) for n, m in load_moves_for(robot.kind).items()}
-
-
-class RecordingPort:
-    """A port stand-in that records writes and can fail on demand."""
-
-    def __init__(self) -> None:
-        self.writes: list[tuple[float, bytes]] = []
-        self.fail = False
-        self.closed = False
-
-    def write(self, data: bytes) -> int:
-        if self.fail:
-            raise serial.SerialException('device vanished')
-        self.writes.append((time.monotonic(), bytes(data)))
-        return len(data)
-
-    def read(self, _n: int) -> bytes:
-        if self.fail:
-            raise serial.SerialException('socket disconnected')
-        return b''
-
-    def close(self) -> None:
-        self.closed = True
 
 
 def make_link(robot, opener, baud=9600, **opts) -> tuple[SerialLink, list]:

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
+from fake_endpoint import RecordingPort
 import pytest
-import serial
 
 from smart_bt_bridge.player import Motion, MovePlayer, Preempted, Watchdog, encode_frames
 from smart_bt_bridge.port import LinkDown, PacedPort
@@ -30,29 +30,6 @@ class FakeClock:
             raise AssertionError(f'a pacing wait of {seconds} s would spin')
         self.slept.append(seconds)
         self.t += seconds
-
-
-class RecordingPort:
-    """A port stand-in that records (fake time, bytes) per write."""
-
-    def __init__(self, clock: FakeClock) -> None:
-        self.clock = clock
-        self.writes: list[tuple[float, bytes]] = []
-        self.fail = False
-
-    def write(self, data: bytes) -> int:
-        if self.fail:
-            raise serial.SerialException('device vanished')
-        self.writes.append((self.clock(), bytes(data)))
-        return len(data)
-
-    def read(self, _n: int) -> bytes:
-        if self.fail:
-            raise serial.SerialException('socket disconnected')
-        return b''
-
-    def close(self) -> None:
-        pass
 
 
 def make_port(clock: FakeClock, max_in_flight: int, baud: int = 9600) -> tuple[PacedPort, RecordingPort]:
