@@ -180,10 +180,9 @@ def test_faults_link_drop_camera_freeze_and_a_dead_supervisor(graph, ros, tmp_pa
     ros.spin_until(lambda: moved_since(s, 1, start, 0.03), 60, 'robot 1 to start walking')
     http_json(f'{s.base}/faults/link', {'robot': 1, 'seconds': 3})
     ros.spin_until(lambda: 1 in links and not links[1].connected, 10, 'the bridge to report link 1 down')
-    ros.spin_until(lambda: any(t.task_id == task_id and t.state == TaskState.PAUSED for t in tasks), 10,
-                   'the task to pause')
-    paused = next(t for t in tasks if t.task_id == task_id and t.state == TaskState.PAUSED)
-    assert 'link' in paused.message, paused.message
+    # Under load the pause may begin as 'world stale' (a late frame); it must say 'link down' while the link is.
+    ros.spin_until(lambda: any(t.task_id == task_id and t.state == TaskState.PAUSED and 'link' in t.message
+                               for t in tasks), 10, 'the task to pause for the link')
     ros.spin_until(lambda: links[1].connected, 20, 'link 1 to come back')
     code, out = finish(walk, 150)
     assert code == 0, out

@@ -6,6 +6,7 @@ import math
 
 from kinematic_world import KinematicWorld, default_specs, grid_planner
 import pytest
+from smart_common.reasons import Reason
 
 from smart_control.supervisor.config import SupervisorConfig
 from smart_control.supervisor.model import CaseState, ObstacleView, PlanResult, Pose, Primitive
@@ -139,6 +140,24 @@ def test_link_down_or_robot_unseen_pauses_with_the_reason(fault):
     else:
         world.robots[2].visible = True
     assert final_state(world, r.task_id).state == CaseState.DONE
+
+
+def test_a_pause_says_what_holds_now_and_gives_up_with_that_code():
+    # Under load the world can go stale just as a link drops: the pause starts as 'world stale', and must
+    # say 'link down' once frames come again, and give up with LINK_DOWN, not WORLD_STALE.
+    world = make(config=SupervisorConfig(pause_timeout=6.0))
+    r = move(world, 1, 1.3, 0.3)
+    world.advance(4)
+    world.stale = True
+    world.run_until(lambda: world.last_state(r.task_id).state == CaseState.PAUSED, 3, 'pause')
+    assert world.last_state(r.task_id).message == 'world stale'
+    world.set_link(1, False)
+    world.stale = False
+    world.run_until(lambda: world.last_state(r.task_id).message == 'link down', 3, "the reason to follow")
+    assert world.last_state(r.task_id).state == CaseState.PAUSED
+    end = final_state(world, r.task_id, timeout=10)
+    assert end.state == CaseState.FAILED and end.message.startswith('link down for more than'), end.message
+    assert end.reason == Reason.LINK_DOWN
 
 
 def test_crossing_robots_never_come_closer_than_the_safety_distance():

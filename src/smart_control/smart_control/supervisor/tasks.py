@@ -346,6 +346,16 @@ class GotoTask(Task):
         self._pause_reason = reason
         self.case.set_state(CaseState.PAUSED, reason)
 
+    def step(self) -> int:
+        # While paused, the reason shown (and the code a give-up reports) follows what holds now: a pause
+        # that began as 'world stale' during a link drop says 'link down' once the world is fresh again.
+        if self.case.marking.get('paused') and self._pause_reason:
+            reason = self.sup.safety_reason(self.robot_id)
+            if reason is not None and reason != self._pause_reason:
+                self._pause_reason = reason
+                self.case.set_state(CaseState.PAUSED, reason)
+        return super().step()
+
     def _resume(self, _tid: str) -> None:
         self._fresh_after = self.sup.now()
         self.case.set_state(CaseState.RUNNING, '')
