@@ -16,4 +16,4 @@ echo "== pytest"
 mkdir -p artifacts
 # Two workers: the whole-graph tests mostly wait for robots walking in real
 # time, so they overlap well; --dist loadfile keeps each file on one worker.
-python -m pytest -n "${SMART_TEST_WORKERS:-2}" --dist loadfile "$@"
+python -m pytest -n "${SMART_TEST_WORKERS:-2}" --dist loadfile --durations=25 "$@"
