@@ -6,8 +6,8 @@ import math
 
 from kinematic_world import KinematicWorld, default_specs, grid_planner
 import pytest
-from smart_common.reasons import Reason
 
+from smart_common.reasons import Reason
 from smart_control.supervisor.config import SupervisorConfig
 from smart_control.supervisor.model import CaseState, ObstacleView, PlanResult, Pose, Primitive
 
