@@ -49,6 +49,7 @@ from smart_common.calibration import Calibration, ChannelCalibration
 from smart_common.exceptions import ConfigError
 from smart_common.kinematics import CONFIGURATIONS, JOINT_NAMES, Leg
 from smart_common.paths import data_dir
+from smart_common.text import shown
 
 KINDS = ('robot4l', 'robot3l')
 MAX_ROBOT_ID = 45  # robot ids 1-45 on ROS interfaces (DESIGN.md); marker ids 46-49 are the arena corners
@@ -206,11 +207,11 @@ class _Reader:
         v = self.get(m, key, path, default)
         where = f'{path}.{key}' if path else key
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise self.fail(where, f'expected a number, got {v!r}')
+            raise self.fail(where, f'expected a number, got {shown(v)}')
         if positive and not v > 0:
-            raise self.fail(where, f'must be > 0, got {v}')
+            raise self.fail(where, f'must be > 0, got {shown(v)}')
         if (lo is not None and v < lo) or (hi is not None and v > hi):
-            raise self.fail(where, f'{v} outside [{lo}, {hi}]')
+            raise self.fail(where, f'{shown(v)} outside [{lo}, {hi}]')
         return float(v)
 
     def integer(self, m: dict, key: str, path: str, *, default: Any = ..., lo: int | None = None,
@@ -218,15 +219,15 @@ class _Reader:
         v = self.get(m, key, path, default)
         where = f'{path}.{key}' if path else key
         if isinstance(v, bool) or not isinstance(v, int):
-            raise self.fail(where, f'expected an integer, got {v!r}')
+            raise self.fail(where, f'expected an integer, got {shown(v)}')
         if (lo is not None and v < lo) or (hi is not None and v > hi):
-            raise self.fail(where, f'{v} outside {lo}..{hi}')
+            raise self.fail(where, f'{shown(v)} outside {lo}..{hi}')
         return v
 
     def string(self, m: dict, key: str, path: str, default: Any = ...) -> str:
         v = self.get(m, key, path, default)
         if not isinstance(v, str) or not v:
-            raise self.fail(f'{path}.{key}' if path else key, f'expected a non-empty string, got {v!r}')
+            raise self.fail(f'{path}.{key}' if path else key, f'expected a non-empty string, got {shown(v)}')
         return v
 
     def vector(self, m: dict, key: str, path: str, n: int) -> tuple[float, ...]:
@@ -234,7 +235,7 @@ class _Reader:
         where = f'{path}.{key}' if path else key
         if (not isinstance(v, list) or len(v) != n
                 or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v)):
-            raise self.fail(where, f'expected a list of {n} numbers, got {v!r}')
+            raise self.fail(where, f'expected a list of {n} numbers, got {shown(v)}')
         return tuple(float(x) for x in v)
 
 

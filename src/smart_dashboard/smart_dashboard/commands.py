@@ -32,6 +32,7 @@ from typing import Any, Protocol
 from smart_common.enums import PRIMITIVE_ALIASES, Primitive
 from smart_common.reasons import Reason
 from smart_common.robot_config import MAX_ROBOT_ID
+from smart_common.text import shown
 
 from .exceptions import CommandError
 
@@ -117,12 +118,12 @@ def _robot_id(obj: dict, field: str, allow_zero: bool = False) -> int:
         raise CommandError(f'{field}: missing')
     value = obj[field]
     if not _is_integral(value):
-        raise CommandError(f'{field}: must be an integer robot id, got {value!r}')
+        raise CommandError(f'{field}: must be an integer robot id, got {shown(value)}')
     number = int(value)
     low = 0 if allow_zero else 1
     if not low <= number <= MAX_ROBOT_ID:
         extra = ' (0 = all robots)' if allow_zero else ''
-        raise CommandError(f'{field}: robot ids are {low}-{MAX_ROBOT_ID}{extra}, got {number}')
+        raise CommandError(f'{field}: robot ids are {low}-{MAX_ROBOT_ID}{extra}, got {shown(number)}')
     return number
 
 
@@ -131,19 +132,19 @@ def _coordinate(obj: dict, field: str) -> float:
         raise CommandError(f'{field}: missing')
     value = obj[field]
     if isinstance(value, bool) or not isinstance(value, int | float):
-        raise CommandError(f'{field}: must be a number (metres), got {value!r}')
+        raise CommandError(f'{field}: must be a number (metres), got {shown(value)}')
     f = float(value)
     if not math.isfinite(f):
-        raise CommandError(f'{field}: must be finite, got {value!r}')
+        raise CommandError(f'{field}: must be finite, got {shown(value)}')
     return f
 
 
 def _steps(obj: dict) -> int:
     value = obj.get('steps', 1)
     if not _is_integral(value):
-        raise CommandError(f'steps: must be an integer, got {value!r}')
+        raise CommandError(f'steps: must be an integer, got {shown(value)}')
     if not 1 <= int(value) <= 255:
-        raise CommandError(f'steps: must be 1-255, got {int(value)}')
+        raise CommandError(f'steps: must be 1-255, got {shown(int(value))}')
     return int(value)
 
 
@@ -158,7 +159,7 @@ def _primitive(obj: dict) -> int:
         return PRIMITIVE_NAMES[key]
     if isinstance(value, int) and not isinstance(value, bool) and value in Primitive.__members__.values():
         return value
-    raise CommandError(f'primitive: must be a name or 0-4, got {value!r}')
+    raise CommandError(f'primitive: must be a name or 0-4, got {shown(value)}')
 
 
 def parse_command(obj: Any) -> Command:
@@ -175,11 +176,11 @@ def parse_command(obj: Any) -> Command:
     if kind == 'run_task':
         name = obj.get('name')
         if not isinstance(name, str) or not _TASK_NAME.match(name):
-            raise CommandError(f'name: must be a task net name like "clear_path", got {name!r}')
+            raise CommandError(f'name: must be a task net name like "clear_path", got {shown(name)}')
         if 'robot_ids' in obj:
             ids = obj['robot_ids']
             if not isinstance(ids, list) or not ids:
-                raise CommandError(f'robot_ids: must be a non-empty list of robot ids, got {ids!r}')
+                raise CommandError(f'robot_ids: must be a non-empty list of robot ids, got {shown(ids)}')
             robot_ids = tuple(_robot_id({'robot_ids': v}, 'robot_ids') for v in ids)
         elif 'blocked' in obj or 'helper' in obj:
             robot_ids = (_robot_id(obj, 'blocked'), _robot_id(obj, 'helper'))

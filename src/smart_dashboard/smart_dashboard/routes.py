@@ -73,7 +73,9 @@ class Routes:
     async def command(self, request: web.Request) -> web.Response:
         try:
             command = parse_command(await request.json())
-        except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        # JSONDecodeError, UnicodeDecodeError, and the plain ValueError of an integer beyond int-to-str's
+        # digit limit (a 5000-digit robot id), which json raises as it is.
+        except ValueError as err:
             result = CommandResult(False, f'the request body is not JSON: {err}', error='invalid')
             return web.json_response(result.to_json(), status=400)
         except CommandError as err:

@@ -82,6 +82,34 @@ def test_a_bad_command_is_refused_with_the_field_and_reason_and_never_reaches_th
     assert sink.commands == []
 
 
+BIG = b'1' + b'0' * 400  # 10^400: a JSON integer beyond any float
+
+
+@pytest.mark.parametrize(('body', 'message'), [
+    (b'{"command": "move_to", "robot_id": 1e308, "x": 0.5, "y": 0.4}', 'robot_id: robot ids are 1-45, got 1e+308'),
+    (b'{"command": "move_to", "robot_id": ' + BIG + b', "x": 0.5, "y": 0.4}',
+     'robot_id: robot ids are 1-45, got ~1e+400'),
+    (b'{"command": "free_ride", "robot_id": 1, "primitive": 1, "steps": 1e308}', 'steps: must be 1-255, got 1e+308'),
+    (b'{"command": "free_ride", "robot_id": 1, "primitive": 1, "steps": -' + BIG + b'}',
+     'steps: must be 1-255, got -~1e+400'),
+    (b'{"command": "move_to", "robot_id": 1, "x": "' + b'9' * 10_000 + b'", "y": 0.4}',
+     "x: must be a number (metres), got '99999999"),
+    (b'{"command": "stop", "robot_id": 1' + b'0' * 5000 + b'}', 'not JSON'),  # beyond int-to-str's limit
+])
+def test_a_huge_number_or_text_in_a_command_is_quoted_compactly(body, message):
+    sink = Sink()
+
+    async def check(client):
+        r = await client.post('/api/command', data=body, headers=JSON)
+        assert r.status == 400
+        reply = await r.json()
+        assert reply['accepted'] is False and message in reply['message'], reply
+        assert len(reply['message']) < 200, reply  # not the 300 digits of 1e308 in fixed notation
+
+    run(check, make_app(sink))
+    assert sink.commands == []
+
+
 def test_a_huge_body_is_refused_with_413_and_the_server_goes_on():
     sink = Sink()
 

@@ -19,6 +19,7 @@ from typing import Protocol
 from smart_common.arena import ArenaConfig
 from smart_common.paths import data_dir
 from smart_common.reasons import Reason
+from smart_common.text import shown
 
 from . import geometry
 from .cases import TaskNet, load_task_net
@@ -367,7 +368,8 @@ class Supervisor:
             return _refuse(Reason.BAD_ARGUMENT, f'goal not finite: ({x}, {y})')
         if not geometry.inside_arena((x, y), L, W):
             return _refuse(Reason.OUT_OF_ARENA,
-                           f'goal outside the arena: ({x:.3f}, {y:.3f}) not in [0, {L:.2f}] x [0, {W:.2f}] m')
+                           f'goal outside the arena: ({shown(x, 3)}, {shown(y, 3)}) '
+                           f'not in [0, {L:.2f}] x [0, {W:.2f}] m')
         margin = self.config.goal_obstacle_margin
         if margin < 0.0:
             margin = self.robots[robot_id].footprint_radius
