@@ -25,6 +25,9 @@ import math
 
 import numpy as np
 
+from smart_common.reasons import Reason
+from smart_common.text import shown
+
 from . import kernels
 from .coordination import ReservationTable, ScheduleError, Trajectory, Wait, schedule
 from .exceptions import ConfigError
@@ -79,6 +82,14 @@ class PlanResult:
     cost: float = 0.0  # A* path cost (cells x travel cost)
     cells: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))  # flat cells of the A* path
     expanded: int = 0
+    #: smart_msgs/Reason of a refusal (None: NO_PATH on failure, OK on success; see :meth:`reason_code`).
+    reason: Reason | None = None
+
+    def reason_code(self) -> Reason:
+        """The /smart/plan_path ``reason``: OK for a path, else why there is none."""
+        if self.success:
+            return Reason.OK
+        return self.reason if self.reason is not None else Reason.NO_PATH
 
 
 class Planner:
@@ -152,24 +163,26 @@ class Planner:
         """
         grid = self._map
         if grid is None or self._base is None:
-            return PlanResult(False, 'no map yet: waiting for /smart/map (or set map_file)')
+            return PlanResult(False, 'no map yet: waiting for /smart/map (or set map_file)', reason=Reason.NOT_READY)
         for what, (x, y) in (('start', start), ('goal', goal)):
             if not (math.isfinite(x) and math.isfinite(y)):
-                return PlanResult(False, f'{what} ({x}, {y}) is not a finite position')
+                return PlanResult(False, f'{what} ({x}, {y}) is not a finite position', reason=Reason.BAD_ARGUMENT)
         x0, y0, x1, y1 = grid.extent
         gx, gy = goal
         if not grid.contains(gx, gy):
             return PlanResult(
                 False,
-                f'goal ({gx:.3f}, {gy:.3f}) is outside the arena '
+                f'goal ({shown(gx, 3)}, {shown(gy, 3)}) is outside the arena '
                 f'(x in [{x0:.2f}, {x1:.2f}], y in [{y0:.2f}, {y1:.2f}] m)',
+                reason=Reason.OUT_OF_ARENA,
             )
         sx, sy = start
         if not grid.contains(sx, sy):
             return PlanResult(
                 False,
-                f'start ({sx:.3f}, {sy:.3f}) of robot {robot_id} is outside the arena '
+                f'start ({shown(sx, 3)}, {shown(sy, 3)}) of robot {robot_id} is outside the arena '
                 f'(x in [{x0:.2f}, {x1:.2f}], y in [{y0:.2f}, {y1:.2f}] m)',
+                reason=Reason.OUT_OF_ARENA,
             )
         radius = self.radius_of(robot_id)
         cfg = self.config
@@ -183,7 +196,7 @@ class Planner:
             others[traj.robot_id] = traj.goal
         gcx, gcy = grid.cell_of(gx, gy)
         if self._base[gcy, gcx]:
-            return PlanResult(False, f'goal ({gx:.3f}, {gy:.3f}) is inside an obstacle')
+            return PlanResult(False, f'goal ({gx:.3f}, {gy:.3f}) is inside an obstacle', reason=Reason.GOAL_IN_OBSTACLE)
         buffer = self._robot_buffer()
         for rid, (ox, oy) in others.items():
             need = self.radius_of(rid) + buffer + radius + cfg.safety_margin
@@ -203,6 +216,7 @@ class Planner:
                 False,
                 f'goal ({gx:.3f}, {gy:.3f}) is too close to an obstacle for robot {robot_id}: '
                 f'clearance about {clearance:.3f} m, needs more than {radius + cfg.safety_margin:.3f} m',
+                reason=Reason.GOAL_IN_OBSTACLE,
             )
         flat = travel.ravel()
         scx, scy = grid.cell_of(sx, sy)

@@ -19,6 +19,8 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from smart_common.arena import load_arena
 from smart_common.exceptions import ModelError
 from smart_common.paths import config_file
+from smart_common.reasons import Reason
+from smart_common.text import shown
 from smart_msgs.msg import WorldState
 from smart_msgs.srv import PlanPath
 from smart_planner import kernels
@@ -224,9 +226,10 @@ class PlannerNode(Node):
         try:
             result = self._plan(request)
         except PlannerError as err:
-            result = PlanResult(False, str(err))
+            result = PlanResult(False, str(err), reason=Reason.BAD_ARGUMENT)
         response.success = bool(result.success)
         response.message = result.message
+        response.reason = int(result.reason_code())
         response.length = float(result.length) if result.success else 0.0
         response.path = self._path_msg(result)
         if result.success:
@@ -239,13 +242,13 @@ class PlannerNode(Node):
     def _plan(self, request: PlanPath.Request) -> PlanResult:
         rid = int(request.robot_id)
         if rid not in self.radii:
-            return PlanResult(False, f'unknown robot {rid} (robots: {", ".join(map(str, sorted(self.radii)))})')
+            return PlanResult(False, f'unknown robot {rid} (robots: {", ".join(map(str, sorted(self.radii)))})',
+                              reason=Reason.UNKNOWN_ROBOT)
         length, width = self.arena_size
         gx, gy = float(request.goal.x), float(request.goal.y)
         if math.isfinite(gx) and math.isfinite(gy) and not (0.0 <= gx <= length and 0.0 <= gy <= width):
-            return PlanResult(
-                False, f'goal ({gx:.3f}, {gy:.3f}) is outside the arena (x in [0, {length}], y in [0, {width}] m)'
-            )
+            return PlanResult(False, f'goal ({shown(gx, 3)}, {shown(gy, 3)}) is outside the arena '
+                                     f'(x in [0, {length}], y in [0, {width}] m)', reason=Reason.OUT_OF_ARENA)
         world = self._world
         others: dict[int, tuple[float, float]] = {}
         own = None
@@ -260,11 +263,14 @@ class PlannerNode(Node):
             start = (float(request.start.x), float(request.start.y))
         else:
             if world is None:
-                return PlanResult(False, f'robot {rid}: no {WORLD_TOPIC} yet, so no start pose (or set use_start)')
+                return PlanResult(False, f'robot {rid}: no {WORLD_TOPIC} yet, so no start pose (or set use_start)',
+                                  reason=Reason.NOT_READY)
             if world.stale:
-                return PlanResult(False, f'robot {rid}: {WORLD_TOPIC} is stale (no camera frames): start pose unknown')
+                return PlanResult(False, f'robot {rid}: {WORLD_TOPIC} is stale (no camera frames): start pose unknown',
+                                  reason=Reason.WORLD_STALE)
             if own is None or not own.visible:
-                return PlanResult(False, f'robot {rid} is not visible, so its start pose is unknown')
+                return PlanResult(False, f'robot {rid} is not visible, so its start pose is unknown',
+                                  reason=Reason.NOT_VISIBLE)
             start = (float(own.pose.x), float(own.pose.y))
         now = self.get_clock().now().nanoseconds * 1e-9
         return self.planner.plan(rid, start, (gx, gy), others, now=now)
