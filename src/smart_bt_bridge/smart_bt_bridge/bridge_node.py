@@ -30,6 +30,7 @@ from smart_common.moves import load_moves_for, to_servo_poses
 from smart_common.paths import config_file
 from smart_common.robot_config import RobotsConfig, load_description, load_robots
 from smart_msgs.msg import MotionCommand, RobotLink
+from smart_ros import params_file
 from smart_ros.param_spec import param
 from smart_ros.params import ParameterError, declare_config
 
@@ -234,7 +235,7 @@ class BridgeNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``bt_bridge``."""
-    rclpy.init(args=args)
+    params_file.init(args, 'bt_bridge')  # rclpy.init; a bad --params-file: one line, exit 2
     node = None
     try:
         node = BridgeNode()

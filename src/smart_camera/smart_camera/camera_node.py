@@ -21,6 +21,7 @@ from sensor_msgs.msg import CompressedImage, Image
 
 from smart_camera.exceptions import SourceConfigError, SourceReadError
 from smart_camera.sources import FrameSource, make_source
+from smart_ros import params_file
 from smart_ros.param_spec import param
 from smart_ros.params import ParameterError, declare_config
 
@@ -334,7 +335,7 @@ def stamp_to_ns(stamp) -> int:
 
 
 def main(args: list[str] | None = None) -> int:
-    rclpy.init(args=args)
+    params_file.init(args, 'camera')  # rclpy.init; a bad --params-file: one line, exit 2
     try:
         node = CameraNode()
     except SourceConfigError as err:

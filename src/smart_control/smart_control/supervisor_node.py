@@ -40,6 +40,7 @@ from smart_control.supervisor.model import (
 )
 from smart_msgs.msg import MotionCommand, RobotLink, TaskState, WorldState
 from smart_msgs.srv import FreeRide, LoadTask, MoveTo, PlanPath, RunTask, Stop
+from smart_ros import params_file
 from smart_ros.param_spec import param
 from smart_ros.params import ParameterError, declare_config
 
@@ -393,7 +394,7 @@ class SupervisorNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    rclpy.init(args=args)
+    params_file.init(args, 'supervisor')  # rclpy.init; a bad --params-file: one line, exit 2
     try:
         node = SupervisorNode()
     # each names the file (or parameter), field and reason

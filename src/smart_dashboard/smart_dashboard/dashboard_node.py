@@ -59,6 +59,7 @@ from smart_msgs.srv import FreeRide as FreeRideSrv
 from smart_msgs.srv import MoveTo as MoveToSrv
 from smart_msgs.srv import RunTask as RunTaskSrv
 from smart_msgs.srv import Stop as StopSrv
+from smart_ros import params_file
 from smart_ros.access import token_problem
 from smart_ros.exceptions import ServiceCallError, ServiceTimeoutError, ServiceUnavailableError
 from smart_ros.param_spec import param
@@ -421,7 +422,7 @@ class _LoggerAdapter:
 
 
 def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args)
+    params_file.init(args, 'dashboard')  # rclpy.init; a bad --params-file: one line, exit 2
     node = None
     try:
         node = DashboardNode()

@@ -30,6 +30,7 @@ from smart_gateway.exceptions import LegacyConfigError, LegacyError
 from smart_gateway.server import GatewayServer, ServerConfig
 from smart_msgs.msg import TaskState, WorldState
 from smart_msgs.srv import FreeRide, MoveTo, Stop
+from smart_ros import params_file
 from smart_ros.exceptions import ServiceCallError, ServiceTimeoutError, ServiceUnavailableError
 from smart_ros.latest import LatestMessage
 from smart_ros.param_spec import param
@@ -267,7 +268,7 @@ class GatewayNode(Node):
 
 def main(args: list[str] | None = None) -> None:
     """Run the gateway until Ctrl-C; exit 1 with a clear message on bad configuration."""
-    rclpy.init(args=args)
+    params_file.init(args, 'gateway')  # rclpy.init; a bad --params-file: one line, exit 2
     node = None
     failed = False
     try:

@@ -29,6 +29,7 @@ from smart_planner.grid import DEFAULT_OCCUPIED_THRESHOLD, GridMap
 from smart_planner.inflation import to_occupancy
 from smart_planner.map_io import load_map
 from smart_planner.planner import Planner, PlannerConfig, PlanResult
+from smart_ros import params_file
 from smart_ros.param_spec import param
 from smart_ros.params import ParameterError, declare_config
 
@@ -304,7 +305,7 @@ class PlannerNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    rclpy.init(args=args)
+    params_file.init(args, 'planner')  # rclpy.init; a bad --params-file: one line, exit 2
     try:
         node = PlannerNode()
     except (PlannerError, MapFileError, ParameterError, ModelError) as err:

@@ -17,3 +17,7 @@ class ServiceUnavailableError(ServiceCallError):
 
 class ServiceTimeoutError(ServiceCallError, TimeoutError):
     """The server did not answer within the call's timeout (its late answer is dropped)."""
+
+
+class ParamsFileError(SmartRosError):
+    """A node's ``--params-file`` cannot be used (unreadable, not YAML, a duplicate key, not a mapping)."""

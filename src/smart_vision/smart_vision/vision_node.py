@@ -30,6 +30,7 @@ from smart_common.exceptions import ModelError
 from smart_common.paths import config_file
 from smart_msgs.msg import Obstacle, RobotState, WorldState
 from smart_msgs.srv import GetWorldState
+from smart_ros import params_file
 from smart_ros.param_spec import param
 from smart_ros.params import ParameterError, declare_config
 from smart_vision.calibration import Calibration, load_intrinsics
@@ -468,7 +469,7 @@ class VisionNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    rclpy.init(args=args)
+    params_file.init(args, 'vision')  # rclpy.init; a bad --params-file: one line, exit 2
     cv2.setNumThreads(2)
     try:
         node = VisionNode()
