@@ -112,9 +112,76 @@ def serial_ports(robots_file: Path) -> list[int]:
     return ports
 
 
+#: The keys of a lab file (``--hardware``) and of its ``camera`` mapping: anything else is a typo.
+LAB_KEYS = ('camera', 'robots_file')
+LAB_CAMERA_KEYS = ('source',)
+
+
+def load_lab(path: str) -> dict:
+    """The lab file of ``--hardware``, checked; :class:`RunError` naming the file, the key and the reason.
+
+    ``camera.source`` (text, or a device number) is required; ``robots_file`` (text, relative to
+    the lab file) is optional and, when given, is returned resolved. Unknown and duplicate keys
+    are refused: PyYAML would keep the last of two, and a misspelt key would silently be ignored.
+    """
+    from smart_ros.exceptions import ParamsFileError
+    from smart_ros.params_file import load_strict, yaml_reason
+
+    where = f'hardware file {path}'
+    try:
+        doc = load_strict(Path(path).read_text(encoding='utf-8'))
+    except (OSError, UnicodeDecodeError) as err:
+        raise RunError(f'{where}: cannot read: {getattr(err, "strerror", None) or err}') from err
+    except ParamsFileError as err:
+        raise RunError(f'{where}: {err}') from err
+    except yaml.YAMLError as err:
+        raise RunError(f'{where}: not valid YAML: {yaml_reason(err)}') from err
+    if not isinstance(doc, dict):
+        raise RunError(f'{where}: expected a mapping with keys {", ".join(LAB_KEYS)}, got {type(doc).__name__}')
+    unknown = sorted(str(k) for k in doc if k not in LAB_KEYS)
+    if unknown:
+        raise RunError(f'{where}: key "{unknown[0]}": unknown key; expected one of {", ".join(LAB_KEYS)}')
+    camera = doc.get('camera')
+    if not isinstance(camera, dict):
+        raise RunError(f'{where}: key "camera": expected a mapping with "source" (camera URL or device), '
+                       f'got {shown(camera)}')
+    unknown = sorted(str(k) for k in camera if k not in LAB_CAMERA_KEYS)
+    if unknown:
+        raise RunError(f'{where}: key "camera.{unknown[0]}": unknown key; expected {", ".join(LAB_CAMERA_KEYS)}')
+    source = camera.get('source')
+    if isinstance(source, bool) or not isinstance(source, str | int) or source == '':
+        raise RunError(f'{where}: key "camera.source": expected a camera URL, device or folder, got {shown(source)}')
+    lab = {'camera': {'source': str(source)}}
+    if 'robots_file' in doc:
+        robots = doc['robots_file']
+        if not isinstance(robots, str) or not robots:
+            raise RunError(f'{where}: key "robots_file": expected a path (relative to the lab file), got '
+                           f'{shown(robots)}')
+        lab['robots_file'] = str((Path(path).parent / robots).resolve())
+    return lab
+
+
+def check_robots_file(path: Path) -> None:
+    """The robots file every node will read, checked once before anything starts (one line on error)."""
+    from smart_common.exceptions import ConfigError
+    from smart_common.robot_config import load_robots
+
+    try:
+        load_robots(path)
+    except ConfigError as err:
+        raise RunError(f'robots file {" ".join(str(err).split())}') from err
+
+
+def shown(value: object) -> str:
+    from smart_common.text import shown as compact
+
+    return compact(value)
+
+
 def build_parts(args: argparse.Namespace) -> tuple[list[Part], dict[str, str]]:
     """The processes to start, and what to tell the user about where things are."""
     robots_file = Path(args.robots).resolve()
+    check_robots_file(robots_file)
     arena_file = Path(args.arena).resolve()
     ids = robot_ids(robots_file)
     common = {'robots_file': str(robots_file), 'arena_file': str(arena_file)}
@@ -122,11 +189,7 @@ def build_parts(args: argparse.Namespace) -> tuple[list[Part], dict[str, str]]:
     parts: list[Part] = []
     wanted = selected_parts(args)
     if args.hardware:
-        lab = load_yaml(Path(args.hardware), 'hardware file')
-        source = lab.get('camera', {}).get('source') if isinstance(lab.get('camera'), dict) else None
-        if not source:
-            raise RunError(f'{args.hardware}: field "camera.source" (camera URL or device) is required')
-        camera_source = str(source)
+        camera_source = load_lab(args.hardware)['camera']['source']
         info['camera'] = camera_source
     else:
         # The camera fetches from the arena's address; 0.0.0.0 (listen everywhere) is reached on loopback.
@@ -285,9 +348,7 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     if args.robots is None:
         robots = None
         if args.hardware:
-            lab = load_yaml(Path(args.hardware), 'hardware file')
-            if lab.get('robots_file'):
-                robots = (Path(args.hardware).parent / str(lab['robots_file'])).resolve()
+            robots = load_lab(args.hardware).get('robots_file')
         args.robots = str(robots or CONFIG / 'robots.yaml')
     return args
 

@@ -20,7 +20,7 @@ import yaml
 
 from smart_ros.exceptions import ParamsFileError
 
-__all__ = ['check_params_file', 'init', 'params_files']
+__all__ = ['check_params_file', 'init', 'load_strict', 'params_files', 'yaml_reason']
 
 #: The exit code of a node that cannot start because of its configuration (as the nodes' ``main``).
 EXIT_CONFIG = 2
@@ -44,6 +44,14 @@ def _unique_mapping(loader: _UniqueKeyLoader, node: yaml.MappingNode, deep: bool
 _UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _unique_mapping)
 
 
+def load_strict(text: str) -> Any:
+    """``yaml.safe_load`` that refuses a key given twice (:class:`ParamsFileError` naming key and lines).
+
+    Other YAML problems raise ``yaml.YAMLError`` (:func:`yaml_reason` says it in one line).
+    """
+    return yaml.load(text, Loader=_UniqueKeyLoader)
+
+
 def params_files(argv: Sequence[str]) -> list[str]:
     """The files named by ``--params-file`` in ``argv`` (inside ``--ros-args``, as rcl reads them)."""
     files, inside = [], False
@@ -64,17 +72,18 @@ def check_params_file(path: str) -> None:
     except (OSError, UnicodeDecodeError) as err:
         raise ParamsFileError(f'parameters file {path}: cannot read: {getattr(err, "strerror", None) or err}') from err
     try:
-        doc = yaml.load(text, Loader=_UniqueKeyLoader)
+        doc = load_strict(text)
     except ParamsFileError as err:
         raise ParamsFileError(f'parameters file {path}: {err}') from err
     except yaml.YAMLError as err:
-        raise ParamsFileError(f'parameters file {path}: not valid YAML: {_yaml_reason(err)}') from err
+        raise ParamsFileError(f'parameters file {path}: not valid YAML: {yaml_reason(err)}') from err
     if not isinstance(doc, dict) or not all(isinstance(v, dict) for v in doc.values()):
         raise ParamsFileError(f'parameters file {path}: expected "NODE_NAME: ros__parameters: NAME: VALUE" '
                               f'mappings, got {type(doc).__name__ if not isinstance(doc, dict) else "a non-mapping"}')
 
 
-def _yaml_reason(err: yaml.YAMLError) -> str:
+def yaml_reason(err: yaml.YAMLError) -> str:
+    """A YAML error in one line: the problem and where (``... (line 3, column 1)``)."""
     mark = getattr(err, 'problem_mark', None)
     problem = getattr(err, 'problem', None) or str(err).splitlines()[0]
     where = f' (line {mark.line + 1}, column {mark.column + 1})' if mark is not None else ''
