@@ -22,6 +22,7 @@ from smart_common.arena import DEFAULT_LENGTH, DEFAULT_WIDTH, load_arena
 from smart_common.enums import state_name
 from smart_common.exceptions import ConfigError as BridgeConfigError
 from smart_common.paths import config_file
+from smart_common.reasons import Reason
 from smart_common.robot_config import load_robots
 from smart_control.actions import SupervisorActions
 from smart_control.freshness import FreshnessWatchdog
@@ -359,7 +360,9 @@ class SupervisorNode(Node):
         return response
 
     def _load_task_callback(self, request: LoadTask.Request, response: LoadTask.Response) -> LoadTask.Response:
-        reply = self.sup.load_task(pnml=request.pnml, path=request.path)
+        too_big = _pnml_too_big(request.pnml, request.path)
+        reply = Reply(False, too_big, reason=Reason.BAD_ARGUMENT) if too_big else \
+            self.sup.load_task(pnml=request.pnml, path=request.path)
         response.accepted, response.message, response.name = reply.accepted, reply.message, reply.name
         response.reason = int(reply.reason)
         self._log_reply(f'load_task {request.path or "(text)"}', reply)
@@ -391,6 +394,25 @@ class SupervisorNode(Node):
         if self._decision_log is not None:
             self._decision_log.close()
             self._decision_log = None
+
+
+#: Largest PNML /smart/load_task reads. Checking a net runs on the executor's thread, which also carries
+#: the safety stop; a task net is a few kB (the shipped ones 2-9 kB), a net of 10^5 nodes about 3 MB
+#: and seconds of checking.
+MAX_PNML_BYTES = 1 << 20
+
+
+def _pnml_too_big(pnml: str, path: str) -> str | None:
+    """Why a load_task request is refused for its size (the text, or the file it names), or None."""
+    size, what = len(pnml.encode()), 'PNML text'
+    if not pnml and path:
+        try:
+            size, what = os.stat(path).st_size, f'PNML file {path}'
+        except OSError:
+            return None  # the loader says why it cannot read it
+    if size > MAX_PNML_BYTES:
+        return f'refused: {what} of {size} bytes is larger than {MAX_PNML_BYTES} bytes (a task net is a few kB)'
+    return None
 
 
 def main(args: list[str] | None = None) -> int:

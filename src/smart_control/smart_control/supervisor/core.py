@@ -477,7 +477,7 @@ class Supervisor:
         if name in self.plans:
             return self._run_plan(self.plans[name], list(robot_ids), x, y, list(parameters or []))
         if name not in RUNNABLE:
-            return _refuse(Reason.UNKNOWN_TASK, f'unknown task {name!r} (tasks: {", ".join(self.task_names())})')
+            return _refuse(Reason.UNKNOWN_TASK, f'unknown task {shown(name)} (tasks: {", ".join(self.task_names())})')
         need = 2 if name == 'clear_path' else 1
         if len(robot_ids) != need or len(set(robot_ids)) != need:
             return _refuse(Reason.BAD_ARGUMENT, f'task {name} needs {need} different robot ids, got {list(robot_ids)}')
