@@ -124,15 +124,15 @@ def load_lab(path: str) -> dict:
     the lab file) is optional and, when given, is returned resolved. Unknown and duplicate keys
     are refused: PyYAML would keep the last of two, and a misspelt key would silently be ignored.
     """
-    from smart_ros.exceptions import ParamsFileError
-    from smart_ros.params_file import load_strict, yaml_reason
+    from smart_common.exceptions import DuplicateKeyError
+    from smart_common.yamlfile import load_strict, yaml_reason
 
     where = f'hardware file {path}'
     try:
         doc = load_strict(Path(path).read_text(encoding='utf-8'))
     except (OSError, UnicodeDecodeError) as err:
         raise RunError(f'{where}: cannot read: {getattr(err, "strerror", None) or err}') from err
-    except ParamsFileError as err:
+    except DuplicateKeyError as err:
         raise RunError(f'{where}: {err}') from err
     except yaml.YAMLError as err:
         raise RunError(f'{where}: not valid YAML: {yaml_reason(err)}') from err

@@ -6,6 +6,8 @@ so a caller can catch the whole family; the subclasses say which part failed.
 
 from __future__ import annotations
 
+from smart_common.text import shown
+
 
 class ModelError(Exception):
     """Base class of every error raised by smart_common."""
@@ -23,6 +25,19 @@ class ConfigError(ModelError):
         self.field = field
         self.reason = reason
         super().__init__(f'{self.file}: {field}: {reason}')
+
+
+class DuplicateKeyError(ModelError):
+    """A YAML mapping gives a key twice (PyYAML, and rcl, would keep the last value without a word).
+
+    The message names the key and both lines: ``duplicate key 'baud' (line 4; first on line 3)``.
+    """
+
+    def __init__(self, key: object, line: int, first_line: int) -> None:
+        self.key = key
+        self.line = line
+        self.first_line = first_line
+        super().__init__(f'duplicate key {shown(key)} (line {line}; first on line {first_line})')
 
 
 class KinematicsError(ModelError):

@@ -3,9 +3,10 @@
 rcl parses the parameters files inside ``rclpy.init``; a file cut short ends the
 node there with an ``RCLError`` traceback whose text points into rcl's sources,
 and a key given twice is taken silently (the last wins). :func:`init` reads each
-file first (PyYAML, refusing duplicate keys), and turns what rcl still refuses
-into the same kind of line: ``node planner: cannot start: parameters file
-bad.yaml: not valid YAML: ... (line 3, column 1)``, exit code 2.
+file first (``smart_common.yamlfile.load_strict``: PyYAML, refusing duplicate
+keys), and turns what rcl still refuses into the same kind of line: ``node
+planner: cannot start: parameters file bad.yaml: not valid YAML: ... (line 3,
+column 1)``, exit code 2.
 """
 
 from __future__ import annotations
@@ -14,42 +15,17 @@ from collections.abc import Sequence
 from pathlib import Path
 import re
 import sys
-from typing import Any
 
 import yaml
 
+from smart_common.exceptions import DuplicateKeyError
+from smart_common.yamlfile import load_strict, yaml_reason
 from smart_ros.exceptions import ParamsFileError
 
-__all__ = ['check_params_file', 'init', 'load_strict', 'params_files', 'yaml_reason']
+__all__ = ['check_params_file', 'init', 'params_files']
 
 #: The exit code of a node that cannot start because of its configuration (as the nodes' ``main``).
 EXIT_CONFIG = 2
-
-
-class _UniqueKeyLoader(yaml.SafeLoader):
-    """SafeLoader that refuses a mapping key given twice (rcl and PyYAML would keep the last)."""
-
-
-def _unique_mapping(loader: _UniqueKeyLoader, node: yaml.MappingNode, deep: bool = False) -> dict:
-    seen: dict[Any, int] = {}
-    for key_node, _value in node.value:
-        key = loader.construct_object(key_node, deep=deep)
-        line = key_node.start_mark.line + 1
-        if key in seen:
-            raise ParamsFileError(f'duplicate key {key!r} (line {line}; first on line {seen[key]})')
-        seen[key] = line
-    return loader.construct_mapping(node, deep=deep)
-
-
-_UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _unique_mapping)
-
-
-def load_strict(text: str) -> Any:
-    """``yaml.safe_load`` that refuses a key given twice (:class:`ParamsFileError` naming key and lines).
-
-    Other YAML problems raise ``yaml.YAMLError`` (:func:`yaml_reason` says it in one line).
-    """
-    return yaml.load(text, Loader=_UniqueKeyLoader)
 
 
 def params_files(argv: Sequence[str]) -> list[str]:
@@ -73,21 +49,13 @@ def check_params_file(path: str) -> None:
         raise ParamsFileError(f'parameters file {path}: cannot read: {getattr(err, "strerror", None) or err}') from err
     try:
         doc = load_strict(text)
-    except ParamsFileError as err:
+    except DuplicateKeyError as err:
         raise ParamsFileError(f'parameters file {path}: {err}') from err
     except yaml.YAMLError as err:
         raise ParamsFileError(f'parameters file {path}: not valid YAML: {yaml_reason(err)}') from err
     if not isinstance(doc, dict) or not all(isinstance(v, dict) for v in doc.values()):
         raise ParamsFileError(f'parameters file {path}: expected "NODE_NAME: ros__parameters: NAME: VALUE" '
                               f'mappings, got {type(doc).__name__ if not isinstance(doc, dict) else "a non-mapping"}')
-
-
-def yaml_reason(err: yaml.YAMLError) -> str:
-    """A YAML error in one line: the problem and where (``... (line 3, column 1)``)."""
-    mark = getattr(err, 'problem_mark', None)
-    problem = getattr(err, 'problem', None) or str(err).splitlines()[0]
-    where = f' (line {mark.line + 1}, column {mark.column + 1})' if mark is not None else ''
-    return f'{problem}{where}'
 
 
 def _rcl_reason(err: Exception) -> str:
