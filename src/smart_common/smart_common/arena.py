@@ -19,20 +19,19 @@ The file::
 
 A section or field that is left out takes the default (DESIGN.md: 2.0 m x
 1.5 m, cell 0.01 m, corners 46-49 at (0, 0), (L, 0), (L, W), (0, W), the
-camera above the centre); a field that is given must be valid.
+camera above the centre); a field that is given must be valid. An unknown
+section or field (``lenght: 3``) and a key given twice are refused.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-import math
 import os
-from pathlib import Path
 from typing import Any
 
-import yaml
-
 from smart_common.exceptions import ConfigError
+from smart_common.text import shown
+from smart_common.yamlfile import check_fields, finite_number, read_yaml
 
 DEFAULT_LENGTH = 2.0
 DEFAULT_WIDTH = 1.5
@@ -44,6 +43,12 @@ DEFAULT_CAMERA_HEIGHT = 2.0
 CORNER_IDS = (46, 47, 48, 49)
 #: Marker ids of DICT_4X4_50.
 MARKER_IDS = range(50)
+#: The sections of an arena file and the fields of each.
+SECTIONS = {
+    'arena': ('length', 'width', 'cell'),
+    'corner_markers': ('dictionary', 'size', 'positions'),
+    'camera': ('position',),
+}
 
 
 def corner_layout(length: float, width: float) -> dict[int, tuple[float, float]]:
@@ -77,10 +82,10 @@ class ArenaConfig:
 
 
 def _number(file: str, where: str, value: Any, positive: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ConfigError(file, where, f'must be a number, got {value!r}')
+    if not finite_number(value):
+        raise ConfigError(file, where, f'must be a number, got {shown(value)}')
     if positive and not value > 0:
-        raise ConfigError(file, where, f'must be > 0, got {value!r}')
+        raise ConfigError(file, where, f'must be > 0, got {shown(value)}')
     return float(value)
 
 
@@ -89,13 +94,14 @@ def _section(file: str, data: dict, name: str) -> dict:
     if value is None:
         return {}
     if not isinstance(value, dict):
-        raise ConfigError(file, name, f'must be a mapping, got {value!r}')
+        raise ConfigError(file, name, f'must be a mapping, got {shown(value)}')
+    check_fields(file, value, SECTIONS[name], name)
     return value
 
 
 def _numbers(file: str, where: str, value: Any, n: int) -> tuple[float, ...]:
     if not isinstance(value, (list, tuple)) or len(value) != n:
-        raise ConfigError(file, where, f'expected a list of {n} numbers, got {value!r}')
+        raise ConfigError(file, where, f'expected a list of {n} numbers, got {shown(value)}')
     return tuple(_number(file, f'{where}[{i}]', v) for i, v in enumerate(value))
 
 
@@ -103,7 +109,7 @@ def _marker_id(file: str, key: Any) -> int:
     if isinstance(key, str) and key.strip().isdigit():
         key = int(key)
     if isinstance(key, bool) or not isinstance(key, int) or key not in MARKER_IDS:
-        raise ConfigError(file, 'corner_markers.positions', f'bad marker id {key!r} (expected 0-{MARKER_IDS[-1]})')
+        raise ConfigError(file, 'corner_markers.positions', f'bad marker id {shown(key)} (expected 0-{MARKER_IDS[-1]})')
     return key
 
 
@@ -113,6 +119,7 @@ def parse_arena(data: Any, file: str = '<arena>') -> ArenaConfig:
         raise ConfigError(file, '-', 'the file is empty; it must hold a mapping with arena, corner_markers, camera')
     if not isinstance(data, dict):
         raise ConfigError(file, '-', 'the file must hold a mapping with arena, corner_markers, camera')
+    check_fields(file, data, SECTIONS)
     arena = _section(file, data, 'arena')
     markers = _section(file, data, 'corner_markers')
     camera = _section(file, data, 'camera')
@@ -120,17 +127,20 @@ def parse_arena(data: Any, file: str = '<arena>') -> ArenaConfig:
     width = _number(file, 'arena.width', arena.get('width', DEFAULT_WIDTH), positive=True)
     cell = _number(file, 'arena.cell', arena.get('cell', DEFAULT_CELL), positive=True)
     if cell > min(length, width):
-        raise ConfigError(file, 'arena.cell', f'{cell} m is larger than the arena ({length} x {width} m)')
+        raise ConfigError(file, 'arena.cell',
+                          f'{shown(cell)} m is larger than the arena ({shown(length)} x {shown(width)} m)')
     dictionary = markers.get('dictionary', DEFAULT_DICTIONARY)
     if not isinstance(dictionary, str) or not dictionary:
-        raise ConfigError(file, 'corner_markers.dictionary', f'expected a name such as DICT_4X4_50, got {dictionary!r}')
+        raise ConfigError(file, 'corner_markers.dictionary',
+                          f'expected a name such as DICT_4X4_50, got {shown(dictionary)}')
     size = _number(file, 'corner_markers.size', markers.get('size', DEFAULT_CORNER_SIZE), positive=True)
     raw = markers.get('positions')
     if raw is None:
         positions = corner_layout(length, width)
     else:
         if not isinstance(raw, dict) or len(raw) < 4:
-            raise ConfigError(file, 'corner_markers.positions', f'need at least 4 "id: [x, y]" entries, got {raw!r}')
+            raise ConfigError(file, 'corner_markers.positions',
+                              f'need at least 4 "id: [x, y]" entries, got {shown(raw)}')
         positions = {}
         for key, value in raw.items():
             marker = _marker_id(file, key)
@@ -141,7 +151,8 @@ def parse_arena(data: Any, file: str = '<arena>') -> ArenaConfig:
     cam = camera.get('position', [length / 2, width / 2, DEFAULT_CAMERA_HEIGHT])
     cam_pos = _numbers(file, 'camera.position', cam, 3)
     if not cam_pos[2] > 0:
-        raise ConfigError(file, 'camera.position[2]', f'the camera must be above the floor (z > 0), got {cam_pos[2]}')
+        raise ConfigError(file, 'camera.position[2]',
+                          f'the camera must be above the floor (z > 0), got {shown(cam_pos[2])}')
     return ArenaConfig(length, width, cell, dictionary, size, positions, cam_pos, file)  # type: ignore[arg-type]
 
 
@@ -149,13 +160,4 @@ def load_arena(path: str | os.PathLike | None) -> ArenaConfig:
     """Read and validate an arena YAML file; ``None`` gives the defaults."""
     if path is None:
         return ArenaConfig()
-    file = str(path)
-    try:
-        text = Path(path).read_text(encoding='utf-8')
-    except OSError as err:
-        raise ConfigError(file, '-', f'cannot read the arena file: {err.strerror or err}') from err
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        raise ConfigError(file, '-', f'not valid YAML: {err}') from err
-    return parse_arena(data, file)
+    return parse_arena(read_yaml(path), str(path))

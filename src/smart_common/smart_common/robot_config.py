@@ -42,14 +42,13 @@ import os
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from smart_common import protocols
 from smart_common.calibration import Calibration, ChannelCalibration
 from smart_common.exceptions import ConfigError
 from smart_common.kinematics import CONFIGURATIONS, JOINT_NAMES, Leg
 from smart_common.paths import data_dir
 from smart_common.text import shown
+from smart_common.yamlfile import check_fields, finite_number, read_yaml
 
 KINDS = ('robot4l', 'robot3l')
 MAX_ROBOT_ID = 45  # robot ids 1-45 on ROS interfaces (DESIGN.md); marker ids 46-49 are the arena corners
@@ -190,10 +189,7 @@ class _Reader:
 
     def known(self, m: dict, keys: tuple[str, ...], path: str) -> None:
         """Refuse a key outside ``keys`` (a typo would otherwise fall back to a default without a word)."""
-        for key in m:
-            if key not in keys:
-                where = f'{path}.{key}' if path and path != '-' else str(key)
-                raise self.fail(where, f'unknown field; expected one of {", ".join(keys)}')
+        check_fields(self.file, m, keys, path)
 
     def get(self, m: dict, key: str, path: str, default: Any = ...) -> Any:
         if key not in m:
@@ -206,7 +202,7 @@ class _Reader:
                hi: float | None = None, positive: bool = False) -> float:
         v = self.get(m, key, path, default)
         where = f'{path}.{key}' if path else key
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        if not finite_number(v):
             raise self.fail(where, f'expected a number, got {shown(v)}')
         if positive and not v > 0:
             raise self.fail(where, f'must be > 0, got {shown(v)}')
@@ -237,17 +233,6 @@ class _Reader:
                 or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v)):
             raise self.fail(where, f'expected a list of {n} numbers, got {shown(v)}')
         return tuple(float(x) for x in v)
-
-
-def _read_yaml(path: Path) -> Any:
-    try:
-        text = path.read_text(encoding='utf-8')
-    except OSError as err:
-        raise ConfigError(str(path), '-', f'cannot read: {err.strerror or err}') from err
-    try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        raise ConfigError(str(path), '-', f'not valid YAML: {err}') from err
 
 
 _CAL_KEYS = ('neutral_us', 'scale', 'direction', 'zero', 'min_us', 'max_us')
@@ -383,7 +368,7 @@ def load_description(kind_or_path: str | os.PathLike, *, overrides: Any = None, 
     path = Path(s) if (s.endswith(('.yaml', '.yml')) or os.sep in s) else description_file(s)
     if not path.exists():
         raise ConfigError(str(path), 'kind', f'no robot description {s!r} (known kinds: {", ".join(KINDS)})')
-    return _parse_description(_read_yaml(path), str(path), overrides, override_file, override_path)
+    return _parse_description(read_yaml(path), str(path), overrides, override_file, override_path)
 
 
 ROBOT_FIELDS = ('id', 'kind', 'marker_id', 'serial_url', 'baud', 'protocol', 'at_script', 'calibration')
@@ -394,7 +379,7 @@ def load_robots(path: str | os.PathLike) -> RobotsConfig:
     path = Path(path)
     file = str(path)
     rd = _Reader(file)
-    data = _read_yaml(path)
+    data = read_yaml(path)
     top = rd.mapping(data, '-')
     rd.known(top, ('robots',), '-')
     raw = rd.get(top, 'robots', '')
