@@ -15,13 +15,13 @@ obstacles stand in the arena::
 
 Robots of the robots YAML without a start pose get a free spot along the
 arena's lower edge; scenario entries for robots that are not in the robots
-YAML are ignored (reported by :attr:`Scenario.unused_robots`).
+YAML are ignored (reported by :attr:`Scenario.unused_robots`). An unknown
+field (``thetta: 0``) and a key given twice are refused.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-import math
 import os
 from pathlib import Path
 from typing import Any
@@ -29,12 +29,18 @@ from typing import Any
 import yaml
 
 from smart_common.arena import ArenaConfig
-from smart_common.exceptions import ConfigError
+from smart_common.exceptions import ConfigError, DuplicateKeyError
 from smart_common.paths import data_dir
+from smart_common.text import shown
+from smart_common.yamlfile import finite_number, load_strict, unknown_field, yaml_reason
 
 from .exceptions import ScenarioError
 
 PACKAGE = 'smart_sim'
+#: The fields of a scenario file, of a robot's start pose and of an obstacle.
+SCENARIO_FIELDS = ('name', 'description', 'robots', 'obstacles', 'goals')
+ROBOT_FIELDS = ('id', 'x', 'y', 'theta')
+OBSTACLE_FIELDS = ('id', 'x', 'y', 'theta', 'size_x', 'size_y', 'height', 'movable')
 
 
 @dataclass(frozen=True)
@@ -87,28 +93,35 @@ def _num(where: str, data: dict, key: str, default: float | None = None, positiv
             raise ScenarioError(f'{where}: field {key!r} is missing')
         return default
     value = data[key]
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ScenarioError(f'{where}: field {key!r} must be a finite number, not {value!r}')
+    if not finite_number(value):
+        raise ScenarioError(f'{where}: field {key!r} must be a finite number, not {shown(value)}')
     if positive and value <= 0:
-        raise ScenarioError(f'{where}: field {key!r} must be > 0, not {value!r}')
+        raise ScenarioError(f'{where}: field {key!r} must be > 0, not {shown(value)}')
     return float(value)
 
 
 def _int(where: str, data: dict, key: str) -> int:
     value = data.get(key)
     if isinstance(value, bool) or not isinstance(value, int):
-        raise ScenarioError(f'{where}: field {key!r} must be an integer, not {value!r}')
+        raise ScenarioError(f'{where}: field {key!r} must be an integer, not {shown(value)}')
     return value
+
+
+def _known(where: str, data: dict, fields: tuple[str, ...]) -> None:
+    for key in data:
+        if key not in fields:
+            raise ScenarioError(f'{where}: field {shown(key)}: {unknown_field(key, fields)}')
 
 
 def _load_yaml(path: Path) -> Any:
     try:
-        with open(path, encoding='utf-8') as f:
-            return yaml.safe_load(f)
-    except OSError as err:
-        raise ScenarioError(f'{path}: cannot read: {err.strerror or err}') from err
+        return load_strict(path.read_text(encoding='utf-8'))
+    except (OSError, UnicodeDecodeError) as err:
+        raise ScenarioError(f'{path}: cannot read: {getattr(err, "strerror", None) or err}') from err
+    except DuplicateKeyError as err:
+        raise ScenarioError(f'{path}: {err}; YAML would keep the last') from err
     except yaml.YAMLError as err:
-        raise ScenarioError(f'{path}: not valid YAML: {err}') from err
+        raise ScenarioError(f'{path}: not valid YAML: {yaml_reason(err)}') from err
 
 
 # --------------------------------------------------------------------- scenario
@@ -154,6 +167,7 @@ def load_scenario(name_or_path: str, arena: ArenaConfig | None = None) -> Scenar
         data = {}
     if not isinstance(data, dict):
         raise ScenarioError(f'{path}: top level must be a mapping')
+    _known(str(path), data, SCENARIO_FIELDS)
     name = str(data.get('name', path.stem))
     robots = []
     seen: set[int] = set()
@@ -164,6 +178,7 @@ def load_scenario(name_or_path: str, arena: ArenaConfig | None = None) -> Scenar
         where = f'{path}: robots[{i}]'
         if not isinstance(item, dict):
             raise ScenarioError(f'{where}: must be a mapping with id, x, y, theta')
+        _known(where, item, ROBOT_FIELDS)
         rid = _int(where, item, 'id')
         if rid in seen:
             raise ScenarioError(f'{where}: robot id {rid} placed twice')
@@ -181,13 +196,14 @@ def load_scenario(name_or_path: str, arena: ArenaConfig | None = None) -> Scenar
         where = f'{path}: obstacles[{i}]'
         if not isinstance(item, dict):
             raise ScenarioError(f'{where}: must be a mapping')
+        _known(where, item, OBSTACLE_FIELDS)
         oid = _int(where, item, 'id')
         if oid in seen:
             raise ScenarioError(f'{where}: obstacle id {oid} used twice')
         seen.add(oid)
         movable = item.get('movable', True)
         if not isinstance(movable, bool):
-            raise ScenarioError(f'{where}: field movable must be true or false, not {movable!r}')
+            raise ScenarioError(f'{where}: field movable must be true or false, not {shown(movable)}')
         obstacles.append(ObstacleSpec(
             oid, _num(where, item, 'x'), _num(where, item, 'y'), _num(where, item, 'theta', 0.0),
             _num(where, item, 'size_x', positive=True), _num(where, item, 'size_y', positive=True),
@@ -198,7 +214,8 @@ def load_scenario(name_or_path: str, arena: ArenaConfig | None = None) -> Scenar
     if not isinstance(raw_goals, dict):
         raise ScenarioError(f'{path}: field goals must be a mapping robot id: [x, y]')
     for key, xy in raw_goals.items():
-        if (isinstance(key, bool) or not isinstance(key, int) or not isinstance(xy, (list, tuple)) or len(xy) != 2):
-            raise ScenarioError(f'{path}: goals.{key}: must be robot id: [x, y]')
+        if (isinstance(key, bool) or not isinstance(key, int) or not isinstance(xy, (list, tuple)) or len(xy) != 2
+                or not all(finite_number(v) for v in xy)):
+            raise ScenarioError(f'{path}: goals.{shown(key)}: must be robot id: [x, y], not {shown(xy)}')
         goals[key] = (float(xy[0]), float(xy[1]))
     return Scenario(name, str(data.get('description', '')).strip(), tuple(robots), tuple(obstacles), goals, str(path))

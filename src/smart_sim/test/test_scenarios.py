@@ -79,3 +79,61 @@ def test_bad_scenarios_are_rejected_with_file_and_field(tmp_path, text, field):
 def test_unknown_scenario_lists_the_shipped_ones():
     with pytest.raises(ScenarioError, match='example1'):
         find_scenario('no_such_scenario')
+
+
+SCENARIO = ('name: mine\n'                                       # line 1
+            'robots:\n'                                          # line 2
+            '  - id: 1\n'                                        # line 3
+            '    x: 0.5\n'                                       # line 4
+            '    y: 0.5\n'                                       # line 5
+            'obstacles:\n'                                       # line 6
+            '  - {id: 1, x: 1.0, y: 0.7, size_x: 0.2, size_y: 0.2}\n'  # line 7
+            'goals: {1: [1.5, 0.5]}\n')                          # line 8
+
+
+@pytest.mark.parametrize(('name', 'text', 'message'), [
+    ('misspelt top field', SCENARIO.replace('obstacles:', 'obstacle:'),
+     "field 'obstacle': unknown field; expected one of name, description, robots, obstacles, goals; "
+     'did you mean obstacles?'),
+    ('unknown top field', SCENARIO + 'lights: on\n', "field 'lights': unknown field; expected one of name,"),
+    ('misspelt robot field', SCENARIO.replace('    y: 0.5\n', '    y: 0.5\n    thetta: 1.0\n'),
+     "robots[0]: field 'thetta': unknown field; expected one of id, x, y, theta; did you mean theta?"),
+    ('misspelt obstacle field', SCENARIO.replace('size_y: 0.2}', 'size_y: 0.2, hieght: 0.1}'),
+     "obstacles[0]: field 'hieght': unknown field; expected one of id, x, y, theta, size_x, size_y, height, "
+     'movable; did you mean height?'),
+    ('a field given twice', SCENARIO.replace('    y: 0.5\n', '    y: 0.5\n    x: 0.9\n'),
+     "duplicate key 'x' (line 6; first on line 4); YAML would keep the last"),
+    ('a section given twice', SCENARIO + 'robots: []\n', "duplicate key 'robots' (line 9; first on line 2)"),
+    ('a goal given twice', SCENARIO.replace('{1: [1.5, 0.5]}', '{1: [1.5, 0.5], 1: [0.2, 0.2]}'),
+     "duplicate key 1 (line 8; first on line 8)"),
+    ('a goal that is not numbers', SCENARIO.replace('[1.5, 0.5]', '[east, 0.5]'),
+     "goals.1: must be robot id: [x, y], not ['east', 0.5]"),
+    ('a huge coordinate', SCENARIO.replace('x: 0.5', 'x: ' + '9' * 400),
+     "robots[0]: field 'x' must be a finite number, not ~1e+400"),
+    ('an integer too long to read', SCENARIO.replace('x: 0.5', 'x: ' + '9' * 5000),
+     'not valid YAML: an integer of 5000 characters is too long to read (line 4, column 8)'),
+])
+def test_unknown_and_duplicate_keys_of_a_scenario_are_refused(tmp_path, name, text, message):
+    p = tmp_path / 'bad.yaml'
+    p.write_text(text)
+    with pytest.raises(ScenarioError) as err:
+        load_scenario(str(p))
+    assert str(err.value).startswith(f'{p}: '), (name, str(err.value))
+    assert message in str(err.value), (name, str(err.value))
+    assert len(str(err.value)) < 300, name
+    if 'misspelt' not in name:
+        assert 'did you mean' not in str(err.value), name
+
+
+def test_the_good_scenario_text_of_these_cases_loads(tmp_path):
+    p = tmp_path / 'mine.yaml'
+    p.write_text(SCENARIO)
+    sc = load_scenario(str(p))
+    assert (sc.name, sc.robots[0].x, sc.obstacles[0].size_x, sc.goals) == ('mine', 0.5, 0.2, {1: (1.5, 0.5)})
+
+
+def test_a_scenario_that_is_not_utf8_is_refused(tmp_path):
+    p = tmp_path / 'bad.yaml'
+    p.write_bytes(b'name: \xff\xfe\n')
+    with pytest.raises(ScenarioError, match=r'bad\.yaml: cannot read: .*utf-8'):
+        load_scenario(str(p))
