@@ -95,7 +95,7 @@ def read_yaml(path: str | os.PathLike) -> Any:
     try:
         return load_strict(text)
     except DuplicateKeyError as err:
-        raise ConfigError(file, str(err.key), f'key given twice (line {err.line}; first on line {err.first_line}); '
+        raise ConfigError(file, str(err.key), f'duplicate key (line {err.line}; first on line {err.first_line}); '
                           'YAML would keep the last') from err
     except yaml.YAMLError as err:
         raise ConfigError(file, '-', f'not valid YAML: {yaml_reason(err)}') from err
