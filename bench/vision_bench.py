@@ -1,17 +1,19 @@
-"""Vision step time per 1280×720 frame, 9 robots and 6 obstacles (the arena's `nine` scenario), 2 threads.
+"""Vision CPU per 1280×720 frame, 9 robots and 6 obstacles (the arena's `nine` scenario), 2 threads.
 
-    source scripts/env.sh && python bench/vision_bench.py [--frames 200]
-
-The CPU lines are process CPU time (all threads) per frame, steadier than wall
-time on a loaded machine, and their ratio to the detector alone's.
+    source scripts/env.sh && python bench/vision_bench.py [--frames 300]
 
 Frames come from the simulated arena (noise 3, blur 0.7, lighting 0.3; robots
-nudged between frames so the tracker has to follow). Prints median and p95 of
-the whole step and of its stages, for the shipped setting (markers found on the
-half-size image, corners refined at full size, a marker the small image misses
-looked for at full size around its last place, a whole full-size scan every 30th
-frame) and for a full-size scan on every frame, plus
-OpenCV's ArUco detector alone on the full frame as a reference.
+nudged 4 mm between frames, played back and forth so they never jump). For the
+shipped setting (known markers tracked in small windows, a whole-image scan at
+half size every 10th frame, at full size every 30th, obstacles segmented every
+10th frame or when the image changed outside the robots), for a half-size scan
+and segmentation on every frame (the step before tracking), and for a full-size
+scan on every frame, it prints the median and p95 wall time of each stage, the
+process CPU time (all threads) per frame for each kind of frame (tracking, scan,
+full) and the mean over all frames, and OpenCV's ArUco detector alone on the same
+frames (one thread, CPU time, as bench/graph_cpu.py times it) with the ratios:
+CPU time is steadier than wall time on a loaded machine and the ratio scales
+across machines.
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ sys.path.insert(0, str(ROOT / 'src' / 'smart_common'))
 sys.path.insert(0, str(ROOT / 'src' / 'smart_bt_bridge'))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+from reference import reference_loop  # noqa: E402
 from vision_arena import SCENARIOS, arena_with_free_ports  # noqa: E402
 
 from smart_common.arena import load_arena  # noqa: E402
@@ -46,7 +49,7 @@ def stats(values: list[float]) -> tuple[float, float]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument('--frames', type=int, default=200)
+    parser.add_argument('--frames', type=int, default=300)
     parser.add_argument('--distinct', type=int, default=40, help='distinct arena frames fetched (cycled)')
     args = parser.parse_args()
     cv2.setNumThreads(2)
@@ -63,53 +66,59 @@ def main() -> None:
                     arena.post('/place', {'robot': rid, 'x': r['x'] + 0.004 * k, 'y': r['y'],
                                           'theta': r['theta'] + rng.uniform(-0.05, 0.05)})
                 frames.append(arena.frame(after=time.time() + 0.04))  # a frame rendered after the moves
-    seq = [frames[i % len(frames)] for i in range(args.frames)]
+    # Back and forth through the fetched frames: the robots keep moving 4 mm a frame, never jump.
+    cycle = frames + frames[-2:0:-1]
+    seq = [cycle[i % len(cycle)] for i in range(args.frames)]
     print(f'vision step per 1280x720 frame, 9 robots, 6 obstacles, cv2 threads 2, {args.frames} frames')
-    print(f'{"setting":<26} {"stage":<10} {"median ms":>10} {"p95 ms":>8}')
-    results = {}
+    print(f'{"setting":<30} {"stage":<10} {"median ms":>10} {"p95 ms":>8}')
     cpu_results = {}
-    settings = (('shipped (half-size scan)', VisionConfig()),
-                ('full-size scan', VisionConfig(detect_scale=1.0)))
+    settings = (('shipped (tracking)', VisionConfig()),
+                ('scan every frame', VisionConfig(scan_every=1, segment_every=1)),
+                ('full-size scan every frame', VisionConfig(detect_scale=1.0, scan_every=1, segment_every=1)))
     for name, config in settings:
         pipe = VisionPipeline(arena_cfg, infos, config)
         pipe.calibrate_image(seq[0])
         timings = []
-        full_scans = recovered = 0
+        recovered = segmented = 0
         cpu = []
+        by_mode: dict[str, list[float]] = {}
         for i, img in enumerate(seq):
             c0 = time.process_time()
             res = pipe.process(img, i / 30)
-            cpu.append(time.process_time() - c0)
+            used = time.process_time() - c0
+            cpu.append(used)
             timings.append(res.timings)
-            full_scans += res.full_scan
+            if i >= 5:
+                by_mode.setdefault(res.mode, []).append(used)
+                segmented += res.segmented
             recovered += len(pipe.detector.last_recovered)
         timings = timings[5:]
-        print(f'{name:<26} whole-image full-size scans: {full_scans} of {len(seq)} frames; markers found only '
-              f'in their full-size window: {recovered}')
+        counts = ', '.join(f'{m} {len(v)}' for m, v in sorted(by_mode.items()))
+        print(f'{name:<30} frames by marker search: {counts}; segmented {segmented}; '
+              f'markers found in full-size windows: {recovered}')
         for stage in ('detect', 'calibrate', 'poses', 'segment', 'grid', 'total'):
             med, p95 = stats([t[stage] for t in timings])
-            print(f'{name:<26} {stage:<10} {med:>10.2f} {p95:>8.2f}')
-        results[name] = stats([t['total'] for t in timings])[0]
-        cpu_results[name] = float(np.median(cpu[5:]))
-        print(f'{name:<26} {"CPU":<10} {cpu_results[name] * 1e3:>10.2f}')
+            print(f'{name:<30} {stage:<10} {med:>10.2f} {p95:>8.2f}')
+        for mode, values in sorted(by_mode.items()):
+            print(f'{name:<30} CPU {mode:<6} {np.median(values) * 1e3:>10.2f}   (median over its frames)')
+        cpu_results[name] = float(np.mean(cpu[5:]))
+        print(f'{name:<30} {"CPU mean":<10} {cpu_results[name] * 1e3:>10.2f}   (all frames: what a frame costs)')
     det = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_4X4_50),
                                   cv2.aruco.DetectorParameters())
-    raw, raw_cpu = [], []
+    # ArUco alone as bench/graph_cpu.py times it: one OpenCV thread, CPU time, the same frames.
+    cv2.setNumThreads(1)
+    raw_cpu = []
     for img in seq[:60]:
         gray = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
-        t0, c0 = time.perf_counter(), time.process_time()
+        c0 = time.thread_time()
         det.detectMarkers(gray)
-        raw.append(time.perf_counter() - t0)
-        raw_cpu.append(time.process_time() - c0)
-    med, p95 = stats(raw)
-    print(f'{"ArUco detector alone":<26} {"detect":<10} {med:>10.2f} {p95:>8.2f}')
+        raw_cpu.append(time.thread_time() - c0)
+    cv2.setNumThreads(2)
     aruco_cpu = float(np.median(raw_cpu))
-    print(f'{"ArUco detector alone":<26} {"CPU":<10} {aruco_cpu * 1e3:>10.2f}')
+    print(f'{"ArUco alone (1 thread)":<30} {"CPU":<10} {aruco_cpu * 1e3:>10.2f}')
+    print(f'machine reference loop: {reference_loop() * 1e3:.0f} ms')
     for name, value in cpu_results.items():
-        print(f'CPU per frame / ArUco alone CPU, {name}: {value / aruco_cpu:.2f}')
-    shipped, full = results['shipped (half-size scan)'], results['full-size scan']
-    print(f'ratio total full-size / shipped: {full / shipped:.2f}; '
-          f'shipped / detector alone: {shipped / med:.2f}')
+        print(f'CPU per frame / ArUco alone, {name}: {value / aruco_cpu:.2f}')
 
 
 if __name__ == '__main__':

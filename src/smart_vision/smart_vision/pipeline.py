@@ -11,11 +11,14 @@ import numpy as np
 
 from smart_common.arena import ArenaConfig
 from smart_vision.calibration import Calibration, Intrinsics, calibrate
-from smart_vision.exceptions import CalibrationError
-from smart_vision.markers import MarkerDetection, MarkerDetector, marker_pose
+from smart_vision.exceptions import CalibrationError, ConfigError
+from smart_vision.markers import MarkerDetection, MarkerDetector, marker_pose, to_gray
 from smart_vision.obstacles import Footprint, GridSegmenter, SegmentationConfig, find_blobs
 from smart_vision.robots import RobotInfo
 from smart_vision.tracking import BlobTracker, Track
+
+CHANGE_LEVEL = 20  # grey levels a thumbnail block must change by (camera noise: ~2 on an 8 x 8 block)
+CHANGE_BLOCKS = 2  # changed blocks outside the robots that make a frame a scan and a segmentation
 
 
 @dataclass
@@ -25,6 +28,8 @@ class VisionConfig:
     dictionary: str = 'DICT_4X4_50'
     detect_scale: float = 0.5
     full_scan_every: int = 30
+    scan_every: int = 10  # frames between whole-image scans (new robots); the others track known markers
+    segment_every: int = 10  # frames between obstacle segmentations when nothing changed outside the robots
     segmentation: SegmentationConfig = field(default_factory=SegmentationConfig)
     track_gate: float = 0.05
     track_max_missed: int = 5
@@ -63,6 +68,9 @@ class FrameResult:
     full_scan: bool
     timings: dict[str, float]
     calibration_event: str = ''  # message when this frame (re)calibrated
+    mode: str = ''  # how markers were found: 'full' (whole image, full size), 'scan' (whole image) or 'tracking'
+    segmented: bool = False  # obstacles were segmented on this frame (otherwise the last grid and tracks)
+    changed: bool = False  # the image changed where no robot is (since the last frame)
 
 
 class VisionPipeline:
@@ -80,7 +88,10 @@ class VisionPipeline:
         self.config = config or VisionConfig()
         self.config.segmentation.validate()
         self.intrinsics = intrinsics
-        self.detector = MarkerDetector(self.config.dictionary, self.config.detect_scale, self.config.full_scan_every)
+        if self.config.segment_every < 1:
+            raise ConfigError(f'parameter segment_every: must be >= 1, got {self.config.segment_every}')
+        self.detector = MarkerDetector(self.config.dictionary, self.config.detect_scale, self.config.full_scan_every,
+                                       self.config.scan_every)
         self.tracker = BlobTracker(self.config.track_gate, self.config.track_max_missed)
         self.robots = [RobotObservation(info) for info in sorted(robots, key=lambda r: r.id)]
         self._by_marker = {obs.info.marker_id: obs for obs in self.robots}
@@ -91,6 +102,9 @@ class VisionPipeline:
         self._last_grid: np.ndarray | None = None
         self._stable: np.ndarray | None = None
         self._disagree: np.ndarray | None = None
+        self._tracks: list[Track] = []
+        self._since_segment = 0
+        self._thumb: np.ndarray | None = None
         self.unknown_count = 0
         self.duplicate_count = 0
         self._auto_pending = False
@@ -114,7 +128,7 @@ class VisionPipeline:
 
     def calibrate_image(self, image: np.ndarray) -> Calibration:
         """Calibrate from the corner markers of one image (full scan); raise CalibrationError."""
-        gray = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+        gray = to_gray(image)
         found = {d.marker_id: d.corners for d in self.detector.detect_full(gray) if d.marker_id in self._corner_ids}
         calib = calibrate(found, self.arena, (gray.shape[1], gray.shape[0]), self.intrinsics,
                           self.config.calibration_max_rms)
@@ -125,9 +139,9 @@ class VisionPipeline:
     def process(self, image: np.ndarray, stamp: float) -> FrameResult:
         """Run the vision step on a BGR (or gray) image captured at ``stamp`` (seconds)."""
         t0 = time.perf_counter()
-        gray = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+        c0 = time.thread_time()
         event = ''
-        size = (gray.shape[1], gray.shape[0])
+        size = (image.shape[1], image.shape[0])
         if self.calibration is not None and self.calibration.image_size != size:
             # The camera's resolution changed: the homography no longer applies.
             event = (f'image size changed from {self.calibration.image_size[0]}x{self.calibration.image_size[1]} '
@@ -135,9 +149,15 @@ class VisionPipeline:
             self.calibration = None
             self.segmenter = None
             self._stable = None
+            self._thumb = None
             self._corner_seen.clear()
             self.detector.reset()
-        detections = self.detector.detect(gray)
+        changed = self._changed_outside_robots(image)
+        calibrating = self.calibration is None or self._auto_pending
+        # Once calibrated the corner markers are not looked for between scans; while calibrating
+        # (and when the image changed where no robot is) the whole image is scanned.
+        detections = self.detector.detect(image, skip=frozenset() if calibrating else self._corner_ids,
+                                          scan=calibrating or changed)
         t1 = time.perf_counter()
         for d in detections:
             if d.marker_id in self._corner_ids:
@@ -183,23 +203,30 @@ class VisionPipeline:
                 obs.corners = det.corners
         t3 = time.perf_counter()
 
-        grid = None
-        changed = False
-        tracks: list[Track] = []
-        if self.segmenter is not None:
+        grid = self._last_grid
+        grid_changed = False
+        segmented = False
+        self._since_segment += 1
+        pending = self._disagree is not None and bool(self._disagree.any())
+        if self.segmenter is not None and (grid is None or changed or pending
+                                           or self._since_segment >= self.config.segment_every):
             footprints = [
                 Footprint(o.x, o.y, o.info.footprint_radius, o.seen_x, o.seen_y, o.info.body_radius)
                 for o in self.robots
                 if o.last_seen is not None and (o.visible or stamp - o.last_seen <= self.config.footprint_memory)
             ]
-            occupied = self._confirm(self.segmenter.segment(image, footprints, gray))
+            occupied = self._confirm(self.segmenter.segment(image, footprints))
             t4 = time.perf_counter()
             blobs, grid = find_blobs(occupied, self.arena.cell, self.segmenter.min_area_cells())
-            tracks = self.tracker.update(blobs)
-            changed = self._last_grid is None or not np.array_equal(grid, self._last_grid)
+            self._tracks = self.tracker.update(blobs)
+            grid_changed = self._last_grid is None or not np.array_equal(grid, self._last_grid)
             self._last_grid = grid
+            self._since_segment = 0
+            segmented = True
         else:
             t4 = time.perf_counter()
+        if self.segmenter is None:
+            grid, self._tracks = None, []
         t5 = time.perf_counter()
         timings = {
             'detect': t1 - t0,
@@ -208,12 +235,13 @@ class VisionPipeline:
             'segment': t4 - t3,
             'grid': t5 - t4,
             'total': t5 - t0,
+            'cpu': time.thread_time() - c0,
         }
         return FrameResult(
             robots=list(self.robots),
-            obstacles=tracks,
+            obstacles=list(self._tracks),
             grid=grid,
-            grid_changed=changed,
+            grid_changed=grid_changed,
             calibrated=self.calibration is not None,
             unknown_ids=unknown,
             duplicate_ids=duplicates,
@@ -221,7 +249,49 @@ class VisionPipeline:
             full_scan=self.detector.last_was_full,
             timings=timings,
             calibration_event=event,
+            mode=self.detector.last_mode,
+            segmented=segmented,
+            changed=changed,
         )
+
+    def _changed_outside_robots(self, image: np.ndarray) -> bool:
+        """Whether the image changed since the last frame anywhere but around the robots seen on it.
+
+        Compared on a thumbnail (every 4th pixel of the green channel, then 2 x 2 averaged:
+        an 8 x 8 pixel block per sample, ~0.05 ms): a robot or box put into the arena, taken
+        out, or uncovered changes blocks where no tracked robot is, and makes the frame a
+        scan and a segmentation. Each robot seen on the last frame is masked out with its
+        body (footprint circle on the floor, body circle under the marker, the band between)
+        plus one marker side of motion.
+        """
+        sub = image[::4, ::4, 1] if image.ndim == 3 else image[::4, ::4]
+        thumb = cv2.resize(sub, (max(1, sub.shape[1] // 2), max(1, sub.shape[0] // 2)),
+                           interpolation=cv2.INTER_AREA)
+        prev, self._thumb = self._thumb, thumb
+        if prev is None or prev.shape != thumb.shape:
+            return False
+        moved = cv2.absdiff(thumb, prev) > CHANGE_LEVEL
+        if not moved.any():
+            return False
+        fx, fy = thumb.shape[1] / image.shape[1], thumb.shape[0] / image.shape[0]
+        mask = moved.astype(np.uint8)
+        for obs in self.robots:
+            if not obs.visible or obs.corners is None:
+                continue
+            side = float(np.linalg.norm(obs.corners[1] - obs.corners[0]))
+            per_m = side / max(obs.info.marker_size, 1e-3)
+            extent = max(obs.info.footprint_radius, obs.info.body_radius) + self.config.segmentation.footprint_margin
+            r = math.ceil((extent * per_m + side) * fx) + 1
+            c = obs.corners.mean(axis=0)
+            a = (round(c[0] * fx), round(c[1] * fy))
+            b = a
+            if self.calibration is not None:
+                f = self.calibration.floor_to_pixels(np.array([[obs.x, obs.y]]))[0]
+                b = (round(f[0] * fx), round(f[1] * fy))
+            cv2.circle(mask, a, r, 0, -1)
+            cv2.circle(mask, b, r, 0, -1)
+            cv2.line(mask, a, b, 0, 2 * r + 1)
+        return int(np.count_nonzero(mask)) >= CHANGE_BLOCKS
 
     def _confirm(self, raw: np.ndarray) -> np.ndarray:
         """Temporal hysteresis: a cell flips after ``map_confirm_frames`` frames in a row disagree with it."""
