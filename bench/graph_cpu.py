@@ -212,6 +212,17 @@ def run_mode(mode: Mode, args: argparse.Namespace) -> bool:
     print(f'  ArUco alone on one full 1280x720 frame (1 thread, median of {args.aruco_runs}): '
           f'{aruco * 1e3:.2f} ms CPU ({aruco_wall * 1e3:.2f} ms wall)')
     print(f'  vision CPU per frame: {vision_per_frame * 1e3:.2f} ms = {vision_per_frame / aruco:.2f} x ArUco alone')
+    v = probe.vision_values
+    if v:  # vision's own counters (its diagnostics at the end of the window): where its CPU goes
+        stages = ', '.join(f'{k[4:-3]} {v[k]}' for k in ('cpu_frame_mean_ms', 'cpu_frame_ms', 'cpu_take_ms',
+                                                         'cpu_pipeline_ms',
+                                                         'cpu_messages_ms', 'cpu_publish_ms') if k in v)
+        kinds = ', '.join(f'{k[7:]} {v[k]}' for k in ('frames_tracking', 'frames_scan', 'frames_full',
+                                                      'frames_segmented') if k in v)
+        print(f'  vision callback CPU ms (its last 300 frames; medians but frame_mean): {stages}; '
+              f'outside its callback: {vision_per_frame * 1e3 - float(v.get("cpu_frame_mean_ms", "nan")):.2f} ms '
+              f'per frame (take, executor, DDS threads)')
+        print(f'  vision frames since start: {kinds}')
     return True
 
 

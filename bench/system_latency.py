@@ -169,6 +169,7 @@ class LatencyProbe:
         self.poses: dict[int, tuple[float, float]] = {}
         self.stage_samples: dict[str, list[float]] = {}  # camera / vision stage medians, one per diagnostics message
         self.camera_published: list[tuple[float, int]] = []  # (received, the camera's published count)
+        self.vision_values: dict[str, str] = {}  # the newest smart/vision diagnostics values
         self.repeats = 0
         self.measuring_from: float | None = None
         self._seen_commands: set[tuple[int, int]] = set()
@@ -208,6 +209,8 @@ class LatencyProbe:
                 for kv in st.values:
                     if kv.key == 'published' and kv.value.isdigit():
                         self.camera_published.append((time.time(), int(kv.value)))
+            if st.name == 'smart/vision':
+                self.vision_values = {kv.key: kv.value for kv in st.values}
             if st.name in ('smart/camera', 'smart/vision'):
                 for kv in st.values:
                     if kv.key.startswith('capture_to_') and kv.value:

@@ -42,22 +42,24 @@ class MarkerDetector:
 
     Three kinds of frame:
 
-    - **full scan** (the first frame, every ``full_scan_every``-th frame and after
-      :meth:`reset`): the whole grey image at full resolution; finds markers too
-      small for the downscaled image.
-    - **scan** (every ``scan_every``-th frame, and whenever the caller asks, e.g.
-      because the image changed where no robot is, or a tracked marker was lost):
+    - **full scan** (the first frame, after :meth:`reset`, and every
+      ``full_scan_every``-th frame while a wanted marker is missing): the whole grey
+      image at full resolution; finds markers too small for the downscaled image.
+    - **scan** (every ``scan_every``-th frame while a wanted marker is missing, every
+      ``full_scan_every``-th frame otherwise, and whenever the caller asks, e.g.
+      because the image changed where no robot is, or when a tracked marker was lost):
       the whole image shrunk by ``detect_scale`` (a quarter of the pixels at 0.5),
-      corners refined with ``cornerSubPix`` at full resolution in a small window
-      each; a recently seen marker that the small image misses is looked for at
-      full resolution around its last place. ``detect_scale = 1`` scans at full size.
+      corners refined with ``cornerSubPix`` at full resolution in a small window each;
+      a recently seen marker that the small image misses is looked for at full
+      resolution around its last place. ``detect_scale = 1`` scans at full size.
     - **tracking** (the other frames): only the markers seen within the last
-      ``full_scan_every`` frames, each in a small full-resolution window around
-      its predicted place (last corners + last motion), with detector parameters
-      set for that marker's size (one threshold scale, perimeter limits: a tenth
-      of a whole-image scan's work per marker). A marker missed there is looked
-      for in a wider window; one still missed is lost, and the frame becomes a scan.
-      Only the windows are converted to grey.
+      ``full_scan_every`` frames, each in a small full-resolution window around its
+      predicted place (last corners + last motion), with detector parameters set for
+      that marker's size (one threshold scale, perimeter limits: a tenth of a
+      whole-image scan's work per marker); a marker whose box has not changed since its
+      corners were measured keeps them. A marker missed in its window is looked for in
+      a wider one; one still missed is lost, and the frame becomes a scan. Only the
+      windows are converted to grey.
 
     ``scan_every`` ≤ 1 scans every frame (no tracking).
     """
@@ -93,7 +95,9 @@ class MarkerDetector:
         self._frames = 0
         self.last_was_full = False
         self.last_mode = ''  # 'full', 'scan' or 'tracking'
-        self.last_recovered: list[int] = []  # ids the last frame found in a full-resolution window
+        self.last_recovered: list[int] = []  # ids the last frame found in (or unchanged in) a full-resolution window
+        self.last_unchanged: list[int] = []  # ids whose window had not changed: corners kept
+        self._crops: dict[int, tuple[int, int, np.ndarray]] = {}  # this frame's measured boxes, by id
 
     def reset(self) -> None:
         """Forget the markers seen so far; the next frame is a full scan."""
@@ -105,17 +109,28 @@ class MarkerDetector:
         return self._run(self._full, gray, 1.0)
 
     def detect(self, image: np.ndarray, skip: frozenset[int] | set[int] = frozenset(),
-               scan: bool = False) -> list[MarkerDetection]:
+               scan: bool = False, wanted: frozenset[int] | set[int] | None = None) -> list[MarkerDetection]:
         """Detect the markers of this frame (BGR or grey image).
 
         ``skip``: ids not to look for in windows on tracking frames (the corner markers
-        once calibrated); ``scan``: scan the whole image on this frame.
+        once calibrated); ``scan``: scan the whole image on this frame; ``wanted``: the ids
+        that can be found (the robots' markers): while every one of them is tracked, the
+        ``scan_every`` scans are skipped, there is nothing new to find (the full scans still
+        run). None: scan every ``scan_every`` frames regardless.
         """
         self._frames += 1
         k = self._frames - 1
-        full = k == 0 or (self.full_scan_every > 0 and k % self.full_scan_every == 0)
-        scan = scan or self.scan_every <= 1 or k % self.scan_every == 0
+        missing = wanted is None or any(m not in self._last or self._last[m].age > 0 for m in wanted)
+        periodic = self.full_scan_every > 0 and k % self.full_scan_every == 0
+        # While a wanted marker is missing: a whole-image scan every scan_every frames, at full size
+        # every full_scan_every frames (markers too small for the shrunk image). While all are
+        # tracked, nothing new can appear: only a shrunk scan every full_scan_every frames, which
+        # still reports markers seen twice and unknown ids.
+        full = k == 0 or (periodic and missing)
+        scan = scan or self.scan_every <= 1 or (missing and k % self.scan_every == 0) or periodic
         self.last_recovered = []
+        self.last_unchanged = []
+        self._crops = {}
         found: list[MarkerDetection] = []
         if not (full or scan):
             found, lost = self._track(image, skip)
@@ -123,6 +138,7 @@ class MarkerDetector:
             self.last_mode = 'tracking'
         if full or scan:
             self.last_recovered = []
+            self.last_unchanged = []
             found = self._scan(image, full)
             self.last_mode = 'full' if self.last_was_full else 'scan'
         else:
@@ -154,6 +170,13 @@ class MarkerDetector:
         for marker_id, seen in self._last.items():
             if marker_id in skip:
                 continue
+            if seen.age == 0 and self._unchanged(image, seen):
+                # Not a pixel moved around it since it was measured: the same corners.
+                found.append(seen.det)
+                self._crops[marker_id] = seen.ref
+                self.last_recovered.append(marker_id)
+                self.last_unchanged.append(marker_id)
+                continue
             det = self._find_in_window(image, seen, wide=False)
             if det is None:
                 det = self._find_in_window(image, seen, wide=True)
@@ -175,8 +198,23 @@ class MarkerDetector:
         for d in found:
             if d.marker_id in kept and kept[d.marker_id].age == 0:
                 continue  # seen twice on this frame: the first one is followed
-            kept[d.marker_id] = _Seen.of(d, self._last.get(d.marker_id))
+            kept[d.marker_id] = _Seen(d, self._last.get(d.marker_id), self._crops.get(d.marker_id))
         self._last = kept
+
+    def _unchanged(self, image: np.ndarray, seen: _Seen) -> bool:
+        """Whether the marker's box looks as when its corners were measured (camera noise aside).
+
+        A shift of 0.1 px changes the hundreds of pixels along the marker's edges by ~20 grey
+        levels; noise of a few levels leaves almost all of them under ``STILL_LEVEL``.
+        """
+        if seen.ref is None:
+            return False
+        x0, y0, ref = seen.ref
+        h, w = ref.shape
+        if y0 + h > image.shape[0] or x0 + w > image.shape[1]:
+            return False
+        now = to_gray(image[y0:y0 + h, x0:x0 + w])
+        return int(np.count_nonzero(cv2.absdiff(now, ref) > STILL_LEVEL)) <= STILL_PIXELS
 
     def _run(self, detector: cv2.aruco.ArucoDetector, gray: np.ndarray, scale: float,
              x0: int = 0, y0: int = 0) -> list[MarkerDetection]:
@@ -251,45 +289,53 @@ class MarkerDetector:
             return None
         ex, ey = seen.cx + dx - x0, seen.cy + dy - y0
         best = None
-        for c, i in zip(corners, ids.reshape(-1), strict=True):
-            if int(i) != seen.marker_id:
+        for c, i in zip(corners, ids.reshape(-1).tolist(), strict=True):
+            if i != seen.marker_id:
                 continue
-            pts = c.reshape(4, 2)
-            d = math.hypot(float(pts[:, 0].mean()) - ex, float(pts[:, 1].mean()) - ey)
+            (ax, ay), (bx, by), (cx, cy), (dx_, dy_) = c.reshape(4, 2).tolist()
+            d = math.hypot(0.25 * (ax + bx + cx + dx_) - ex, 0.25 * (ay + by + cy + dy_) - ey)
             if best is None or d < best[0]:
-                best = (d, pts)
+                best = (d, c)
         if best is None:
             return None
         pts = np.ascontiguousarray(best[1], dtype=np.float32).reshape(-1, 1, 2)
         cv2.cornerSubPix(crop, pts, (3, 3), (-1, -1), self._criteria)
-        return MarkerDetection(seen.marker_id,
-                               pts.reshape(4, 2).astype(np.float64) + np.array([x0, y0], dtype=np.float64))
+        corners = pts.reshape(4, 2).astype(np.float64) + np.array([x0, y0], dtype=np.float64)
+        # The marker's box (+3 px) as measured: the next frames compare with it (_unchanged).
+        bx0, by0 = max(x0, math.floor(corners[:, 0].min()) - 3), max(y0, math.floor(corners[:, 1].min()) - 3)
+        bx1, by1 = min(x1, math.ceil(corners[:, 0].max()) + 4), min(y1, math.ceil(corners[:, 1].max()) + 4)
+        self._crops[seen.marker_id] = (bx0, by0, crop[by0 - y0:by1 - y0, bx0 - x0:bx1 - x0].copy())
+        return MarkerDetection(seen.marker_id, corners)
 
 
 class _Seen:
     """What the detector keeps of a marker between frames: where, how big, how it moved."""
 
-    __slots__ = ('age', 'cx', 'cy', 'dx', 'dy', 'marker_id', 'side', 'speed', 'x0', 'x1', 'y0', 'y1')
+    __slots__ = ('age', 'cx', 'cy', 'det', 'dx', 'dy', 'marker_id', 'ref', 'side', 'speed', 'x0', 'x1', 'y0', 'y1')
 
-    def __init__(self, det: MarkerDetection, dx: float, dy: float) -> None:
-        c = det.corners
+    def __init__(self, det: MarkerDetection, prev: _Seen | None = None,
+                 ref: tuple[int, int, np.ndarray] | None = None) -> None:
+        self.det = det
+        self.ref = ref  # (x0, y0, grey box) of the frame its corners were measured in, or None
+        # Plain floats: numpy's per-call cost dominates on four points.
+        (ax, ay), (bx, by), (cx, cy), (dx, dy) = det.corners.tolist()
         self.marker_id = det.marker_id
         self.age = 0  # frames since it was seen
-        self.x0, self.y0 = float(c[:, 0].min()), float(c[:, 1].min())
-        self.x1, self.y1 = float(c[:, 0].max()), float(c[:, 1].max())
-        self.cx, self.cy = float(c[:, 0].mean()), float(c[:, 1].mean())
-        self.side = max(8.0, 0.25 * sum(math.hypot(*(c[k] - c[k - 1])) for k in range(4)))
-        self.dx, self.dy = dx, dy  # pixels per frame of its centre
-        self.speed = math.hypot(dx, dy)
+        self.x0, self.x1 = min(ax, bx, cx, dx), max(ax, bx, cx, dx)
+        self.y0, self.y1 = min(ay, by, cy, dy), max(ay, by, cy, dy)
+        self.cx, self.cy = 0.25 * (ax + bx + cx + dx), 0.25 * (ay + by + cy + dy)
+        self.side = max(8.0, 0.25 * (math.hypot(bx - ax, by - ay) + math.hypot(cx - bx, cy - by)
+                                     + math.hypot(dx - cx, dy - cy) + math.hypot(ax - dx, ay - dy)))
+        # Pixels per frame of its centre, from the previous sighting when that was at most 3 frames ago
+        # (prev.age already counts this frame).
+        self.dx = self.dy = 0.0
+        if prev is not None and 1 <= prev.age <= 3:
+            self.dx, self.dy = (self.cx - prev.cx) / prev.age, (self.cy - prev.cy) / prev.age
+        self.speed = math.hypot(self.dx, self.dy)
 
-    @classmethod
-    def of(cls, det: MarkerDetection, prev: _Seen | None) -> _Seen:
-        """A new sighting; its motion from the previous one when that was at most 2 frames ago."""
-        c = det.corners
-        if prev is None or prev.age > 3:  # prev.age already counts this frame
-            return cls(det, 0.0, 0.0)
-        n = prev.age
-        return cls(det, (float(c[:, 0].mean()) - prev.cx) / n, (float(c[:, 1].mean()) - prev.cy) / n)
+
+STILL_LEVEL = 15  # grey levels: a pixel of a marker's box that changed by more has moved
+STILL_PIXELS = 8  # a box with more moved pixels is measured again
 
 
 def to_gray(image: np.ndarray) -> np.ndarray:
@@ -315,7 +361,11 @@ def marker_pose(
     form a square, so the centre is their mean and the heading the mean
     direction of its two x-parallel sides.
     """
-    c = marker_floor_corners(corners_px, calibration, height, camera_position)
+    return pose_from_floor_corners(marker_floor_corners(corners_px, calibration, height, camera_position))
+
+
+def pose_from_floor_corners(c: np.ndarray) -> tuple[float, float, float]:
+    """Robot (x, y, theta) from its marker's four corners in the marker's plane (arena x, y)."""
     x, y = c.mean(axis=0)
     v = (c[1] - c[0]) + (c[2] - c[3])
     # The y-parallel sides, turned by -90°, give two more estimates of +x.

@@ -10,9 +10,9 @@ import cv2
 import numpy as np
 
 from smart_common.arena import ArenaConfig
-from smart_vision.calibration import Calibration, Intrinsics, calibrate
+from smart_vision.calibration import Calibration, Intrinsics, calibrate, parallax_correct
 from smart_vision.exceptions import CalibrationError, ConfigError
-from smart_vision.markers import MarkerDetection, MarkerDetector, marker_pose, to_gray
+from smart_vision.markers import MarkerDetection, MarkerDetector, pose_from_floor_corners, to_gray
 from smart_vision.obstacles import Footprint, GridSegmenter, SegmentationConfig, find_blobs
 from smart_vision.robots import RobotInfo
 from smart_vision.tracking import BlobTracker, Track
@@ -71,6 +71,7 @@ class FrameResult:
     mode: str = ''  # how markers were found: 'full' (whole image, full size), 'scan' (whole image) or 'tracking'
     segmented: bool = False  # obstacles were segmented on this frame (otherwise the last grid and tracks)
     changed: bool = False  # the image changed where no robot is (since the last frame)
+    obstacles_version: int = 0  # segmentations so far: the obstacles are the same while it is
 
 
 class VisionPipeline:
@@ -95,6 +96,7 @@ class VisionPipeline:
         self.tracker = BlobTracker(self.config.track_gate, self.config.track_max_missed)
         self.robots = [RobotObservation(info) for info in sorted(robots, key=lambda r: r.id)]
         self._by_marker = {obs.info.marker_id: obs for obs in self.robots}
+        self._robot_markers = frozenset(self._by_marker)
         self._corner_ids = set(arena.corner_positions)
         self._corner_seen: dict[int, np.ndarray] = {}
         self.calibration: Calibration | None = None
@@ -104,6 +106,8 @@ class VisionPipeline:
         self._disagree: np.ndarray | None = None
         self._tracks: list[Track] = []
         self._since_segment = 0
+        self._segment_left = 0  # frames still to segment after a change
+        self._segmentations = 0
         self._thumb: np.ndarray | None = None
         self.unknown_count = 0
         self.duplicate_count = 0
@@ -157,7 +161,7 @@ class VisionPipeline:
         # Once calibrated the corner markers are not looked for between scans; while calibrating
         # (and when the image changed where no robot is) the whole image is scanned.
         detections = self.detector.detect(image, skip=frozenset() if calibrating else self._corner_ids,
-                                          scan=calibrating or changed)
+                                          scan=calibrating or changed, wanted=self._robot_markers)
         t1 = time.perf_counter()
         for d in detections:
             if d.marker_id in self._corner_ids:
@@ -188,14 +192,22 @@ class VisionPipeline:
             obs.visible = False
         if self.calibration is not None:
             cam = self.arena.camera_position
+            chosen = []
             for marker_id, ds in by_id.items():
                 obs = self._by_marker[marker_id]
                 det = ds[0]
                 if len(ds) > 1 and obs.corners is not None:
                     last = obs.corners.mean(axis=0)
                     det = min(ds, key=lambda d: float(np.linalg.norm(d.centre - last)))
-                x, y, theta = marker_pose(det.corners, self.calibration, obs.info.marker_height, cam)
-                seen = self.calibration.pixels_to_floor(det.centre.reshape(1, 2))[0]
+                chosen.append((obs, det))
+            # All markers' corners and centres to the floor in one call: 5 points per marker.
+            floor = np.zeros((0, 5, 2))
+            if chosen:
+                px = np.concatenate([np.vstack((d.corners, d.centre)) for _, d in chosen])
+                floor = self.calibration.pixels_to_floor(px).reshape(-1, 5, 2)
+            for (obs, det), f in zip(chosen, floor, strict=True):
+                x, y, theta = pose_from_floor_corners(parallax_correct(f[:4], obs.info.marker_height, cam))
+                seen = f[4]
                 obs.x, obs.y, obs.theta = x, y, theta
                 obs.seen_x, obs.seen_y = float(seen[0]), float(seen[1])
                 obs.visible = True
@@ -207,9 +219,12 @@ class VisionPipeline:
         grid_changed = False
         segmented = False
         self._since_segment += 1
-        pending = self._disagree is not None and bool(self._disagree.any())
-        if self.segmenter is not None and (grid is None or changed or pending
+        if changed:
+            # A change is confirmed by map_confirm_frames segmentations in a row (the map's hysteresis).
+            self._segment_left = max(self._segment_left, self.config.map_confirm_frames)
+        if self.segmenter is not None and (grid is None or self._segment_left > 0
                                            or self._since_segment >= self.config.segment_every):
+            self._segment_left = max(0, self._segment_left - 1)
             footprints = [
                 Footprint(o.x, o.y, o.info.footprint_radius, o.seen_x, o.seen_y, o.info.body_radius)
                 for o in self.robots
@@ -222,6 +237,7 @@ class VisionPipeline:
             grid_changed = self._last_grid is None or not np.array_equal(grid, self._last_grid)
             self._last_grid = grid
             self._since_segment = 0
+            self._segmentations += 1
             segmented = True
         else:
             t4 = time.perf_counter()
@@ -252,6 +268,7 @@ class VisionPipeline:
             mode=self.detector.last_mode,
             segmented=segmented,
             changed=changed,
+            obstacles_version=self._segmentations if self.segmenter is not None else -1,
         )
 
     def _changed_outside_robots(self, image: np.ndarray) -> bool:
@@ -275,19 +292,19 @@ class VisionPipeline:
             return False
         fx, fy = thumb.shape[1] / image.shape[1], thumb.shape[0] / image.shape[0]
         mask = moved.astype(np.uint8)
-        for obs in self.robots:
-            if not obs.visible or obs.corners is None:
-                continue
-            side = float(np.linalg.norm(obs.corners[1] - obs.corners[0]))
+        seen = [o for o in self.robots if o.visible and o.corners is not None]
+        floor = None
+        if seen and self.calibration is not None:  # where each footprint stands, in pixels (one call)
+            floor = self.calibration.floor_to_pixels(np.array([[o.x, o.y] for o in seen])).tolist()
+        margin = self.config.segmentation.footprint_margin
+        for k, obs in enumerate(seen):
+            (ax, ay), (bx, by), (cx, cy), (dx, dy) = obs.corners.tolist()
+            side = math.hypot(bx - ax, by - ay)
             per_m = side / max(obs.info.marker_size, 1e-3)
-            extent = max(obs.info.footprint_radius, obs.info.body_radius) + self.config.segmentation.footprint_margin
+            extent = max(obs.info.footprint_radius, obs.info.body_radius) + margin
             r = math.ceil((extent * per_m + side) * fx) + 1
-            c = obs.corners.mean(axis=0)
-            a = (round(c[0] * fx), round(c[1] * fy))
-            b = a
-            if self.calibration is not None:
-                f = self.calibration.floor_to_pixels(np.array([[obs.x, obs.y]]))[0]
-                b = (round(f[0] * fx), round(f[1] * fy))
+            a = (round(0.25 * (ax + bx + cx + dx) * fx), round(0.25 * (ay + by + cy + dy) * fy))
+            b = a if floor is None else (round(floor[k][0] * fx), round(floor[k][1] * fy))
             cv2.circle(mask, a, r, 0, -1)
             cv2.circle(mask, b, r, 0, -1)
             cv2.line(mask, a, b, 0, 2 * r + 1)

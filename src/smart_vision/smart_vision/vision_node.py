@@ -69,8 +69,19 @@ class VisionNodeConfig:
                                unit='s', range=(0.0, None), min_exclusive=True, read_only=False)
     detect_scale: float = param(0.5, 'markers are found on the image shrunk by this factor, corners refined at '
                                      'full size (1 = off)')
-    full_scan_every: int = param(30, 'frames between periodic full-resolution marker scans (also whenever a '
-                                     'marker is lost); 0 = no periodic scan', unit='frames')
+    full_scan_every: int = param(30, 'frames between whole-image scans at full resolution while a robot of the '
+                                     'robots file is not tracked (markers too small for the shrunk image); while '
+                                     'all are tracked, a shrunk scan this often (duplicate and unknown ids); also '
+                                     'how long a lost marker is looked for around its last place; 0 = only the '
+                                     'first frame', unit='frames')
+    scan_every: int = param(10, 'frames between whole-image scans (at detect_scale) while a robot of the robots '
+                                'file is not tracked: a robot entering is found within this many frames (sooner '
+                                'when the image changes where no robot is); the frames between only look for the '
+                                'known markers in small windows; 1 = scan every frame', unit='frames',
+                            range=(1, None))
+    segment_every: int = param(10, 'frames between obstacle segmentations while the image does not change '
+                                   'outside the robots (a change is segmented at once)', unit='frames',
+                               range=(1, None))
     segmentation_mode: str = param('dark', 'obstacles: dark (dark on a light floor) or hsv (colour range)',
                                    choices=('dark', 'hsv'))
     dark_ratio: float = param(0.6, 'dark mode: a cell is an obstacle below this fraction of the local floor '
@@ -104,8 +115,8 @@ class VisionNode(Node):
     """Finds robots and obstacles in the newest camera image.
 
     Parameters: the fields of :class:`VisionNodeConfig` (robots_file, arena_file, calibration_file,
-    intrinsics_file, dictionary, stale_after, detect_scale, full_scan_every,
-    segmentation_mode, dark_ratio, background_window, hsv_lower, hsv_upper,
+    intrinsics_file, dictionary, stale_after, detect_scale, full_scan_every, scan_every,
+    segment_every, segmentation_mode, dark_ratio, background_window, hsv_lower, hsv_upper,
     min_obstacle_area, footprint_margin, track_gate, track_max_missed,
     map_confirm_frames).
 
@@ -136,7 +147,8 @@ class VisionNode(Node):
         self.pipeline = VisionPipeline(
             self.arena, self.robots,
             VisionConfig(dictionary=cfg.dictionary, detect_scale=cfg.detect_scale,
-                         full_scan_every=cfg.full_scan_every, segmentation=seg,
+                         full_scan_every=cfg.full_scan_every, scan_every=cfg.scan_every,
+                         segment_every=cfg.segment_every, segmentation=seg,
                          track_gate=cfg.track_gate, track_max_missed=cfg.track_max_missed,
                          map_confirm_frames=cfg.map_confirm_frames),
             intrinsics=intrinsics,
@@ -182,6 +194,14 @@ class VisionNode(Node):
         self._bad_frames = 0
         self._image_ages: deque[float] = deque(maxlen=300)  # capture stamp → image taken here, s
         self._decode_times: deque[float] = deque(maxlen=300)  # JPEG decoding, s
+        # CPU time (this thread) per frame and stage, s: the callback's own cost, not the executor's.
+        self._cpu: dict[str, deque[float]] = {k: deque(maxlen=300)
+                                               for k in ('frame', 'take', 'pipeline', 'messages', 'publish')}
+        self._cpu_start: float | None = None
+        self._modes: dict[str, int] = {}  # frames by how markers were found (tracking, scan, full)
+        self._segmented = 0
+        self._obstacle_msgs: list[Obstacle] = []
+        self._obstacles_version = -1
         self._last_error = ''
         self._calibration_message = 'not calibrated yet'
         self._started = time.monotonic()
@@ -213,6 +233,7 @@ class VisionNode(Node):
     def _raw_image_callback(self, data: bytes) -> None:
         """A serialized Image: the header fields parsed, the pixels a view of ``data``."""
         received = time.time()
+        self._cpu_start = time.thread_time()
         try:
             view = parse_image_cdr(data)
         except VisionError as err:
@@ -231,6 +252,7 @@ class VisionNode(Node):
     def _compressed_callback(self, msg: CompressedImage) -> None:
         """A JPEG (or PNG) frame from another host: decoded, then processed as a raw one."""
         received = time.time()
+        self._cpu_start = time.thread_time()
         self._image_ages.append(received - (msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9))
         t0 = time.perf_counter()
         image = cv2.imdecode(np.frombuffer(msg.data, np.uint8), cv2.IMREAD_COLOR)
@@ -265,6 +287,7 @@ class VisionNode(Node):
                 self.get_logger().warning(f'saved calibration is for {saved.image_size}, images are '
                                           f'{image.shape[1]}x{image.shape[0]}: ignored')
         stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        c_pipeline = time.thread_time()
         try:
             result = self.pipeline.process(image, stamp)
         except (VisionError, cv2.error) as err:  # one bad frame must not end the node
@@ -289,14 +312,25 @@ class VisionNode(Node):
         if result.duplicate_ids:
             self.get_logger().warning(f'marker ids seen more than once: {result.duplicate_ids}',
                                       throttle_duration_sec=5.0)
+        c_messages = time.thread_time()
         world = self._world_msg(result, msg)
         self._world = world
         self._valid = True
+        c_publish = time.thread_time()
         self._world_pub.publish(world)
         if result.grid is not None and result.grid_changed:
             self._map_pub.publish(self._grid_msg(result.grid, msg))
         if self._debug_pub.get_subscription_count() > 0:
             self._debug_pub.publish(self._debug_msg(image, result, msg))
+        c_end = time.thread_time()
+        self._modes[result.mode] = self._modes.get(result.mode, 0) + 1
+        self._segmented += result.segmented
+        start = self._cpu_start if self._cpu_start is not None else c_pipeline
+        for name, value in (('frame', c_end - start), ('take', c_pipeline - start),
+                            ('pipeline', c_messages - c_pipeline), ('messages', c_publish - c_messages),
+                            ('publish', c_end - c_publish)):
+            self._cpu[name].append(value)
+        self._cpu_start = None
 
     def _save_calibration(self) -> None:
         calib = self.pipeline.calibration
@@ -336,15 +370,22 @@ class VisionNode(Node):
                     r.last_seen.nanosec = min(999_999_999, round((obs.last_seen - sec) * 1e9))
             r.visible = obs.visible
             w.robots.append(r)
-        for track in result.obstacles:
-            b = track.blob
-            o = Obstacle()
-            o.id = track.id
-            o.pose.x, o.pose.y, o.pose.theta = b.x, b.y, b.theta
-            o.size_x, o.size_y, o.area = b.size_x, b.size_y, b.area
-            o.outline.points = [Point32(x=float(px), y=float(py), z=0.0) for px, py in b.outline]
-            w.obstacles.append(o)
+        if self._obstacles_version != result.obstacles_version:
+            # Obstacles change only when segmented: their messages (outlines) are built then.
+            self._obstacle_msgs = [self._obstacle_msg(t) for t in result.obstacles]
+            self._obstacles_version = result.obstacles_version
+        w.obstacles = list(self._obstacle_msgs)
         return w
+
+    @staticmethod
+    def _obstacle_msg(track) -> Obstacle:
+        b = track.blob
+        o = Obstacle()
+        o.id = track.id
+        o.pose.x, o.pose.y, o.pose.theta = b.x, b.y, b.theta
+        o.size_x, o.size_y, o.area = b.size_x, b.size_y, b.area
+        o.outline.points = [Point32(x=float(px), y=float(py), z=0.0) for px, py in b.outline]
+        return o
 
     def _grid_msg(self, grid: np.ndarray, image: _Frame) -> OccupancyGrid:
         m = OccupancyGrid()
@@ -458,6 +499,15 @@ class VisionNode(Node):
         if self._image_ages:
             status.values.append(KeyValue(key='capture_to_image_taken_ms',
                                           value=f'{statistics.median(self._image_ages) * 1000:.2f}'))
+        for name, values in self._cpu.items():
+            if values:
+                status.values.append(KeyValue(key=f'cpu_{name}_ms', value=f'{statistics.median(values) * 1000:.2f}'))
+        if self._cpu['frame']:  # the mean counts the scans and segmentations the median hides
+            status.values.append(KeyValue(key='cpu_frame_mean_ms',
+                                          value=f'{statistics.fmean(self._cpu["frame"]) * 1000:.2f}'))
+        for mode in ('tracking', 'scan', 'full'):
+            status.values.append(KeyValue(key=f'frames_{mode}', value=str(self._modes.get(mode, 0))))
+        status.values.append(KeyValue(key='frames_segmented', value=str(self._segmented)))
         if self._decode_times:
             status.values.append(KeyValue(key='jpeg_decode_ms',
                                           value=f'{statistics.median(self._decode_times) * 1000:.2f}'))
