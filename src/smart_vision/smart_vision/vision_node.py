@@ -17,6 +17,7 @@ from geometry_msgs.msg import Point32
 from nav_msgs.msg import OccupancyGrid
 import numpy as np
 import rclpy
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
@@ -164,21 +165,35 @@ class VisionNode(Node):
 
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        # No QoS-event handlers: each would be two more waitables in the wait set the executor
+        # rebuilds on every wake-up, 30+ times a second here (docs/latency.md, vision section).
+        quiet_pub = PublisherEventCallbacks(use_default_callbacks=False)
         self._world_pub = self.create_publisher(WorldState, WORLD_TOPIC,
-                                                QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE))
-        self._map_pub = self.create_publisher(OccupancyGrid, MAP_TOPIC, latched)
-        self._debug_pub = self.create_publisher(Image, DEBUG_TOPIC, qos_profile_sensor_data)
-        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+                                                QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE),
+                                                event_callbacks=quiet_pub)
+        self._map_pub = self.create_publisher(OccupancyGrid, MAP_TOPIC, latched, event_callbacks=quiet_pub)
+        self._debug_pub = self.create_publisher(Image, DEBUG_TOPIC, qos_profile_sensor_data,
+                                                event_callbacks=quiet_pub)
+        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10, event_callbacks=quiet_pub)
+        quiet_sub = SubscriptionEventCallbacks(use_default_callbacks=False)
         image_qos = QoSProfile(depth=1, reliability=qos_profile_sensor_data.reliability,
                                durability=qos_profile_sensor_data.durability)
         if cfg.image_transport == 'compressed':
-            self.create_subscription(CompressedImage, COMPRESSED_TOPIC, self._compressed_callback, image_qos)
+            self.create_subscription(CompressedImage, COMPRESSED_TOPIC, self._compressed_callback, image_qos,
+                                     event_callbacks=quiet_sub)
         else:
             # raw: the serialized bytes, read by image_cdr without copying the pixels (docs/latency.md)
-            self.create_subscription(Image, IMAGE_TOPIC, self._raw_image_callback, image_qos, raw=True)
+            self.create_subscription(Image, IMAGE_TOPIC, self._raw_image_callback, image_qos, raw=True,
+                                     event_callbacks=quiet_sub)
         self.create_service(Trigger, '~/calibrate', self._calibrate_callback)
         self.create_service(GetWorldState, '/smart/world_state', self._world_state_callback)
-        self.create_timer(0.05, self._stale_callback)  # stale noticed within 50 ms of stale_after
+        # Staleness without a timer firing between frames (each executor wake-up costs ~1 ms of CPU
+        # here): a watchdog restarted by every frame fires stale_after after the last one, then
+        # starts the 20 Hz stale timer, which the next frame stops.
+        self._watchdog_period = cfg.stale_after
+        self._watchdog = self.create_timer(cfg.stale_after, self._watchdog_callback)
+        self._stale_timer = self.create_timer(0.05, self._stale_callback)
+        self._stale_timer.cancel()
         self.create_timer(1.0, self._diagnostics_callback)
 
         self._world = WorldState()
@@ -297,6 +312,7 @@ class VisionNode(Node):
             return
         self._frames += 1
         self._last_frame_time = time.monotonic()
+        self._restart_watchdog()
         self._last_image = image
         self._last_result = result
         if result.calibration_event:
@@ -434,6 +450,23 @@ class VisionNode(Node):
         return msg
 
     # ------------------------------------------------------------ timers, services
+    def _restart_watchdog(self) -> None:
+        """A frame came: staleness is stale_after away again (no timer fires in between)."""
+        if not self._stale_timer.is_canceled():
+            self._stale_timer.cancel()
+        if self._watchdog_period != self.config.stale_after:  # changed at run time
+            self.destroy_timer(self._watchdog)
+            self._watchdog_period = self.config.stale_after
+            self._watchdog = self.create_timer(self._watchdog_period, self._watchdog_callback)
+        else:
+            self._watchdog.reset()
+
+    def _watchdog_callback(self) -> None:
+        """No frame for stale_after: stale worlds at 20 Hz from now until the next frame."""
+        self._watchdog.cancel()
+        self._stale_timer.reset()
+        self._stale_callback()
+
     def _stale_callback(self) -> None:
         now = time.monotonic()
         since = None if self._last_frame_time is None else now - self._last_frame_time
