@@ -46,10 +46,11 @@ vision:
     footprint_margin: 0.015
     # largest centre jump of a tracked obstacle between frames (at least half its size) [m]
     track_gate: 0.05
-    # frames an obstacle track survives without a blob [frames]
+    # segmentations (see segment_every) an obstacle track survives without a blob [frames]
     track_max_missed: 5
     # raw: /smart/camera/image_raw (bgr8, shared memory on the camera's host); compressed:
     # /smart/camera/image_raw/compressed (JPEG, for vision on another host than the camera) [raw, compressed]
     image_transport: raw
-    # a map cell changes only after this many frames in a row disagree (1 = no filter) [frames]
+    # a map cell changes only after this many segmentations in a row disagree (a change in the image is
+    # segmented on this many frames; 1 = no filter) [frames]
     map_confirm_frames: 2

@@ -264,7 +264,7 @@ class MarkerDetector:
             margin = side * min(4.0, 2.0 + 0.5 * age) + seen.speed * (age + 1)
         else:
             dx, dy = seen.dx * (age + 1), seen.dy * (age + 1)
-            margin = 0.75 * side + 0.25 * seen.speed + 4.0
+            margin = 0.5 * side + 0.25 * seen.speed + 4.0
         x0 = max(0, math.floor(seen.x0 + dx - margin))
         y0 = max(0, math.floor(seen.y0 + dy - margin))
         x1 = min(w, math.ceil(seen.x1 + dx + margin))

@@ -97,12 +97,14 @@ class VisionNodeConfig:
                                            'map', unit='m', range=(0.0, None))
     track_gate: float = param(0.05, 'largest centre jump of a tracked obstacle between frames (at least half its '
                                     'size)', unit='m')
-    track_max_missed: int = param(5, 'frames an obstacle track survives without a blob', unit='frames')
+    track_max_missed: int = param(5, 'segmentations (see segment_every) an obstacle track survives without a '
+                                       'blob', unit='frames')
     image_transport: str = param('raw', 'raw: /smart/camera/image_raw (bgr8, shared memory on the camera\'s host); '
                                         'compressed: /smart/camera/image_raw/compressed (JPEG, for vision on '
                                         'another host than the camera)', choices=('raw', 'compressed'))
-    map_confirm_frames: int = param(2, 'a map cell changes only after this many frames in a row disagree (1 = no '
-                                       'filter)', unit='frames')
+    map_confirm_frames: int = param(2, 'a map cell changes only after this many segmentations in a row disagree '
+                                       '(a change in the image is segmented on this many frames; 1 = no filter)',
+                                    unit='frames')
 
 
 @dataclass(frozen=True)
