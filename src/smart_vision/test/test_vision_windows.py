@@ -1,0 +1,76 @@
+"""Tracking frames (markers in windows), the change test and the lower segmentation rate (no ROS)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+from vision_scene import Renderer, Scene, SceneObstacle, SceneRobot
+
+from smart_common.arena import load_arena
+from smart_vision.pipeline import VisionConfig, VisionPipeline
+from smart_vision.robots import RobotInfo
+
+ARENA_FILE = Path(__file__).resolve().parents[3] / 'config' / 'arena.yaml'
+
+
+def infos(n: int) -> list[RobotInfo]:
+    return [RobotInfo(i + 1, 'robot4l', i + 1, 0.06, 0.10, 0.09, 0.07) for i in range(n)]
+
+
+def render(robots: list[SceneRobot], obstacles: list[SceneObstacle] = (), seed: int = 0):
+    return Renderer(Scene(robots=list(robots), obstacles=list(obstacles), noise=3.0, blur=0.7, seed=seed)).render()
+
+
+def pipeline(n: int, **config) -> VisionPipeline:
+    pipe = VisionPipeline(load_arena(ARENA_FILE), infos(n), VisionConfig(**config))
+    pipe.calibrate_image(render([]))
+    return pipe
+
+
+def test_still_robots_keep_their_corners_and_are_not_scanned_for():
+    robots = [SceneRobot(1, 0.5, 0.5, 0.3), SceneRobot(2, 1.4, 1.0, -2.0)]
+    pipe = pipeline(2)
+    results = [pipe.process(render(robots, seed=k), k / 30) for k in range(25)]
+    assert results[0].mode == 'full'
+    # Both robots tracked: no whole-image scan until the check every full_scan_every (30) frames.
+    assert [r.mode for r in results[1:]] == ['tracking'] * 24
+    assert pipe.detector.last_unchanged == [1, 2]  # new noise, same pixels: corners kept
+    for r in results:
+        for obs, truth in zip(r.robots, robots, strict=True):
+            assert obs.visible
+            assert math.hypot(obs.x - truth.x, obs.y - truth.y) < 0.005
+    assert sum(r.segmented for r in results) == 3  # frames 0, 10, 20: nothing changed
+
+
+def test_robot_put_into_the_arena_is_found_on_that_frame():
+    robots = [SceneRobot(1, 0.5, 0.5, 0.3)]
+    pipe = pipeline(2, scan_every=50)  # the periodic scan would find it only on frame 50
+    for k in range(4):
+        pipe.process(render(robots, seed=k), k / 30)
+    robots.append(SceneRobot(2, 1.3, 0.9, 1.0))
+    result = pipe.process(render(robots, seed=4), 4 / 30)
+    assert result.changed and result.mode == 'scan'
+    assert result.robots[1].visible
+    assert math.hypot(result.robots[1].x - 1.3, result.robots[1].y - 0.9) < 0.005
+    assert pipe.process(render(robots, seed=5), 5 / 30).mode == 'tracking'
+
+
+def test_box_is_mapped_at_once_and_a_walking_robot_never_becomes_an_obstacle():
+    pipe = pipeline(1, segment_every=100)
+    robot = SceneRobot(1, 0.4, 0.4, 0.0)
+    segmented = 0
+    for k in range(40):  # 1.5 cm a frame, turning: its body is cleared wherever it is segmented
+        robot = SceneRobot(1, 0.4 + 0.015 * k, 0.4 + 0.005 * k, 0.05 * k)
+        result = pipe.process(render([robot], seed=k), k / 30)
+        assert result.robots[0].visible
+        assert result.grid.sum() == 0, f'frame {k}: {result.grid.sum()} cells'
+        segmented += result.segmented
+    assert segmented < 40
+    box = SceneObstacle(1.5, 1.1, 0.0, 0.2, 0.1)
+    first = pipe.process(render([robot], [box], seed=40), 40 / 30)
+    assert first.changed and first.segmented and first.grid.sum() == 0  # one frame is not enough
+    second = pipe.process(render([robot], [box], seed=41), 41 / 30)
+    assert second.segmented and second.grid_changed and second.grid.sum() > 150 and len(second.obstacles) == 1
+    third = pipe.process(render([robot], [box], seed=42), 42 / 30)
+    assert not third.segmented and len(third.obstacles) == 1 and third.grid.sum() == second.grid.sum()
