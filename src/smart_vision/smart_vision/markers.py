@@ -1,4 +1,4 @@
-"""ArUco marker detection (fast downscaled scan, full-resolution corners), and marker → pose on the floor."""
+"""ArUco marker detection (windows around known markers, whole-image scans now and then), and marker → pose."""
 
 from __future__ import annotations
 
@@ -38,75 +38,183 @@ def aruco_dictionary(name: str) -> cv2.aruco.Dictionary:
 
 
 class MarkerDetector:
-    """Finds ArUco markers, fast: a scan of a downscaled image, corners refined at full resolution.
+    """Finds ArUco markers, fast: known markers in small windows, the whole image scanned now and then.
 
-    With ``detect_scale`` < 1 the detector runs on the image shrunk by that
-    factor (a quarter of the pixels at 0.5) and the corners it finds are
-    refined with ``cornerSubPix`` on the full-resolution image. A marker seen
-    recently (within ``full_scan_every`` frames) that the fast scan misses is
-    looked for at full resolution in a window around its last corners (so it
-    is not lost for a frame). A full-resolution scan of the whole image runs on the first
-    frame and every ``full_scan_every`` frames (to find markers too small for
-    the downscaled image; 0 = only the first frame). ``detect_scale = 1``
-    always scans the whole image at full resolution.
+    Three kinds of frame:
+
+    - **full scan** (the first frame, after :meth:`reset`, and every
+      ``full_scan_every``-th frame while a wanted marker is missing): the whole grey
+      image at full resolution; finds markers too small for the downscaled image.
+    - **scan** (every ``scan_every``-th frame while a wanted marker is missing, every
+      ``full_scan_every``-th frame otherwise, and whenever the caller asks, e.g.
+      because the image changed where no robot is, or when a tracked marker was lost):
+      the whole image shrunk by ``detect_scale`` (a quarter of the pixels at 0.5),
+      corners refined with ``cornerSubPix`` at full resolution in a small window each;
+      a recently seen marker that the small image misses is looked for at full
+      resolution around its last place. ``detect_scale = 1`` scans at full size.
+    - **tracking** (the other frames): only the markers seen within the last
+      ``full_scan_every`` frames, each in a small full-resolution window around its
+      predicted place (last corners + last motion), with detector parameters set for
+      that marker's size (one threshold scale, perimeter limits: a tenth of a
+      whole-image scan's work per marker); a marker whose box has not changed since its
+      corners were measured keeps them. A marker missed in its window is looked for in
+      a wider one; one still missed is lost, and the frame becomes a scan. Only the
+      windows are converted to grey.
+
+    ``scan_every`` ≤ 1 scans every frame (no tracking).
     """
 
-    def __init__(self, dictionary: str = 'DICT_4X4_50', detect_scale: float = 0.5, full_scan_every: int = 30) -> None:
+    def __init__(self, dictionary: str = 'DICT_4X4_50', detect_scale: float = 0.5, full_scan_every: int = 30,
+                 scan_every: int = 1) -> None:
         if not 0.2 <= detect_scale <= 1.0:
             raise ConfigError(f'parameter detect_scale: must be in [0.2, 1], got {detect_scale}')
         if full_scan_every < 0:
             raise ConfigError(f'parameter full_scan_every: must be >= 0, got {full_scan_every}')
+        if scan_every < 0:
+            raise ConfigError(f'parameter scan_every: must be >= 0, got {scan_every}')
+        self._dictionary = aruco_dictionary(dictionary)
         params = cv2.aruco.DetectorParameters()
         params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
         params.cornerRefinementWinSize = 3
-        self._full = cv2.aruco.ArucoDetector(aruco_dictionary(dictionary), params)
+        self._full = cv2.aruco.ArucoDetector(self._dictionary, params)
         # The small image's corners are refined on the full image instead. Its cells are only
         # ~3 px: unwarping each candidate at 8 px per cell (default 4) reads their bits reliably.
         small = cv2.aruco.DetectorParameters()
         small.perspectiveRemovePixelPerCell = 8
         self._small = cv2.aruco.ArucoDetector(aruco_dictionary(dictionary), small)
+        # Windows: parameters set per window for the marker expected there (see _window_params).
+        # Their corners are refined afterwards with cornerSubPix to 0.01 px, as the small scan's.
+        self._window_params = cv2.aruco.DetectorParameters()
+        self._window = cv2.aruco.ArucoDetector(self._dictionary, self._window_params)
+        self._cells = self._dictionary.markerSize + 2  # cells across a marker, its black border included
         self.detect_scale = detect_scale
         self.full_scan_every = full_scan_every
+        self.scan_every = scan_every
         self._criteria = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 20, 0.01)
-        self._last: dict[int, tuple[MarkerDetection, int]] = {}  # id -> (last detection, frames since)
+        self._last: dict[int, _Seen] = {}
         self._frames = 0
         self.last_was_full = False
-        self.last_recovered: list[int] = []  # ids the last frame found only in their full-resolution window
+        self.last_mode = ''  # 'full', 'scan' or 'tracking'
+        self.last_recovered: list[int] = []  # ids the last frame found in (or unchanged in) a full-resolution window
+        self.last_unchanged: list[int] = []  # ids whose window had not changed: corners kept
+        self._crops: dict[int, tuple[int, int, np.ndarray]] = {}  # this frame's measured boxes, by id
 
     def reset(self) -> None:
-        """Forget the markers of the previous frame."""
+        """Forget the markers seen so far; the next frame is a full scan."""
         self._last = {}
+        self._frames = 0
 
     def detect_full(self, gray: np.ndarray) -> list[MarkerDetection]:
         """Detect every marker at full resolution (no state used or changed)."""
         return self._run(self._full, gray, 1.0)
 
-    def detect(self, gray: np.ndarray) -> list[MarkerDetection]:
-        """Detect the markers of this frame (fast scan, full-resolution windows or scan when needed)."""
+    def detect(self, image: np.ndarray, skip: frozenset[int] | set[int] = frozenset(),
+               scan: bool = False, wanted: frozenset[int] | set[int] | None = None) -> list[MarkerDetection]:
+        """Detect the markers of this frame (BGR or grey image).
+
+        ``skip``: ids not to look for in windows on tracking frames (the corner markers
+        once calibrated); ``scan``: scan the whole image on this frame; ``wanted``: the ids
+        that can be found (the robots' markers): while every one of them is tracked, the
+        ``scan_every`` scans are skipped, there is nothing new to find (the full scans still
+        run). None: scan every ``scan_every`` frames regardless.
+        """
         self._frames += 1
-        periodic = self._frames == 1 or (self.full_scan_every > 0 and (self._frames - 1) % self.full_scan_every == 0)
+        k = self._frames - 1
+        missing = wanted is None or any(m not in self._last or self._last[m].age > 0 for m in wanted)
+        periodic = self.full_scan_every > 0 and k % self.full_scan_every == 0
+        # While a wanted marker is missing: a whole-image scan every scan_every frames, at full size
+        # every full_scan_every frames (markers too small for the shrunk image). While all are
+        # tracked, nothing new can appear: only a shrunk scan every full_scan_every frames, which
+        # still reports markers seen twice and unknown ids.
+        full = k == 0 or (periodic and missing)
+        scan = scan or self.scan_every <= 1 or (missing and k % self.scan_every == 0) or periodic
         self.last_recovered = []
-        if self.detect_scale >= 1.0 or periodic:
-            found = self._run(self._full, gray, 1.0)
-            self.last_was_full = True
+        self.last_unchanged = []
+        self._crops = {}
+        found: list[MarkerDetection] = []
+        if not (full or scan):
+            found, lost = self._track(image, skip)
+            scan = lost  # a marker tracked on the last frame is gone: look everywhere
+            self.last_mode = 'tracking'
+        if full or scan:
+            self.last_recovered = []
+            self.last_unchanged = []
+            found = self._scan(image, full)
+            self.last_mode = 'full' if self.last_was_full else 'scan'
         else:
-            found = self._detect_small(gray)
             self.last_was_full = False
-            have = {d.marker_id for d in found}
-            for marker_id, (last, age) in self._last.items():
-                if marker_id not in have:
-                    again = self._detect_window(gray, last, age)
-                    if again is not None:
-                        found.append(again)
-                        self.last_recovered.append(marker_id)
+        self._remember(found)
+        return found
+
+    # ---------------------------------------------------------------- internals
+    def _scan(self, image: np.ndarray, full: bool) -> list[MarkerDetection]:
+        """The whole image: at full size, or shrunk with windows for the markers it misses."""
+        if full or self.detect_scale >= 1.0:
+            self.last_was_full = True
+            return self._run(self._full, to_gray(image), 1.0)
+        self.last_was_full = False
+        found = self._detect_small(image)
+        have = {d.marker_id for d in found}
+        for marker_id, seen in self._last.items():
+            if marker_id not in have:
+                again = self._find_in_window(image, seen, wide=True)
+                if again is not None:
+                    found.append(again)
+                    self.last_recovered.append(marker_id)
+        return found
+
+    def _track(self, image: np.ndarray, skip: frozenset[int] | set[int]) -> tuple[list[MarkerDetection], bool]:
+        """Known markers in their windows; also whether one seen on the last frame was lost."""
+        found = []
+        lost = False
+        for marker_id, seen in self._last.items():
+            if marker_id in skip:
+                continue
+            if seen.age == 0 and self._unchanged(image, seen):
+                # Not a pixel moved around it since it was measured: the same corners.
+                found.append(seen.det)
+                self._crops[marker_id] = seen.ref
+                self.last_recovered.append(marker_id)
+                self.last_unchanged.append(marker_id)
+                continue
+            det = self._find_in_window(image, seen, wide=False)
+            if det is None:
+                det = self._find_in_window(image, seen, wide=True)
+            if det is not None:
+                found.append(det)
+                self.last_recovered.append(marker_id)
+            elif seen.age == 0:
+                lost = True
+        return found, lost
+
+    def _remember(self, found: list[MarkerDetection]) -> None:
         # Markers not seen are still looked for around their last place for a while.
         memory = self.full_scan_every if self.full_scan_every > 0 else 30
-        kept = {m: (d, age + 1) for m, (d, age) in self._last.items() if age + 1 <= memory}
+        kept = {}
+        for m, seen in self._last.items():
+            if seen.age + 1 <= memory:
+                seen.age += 1
+                kept[m] = seen
         for d in found:
-            if d.marker_id not in kept or kept[d.marker_id][1] > 0:
-                kept[d.marker_id] = (d, 0)
+            if d.marker_id in kept and kept[d.marker_id].age == 0:
+                continue  # seen twice on this frame: the first one is followed
+            kept[d.marker_id] = _Seen(d, self._last.get(d.marker_id), self._crops.get(d.marker_id))
         self._last = kept
-        return found
+
+    def _unchanged(self, image: np.ndarray, seen: _Seen) -> bool:
+        """Whether the marker's box looks as when its corners were measured (camera noise aside).
+
+        A shift of 0.1 px changes the hundreds of pixels along the marker's edges by ~20 grey
+        levels; noise of a few levels leaves almost all of them under ``STILL_LEVEL``.
+        """
+        if seen.ref is None:
+            return False
+        x0, y0, ref = seen.ref
+        h, w = ref.shape
+        if y0 + h > image.shape[0] or x0 + w > image.shape[1]:
+            return False
+        now = to_gray(image[y0:y0 + h, x0:x0 + w])
+        return int(np.count_nonzero(cv2.absdiff(now, ref) > STILL_LEVEL)) <= STILL_PIXELS
 
     def _run(self, detector: cv2.aruco.ArucoDetector, gray: np.ndarray, scale: float,
              x0: int = 0, y0: int = 0) -> list[MarkerDetection]:
@@ -122,33 +230,117 @@ class MarkerDetector:
             out.append(MarkerDetection(int(i), pts + np.array([x0, y0], dtype=np.float64)))
         return out
 
-    def _detect_small(self, gray: np.ndarray) -> list[MarkerDetection]:
+    def _detect_small(self, image: np.ndarray) -> list[MarkerDetection]:
+        """The image shrunk by detect_scale (shrunk first, then grey), corners refined at full size."""
         s = self.detect_scale
-        small = cv2.resize(gray, None, fx=s, fy=s, interpolation=cv2.INTER_AREA)
+        small = to_gray(cv2.resize(image, None, fx=s, fy=s, interpolation=cv2.INTER_AREA))
         found = self._run(self._small, small, s)
-        if found:
-            pts = np.concatenate([d.corners for d in found]).astype(np.float32).reshape(-1, 1, 2)
-            win = max(2, round(1.5 / s))
-            cv2.cornerSubPix(gray, pts, (win, win), (-1, -1), self._criteria)
-            pts = pts.reshape(-1, 4, 2).astype(np.float64)
-            for d, p in zip(found, pts, strict=True):
-                d.corners = p
+        win = max(2, round(1.5 / s))
+        h, w = image.shape[:2]
+        for d in found:
+            # cornerSubPix in a grey window around this marker only (no full-size grey image).
+            x0 = max(0, math.floor(d.corners[:, 0].min()) - 2 * win - 2)
+            y0 = max(0, math.floor(d.corners[:, 1].min()) - 2 * win - 2)
+            x1 = min(w, math.ceil(d.corners[:, 0].max()) + 2 * win + 3)
+            y1 = min(h, math.ceil(d.corners[:, 1].max()) + 2 * win + 3)
+            pts = (d.corners - np.array([x0, y0])).astype(np.float32).reshape(-1, 1, 2)
+            cv2.cornerSubPix(to_gray(image[y0:y1, x0:x1]), pts, (win, win), (-1, -1), self._criteria)
+            d.corners = pts.reshape(4, 2).astype(np.float64) + np.array([x0, y0], dtype=np.float64)
         return found
 
-    def _detect_window(self, gray: np.ndarray, last: MarkerDetection, age: int = 0) -> MarkerDetection | None:
-        """Look for one marker at full resolution around where it was ``age + 1`` frames ago."""
-        h, w = gray.shape[:2]
-        margin = max(12.0, last.side) * min(4.0, 2.0 + 0.5 * age)
-        x0 = max(0, math.floor(last.corners[:, 0].min() - margin))
-        y0 = max(0, math.floor(last.corners[:, 1].min() - margin))
-        x1 = min(w, math.ceil(last.corners[:, 0].max() + margin))
-        y1 = min(h, math.ceil(last.corners[:, 1].max() + margin))
+    def _find_in_window(self, image: np.ndarray, seen: _Seen, wide: bool) -> MarkerDetection | None:
+        """Look for one marker at full resolution around its predicted place.
+
+        Narrow: the last corners moved by the last motion, plus 3/4 of a side, with the
+        detector set for this marker's size (one threshold scale, perimeter limits). Wide
+        (a retry, a marker missing for some frames, or a scan's miss): 2-4 sides around the
+        last place, OpenCV's default threshold scales.
+        """
+        h, w = image.shape[:2]
+        side = seen.side
+        age = seen.age
+        if wide:
+            dx = dy = 0.0
+            margin = side * min(4.0, 2.0 + 0.5 * age) + seen.speed * (age + 1)
+        else:
+            dx, dy = seen.dx * (age + 1), seen.dy * (age + 1)
+            margin = 0.5 * side + 0.25 * seen.speed + 4.0
+        x0 = max(0, math.floor(seen.x0 + dx - margin))
+        y0 = max(0, math.floor(seen.y0 + dy - margin))
+        x1 = min(w, math.ceil(seen.x1 + dx + margin))
+        y1 = min(h, math.ceil(seen.y1 + dy + margin))
         if x1 - x0 < 8 or y1 - y0 < 8:
             return None
-        hits = [d for d in self._run(self._full, gray[y0:y1, x0:x1], 1.0, x0, y0) if d.marker_id == last.marker_id]
-        if not hits:
+        crop = to_gray(image[y0:y1, x0:x1])
+        p = self._window_params
+        longest = float(max(x1 - x0, y1 - y0))
+        # Perimeter limits relative to the window's longer side (OpenCV's convention): the
+        # marker's inner squares and bits are rejected before they are unwarped and read.
+        p.minMarkerPerimeterRate = 0.5 * 4 * side / longest
+        p.maxMarkerPerimeterRate = min(4.0, 2.0 * 4 * side / longest)
+        if wide:
+            p.adaptiveThreshWinSizeMin, p.adaptiveThreshWinSizeMax, p.adaptiveThreshWinSizeStep = 3, 23, 10
+        else:
+            win = int(min(23, max(3, round(2 * side / self._cells) | 1)))
+            p.adaptiveThreshWinSizeMin = p.adaptiveThreshWinSizeMax = win
+        self._window.setDetectorParameters(p)
+        corners, ids, _ = self._window.detectMarkers(crop)
+        if ids is None:
             return None
-        return min(hits, key=lambda d: float(np.linalg.norm(d.centre - last.centre)))
+        ex, ey = seen.cx + dx - x0, seen.cy + dy - y0
+        best = None
+        for c, i in zip(corners, ids.reshape(-1).tolist(), strict=True):
+            if i != seen.marker_id:
+                continue
+            (ax, ay), (bx, by), (cx, cy), (dx_, dy_) = c.reshape(4, 2).tolist()
+            d = math.hypot(0.25 * (ax + bx + cx + dx_) - ex, 0.25 * (ay + by + cy + dy_) - ey)
+            if best is None or d < best[0]:
+                best = (d, c)
+        if best is None:
+            return None
+        pts = np.ascontiguousarray(best[1], dtype=np.float32).reshape(-1, 1, 2)
+        cv2.cornerSubPix(crop, pts, (3, 3), (-1, -1), self._criteria)
+        corners = pts.reshape(4, 2).astype(np.float64) + np.array([x0, y0], dtype=np.float64)
+        # The marker's box (+3 px) as measured: the next frames compare with it (_unchanged).
+        bx0, by0 = max(x0, math.floor(corners[:, 0].min()) - 3), max(y0, math.floor(corners[:, 1].min()) - 3)
+        bx1, by1 = min(x1, math.ceil(corners[:, 0].max()) + 4), min(y1, math.ceil(corners[:, 1].max()) + 4)
+        self._crops[seen.marker_id] = (bx0, by0, crop[by0 - y0:by1 - y0, bx0 - x0:bx1 - x0].copy())
+        return MarkerDetection(seen.marker_id, corners)
+
+
+class _Seen:
+    """What the detector keeps of a marker between frames: where, how big, how it moved."""
+
+    __slots__ = ('age', 'cx', 'cy', 'det', 'dx', 'dy', 'marker_id', 'ref', 'side', 'speed', 'x0', 'x1', 'y0', 'y1')
+
+    def __init__(self, det: MarkerDetection, prev: _Seen | None = None,
+                 ref: tuple[int, int, np.ndarray] | None = None) -> None:
+        self.det = det
+        self.ref = ref  # (x0, y0, grey box) of the frame its corners were measured in, or None
+        # Plain floats: numpy's per-call cost dominates on four points.
+        (ax, ay), (bx, by), (cx, cy), (dx, dy) = det.corners.tolist()
+        self.marker_id = det.marker_id
+        self.age = 0  # frames since it was seen
+        self.x0, self.x1 = min(ax, bx, cx, dx), max(ax, bx, cx, dx)
+        self.y0, self.y1 = min(ay, by, cy, dy), max(ay, by, cy, dy)
+        self.cx, self.cy = 0.25 * (ax + bx + cx + dx), 0.25 * (ay + by + cy + dy)
+        self.side = max(8.0, 0.25 * (math.hypot(bx - ax, by - ay) + math.hypot(cx - bx, cy - by)
+                                     + math.hypot(dx - cx, dy - cy) + math.hypot(ax - dx, ay - dy)))
+        # Pixels per frame of its centre, from the previous sighting when that was at most 3 frames ago
+        # (prev.age already counts this frame).
+        self.dx = self.dy = 0.0
+        if prev is not None and 1 <= prev.age <= 3:
+            self.dx, self.dy = (self.cx - prev.cx) / prev.age, (self.cy - prev.cy) / prev.age
+        self.speed = math.hypot(self.dx, self.dy)
+
+
+STILL_LEVEL = 15  # grey levels: a pixel of a marker's box that changed by more has moved
+STILL_PIXELS = 8  # a box with more moved pixels is measured again
+
+
+def to_gray(image: np.ndarray) -> np.ndarray:
+    """A grey image from a BGR one (a grey one as it is)."""
+    return image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
 
 
 def marker_floor_corners(
@@ -169,7 +361,11 @@ def marker_pose(
     form a square, so the centre is their mean and the heading the mean
     direction of its two x-parallel sides.
     """
-    c = marker_floor_corners(corners_px, calibration, height, camera_position)
+    return pose_from_floor_corners(marker_floor_corners(corners_px, calibration, height, camera_position))
+
+
+def pose_from_floor_corners(c: np.ndarray) -> tuple[float, float, float]:
+    """Robot (x, y, theta) from its marker's four corners in the marker's plane (arena x, y)."""
     x, y = c.mean(axis=0)
     v = (c[1] - c[0]) + (c[2] - c[3])
     # The y-parallel sides, turned by -90°, give two more estimates of +x.

@@ -10,12 +10,15 @@ import cv2
 import numpy as np
 
 from smart_common.arena import ArenaConfig
-from smart_vision.calibration import Calibration, Intrinsics, calibrate
-from smart_vision.exceptions import CalibrationError
-from smart_vision.markers import MarkerDetection, MarkerDetector, marker_pose
+from smart_vision.calibration import Calibration, Intrinsics, calibrate, parallax_correct
+from smart_vision.exceptions import CalibrationError, ConfigError
+from smart_vision.markers import MarkerDetection, MarkerDetector, pose_from_floor_corners, to_gray
 from smart_vision.obstacles import Footprint, GridSegmenter, SegmentationConfig, find_blobs
 from smart_vision.robots import RobotInfo
 from smart_vision.tracking import BlobTracker, Track
+
+CHANGE_LEVEL = 20  # grey levels a thumbnail block must change by (camera noise: ~2 on an 8 x 8 block)
+CHANGE_BLOCKS = 2  # changed blocks outside the robots that make a frame a scan and a segmentation
 
 
 @dataclass
@@ -25,6 +28,8 @@ class VisionConfig:
     dictionary: str = 'DICT_4X4_50'
     detect_scale: float = 0.5
     full_scan_every: int = 30
+    scan_every: int = 10  # frames between whole-image scans (new robots); the others track known markers
+    segment_every: int = 10  # frames between obstacle segmentations when nothing changed outside the robots
     segmentation: SegmentationConfig = field(default_factory=SegmentationConfig)
     track_gate: float = 0.05
     track_max_missed: int = 5
@@ -63,6 +68,10 @@ class FrameResult:
     full_scan: bool
     timings: dict[str, float]
     calibration_event: str = ''  # message when this frame (re)calibrated
+    mode: str = ''  # how markers were found: 'full' (whole image, full size), 'scan' (whole image) or 'tracking'
+    segmented: bool = False  # obstacles were segmented on this frame (otherwise the last grid and tracks)
+    changed: bool = False  # the image changed where no robot is (since the last frame)
+    obstacles_version: int = 0  # segmentations so far: the obstacles are the same while it is
 
 
 class VisionPipeline:
@@ -80,10 +89,14 @@ class VisionPipeline:
         self.config = config or VisionConfig()
         self.config.segmentation.validate()
         self.intrinsics = intrinsics
-        self.detector = MarkerDetector(self.config.dictionary, self.config.detect_scale, self.config.full_scan_every)
+        if self.config.segment_every < 1:
+            raise ConfigError(f'parameter segment_every: must be >= 1, got {self.config.segment_every}')
+        self.detector = MarkerDetector(self.config.dictionary, self.config.detect_scale, self.config.full_scan_every,
+                                       self.config.scan_every)
         self.tracker = BlobTracker(self.config.track_gate, self.config.track_max_missed)
         self.robots = [RobotObservation(info) for info in sorted(robots, key=lambda r: r.id)]
         self._by_marker = {obs.info.marker_id: obs for obs in self.robots}
+        self._robot_markers = frozenset(self._by_marker)
         self._corner_ids = set(arena.corner_positions)
         self._corner_seen: dict[int, np.ndarray] = {}
         self.calibration: Calibration | None = None
@@ -91,6 +104,11 @@ class VisionPipeline:
         self._last_grid: np.ndarray | None = None
         self._stable: np.ndarray | None = None
         self._disagree: np.ndarray | None = None
+        self._tracks: list[Track] = []
+        self._since_segment = 0
+        self._segment_left = 0  # frames still to segment after a change
+        self._segmentations = 0
+        self._thumb: np.ndarray | None = None
         self.unknown_count = 0
         self.duplicate_count = 0
         self._auto_pending = False
@@ -114,7 +132,7 @@ class VisionPipeline:
 
     def calibrate_image(self, image: np.ndarray) -> Calibration:
         """Calibrate from the corner markers of one image (full scan); raise CalibrationError."""
-        gray = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+        gray = to_gray(image)
         found = {d.marker_id: d.corners for d in self.detector.detect_full(gray) if d.marker_id in self._corner_ids}
         calib = calibrate(found, self.arena, (gray.shape[1], gray.shape[0]), self.intrinsics,
                           self.config.calibration_max_rms)
@@ -125,9 +143,9 @@ class VisionPipeline:
     def process(self, image: np.ndarray, stamp: float) -> FrameResult:
         """Run the vision step on a BGR (or gray) image captured at ``stamp`` (seconds)."""
         t0 = time.perf_counter()
-        gray = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+        c0 = time.thread_time()
         event = ''
-        size = (gray.shape[1], gray.shape[0])
+        size = (image.shape[1], image.shape[0])
         if self.calibration is not None and self.calibration.image_size != size:
             # The camera's resolution changed: the homography no longer applies.
             event = (f'image size changed from {self.calibration.image_size[0]}x{self.calibration.image_size[1]} '
@@ -135,9 +153,15 @@ class VisionPipeline:
             self.calibration = None
             self.segmenter = None
             self._stable = None
+            self._thumb = None
             self._corner_seen.clear()
             self.detector.reset()
-        detections = self.detector.detect(gray)
+        changed = self._changed_outside_robots(image)
+        calibrating = self.calibration is None or self._auto_pending
+        # Once calibrated the corner markers are not looked for between scans; while calibrating
+        # (and when the image changed where no robot is) the whole image is scanned.
+        detections = self.detector.detect(image, skip=frozenset() if calibrating else self._corner_ids,
+                                          scan=calibrating or changed, wanted=self._robot_markers)
         t1 = time.perf_counter()
         for d in detections:
             if d.marker_id in self._corner_ids:
@@ -168,14 +192,22 @@ class VisionPipeline:
             obs.visible = False
         if self.calibration is not None:
             cam = self.arena.camera_position
+            chosen = []
             for marker_id, ds in by_id.items():
                 obs = self._by_marker[marker_id]
                 det = ds[0]
                 if len(ds) > 1 and obs.corners is not None:
                     last = obs.corners.mean(axis=0)
                     det = min(ds, key=lambda d: float(np.linalg.norm(d.centre - last)))
-                x, y, theta = marker_pose(det.corners, self.calibration, obs.info.marker_height, cam)
-                seen = self.calibration.pixels_to_floor(det.centre.reshape(1, 2))[0]
+                chosen.append((obs, det))
+            # All markers' corners and centres to the floor in one call: 5 points per marker.
+            floor = np.zeros((0, 5, 2))
+            if chosen:
+                px = np.concatenate([np.vstack((d.corners, d.centre)) for _, d in chosen])
+                floor = self.calibration.pixels_to_floor(px).reshape(-1, 5, 2)
+            for (obs, det), f in zip(chosen, floor, strict=True):
+                x, y, theta = pose_from_floor_corners(parallax_correct(f[:4], obs.info.marker_height, cam))
+                seen = f[4]
                 obs.x, obs.y, obs.theta = x, y, theta
                 obs.seen_x, obs.seen_y = float(seen[0]), float(seen[1])
                 obs.visible = True
@@ -183,23 +215,34 @@ class VisionPipeline:
                 obs.corners = det.corners
         t3 = time.perf_counter()
 
-        grid = None
-        changed = False
-        tracks: list[Track] = []
-        if self.segmenter is not None:
+        grid = self._last_grid
+        grid_changed = False
+        segmented = False
+        self._since_segment += 1
+        if changed:
+            # A change is confirmed by map_confirm_frames segmentations in a row (the map's hysteresis).
+            self._segment_left = max(self._segment_left, self.config.map_confirm_frames)
+        if self.segmenter is not None and (grid is None or self._segment_left > 0
+                                           or self._since_segment >= self.config.segment_every):
+            self._segment_left = max(0, self._segment_left - 1)
             footprints = [
                 Footprint(o.x, o.y, o.info.footprint_radius, o.seen_x, o.seen_y, o.info.body_radius)
                 for o in self.robots
                 if o.last_seen is not None and (o.visible or stamp - o.last_seen <= self.config.footprint_memory)
             ]
-            occupied = self._confirm(self.segmenter.segment(image, footprints, gray))
+            occupied = self._confirm(self.segmenter.segment(image, footprints))
             t4 = time.perf_counter()
             blobs, grid = find_blobs(occupied, self.arena.cell, self.segmenter.min_area_cells())
-            tracks = self.tracker.update(blobs)
-            changed = self._last_grid is None or not np.array_equal(grid, self._last_grid)
+            self._tracks = self.tracker.update(blobs)
+            grid_changed = self._last_grid is None or not np.array_equal(grid, self._last_grid)
             self._last_grid = grid
+            self._since_segment = 0
+            self._segmentations += 1
+            segmented = True
         else:
             t4 = time.perf_counter()
+        if self.segmenter is None:
+            grid, self._tracks = None, []
         t5 = time.perf_counter()
         timings = {
             'detect': t1 - t0,
@@ -208,12 +251,13 @@ class VisionPipeline:
             'segment': t4 - t3,
             'grid': t5 - t4,
             'total': t5 - t0,
+            'cpu': time.thread_time() - c0,
         }
         return FrameResult(
             robots=list(self.robots),
-            obstacles=tracks,
+            obstacles=list(self._tracks),
             grid=grid,
-            grid_changed=changed,
+            grid_changed=grid_changed,
             calibrated=self.calibration is not None,
             unknown_ids=unknown,
             duplicate_ids=duplicates,
@@ -221,7 +265,50 @@ class VisionPipeline:
             full_scan=self.detector.last_was_full,
             timings=timings,
             calibration_event=event,
+            mode=self.detector.last_mode,
+            segmented=segmented,
+            changed=changed,
+            obstacles_version=self._segmentations if self.segmenter is not None else -1,
         )
+
+    def _changed_outside_robots(self, image: np.ndarray) -> bool:
+        """Whether the image changed since the last frame anywhere but around the robots seen on it.
+
+        Compared on a thumbnail (every 4th pixel of the green channel, then 2 x 2 averaged:
+        an 8 x 8 pixel block per sample, ~0.05 ms): a robot or box put into the arena, taken
+        out, or uncovered changes blocks where no tracked robot is, and makes the frame a
+        scan and a segmentation. Each robot seen on the last frame is masked out with its
+        body (footprint circle on the floor, body circle under the marker, the band between)
+        plus one marker side of motion.
+        """
+        sub = image[::4, ::4, 1] if image.ndim == 3 else image[::4, ::4]
+        thumb = cv2.resize(sub, (max(1, sub.shape[1] // 2), max(1, sub.shape[0] // 2)),
+                           interpolation=cv2.INTER_AREA)
+        prev, self._thumb = self._thumb, thumb
+        if prev is None or prev.shape != thumb.shape:
+            return False
+        moved = cv2.absdiff(thumb, prev) > CHANGE_LEVEL
+        if not moved.any():
+            return False
+        fx, fy = thumb.shape[1] / image.shape[1], thumb.shape[0] / image.shape[0]
+        mask = moved.astype(np.uint8)
+        seen = [o for o in self.robots if o.visible and o.corners is not None]
+        floor = None
+        if seen and self.calibration is not None:  # where each footprint stands, in pixels (one call)
+            floor = self.calibration.floor_to_pixels(np.array([[o.x, o.y] for o in seen])).tolist()
+        margin = self.config.segmentation.footprint_margin
+        for k, obs in enumerate(seen):
+            (ax, ay), (bx, by), (cx, cy), (dx, dy) = obs.corners.tolist()
+            side = math.hypot(bx - ax, by - ay)
+            per_m = side / max(obs.info.marker_size, 1e-3)
+            extent = max(obs.info.footprint_radius, obs.info.body_radius) + margin
+            r = math.ceil((extent * per_m + side) * fx) + 1
+            a = (round(0.25 * (ax + bx + cx + dx) * fx), round(0.25 * (ay + by + cy + dy) * fy))
+            b = a if floor is None else (round(floor[k][0] * fx), round(floor[k][1] * fy))
+            cv2.circle(mask, a, r, 0, -1)
+            cv2.circle(mask, b, r, 0, -1)
+            cv2.line(mask, a, b, 0, 2 * r + 1)
+        return int(np.count_nonzero(mask)) >= CHANGE_BLOCKS
 
     def _confirm(self, raw: np.ndarray) -> np.ndarray:
         """Temporal hysteresis: a cell flips after ``map_confirm_frames`` frames in a row disagree with it."""
