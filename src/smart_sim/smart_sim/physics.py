@@ -25,8 +25,14 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 import math
 
+import numpy as np
+
 #: Contacts closer than this (m) count as touching for the contact report.
 CONTACT_SLOP = 5e-4
+#: With more robots than this, each pass first finds the robot pairs within NEAR_MARGIN of touching (numpy)
+#: and tests only those: 40 robots are 780 pairs, ~0.5 ms of Python per step for a handful of contacts.
+PAIR_FILTER_FROM = 12
+NEAR_MARGIN = 0.02  # m; a pass moves a body by far less, except right after a /place (the next pass sees it)
 
 
 @dataclass
@@ -199,8 +205,10 @@ def resolve(
     def note(kind: str, a: int | None, b: int | None, x: float, y: float) -> None:
         contacts.setdefault((kind, a, b), Contact(kind, a, b, x, y))
 
+    n = len(robots)
     for _ in range(passes):
         changed = False
+        near = _near_pairs(robots) if n > PAIR_FILTER_FROM else None
         # robots against walls, boxes and each other
         for i, rb in enumerate(robots):
             if _circle_into_arena(rb, length, width):
@@ -222,7 +230,7 @@ def resolve(
                 else:
                     rb.x -= nx * depth
                     rb.y -= ny * depth
-            for other in robots[i + 1:]:
+            for other in (robots[i + 1:] if near is None else [robots[j] for j in near[i]]):
                 dx, dy = other.x - rb.x, other.y - rb.y
                 d = math.hypot(dx, dy)
                 depth = rb.radius + other.radius - d
@@ -299,9 +307,26 @@ def resolve(
     return list(contacts.values())
 
 
+def _near_pairs(robots: list[Circle]) -> list[list[int]]:
+    """Per robot i, the indices j > i (ascending) of robots within NEAR_MARGIN of touching it."""
+    xy = np.array([(r.x, r.y) for r in robots])
+    rad = np.array([r.radius for r in robots])
+    d2 = ((xy[:, None, :] - xy[None, :, :]) ** 2).sum(axis=2)
+    reach = rad[:, None] + rad[None, :] + CONTACT_SLOP + NEAR_MARGIN
+    close = np.triu(d2 <= reach * reach, 1)
+    out: list[list[int]] = [[] for _ in robots]
+    for i, j in zip(*np.nonzero(close), strict=True):  # row-major: j ascending within each i
+        out[int(i)].append(int(j))
+    return out
+
+
 def min_distance(robots: Iterable[Circle]) -> float | None:
     """Smallest centre-to-centre distance between two robots, or ``None`` for fewer than two."""
     pts = [(r.x, r.y) for r in robots]
+    if len(pts) > PAIR_FILTER_FROM:
+        xy = np.array(pts)
+        d2 = ((xy[:, None, :] - xy[None, :, :]) ** 2).sum(axis=2)
+        return float(math.sqrt(d2[np.triu_indices(len(pts), 1)].min()))
     best = None
     for i, (x1, y1) in enumerate(pts):
         for x2, y2 in pts[i + 1:]:

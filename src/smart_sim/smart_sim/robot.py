@@ -33,6 +33,7 @@ The world then resolves contacts (:mod:`smart_sim.physics`).
 from __future__ import annotations
 
 from dataclasses import dataclass
+import itertools
 import math
 import threading
 
@@ -158,6 +159,7 @@ class SimRobot:
         self._rx_lock = threading.Lock()
         self._rx = bytearray()
         self._rx_start = 0  # bytes before this index are taken
+        self._bound = False
         self.reset_servos()
 
     # ----------------------------------------------------------- state
@@ -167,9 +169,15 @@ class SimRobot:
         for lm, q in zip(self.model.legs, self.model.stand_joints, strict=True):
             for c, qi in zip(lm.channels, q, strict=True):
                 pulses.append(self.model.calibration.channel(c).joint_to_pulse(qi))
-        self.pulses = np.clip(np.array(pulses, dtype=float), self._lo, self._hi)
-        self.targets = self.pulses.copy()
-        self.speeds = np.full(len(self.pulses), self.servo_speed)
+        pulses = np.clip(np.array(pulses, dtype=float), self._lo, self._hi)
+        if self._bound:  # views into a RobotBatch's arrays: write in place
+            self.pulses[:] = pulses
+            self.targets[:] = pulses
+            self.speeds[:] = self.servo_speed
+        else:
+            self.pulses = pulses
+            self.targets = pulses.copy()
+            self.speeds = np.full(len(pulses), self.servo_speed)
         self._budget = 0.0
         with self._rx_lock:
             self._rx.clear()
@@ -306,9 +314,131 @@ class SimRobot:
         c, s = math.cos(self.theta), math.sin(self.theta)
         return c * tx - s * ty, s * tx + c * ty, phi
 
+    def bind(self, pulses: np.ndarray, targets: np.ndarray, speeds: np.ndarray) -> None:
+        """Keep the servo state in these views (a :class:`RobotBatch`'s arrays) from now on."""
+        pulses[:], targets[:], speeds[:] = self.pulses, self.targets, self.speeds
+        self.pulses, self.targets, self.speeds = pulses, targets, speeds
+        self._bound = True
+
     def stance_count(self) -> int:
         """Number of feet on the ground now."""
         return int(self._stance.sum())
+
+
+class RobotBatch:
+    """Servos, feet and body motion of many robots in one set of array operations: the world's step.
+
+    The same arithmetic as :meth:`SimRobot.step` on each robot (a test checks that they agree),
+    over every robot's channels and legs at once: per robot, the fixed cost of a dozen numpy
+    calls on 9-12 element arrays dominated (40 walking robots: ~22 % of a core at 100 steps/s).
+    The robots' servo arrays become views of the batch's (:meth:`SimRobot.bind`); call
+    :meth:`sync` after resetting robots' servos from outside.
+    """
+
+    def __init__(self, robots: list[SimRobot]) -> None:
+        self.robots = list(robots)
+        n_ch = [len(r.pulses) for r in self.robots]
+        starts = np.cumsum([0, *n_ch])
+        self._pulses = np.zeros(starts[-1])
+        self._targets = np.zeros(starts[-1])
+        self._speeds = np.zeros(starts[-1])
+        for r, a, b in zip(self.robots, starts[:-1], starts[1:], strict=True):
+            r.bind(self._pulses[a:b], self._targets[a:b], self._speeds[a:b])
+        self._ch_start = starts[:-1]
+        n_legs = [n // 3 for n in n_ch]
+        leg_starts = np.cumsum([0, *n_legs])
+        self._leg_start = leg_starts[:-1]
+        self._leg_slices = [slice(a, b) for a, b in itertools.pairwise(leg_starts)]
+        self._robot_of_leg = np.repeat(np.arange(len(self.robots)), n_legs)
+        kins = [r._kin for r in self.robots]
+        self._kin = {k: np.concatenate([kin[k] for kin in kins]) for k in kins[0]} if kins else {}
+        self._tc = np.repeat([r.time_constant for r in self.robots], n_ch)
+        self._tol = np.repeat([r.stance_tolerance for r in self.robots], n_legs)
+        self._gain_dt = -1.0
+        self._gain = np.ones(starts[-1])
+        self.sync()
+
+    def sync(self) -> None:
+        """Take the robots' feet and stance as they are now (after a reset)."""
+        if self.robots:
+            self._feet = np.concatenate([r.feet for r in self.robots])
+            self._stance = np.concatenate([r._stance for r in self.robots])
+
+    def _all_feet(self) -> np.ndarray:
+        k = self._kin
+        q = np.clip(k['zero'] + (self._pulses - k['neutral']) / k['gain'], k['qlo'], k['qhi']).reshape(-1, 3)
+        q1, q2, q3 = q[:, 0], q[:, 1], q[:, 2]
+        length = k['l3'] + q3
+        y = -k['l1'] + length * np.sin(q2)
+        z = -k['l2'] - length * np.cos(q2)
+        lx, ly = -y * np.sin(q1), y * np.cos(q1)
+        feet = np.empty((len(q1), 3))
+        feet[:, 0] = k['mount'][:, 0] + k['cm'] * lx - k['sm'] * ly
+        feet[:, 1] = k['mount'][:, 1] + k['sm'] * lx + k['cm'] * ly
+        feet[:, 2] = k['mount'][:, 2] + z
+        return feet
+
+    def step(self, dt: float) -> list[tuple[float, float, float] | None]:
+        """Advance every robot's servos by ``dt``; per robot its body motion (dx, dy, dtheta) or ``None``."""
+        robots = self.robots
+        for r in robots:
+            data = r._take_bytes(dt)
+            if data:
+                r._apply(data)
+        if not robots:
+            return []
+        diff = self._targets - self._pulses
+        moving = np.logical_or.reduceat(diff != 0.0, self._ch_start)
+        out: list[tuple[float, float, float] | None] = [None] * len(robots)
+        if not moving.any():
+            for r in robots:
+                r.moving = False
+            return out
+        if dt != self._gain_dt:
+            self._gain_dt = dt
+            self._gain = 1.0 - np.exp(-dt / self._tc)
+        lim = self._speeds * dt
+        move = np.clip(diff * self._gain, -lim, lim)
+        done = np.abs(diff) <= SNAP_US
+        move[done] = diff[done]
+        self._pulses += move  # a still robot's channels: diff 0, move 0
+        old_feet, old_stance = self._feet, self._stance
+        feet = self._all_feet()
+        z = feet[:, 2]
+        stance = z <= np.minimum.reduceat(z, self._leg_start)[self._robot_of_leg] + self._tol
+        still_legs = ~moving[self._robot_of_leg]
+        feet[still_legs] = old_feet[still_legs]  # a still robot keeps its feet and stance exactly
+        stance[still_legs] = old_stance[still_legs]
+        both = old_stance & stance
+        any_both = np.logical_or.reduceat(both, self._leg_start)[self._robot_of_leg]
+        w = np.where(any_both, both, stance).astype(float)
+        n = np.add.reduceat(w, self._leg_start)
+        n = np.maximum(n, 1.0)  # a still robot's value is not used
+        rol = self._robot_of_leg
+        nx, ny, ox, oy = feet[:, 0], feet[:, 1], old_feet[:, 0], old_feet[:, 1]
+        cnx, cny = np.add.reduceat(w * nx, self._leg_start) / n, np.add.reduceat(w * ny, self._leg_start) / n
+        cox, coy = np.add.reduceat(w * ox, self._leg_start) / n, np.add.reduceat(w * oy, self._leg_start) / n
+        ax, ay, bx, by = nx - cnx[rol], ny - cny[rol], ox - cox[rol], oy - coy[rol]
+        sxx = np.add.reduceat(w * (ax * bx + ay * by), self._leg_start)
+        sxy = np.add.reduceat(w * (ax * by - ay * bx), self._leg_start)
+        phi = np.arctan2(sxy, sxx)
+        c, s = np.cos(phi), np.sin(phi)
+        tx = cox - (c * cnx - s * cny)
+        ty = coy - (s * cnx + c * cny)
+        self._feet, self._stance = feet, stance
+        for i in np.flatnonzero(moving).tolist():
+            r = robots[i]
+            sl = self._leg_slices[i]
+            r.moving = True
+            r.feet, r._stance = feet[sl], stance[sl]
+            ti, tj, p = float(tx[i]), float(ty[i]), float(phi[i])
+            if ti == 0.0 and tj == 0.0 and p == 0.0:
+                continue
+            ct, st = math.cos(r.theta), math.sin(r.theta)
+            out[i] = (ct * ti - st * tj, st * ti + ct * tj, p)
+        for i in np.flatnonzero(~moving).tolist():
+            robots[i].moving = False
+        return out
 
 
 def model_from_description(desc) -> RobotModel:

@@ -20,7 +20,7 @@ from . import physics
 from .camera import BoxView, RobotView, SceneView
 from .exceptions import RequestError
 from .physics import Box, Circle
-from .robot import SimRobot
+from .robot import RobotBatch, SimRobot
 from .scenario import Scenario
 
 DEFAULT_DT = 0.01
@@ -37,6 +37,7 @@ class World:
         self.lock = threading.RLock()
         self.robots: dict[int, SimRobot] = {r.id: r for r in sorted(robots, key=lambda r: r.id)}
         self._circles = {r.id: Circle(r.id, 0.0, 0.0, 0.0, r.model.footprint_radius) for r in self.robots.values()}
+        self._batch = RobotBatch(list(self.robots.values()))  # every robot's servos stepped at once
         self.time = 0.0
         self.steps = 0
         self.version = 0  # grows whenever something the camera sees may have moved
@@ -64,6 +65,7 @@ class World:
                     robot.theta = math.pi / 2
                     placed.append((robot.x, robot.y, robot.model.footprint_radius))
                 robot.reset_servos()
+            self._batch.sync()
             self.contacts: dict[tuple, float] = {}
             self.collision_counts = {k: 0 for k in (
                 'robot-robot', 'robot-wall', 'robot-obstacle', 'obstacle-obstacle', 'obstacle-wall')}
@@ -148,11 +150,10 @@ class World:
     def step(self) -> None:
         """Advance the world by one time step."""
         with self.lock:
-            for rid, robot in self.robots.items():
-                circle = self._circles[rid]
-                motion = robot.step(self.dt)
+            for robot, motion in zip(self.robots.values(), self._batch.step(self.dt), strict=True):
                 if motion is None:
                     continue
+                circle = self._circles[robot.id]
                 dx, dy, dth = motion
                 robot.x += dx
                 robot.y += dy

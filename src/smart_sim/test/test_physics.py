@@ -77,3 +77,31 @@ def test_wrap_angle():
     assert physics.wrap_angle(3 * math.pi) == pytest.approx(math.pi)
     assert physics.wrap_angle(-math.pi) == pytest.approx(math.pi)
     assert physics.wrap_angle(0.5) == pytest.approx(0.5)
+
+
+def test_many_robots_resolve_as_with_every_pair_tested(monkeypatch):
+    """Above PAIR_FILTER_FROM robots only near pairs are tested: same result as testing every pair."""
+    import random
+
+    rng = random.Random(5)
+
+    def crowd() -> list[Circle]:
+        rng.seed(5)
+        out = []
+        for k in range(30):  # a 6 x 5 grid 0.27-0.29 m apart: many pairs just overlap, most are far
+            out.append(Circle(k, 0.2 + 0.28 * (k % 6) + rng.uniform(-0.01, 0.01),
+                              0.2 + 0.28 * (k // 6) + rng.uniform(-0.01, 0.01), 0.0, 0.14,
+                              moved=rng.uniform(0.0, 1e-3)))
+        return out
+
+    filtered = crowd()
+    c1 = physics.resolve(filtered, [], L, W)
+    d1 = physics.min_distance(filtered)  # numpy above PAIR_FILTER_FROM
+    monkeypatch.setattr(physics, 'PAIR_FILTER_FROM', 1000)
+    every = crowd()
+    c2 = physics.resolve(every, [], L, W)
+    assert sum(ct.kind == 'robot-robot' for ct in c2) > 10
+    assert sorted((c.kind, c.a, c.b) for c in c1) == sorted((c.kind, c.a, c.b) for c in c2)
+    for a, b in zip(filtered, every, strict=True):
+        assert (a.x, a.y) == pytest.approx((b.x, b.y), abs=1e-12)
+    assert d1 == pytest.approx(physics.min_distance(every), abs=1e-12)

@@ -102,3 +102,47 @@ def test_bmp_writer_matches_opencv():
     img = np.random.default_rng(0).integers(0, 255, (37, 53, 3), dtype=np.uint8)  # odd width: row padding
     back = cv2.imdecode(np.frombuffer(bmp_bytes(img), np.uint8), cv2.IMREAD_COLOR)
     assert np.array_equal(back, img)
+
+
+def _walking_robots() -> list[SimRobot]:
+    """Robots 1-3 of the nine-robot file (both kinds); 1 and 2 with gait cycles queued, 3 idle."""
+    from smart_common.robot_config import load_robots
+    from smart_sim.drive import move_bytes
+    from smart_sim.scenario import scenarios_dir
+
+    cfg = load_robots(scenarios_dir() / 'robots9.yaml')
+    out = []
+    for rid, move in ((1, 'forward'), (2, 'turn_left'), (3, None)):
+        rc = cfg.require(rid)
+        r = SimRobot(rid, model_from_description(rc.description), marker_id=rid, protocol=rc.protocol, baud=rc.baud)
+        r.theta = 0.3 * rid
+        if move is not None:
+            for _, data in move_bytes(rc, move, 2):
+                r.receive(data)
+        out.append(r)
+    return out
+
+
+def test_batch_step_equals_each_robots_own_step():
+    from smart_sim.robot import RobotBatch
+
+    alone, batched = _walking_robots(), _walking_robots()
+    batch = RobotBatch(batched)
+    moved = 0
+    for _ in range(400):
+        want = [r.step(0.01) for r in alone]
+        got = batch.step(0.01)
+        for a, b, ma, mb in zip(alone, batched, want, got, strict=True):
+            assert (ma is None) == (mb is None)
+            if ma is not None:
+                moved += 1
+                assert mb == pytest.approx(ma, abs=1e-12)
+            assert b.moving == a.moving
+            np.testing.assert_allclose(b.pulses, a.pulses, rtol=0, atol=1e-9)
+            np.testing.assert_allclose(b.feet, a.feet, rtol=0, atol=1e-12)
+            assert b.stance_count() == a.stance_count()
+    assert moved > 300  # the walking robots did move (the idle one never does)
+    for r in batched:  # a reset writes into the batch's arrays
+        r.reset_servos()
+    batch.sync()
+    assert batch.step(0.01) == [None, None, None]
