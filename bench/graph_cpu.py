@@ -16,20 +16,26 @@ with ``bench/system_latency.py``'s pieces, then over ``--seconds``:
   and prints vision's CPU per processed frame beside it and the ratio.
 
 Modes (``--modes``, default all three): ``idle`` (``example1``, nothing moves),
-``walking`` (``nine``: every robot keeps getting goals near it), ``busy``
+``walking`` (``nine``: every robot keeps getting goals near it; with ``--goals lanes`` each robot
+shuttles between its start and its goal of the scenario file instead, as the ``forty`` scenario's
+lanes are laid out for), ``busy``
 (walking with ``--busy`` busy-loop processes taking cores). "product" is every
 node but ``arena`` (the simulator) and the runner. The machine's load average
 is printed beside each mode: on a shared machine the numbers are noisy.
 
     source scripts/env.sh && python bench/graph_cpu.py [--modes idle,walking,busy] [--seconds 30]
-    python bench/graph_cpu.py --modes walking --scenario forty \
+    python bench/graph_cpu.py --modes walking --scenario forty --goals lanes \
         --robots src/smart_sim/scenarios/robots40.yaml --arena config/arena_large.yaml   # 40 robots
+
+Beside the CPU it prints how many robots walked: the robots that got a walking command in the
+window, and the median and minimum over 5 s slices of the robots commanded in the slice.
 """
 
 from __future__ import annotations
 
 import argparse
 from dataclasses import dataclass
+import math
 import os
 from pathlib import Path
 import subprocess
@@ -55,6 +61,49 @@ NODE_NAMES = ('arena', 'camera', 'vision', 'planner', 'supervisor', 'bt_bridge',
 NOT_PRODUCT = ('arena', 'runner')
 TICK = os.sysconf('SC_CLK_TCK')
 SCENARIOS = ROOT / 'src' / 'smart_sim' / 'scenarios'
+
+
+class LaneProbe(LatencyProbe):
+    """Sends each robot to the far end of its lane segment: its start pose or its goal in the scenario file."""
+
+    def __init__(self, ids: list[int], size: tuple[float, float], scenario: Path) -> None:
+        super().__init__(ids, size)
+        data = yaml.safe_load(scenario.read_text())
+        starts = {int(r['id']): (float(r['x']), float(r['y'])) for r in data.get('robots') or []}
+        goals = {int(k): (float(v[0]), float(v[1])) for k, v in (data.get('goals') or {}).items()}
+        missing = [rid for rid in ids if rid not in starts or rid not in goals]
+        if missing:
+            raise SystemExit(f'{scenario}: --goals lanes needs a start and a goal for robots {missing}')
+        self._ends = {rid: (starts[rid], goals[rid]) for rid in ids}
+
+    def _send(self, rid: int) -> None:
+        a, b = self._ends[rid]
+        px, py = self.poses.get(rid, a)
+        x, y = max((a, b), key=lambda e: math.hypot(e[0] - px, e[1] - py))
+        fut = self._client.call_async(self._move_to.Request(robot_id=rid, x=x, y=y))
+
+        def done(f, rid=rid) -> None:
+            res = f.result()
+            if res is not None and res.accepted:
+                self._active[rid] = res.task_id
+                self._refused[rid] = 0
+            else:
+                self._active.pop(rid, None)
+                self._refused[rid] = self._refused.get(rid, 0) + 1
+
+        fut.add_done_callback(done)
+
+
+def walking_counts(probe: LatencyProbe, t0: float, t1: float, slice_s: float = 5.0) -> tuple[int, float, int]:
+    """Robots with a walking command in [t0, t1]; median and minimum of that count over ``slice_s`` slices."""
+    cmds = [(m[0], m[2]) for m in probe.motions if t0 <= m[0] <= t1 and m[4] != 0]
+    total = len({rid for _, rid in cmds})
+    counts = []
+    t = t0
+    while t + slice_s <= t1:
+        counts.append(len({rid for when, rid in cmds if t <= when < t + slice_s}))
+        t += slice_s
+    return total, (pct(counts, 50) if counts else float('nan')), (min(counts) if counts else 0)
 
 
 @dataclass(frozen=True)
@@ -158,7 +207,11 @@ def run_mode(mode: Mode, args: argparse.Namespace) -> bool:
     busy = [subprocess.Popen([sys.executable, '-c', 'while True: pass']) for _ in range(mode.busy)]
     rclpy.init()
     size = yaml.safe_load(mode.arena.read_text())['arena']
-    probe = LatencyProbe(run.ids, (float(size['length']), float(size['width'])))
+    dims = (float(size['length']), float(size['width']))
+    if args.goals == 'lanes' and mode.walk:
+        probe = LaneProbe(run.ids, dims, SCENARIOS / f'{mode.scenario}.yaml')
+    else:
+        probe = LatencyProbe(run.ids, dims)
     before: dict[int, tuple[str, float]] = {}
     load_start = ['']
     try:
@@ -169,7 +222,9 @@ def run_mode(mode: Mode, args: argparse.Namespace) -> bool:
         t0 = probe.run(args.seconds, walk=mode.walk, walk_timeout=args.walk_timeout, settle=args.settle,
                        on_start=start)
         after = graph_cpu(run.popen.pid)
-        window = time.time() - t0
+        t1 = time.time()
+        window = t1 - t0
+        walked = walking_counts(probe, t0, t1)
         load_end = load_average()
         aruco, aruco_wall = aruco_alone(run.arena_port, args.aruco_runs)
         r = latencies(probe, run.decision_log)
@@ -197,6 +252,9 @@ def run_mode(mode: Mode, args: argparse.Namespace) -> bool:
     product = sum(v for n, v in cpu.items() if n not in NOT_PRODUCT)
     print(f'  {"PRODUCT":<12} {100 * product / window:>16.1f} {1e3 * product / max(1, frames):>17.2f}'
           '   (every node but arena and the runner)')
+    if mode.walk:
+        print(f'  robots walking: {walked[0]} of {len(run.ids)} got walking commands in the window; per 5 s: '
+              f'median {walked[1]:.0f}, minimum {walked[2]}')
     print(f'  worlds/s {frames / window:.1f}  (camera published {camera_rate:.1f} frames/s: '
           f'{100 * max(0.0, 1 - frames / window / camera_rate):.0f} % of them not processed)')
     third = max(1, len(r['cap_to_world']) // 3)
@@ -224,6 +282,9 @@ def main() -> int:
     ap.add_argument('--scenario', default='nine', help='scenario of the walking modes')
     ap.add_argument('--robots', default=str(SCENARIOS / 'robots9.yaml'), help='robots file of the walking modes')
     ap.add_argument('--arena', default=str(ROOT / 'config' / 'arena.yaml'), help='arena file of the walking modes')
+    ap.add_argument('--goals', choices=('near', 'lanes'), default='near',
+                    help="walking goals: 'near' = random goals 15-30 cm away; 'lanes' = shuttle between each "
+                         "robot's start and goal of the scenario file (the forty scenario)")
     ap.add_argument('--walk-timeout', type=float, default=45.0,
                     help='s to wait for every robot to walk before measuring anyway')
     ap.add_argument('--settle', type=float, default=5.0, help='s after start-up before the idle window')
