@@ -64,10 +64,19 @@ SCENARIOS = ROOT / 'src' / 'smart_sim' / 'scenarios'
 
 
 class LaneProbe(LatencyProbe):
-    """Sends each robot to the far end of its lane segment: its start pose or its goal in the scenario file."""
+    """Sends each robot to the far end of its lane segment: its start pose or its goal in the scenario file.
+
+    At most ``IN_FLIGHT`` /smart/move_to requests wait at a time: a service keeps 10 requests (the
+    default QoS depth), so 40 sent at once lost 29 of them, and those robots never walked. A request
+    unanswered after ``LOST_AFTER`` s is sent again.
+    """
+
+    IN_FLIGHT = 4
+    LOST_AFTER = 15.0
 
     def __init__(self, ids: list[int], size: tuple[float, float], scenario: Path) -> None:
         super().__init__(ids, size)
+        self._sent: dict[int, float] = {}  # robot -> when its unanswered request went out
         data = yaml.safe_load(scenario.read_text())
         starts = {int(r['id']): (float(r['x']), float(r['y'])) for r in data.get('robots') or []}
         goals = {int(k): (float(v[0]), float(v[1])) for k, v in (data.get('goals') or {}).items()}
@@ -76,13 +85,26 @@ class LaneProbe(LatencyProbe):
             raise SystemExit(f'{scenario}: --goals lanes needs a start and a goal for robots {missing}')
         self._ends = {rid: (starts[rid], goals[rid]) for rid in ids}
 
+    def _on_world(self, m) -> None:
+        super()._on_world(m)
+        now = time.monotonic()
+        for rid, t in list(self._sent.items()):
+            if now - t > self.LOST_AFTER and self._active.get(rid) == 'pending':
+                del self._sent[rid]
+                self._active.pop(rid, None)  # asked again at the next check
+
     def _send(self, rid: int) -> None:
+        if len(self._sent) >= self.IN_FLIGHT:
+            self._active.pop(rid, None)  # not now: asked again at the next check (once a second)
+            return
         a, b = self._ends[rid]
         px, py = self.poses.get(rid, a)
         x, y = max((a, b), key=lambda e: math.hypot(e[0] - px, e[1] - py))
+        self._sent[rid] = time.monotonic()
         fut = self._client.call_async(self._move_to.Request(robot_id=rid, x=x, y=y))
 
         def done(f, rid=rid) -> None:
+            self._sent.pop(rid, None)
             res = f.result()
             if res is not None and res.accepted:
                 self._active[rid] = res.task_id
