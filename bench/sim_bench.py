@@ -1,19 +1,26 @@
 #!/usr/bin/env python3
 """Benchmark of the simulated arena (smart_sim): speed, CPU, camera.
 
-    source scripts/env.sh && python bench/sim_bench.py [--seconds 10]
+    source scripts/env.sh && python bench/sim_bench.py [--seconds 10] [--baseline-src DIR]
 
 Prints (medians and p95 over the run; the machine is shared, so numbers are noisy):
 
-1. camera: render / BMP / JPEG encode time per 1280x720 frame with 9 robots and
-   6 obstacles (in-process), and their ratios;
+0. the reference loop (bench/reference.py) at the start and the end, to scale the figures;
+1. camera: render / BMP / JPEG encode time per 1280x720 frame with 9 robots (7 walking)
+   and 6 obstacles (in-process; the world steps 3 x 10 ms between frames, as at 30 fps):
+   the renderer's frame (only what moved redrawn, straight into a BMP) against a full
+   redraw, and the encoders;
 2. simulated seconds per wall second with 4 robots walking and a client pulling
    /snapshot.bmp at 30 fps: ``--fast`` mode (as fast as the machine allows) and
    real-time mode at ``--time-scale 20`` (does it keep up?);
 3. CPU of the arena process (% of one core) at time scale 1 with 9 robots
    walking (bytes paced by keyframe, as the bridge sends them) and the camera
    pulled at 30 fps; and with nobody watching, for comparison; HTTP snapshot
-   round trip.
+   round trip. With ``--baseline-src DIR`` (a folder holding another version's
+   ``smart_sim`` and ``smart_common`` packages, e.g.
+   ``git archive main src/smart_sim src/smart_common | tar -x -C /tmp/main``, then
+   ``--baseline-src /tmp/main/src``) the same is measured for that code too, alternately
+   baseline / this tree / baseline / this tree, and the walking figures are printed side by side.
 """
 
 from __future__ import annotations
@@ -38,9 +45,12 @@ import cv2  # noqa: E402
 
 from smart_common.robot_config import load_robots  # noqa: E402
 from smart_sim.drive import MovePlayer, move_bytes  # noqa: E402
-from smart_sim.frames import bmp_bytes  # noqa: E402
+from smart_sim.frames import bmp_buffer, bmp_bytes  # noqa: E402
 from smart_sim.runtime import SimConfig, Simulator  # noqa: E402
 from smart_sim.scenario import scenarios_dir  # noqa: E402
+
+sys.path.insert(0, str(ROOT / 'bench'))
+from reference import reference_loop  # noqa: E402
 
 CLK = os.sysconf('SC_CLK_TCK')
 
@@ -86,42 +96,58 @@ class Poller(threading.Thread):
 
 # ------------------------------------------------------------------ 1. camera
 def bench_camera(folder: Path) -> None:
-    sim = Simulator(SimConfig(scenario='nine', robots_file=str(robots_file(9, folder)), http_port=0))
-    scene = sim.world.scene()
-    render, bmp, cvbmp, jpg, wall = [], [], [], [], []
+    rfile = robots_file(9, folder)
+    sim = Simulator(SimConfig(scenario='nine', robots_file=str(rfile), http_port=0))
+    for r in load_robots(rfile).robots:
+        if r.id % 4:  # robots 4 and 8 stand still
+            for _, b in move_bytes(r, 'turn_left' if r.id % 3 else 'forward', 20):
+                sim.world.robots[r.id].receive(b)
+    full_renderer = sim.renderer.__class__(sim.arena, sim.config.camera)
+    render, full, bmp, cvbmp, jpg, wall, px = [], [], [], [], [], [], []
     clock = time.thread_time  # CPU of this thread: what the frame costs, whatever the machine's load
     for _ in range(60):
+        for _ in range(3):
+            sim.world.step()
+        scene = sim.world.scene()
         w0, c0 = time.perf_counter(), clock()
-        img = sim.renderer.render(scene)
+        _, img = bmp_buffer(1280, 720)
+        sim.renderer.render(scene, out=img)  # what the frame source does: the frame and its BMP
         c1, w1 = clock(), time.perf_counter()
-        bmp_bytes(img)
+        full_renderer._canvas = None  # forget the previous frame: draw everything
+        full_renderer.render(scene)
         c2 = clock()
-        cv2.imencode('.bmp', img)
+        bmp_bytes(img)
         c3 = clock()
-        cv2.imencode('.jpg', img, [cv2.IMWRITE_JPEG_QUALITY, 90])
+        cv2.imencode('.bmp', img)
         c4 = clock()
+        cv2.imencode('.jpg', img, [cv2.IMWRITE_JPEG_QUALITY, 90])
+        c5 = clock()
         render.append(c1 - c0)
         wall.append(w1 - w0)
-        bmp.append(c2 - c1)
-        cvbmp.append(c3 - c2)
-        jpg.append(c4 - c3)
-    noisy = Simulator(SimConfig(scenario='nine', robots_file=str(robots_file(9, folder)), http_port=0,
+        full.append(c2 - c1)
+        bmp.append(c3 - c2)
+        cvbmp.append(c4 - c3)
+        jpg.append(c5 - c4)
+        px.append(sim.renderer.redrawn_px)
+    noisy = Simulator(SimConfig(scenario='nine', robots_file=str(rfile), http_port=0,
                                 camera=sim.config.camera.__class__(noise=3.0, blur=0.7, lighting=0.3)))
     eff = []
+    scene = sim.world.scene()
     for _ in range(40):
         t0 = clock()
         noisy.renderer.render(scene)
         eff.append(clock() - t0)
     m = statistics.median
-    print('1. camera, 1280x720, 9 robots + 6 boxes (ms of thread CPU per frame, median / p95)')
-    print(f'   render              {1e3 * m(render):6.2f} / {1e3 * pct(render, 95):6.2f}   '
-          f'(wall {1e3 * m(wall):.2f} / {1e3 * pct(wall, 95):.2f})')
+    print('1. camera, 1280x720, 9 robots (7 walking) + 6 boxes (ms of thread CPU per frame, median / p95)')
+    print(f'   frame into its BMP  {1e3 * m(render):6.2f} / {1e3 * pct(render, 95):6.2f}   '
+          f'(wall {1e3 * m(wall):.2f} / {1e3 * pct(wall, 95):.2f}; {m(px) / (1280 * 720):.0%} of the pixels redrawn)')
+    print(f'   full redraw         {1e3 * m(full):6.2f} / {1e3 * pct(full, 95):6.2f}   (+ a BMP copy below)')
     print(f'   render + noise, blur, lighting {1e3 * m(eff):6.2f} / {1e3 * pct(eff, 95):6.2f}')
-    print(f'   BMP (ours)          {1e3 * m(bmp):6.2f} / {1e3 * pct(bmp, 95):6.2f}')
+    print(f'   BMP copy (bmp_bytes) {1e3 * m(bmp):6.2f} / {1e3 * pct(bmp, 95):6.2f}')
     print(f'   BMP (cv2.imencode)  {1e3 * m(cvbmp):6.2f} / {1e3 * pct(cvbmp, 95):6.2f}')
     print(f'   JPEG encode (q90)   {1e3 * m(jpg):6.2f} / {1e3 * pct(jpg, 95):6.2f}')
-    print(f'   ratios: cv2 BMP/ours {m(cvbmp) / m(bmp):.1f}x, JPEG/BMP {m(jpg) / m(bmp):.1f}x; '
-          f'render+BMP at 30 fps = {100 * 30 * (m(render) + m(bmp)):.0f} % of a core')
+    print(f'   frame at 30 fps = {100 * 30 * m(render):.1f} % of a core '
+          f'(full redraw + BMP copy: {100 * 30 * (m(full) + m(bmp)):.1f} %)')
 
 
 # ------------------------------------------------------- 2. sim s per wall s
@@ -183,14 +209,15 @@ def cpu_seconds(pid: int) -> float:
     return (int(parts[11]) + int(parts[12])) / CLK
 
 
-def bench_cpu(folder: Path, seconds: float) -> None:
+def bench_cpu(folder: Path, seconds: float, src: Path = ROOT / 'src', label: str = 'this tree') -> float:
+    """Section 3 for the packages under ``src``; returns the walking figure (fraction of a core)."""
     rfile = scenarios_dir() / 'robots9.yaml'
     text = re.sub(r'socket://127\.0\.0\.1:\d+', 'socket://127.0.0.1:0', rfile.read_text())
     rfile = folder / 'robots9_any.yaml'
     rfile.write_text(text)
     cfg = load_robots(rfile)
     env = dict(os.environ)
-    env['PYTHONPATH'] = os.pathsep.join([str(ROOT / 'src' / 'smart_sim'), str(ROOT / 'src' / 'smart_common'),
+    env['PYTHONPATH'] = os.pathsep.join([str(src / 'smart_sim'), str(src / 'smart_common'),
                                          env.get('PYTHONPATH', '')])
     proc = subprocess.Popen([sys.executable, '-m', 'smart_sim.arena', '--scenario', 'nine', '--robots', str(rfile),
                              '--http-port', '0'], stdout=subprocess.PIPE, text=True, env=env)
@@ -204,7 +231,7 @@ def bench_cpu(folder: Path, seconds: float) -> None:
         if line.strip() == 'arena ready':
             break
     try:
-        print('3. arena process CPU, 9 robots, time scale 1 (% of one core)')
+        print(f'3. arena process CPU, 9 robots, time scale 1 (% of one core): {label} ({src})')
         time.sleep(1.0)
         c0, w0 = cpu_seconds(proc.pid), time.monotonic()
         time.sleep(min(seconds, 5.0))
@@ -248,18 +275,38 @@ def bench_cpu(folder: Path, seconds: float) -> None:
     finally:
         proc.terminate()
         proc.wait(10)
+    return walking
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument('--seconds', type=float, default=10.0, help='length of each measured window')
+    ap.add_argument('--baseline-src', type=Path, default=None,
+                    help="folder with another version's smart_sim and smart_common packages (section 3, see above)")
+    ap.add_argument('--sections', default='1,2,3', help='comma-separated sections to run')
     args = ap.parse_args()
-    print(f'load average before the run: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores')
+    sections = {x.strip() for x in args.sections.split(',')}
+    ref0 = reference_loop()
+    print(f'load average before the run: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; '
+          f'reference loop {1e3 * ref0:.0f} ms')
     with tempfile.TemporaryDirectory() as d:
         folder = Path(d)
-        bench_camera(folder)
-        bench_speed(folder, args.seconds)
-        bench_cpu(folder, args.seconds)
+        if '1' in sections:
+            bench_camera(folder)
+        if '2' in sections:
+            bench_speed(folder, args.seconds)
+        if '3' in sections:
+            runs: dict[str, list[float]] = {}
+            trees = [('this tree', ROOT / 'src')]
+            if args.baseline_src is not None:
+                trees = [('baseline', args.baseline_src), *trees] * 2
+            for label, src in trees:
+                runs.setdefault(label, []).append(bench_cpu(folder, args.seconds, src, label))
+            ref1 = reference_loop()
+            print(f'   reference loop {1e3 * ref0:.0f} ms at the start, {1e3 * ref1:.0f} ms now; '
+                  f'load average {os.getloadavg()[0]:.1f}')
+            print('   9 robots walking, camera at 30 fps, arena CPU in % of one core: ' + '; '.join(
+                f'{label} ' + ' / '.join(f'{100 * v:.1f}' for v in vals) for label, vals in runs.items()))
 
 
 if __name__ == '__main__':

@@ -22,8 +22,11 @@ at ``marker_height``, their ArUco marker (one-cell white quiet zone). Planes
 are drawn through their exact homography, so perspective and parallax are
 true; edges are anti-aliased.
 
-Speed: the floor and the corner markers are rendered once (background);
-each frame copies it and draws only boxes and robots.
+Speed: the floor and the corner markers are rendered once (background). The
+renderer keeps the previous frame and redraws only the regions of the robots
+and boxes that moved (old and new place), each region grown until it holds
+every body it touches whole, so the frame is pixel for pixel the one a full
+redraw gives (a test checks it); only the image effects run on the whole frame.
 """
 
 from __future__ import annotations
@@ -154,8 +157,22 @@ def marker_texture(dictionary: int, marker_id: int, cell_px: int, quiet: int = Q
     return cv2.cvtColor(big, cv2.COLOR_GRAY2BGR)
 
 
+# A drawn thing: what it covers (x0, y0, x1, y1: the pixels it may touch) and its primitives:
+# ('poly', points x16 int32, colour), ('line', p1 x16, p2 x16, colour, thickness), ('tex', texture, corners).
+_Prim = tuple
+_AA = 2  # px an anti-aliased edge may reach beyond the shape (OpenCV's LINE_AA: 1; one more to be safe)
+
+
+@dataclass
+class _Item:
+    key: tuple
+    signature: tuple  # equal signatures draw the same pixels
+    bbox: tuple[int, int, int, int]
+    prims: list
+
+
 class Renderer:
-    """Draws scene snapshots; the static background is rendered once."""
+    """Draws scene snapshots: the static background once, then only what moved (module docstring)."""
 
     CIRCLE_SEGMENTS = 28
 
@@ -172,6 +189,9 @@ class Renderer:
         self._rng = np.random.default_rng(seed)
         self.background = self._render_background()
         self._prepare_effects()
+        self._canvas: np.ndarray | None = None  # the previous frame before effects
+        self._items: list[_Item] = []  # what it shows, in drawing order
+        self.redrawn_px = 0  # pixels redrawn by the last render (for benchmarks)
 
     # ----------------------------------------------------------- helpers
     def _texture(self, marker_id: int, cell_px: int) -> np.ndarray:
@@ -262,22 +282,94 @@ class Renderer:
         """True when two renders of the same scene differ (sensor noise)."""
         return self._noise is not None
 
-    def render(self, scene: SceneView) -> np.ndarray:
-        """One BGR frame of ``scene`` with the camera options applied."""
-        img = self.background.copy()
-        items: list[tuple[float, int, object]] = []
+    def render(self, scene: SceneView, out: np.ndarray | None = None) -> np.ndarray:
+        """One BGR frame of ``scene`` with the camera options applied (written into ``out`` if given)."""
+        items = self._scene_items(scene)
+        self.redrawn_px = 0
+        old = self._items
+        canvas = self._canvas
+        if canvas is None or [i.key for i in items] != [i.key for i in old]:
+            canvas = self._canvas = self.background.copy()
+            self._redraw(canvas, items, (0, 0, canvas.shape[1], canvas.shape[0]))
+        else:
+            boxes = np.array([i.bbox for i in items]).reshape(-1, 4)
+            regions: list[tuple[int, int, int, int]] = []
+            for a, b in zip(old, items, strict=True):
+                if a.signature == b.signature:
+                    continue
+                r = self._closure(boxes, _union(a.bbox, b.bbox))
+                k = 0
+                while k < len(regions):  # overlapping regions become one, so nothing is drawn twice
+                    q = regions[k]
+                    if q[0] < r[2] and r[0] < q[2] and q[1] < r[3] and r[1] < q[3]:
+                        r = self._closure(boxes, _union(q, r))
+                        regions.pop(k)
+                        k = 0
+                    else:
+                        k += 1
+                regions.append(r)
+            for r in regions:
+                self._redraw(canvas, items, r, boxes)
+        self._items = items
+        img = self._effects(canvas)
+        if out is not None:
+            np.copyto(out, img)
+            return out
+        return img.copy() if img is canvas else img
+
+    def _closure(self, boxes: np.ndarray, r: tuple[int, int, int, int]) -> tuple[int, int, int, int]:
+        """``r`` grown until every item it touches lies inside it."""
+        while True:
+            hit = (boxes[:, 0] < r[2]) & (boxes[:, 2] > r[0]) & (boxes[:, 1] < r[3]) & (boxes[:, 3] > r[1])
+            sel = boxes[hit]
+            g = (min(r[0], int(sel[:, 0].min())), min(r[1], int(sel[:, 1].min())),
+                 max(r[2], int(sel[:, 2].max())), max(r[3], int(sel[:, 3].max()))) if len(sel) else r
+            if g == r:
+                return r
+            r = g
+
+    def _redraw(self, canvas: np.ndarray, items: list[_Item], r: tuple[int, int, int, int],
+                boxes: np.ndarray | None = None) -> None:
+        """Region ``r`` from the background up: every item touching it, in drawing order."""
+        x0, y0, x1, y1 = r
+        if x1 <= x0 or y1 <= y0:
+            return
+        view = canvas[y0:y1, x0:x1]
+        if boxes is not None:  # the whole frame already starts as the background
+            view[:] = self.background[y0:y1, x0:x1]
+        self.redrawn_px += (x1 - x0) * (y1 - y0)
+        off = np.array([16 * x0, 16 * y0], np.int32)
+        for it in items:
+            b = it.bbox
+            if b[0] < x1 and b[2] > x0 and b[1] < y1 and b[3] > y0:
+                for prim in it.prims:
+                    self._draw(view, prim, x0, y0, off)
+
+    def _draw(self, view: np.ndarray, prim: _Prim, x0: int, y0: int, off: np.ndarray) -> None:
+        kind = prim[0]
+        if kind == 'poly':
+            cv2.fillConvexPoly(view, prim[1] - off, prim[2], cv2.LINE_AA, 4)
+        elif kind == 'line':
+            p1, p2 = prim[1] - off, prim[2] - off
+            cv2.line(view, (int(p1[0]), int(p1[1])), (int(p2[0]), int(p2[1])), prim[3], prim[4], cv2.LINE_AA, 4)
+        else:
+            _, tex, m, (wx0, wy0, wx1, wy1) = prim
+            roi = view[wy0 - y0:wy1 - y0, wx0 - x0:wx1 - x0]
+            cv2.warpPerspective(tex, m, (wx1 - wx0, wy1 - wy0), dst=roi, flags=cv2.INTER_LINEAR,
+                                borderMode=cv2.BORDER_TRANSPARENT)
+
+    def _scene_items(self, scene: SceneView) -> list[_Item]:
+        """Everything to draw, in order: every robot's legs, then boxes and robots from low to high."""
+        robots = [self._robot_items(i, r) for i, r in enumerate(scene.robots)]
+        items = [legs for legs, _ in robots]
+        order: list[tuple[float, int, object]] = []
         for i, b in enumerate(scene.boxes):
-            items.append((b.height, i, b))
+            order.append((b.height, i, b))
         for i, r in enumerate(scene.robots):
-            items.append((r.look.marker_height, 1000 + i, r))
-        for r in scene.robots:
-            self._draw_legs(img, r)
-        for _, _, obj in sorted(items, key=lambda t: (t[0], t[1])):
-            if isinstance(obj, BoxView):
-                self._draw_box(img, obj)
-            else:
-                self._draw_robot(img, obj)
-        return self._effects(img)
+            order.append((r.look.marker_height, 1000 + i, r))
+        for _, i, obj in sorted(order, key=lambda t: (t[0], t[1])):
+            items.append(self._box_item(i, obj) if isinstance(obj, BoxView) else robots[i - 1000][1])
+        return [it for it in items if it.prims]
 
     def _effects(self, img: np.ndarray) -> np.ndarray:
         o = self.options
@@ -294,7 +386,37 @@ class Renderer:
             img = cv2.subtract(cv2.add(img, pos[dy:dy + h, dx:dx + w]), neg[dy:dy + h, dx:dx + w])
         return img
 
-    def _draw_box(self, img: np.ndarray, b: BoxView) -> None:
+    def _poly_prim(self, pts: np.ndarray, color: tuple[int, int, int]) -> tuple[_Prim, tuple[int, int, int, int]]:
+        p16 = np.round(pts * 16).astype(np.int32)
+        lo, hi = p16.min(axis=0).tolist(), p16.max(axis=0).tolist()
+        return ('poly', p16, color), self._clip(lo[0] // 16 - _AA, lo[1] // 16 - _AA,
+                                                -(-hi[0] // 16) + _AA + 1, -(-hi[1] // 16) + _AA + 1)
+
+    def _clip(self, x0: int, y0: int, x1: int, y1: int) -> tuple[int, int, int, int]:
+        w, h = self.model.width, self.model.height
+        return max(x0, 0), max(y0, 0), min(x1, w), min(y1, h)
+
+    def _tex_prim(self, tex: np.ndarray, corners_img: np.ndarray) -> tuple[_Prim, tuple[int, int, int, int]] | None:
+        """Warp of ``tex`` onto the image quad ``corners_img`` (TL, TR, BR, BL), only inside its bounding box."""
+        x0, y0, x1, y1 = self._clip(math.floor(corners_img[:, 0].min()) - 1, math.floor(corners_img[:, 1].min()) - 1,
+                                    math.ceil(corners_img[:, 0].max()) + 2, math.ceil(corners_img[:, 1].max()) + 2)
+        if x1 <= x0 or y1 <= y0:
+            return None
+        th, tw = tex.shape[:2]
+        src = np.array([[-0.5, -0.5], [tw - 0.5, -0.5], [tw - 0.5, th - 0.5], [-0.5, th - 0.5]], np.float32)
+        dst = (corners_img - np.array([x0, y0])).astype(np.float32)
+        m = cv2.getPerspectiveTransform(src, dst)
+        return ('tex', tex, m, (x0, y0, x1, y1)), (x0, y0, x1, y1)
+
+    @staticmethod
+    def _item(key: tuple, signature: tuple, parts: list) -> _Item:
+        parts = [p for p in parts if p is not None]
+        if not parts:
+            return _Item(key, signature, (0, 0, 0, 0), [])
+        bbox = _union(*(b for _, b in parts))
+        return _Item(key, signature, bbox, [p for p, _ in parts])
+
+    def _box_item(self, i: int, b: BoxView) -> _Item:
         c, s = math.cos(b.theta), math.sin(b.theta)
         hx, hy = b.size_x / 2, b.size_y / 2
         local = ((hx, hy), (-hx, hy), (-hx, -hy), (hx, -hy))
@@ -302,34 +424,52 @@ class Renderer:
         bottom = self.model.project(np.array([(x, y, 0.0) for x, y in base]))
         top = self.model.project(np.array([(x, y, b.height) for x, y in base]))
         hull = cv2.convexHull(np.vstack([bottom, top]).astype(np.float32)).reshape(-1, 2)
-        self._poly(img, hull, BOX_SIDE_BGR)
-        self._poly(img, top, BOX_TOP_BGR)
+        sig = (b.x, b.y, b.theta, b.size_x, b.size_y, b.height)
+        return self._item(('box', i), sig, [self._poly_prim(hull, BOX_SIDE_BGR), self._poly_prim(top, BOX_TOP_BGR)])
 
-    def _draw_legs(self, img: np.ndarray, r: RobotView) -> None:
-        if r.feet is None or not r.look.legs_mount:
-            return
-        c, s = math.cos(r.theta), math.sin(r.theta)
-        pts = []
-        for (mx, my, mz), (fx, fy, fz) in zip(r.look.legs_mount, r.feet, strict=False):
-            pts.append((r.x + c * mx - s * my, r.y + s * mx + c * my, max(mz, 0.0)))
-            pts.append((r.x + c * fx - s * fy, r.y + s * fx + c * fy, max(fz, 0.0)))
-        uv = np.round(self.model.project(np.array(pts)) * 16).astype(np.int32)
-        thick = max(2, round(self.model.f * 0.008 / self.model.centre[2]))
-        for i in range(0, len(uv), 2):
-            cv2.line(img, tuple(uv[i]), tuple(uv[i + 1]), LEG_BGR, thick, cv2.LINE_AA, 4)
-
-    def _draw_robot(self, img: np.ndarray, r: RobotView) -> None:
+    def _robot_items(self, i: int, r: RobotView) -> tuple[_Item, _Item]:
+        """The legs and the body (cylinder, top, marker) of robot ``i``, from one projection of all their points."""
         look = r.look
         h = look.marker_height
-        ring = self._circle * look.body_radius + np.array([r.x, r.y])
-        bottom = self.model.project(np.column_stack([ring, np.zeros(len(ring))]))
-        top = self.model.project(np.column_stack([ring, np.full(len(ring), h)]))
-        color = BODY_BGR.get(look.kind, BODY_DEFAULT_BGR)
-        side = tuple(int(v * 0.75) for v in color)
-        hull = cv2.convexHull(np.vstack([bottom, top]).astype(np.float32)).reshape(-1, 2)
-        self._poly(img, hull, side)
-        self._poly(img, top, color)
+        c, s = math.cos(r.theta), math.sin(r.theta)
         n = ARUCO_CELLS + 2 * QUIET_CELLS
         sq = look.marker_size * n / ARUCO_CELLS
+        k = len(self._circle)
+        has_legs = r.feet is not None and bool(look.legs_mount)
+        pts = np.empty((2 * k + 4 + (2 * len(look.legs_mount) if has_legs else 0), 3))
+        pts[:k, :2] = pts[k:2 * k, :2] = self._circle * look.body_radius + np.array([r.x, r.y])
+        pts[:k, 2] = 0.0
+        pts[k:2 * k, 2] = h
+        pts[2 * k:2 * k + 4] = self._square_corners(r.x, r.y, r.theta, sq, h)
+        if has_legs:
+            legs = []
+            for (mx, my, mz), (fx, fy, fz) in zip(look.legs_mount, r.feet, strict=False):
+                legs.append((r.x + c * mx - s * my, r.y + s * mx + c * my, max(mz, 0.0)))
+                legs.append((r.x + c * fx - s * fy, r.y + s * fx + c * fy, max(fz, 0.0)))
+            pts[2 * k + 4:] = legs
+        uv = self.model.project(pts)
+        top, corners = uv[k:2 * k], uv[2 * k:2 * k + 4]
+        color = BODY_BGR.get(look.kind, BODY_DEFAULT_BGR)
+        side = tuple(int(v * 0.75) for v in color)
+        hull = cv2.convexHull(uv[:2 * k].astype(np.float32)).reshape(-1, 2)
         tex = self._texture(look.marker_id, self._cell_px(sq, h))
-        self._draw_plane_texture(img, tex, self.model.project(self._square_corners(r.x, r.y, r.theta, sq, h)))
+        body = self._item(('robot', i), (r.x, r.y, r.theta, look),
+                          [self._poly_prim(hull, side), self._poly_prim(top, color), self._tex_prim(tex, corners)])
+        legs_sig = (r.x, r.y, r.theta, None if r.feet is None else r.feet.tobytes())
+        if not has_legs:
+            return _Item(('legs', i), legs_sig, (0, 0, 0, 0), []), body
+        luv = np.round(uv[2 * k + 4:] * 16).astype(np.int32)
+        thick = max(2, round(self.model.f * 0.008 / self.model.centre[2]))
+        reach = (thick + 1) // 2 + _AA
+        lo, hi = luv.min(axis=0).tolist(), luv.max(axis=0).tolist()
+        bbox = self._clip(lo[0] // 16 - reach, lo[1] // 16 - reach,
+                          -(-hi[0] // 16) + reach + 1, -(-hi[1] // 16) + reach + 1)
+        prims = [('line', luv[j], luv[j + 1], LEG_BGR, thick) for j in range(0, len(luv), 2)]
+        return _Item(('legs', i), legs_sig, bbox, prims), body
+
+def _union(*boxes: tuple[int, int, int, int]) -> tuple[int, int, int, int]:
+    """The smallest box holding every non-empty one of ``boxes``."""
+    real = [b for b in boxes if b[2] > b[0] and b[3] > b[1]]
+    if not real:
+        return (0, 0, 0, 0)
+    return (min(b[0] for b in real), min(b[1] for b in real), max(b[2] for b in real), max(b[3] for b in real))

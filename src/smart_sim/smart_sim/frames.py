@@ -53,6 +53,22 @@ def bmp_bytes(image: np.ndarray) -> bytearray:
     return buf
 
 
+def bmp_buffer(width: int, height: int) -> tuple[memoryview, np.ndarray]:
+    """An uninitialised 24-bit top-down BMP (header written) and a writable BGR view of its pixels.
+
+    The renderer writes a frame straight into the view, so the BMP costs no copy of its own.
+    """
+    row = (3 * width + 3) & ~3
+    size = 54 + row * height
+    buf = np.empty(size, np.uint8)
+    struct.pack_into('<2sIHHI', buf, 0, b'BM', size, 0, 0, 54)
+    struct.pack_into('<IiiHHIIiiII', buf, 14, 40, width, -height, 1, 24, 0, row * height, 2835, 2835, 0, 0)
+    if row != 3 * width:
+        buf[54:].reshape(height, row)[:, 3 * width:] = 0  # row padding
+    pixels = buf[54:].reshape(height, row)[:, :3 * width].reshape(height, width, 3)
+    return memoryview(buf), pixels
+
+
 @dataclass
 class Frame:
     """One rendered frame; ``index`` counts from 1."""
@@ -62,11 +78,11 @@ class Frame:
     wall_time: float  # time.time() at capture
     mono_time: float
     image: np.ndarray
-    _encoded: dict[str, bytes | bytearray] = field(default_factory=dict, repr=False)
+    _encoded: dict[str, bytes | bytearray | memoryview] = field(default_factory=dict, repr=False)
     truth: str = ''  # JSON [[id, x, y, theta], ...] of the robots at capture
     _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
 
-    def encoded(self, fmt: str, jpeg_quality: int = 90) -> bytes | bytearray:
+    def encoded(self, fmt: str, jpeg_quality: int = 90) -> bytes | bytearray | memoryview:
         """The frame as ``'bmp'`` or ``'jpg'`` bytes (encoded once, then cached)."""
         with self._lock:
             data = self._encoded.get(fmt)
@@ -139,7 +155,10 @@ class FrameSource:
                 image, encoded = last.image, last._encoded
                 self.reused += 1
             else:
-                image, encoded = self.renderer.render(scene), {}
+                # rendered straight into a BMP: the frame's one copy of the pixels, and its BMP encoding
+                bmp, image = bmp_buffer(self.options.width, self.options.height)
+                self.renderer.render(scene, out=image)
+                encoded = {'bmp': bmp}
                 self.rendered += 1
             self._last_version = scene.version
             self.render_seconds += time.perf_counter() - t0

@@ -91,3 +91,35 @@ def test_obstacles_are_dark_and_floor_light():
     u, v = r.model.project(np.array([[0.5, 0.5, 0.05], [1.5, 1.0, 0.0]])).round().astype(int)
     assert gray[u[1], u[0]] < 70
     assert gray[v[1], v[0]] > 180
+
+
+def test_redrawing_only_what_moved_gives_the_full_frame_pixel_for_pixel():
+    """Nine robots walking (some still), a box pushed and a robot moved at once: every frame equals a full redraw."""
+    from smart_common.robot_config import load_robots
+    from smart_sim.drive import move_bytes
+    from smart_sim.runtime import SimConfig, Simulator
+    from smart_sim.scenario import scenarios_dir
+
+    robots = scenarios_dir() / 'robots9.yaml'
+    sim = Simulator(SimConfig(scenario='nine', robots_file=str(robots), http_port=0))  # never started: no ports
+    for rc in load_robots(robots).robots:
+        if rc.id % 4:  # robots 4 and 8 stand still
+            for _, data in move_bytes(rc, 'turn_left' if rc.id % 3 else 'forward', 3):
+                sim.world.robots[rc.id].receive(data)
+    incremental = sim.renderer
+    redrawn = []
+    for k in range(40):
+        for _ in range(3):
+            sim.world.step()
+        if k == 20:
+            box = next(iter(sim.world.boxes.values()))
+            sim.world.place_obstacle(box.key, box.x + 0.05, box.y, box.theta + 0.2)
+            sim.world.place_robot(4, 1.0, 0.2, 1.0)
+        s = sim.world.scene()
+        img = incremental.render(s)
+        full = Renderer(sim.arena, sim.config.camera).render(s)  # a fresh renderer draws everything
+        assert np.array_equal(img, full), (k, int((img != full).any(axis=2).sum()))
+        redrawn.append(incremental.redrawn_px)
+    assert max(redrawn[1:]) < 0.25 * 1280 * 720  # a frame redraws the moving robots' regions, not the frame
+    out = np.zeros((720, 1280, 3), np.uint8)
+    assert incremental.render(s, out=out) is out and np.array_equal(out, full)
