@@ -191,6 +191,7 @@ class Renderer:
         self._prepare_effects()
         self._canvas: np.ndarray | None = None  # the previous frame before effects
         self._items: list[_Item] = []  # what it shows, in drawing order
+        self._cache: dict[tuple, tuple[tuple, object]] = {}  # (kind, index) -> (pose signature, its items)
         self.redrawn_px = 0  # pixels redrawn by the last render (for benchmarks)
 
     # ----------------------------------------------------------- helpers
@@ -360,7 +361,14 @@ class Renderer:
 
     def _scene_items(self, scene: SceneView) -> list[_Item]:
         """Everything to draw, in order: every robot's legs, then boxes and robots from low to high."""
-        robots = [self._robot_items(i, r) for i, r in enumerate(scene.robots)]
+        robots = []
+        cache = self._cache
+        for i, r in enumerate(scene.robots):  # a robot that did not move keeps its items: nothing recomputed
+            sig = (r.x, r.y, r.theta, r.look, None if r.feet is None else r.feet.tobytes())
+            hit = cache.get(('robot', i))
+            if hit is None or hit[0] != sig:
+                hit = cache[('robot', i)] = (sig, self._robot_items(i, r))
+            robots.append(hit[1])
         items = [legs for legs, _ in robots]
         order: list[tuple[float, int, object]] = []
         for i, b in enumerate(scene.boxes):
@@ -368,7 +376,14 @@ class Renderer:
         for i, r in enumerate(scene.robots):
             order.append((r.look.marker_height, 1000 + i, r))
         for _, i, obj in sorted(order, key=lambda t: (t[0], t[1])):
-            items.append(self._box_item(i, obj) if isinstance(obj, BoxView) else robots[i - 1000][1])
+            if isinstance(obj, BoxView):
+                sig = (obj.x, obj.y, obj.theta, obj.size_x, obj.size_y, obj.height)
+                hit = cache.get(('box', i))
+                if hit is None or hit[0] != sig:
+                    hit = cache[('box', i)] = (sig, self._box_item(i, obj))
+                items.append(hit[1])
+            else:
+                items.append(robots[i - 1000][1])
         return [it for it in items if it.prims]
 
     def _effects(self, img: np.ndarray) -> np.ndarray:
