@@ -132,8 +132,10 @@ def bench_camera(folder: Path) -> None:
     noisy = Simulator(SimConfig(scenario='nine', robots_file=str(rfile), http_port=0,
                                 camera=sim.config.camera.__class__(noise=3.0, blur=0.7, lighting=0.3)))
     eff = []
-    scene = sim.world.scene()
     for _ in range(40):
+        for _ in range(3):
+            sim.world.step()
+        scene = sim.world.scene()
         t0 = clock()
         noisy.renderer.render(scene)
         eff.append(clock() - t0)

@@ -42,7 +42,7 @@ def test_nine_has_nine_robots_six_obstacles_and_a_robots_file():
 
 def test_forty_robots_on_the_large_arena_in_lanes_clear_of_each_other():
     arena = load_arena(REPO / 'config' / 'arena_large.yaml')
-    assert (arena.length, arena.width) == (4.0, 2.2) and arena.corner_positions[48] == (4.0, 2.2)
+    assert (arena.length, arena.width) == (4.2, 2.3) and arena.corner_positions[48] == (4.2, 2.3)
     sc = load_scenario('forty', arena)
     assert sorted(r.id for r in sc.robots) == list(range(1, 41))
     assert sorted(sc.goals) == list(range(1, 41))
@@ -51,12 +51,12 @@ def test_forty_robots_on_the_large_arena_in_lanes_clear_of_each_other():
         assert min(start[0], goal[0]) >= 0.25 and max(start[0], goal[0]) <= arena.length - 0.25, rid
         assert 0.25 <= start[1] <= arena.width - 0.25 and goal[1] == start[1], rid  # a lane along x
     # wherever each robot is on its segment, no two centres come within the supervisor's collision
-    # distance (safety 0.30 + margin 0.12 m): checked at both ends of both segments
+    # distance (safety 0.30 + margin 0.12 m) and a few cm of drift: checked at both ends of both segments
     for a in ends:
         for b in ends:
             if a < b:
                 d = min(math.dist(p, q) for p in ends[a] for q in ends[b])
-                assert d >= 0.42, (a, b, d)
+                assert d >= 0.45 - 1e-9, (a, b, d)
     robots = load_robots(scenarios_dir() / 'robots40.yaml')
     assert [r.id for r in robots.robots] == list(range(1, 41))
     assert [r.marker_id for r in robots.robots] == list(range(1, 41))  # corners 46-49 stay free
