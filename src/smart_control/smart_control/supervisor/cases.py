@@ -62,14 +62,20 @@ class TaskNet:
 
     @property
     def transition_names(self) -> set[str]:
-        return {t.name or t.id for t in self.net.transitions.values()}
+        return {self.name_of(tid) for tid in self.net.transitions}
 
     def name_of(self, transition_id: str) -> str:
+        """The transition's name: its label up to a guard ``[...]`` or outcome ``->`` (its id if none)."""
         t = self.net.transitions[transition_id]
-        return t.name or t.id
+        return label_name(t.name or '') or t.id
 
     def label(self, place_id: str) -> str:
         return place_id
+
+
+def label_name(label: str) -> str:
+    """The name part of a transition label ``name [guard] -> OUTCOME`` (docs/task_nets.md)."""
+    return label.split('[', 1)[0].split('->', 1)[0].strip()
 
 
 def check_sound(net) -> tuple[bool, str]:

@@ -1,202 +1,112 @@
-"""Running users' task nets: a case of a :class:`.plan_language.PlanNet`, with the action and guard library.
+"""Running task nets: a case of a :class:`.plan_language.PlanNet`, its actions and guards from the library.
 
-An action place that gets a token starts its action (an :class:`ActionRun`);
-the action ends DONE or FAILED. A transition whose preset holds action places
-is a *completion* (it fires once those actions ended: ``[done]``, implicit
-without a guard, or ``[failed]``) or an *interrupt* (any other guard: it fires
-as soon as the guard holds, and the still-running actions of its preset are
-stopped cleanly). A failed action that no transition takes fails the case.
-A transition into the sink ends the case DONE, or FAILED with ``-> FAILED``
-(or a ``failed`` guard). docs/task_nets.md has the language and examples.
+Every task is one of these — the built-in ones (goto, free_ride, collision,
+clear_path, example1) and users' nets alike. An action place that gets a
+token starts its action (an :class:`.tasks.ActionRun`); the action ends DONE
+or FAILED. A transition whose preset holds action places is a *completion*
+(it fires once those actions ended: ``[done]``, implicit without a guard, or
+``[failed]``) or an *interrupt* (any other guard: it fires as soon as the
+guard holds, and the still-running actions of its preset are stopped
+cleanly). A failed action that no transition takes fails the case. A
+transition into the sink ends the case DONE (with the message its input
+action ended with), or FAILED with ``-> FAILED`` or a ``failed`` guard (with
+the failed action's message and reason). Among the transitions that may
+fire, interrupts go first, then the net's document order.
+docs/task_nets.md has the language and examples.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
-import enum
-from typing import TYPE_CHECKING
+import math
 
 from smart_common.reasons import Reason
 
-from . import geometry
 from .cases import Binding, Case
-from .model import CaseState, Primitive
-from .plan_language import And, Call, Expr, Not, Num, Or, Param, PlanNet, Word
-from .tasks import GotoTask, Task
-
-if TYPE_CHECKING:
-    from .core import Supervisor
-
-DIRECTION_PRIMITIVES = {'forward': Primitive.FORWARD, 'backward': Primitive.BACKWARD,
-                        'left': Primitive.TURN_LEFT, 'right': Primitive.TURN_RIGHT}
+from .context import TaskContext
+from .model import FINAL_STATES, CaseState, Pose, TaskStateData
+from .plan_language import EVENT_GUARDS, And, Call, Expr, Not, Num, Or, Param, PlanNet, Word, positive_atoms
+from .tasks import ACTION_RUNS, GUARD_FUNCTIONS, MOTION_ACTIONS, ActionRun, RunState, Survey, Walker
 
 
-class RunState(enum.Enum):
-    RUNNING = 'running'
-    DONE = 'done'
-    FAILED = 'failed'
+def driven_roles(plan: PlanNet) -> list[str]:
+    """The roles whose robots a case of ``plan`` drives itself (its actions send walking commands)."""
+    roles = []
+    for call in plan.actions.values():
+        if call.name in MOTION_ACTIONS:
+            for a in call.args[:1]:
+                if isinstance(a, Word) and a.name in plan.roles and a.name not in roles:
+                    roles.append(a.name)
+    return roles
 
 
-class ActionRun:
-    """One running action of a case: started when its place is marked, polled, stopped on an interrupt."""
+class NetTask:
+    """A case of a task net: roles bound to robots, parameters bound to values, the actions running."""
 
-    def __init__(self, task: NetTask, place: str, call: Call, args: list[object]) -> None:
-        self.task = task
-        self.sup = task.sup
-        self.place = place
-        self.call = call
-        self.args = args
-        self.state = RunState.RUNNING
-        self.message = ''
-        self.reason = Reason.OK
-        self.child: Task | None = None
-
-    def start(self) -> None:
-        """Begin the action (override)."""
-
-    def poll(self) -> None:
-        """Update ``state`` (override); called before the case's guards are evaluated."""
-        c = self.child
-        if c is not None and c.final:
-            st = c.case.state
-            self._end(RunState.DONE if st == CaseState.DONE else RunState.FAILED, c.case.message,
-                      c.case.reason if st != CaseState.DONE else Reason.OK)
-
-    def stop(self) -> None:
-        """End the action early (an interrupt, or the case ended)."""
-        if self.child is not None and not self.child.final:
-            self.child.cancel(f'{self.call} interrupted')
-        self.state = RunState.DONE if self.state is RunState.RUNNING else self.state
-
-    def _end(self, state: RunState, message: str = '', reason: Reason = Reason.OK) -> None:
-        if self.state is RunState.RUNNING:
-            self.state, self.message = state, message
-            self.reason = reason if state is RunState.FAILED and reason != Reason.OK else (
-                Reason.TASK_FAILED if state is RunState.FAILED else Reason.OK)
-
-
-class GotoRun(ActionRun):
-    """``goto(R, point | x, y | points)``: plan and walk there (through each point in turn)."""
-
-    def start(self) -> None:
-        self.robot = self.args[0]
-        rest = self.args[1:]
-        if len(rest) == 2:
-            self.points = [(float(rest[0]), float(rest[1]))]
-        elif isinstance(rest[0], tuple) and rest[0] and isinstance(rest[0][0], tuple):
-            self.points = list(rest[0])
-        else:
-            self.points = [rest[0]]
-        self._next()
-
-    def _next(self) -> None:
-        goal = self.points.pop(0)
-        self.child = self.sup.start_child(self.task, self.robot, goal, purpose=str(self.call))
-
-    def poll(self) -> None:
-        c = self.child
-        if c is not None and c.final and c.case.state == CaseState.DONE and self.points:
-            self._next()
-            return
-        super().poll()
-
-
-class RideRun(ActionRun):
-    """``ride(R, direction, steps)``: one basic move played ``steps`` times (open loop)."""
-
-    def start(self) -> None:
-        rid, direction, steps = self.args
-        self.child = self.sup.start_free_ride_child(self.task, rid, DIRECTION_PRIMITIVES[direction], int(steps))
-
-
-class StopRun(ActionRun):
-    """``stop(R)``: stop the robot now."""
-
-    def start(self) -> None:
-        self.sup.stop_robot(self.args[0])
-        self._end(RunState.DONE, f'robot {self.args[0]} stopped')
-
-
-class WaitRun(ActionRun):
-    """``wait(seconds)``."""
-
-    def start(self) -> None:
-        self.until = self.sup.now() + float(self.args[0])
-
-    def poll(self) -> None:
-        if self.sup.now() >= self.until:
-            self._end(RunState.DONE)
-
-
-class FollowRun(ActionRun):
-    """``follow(B, A, d)``: B walks after A, stopping ``d`` metres short of it; runs until interrupted."""
-
-    SLACK = 0.06  # m beyond d before B sets off again
-
-    def start(self) -> None:
-        self.poll()
-
-    def poll(self) -> None:
-        b, a, dist = self.args
-        w = self.sup.world
-        if w is None or b not in w.robots or a not in w.robots:
-            return
-        pb, pa = w.robots[b].pose, w.robots[a].pose
-        d = pb.distance_to(pa.x, pa.y)
-        c = self.child
-        if c is not None and not c.final:
-            return
-        if c is not None and c.case.state == CaseState.FAILED and c.case.reason != Reason.NO_PATH:
-            self._end(RunState.FAILED, f'following robot {a}: {c.case.message}', c.case.reason)
-            return
-        if d > dist + self.SLACK:
-            f = (d - dist) / d
-            goal = (pb.x + (pa.x - pb.x) * f, pb.y + (pa.y - pb.y) * f)
-            self.child = self.sup.start_child(self.task, b, goal, purpose=f'follow robot {a}')
-
-
-class ClearPathRun(ActionRun):
-    """``clear_path(A, B, goal)``: the shipped cooperative task as one action (B clears A's way, A goes)."""
-
-    def start(self) -> None:
-        a, b, *rest = self.args
-        goal = (float(rest[0]), float(rest[1])) if len(rest) == 2 else rest[0]
-        self.child = self.sup.start_clear_path_child(self.task, a, b, goal)
-
-
-ACTION_RUNS: dict[str, type[ActionRun]] = {
-    'goto': GotoRun, 'ride': RideRun, 'stop': StopRun, 'wait': WaitRun, 'follow': FollowRun,
-    'clear_path': ClearPathRun,
-}
-
-
-class NetTask(Task):
-    """A case of a user's task net: roles bound to robots, parameters bound to values."""
-
-    KIND = 'net'
-
-    def __init__(self, sup: Supervisor, task_id: str, plan: PlanNet, roles: dict[str, int],
-                 params: dict[str, object]) -> None:
+    def __init__(self, ctx: TaskContext, task_id: str, plan: PlanNet, roles: dict[str, int],
+                 params: dict[str, object], *, parent: NetTask | None = None,
+                 options: dict[str, object] | None = None) -> None:
+        self.ctx = ctx
+        self.task_id = task_id
         self.plan = plan
         self.roles = dict(roles)
         self.params = dict(params)
+        self.options = dict(options or {})  # how a built-in case was started (initial_plan, straight, reverse)
+        self.parent = parent
+        self.children: list[NetTask] = []
+        self.robot_ids = [roles[r] for r in plan.roles]
         self.runs: dict[str, ActionRun] = {}
-        self._marked_since: dict[str, float] = {}
+        self.walkers: dict[int, Walker] = {}  # the goto net's walking state per robot
+        self.survey: Survey | None = None  # clear_path's survey
+        self.marked_since: dict[str, float] = {}
         self._held_since: dict[tuple[str, Call], float] = {}
         self._fired: dict[str, int] = {}
-        self.NET = plan.name
-        super().__init__(sup, task_id, [roles[r] for r in plan.roles])
+        self.case = _PlanCase(task_id, plan, self.robot_ids, self._bindings(), self._publish, ctx.now)
+        self.case.on_end(self._ended)
 
-    def _make_case(self, task_id: str, robot_ids: list[int]) -> Case:
-        return _PlanCase(task_id, self.plan, robot_ids, self.bindings(), self.sup.publish_task, self.sup.now)
+    def _publish(self, state: TaskStateData) -> None:
+        self.ctx.publish_task(state)
 
-    def bindings(self) -> dict[str, Binding]:
+    def _bindings(self) -> dict[str, Binding]:
         out = {}
         for tid in self.plan.net.transitions:
             out[tid] = Binding(guard=self._may_fire, action=self._fired_action,
                                outcome=CaseState.FAILED if self.plan.outcome(tid) == 'FAILED' else CaseState.DONE,
                                priority=0 if self.plan.kind(tid) == 'interrupt' else 50)
         return out
+
+    # ---------------------------------------------------------------- as others see it
+    @property
+    def final(self) -> bool:
+        return self.case.final
+
+    @property
+    def state(self) -> CaseState:
+        return self.case.state
+
+    @property
+    def message(self) -> str:
+        return self.case.message
+
+    @property
+    def reason(self) -> Reason:
+        return self.case.reason
+
+    def walker_of(self, robot_id: int) -> Walker | None:
+        return self.walkers.get(robot_id)
+
+    def moving(self, robot_id: int) -> bool:
+        """A command of this case is being played by the robot."""
+        return any(r.robot == robot_id and r.moving for r in self.runs.values() if r.state is RunState.RUNNING)
+
+    def say(self, state: CaseState, message: str) -> None:
+        """Report RUNNING/PAUSED and a message (published when it changed)."""
+        self.case.set_state(state, message)
+
+    def cancel(self, reason: str, code: Reason = Reason.CANCELLED) -> None:
+        """Cancel this case and its running children (``code``: CANCELLED, or PREEMPTED by a newer request)."""
+        for child in self.children:
+            child.cancel(reason, code)
+        self.case.cancel(reason, code)
 
     # ---------------------------------------------------------------- values
     def value(self, a) -> object:
@@ -208,13 +118,16 @@ class NetTask(Task):
             return self.roles.get(a.name, a.name)
         raise TypeError(a)
 
+    def fired_count(self, name: str) -> int:
+        return self._fired.get(name, 0)
+
     # ---------------------------------------------------------------- running
     def step(self) -> int:
         if self.final:
             return 0
-        now = self.sup.now()
+        now = self.ctx.now()
         for p in self.case.marking:
-            self._marked_since.setdefault(p, now)
+            self.marked_since.setdefault(p, now)
         for run in list(self.runs.values()):
             if run.state is RunState.RUNNING:
                 run.poll()
@@ -230,14 +143,14 @@ class NetTask(Task):
             run.stop()
         self.case.abort(state, message, reason)
 
-    def _inputs(self, tid: str) -> list[ActionRun]:
+    def inputs(self, tid: str) -> list[ActionRun]:
         return [self.runs[p] for p in self.plan.net.preset(tid) if p in self.runs]
 
     def _may_fire(self, tid: str) -> bool:
         kind = self.plan.kind(tid)
         guard = self.plan.transitions[tid].guard
         if kind == 'completion':
-            runs = self._inputs(tid)
+            runs = self.inputs(tid)
             if any(r.state is RunState.RUNNING for r in runs):
                 return False
             if guard is None:
@@ -245,30 +158,50 @@ class NetTask(Task):
         return guard is None or self._eval(guard, tid)
 
     def _fired_action(self, tid: str) -> None:
-        name = self.plan.transitions[tid].name or tid
+        label = self.plan.transitions[tid]
+        name = label.name or tid
         self._fired[name] = self._fired.get(name, 0) + 1
-        now = self.sup.now()
+        if label.guard is not None:
+            for atom in positive_atoms(label.guard):
+                if atom.name in EVENT_GUARDS:
+                    self.ctx.events.consume(atom.name)
+        now = self.ctx.now()
+        ended: list[ActionRun] = []
         for p in self.plan.net.preset(tid):  # the token left: its action ends (stopped if it still runs)
-            self._marked_since.pop(p, None)
+            self.marked_since.pop(p, None)
             run = self.runs.pop(p, None)
-            if run is not None and run.state is RunState.RUNNING:
-                run.stop()
+            if run is not None:
+                if run.state is RunState.RUNNING:
+                    run.stop()
+                else:
+                    ended.append(run)
+        if self.case.marking.get(self.plan.sink, 0):
+            self._ending(tid, ended)
         for p in self.plan.net.postset(tid):
-            self._marked_since[p] = now
+            self.marked_since[p] = now
             call = self.plan.actions.get(p)
             if call is not None:
                 run = ACTION_RUNS[call.name](self, p, call, [self.value(a) for a in call.args])
                 self.runs[p] = run
-                self.case.message = f'{p}: {self._describe(call)}'
+                if run.ANNOUNCE:
+                    self.case.message = f'{p}: {self._describe(call)}'
                 run.start()
         self._held_since = {k: v for k, v in self._held_since.items() if k[0] != tid}
+
+    def _ending(self, tid: str, ended: list[ActionRun]) -> None:
+        """The token reaches the sink: end with what the input actions ended with."""
+        failed = [r for r in ended if r.state is RunState.FAILED]
+        if self.plan.outcome(tid) == 'FAILED':
+            if failed:
+                self.case.fail(failed[0].message, failed[0].reason)
+        elif ended and ended[-1].message:
+            self.case.note(ended[-1].message)
 
     def _describe(self, call: Call) -> str:
         parts = []
         for a in call.args:
             v = self.value(a)
-            parts.append(f'{a.name}={v}' if isinstance(a, Word) and a.name in self.roles else
-                         _fmt(v))
+            parts.append(f'{a.name}={v}' if isinstance(a, Word) and a.name in self.roles else _fmt(v))
         return f'{call.name}({", ".join(parts)})'
 
     # ---------------------------------------------------------------- guards
@@ -281,8 +214,8 @@ class NetTask(Task):
             return self._eval(e.left, tid) or self._eval(e.right, tid)
         return GUARD_FUNCTIONS[e.name](self, tid, e, [self.value(a) for a in e.args])
 
-    def pose(self, rid: int):
-        w = self.sup.world
+    def pose(self, rid: int) -> Pose | None:
+        w = self.ctx.world
         if w is None or w.stale:
             return None
         r = w.robots.get(rid)
@@ -294,24 +227,53 @@ class NetTask(Task):
         if not holds:
             self._held_since.pop(key, None)
             return False
-        since = self._held_since.setdefault(key, self.sup.now())
-        return self.sup.now() - since >= seconds
-
-    def walking_goal(self, rid: int) -> tuple[float, float] | None:
-        drv = self.sup.driver(rid)
-        if isinstance(drv, GotoTask) and not drv.final:
-            return drv.goal
-        return None
+        since = self._held_since.setdefault(key, self.ctx.now())
+        return self.ctx.now() - since >= seconds
 
     def _ended(self, case: Case) -> None:
         for run in self.runs.values():
             if run.state is RunState.RUNNING:
                 run.stop()
-        super()._ended(case)
+        for child in self.children:
+            if not child.final:
+                child.cancel(f'parent {self.task_id} ended')
+        for rid in self.walkers:
+            self.ctx.publish_path(rid, [])
+        for rid in self.robot_ids:
+            self.ctx.unhold(rid, self)
+
+
+class SystemTask(NetTask):
+    """The paper's Example 1 net as the live system model (one case for the node's lifetime).
+
+    Its guards are the live events (:class:`.tasks.SystemEvents`): a new
+    WorldState frame fires T2 (camera took an image, P1) then T1 (image to
+    processing, P3) and T3 (processed: scene to the kernel, P4; camera waits
+    again, P2) and T4 (kernel decides, P6). A plan request fires T5 (P7:
+    planning), its answer T6 (P9) and T7 (back to P6). A motion command
+    published fires T8 (P8: order executing); ``order_sent`` and ``no_order``
+    hand the kernel back to P5 (ready for the next image). Events the marking
+    cannot take (e.g. a frame while a plan is pending) are counted as skipped,
+    like the paper's camera that takes no picture while processing. It
+    publishes at most every ``system_publish_period`` (and always its end).
+    """
+
+    def __init__(self, ctx: TaskContext, task_id: str, plan: PlanNet) -> None:
+        self._last_pub = -math.inf
+        super().__init__(ctx, task_id, plan, {}, {})
+
+    def _publish(self, state: TaskStateData) -> None:
+        now = self.ctx.now()
+        if state.state in FINAL_STATES or now - self._last_pub >= self.ctx.config.system_publish_period:
+            self._last_pub = now
+            ev = self.ctx.events
+            self.case.message = f'frames skipped {ev.skipped_frames}; plans pending {ev.plan_requested}'
+            state.message = self.case.message
+            self.ctx.publish_task(state)
 
 
 class _PlanCase(Case):
-    """A case whose handlers are bound per transition id (a user's net may reuse a transition name)."""
+    """A case whose handlers are bound per transition id (a net may reuse a transition name)."""
 
     def _binding(self, tid: str) -> Binding:
         return self.bindings[tid]
@@ -323,73 +285,3 @@ def _fmt(v: object) -> str:
     if isinstance(v, tuple):
         return '(' + ', '.join(_fmt(x) for x in v) + ')'
     return str(v)
-
-
-def _point(args: list[object]) -> tuple[tuple[float, float], list[object]]:
-    if isinstance(args[0], tuple):
-        return args[0], args[1:]
-    return (float(args[0]), float(args[1])), args[2:]
-
-
-def _near(t: NetTask, _tid: str, _c: Call, args: list[object]) -> bool:
-    a, b, d = t.pose(args[0]), t.pose(args[1]), float(args[2])
-    return a is not None and b is not None and a.distance_to(b.x, b.y) < d
-
-
-def _far(t: NetTask, _tid: str, _c: Call, args: list[object]) -> bool:
-    a, b, d = t.pose(args[0]), t.pose(args[1]), float(args[2])
-    return a is not None and b is not None and a.distance_to(b.x, b.y) >= d
-
-
-def _visible(t: NetTask, _tid: str, _c: Call, args: list[object]) -> bool:
-    return t.pose(args[0]) is not None
-
-
-def _at(t: NetTask, _tid: str, _c: Call, args: list[object]) -> bool:
-    pose = t.pose(args[0])
-    (x, y), rest = _point(args[1:])
-    return pose is not None and pose.distance_to(x, y) <= float(rest[0])
-
-
-def _blocked(t: NetTask, tid: str, c: Call, args: list[object]) -> bool:
-    """The robot's walk cannot go on: an obstacle in its straight corridor to its goal, or it waits for a path."""
-    rid = args[0]
-    drv = t.sup.driver(rid)
-    pose = t.pose(rid)
-    holds = False
-    if isinstance(drv, GotoTask) and not drv.final and pose is not None:
-        if drv.case.message.startswith('waiting to replan'):
-            holds = True
-        else:
-            w = t.sup.world
-            half = t.sup.robots[rid].footprint_radius + t.sup.config.clear_path_margin
-            holds = geometry.blocking_obstacle((pose.x, pose.y), drv.goal, w.obstacles, half) is not None
-    return t.held_for(tid, c, holds, float(args[1]) if len(args) > 1 else 0.0)
-
-
-def _link_up(t: NetTask, _tid: str, _c: Call, args: list[object]) -> bool:
-    return t.sup.link_connected(args[0])
-
-
-def _after(t: NetTask, tid: str, _c: Call, args: list[object]) -> bool:
-    since = max((t._marked_since.get(p, t.sup.now()) for p in t.plan.net.preset(tid)), default=t.sup.now())
-    return t.sup.now() - since >= float(args[0])
-
-
-def _fired_n(t: NetTask, _tid: str, _c: Call, args: list[object]) -> bool:
-    return t._fired.get(str(args[0]), 0) >= int(args[1])
-
-
-def _done(t: NetTask, tid: str, _c: Call, _args: list[object]) -> bool:
-    runs = t._inputs(tid)
-    return bool(runs) and all(r.state is RunState.DONE for r in runs)
-
-
-def _failed(t: NetTask, tid: str, _c: Call, _args: list[object]) -> bool:
-    return any(r.state is RunState.FAILED for r in t._inputs(tid))
-
-
-GUARD_FUNCTIONS: dict[str, Callable[[NetTask, str, Call, list[object]], bool]] = {
-    'near': _near, 'far': _far, 'visible': _visible, 'at': _at, 'blocked': _blocked, 'link_up': _link_up,
-    'after': _after, 'fired': _fired_n, 'done': _done, 'failed': _failed,
-}

@@ -37,6 +37,8 @@ PARAM_TYPES = ('float', 'int', 'point', 'points', 'obstacle', 'direction')
 DIRECTIONS = ('forward', 'backward', 'left', 'right')
 
 #: Actions (on places): name → accepted argument type lists ('role' = a declared role, 'name' = a word).
+#: The first block is what users write; the second is the library the built-in nets (goto, free_ride,
+#: collision, clear_path) are made of, open to users' nets too (docs/task_nets.md).
 ACTIONS: dict[str, tuple[tuple[str, ...], ...]] = {
     'goto': (('role', 'point'), ('role', 'float', 'float'), ('role', 'points')),
     'ride': (('role', 'direction', 'int'),),
@@ -44,10 +46,28 @@ ACTIONS: dict[str, tuple[tuple[str, ...], ...]] = {
     'wait': (('float',),),
     'follow': (('role', 'role', 'float'),),
     'clear_path': (('role', 'role', 'point'), ('role', 'role', 'float', 'float')),
+    # the walking loop of goto
+    'plan': (('role', 'point'), ('role', 'float', 'float')),
+    'decide': (('role',),),
+    'step': (('role',),),
+    'retry_wait': (('role',),),
+    'pause': (('role',),),
+    'give_way': (('role',),),
+    # free_ride
+    'play': (('role', 'direction', 'int'),),
+    # collision
+    'hold': (('role',),),
+    'stand': (('role',),),
+    'release': (('role', 'role'),),
+    # clear_path
+    'survey': (('role', 'role', 'point'), ('role', 'role', 'float', 'float')),
+    'stage': (('role',),),
+    'push': (('role',),),
+    'retreat': (('role',),),
 }
 
 #: Actions that drive only some of their robots (argument positions); the others are only watched.
-DRIVES: dict[str, tuple[int, ...]] = {'follow': (0,)}
+DRIVES: dict[str, tuple[int, ...]] = {'follow': (0,), 'release': (0,), 'survey': ()}
 
 #: Guards (conditions on transitions): name → accepted argument type lists.
 GUARDS: dict[str, tuple[tuple[str, ...], ...]] = {
@@ -61,7 +81,23 @@ GUARDS: dict[str, tuple[tuple[str, ...], ...]] = {
     'fired': (('name', 'int'),),
     'done': ((),),
     'failed': ((),),
+    # the library of the built-in nets
+    'safe': (('role',),),
+    'held': (('role',),),
+    'arrived': (('role',),),
+    'may_retry': (('role',),),
+    'replan_due': (('role',),),
+    'pushes_left': ((),),
+    # example1 (the live system model): events, each consumed by the transition that fires on it
+    'frame': ((),),
+    'plan_requested': ((),),
+    'plan_answered': ((),),
+    'motion': ((),),
+    'stopping': ((),),
 }
+
+#: Guards that are events: a transition that fires with one of them (not under ``not``) consumes it.
+EVENT_GUARDS = frozenset({'frame', 'plan_requested', 'plan_answered', 'motion'})
 
 #: Guards that speak about the transition's input actions (make it a completion transition).
 COMPLETION_GUARDS = frozenset({'done', 'failed'})
@@ -141,6 +177,15 @@ def atoms(e: Expr) -> Iterator[Call]:
     else:
         yield from atoms(e.left)
         yield from atoms(e.right)
+
+
+def positive_atoms(e: Expr) -> Iterator[Call]:
+    """The atoms of ``e`` not under a ``not`` (the events a firing consumes)."""
+    if isinstance(e, Call):
+        yield e
+    elif isinstance(e, (And, Or)):
+        yield from positive_atoms(e.left)
+        yield from positive_atoms(e.right)
 
 
 _TOKEN = re.compile(r'\s*(?:(?P<num>[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)|(?P<param>\$[A-Za-z_]\w*)|'
@@ -274,6 +319,19 @@ def parse_transition_label(text: str) -> TransitionLabel:
     if guard is not None and not guard.strip():
         raise ValueError('empty guard []')
     return TransitionLabel(m.group('name').strip(), parse_guard(guard) if guard is not None else None, out)
+
+
+def transition_label_text(t) -> str:
+    """A transition's label: its name, then the guard of a ``<toolspecific tool="smart_control">``
+    ``<guard>...</guard>`` element if it has one (for nets whose transition names are fixed, e.g. the
+    paper's T1-T8 of example1)."""
+    text = t.name or ''
+    for x in getattr(t, 'extras', ()):
+        if getattr(x, 'tag', '') == 'toolspecific' and x.attrib.get('tool') == 'smart_control':
+            g = x.child('guard')
+            if g is not None and g.text().strip():
+                text = f'{text} [{g.text().strip()}]'
+    return text
 
 
 _CALL_SHAPE = re.compile(r'^\s*[A-Za-z_]\w*\(.*\)\s*$')  # `name(`: an action; `text (note)`: a plain place
@@ -503,9 +561,9 @@ def check_plan(source: str | Path | bytes, name: str | None = None) -> PlanNet:
     tlabels: dict[str, TransitionLabel] = {}
     for tid, t in net.transitions.items():
         try:
-            tlabels[tid] = parse_transition_label(t.name or '')
+            tlabels[tid] = parse_transition_label(transition_label_text(t))
         except ValueError as err:
-            problems.append((tid, f'label "{t.name}": {err}'))
+            problems.append((tid, f'label "{transition_label_text(t)}": {err}'))
     tnames = {lab.name for lab in tlabels.values() if lab.name}
     actions: dict[str, Call] = {}
     action_shaped: set[str] = set()  # places labelled as actions, valid or not

@@ -1,224 +1,136 @@
-"""The tasks: handler tables binding each task net's transition names to guards and actions.
+"""The action and guard library of the task nets: what a label like ``decide(R)`` or ``[safe(R)]`` does.
 
-Each task class binds every transition name of its net (``bindings()``): a
-guard says when an enabled transition may fire, an action runs when it has
-fired, an outcome says how the case ends when the transition reaches the
-sink. The full binding table (net, transition, guard, action) is in
-docs/supervisor.md; a net edited in WoPeD loads again as long as its
-transition names stay within the table of its task.
+Every task — the built-in ones (goto, free_ride, collision, clear_path,
+example1, PNML in ``nets/``) and users' nets — is a net in the plan language
+(:mod:`.plan_language`) run by :class:`.net_tasks.NetTask`; the net says the
+order, the failure branches and the interrupts. This module is the library
+the labels name:
+
+- an :class:`ActionRun` per action (started when its place is marked,
+  polled on every event, ending DONE or FAILED, stopped cleanly when an
+  interrupt or the end of the case takes its token);
+- :data:`GUARD_FUNCTIONS`, the conditions on transitions;
+- :class:`Walker`, the walking state of one robot in a goto case (its path,
+  the step being played, pauses), shared by the actions of the goto net
+  (``plan``, ``decide``, ``step``, ``retry_wait``, ``pause``, ``give_way``);
+- :class:`SystemEvents`, the live events the example1 net follows.
+
+Actions and guards see the supervisor only through :class:`.context.TaskContext`.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
+import enum
 import math
 from typing import TYPE_CHECKING
 
 from smart_common.reasons import Reason
 
 from . import geometry
-from .cases import Binding, Case
-from .model import FINAL_STATES, CaseState, PlanResult, Pose, Primitive, TaskStateData, World
+from .context import Child, TaskContext
+from .model import CaseState, PlanResult, Pose, Primitive, World
+from .plan_language import Call
 from .walking import Decision, Verdict, apply_step, decide
 
 if TYPE_CHECKING:
-    from .core import Supervisor
+    from .net_tasks import NetTask
+
+DIRECTION_PRIMITIVES = {'forward': Primitive.FORWARD, 'backward': Primitive.BACKWARD,
+                        'left': Primitive.TURN_LEFT, 'right': Primitive.TURN_RIGHT}
+PRIMITIVE_DIRECTIONS = {p: d for d, p in DIRECTION_PRIMITIVES.items()}
+
+#: Actions that send walking commands for their robot (the case that runs them drives it).
+MOTION_ACTIONS = frozenset({'step', 'play'})
 
 
-class Task:
-    """Base of the tasks: one case, the robots it drives."""
-
-    NET = ''
-    KIND = 'task'
-
-    def __init__(self, sup: Supervisor, task_id: str, robot_ids: list[int], parent: Task | None = None) -> None:
-        self.sup = sup
-        self.task_id = task_id
-        self.robot_ids = list(robot_ids)
-        self.parent = parent
-        self.children: list[Task] = []
-        self.case = self._make_case(task_id, robot_ids)
-        self.case.on_end(self._ended)
-
-    def _make_case(self, task_id: str, robot_ids: list[int]) -> Case:
-        return Case(task_id, self.sup.nets[self.NET], robot_ids, self.bindings(), self.sup.publish_task,
-                    self.sup.now)
-
-    # Handler names every task net of this kind must limit itself to.
-    @classmethod
-    def handler_names(cls) -> set[str]:
-        return set(cls._binding_names())
-
-    @classmethod
-    def _binding_names(cls) -> tuple[str, ...]:
-        return ()
-
-    def bindings(self) -> dict[str, Binding]:
-        raise NotImplementedError
-
-    @property
-    def final(self) -> bool:
-        return self.case.final
-
-    def cancel(self, reason: str, code: Reason = Reason.CANCELLED) -> None:
-        """Cancel this case and its running children (``code``: CANCELLED, or PREEMPTED by a newer request)."""
-        for child in self.children:
-            child.cancel(reason, code)
-        self.case.cancel(reason, code)
-
-    def _ended(self, case: Case) -> None:
-        for child in self.children:
-            if not child.final:
-                child.cancel(f'parent {self.task_id} ended')
-        self.sup.task_ended(self)
-
-    def step(self) -> int:
-        return self.case.step()
+class RunState(enum.Enum):
+    RUNNING = 'running'
+    DONE = 'done'
+    FAILED = 'failed'
 
 
-# ====================================================================== goto
-class GotoTask(Task):
-    """Plan and walk a robot to a goal, re-deciding after every step on a fresh pose."""
+# ====================================================================== walker
+class Walker:
+    """One robot walking to a goal in a goto case: path, waypoint, the step being played, pause state."""
 
-    NET = 'goto'
-    KIND = 'goto'
-
-    def __init__(
-        self,
-        sup: Supervisor,
-        task_id: str,
-        robot_id: int,
-        goal: tuple[float, float],
-        *,
-        initial_plan: PlanResult | None = None,
-        straight: bool = False,
-        reverse: bool = False,
-        check_blocked: bool = True,
-        parent: Task | None = None,
-        purpose: str = '',
-    ) -> None:
+    def __init__(self, ctx: TaskContext, task: NetTask, robot_id: int, goal: tuple[float, float], *,
+                 initial_plan: PlanResult | None = None, straight: bool = False, reverse: bool = False) -> None:
+        self.ctx = ctx
+        self.task = task
         self.robot_id = robot_id
         self.goal = goal
-        self.spec = sup.robots[robot_id]
+        self.spec = ctx.robots[robot_id]
         self.straight = straight
         self.reverse = reverse
-        self.check_blocked = check_blocked and not straight
-        self.purpose = purpose
-        self._initial_plan = initial_plan
-        self._plan_result: PlanResult | None = None
-        self._plan_token = 0
-        self._plan_sent = -math.inf
-        self._retries = 0
-        self._retry_at = 0.0
+        self.check_blocked = not straight
+        self.initial_plan = initial_plan
+        self.plan_result: PlanResult | None = None
+        self.plan_token = 0
+        self.plan_sent = -math.inf
+        self.failures = 0  # failed plans since the last path
+        self.last_failure = ''
+        self.patient_until = 0.0  # after a collision stop the other robot's old plan may still be reserved
         self.path: list[tuple[float, float, float]] = []
         self.index = 0
-        self._hold_until = 0.0  # space-time coordination: stay at a waypoint until its planned time
-        self._seq = 0
-        self._sent_at = 0.0
-        self._sent_steps = 0
-        self._fresh_after = -math.inf  # decisions need a world captured after this (ROS time)
-        self._pause_since = 0.0
-        self._pause_reason = ''
-        self._refused_by = ''
-        self._patient_until = 0.0
+        self.hold_until = 0.0  # space-time coordination: stay at a waypoint until its planned time
+        self.pending: Decision | None = None  # the move decided, for the step action
+        self.arrived = False
+        self.seq = 0  # the step being played (0 = none)
+        self.sent_at = 0.0
+        self.sent_steps = 0
+        self.stopped = False  # the last command sent for the robot was a STOP
+        self.fresh_after = -math.inf  # decisions need a world captured after this (ROS time)
+        self.refused_by = ''
+        self.held = False
         self.final_distance = math.nan
         self.decisions = 0
-        super().__init__(sup, task_id, [robot_id], parent)
 
-    @classmethod
-    def _binding_names(cls) -> tuple[str, ...]:
-        return ('plan', 'planned', 'no_path', 'wait', 'retry', 'arrived', 'send_move', 'step_done',
-                'step_timeout', 'blocked', 'pause', 'resume', 'give_up', 'collision', 'release')
-
-    def bindings(self) -> dict[str, Binding]:
-        F = CaseState.FAILED
-        return {
-            'plan': Binding(action=self._plan),
-            'planned': Binding(guard=lambda _t: self._plan_result is not None and self._plan_result.success,
-                               action=self._take_plan),
-            'no_path': Binding(guard=lambda _t: self._plan_failed() and not self._may_retry(),
-                               action=self._no_path, outcome=F),
-            'wait': Binding(guard=lambda _t: self._plan_failed() and self._may_retry(), action=self._wait),
-            'retry': Binding(guard=lambda _t: self.sup.now() >= self._retry_at, action=lambda _t: self._request_plan()),
-            'collision': Binding(guard=lambda _t: self.robot_id in self.sup.holds, action=self._held, priority=0),
-            'release': Binding(guard=lambda _t: self.robot_id not in self.sup.holds, action=self._released),
-            'give_up': Binding(guard=self._give_up_due, action=self._give_up, outcome=F, priority=1),
-            'pause': Binding(guard=lambda _t: self.sup.safety_reason(self.robot_id) is not None,
-                             action=self._pause, priority=2),
-            'resume': Binding(guard=lambda _t: self.sup.safety_reason(self.robot_id) is None, action=self._resume),
-            'step_timeout': Binding(guard=self._step_timed_out, action=self._step_timeout, outcome=F, priority=3),
-            'step_done': Binding(guard=self._step_finished, action=self._step_done),
-            'arrived': Binding(guard=lambda _t: self._decision_is(Verdict.ARRIVED), action=self._arrived,
-                               priority=10),
-            'blocked': Binding(guard=self._blocked, action=lambda _t: self._request_plan(), priority=11),
-            'send_move': Binding(guard=self._may_move, action=self._send_move, priority=12),
-        }
+    @property
+    def moving(self) -> bool:
+        return bool(self.seq)
 
     # ---------------------------------------------------------------- planning
-    def _plan(self, _tid: str) -> None:
-        if self._initial_plan is not None:
-            self._plan_result, self._initial_plan = self._initial_plan, None
-            self._plan_sent = self.sup.now()
-        elif self.straight:
-            self._plan_result = PlanResult(True, 'straight line', ((self.goal[0], self.goal[1], 0.0),))
-        else:
-            self._request_plan()
-
-    def _request_plan(self) -> None:
-        self._plan_result = None
-        self._plan_token += 1
-        token = self._plan_token
-        self._plan_sent = self.sup.now()
+    def request_plan(self) -> None:
+        self.plan_result = None
+        self.plan_token += 1
+        token = self.plan_token
+        self.plan_sent = self.ctx.now()
 
         def done(result: PlanResult) -> None:
-            if token == self._plan_token and not self.final:
-                self._plan_result = result
+            if token == self.plan_token and not self.task.final:
+                self.plan_result = result
 
-        self.sup.request_plan(self.robot_id, self.goal, done)
+        self.ctx.request_plan(self.robot_id, self.goal, done)
 
-    def _may_retry(self) -> bool:
-        # After a collision stop the other robot's old plan may still be reserved: be patient for a while.
-        return self._retries < self.sup.config.plan_retries or self.sup.now() < self._patient_until
+    def may_retry(self) -> bool:
+        return self.failures <= self.ctx.config.plan_retries or self.ctx.now() < self.patient_until
 
-    def _plan_failed(self) -> bool:
-        return self._plan_result is not None and not self._plan_result.success
-
-    def _take_plan(self, _tid: str) -> None:
-        result = self._plan_result
-        self._plan_result = None
-        self._retries = 0
+    def take_plan(self, result: PlanResult) -> None:
+        self.failures = 0
         self.path = list(result.waypoints) or [(self.goal[0], self.goal[1], 0.0)]
         self.index = 0
-        self._hold_until = 0.0
-        self.sup.publish_path(self.robot_id, [(x, y) for x, y, _ in self.path])
-        if self.case.state == CaseState.RUNNING and self.case.message:
-            self.case.set_state(CaseState.RUNNING, '')
+        self.hold_until = 0.0
+        self.ctx.publish_path(self.robot_id, [(x, y) for x, y, _ in self.path])
 
-    def _no_path(self, _tid: str) -> None:
-        self.case.fail(f'no path: {self._plan_result.message}' if self._plan_result else 'no path', Reason.NO_PATH)
-
-    def _wait(self, _tid: str) -> None:
-        self._retries += 1
-        self._retry_at = self.sup.now() + self.sup.config.retry_delay
-        self.case.set_state(CaseState.RUNNING, f'waiting to replan ({self._plan_result.message})')
-
-    # ---------------------------------------------------------------- walking
-    def _fresh_world(self) -> World | None:
-        w = self.sup.world
-        if w is None or w.stamp <= self._fresh_after or self.sup.safety_reason(self.robot_id) is not None:
+    # ---------------------------------------------------------------- deciding
+    def fresh_world(self) -> World | None:
+        w = self.ctx.world
+        if w is None or w.stamp <= self.fresh_after or self.ctx.safety_reason(self.robot_id) is not None:
             return None
         return w
 
-    def _decision(self) -> Decision | None:
+    def decision(self) -> Decision | None:
         """The walker's decision on the newest fresh pose (None without one, or while holding at a waypoint)."""
-        w = self._fresh_world()
+        w = self.fresh_world()
         if w is None or not self.path:
             return None
-        now = self.sup.now()
-        if now < self._hold_until:
+        now = self.ctx.now()
+        if now < self.hold_until:
             return None
         pose = w.robots[self.robot_id].pose
-        params = self.sup.config.walk_params()
+        params = self.ctx.config.walk_params()
         while True:
             tx, ty, _t = self.path[self.index]
             final = self.index == len(self.path) - 1
@@ -229,68 +141,48 @@ class GotoTask(Task):
             # Space-time coordination: the planner's time at the next waypoint (0 = none) says when to leave.
             nx, ny, t_next = self.path[self.index]
             if t_next > 0.0:
-                leave = t_next - math.hypot(nx - tx, ny - ty) / self.sup.config.plan_speed
+                leave = t_next - math.hypot(nx - tx, ny - ty) / self.ctx.config.plan_speed
                 if leave > now + 0.5:
-                    self._hold_until = leave
-                    self.case.set_state(CaseState.RUNNING, f'waiting at a waypoint for {leave - now:.1f} s (planner)')
+                    self.hold_until = leave
+                    self.task.say(CaseState.RUNNING, f'waiting at a waypoint for {leave - now:.1f} s (planner)')
                     return None
 
-    def _decision_is(self, verdict: Verdict) -> bool:
-        d = self._decision()
-        return d is not None and d.verdict is verdict
-
-    def _pose(self) -> Pose | None:
-        w = self.sup.world
-        return None if w is None else w.robots[self.robot_id].pose
-
-    def _step_guard(self, d: Decision) -> str:
+    def step_guard(self, d: Decision) -> str:
         """Why the step of decision ``d`` must not be taken ('' = it may): it would bring another robot too close."""
         if d.primitive not in (Primitive.FORWARD, Primitive.BACKWARD):
             return ''
-        w = self.sup.world
+        w = self.ctx.world
         pose = w.robots[self.robot_id].pose
         nxt = apply_step(pose, d.primitive, self.spec.gait, d.steps)
+        robots = self.ctx.robots
         for rid, other in w.robots.items():
-            if rid == self.robot_id or rid not in self.sup.robots or not other.visible:
+            if rid == self.robot_id or rid not in robots or not other.visible:
                 continue
             # A robot that is playing a step may come one step closer meanwhile.
-            drv = self.sup.driver(rid)
-            moving = drv is not None and not drv.final and getattr(drv, 'moving', False)
-            allowance = self.sup.robots[rid].gait.step_length if moving else 0.0
-            limit = self.sup.config.safety_distance + allowance
+            allowance = robots[rid].gait.step_length if self.ctx.moving(rid) else 0.0
+            limit = self.ctx.config.safety_distance + allowance
             d_now = pose.distance_to(other.pose.x, other.pose.y)
             d_next = nxt.distance_to(other.pose.x, other.pose.y)
             if d_next < limit and d_next < d_now:
                 return f'robot {rid} in the way'
         return ''
 
-    def _may_move(self, _tid: str) -> bool:
-        d = self._decision()
+    def replan_due(self) -> bool:
+        """Blocked for ``replan_interval`` since the last plan: the step guard refuses, or the path is blocked."""
+        if self.straight or self.ctx.now() - self.plan_sent < self.ctx.config.replan_interval:
+            return False
+        d = self.decision()
         if d is None or d.verdict is not Verdict.MOVE:
             return False
-        why = self._step_guard(d)
-        if why:
-            if why != self._refused_by:
-                self._refused_by = why
-                self.case.set_state(CaseState.RUNNING, f'waiting: {why}')
-            return False
-        return True
-
-    def _blocked(self, _tid: str) -> bool:
-        if self.straight or self.sup.now() - self._plan_sent < self.sup.config.replan_interval:
-            return False
-        d = self._decision()
-        if d is None or d.verdict is not Verdict.MOVE:
-            return False
-        if self._step_guard(d):
+        if self.step_guard(d):
             return True
-        return self.check_blocked and self._path_blocked()
+        return self.check_blocked and self.path_blocked()
 
-    def _path_blocked(self) -> bool:
-        w = self.sup.world
+    def path_blocked(self) -> bool:
+        w = self.ctx.world
         pose = w.robots[self.robot_id].pose
         pts = [(pose.x, pose.y)]
-        left = self.sup.config.blocked_lookahead
+        left = self.ctx.config.blocked_lookahead
         for x, y, _t in self.path[self.index:]:
             px, py = pts[-1]
             seg = math.hypot(x - px, y - py)
@@ -300,450 +192,771 @@ class GotoTask(Task):
                 break
             pts.append((x, y))
             left -= seg
-        return geometry.polyline_blocked(pts, w.obstacles, self.sup.config.blocked_clearance)
+        return geometry.polyline_blocked(pts, w.obstacles, self.ctx.config.blocked_clearance)
 
-    def _send_move(self, _tid: str) -> None:
-        d = self._decision()
-        w = self.sup.world
-        self._refused_by = ''
-        self.decisions += 1
-        self._seq = self.sup.send_motion(self, self.robot_id, d.primitive, d.steps, w)
-        self._sent_at = self.sup.now()
-        self._sent_steps = d.steps
-        if self.case.message and self.case.state == CaseState.RUNNING:
-            self.case.set_state(CaseState.RUNNING, '')
-
-    def _step_finished(self, _tid: str) -> bool:
-        # Our sequence played out, or a later command (e.g. a STOP) superseded it.
-        link = self.sup.links.get(self.robot_id)
-        return link is not None and link.connected and link.sequence >= self._seq and not link.busy
-
-    def _step_done(self, _tid: str) -> None:
-        link = self.sup.links[self.robot_id]
-        self._fresh_after = max(link.stamp, self._sent_at)
-        self._seq = 0
-
-    def _step_timed_out(self, _tid: str) -> bool:
-        limit = self.spec.cycle_time * max(1, self._sent_steps) + self.sup.config.step_timeout
-        return self.sup.now() - self._sent_at > limit
-
-    def _step_timeout(self, _tid: str) -> None:
-        self.sup.stop_robot(self.robot_id)
-        self.case.fail(f'the bridge did not report step {self._seq} done within '
-                       f'{self.sup.now() - self._sent_at:.1f} s')
-
-    def _arrived(self, _tid: str) -> None:
-        d = self._decision()
-        self.final_distance = d.distance if d is not None else math.nan
-        self.case.note(f'arrived {self.final_distance * 100:.1f} cm from the goal')
-
-    # ---------------------------------------------------------------- safety
-    def _pause(self, _tid: str) -> None:
-        reason = self.sup.safety_reason(self.robot_id) or 'unsafe'
-        self.sup.stop_robot(self.robot_id)
-        self._seq = 0
-        self._pause_since = self.sup.now()
-        self._pause_reason = reason
-        self.case.set_state(CaseState.PAUSED, reason)
-
-    def step(self) -> int:
-        # While paused, the reason shown (and the code a give-up reports) follows what holds now: a pause
-        # that began as 'world stale' during a link drop says 'link down' once the world is fresh again.
-        if self.case.marking.get('paused') and self._pause_reason:
-            reason = self.sup.safety_reason(self.robot_id)
-            if reason is not None and reason != self._pause_reason:
-                self._pause_reason = reason
-                self.case.set_state(CaseState.PAUSED, reason)
-        return super().step()
-
-    def _resume(self, _tid: str) -> None:
-        self._fresh_after = self.sup.now()
-        self.case.set_state(CaseState.RUNNING, '')
-
-    def _give_up_due(self, _tid: str) -> bool:
-        return self.sup.now() - self._pause_since > self.sup.config.pause_timeout
-
-    def _give_up(self, _tid: str) -> None:
-        code = {'link down': Reason.LINK_DOWN, 'world stale': Reason.WORLD_STALE}.get(self._pause_reason,
-                                                                                     Reason.NOT_VISIBLE)
-        self.case.fail(f'{self._pause_reason} for more than {self.sup.config.pause_timeout:.0f} s', code)
-
-    def _held(self, _tid: str) -> None:
-        self.sup.stop_robot(self.robot_id)
-        self._seq = 0
-        hold = self.sup.holds.get(self.robot_id)
-        self.case.set_state(CaseState.PAUSED, f'held by collision case {hold.task_id if hold else "?"}')
-
-    def _released(self, _tid: str) -> None:
-        self._fresh_after = self.sup.now()
-        self._patient_until = self.sup.now() + self.sup.config.pause_timeout
-        self.case.set_state(CaseState.RUNNING, 'replanning after a collision stop')
-        self._request_plan()
-
-    def _ended(self, case: Case) -> None:
-        if self._seq:
-            self.sup.stop_robot(self.robot_id)
-        self.sup.publish_path(self.robot_id, [])
-        super()._ended(case)
-
-    @property
-    def moving(self) -> bool:
-        return bool(self._seq)
-
-    @property
-    def is_held(self) -> bool:
-        """The case sits in its ``held`` place (it has stopped for a collision case)."""
-        return any(self.case.marking.get(p, 0) for p in ('held',))
+    def pose(self) -> Pose | None:
+        w = self.ctx.world
+        return None if w is None else w.robots[self.robot_id].pose
 
     def heading_towards(self, x: float, y: float) -> bool:
         """Whether the robot's way to its current waypoint has a component towards (x, y)."""
-        pose = self._pose()
-        if pose is None or not self.path or self.final:
+        pose = self.pose()
+        if pose is None or not self.path or self.task.final:
             return False
         tx, ty, _t = self.path[min(self.index, len(self.path) - 1)]
         return (tx - pose.x) * (x - pose.x) + (ty - pose.y) * (y - pose.y) > 0.0
 
+    # ---------------------------------------------------------------- commands
+    def send(self, d: Decision) -> None:
+        self.refused_by = ''
+        self.decisions += 1
+        self.seq = self.ctx.send_motion(self.task, self.robot_id, d.primitive, d.steps, self.ctx.world)
+        self.stopped = False
+        self.sent_at = self.ctx.now()
+        self.sent_steps = d.steps
 
-# ================================================================= free ride
-class FreeRideTask(Task):
-    """One basic move played ``steps`` times, by hand (open loop)."""
+    def stop(self, force: bool = False) -> None:
+        """STOP the robot (once: not again when the last command was a STOP, unless ``force``)."""
+        if force or not self.stopped:
+            self.ctx.stop_robot(self.robot_id)
+            self.stopped = True
+        self.seq = 0
 
-    NET = 'free_ride'
-    KIND = 'free_ride'
 
-    def __init__(self, sup: Supervisor, task_id: str, robot_id: int, primitive: Primitive, steps: int) -> None:
-        self.robot_id = robot_id
-        self.primitive = primitive
-        self.steps = steps
-        self._seq = 0
-        self._sent_at = 0.0
-        super().__init__(sup, task_id, [robot_id])
+# ====================================================================== actions
+class ActionRun:
+    """One running action of a case: started when its place is marked, polled, stopped on an interrupt."""
 
-    @classmethod
-    def _binding_names(cls) -> tuple[str, ...]:
-        return ('send_move', 'done', 'link_lost', 'step_timeout')
+    #: Whether starting it shows ``place: action(...)`` as the case's message (the library's walking
+    #: actions report their own state instead).
+    ANNOUNCE = True
 
-    def bindings(self) -> dict[str, Binding]:
-        F = CaseState.FAILED
-        return {
-            'send_move': Binding(action=self._send),
-            'link_lost': Binding(guard=self._link_lost, action=lambda _t: self.case.fail('link down', Reason.LINK_DOWN),
-                                 outcome=F, priority=0),
-            'step_timeout': Binding(guard=self._timed_out, action=self._timeout, outcome=F, priority=1),
-            'done': Binding(guard=self._done, action=self._finish),
-        }
+    def __init__(self, task: NetTask, place: str, call: Call, args: list[object]) -> None:
+        self.task = task
+        self.ctx: TaskContext = task.ctx
+        self.place = place
+        self.call = call
+        self.args = args
+        self.state = RunState.RUNNING
+        self.message = ''
+        self.reason = Reason.OK
 
-    def _send(self, _tid: str) -> None:
-        self._seq = self.sup.send_motion(self, self.robot_id, self.primitive, self.steps, None)
-        self._sent_at = self.sup.now()
-
-    def _link_lost(self, _tid: str) -> bool:
-        link = self.sup.links.get(self.robot_id)
-        return link is None or not link.connected
-
-    def _done(self, _tid: str) -> bool:
-        link = self.sup.links.get(self.robot_id)
-        return link is not None and link.sequence == self._seq and not link.busy
-
-    def _finish(self, _tid: str) -> None:
-        link = self.sup.links[self.robot_id]
-        self._seq = 0
-        self.case.note(f'{self.primitive.name} x{self.steps}: {link.steps_done} of {link.steps_total} steps played')
-
-    def _timed_out(self, _tid: str) -> bool:
-        spec = self.sup.robots[self.robot_id]
-        return self.sup.now() - self._sent_at > spec.cycle_time * self.steps + self.sup.config.step_timeout
-
-    def _timeout(self, _tid: str) -> None:
-        self.sup.stop_robot(self.robot_id)
-        self._seq = 0
-        self.case.fail('the bridge did not report the move done in time')
-
-    def _ended(self, case: Case) -> None:
-        if self._seq:
-            self.sup.stop_robot(self.robot_id)
-        super()._ended(case)
+    @property
+    def robot(self) -> int | None:
+        """The robot the action drives (None: several or none)."""
+        return None
 
     @property
     def moving(self) -> bool:
-        return bool(self._seq)
+        return False
+
+    def start(self) -> None:
+        """Begin the action (override)."""
+
+    def poll(self) -> None:
+        """Update ``state`` (override); called before the case's guards are evaluated."""
+
+    def stop(self) -> None:
+        """End the action early (an interrupt took its token, or the case ended)."""
+        if self.state is RunState.RUNNING:
+            self.state = RunState.DONE
+
+    def _end(self, state: RunState, message: str = '', reason: Reason = Reason.OK) -> None:
+        if self.state is RunState.RUNNING:
+            self.state, self.message = state, message
+            self.reason = reason if state is RunState.FAILED and reason != Reason.OK else (
+                Reason.TASK_FAILED if state is RunState.FAILED else Reason.OK)
 
 
-# ================================================================= collision
-class CollisionTask(Task):
-    """Two robots too close: both stop; the higher-priority one replans and goes, the lower one waits."""
+class ChildRun(ActionRun):
+    """An action that runs child cases one after the other (a walk, a chain of walks, a sub-task)."""
 
-    NET = 'collision'
-    KIND = 'collision'
+    def __init__(self, *a, **kw) -> None:
+        super().__init__(*a, **kw)
+        self.child: Child | None = None
+        self._chain: list[tuple[str, list[int], dict, dict]] = []  # cases still to start
+        self.on_fail = ''  # prefix of the failure message
 
-    def __init__(self, sup: Supervisor, task_id: str, high: int, low: int) -> None:
-        self.high, self.low = high, low
-        self._hold_planned = False
-        super().__init__(sup, task_id, [high, low])
+    def _start_chain(self, chain: list[tuple[str, list[int], dict, dict]]) -> None:
+        self._chain = list(chain)
+        self._next()
 
-    @classmethod
-    def _binding_names(cls) -> tuple[str, ...]:
-        return ('stop', 'replan', 'wait', 'clear')
+    def _next(self) -> None:
+        net, robots, params, options = self._chain.pop(0)
+        self.child = self.ctx.start_child(self.task, net, robots, params, **options)
 
-    def bindings(self) -> dict[str, Binding]:
-        return {
-            'stop': Binding(action=self._stop),
-            'replan': Binding(guard=lambda _t: self._stopped(self.high) and self._hold_planned,
-                              action=lambda _t: self.sup.unhold(self.high, self)),
-            'wait': Binding(),
-            'clear': Binding(guard=self._clear, action=self._release_low),
-        }
+    def child_done(self, child: Child) -> str:
+        """The message the action ends DONE with (override)."""
+        return child.message
 
-    def _stop(self, _tid: str) -> None:
-        for rid in (self.high, self.low):
-            self.sup.hold(rid, self)
-            self.sup.stop_robot(rid)
-        # The waiting robot's plan is no longer what it does: plan it "stay where you are", so that the
-        # planner's reservations (space-time coordination) see it standing when the other one replans.
-        w = self.sup.world
-        low = w.robots.get(self.low) if w is not None else None
-        if low is None or not low.visible:
-            self._hold_planned = True
-        else:
-            self.sup.request_plan(self.low, (low.pose.x, low.pose.y), self._hold_plan_done)
-
-    def _hold_plan_done(self, _result: PlanResult) -> None:
-        self._hold_planned = True
-        self.case.message = f'robots {self.high} and {self.low} closer than {self.sup.config.collision_distance:.2f} m'
-
-    def _stopped(self, robot_id: int) -> bool:
-        """The robot's walking case took the hold (or nothing walks it)."""
-        drv = self.sup.driver(robot_id)
-        return not isinstance(drv, GotoTask) or drv.final or drv.is_held or not drv.moving
-
-    def _clear(self, _tid: str) -> bool:
-        driver = self.sup.driver(self.high)
-        if driver is None or driver.final:
-            return True
-        w = self.sup.world
-        if w is None:
-            return False
-        a, b = w.robots[self.high], w.robots[self.low]
-        return a.pose.distance_to(b.pose.x, b.pose.y) >= self.sup.config.release_distance
-
-    def _release_low(self, _tid: str) -> None:
-        self.sup.unhold(self.low, self)
-        self.case.message = f'robot {self.high} went first, robot {self.low} waited'
-
-    def _ended(self, case: Case) -> None:
-        self.sup.unhold(self.high, self)
-        self.sup.unhold(self.low, self)
-        super()._ended(case)
-
-
-# ================================================================ clear path
-class ClearPathTask(Task):
-    """The paper's Example 2: helper B pushes the obstacle out of A's corridor, backs off; A replans and goes."""
-
-    NET = 'clear_path'
-    KIND = 'clear_path'
-
-    def __init__(self, sup: Supervisor, task_id: str, robot_a: int, robot_b: int, goal: tuple[float, float]) -> None:
-        self.a, self.b = robot_a, robot_b
-        self.goal = goal
-        self.plan: geometry.ClearPathPlan | None = None
-        self.obstacle = None
-        self.leg = 0  # index of the push being prepared / played
-        self._walk: GotoTask | None = None
-        self._chain: list[tuple[tuple[float, float], dict]] = []  # walks still to start in this place
-        super().__init__(sup, task_id, [robot_a, robot_b])
-
-    @classmethod
-    def _binding_names(cls) -> tuple[str, ...]:
-        return ('survey', 'corridor_free', 'helper_go', 'helper_ready', 'helper_failed', 'push', 'pushed',
-                'push_failed', 'reposition', 'back_off', 'backed_off', 'plan', 'arrived', 'failed')
-
-    def bindings(self) -> dict[str, Binding]:
-        F = CaseState.FAILED
-        more = lambda _t: self.plan is not None and self.leg + 1 < len(self.plan.legs)  # noqa: E731
-        return {
-            'survey': Binding(guard=self._can_survey, action=self._survey),
-            'corridor_free': Binding(guard=lambda _t: self.plan is None),  # no obstacle, or no way to push it
-            'helper_go': Binding(guard=lambda _t: self.plan is not None, action=self._helper_go),
-            'helper_ready': Binding(guard=lambda _t: self._walks_done(CaseState.DONE)),
-            'helper_failed': Binding(guard=self._walk_failed, outcome=F,
-                                     action=self._failed('helper could not reach the obstacle')),
-            'push': Binding(action=self._push),
-            'pushed': Binding(guard=lambda _t: self._walks_done(CaseState.DONE)),
-            'push_failed': Binding(guard=self._walk_failed, action=self._failed('push failed'), outcome=F),
-            'reposition': Binding(guard=more, action=self._reposition, priority=10),
-            'back_off': Binding(guard=lambda _t: not more(_t), action=self._back_off, priority=11),
-            'backed_off': Binding(guard=lambda _t: self._walks_done(None)),
-            'plan': Binding(action=self._a_go),
-            'arrived': Binding(guard=lambda _t: self._walks_done(CaseState.DONE), action=self._arrived),
-            'failed': Binding(guard=self._walk_failed, action=self._failed(f'robot {self.a} did not reach its goal'),
-                              outcome=F),
-        }
-
-    def _can_survey(self, _tid: str) -> bool:
-        w = self.sup.world
-        return w is not None and self.sup.safety_reason(self.a) is None and self.sup.safety_reason(self.b) is None
-
-    def _survey(self, _tid: str) -> None:
-        w = self.sup.world
-        pa = w.robots[self.a].pose
-        ra = self.sup.robots[self.a].footprint_radius
-        rb = self.sup.robots[self.b].footprint_radius
-        cfg = self.sup.config
-        self.obstacle = geometry.blocking_obstacle((pa.x, pa.y), self.goal, w.obstacles, ra + cfg.clear_path_margin)
-        if self.obstacle is None:
-            self.plan = None
-            self.case.message = f"robot {self.a}'s corridor is free"
+    def poll(self) -> None:
+        c = self.child
+        if c is None or not c.final:
             return
-        ob = self.obstacle
-        self.plan = geometry.plan_clear_path(
-            (pa.x, pa.y), self.goal, ob, w.obstacles, ra, rb, (w.arena_length, w.arena_width),
+        if c.state == CaseState.DONE:
+            if self._chain:
+                self._next()
+                return
+            self._end(RunState.DONE, self.child_done(c))
+        else:
+            self._end(RunState.FAILED, f'{self.on_fail}{c.message}', c.reason or Reason.TASK_FAILED)
+
+    def stop(self) -> None:
+        if self.child is not None and not self.child.final:
+            self.child.cancel(f'{self.call} interrupted')
+        super().stop()
+
+
+def _walk(rid: int, goal: tuple[float, float], **options) -> tuple[str, list[int], dict, dict]:
+    return ('goto', [rid], {'goal': goal}, options)
+
+
+class GotoRun(ChildRun):
+    """``goto(R, point | x, y | points)``: a goto case (plan and walk) to there, to each point in turn."""
+
+    def start(self) -> None:
+        rid, *rest = self.args
+        if len(rest) == 2:
+            points = [(float(rest[0]), float(rest[1]))]
+        elif isinstance(rest[0], tuple) and rest[0] and isinstance(rest[0][0], tuple):
+            points = list(rest[0])
+        else:
+            points = [rest[0]]
+        self.on_fail = f'robot {rid} did not reach its goal: '
+        self._start_chain([_walk(rid, p, purpose=str(self.call)) for p in points])
+
+    def child_done(self, child: Child) -> str:
+        return f'robot {self.args[0]} at its goal ({child.message})'
+
+
+class RideRun(ChildRun):
+    """``ride(R, direction, steps)``: a free_ride case (one basic move played ``steps`` times)."""
+
+    def start(self) -> None:
+        rid, direction, steps = self.args
+        self._start_chain([('free_ride', [rid], {'direction': direction, 'steps': int(steps)}, {})])
+
+
+class ClearPathRun(ChildRun):
+    """``clear_path(A, B, goal)``: a clear_path case (B clears A's way, A goes)."""
+
+    def start(self) -> None:
+        a, b, *rest = self.args
+        goal = (float(rest[0]), float(rest[1])) if len(rest) == 2 else rest[0]
+        self._start_chain([('clear_path', [a, b], {'goal': goal}, {})])
+
+
+class StopRun(ActionRun):
+    """``stop(R)``: stop the robot now."""
+
+    def start(self) -> None:
+        self.ctx.stop_robot(self.args[0])
+        self._end(RunState.DONE, f'robot {self.args[0]} stopped')
+
+
+class WaitRun(ActionRun):
+    """``wait(seconds)``."""
+
+    def start(self) -> None:
+        self.until = self.ctx.now() + float(self.args[0])
+
+    def poll(self) -> None:
+        if self.ctx.now() >= self.until:
+            self._end(RunState.DONE)
+
+
+class FollowRun(ChildRun):
+    """``follow(B, A, d)``: B walks after A, stopping ``d`` metres short of it; runs until interrupted."""
+
+    SLACK = 0.06  # m beyond d before B sets off again
+
+    def start(self) -> None:
+        self.poll()
+
+    def poll(self) -> None:
+        b, a, dist = self.args
+        w = self.ctx.world
+        if w is None or b not in w.robots or a not in w.robots:
+            return
+        pb, pa = w.robots[b].pose, w.robots[a].pose
+        d = pb.distance_to(pa.x, pa.y)
+        c = self.child
+        if c is not None and not c.final:
+            return
+        if c is not None and c.state == CaseState.FAILED and c.reason != Reason.NO_PATH:
+            self._end(RunState.FAILED, f'following robot {a}: {c.message}', c.reason)
+            return
+        if d > dist + self.SLACK:
+            f = (d - dist) / d
+            goal = (pb.x + (pa.x - pb.x) * f, pb.y + (pa.y - pb.y) * f)
+            self._start_chain([_walk(b, goal, purpose=f'follow robot {a}')])
+
+
+# ------------------------------------------------------------- the goto net's
+class WalkerRun(ActionRun):
+    """An action on the walk of its robot (the case's :class:`Walker`, made by ``plan``)."""
+
+    ANNOUNCE = False
+
+    @property
+    def robot(self) -> int:
+        return self.args[0]
+
+    def walker(self) -> Walker | None:
+        w = self.task.walkers.get(self.args[0])
+        if w is None:
+            self._end(RunState.FAILED, f'{self.call}: robot {self.args[0]} has no path (no plan() before)')
+        return w
+
+
+class PlanRun(WalkerRun):
+    """``plan(R, goal)``: a path for R (the request's own plan first, a straight line for straight walks)."""
+
+    def start(self) -> None:
+        rid, *rest = self.args
+        goal = (float(rest[0]), float(rest[1])) if len(rest) == 2 else rest[0]
+        w = self.task.walkers.get(rid)
+        if w is None:
+            o = self.task.options
+            w = self.task.walkers[rid] = Walker(self.ctx, self.task, rid, goal, initial_plan=o.get('initial_plan'),
+                                                straight=bool(o.get('straight')), reverse=bool(o.get('reverse')))
+        w.goal = goal
+        self.w = w
+        if w.initial_plan is not None:
+            w.plan_result, w.initial_plan = w.initial_plan, None
+            w.plan_sent = self.ctx.now()
+        elif w.straight:
+            w.plan_result = PlanResult(True, 'straight line', ((goal[0], goal[1], 0.0),))
+        else:
+            w.request_plan()
+        self.poll()
+
+    def poll(self) -> None:
+        w = self.w
+        result = w.plan_result
+        if result is None:
+            return
+        w.plan_result = None
+        if result.success:
+            w.take_plan(result)
+            if self.task.case.state == CaseState.RUNNING and self.task.case.message:
+                self.task.say(CaseState.RUNNING, '')
+            self._end(RunState.DONE)
+        else:
+            w.failures += 1
+            w.last_failure = result.message
+            self._end(RunState.FAILED, f'no path: {result.message}', Reason.NO_PATH)
+
+    def stop(self) -> None:
+        self.w.plan_token += 1  # a late answer is not this walk's any more
+        super().stop()
+
+
+class DecideRun(WalkerRun):
+    """``decide(R)``: on a fresh pose, the walker's next move (DONE) or arrival (DONE, ``arrived(R)``)."""
+
+    def start(self) -> None:
+        self.w = self.walker()
+        if self.w is not None:
+            self.w.arrived = False
+            self.w.pending = None
+            self.poll()
+
+    def poll(self) -> None:
+        w = self.w
+        d = w.decision()
+        if d is None:
+            return
+        if d.verdict is Verdict.ARRIVED:
+            w.arrived = True
+            w.final_distance = d.distance
+            self._end(RunState.DONE, f'arrived {d.distance * 100:.1f} cm from the goal')
+            return
+        if d.verdict is not Verdict.MOVE or w.replan_due():
+            return  # `blocked [replan_due(R)]` takes it
+        why = w.step_guard(d)
+        if why:
+            if why != w.refused_by:
+                w.refused_by = why
+                self.task.say(CaseState.RUNNING, f'waiting: {why}')
+            return
+        w.pending = d
+        self._end(RunState.DONE)
+
+
+class StepRun(WalkerRun):
+    """``step(R)``: send the decided move, DONE when the bridge reports it played (FAILED: not in time)."""
+
+    @property
+    def moving(self) -> bool:
+        return self.w is not None and self.w.moving
+
+    def start(self) -> None:
+        self.w = self.walker()
+        if self.w is None:
+            return
+        d = self.w.pending or self.w.decision()
+        self.w.pending = None
+        if d is None or d.verdict is not Verdict.MOVE:
+            self._end(RunState.FAILED, f'{self.call}: no move decided')
+            return
+        self.w.send(d)
+        if self.task.case.message and self.task.case.state == CaseState.RUNNING:
+            self.task.say(CaseState.RUNNING, '')
+
+    def poll(self) -> None:
+        w = self.w
+        now = self.ctx.now()
+        if now - w.sent_at > w.spec.cycle_time * max(1, w.sent_steps) + self.ctx.config.step_timeout:
+            seq = w.seq
+            w.stop(force=True)
+            self._end(RunState.FAILED, f'the bridge did not report step {seq} done within {now - w.sent_at:.1f} s')
+            return
+        # Our sequence played out, or a later command (e.g. a STOP) superseded it.
+        link = self.ctx.link(w.robot_id)
+        if link is not None and link.connected and link.sequence >= w.seq and not link.busy:
+            w.fresh_after = max(link.stamp, w.sent_at)
+            w.seq = 0
+            self._end(RunState.DONE)
+
+    def stop(self) -> None:
+        if self.w is not None and self.w.seq:
+            self.w.stop()
+        super().stop()
+
+
+class RetryWaitRun(WalkerRun):
+    """``retry_wait(R)``: wait ``retry_delay`` before planning again after a failed plan."""
+
+    def start(self) -> None:
+        self.w = self.walker()
+        if self.w is not None:
+            self.until = self.ctx.now() + self.ctx.config.retry_delay
+            self.task.say(CaseState.RUNNING, f'waiting to replan ({self.w.last_failure})')
+
+    def poll(self) -> None:
+        if self.ctx.now() >= self.until:
+            self._end(RunState.DONE)
+
+
+_PAUSE_CODES = {'link down': Reason.LINK_DOWN, 'world stale': Reason.WORLD_STALE}
+
+
+class PauseRun(WalkerRun):
+    """``pause(R)``: R stopped while unsafe; DONE when safe again, FAILED after ``pause_timeout``.
+
+    The reason shown (and the code a give-up reports) follows what holds now: a pause that began
+    as 'world stale' during a link drop says 'link down' once the world is fresh again.
+    """
+
+    def start(self) -> None:
+        self.w = self.walker()
+        if self.w is None:
+            return
+        self.why = self.ctx.safety_reason(self.robot) or 'unsafe'
+        self.w.stop()
+        self.since = self.ctx.now()
+        self.task.say(CaseState.PAUSED, self.why)
+
+    def poll(self) -> None:
+        reason = self.ctx.safety_reason(self.robot)
+        if reason is not None and reason != self.why:
+            self.why = reason
+            self.task.say(CaseState.PAUSED, reason)
+        timeout = self.ctx.config.pause_timeout
+        if self.ctx.now() - self.since > timeout:
+            self._end(RunState.FAILED, f'{self.why} for more than {timeout:.0f} s',
+                      _PAUSE_CODES.get(self.why, Reason.NOT_VISIBLE))
+        elif reason is None:
+            self.w.fresh_after = self.ctx.now()
+            self.task.say(CaseState.RUNNING, '')
+            self._end(RunState.DONE)
+
+
+class GiveWayRun(WalkerRun):
+    """``give_way(R)``: R stopped while a collision case holds it; DONE when released (then replan)."""
+
+    def start(self) -> None:
+        self.w = self.walker()
+        if self.w is None:
+            return
+        self.w.stop()
+        self.w.held = True
+        self.task.say(CaseState.PAUSED, f'held by collision case {self.ctx.holder(self.robot) or "?"}')
+
+    def poll(self) -> None:
+        if self.ctx.holder(self.robot) is None:
+            now = self.ctx.now()
+            self.w.held = False
+            self.w.fresh_after = now
+            self.w.patient_until = now + self.ctx.config.pause_timeout
+            self.task.say(CaseState.RUNNING, 'replanning after a collision stop')
+            self._end(RunState.DONE)
+
+    def stop(self) -> None:
+        if self.w is not None:
+            self.w.held = False
+        super().stop()
+
+
+# ------------------------------------------------------------- free_ride's
+class PlayRun(ActionRun):
+    """``play(R, direction, steps)``: send one basic move ``steps`` times (open loop); DONE when played."""
+
+    ANNOUNCE = False
+
+    @property
+    def robot(self) -> int:
+        return self.args[0]
+
+    @property
+    def moving(self) -> bool:
+        return bool(self.seq)
+
+    def start(self) -> None:
+        rid, direction, steps = self.args
+        self.primitive = DIRECTION_PRIMITIVES[direction]
+        self.steps = int(steps)
+        self.seq = self.ctx.send_motion(self.task, rid, self.primitive, self.steps, None)
+        self.sent_at = self.ctx.now()
+
+    def poll(self) -> None:
+        rid = self.robot
+        link = self.ctx.link(rid)
+        if link is None or not link.connected:
+            self._halt()
+            self._end(RunState.FAILED, 'link down', Reason.LINK_DOWN)
+        elif self.ctx.now() - self.sent_at > self.ctx.robots[rid].cycle_time * self.steps + \
+                self.ctx.config.step_timeout:
+            self._halt()
+            self._end(RunState.FAILED, 'the bridge did not report the move done in time')
+        elif link.sequence == self.seq and not link.busy:
+            self.seq = 0
+            self._end(RunState.DONE, f'{self.primitive.name} x{self.steps}: {link.steps_done} of '
+                                     f'{link.steps_total} steps played')
+
+    def _halt(self) -> None:
+        if self.seq:
+            self.ctx.stop_robot(self.robot)
+            self.seq = 0
+
+    def stop(self) -> None:
+        self._halt()
+        super().stop()
+
+
+# ------------------------------------------------------------- collision's
+class HoldRun(ActionRun):
+    """``hold(R)``: hold R for this collision case and stop it; DONE once its walk has stopped for the hold."""
+
+    ANNOUNCE = False
+
+    def start(self) -> None:
+        rid = self.args[0]
+        self.ctx.hold(rid, self.task)
+        self.ctx.stop_robot(rid)
+        self.poll()
+
+    def poll(self) -> None:
+        walk = self.ctx.walk_of(self.args[0])
+        if walk is None or walk.held or not walk.moving:
+            self._end(RunState.DONE)
+
+
+class StandRun(ActionRun):
+    """``stand(R)``: hold and stop R, and plan it "stay where you are" (so the planner's space-time
+    reservations see it standing when the other robot replans); DONE when that plan is answered."""
+
+    ANNOUNCE = False
+
+    def start(self) -> None:
+        rid = self.args[0]
+        self.ctx.hold(rid, self.task)
+        self.ctx.stop_robot(rid)
+        w = self.ctx.world
+        r = w.robots.get(rid) if w is not None else None
+        if r is None or not r.visible:
+            self._end(RunState.DONE)
+        else:
+            self.ctx.request_plan(rid, (r.pose.x, r.pose.y), self._planned)
+
+    def _planned(self, _result: PlanResult) -> None:
+        robots = ' and '.join(map(str, self.task.robot_ids))
+        self._end(RunState.DONE)
+        if not self.task.final:
+            self.task.case.note(f'robots {robots} closer than {self.ctx.config.collision_distance:.2f} m')
+
+
+class ReleaseRun(ActionRun):
+    """``release(H, L)``: let H go on (it replans); DONE when H's case ended or H is far enough from L."""
+
+    ANNOUNCE = False
+
+    def start(self) -> None:
+        self.ctx.unhold(self.args[0], self.task)
+        self.poll()
+
+    def poll(self) -> None:
+        h, low = self.args
+        done = not self.ctx.driven(h)
+        w = self.ctx.world
+        if not done and w is not None:
+            a, b = w.robots[h], w.robots[low]
+            done = a.pose.distance_to(b.pose.x, b.pose.y) >= self.ctx.config.release_distance
+        if done:
+            self._end(RunState.DONE, f'robot {h} went first, robot {low} waited')
+
+
+# ------------------------------------------------------------- clear_path's
+@dataclass
+class Survey:
+    """What ``survey`` found: the blocking obstacle and the pushes (``leg``: the next one)."""
+
+    a: int
+    b: int
+    goal: tuple[float, float]
+    plan: geometry.ClearPathPlan | None
+    leg: int = 0
+
+    @property
+    def pushes_left(self) -> bool:
+        return self.plan is not None and self.leg < len(self.plan.legs)
+
+
+class SurveyRun(ActionRun):
+    """``survey(A, B, goal)``: on a safe world, the obstacle blocking A's corridor and B's pushes for it."""
+
+    ANNOUNCE = False
+
+    def start(self) -> None:
+        self.poll()
+
+    def poll(self) -> None:
+        a, b, *rest = self.args
+        goal = (float(rest[0]), float(rest[1])) if len(rest) == 2 else rest[0]
+        w = self.ctx.world
+        if w is None or self.ctx.safety_reason(a) is not None or self.ctx.safety_reason(b) is not None:
+            return
+        pa = w.robots[a].pose
+        ra, rb = self.ctx.robots[a].footprint_radius, self.ctx.robots[b].footprint_radius
+        cfg = self.ctx.config
+        ob = geometry.blocking_obstacle((pa.x, pa.y), goal, w.obstacles, ra + cfg.clear_path_margin)
+        plan = None if ob is None else geometry.plan_clear_path(
+            (pa.x, pa.y), goal, ob, w.obstacles, ra, rb, (w.arena_length, w.arena_width),
             margin=cfg.clear_path_margin, clearance=cfg.clear_path_clearance, back_off=cfg.back_off_distance,
         )
-        p = self.plan
-        if p is None:
-            self.case.message = (f'obstacle {ob.id} at ({ob.x:.2f}, {ob.y:.2f}) blocks robot {self.a} but cannot be '
-                                 f'pushed out of its corridor; robot {self.a} tries its own way')
+        self.task.survey = Survey(a, b, goal, plan)
+        if ob is None:
+            text = f"robot {a}'s corridor is free"
+        elif plan is None:
+            text = (f'obstacle {ob.id} at ({ob.x:.2f}, {ob.y:.2f}) blocks robot {a} but cannot be '
+                    f'pushed out of its corridor; robot {a} tries its own way')
+        else:
+            legs = '; '.join(f'{leg.distance:.2f} m towards ({leg.push_dir[0]:.2f}, {leg.push_dir[1]:.2f})'
+                             for leg in plan.legs)
+            text = (f'obstacle {ob.id} at ({ob.x:.2f}, {ob.y:.2f}) blocks robot {a}: robot {b} '
+                    f'pushes it {plan.mode}: {legs}, to ({plan.final.x:.2f}, {plan.final.y:.2f})')
+        self.task.case.note(text)
+        self._end(RunState.DONE, text)
+
+
+class SurveyedRun(ChildRun):
+    """An action on the case's survey (``stage``, ``push``, ``retreat``): B's walks for the pushes."""
+
+    ANNOUNCE = False
+
+    def start(self) -> None:
+        s = self.task.survey
+        if s is None or s.plan is None:
+            self._end(RunState.FAILED, f'{self.call}: nothing to push (no survey() found a push before)')
             return
-        legs = '; '.join(f'{leg.distance:.2f} m towards ({leg.push_dir[0]:.2f}, {leg.push_dir[1]:.2f})'
-                         for leg in p.legs)
-        self.case.message = (f'obstacle {ob.id} at ({ob.x:.2f}, {ob.y:.2f}) blocks robot {self.a}: robot {self.b} '
-                             f'pushes it {p.mode}: {legs}, to ({p.final.x:.2f}, {p.final.y:.2f})')
+        self._start_chain(self.walks(s, self.args[0]))
 
-    # A place may need several walks in a row (e.g. back a little, then plan round): run them as a chain.
-    def _start_walks(self, walks: list[tuple[int, tuple[float, float], dict]]) -> None:
-        self._chain = list(walks)
-        self._next_walk()
+    def walks(self, s: Survey, b: int) -> list:
+        raise NotImplementedError
 
-    def _next_walk(self) -> None:
-        rid, goal, kw = self._chain.pop(0)
-        self._walk = self.sup.start_child(self, rid, goal, **kw)
-
-    def _walks_done(self, state: CaseState | None) -> bool:
-        """The current chain of walks ended (DONE, or in any way when ``state`` is None)."""
-        w = self._walk
-        if w is None or not w.final:
-            return False
-        if self._chain and (w.case.state == CaseState.DONE or state is None):
-            self._next_walk()
-            return False
-        return state is None or w.case.state == state
-
-    def _walk_failed(self, _tid: str) -> bool:
-        return self._walk is not None and self._walk.case.state in (CaseState.FAILED, CaseState.CANCELLED)
-
-    def _failed(self, what: str) -> Callable[[str], None]:
-        def act(_tid: str) -> None:
-            walk = self._walk
-            self.case.fail(f'{what}: {walk.case.message if walk else ""}',
-                           walk.case.reason if walk is not None and walk.case.reason else Reason.TASK_FAILED)
-        return act
-
-    def _helper_go(self, _tid: str) -> None:
-        self.leg = 0
-        self._start_walks([(self.b, self.plan.legs[0].staging, {'purpose': 'to the far side of the obstacle'})])
-
-    def _push(self, _tid: str) -> None:
-        leg = self.plan.legs[self.leg]
-        self._start_walks([(self.b, leg.push_end, {'purpose': f'push {self.leg + 1}', 'straight': True})])
-
-    def _back_point(self, d: float) -> tuple[float, float]:
-        w = self.sup.world
-        pb = w.robots[self.b].pose if w is not None else None
-        leg = self.plan.legs[self.leg]
+    def back_point(self, s: Survey, b: int, d: float) -> tuple[float, float]:
+        """``d`` metres back from B (from the end of the last push when B is unseen), against that push."""
+        w = self.ctx.world
+        pb = w.robots[b].pose if w is not None and b in w.robots else None
+        leg = s.plan.legs[max(0, s.leg - 1)]
         start = (pb.x, pb.y) if pb is not None else leg.push_end
         return (start[0] - leg.push_dir[0] * d, start[1] - leg.push_dir[1] * d)
 
-    def _reposition(self, _tid: str) -> None:
-        back = self._back_point(self.sup.config.back_off_distance)
-        self.leg += 1
-        self._start_walks([
-            (self.b, back, {'purpose': 'step back from the obstacle', 'straight': True, 'reverse': True}),
-            (self.b, self.plan.legs[self.leg].staging, {'purpose': 'round the obstacle to its side'}),
-        ])
 
-    def _back_off(self, _tid: str) -> None:
-        self._start_walks([(self.b, self._back_point(self.plan.back_off),
-                            {'purpose': "back off out of the corridor", 'straight': True, 'reverse': True})])
+class StageRun(SurveyedRun):
+    """``stage(B)``: B walks behind the obstacle for the next push (after a push: a step back first)."""
 
-    def _a_go(self, _tid: str) -> None:
-        self._start_walks([(self.a, self.goal, {'purpose': 'to the goal'})])
-
-    def _arrived(self, _tid: str) -> None:
-        self.case.note(f'robot {self.a} at its goal ({self._walk.case.message})')
+    def walks(self, s: Survey, b: int) -> list:
+        self.on_fail = 'helper could not reach the obstacle: '
+        staging = s.plan.legs[s.leg].staging
+        if s.leg == 0:
+            return [_walk(b, staging, purpose='to the far side of the obstacle')]
+        return [_walk(b, self.back_point(s, b, self.ctx.config.back_off_distance),
+                      purpose='step back from the obstacle', straight=True, reverse=True),
+                _walk(b, staging, purpose='round the obstacle to its side')]
 
 
-# ============================================================ example 1 system
-class SystemTask(Task):
-    """The paper's Example 1 net as the live system model (one case for the node's lifetime).
+class PushRun(SurveyedRun):
+    """``push(B)``: B pushes the obstacle (a straight walk to the push's end); DONE moves to the next push."""
 
-    Live bindings: a new WorldState frame fires T2 (camera took an image, P1)
-    then T1 (image to processing, P3) and T3 (processed: scene to the kernel,
-    P4; camera waits again, P2) and T4 (kernel decides, P6). A plan request
-    fires T5 (P7: planning), its answer T6 (P9) and T7 (back to P6). A motion
-    command published fires T8 (P8: order executing); ``order_sent`` and
-    ``no_order`` hand the kernel back to P5 (ready for the next image).
-    Events the marking cannot take (e.g. a frame while a plan is pending)
-    are counted as skipped, like the paper's camera that takes no picture
-    while processing.
-    """
+    def walks(self, s: Survey, b: int) -> list:
+        self.on_fail = 'push failed: '
+        return [_walk(b, s.plan.legs[s.leg].push_end, purpose=f'push {s.leg + 1}', straight=True)]
 
-    NET = 'example1'
-    KIND = 'system'
+    def child_done(self, child: Child) -> str:
+        self.task.survey.leg += 1
+        return child.message
 
-    def __init__(self, sup: Supervisor, task_id: str) -> None:
-        self.frames = 0
-        self.plans_requested = 0
-        self.plans_answered = 0
-        self.motions = 0
+
+class RetreatRun(SurveyedRun):
+    """``retreat(B)``: B walks backwards out of A's corridor after the last push."""
+
+    def walks(self, s: Survey, b: int) -> list:
+        self.on_fail = 'back off: '
+        return [_walk(b, self.back_point(s, b, s.plan.back_off), purpose='back off out of the corridor',
+                      straight=True, reverse=True)]
+
+
+ACTION_RUNS: dict[str, type[ActionRun]] = {
+    'goto': GotoRun, 'ride': RideRun, 'stop': StopRun, 'wait': WaitRun, 'follow': FollowRun,
+    'clear_path': ClearPathRun,
+    'plan': PlanRun, 'decide': DecideRun, 'step': StepRun, 'retry_wait': RetryWaitRun, 'pause': PauseRun,
+    'give_way': GiveWayRun, 'play': PlayRun, 'hold': HoldRun, 'stand': StandRun, 'release': ReleaseRun,
+    'survey': SurveyRun, 'stage': StageRun, 'push': PushRun, 'retreat': RetreatRun,
+}
+
+
+# ====================================================================== example1
+class SystemEvents:
+    """The live events the example1 net follows: frames, plan requests and answers, motions, shutdown."""
+
+    def __init__(self) -> None:
+        self.frame = 0
+        self.plan_requested = 0
+        self.plan_answered = 0
+        self.motion = 0
         self.skipped_frames = 0
         self.stopping = False
-        self._last_pub = -math.inf
-        super().__init__(sup, task_id, [])
 
-    def _make_case(self, task_id: str, robot_ids: list[int]) -> Case:
-        return Case(task_id, self.sup.nets[self.NET], robot_ids, self.bindings(), self._throttled_publish,
-                    self.sup.now)
-
-    @classmethod
-    def _binding_names(cls) -> tuple[str, ...]:
-        return ('start', 'T1', 'T2', 'T3', 'T4', 'T5', 'T6', 'T7', 'T8', 'no_order', 'order_sent', 'shutdown')
-
-    def bindings(self) -> dict[str, Binding]:
-        def take(attr: str) -> Callable[[str], bool]:
-            return lambda _t: getattr(self, attr) > 0
-
-        def dec(attr: str) -> Callable[[str], None]:
-            def act(_t: str) -> None:
-                setattr(self, attr, getattr(self, attr) - 1)
-            return act
-
-        return {
-            'start': Binding(),
-            'T2': Binding(guard=take('frames'), action=dec('frames'), priority=60),
-            'T1': Binding(),
-            'T3': Binding(),
-            'T4': Binding(),
-            'T5': Binding(guard=take('plans_requested'), action=dec('plans_requested'), priority=10),
-            'T6': Binding(guard=take('plans_answered'), action=dec('plans_answered')),
-            'T7': Binding(),
-            'T8': Binding(guard=take('motions'), action=lambda _t: setattr(self, 'motions', 0), priority=20),
-            'order_sent': Binding(),
-            'no_order': Binding(guard=lambda _t: self.motions == 0 and self.plans_requested == 0, priority=90),
-            'shutdown': Binding(guard=lambda _t: self.stopping, priority=0),
-        }
-
-    def frame(self) -> None:
-        if self.frames:
+    def new_frame(self) -> None:
+        """A new frame; one not yet taken by the camera transition is skipped (the paper's busy camera)."""
+        if self.frame:
             self.skipped_frames += 1
-        self.frames = 1
+        self.frame = 1
 
-    def _throttled_publish(self, state: TaskStateData) -> None:
-        """The system case publishes at most every ``system_publish_period`` (and always its end)."""
-        now = self.sup.now()
-        if state.state in FINAL_STATES or now - self._last_pub >= self.sup.config.system_publish_period:
-            self._last_pub = now
-            self.case.message = f'frames skipped {self.skipped_frames}; plans pending {self.plans_requested}'
-            state.message = self.case.message
-            self.sup.publish_task(state)
+    def consume(self, name: str) -> None:
+        """A transition fired on the event ``name``: a frame or every motion so far; one plan request/answer."""
+        if name in ('frame', 'motion'):
+            setattr(self, name, 0)
+        else:
+            setattr(self, name, max(0, getattr(self, name) - 1))
 
+
+# ====================================================================== guards
+GuardFunction = Callable[['NetTask', str, Call, list[object]], bool]
+
+
+def _point(args: list[object]) -> tuple[tuple[float, float], list[object]]:
+    if isinstance(args[0], tuple):
+        return args[0], args[1:]
+    return (float(args[0]), float(args[1])), args[2:]
+
+
+def _near(t: NetTask, _tid: str, _c: Call, args: list[object]) -> bool:
+    a, b, d = t.pose(args[0]), t.pose(args[1]), float(args[2])
+    return a is not None and b is not None and a.distance_to(b.x, b.y) < d
+
+
+def _far(t: NetTask, _tid: str, _c: Call, args: list[object]) -> bool:
+    a, b, d = t.pose(args[0]), t.pose(args[1]), float(args[2])
+    return a is not None and b is not None and a.distance_to(b.x, b.y) >= d
+
+
+def _visible(t: NetTask, _tid: str, _c: Call, args: list[object]) -> bool:
+    return t.pose(args[0]) is not None
+
+
+def _at(t: NetTask, _tid: str, _c: Call, args: list[object]) -> bool:
+    pose = t.pose(args[0])
+    (x, y), rest = _point(args[1:])
+    return pose is not None and pose.distance_to(x, y) <= float(rest[0])
+
+
+def _blocked(t: NetTask, tid: str, c: Call, args: list[object]) -> bool:
+    """The robot's walk cannot go on: an obstacle in its straight corridor to its goal, or it waits for a path."""
+    rid = args[0]
+    walk = t.ctx.walk_of(rid)
+    pose = t.pose(rid)
+    holds = False
+    if walk is not None and pose is not None:
+        if walk.failures > 0:
+            holds = True
+        else:
+            w = t.ctx.world
+            half = t.ctx.robots[rid].footprint_radius + t.ctx.config.clear_path_margin
+            holds = geometry.blocking_obstacle((pose.x, pose.y), walk.goal, w.obstacles, half) is not None
+    return t.held_for(tid, c, holds, float(args[1]) if len(args) > 1 else 0.0)
+
+
+def _link_up(t: NetTask, _tid: str, _c: Call, args: list[object]) -> bool:
+    link = t.ctx.link(args[0])
+    return link is not None and link.connected
+
+
+def _after(t: NetTask, tid: str, _c: Call, args: list[object]) -> bool:
+    now = t.ctx.now()
+    since = max((t.marked_since.get(p, now) for p in t.plan.net.preset(tid)), default=now)
+    return now - since >= float(args[0])
+
+
+def _fired_n(t: NetTask, _tid: str, _c: Call, args: list[object]) -> bool:
+    return t.fired_count(str(args[0])) >= int(args[1])
+
+
+def _done(t: NetTask, tid: str, _c: Call, _args: list[object]) -> bool:
+    runs = t.inputs(tid)
+    return bool(runs) and all(r.state is RunState.DONE for r in runs)
+
+
+def _failed(t: NetTask, tid: str, _c: Call, _args: list[object]) -> bool:
+    return any(r.state is RunState.FAILED for r in t.inputs(tid))
+
+
+def _safe(t: NetTask, _tid: str, _c: Call, args: list[object]) -> bool:
+    return t.ctx.safety_reason(args[0]) is None
+
+
+def _held(t: NetTask, _tid: str, _c: Call, args: list[object]) -> bool:
+    return t.ctx.holder(args[0]) is not None
+
+
+def _walker_says(attr: str) -> GuardFunction:
+    def guard(t: NetTask, _tid: str, _c: Call, args: list[object]) -> bool:
+        w = t.walkers.get(args[0])
+        if w is None:
+            return False
+        v = getattr(w, attr)
+        return bool(v() if callable(v) else v)
+    guard.__doc__ = f"The robot's walker in this case: {attr}."
+    return guard
+
+
+def _pushes_left(t: NetTask, _tid: str, _c: Call, _args: list[object]) -> bool:
+    return t.survey is not None and t.survey.pushes_left
+
+
+def _event(name: str) -> GuardFunction:
+    def guard(t: NetTask, _tid: str, _c: Call, _args: list[object]) -> bool:
+        return bool(getattr(t.ctx.events, name))
+    guard.__doc__ = f'The system event {name} is pending.'
+    return guard
+
+
+GUARD_FUNCTIONS: dict[str, GuardFunction] = {
+    'near': _near, 'far': _far, 'visible': _visible, 'at': _at, 'blocked': _blocked, 'link_up': _link_up,
+    'after': _after, 'fired': _fired_n, 'done': _done, 'failed': _failed,
+    'safe': _safe, 'held': _held, 'arrived': _walker_says('arrived'), 'may_retry': _walker_says('may_retry'),
+    'replan_due': _walker_says('replan_due'), 'pushes_left': _pushes_left,
+    **{name: _event(name) for name in ('frame', 'plan_requested', 'plan_answered', 'motion', 'stopping')},
+}
