@@ -17,6 +17,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/TaskState.msg"
   "msg/RobotLink.msg"
   "msg/Reason.msg"
+  "msg/TaskNets.msg"
   "srv/MoveTo.srv"
   "srv/Stop.srv"
   "srv/FreeRide.srv"

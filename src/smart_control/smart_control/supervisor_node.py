@@ -38,7 +38,7 @@ from smart_control.supervisor.model import (
     TaskStateData,
     World,
 )
-from smart_msgs.msg import MotionCommand, RobotLink, TaskState, WorldState
+from smart_msgs.msg import MotionCommand, RobotLink, TaskNets, TaskState, WorldState
 from smart_msgs.srv import FreeRide, LoadTask, MoveTo, PlanPath, RunTask, Stop
 from smart_ros.param_spec import param
 from smart_ros.params import ParameterError, declare_config
@@ -122,7 +122,9 @@ class SupervisorNode(Node):
     for every robot of the robots YAML. Publishes
     ``/smart/robot_<id>/motion`` (MotionCommand, reliable depth 10; header.stamp
     = decision time), ``/smart/robot_<id>/path`` (nav_msgs/Path, transient
-    local) and ``/smart/tasks`` (TaskState, reliable depth 10). Serves
+    local), ``/smart/tasks`` (TaskState, reliable depth 10) and
+    ``/smart/task_nets`` (TaskNets: the loaded nets with their PNML, reliable
+    transient local depth 1, again after every net loaded). Serves
     ``/smart/move_to``, ``/smart/stop``, ``/smart/free_ride``,
     ``/smart/run_task`` (built-in tasks and users' task nets, with ``parameters``),
     ``/smart/load_task`` (check and load a task net at run time); every
@@ -165,6 +167,7 @@ class SupervisorNode(Node):
                            for rid in robots}
         self._task_pub = self.create_publisher(TaskState, '/smart/tasks', QoSProfile(
             depth=10, reliability=ReliabilityPolicy.RELIABLE))
+        self._nets_pub = self.create_publisher(TaskNets, '/smart/task_nets', latched)
         self._plan_client = self.create_client(PlanPath, '/smart/plan_path', callback_group=self._reentrant)
         self._plans: dict[int, tuple[float, object]] = {}  # id → (deadline, callback)
         self._unsent: dict[int, PlanPath.Request] = {}  # waiting for the planner to be discovered
@@ -192,6 +195,7 @@ class SupervisorNode(Node):
             f'(all sound); task nets {", ".join(sorted(plans)) or "none"}')
         for line in refused:
             self.get_logger().error(f'task net refused: {line}')
+        self._publish_nets()
 
     # ------------------------------------------------------------ parameters
     def _config_changed(self, new: SupervisorConfig, _names: frozenset[str]) -> None:
@@ -362,7 +366,19 @@ class SupervisorNode(Node):
         response.accepted, response.message, response.name = reply.accepted, reply.message, reply.name
         response.reason = int(reply.reason)
         self._log_reply(f'load_task {request.path or "(text)"}', reply)
+        if reply.accepted:
+            self._publish_nets()
         return response
+
+    def _publish_nets(self) -> None:
+        """The loaded task nets, latched on /smart/task_nets (the dashboard lists and draws them)."""
+        msg = TaskNets()
+        for entry in self.sup.net_listing():
+            msg.names.append(entry.name)
+            msg.origins.append(entry.origin)
+            msg.summaries.append(entry.summary)
+            msg.pnml.append(entry.pnml)
+        self._nets_pub.publish(msg)
 
     def _log_reply(self, what: str, reply: Reply) -> None:
         if reply.accepted:

@@ -17,7 +17,7 @@ from smart_control.supervisor.exceptions import SupervisorError
 from smart_control.supervisor.model import Pose, Primitive
 from smart_control.supervisor.walking import GaitParams, apply_step
 from smart_control.supervisor_node import SupervisorNode
-from smart_msgs.msg import MotionCommand, RobotLink, RobotState, TaskState, WorldState
+from smart_msgs.msg import MotionCommand, RobotLink, RobotState, TaskNets, TaskState, WorldState
 from smart_msgs.srv import FreeRide, LoadTask, MoveTo, PlanPath, RunTask, Stop
 
 ROOT = Path(__file__).resolve().parents[3]
@@ -334,3 +334,24 @@ def test_free_ride_keepalives_same_sequence_at_the_period_then_none(ros):
     ros.spin_until(lambda: fake.now() >= until, 5, 'three periods')
     assert len(fake.keepalives[1]) == n and node.sup.keepalives_sent == seen
     assert node.sup.latency_stats()[0] == 0  # a free ride takes no world-based decision; keep-alives are none
+
+
+def test_the_loaded_nets_are_latched_on_task_nets_and_again_after_a_load(ros, tmp_path):
+    node, fake = _start(ros)
+    listings: list[TaskNets] = []
+    ros.node.create_subscription(TaskNets, '/smart/task_nets', listings.append, LATCHED)  # joins late: latched
+    ros.spin_until(lambda: listings, 10, 'the latched listing')
+    first = listings[-1]
+    assert first.names[:5] == ['goto', 'free_ride', 'collision', 'clear_path', 'example1']
+    assert set(first.origins[:5]) == {'built-in'} and 'patrol' in first.names
+    assert first.origins[first.names.index('patrol')] == 'example'
+    assert all(len(a) == len(first.names) for a in (first.origins, first.summaries, first.pnml))
+    assert '<pnml' in first.pnml[first.names.index('goto')] and 'decide(R)' in first.pnml[0]
+    assert fake.call('load_task', pnml=USER_NET.replace('goto(A, $to)', 'fly(A)')).reason == Reason.INVALID_NET
+    good = fake.call('load_task', pnml=USER_NET)
+    assert good.accepted, good.message
+    ros.spin_until(lambda: 'hop' in listings[-1].names, 10, 'the listing with the loaded net')
+    last = listings[-1]
+    k = last.names.index('hop')
+    assert last.origins[k] == 'loaded' and last.pnml[k] == USER_NET and 'roles A' in last.summaries[k]
+    assert len(listings) == 2, 'a refused net publishes nothing'

@@ -50,11 +50,11 @@ from smart_dashboard.model import (
     TaskView,
     WorldView,
 )
-from smart_dashboard.nets import NetLibrary
+from smart_dashboard.nets import NetEntry, NetLibrary
 from smart_dashboard.recording import RecordingControl, add_routes
 from smart_dashboard.render import RawFrame
 from smart_dashboard.server import DashboardApp, DashboardServer, ServerConfig
-from smart_msgs.msg import RobotLink, TaskState, WorldState
+from smart_msgs.msg import RobotLink, TaskNets, TaskState, WorldState
 from smart_msgs.srv import FreeRide as FreeRideSrv
 from smart_msgs.srv import MoveTo as MoveToSrv
 from smart_msgs.srv import RunTask as RunTaskSrv
@@ -163,7 +163,8 @@ class DashboardNode(Node):
     (reliable, transient local); ``/smart/robot_<id>/path`` (reliable,
     transient local) and ``/smart/robot_<id>/link`` (RobotLink, reliable,
     transient local) per robot of the robots YAML; ``/smart/tasks`` (reliable,
-    depth 10); ``/diagnostics``; ``image_topic`` (sensor data, depth 1) only
+    depth 10); ``/smart/task_nets`` (TaskNets: the nets the supervisor loaded, with their PNML; reliable,
+    transient local); ``/diagnostics``; ``image_topic`` (sensor data, depth 1) only
     while a page is connected and no snapshot_url is set.
     Calls: ``/smart/move_to``, ``/smart/stop``, ``/smart/free_ride``,
     ``/smart/run_task`` (asynchronously).
@@ -214,6 +215,7 @@ class DashboardNode(Node):
         self.create_subscription(WorldState, '/smart/world', self._world_callback, reliable, raw=True)
         self.create_subscription(OccupancyGrid, '/smart/costmap', self._costmap_callback, latched)
         self.create_subscription(TaskState, '/smart/tasks', self._task_callback, 10)
+        self.create_subscription(TaskNets, '/smart/task_nets', self._nets_callback, latched)
         self.create_subscription(DiagnosticArray, '/diagnostics', self._diagnostics_callback, 10)
         for r in self.robots:
             # No QoS-event handlers on the per-robot topics (waitables rebuilt on every wake-up,
@@ -359,6 +361,10 @@ class DashboardNode(Node):
         self.state.update_task(TaskView(
             msg.task_id, msg.net, tuple(int(i) for i in msg.robot_ids), marking, msg.last_transition,
             msg.state, msg.message))
+
+    def _nets_callback(self, msg: TaskNets) -> None:
+        self.app.update_nets(NetEntry(*fields) for fields in zip(msg.names, msg.origins, msg.summaries, msg.pnml,
+                                                                  strict=False))
 
     def _diagnostics_callback(self, msg: DiagnosticArray) -> None:
         self.state.update_diagnostics(

@@ -1,10 +1,12 @@
 """Pictures of the task nets: a layered layout of places and transitions for the page to draw.
 
-A net comes from its PNML file (``<nets_dir>/<name>.pnml``, or
-``<nets_dir>/examples/<name>.pnml`` for the shipped example task nets) read with the
-project's Petri-net engine (:func:`smart_petri.load_pnml`). When the
-engine or the file is not there, the page still gets a picture: the places
-seen in that net's TaskState markings, in a row, without transitions.
+A net comes from the supervisor's listing of the nets it has loaded
+(``/smart/task_nets``: built-in, shipped examples, task folders, loaded at run
+time, each with its PNML), else from its PNML file (``<nets_dir>/<name>.pnml``,
+or ``<nets_dir>/examples/<name>.pnml`` for the shipped example task nets),
+read with the project's Petri-net engine (:func:`smart_petri.load_pnml`).
+When the engine or the PNML is not there, the page still gets a picture: the
+places seen in that net's TaskState markings, in a row, without transitions.
 
 Layout: transitions and places are nodes of one directed graph; back edges
 (found by a depth-first search from the source places) are ignored, every
@@ -27,6 +29,16 @@ _LOG = logging.getLogger(__name__)
 LAYER_GAP = 90.0  # px between layers
 ROW_GAP = 60.0  # px between nodes of a layer
 MARGIN = 40.0
+
+
+@dataclass(frozen=True)
+class NetEntry:
+    """One net the supervisor has loaded (smart_msgs/TaskNets)."""
+
+    name: str
+    origin: str  # 'built-in', 'example', 'task_dir' or 'loaded'
+    summary: str
+    pnml: str
 
 
 @dataclass(frozen=True)
@@ -193,26 +205,50 @@ class NetLibrary:
 
     def __init__(self, nets_dir: Path | None) -> None:
         self._dir = nets_dir
-        self._lock = threading.Lock()
+        self._lock = threading.RLock()  # get() loads under it
         self._pnml: dict[str, dict | None] = {}
         self._seen: dict[str, list[str]] = {}
+        self._listing: dict[str, NetEntry] = {}
+
+    def set_listing(self, entries: Iterable[NetEntry]) -> bool:
+        """The nets the supervisor has loaded now; True when that changed the listing.
+
+        A net whose PNML changed (replaced at run time) is drawn anew.
+        """
+        new = {e.name: e for e in entries}
+        with self._lock:
+            if new == self._listing:
+                return False
+            for name in set(new) | set(self._listing):
+                old = self._listing.get(name)
+                if old is None or name not in new or old.pnml != new[name].pnml:
+                    self._pnml.pop(name, None)
+            self._listing = new
+            return True
+
+    def listing(self) -> list[dict]:
+        """The loaded nets for the page: name, origin, summary (built-in first, as the supervisor lists them)."""
+        with self._lock:
+            return [{'name': e.name, 'origin': e.origin, 'summary': e.summary} for e in self._listing.values()]
 
     def _load_pnml(self, name: str) -> dict | None:
-        if self._dir is None:
-            return None
-        # The shipped task nets, then the shipped examples of users' task nets (docs/task_nets.md).
-        path = next((p for p in (self._dir / f'{name}.pnml', self._dir / 'examples' / f'{name}.pnml')
-                     if p.is_file()), None)
-        if path is None:
+        with self._lock:
+            entry = self._listing.get(name)
+        source: str | Path | None = entry.pnml if entry is not None and entry.pnml else None
+        if source is None and self._dir is not None:
+            # The shipped task nets, then the shipped examples of users' task nets (docs/task_nets.md).
+            source = next((p for p in (self._dir / f'{name}.pnml', self._dir / 'examples' / f'{name}.pnml')
+                           if p.is_file()), None)
+        if source is None:
             return None
         try:
             from smart_petri import load_pnml
         except ImportError:
             return None
         try:
-            net = load_pnml(path)
+            net = load_pnml(source)
         except Exception as err:
-            _LOG.warning('cannot draw net %s from %s: %s', name, path, err)
+            _LOG.warning('cannot draw net %s from %s: %s', name, 'its listing' if entry else source, err)
             return None
         graph = graph_from_engine(name, net)
         if not graph.places:

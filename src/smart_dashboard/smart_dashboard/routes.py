@@ -7,7 +7,8 @@
   when the supervisor answered (accepted or not), 400 for a malformed command,
   503 when the service is not available, 504 when it did not answer in time;
   401/403/415/429 from :mod:`.access` (no or wrong token, not JSON, too many).
-- ``GET /api/state``, ``GET /api/view``, ``GET /api/nets/{name}``,
+- ``GET /api/state``, ``GET /api/view``, ``GET /api/nets`` (the nets the supervisor has loaded),
+  ``GET /api/nets/{name}`` (a net's layout),
   ``GET /api/camera.jpg`` (the last JPEG sent), ``GET /api/health``.
 """
 
@@ -39,6 +40,7 @@ class Routes:
         router.add_post('/api/command', self.command)
         router.add_get('/api/state', self.state)
         router.add_get('/api/view', self.view)
+        router.add_get('/api/nets', self.net_list)
         router.add_get('/api/nets/{name}', self.net)
         router.add_get('/api/camera.jpg', self.camera)
         router.add_get('/api/health', self.health)
@@ -51,7 +53,7 @@ class Routes:
         return await self.app.hub.serve(request, json.dumps(self.app.hello()))
 
     async def state(self, request: web.Request) -> web.Response:
-        return web.json_response(self.app.state.snapshot())
+        return web.json_response(self.app.snapshot())
 
     async def view(self, request: web.Request) -> web.Response:
         return web.json_response(self.app.view.to_json())
@@ -59,6 +61,9 @@ class Routes:
     async def health(self, request: web.Request) -> web.Response:
         stats = {**self.app.stats, 'refused': self.app.access.refused}
         return web.json_response({'ok': True, 'clients': self.app.hub.client_count, 'stats': stats})
+
+    async def net_list(self, request: web.Request) -> web.Response:
+        return web.json_response(self.app.nets.listing())
 
     async def net(self, request: web.Request) -> web.Response:
         loop = asyncio.get_running_loop()

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import asyncio
 import collections
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 import contextlib
 from dataclasses import dataclass, field
 import json
@@ -41,7 +41,7 @@ from .costmap_layer import CostmapLayer
 from .exceptions import DashboardConfigError, DashboardError
 from .geometry import View
 from .model import DashboardState
-from .nets import NetLibrary
+from .nets import NetEntry, NetLibrary
 from .render import RawFrame
 from .routes import Routes
 from .viewport import Viewport
@@ -123,6 +123,17 @@ class DashboardApp:
         state.add_listener(self.notify)
 
     # ---------------------------------------------------------------- any thread
+    def update_nets(self, entries: Iterable[NetEntry]) -> None:
+        """The supervisor's listing of the nets it has loaded; pages get it with the next state."""
+        if self.nets.set_listing(entries):
+            self.notify()
+
+    def snapshot(self) -> dict:
+        """The state the page shows, with the loaded nets (``nets``: name, origin, summary)."""
+        snap = self.state.snapshot()
+        snap['nets'] = self.nets.listing()
+        return snap
+
     def notify(self) -> None:
         """Something changed (any thread): wake the broadcaster, if a page is there to be sent it."""
         loop, event = self._loop, self._changed
@@ -203,7 +214,7 @@ class DashboardApp:
             if not self.hub.clients:
                 continue
             t0 = loop.time()
-            snap = self.state.snapshot()
+            snap = self.snapshot()
             snap['server_time'] = time.time()
             await self._push_extras(snap)
             self.hub.push_state(json.dumps(snap, separators=(',', ':')))

@@ -445,3 +445,51 @@ def test_a_world_given_as_a_function_is_built_only_when_read_and_once():
     state.snapshot()
     assert state.robot_ids == [1, 2, 7]
     assert built == [2]
+
+
+def _user_net(name: str, extra_place: bool = False) -> str:
+    halt = '<place id="halt"><name><text>stop(A)</text></name></place>' if extra_place else ''
+    return ('<?xml version="1.0"?><pnml xmlns="http://www.pnml.org/version-2009/grammar/pnml">'
+            f'<net id="{name}" type="http://www.pnml.org/version-2009/grammar/ptnet"><name><text>{name}</text></name>'
+            '<page id="pg"><place id="i"><name><text>start; roles A</text></name>'
+            '<initialMarking><text>1</text></initialMarking></place>'
+            '<place id="walk"><name><text>goto(A, 0.5, 0.5)</text></name></place>' + halt +
+            '<place id="o"><name><text>end</text></name></place>'
+            '<transition id="t_go"><name><text>go</text></name></transition>'
+            '<transition id="t_end"><name><text>there [done]</text></name></transition>'
+            '<arc id="a1" source="i" target="t_go"/><arc id="a2" source="t_go" target="walk"/>'
+            '<arc id="a3" source="walk" target="t_end"/><arc id="a4" source="t_end" target="o"/>'
+            '</page></net></pnml>')
+
+
+def test_a_net_loaded_at_run_time_is_listed_and_drawn_from_the_supervisors_pnml():
+    from smart_dashboard.nets import NetEntry
+
+    lib = NetLibrary(None)  # no folder: only the supervisor's listing has this net
+    assert lib.get('lab_walk')['source'] == 'places'  # a task of it seen before the listing came
+    entries = [NetEntry('goto', 'built-in', 'task net goto: ...', ''),
+               NetEntry('lab_walk', 'loaded', 'task net lab_walk: sound WF-net', _user_net('lab_walk'))]
+    assert lib.set_listing(entries)
+    assert not lib.set_listing(list(entries)), 'the same listing is no change'
+    assert lib.listing() == [{'name': 'goto', 'origin': 'built-in', 'summary': 'task net goto: ...'},
+                             {'name': 'lab_walk', 'origin': 'loaded', 'summary': 'task net lab_walk: sound WF-net'}]
+    out = lib.get('lab_walk')
+    assert out['source'] == 'pnml' and {p['id'] for p in out['places']} == {'i', 'walk', 'o'}
+    # Replaced at run time (load_task of a net of the same name): drawn anew from the new PNML.
+    assert lib.set_listing([entries[0], NetEntry('lab_walk', 'loaded', 'v2', _user_net('lab_walk', True))])
+    assert {p['id'] for p in lib.get('lab_walk')['places']} == {'i', 'walk', 'halt', 'o'}
+    # A listed net without PNML text still comes from the folder (here none: the places seen).
+    assert lib.get('goto')['source'] == 'places'
+
+
+def test_the_listing_wins_over_the_folder_and_a_bad_pnml_falls_back():
+    from smart_dashboard.nets import NetEntry
+
+    nets_dir = data_dir('smart_control', 'nets')
+    lib = NetLibrary(nets_dir)
+    assert {p['id'] for p in lib.get('patrol')['places']} == {'i', 'walking', 'o'}
+    lib.set_listing([NetEntry('patrol', 'task_dir', 'mine', _user_net('patrol'))])
+    assert {p['id'] for p in lib.get('patrol')['places']} == {'i', 'walk', 'o'}
+    lib.set_listing([NetEntry('patrol', 'task_dir', 'broken', '<pnml>')])
+    lib.note_places('patrol', ['walk'])
+    assert lib.get('patrol')['source'] == 'places'

@@ -299,3 +299,30 @@ def test_token_parameters_exposed_bind_and_weak_token(ros):
     req = urllib.request.Request(url + 'api/state', headers={'Authorization': f'Bearer {token}'})
     with urllib.request.urlopen(req, timeout=5) as r:
         assert r.status == 200
+
+
+def test_node_lists_the_supervisors_nets_and_draws_one_loaded_at_run_time(ros):
+    from smart_msgs.msg import TaskNets
+
+    pnml = ('<?xml version="1.0"?><pnml xmlns="http://www.pnml.org/version-2009/grammar/pnml">'
+            '<net id="lab_loop" type="http://www.pnml.org/version-2009/grammar/ptnet"><page id="pg">'
+            '<place id="i"><initialMarking><text>1</text></initialMarking></place><place id="busy"/>'
+            '<place id="o"/><transition id="go"/><transition id="end"/>'
+            '<arc id="a1" source="i" target="go"/><arc id="a2" source="go" target="busy"/>'
+            '<arc id="a3" source="busy" target="end"/><arc id="a4" source="end" target="o"/>'
+            '</page></net></pnml>')
+    pub = ros.node.create_publisher(TaskNets, '/smart/task_nets', LATCHED)
+    pub.publish(TaskNets(names=['goto', 'lab_loop'], origins=['built-in', 'loaded'], summaries=['g', 'lab'],
+                         pnml=['', pnml]))  # published before the dashboard starts: it must be latched
+    _node, url = start_dashboard(ros)
+    s = ros.spin_until(lambda: (lambda s: s if s['nets'] else None)(get_state(url)), timeout=10,
+                       what='the nets in the state')
+    assert [(n['name'], n['origin']) for n in s['nets']] == [('goto', 'built-in'), ('lab_loop', 'loaded')]
+
+    def drawn():
+        with urllib.request.urlopen(url + 'api/nets/lab_loop', timeout=5) as r:
+            return json.load(r)
+
+    out = ros.spin_until(lambda: (lambda d: d if d["source"] == "pnml" else None)(drawn()),
+                         timeout=10, what='the loaded net drawn')
+    assert {p['id'] for p in out['places']} == {'i', 'busy', 'o'} and len(out['transitions']) == 2

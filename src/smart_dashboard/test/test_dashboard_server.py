@@ -283,3 +283,43 @@ def test_snapshot_url_frames_are_forwarded_and_a_frozen_camera_goes_stale():
 
     asyncio.run(body())
 
+
+
+def test_the_loaded_nets_are_listed_on_the_state_and_api_nets():
+    from smart_dashboard.nets import NetEntry
+
+    app = make_app()
+    pnml = (('<?xml version="1.0"?><pnml xmlns="http://www.pnml.org/version-2009/grammar/pnml">'
+             '<net id="lab" type="http://www.pnml.org/version-2009/grammar/ptnet"><page id="pg">'
+             '<place id="i"><initialMarking><text>1</text></initialMarking></place><place id="o"/>'
+             '<transition id="t"/><arc id="a1" source="i" target="t"/><arc id="a2" source="t" target="o"/>'
+             '</page></net></pnml>'))
+
+    async def body(client):
+        ws = await client.ws_connect('/ws')
+        first = await receive_until(ws, is_state)
+        assert first['nets'] == []
+        app.update_nets([NetEntry('goto', 'built-in', 'g', ''), NetEntry('lab', 'loaded', 'a lab net', pnml)])
+        listed = await receive_until(ws, lambda m: is_state(m) and m['nets'])
+        assert [(n['name'], n['origin']) for n in listed['nets']] == [('goto', 'built-in'), ('lab', 'loaded')]
+        r = await client.get('/api/nets')
+        assert [n['name'] for n in await r.json()] == ['goto', 'lab']
+        r = await client.get('/api/state')
+        assert (await r.json())['nets'][1]['summary'] == 'a lab net'
+        r = await client.get('/api/nets/lab')
+        drawn = await r.json()
+        assert drawn['source'] == 'pnml' and {p['id'] for p in drawn['places']} == {'i', 'o'}
+
+    run(body, app)
+
+
+def test_the_page_has_the_net_list():
+    async def body(client):
+        r = await client.get('/')
+        page = await r.text()
+        assert 'id="nets"' in page and 'id="net-preview"' in page
+        r = await client.get('/static/app.js')
+        script = await r.text()
+        assert 'renderNets' in script and '/api/nets/' in script
+
+    run(body, make_app())

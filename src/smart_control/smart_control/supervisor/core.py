@@ -24,7 +24,7 @@ from . import geometry
 from .builtin_nets import BUILTINS, BuiltinNet, default_nets_dir, load_builtin_nets
 from .config import RobotSpec, SupervisorConfig
 from .context import WalkView
-from .model import LinkState, Motion, PlanResult, Primitive, TaskStateData, World
+from .model import LinkState, Motion, NetListing, PlanResult, Primitive, TaskStateData, World
 from .monitors import CollisionMonitor, KeepAlives, LatencyStats
 from .net_tasks import NetTask, SystemTask, driven_roles
 from .plan_language import PlanError, PlanNet, bind_parameters, check_plan, parse_assignments
@@ -196,6 +196,7 @@ class Supervisor:
         self._robots = dict(robots)
         self._nets = dict(nets)
         self.plans: dict[str, PlanNet] = dict(plans or {})  # users' task nets by name (checked)
+        self._loaded: set[str] = set()  # names of the nets /smart/load_task loaded
         self._listeners: list[Callable[[TaskStateData], None]] = []
         self.ports = ports
         self.arena = arena
@@ -620,7 +621,23 @@ class Supervisor:
                                         'stop them before replacing the net')
         replaced = plan.name in self.plans
         self.plans[plan.name] = plan
+        self._loaded.add(plan.name)
         return Reply(True, f'{"replaced" if replaced else "loaded"} {plan.summary}', name=plan.name)
+
+    def net_listing(self) -> list[NetListing]:
+        """Every loaded task net (built-in first, then users' by name) with where it came from and its PNML."""
+        examples = default_examples_dir().resolve()
+        out = [NetListing(name, 'built-in', plan.summary, plan.pnml) for name, plan in self._nets.items()]
+        for name in sorted(self.plans):
+            plan = self.plans[name]
+            if name in self._loaded:
+                origin = 'loaded'
+            elif plan.path and Path(plan.path).resolve().parent == examples:
+                origin = 'example'
+            else:
+                origin = 'task_dir'
+            out.append(NetListing(name, origin, plan.summary, plan.pnml))
+        return out
 
     def shutdown(self) -> None:
         """Stop every robot, cancel the cases and end the system case."""

@@ -123,3 +123,13 @@ class TaskStateData:
     stamp: float = 0.0
     extra: dict[str, float] = field(default_factory=dict)
     reason: int = 0  # smart_common.reasons.Reason: why the case ended (OK while running or when DONE)
+
+
+@dataclass(frozen=True)
+class NetListing:
+    """One loaded task net, as listed on /smart/task_nets (smart_msgs/TaskNets)."""
+
+    name: str
+    origin: str  # 'built-in', 'example', 'task_dir' or 'loaded'
+    summary: str
+    pnml: str

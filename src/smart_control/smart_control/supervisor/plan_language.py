@@ -360,6 +360,7 @@ class PlanNet:
     path: str = ''
     description: str = ''
     summary: str = field(default='')
+    pnml: str = field(default='', repr=False)  # the document as it was checked
 
     def name_of(self, tid: str) -> str:
         """The transition's name part (its id when the label has none)."""
@@ -599,6 +600,8 @@ def check_plan(source: str | Path | bytes, name: str | None = None) -> PlanNet:
         raise PlanError([('', f'the net is not sound: {why}')], counterexample=why)
     plan = PlanNet(name or net.name or (Path(origin).stem if origin else net.id), net, wf.source, wf.sink, roles,
                    params, actions, tlabels, origin)
+    plan.pnml = source.decode('utf-8', 'replace') if isinstance(source, bytes) else \
+        Path(source).read_text(encoding='utf-8', errors='replace') if origin else str(source)
     conflicts = _concurrency(plan)
     if conflicts:
         raise PlanError(conflicts)

@@ -382,6 +382,39 @@
       }));
     }
     renderTasks();
+    renderNets();
+  }
+
+  // The nets the supervisor has loaded (built-in, examples, task folders, loaded at run time);
+  // a click draws one (GET /api/nets/<name>, from the PNML the supervisor listed).
+  function renderNets() {
+    const list = $('nets');
+    const nets = app.state.nets || [];
+    const text = nets.map((n) => `${n.name}|${n.origin}|${n.summary}`).join('\n');
+    $('no-nets').style.display = nets.length ? 'none' : '';
+    if (list.dataset.text === text) return;
+    list.dataset.text = text;
+    list.replaceChildren(...nets.map((n) => {
+      const li = document.createElement('li');
+      li.dataset.net = n.name;
+      li.title = n.summary;
+      const b = Object.assign(document.createElement('button'), { textContent: n.name, className: 'net-name' });
+      b.addEventListener('click', () => showNet(n.name));
+      li.append(b, Object.assign(document.createElement('span'), { className: 'muted', textContent: ` ${n.origin}` }));
+      return li;
+    }));
+    const shown = $('net-preview').dataset.net;
+    if (shown && nets.some((n) => n.name === shown)) showNet(shown);  // a replaced net is drawn anew
+  }
+
+  function showNet(name) {
+    fetch(`/api/nets/${encodeURIComponent(name)}`, { cache: 'no-store' })
+      .then((r) => (r.ok ? r.json() : Promise.reject(new Error(r.statusText))))
+      .then((layout) => {
+        const box = $('net-preview');
+        box.dataset.net = name;
+        box.replaceChildren(Object.assign(document.createElement('b'), { textContent: name }), netSvg(layout));
+      }, () => {});
   }
 
   function refreshRobotSelects() {
