@@ -336,8 +336,8 @@ def test_free_ride_keepalives_same_sequence_at_the_period_then_none(ros):
     assert node.sup.latency_stats()[0] == 0  # a free ride takes no world-based decision; keep-alives are none
 
 
-def test_the_loaded_nets_are_latched_on_task_nets_and_again_after_a_load(ros, tmp_path):
-    node, fake = _start(ros)
+def test_the_loaded_nets_are_latched_on_task_nets_and_again_after_a_load(ros):
+    _node, fake = _start(ros)
     listings: list[TaskNets] = []
     ros.node.create_subscription(TaskNets, '/smart/task_nets', listings.append, LATCHED)  # joins late: latched
     ros.spin_until(lambda: listings, 10, 'the latched listing')

@@ -289,11 +289,11 @@ def test_the_loaded_nets_are_listed_on_the_state_and_api_nets():
     from smart_dashboard.nets import NetEntry
 
     app = make_app()
-    pnml = (('<?xml version="1.0"?><pnml xmlns="http://www.pnml.org/version-2009/grammar/pnml">'
+    pnml = ('<?xml version="1.0"?><pnml xmlns="http://www.pnml.org/version-2009/grammar/pnml">'
              '<net id="lab" type="http://www.pnml.org/version-2009/grammar/ptnet"><page id="pg">'
              '<place id="i"><initialMarking><text>1</text></initialMarking></place><place id="o"/>'
              '<transition id="t"/><arc id="a1" source="i" target="t"/><arc id="a2" source="t" target="o"/>'
-             '</page></net></pnml>'))
+             '</page></net></pnml>')
 
     async def body(client):
         ws = await client.ws_connect('/ws')
