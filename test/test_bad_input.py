@@ -64,7 +64,7 @@ SERVICES = [
     ('run_task', {'name': 'x' * 10_000, 'robot_ids': [1], 'x': 1.0, 'y': 1.0}, Reason.UNKNOWN_TASK,
      '(10002 characters)'),
     ('run_task', {'name': 'clear_path', 'robot_ids': [], 'x': 1.0, 'y': 1.0}, Reason.BAD_ARGUMENT,
-     'task clear_path needs 2 different robot ids, got []'),
+     'task clear_path binds roles A, B: needs 2 different robot ids, got []'),
     ('run_task', {'name': 'clear_path', 'robot_ids': [1, 1], 'x': 1.0, 'y': 1.0}, Reason.BAD_ARGUMENT,
      'needs 2 different robot ids, got [1, 1]'),
     ('run_task', {'name': 'clear_path', 'robot_ids': [1, 2, 2], 'x': 1.0, 'y': 1.0}, Reason.BAD_ARGUMENT,
