@@ -9,7 +9,7 @@ fixture of the whole-graph tests). It owns
   :func:`node_part` (and :func:`arena_part` for the simulated arena);
 - :class:`Graph`: start each part as its own session leader with its log file,
   wait for its readiness with a deadline, restart a part that dies (at most
-  ``max_restarts`` times), stop everything with SIGINT to every process group
+  ``max_restarts`` times within ``window`` s), stop everything with SIGINT to every process group
   and SIGKILL after a grace period.
 
 Standard library and PyYAML only; rclpy is imported when a readiness check
@@ -38,7 +38,10 @@ import yaml
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIG = ROOT / 'config'
-MAX_RESTARTS = 5  # times a part that died while the graph runs is started again
+MAX_RESTARTS = 5  # times a part that died while the graph runs is started again within RESTART_WINDOW
+# s: restarts older than this no longer count. A part that crash-loops uses up its budget in well under
+# a minute and stops the graph; one killed now and then over an afternoon (a soak) is started again each time.
+RESTART_WINDOW = 600.0
 RESTART_DELAY = 2.0  # s before it is
 STOP_GRACE = 10.0  # s between SIGINT and SIGKILL
 POLL = 0.05  # s between two looks at a readiness condition
@@ -299,6 +302,7 @@ class Graph:
         self.running: list[Process] = []
         self._probe = None  # rclpy node that looks at the ROS graph, created on demand
         self._probe_context = None
+        self._restarted: dict[str, list[float]] = {}  # part name -> monotonic times of its restarts
 
     # ------------------------------------------------------------ start
     def start(self, part: Part, restart: int = 0) -> Process:
@@ -399,26 +403,41 @@ class Graph:
         dead.finish_log()
         return self.start(dead.part, restart=dead.restarts + 1)
 
+    def recent_restarts(self, name: str, window: float | None, now: float | None = None) -> int:
+        """How many times part ``name`` was restarted in the last ``window`` s (None: ever)."""
+        times = self._restarted.get(name, [])
+        if window is None:
+            return len(times)
+        now = time.monotonic() if now is None else now
+        return sum(1 for t in times if now - t < window)
+
     def watch(self, stopping: threading.Event, *, max_restarts: int = MAX_RESTARTS, delay: float = RESTART_DELAY,
-              on_exit: Callable[[Process, bool], None] | None = None, poll: float = 0.5) -> bool:
+              on_exit: Callable[[Process, bool], None] | None = None, poll: float = 0.5,
+              window: float | None = RESTART_WINDOW) -> bool:
         """Keep the graph running until ``stopping`` is set.
 
         A part that exits is reported to ``on_exit(process, restarting)`` and
-        started again ``delay`` s later, at most ``max_restarts`` times; the rest
-        keeps running meanwhile. Returns True when stopped on request, False
-        when a part exited after its last restart (the graph is left to stop).
+        started again ``delay`` s later, at most ``max_restarts`` times within
+        ``window`` s (None: in the graph's lifetime); the rest keeps running
+        meanwhile. Returns True when stopped on request, False when a part
+        exited with its restarts used up (the graph is left to stop).
         """
         while not stopping.is_set():
             dead = self.first_exited()
             if dead is not None:
                 dead.finish_log()
-                again = dead.restarts < max_restarts
+                now = time.monotonic()
+                times = self._restarted.setdefault(dead.name, [])
+                if window is not None:
+                    times[:] = [t for t in times if now - t < window]  # bounded, however long the graph runs
+                again = self.recent_restarts(dead.name, window, now) < max_restarts
                 if on_exit is not None:
                     on_exit(dead, again)
                 if not again:
                     return False
                 stopping.wait(delay)
                 if not stopping.is_set():
+                    times.append(time.monotonic())
                     self.restart(dead)
             stopping.wait(poll)
         return True

@@ -47,6 +47,7 @@ from smart_graph import (
     CONFIG,
     MAX_RESTARTS,
     NODES,
+    RESTART_WINDOW,
     ROOT,
     STOP_GRACE,
     Graph,
@@ -292,15 +293,16 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     return args
 
 
-def report_exit(dead: Process, restarting: bool) -> None:
-    """Tell the user that a part exited, and whether it is started again."""
+def report_exit(dead: Process, restarting: bool, recent: int = 0) -> None:
+    """Tell the user that a part exited, and whether it is started again (``recent``: its restarts in the window)."""
+    window = f'{RESTART_WINDOW / 60:.0f} min'
     if restarting:
-        print(f'{dead.name} exited with code {dead.returncode}; starting it again '
-              f'(restart {dead.restarts + 1} of {MAX_RESTARTS}). Its log ({dead.log_path}) ends:\n{dead.tail(10)}',
+        print(f'{dead.name} exited with code {dead.returncode}; starting it again (restart {dead.restarts + 1}; '
+              f'{recent + 1} of {MAX_RESTARTS} within {window}). Its log ({dead.log_path}) ends:\n{dead.tail(10)}',
               file=sys.stderr, flush=True)
     else:
-        print(f'{dead.name} exited with code {dead.returncode} after {dead.restarts} '
-              f'restarts; stopping the graph. Its log ({dead.log_path}) ends:\n{dead.tail(10)}',
+        print(f'{dead.name} exited with code {dead.returncode} after {recent} restarts within {window} '
+              f'({dead.restarts} in all); stopping the graph. Its log ({dead.log_path}) ends:\n{dead.tail(10)}',
               file=sys.stderr, flush=True)
 
 
@@ -371,10 +373,13 @@ def main(argv: list[str] | None = None) -> int:
         if args.exit_when_ready:
             stopping.set()
         # A part that dies while the graph runs is reported and started again
-        # (up to MAX_RESTARTS times): one crashed node must not take down the
-        # rest, which keep the robots safe meanwhile (bt_bridge stops a robot
-        # whose motion stream goes silent).
-        if not graph.watch(stopping, max_restarts=MAX_RESTARTS, on_exit=report_exit):
+        # (up to MAX_RESTARTS times within RESTART_WINDOW): one crashed node must
+        # not take down the rest, which keep the robots safe meanwhile (bt_bridge
+        # stops a robot whose motion stream goes silent).
+        def on_exit(dead: Process, again: bool) -> None:
+            report_exit(dead, again, graph.recent_restarts(dead.name, RESTART_WINDOW))
+
+        if not graph.watch(stopping, max_restarts=MAX_RESTARTS, on_exit=on_exit, window=RESTART_WINDOW):
             code = 1
     except RunError as err:
         print(f'run.sh: {err}', file=sys.stderr, flush=True)

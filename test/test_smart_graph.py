@@ -141,6 +141,34 @@ def test_a_crashing_part_is_restarted_at_most_max_restarts_times(g, tmp_path):
     assert '===== restart 1 of crasher =====' in log and '===== restart 2 of crasher =====' in log
 
 
+def test_the_restart_budget_counts_only_restarts_within_the_window(g, tmp_path):
+    # Each run of the part exits at once; restarts are 0.6 s apart, so a window of 0.5 s holds at most
+    # one of them and a budget of 2 is never used up, while a lifetime budget of 2 would stop at the third exit.
+    count = tmp_path / 'runs'
+    g.start(fake('sometimes', f'''
+        import pathlib, sys
+        runs = pathlib.Path({str(count)!r})
+        n = int(runs.read_text()) + 1 if runs.exists() else 1
+        runs.write_text(str(n))
+        sys.exit(1)
+    '''))
+    stopping = threading.Event()
+    reports = []
+    result = []
+    watcher = threading.Thread(target=lambda: result.append(g.watch(
+        stopping, max_restarts=2, delay=0.6, poll=0.02, window=0.5,
+        on_exit=lambda p, again: reports.append(again))))
+    watcher.start()
+    try:
+        wait_until(lambda: count.exists() and int(count.read_text()) >= 6, 30.0, 'six runs of the part')
+    finally:
+        stopping.set()
+        watcher.join(10.0)
+    assert result == [True], 'the graph gave up although restarts older than the window no longer count'
+    assert all(reports) and len(reports) >= 5
+    assert g.recent_restarts('sometimes', 0.5) <= 1
+
+
 def test_a_part_that_crashes_once_runs_again_while_the_rest_keeps_running(g, tmp_path):
     marker = tmp_path / 'crashed-once'
     steady = g.start(fake('steady', 'import time; print("up", flush=True); time.sleep(120)'))
