@@ -10,6 +10,8 @@ POST   /reset              ``{"scenario": name}`` (optional: the current one)
 POST   /place              ``{"robot": id | "obstacle": id, "x": m, "y": m, "theta": rad}``
 POST   /faults/link        ``{"robot": id, "seconds": N}``: endpoint closed for N s
 POST   /faults/camera      ``{"seconds": N}``: camera serves the same frame for N s
+POST   /faults/frames      ``{"seconds": N, "probability": p}``: each new frame skipped with p (0.5) for N s
+POST   /faults/latency     ``{"seconds": N, "ms": D}``: snapshots D ms late (D <= 2000) for N s
 =====  ==================  ===================================================
 
 Image responses carry ``X-Frame-Index``, ``X-Capture-Time`` (simulated s),
@@ -90,7 +92,7 @@ class _Handler(BaseHTTPRequestHandler):
         try:
             if path in ('/snapshot.bmp', '/snapshot.jpg'):
                 fmt = path.rsplit('.', 1)[1]
-                frame = sim.frames.latest()
+                frame = sim.snapshot()
                 data = frame.encoded(fmt, sim.config.camera.jpeg_quality)
                 self._send(200, data, 'image/bmp' if fmt == 'bmp' else 'image/jpeg', self._frame_headers(frame))
             elif path == '/stream.mjpg':
@@ -101,7 +103,8 @@ class _Handler(BaseHTTPRequestHandler):
                 self._json(200, {'scenarios': scenario_names(), 'current': sim.scenario.name})
             elif path in ('/', '/index.html'):
                 self._json(200, {'camera': '/snapshot.bmp', 'jpeg': '/snapshot.jpg', 'stream': '/stream.mjpg',
-                                 'state': '/state', 'post': ['/reset', '/place', '/faults/link', '/faults/camera']})
+                                 'state': '/state', 'post': ['/reset', '/place', '/faults/link', '/faults/camera',
+                                                                   '/faults/frames', '/faults/latency']})
             else:
                 self._error(404, f'no such resource {path!r}')
         except (BrokenPipeError, ConnectionResetError):
@@ -180,6 +183,12 @@ class _Handler(BaseHTTPRequestHandler):
             elif path == '/faults/camera':
                 seconds = sim.fault_camera(body)
                 self._json(200, {'ok': True, 'seconds': seconds})
+            elif path == '/faults/frames':
+                seconds, probability = sim.fault_frames(body)
+                self._json(200, {'ok': True, 'seconds': seconds, 'probability': probability})
+            elif path == '/faults/latency':
+                seconds, ms = sim.fault_latency(body)
+                self._json(200, {'ok': True, 'seconds': seconds, 'ms': ms})
             else:
                 self._error(404, f'no such resource {path!r}')
         except RequestError as err:

@@ -34,9 +34,10 @@ from smart_common.paths import config_file
 from smart_common.robot_config import load_robots
 
 from .camera import CameraOptions, Renderer
+from .camera_faults import CameraFaults
 from .endpoints import Endpoints
 from .exceptions import RequestError, ScenarioError, SimError
-from .frames import FrameSource
+from .frames import Frame, FrameSource
 from .robot import DEFAULT_SERVO_SPEED, SimRobot, model_from_description
 from .scenario import load_scenario
 from .world import DEFAULT_DT, World
@@ -86,6 +87,7 @@ class Simulator:
         self.endpoints = Endpoints(robots, on_data=self._work.set, bind_host=config.serial_host)
         self.renderer = Renderer(self.arena, config.camera, seed=config.seed)
         self.frames = FrameSource(self.renderer, self.world.scene, config.camera, seed=config.seed)
+        self.camera_faults = CameraFaults(seed=config.seed)
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._http = None
@@ -170,12 +172,16 @@ class Simulator:
             self._stop.wait(min(max(wait, 0.0005), 0.05))
 
     # ---------------------------------------------------------------- API
+    def snapshot(self) -> Frame:
+        """The frame a snapshot request gets now: the frame source's, through the camera faults."""
+        return self.camera_faults.serve(self.frames.latest())
+
     def state(self) -> dict[str, Any]:
         """``GET /state``: the world's truth plus links and camera counters."""
         s = self.world.state()
         for r in s['robots']:
             r.update(self.endpoints.status(r['id']))
-        s['camera'] = self.frames.stats()
+        s['camera'] = {**self.frames.stats(), **self.camera_faults.stats()}
         s['time_scale'] = self.config.time_scale
         s['fast'] = self.config.fast
         return s
@@ -231,3 +237,20 @@ class Simulator:
         seconds = self._seconds(body)
         self.frames.freeze(seconds)
         return seconds
+
+    def fault_frames(self, body: dict[str, Any]) -> tuple[float, float]:
+        """``POST /faults/frames``: for N s skip each new frame with probability p (default 0.5); returns (N, p)."""
+        seconds = self._seconds(body)
+        probability = body.get('probability', 0.5)
+        self.camera_faults.drop(seconds, probability)
+        return seconds, float(probability)
+
+    def fault_latency(self, body: dict[str, Any]) -> tuple[float, float]:
+        """``POST /faults/latency``: for N s serve frames D ms late (``"ms": D``); returns (N, D)."""
+        seconds = self._seconds(body)
+        if 'ms' not in body:
+            raise RequestError('field "ms" (the added latency in milliseconds) is missing')
+        ms = body['ms']
+        self.camera_faults.delay(seconds, ms / 1000.0 if isinstance(ms, (int, float)) and not isinstance(ms, bool)
+                                 else ms)
+        return seconds, float(ms)
