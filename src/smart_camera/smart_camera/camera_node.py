@@ -219,10 +219,17 @@ class CameraNode(Node):
             with self._lock:
                 self.frames += 1
                 self._last_frame_time = time.monotonic()
-            raw_wanted = self._pub.get_subscription_count() > 0
-            # The JPEG only while someone (vision on another host) subscribes: the count is a local
-            # look-up, the encoding ~5-10 ms. It does not depend on a raw reader on this host.
-            jpeg_wanted = self._jpeg_pub is not None and self._jpeg_pub.get_subscription_count() > 0
+            try:
+                raw_wanted = self._pub.get_subscription_count() > 0
+                # The JPEG only while someone (vision on another host) subscribes: the count is a local
+                # look-up, the encoding ~5-10 ms. It does not depend on a raw reader on this host.
+                jpeg_wanted = self._jpeg_pub is not None and self._jpeg_pub.get_subscription_count() > 0
+            except Exception as err:  # RCLError once Ctrl-C has shut the context down, before destroy_node
+                if self._stop.is_set() or not self.context.ok():
+                    break
+                self.failures += 1
+                self.last_error = f'subscription count: {err}'
+                continue
             if not raw_wanted and not jpeg_wanted:
                 # No reader: the 2.7 MB copy into a message would be thrown away. The frame still
                 # counts (the camera is alive); the first reader gets the next frame.

@@ -304,3 +304,32 @@ def test_jpeg_is_published_for_a_remote_reader_without_a_raw_reader(ros, server)
                                  qos_profile_sensor_data)
     ros.spin_until(lambda: len(jpegs) >= 3, timeout=10, what='JPEG images with no raw reader')
     assert node.published == 0 and node.compressed >= 3
+
+
+def test_the_capture_thread_ends_quietly_when_the_context_shuts_down_first(server):
+    # Ctrl-C: rclpy's signal handler shuts the context down while the capture thread still runs;
+    # destroy_node comes later. The thread used to die with RCLError "publisher's context is
+    # invalid" from get_subscription_count (found by bench/soak.py in the camera's log).
+    import rclpy
+    from rclpy.context import Context
+
+    errors = []
+    previous = threading.excepthook
+    threading.excepthook = lambda args: errors.append(args.exc_value)
+    context = Context()
+    rclpy.init(context=context)
+    node = CameraNode(context=context, parameter_overrides=[
+        Parameter('source', value=server.url), Parameter('rate', value=50.0)])
+    try:
+        deadline = time.monotonic() + 10
+        while node.frames < 3:
+            assert time.monotonic() < deadline, 'the camera read no frames'
+            time.sleep(0.02)
+        rclpy.shutdown(context=context)
+        node._thread.join(timeout=10)
+        assert not node._thread.is_alive(), 'the capture thread did not end after the context shut down'
+        assert errors == []
+    finally:
+        threading.excepthook = previous
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
