@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+import socket
+import struct
 import time
 import urllib.error
 import urllib.request
@@ -150,3 +152,18 @@ def test_frame_drop_fault_over_http_and_bad_bodies(sim):
         status, reply = post(sim, path, body)
         assert status == 400 and field in reply['error'], (path, body, reply)
     assert snapshot(sim)[0] >= 1  # still serving
+
+
+def test_a_client_that_resets_its_connection_leaves_no_traceback(sim, capfd):
+    # A camera node killed between two requests of a keep-alive connection: the server's next
+    # read of a request line gets ECONNRESET (found by bench/soak.py in the arena's log).
+    s = socket.create_connection(('127.0.0.1', sim.http_port))
+    s.sendall(b'GET /state HTTP/1.1\r\nHost: x\r\n\r\n')
+    s.recv(65536)  # the answer; the server now waits for the next request line
+    s.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, struct.pack('ii', 1, 0))
+    s.close()  # RST
+    wait_until(lambda: post(sim, '/faults/camera', {'seconds': 0.1})[0] == 200, 5.0, 'the server to answer again')
+    for _ in range(20):  # the handler thread reports its error asynchronously: look a few times
+        err = capfd.readouterr().err
+        assert 'Traceback' not in err and 'ConnectionResetError' not in err, err
+        time.sleep(0.05)
