@@ -73,6 +73,7 @@ PAUSE_TIMEOUT = 10.0  # s, the supervisor's pause_timeout (config/supervisor.yam
 PAUSE_SLACK = 10.0  # s beyond it before a paused case counts as stuck
 # Memory and fds: flat = least-squares slope below the bound, or a fitted rise over the fit window below
 # the absolute bound (short runs: a 2.7 MB image buffer more or less is not a leak).
+WARM_UP = 120.0  # s of each process's life left out of the fit (at least; a third of its life for long ones)
 RSS_SLOPE_MB_H = 30.0
 RSS_RISE_MB = 12.0
 FD_SLOPE_H = 12.0
@@ -248,6 +249,7 @@ class Record:
         self.gateway_done = collections.Counter()
         self.unexpected_exits: list[str] = []
         self.notes: list[str] = []
+        self.timeline: collections.deque = collections.deque(maxlen=300)  # (s, what): faults and kills, the last few
         self.poses: dict[int, collections.deque] = {r: collections.deque(maxlen=120) for r in robots}
         self.truth: dict = {}
         self.truth_at = 0.0
@@ -256,6 +258,10 @@ class Record:
 
     def now(self) -> float:
         return time.monotonic() - self.t0
+
+    def event(self, what: str) -> None:
+        with self.lock:
+            self.timeline.append((round(self.now(), 1), what))
 
     def example(self, bucket: list, item: dict) -> None:
         if len(bucket) < KEEP:
@@ -373,8 +379,9 @@ class Record:
             return None
         if now < self.pending.get(robot, 0.0) or now - self.placed.get(robot, -1e9) < 0.5:
             return None
+        riding = any(t.end is None and t.net == 'free_ride' and robot in t.robots for t in self.tasks.values())
         for start, end in self.freezes[-3:]:
-            if start + STOP_GRACE <= now <= end:
+            if start + STOP_GRACE <= now <= end and not riding:  # a free ride is open loop: the camera is not needed
                 return 'camera frozen'
         last_end = 0.0
         for t in self.tasks.values():
@@ -416,8 +423,13 @@ class Record:
         moved = math.hypot(x - anchor[1], y - anchor[2])
         turned = abs(math.atan2(math.sin(th - anchor[3]), math.cos(th - anchor[3])))
         if moved > STILL_TOL or turned > STILL_TOL_THETA:
+            last = max((t for t in self.tasks.values() if rid in t.robots), key=lambda t: t.first, default=None)
             item = {'robot': rid, 'why': why, 'moved_mm': round(moved * 1000, 1), 'turned_rad': round(turned, 3),
-                    'over_s': round(at - anchor[0], 2), 'at': round(at - self.t0, 1)}
+                    'over_s': round(at - anchor[0], 2), 'at': round(at - self.t0, 1),
+                    'last_case': None if last is None else {
+                        'task': last.key[1], 'net': last.net, 'client': last.client, 'kind': last.kind,
+                        'state': last.state, 'message': last.message[:120],
+                        'ended_s_ago': None if last.end is None else round(at - last.end, 2)}}
             if why == 'camera frozen':
                 self.walks_stale_n += 1
                 self.example(self.walks_stale, item)
@@ -723,7 +735,7 @@ class Soak:
         return {'accepted': False, 'reason_name': f'exit_{out.returncode}', 'message': (out.stderr or '')[-200:]}
 
     def cli_act(self, rng: random.Random) -> None:
-        kind = rng.choices(['move', 'preempt', 'ride', 'stop', 'clear_path', 'net'], [4, 2, 2, 1, 1.5, 2.5])[0]
+        kind = rng.choices(['move', 'preempt', 'ride', 'stop', 'clear_path', 'net'], [4, 2, 1, 1, 2, 2.5])[0]
         if kind == 'net':
             self.cli_net(rng)
             return
@@ -869,7 +881,7 @@ class Soak:
         return v
 
     def dashboard_act(self, rng: random.Random) -> None:
-        kind = rng.choices(['move', 'preempt', 'ride', 'stop', 'clear_path'], [4, 2, 2, 1.5, 1])[0]
+        kind = rng.choices(['move', 'preempt', 'ride', 'stop', 'clear_path'], [5, 2, 1.5, 1, 1.5])[0]
         if kind == 'clear_path':
             self.clear_path(rng, 'dashboard')
             return
@@ -923,6 +935,9 @@ class Soak:
                         if not waiting:
                             continue
                         _cmd, r, kind, goal = waiting.popleft()
+                    if kind == 'where':
+                        self.record.request('gateway', 'where', [], 'not seen' if frame[3] == 255 else 'seen')
+                        continue
                     answer = {'0': 'accepted', '1': 'unknown_command', '2': 'unknown_robot', '3': 'out_of_range',
                               '4': 'no_path', '5': 'unavailable', '8': 'rate_limited', '9': 'malformed'}.get(status,
                                                                                                           status)
@@ -968,7 +983,7 @@ class Soak:
                 sock.close()
 
     def gateway_frame(self, rng: random.Random) -> tuple[bytes, tuple] | None:
-        kind = rng.choices(['move', 'preempt', 'ride', 'stop', 'where'], [4, 2, 2, 1.5, 1])[0]
+        kind = rng.choices(['move', 'preempt', 'ride', 'stop', 'where'], [5, 2, 1.5, 1, 1])[0]
         robots = self.pick(rng, idle=kind not in ('preempt', 'stop', 'where'))
         if robots is None:
             return None
@@ -1005,6 +1020,7 @@ class Soak:
         if kind == 'link':
             rid = rng.choice(self.robot_ids)
             seconds = round(rng.uniform(0.5, 5.0), 2)
+            detail = f'robot {rid} {seconds} s'
             with self.record.lock:
                 self.record.link_faults[rid] = time.monotonic() + seconds + LINK_GRACE
             status, _ = http(f'{self.base}/faults/link', {'robot': rid, 'seconds': seconds})
@@ -1012,21 +1028,25 @@ class Soak:
             self.freeze(rng)
             return
         elif kind == 'frames':
-            status, _ = http(f'{self.base}/faults/frames', {'seconds': round(rng.uniform(2, 6), 1),
-                                                           'probability': round(rng.uniform(0.3, 0.9), 2)})
+            body = {'seconds': round(rng.uniform(2, 6), 1), 'probability': round(rng.uniform(0.3, 0.9), 2)}
+            detail = str(body)
+            status, _ = http(f'{self.base}/faults/frames', body)
         elif kind == 'latency':
-            status, _ = http(f'{self.base}/faults/latency', {'seconds': round(rng.uniform(2, 5), 1),
-                                                            'ms': rng.randint(100, 800)})
+            body = {'seconds': round(rng.uniform(2, 5), 1), 'ms': rng.randint(100, 800)}
+            detail = str(body)
+            status, _ = http(f'{self.base}/faults/latency', body)
         else:
-            status = self.lift(rng)
-            if status is None:
+            lifted = self.lift(rng)
+            if lifted is None:
                 return
+            status, detail = lifted
         if status == 200:
             self.record.faults[kind] += 1
+            self.record.event(f'{kind} {detail}')
         else:
             self.record.notes.append(f'fault {kind}: HTTP {status}')
 
-    def lift(self, rng: random.Random) -> int | None:
+    def lift(self, rng: random.Random) -> tuple[int, str] | None:
         rid = rng.choice(self.robot_ids)
         spot = self.free_point(rng, exclude=(rid,))
         if spot is None:
@@ -1037,11 +1057,14 @@ class Soak:
         status, _ = http(f'{self.base}/place', {'robot': rid, 'x': spot[0], 'y': spot[1], 'theta': theta})
         with self.record.lock:
             self.record.placed[rid] = time.monotonic()
-        return status
+        return status, f'robot {rid} to {spot}'
 
     def freeze(self, rng: random.Random) -> None:
         seconds = round(rng.uniform(1.5, 4.0), 1)
-        walking = self.walking()
+        with self.record.lock:
+            closed_loop = {r for t in self.record.tasks.values() if t.end is None and t.net != 'free_ride'
+                           for r in t.robots}
+        walking = [r for r in self.walking() if r in closed_loop]
         t0 = time.monotonic()
         with self.record.lock:
             self.record.freezes.append([t0, t0 + seconds])
@@ -1051,6 +1074,7 @@ class Soak:
             self.record.notes.append(f'fault camera: HTTP {status}')
             return
         self.record.faults['camera'] += 1
+        self.record.event(f'camera freeze {seconds} s (walking: {walking})')
         if not walking:
             return
         self.stop.wait(min(seconds, 3.0))
@@ -1093,6 +1117,7 @@ class Soak:
             self.record.supervisor_killed()
         with contextlib.suppress(ProcessLookupError):
             os.killpg(pid, signal.SIGKILL)
+        self.record.event(f'kill {name} (pid {pid})')
         if name == 'bt_bridge':
             threading.Thread(target=self._bridge_back, args=(pid,), daemon=True).start()
 
@@ -1195,15 +1220,18 @@ class Soak:
     # ---------------------------------------------------------- report
     def memory(self, duration: float) -> dict:
         out = {}
-        warm = min(120.0, 0.3 * duration)
         for (name, pid), series in sorted(self.mem.items()):
             if not series:
                 continue
             life0 = series[0][0]
+            # warm-up: imports, first plans, the allocator's arenas filling; the fit is the rest
+            warm = max(WARM_UP, (series[-1][0] - life0) / 3)
             fit = [p for p in series if p[0] - life0 >= warm]
             span = fit[-1][0] - fit[0][0] if len(fit) >= 2 else 0.0
+            step = max(1, len(series) // 12)
             entry = {'pid': pid, 'samples': len(series), 'fit_s': round(span), 'rss_mb': round(series[-1][1], 1),
-                     'fds': series[-1][2], 'rss_max_mb': round(max(p[1] for p in series), 1)}
+                     'fds': series[-1][2], 'rss_max_mb': round(max(p[1] for p in series), 1),
+                     'rss_series': [(round(p[0]), round(p[1], 1), p[2]) for p in series[::step]]}
             if span >= 60.0:
                 rs = slope([(p[0], p[1]) for p in fit]) * 3600
                 fs = slope([(p[0], p[2]) for p in fit]) * 3600
@@ -1289,7 +1317,8 @@ class Soak:
                 'gateway': {'replies': r.gateway_replies, 'move_ends': dict(r.gateway_done)},
                 'memory': mem,
                 'exceptions': exc,
-                'accepted_requests_without_a_case': dict(r.unclaimed),
+                'accepted_requests_without_a_case': {f'{c}:{k}': n for (c, k), n in r.unclaimed.items()},
+                'timeline': list(r.timeline),
                 'notes': r.notes[:KEEP],
                 'run_sh_exit': rc,
             }
@@ -1317,11 +1346,12 @@ class Soak:
               f'p99 {st["p99"] * 1000:.0f} ms, worst {st["max"] * 1000:.0f} ms')
         print(f'walks while frozen: {rep["walks_while_frozen"]["count"]}, without a task: '
               f'{rep["walks_without_task"]["count"]}')
-        for ex in (rep['walks_while_frozen']['examples'] + rep['walks_without_task']['examples'])[:5]:
+        for ex in rep['walks_while_frozen']['examples'][:4] + rep['walks_without_task']['examples'][:4]:
             print(f'  {ex}')
         print(f'stuck tasks: {len(rep["stuck"])}')
         for ex in rep['stuck'][:5]:
             print(f'  {ex}')
+        print(f'walking robots at a freeze without a STOP: {sl["walking_robots_without_a_stop"]}')
         print(f'/state polls: {rep["truth_polls"]}; dashboard ws {rep["dashboard_ws"]}; gateway {rep["gateway"]}')
         print('memory (RSS slope MB/h, fd slope /h, over the fit window after warm-up):')
         for k, e in rep['memory'].items():
