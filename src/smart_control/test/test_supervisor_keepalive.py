@@ -8,7 +8,7 @@ from kinematic_world import KinematicWorld, default_specs
 import pytest
 
 from smart_control.supervisor.config import SupervisorConfig
-from smart_control.supervisor.model import CaseState, Pose, Primitive
+from smart_control.supervisor.model import CaseState, LinkState, Pose, Primitive
 
 FINAL = (CaseState.DONE, CaseState.FAILED, CaseState.CANCELLED)
 
@@ -86,3 +86,20 @@ def test_period_zero_turns_keepalives_off():
     ride = world.sup.free_ride(1, Primitive.FORWARD, 3)
     assert final_state(world, ride.task_id).state == CaseState.DONE
     assert not world.keepalives
+
+
+def test_a_restarted_supervisor_numbers_its_commands_above_the_bridges_last_sequence():
+    # The bridge's latched RobotLink still shows the move of the supervisor that died (sequence 40,
+    # played out). A restarted supervisor's first free ride used to be sequence 1 <= 40, so the ride
+    # was DONE at once while the robot walked on (found by bench/soak.py: "TURN_LEFT x3: 2 of 2 steps
+    # played", the robot turning for 3 s after its case ended).
+    world = make(max_silence=3.0)
+    world.sup.on_link(LinkState(1, True, sequence=40, primitive=int(Primitive.TURN_LEFT), steps_done=2,
+                                steps_total=2, busy=False, stamp=world.t))
+    ride = world.sup.free_ride(1, Primitive.FORWARD, 3)
+    assert ride.accepted
+    [cmd] = [m for m in world.motions if m.robot_id == 1 and m.primitive != Primitive.STOP]
+    assert cmd.sequence > 40
+    end = final_state(world, ride.task_id)
+    assert end.state == CaseState.DONE
+    assert world.robots[1].steps_done == 3, 'the case ended before the robot had played its steps'

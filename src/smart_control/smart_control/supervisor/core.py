@@ -264,6 +264,10 @@ class Supervisor:
         if link.robot_id not in self.robots:
             return
         self.links[link.robot_id] = link
+        # Number on above what the bridge last played: after a supervisor restart its latched RobotLink
+        # still shows the old supervisor's sequence, and a new command numbered from 1 would look played
+        # (free ride ends DONE while the robot walks on) or, within max_silence, like a late keep-alive.
+        self._sequence[link.robot_id] = max(self._sequence[link.robot_id], link.sequence)
         self.keepalives.on_link(link)
         self.run()
 
