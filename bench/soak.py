@@ -1239,6 +1239,11 @@ class Soak:
                              rss_rise_mb=round(rs * span / 3600, 2), fd_rise=round(fs * span / 3600, 2))
                 entry['flat'] = ((rs <= RSS_SLOPE_MB_H or rs * span / 3600 <= RSS_RISE_MB)
                                  and (fs <= FD_SLOPE_H or fs * span / 3600 <= FD_RISE))
+                if name not in PRODUCT_NODES:
+                    # The simulator is the test bench, not the product: a latency spike of D ms makes it hold
+                    # D x 30 frames (5.5 MB each with their BMP), which raises glibc's high-water mark in steps
+                    # (env.sh keeps freed heap: MALLOC_TRIM_THRESHOLD_). Reported, not checked.
+                    entry['checked'] = False
             out[f'{name} (pid {pid})'] = entry
         return out
 
@@ -1281,7 +1286,8 @@ class Soak:
                 'stuck tasks': not r.stuck,
                 'walking while the camera was frozen': r.walks_stale_n == 0,
                 'walking with no task': r.walks_idle_n == 0,
-                'memory and fds flat': all(e.get('flat', True) for e in mem.values()),
+                'memory and fds flat (product nodes)': all(e.get('flat', True) for e in mem.values()
+                                                            if e.get('checked', True)),
                 'no unhandled exception in the logs': not exc,
                 'no part exited but the killed ones': (not r.unexpected_exits
                                                        and len(self.exits_reported) <= expected_exits),
@@ -1358,7 +1364,8 @@ class Soak:
             if 'rss_slope_mb_h' in e:
                 print(f'  {k:<26} rss {e["rss_mb"]:7.1f} MB  slope {e["rss_slope_mb_h"]:+7.2f} MB/h  '
                       f'fds {e["fds"]:4d}  slope {e["fd_slope_h"]:+6.2f}/h  over {e["fit_s"]:4d} s  '
-                      f'{"flat" if e["flat"] else "GROWS"}')
+                      f'{"flat" if e["flat"] else "GROWS"}'
+                      f'{"" if e.get("checked", True) else " (simulator: not checked)"}')
             else:
                 print(f'  {k:<26} rss {e["rss_mb"]:7.1f} MB  fds {e["fds"]:4d}  (lived too short for a slope)')
         print(f'exceptions in logs: {sum(len(v) for v in rep["exceptions"].values())}')
