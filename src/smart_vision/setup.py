@@ -31,6 +31,7 @@ setup(
     entry_points={
         'console_scripts': [
             'vision = smart_vision.vision_node:main',
+            'camera_vision = smart_vision.camera_vision:main',
         ],
     },
 )

@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Callable
+import contextlib
+import ctypes
 from dataclasses import dataclass
 import statistics
 import struct
@@ -28,6 +31,10 @@ from smart_ros.params import ParameterError, declare_config
 IMAGE_TOPIC = '/smart/camera/image_raw'
 COMPRESSED_TOPIC = IMAGE_TOPIC + '/compressed'  # image_transport's name for the JPEG of the same image
 JPEG_FORMAT = 'bgr8; jpeg compressed bgr8'  # what image_transport's compressed plugin writes in ``format``
+
+#: Called in the capture thread with each new frame (BGR, possibly a view of the snapshot), its capture
+#: stamp (ns) and frame_id: how vision in the same process takes frames without DDS (smart_vision.camera_vision).
+FrameSink = Callable[[np.ndarray, int, str], None]
 
 
 @dataclass
@@ -136,10 +143,19 @@ class CameraNode(Node):
     keeps only the newest for a slow reader.
     While nothing subscribes to the raw image, frames are read (the source stays watched)
     but not published.
+
+    ``frame_sink`` (in-process use, not a parameter) is called from the capture thread with
+    every new frame, whether or not anything subscribes: vision in the same process
+    (``camera_vision``). ``on_capture_end(reason)`` is called once if the capture thread
+    ends without :meth:`destroy_node` asking it to (an error in it): that process then exits
+    non-zero so the runner starts it again, instead of serving stale worlds forever.
     """
 
-    def __init__(self, **kwargs) -> None:
+    def __init__(self, *, frame_sink: FrameSink | None = None,
+                 on_capture_end: Callable[[str], None] | None = None, **kwargs) -> None:
         super().__init__('camera', **kwargs)
+        self._sink = frame_sink
+        self._on_capture_end = on_capture_end
         self.config: CameraConfig = declare_config(self, CameraConfig)
         self.source: FrameSource = make_source(self.config.source, self.config.timeout, self.config.loop)
         qos = QoSProfile(
@@ -159,6 +175,7 @@ class CameraNode(Node):
         self.frames = 0
         self.published = 0
         self.unread = 0  # frames read while nothing subscribed to the image (not published)
+        self.handed = 0  # frames given to frame_sink (vision in this process)
         self.failures = 0
         self.repeats = 0
         # (stamp → frame read, stamp → published) of the last frames, s: where the capture time goes
@@ -168,11 +185,22 @@ class CameraNode(Node):
         self.last_error = ''
         self._last_frame_time = 0.0
         self.create_timer(1.0, self._diagnostics_callback)
-        self._thread = threading.Thread(target=self._capture_loop, name='camera-capture', daemon=True)
+        self._thread = threading.Thread(target=self._capture_main, name='camera-capture', daemon=True)
         self._thread.start()
         self.get_logger().info(f'camera: publishing {self.source.describe()} on {IMAGE_TOPIC}')
 
     # ------------------------------------------------------------ capture thread
+    def _capture_main(self) -> None:
+        set_thread_name('camera-capture')  # bench/graph_cpu.py tells this thread's CPU from vision's
+        reason = 'capture loop ended'
+        try:
+            self._capture_loop()
+        except Exception as err:  # a bug or an unexpected error: say so, and let the owner know
+            reason = f'capture thread failed: {type(err).__name__}: {err}'
+            self.get_logger().fatal(reason)
+        if not self._stop.is_set() and self._on_capture_end is not None:
+            self._on_capture_end(reason)
+
     def _capture_loop(self) -> None:
         backoff = self.config.backoff_initial
         next_time = time.monotonic()
@@ -220,6 +248,10 @@ class CameraNode(Node):
             with self._lock:
                 self.frames += 1
                 self._last_frame_time = time.monotonic()
+            if self._sink is not None:
+                # Before publishing: vision in this process waits for no copy into a message.
+                self._sink(frame, stamp_ns, self.config.frame_id)
+                self.handed += 1
             raw_wanted = self._pub.get_subscription_count() > 0
             # The JPEG only while someone (vision on another host) subscribes: the count is a local
             # look-up, the encoding ~5-10 ms. It does not depend on a raw reader on this host.
@@ -291,6 +323,7 @@ class CameraNode(Node):
             KeyValue(key='frames', value=str(self.frames)),
             KeyValue(key='published', value=str(self.published)),
             KeyValue(key='unread_not_published', value=str(self.unread)),
+            *([KeyValue(key='handed_to_vision', value=str(self.handed))] if self._sink is not None else []),
             KeyValue(key='repeated_frames_skipped', value=str(self.repeats)),
             KeyValue(key='failures', value=str(self.failures)),
             KeyValue(key='last_error', value=self.last_error),
@@ -327,6 +360,12 @@ class CameraNode(Node):
         if self._thread.is_alive():
             self._thread.join(timeout=self.config.timeout + 1.0)
         super().destroy_node()
+
+
+def set_thread_name(name: str) -> None:
+    """Name the calling OS thread (Linux ``prctl(PR_SET_NAME)``, 15 characters) for /proc and top; else nothing."""
+    with contextlib.suppress(OSError, AttributeError):
+        ctypes.CDLL(None, use_errno=True).prctl(15, name.encode()[:15], 0, 0, 0)
 
 
 def stamp_to_ns(stamp) -> int:

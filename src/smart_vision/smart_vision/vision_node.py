@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import array
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 import math
 import os
 from pathlib import Path
 import statistics
+import threading
 import time
 
 import cv2
@@ -36,6 +38,7 @@ from smart_ros.param_spec import param
 from smart_ros.params import ParameterError, declare_config
 from smart_vision.calibration import Calibration, load_intrinsics
 from smart_vision.exceptions import CalibrationError, VisionError
+from smart_vision.handoff import LatestSlot
 from smart_vision.image_cdr import CdrImage, parse_image_cdr
 from smart_vision.obstacles import OCCUPIED, SegmentationConfig
 from smart_vision.pipeline import FrameResult, VisionConfig, VisionPipeline
@@ -133,10 +136,23 @@ class VisionNode(Node):
     Services: ``~/calibrate`` (std_srvs/Trigger: recalibrate from the corner
     markers in the latest image, save the file) and ``/smart/world_state``
     (smart_msgs/GetWorldState).
+
+    With ``direct=True`` (in-process use, not a parameter: ``camera_vision``) it subscribes
+    to no image: the camera node of the same process hands each frame to
+    :meth:`offer_frame` from its capture thread, through a newest-only slot, and a thread of
+    this node processes it (and publishes the stale worlds when none comes for
+    ``stale_after``). ``on_thread_end(reason)`` is called once if that thread ends without
+    :meth:`destroy_node` asking it to.
     """
 
-    def __init__(self, **kwargs) -> None:
+    def __init__(self, *, direct: bool = False, on_thread_end: Callable[[str], None] | None = None,
+                 **kwargs) -> None:
         super().__init__('vision', **kwargs)
+        self._direct = direct
+        self._on_thread_end = on_thread_end
+        # Held while a frame is processed and by the callbacks that read or use the pipeline: in
+        # direct mode frames are processed in this node's own thread, the callbacks in the executor's.
+        self._lock = threading.Lock()
         self.config: VisionNodeConfig = declare_config(self, VisionNodeConfig)
         cfg = self.config
         self.arena = load_arena(cfg.arena_file or config_file('arena.yaml'))
@@ -181,7 +197,9 @@ class VisionNode(Node):
         quiet_sub = SubscriptionEventCallbacks(use_default_callbacks=False)
         image_qos = QoSProfile(depth=1, reliability=qos_profile_sensor_data.reliability,
                                durability=qos_profile_sensor_data.durability)
-        if cfg.image_transport == 'compressed':
+        if direct:
+            pass  # frames come through offer_frame (camera_vision)
+        elif cfg.image_transport == 'compressed':
             self.create_subscription(CompressedImage, COMPRESSED_TOPIC, self._compressed_callback, image_qos,
                                      event_callbacks=quiet_sub)
         else:
@@ -193,10 +211,12 @@ class VisionNode(Node):
         # Staleness without a timer firing between frames (each executor wake-up costs ~1 ms of CPU
         # here): a watchdog restarted by every frame fires stale_after after the last one, then
         # starts the 20 Hz stale timer, which the next frame stops.
+        # In direct mode the frame thread does this itself: it waits for a frame at most that long.
         self._watchdog_period = cfg.stale_after
-        self._watchdog = self.create_timer(cfg.stale_after, self._watchdog_callback)
-        self._stale_timer = self.create_timer(0.05, self._stale_callback)
-        self._stale_timer.cancel()
+        if not direct:
+            self._watchdog = self.create_timer(cfg.stale_after, self._watchdog_callback)
+            self._stale_timer = self.create_timer(0.05, self._stale_callback)
+            self._stale_timer.cancel()
         self.create_timer(1.0, self._diagnostics_callback)
 
         self._world = WorldState()
@@ -223,10 +243,63 @@ class VisionNode(Node):
         self._last_error = ''
         self._calibration_message = 'not calibrated yet'
         self._started = time.monotonic()
+        self._slot: LatestSlot[tuple[np.ndarray, int, str]] = LatestSlot()
+        self._thread: threading.Thread | None = None
+        if direct:
+            self._thread = threading.Thread(target=self._direct_main, name='vision-direct', daemon=True)
+            self._thread.start()
         self.get_logger().info(
             f'vision: {len(self.robots)} robots, arena {self.arena.length} x {self.arena.width} m, '
             f'calibration file {self.calibration_file}'
+            + (', frames straight from the camera in this process' if direct else '')
         )
+
+    # ------------------------------------------------------------ frames in this process (direct)
+    def offer_frame(self, frame: np.ndarray, stamp_ns: int, frame_id: str) -> None:
+        """A new camera frame (BGR, capture stamp in ns), from the camera's capture thread; never blocks.
+
+        Made contiguous here (a bottom-up BMP is a reversed view of the snapshot: the one copy,
+        as ``image_cdr`` makes for the topic); a frame not taken yet is replaced.
+        """
+        self._slot.put((np.ascontiguousarray(frame), stamp_ns, frame_id))
+
+    @property
+    def frames_dropped(self) -> int:
+        """Direct mode: frames replaced in the slot before this node took them."""
+        return self._slot.dropped
+
+    def _direct_main(self) -> None:
+        from smart_camera.camera_node import set_thread_name
+
+        set_thread_name('vision-direct')  # bench/graph_cpu.py counts this thread apart
+        reason = 'vision frame thread ended'
+        try:
+            self._direct_loop()
+        except Exception as err:  # a bug: say so, and let the process exit rather than go quiet
+            reason = f'vision frame thread failed: {type(err).__name__}: {err}'
+            self.get_logger().fatal(reason)
+        if not self._slot.closed and self._on_thread_end is not None:
+            self._on_thread_end(reason)
+
+    def _direct_loop(self) -> None:
+        while not self._slot.closed:
+            last = self._last_frame_time if self._last_frame_time is not None else self._started
+            left = last + self.config.stale_after - time.monotonic()
+            # Until stale_after after the last frame, then the 20 Hz of the stale worlds.
+            item = self._slot.take(left if left > 0 else 0.05)
+            if item is None:
+                if not self._slot.closed:
+                    with self._lock:
+                        self._stale_callback()
+                continue
+            frame, stamp_ns, frame_id = item
+            received = time.time()
+            with self._lock:
+                self._cpu_start = time.thread_time()
+                self._image_ages.append(received - stamp_ns * 1e-9)
+                header = Header(frame_id=frame_id)
+                header.stamp.sec, header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
+                self._process(frame, header, f'{frame.shape[1]}x{frame.shape[0]} direct')
 
     # ------------------------------------------------------------ frames
     @staticmethod
@@ -315,7 +388,8 @@ class VisionNode(Node):
             return
         self._frames += 1
         self._last_frame_time = time.monotonic()
-        self._restart_watchdog()
+        if not self._direct:
+            self._restart_watchdog()
         self._last_image = image
         self._last_result = result
         if result.calibration_event:
@@ -484,6 +558,10 @@ class VisionNode(Node):
         self._world_pub.publish(world)
 
     def _calibrate_callback(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        with self._lock:
+            return self._calibrate(response)
+
+    def _calibrate(self, response: Trigger.Response) -> Trigger.Response:
         if self._last_image is None:
             response.success = False
             response.message = 'no camera image received yet'
@@ -506,6 +584,11 @@ class VisionNode(Node):
         return response
 
     def _diagnostics_callback(self) -> None:
+        with self._lock:
+            arr = self._diagnostics_msg()
+        self._diag_pub.publish(arr)
+
+    def _diagnostics_msg(self) -> DiagnosticArray:
         status = DiagnosticStatus()
         status.name = 'smart/vision'
         status.hardware_id = 'vision'
@@ -547,10 +630,19 @@ class VisionNode(Node):
         if self._decode_times:
             status.values.append(KeyValue(key='jpeg_decode_ms',
                                           value=f'{statistics.median(self._decode_times) * 1000:.2f}'))
+        if self._direct:
+            status.values += [KeyValue(key='image_source', value='direct'),
+                              KeyValue(key='frames_dropped_direct', value=str(self._slot.dropped))]
         arr = DiagnosticArray()
         arr.header.stamp = self.get_clock().now().to_msg()
         arr.status = [status]
-        self._diag_pub.publish(arr)
+        return arr
+
+    def destroy_node(self) -> None:
+        self._slot.close()
+        if self._thread is not None and self._thread.is_alive():
+            self._thread.join(timeout=5.0)
+        super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> int:
