@@ -71,16 +71,20 @@ class NodeSpec:
     services: tuple[str, ...] = ()  # offered when up
     port_param: str | None = None  # the parameter holding the TCP port it listens on when up
     nice: int = 0
+    configs: tuple[str, ...] = ()  # the nodes whose shipped parameters files it reads (default: its own)
 
     @property
-    def params_file(self) -> Path:
-        return CONFIG / f'{self.executable}.yaml'
+    def params_files(self) -> list[Path]:
+        return [CONFIG / f'{name}.yaml' for name in (self.configs or (self.executable,))]
 
 
 NODES: dict[str, NodeSpec] = {spec.executable: spec for spec in (
     NodeSpec('bt_bridge', 'smart_bt_bridge.bridge_node', topics=('/smart/robot_{id}/link',)),
     NodeSpec('camera', 'smart_camera.camera_node', topics=('/smart/camera/image_raw',)),
     NodeSpec('vision', 'smart_vision.vision_node', topics=('/smart/world',), services=('/smart/world_state',)),
+    # camera and vision in one process, frames handed over without DDS (docs/vision.md, "camera_vision")
+    NodeSpec('camera_vision', 'smart_vision.camera_vision', topics=('/smart/camera/image_raw', '/smart/world'),
+             services=('/smart/world_state',), configs=('camera', 'vision')),
     NodeSpec('planner', 'smart_planner.planner_node', services=('/smart/plan_path',), nice=BACKGROUND_NICE),
     NodeSpec('supervisor', 'smart_control.supervisor_node', topics=('/smart/tasks',),
              services=('/smart/move_to', '/smart/stop', '/smart/free_ride', '/smart/run_task',
@@ -132,14 +136,15 @@ def node_part(name: str, params: Mapping[str, str] = {}, *, robot_ids: Iterable[
               shipped_params: bool = True, extra_args: Sequence[str] = ()) -> Part:
     """The :class:`Part` of node ``name`` of :data:`NODES`.
 
-    Its argv is the executable, ``--ros-args``, the shipped ``config/<name>.yaml``
-    (when ``shipped_params`` and it exists), one ``-p`` per entry of ``params``,
+    Its argv is the executable, ``--ros-args``, the shipped ``config/<name>.yaml`` (each of
+    its ``configs``; when ``shipped_params`` and it exists), one ``-p`` per entry of ``params``,
     then ``extra_args``; ``{id}`` topics are repeated for each of ``robot_ids``.
     """
     spec = NODES[name]
     argv = [spec.executable, '--ros-args']
-    if shipped_params and spec.params_file.exists():
-        argv += ['--params-file', str(spec.params_file)]
+    for path in spec.params_files if shipped_params else ():
+        if path.exists():
+            argv += ['--params-file', str(path)]
     for key, value in params.items():
         argv += ['-p', f'{key}:={value}']
     argv += list(extra_args)

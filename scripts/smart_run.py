@@ -216,6 +216,13 @@ def build_parts(args: argparse.Namespace) -> tuple[list[Part], dict[str, str]]:
         node_part('dashboard', {**common, 'port': str(args.dashboard_port)}),
     ]
     parts = [part for part in parts if part.name in wanted]
+    if {'camera', 'vision'} <= wanted and args.image_transport == 'raw' and not args.replay \
+            and not args.separate_camera_vision:
+        # One host runs both: one process, vision takes each frame from the capture thread (no DDS
+        # take of 2.7 MB per frame); the camera still publishes the image for any other reader.
+        parts = [p for p in parts if p.name not in ('camera', 'vision')]
+        parts.insert(1 if parts and parts[0].name == 'arena' else 0,
+                     node_part('camera_vision', {**camera_params, **vision_params}))
     parts = recording_parts(args, parts, info)
     if 'supervisor' in wanted and 'vision' not in wanted:
         # Vision on another host: its stale flag cannot cross a cut link, so the supervisor's own
@@ -228,6 +235,8 @@ def build_parts(args: argparse.Namespace) -> tuple[list[Part], dict[str, str]]:
     if dds_env(args):
         info['DDS peers'] = dds_env(args)['ROS_STATIC_PEERS']
     by_name = {part.name: part for part in parts if '--ros-args' in part.argv}
+    if 'camera_vision' in by_name:  # --param camera:... and vision:... go to the one process
+        by_name['camera'] = by_name['vision'] = by_name.pop('camera_vision')
     for override in args.param:
         node, _, assignment = override.partition(':')
         name, sep, _value = assignment.partition(':=')
@@ -325,6 +334,9 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     p.add_argument('--image-transport', choices=('raw', 'compressed'), default='raw',
                    help='raw: bgr8 Image (shared memory on one host); compressed: the camera also publishes '
                         'JPEG and vision reads that (vision on another host than the camera)')
+    p.add_argument('--separate-camera-vision', action='store_true',
+                   help='camera and vision as two processes, the image through DDS (default: one process '
+                        '"camera_vision" when this host runs both with the raw transport; docs/vision.md)')
     p.add_argument('--gateway-port', type=int, default=5555)
     p.add_argument('--dashboard-port', type=int, default=8080)
     p.add_argument('--token', default='', help='access token of the dashboard (needed when it binds anything but '

@@ -25,7 +25,10 @@ def test_a_param_override_goes_to_its_node_only_and_after_the_shipped_values():
     sup = parts['supervisor'].argv
     assert sup[-2:] == ['-p', 'decision_log:=/tmp/d.csv']
     assert sup.index('--params-file') < sup.index('decision_log:=/tmp/d.csv')
-    assert parts['vision'].argv[-2:] == ['-p', 'stale_after:=1.5']
+    assert parts['camera_vision'].argv[-2:] == ['-p', 'stale_after:=1.5']  # vision runs in camera_vision
+    separate = parts_of('--separate-camera-vision', '--param', 'vision:stale_after:=1.5')
+    assert separate['vision'].argv[-2:] == ['-p', 'stale_after:=1.5']
+    assert not any('stale_after' in a for a in separate['camera'].argv)
     assert not any('decision_log' in a for name, p in parts.items() if name != 'supervisor' for a in p.argv)
 
 
@@ -38,7 +41,7 @@ def test_a_malformed_param_override_is_refused_with_the_form(bad):
 
 def test_only_the_parts_off_the_image_to_command_path_run_at_lower_priority():
     nice = {name: p.nice for name, p in parts_of().items()}
-    assert nice == {'arena': 0, 'bt_bridge': 0, 'camera': 0, 'vision': 0, 'supervisor': 0,
+    assert nice == {'arena': 0, 'bt_bridge': 0, 'camera_vision': 0, 'supervisor': 0,
                     'planner': smart_run.BACKGROUND_NICE, 'gateway': smart_run.BACKGROUND_NICE,
                     'dashboard': smart_run.BACKGROUND_NICE}
     assert smart_run.BACKGROUND_NICE > 0
@@ -78,9 +81,10 @@ def test_a_given_token_is_passed_on_and_a_weak_one_refused():
 def test_the_two_roles_split_the_graph_and_all_is_both():
     camera = set(parts_of('--role', 'camera-host'))
     control = set(parts_of('--role', 'control-host'))
-    assert camera == {'arena', 'camera', 'vision'}
+    assert camera == {'arena', 'camera_vision'}  # camera and vision in one process on the camera host
     assert control == {'bt_bridge', 'planner', 'supervisor', 'gateway', 'dashboard'}
-    assert camera | control == set(parts_of()) == set(parts_of('--role', 'all')) == set(smart_run.PART_NAMES)
+    assert camera | control == set(parts_of()) == set(parts_of('--role', 'all'))
+    assert set(parts_of('--separate-camera-vision')) == set(smart_run.PART_NAMES)
     # without vision beside it the supervisor must notice a silent link by itself, quickly
     sup = parts_of('--role', 'control-host', '--param', 'supervisor:world_timeout:=0.5')['supervisor'].argv
     assert sup[-4:] == ['-p', f'world_timeout:={smart_run.REMOTE_WORLD_TIMEOUT}', '-p', 'world_timeout:=0.5']
@@ -88,8 +92,11 @@ def test_the_two_roles_split_the_graph_and_all_is_both():
 
 
 def test_only_and_except_pick_parts_by_name_and_refuse_unknown_ones():
-    assert set(parts_of('--only', 'camera,vision')) == {'camera', 'vision'}
-    assert set(parts_of('--except', 'dashboard,gateway')) == set(smart_run.PART_NAMES) - {'dashboard', 'gateway'}
+    assert set(parts_of('--only', 'camera,vision')) == {'camera_vision'}
+    assert set(parts_of('--only', 'camera,vision', '--separate-camera-vision')) == {'camera', 'vision'}
+    assert set(parts_of('--only', 'vision')) == {'vision'}  # alone: it reads the topic
+    assert set(parts_of('--except', 'dashboard,gateway', '--separate-camera-vision')) == \
+        set(smart_run.PART_NAMES) - {'dashboard', 'gateway'}
     with pytest.raises(smart_run.RunError, match='comma-separated list of arena,bt_bridge'):
         parts_of('--only', 'camera,cameraa')
     with pytest.raises(SystemExit):  # one way of choosing at a time
@@ -100,7 +107,7 @@ def test_a_param_for_a_node_of_the_other_host_is_accepted_and_not_applied():
     parts = parts_of('--role', 'camera-host', '--param', 'supervisor:decision_log:=/tmp/d.csv',
                      '--param', 'vision:stale_after:=1.5')
     assert 'supervisor' not in parts
-    assert parts['vision'].argv[-2:] == ['-p', 'stale_after:=1.5']
+    assert parts['camera_vision'].argv[-2:] == ['-p', 'stale_after:=1.5']
 
 
 def test_arena_host_moves_the_arena_and_the_camera_source():
@@ -109,10 +116,10 @@ def test_arena_host_moves_the_arena_and_the_camera_source():
     assert arena[arena.index('--http-host') + 1] == '198.18.0.1'
     assert arena[arena.index('--serial-host') + 1] == '198.18.0.1'
     assert (parts['arena'].tcp_host, parts['arena'].tcp_port) == ('198.18.0.1', 8091)
-    assert 'source:=http://198.18.0.1:8091/snapshot.bmp' in parts['camera'].argv
+    assert 'source:=http://198.18.0.1:8091/snapshot.bmp' in parts['camera_vision'].argv
     local = parts_of()  # the single-host default: loopback, no bind options
     assert '--http-host' not in local['arena'].argv and '--serial-host' not in local['arena'].argv
-    assert 'source:=http://127.0.0.1:8090/snapshot.bmp' in local['camera'].argv
+    assert 'source:=http://127.0.0.1:8090/snapshot.bmp' in local['camera_vision'].argv
 
 
 def test_image_transport_compressed_turns_on_jpeg_in_camera_and_vision_and_raw_is_the_default():
@@ -127,3 +134,16 @@ def test_peers_set_subnet_discovery_and_static_peers():
     assert smart_run.dds_env(smart_run.parse_args([])) == {}
     env = smart_run.dds_env(smart_run.parse_args(['--peers', '198.18.0.2, 10.0.0.7']))
     assert env == {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET', 'ROS_STATIC_PEERS': '198.18.0.2;10.0.0.7'}
+
+
+def test_camera_and_vision_on_one_host_are_one_process_with_both_nodes_configuration():
+    both = parts_of()['camera_vision']
+    files = [both.argv[i + 1] for i, a in enumerate(both.argv) if a == '--params-file']
+    assert [Path(f).name for f in files] == ['camera.yaml', 'vision.yaml']
+    assert 'source:=http://127.0.0.1:8090/snapshot.bmp' in both.argv
+    assert any(a.startswith('robots_file:=') for a in both.argv)
+    assert both.topics == ['/smart/camera/image_raw', '/smart/world'] and both.services == ['/smart/world_state']
+    # The JPEG path (vision meant for another host) and a replay keep vision on the topic.
+    assert {'camera', 'vision'} <= set(parts_of('--image-transport', 'compressed'))
+    replay = parts_of('--replay', '/tmp/some_bag')
+    assert 'vision' in replay and 'camera_vision' not in replay and 'camera' not in replay

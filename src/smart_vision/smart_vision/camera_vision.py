@@ -9,9 +9,14 @@ a thread of the vision node processes it. The camera node still publishes
 the recorder and a vision on another host see the same topic as with two processes.
 
 Both nodes keep their names (``camera``, ``vision``), parameters, topics, services and
-diagnostics; a parameters file may hold both nodes' sections (their parameter names differ,
-so ``-p NAME:=VALUE`` reaches the one node that declares it). One single-threaded executor
-serves both nodes' timers and services.
+diagnostics. Parameters files are read per node as usual (each its own section). A
+``-p NAME:=VALUE`` would reach both nodes, and each refuses names it does not know, so
+:func:`split_params` gives it to the one node whose parameters have that name (the two sets
+differ); other names stay on the command line for both. One single-threaded executor serves
+both nodes' timers and services::
+
+    ros2 run smart_vision camera_vision --ros-args --params-file config/camera.yaml \
+        --params-file config/vision.yaml -p source:=http://127.0.0.1:8090/snapshot.bmp
 
 A fault ends the process, non-zero, so the runner starts it again: the capture thread or
 vision's frame thread ending unasked (an exception in it). A camera that only stops
@@ -21,20 +26,23 @@ delivering (source failing, frozen) does not: vision then publishes stale worlds
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import fields
+import sys
 
 import cv2
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.task import Future
+import yaml
 
-from smart_camera.camera_node import CameraNode
+from smart_camera.camera_node import CameraConfig, CameraNode
 from smart_camera.exceptions import SourceConfigError
 from smart_common.exceptions import ModelError
 from smart_ros import params_file
 from smart_ros.params import ParameterError
 from smart_vision.exceptions import VisionError
-from smart_vision.vision_node import VisionNode
+from smart_vision.vision_node import VisionNode, VisionNodeConfig
 
 EXIT_FAULT = 1  # a part of the process failed while running: the runner restarts it
 EXIT_CONFIG = 2  # cannot start (bad parameters, source, files), as the nodes' own main()
@@ -70,12 +78,47 @@ class CameraVision:
         self.vision.destroy_node()
 
 
+def split_params(argv: Sequence[str]) -> tuple[list[str], list[Parameter], list[Parameter]]:
+    """``argv`` without the ``-p`` of either node's parameters, and those as (camera, vision) overrides.
+
+    Values are read as YAML, as rcl reads ``-p`` values; ``-p`` of other names (``use_sim_time``,
+    a typo) stay in the returned argv, for both nodes (each refuses a name it does not know).
+    """
+    camera_names = {f.name for f in fields(CameraConfig)}
+    vision_names = {f.name for f in fields(VisionNodeConfig)}
+    rest: list[str] = []
+    camera: list[Parameter] = []
+    vision: list[Parameter] = []
+    inside, i = False, 0
+    while i < len(argv):
+        arg = argv[i]
+        if arg == '--ros-args':
+            inside = True
+        elif arg == '--':
+            inside = False
+        elif inside and arg in ('-p', '--param') and i + 1 < len(argv):
+            name, sep, text = argv[i + 1].partition(':=')
+            target = camera if name in camera_names else vision if name in vision_names else None
+            if sep and target is not None:
+                target.append(Parameter(name, value=yaml.safe_load(text) if text else ''))
+                i += 2
+                continue
+        rest.append(arg)
+        i += 1
+    return rest, camera, vision
+
+
 def main(args: list[str] | None = None) -> int:
-    params_file.init(args, 'camera_vision')  # rclpy.init; a bad --params-file: one line, exit 2
+    try:
+        argv, camera_overrides, vision_overrides = split_params(sys.argv if args is None else args)
+    except yaml.YAMLError as err:
+        rclpy.logging.get_logger('camera_vision').fatal(f'cannot start: a -p value is not YAML: {err}')
+        return EXIT_CONFIG
+    params_file.init(argv, 'camera_vision')  # rclpy.init; a bad --params-file: one line, exit 2
     cv2.setNumThreads(2)
     log = rclpy.logging.get_logger('camera_vision')
     try:
-        both = CameraVision()
+        both = CameraVision(camera_overrides=camera_overrides, vision_overrides=vision_overrides)
     except SourceConfigError as err:
         log.fatal(f'bad camera source: {err}')
         rclpy.try_shutdown()

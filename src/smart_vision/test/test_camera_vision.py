@@ -151,3 +151,15 @@ def test_camera_vision_publishes_worlds_and_still_the_topic(ros, tmp_path):
     for node in both.nodes:
         ros.executor.remove_node(node)
     both.destroy()
+
+
+def test_split_params_gives_each_node_its_own():
+    from smart_vision.camera_vision import split_params
+
+    argv = ['camera_vision', '--ros-args', '--params-file', 'c.yaml', '-p', 'source:=http://h/s.bmp',
+            '-p', 'rate:=15.0', '--param', 'stale_after:=0.3', '-p', 'use_sim_time:=false', '-p', 'typo:=1']
+    rest, camera, vision = split_params(argv)
+    assert [(p.name, p.value) for p in camera] == [('source', 'http://h/s.bmp'), ('rate', 15.0)]
+    assert [(p.name, p.value) for p in vision] == [('stale_after', 0.3)]
+    assert rest == ['camera_vision', '--ros-args', '--params-file', 'c.yaml', '-p', 'use_sim_time:=false',
+                    '-p', 'typo:=1']
