@@ -51,7 +51,10 @@ from system_latency import (
     start_graph,
 )
 
-NODE_NAMES = ('arena', 'camera', 'vision', 'planner', 'supervisor', 'bt_bridge', 'gateway', 'dashboard')
+NODE_NAMES = ('arena', 'camera', 'vision', 'camera_vision', 'planner', 'supervisor', 'bt_bridge', 'gateway',
+              'dashboard')
+CAPTURE_THREAD = 'camera-capture'  # the camera's capture thread (smart_camera.camera_node.set_thread_name)
+VISION_THREAD = 'vision-direct'  # vision's frame thread in camera_vision
 NOT_PRODUCT = ('arena', 'runner')
 TICK = os.sysconf('SC_CLK_TCK')
 SCENARIOS = ROOT / 'src' / 'smart_sim' / 'scenarios'
@@ -96,8 +99,30 @@ def part_name(pid: int) -> str:
     return f'pid {pid}'
 
 
-def graph_cpu(root_pid: int) -> dict[int, tuple[str, float]]:
-    """pid -> (part name, CPU seconds) for the runner and every descendant of it."""
+def thread_cpu(pid: int, name: str) -> float:
+    """CPU seconds of the threads of ``pid`` named ``name`` (/proc/PID/task/TID/stat); 0 when none."""
+    total = 0.0
+    try:
+        tids = os.listdir(f'/proc/{pid}/task')
+    except OSError:
+        return 0.0
+    for tid in tids:
+        try:
+            raw = Path(f'/proc/{pid}/task/{tid}/stat').read_text()
+        except OSError:
+            continue
+        if raw[raw.index('(') + 1:raw.rindex(')')] == name:
+            fields = raw[raw.rindex(')') + 2:].split()
+            total += (int(fields[11]) + int(fields[12])) / TICK
+    return total
+
+
+def graph_cpu(root_pid: int) -> dict[int | str, tuple[str, float]]:
+    """pid -> (part name, CPU seconds) for the runner and every descendant of it.
+
+    A ``camera_vision`` process is also split: key ``'capture'`` its camera capture thread
+    (``camera``), key ``'direct'`` vision's frame thread; the rest of it (executor, DDS) is vision's.
+    """
     table = proc_table()
     children: dict[int, list[int]] = {}
     for pid, (ppid, _sid, _cpu) in table.items():
@@ -116,7 +141,12 @@ def graph_cpu(root_pid: int) -> dict[int, tuple[str, float]]:
         else:  # a child of a part
             names[pid] = names.get(table[pid][0], 'runner')
         todo += children.get(pid, [])
-    return {pid: (name, table[pid][2]) for pid, name in names.items()}
+    out: dict[int | str, tuple[str, float]] = {pid: (name, table[pid][2]) for pid, name in names.items()}
+    for pid, name in names.items():
+        if name == 'camera_vision':
+            out['capture'] = ('camera', thread_cpu(pid, CAPTURE_THREAD))
+            out['direct'] = ('vision thread', thread_cpu(pid, VISION_THREAD))
+    return out
 
 
 def aruco_alone(arena_port: int, runs: int) -> tuple[float, float]:
@@ -152,14 +182,15 @@ def run_mode(mode: Mode, args: argparse.Namespace) -> bool:
 
     print(f'\n##### mode {mode.name}: scenario {mode.scenario}, {"walking" if mode.walk else "idle"}'
           f'{f", {mode.busy} busy-loop processes" if mode.busy else ""}; load average {load_average()}', flush=True)
-    run = start_graph(mode.scenario, mode.robots, args.fps, arena=mode.arena)
+    extra = ['--separate-camera-vision'] if args.separate_camera_vision else []
+    run = start_graph(mode.scenario, mode.robots, args.fps, arena=mode.arena, extra=extra)
     if run is None:
         return False
     busy = [subprocess.Popen([sys.executable, '-c', 'while True: pass']) for _ in range(mode.busy)]
     rclpy.init()
     size = yaml.safe_load(mode.arena.read_text())['arena']
     probe = LatencyProbe(run.ids, (float(size['length']), float(size['width'])))
-    before: dict[int, tuple[str, float]] = {}
+    before: dict[int | str, tuple[str, float]] = {}
     load_start = ['']
     try:
         def start() -> None:
@@ -182,8 +213,17 @@ def run_mode(mode: Mode, args: argparse.Namespace) -> bool:
         run.stop()
     cpu: dict[str, float] = {}
     for pid, (name, used) in after.items():
-        if pid in before:  # a process started in the window (a restart) is not counted
+        if pid in before and isinstance(pid, int):  # a process started in the window (a restart) is not counted
             cpu[name] = cpu.get(name, 0.0) + used - before[pid][1]
+    if 'camera_vision' in cpu and 'capture' in before:
+        # One process: its capture thread is the camera's cost; the rest (vision's thread, the executor
+        # of both nodes, DDS) is counted as vision's, which overstates vision a little.
+        capture = after['capture'][1] - before['capture'][1]
+        combined = cpu.pop('camera_vision')
+        cpu['camera'], cpu['vision'] = capture, combined - capture
+        direct_thread = after['direct'][1] - before['direct'][1]
+    else:
+        combined = direct_thread = None
     frames = len(r['worlds'])
     # The camera's own count (its diagnostics, once a second): world frame numbers are vision's.
     pub = probe.camera_published
@@ -212,6 +252,10 @@ def run_mode(mode: Mode, args: argparse.Namespace) -> bool:
     print(f'  ArUco alone on one full 1280x720 frame (1 thread, median of {args.aruco_runs}): '
           f'{aruco * 1e3:.2f} ms CPU ({aruco_wall * 1e3:.2f} ms wall)')
     print(f'  vision CPU per frame: {vision_per_frame * 1e3:.2f} ms = {vision_per_frame / aruco:.2f} x ArUco alone')
+    if combined is not None:
+        print(f'  camera_vision (one process): {1e3 * combined / max(1, frames):.2f} ms per world in all = capture '
+              f'thread {1e3 * cpu["camera"] / max(1, frames):.2f} ms (counted as camera) + the rest '
+              f'(counted as vision; of it, vision\'s frame thread {1e3 * direct_thread / max(1, frames):.2f} ms)')
     v = probe.vision_values
     if v:  # vision's own counters (its diagnostics at the end of the window): where its CPU goes
         stages = ', '.join(f'{k[4:-3]} {v[k]}' for k in ('cpu_frame_mean_ms', 'cpu_frame_ms', 'cpu_take_ms',
@@ -239,6 +283,8 @@ def main() -> int:
                     help='s to wait for every robot to walk before measuring anyway')
     ap.add_argument('--settle', type=float, default=5.0, help='s after start-up before the idle window')
     ap.add_argument('--aruco-runs', type=int, default=30)
+    ap.add_argument('--separate-camera-vision', action='store_true',
+                    help='camera and vision as two processes (the image through DDS), as before camera_vision')
     args = ap.parse_args()
     modes = {
         'idle': Mode('idle', 'example1', ROOT / 'config' / 'robots.yaml', walk=False),
