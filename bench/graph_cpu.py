@@ -225,9 +225,11 @@ def run_mode(mode: Mode, args: argparse.Namespace) -> bool:
     else:
         combined = direct_thread = None
     frames = len(r['worlds'])
-    # The camera's own count (its diagnostics, once a second): world frame numbers are vision's.
+    # The camera's own count (its diagnostics, once a second: published, or handed to vision in
+    # camera_vision): world frame numbers are vision's.
     pub = probe.camera_published
     camera_rate = (pub[-1][1] - pub[0][1]) / (pub[-1][0] - pub[0][0]) if len(pub) > 1 else float('nan')
+    camera_rate = camera_rate or float('nan')
     print(f'=== {mode.name}: {mode.scenario}, {len(run.ids)} robots, camera {args.fps:g} fps, '
           f'window {window:.1f} s; load average {load_start[0]} at start, {load_end} at end ===')
     # Per world too: the rate differs between runs on a loaded machine, and most costs follow it.

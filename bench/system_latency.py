@@ -206,9 +206,11 @@ class LatencyProbe:
             return
         for st in m.status:
             if st.name == 'smart/camera':
-                for kv in st.values:
-                    if kv.key == 'published' and kv.value.isdigit():
-                        self.camera_published.append((time.time(), int(kv.value)))
+                # The frames vision can get: published on the topic, or handed to it in camera_vision.
+                values = {kv.key: kv.value for kv in st.values}
+                count = values.get('handed_to_vision', values.get('published', ''))
+                if count.isdigit():
+                    self.camera_published.append((time.time(), int(count)))
             if st.name == 'smart/vision':
                 self.vision_values = {kv.key: kv.value for kv in st.values}
             if st.name in ('smart/camera', 'smart/vision'):

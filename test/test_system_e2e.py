@@ -250,7 +250,7 @@ def test_ctrl_c_stops_everything_and_a_second_run_starts_at_once(graph, tmp_path
             if exe:
                 nice[exe] = int(fields[16])
                 assert any(e.startswith(b'MALLOC_MMAP_THRESHOLD_=') for e in environ), exe
-    assert nice == {'arena': 0, 'bt_bridge': 0, 'vision': 0, 'supervisor': 0,
+    assert nice == {'arena': 0, 'bt_bridge': 0, 'camera_vision': 0, 'supervisor': 0,  # camera and vision: one
                     'planner': 10, 'gateway': 10, 'dashboard': 10}, nice
     code = graph.stop('run.sh', timeout=30)
     assert code == 0, s.proc.output()
