@@ -23,7 +23,7 @@ def test_record_adds_a_recorder_into_the_folder_with_the_image_mode(tmp_path):
     argv = parts['recorder'].argv
     assert argv[0] == 'recorder' and f'output:={tmp_path / "run1"}' in argv and 'images:=raw' in argv
     assert parts['recorder'].nice == smart_run.BACKGROUND_NICE
-    assert {'arena', 'camera', 'vision', 'supervisor', 'bt_bridge'} <= set(parts)
+    assert {'arena', 'camera_vision', 'supervisor', 'bt_bridge'} <= set(parts)  # one host: one camera_vision
     assert 'recorder' not in parts_of()
 
 

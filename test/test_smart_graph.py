@@ -149,7 +149,9 @@ def test_the_restart_budget_counts_only_restarts_within_the_window(g, tmp_path):
         import pathlib, sys
         runs = pathlib.Path({str(count)!r})
         n = int(runs.read_text()) + 1 if runs.exists() else 1
-        runs.write_text(str(n))
+        tmp = runs.with_suffix('.tmp')
+        tmp.write_text(str(n))
+        tmp.replace(runs)  # atomic: the test never reads a half-written count
         sys.exit(1)
     '''))
     stopping = threading.Event()

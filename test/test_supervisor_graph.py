@@ -99,15 +99,27 @@ class Graph:
             pause = time.monotonic() + 0.3
             self.ros.spin_until(lambda pause=pause: time.monotonic() > pause, 2, 'a short pause')
 
-    def warm_up_planner(self, timeout: float = 90.0) -> None:
-        """Wait until the planner answers a plan (its first one compiles its kernels)."""
+    def warm_up_planner(self, timeout: float = 90.0, per_try: float = 15.0) -> None:
+        """Wait until the planner answers a plan (its first one compiles its kernels).
+
+        As with the supervisor (:meth:`warm_up_supervisor`), Fast DDS can drop the first reply of a
+        service that has not matched the reader yet; a request without an answer after ``per_try`` s
+        is therefore sent again (planning has no effect) until ``timeout``.
+        """
         client = self.ros.node.create_client(PlanPath, '/smart/plan_path')
+        self.ros.spin_until(client.service_is_ready, 30, 'plan_path service')
         deadline = time.monotonic() + timeout
         while True:
             req = PlanPath.Request()
             req.robot_id, req.use_start = 1, True
             req.start.x, req.start.y, req.goal.x, req.goal.y = 0.3, 0.3, 0.5, 0.3
-            resp = self._call(client, req, 'plan_path', timeout=max(1.0, deadline - time.monotonic()))
+            fut = client.call_async(req)
+            try_end = min(deadline, time.monotonic() + per_try)
+            self.ros.spin_until(lambda: fut.done() or time.monotonic() > try_end, per_try + 2, 'plan_path reply')
+            if not fut.done():
+                assert time.monotonic() < deadline, f'the planner did not answer within {timeout:.0f} s'
+                continue
+            resp = fut.result()
             if resp.success or 'no map' not in resp.message:
                 return  # it plans (any answer on a map will do)
             assert time.monotonic() < deadline, f'the planner did not plan: {resp.message}'
