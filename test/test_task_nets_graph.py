@@ -67,13 +67,19 @@ def run(g: Graph, name: str, robots: list[int], params: list[str], timeout: floa
     """Start ``lab_<name>`` and wait for its end; return (end state, fired transitions, seconds)."""
     req = RunTask.Request()
     req.name, req.robot_ids, req.x, req.y, req.parameters = f'lab_{name}', robots, goal[0], goal[1], params
+    seen = len(g.tasks)
+    seen_obstacles = [(o.id, round(o.pose.x, 3), round(o.pose.y, 3)) for o in g.worlds[-1].obstacles] \
+        if g.worlds else []
     r = g.accepted(lambda: g._call(g.task_client, req, 'run_task'))
     assert r.accepted, r.message
     ends = g.wait_final([r.task_id], timeout=timeout)
     end = g.last(r.task_id)
     fired = [t.last_transition for t in g.tasks if t.task_id == r.task_id and t.last_transition]
     said = [t.message for t in g.tasks if t.task_id == r.task_id]
-    assert end.state == TaskState.DONE, f'{end.message}; fired {fired}; said {said}'
+    # On a failure, what every case of this run said (the children too) and the obstacles vision saw at the start.
+    children = [f'{t.task_id}: {t.message}' for t in g.tasks[seen:] if t.task_id != r.task_id and t.message]
+    assert end.state == TaskState.DONE, \
+        f'{end.message}; fired {fired}; said {said}; children said {children}; obstacles {seen_obstacles}'
     report(f'task net {name}', time_to_done_s=round(ends[r.task_id], 1), fired=' '.join(fired))
     return end, fired
 
