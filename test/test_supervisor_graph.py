@@ -115,7 +115,8 @@ class Graph:
             req.start.x, req.start.y, req.goal.x, req.goal.y = 0.3, 0.3, 0.5, 0.3
             fut = client.call_async(req)
             try_end = min(deadline, time.monotonic() + per_try)
-            self.ros.spin_until(lambda: fut.done() or time.monotonic() > try_end, per_try + 2, 'plan_path reply')
+            self.ros.spin_until(lambda fut=fut, end=try_end: fut.done() or time.monotonic() > end, per_try + 2,
+                                'plan_path reply')
             if not fut.done():
                 assert time.monotonic() < deadline, f'the planner did not answer within {timeout:.0f} s'
                 continue
