@@ -32,12 +32,17 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / 'src' / 'smart_vision'))
 sys.path.insert(0, str(ROOT / 'src' / 'smart_common'))
 sys.path.insert(0, str(ROOT / 'src' / 'smart_bt_bridge'))
+sys.path.insert(0, str(ROOT / 'src' / 'smart_sim'))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from reference import reference_loop  # noqa: E402
 from vision_arena import SCENARIOS, arena_with_free_ports  # noqa: E402
 
 from smart_common.arena import load_arena  # noqa: E402
+from smart_common.robot_config import load_robots  # noqa: E402
+from smart_sim.camera import CameraOptions  # noqa: E402
+from smart_sim.drive import move_bytes  # noqa: E402
+from smart_sim.runtime import SimConfig, Simulator  # noqa: E402
 from smart_vision.pipeline import VisionConfig, VisionPipeline  # noqa: E402
 from smart_vision.robots import load_robot_infos  # noqa: E402
 
@@ -47,10 +52,86 @@ def stats(values: list[float]) -> tuple[float, float]:
     return float(np.median(a)), float(np.percentile(a, 95))
 
 
+CAMERA = {'noise': 3.0, 'blur': 0.7, 'lighting': 0.3}
+
+
+def walking_frames(robots: Path, n: int) -> list[np.ndarray]:
+    """``n`` frames of the ``nine`` scenario at 30 fps with all nine robots walking (legs moving).
+
+    Rendered in this process by the simulator (its world stepped 3 x 10 ms a frame, as at
+    30 fps): robots 1, 4, 7 walk forward, the others turn left or right, on and on, as in
+    ``graph_cpu.py --modes walking``, where they walk to goals 15-30 cm away.
+    """
+    sim = Simulator(SimConfig(scenario='nine', robots_file=str(robots), http_port=0, camera=CameraOptions(**CAMERA)))
+    moves = ('forward', 'turn_left', 'turn_right')
+    for r in load_robots(robots).robots:
+        for _, b in move_bytes(r, moves[(r.id - 1) % 3], 200):
+            sim.world.robots[r.id].receive(b)
+    frames = []
+    for _ in range(n + 10):
+        for _ in range(3):
+            sim.world.step()
+        frames.append(sim.renderer.render(sim.world.scene()).copy())
+    return frames[10:]  # the legs are in step by then
+
+
+def aruco_alone(frames: list[np.ndarray]) -> float:
+    """Median CPU of OpenCV's ArUco detector on the full grey frames, one thread, default parameters.
+
+    As bench/graph_cpu.py times it: the reference of the issue's target (vision ≤ 0.5× this).
+    """
+    det = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_4X4_50),
+                                  cv2.aruco.DetectorParameters())
+    cv2.setNumThreads(1)
+    raw_cpu = []
+    for img in frames[:60]:
+        gray = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
+        c0 = time.thread_time()
+        det.detectMarkers(gray)
+        raw_cpu.append(time.thread_time() - c0)
+    cv2.setNumThreads(2)
+    return float(np.median(raw_cpu))
+
+
+def run_setting(name: str, config: VisionConfig, arena_cfg, infos, seq: list[np.ndarray]) -> float:
+    """Print the stage times and CPU by kind of frame of one setting; return the mean CPU per frame."""
+    pipe = VisionPipeline(arena_cfg, infos, config)
+    pipe.calibrate_image(seq[0])
+    timings = []
+    recovered = segmented = changed = 0
+    cpu = []
+    by_mode: dict[str, list[float]] = {}
+    for i, img in enumerate(seq):
+        c0 = time.process_time()
+        res = pipe.process(img, i / 30)
+        used = time.process_time() - c0
+        cpu.append(used)
+        timings.append(res.timings)
+        if i >= 5:
+            by_mode.setdefault(res.mode, []).append(used)
+            segmented += res.segmented
+            changed += res.changed
+        recovered += len(pipe.detector.last_recovered)
+    timings = timings[5:]
+    counts = ', '.join(f'{m} {len(v)}' for m, v in sorted(by_mode.items()))
+    print(f'{name:<30} frames by marker search: {counts}; segmented {segmented}; changed outside the robots '
+          f'{changed}; markers found in full-size windows: {recovered}')
+    for stage in ('detect', 'calibrate', 'poses', 'segment', 'grid', 'total'):
+        med, p95 = stats([t[stage] for t in timings])
+        print(f'{name:<30} {stage:<10} {med:>10.2f} {p95:>8.2f}')
+    for mode, values in sorted(by_mode.items()):
+        print(f'{name:<30} CPU {mode:<6} {np.median(values) * 1e3:>10.2f}   (median over its frames)')
+    mean = float(np.mean(cpu[5:]))
+    print(f'{name:<30} {"CPU mean":<10} {mean * 1e3:>10.2f}   (all frames: what a frame costs)')
+    return mean
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--frames', type=int, default=300)
     parser.add_argument('--distinct', type=int, default=40, help='distinct arena frames fetched (cycled)')
+    parser.add_argument('--walking', type=int, default=300,
+                        help='frames of the walking scene (nine robots walking, rendered in-process); 0 = none')
     args = parser.parse_args()
     cv2.setNumThreads(2)
     arena_cfg = load_arena(ROOT / 'config' / 'arena.yaml')
@@ -66,59 +147,29 @@ def main() -> None:
                     arena.post('/place', {'robot': rid, 'x': r['x'] + 0.004 * k, 'y': r['y'],
                                           'theta': r['theta'] + rng.uniform(-0.05, 0.05)})
                 frames.append(arena.frame(after=time.time() + 0.04))  # a frame rendered after the moves
+        walk = walking_frames(robots, args.walking) if args.walking else []  # the arena has stopped: its ports are free
     # Back and forth through the fetched frames: the robots keep moving 4 mm a frame, never jump.
     cycle = frames + frames[-2:0:-1]
     seq = [cycle[i % len(cycle)] for i in range(args.frames)]
     print(f'vision step per 1280x720 frame, 9 robots, 6 obstacles, cv2 threads 2, {args.frames} frames')
     print(f'{"setting":<30} {"stage":<10} {"median ms":>10} {"p95 ms":>8}')
-    cpu_results = {}
-    settings = (('shipped (tracking)', VisionConfig()),
-                ('scan every frame', VisionConfig(scan_every=1, segment_every=1)),
-                ('full-size scan every frame', VisionConfig(detect_scale=1.0, scan_every=1, segment_every=1)))
-    for name, config in settings:
-        pipe = VisionPipeline(arena_cfg, infos, config)
-        pipe.calibrate_image(seq[0])
-        timings = []
-        recovered = segmented = 0
-        cpu = []
-        by_mode: dict[str, list[float]] = {}
-        for i, img in enumerate(seq):
-            c0 = time.process_time()
-            res = pipe.process(img, i / 30)
-            used = time.process_time() - c0
-            cpu.append(used)
-            timings.append(res.timings)
-            if i >= 5:
-                by_mode.setdefault(res.mode, []).append(used)
-                segmented += res.segmented
-            recovered += len(pipe.detector.last_recovered)
-        timings = timings[5:]
-        counts = ', '.join(f'{m} {len(v)}' for m, v in sorted(by_mode.items()))
-        print(f'{name:<30} frames by marker search: {counts}; segmented {segmented}; '
-              f'markers found in full-size windows: {recovered}')
-        for stage in ('detect', 'calibrate', 'poses', 'segment', 'grid', 'total'):
-            med, p95 = stats([t[stage] for t in timings])
-            print(f'{name:<30} {stage:<10} {med:>10.2f} {p95:>8.2f}')
-        for mode, values in sorted(by_mode.items()):
-            print(f'{name:<30} CPU {mode:<6} {np.median(values) * 1e3:>10.2f}   (median over its frames)')
-        cpu_results[name] = float(np.mean(cpu[5:]))
-        print(f'{name:<30} {"CPU mean":<10} {cpu_results[name] * 1e3:>10.2f}   (all frames: what a frame costs)')
-    det = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_4X4_50),
-                                  cv2.aruco.DetectorParameters())
-    # ArUco alone as bench/graph_cpu.py times it: one OpenCV thread, CPU time, the same frames.
-    cv2.setNumThreads(1)
-    raw_cpu = []
-    for img in seq[:60]:
-        gray = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
-        c0 = time.thread_time()
-        det.detectMarkers(gray)
-        raw_cpu.append(time.thread_time() - c0)
-    cv2.setNumThreads(2)
-    aruco_cpu = float(np.median(raw_cpu))
+    settings = (('shipped (tracking)', VisionConfig),
+                ('scan every frame', lambda: VisionConfig(scan_every=1, segment_every=1)),
+                ('full-size scan every frame', lambda: VisionConfig(detect_scale=1.0, scan_every=1, segment_every=1)))
+    cpu_results = {name: run_setting(name, make(), arena_cfg, infos, seq) for name, make in settings}
+    aruco_cpu = aruco_alone(seq)
     print(f'{"ArUco alone (1 thread)":<30} {"CPU":<10} {aruco_cpu * 1e3:>10.2f}')
-    print(f'machine reference loop: {reference_loop() * 1e3:.0f} ms')
     for name, value in cpu_results.items():
         print(f'CPU per frame / ArUco alone, {name}: {value / aruco_cpu:.2f}')
+    if walk:
+        print(f'\nwalking scene: nine robots walking (legs moving), 30 fps, {len(walk)} frames')
+        walk_results = {name: run_setting('walking: ' + name, make(), arena_cfg, infos, walk)
+                        for name, make in settings[:2]}
+        walk_aruco = aruco_alone(walk)
+        print(f'{"walking: ArUco alone (1 thread)":<30} {"CPU":<10} {walk_aruco * 1e3:>10.2f}')
+        for name, value in walk_results.items():
+            print(f'walking: CPU per frame / ArUco alone, {name}: {value / walk_aruco:.2f}')
+    print(f'machine reference loop: {reference_loop() * 1e3:.0f} ms')
 
 
 if __name__ == '__main__':
