@@ -53,13 +53,17 @@ class MarkerDetector:
       a recently seen marker that the small image misses is looked for at full
       resolution around its last place. ``detect_scale = 1`` scans at full size.
     - **tracking** (the other frames): only the markers seen within the last
-      ``full_scan_every`` frames, each in a small full-resolution window around its
-      predicted place (last corners + last motion), with detector parameters set for
-      that marker's size (one threshold scale, perimeter limits: a tenth of a
-      whole-image scan's work per marker); a marker whose box has not changed since its
-      corners were measured keeps them. A marker missed in its window is looked for in
-      a wider one; one still missed is lost, and the frame becomes a scan. Only the
-      windows are converted to grey.
+      ``full_scan_every`` frames. One seen on the last frame is *followed* without the
+      detector (:meth:`_follow`): a marker whose box has not changed since its corners
+      were measured keeps them; otherwise its predicted corners (last corners + last
+      motion) are refined with ``cornerSubPix`` and kept when they moved less than
+      ``FOLLOW_PX``, the sides kept their length and the square reads as its id. The
+      others (and a followed one that fails a check) are looked for in a small
+      full-resolution window around the predicted place, with detector parameters set
+      for that marker's size (one threshold scale, perimeter limits: a tenth of a
+      whole-image scan's work per marker). A marker missed in its window is looked for
+      in a wider one; one still missed is lost, and the frame becomes a scan. Only the
+      boxes and windows are converted to grey.
 
     ``scan_every`` ≤ 1 scans every frame (no tracking).
     """
@@ -98,6 +102,11 @@ class MarkerDetector:
         self.last_recovered: list[int] = []  # ids the last frame found in (or unchanged in) a full-resolution window
         self.last_unchanged: list[int] = []  # ids whose window had not changed: corners kept
         self._crops: dict[int, tuple[int, int, np.ndarray]] = {}  # this frame's measured boxes, by id
+        self._bits: dict[int, bytes] = {}  # each id's cells (border included), 255 = white, row by row
+        # Where a marker's corners go when it is read (_reads_as): 2 x 2 samples per cell, corners in
+        # pixel-centre coordinates, so the square's edge lies half a pixel before sample 0.
+        size = 2 * self._cells
+        self._square_dst = np.array([[0, 0], [size, 0], [size, size], [0, size]], dtype=np.float32) - 0.5
 
     def reset(self) -> None:
         """Forget the markers seen so far; the next frame is a full scan."""
@@ -170,13 +179,14 @@ class MarkerDetector:
         for marker_id, seen in self._last.items():
             if marker_id in skip:
                 continue
-            if seen.age == 0 and self._unchanged(image, seen):
-                # Not a pixel moved around it since it was measured: the same corners.
-                found.append(seen.det)
-                self._crops[marker_id] = seen.ref
-                self.last_recovered.append(marker_id)
-                self.last_unchanged.append(marker_id)
-                continue
+            if seen.age == 0:
+                det, unchanged = self._follow(image, seen)
+                if det is not None:
+                    found.append(det)
+                    self.last_recovered.append(marker_id)
+                    if unchanged:
+                        self.last_unchanged.append(marker_id)
+                    continue
             det = self._find_in_window(image, seen, wide=False)
             if det is None:
                 det = self._find_in_window(image, seen, wide=True)
@@ -201,20 +211,86 @@ class MarkerDetector:
             kept[d.marker_id] = _Seen(d, self._last.get(d.marker_id), self._crops.get(d.marker_id))
         self._last = kept
 
-    def _unchanged(self, image: np.ndarray, seen: _Seen) -> bool:
-        """Whether the marker's box looks as when its corners were measured (camera noise aside).
+    def _follow(self, image: np.ndarray, seen: _Seen) -> tuple[MarkerDetection | None, bool]:
+        """A marker seen on the last frame, without the detector: its corners followed (~0.04 ms).
 
-        A shift of 0.1 px changes the hundreds of pixels along the marker's edges by ~20 grey
-        levels; noise of a few levels leaves almost all of them under ``STILL_LEVEL``.
+        One grey crop around its box and its predicted corners. Unchanged box (fewer than
+        ``STILL_PIXELS`` pixels moved by more than ``STILL_LEVEL`` grey levels; a 0.1 px shift
+        moves hundreds along the edges, noise of a few levels almost none): the same corners.
+        Otherwise the predicted corners (last corners moved by the last motion) are refined with
+        ``cornerSubPix`` as the detector's would be, and kept only if each moved less than
+        ``FOLLOW_PX`` from its prediction, the sides are within ``FOLLOW_SIDE`` of the last ones
+        and the square read through them carries this marker's id with every bit and its black
+        border right. (None, False) when not followed: the caller looks in a window.
         """
-        if seen.ref is None:
+        h, w = image.shape[:2]
+        # Plain floats: numpy's per-call cost dominates on four points.
+        sx, sy = seen.dx, seen.dy
+        pred = [(px + sx, py + sy) for px, py in seen.pts]
+        m = math.ceil(FOLLOW_PX) + 4  # cornerSubPix's window (3) and one pixel more around each corner
+        x0, y0 = math.floor(seen.x0 + sx) - m, math.floor(seen.y0 + sy) - m
+        x1, y1 = math.ceil(seen.x1 + sx) + m + 1, math.ceil(seen.y1 + sy) + m + 1
+        ref = seen.ref
+        if ref is not None:
+            rx, ry, box = ref
+            x0, y0 = min(x0, rx), min(y0, ry)
+            x1, y1 = max(x1, rx + box.shape[1]), max(y1, ry + box.shape[0])
+        if x0 < 0 or y0 < 0 or x1 > w or y1 > h:
+            return None, False
+        crop = to_gray(image[y0:y1, x0:x1])
+        if ref is not None:
+            rh, rw = box.shape
+            now = crop[ry - y0:ry - y0 + rh, rx - x0:rx - x0 + rw]
+            if cv2.countNonZero(cv2.compare(cv2.absdiff(now, box), STILL_LEVEL, cv2.CMP_GT)) <= STILL_PIXELS:
+                self._crops[seen.marker_id] = ref
+                return seen.det, True
+        pts = np.array([(px - x0, py - y0) for px, py in pred], dtype=np.float32).reshape(-1, 1, 2)
+        cv2.cornerSubPix(crop, pts, (3, 3), (-1, -1), self._criteria)
+        local = pts.reshape(4, 2)
+        got = local.tolist()
+        for (gx, gy), (px, py) in zip(got, pred, strict=True):
+            if abs(gx + x0 - px) > FOLLOW_PX or abs(gy + y0 - py) > FOLLOW_PX:
+                return None, False
+        limit = FOLLOW_SIDE * seen.side
+        for k in range(4):
+            (ux, uy), (vx, vy) = got[k], got[k - 3]
+            if abs(math.hypot(vx - ux, vy - uy) - seen.side) > limit:
+                return None, False
+        if not self._reads_as(crop, local, seen.marker_id):
+            return None, False
+        corners = local.astype(np.float64) + np.array([x0, y0], dtype=np.float64)
+        self._crops[seen.marker_id] = self._box(crop, x0, y0, x1, y1, corners)
+        return MarkerDetection(seen.marker_id, corners), False
+
+    def _reads_as(self, gray: np.ndarray, corners: np.ndarray, marker_id: int) -> bool:
+        """Whether the square with these corners (float32, in ``gray``) shows marker ``marker_id``, unrotated.
+
+        Each cell is read as the mean of four samples at a quarter and three quarters of it
+        (its edges blur into the neighbours), thresholded halfway between the darkest and the
+        lightest cell; every cell, the black border included, must match.
+        """
+        n = self._cells
+        warp = cv2.getPerspectiveTransform(corners, self._square_dst)
+        samples = cv2.warpPerspective(gray, warp, (2 * n, 2 * n), flags=cv2.INTER_LINEAR)
+        cells = cv2.resize(samples, (n, n), interpolation=cv2.INTER_AREA)
+        lo, hi, _, _ = cv2.minMaxLoc(cells)
+        if hi - lo < FOLLOW_CONTRAST:
             return False
-        x0, y0, ref = seen.ref
-        h, w = ref.shape
-        if y0 + h > image.shape[0] or x0 + w > image.shape[1]:
-            return False
-        now = to_gray(image[y0:y0 + h, x0:x0 + w])
-        return int(np.count_nonzero(cv2.absdiff(now, ref) > STILL_LEVEL)) <= STILL_PIXELS
+        _, bits = cv2.threshold(cells, 0.5 * (lo + hi), 255, cv2.THRESH_BINARY)
+        expected = self._bits.get(marker_id)
+        if expected is None:
+            expected = cv2.aruco.generateImageMarker(self._dictionary, marker_id, n, 1).tobytes()
+            self._bits[marker_id] = expected
+        return bits.tobytes() == expected
+
+    @staticmethod
+    def _box(crop: np.ndarray, x0: int, y0: int, x1: int, y1: int,
+             corners: np.ndarray) -> tuple[int, int, np.ndarray]:
+        """The marker's box (+3 px) in ``crop`` (whose top left is x0, y0): what later frames compare with."""
+        xs, ys = corners.T.tolist()
+        bx0, by0 = max(x0, math.floor(min(xs)) - 3), max(y0, math.floor(min(ys)) - 3)
+        bx1, by1 = min(x1, math.ceil(max(xs)) + 4), min(y1, math.ceil(max(ys)) + 4)
+        return bx0, by0, crop[by0 - y0:by1 - y0, bx0 - x0:bx1 - x0].copy()
 
     def _run(self, detector: cv2.aruco.ArucoDetector, gray: np.ndarray, scale: float,
              x0: int = 0, y0: int = 0) -> list[MarkerDetection]:
@@ -301,24 +377,24 @@ class MarkerDetector:
         pts = np.ascontiguousarray(best[1], dtype=np.float32).reshape(-1, 1, 2)
         cv2.cornerSubPix(crop, pts, (3, 3), (-1, -1), self._criteria)
         corners = pts.reshape(4, 2).astype(np.float64) + np.array([x0, y0], dtype=np.float64)
-        # The marker's box (+3 px) as measured: the next frames compare with it (_unchanged).
-        bx0, by0 = max(x0, math.floor(corners[:, 0].min()) - 3), max(y0, math.floor(corners[:, 1].min()) - 3)
-        bx1, by1 = min(x1, math.ceil(corners[:, 0].max()) + 4), min(y1, math.ceil(corners[:, 1].max()) + 4)
-        self._crops[seen.marker_id] = (bx0, by0, crop[by0 - y0:by1 - y0, bx0 - x0:bx1 - x0].copy())
+        # The marker's box (+3 px) as measured: the next frames compare with it (_follow).
+        self._crops[seen.marker_id] = self._box(crop, x0, y0, x1, y1, corners)
         return MarkerDetection(seen.marker_id, corners)
 
 
 class _Seen:
     """What the detector keeps of a marker between frames: where, how big, how it moved."""
 
-    __slots__ = ('age', 'cx', 'cy', 'det', 'dx', 'dy', 'marker_id', 'ref', 'side', 'speed', 'x0', 'x1', 'y0', 'y1')
+    __slots__ = ('age', 'cx', 'cy', 'det', 'dx', 'dy', 'marker_id', 'pts', 'ref', 'side', 'speed', 'x0', 'x1', 'y0',
+                 'y1')
 
     def __init__(self, det: MarkerDetection, prev: _Seen | None = None,
                  ref: tuple[int, int, np.ndarray] | None = None) -> None:
         self.det = det
         self.ref = ref  # (x0, y0, grey box) of the frame its corners were measured in, or None
         # Plain floats: numpy's per-call cost dominates on four points.
-        (ax, ay), (bx, by), (cx, cy), (dx, dy) = det.corners.tolist()
+        self.pts = det.corners.tolist()
+        (ax, ay), (bx, by), (cx, cy), (dx, dy) = self.pts
         self.marker_id = det.marker_id
         self.age = 0  # frames since it was seen
         self.x0, self.x1 = min(ax, bx, cx, dx), max(ax, bx, cx, dx)
@@ -336,6 +412,9 @@ class _Seen:
 
 STILL_LEVEL = 15  # grey levels: a pixel of a marker's box that changed by more has moved
 STILL_PIXELS = 8  # a box with more moved pixels is measured again
+FOLLOW_PX = 1.0  # largest corner move from its prediction when a marker is followed (well inside cornerSubPix's reach)
+FOLLOW_SIDE = 0.06  # largest change of a side's length (fraction) between frames when a marker is followed
+FOLLOW_CONTRAST = 40.0  # grey levels between a followed marker's darkest and lightest cell, at least
 
 
 def to_gray(image: np.ndarray) -> np.ndarray:
