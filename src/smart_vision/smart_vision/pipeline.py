@@ -10,9 +10,9 @@ import cv2
 import numpy as np
 
 from smart_common.arena import ArenaConfig
-from smart_vision.calibration import Calibration, Intrinsics, calibrate, parallax_correct
+from smart_vision.calibration import Calibration, Intrinsics, calibrate
 from smart_vision.exceptions import CalibrationError, ConfigError
-from smart_vision.markers import MarkerDetection, MarkerDetector, pose_from_floor_corners, to_gray
+from smart_vision.markers import MarkerDetection, MarkerDetector, poses_from_floor_corners, to_gray
 from smart_vision.obstacles import Footprint, GridSegmenter, SegmentationConfig, find_blobs
 from smart_vision.robots import RobotInfo
 from smart_vision.tracking import BlobTracker, Track
@@ -200,19 +200,21 @@ class VisionPipeline:
                     last = obs.corners.mean(axis=0)
                     det = min(ds, key=lambda d: float(np.linalg.norm(d.centre - last)))
                 chosen.append((obs, det))
-            # All markers' corners and centres to the floor in one call: 5 points per marker.
-            floor = np.zeros((0, 5, 2))
             if chosen:
-                px = np.concatenate([np.vstack((d.corners, d.centre)) for _, d in chosen])
-                floor = self.calibration.pixels_to_floor(px).reshape(-1, 5, 2)
-            for (obs, det), f in zip(chosen, floor, strict=True):
-                x, y, theta = pose_from_floor_corners(parallax_correct(f[:4], obs.info.marker_height, cam))
-                seen = f[4]
-                obs.x, obs.y, obs.theta = x, y, theta
-                obs.seen_x, obs.seen_y = float(seen[0]), float(seen[1])
-                obs.visible = True
-                obs.last_seen = stamp
-                obs.corners = det.corners
+                # All markers at once (numpy's per-call cost dominates on four points): corners and
+                # centres to the floor in one call, 5 points per marker, then the parallax and the poses.
+                corners = np.array([d.corners for _, d in chosen])  # (n, 4, 2)
+                px = np.concatenate((corners, corners.mean(axis=1, keepdims=True)), axis=1)
+                floor = self.calibration.pixels_to_floor(px.reshape(-1, 2)).reshape(-1, 5, 2)
+                heights = np.array([obs.info.marker_height for obs, _ in chosen])
+                poses = poses_from_floor_corners(parallax_correct_many(floor[:, :4], heights, cam))
+                for (obs, det), (x, y, theta), (sx, sy) in zip(chosen, poses.tolist(), floor[:, 4].tolist(),
+                                                               strict=True):
+                    obs.x, obs.y, obs.theta = x, y, theta
+                    obs.seen_x, obs.seen_y = sx, sy
+                    obs.visible = True
+                    obs.last_seen = stamp
+                    obs.corners = det.corners
         t3 = time.perf_counter()
 
         grid = self._last_grid
@@ -323,6 +325,14 @@ class VisionPipeline:
         self._stable[flip] = raw[flip]
         self._disagree[flip] = 0
         return self._stable.copy()
+
+
+def parallax_correct_many(floor_xy: np.ndarray, heights: np.ndarray,
+                          camera_position: tuple[float, float, float]) -> np.ndarray:
+    """``calibration.parallax_correct`` for (n, 4, 2) floor points, one height per marker."""
+    cx, cy, cz = camera_position
+    c = np.array([cx, cy])
+    return c + (floor_xy - c) * (1.0 - np.asarray(heights, dtype=np.float64) / cz)[:, None, None]
 
 
 def wrap_angle(a: float) -> float:
