@@ -43,6 +43,7 @@ from smart_vision.image_cdr import CdrImage, parse_image_cdr
 from smart_vision.obstacles import OCCUPIED, SegmentationConfig
 from smart_vision.pipeline import FrameResult, VisionConfig, VisionPipeline
 from smart_vision.robots import load_robot_infos
+from smart_vision.world_cdr import ObstacleFields, RobotFields, WorldEncoder
 
 IMAGE_TOPIC = '/smart/camera/image_raw'
 COMPRESSED_TOPIC = IMAGE_TOPIC + '/compressed'
@@ -219,11 +220,16 @@ class VisionNode(Node):
             self._stale_timer.cancel()
         self.create_timer(1.0, self._diagnostics_callback)
 
-        self._world = WorldState()
-        self._world.header.frame_id = 'arena'
-        self._world.arena_length = self.arena.length
-        self._world.arena_width = self.arena.width
-        self._world.robots = [self._robot_msg_blank(r) for r in self.robots]
+        self._world_msg_now = WorldState()
+        self._world_msg_now.header.frame_id = 'arena'
+        self._world_msg_now.arena_length = self.arena.length
+        self._world_msg_now.arena_width = self.arena.width
+        self._world_msg_now.robots = [self._robot_msg_blank(r) for r in self.robots]
+        # Each frame's world is published as bytes written by world_cdr (rclpy's conversion of the
+        # message costs ~10x more); the message itself is built only when asked for (_world).
+        self._encoder = WorldEncoder([(o.info.id, o.info.kind, o.info.marker_id) for o in self.pipeline.robots],
+                                     self.arena.length, self.arena.width)
+        self._world_source: tuple[FrameResult, _Frame, int] | None = None  # the newest world, not built yet
         self._valid = False
         self._frames = 0
         self._last_frame_time: float | None = None
@@ -240,6 +246,7 @@ class VisionNode(Node):
         self._segmented = 0
         self._obstacle_msgs: list[Obstacle] = []
         self._obstacles_version = -1
+        self._encoded_obstacles: int | None = None  # obstacles_version whose bytes the encoder holds
         self._last_error = ''
         self._calibration_message = 'not calibrated yet'
         self._started = time.monotonic()
@@ -406,8 +413,8 @@ class VisionNode(Node):
             self.get_logger().warning(f'marker ids seen more than once: {result.duplicate_ids}',
                                       throttle_duration_sec=5.0)
         c_messages = time.thread_time()
-        world = self._world_msg(result, msg)
-        self._world = world
+        world = self._world_bytes(result, msg)
+        self._world_source = (result, msg, self._frames)
         self._valid = True
         c_publish = time.thread_time()
         self._world_pub.publish(world)
@@ -443,13 +450,44 @@ class VisionNode(Node):
         r.marker_id = info.marker_id
         return r
 
-    def _world_msg(self, result: FrameResult, image: _Frame) -> WorldState:
+    @property
+    def _world(self) -> WorldState:
+        """The newest world as a message (built from the newest frame's result on first use)."""
+        if self._world_source is not None:
+            result, image, number = self._world_source
+            self._world_source = None
+            self._world_msg_now = self._world_msg(result, image, number)
+        return self._world_msg_now
+
+    def _world_bytes(self, result: FrameResult, image: _Frame) -> bytes:
+        """The serialized world of this frame: what ``_world_msg`` would give, without building it."""
+        stamp = image.header.stamp
+        robots = []
+        for obs in result.robots:
+            if obs.last_seen is None:
+                robots.append(RobotFields(0.0, 0.0, 0.0, False, 0, 0))
+            elif obs.visible:
+                robots.append(RobotFields(obs.x, obs.y, obs.theta, True, stamp.sec, stamp.nanosec))
+            else:
+                sec = math.floor(obs.last_seen)
+                robots.append(RobotFields(obs.x, obs.y, obs.theta, False, sec,
+                                          min(999_999_999, round((obs.last_seen - sec) * 1e9))))
+        if self._encoded_obstacles != result.obstacles_version:
+            # Obstacles change only when segmented: their bytes (outlines) are written then.
+            self._encoder.set_obstacles([
+                ObstacleFields(t.id, t.blob.x, t.blob.y, t.blob.theta, t.blob.size_x, t.blob.size_y, t.blob.area,
+                               [(float(px), float(py)) for px, py in t.blob.outline])
+                for t in result.obstacles])
+            self._encoded_obstacles = result.obstacles_version
+        return self._encoder.encode((stamp.sec, stamp.nanosec), robots, self._frames, result.timings['total'])
+
+    def _world_msg(self, result: FrameResult, image: _Frame, frame_number: int) -> WorldState:
         w = WorldState()
         w.header.stamp = image.header.stamp
         w.header.frame_id = 'arena'
         w.arena_length = self.arena.length
         w.arena_width = self.arena.width
-        w.frame_number = self._frames
+        w.frame_number = frame_number
         w.processing_time = result.timings['total']
         for obs in result.robots:
             r = self._robot_msg_blank(obs.info)
@@ -579,8 +617,9 @@ class VisionNode(Node):
         return response
 
     def _world_state_callback(self, request, response):
-        response.valid = self._valid
-        response.world = self._world
+        with self._lock:  # the frame thread (direct mode) must not change the result while it is read
+            response.valid = self._valid
+            response.world = self._world
         return response
 
     def _diagnostics_callback(self) -> None:
@@ -592,7 +631,7 @@ class VisionNode(Node):
         status = DiagnosticStatus()
         status.name = 'smart/vision'
         status.hardware_id = 'vision'
-        stale = self._world.stale or not self._valid
+        stale = (self._world_source is None and self._world_msg_now.stale) or not self._valid
         if self.pipeline.calibration is None:
             status.level = DiagnosticStatus.ERROR
             status.message = f'not calibrated: {self._calibration_message}'
