@@ -14,6 +14,11 @@ full) and the mean over all frames, and OpenCV's ArUco detector alone on the sam
 frames (one thread, CPU time, as bench/graph_cpu.py times it) with the ratios:
 CPU time is steadier than wall time on a loaded machine and the ratio scales
 across machines.
+
+Then the same for a walking scene comparable to ``graph_cpu.py --modes walking``:
+the ``nine`` scenario rendered in this process by the simulator at 30 fps with all
+nine robots walking (legs moving), ``--walking`` frames, the shipped setting and a
+scan on every frame, with ArUco alone on those frames and the ratios.
 """
 
 from __future__ import annotations
