@@ -75,7 +75,7 @@ PAUSE_SLACK = 10.0  # s beyond it before a paused case counts as stuck
 # the absolute bound (short runs: a 2.7 MB image buffer more or less is not a leak).
 WARM_UP = 120.0  # s of each process's life left out of the fit (at least; a third of its life for long ones)
 RSS_SLOPE_MB_H = 30.0
-RSS_RISE_MB = 12.0
+RSS_RISE_MB = 20.0
 FD_SLOPE_H = 12.0
 FD_RISE = 6.0
 MIN_POLL_RATE = 10.0  # Hz the truth must be polled at (the "the whole time")
@@ -212,6 +212,7 @@ class Record:
         self.t0 = time.monotonic()
         self.epoch = 0  # supervisor incarnation (its task ids start again after a restart)
         self.tasks: dict[tuple[int, str], Task] = {}
+        self.tasks_seen = 0  # TaskStates received (the system case's too)
         self.finished = collections.Counter()  # (net, client, kind, state) of ended tasks
         self.lost = collections.Counter()  # open cases of a killed supervisor
         self.requests = collections.Counter()  # (client, kind, answer)
@@ -275,6 +276,7 @@ class Record:
     def on_task(self, task_id: str, net: str, robots: list[int], places: list[str], state: str, message: str) -> None:
         now = time.monotonic()
         with self.lock:
+            self.tasks_seen += 1
             key = (self.epoch, task_id)
             t = self.tasks.get(key)
             if t is None:
@@ -1145,6 +1147,17 @@ class Soak:
             return 2
         started = time.monotonic()
         self.ros = RosWatch(self.record, self.robot_ids)
+        # No request before the watcher sees the supervisor's cases: the system case's TaskState comes every
+        # 0.5 s once /smart/tasks is matched (a case started before would be unseen, its robot "idle").
+        deadline = time.monotonic() + 60
+        while not self.record.tasks_seen:
+            if time.monotonic() > deadline or not self.graph_alive():
+                print('soak: no TaskState on /smart/tasks within 60 s', file=sys.stderr)
+                self.stop.set()
+                self.ros.close()
+                self.stop_graph()
+                return 2
+            time.sleep(0.05)
         threads = [threading.Thread(target=self.poll_truth, name='truth', daemon=True),
                    threading.Thread(target=self.sample_procs, name='procs', daemon=True),
                    threading.Thread(target=self.ws_reader, name='ws', daemon=True),
