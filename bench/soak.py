@@ -73,7 +73,7 @@ PAUSE_TIMEOUT = 10.0  # s, the supervisor's pause_timeout (config/supervisor.yam
 PAUSE_SLACK = 10.0  # s beyond it before a paused case counts as stuck
 # Memory and fds: flat = least-squares slope below the bound, or a fitted rise over the fit window below
 # the absolute bound (short runs: a 2.7 MB image buffer more or less is not a leak).
-WARM_UP = 120.0  # s of each process's life left out of the fit (at least; a third of its life for long ones)
+WARM_UP = 120.0  # s of each process's life left out of the fit (at least; half of its life for long ones)
 RSS_SLOPE_MB_H = 30.0
 RSS_RISE_MB = 20.0
 FD_SLOPE_H = 12.0
@@ -1237,8 +1237,9 @@ class Soak:
             if not series:
                 continue
             life0 = series[0][0]
-            # warm-up: imports, first plans, the allocator's arenas filling; the fit is the rest
-            warm = max(WARM_UP, (series[-1][0] - life0) / 3)
+            # warm-up: imports, first plans, first pages, the allocator's arenas filling in steps (a restarted
+            # dashboard: 190 -> 249 MB over 5 min, then flat); the fit is the second half of the life
+            warm = max(WARM_UP, (series[-1][0] - life0) / 2)
             fit = [p for p in series if p[0] - life0 >= warm]
             span = fit[-1][0] - fit[0][0] if len(fit) >= 2 else 0.0
             step = max(1, len(series) // 12)
