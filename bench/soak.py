@@ -54,7 +54,8 @@ import yaml
 ROOT = Path(__file__).resolve().parent.parent
 SCENARIO = 'nine'
 ROBOTS9 = ROOT / 'src' / 'smart_sim' / 'scenarios' / 'robots9.yaml'
-PRODUCT_NODES = ('bt_bridge', 'camera', 'vision', 'planner', 'supervisor', 'gateway', 'dashboard')
+# camera_vision: run.sh runs camera and vision as one process on one host (--separate-camera-vision: two).
+PRODUCT_NODES = ('bt_bridge', 'camera_vision', 'camera', 'vision', 'planner', 'supervisor', 'gateway', 'dashboard')
 PART_NAMES = ('arena', *PRODUCT_NODES)
 KEEP = 20  # examples kept of each kind of finding
 KILLS_PER_WINDOW = 3  # kills of one part within RESTART_WINDOW (run.sh restarts 5)
@@ -1098,11 +1099,12 @@ class Soak:
 
     def kill(self, rng: random.Random) -> None:
         now = time.monotonic()
+        running = {n for n in self.pids if n in PRODUCT_NODES}  # the product parts this graph runs
         with self.record.lock:
-            allowed = [n for n in PRODUCT_NODES
+            allowed = [n for n in sorted(running)
                        if sum(1 for t in self.record.kill_times[n] if now - t < RESTART_WINDOW) < KILLS_PER_WINDOW]
         pids = proc_children(self.run.pid) if self.run else {}
-        if set(PRODUCT_NODES) - set(pids):  # a part is still being restarted: wait for it
+        if not running or running - set(pids):  # a part is still being restarted: wait for it
             return
         allowed = [n for n in allowed if n in pids]
         if not allowed:
@@ -1308,6 +1310,10 @@ class Soak:
                 f'/state polled at >= {MIN_POLL_RATE:.0f} Hz': poll_rate >= MIN_POLL_RATE,
                 'dashboard WebSocket delivered': r.ws_messages > 0,
                 'gateway answered': r.gateway_replies > 0,
+                # The first kill comes 30 s + up to one period in, and none in the last minute: a run long
+                # enough for one must have had one (a renamed part once made every kill wait forever).
+                'node kills happened': (self.args.kill_period <= 0 or duration < 90 + 1.3 * self.args.kill_period
+                                        or expected_exits > 0),
             }
             report = {
                 'minutes': round(duration / 60, 2), 'seed': self.args.seed, 'logs': str(self.logs),
