@@ -16,6 +16,7 @@ from __future__ import annotations
 import itertools
 import json
 import math
+import re
 import subprocess
 import threading
 import time
@@ -123,7 +124,12 @@ def test_an_example2_run_recorded_reported_crashed_and_replayed(graph, ros, tmp_
     truth.stop()
     assert graph.stop('recorder') == 0
     out = rec.output()
-    assert 'dropped 0' in out, out
+    # Nothing but images may be dropped: on a loaded machine the JPEG queue can overflow (counted and
+    # reported by topic, by design); worlds, tasks, motions and links never.
+    stopped = re.search(r'recorder: stopped: .*; dropped (\d+)(?: \(([^)]*)\))?', out)
+    assert stopped, out
+    dropped_topics = {t.rsplit(' ', 1)[0] for t in (stopped.group(2) or '').split(', ') if t}
+    assert dropped_topics <= {'/smart/camera/image_raw'}, out
 
     # ---- the recording opens with both readers; every topic has its schema
     mcap_file = next(run.glob('*.mcap'))
