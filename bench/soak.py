@@ -382,16 +382,13 @@ class Record:
         if now < self.pending.get(robot, 0.0) or now - self.placed.get(robot, -1e9) < 0.5:
             return None
         riding = any(t.end is None and t.net == 'free_ride' and robot in t.robots for t in self.tasks.values())
+        ended = max((t.end for t in self.tasks.values() if robot in t.robots and t.end is not None), default=0.0)
+        if now - ended < STOP_GRACE:  # its case just ended (a STOP went out): the servos finish their keyframe
+            return None
         for start, end in self.freezes[-3:]:
             if start + STOP_GRACE <= now <= end and not riding:  # a free ride is open loop: the camera is not needed
                 return 'camera frozen'
-        last_end = 0.0
-        for t in self.tasks.values():
-            if robot in t.robots:
-                if t.end is None:
-                    return None
-                last_end = max(last_end, t.end)
-        if now - last_end < STOP_GRACE:
+        if any(t.end is None and robot in t.robots for t in self.tasks.values()):
             return None
         return 'no task'
 
