@@ -16,6 +16,7 @@ from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallba
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
 from smart_common.arena import DEFAULT_LENGTH, DEFAULT_WIDTH, load_arena
@@ -393,7 +394,10 @@ class SupervisorNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    rclpy.init(args=args)
+    # No rclpy signal handler: it shuts the context down from its own thread on Ctrl-C, racing the
+    # shutdown below, whose STOPs then failed ("publisher's context is invalid", found by the soak).
+    # Python's own handler raises KeyboardInterrupt in spin; the context stays valid until try_shutdown.
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     try:
         node = SupervisorNode()
     # each names the file (or parameter), field and reason
