@@ -16,6 +16,7 @@ from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallba
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
 from smart_common.arena import DEFAULT_LENGTH, DEFAULT_WIDTH, load_arena
@@ -432,7 +433,11 @@ def _pnml_too_big(pnml: str, path: str) -> str | None:
 
 
 def main(args: list[str] | None = None) -> int:
-    params_file.init(args, 'supervisor')  # rclpy.init; a bad --params-file: one line, exit 2
+    # No rclpy signal handler: it shuts the context down from its own thread on Ctrl-C, racing the
+    # shutdown below, whose STOPs then failed ("publisher's context is invalid", found by the soak).
+    # Python's own handler raises KeyboardInterrupt in spin; the context stays valid until try_shutdown.
+    # A bad --params-file: one line, exit 2.
+    params_file.init(args, 'supervisor', signal_handler_options=SignalHandlerOptions.NO)
     try:
         node = SupervisorNode()
     # each names the file (or parameter), field and reason

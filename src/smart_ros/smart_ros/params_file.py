@@ -64,10 +64,12 @@ def _rcl_reason(err: Exception) -> str:
     return text.removeprefix('failed to initialize rcl: ')
 
 
-def init(args: list[str] | None, node: str) -> None:
-    """``rclpy.init(args=args)`` for a node's ``main``; a bad parameters file ends the process (exit 2) in one line.
+def init(args: list[str] | None, node: str, **init_options) -> None:
+    """``rclpy.init(args=args, **init_options)`` for a node's ``main``; a bad parameters file ends the process
+    (exit 2) in one line.
 
     The line goes to the node's logger as FATAL, as the nodes' other start-up refusals.
+    ``init_options`` go to ``rclpy.init`` (e.g. ``signal_handler_options``).
     """
     import rclpy
 
@@ -78,7 +80,7 @@ def init(args: list[str] | None, node: str) -> None:
     except ParamsFileError as err:
         _fatal(node, str(err))
     try:
-        rclpy.init(args=args)
+        rclpy.init(args=args, **init_options)
     except RuntimeError as err:  # rclpy's RCLError: what rcl refused that PyYAML took
         if 'params file' not in str(err):
             raise
