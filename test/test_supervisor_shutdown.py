@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import signal
+import time
 
 import pytest
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from smart_harness import write_robots
 
 from smart_msgs.msg import MotionCommand
+from smart_msgs.srv import Stop
 
 pytestmark = pytest.mark.graph
 
@@ -29,6 +31,20 @@ def test_ctrl_c_stops_every_robot_and_leaves_no_traceback(graph, ros, tmp_path):
     ros.spin_until(lambda: all(ros.node.count_publishers(f'/smart/robot_{r}/motion') for r in (1, 2))
                    and all(ros.node.count_subscribers(f'/smart/robot_{r}/motion') for r in (1, 2)), 30,
                    'the motion topics matched')
+    # A /smart/stop first: its STOPs arriving prove the supervisor's writers have matched our readers
+    # (discovery is not symmetric: our side may see the match before the supervisor's side does).
+    client = ros.node.create_client(Stop, '/smart/stop')
+    ros.spin_until(client.service_is_ready, 30, 'the stop service')
+    deadline = time.monotonic() + 30
+    while stops != {1, 2}:
+        assert time.monotonic() < deadline, 'no STOP from /smart/stop within 30 s'
+        req = Stop.Request()
+        req.robot_id = 0
+        fut = client.call_async(req)
+        ros.spin_until(fut.done, 10, 'the stop reply')
+        until = time.monotonic() + 1.0
+        ros.spin_until(lambda until=until: stops == {1, 2} or time.monotonic() > until, 5, 'STOPs of /smart/stop')
+    stops.clear()
     proc.popen.send_signal(signal.SIGINT)
     ros.spin_until(lambda: stops == {1, 2}, 20, 'a STOP for both robots on Ctrl-C')
     assert proc.popen.wait(20) == 0

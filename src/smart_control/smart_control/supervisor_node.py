@@ -6,12 +6,14 @@ from dataclasses import dataclass, replace
 import math
 import os
 from pathlib import Path
+import signal
 import time
 
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path as PathMsg
 import rclpy
 from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.duration import Duration
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -408,6 +410,12 @@ class SupervisorNode(Node):
         """Stop every robot and end the cases (called before the node is destroyed)."""
         self._log_latency()
         self.sup.shutdown()
+        # The STOPs are reliable, but the process ends right after: wait (briefly) until every bridge
+        # acknowledged them, or DDS may drop them with the writer.
+        deadline = time.monotonic() + 1.0
+        for pub in self._motion_pubs.values():
+            left = max(0.0, deadline - time.monotonic())
+            pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))
         if self._decision_log is not None:
             self._decision_log.close()
             self._decision_log = None
@@ -438,6 +446,9 @@ def main(args: list[str] | None = None) -> int:
     # Python's own handler raises KeyboardInterrupt in spin; the context stays valid until try_shutdown.
     # A bad --params-file: one line, exit 2.
     params_file.init(args, 'supervisor', signal_handler_options=SignalHandlerOptions.NO)
+    # Python raises KeyboardInterrupt on SIGINT only if the parent did not ignore it, and a shell
+    # ignores it for its background jobs (`scripts/run.sh &`): install the handler ourselves.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         node = SupervisorNode()
     # each names the file (or parameter), field and reason
