@@ -777,9 +777,11 @@ class Soak:
     def safe_ride(self, rng: random.Random, rid: int) -> tuple[str, int]:
         """A free ride that cannot hit anything: turns, or a few steps along a clear line."""
         st = self.truth()
-        me = next(r for r in st['robots'] if r['id'] == rid)
+        me = next((r for r in st.get('robots', ()) if r['id'] == rid), None)
         prim = rng.choice(['forward', 'backward', 'left', 'right'])
         steps = rng.randint(1, 4)
+        if me is None:  # no truth polled yet: a turn in place hits nothing
+            return rng.choice(['left', 'right']), steps
         if prim in ('forward', 'backward'):
             sign = 1 if prim == 'forward' else -1
             reach = steps * 0.05 + 0.03
