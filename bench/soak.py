@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import argparse
 import collections
+from collections.abc import Callable
 import contextlib
 import json
 import math
@@ -46,6 +47,7 @@ import subprocess
 import sys
 import threading
 import time
+from typing import Any
 import urllib.error
 import urllib.request
 
@@ -742,6 +744,19 @@ class Soak:
         if kind == 'clear_path':
             self.clear_path(rng, 'cli')
             return
+
+        def send(what: str, rid: int, arg) -> dict:
+            if what == 'move':
+                return self.cli(['move', '--json', str(rid), str(arg[0]), str(arg[1])])
+            if what == 'ride':
+                return self.cli(['ride', '--json', str(rid), arg[0], str(arg[1])])
+            return self.cli(['stop', '--json', str(rid)])
+
+        self.robot_request(rng, 'cli', kind, send, stop_all=0.05)
+
+    def robot_request(self, rng: random.Random, client: str, kind: str, send: Callable[[str, int, Any], dict],
+                      stop_all: float = 0.0) -> None:
+        """A move, preemption, ride or stop for a picked robot; ``send(what, robot, arg)`` asks ``client``."""
         robots = self.pick(rng, idle=kind not in ('preempt', 'stop'))
         if robots is None:
             return
@@ -752,17 +767,15 @@ class Soak:
             if not goal:
                 return
             self.record.in_flight([rid])
-            v = self.cli(['move', '--json', str(rid), str(goal[0]), str(goal[1])])
-            self.answered('cli', kind, [rid], v, goal)
+            self.answered(client, kind, [rid], send('move', rid, goal), goal)
         elif kind == 'ride':
             prim, steps = self.safe_ride(rng, rid)
             self.record.in_flight([rid])
-            v = self.cli(['ride', '--json', str(rid), prim, str(steps)])
-            self.answered('cli', 'ride', [rid], v)
+            self.answered(client, 'ride', [rid], send('ride', rid, (prim, steps)))
         else:
-            target = 0 if rng.random() < 0.05 else rid
-            v = self.cli(['stop', '--json', str(target)])
-            self.record.request('cli', 'stop_all' if target == 0 else 'stop', [], 'ok' if v.get('accepted') else
+            target = 0 if stop_all and rng.random() < stop_all else rid
+            v = send('stop', target, None)
+            self.record.request(client, 'stop_all' if target == 0 else 'stop', [], 'ok' if v.get('accepted') else
                                 v.get('reason_name', '?'))
 
     def answered(self, client: str, kind: str, robots: list[int], v: dict, goal: tuple | None = None) -> None:
@@ -887,26 +900,15 @@ class Soak:
         if kind == 'clear_path':
             self.clear_path(rng, 'dashboard')
             return
-        robots = self.pick(rng, idle=kind not in ('preempt', 'stop'))
-        if robots is None:
-            return
-        rid = robots[0]
-        if kind in ('move', 'preempt'):
-            here = self.pose(rid)
-            goal = here and self.free_point(rng, here, exclude=(rid,))
-            if not goal:
-                return
-            self.record.in_flight([rid])
-            v = self.dashboard_post({'command': 'move_to', 'robot_id': rid, 'x': goal[0], 'y': goal[1]})
-            self.answered('dashboard', kind, [rid], v, goal)
-        elif kind == 'ride':
-            prim, steps = self.safe_ride(rng, rid)
-            self.record.in_flight([rid])
-            v = self.dashboard_post({'command': 'free_ride', 'robot_id': rid, 'primitive': prim, 'steps': steps})
-            self.answered('dashboard', 'ride', [rid], v)
-        else:
-            v = self.dashboard_post({'command': 'stop', 'robot_id': rid})
-            self.record.request('dashboard', 'stop', [], 'ok' if v.get('accepted') else v.get('reason_name', '?'))
+        def send(what: str, rid: int, arg) -> dict:
+            if what == 'move':
+                return self.dashboard_post({'command': 'move_to', 'robot_id': rid, 'x': arg[0], 'y': arg[1]})
+            if what == 'ride':
+                return self.dashboard_post({'command': 'free_ride', 'robot_id': rid, 'primitive': arg[0],
+                                            'steps': arg[1]})
+            return self.dashboard_post({'command': 'stop', 'robot_id': rid})
+
+        self.robot_request(rng, 'dashboard', kind, send)
 
     # legacy gateway -----------------------------------------------------------
     def gateway(self) -> None:
