@@ -72,6 +72,8 @@ STILL_TOL_THETA = 0.05  # rad
 STOP_GRACE = 1.0  # s: STOP within 0.5 s (docs/reliability.md) + the keyframe the servos are in
 SILENCE_GRACE = 4.5  # s after a supervisor kill: bt_bridge's max_silence (3 s) + a keyframe
 LINK_GRACE = 2.5  # s after a link fault or a bt_bridge restart before a robot must stand (queued bytes play out)
+RECONNECT_BACKOFF = 2.0  # s: bt_bridge retries a lost port every 1, then 2 s, so it reopens up to 2 s after the
+                         # fault ends, and the robot stands up from its mid-step pose only then (a few mm)
 PAUSE_TIMEOUT = 10.0  # s, the supervisor's pause_timeout (config/supervisor.yaml)
 PAUSE_SLACK = 10.0  # s beyond it before a paused case counts as stuck
 # Memory and fds: flat = least-squares slope below the bound, or a fitted rise over the fit window below
@@ -1026,7 +1028,7 @@ class Soak:
             seconds = round(rng.uniform(0.5, 5.0), 2)
             detail = f'robot {rid} {seconds} s'
             with self.record.lock:
-                self.record.link_faults[rid] = time.monotonic() + seconds + LINK_GRACE
+                self.record.link_faults[rid] = time.monotonic() + seconds + RECONNECT_BACKOFF + LINK_GRACE
             status, _ = http(f'{self.base}/faults/link', {'robot': rid, 'seconds': seconds})
         elif kind == 'camera':
             self.freeze(rng)
