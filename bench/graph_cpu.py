@@ -104,19 +104,10 @@ class LaneProbe(LatencyProbe):
         px, py = self.poses.get(rid, a)
         x, y = max((a, b), key=lambda e: math.hypot(e[0] - px, e[1] - py))
         self._sent[rid] = time.monotonic()
-        fut = self._client.call_async(self._move_to.Request(robot_id=rid, x=x, y=y))
+        self._ask(rid, x, y)
 
-        def done(f, rid=rid) -> None:
-            self._sent.pop(rid, None)
-            res = f.result()
-            if res is not None and res.accepted:
-                self._active[rid] = res.task_id
-                self._refused[rid] = 0
-            else:
-                self._active.pop(rid, None)
-                self._refused[rid] = self._refused.get(rid, 0) + 1
-
-        fut.add_done_callback(done)
+    def _answered(self, rid: int) -> None:
+        self._sent.pop(rid, None)
 
 
 def walking_counts(probe: LatencyProbe, t0: float, t1: float, slice_s: float = 5.0) -> tuple[int, float, int]:

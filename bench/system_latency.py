@@ -241,9 +241,14 @@ class LatencyProbe:
         angle, dist = self._rng.uniform(-3.1416, 3.1416), self._rng.uniform(0.15, 0.3) * shrink + 0.1 * (1 - shrink)
         x = min(self._size[0] - 0.2, max(0.2, px + dist * math.cos(angle)))
         y = min(self._size[1] - 0.2, max(0.2, py + dist * math.sin(angle)))
+        self._ask(rid, x, y)
+
+    def _ask(self, rid: int, x: float, y: float) -> None:
+        """Send robot ``rid`` a move_to; its answer marks it active (the task id) or counts a refusal."""
         fut = self._client.call_async(self._move_to.Request(robot_id=rid, x=x, y=y))
 
         def done(f, rid=rid) -> None:
+            self._answered(rid)
             res = f.result()
             if res is not None and res.accepted:
                 self._active[rid] = res.task_id
@@ -253,6 +258,9 @@ class LatencyProbe:
                 self._refused[rid] = self._refused.get(rid, 0) + 1
 
         fut.add_done_callback(done)
+
+    def _answered(self, rid: int) -> None:
+        """A move_to for ``rid`` was answered (before its answer is taken); for subclasses."""
 
     def run(self, seconds: float, walk: bool = True, walk_timeout: float = 90.0, settle: float = 5.0,
             on_start=None) -> float:
