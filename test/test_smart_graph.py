@@ -86,7 +86,10 @@ def test_readiness_waits_for_the_tcp_port(g):
     ''', tcp_port=port))
     assert not port_in_use(port)
     g.wait_ready(proc, 10.0)
-    assert port_in_use(port) and 'listening' in proc.output()
+    assert port_in_use(port)
+    # The port is the readiness signal; the line printed after listen() reaches us through a
+    # reader thread, so it may come a moment later than the port on a loaded machine.
+    proc.wait_for_line('listening', 10.0)
 
 
 def test_readiness_has_a_deadline_that_names_what_it_waited_for(g):
