@@ -93,3 +93,37 @@ def test_polyline_blocked():
     assert g.polyline_blocked([(0.3, 0.75), (1.7, 0.75)], [BOX], 0.05)
     assert not g.polyline_blocked([(0.3, 0.2), (1.7, 0.2)], [BOX], 0.05)
     assert g.polyline_blocked([(0.3, 0.2), (1.7, 0.2)], [], 0.0, discs=[((1.0, 0.25), 0.1)])
+
+
+def test_staging_keeps_the_clearance_from_walls_too():
+    # A push whose staging point would stand just the helper's radius from a wall: the planner
+    # refuses such a goal (it needs more than radius + safety margin), so the push is not taken.
+    box = ObstacleView(5, 1.0, 0.75, 0.0, 0.12, 0.12)
+    staging_x = 1.0 - 0.06 - 0.14 - 0.04
+    wall = ObstacleView(6, staging_x - 0.14 - 0.03 - 0.05, 0.75, 0.0, 0.10, 0.60)  # 0.03 m from the disc
+    assert g._leg(box, 1.0, 0.0, 0.2, [wall], 0.14, 0.04, (2.0, 1.5)) is None
+    far_wall = ObstacleView(6, staging_x - 0.14 - 0.05 - 0.05, 0.75, 0.0, 0.10, 0.60)
+    leg = g._leg(box, 1.0, 0.0, 0.2, [far_wall], 0.14, 0.04, (2.0, 1.5))
+    assert leg is not None and leg.staging == pytest.approx((staging_x, 0.75))
+
+
+def test_the_next_push_is_aimed_again_from_where_the_obstacle_is_seen():
+    wall = [ObstacleView(1, 1.0, 0.275, -math.pi / 2, 0.55, 0.11),
+            ObstacleView(2, 1.0, 1.225, -math.pi / 2, 0.55, 0.11)]
+    box = ObstacleView(3, 1.0, 0.75, -math.pi / 2, 0.32, 0.14)
+    start, goal = (0.42, 0.75), (1.70, 0.75)
+    p = g.plan_clear_path(start, goal, box, [*wall, box], 0.14, 0.14, (2.0, 1.5))
+    second = p.legs[1]
+    # The first push left the box 3 cm short, 2 cm towards the next staging point, turned by 8 degrees.
+    b = second.start
+    seen = ObstacleView(3, b.x - 0.03, b.y - 0.02 * second.push_dir[1], b.theta + math.radians(8), b.size_x, b.size_y)
+    assert g.point_rect_distance(seen, second.staging) < 0.14 + 0.04 - 0.005  # the old staging is too close
+    leg = g.re_aim(second, seen, [*wall, seen], 0.14, 0.04, (2.0, 1.5))
+    assert leg is not None and leg.push_dir == second.push_dir
+    # It still ends as far along the push as planned (across the push it stays where it is).
+    along = lambda ob: ob.x * second.push_dir[0] + ob.y * second.push_dir[1]  # noqa: E731
+    assert along(leg.final) == pytest.approx(along(second.final))
+    assert g.point_rect_distance(seen, leg.staging) >= 0.14 + 0.04 - 1e-6
+    assert all(g.point_rect_distance(w, leg.staging) > 0.14 + 0.04 for w in wall)
+    # A staging point that still has its clearance is kept: the push as planned.
+    assert g.re_aim(second, second.start, [*wall, second.start], 0.14, 0.04, (2.0, 1.5)) is second

@@ -220,13 +220,36 @@ def _leg(ob: ObstacleView, px: float, py: float, dist: float, others: Sequence[O
     behind = e + helper_radius + clearance
     staging = (ob.x - px * behind, ob.y - py * behind)
     push_end = (final.x - px * (e + helper_radius), final.y - py * (e + helper_radius))
-    if dist <= 0.0 or not _free_disc(staging, helper_radius, [*others, ob], arena):
+    # The helper must be able to stand at ``staging``: the planner refuses a goal whose clearance
+    # is not above the robot's radius plus its safety margin, so the other obstacles and the
+    # border get the same ``clearance`` as the pushed obstacle (which is ``clearance`` ahead).
+    if dist <= 0.0 or not _free_disc(staging, helper_radius + clearance, others, arena) \
+            or obstacle_at(staging, [ob], helper_radius) is not None:
         return None
     if not _inside_arena_rect(final, arena) or not _sweep_free(ob, px, py, dist, others):
         return None
     if polyline_blocked([staging, push_end], others, helper_radius * 0.9):
         return None
     return PushLeg(ob, final, (px, py), dist, staging, push_end)
+
+
+def re_aim(leg: PushLeg, seen: ObstacleView, others: Sequence[ObstacleView], helper_radius: float,
+           clearance: float, arena: tuple[float, float]) -> PushLeg | None:
+    """``leg`` planned again from where the obstacle is seen now, or None.
+
+    A push moves the obstacle a little off its planned end and turns it a few degrees, so the
+    staging point of the next push, planned before the first, may stand too close to it (or to
+    a wall) for the planner. Same direction; the obstacle still ends as far along it as ``leg``
+    planned (across it, it stays where it is). ``leg`` itself when its staging point still
+    has its clearance.
+    """
+    others = [o for o in others if o.id != seen.id]
+    # Still a good place to push from (5 mm: what vision's noise moves an obstacle): as planned.
+    if _free_disc(leg.staging, helper_radius + clearance - 0.005, [*others, seen], arena):
+        return leg
+    px, py = leg.push_dir
+    dist = (leg.final.x - seen.x) * px + (leg.final.y - seen.y) * py
+    return _leg(seen, px, py, dist, others, helper_radius, clearance, arena)
 
 
 def _aside(ob: ObstacleView, start: Point, u: Point, half_width: float, margin: float,

@@ -21,6 +21,7 @@ Actions and guards see the supervisor only through :class:`.context.TaskContext`
 from __future__ import annotations
 
 from collections.abc import Callable
+import dataclasses
 from dataclasses import dataclass
 import enum
 import math
@@ -722,6 +723,23 @@ class Survey:
     def pushes_left(self) -> bool:
         return self.plan is not None and self.leg < len(self.plan.legs)
 
+    def re_aim(self, w: World | None, helper_radius: float, clearance: float) -> str:
+        """Plan the next push again from the obstacle's pose in ``w``; returns a note ('' when kept)."""
+        if w is None or self.plan is None:
+            return ''
+        seen = next((o for o in w.obstacles if o.id == self.plan.obstacle.id), None)
+        if seen is None:
+            return ''
+        old = self.plan.legs[self.leg]
+        leg = geometry.re_aim(old, seen, w.obstacles, helper_radius, clearance, (w.arena_length, w.arena_width))
+        if leg is None or leg is old:
+            return ''
+        legs = list(self.plan.legs)
+        legs[self.leg] = leg
+        self.plan = dataclasses.replace(self.plan, legs=tuple(legs))
+        return (f'push {self.leg + 1} aimed again from the obstacle at ({seen.x:.2f}, {seen.y:.2f}): staging '
+                f'({leg.staging[0]:.2f}, {leg.staging[1]:.2f}), {leg.distance:.2f} m')
+
 
 class SurveyRun(ActionRun):
     """``survey(A, B, goal)``: on a safe world, the obstacle blocking A's corridor and B's pushes for it."""
@@ -789,9 +807,12 @@ class StageRun(SurveyedRun):
 
     def walks(self, s: Survey, b: int) -> list:
         self.on_fail = 'helper could not reach the obstacle: '
-        staging = s.plan.legs[s.leg].staging
         if s.leg == 0:
-            return [_walk(b, staging, purpose='to the far side of the obstacle')]
+            return [_walk(b, s.plan.legs[0].staging, purpose='to the far side of the obstacle')]
+        note = s.re_aim(self.ctx.world, self.ctx.robots[b].footprint_radius, self.ctx.config.clear_path_clearance)
+        if note:
+            self.task.case.note(note)
+        staging = s.plan.legs[s.leg].staging
         return [_walk(b, self.back_point(s, b, self.ctx.config.back_off_distance),
                       purpose='step back from the obstacle', straight=True, reverse=True),
                 _walk(b, staging, purpose='round the obstacle to its side')]
