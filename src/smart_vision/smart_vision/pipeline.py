@@ -13,7 +13,7 @@ from smart_common.arena import ArenaConfig
 from smart_vision.calibration import Calibration, Intrinsics, calibrate
 from smart_vision.exceptions import CalibrationError, ConfigError
 from smart_vision.markers import MarkerDetection, MarkerDetector, poses_from_floor_corners, to_gray
-from smart_vision.obstacles import Footprint, GridSegmenter, SegmentationConfig, find_blobs
+from smart_vision.obstacles import Blob, Footprint, GridSegmenter, SegmentationConfig, find_blobs
 from smart_vision.robots import RobotInfo
 from smart_vision.tracking import BlobTracker, Track
 
@@ -102,6 +102,9 @@ class VisionPipeline:
         self.calibration: Calibration | None = None
         self.segmenter: GridSegmenter | None = None
         self._last_grid: np.ndarray | None = None
+        # The confirmed occupancy of the last segmentation and its blobs: the same occupancy gives
+        # the same blobs, so find_blobs (~0.6 ms) runs only when a cell changed.
+        self._last_occupied: tuple[np.ndarray, list[Blob], np.ndarray] | None = None
         self._stable: np.ndarray | None = None
         self._disagree: np.ndarray | None = None
         self._tracks: list[Track] = []
@@ -123,6 +126,7 @@ class VisionPipeline:
         self.calibration = calibration
         self.segmenter = GridSegmenter(self.arena, calibration, self.config.segmentation)
         self._last_grid = None
+        self._last_occupied = None
         self._stable = None
 
     def request_auto_calibration(self) -> None:
@@ -153,6 +157,7 @@ class VisionPipeline:
             self.calibration = None
             self.segmenter = None
             self._stable = None
+            self._last_occupied = None
             self._thumb = None
             self._corner_seen.clear()
             self.detector.reset()
@@ -234,7 +239,12 @@ class VisionPipeline:
             ]
             occupied = self._confirm(self.segmenter.segment(image, footprints))
             t4 = time.perf_counter()
-            blobs, grid = find_blobs(occupied, self.arena.cell, self.segmenter.min_area_cells())
+            last = self._last_occupied
+            if last is not None and np.array_equal(occupied, last[0]):
+                blobs, grid = last[1], last[2]
+            else:
+                blobs, grid = find_blobs(occupied, self.arena.cell, self.segmenter.min_area_cells())
+                self._last_occupied = (occupied, blobs, grid)
             self._tracks = self.tracker.update(blobs)
             grid_changed = self._last_grid is None or not np.array_equal(grid, self._last_grid)
             self._last_grid = grid

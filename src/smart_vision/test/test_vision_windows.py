@@ -74,3 +74,26 @@ def test_box_is_mapped_at_once_and_a_walking_robot_never_becomes_an_obstacle():
     assert second.segmented and second.grid_changed and second.grid.sum() > 150 and len(second.obstacles) == 1
     third = pipe.process(render([robot], [box], seed=42), 42 / 30)
     assert not third.segmented and len(third.obstacles) == 1 and third.grid.sum() == second.grid.sum()
+
+
+def test_blobs_are_found_again_only_when_the_occupancy_changed(monkeypatch):
+    import smart_vision.pipeline as pipeline_module
+
+    calls = []
+    real = pipeline_module.find_blobs
+    monkeypatch.setattr(pipeline_module, 'find_blobs', lambda *a, **k: calls.append(1) or real(*a, **k))
+    pipe = pipeline(1, segment_every=1, map_confirm_frames=1)
+    robot = SceneRobot(1, 0.4, 0.4, 0.0)
+    box = SceneObstacle(1.5, 1.1, 0.0, 0.2, 0.1)
+    results = [pipe.process(render([robot], [box], seed=k), k / 30) for k in range(6)]
+    assert all(r.segmented for r in results)
+    assert len(calls) == 1  # the same occupancy on every frame: its blobs once
+    assert all(len(r.obstacles) == 1 and r.obstacles[0].id == results[0].obstacles[0].id for r in results)
+    assert not any(r.grid_changed for r in results[1:])
+    moved = SceneObstacle(1.2, 0.9, 0.5, 0.2, 0.1)
+    after = pipe.process(render([robot], [moved], seed=6), 6 / 30)
+    assert len(calls) == 2 and after.grid_changed
+    assert math.hypot(after.obstacles[0].blob.x - 1.2, after.obstacles[0].blob.y - 0.9) < 0.02
+    # Taken away: the track is dropped after track_max_missed segmentations without its blob.
+    gone = [pipe.process(render([robot], seed=k), k / 30) for k in range(7, 15)]
+    assert gone[0].obstacles == [] and gone[-1].grid.sum() == 0
