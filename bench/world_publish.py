@@ -18,6 +18,7 @@ run (bench/reference.py).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 from pathlib import Path
@@ -68,10 +69,8 @@ def reader(ready: str) -> None:
     node.create_subscription(WorldState, TOPIC, lambda _b: count.__setitem__(0, count[0] + 1),
                              QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE), raw=True)
     Path(ready).write_text('up')
-    try:
+    with contextlib.suppress(BaseException):  # SIGTERM ends the bench's reader
         rclpy.spin(node)
-    except BaseException:  # noqa: BLE001 - SIGTERM ends the bench's reader
-        pass
 
 
 def writer(readers: int, seconds: float) -> None:
