@@ -261,9 +261,12 @@ def _parse_description(data: Any, file: str, overrides: Any = None, override_fil
                        override_path: str = '') -> RobotDescription:
     rd = _Reader(file)
     top = rd.mapping(data, '-')
+    rd.known(top, DESCRIPTION_FIELDS, '')
     kind = rd.string(top, 'kind', '')
     geo = rd.mapping(rd.get(top, 'leg_geometry', '', {}), 'leg_geometry')
+    rd.known(geo, ('l1', 'l2', 'l3'), 'leg_geometry')
     lim = rd.mapping(rd.get(top, 'joint_limits', '', {}), 'joint_limits')
+    rd.known(lim, JOINT_NAMES, 'joint_limits')
     limits = []
     for j, default in zip(JOINT_NAMES, ((-math.pi / 3, math.pi / 3),) * 2 + ((0.0, 0.10),), strict=True):
         if j in lim:
@@ -281,6 +284,7 @@ def _parse_description(data: Any, file: str, overrides: Any = None, override_fil
     for i, raw in enumerate(legs_raw):
         p = f'legs[{i}]'
         m = rd.mapping(raw, p)
+        rd.known(m, ('name', 'mount', 'yaw_deg', 'l1', 'l2', 'l3', 'channels'), p)
         name = rd.string(m, 'name', p)
         if any(leg.name == name for leg in legs):
             raise rd.fail(f'{p}.name', f'duplicate leg name {name!r}')
@@ -291,6 +295,7 @@ def _parse_description(data: Any, file: str, overrides: Any = None, override_fil
             src = m if k in m else geo
             lengths[k] = rd.number(src, k, p if k in m else 'leg_geometry', positive=(k != 'l2'), lo=0.0)
         ch = rd.mapping(rd.get(m, 'channels', p), f'{p}.channels')
+        rd.known(ch, JOINT_NAMES, f'{p}.channels')
         channels = {}
         for j in JOINT_NAMES:
             c = rd.integer(ch, j, f'{p}.channels', lo=0, hi=protocols.MINI_SSC_MAX_CHANNEL)
@@ -301,7 +306,9 @@ def _parse_description(data: Any, file: str, overrides: Any = None, override_fil
         legs.append(LegDescription(name, mount, yaw, lengths['l1'], lengths['l2'], lengths['l3'],
                                    tuple(limits), channels))
     cal = rd.mapping(rd.get(top, 'calibration', ''), 'calibration')
+    rd.known(cal, ('defaults', 'channels'), 'calibration')
     defaults = rd.mapping(rd.get(cal, 'defaults', 'calibration'), 'calibration.defaults')
+    rd.known(defaults, JOINT_NAMES, 'calibration.defaults')
     per = rd.mapping(rd.get(cal, 'channels', 'calibration', {}) or {}, 'calibration.channels')
     for c in per:
         if c not in used:
@@ -317,11 +324,13 @@ def _parse_description(data: Any, file: str, overrides: Any = None, override_fil
     for c, joint in used.items():
         jt = joint.split('.')[-1]
         base = rd.mapping(rd.get(defaults, jt, 'calibration.defaults'), f'calibration.defaults.{jt}')
+        rd.known(base, _CAL_KEYS, f'calibration.defaults.{jt}')
         cc = _channel_cal(rd, base, per.get(c), f'calibration.channels.{c}', c, joint)
         if c in ovr:
             cc = _channel_cal(ord_, {k: getattr(cc, k) for k in _CAL_KEYS}, ovr[c], f'{override_path}.{c}', c, joint)
         chan_cals[c] = cc
     g = rd.mapping(rd.get(top, 'gait', ''), 'gait')
+    rd.known(g, GAIT_FIELDS, 'gait')
     order = rd.get(g, 'phase_order', 'gait')
     names = [leg.name for leg in legs]
     if not isinstance(order, list) or sorted(order) != sorted(names):
@@ -371,6 +380,10 @@ def load_description(kind_or_path: str | os.PathLike, *, overrides: Any = None, 
     return _parse_description(read_yaml(path), str(path), overrides, override_file, override_path)
 
 
+DESCRIPTION_FIELDS = ('kind', 'body_radius', 'body_height', 'footprint_radius', 'marker_size', 'marker_height',
+                      'marker_quiet_zone', 'leg_geometry', 'joint_limits', 'legs', 'calibration', 'gait')
+GAIT_FIELDS = ('cycle_time', 'keyframes_per_cycle', 'step_length', 'turn_angle', 'lift_height', 'swing_fraction',
+               'phase_order', 'stand_reach', 'knee', 'start_phase')
 ROBOT_FIELDS = ('id', 'kind', 'marker_id', 'serial_url', 'baud', 'protocol', 'at_script', 'calibration')
 
 

@@ -95,3 +95,26 @@ def test_bad_description(tmp_path):
     p.write_text(yaml.safe_dump(d))
     with pytest.raises(ConfigError, match=r'legs\[1\].channels.hip: channel 0 already used'):
         load_description(p)
+
+
+@pytest.mark.parametrize(('where', 'key', 'field'), [
+    ((), 'footprint_raduis', r'footprint_raduis: unknown field.*did you mean footprint_radius'),
+    (('gait',), 'step_lenght', r'gait.step_lenght: unknown field.*did you mean step_length'),
+    (('legs', 0), 'yaw', r'legs\[0\].yaw: unknown field'),
+    (('legs', 2, 'channels'), 'hips', r'legs\[2\].channels.hips: unknown field.*did you mean hip'),
+    (('leg_geometry',), 'l4', r'leg_geometry.l4: unknown field'),
+    (('joint_limits',), 'elbow', r'joint_limits.elbow: unknown field'),
+    (('calibration',), 'default', r'calibration.default: unknown field.*did you mean defaults'),
+    (('calibration', 'defaults', 'knee'), 'neutral', r'calibration.defaults.knee.neutral: unknown field'),
+])
+def test_a_description_with_an_unknown_field_is_refused_with_its_path(tmp_path, where, key, field):
+    # A misspelt key would leave its field at the default (or at the shared value): refused instead.
+    d = yaml.safe_load((Path(load_description('robot4l').source)).read_text())
+    target = d
+    for k in where:
+        target = target[k]
+    target[key] = 1
+    p = tmp_path / 'r.yaml'
+    p.write_text(yaml.safe_dump(d))
+    with pytest.raises(ConfigError, match=field):
+        load_description(p)
