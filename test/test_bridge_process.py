@@ -69,5 +69,5 @@ def test_bt_bridge_rejects_a_bad_robots_file(tmp_path):
                                                   'baud': -5}]}))
     res = subprocess.run(['bt_bridge', '--ros-args', '-p', f'robots_file:={robots}'], capture_output=True,
                          text=True, timeout=60)
-    assert res.returncode == 1
-    assert f'{robots}: robots[0].baud:' in res.stderr
+    assert res.returncode == 2  # a configuration it cannot run with, as every node
+    assert f'cannot start: {robots}: robots[0].baud:' in res.stderr

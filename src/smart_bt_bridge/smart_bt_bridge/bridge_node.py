@@ -18,9 +18,7 @@ import sys
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-import rclpy
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
@@ -30,7 +28,7 @@ from smart_common.moves import load_moves_for, to_servo_poses
 from smart_common.paths import config_file
 from smart_common.robot_config import RobotsConfig, load_description, load_robots
 from smart_msgs.msg import MotionCommand, RobotLink
-from smart_ros import params_file
+from smart_ros.node_main import run_node
 from smart_ros.param_spec import param
 from smart_ros.params import ParameterError, declare_config
 
@@ -235,21 +233,7 @@ class BridgeNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``bt_bridge``."""
-    params_file.init(args, 'bt_bridge')  # rclpy.init; a bad --params-file: one line, exit 2
-    node = None
-    try:
-        node = BridgeNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ModelError, ParameterError) as err:
-        sys.stderr.write(f'bt_bridge: {err}\n')
-        return 1
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node('bt_bridge', BridgeNode, (ModelError, ParameterError), args=args)
 
 
 if __name__ == '__main__':

@@ -16,7 +16,6 @@ import cv2
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
 import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from rclpy.time import Time
@@ -24,7 +23,7 @@ from sensor_msgs.msg import CompressedImage, Image
 
 from smart_camera.exceptions import SourceConfigError, SourceReadError
 from smart_camera.sources import FrameSource, make_source
-from smart_ros import params_file
+from smart_ros.node_main import run_node
 from smart_ros.param_spec import param
 from smart_ros.params import ParameterError, declare_config
 
@@ -381,25 +380,7 @@ def stamp_to_ns(stamp) -> int:
 
 
 def main(args: list[str] | None = None) -> int:
-    params_file.init(args, 'camera')  # rclpy.init; a bad --params-file: one line, exit 2
-    try:
-        node = CameraNode()
-    except SourceConfigError as err:
-        rclpy.logging.get_logger('camera').fatal(f'bad camera source: {err}')
-        rclpy.try_shutdown()
-        return 2
-    except ParameterError as err:
-        rclpy.logging.get_logger('camera').fatal(f'cannot start: {err}')
-        rclpy.try_shutdown()
-        return 2
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node('camera', CameraNode, (SourceConfigError, ParameterError), args=args)
 
 
 if __name__ == '__main__':

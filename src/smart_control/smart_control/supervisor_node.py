@@ -6,7 +6,6 @@ from dataclasses import dataclass, replace
 import math
 import os
 from pathlib import Path
-import signal
 import time
 
 from geometry_msgs.msg import PoseStamped
@@ -15,10 +14,8 @@ import rclpy
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.duration import Duration
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
 from smart_common.arena import DEFAULT_LENGTH, DEFAULT_WIDTH, load_arena
@@ -44,7 +41,7 @@ from smart_control.supervisor.model import (
 )
 from smart_msgs.msg import MotionCommand, RobotLink, TaskNets, TaskState, WorldState
 from smart_msgs.srv import FreeRide, LoadTask, MoveTo, PlanPath, RunTask, Stop
-from smart_ros import params_file
+from smart_ros.node_main import run_node
 from smart_ros.param_spec import param
 from smart_ros.params import ParameterError, declare_config
 
@@ -440,34 +437,19 @@ def _pnml_too_big(pnml: str, path: str) -> str | None:
     return None
 
 
+def _at_exit(node: SupervisorNode) -> None:
+    if rclpy.ok():
+        node.shutdown()  # STOP to every robot, acknowledged (at most 1 s)
+    else:
+        node._log_latency()
+
+
 def main(args: list[str] | None = None) -> int:
-    # No rclpy signal handler: it shuts the context down from its own thread on Ctrl-C, racing the
-    # shutdown below, whose STOPs then failed ("publisher's context is invalid", found by the soak).
-    # Python's own handler raises KeyboardInterrupt in spin; the context stays valid until try_shutdown.
-    # A bad --params-file: one line, exit 2.
-    params_file.init(args, 'supervisor', signal_handler_options=SignalHandlerOptions.NO)
-    # Python raises KeyboardInterrupt on SIGINT only if the parent did not ignore it, and a shell
-    # ignores it for its background jobs (`scripts/run.sh &`): install the handler ourselves.
-    signal.signal(signal.SIGINT, signal.default_int_handler)
-    try:
-        node = SupervisorNode()
-    # each names the file (or parameter), field and reason
-    except (SupervisorError, BridgeConfigError, OSError, ParameterError) as err:
-        rclpy.logging.get_logger('supervisor').fatal(f'cannot start: {err}')
-        rclpy.try_shutdown()
-        return 2
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if rclpy.ok():
-            node.shutdown()
-        else:
-            node._log_latency()
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    # python_sigint: no rclpy signal handler; it shut the context down from its own thread on Ctrl-C,
+    # racing the shutdown in _at_exit, whose STOPs then failed ("publisher's context is invalid",
+    # found by the soak). Errors: each names the file (or parameter), field and reason.
+    return run_node('supervisor', SupervisorNode, (SupervisorError, BridgeConfigError, OSError, ParameterError),
+                    args=args, at_exit=_at_exit, python_sigint=True)
 
 
 if __name__ == '__main__':

@@ -15,15 +15,12 @@ import contextlib
 from dataclasses import dataclass
 import math
 from pathlib import Path
-import sys
 
 import cv2
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import OccupancyGrid
 from nav_msgs.msg import Path as PathMsg
-import rclpy
 from rclpy.event_handler import SubscriptionEventCallbacks
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
@@ -59,9 +56,9 @@ from smart_msgs.srv import FreeRide as FreeRideSrv
 from smart_msgs.srv import MoveTo as MoveToSrv
 from smart_msgs.srv import RunTask as RunTaskSrv
 from smart_msgs.srv import Stop as StopSrv
-from smart_ros import params_file
 from smart_ros.access import token_problem
 from smart_ros.exceptions import ServiceCallError, ServiceTimeoutError, ServiceUnavailableError
+from smart_ros.node_main import run_node
 from smart_ros.param_spec import param
 from smart_ros.params import ParameterError, declare_config
 from smart_ros.service_bridge import ServiceBridge
@@ -427,23 +424,10 @@ class _LoggerAdapter:
         self._logger.error(self._fmt(msg, args))
 
 
-def main(args: list[str] | None = None) -> None:
-    params_file.init(args, 'dashboard')  # rclpy.init; a bad --params-file: one line, exit 2
-    node = None
-    try:
-        node = DashboardNode()
-        node.start()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (DashboardError, ParameterError, ModelError) as err:
-        sys.stderr.write(f'dashboard: {err}\n')
-        sys.exit(2)
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+def main(args: list[str] | None = None) -> int:
+    return run_node('dashboard', DashboardNode, (DashboardError, ParameterError, ModelError), args=args,
+                    start=DashboardNode.start)
 
 
 if __name__ == '__main__':
-    main()
+    raise SystemExit(main())

@@ -13,11 +13,8 @@ from collections import OrderedDict
 from collections.abc import Callable
 import concurrent.futures
 from dataclasses import dataclass
-import sys
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
@@ -30,9 +27,9 @@ from smart_gateway.exceptions import LegacyConfigError, LegacyError
 from smart_gateway.server import GatewayServer, ServerConfig
 from smart_msgs.msg import TaskState, WorldState
 from smart_msgs.srv import FreeRide, MoveTo, Stop
-from smart_ros import params_file
 from smart_ros.exceptions import ServiceCallError, ServiceTimeoutError, ServiceUnavailableError
 from smart_ros.latest import LatestMessage
+from smart_ros.node_main import run_node
 from smart_ros.param_spec import param
 from smart_ros.params import ParameterError, declare_config
 from smart_ros.service_bridge import ServiceBridge
@@ -266,23 +263,7 @@ class GatewayNode(Node):
         return cells
 
 
-def main(args: list[str] | None = None) -> None:
-    """Run the gateway until Ctrl-C; exit 1 with a clear message on bad configuration."""
-    params_file.init(args, 'gateway')  # rclpy.init; a bad --params-file: one line, exit 2
-    node = None
-    failed = False
-    try:
-        node = GatewayNode()
-        node.start()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (LegacyError, ParameterError, ModelError) as err:
-        rclpy.logging.get_logger('gateway').fatal(str(err))
-        failed = True
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    if failed:
-        sys.exit(1)
+def main(args: list[str] | None = None) -> int:
+    """Run the gateway until Ctrl-C; exit 2 with a clear message on bad configuration."""
+    return run_node('gateway', GatewayNode, (LegacyError, ParameterError, ModelError), args=args,
+                    start=GatewayNode.start)

@@ -11,8 +11,7 @@ from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import OccupancyGrid
 from nav_msgs.msg import Path as PathMsg
 import numpy as np
-import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
@@ -29,7 +28,7 @@ from smart_planner.grid import DEFAULT_OCCUPIED_THRESHOLD, GridMap
 from smart_planner.inflation import to_occupancy
 from smart_planner.map_io import load_map
 from smart_planner.planner import Planner, PlannerConfig, PlanResult
-from smart_ros import params_file
+from smart_ros.node_main import run_node
 from smart_ros.param_spec import param
 from smart_ros.params import ParameterError, declare_config
 
@@ -305,27 +304,11 @@ class PlannerNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    params_file.init(args, 'planner')  # rclpy.init; a bad --params-file: one line, exit 2
-    try:
-        node = PlannerNode()
-    except (PlannerError, MapFileError, ParameterError, ModelError) as err:
-        rclpy.logging.get_logger('planner').fatal(f'cannot start: {err}')
-        rclpy.try_shutdown()
-        return 2
     # The default executor, not rclpy.experimental.EventsExecutor: with the
     # latter, /smart/plan_path stopped answering once a transient-local
     # /smart/map had arrived, and SIGINT did not stop the node.
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    try:
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node('planner', PlannerNode, (PlannerError, MapFileError, ParameterError, ModelError), args=args,
+                    executor=SingleThreadedExecutor)
 
 
 if __name__ == '__main__':

@@ -17,13 +17,12 @@ import time
 
 import foxglove
 from rcl_interfaces.msg import ParameterDescriptor
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 from smart_record import bag
 from smart_record.recorder import IMAGE_TOPIC
 from smart_record.recorder_node import DEFAULT_EXCLUDE, DEFAULT_INCLUDE, message_class, offered_qos
+from smart_ros.node_main import run_node
 
 
 @dataclass(frozen=True)
@@ -102,14 +101,5 @@ class FoxgloveNode(Node):
         self.server.stop()
 
 
-def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args)
-    node = FoxgloveNode()
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown()
+def main(args: list[str] | None = None) -> int:
+    return run_node('foxglove', FoxgloveNode, args=args, at_exit=FoxgloveNode.shutdown)

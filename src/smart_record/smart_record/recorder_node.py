@@ -15,8 +15,6 @@ import re
 import sys
 
 from rcl_interfaces.msg import ParameterDescriptor
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
@@ -25,6 +23,7 @@ from std_srvs.srv import Trigger
 from smart_record import bag
 from smart_record.exceptions import RecordError
 from smart_record.recorder import IMAGE_TOPIC, Recorder, RecorderConfig
+from smart_ros.node_main import run_node
 
 STATUS_TOPIC = '/smart/recorder/status'
 DEFAULT_INCLUDE = r'^/smart/.*|^/diagnostics$'
@@ -232,21 +231,11 @@ class RecorderNode(Node):
             print(f'recorder: {stats.summary()}', file=sys.stderr, flush=True)
 
 
-def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args)
-    node = RecorderNode()
-    code = 0
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except SystemExit as err:
-        code = int(err.code or 0)
-    finally:
-        node.shutdown()
-        code = code or (1 if node.failed else 0)
-        node.destroy_node()
-        rclpy.try_shutdown()
-    if code:
-        sys.exit(code)
+def _at_exit(node: RecorderNode) -> int:
+    node.shutdown()  # the queue written out, the bag closed
+    return 1 if node.failed else 0
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node('recorder', RecorderNode, args=args, at_exit=_at_exit)
 

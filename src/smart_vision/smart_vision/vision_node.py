@@ -18,9 +18,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point32
 from nav_msgs.msg import OccupancyGrid
 import numpy as np
-import rclpy
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rclpy.serialization import deserialize_message
@@ -33,7 +31,7 @@ from smart_common.exceptions import ModelError
 from smart_common.paths import config_file
 from smart_msgs.msg import Obstacle, RobotState, WorldState
 from smart_msgs.srv import GetWorldState
-from smart_ros import params_file
+from smart_ros.node_main import run_node
 from smart_ros.param_spec import param
 from smart_ros.params import ParameterError, declare_config
 from smart_vision.calibration import Calibration, load_intrinsics
@@ -685,22 +683,8 @@ class VisionNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    params_file.init(args, 'vision')  # rclpy.init; a bad --params-file: one line, exit 2
     cv2.setNumThreads(2)
-    try:
-        node = VisionNode()
-    except (VisionError, ParameterError, ModelError) as err:
-        rclpy.logging.get_logger('vision').fatal(f'cannot start: {err}')
-        rclpy.try_shutdown()
-        return 2
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node('vision', VisionNode, (VisionError, ParameterError, ModelError), args=args)
 
 
 if __name__ == '__main__':
