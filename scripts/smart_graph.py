@@ -34,8 +34,6 @@ import threading
 import time
 from typing import Any
 
-import yaml
-
 ROOT = Path(__file__).resolve().parent.parent
 CONFIG = ROOT / 'config'
 MAX_RESTARTS = 5  # times a part that died while the graph runs is started again within RESTART_WINDOW
@@ -166,12 +164,14 @@ def arena_part(argv_tail: Sequence[str], http_port: int, host: str = '127.0.0.1'
 
 # ---------------------------------------------------------------- config files
 def load_yaml(path: Path, what: str) -> dict:
+    """A YAML mapping read as SMART's loaders read one (a key given twice refused); GraphError naming it."""
+    from smart_common.exceptions import ConfigError
+    from smart_common.yamlfile import read_yaml
+
     try:
-        data = yaml.safe_load(path.read_text())
-    except OSError as err:
-        raise GraphError(f'cannot read {what} {path}: {err.strerror}') from err
-    except yaml.YAMLError as err:
-        raise GraphError(f'{what} {path} is not valid YAML: {err}') from err
+        data = read_yaml(path)
+    except ConfigError as err:  # cannot read, not YAML, a duplicate key: file, field and reason
+        raise GraphError(f'{what} {err}') from err
     if not isinstance(data, dict):
         raise GraphError(f'{what} {path} must be a YAML mapping')
     return data

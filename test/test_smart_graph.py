@@ -250,3 +250,15 @@ def test_the_node_table_builds_argv_and_readiness():
     arena = arena_part(['--scenario', 'empty'], 8123)
     assert arena.argv == ['arena', '--scenario', 'empty'] and arena.tcp_port == 8123 and arena.ready_line
     assert not Part('x', ['x'], module='smart_no_such_module').available() and Part('y', ['y']).available()
+
+
+def test_a_robots_file_is_read_as_every_loader_reads_it(tmp_path):
+    # A key given twice is refused (PyYAML alone keeps the last), naming the file, key and lines.
+    twice = tmp_path / 'robots.yaml'
+    twice.write_text('robots:\n  - {id: 1}\nrobots: []\n')
+    with pytest.raises(smart_graph.GraphError, match=r'robots file .*robots.yaml: robots: duplicate key \(line 3'):
+        smart_graph.robot_ids(twice)
+    with pytest.raises(smart_graph.GraphError, match=r'robots file .*missing.yaml: -: cannot read'):
+        smart_graph.robot_ids(tmp_path / 'missing.yaml')
+    twice.write_text('robots:\n  - {id: 2}\n  - {id: 1}\n')
+    assert smart_graph.robot_ids(twice) == [2, 1]
