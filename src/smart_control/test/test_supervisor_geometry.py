@@ -72,13 +72,17 @@ def test_open_floor_pushes_aside_towards_the_nearer_side():
     _check_plan(p, start, goal, 0.14, 0.14, [])
 
 
-def test_gap_in_a_wall_pushes_along_then_aside():
+def _gap_in_a_wall():
     # The example2 scenario (sizes as vision reports them): a wall with one gap, the movable box in it.
     wall = [ObstacleView(1, 1.0, 0.275, -math.pi / 2, 0.55, 0.11),
             ObstacleView(2, 1.0, 1.225, -math.pi / 2, 0.55, 0.11)]
     box = ObstacleView(3, 1.0, 0.75, -math.pi / 2, 0.32, 0.14)
     start, goal = (0.42, 0.75), (1.70, 0.75)
-    p = g.plan_clear_path(start, goal, box, [*wall, box], 0.14, 0.14, (2.0, 1.5))
+    return wall, box, start, goal, g.plan_clear_path(start, goal, box, [*wall, box], 0.14, 0.14, (2.0, 1.5))
+
+
+def test_gap_in_a_wall_pushes_along_then_aside():
+    wall, _box, start, goal, p = _gap_in_a_wall()
     assert p is not None and p.mode == 'along+aside'
     first, second = p.legs
     assert first.push_dir == pytest.approx((1.0, 0.0))
@@ -108,11 +112,7 @@ def test_staging_keeps_the_clearance_from_walls_too():
 
 
 def test_the_next_push_is_aimed_again_from_where_the_obstacle_is_seen():
-    wall = [ObstacleView(1, 1.0, 0.275, -math.pi / 2, 0.55, 0.11),
-            ObstacleView(2, 1.0, 1.225, -math.pi / 2, 0.55, 0.11)]
-    box = ObstacleView(3, 1.0, 0.75, -math.pi / 2, 0.32, 0.14)
-    start, goal = (0.42, 0.75), (1.70, 0.75)
-    p = g.plan_clear_path(start, goal, box, [*wall, box], 0.14, 0.14, (2.0, 1.5))
+    wall, _box, _start, _goal, p = _gap_in_a_wall()
     second = p.legs[1]
     # The first push left the box 3 cm short, 2 cm towards the next staging point, turned by 8 degrees.
     b = second.start
