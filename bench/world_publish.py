@@ -18,10 +18,10 @@ run (bench/reference.py).
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
 import os
 from pathlib import Path
+import signal
 import statistics
 import subprocess
 import sys
@@ -57,20 +57,24 @@ def _world_bytes() -> bytes:
 
 
 def reader(ready: str) -> None:
-    """A subscriber process: a raw subscription to the topic, spun until killed."""
+    """A subscriber process: a raw subscription to the topic, until SIGTERM or its parent is gone."""
     import rclpy
     from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rclpy.signals import SignalHandlerOptions
 
     from smart_msgs.msg import WorldState
 
-    rclpy.init()
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    # Ended at once: a reader left behind (its bench killed) kept a core busy for an hour.
+    signal.signal(signal.SIGTERM, lambda *_: os._exit(0))
+    parent = os.getppid()
     node = rclpy.create_node(f'world_reader_{os.getpid()}')
+    node.create_timer(0.5, lambda: os._exit(0) if os.getppid() != parent else None)
     count = [0]
     node.create_subscription(WorldState, TOPIC, lambda _b: count.__setitem__(0, count[0] + 1),
                              QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE), raw=True)
     Path(ready).write_text('up')
-    with contextlib.suppress(BaseException):  # SIGTERM ends the bench's reader
-        rclpy.spin(node)
+    rclpy.spin(node)
 
 
 def writer(readers: int, seconds: float) -> None:
