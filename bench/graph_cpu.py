@@ -245,6 +245,8 @@ def run_mode(mode: Mode, args: argparse.Namespace) -> bool:
     print(f'\n##### mode {mode.name}: scenario {mode.scenario}, {"walking" if mode.walk else "idle"}'
           f'{f", {mode.busy} busy-loop processes" if mode.busy else ""}; load average {load_average()}', flush=True)
     extra = ['--separate-camera-vision'] if args.separate_camera_vision else []
+    for value in args.param:
+        extra += ['--param', value]
     run = start_graph(mode.scenario, mode.robots, args.fps, arena=mode.arena, extra=extra)
     if run is None:
         return False
@@ -361,6 +363,8 @@ def main() -> int:
     ap.add_argument('--aruco-runs', type=int, default=30)
     ap.add_argument('--separate-camera-vision', action='store_true',
                     help='camera and vision as two processes (the image through DDS), as before camera_vision')
+    ap.add_argument('--param', action='append', default=[], metavar='NODE:NAME:=VALUE',
+                    help="a node's parameter, passed to run.sh (e.g. vision:opencv_threads:=1); repeatable")
     args = ap.parse_args()
     modes = {
         'idle': Mode('idle', 'example1', ROOT / 'config' / 'robots.yaml', walk=False),

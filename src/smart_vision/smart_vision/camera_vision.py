@@ -29,7 +29,6 @@ from collections.abc import Sequence
 from dataclasses import fields
 import sys
 
-import cv2
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.parameter import Parameter
@@ -115,7 +114,6 @@ def main(args: list[str] | None = None) -> int:
         rclpy.logging.get_logger('camera_vision').fatal(f'cannot start: a -p value is not YAML: {err}')
         return EXIT_CONFIG
     params_file.init(argv, 'camera_vision')  # rclpy.init; a bad --params-file: one line, exit 2
-    cv2.setNumThreads(2)
     log = rclpy.logging.get_logger('camera_vision')
     try:
         both = CameraVision(camera_overrides=camera_overrides, vision_overrides=vision_overrides)

@@ -105,6 +105,10 @@ class VisionNodeConfig:
     image_transport: str = param('raw', 'raw: /smart/camera/image_raw (bgr8, shared memory on the camera\'s host); '
                                         'compressed: /smart/camera/image_raw/compressed (JPEG, for vision on '
                                         'another host than the camera)', choices=('raw', 'compressed'))
+    opencv_threads: int = param(1, "OpenCV's worker threads in this process (cv2.setNumThreads; with "
+                                   'camera_vision, for both nodes): 1 = every OpenCV call in the calling thread '
+                                   '(0.2-0.3 ms less CPU per frame than 2 on a tracking step of ~1-2 ms; '
+                                   'docs/latency.md)', range=(1, 64))
     map_confirm_frames: int = param(2, 'a map cell changes only after this many segmentations in a row disagree '
                                        '(a change in the image is segmented on this many frames; 1 = no filter)',
                                     unit='frames')
@@ -154,6 +158,7 @@ class VisionNode(Node):
         self._lock = threading.Lock()
         self.config: VisionNodeConfig = declare_config(self, VisionNodeConfig)
         cfg = self.config
+        cv2.setNumThreads(cfg.opencv_threads)  # process-wide: the camera's (camera_vision) too
         self.arena = load_arena(cfg.arena_file or config_file('arena.yaml'))
         self.robots = load_robot_infos(cfg.robots_file or str(config_file('robots.yaml')))
         intrinsics = load_intrinsics(cfg.intrinsics_file) if cfg.intrinsics_file else None
@@ -683,7 +688,6 @@ class VisionNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    cv2.setNumThreads(2)
     return run_node('vision', VisionNode, (VisionError, ParameterError, ModelError), args=args)
 
 
