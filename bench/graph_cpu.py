@@ -13,7 +13,10 @@ with ``bench/system_latency.py``'s pieces, then over ``--seconds``:
 - times OpenCV's ArUco detector alone (``detectMarkers`` on one full 1280×720
   frame from the simulated arena's camera, median of ``--aruco-runs``, same
   CPU time of one OpenCV thread) right after the window, in the same run,
-  and prints vision's CPU per processed frame beside it and the ratio.
+  and prints vision's CPU per processed frame beside it and the ratio; then
+  the same with one call every frame period (as vision gets its frames: a
+  step of many small calls pays more for caches cooled between frames than
+  one detector call does) and that ratio.
 
 Modes (``--modes``, default all three): ``idle`` (``example1``, nothing moves),
 ``walking`` (``nine``: every robot keeps getting goals near it; with ``--goals lanes`` each robot
@@ -211,11 +214,13 @@ def graph_cpu(root_pid: int) -> dict[int | str, tuple[str, float]]:
     return out
 
 
-def aruco_alone(arena_port: int, runs: int) -> tuple[float, float]:
+def aruco_alone(arena_port: int, runs: int, period: float = 0.0) -> tuple[float, float]:
     """Median (CPU s, wall s) of cv2.aruco detectMarkers on one full frame of the simulated camera.
 
     One OpenCV thread and CPU time, so the figure is what the detector costs, not how long it
-    waited for a core on a loaded machine (vision's figure is CPU time too).
+    waited for a core on a loaded machine (vision's figure is CPU time too). ``period`` > 0:
+    one call every ``period`` s, as frames come from the camera (caches and branch predictors
+    cool between calls; back to back they stay warm).
     """
     import cv2
     import numpy as np
@@ -234,6 +239,8 @@ def aruco_alone(arena_port: int, runs: int) -> tuple[float, float]:
             det.detectMarkers(gray)
             cpu.append(time.thread_time() - c0)
             wall.append(time.perf_counter() - t0)
+            if period > 0:
+                time.sleep(max(0.0, period - (time.perf_counter() - t0)))
     finally:
         cv2.setNumThreads(threads)
     return pct(cpu, 50), pct(wall, 50)
@@ -273,6 +280,7 @@ def run_mode(mode: Mode, args: argparse.Namespace) -> bool:
         walked = walking_counts(probe, t0, t1)
         load_end = load_average()
         aruco, aruco_wall = aruco_alone(run.arena_port, args.aruco_runs)
+        aruco_paced, _ = aruco_alone(run.arena_port, args.aruco_runs, period=1.0 / args.fps)
         r = latencies(probe, run.decision_log)
     finally:
         for p in busy:
@@ -327,6 +335,8 @@ def run_mode(mode: Mode, args: argparse.Namespace) -> bool:
     print(f'  ArUco alone on one full 1280x720 frame (1 thread, median of {args.aruco_runs}): '
           f'{aruco * 1e3:.2f} ms CPU ({aruco_wall * 1e3:.2f} ms wall)')
     print(f'  vision CPU per frame: {vision_per_frame * 1e3:.2f} ms = {vision_per_frame / aruco:.2f} x ArUco alone')
+    print(f'  ArUco alone at the camera\'s pace (one call every {1e3 / args.fps:.0f} ms, median of {args.aruco_runs}): '
+          f'{aruco_paced * 1e3:.2f} ms CPU; vision CPU per frame = {vision_per_frame / aruco_paced:.2f} x that')
     if combined is not None:
         print(f'  camera_vision (one process): {1e3 * combined / max(1, frames):.2f} ms per world in all = capture '
               f'thread {1e3 * cpu["camera"] / max(1, frames):.2f} ms (counted as camera) + the rest '
