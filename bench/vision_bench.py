@@ -80,10 +80,11 @@ def walking_frames(robots: Path, n: int) -> list[np.ndarray]:
     return frames[10:]  # the legs are in step by then
 
 
-def aruco_alone(frames: list[np.ndarray]) -> float:
+def aruco_alone(frames: list[np.ndarray], period: float = 0.0) -> float:
     """Median CPU of OpenCV's ArUco detector on the full grey frames, one thread, default parameters.
 
     As bench/graph_cpu.py times it: the reference of the issue's target (vision ≤ 0.5× this).
+    ``period`` > 0: one frame every ``period`` s, as the camera delivers them.
     """
     det = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_4X4_50),
                                   cv2.aruco.DetectorParameters())
@@ -94,6 +95,8 @@ def aruco_alone(frames: list[np.ndarray]) -> float:
         c0 = time.thread_time()
         det.detectMarkers(gray)
         raw_cpu.append(time.thread_time() - c0)
+        if period > 0:
+            time.sleep(period)
     cv2.setNumThreads(2)
     return float(np.median(raw_cpu))
 
@@ -129,6 +132,21 @@ def run_setting(name: str, config: VisionConfig, arena_cfg, infos, seq: list[np.
     mean = float(np.mean(cpu[5:]))
     print(f'{name:<30} {"CPU mean":<10} {mean * 1e3:>10.2f}   (all frames: what a frame costs)')
     return mean
+
+
+def paced(config: VisionConfig, arena_cfg, infos, seq: list[np.ndarray], period: float) -> list[float]:
+    """Thread CPU per frame of the step with ``period`` s of sleep between frames (0: back to back)."""
+    pipe = VisionPipeline(arena_cfg, infos, config)
+    pipe.calibrate_image(seq[0])
+    cpu = []
+    for i, img in enumerate(seq):
+        frame = img.copy()  # a new array each frame, as the camera hands them over
+        c0 = time.thread_time()
+        pipe.process(frame, i / 30)
+        cpu.append(time.thread_time() - c0)
+        if period > 0:
+            time.sleep(period)
+    return cpu[5:]
 
 
 def main() -> None:
@@ -174,6 +192,13 @@ def main() -> None:
         print(f'{"walking: ArUco alone (1 thread)":<30} {"CPU":<10} {walk_aruco * 1e3:>10.2f}')
         for name, value in walk_results.items():
             print(f'walking: CPU per frame / ArUco alone, {name}: {value / walk_aruco:.2f}')
+        # In the graph frames come 33 ms apart and the core cools between them (docs/latency.md).
+        print('\nwalking scene, shipped setting: back to back and at the camera\'s pace (thread CPU per frame)')
+        for label, period in (('back to back', 0.0), ('one frame per 33 ms', 1 / 30)):
+            cpu = paced(VisionConfig(), arena_cfg, infos, walk, period)
+            ref = aruco_alone(walk, period)
+            print(f'{label:<22} step median {np.median(cpu) * 1e3:.2f} ms, mean {np.mean(cpu) * 1e3:.2f} ms; '
+                  f'ArUco alone {ref * 1e3:.2f} ms; ratio (means) {np.mean(cpu) / ref:.2f}')
     print(f'machine reference loop: {reference_loop() * 1e3:.0f} ms')
 
 
