@@ -187,7 +187,7 @@ def rss_and_fds(pid: int) -> tuple[float, int] | None:
 # ---------------------------------------------------------------- the record of the run
 class Task:
     __slots__ = ('client', 'end', 'first', 'goal', 'key', 'kind', 'last_change', 'marking', 'message', 'net',
-                 'paused_since', 'pushed', 'robots', 'state', 'stuck')
+                 'paused_since', 'pushed', 'reached_push', 'robots', 'state', 'stuck')
 
     def __init__(self, key: tuple[int, str], net: str, robots: list[int], now: float) -> None:
         self.key = key
@@ -204,6 +204,7 @@ class Task:
         self.kind = ''
         self.goal: tuple[float, float] | None = None
         self.pushed: int | None = None  # the obstacle the helper of a clear_path case pushes
+        self.reached_push = False  # a clear_path case whose marking reached 'pushing'
         self.stuck = False
 
 
@@ -234,6 +235,8 @@ class Record:
         self.collisions = collections.Counter()
         self.collision_examples: list[dict] = []
         self.exempt_pushes = 0
+        self.clear_path_cases = 0  # clear_path cases seen, and those whose helper got to push
+        self.clear_path_pushed = 0
         self.stuck: list[dict] = []
         self.walks_stale: list[dict] = []
         self.walks_idle: list[dict] = []
@@ -289,8 +292,12 @@ class Record:
                     return
                 t = self.tasks[key] = Task(key, net, robots, now)
                 self._attribute(t, now)
+                self.clear_path_cases += net == 'clear_path'
             if t.end is not None:
                 return
+            if t.net == 'clear_path' and 'pushing' in places and not t.reached_push:
+                t.reached_push = True
+                self.clear_path_pushed += 1
             t.marking = set(places)
             t.message = message
             if state != t.state:
@@ -1332,6 +1339,7 @@ class Soak:
                 'unexpected_exits': r.unexpected_exits,
                 'collisions': dict(r.collisions), 'collision_examples': r.collision_examples,
                 'planned_push_contacts_exempted': r.exempt_pushes,
+                'clear_path_cases': {'seen': r.clear_path_cases, 'reached_a_push': r.clear_path_pushed},
                 'stuck': r.stuck,
                 'walks_while_frozen': {'count': r.walks_stale_n, 'examples': r.walks_stale},
                 'walks_without_task': {'count': r.walks_idle_n, 'examples': r.walks_idle},
@@ -1366,7 +1374,8 @@ class Soak:
             print(f'  {k:<24} {v}')
         print(f'faults: {rep["faults"]}   kills: {rep["kills"]}')
         print(f'collisions outside planned pushes: {rep["collisions"] or 0} '
-              f'(planned-push contacts exempted: {rep["planned_push_contacts_exempted"]})')
+              f'(planned-push contacts exempted: {rep["planned_push_contacts_exempted"]}; clear_path cases '
+              f'{rep["clear_path_cases"]["seen"]}, of them reached a push {rep["clear_path_cases"]["reached_a_push"]})')
         for ex in rep['collision_examples'][:5]:
             print(f'  {ex}')
         sl, st = rep['stop_latency_s'], rep['still_latency_s']
