@@ -435,7 +435,7 @@ class Graph:
                 times = self._restarted.setdefault(dead.name, [])
                 if window is not None:
                     times[:] = [t for t in times if now - t < window]  # bounded, however long the graph runs
-                again = self.recent_restarts(dead.name, window, now) < max_restarts
+                again = len(times) < max_restarts  # the restarts within the window (all of them without one)
                 if on_exit is not None:
                     on_exit(dead, again)
                 if not again:
