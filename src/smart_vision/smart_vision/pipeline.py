@@ -104,7 +104,7 @@ class VisionPipeline:
         self._last_grid: np.ndarray | None = None
         # The confirmed occupancy of the last segmentation and its blobs: the same occupancy gives
         # the same blobs, so find_blobs (~0.6 ms) runs only when a cell changed.
-        self._last_occupied: tuple[np.ndarray, list[Blob], np.ndarray] | None = None
+        self._last_occupied: tuple[np.ndarray, list[Blob]] | None = None
         self._stable: np.ndarray | None = None
         self._disagree: np.ndarray | None = None
         self._tracks: list[Track] = []
@@ -240,13 +240,13 @@ class VisionPipeline:
             occupied = self._confirm(self.segmenter.segment(image, footprints))
             t4 = time.perf_counter()
             last = self._last_occupied
-            if last is not None and np.array_equal(occupied, last[0]):
-                blobs, grid = last[1], last[2]
+            if last is not None and self._last_grid is not None and np.array_equal(occupied, last[0]):
+                blobs, grid, grid_changed = last[1], self._last_grid, False  # the last map, as it was
             else:
                 blobs, grid = find_blobs(occupied, self.arena.cell, self.segmenter.min_area_cells())
-                self._last_occupied = (occupied, blobs, grid)
+                self._last_occupied = (occupied, blobs)
+                grid_changed = self._last_grid is None or not np.array_equal(grid, self._last_grid)
             self._tracks = self.tracker.update(blobs)
-            grid_changed = self._last_grid is None or not np.array_equal(grid, self._last_grid)
             self._last_grid = grid
             self._since_segment = 0
             self._segmentations += 1
