@@ -168,11 +168,15 @@ class Walker:
                 return f'robot {rid} in the way'
         return ''
 
-    def replan_due(self) -> bool:
-        """Blocked for ``replan_interval`` since the last plan: the step guard refuses, or the path is blocked."""
+    def replan_due(self, d: Decision | None = None) -> bool:
+        """Blocked for ``replan_interval`` since the last plan: the step guard refuses, or the path is blocked.
+
+        ``d``: this world's decision when the caller has it already (else it is made here).
+        """
         if self.straight or self.ctx.now() - self.plan_sent < self.ctx.config.replan_interval:
             return False
-        d = self.decision()
+        if d is None:
+            d = self.decision()
         if d is None or d.verdict is not Verdict.MOVE:
             return False
         if self.step_guard(d):
@@ -473,7 +477,7 @@ class DecideRun(WalkerRun):
             w.final_distance = d.distance
             self._end(RunState.DONE, f'arrived {d.distance * 100:.1f} cm from the goal')
             return
-        if d.verdict is not Verdict.MOVE or w.replan_due():
+        if d.verdict is not Verdict.MOVE or w.replan_due(d):
             return  # `blocked [replan_due(R)]` takes it
         why = w.step_guard(d)
         if why:
