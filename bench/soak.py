@@ -53,6 +53,9 @@ import urllib.request
 
 import yaml
 
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / 'scripts'))
+from smart_graph import MAX_RESTARTS, RESTART_WINDOW
+
 ROOT = Path(__file__).resolve().parent.parent
 SCENARIO = 'nine'
 ROBOTS9 = ROOT / 'src' / 'smart_sim' / 'scenarios' / 'robots9.yaml'
@@ -60,8 +63,9 @@ ROBOTS9 = ROOT / 'src' / 'smart_sim' / 'scenarios' / 'robots9.yaml'
 PRODUCT_NODES = ('bt_bridge', 'camera_vision', 'camera', 'vision', 'planner', 'supervisor', 'gateway', 'dashboard')
 PART_NAMES = ('arena', *PRODUCT_NODES)
 KEEP = 20  # examples kept of each kind of finding
-KILLS_PER_WINDOW = 3  # kills of one part within RESTART_WINDOW (run.sh restarts 5)
-RESTART_WINDOW = 600.0
+# run.sh's restart budget (scripts/smart_graph.py): the soak kills one part at most two times fewer
+# than run.sh restarts it within the window, so a kill never uses the budget up.
+KILLS_PER_WINDOW = MAX_RESTARTS - 2
 ARENA = (2.0, 1.5)
 FOOTPRINT = 0.14  # m, both kinds (src/smart_common/kinds)
 WALL_MARGIN = FOOTPRINT + 0.08
