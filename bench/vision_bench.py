@@ -92,11 +92,11 @@ def aruco_alone(frames: list[np.ndarray], period: float = 0.0) -> float:
     raw_cpu = []
     for img in frames[:60]:
         gray = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
-        c0 = time.thread_time()
+        t0, c0 = time.perf_counter(), time.thread_time()
         det.detectMarkers(gray)
         raw_cpu.append(time.thread_time() - c0)
-        if period > 0:
-            time.sleep(period)
+        if period > 0:  # one call every period s, as graph_cpu.py paces it
+            time.sleep(max(0.0, period - (time.perf_counter() - t0)))
     cv2.setNumThreads(2)
     return float(np.median(raw_cpu))
 
@@ -141,11 +141,11 @@ def paced(config: VisionConfig, arena_cfg, infos, seq: list[np.ndarray], period:
     cpu = []
     for i, img in enumerate(seq):
         frame = img.copy()  # a new array each frame, as the camera hands them over
-        c0 = time.thread_time()
+        t0, c0 = time.perf_counter(), time.thread_time()
         pipe.process(frame, i / 30)
         cpu.append(time.thread_time() - c0)
-        if period > 0:
-            time.sleep(period)
+        if period > 0:  # one frame every period s, as graph_cpu.py paces ArUco alone
+            time.sleep(max(0.0, period - (time.perf_counter() - t0)))
     return cpu[5:]
 
 
