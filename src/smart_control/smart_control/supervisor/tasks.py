@@ -347,7 +347,7 @@ class ClearPathRun(ChildRun):
 
     def start(self) -> None:
         a, b, *rest = self.args
-        goal = (float(rest[0]), float(rest[1])) if len(rest) == 2 else rest[0]
+        goal, _ = _point(rest)
         self._start_chain([('clear_path', [a, b], {'goal': goal}, {})])
 
 
@@ -419,7 +419,7 @@ class PlanRun(WalkerRun):
 
     def start(self) -> None:
         rid, *rest = self.args
-        goal = (float(rest[0]), float(rest[1])) if len(rest) == 2 else rest[0]
+        goal, _ = _point(rest)
         w = self.task.walkers.get(rid)
         if w is None:
             o = self.task.options
@@ -755,7 +755,7 @@ class SurveyRun(ActionRun):
 
     def poll(self) -> None:
         a, b, *rest = self.args
-        goal = (float(rest[0]), float(rest[1])) if len(rest) == 2 else rest[0]
+        goal, _ = _point(rest)
         w = self.ctx.world
         if w is None or self.ctx.safety_reason(a) is not None or self.ctx.safety_reason(b) is not None:
             return
