@@ -114,6 +114,12 @@ class VisionNodeConfig:
                                     unit='frames')
 
 
+def _stamp_of(t: float) -> tuple[int, int]:
+    """A time in seconds as a builtin_interfaces/Time's (sec, nanosec)."""
+    sec = math.floor(t)
+    return sec, min(999_999_999, round((t - sec) * 1e9))
+
+
 @dataclass(frozen=True)
 class _Frame:
     """What the messages built from a frame take from its image message: the header."""
@@ -472,9 +478,7 @@ class VisionNode(Node):
             elif obs.visible:
                 robots.append(RobotFields(obs.x, obs.y, obs.theta, True, stamp.sec, stamp.nanosec))
             else:
-                sec = math.floor(obs.last_seen)
-                robots.append(RobotFields(obs.x, obs.y, obs.theta, False, sec,
-                                          min(999_999_999, round((obs.last_seen - sec) * 1e9))))
+                robots.append(RobotFields(obs.x, obs.y, obs.theta, False, *_stamp_of(obs.last_seen)))
         if self._encoded_obstacles != result.obstacles_version:
             # Obstacles change only when segmented: their bytes (outlines) are written then.
             self._encoder.set_obstacles([
@@ -499,9 +503,7 @@ class VisionNode(Node):
                 if obs.visible:
                     r.last_seen = image.header.stamp
                 else:
-                    sec = math.floor(obs.last_seen)
-                    r.last_seen.sec = sec
-                    r.last_seen.nanosec = min(999_999_999, round((obs.last_seen - sec) * 1e9))
+                    r.last_seen.sec, r.last_seen.nanosec = _stamp_of(obs.last_seen)
             r.visible = obs.visible
             w.robots.append(r)
         if self._obstacles_version != result.obstacles_version:
