@@ -117,6 +117,22 @@ def stance_mask(feet: np.ndarray, tol: float = STANCE_TOLERANCE) -> np.ndarray:
     return z <= z.min() + tol
 
 
+def feet_of(k: dict[str, np.ndarray], pulses: np.ndarray) -> np.ndarray:
+    """Feet (n x 3, body frame) of channel ``pulses``, with the arrays of ``_kinematics_arrays``
+    (stacked for a batch): calibration, limits, then each leg's closed-form FK."""
+    q = np.clip(k['zero'] + (pulses - k['neutral']) / k['gain'], k['qlo'], k['qhi']).reshape(-1, 3)
+    q1, q2, q3 = q[:, 0], q[:, 1], q[:, 2]
+    length = k['l3'] + q3
+    y = -k['l1'] + length * np.sin(q2)  # Leg.fk_closed: (-y sin q1, y cos q1, z) in the leg frame
+    z = -k['l2'] - length * np.cos(q2)
+    lx, ly = -y * np.sin(q1), y * np.cos(q1)
+    feet = np.empty((len(q1), 3))
+    feet[:, 0] = k['mount'][:, 0] + k['cm'] * lx - k['sm'] * ly  # Leg.to_body: mount + Rz(yaw + pi/2) p
+    feet[:, 1] = k['mount'][:, 1] + k['sm'] * lx + k['cm'] * ly
+    feet[:, 2] = k['mount'][:, 2] + z
+    return feet
+
+
 class SimRobot:
     """The simulated state of one robot (see the module docstring)."""
 
@@ -215,18 +231,7 @@ class SimRobot:
     # ------------------------------------------------------------ step
     def _feet(self) -> np.ndarray:
         """Feet (n x 3, body frame) of the current pulses: calibration, limits, then the leg's closed-form FK."""
-        k = self._kin
-        q = np.clip(k['zero'] + (self.pulses - k['neutral']) / k['gain'], k['qlo'], k['qhi']).reshape(-1, 3)
-        q1, q2, q3 = q[:, 0], q[:, 1], q[:, 2]
-        length = k['l3'] + q3
-        y = -k['l1'] + length * np.sin(q2)  # Leg.fk_closed: (-y sin q1, y cos q1, z) in the leg frame
-        z = -k['l2'] - length * np.cos(q2)
-        lx, ly = -y * np.sin(q1), y * np.cos(q1)
-        feet = np.empty((len(q1), 3))
-        feet[:, 0] = k['mount'][:, 0] + k['cm'] * lx - k['sm'] * ly  # Leg.to_body: mount + Rz(yaw + pi/2) p
-        feet[:, 1] = k['mount'][:, 1] + k['sm'] * lx + k['cm'] * ly
-        feet[:, 2] = k['mount'][:, 2] + z
-        return feet
+        return feet_of(self._kin, self.pulses)
 
     def _kinematics_arrays(self) -> dict[str, np.ndarray]:
         cal = self.model.calibration
@@ -365,18 +370,7 @@ class RobotBatch:
             self._stance = np.concatenate([r._stance for r in self.robots])
 
     def _all_feet(self) -> np.ndarray:
-        k = self._kin
-        q = np.clip(k['zero'] + (self._pulses - k['neutral']) / k['gain'], k['qlo'], k['qhi']).reshape(-1, 3)
-        q1, q2, q3 = q[:, 0], q[:, 1], q[:, 2]
-        length = k['l3'] + q3
-        y = -k['l1'] + length * np.sin(q2)
-        z = -k['l2'] - length * np.cos(q2)
-        lx, ly = -y * np.sin(q1), y * np.cos(q1)
-        feet = np.empty((len(q1), 3))
-        feet[:, 0] = k['mount'][:, 0] + k['cm'] * lx - k['sm'] * ly
-        feet[:, 1] = k['mount'][:, 1] + k['sm'] * lx + k['cm'] * ly
-        feet[:, 2] = k['mount'][:, 2] + z
-        return feet
+        return feet_of(self._kin, self._pulses)
 
     def step(self, dt: float) -> list[tuple[float, float, float] | None]:
         """Advance every robot's servos by ``dt``; per robot its body motion (dx, dy, dtheta) or ``None``."""
