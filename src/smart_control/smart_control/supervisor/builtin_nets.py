@@ -64,10 +64,10 @@ def load_builtin_nets(nets_dir: Path | str) -> dict[str, PlanNet]:
             plan = check_plan(path, name=name)
         except PlanError as err:
             raise NetLoadError(f'{path}: {err}') from err
-        names = {plan.name_of(tid) for tid in plan.net.transitions}
-        if names != b.handler_names():
-            raise NetLoadError(f'{path}: transitions {", ".join(sorted(names - b.handler_names())) or "-"} unknown, '
-                               f'{", ".join(sorted(b.handler_names() - names)) or "-"} missing for task {name}')
+        names, want = {plan.name_of(tid) for tid in plan.net.transitions}, b.handler_names()
+        if names != want:
+            raise NetLoadError(f'{path}: transitions {", ".join(sorted(names - want)) or "-"} unknown, '
+                               f'{", ".join(sorted(want - names)) or "-"} missing for task {name}')
         if plan.roles != b.roles:
             raise NetLoadError(f'{path}: task {name} binds roles {", ".join(b.roles) or "none"}, '
                                f'the net declares {", ".join(plan.roles) or "none"}')
