@@ -54,16 +54,17 @@ class MarkerDetector:
       resolution around its last place. ``detect_scale = 1`` scans at full size.
     - **tracking** (the other frames): only the markers seen within the last
       ``full_scan_every`` frames. One seen on the last frame is *followed* without the
-      detector (:meth:`_follow`): a marker whose box has not changed since its corners
-      were measured keeps them; otherwise its predicted corners (last corners + last
-      motion) are refined with ``cornerSubPix`` and kept when they moved less than
-      ``FOLLOW_PX``, the sides kept their length and the square reads as its id. The
+      detector, all of them in one grey mosaic of small tiles (:meth:`_follow_all`): a
+      still marker whose tile has not changed keeps its corners; otherwise its predicted
+      corners (last corners + last motion) are refined with ``cornerSubPix`` and kept when
+      they moved less than ``FOLLOW_PX``, the sides kept their length and the square reads
+      as its id. The
       others (and a followed one that fails a check) are looked for in a small
       full-resolution window around the predicted place, with detector parameters set
       for that marker's size (one threshold scale, perimeter limits: a tenth of a
       whole-image scan's work per marker). A marker missed in its window is looked for
       in a wider one; one still missed is lost, and the frame becomes a scan. Only the
-      boxes and windows are converted to grey.
+      tiles and windows are converted to grey.
 
     ``scan_every`` ≤ 1 scans every frame (no tracking).
     """
@@ -101,12 +102,13 @@ class MarkerDetector:
         self.last_mode = ''  # 'full', 'scan' or 'tracking'
         self.last_recovered: list[int] = []  # ids the last frame found in (or unchanged in) a full-resolution window
         self.last_unchanged: list[int] = []  # ids whose window had not changed: corners kept
-        self._crops: dict[int, tuple[int, int, np.ndarray]] = {}  # this frame's measured boxes, by id
-        self._bits: dict[int, bytes] = {}  # each id's cells (border included), 255 = white, row by row
-        # Where a marker's corners go when it is read (_reads_as): 2 x 2 samples per cell, corners in
-        # pixel-centre coordinates, so the square's edge lies half a pixel before sample 0.
-        size = 2 * self._cells
-        self._square_dst = np.array([[0, 0], [size, 0], [size, size], [0, size]], dtype=np.float32) - 0.5
+        self._crops: dict[int, tuple[int, int, np.ndarray]] = {}  # this frame's tiles of still markers, by id
+        self._bits: dict[int, np.ndarray] = {}  # each id's cells (border included), True = white, row by row
+        # Where a square is sampled when it is read (_read_ids): 2 x 2 samples per cell, at a quarter
+        # and three quarters of it, as weights of its corners TL, TR, BR, BL (bilinear), row by row.
+        u = (np.arange(2 * self._cells) + 0.5) / (2 * self._cells)
+        v, u = np.repeat(u, u.size), np.tile(u, u.size)
+        self._sample_weights = np.column_stack(((1 - u) * (1 - v), u * (1 - v), u * v, (1 - u) * v))
 
     def reset(self) -> None:
         """Forget the markers seen so far; the next frame is a full scan."""
@@ -176,17 +178,17 @@ class MarkerDetector:
         """Known markers in their windows; also whether one seen on the last frame was lost."""
         found = []
         lost = False
+        followed = self._follow_all(image, [s for m, s in self._last.items() if s.age == 0 and m not in skip])
         for marker_id, seen in self._last.items():
             if marker_id in skip:
                 continue
-            if seen.age == 0:
-                det, unchanged = self._follow(image, seen)
-                if det is not None:
-                    found.append(det)
-                    self.last_recovered.append(marker_id)
-                    if unchanged:
-                        self.last_unchanged.append(marker_id)
-                    continue
+            if marker_id in followed:
+                det, unchanged = followed[marker_id]
+                found.append(det)
+                self.last_recovered.append(marker_id)
+                if unchanged:
+                    self.last_unchanged.append(marker_id)
+                continue
             det = self._find_in_window(image, seen, wide=False)
             if det is None:
                 det = self._find_in_window(image, seen, wide=True)
@@ -211,86 +213,125 @@ class MarkerDetector:
             kept[d.marker_id] = _Seen(d, self._last.get(d.marker_id), self._crops.get(d.marker_id))
         self._last = kept
 
-    def _follow(self, image: np.ndarray, seen: _Seen) -> tuple[MarkerDetection | None, bool]:
-        """A marker seen on the last frame, without the detector: its corners followed (~0.04 ms).
+    def _follow_all(self, image: np.ndarray, seens: list[_Seen]) -> dict[int, tuple[MarkerDetection, bool]]:
+        """The markers seen on the last frame, without the detector, all at once: id -> (detection, unchanged).
 
-        One grey crop around its box and its predicted corners. Unchanged box (fewer than
-        ``STILL_PIXELS`` pixels moved by more than ``STILL_LEVEL`` grey levels; a 0.1 px shift
-        moves hundreds along the edges, noise of a few levels almost none): the same corners.
-        Otherwise the predicted corners (last corners moved by the last motion) are refined with
-        ``cornerSubPix`` as the detector's would be, and kept only if each moved less than
-        ``FOLLOW_PX`` from its prediction, the sides are within ``FOLLOW_SIDE`` of the last ones
-        and the square read through them carries this marker's id with every bit and its black
-        border right. (None, False) when not followed: the caller looks in a window.
+        Each marker gets a square tile of the image around its predicted box (last corners +
+        last motion); the tiles are stacked into one grey mosaic (one copy, one conversion), so
+        the steps below are a few calls for all markers instead of a dozen per marker (each
+        OpenCV or numpy call costs 5-20 us here, more when the core has idled between frames):
+
+        - **unchanged**: a marker whose corners moved less than ``STILL_MOVE`` when last measured
+          keeps that tile as its reference; if its new tile (same place) has at most
+          ``STILL_PIXELS`` pixels changed by more than ``STILL_LEVEL`` grey levels (a 0.1 px
+          shift changes hundreds along the edges, noise of a few levels almost none), it keeps
+          its corners;
+        - **followed**: the others' predicted corners are refined with one ``cornerSubPix``, as
+          the detector's would be, and kept if each moved less than ``FOLLOW_PX`` from its
+          prediction, the sides are within ``FOLLOW_SIDE`` of the last ones, and the square
+          read through them (:meth:`_read_ids`) carries the marker's id with every bit and its
+          black border right.
+
+        A marker missing here (tile outside the image, a check failed) is looked for in a window.
         """
         h, w = image.shape[:2]
-        # Plain floats: numpy's per-call cost dominates on four points.
-        sx, sy = seen.dx, seen.dy
-        pred = [(px + sx, py + sy) for px, py in seen.pts]
-        m = math.ceil(FOLLOW_PX) + 4  # cornerSubPix's window (3) and one pixel more around each corner
-        x0, y0 = math.floor(seen.x0 + sx) - m, math.floor(seen.y0 + sy) - m
-        x1, y1 = math.ceil(seen.x1 + sx) + m + 1, math.ceil(seen.y1 + sy) + m + 1
-        ref = seen.ref
-        if ref is not None:
-            rx, ry, box = ref
-            x0, y0 = min(x0, rx), min(y0, ry)
-            x1, y1 = max(x1, rx + box.shape[1]), max(y1, ry + box.shape[0])
-        if x0 < 0 or y0 < 0 or x1 > w or y1 > h:
-            return None, False
-        crop = to_gray(image[y0:y1, x0:x1])
-        if ref is not None:
-            rh, rw = box.shape
-            now = crop[ry - y0:ry - y0 + rh, rx - x0:rx - x0 + rw]
-            if cv2.countNonZero(cv2.compare(cv2.absdiff(now, box), STILL_LEVEL, cv2.CMP_GT)) <= STILL_PIXELS:
-                self._crops[seen.marker_id] = ref
-                return seen.det, True
-        pts = np.array([(px - x0, py - y0) for px, py in pred], dtype=np.float32).reshape(-1, 1, 2)
-        cv2.cornerSubPix(crop, pts, (3, 3), (-1, -1), self._criteria)
-        local = pts.reshape(4, 2)
-        got = local.tolist()
-        for (gx, gy), (px, py) in zip(got, pred, strict=True):
-            if abs(gx + x0 - px) > FOLLOW_PX or abs(gy + y0 - py) > FOLLOW_PX:
-                return None, False
-        limit = FOLLOW_SIDE * seen.side
-        for k in range(4):
-            (ux, uy), (vx, vy) = got[k], got[k - 3]
-            if abs(math.hypot(vx - ux, vy - uy) - seen.side) > limit:
-                return None, False
-        if not self._reads_as(crop, local, seen.marker_id):
-            return None, False
-        corners = local.astype(np.float64) + np.array([x0, y0], dtype=np.float64)
-        self._crops[seen.marker_id] = self._box(crop, x0, y0, x1, y1, corners)
-        return MarkerDetection(seen.marker_id, corners), False
+        if not seens:
+            return {}
+        m = math.ceil(FOLLOW_PX) + 5  # cornerSubPix's window (3), a pixel of drift, a pixel more
+        # One tile size for all (a multiple of 8, so that it rarely changes between frames).
+        size = max(max(s.x1 - s.x0, s.y1 - s.y0) for s in seens)
+        t = 8 * math.ceil((math.ceil(size) + 2 * m + 2) / 8)
+        still, moving = [], []  # (seen, tile x0, tile y0)
+        for s in seens:
+            ref = s.ref
+            bx0, by0 = s.x0 + s.dx, s.y0 + s.dy
+            if (ref is not None and ref[2].shape[0] == t and ref[0] + m <= bx0 and ref[1] + m <= by0
+                    and s.x1 + s.dx <= ref[0] + t - m - 1 and s.y1 + s.dy <= ref[1] + t - m - 1):
+                still.append((s, ref[0], ref[1]))
+                continue
+            x0, y0 = math.floor(bx0) - m, math.floor(by0) - m
+            if x0 >= 0 and y0 >= 0 and x0 + t <= w and y0 + t <= h:
+                moving.append((s, x0, y0))
+        tiles = still + moving
+        if not tiles:
+            return {}
+        gray = to_gray(np.concatenate([image[y0:y0 + t, x0:x0 + t] for _, x0, y0 in tiles]))
+        out: dict[int, tuple[MarkerDetection, bool]] = {}
+        measure: list[int] = list(range(len(still), len(tiles)))  # tile indices to refine
+        if still:
+            refs = np.concatenate([s.ref[2] for s, _, _ in still])
+            moved = cv2.compare(cv2.absdiff(gray[:len(still) * t], refs), STILL_LEVEL, cv2.CMP_GT)
+            counts = np.count_nonzero(moved.reshape(len(still), -1), axis=1).tolist()
+            for k, ((s, _, _), n) in enumerate(zip(still, counts, strict=True)):
+                if n <= STILL_PIXELS:
+                    out[s.marker_id] = (s.det, True)
+                    self._crops[s.marker_id] = s.ref
+                else:
+                    measure.append(k)
+        if not measure:
+            return out
+        # Predicted corners in mosaic coordinates, all markers in one cornerSubPix.
+        pred = []
+        for k in measure:
+            s, x0, y0 = tiles[k]
+            oy = k * t - y0
+            pred.extend((px + s.dx - x0, py + s.dy + oy) for px, py in s.pts)
+        pts = np.array(pred, dtype=np.float32).reshape(-1, 1, 2)
+        cv2.cornerSubPix(gray, pts, (3, 3), (-1, -1), self._criteria)
+        got = pts.reshape(-1, 2).tolist()
+        passed = []  # (tile index, its four corners in mosaic coordinates)
+        for j, k in enumerate(measure):
+            s = tiles[k][0]
+            corners = got[4 * j:4 * j + 4]
+            if all(abs(gx - px) <= FOLLOW_PX and abs(gy - py) <= FOLLOW_PX
+                   for (gx, gy), (px, py) in zip(corners, pred[4 * j:4 * j + 4], strict=True)):
+                limit = FOLLOW_SIDE * s.side
+                if all(abs(math.hypot(corners[i - 3][0] - corners[i][0], corners[i - 3][1] - corners[i][1]) - s.side)
+                       <= limit for i in range(4)):
+                    passed.append((k, corners))
+        if not passed:
+            return out
+        reads = self._read_ids(gray, [c for _, c in passed], [tiles[k][0].marker_id for k, _ in passed])
+        for (k, corners), ok in zip(passed, reads, strict=True):
+            if not ok:
+                continue
+            s, x0, y0 = tiles[k]
+            oy = k * t - y0
+            det = MarkerDetection(s.marker_id, np.array([(gx + x0, gy - oy) for gx, gy in corners], dtype=np.float64))
+            out[s.marker_id] = (det, False)
+            # Only a marker that hardly moved may be still on the next frame: its tile is kept to
+            # compare with (a view of this frame's mosaic).
+            if all(abs(gx + x0 - lx) < STILL_MOVE and abs(gy - oy - ly) < STILL_MOVE
+                   for (gx, gy), (lx, ly) in zip(corners, s.pts, strict=True)):
+                self._crops[s.marker_id] = (x0, y0, gray[k * t:(k + 1) * t])
+        return out
 
-    def _reads_as(self, gray: np.ndarray, corners: np.ndarray, marker_id: int) -> bool:
-        """Whether the square with these corners (float32, in ``gray``) shows marker ``marker_id``, unrotated.
+    def _read_ids(self, gray: np.ndarray, corners: list[list[list[float]]], ids: list[int]) -> list[bool]:
+        """Whether each square with these corners (in ``gray``) shows its marker of ``ids``, unrotated.
 
         Each cell is read as the mean of four samples at a quarter and three quarters of it
-        (its edges blur into the neighbours), thresholded halfway between the darkest and the
-        lightest cell; every cell, the black border included, must match.
+        (its edges blur into the neighbours), thresholded halfway between the square's darkest
+        and lightest cell; every cell, the black border included, must match. All squares in
+        one ``remap``: the sample points are interpolated between the four corners (bilinear;
+        a marker's perspective is negligible over its few dozen pixels).
         """
         n = self._cells
-        warp = cv2.getPerspectiveTransform(corners, self._square_dst)
-        samples = cv2.warpPerspective(gray, warp, (2 * n, 2 * n), flags=cv2.INTER_LINEAR)
-        cells = cv2.resize(samples, (n, n), interpolation=cv2.INTER_AREA)
-        lo, hi, _, _ = cv2.minMaxLoc(cells)
-        if hi - lo < FOLLOW_CONTRAST:
-            return False
-        _, bits = cv2.threshold(cells, 0.5 * (lo + hi), 255, cv2.THRESH_BINARY)
-        expected = self._bits.get(marker_id)
-        if expected is None:
-            expected = cv2.aruco.generateImageMarker(self._dictionary, marker_id, n, 1).tobytes()
-            self._bits[marker_id] = expected
-        return bits.tobytes() == expected
+        c = np.array(corners, dtype=np.float64)  # (k, 4, 2)
+        at = np.matmul(self._sample_weights, c).astype(np.float32).reshape(len(ids) * 2 * n, 2 * n, 2)
+        samples = cv2.remap(gray, at, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        cells = cv2.resize(samples, (n, len(ids) * n), interpolation=cv2.INTER_AREA).reshape(len(ids), n * n)
+        lo, hi = cells.min(axis=1).astype(np.int16), cells.max(axis=1).astype(np.int16)
+        bits = 2 * cells.astype(np.int16) > (lo + hi)[:, None]
+        expected = np.array([self._bits_of(i) for i in ids])
+        return ((hi - lo >= FOLLOW_CONTRAST) & (bits == expected).all(axis=1)).tolist()
 
-    @staticmethod
-    def _box(crop: np.ndarray, x0: int, y0: int, x1: int, y1: int,
-             corners: np.ndarray) -> tuple[int, int, np.ndarray]:
-        """The marker's box (+3 px) in ``crop`` (whose top left is x0, y0): what later frames compare with."""
-        xs, ys = corners.T.tolist()
-        bx0, by0 = max(x0, math.floor(min(xs)) - 3), max(y0, math.floor(min(ys)) - 3)
-        bx1, by1 = min(x1, math.ceil(max(xs)) + 4), min(y1, math.ceil(max(ys)) + 4)
-        return bx0, by0, crop[by0 - y0:by1 - y0, bx0 - x0:bx1 - x0].copy()
+    def _bits_of(self, marker_id: int) -> np.ndarray:
+        """Marker ``marker_id``'s cells (border included), True = white, row by row."""
+        bits = self._bits.get(marker_id)
+        if bits is None:
+            bits = cv2.aruco.generateImageMarker(self._dictionary, marker_id, self._cells, 1).reshape(-1) > 127
+            self._bits[marker_id] = bits
+        return bits
 
     def _run(self, detector: cv2.aruco.ArucoDetector, gray: np.ndarray, scale: float,
              x0: int = 0, y0: int = 0) -> list[MarkerDetection]:
@@ -377,8 +418,6 @@ class MarkerDetector:
         pts = np.ascontiguousarray(best[1], dtype=np.float32).reshape(-1, 1, 2)
         cv2.cornerSubPix(crop, pts, (3, 3), (-1, -1), self._criteria)
         corners = pts.reshape(4, 2).astype(np.float64) + np.array([x0, y0], dtype=np.float64)
-        # The marker's box (+3 px) as measured: the next frames compare with it (_follow).
-        self._crops[seen.marker_id] = self._box(crop, x0, y0, x1, y1, corners)
         return MarkerDetection(seen.marker_id, corners)
 
 
@@ -391,7 +430,7 @@ class _Seen:
     def __init__(self, det: MarkerDetection, prev: _Seen | None = None,
                  ref: tuple[int, int, np.ndarray] | None = None) -> None:
         self.det = det
-        self.ref = ref  # (x0, y0, grey box) of the frame its corners were measured in, or None
+        self.ref = ref  # (x0, y0, grey tile) of the frame its corners were measured in when still, or None
         # Plain floats: numpy's per-call cost dominates on four points.
         self.pts = det.corners.tolist()
         (ax, ay), (bx, by), (cx, cy), (dx, dy) = self.pts
@@ -412,6 +451,7 @@ class _Seen:
 
 STILL_LEVEL = 15  # grey levels: a pixel of a marker's box that changed by more has moved
 STILL_PIXELS = 8  # a box with more moved pixels is measured again
+STILL_MOVE = 0.15  # pixels: a followed marker whose corners moved less gets a box to compare the next frame with
 FOLLOW_PX = 1.0  # largest corner move from its prediction when a marker is followed (well inside cornerSubPix's reach)
 FOLLOW_SIDE = 0.06  # largest change of a side's length (fraction) between frames when a marker is followed
 FOLLOW_CONTRAST = 40.0  # grey levels between a followed marker's darkest and lightest cell, at least
