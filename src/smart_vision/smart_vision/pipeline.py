@@ -290,8 +290,9 @@ class VisionPipeline:
         an 8 x 8 pixel block per sample, ~0.05 ms): a robot or box put into the arena, taken
         out, or uncovered changes blocks where no tracked robot is, and makes the frame a
         scan and a segmentation. Each robot seen on the last frame is masked out with its
-        body (footprint circle on the floor, body circle under the marker, the band between)
-        plus one marker side of motion.
+        body (footprint circle on the floor, body circle under the marker) plus one marker
+        side of motion: the square around both circles, cleared with a slice (drawing the
+        circles and the band between took three OpenCV calls a robot, ~0.3 ms for nine).
         """
         sub = image[::4, ::4, 1] if image.ndim == 3 else image[::4, ::4]
         thumb = cv2.resize(sub, (max(1, sub.shape[1] // 2), max(1, sub.shape[0] // 2)),
@@ -299,14 +300,15 @@ class VisionPipeline:
         prev, self._thumb = self._thumb, thumb
         if prev is None or prev.shape != thumb.shape:
             return False
-        moved = cv2.absdiff(thumb, prev) > CHANGE_LEVEL
-        if not moved.any():
+        moved = cv2.compare(cv2.absdiff(thumb, prev), CHANGE_LEVEL, cv2.CMP_GT)
+        if cv2.countNonZero(moved) < CHANGE_BLOCKS:
             return False
-        fx, fy = thumb.shape[1] / image.shape[1], thumb.shape[0] / image.shape[0]
-        mask = moved.astype(np.uint8)
         seen = [o for o in self.robots if o.visible and o.corners is not None]
+        if not seen:
+            return True
+        fx, fy = thumb.shape[1] / image.shape[1], thumb.shape[0] / image.shape[0]
         floor = None
-        if seen and self.calibration is not None:  # where each footprint stands, in pixels (one call)
+        if self.calibration is not None:  # where each footprint stands, in pixels (one call)
             floor = self.calibration.floor_to_pixels(np.array([[o.x, o.y] for o in seen])).tolist()
         margin = self.config.segmentation.footprint_margin
         for k, obs in enumerate(seen):
@@ -314,13 +316,13 @@ class VisionPipeline:
             side = math.hypot(bx - ax, by - ay)
             per_m = side / max(obs.info.marker_size, 1e-3)
             extent = max(obs.info.footprint_radius, obs.info.body_radius) + margin
-            r = math.ceil((extent * per_m + side) * fx) + 1
-            a = (round(0.25 * (ax + bx + cx + dx) * fx), round(0.25 * (ay + by + cy + dy) * fy))
-            b = a if floor is None else (round(floor[k][0] * fx), round(floor[k][1] * fy))
-            cv2.circle(mask, a, r, 0, -1)
-            cv2.circle(mask, b, r, 0, -1)
-            cv2.line(mask, a, b, 0, 2 * r + 1)
-        return int(np.count_nonzero(mask)) >= CHANGE_BLOCKS
+            r = (extent * per_m + side) * fx + 1.0
+            mx, my = 0.25 * (ax + bx + cx + dx) * fx, 0.25 * (ay + by + cy + dy) * fy
+            px, py = (mx, my) if floor is None else (floor[k][0] * fx, floor[k][1] * fy)
+            # The square around both circles (a slice, not three drawing calls: ~1 us, not ~30).
+            moved[max(0, math.floor(min(my, py) - r)):max(0, math.ceil(max(my, py) + r) + 1),
+                  max(0, math.floor(min(mx, px) - r)):max(0, math.ceil(max(mx, px) + r) + 1)] = 0
+        return cv2.countNonZero(moved) >= CHANGE_BLOCKS
 
     def _confirm(self, raw: np.ndarray) -> np.ndarray:
         """Temporal hysteresis: a cell flips after ``map_confirm_frames`` frames in a row disagree with it."""
