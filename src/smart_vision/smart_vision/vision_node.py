@@ -105,9 +105,10 @@ class VisionNodeConfig:
     image_transport: str = param('raw', 'raw: /smart/camera/image_raw (bgr8, shared memory on the camera\'s host); '
                                         'compressed: /smart/camera/image_raw/compressed (JPEG, for vision on '
                                         'another host than the camera)', choices=('raw', 'compressed'))
-    opencv_threads: int = param(2, "OpenCV's worker threads in this process (cv2.setNumThreads; with "
-                                   'camera_vision, for both nodes): 1 = every OpenCV call in the calling thread '
-                                   '(no CPU difference measured in the graph; a full scan takes longer)',
+    opencv_threads: int = param(1, "OpenCV's worker threads in this process (cv2.setNumThreads; with "
+                                   'camera_vision, for both nodes): 1 = every OpenCV call in the calling thread, '
+                                   'the least CPU (a tracking frame is many small calls; a pool splits them for '
+                                   'nothing); more = a whole-image scan takes less wall time',
                                 range=(1, 64))
     map_confirm_frames: int = param(2, 'a map cell changes only after this many segmentations in a row disagree '
                                        '(a change in the image is segmented on this many frames; 1 = no filter)',
