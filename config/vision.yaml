@@ -54,7 +54,7 @@ vision:
     # OpenCV's worker threads in this process (cv2.setNumThreads; with camera_vision, for both nodes): 1 =
     # every OpenCV call in the calling thread, the least CPU (a tracking frame is many small calls; a pool
     # splits them for nothing); more = a whole-image scan takes less wall time [1–64]
-    opencv_threads: 2
+    opencv_threads: 1
     # a map cell changes only after this many segmentations in a row disagree (a change in the image is
     # segmented on this many frames; 1 = no filter) [frames]
     map_confirm_frames: 2
