@@ -164,21 +164,21 @@ def part_name(pid: int) -> str:
     return f'pid {pid}'
 
 
-def thread_cpu(pid: int, name: str) -> float:
-    """CPU seconds of the threads of ``pid`` named ``name`` (/proc/PID/task/TID/stat); 0 when none."""
-    total = 0.0
+def threads_cpu(pid: int) -> dict[str, float]:
+    """CPU seconds of the threads of ``pid`` by thread name (/proc/PID/task/TID/stat; threads of one name summed)."""
+    total: dict[str, float] = {}
     try:
         tids = os.listdir(f'/proc/{pid}/task')
     except OSError:
-        return 0.0
+        return total
     for tid in tids:
         try:
             raw = Path(f'/proc/{pid}/task/{tid}/stat').read_text()
         except OSError:
             continue
-        if raw[raw.index('(') + 1:raw.rindex(')')] == name:
-            fields = raw[raw.rindex(')') + 2:].split()
-            total += (int(fields[11]) + int(fields[12])) / TICK
+        name = raw[raw.index('(') + 1:raw.rindex(')')]
+        fields = raw[raw.rindex(')') + 2:].split()
+        total[name] = total.get(name, 0.0) + (int(fields[11]) + int(fields[12])) / TICK
     return total
 
 
@@ -209,8 +209,11 @@ def graph_cpu(root_pid: int) -> dict[int | str, tuple[str, float]]:
     out: dict[int | str, tuple[str, float]] = {pid: (name, table[pid][2]) for pid, name in names.items()}
     for pid, name in names.items():
         if name == 'camera_vision':
-            out['capture'] = ('camera', thread_cpu(pid, CAPTURE_THREAD))
-            out['direct'] = ('vision thread', thread_cpu(pid, VISION_THREAD))
+            threads = threads_cpu(pid)
+            out['capture'] = ('camera', threads.get(CAPTURE_THREAD, 0.0))
+            out['direct'] = ('vision thread', threads.get(VISION_THREAD, 0.0))
+            for thread, used in threads.items():
+                out[f'thread {thread}'] = ('thread', used)
     return out
 
 
@@ -341,6 +344,11 @@ def run_mode(mode: Mode, args: argparse.Namespace) -> bool:
         print(f'  camera_vision (one process): {1e3 * combined / max(1, frames):.2f} ms per world in all = capture '
               f'thread {1e3 * cpu["camera"] / max(1, frames):.2f} ms (counted as camera) + the rest '
               f'(counted as vision; of it, vision\'s frame thread {1e3 * direct_thread / max(1, frames):.2f} ms)')
+        threads = {k[7:]: after[k][1] - before[k][1] for k in after if isinstance(k, str) and k.startswith('thread ')
+                   and k in before}
+        print('  camera_vision by thread name, ms per world (OpenCV\'s workers take their creator\'s name): '
+              + ', '.join(f'{n} {1e3 * v / max(1, frames):.2f}' for n, v in sorted(threads.items(), key=lambda e: -e[1])
+                          if v > 0))
     v = probe.vision_values
     if v:  # vision's own counters (its diagnostics at the end of the window): where its CPU goes
         stages = ', '.join(f'{k[4:-3]} {v[k]}' for k in ('cpu_frame_mean_ms', 'cpu_frame_ms', 'cpu_take_ms',

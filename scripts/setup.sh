@@ -162,7 +162,8 @@ fi
 step "colcon-build"
 eval "$ROS_ENV"
 stamp="$ROOT/install/.smart-build-stamp"
-srcsum="$( (find src -type f -not -path '*/__pycache__/*' -not -name '*.pyc' -printf '%P %s %T@\n' | sort; echo "$ROS_MODE") | sha256sum | cut -d' ' -f1)"
+# config/ too: smart_common installs its files (share/smart_common/config, for ros2 run).
+srcsum="$( (find src config -type f -not -path '*/__pycache__/*' -not -name '*.pyc' -printf '%p %s %T@\n' | sort; echo "$ROS_MODE") | sha256sum | cut -d' ' -f1)"
 if [ "$(cat "$stamp" 2>/dev/null || true)" != "$srcsum" ]; then
   colcon --log-base "$ROOT/log/colcon" build --merge-install \
     --base-paths src --build-base "$ROOT/build" --install-base "$ROOT/install" \
