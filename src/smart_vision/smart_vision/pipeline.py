@@ -124,6 +124,8 @@ class VisionPipeline:
         if calibration.intrinsics is None and self.intrinsics is not None:
             calibration.intrinsics = self.intrinsics
         self.calibration = calibration
+        for obs in self.robots:  # their poses are computed again (a kept marker keeps its pose otherwise)
+            obs.corners = None
         self.segmenter = GridSegmenter(self.arena, calibration, self.config.segmentation)
         self._last_grid = None
         self._last_occupied = None
@@ -204,6 +206,11 @@ class VisionPipeline:
                 if len(ds) > 1 and obs.corners is not None:
                     last = obs.corners.mean(axis=0)
                     det = min(ds, key=lambda d: float(np.linalg.norm(d.centre - last)))
+                if det.corners is obs.corners:
+                    # The detector kept this marker's corners (unchanged): the same pose as before.
+                    obs.visible = True
+                    obs.last_seen = stamp
+                    continue
                 chosen.append((obs, det))
             if chosen:
                 # All markers at once (numpy's per-call cost dominates on four points): corners and

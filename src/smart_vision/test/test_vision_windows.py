@@ -97,3 +97,25 @@ def test_blobs_are_found_again_only_when_the_occupancy_changed(monkeypatch):
     # Taken away: the track is dropped after track_max_missed segmentations without its blob.
     gone = [pipe.process(render([robot], seed=k), k / 30) for k in range(7, 15)]
     assert gone[0].obstacles == [] and gone[-1].grid.sum() == 0
+
+
+def test_a_kept_marker_keeps_its_pose_until_the_calibration_changes():
+    from dataclasses import replace
+
+    import numpy as np
+
+    robots = [SceneRobot(1, 0.6, 0.7, 0.5)]
+    pipe = pipeline(1)
+    for k in range(4):  # measured on frames 1 and 2 (the full scan's corners are refined otherwise), kept on 3
+        still = pipe.process(render(robots, seed=k), k / 30)
+    assert pipe.detector.last_unchanged == [1]  # corners kept: the pose is the last one, not computed again
+    x, y = still.robots[0].x, still.robots[0].y
+    assert math.hypot(x - 0.6, y - 0.7) < 0.005
+    # The floor moved 10 cm along x in the new calibration: the same pixels give a new pose.
+    shift = np.array([[1.0, 0.0, 0.1], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
+    calib = pipe.calibration
+    pipe.set_calibration(replace(calib, homography=shift @ calib.homography))
+    moved = pipe.process(render(robots, seed=4), 4 / 30)
+    assert moved.robots[0].visible
+    along = 0.1 * (1 - 0.1 / pipe.arena.camera_position[2])  # the marker 10 cm up: parallax-corrected
+    assert abs(moved.robots[0].x - (x + along)) < 0.001 and abs(moved.robots[0].y - y) < 0.001
