@@ -174,6 +174,9 @@ class SerialLink:
         self._pending: deque[Motion] = deque()
         self._closing = False
         self._state = LinkState(robot_id, clamped=clamped)
+        # Bytes written: counted here by the writer thread, put into the state when one is read or
+        # published (a dataclasses.replace per write was a quarter of the bridge's CPU at 40 robots).
+        self._sent = 0
         self._io = _WriterIO(self)
         self._thread = threading.Thread(target=self._run, name=f'bt_link_{robot_id}', daemon=True)
         self._ever_connected = False
@@ -204,7 +207,13 @@ class SerialLink:
     def state(self) -> LinkState:
         """The current state snapshot."""
         with self._cv:
-            return self._state
+            return self._current()
+
+    def _current(self) -> LinkState:
+        """The state with the bytes written so far (the caller holds ``_cv``)."""
+        if self._state.bytes_sent != self._sent:
+            self._state = replace(self._state, bytes_sent=self._sent)
+        return self._state
 
     def cycle_time(self, primitive: int) -> float:
         """Duration (s) of one step of ``primitive``."""
@@ -223,7 +232,7 @@ class SerialLink:
         with self._cv:
             if not self._state.connected:
                 self._state = replace(self._state, refused=self._state.refused + 1)
-                state = self._state
+                state = self._current()
                 accepted = False
             else:
                 queued = self._pending[-1].sequence if self._pending else None
@@ -245,7 +254,7 @@ class SerialLink:
     # ------------------------------------------------------------ state
     def _update(self, **changes: Any) -> None:
         with self._cv:
-            self._state = replace(self._state, **changes)
+            self._state = replace(self._state, bytes_sent=self._sent, **changes)
             state = self._state
         self._on_change(state)
 
@@ -253,7 +262,7 @@ class SerialLink:
         with self._cv:
             if count:
                 changes[count] = getattr(self._state, count) + 1
-            self._state = replace(self._state, **changes)
+            self._state = replace(self._state, bytes_sent=self._sent, **changes)
             state = self._state
         if publish:
             self._on_change(state)
@@ -287,8 +296,7 @@ class SerialLink:
     def _write(self, data: bytes) -> None:
         """Write one atomic command once the line has room for it."""
         self._port.write(data)
-        with self._cv:
-            self._state = replace(self._state, bytes_sent=self._state.bytes_sent + len(data))
+        self._sent += len(data)  # this thread only; an int is read whole by the others
 
     # ----------------------------------------------------------- waits
     def _pause(self, seconds: float) -> None:
