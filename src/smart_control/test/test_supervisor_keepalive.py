@@ -103,3 +103,24 @@ def test_a_restarted_supervisor_numbers_its_commands_above_the_bridges_last_sequ
     end = final_state(world, ride.task_id)
     assert end.state == CaseState.DONE
     assert world.robots[1].steps_done == 3, 'the case ended before the robot had played its steps'
+
+
+def test_a_link_update_with_the_same_move_does_not_step_the_cases(monkeypatch):
+    world = make()
+    sup = world.sup
+    runs = []
+    real_run = sup.run
+    monkeypatch.setattr(sup, 'run', lambda: (runs.append(1), real_run()))
+    link = LinkState(1, True, sequence=4, primitive=int(Primitive.FORWARD), steps_done=1, steps_total=3, busy=True,
+                     stamp=1.0)
+    sup.on_link(link)
+    assert len(runs) == 1
+    sup.on_link(LinkState(1, True, sequence=4, primitive=int(Primitive.FORWARD), steps_done=1, steps_total=3,
+                          busy=True, stamp=1.2))  # a counter of the bridge changed: the same move
+    assert len(runs) == 1
+    sup.on_link(LinkState(1, True, sequence=4, primitive=int(Primitive.FORWARD), steps_done=2, steps_total=3,
+                          busy=True, stamp=1.4))  # a step done
+    assert len(runs) == 2
+    sup.on_link(LinkState(1, False, sequence=4, primitive=int(Primitive.FORWARD), steps_done=2, steps_total=3,
+                          busy=True, stamp=1.6))  # the link dropped
+    assert len(runs) == 3

@@ -361,12 +361,15 @@ class Supervisor:
     def on_link(self, link: LinkState) -> None:
         if link.robot_id not in self._robots:
             return
+        prev = self._links.get(link.robot_id)
         self._links[link.robot_id] = link
         # Number on above what the bridge last played: after a supervisor restart its latched RobotLink
         # still shows the old supervisor's sequence, and a new command numbered from 1 would look played
         # (free ride ends DONE while the robot walks on) or, within max_silence, like a late keep-alive.
         self._sequence[link.robot_id] = max(self._sequence[link.robot_id], link.sequence)
         self._keepalives.on_link(link)
+        if prev is not None and _same_move(prev, link):
+            return  # only the bridge's counters changed: nothing a case reads (stepping every case is not free)
         self.run()
 
     def on_timer(self) -> None:
@@ -677,3 +680,9 @@ class Supervisor:
     @property
     def keepalives_sent(self) -> int:
         return self._keepalives.sent
+
+
+def _same_move(a: LinkState, b: LinkState) -> bool:
+    """Whether two RobotLink states of a robot show the same link and move (their stamps may differ)."""
+    return (a.connected, a.sequence, a.primitive, a.steps_done, a.steps_total, a.busy) == (
+        b.connected, b.sequence, b.primitive, b.steps_done, b.steps_total, b.busy)
