@@ -1,4 +1,4 @@
-"""Vision CPU per 1280×720 frame, 9 robots and 6 obstacles (the arena's `nine` scenario), 2 threads.
+"""Vision CPU per 1280×720 frame, 9 robots and 6 obstacles (the arena's `nine` scenario), 1 OpenCV thread.
 
     source scripts/env.sh && python bench/vision_bench.py [--frames 300]
 
@@ -88,6 +88,7 @@ def aruco_alone(frames: list[np.ndarray], period: float = 0.0) -> float:
     """
     det = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_4X4_50),
                                   cv2.aruco.DetectorParameters())
+    threads = cv2.getNumThreads()
     cv2.setNumThreads(1)
     raw_cpu = []
     for img in frames[:60]:
@@ -97,7 +98,7 @@ def aruco_alone(frames: list[np.ndarray], period: float = 0.0) -> float:
         raw_cpu.append(time.thread_time() - c0)
         if period > 0:  # one call every period s, as graph_cpu.py paces it
             time.sleep(max(0.0, period - (time.perf_counter() - t0)))
-    cv2.setNumThreads(2)
+    cv2.setNumThreads(threads)
     return float(np.median(raw_cpu))
 
 
@@ -156,7 +157,7 @@ def main() -> None:
     parser.add_argument('--walking', type=int, default=300,
                         help='frames of the walking scene (nine robots walking, rendered in-process); 0 = none')
     args = parser.parse_args()
-    cv2.setNumThreads(2)
+    cv2.setNumThreads(1)  # vision's opencv_threads default
     arena_cfg = load_arena(ROOT / 'config' / 'arena.yaml')
     with tempfile.TemporaryDirectory() as d:
         frames = []
@@ -174,7 +175,7 @@ def main() -> None:
     # Back and forth through the fetched frames: the robots keep moving 4 mm a frame, never jump.
     cycle = frames + frames[-2:0:-1]
     seq = [cycle[i % len(cycle)] for i in range(args.frames)]
-    print(f'vision step per 1280x720 frame, 9 robots, 6 obstacles, cv2 threads 2, {args.frames} frames')
+    print(f'vision step per 1280x720 frame, 9 robots, 6 obstacles, cv2 threads 1, {args.frames} frames')
     print(f'{"setting":<30} {"stage":<10} {"median ms":>10} {"p95 ms":>8}')
     settings = (('shipped (tracking)', VisionConfig),
                 ('scan every frame', lambda: VisionConfig(scan_every=1, segment_every=1)),
