@@ -146,6 +146,8 @@ class Case:
         self._order = {tid: k for k, tid in enumerate(net.net.transitions)}
         self._listeners: list[Callable[[Case], None]] = []
         self._firing = False
+        self._enabled: list[tuple[str, Binding]] = []
+        self._enabled_in: Marking | None = None  # the marking _enabled is for
 
     # ------------------------------------------------------------------ state
     @property
@@ -183,8 +185,20 @@ class Case:
     # ------------------------------------------------------------------ firing
     def enabled(self) -> list[str]:
         """Enabled transition ids, by handler priority then net order."""
-        ids = self.net.net.enabled_transitions(self.marking)
-        return sorted(ids, key=lambda t: (self._binding(t).priority, self._order[t]))
+        return [tid for tid, _ in self._enabled_now()]
+
+    def _enabled_now(self) -> list[tuple[str, Binding]]:
+        """(id, binding) of the enabled transitions in :meth:`enabled`'s order, kept while the marking is the same.
+
+        A marking is immutable and the bindings fixed: most steps fire nothing, and each would
+        otherwise test every transition's preset and sort again (a case steps on every world).
+        """
+        if self._enabled_in is not self.marking:
+            ids = self.net.net.enabled_transitions(self.marking)
+            pairs = [(t, self._binding(t)) for t in ids]
+            pairs.sort(key=lambda e: (e[1].priority, self._order[e[0]]))
+            self._enabled, self._enabled_in = pairs, self.marking
+        return self._enabled
 
     def _binding(self, tid: str) -> Binding:
         return self.bindings.get(self.net.name_of(tid), Binding(guard=lambda _t: False))
@@ -193,8 +207,7 @@ class Case:
         """Fire guarded enabled transitions until none can fire; return how many fired."""
         fired = 0
         while not self.final and fired < max_firings:
-            for tid in self.enabled():
-                b = self._binding(tid)
+            for tid, b in self._enabled_now():
                 if b.guard is None or b.guard(tid):
                     self._fire(tid, b)
                     fired += 1

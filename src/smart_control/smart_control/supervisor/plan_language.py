@@ -361,13 +361,23 @@ class PlanNet:
     description: str = ''
     summary: str = field(default='')
     pnml: str = field(default='', repr=False)  # the document as it was checked
+    _kinds: dict[str, str] = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def name_of(self, tid: str) -> str:
         """The transition's name part (its id when the label has none)."""
         return self.transitions[tid].name or tid
 
     def kind(self, tid: str) -> str:
-        """'completion' (guard says done/failed, or none from an action place), 'interrupt' or 'plain'."""
+        """'completion' (guard says done/failed, or none from an action place), 'interrupt' or 'plain'.
+
+        Kept per transition (a case asks on every step; the net does not change once checked).
+        """
+        kind = self._kinds.get(tid)
+        if kind is None:
+            kind = self._kinds[tid] = self._kind(tid)
+        return kind
+
+    def _kind(self, tid: str) -> str:
         label = self.transitions[tid]
         has_action_input = any(p in self.actions for p in self.net.preset(tid))
         if label.guard is not None and any(a.name in COMPLETION_GUARDS for a in atoms(label.guard)):
