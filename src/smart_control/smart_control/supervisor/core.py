@@ -215,6 +215,7 @@ class Supervisor:
         self._ids = itertools.count(1)
         self._collisions = CollisionMonitor()
         self._running = False
+        self._run_now: float | None = None  # the clock during a run (now)
         self._again = False
         self._latency = LatencyStats()
         self._events = SystemEvents()
@@ -257,7 +258,9 @@ class Supervisor:
 
     # ------------------------------------------------------------- plumbing
     def now(self) -> float:
-        return self.ports.now()
+        # One instant for a whole run: every case reads the clock many times a step (rclpy's
+        # Clock.now was a tenth of the supervisor's time at 40 robots).
+        return self._run_now if self._run_now is not None else self.ports.now()
 
     def _new_id(self, kind: str) -> str:
         return f'{kind}-{next(self._ids)}'
@@ -383,6 +386,7 @@ class Supervisor:
             self._again = True
             return
         self._running = True
+        self._run_now = self.ports.now()
         try:
             for _ in range(20):
                 self._again = False
@@ -395,6 +399,7 @@ class Supervisor:
                     break
         finally:
             self._running = False
+            self._run_now = None
 
     # ------------------------------------------------------------- cases
     def _launch(self, plan: PlanNet, robot_ids: list[int], params: dict[str, object], *, owner: bool = True,
