@@ -58,9 +58,8 @@ class MarkerDetector:
       still marker whose tile has not changed keeps its corners; otherwise its predicted
       corners (last corners + last motion) are refined with ``cornerSubPix`` and kept when
       they moved less than ``FOLLOW_PX``, the sides kept their length and the square reads
-      as its id. The
-      others (and a followed one that fails a check) are looked for in a small
-      full-resolution window around the predicted place, with detector parameters set
+      as its id. The others (and a followed one that fails a check) are looked for in a
+      small full-resolution window around the predicted place, with detector parameters set
       for that marker's size (one threshold scale, perimeter limits: a tenth of a
       whole-image scan's work per marker). A marker missed in its window is looked for
       in a wider one; one still missed is lost, and the frame becomes a scan. Only the
