@@ -11,7 +11,9 @@ moving; ``still``: nobody moves (new noise each frame). ``--period``: each step 
 ``period / 2`` after the other one (the camera's pace: a core that idled between frames is
 colder, and many small calls pay more for it); 0 = back to back. One OpenCV thread for both
 (vision's ``opencv_threads`` default). Prints the thread CPU per frame of each (median,
-mean), their ratios, and the largest difference between their robot poses.
+mean), their ratios, the largest difference between their robot poses, and two references
+timed in the same run: OpenCV's ArUco detector alone on the same frames at the same pace
+(``vision_bench.aruco_alone``) and the pure-Python reference loop (``reference.py``).
 
 The base revision's ``smart_vision`` is read with ``git show`` into a temporary package
 ``smart_vision_base`` (its other imports, ``smart_common``, are this tree's).
@@ -33,11 +35,10 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+from reference import reference_loop  # noqa: E402
 import vision_bench  # noqa: E402  (its sys.path set-up and walking frames)
 
 from smart_common.arena import load_arena  # noqa: E402
-from smart_sim.camera import CameraOptions  # noqa: E402
-from smart_sim.runtime import SimConfig, Simulator  # noqa: E402
 
 ROBOTS = ROOT / 'src' / 'smart_sim' / 'scenarios' / 'robots9.yaml'
 PACKAGE = 'src/smart_vision/smart_vision'
@@ -56,17 +57,6 @@ def base_package(rev: str, into: Path) -> None:
             (out / name).write_text(text.replace('smart_vision.', 'smart_vision_base.'))
 
 
-def still_frames(n: int) -> list[np.ndarray]:
-    sim = Simulator(SimConfig(scenario='nine', robots_file=str(ROBOTS), http_port=0,
-                              camera=CameraOptions(**vision_bench.CAMERA)))
-    frames = []
-    for _ in range(n):
-        for _ in range(3):
-            sim.world.step()
-        frames.append(sim.renderer.render(sim.world.scene()).copy())
-    return frames
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument('--base', default='HEAD', help='git revision to compare with (default HEAD)')
@@ -83,8 +73,7 @@ def main() -> None:
         new_pipe = importlib.import_module('smart_vision.pipeline')
         new_robots = importlib.import_module('smart_vision.robots')
         arena = load_arena(ROOT / 'config' / 'arena.yaml')
-        seq = (vision_bench.walking_frames(ROBOTS, args.frames) if args.scene == 'walking'
-               else still_frames(args.frames))
+        seq = vision_bench.walking_frames(ROBOTS, args.frames, still=args.scene == 'still')
         pipes = {}
         for name, mod, robots in (('base', old_pipe, old_robots), ('this tree', new_pipe, new_robots)):
             pipes[name] = mod.VisionPipeline(arena, robots.load_robot_infos(ROBOTS), mod.VisionConfig())
@@ -107,12 +96,15 @@ def main() -> None:
                 raise SystemExit(f'frame {i}: the two disagree on which robots are visible: {a} / {b}')
             worst = max(worst, max(max(abs(a[k][0] - b[k][0]), abs(a[k][1] - b[k][1])) for k in a))
     old, new = (np.array(cpu[n][5:]) * 1e3 for n in ('base', 'this tree'))
+    aruco = vision_bench.aruco_alone(seq, args.period) * 1e3  # the same frames at the same pace
     print(f'vision step, {args.scene} scene, {len(seq)} frames, one every {args.period * 1e3:.0f} ms '
           f'(0 = back to back), thread CPU per frame:')
     print(f'  {args.base:<12} median {np.median(old):.3f} ms, mean {old.mean():.3f} ms')
     print(f'  {"this tree":<12} median {np.median(new):.3f} ms, mean {new.mean():.3f} ms')
     print(f'  ratio this tree / {args.base}: medians {np.median(new) / np.median(old):.3f}, '
           f'means {new.mean() / old.mean():.3f}; largest pose difference {worst * 1e3:.3f} mm')
+    print(f'  references in this run: ArUco alone (1 thread) on these frames at this pace {aruco:.2f} ms '
+          f'(this tree\'s mean {new.mean() / aruco:.2f}x that); machine reference loop {reference_loop() * 1e3:.0f} ms')
 
 
 if __name__ == '__main__':
