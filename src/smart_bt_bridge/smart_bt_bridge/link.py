@@ -231,8 +231,8 @@ class SerialLink:
             return False, why
         with self._cv:
             if not self._state.connected:
-                self._state = replace(self._state, refused=self._state.refused + 1)
-                state = self._current()
+                self._state = replace(self._state, bytes_sent=self._sent, refused=self._state.refused + 1)
+                state = self._state
                 accepted = False
             else:
                 queued = self._pending[-1].sequence if self._pending else None
