@@ -100,7 +100,7 @@ class MarkerDetector:
         self.last_was_full = False
         self.last_mode = ''  # 'full', 'scan' or 'tracking'
         self.last_recovered: list[int] = []  # ids the last frame found in (or unchanged in) a full-resolution window
-        self.last_unchanged: list[int] = []  # ids whose window had not changed: corners kept
+        self.last_unchanged: list[int] = []  # ids whose tile had not changed: corners kept
         self._crops: dict[int, tuple[int, int, np.ndarray]] = {}  # this frame's tiles of still markers, by id
         self._bits: dict[int, np.ndarray] = {}  # each id's cells (border included), True = white, row by row
         # Where a square is sampled when it is read (_read_ids): 2 x 2 samples per cell, at a quarter

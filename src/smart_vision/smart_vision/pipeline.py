@@ -294,7 +294,8 @@ class VisionPipeline:
         """Whether the image changed since the last frame anywhere but around the robots seen on it.
 
         Compared on a thumbnail (every 4th pixel of the green channel, then 2 x 2 averaged:
-        an 8 x 8 pixel block per sample, ~0.05 ms): a robot or box put into the arena, taken
+        an 8 x 8 pixel block per sample; ~0.07 ms back to back, ~0.25 ms when frames come 33 ms
+        apart, mostly reading every 4th row of the frame): a robot or box put into the arena, taken
         out, or uncovered changes blocks where no tracked robot is, and makes the frame a
         scan and a segmentation. Each robot seen on the last frame is masked out with its
         body (footprint circle on the floor, body circle under the marker) plus one marker
