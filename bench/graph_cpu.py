@@ -50,6 +50,7 @@ import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+from reference import aruco_times
 from system_latency import (
     ROOT,
     LatencyProbe,
@@ -218,34 +219,16 @@ def graph_cpu(root_pid: int) -> dict[int | str, tuple[str, float]]:
 
 
 def aruco_alone(arena_port: int, runs: int, period: float = 0.0) -> tuple[float, float]:
-    """Median (CPU s, wall s) of cv2.aruco detectMarkers on one full frame of the simulated camera.
+    """Median (CPU s, wall s) of ArUco alone (``reference.aruco_times``) on one full frame of the simulated camera.
 
-    One OpenCV thread and CPU time, so the figure is what the detector costs, not how long it
-    waited for a core on a loaded machine (vision's figure is CPU time too). ``period`` > 0:
-    one call every ``period`` s, as frames come from the camera (caches and branch predictors
-    cool between calls; back to back they stay warm).
+    CPU time, as vision's figure is; ``period`` > 0: one call every ``period`` s.
     """
     import cv2
     import numpy as np
 
     with urllib.request.urlopen(f'http://127.0.0.1:{arena_port}/snapshot.bmp', timeout=10) as resp:
         img = cv2.imdecode(np.frombuffer(resp.read(), np.uint8), cv2.IMREAD_COLOR)
-    gray = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
-    det = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_4X4_50),
-                                  cv2.aruco.DetectorParameters())
-    threads = cv2.getNumThreads()
-    cv2.setNumThreads(1)
-    cpu, wall = [], []
-    try:
-        for _ in range(runs):
-            c0, t0 = time.thread_time(), time.perf_counter()
-            det.detectMarkers(gray)
-            cpu.append(time.thread_time() - c0)
-            wall.append(time.perf_counter() - t0)
-            if period > 0:
-                time.sleep(max(0.0, period - (time.perf_counter() - t0)))
-    finally:
-        cv2.setNumThreads(threads)
+    cpu, wall = aruco_times([cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)], runs, period)
     return pct(cpu, 50), pct(wall, 50)
 
 

@@ -42,6 +42,7 @@ ROOT = Path(__file__).resolve().parent.parent
 for sub in ('src/smart_vision', 'src/smart_common', 'src/smart_bt_bridge', 'bench', 'test', 'scripts'):
     sys.path.insert(0, str(ROOT / sub))
 
+from reference import aruco_times  # noqa: E402
 from vision_arena import SCENARIOS, arena_with_free_ports  # noqa: E402
 
 from smart_vision.arena import load_arena  # noqa: E402
@@ -103,14 +104,7 @@ def jpeg_bench(frames: int, tmp: Path) -> None:
                         s['seen'] += 1
                         t = truth[obs.info.id]
                         s['pos'].append(math.hypot(obs.x - t['x'], obs.y - t['y']))
-    gray = cv2.cvtColor(first, cv2.COLOR_BGR2GRAY)
-    det = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_4X4_50),
-                                  cv2.aruco.DetectorParameters())
-    ref = []
-    for _ in range(10):
-        t0 = time.perf_counter()
-        det.detectMarkers(gray)
-        ref.append(time.perf_counter() - t0)
+    _, ref = aruco_times([cv2.cvtColor(first, cv2.COLOR_BGR2GRAY)], 10)  # wall time, as before
     print(f'\n=== 1. JPEG on {frames} arena frames 1280x720 (example2, noise 3, blur 0.7; one core) ===')
     print(f'  reference: ArUco detectMarkers alone on one full frame: {statistics.median(ref) * 1000:.1f} ms')
     print(f'  {"image":<8} {"bytes/frame":>12} {"MB/s at 30 fps":>15} {"encode ms":>10} {"decode ms":>10} '

@@ -40,7 +40,7 @@ sys.path.insert(0, str(ROOT / 'src' / 'smart_bt_bridge'))
 sys.path.insert(0, str(ROOT / 'src' / 'smart_sim'))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from reference import reference_loop  # noqa: E402
+from reference import aruco_times, reference_loop  # noqa: E402
 from vision_arena import SCENARIOS, arena_with_free_ports  # noqa: E402
 
 from smart_common.arena import load_arena  # noqa: E402
@@ -82,25 +82,14 @@ def walking_frames(robots: Path, n: int, still: bool = False) -> list[np.ndarray
 
 
 def aruco_alone(frames: list[np.ndarray], period: float = 0.0) -> float:
-    """Median CPU of OpenCV's ArUco detector on the full grey frames, one thread, default parameters.
+    """Median CPU of OpenCV's ArUco detector alone (``reference.aruco_times``) on the first 60 frames, grey.
 
     As bench/graph_cpu.py times it: the reference of the issue's target (vision ≤ 0.5× this).
     ``period`` > 0: one frame every ``period`` s, as the camera delivers them.
     """
-    det = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_4X4_50),
-                                  cv2.aruco.DetectorParameters())
-    threads = cv2.getNumThreads()
-    cv2.setNumThreads(1)
-    raw_cpu = []
-    for img in frames[:60]:
-        gray = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
-        t0, c0 = time.perf_counter(), time.thread_time()
-        det.detectMarkers(gray)
-        raw_cpu.append(time.thread_time() - c0)
-        if period > 0:  # one call every period s, as graph_cpu.py paces it
-            time.sleep(max(0.0, period - (time.perf_counter() - t0)))
-    cv2.setNumThreads(threads)
-    return float(np.median(raw_cpu))
+    grays = [cv2.cvtColor(img, cv2.COLOR_BGR2GRAY) for img in frames[:60]]
+    cpu, _ = aruco_times(grays, len(grays), period)
+    return float(np.median(cpu))
 
 
 def run_setting(name: str, config: VisionConfig, arena_cfg, infos, seq: list[np.ndarray]) -> float:
