@@ -45,7 +45,7 @@ for sub in ('src/smart_vision', 'src/smart_common', 'src/smart_bt_bridge', 'benc
 from reference import aruco_times  # noqa: E402
 from vision_arena import SCENARIOS, arena_with_free_ports  # noqa: E402
 
-from smart_vision.arena import load_arena  # noqa: E402
+from smart_common.arena import load_arena  # noqa: E402
 from smart_vision.pipeline import VisionPipeline  # noqa: E402
 from smart_vision.robots import load_robot_infos  # noqa: E402
 
