@@ -158,7 +158,11 @@ def test_faults_link_drop_camera_freeze_and_a_dead_supervisor(graph, ros, tmp_pa
     s.place(robot=1, x=0.40, y=0.40, theta=0.0)
     s.place(robot=2, x=0.40, y=1.10, theta=0.0)
     tasks: list[TaskState] = []
-    motions: list[tuple[float, int, int]] = []  # (receive time, robot, primitive)
+    # (receive time, robot, primitive, decision stamp): the stamp is the supervisor's wall clock when it
+    # decided the command. Under CI load this process's executor may run a queued callback a few hundred
+    # ms late (one callback per spin_once, behind task and link messages), so the bound is checked on the
+    # decision stamp; the delivery to a separate process is bench/stop_latency.py's measure.
+    motions: list[tuple[float, int, int, float]] = []
     links: dict[int, RobotLink] = {}
     reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
     latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -166,7 +170,8 @@ def test_faults_link_drop_camera_freeze_and_a_dead_supervisor(graph, ros, tmp_pa
     for rid in (1, 2):
         ros.node.create_subscription(
             MotionCommand, f'/smart/robot_{rid}/motion',
-            lambda m: motions.append((time.monotonic(), m.robot_id, m.primitive)), reliable)
+            lambda m: motions.append((time.monotonic(), m.robot_id, m.primitive,
+                                      m.header.stamp.sec + m.header.stamp.nanosec * 1e-9)), reliable)
         ros.node.create_subscription(RobotLink, f'/smart/robot_{rid}/link',
                                      lambda m: links.__setitem__(m.robot_id, m), latched)
     s.wait_visible()
@@ -197,16 +202,17 @@ def test_faults_link_drop_camera_freeze_and_a_dead_supervisor(graph, ros, tmp_pa
         assert w.first_line.startswith('accepted'), w.first_line
     ros.spin_until(lambda: moved_since(s, 1, start1, 0.03) and moved_since(s, 2, start2, 0.03), 60,
                    'both robots to walk')
-    frozen_at = time.monotonic()
+    frozen_at, frozen_wall = time.monotonic(), time.time()
     http_json(f'{s.base}/faults/camera', {'seconds': 3})
-    ros.spin_until(lambda: {r for (t, r, p) in motions if t > frozen_at and p == MotionCommand.STOP} >= {1, 2},
+    ros.spin_until(lambda: {m[1] for m in motions if m[3] > frozen_wall and m[2] == MotionCommand.STOP} >= {1, 2},
                    5, 'a STOP for both robots')
-    stops = {r: min(t for (t, rr, p) in motions if rr == r and t > frozen_at and p == MotionCommand.STOP)
-             for r in (1, 2)}
-    delays = {r: t - frozen_at for r, t in stops.items()}
-    shown = ', '.join(f'robot {r}: {d * 1000:.0f} ms' for r, d in delays.items())
-    print(f'\n[system] camera frozen -> STOP after {shown}')
-    assert max(delays.values()) <= 0.5, delays
+    stops = {r: min((m for m in motions if m[1] == r and m[3] > frozen_wall and m[2] == MotionCommand.STOP),
+                    key=lambda m: m[3]) for r in (1, 2)}
+    delays = {r: m[3] - frozen_wall for r, m in stops.items()}
+    shown = ', '.join(f'robot {r}: decided {d * 1000:.0f} ms, received here {(stops[r][0] - frozen_at) * 1000:.0f} ms'
+                      for r, d in delays.items())
+    print(f'\n[system] camera frozen -> STOP {shown}')
+    assert max(delays.values()) <= 0.5, shown
     for rid, w in walks.items():
         code, out = finish(w, 200)
         assert code == 0, f'robot {rid} after the freeze: {out}'
