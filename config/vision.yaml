@@ -30,6 +30,10 @@ vision:
     # frames between obstacle segmentations while the image does not change outside the robots (a change is
     # segmented at once) [frames; ≥ 1]
     segment_every: 10
+    # frames between change tests (the image compared with the last tested one outside the robots): a robot or
+    # box put into the arena is noticed within this many frames and makes the frame a scan and a segmentation;
+    # 1 = every frame [frames; ≥ 1]
+    change_every: 2
     # obstacles: dark (dark on a light floor) or hsv (colour range) [dark, hsv]
     segmentation_mode: dark
     # dark mode: a cell is an obstacle below this fraction of the local floor brightness [(0, 1]]

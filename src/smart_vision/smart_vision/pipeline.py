@@ -30,6 +30,7 @@ class VisionConfig:
     full_scan_every: int = 30
     scan_every: int = 10  # frames between whole-image scans (new robots); the others track known markers
     segment_every: int = 10  # frames between obstacle segmentations when nothing changed outside the robots
+    change_every: int = 2  # frames between change tests (a robot or box put in is noticed within this many)
     segmentation: SegmentationConfig = field(default_factory=SegmentationConfig)
     track_gate: float = 0.05
     track_max_missed: int = 5
@@ -91,6 +92,8 @@ class VisionPipeline:
         self.intrinsics = intrinsics
         if self.config.segment_every < 1:
             raise ConfigError(f'parameter segment_every: must be >= 1, got {self.config.segment_every}')
+        if self.config.change_every < 1:
+            raise ConfigError(f'parameter change_every: must be >= 1, got {self.config.change_every}')
         self.detector = MarkerDetector(self.config.dictionary, self.config.detect_scale, self.config.full_scan_every,
                                        self.config.scan_every)
         self.tracker = BlobTracker(self.config.track_gate, self.config.track_max_missed)
@@ -112,6 +115,7 @@ class VisionPipeline:
         self._segment_left = 0  # frames still to segment after a change
         self._segmentations = 0
         self._thumb: np.ndarray | None = None
+        self._since_change = 0  # frames since the last change test
         self.unknown_count = 0
         self.duplicate_count = 0
         self._auto_pending = False
@@ -163,7 +167,11 @@ class VisionPipeline:
             self._thumb = None
             self._corner_seen.clear()
             self.detector.reset()
-        changed = self._changed_outside_robots(image)
+        self._since_change += 1
+        changed = False
+        if self._since_change >= self.config.change_every:
+            self._since_change = 0
+            changed = self._changed_outside_robots(image)
         calibrating = self.calibration is None or self._auto_pending
         # Once calibrated the corner markers are not looked for between scans; while calibrating
         # (and when the image changed where no robot is) the whole image is scanned.
@@ -291,16 +299,17 @@ class VisionPipeline:
         )
 
     def _changed_outside_robots(self, image: np.ndarray) -> bool:
-        """Whether the image changed since the last frame anywhere but around the robots seen on it.
+        """Whether the image changed since the last tested frame (``change_every``) anywhere but around the robots.
 
         Compared on a thumbnail (every 4th pixel of the green channel, then 2 x 2 averaged:
-        an 8 x 8 pixel block per sample; ~0.07 ms back to back, ~0.25 ms when frames come 33 ms
-        apart, mostly reading every 4th row of the frame): a robot or box put into the arena, taken
-        out, or uncovered changes blocks where no tracked robot is, and makes the frame a
-        scan and a segmentation. Each robot seen on the last frame is masked out with its
-        body (footprint circle on the floor, body circle under the marker) plus one marker
-        side of motion: the square around both circles, cleared with a slice (drawing the
-        circles and the band between took three OpenCV calls a robot, ~0.3 ms for nine).
+        an 8 x 8 pixel block per sample; ~0.07 ms back to back, 0.3-0.6 ms when frames come 33 ms
+        apart, mostly reading every 4th row of the frame; hence only every ``change_every``-th
+        frame): a robot or box put into the arena, taken out, or uncovered changes blocks where
+        no tracked robot is, and makes the frame a scan and a segmentation. Each robot seen on
+        the last frame is masked out with its body (footprint circle on the floor, body circle
+        under the marker) plus one marker side of motion: the square around both circles,
+        cleared with a slice (drawing the circles and the band between took three OpenCV calls
+        a robot, ~0.3 ms for nine).
         """
         sub = image[::4, ::4, 1] if image.ndim == 3 else image[::4, ::4]
         thumb = cv2.resize(sub, (max(1, sub.shape[1] // 2), max(1, sub.shape[0] // 2)),

@@ -86,6 +86,10 @@ class VisionNodeConfig:
     segment_every: int = param(10, 'frames between obstacle segmentations while the image does not change '
                                    'outside the robots (a change is segmented at once)', unit='frames',
                                range=(1, None))
+    change_every: int = param(2, 'frames between change tests (the image compared with the last tested one '
+                                  'outside the robots): a robot or box put into the arena is noticed within this '
+                                  'many frames and makes the frame a scan and a segmentation; 1 = every frame',
+                              unit='frames', range=(1, None))
     segmentation_mode: str = param('dark', 'obstacles: dark (dark on a light floor) or hsv (colour range)',
                                    choices=('dark', 'hsv'))
     dark_ratio: float = param(0.6, 'dark mode: a cell is an obstacle below this fraction of the local floor '
@@ -133,7 +137,7 @@ class VisionNode(Node):
 
     Parameters: the fields of :class:`VisionNodeConfig` (robots_file, arena_file, calibration_file,
     intrinsics_file, dictionary, stale_after, detect_scale, full_scan_every, scan_every,
-    segment_every, segmentation_mode, dark_ratio, background_window, hsv_lower, hsv_upper,
+    segment_every, change_every, segmentation_mode, dark_ratio, background_window, hsv_lower, hsv_upper,
     min_obstacle_area, footprint_margin, track_gate, track_max_missed,
     map_confirm_frames).
 
@@ -179,7 +183,7 @@ class VisionNode(Node):
             self.arena, self.robots,
             VisionConfig(dictionary=cfg.dictionary, detect_scale=cfg.detect_scale,
                          full_scan_every=cfg.full_scan_every, scan_every=cfg.scan_every,
-                         segment_every=cfg.segment_every, segmentation=seg,
+                         segment_every=cfg.segment_every, change_every=cfg.change_every, segmentation=seg,
                          track_gate=cfg.track_gate, track_max_missed=cfg.track_max_missed,
                          map_confirm_frames=cfg.map_confirm_frames),
             intrinsics=intrinsics,

@@ -303,7 +303,7 @@ def test_automatic_calibration_accumulates_corner_markers(arena):
 def test_map_hysteresis_needs_two_frames_to_change(arena):
     empty = Renderer(Scene()).render()
     boxed = Renderer(Scene(obstacles=[SceneObstacle(1.0, 0.7, 0.0, 0.2, 0.1)])).render()
-    pipeline = VisionPipeline(arena, [], VisionConfig(map_confirm_frames=2))
+    pipeline = VisionPipeline(arena, [], VisionConfig(map_confirm_frames=2, change_every=1))  # a change each frame
     pipeline.calibrate_image(empty)
     assert pipeline.process(empty, 0.0).grid.sum() == 0
     one = pipeline.process(boxed, 0.1)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+import pytest
 from vision_scene import Renderer, Scene, SceneObstacle, SceneRobot
 
 from smart_common.arena import load_arena
@@ -43,17 +44,24 @@ def test_still_robots_keep_their_corners_and_are_not_scanned_for():
     assert sum(r.segmented for r in results) == 3  # frames 0, 10, 20: nothing changed
 
 
-def test_robot_put_into_the_arena_is_found_on_that_frame():
-    robots = [SceneRobot(1, 0.5, 0.5, 0.3)]
-    pipe = pipeline(2, scan_every=50)  # the periodic scan would find it only on frame 50
-    for k in range(4):
-        pipe.process(render(robots, seed=k), k / 30)
-    robots.append(SceneRobot(2, 1.3, 0.9, 1.0))
-    result = pipe.process(render(robots, seed=4), 4 / 30)
-    assert result.changed and result.mode == 'scan'
-    assert result.robots[1].visible
-    assert math.hypot(result.robots[1].x - 1.3, result.robots[1].y - 0.9) < 0.005
-    assert pipe.process(render(robots, seed=5), 5 / 30).mode == 'tracking'
+@pytest.mark.parametrize('change_every', [1, 2, 3])
+def test_robot_put_into_the_arena_is_found_within_change_every_frames(change_every):
+    # Put in on each frame of the change test's cycle: found on the first tested frame.
+    for put_in in range(4, 4 + change_every):
+        robots = [SceneRobot(1, 0.5, 0.5, 0.3)]
+        pipe = pipeline(2, scan_every=50, change_every=change_every)  # the periodic scan: only on frame 50
+        for k in range(put_in):
+            pipe.process(render(robots, seed=k), k / 30)
+        robots.append(SceneRobot(2, 1.3, 0.9, 1.0))
+        seen = []  # per frame: (changed, mode, robot 2 visible, its position); the observations are reused
+        for k in range(put_in, put_in + change_every):
+            r = pipe.process(render(robots, seed=k), k / 30)
+            seen.append((r.changed, r.mode, r.robots[1].visible, (r.robots[1].x, r.robots[1].y)))
+        found = next(i for i, f in enumerate(seen) if f[2])
+        assert seen[found][:2] == (True, 'scan')
+        assert all(f[:3] == (False, 'tracking', False) for f in seen[:found])
+        assert math.hypot(seen[found][3][0] - 1.3, seen[found][3][1] - 0.9) < 0.005
+        assert pipe.process(render(robots, seed=9), 9 / 30).mode == 'tracking'
 
 
 def test_box_is_mapped_at_once_and_a_walking_robot_never_becomes_an_obstacle():
@@ -68,11 +76,16 @@ def test_box_is_mapped_at_once_and_a_walking_robot_never_becomes_an_obstacle():
         segmented += result.segmented
     assert segmented < 40
     box = SceneObstacle(1.5, 1.1, 0.0, 0.2, 0.1)
-    first = pipe.process(render([robot], [box], seed=40), 40 / 30)
+    k = 40
+    first = pipe.process(render([robot], [box], seed=k), k / 30)
+    while not first.changed and k < 40 + pipe.config.change_every - 1:  # noticed on the next change test
+        assert not first.segmented
+        k += 1
+        first = pipe.process(render([robot], [box], seed=k), k / 30)
     assert first.changed and first.segmented and first.grid.sum() == 0  # one frame is not enough
-    second = pipe.process(render([robot], [box], seed=41), 41 / 30)
+    second = pipe.process(render([robot], [box], seed=k + 1), (k + 1) / 30)
     assert second.segmented and second.grid_changed and second.grid.sum() > 150 and len(second.obstacles) == 1
-    third = pipe.process(render([robot], [box], seed=42), 42 / 30)
+    third = pipe.process(render([robot], [box], seed=k + 2), (k + 2) / 30)
     assert not third.segmented and len(third.obstacles) == 1 and third.grid.sum() == second.grid.sum()
 
 
