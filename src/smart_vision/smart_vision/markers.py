@@ -491,12 +491,3 @@ def pose_from_floor_corners(c: np.ndarray) -> tuple[float, float, float]:
     v = v + np.array([u[1], -u[0]])
     theta = math.atan2(v[1], v[0])
     return float(x), float(y), float(theta)
-
-
-def poses_from_floor_corners(c: np.ndarray) -> np.ndarray:
-    """:func:`pose_from_floor_corners` for (n, 4, 2) corners at once: (n, 3) x, y, theta."""
-    xy = c.mean(axis=1)
-    v = (c[:, 1] - c[:, 0]) + (c[:, 2] - c[:, 3])
-    u = (c[:, 0] - c[:, 3]) + (c[:, 1] - c[:, 2])
-    vx, vy = v[:, 0] + u[:, 1], v[:, 1] - u[:, 0]
-    return np.column_stack((xy, np.arctan2(vy, vx)))

@@ -12,7 +12,7 @@ import numpy as np
 from smart_common.arena import ArenaConfig
 from smart_vision.calibration import Calibration, Intrinsics, calibrate
 from smart_vision.exceptions import CalibrationError, ConfigError
-from smart_vision.markers import MarkerDetection, MarkerDetector, poses_from_floor_corners, to_gray
+from smart_vision.markers import MarkerDetection, MarkerDetector, to_gray
 from smart_vision.obstacles import Blob, Footprint, GridSegmenter, SegmentationConfig, find_blobs
 from smart_vision.robots import RobotInfo
 from smart_vision.tracking import BlobTracker, Track
@@ -224,10 +224,10 @@ class VisionPipeline:
                 # All markers at once (numpy's per-call cost dominates on four points): corners and
                 # centres to the floor in one call, 5 points per marker, then the parallax and the poses.
                 corners = np.array([d.corners for _, d in chosen])  # (n, 4, 2)
-                px = np.concatenate((corners, corners.mean(axis=1, keepdims=True)), axis=1)
+                px = np.matmul(_WITH_CENTRE, corners)
                 floor = self.calibration.pixels_to_floor(px.reshape(-1, 2)).reshape(-1, 5, 2)
                 heights = np.array([obs.info.marker_height for obs, _ in chosen])
-                poses = poses_from_floor_corners(parallax_correct_many(floor[:, :4], heights, cam))
+                poses = marker_poses(floor[:, :4], heights, cam)
                 for (obs, det), (x, y, theta), (sx, sy) in zip(chosen, poses.tolist(), floor[:, 4].tolist(),
                                                                strict=True):
                     obs.x, obs.y, obs.theta = x, y, theta
@@ -356,12 +356,28 @@ class VisionPipeline:
         return self._stable.copy()
 
 
-def parallax_correct_many(floor_xy: np.ndarray, heights: np.ndarray,
-                          camera_position: tuple[float, float, float]) -> np.ndarray:
-    """``calibration.parallax_correct`` for (n, 4, 2) floor points, one height per marker."""
+# A marker's four corners (TL, TR, BR, BL) and its centre, as weights of the corners.
+_WITH_CENTRE = np.vstack((np.eye(4), np.full((1, 4), 0.25)))
+# Their mean, the sum of the two x-parallel sides (TL -> TR, BL -> BR) and of the two
+# y-parallel sides (BL -> TL, BR -> TR), as weights of the corners.
+_POSE_ROWS = np.array([[0.25, 0.25, 0.25, 0.25], [-1.0, 1.0, 1.0, -1.0], [1.0, 1.0, -1.0, -1.0]])
+
+
+def marker_poses(floor_corners: np.ndarray, heights: np.ndarray,
+                 camera_position: tuple[float, float, float]) -> np.ndarray:
+    """(n, 3) x, y, theta of markers from their (n, 4, 2) corners where the rays meet the floor.
+
+    ``markers.pose_from_floor_corners`` of the corners pulled toward the camera's nadir for each
+    marker's height (``calibration.parallax_correct``), in one product for all markers: the pull
+    scales the square about the nadir, so it moves the mean and leaves the sides' direction (the
+    heading: the x-parallel sides and the y-parallel ones turned by -90 degrees).
+    """
     cx, cy, cz = camera_position
-    c = np.array([cx, cy])
-    return c + (floor_xy - c) * (1.0 - np.asarray(heights, dtype=np.float64) / cz)[:, None, None]
+    q = np.matmul(_POSE_ROWS, floor_corners)  # (n, 3, 2): mean, x-parallel sides, y-parallel sides
+    nadir = np.array([cx, cy])
+    xy = nadir + (q[:, 0] - nadir) * (1.0 - np.asarray(heights, dtype=np.float64) / cz)[:, None]
+    theta = np.arctan2(q[:, 1, 1] - q[:, 2, 0], q[:, 1, 0] + q[:, 2, 1])
+    return np.column_stack((xy, theta))
 
 
 def wrap_angle(a: float) -> float:

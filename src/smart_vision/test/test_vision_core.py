@@ -14,9 +14,9 @@ from smart_common.arena import load_arena, parse_arena
 from smart_common.exceptions import ConfigError as ArenaConfigError
 from smart_vision.calibration import Calibration, Intrinsics, calibrate, load_intrinsics, parallax_correct
 from smart_vision.exceptions import CalibrationError, ConfigError
-from smart_vision.markers import MarkerDetector
+from smart_vision.markers import MarkerDetector, pose_from_floor_corners
 from smart_vision.obstacles import SegmentationConfig, find_blobs
-from smart_vision.pipeline import VisionConfig, VisionPipeline
+from smart_vision.pipeline import VisionConfig, VisionPipeline, marker_poses
 from smart_vision.robots import RobotInfo
 from smart_vision.tracking import BlobTracker
 
@@ -85,6 +85,22 @@ def test_parallax_correction_pulls_toward_nadir():
     cam = (1.0, 0.75, 2.0)
     out = parallax_correct(np.array([[2.0, 0.75], [1.0, 0.75]]), 0.2, cam)
     np.testing.assert_allclose(out, [[1.9, 0.75], [1.0, 0.75]])
+
+
+def test_all_markers_posed_at_once_as_one_by_one():
+    rng = np.random.default_rng(3)
+    cam = (1.0, 0.75, 2.2)
+    centres = rng.uniform(0.1, 1.9, (7, 1, 2))
+    angles = rng.uniform(-math.pi, math.pi, 7)
+    square = np.array([[-1, 1], [1, 1], [1, -1], [-1, -1]]) * 0.03  # TL, TR, BR, BL, +x = heading
+    rot = np.stack([np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]]) for a in angles])
+    floor = centres + np.einsum('nij,kj->nki', rot, square) + rng.normal(0, 0.002, (7, 4, 2))  # uneven squares
+    heights = rng.uniform(0.0, 0.2, 7)
+    together = marker_poses(floor, heights, cam)
+    for k in range(7):
+        one = pose_from_floor_corners(parallax_correct(floor[k], heights[k], cam))
+        assert np.allclose(together[k], one, atol=1e-12), (k, together[k], one)
+        assert abs(math.remainder(one[2] - angles[k], 2 * math.pi)) < 0.1
 
 
 def test_poses_of_nine_robots_within_a_few_millimetres(arena, nine):
