@@ -19,14 +19,17 @@ vision:
     # markers are found on the image shrunk by this factor, corners refined at full size (1 = off)
     detect_scale: 0.5
     # frames between whole-image scans at full resolution while a robot of the robots file is not tracked
-    # (markers too small for the shrunk image); while all are tracked, a shrunk scan this often (duplicate and
-    # unknown ids); also how long a lost marker is looked for around its last place; 0 = only the first frame
-    # [frames]
+    # (markers too small for the shrunk image); also how long a lost marker is looked for around its last
+    # place; 0 = only the first frame [frames]
     full_scan_every: 30
     # frames between whole-image scans (at detect_scale) while a robot of the robots file is not tracked: a
     # robot entering is found within this many frames (sooner when the image changes where no robot is); the
     # frames between only look for the known markers in small windows; 1 = scan every frame [frames; ≥ 1]
     scan_every: 10
+    # frames between whole-image scans (at detect_scale) while every robot of the robots file is tracked: they
+    # report markers seen twice and unknown ids (a change of the image where no robot is scans at once); 0 =
+    # never [frames; ≥ 0]
+    check_every: 60
     # frames between obstacle segmentations while the image does not change outside the robots (a change is
     # segmented at once) [frames; ≥ 1]
     segment_every: 10

@@ -46,7 +46,7 @@ class MarkerDetector:
       ``full_scan_every``-th frame while a wanted marker is missing): the whole grey
       image at full resolution; finds markers too small for the downscaled image.
     - **scan** (every ``scan_every``-th frame while a wanted marker is missing, every
-      ``full_scan_every``-th frame otherwise, and whenever the caller asks, e.g.
+      ``check_every``-th frame otherwise, and whenever the caller asks, e.g.
       because the image changed where no robot is, or when a tracked marker was lost):
       the whole image shrunk by ``detect_scale`` (a quarter of the pixels at 0.5),
       corners refined with ``cornerSubPix`` at full resolution in a small window each;
@@ -69,13 +69,15 @@ class MarkerDetector:
     """
 
     def __init__(self, dictionary: str = 'DICT_4X4_50', detect_scale: float = 0.5, full_scan_every: int = 30,
-                 scan_every: int = 1) -> None:
+                 scan_every: int = 1, check_every: int = 60) -> None:
         if not 0.2 <= detect_scale <= 1.0:
             raise ConfigError(f'parameter detect_scale: must be in [0.2, 1], got {detect_scale}')
         if full_scan_every < 0:
             raise ConfigError(f'parameter full_scan_every: must be >= 0, got {full_scan_every}')
         if scan_every < 0:
             raise ConfigError(f'parameter scan_every: must be >= 0, got {scan_every}')
+        if check_every < 0:
+            raise ConfigError(f'parameter check_every: must be >= 0, got {check_every}')
         self._dictionary = aruco_dictionary(dictionary)
         params = cv2.aruco.DetectorParameters()
         params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
@@ -94,6 +96,7 @@ class MarkerDetector:
         self.detect_scale = detect_scale
         self.full_scan_every = full_scan_every
         self.scan_every = scan_every
+        self.check_every = check_every
         self._criteria = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 20, 0.01)
         self._last: dict[int, _Seen] = {}
         self._frames = 0
@@ -132,12 +135,15 @@ class MarkerDetector:
         k = self._frames - 1
         missing = wanted is None or any(m not in self._last or self._last[m].age > 0 for m in wanted)
         periodic = self.full_scan_every > 0 and k % self.full_scan_every == 0
+        check = self.check_every > 0 and k % self.check_every == 0
         # While a wanted marker is missing: a whole-image scan every scan_every frames, at full size
         # every full_scan_every frames (markers too small for the shrunk image). While all are
-        # tracked, nothing new can appear: only a shrunk scan every full_scan_every frames, which
-        # still reports markers seen twice and unknown ids.
+        # tracked, nothing new can appear where the image did not change (the caller's scan): only
+        # a shrunk scan every check_every frames, which still reports markers seen twice and
+        # unknown ids.
         full = k == 0 or (periodic and missing)
-        scan = scan or self.scan_every <= 1 or (missing and k % self.scan_every == 0) or periodic
+        scan = (scan or self.scan_every <= 1 or (missing and k % self.scan_every == 0)
+                or (periodic if missing else check))
         self.last_recovered = []
         self.last_unchanged = []
         self._crops = {}

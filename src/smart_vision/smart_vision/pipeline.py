@@ -29,6 +29,7 @@ class VisionConfig:
     detect_scale: float = 0.5
     full_scan_every: int = 30
     scan_every: int = 10  # frames between whole-image scans (new robots); the others track known markers
+    check_every: int = 60  # frames between whole-image scans while every robot is tracked
     segment_every: int = 10  # frames between obstacle segmentations when nothing changed outside the robots
     change_every: int = 2  # frames between change tests (a robot or box put in is noticed within this many)
     segmentation: SegmentationConfig = field(default_factory=SegmentationConfig)
@@ -95,7 +96,7 @@ class VisionPipeline:
         if self.config.change_every < 1:
             raise ConfigError(f'parameter change_every: must be >= 1, got {self.config.change_every}')
         self.detector = MarkerDetector(self.config.dictionary, self.config.detect_scale, self.config.full_scan_every,
-                                       self.config.scan_every)
+                                       self.config.scan_every, self.config.check_every)
         self.tracker = BlobTracker(self.config.track_gate, self.config.track_max_missed)
         self.robots = [RobotObservation(info) for info in sorted(robots, key=lambda r: r.id)]
         self._by_marker = {obs.info.marker_id: obs for obs in self.robots}

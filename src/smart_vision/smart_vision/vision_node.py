@@ -74,8 +74,7 @@ class VisionNodeConfig:
     detect_scale: float = param(0.5, 'markers are found on the image shrunk by this factor, corners refined at '
                                      'full size (1 = off)')
     full_scan_every: int = param(30, 'frames between whole-image scans at full resolution while a robot of the '
-                                     'robots file is not tracked (markers too small for the shrunk image); while '
-                                     'all are tracked, a shrunk scan this often (duplicate and unknown ids); also '
+                                     'robots file is not tracked (markers too small for the shrunk image); also '
                                      'how long a lost marker is looked for around its last place; 0 = only the '
                                      'first frame', unit='frames')
     scan_every: int = param(10, 'frames between whole-image scans (at detect_scale) while a robot of the robots '
@@ -83,6 +82,10 @@ class VisionNodeConfig:
                                 'when the image changes where no robot is); the frames between only look for the '
                                 'known markers in small windows; 1 = scan every frame', unit='frames',
                             range=(1, None))
+    check_every: int = param(60, 'frames between whole-image scans (at detect_scale) while every robot of the '
+                                 'robots file is tracked: they report markers seen twice and unknown ids (a '
+                                 'change of the image where no robot is scans at once); 0 = never', unit='frames',
+                             range=(0, None))
     segment_every: int = param(10, 'frames between obstacle segmentations while the image does not change '
                                    'outside the robots (a change is segmented at once)', unit='frames',
                                range=(1, None))
@@ -137,7 +140,7 @@ class VisionNode(Node):
 
     Parameters: the fields of :class:`VisionNodeConfig` (robots_file, arena_file, calibration_file,
     intrinsics_file, dictionary, stale_after, detect_scale, full_scan_every, scan_every,
-    segment_every, change_every, segmentation_mode, dark_ratio, background_window, hsv_lower, hsv_upper,
+    check_every, segment_every, change_every, segmentation_mode, dark_ratio, background_window, hsv_lower, hsv_upper,
     min_obstacle_area, footprint_margin, track_gate, track_max_missed,
     map_confirm_frames).
 
@@ -183,6 +186,7 @@ class VisionNode(Node):
             self.arena, self.robots,
             VisionConfig(dictionary=cfg.dictionary, detect_scale=cfg.detect_scale,
                          full_scan_every=cfg.full_scan_every, scan_every=cfg.scan_every,
+                         check_every=cfg.check_every,
                          segment_every=cfg.segment_every, change_every=cfg.change_every, segmentation=seg,
                          track_gate=cfg.track_gate, track_max_missed=cfg.track_max_missed,
                          map_confirm_frames=cfg.map_confirm_frames),

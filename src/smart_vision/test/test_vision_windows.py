@@ -44,6 +44,16 @@ def test_still_robots_keep_their_corners_and_are_not_scanned_for():
     assert sum(r.segmented for r in results) == 3  # frames 0, 10, 20: nothing changed
 
 
+def test_while_every_robot_is_tracked_the_whole_image_is_scanned_every_check_every_frames():
+    robots = [SceneRobot(1, 0.5, 0.5, 0.3)]
+    for check_every, scans in ((6, [6, 12, 18]), (0, [])):
+        pipe = pipeline(1, check_every=check_every, full_scan_every=4)  # full_scan_every: only while missing
+        modes = [pipe.process(render(robots, seed=k), k / 30).mode for k in range(20)]
+        assert modes[0] == 'full'
+        assert [k for k, m in enumerate(modes) if m == 'scan'] == scans, modes
+        assert all(m == 'tracking' for k, m in enumerate(modes[1:], 1) if k not in scans)
+
+
 @pytest.mark.parametrize('change_every', [1, 2, 3])
 def test_robot_put_into_the_arena_is_found_within_change_every_frames(change_every):
     # Put in on each frame of the change test's cycle: found on the first tested frame.
