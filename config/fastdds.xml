@@ -4,6 +4,11 @@
   Shared memory with a segment large enough for several 1280x720 bgr8 images (2.76 MB
   each), plus UDPv4 so that discovery, services and peers on other hosts keep working.
   Measured in docs/transport.md (bench/camera_latency.py).
+
+  /smart/world (reliable, depth 1, 30 a second to every reader): no heartbeat piggybacked
+  on each sample, so the readers do not answer every world with an ACKNACK (vision's
+  process spent ~0.2 ms of CPU a frame receiving them: docs/transport.md). The periodic
+  heartbeat still runs; a lost world is superseded by the next one 33 ms later anyway.
 -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <transport_descriptors>
@@ -27,4 +32,9 @@
       </userTransports>
     </rtps>
   </participant>
+  <data_writer profile_name="/smart/world">
+    <qos>
+      <disable_heartbeat_piggyback>true</disable_heartbeat_piggyback>
+    </qos>
+  </data_writer>
 </profiles>
