@@ -106,11 +106,12 @@ class MarkerDetector:
         self.last_unchanged: list[int] = []  # ids whose tile had not changed: corners kept
         self._crops: dict[int, tuple[int, int, np.ndarray]] = {}  # this frame's tiles of still markers, by id
         self._bits: dict[int, np.ndarray] = {}  # each id's cells (border included), True = white, row by row
+        self._expected: dict[tuple[int, ...], np.ndarray] = {}  # the cells of a list of ids, stacked
         # Where a square is sampled when it is read (_read_ids): 2 x 2 samples per cell, at a quarter
         # and three quarters of it, as weights of its corners TL, TR, BR, BL (bilinear), row by row.
         u = (np.arange(2 * self._cells) + 0.5) / (2 * self._cells)
         v, u = np.repeat(u, u.size), np.tile(u, u.size)
-        self._sample_weights = np.column_stack(((1 - u) * (1 - v), u * (1 - v), u * v, (1 - u) * v))
+        self._sample_weights = np.column_stack(((1 - u) * (1 - v), u * (1 - v), u * v, (1 - u) * v)).astype(np.float32)
 
     def reset(self) -> None:
         """Forget the markers seen so far; the next frame is a full scan."""
@@ -266,9 +267,10 @@ class MarkerDetector:
         if still:
             refs = np.concatenate([s.ref[2] for s, _, _ in still])
             moved = cv2.compare(cv2.absdiff(gray[:len(still) * t], refs), STILL_LEVEL, cv2.CMP_GT)
-            counts = np.count_nonzero(moved.reshape(len(still), -1), axis=1).tolist()
-            for k, ((s, _, _), n) in enumerate(zip(still, counts, strict=True)):
-                if n <= STILL_PIXELS:
+            # Per tile the sum of its moved pixels (255 each), in one call.
+            sums = cv2.reduce(moved.reshape(len(still), -1), 1, cv2.REDUCE_SUM, dtype=cv2.CV_32S).ravel().tolist()
+            for k, ((s, _, _), n) in enumerate(zip(still, sums, strict=True)):
+                if n <= 255 * STILL_PIXELS:
                     out[s.marker_id] = (s.det, True)
                     self._crops[s.marker_id] = s.ref
                 else:
@@ -321,13 +323,18 @@ class MarkerDetector:
         a marker's perspective is negligible over its few dozen pixels).
         """
         n = self._cells
-        c = np.array(corners, dtype=np.float64)  # (k, 4, 2)
-        at = np.matmul(self._sample_weights, c).astype(np.float32).reshape(len(ids) * 2 * n, 2 * n, 2)
+        c = np.array(corners, dtype=np.float32)  # (k, 4, 2)
+        at = np.matmul(self._sample_weights, c).reshape(len(ids) * 2 * n, 2 * n, 2)
         samples = cv2.remap(gray, at, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
         cells = cv2.resize(samples, (n, len(ids) * n), interpolation=cv2.INTER_AREA).reshape(len(ids), n * n)
         lo, hi = cells.min(axis=1).astype(np.int16), cells.max(axis=1).astype(np.int16)
         bits = 2 * cells.astype(np.int16) > (lo + hi)[:, None]
-        expected = np.array([self._bits_of(i) for i in ids])
+        key = tuple(ids)
+        expected = self._expected.get(key)
+        if expected is None:  # the same markers frame after frame: their stacked cells once
+            expected = self._expected[key] = np.array([self._bits_of(i) for i in ids])
+            if len(self._expected) > 64:
+                self._expected = {key: expected}
         return ((hi - lo >= FOLLOW_CONTRAST) & (bits == expected).all(axis=1)).tolist()
 
     def _bits_of(self, marker_id: int) -> np.ndarray:
