@@ -16,7 +16,9 @@ with ``bench/system_latency.py``'s pieces, then over ``--seconds``:
   and prints vision's CPU per processed frame beside it and the ratio; then
   the same with one call every frame period (as vision gets its frames: a
   step of many small calls pays more for caches cooled between frames than
-  one detector call does) and that ratio.
+  one detector call does) and that ratio; and a third figure timed *during*
+  the window, one call every 0.5 s beside the running graph (``WindowReference``:
+  the machine as vision's frames saw it, not a minute later).
 
 Modes (``--modes``, default all three): ``idle`` (``example1``, nothing moves),
 ``walking`` (``nine``: every robot keeps getting goals near it; with ``--goals lanes`` each robot
@@ -232,6 +234,46 @@ def aruco_alone(arena_port: int, runs: int, period: float = 0.0) -> tuple[float,
     return pct(cpu, 50), pct(wall, 50)
 
 
+class WindowReference:
+    """ArUco alone during the measurement window: one call every ``period`` s in a thread of this process.
+
+    The same frame (a snapshot of the simulated camera taken when the window opens) each time,
+    one OpenCV thread, CPU time of the calling thread (OpenCV releases the GIL in the call).
+    Timed while the graph runs, the calls see the same machine as vision's frames do (the other
+    processes, the cache and the clock of that moment); the figures after the window see the
+    machine a minute later. One call every 0.5 s costs this process ~1 % of a core.
+    """
+
+    def __init__(self, arena_port: int, period: float = 0.5) -> None:
+        import threading
+
+        self.arena_port = arena_port
+        self.period = period
+        self.cpu: list[float] = []
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._main, name='aruco-reference', daemon=True)
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def stop(self) -> list[float]:
+        self._stop.set()
+        if self._thread.ident is not None:  # started
+            self._thread.join(timeout=10.0)
+        return self.cpu
+
+    def _main(self) -> None:
+        import cv2
+        import numpy as np
+
+        with urllib.request.urlopen(f'http://127.0.0.1:{self.arena_port}/snapshot.bmp', timeout=10) as resp:
+            img = cv2.imdecode(np.frombuffer(resp.read(), np.uint8), cv2.IMREAD_COLOR)
+        gray = [cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)]
+        while not self._stop.wait(self.period):
+            cpu, _ = aruco_times(gray, 1)
+            self.cpu.append(cpu[0])
+
+
 def run_mode(mode: Mode, args: argparse.Namespace) -> bool:
     import rclpy
 
@@ -253,15 +295,18 @@ def run_mode(mode: Mode, args: argparse.Namespace) -> bool:
         probe = LatencyProbe(run.ids, dims)
     before: dict[int | str, tuple[str, float]] = {}
     load_start = ['']
+    during = WindowReference(run.arena_port)
     try:
         def start() -> None:
             before.update(graph_cpu(run.popen.pid))
             load_start[0] = load_average()
+            during.start()
 
         t0 = probe.run(args.seconds, walk=mode.walk, walk_timeout=args.walk_timeout, settle=args.settle,
                        on_start=start)
         after = graph_cpu(run.popen.pid)
         t1 = time.time()
+        aruco_during = during.stop()
         window = t1 - t0
         walked = walking_counts(probe, t0, t1)
         load_end = load_average()
@@ -323,6 +368,10 @@ def run_mode(mode: Mode, args: argparse.Namespace) -> bool:
     print(f'  vision CPU per frame: {vision_per_frame * 1e3:.2f} ms = {vision_per_frame / aruco:.2f} x ArUco alone')
     print(f'  ArUco alone at the camera\'s pace (one call every {1e3 / args.fps:.0f} ms, median of {args.aruco_runs}): '
           f'{aruco_paced * 1e3:.2f} ms CPU; vision CPU per frame = {vision_per_frame / aruco_paced:.2f} x that')
+    if aruco_during:
+        aruco_window = pct(aruco_during, 50)
+        print(f'  ArUco alone during the window (one call every {during.period:g} s, median of {len(aruco_during)}): '
+              f'{aruco_window * 1e3:.2f} ms CPU; vision CPU per frame = {vision_per_frame / aruco_window:.2f} x that')
     if combined is not None:
         print(f'  camera_vision (one process): {1e3 * combined / max(1, frames):.2f} ms per world in all = capture '
               f'thread {1e3 * cpu["camera"] / max(1, frames):.2f} ms (counted as camera) + the rest '
