@@ -28,6 +28,7 @@ from smart_planner.grid import DEFAULT_OCCUPIED_THRESHOLD, GridMap
 from smart_planner.inflation import to_occupancy
 from smart_planner.map_io import load_map
 from smart_planner.planner import Planner, PlannerConfig, PlanResult
+from smart_ros.latest import LatestMessage
 from smart_ros.node_main import run_node
 from smart_ros.param_spec import param
 from smart_ros.params import ParameterError, declare_config
@@ -109,7 +110,7 @@ class PlannerNode(Node):
 
     Subscribes ``/smart/map`` (OccupancyGrid, transient local; not in static
     mode, when ``map_file`` is set) and ``/smart/world`` (WorldState, reliable
-    depth 1). Publishes ``/smart/costmap`` (OccupancyGrid of the map's
+    depth 1; kept serialised, decoded when a plan reads it). Publishes ``/smart/costmap`` (OccupancyGrid of the map's
     obstacles inflated for the largest robot, Nav2 values, transient local)
     whenever the map changes. Serves ``/smart/plan_path`` (smart_msgs/PlanPath):
     the path in frame ``arena``; each pose's header.stamp is the planned time
@@ -127,7 +128,9 @@ class PlannerNode(Node):
         self.radii = load_radii(robots_file)
         self.arena_size = load_arena(arena_file).size
         self.planner = Planner(self._planner_config(cfg), self.radii)
-        self._world: WorldState | None = None
+        # The newest world, kept serialised: the planner reads it only when it plans (a few times a
+        # minute), it arrives 30 times a second (smart_ros.latest).
+        self._world: LatestMessage[WorldState] = LatestMessage(WorldState, lambda msg: msg)
         self._static = bool(cfg.map_file)
 
         latched = QoSProfile(
@@ -141,7 +144,8 @@ class PlannerNode(Node):
         else:
             self.create_subscription(OccupancyGrid, MAP_TOPIC, self._map_callback, latched)
         self.create_subscription(
-            WorldState, WORLD_TOPIC, self._world_callback, QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
+            WorldState, WORLD_TOPIC, self._world.callback, QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE),
+            raw=True,
         )
         self.create_service(PlanPath, PLAN_SERVICE, self._plan_callback)
         self._warm_timer = self.create_timer(0.0, self._warm_up_callback)
@@ -219,9 +223,6 @@ class PlannerNode(Node):
         msg.data = data
         self._costmap_pub.publish(msg)
 
-    def _world_callback(self, msg: WorldState) -> None:
-        self._world = msg
-
     def _plan_callback(self, request: PlanPath.Request, response: PlanPath.Response) -> PlanPath.Response:
         try:
             result = self._plan(request)
@@ -249,7 +250,7 @@ class PlannerNode(Node):
         if math.isfinite(gx) and math.isfinite(gy) and not (0.0 <= gx <= length and 0.0 <= gy <= width):
             return PlanResult(False, f'goal ({shown(gx, 3)}, {shown(gy, 3)}) is outside the arena '
                                      f'(x in [0, {length}], y in [0, {width}] m)', reason=Reason.OUT_OF_ARENA)
-        world = self._world
+        world = self._world.get()
         others: dict[int, tuple[float, float]] = {}
         own = None
         if world is not None:

@@ -138,7 +138,7 @@ def test_map_and_world_topics_robots_and_coordination(ros) -> None:
 
     poses = {1: (0.3, 0.75), 2: (1.0, 0.25)}
     world_pub.publish(_world(poses))
-    ros.spin_until(lambda: node._world is not None, what='the planner to take /smart/world')
+    ros.spin_until(lambda: node._world.get() is not None, what='the planner to take /smart/world')
     first = _call(ros, client, robot_id=1, use_start=False, goal=(1.7, 0.75))
     assert first.success, first.message
     assert first.path.poses[0].pose.position.x == pytest.approx(0.3)
@@ -152,11 +152,11 @@ def test_map_and_world_topics_robots_and_coordination(ros) -> None:
     assert any(a == pytest.approx(b) for a, b in itertools.pairwise(xy)), 'a wait = one place, two stamps'
 
     world_pub.publish(_world({1: (0.3, 0.75)}))
-    ros.spin_until(lambda: not any(r.visible for r in node._world.robots if r.id == 2), what='the new world')
+    ros.spin_until(lambda: not any(r.visible for r in node._world.get().robots if r.id == 2), what='the new world')
     hidden = _call(ros, client, robot_id=2, use_start=False, goal=(1.0, 1.3))
     assert not hidden.success and 'not visible' in hidden.message
     world_pub.publish(_world(poses, stale=True))
-    ros.spin_until(lambda: node._world.stale, what='the stale world')
+    ros.spin_until(lambda: node._world.get().stale, what='the stale world')
     stale = _call(ros, client, robot_id=1, use_start=False, goal=(1.7, 0.75))
     assert not stale.success and 'stale' in stale.message
 
