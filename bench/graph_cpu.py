@@ -43,6 +43,7 @@ from dataclasses import dataclass
 import math
 import os
 from pathlib import Path
+import signal
 import subprocess
 import sys
 import time
@@ -318,7 +319,7 @@ def run_mode(mode: Mode, args: argparse.Namespace) -> bool:
             p.kill()
             p.wait()
         probe.close()
-        rclpy.shutdown()
+        rclpy.try_shutdown()  # a SIGTERM may have shut the context down already
         run.stop()
     cpu: dict[str, float] = {}
     for pid, (name, used) in after.items():
@@ -396,6 +397,9 @@ def run_mode(mode: Mode, args: argparse.Namespace) -> bool:
 
 
 def main() -> int:
+    # A SIGTERM (a `kill`, a timeout) ends the run through the finally blocks, which stop the graph:
+    # killed outright, the bench left its whole graph running.
+    signal.signal(signal.SIGTERM, lambda _sig, _frame: sys.exit(143))
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument('--modes', default='idle,walking,busy', help='comma-separated: idle, walking, busy')
     ap.add_argument('--seconds', type=float, default=30.0, help='measurement window per mode')
