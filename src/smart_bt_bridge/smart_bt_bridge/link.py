@@ -207,12 +207,12 @@ class SerialLink:
     def state(self) -> LinkState:
         """The current state snapshot."""
         with self._cv:
-            return self._current()
+            return self._changed()
 
-    def _current(self) -> LinkState:
-        """The state with the bytes written so far (the caller holds ``_cv``)."""
-        if self._state.bytes_sent != self._sent:
-            self._state = replace(self._state, bytes_sent=self._sent)
+    def _changed(self, **changes: Any) -> LinkState:
+        """The state with ``changes`` and the bytes written so far, kept as the state (the caller holds ``_cv``)."""
+        if changes or self._state.bytes_sent != self._sent:
+            self._state = replace(self._state, bytes_sent=self._sent, **changes)
         return self._state
 
     def cycle_time(self, primitive: int) -> float:
@@ -231,8 +231,7 @@ class SerialLink:
             return False, why
         with self._cv:
             if not self._state.connected:
-                self._state = replace(self._state, bytes_sent=self._sent, refused=self._state.refused + 1)
-                state = self._state
+                state = self._changed(refused=self._state.refused + 1)
                 accepted = False
             else:
                 queued = self._pending[-1].sequence if self._pending else None
@@ -254,16 +253,14 @@ class SerialLink:
     # ------------------------------------------------------------ state
     def _update(self, **changes: Any) -> None:
         with self._cv:
-            self._state = replace(self._state, bytes_sent=self._sent, **changes)
-            state = self._state
+            state = self._changed(**changes)
         self._on_change(state)
 
     def _report(self, publish: bool, count: str, changes: dict[str, Any]) -> None:
         with self._cv:
             if count:
                 changes[count] = getattr(self._state, count) + 1
-            self._state = replace(self._state, bytes_sent=self._sent, **changes)
-            state = self._state
+            state = self._changed(**changes)
         if publish:
             self._on_change(state)
 
