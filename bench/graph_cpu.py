@@ -221,17 +221,22 @@ def graph_cpu(root_pid: int) -> dict[int | str, tuple[str, float]]:
     return out
 
 
-def aruco_alone(arena_port: int, runs: int, period: float = 0.0) -> tuple[float, float]:
-    """Median (CPU s, wall s) of ArUco alone (``reference.aruco_times``) on one full frame of the simulated camera.
-
-    CPU time, as vision's figure is; ``period`` > 0: one call every ``period`` s.
-    """
+def snapshot_gray(arena_port: int):
+    """One full frame of the simulated camera (``GET /snapshot.bmp``), grey."""
     import cv2
     import numpy as np
 
     with urllib.request.urlopen(f'http://127.0.0.1:{arena_port}/snapshot.bmp', timeout=10) as resp:
         img = cv2.imdecode(np.frombuffer(resp.read(), np.uint8), cv2.IMREAD_COLOR)
-    cpu, wall = aruco_times([cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)], runs, period)
+    return cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
+
+
+def aruco_alone(gray, runs: int, period: float = 0.0) -> tuple[float, float]:
+    """Median (CPU s, wall s) of ArUco alone (``reference.aruco_times``) on one full grey frame.
+
+    CPU time, as vision's figure is; ``period`` > 0: one call every ``period`` s.
+    """
+    cpu, wall = aruco_times([gray], runs, period)
     return pct(cpu, 50), pct(wall, 50)
 
 
@@ -264,12 +269,7 @@ class WindowReference:
         return self.cpu
 
     def _main(self) -> None:
-        import cv2
-        import numpy as np
-
-        with urllib.request.urlopen(f'http://127.0.0.1:{self.arena_port}/snapshot.bmp', timeout=10) as resp:
-            img = cv2.imdecode(np.frombuffer(resp.read(), np.uint8), cv2.IMREAD_COLOR)
-        gray = [cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)]
+        gray = [snapshot_gray(self.arena_port)]
         while not self._stop.wait(self.period):
             cpu, _ = aruco_times(gray, 1)
             self.cpu.append(cpu[0])
@@ -311,8 +311,9 @@ def run_mode(mode: Mode, args: argparse.Namespace) -> bool:
         window = t1 - t0
         walked = walking_counts(probe, t0, t1)
         load_end = load_average()
-        aruco, aruco_wall = aruco_alone(run.arena_port, args.aruco_runs)
-        aruco_paced, _ = aruco_alone(run.arena_port, args.aruco_runs, period=1.0 / args.fps)
+        gray = snapshot_gray(run.arena_port)  # one frame for both figures after the window
+        aruco, aruco_wall = aruco_alone(gray, args.aruco_runs)
+        aruco_paced, _ = aruco_alone(gray, args.aruco_runs, period=1.0 / args.fps)
         r = latencies(probe, run.decision_log)
     finally:
         for p in busy:
