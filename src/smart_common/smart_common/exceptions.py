@@ -60,6 +60,10 @@ class CalibrationError(ModelError):
     """A joint or channel has no calibration, or a calibration is inconsistent."""
 
 
+class HomographyError(ModelError):
+    """A homography that cannot be used: not finite, singular, or fitted from degenerate points."""
+
+
 class GaitError(ModelError):
     """A gait cannot be generated: a keyframe is not reachable within the joint limits."""
 
