@@ -46,4 +46,4 @@ gait:
   phase_order: [front_left, front_right, rear]
   stand_reach: 0.04
   knee: forward
-  start_phase: 0.43333333 # cycle start in the leg timing (fraction); = gait.best_start_phase(): least slide from stand
+  start_phase: 0.43333333 # cycle start in the leg timing (fraction); least slide from stand (test_gait.py)

@@ -57,4 +57,4 @@ gait:
   phase_order: [rear_left, front_left, rear_right, front_right]  # swing order, equal phase gaps
   stand_reach: 0.04        # m, horizontal hip-axis -> foot distance at stand
   knee: forward            # IK configuration used by the gait
-  start_phase: 0.25       # cycle start in the leg timing (fraction); = gait.best_start_phase(): least slide from stand
+  start_phase: 0.25       # cycle start in the leg timing (fraction); least slide from stand (test_gait.py)

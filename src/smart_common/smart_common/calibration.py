@@ -20,7 +20,7 @@ turn decoded servo values back into joint values.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from smart_common import protocols
 from smart_common.exceptions import CalibrationError
@@ -74,10 +74,6 @@ class Calibration:
     channels: Mapping[int, ChannelCalibration]
     clamp_count: int = 0
     last_clamp: str = ''
-    _by_joint: dict[str, ChannelCalibration] = field(default_factory=dict, repr=False)
-
-    def __post_init__(self) -> None:
-        self._by_joint = {c.joint: c for c in self.channels.values()}
 
     def channel(self, channel: int) -> ChannelCalibration:
         """The calibration of ``channel``; :class:`CalibrationError` if it has none."""
@@ -85,13 +81,6 @@ class Calibration:
             return self.channels[channel]
         except KeyError:
             raise CalibrationError(f'channel {channel} has no calibration') from None
-
-    def for_joint(self, joint: str) -> ChannelCalibration:
-        """The calibration of joint ``'<leg>.<hip|knee|ext>'``."""
-        try:
-            return self._by_joint[joint]
-        except KeyError:
-            raise CalibrationError(f'joint {joint!r} has no calibrated channel') from None
 
     def joint_to_servo(self, channel: int, q: float, protocol: str) -> ServoTarget:
         """Servo value (protocol units) for joint value ``q`` on ``channel``, clamped to the limits."""

@@ -3,7 +3,7 @@
 ``TaskStateCode`` has the values of ``smart_msgs/TaskState`` (RUNNING ..
 CANCELLED), ``Primitive`` those of ``smart_msgs/MotionCommand`` (STOP ..
 TURN_RIGHT); test_enums.py checks them against the .msg files. Helpers turn
-names (as clients type them) into values and back.
+values into names; ``PRIMITIVE_ALIASES`` are the short names clients accept.
 """
 
 from __future__ import annotations
@@ -65,21 +65,3 @@ def primitive_name(value: int) -> str:
     except ValueError:
         return str(value)
 
-
-def parse_primitive(text: str | int) -> Primitive:
-    """A primitive from its value, its name in any case ('TURN_LEFT', 'turn_left') or an alias ('left').
-
-    ValueError naming the accepted names for anything else.
-    """
-    if isinstance(text, int) and not isinstance(text, bool) and text in Primitive._value2member_map_:
-        return Primitive(text)
-    if isinstance(text, str):
-        key = text.strip().lower()
-        if key in PRIMITIVE_ALIASES:
-            return PRIMITIVE_ALIASES[key]
-        if key.upper() in Primitive.__members__:
-            return Primitive[key.upper()]
-        if key.isdigit() and int(key) in Primitive._value2member_map_:
-            return Primitive(int(key))
-    names = ', '.join([p.name.lower() for p in Primitive] + sorted(PRIMITIVE_ALIASES))
-    raise ValueError(f'unknown primitive {text!r}; expected one of {names} or 0-4')

@@ -200,8 +200,8 @@ def entry_slide(desc: RobotDescription, primitive: str, t: float = 0.0) -> float
     The rigid-body part (least-squares 2-D fit) of the stance feet's jump:
     translation + rotation x 0.11 m (a foot's distance from the centre). A
     move that starts from the stand pose jumps to its first keyframe; the
-    descriptions' ``gait.start_phase`` is chosen to keep this small
-    (:func:`best_start_phase`).
+    descriptions' ``gait.start_phase`` is the keyframe-grid phase that keeps
+    this smallest (test_gait.py's ``best_start_phase`` checks the shipped ones).
     """
     feet = feet_at(desc, primitive, t)
     stand = stand_feet(desc)
@@ -213,12 +213,3 @@ def entry_slide(desc: RobotDescription, primitive: str, t: float = 0.0) -> float
     r = np.array([[math.cos(ang), -math.sin(ang)], [math.sin(ang), math.cos(ang)]])
     return float(np.linalg.norm(cb - r @ ca) + 0.11 * abs(ang))
 
-
-def best_start_phase(desc: RobotDescription) -> float:
-    """The keyframe-grid start phase (fraction of the cycle) with the smallest worst-case :func:`entry_slide`."""
-    from dataclasses import replace
-
-    n = desc.gait.keyframes_per_cycle
-    base = replace(desc, gait=replace(desc.gait, start_phase=0.0))
-    costs = [max(entry_slide(base, p, k * desc.gait.cycle_time / n) for p in PRIMITIVES) for k in range(n)]
-    return int(np.argmin(costs)) / n

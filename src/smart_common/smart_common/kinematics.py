@@ -286,13 +286,3 @@ class Leg:
         b = -(z + self.l2)
         return np.column_stack([q1, np.arctan2(a, b), np.hypot(a, b) - self.l3])
 
-
-def feet_in_body(legs: Sequence[Leg], joints: Sequence[Sequence[float]] | np.ndarray) -> np.ndarray:
-    """Foot positions (n_legs x 3) in the body frame for the joint values of every leg.
-
-    ``joints`` is n_legs x 3 (q1, q2, q3 per leg, in the order of ``legs``).
-    """
-    q = np.asarray(joints, dtype=float)
-    if q.shape != (len(legs), 3):
-        raise KinematicsError(f'expected joint values of shape ({len(legs)}, 3), got {q.shape}')
-    return np.array([leg.fk_body(qi) for leg, qi in zip(legs, q, strict=True)])

@@ -122,14 +122,6 @@ class RobotDescription:
                 return leg
         raise ConfigError(self.source, 'legs', f'no leg named {name!r}')
 
-    def channel_joint(self, channel: int) -> tuple[int, int]:
-        """(leg index, joint index 0=hip 1=knee 2=ext) driven by ``channel``."""
-        for i, leg in enumerate(self.legs):
-            for j, name in enumerate(JOINT_NAMES):
-                if leg.channels[name] == channel:
-                    return i, j
-        raise ConfigError(self.source, 'legs', f'no joint on channel {channel}')
-
 
 @dataclass(frozen=True)
 class RobotConfig:
@@ -257,18 +249,15 @@ def _channel_cal(rd: _Reader, base: dict, over: Any, path: str, channel: int, jo
                               vals['zero'], vals['min_us'], vals['max_us'])
 
 
-def _parse_description(data: Any, file: str, overrides: Any = None, override_file: str = '',
-                       override_path: str = '') -> RobotDescription:
-    rd = _Reader(file)
-    top = rd.mapping(data, '-')
-    rd.known(top, DESCRIPTION_FIELDS, '')
-    kind = rd.string(top, 'kind', '')
-    geo = rd.mapping(rd.get(top, 'leg_geometry', '', {}), 'leg_geometry')
-    rd.known(geo, ('l1', 'l2', 'l3'), 'leg_geometry')
+_DEFAULT_LIMITS = ((-math.pi / 3, math.pi / 3), (-math.pi / 3, math.pi / 3), (0.0, 0.10))  # q1, q2 (rad), q3 (m)
+
+
+def _parse_limits(rd: _Reader, top: dict) -> tuple[tuple[float, float], ...]:
+    """``joint_limits``: (lo, hi) per joint, the paper's ranges where the file gives none."""
     lim = rd.mapping(rd.get(top, 'joint_limits', '', {}), 'joint_limits')
     rd.known(lim, JOINT_NAMES, 'joint_limits')
     limits = []
-    for j, default in zip(JOINT_NAMES, ((-math.pi / 3, math.pi / 3),) * 2 + ((0.0, 0.10),), strict=True):
+    for j, default in zip(JOINT_NAMES, _DEFAULT_LIMITS, strict=True):
         if j in lim:
             lo, hi = rd.vector(lim, j, 'joint_limits', 2)
             if not lo < hi:
@@ -276,6 +265,13 @@ def _parse_description(data: Any, file: str, overrides: Any = None, override_fil
             limits.append((lo, hi))
         else:
             limits.append(default)
+    return tuple(limits)
+
+
+def _parse_legs(rd: _Reader, top: dict, limits: tuple) -> tuple[list[LegDescription], dict[int, str]]:
+    """``legs`` (link lengths from ``leg_geometry`` where a leg has none); also channel → ``'<leg>.<joint>'``."""
+    geo = rd.mapping(rd.get(top, 'leg_geometry', '', {}), 'leg_geometry')
+    rd.known(geo, ('l1', 'l2', 'l3'), 'leg_geometry')
     legs_raw = rd.get(top, 'legs', '')
     if not isinstance(legs_raw, list) or not legs_raw:
         raise rd.fail('legs', 'expected a non-empty list of legs')
@@ -303,8 +299,18 @@ def _parse_description(data: Any, file: str, overrides: Any = None, override_fil
                 raise rd.fail(f'{p}.channels.{j}', f'channel {c} already used by {used[c]}')
             used[c] = f'{name}.{j}'
             channels[j] = c
-        legs.append(LegDescription(name, mount, yaw, lengths['l1'], lengths['l2'], lengths['l3'],
-                                   tuple(limits), channels))
+        legs.append(LegDescription(name, mount, yaw, lengths['l1'], lengths['l2'], lengths['l3'], limits, channels))
+    return legs, used
+
+
+def _parse_calibration(rd: _Reader, top: dict, used: dict[int, str], overrides: Any, override_file: str,
+                       override_path: str) -> Calibration:
+    """Every used channel's calibration, in three layers that each may set any field of a channel.
+
+    The kind's ``calibration.defaults`` per joint type (hip, knee, ext), then its
+    ``calibration.channels`` per channel, then the robot's own ``overrides`` (the
+    robots file's ``calibration:``; errors name that file and ``override_path``).
+    """
     cal = rd.mapping(rd.get(top, 'calibration', ''), 'calibration')
     rd.known(cal, ('defaults', 'channels'), 'calibration')
     defaults = rd.mapping(rd.get(cal, 'defaults', 'calibration'), 'calibration.defaults')
@@ -314,7 +320,7 @@ def _parse_description(data: Any, file: str, overrides: Any = None, override_fil
         if c not in used:
             raise rd.fail(f'calibration.channels.{c}', 'no leg joint uses this channel')
     ovr = {}
-    ord_ = _Reader(override_file or file)
+    ord_ = _Reader(override_file or rd.file)
     if overrides is not None:
         ovr = ord_.mapping(overrides, override_path)
         for c in ovr:
@@ -329,6 +335,11 @@ def _parse_description(data: Any, file: str, overrides: Any = None, override_fil
         if c in ovr:
             cc = _channel_cal(ord_, {k: getattr(cc, k) for k in _CAL_KEYS}, ovr[c], f'{override_path}.{c}', c, joint)
         chan_cals[c] = cc
+    return Calibration(chan_cals)
+
+
+def _parse_gait(rd: _Reader, top: dict, legs: list[LegDescription]) -> GaitParams:
+    """``gait``: timing, stroke and the swing order (every leg once)."""
     g = rd.mapping(rd.get(top, 'gait', ''), 'gait')
     rd.known(g, GAIT_FIELDS, 'gait')
     order = rd.get(g, 'phase_order', 'gait')
@@ -338,7 +349,7 @@ def _parse_description(data: Any, file: str, overrides: Any = None, override_fil
     knee = rd.string(g, 'knee', 'gait', 'forward')
     if knee not in CONFIGURATIONS:
         raise rd.fail('gait.knee', f'expected one of {CONFIGURATIONS}, got {knee!r}')
-    gait = GaitParams(
+    return GaitParams(
         cycle_time=rd.number(g, 'cycle_time', 'gait', positive=True),
         keyframes_per_cycle=rd.integer(g, 'keyframes_per_cycle', 'gait', lo=4, hi=1000),
         step_length=rd.number(g, 'step_length', 'gait', lo=0.0, hi=0.5),
@@ -350,6 +361,17 @@ def _parse_description(data: Any, file: str, overrides: Any = None, override_fil
         knee=knee,
         start_phase=rd.number(g, 'start_phase', 'gait', default=0.0, lo=0.0, hi=1.0),
     )
+
+
+def _parse_description(data: Any, file: str, overrides: Any = None, override_file: str = '',
+                       override_path: str = '') -> RobotDescription:
+    rd = _Reader(file)
+    top = rd.mapping(data, '-')
+    rd.known(top, DESCRIPTION_FIELDS, '')
+    kind = rd.string(top, 'kind', '')
+    legs, used = _parse_legs(rd, top, _parse_limits(rd, top))
+    calibration = _parse_calibration(rd, top, used, overrides, override_file, override_path)
+    gait = _parse_gait(rd, top, legs)
     return RobotDescription(
         kind=kind,
         body_radius=rd.number(top, 'body_radius', '', positive=True),
@@ -359,7 +381,7 @@ def _parse_description(data: Any, file: str, overrides: Any = None, override_fil
         marker_height=rd.number(top, 'marker_height', '', positive=True),
         marker_quiet_zone=rd.number(top, 'marker_quiet_zone', '', default=0.0, lo=0.0),
         legs=tuple(legs),
-        calibration=Calibration(chan_cals),
+        calibration=calibration,
         gait=gait,
         source=file,
     )

@@ -11,7 +11,6 @@ from smart_common.enums import (
     FINAL_STATES,
     Primitive,
     TaskStateCode,
-    parse_primitive,
     primitive_name,
     state_name,
 )
@@ -45,16 +44,3 @@ def test_name_helpers():
     assert not TaskStateCode.PAUSED.final and TaskStateCode.CANCELLED.final
     assert Primitive.TURN_RIGHT.move_name == 'turn_right'
 
-
-@pytest.mark.parametrize('text, want', [
-    ('forward', Primitive.FORWARD), ('TURN_LEFT', Primitive.TURN_LEFT), (' right ', Primitive.TURN_RIGHT),
-    ('left', Primitive.TURN_LEFT), ('stop', Primitive.STOP), (2, Primitive.BACKWARD), ('4', Primitive.TURN_RIGHT),
-])
-def test_parse_primitive(text, want):
-    assert parse_primitive(text) is want
-
-
-@pytest.mark.parametrize('bad', ['sideways', '', 5, -1, True, None])
-def test_parse_primitive_refuses_the_rest(bad):
-    with pytest.raises(ValueError, match='primitive'):
-        parse_primitive(bad)

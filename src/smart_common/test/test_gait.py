@@ -1,5 +1,6 @@
 """Gait: every keyframe IK-valid, support sets, stance strokes, the body really walks."""
 
+from dataclasses import replace
 import math
 
 import numpy as np
@@ -19,6 +20,18 @@ def fit_rigid_2d(a: np.ndarray, b: np.ndarray) -> tuple[float, np.ndarray]:
     ang = math.atan2(h[0, 1] - h[1, 0], h[0, 0] + h[1, 1])
     r = np.array([[math.cos(ang), -math.sin(ang)], [math.sin(ang), math.cos(ang)]])
     return ang, cb - r @ ca
+
+
+def best_start_phase(desc) -> float:
+    """The keyframe-grid start phase (fraction of the cycle) with the smallest worst-case ``entry_slide``.
+
+    How the descriptions' ``gait.start_phase`` was chosen; a changed gait must pick it again.
+    """
+    n = desc.gait.keyframes_per_cycle
+    base = replace(desc, gait=replace(desc.gait, start_phase=0.0))
+    costs = [max(gait.entry_slide(base, p, k * desc.gait.cycle_time / n) for p in gait.PRIMITIVES)
+             for k in range(n)]
+    return int(np.argmin(costs)) / n
 
 
 def walk(desc, primitive: str, cycles: int = 1, substeps: int = 4):
@@ -153,6 +166,6 @@ def test_stand_pose_and_errors():
 @pytest.mark.parametrize('kind', KINDS)
 def test_start_phase_keeps_the_entry_slide_small(kind):
     desc = load_description(kind)
-    assert desc.gait.start_phase == pytest.approx(gait.best_start_phase(desc), abs=1e-6)
+    assert desc.gait.start_phase == pytest.approx(best_start_phase(desc), abs=1e-6)
     worst = max(gait.entry_slide(desc, p) for p in gait.PRIMITIVES)
     assert worst < 0.006  # a move from stand drags the body by less than 6 mm

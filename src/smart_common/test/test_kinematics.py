@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from smart_common.exceptions import BlindGapError, KinematicsError
-from smart_common.kinematics import Leg, feet_in_body, point_velocity
+from smart_common.kinematics import Leg, point_velocity
 from smart_common.robot_config import load_description
 
 
@@ -119,13 +119,11 @@ def test_point_velocity():
     np.testing.assert_allclose(point_velocity([0, 0, 1, 1, 0, 0], [1, 0, 0]), [1, 1, 0])
 
 
-def test_feet_in_body_and_shape_check():
+def test_feet_at_zero_joints_point_along_each_legs_yaw():
     d = load_description('robot4l')
     legs = d.leg_models()
-    feet = feet_in_body(legs, np.zeros((4, 3)))
+    feet = np.array([leg.fk_body(np.zeros(3)) for leg in legs])
     for leg, foot in zip(legs, feet, strict=True):
         np.testing.assert_allclose(foot, leg.to_body(leg.p0()))
     # The leg points along its yaw: foot of front_left is at +x, +y.
     assert feet[0][0] > 0 and feet[0][1] > 0
-    with pytest.raises(KinematicsError):
-        feet_in_body(legs, np.zeros((3, 3)))
