@@ -10,7 +10,10 @@ Run:  source scripts/env.sh && python bench/bridge_bench.py [--trials 30] [--qui
 3. Stop latency: the real bt_bridge process walks a robot; the bench publishes a
    STOP at a random moment and times the arrival of the stop pose's first byte at
    the fake endpoint (median, p95, max), and how many walking bytes followed the STOP.
-4. CPU of one bt_bridge process serving nine walking robots (and idle).
+4. CPU of one bt_bridge process serving nine walking robots (and idle), and per keyframe sent.
+5. What one keyframe costs the links alone (no ROS, no sockets): 9 and 40 SerialLinks in this
+   process walk into ports that only count bytes; CPU ms per keyframe (process time / keyframes),
+   and the port writes and writer wake-ups per keyframe.
 """
 
 from __future__ import annotations
@@ -246,14 +249,85 @@ def bench_cpu_nine() -> None:
         idle = (cpu() - c0) / (time.monotonic() - t0)
         for i, pub in pubs.items():
             pub.publish(MotionCommand(robot_id=i, primitive=MotionCommand.FORWARD, steps=3, sequence=1))
+        wait_for(lambda: all(e.received() for e in eps.values()), 5, 'nine robots walking')
+        got0 = {i: len(e.received()) for i, e in eps.items()}
         c0, t0 = cpu(), time.monotonic()
         time.sleep(5.0)
-        walking = (cpu() - c0) / (time.monotonic() - t0)
+        used = cpu() - c0
+        walking = used / (time.monotonic() - t0)
+        frame_bytes = {i: 72 if i % 2 else 27 for i in eps}  # robot4l Pololu mode / robot3l Mini SSC poses
+        frames = sum((len(e.received()) - got0[i]) / frame_bytes[i] for i, e in eps.items())
     finally:
         stop_bridge(proc, node, ctx)
         for e in eps.values():
             e.close()
-    print(f'CPU of one core: walking {walking * 100:.1f} %, idle {idle * 100:.1f} %')
+    print(f'CPU of one core: walking {walking * 100:.1f} %, idle {idle * 100:.1f} %; '
+          f'{used * 1000 / frames:.3f} ms per keyframe sent ({frames:.0f} keyframes)')
+
+
+class CountingPort:
+    """A port that takes every write at once and only counts it (the line model still paces the link)."""
+
+    def __init__(self) -> None:
+        self.writes = 0
+        self.bytes = 0
+
+    def write(self, data: bytes) -> int:
+        self.writes += 1
+        self.bytes += len(data)
+        return len(data)
+
+    def read(self, _n: int) -> bytes:
+        return b''
+
+    def close(self) -> None:
+        pass
+
+
+def keyframe_cost(n: int, seconds: float) -> tuple[float, float, float]:
+    """(CPU ms per keyframe, port writes per keyframe, keyframes) of ``n`` links walking for ``seconds``."""
+    ports: list[CountingPort] = []
+    links: list[SerialLink] = []
+    frame_bytes: list[int] = []
+    for i in range(1, n + 1):
+        kind, protocol = ('robot4l', 'pololu') if i % 2 else ('robot3l', 'mini_ssc')
+        r = robot(kind, protocol, 'counting://', i)
+        poses = {name: to_servo_poses(m, r) for name, m in load_moves_for(kind).items()}
+        port = CountingPort()
+        link = SerialLink(i, 'counting://', 9600, protocol, poses, options=LinkOptions(max_silence=0.0),
+                          opener=lambda *_a, p=port, **_k: p)
+        ports.append(port)
+        links.append(link)
+        frame_bytes.append(len(protocols.encode_pose(protocol, poses['forward'][0].values)))
+    for link in links:
+        link.start()
+    try:
+        wait_for(lambda: all(lk.state().connected for lk in links), 10, 'links open')
+        for link in links:
+            link.submit(Motion(1, 100, 1, time.monotonic()))
+        time.sleep(0.5)  # every link walking
+        b0 = [p.bytes for p in ports]
+        w0 = sum(p.writes for p in ports)
+        c0 = time.process_time()
+        time.sleep(seconds)
+        cpu = time.process_time() - c0
+        frames = sum((p.bytes - b) / fb for p, b, fb in zip(ports, b0, frame_bytes, strict=True))
+        writes = sum(p.writes for p in ports) - w0
+    finally:
+        for link in links:
+            link.close()
+    return cpu * 1000 / frames, writes / frames, frames
+
+
+def bench_keyframe_cost(seconds: float) -> None:
+    print(f'\n== 5. what a keyframe costs the links (no ROS, no sockets; {seconds:g} s walking, median of 3)')
+    print(f'{"links":>6}{"keyframes/s":>13}{"CPU ms/keyframe":>17}{"writes/keyframe":>17}{"CPU % of a core":>17}')
+    for n in (9, 40):
+        runs = [keyframe_cost(n, seconds) for _ in range(3)]
+        ms = statistics.median(r[0] for r in runs)
+        writes = statistics.median(r[1] for r in runs)
+        rate = statistics.median(r[2] for r in runs) / seconds
+        print(f'{n:>6}{rate:>13.0f}{ms:>17.3f}{writes:>17.1f}{ms * rate / 10:>16.1f}%')
 
 
 def main() -> None:
@@ -264,11 +338,18 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--trials', type=int, default=30, help='stop-latency trials')
     parser.add_argument('--quick', action='store_true', help='fewer steps and trials')
+    parser.add_argument('--sections', default='12345', help='which sections to run, e.g. 45 (default all)')
     args = parser.parse_args()
-    bench_utilisation(1 if args.quick else 3)
-    bench_pose_rate(1.0 if args.quick else 3.0)
-    bench_stop_latency(5 if args.quick else args.trials)
-    bench_cpu_nine()
+    if '1' in args.sections:
+        bench_utilisation(1 if args.quick else 3)
+    if '2' in args.sections:
+        bench_pose_rate(1.0 if args.quick else 3.0)
+    if '3' in args.sections:
+        bench_stop_latency(5 if args.quick else args.trials)
+    if '4' in args.sections:
+        bench_cpu_nine()
+    if '5' in args.sections:
+        bench_keyframe_cost(2.0 if args.quick else 4.0)
 
 
 if __name__ == '__main__':

@@ -22,15 +22,18 @@ from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallba
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-from smart_bt_bridge.link import LinkOptions, LinkState, Motion, SerialLink
+from smart_bt_bridge.keyframes import load_keyframes
+from smart_bt_bridge.link import LinkOptions, Motion, SerialLink
+from smart_common import topics
 from smart_common.exceptions import ConfigError, ModelError
-from smart_common.moves import load_moves_for, to_servo_poses
 from smart_common.paths import config_file
-from smart_common.robot_config import RobotsConfig, load_description, load_robots
+from smart_common.records import LinkState
+from smart_common.robot_config import RobotsConfig, load_robots
 from smart_msgs.msg import MotionCommand, RobotLink
 from smart_ros.node_main import run_node
 from smart_ros.param_spec import param
 from smart_ros.params import ParameterError, declare_config
+from smart_ros.records import fill_link_msg
 
 LINK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 MOTION_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
@@ -104,30 +107,25 @@ class BridgeNode(Node):
         self._wake = self.create_guard_condition(self._states_callback)
         self._link_pubs = {}
         self.links: dict[int, SerialLink] = {}
-        moves_by_kind = {}
+        keyframes = load_keyframes(self.robots, self.config.moves_dir or None)
         for robot in self.robots.robots:
-            if robot.kind not in moves_by_kind:
-                moves_by_kind[robot.kind] = (load_moves_for(robot.kind, self.config.moves_dir or None),
-                                             load_description(robot.kind))
-            kind_moves, kind_desc = moves_by_kind[robot.kind]
-            poses = {name: to_servo_poses(mv, robot, kind_desc) for name, mv in kind_moves.items()}
-            clamped = sum(len(p.clamped) for ps in poses.values() for p in ps)
-            if clamped:
-                self.get_logger().warning(f'robot {robot.id}: {clamped} servo targets of its moves clamped '
-                                          f'({robot.description.calibration.last_clamp})')
+            frames = keyframes[robot.id]
+            if frames.clamped:
+                self.get_logger().warning(f'robot {robot.id}: {frames.clamped} servo targets of its moves clamped '
+                                          f'({frames.last_clamp})')
             self.links[robot.id] = SerialLink(
-                robot.id, robot.serial_url, robot.baud, robot.protocol, poses,
+                robot.id, robot.serial_url, robot.baud, robot.protocol, frames.poses,
                 at_script=robot.at_script, options=self.config.link_options(),
                 on_change=self._link_changed, log=self._link_log)
             # No QoS-event handlers on the 2 x 9 per-robot topics: each would be two more waitables
             # the executor rebuilds its wait set with on every wake-up (see supervisor_node.py).
             self._link_pubs[robot.id] = self.create_publisher(
-                RobotLink, f'/smart/robot_{robot.id}/link', LINK_QOS,
+                RobotLink, topics.robot_topic(robot.id, topics.LINK), LINK_QOS,
                 event_callbacks=PublisherEventCallbacks(use_default_callbacks=False))
-            self.create_subscription(MotionCommand, f'/smart/robot_{robot.id}/motion',
+            self.create_subscription(MotionCommand, topics.robot_topic(robot.id, topics.MOTION),
                                      lambda msg, rid=robot.id: self.motion_callback(rid, msg), MOTION_QOS,
                                      event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
-        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self._diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
         self.create_timer(self.config.diagnostics_period, self.diagnostics_callback)
         for rid, link in self.links.items():
             self._publish_link(link.state())
@@ -138,8 +136,8 @@ class BridgeNode(Node):
     def motion_callback(self, robot_id: int, msg: MotionCommand) -> None:
         """A MotionCommand for ``robot_id``: hand it to the robot's link (refused while the link is down)."""
         if msg.robot_id != robot_id:
-            self.get_logger().warning(f'/smart/robot_{robot_id}/motion: command for robot {msg.robot_id} ignored',
-                                      throttle_duration_sec=5.0)
+            self.get_logger().warning(f'{topics.robot_topic(robot_id, topics.MOTION)}: command for robot '
+                                      f'{msg.robot_id} ignored', throttle_duration_sec=5.0)
             return
         link = self.links[robot_id]
         ok, reason = link.submit(Motion(int(msg.primitive), int(msg.steps), int(msg.sequence), time.monotonic()))
@@ -180,20 +178,8 @@ class BridgeNode(Node):
             self._publish_link(s)
 
     def _publish_link(self, s: LinkState) -> None:
-        msg = RobotLink()
+        msg = fill_link_msg(RobotLink(), s)
         msg.header.stamp = self.get_clock().now().to_msg()
-        msg.robot_id = s.robot_id
-        msg.connected = s.connected
-        msg.sequence = s.sequence & 0xFFFFFFFF
-        msg.primitive = s.primitive
-        msg.steps_done = min(s.steps_done, 0xFFFF)
-        msg.steps_total = min(s.steps_total, 0xFFFF)
-        msg.busy = s.busy
-        msg.queue_depth = min(s.queue_depth, 0xFFFFFFFF)
-        msg.bytes_sent = s.bytes_sent
-        msg.reconnects = s.reconnects
-        msg.refused = s.refused
-        msg.last_error = s.last_error
         self._link_pubs[s.robot_id].publish(msg)
 
     def diagnostics_callback(self) -> None:

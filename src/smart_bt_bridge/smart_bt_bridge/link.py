@@ -1,34 +1,45 @@
 """One robot's serial link (no ROS): a writer thread that plays basic moves, paced to the baud rate.
 
-:class:`SerialLink` owns one robot's bounded command queue and its writer
-thread, and puts together the two parts that do the work:
+:class:`SerialLink` runs one robot's writer thread and puts together the
+parts that do the work:
 
 - :class:`smart_bt_bridge.port.PacedPort`: port I/O (opened with
   ``serial.serial_for_url`` — ``/dev/rfcomm0``, ``/dev/ttyUSB0``,
   ``socket://host:port``, ``loop://``) and byte pacing to the line rate;
+- :class:`smart_bt_bridge.command_queue.CommandQueue`: the bounded queue of
+  waiting commands and every wait of the writer thread (pacing, keyframe
+  holds, backoff), so a new command or :meth:`SerialLink.close` ends a wait
+  at once;
 - :class:`smart_bt_bridge.player.MovePlayer`: move playback, the watchdog and
-  keep-alives (the rule is :func:`smart_common.motion.classify`).
+  keep-alives (the rule is :func:`smart_common.motion.classify`);
+- :class:`smart_bt_bridge.status.LinkStatus`: the state snapshot
+  (:class:`smart_common.records.LinkState`) and its counters;
+- :class:`Backoff`: when to try the port again after a failure.
 
-The link itself does the queue, preemption, the AT script, reconnects and the
-state. The node calls :meth:`SerialLink.submit` from its executor thread; the
-writer thread calls the ``on_change`` callback with a :class:`LinkState` after
-every change (the node hands it over to its executor). Every wait of the
-writer thread (pacing, keyframe holds, backoff) is a wait on the link's
-condition variable, so :meth:`SerialLink.close` ends it at once.
+The link itself connects (the AT script), reconnects and hands commands from
+the queue to the player. The node calls :meth:`SerialLink.submit` from its
+executor thread; the writer thread calls the ``on_change`` callback with a
+:class:`~smart_common.records.LinkState` after every change (the node hands
+it over to its executor).
 
 Behaviour:
 
 - **Moves.** A walking :class:`Motion` plays its basic move ``steps`` times
   (one gait cycle per step); STOP (or steps = 0) sends the stand pose once.
-  Keyframe k's servo commands are written at its start; the next keyframe starts
-  ``duration`` later, or as soon as the line has room if the bytes take longer.
+  Keyframe k's servo commands are written from its start, as the line takes
+  them; the next keyframe starts ``duration`` later, or as soon as the line has
+  room if the bytes take longer.
 - **Pacing.** The line carries ``baud / 10`` bytes/s (8N1). The writer keeps a
   model of the bytes still in transit and never has more than
-  ``max_in_flight_bytes`` in flight (a whole atomic servo command is written at
-  once; a larger command waits for an empty line). Servo commands are never cut.
+  ``max_in_flight_bytes`` in flight. It writes every run of whole servo
+  commands that fits in one write, and when the next one does not fit it
+  waits for room for half the limit (fewer, larger writes: each wake-up and
+  write costs CPU); a command larger than the limit waits for an empty line.
+  Servo commands are never cut.
 - **Preemption.** A new command (STOP or a motion) preempts the running one
-  between two servo commands: the first byte of the stop pose is on the wire
-  after at most the in-flight bytes plus one command (< one keyframe).
+  before the next write of servo commands (it also ends a pacing wait): the
+  first byte of the stop pose is on the wire after at most the bytes already
+  in flight (< one keyframe).
   The queue is bounded (``queue_size``); when several commands wait, the
   newest wins and the older ones count as superseded.
 - **Watchdog.** A walking robot is stopped (stand pose, ``last_error``
@@ -59,22 +70,24 @@ Behaviour:
 
 from __future__ import annotations
 
-from collections import deque
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 import threading
 import time
 from typing import Any
 
 import serial
 
-from smart_common.motion import STOP, Verdict
+from smart_common.motion import Verdict
 from smart_common.moves import ServoPose
+from smart_common.records import LinkState
 
-from .player import Motion, MovePlayer, Preempted, encode_frames
+from .command_queue import CommandQueue
+from .player import Motion, MovePlayer, encode_frames
 from .port import LinkDown, PacedPort
+from .status import LinkStatus
 
-__all__ = ['STOP', 'LinkOptions', 'LinkState', 'Motion', 'SerialLink', 'encode_frames']
+__all__ = ['Backoff', 'LinkOptions', 'LinkState', 'Motion', 'SerialLink', 'encode_frames']
 
 
 @dataclass(frozen=True)
@@ -92,47 +105,60 @@ class LinkOptions:
     write_timeout: float = 2.0
 
 
-@dataclass(frozen=True)
-class LinkState:
-    """Snapshot of a link, as published in smart_msgs/RobotLink (plus a few counters for diagnostics)."""
+class Backoff:
+    """Waits between attempts to open a failed port: from ``low`` doubling up to ``high``.
 
-    robot_id: int
-    connected: bool = False
-    sequence: int = 0
-    primitive: int = STOP
-    steps_done: int = 0
-    steps_total: int = 0
-    busy: bool = False
-    queue_depth: int = 0
-    bytes_sent: int = 0
-    reconnects: int = 0
-    refused: int = 0
-    last_error: str = ''
-    bytes_received: int = 0
-    watchdog_stops: int = 0
-    preempted: int = 0
-    superseded: int = 0
-    clamped: int = 0
-    keepalives: int = 0
+    A port that stayed open for at least twice ``high`` starts again from
+    ``low`` when it fails; one that fails right after opening keeps backing off
+    (no busy loop on a port that opens but fails).
+    """
+
+    def __init__(self, low: float, high: float, clock: Callable[[], float]) -> None:
+        self.low, self.high = low, high
+        self._clock = clock
+        self._next = low
+        self._opened_at = -float('inf')
+
+    def opened(self) -> None:
+        self._opened_at = self._clock()
+
+    def failed(self) -> float:
+        """The wait before the next attempt (and the one after doubles)."""
+        wait = self._next
+        self._next = min(self._next * 2.0, self.high)
+        return wait
+
+    def lost(self) -> float:
+        """The port failed after it was open: the wait before reopening it."""
+        if self._clock() - self._opened_at >= 2.0 * self.high:
+            self._next = self.low
+        return self.failed()
 
 
 class _WriterIO:
     """The link as the player sees it (:class:`smart_bt_bridge.player.Playback`), on the writer thread."""
 
     def __init__(self, link: SerialLink) -> None:
-        self._link = link
+        self._port = link._port
+        self._queue = link._queue
+        self._status = link._status
+        self._poll = link.options.poll_interval
+        self._poll_input = link._poll_input
+        queue = self._queue
+        self._preemptible = queue.check
+        self._closing_only = lambda: queue.check(preempt=False)
 
-    def write(self, data: bytes) -> None:
-        self._link._write(data)
-
-    def check_preempt(self) -> None:
-        self._link._check_preempt()
+    def send(self, commands: Sequence[bytes], *, preempt: bool = True) -> None:
+        self._port.send(commands, self._preemptible if preempt else self._closing_only)
 
     def wait_until(self, deadline: float) -> None:
-        self._link._wait_until(deadline)
+        self._queue.wait_until(deadline, self._poll, self._poll_input)
 
     def report(self, *, publish: bool = True, count: str = '', **changes: Any) -> None:
-        self._link._report(publish, count, changes)
+        self._status.change(publish=publish, count=count, **changes)
+
+    def keyframes_left(self, n: int) -> None:
+        self._status.keyframes_left(n)
 
 
 class SerialLink:
@@ -157,26 +183,22 @@ class SerialLink:
         self.url = url
         self.baud = baud
         self.protocol = protocol
-        self.options = options or LinkOptions()
+        self.options = opts = options or LinkOptions()
         self._log = log or (lambda _level, _msg: None)
         self._clock = clock
         frames = {name: encode_frames(protocol, poses) for name, poses in moves.items()}
-        self._player = MovePlayer(robot_id, frames, watchdog_timeout=self.options.watchdog_timeout,
-                                  max_silence=self.options.max_silence, clock=clock, log=self._log)
-        self._port = PacedPort(url, baud, max_in_flight_bytes=self.options.max_in_flight_bytes,
-                               write_timeout=self.options.write_timeout, clock=clock, sleep=self._pause,
+        self._player = MovePlayer(robot_id, frames, watchdog_timeout=opts.watchdog_timeout,
+                                  max_silence=opts.max_silence, clock=clock, log=self._log)
+        self._queue = CommandQueue(opts.queue_size, clock)
+        self._port = PacedPort(url, baud, max_in_flight_bytes=opts.max_in_flight_bytes,
+                               write_timeout=opts.write_timeout, clock=clock, sleep=self._queue.pause,
                                opener=opener)
         self.rate = self._port.rate  # bytes per second on an 8N1 line
         clamped = sum(len(p.clamped) for poses in moves.values() for p in poses)
+        self._status = LinkStatus(robot_id, bytes_sent=lambda: self._port.bytes_written, clamped=clamped,
+                                  on_change=on_change)
+        self._backoff = Backoff(opts.reconnect_min, opts.reconnect_max, clock)
         self._at_script = tuple(at_script)
-        self._on_change = on_change or (lambda _s: None)
-        self._cv = threading.Condition()
-        self._pending: deque[Motion] = deque()
-        self._closing = False
-        self._state = LinkState(robot_id, clamped=clamped)
-        # Bytes written: counted here by the writer thread, put into the state when one is read or
-        # published (a dataclasses.replace per write was a quarter of the bridge's CPU at 40 robots).
-        self._sent = 0
         self._io = _WriterIO(self)
         self._thread = threading.Thread(target=self._run, name=f'bt_link_{robot_id}', daemon=True)
         self._ever_connected = False
@@ -197,23 +219,14 @@ class SerialLink:
 
     def close(self, timeout: float = 2.0) -> None:
         """Stop the writer thread and close the port."""
-        with self._cv:
-            self._closing = True
-            self._cv.notify_all()
+        self._queue.close()
         if self._thread.is_alive():
             self._thread.join(timeout)
         self._port.close()
 
     def state(self) -> LinkState:
         """The current state snapshot."""
-        with self._cv:
-            return self._changed()
-
-    def _changed(self, **changes: Any) -> LinkState:
-        """The state with ``changes`` and the bytes written so far, kept as the state (the caller holds ``_cv``)."""
-        if changes or self._state.bytes_sent != self._sent:
-            self._state = replace(self._state, bytes_sent=self._sent, **changes)
-        return self._state
+        return self._status.snapshot()
 
     def cycle_time(self, primitive: int) -> float:
         """Duration (s) of one step of ``primitive``."""
@@ -229,157 +242,81 @@ class SerialLink:
         why = self._player.can_play(motion)
         if why:
             return False, why
-        with self._cv:
-            if not self._state.connected:
-                state = self._changed(refused=self._state.refused + 1)
-                accepted = False
-            else:
-                queued = self._pending[-1].sequence if self._pending else None
-                verdict = self._player.keep_alive(motion, queued)
-                if verdict is not Verdict.COMMAND:
-                    self._state = replace(self._state, keepalives=self._state.keepalives + 1)
-                    return True, Verdict.LATE.value if verdict is Verdict.LATE else Verdict.KEEPALIVE.value
-                if len(self._pending) >= self.options.queue_size:
-                    self._pending.popleft()
-                    self._state = replace(self._state, superseded=self._state.superseded + 1)
-                self._pending.append(motion)
-                self._cv.notify_all()
-                accepted = True
-        if not accepted:
-            self._on_change(state)
+        if not self._status.connected:
+            state = self._status.change(count='refused')
             return False, f'link to robot {self.robot_id} is down ({state.last_error or "not connected"})'
+        verdict, superseded = self._queue.offer(motion, lambda queued: self._player.keep_alive(motion, queued))
+        if verdict is not Verdict.COMMAND:
+            self._status.add('keepalives')
+            return True, Verdict.LATE.value if verdict is Verdict.LATE else Verdict.KEEPALIVE.value
+        if superseded:
+            self._status.add('superseded')
         return True, ''
-
-    # ------------------------------------------------------------ state
-    def _update(self, **changes: Any) -> None:
-        with self._cv:
-            state = self._changed(**changes)
-        self._on_change(state)
-
-    def _report(self, publish: bool, count: str, changes: dict[str, Any]) -> None:
-        with self._cv:
-            if count:
-                changes[count] = getattr(self._state, count) + 1
-            state = self._changed(**changes)
-        if publish:
-            self._on_change(state)
 
     # ------------------------------------------------------------- port
     def _open(self) -> None:
+        """Open the port and send the AT script (LinkDown, or the opener's exception, when it fails)."""
         self._port.open()
-        reconnects = self._state.reconnects + (1 if self._ever_connected else 0)
+        reconnects = self._status.snapshot().reconnects + (1 if self._ever_connected else 0)
         self._ever_connected = True
-        self._update(connected=True, reconnects=reconnects)
+        self._status.change(connected=True, reconnects=reconnects)
         self._log('info', f'robot {self.robot_id}: link {self.url} open')
         for line in self._at_script:
-            self._write(line.encode('ascii', errors='replace') + b'\r')
-            self._wait_until(self._clock() + self.options.at_guard, preempt=False)
+            self._port.send((line.encode('ascii', errors='replace') + b'\r',),
+                            lambda: self._queue.check(preempt=False))
+            self._queue.wait_until(self._clock() + self.options.at_guard, self.options.poll_interval,
+                                   self._poll_input, preempt=False)
             self._poll_input()
+
+    def _connect(self) -> bool:
+        """Open the port if it is closed; False (after the backoff wait) when it cannot be opened now."""
+        if self._port.is_open:
+            return True
+        try:
+            self._open()
+        except LinkDown as err:
+            if self._queue.closing:
+                return False
+            self._link_lost(err)
+            self._queue.rest(self._backoff.failed())
+            return False
+        except Exception as err:  # any open failure means "retry later"
+            wait = self._backoff.failed()
+            self._status.change(connected=False, last_error=f'{type(err).__name__}: {err}')
+            self._log('warn', f'robot {self.robot_id}: cannot open {self.url}: {err}; retry in {wait:.1f} s')
+            self._queue.rest(wait)
+            return False
+        self._backoff.opened()
+        return True
 
     def _link_lost(self, err: BaseException) -> None:
         self._port.close()
-        with self._cv:
-            dropped = len(self._pending)
-            self._pending.clear()
-        self._update(connected=False, busy=False, queue_depth=0, last_error=f'{type(err).__name__}: {err}')
+        dropped = self._queue.drop_all()
+        self._status.change(connected=False, busy=False, queue_depth=0, last_error=f'{type(err).__name__}: {err}')
         self._log('warn', f'robot {self.robot_id}: link {self.url} lost ({err}); {dropped} queued command(s) dropped')
 
     def _poll_input(self) -> None:
         """Read whatever the controller sent (and notice EOF: a closed socket)."""
         data = self._port.read()
         if data:
-            self._update(bytes_received=self._state.bytes_received + len(data))
-
-    def _write(self, data: bytes) -> None:
-        """Write one atomic command once the line has room for it."""
-        self._port.write(data)
-        self._sent += len(data)  # this thread only; an int is read whole by the others
-
-    # ----------------------------------------------------------- waits
-    def _pause(self, seconds: float) -> None:
-        """The port's pacing wait: interrupted (LinkDown) when the link closes."""
-        with self._cv:
-            if self._closing:
-                raise LinkDown('closing')
-            self._cv.wait(seconds)
-
-    def _wait_until(self, deadline: float, preempt: bool = True) -> None:
-        """Wait until ``deadline`` polling the input; raise Preempted as soon as a command waits."""
-        while True:
-            with self._cv:
-                if self._closing:
-                    raise LinkDown('closing')
-                if preempt and self._pending:
-                    raise Preempted
-                left = deadline - self._clock()
-                if left <= 0:
-                    return
-                self._cv.wait(min(left, self.options.poll_interval))
-            self._poll_input()
-
-    def _check_preempt(self) -> None:
-        with self._cv:
-            if self._closing:
-                raise LinkDown('closing')
-            if self._pending:
-                raise Preempted
+            self._status.add('bytes_received', len(data))
+            self._status.change()
 
     # ------------------------------------------------------------ thread
-    def _backoff_wait(self, seconds: float) -> None:
-        with self._cv:
-            if not self._closing:
-                self._cv.wait(seconds)
-
     def _run(self) -> None:
-        backoff = self.options.reconnect_min
-        opened_at = 0.0
-        while True:
-            with self._cv:
-                if self._closing:
-                    return
-            if not self._port.is_open:
-                try:
-                    self._open()
-                    opened_at = self._clock()
-                except LinkDown as err:
-                    if self._closing:
-                        return
-                    self._link_lost(err)
-                    self._backoff_wait(backoff)
-                    backoff = min(backoff * 2.0, self.options.reconnect_max)
-                    continue
-                except Exception as err:  # any open failure means "retry later"
-                    self._update(connected=False, last_error=f'{type(err).__name__}: {err}')
-                    self._log('warn', f'robot {self.robot_id}: cannot open {self.url}: {err}; retry in {backoff:.1f} s')
-                    self._backoff_wait(backoff)
-                    backoff = min(backoff * 2.0, self.options.reconnect_max)
-                    continue
+        while not self._queue.closing:
+            if not self._connect():
+                continue
             try:
-                motion = self._next_motion()
-                if motion is not None:
+                motion, older = self._queue.take(self.options.poll_interval)
+                if older:
+                    self._status.add('superseded', older)
+                if motion is None:
+                    self._poll_input()
+                else:
                     self._player.play(motion, self._io)
             except LinkDown as err:
-                if self._closing:
+                if self._queue.closing:
                     return
                 self._link_lost(err)
-                # A link that was up for a while starts the backoff afresh; one that fails right
-                # after opening keeps backing off (no busy loop on a port that opens but fails).
-                if self._clock() - opened_at >= 2.0 * self.options.reconnect_max:
-                    backoff = self.options.reconnect_min
-                self._backoff_wait(backoff)
-                backoff = min(backoff * 2.0, self.options.reconnect_max)
-
-    def _next_motion(self) -> Motion | None:
-        with self._cv:
-            if not self._pending:
-                self._cv.wait(self.options.poll_interval)
-            if not self._pending:
-                motion = None
-            else:
-                motion = self._pending.pop()
-                if self._pending:
-                    self._state = replace(self._state, superseded=self._state.superseded + len(self._pending))
-                    self._pending.clear()
-        if motion is None:
-            self._poll_input()
-        return motion
+                self._queue.rest(self._backoff.lost())

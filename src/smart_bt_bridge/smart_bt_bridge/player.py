@@ -3,8 +3,9 @@
 :class:`MovePlayer` plays a :class:`Motion` on the link's writer thread: a
 walking motion plays its basic move ``steps`` times (keyframe k's servo
 commands at its start, the next keyframe ``duration`` later or when the line
-has room), STOP (or steps = 0) the stand pose once. Between two servo commands
-it asks the link whether a newer command waits (:class:`Preempted`). The link
+has room), STOP (or steps = 0) the stand pose once. Between two writes of
+whole servo commands the link checks whether a newer command waits
+(:class:`Preempted`). The link
 is reached through the small :class:`Playback` interface, so a fake one with a
 fake clock drives the player in tests.
 
@@ -64,17 +65,20 @@ def encode_frames(protocol: str, poses: Sequence[ServoPose]) -> list[Frame]:
 class Playback(Protocol):
     """What the player needs from its link (called on the writer thread)."""
 
-    def write(self, data: bytes) -> None:
-        """Write one servo command, paced (raises the link's LinkDown on failure)."""
+    def send(self, commands: Sequence[bytes], *, preempt: bool = True) -> None:
+        """Write whole servo commands, paced (:meth:`smart_bt_bridge.port.PacedPort.send`; LinkDown on failure).
 
-    def check_preempt(self) -> None:
-        """Raise :class:`Preempted` when a newer command waits (or LinkDown when closing)."""
+        With ``preempt``, raise :class:`Preempted` before a write when a newer command waits.
+        """
 
     def wait_until(self, deadline: float) -> None:
         """Wait until ``deadline`` (the link's clock), raising :class:`Preempted` as soon as a command waits."""
 
     def report(self, *, publish: bool = True, count: str = '', **changes: object) -> None:
         """Change the link state (``count`` names a counter to add 1 to); publish it unless ``publish`` is False."""
+
+    def keyframes_left(self, n: int) -> None:
+        """Keyframes of the move still to send (the state's ``queue_depth``; not published by itself)."""
 
 
 class Watchdog:
@@ -191,11 +195,9 @@ class MovePlayer:
                         io.report(busy=False, primitive=STOP, queue_depth=0, last_error=why, count='watchdog_stops')
                         self.send_stand(io)
                         return
-                    for cmd in frame.commands:
-                        io.check_preempt()
-                        io.write(cmd)
+                    io.send(frame.commands)
                     remaining -= 1
-                    io.report(publish=False, queue_depth=remaining)
+                    io.keyframes_left(remaining)
                     io.wait_until(start + frame.duration)
                 io.report(steps_done=step + 1, busy=step + 1 < motion.steps, queue_depth=remaining)
         except Preempted:
@@ -208,7 +210,6 @@ class MovePlayer:
         """The stand pose, held for its keyframe durations (a waiting command cuts the hold: Preempted)."""
         for frame in self.frames[STAND]:
             start = self._clock()
-            for cmd in frame.commands:
-                io.write(cmd)
+            io.send(frame.commands, preempt=False)
             io.report()  # publish bytes_sent once the stop pose is out
             io.wait_until(start + frame.duration)

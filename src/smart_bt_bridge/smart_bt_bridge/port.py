@@ -1,19 +1,29 @@
 """Port I/O and byte pacing of one serial link (no ROS, no threads).
 
 :class:`PacedPort` opens the port (``serial.serial_for_url`` by default), reads
-the input and writes atomic servo commands no faster than the line carries
+the input and writes whole servo commands no faster than the line carries
 them: ``baud / 10`` bytes/s (8N1). It models the bytes still in transit
 (``line_free`` = when the line will have carried everything written) and never
-has more than ``max_in_flight_bytes`` in flight: a command waits until it fits
-(a command larger than the limit waits for an empty line); a command is never
-cut. Time and waiting are injected (``clock``, ``sleep``), so a fake clock
-drives the pacing exactly in tests; the link passes a wait that ``close``
-interrupts.
+has more than ``max_in_flight_bytes`` in flight; a command is never cut.
+
+:meth:`PacedPort.send` writes a keyframe's commands in as few writes as the
+limit allows: every run of whole commands that fits in flight goes out in one
+write; when the next command does not fit, it waits until the line has room
+for the run of commands that reaches half the limit (or for the rest of the
+commands, if less), so the line still has about half the limit to carry while
+the writer wakes up. A command larger than the limit waits for an empty line
+and goes alone. Before each write it
+calls ``between()`` (the link raises :class:`~smart_bt_bridge.player.Preempted`
+there), so a newer command cuts in after at most the bytes already in flight.
+
+Time and waiting are injected (``clock``, ``sleep``), so a fake clock drives
+the pacing exactly in tests; the link passes a wait that a new command or
+``close`` ends early.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 import contextlib
 from typing import Any
 
@@ -22,6 +32,10 @@ import serial
 
 class LinkDown(Exception):
     """The port failed (or the link is closing); the writer reconnects."""
+
+
+def _nothing() -> None:
+    return None
 
 
 class PacedPort:
@@ -49,6 +63,7 @@ class PacedPort:
         self._port: Any = None
         self._line_free = 0.0
         self.bytes_written = 0
+        self.writes = 0
         self.write_log: Callable[[float, bytes], None] | None = None  # hook for benchmarks: (time, bytes) per write
 
     @property
@@ -81,16 +96,48 @@ class PacedPort:
 
     def write(self, data: bytes) -> None:
         """Write one atomic command once the line has room for it; :class:`LinkDown` if the write fails."""
+        self.send((data,))
+
+    def send(self, commands: Sequence[bytes], between: Callable[[], None] = _nothing) -> None:
+        """Write ``commands`` in order, paced, in runs of whole commands (see the module docstring).
+
+        ``between()`` is called before each write; what it raises propagates with
+        the rest of the commands unsent. :class:`LinkDown` if a write fails.
+        """
+        limit = self.max_in_flight_bytes
+        i, n = 0, len(commands)
+        while i < n:
+            between()
+            in_flight = self.in_flight()
+            room = limit - in_flight + 1e-6  # 1e-6 byte of slack: rounding must not leave a wait too short
+            run, size = 0, 0
+            while i + run < n and size + len(commands[i + run]) <= room:
+                size += len(commands[i + run])
+                run += 1
+            if run == 0 and in_flight <= 1e-6:  # larger than the limit: alone, on an empty line
+                run, size = 1, len(commands[i])
+            if run == 0:
+                self._sleep(self._wait_for(commands, i, in_flight))
+                continue
+            self._write(commands[i] if run == 1 else b''.join(commands[i:i + run]), size)
+            i += run
+
+    def _wait_for(self, commands: Sequence[bytes], i: int, in_flight: float) -> float:
+        """Seconds until the line has room for the next batch: the run of whole commands from ``i`` that
+        reaches half the limit (or the rest, if less), never more than the limit, at least one command."""
+        limit = self.max_in_flight_bytes
+        wanted = len(commands[i])
+        if wanted > limit:  # a command larger than the limit waits for an empty line
+            return in_flight / self.rate
+        for cmd in commands[i + 1:]:
+            if wanted >= limit / 2 or wanted + len(cmd) > limit:
+                break
+            wanted += len(cmd)
+        return (in_flight + wanted - limit) / self.rate
+
+    def _write(self, data: bytes, n: int) -> None:
         if self._port is None:
             raise LinkDown('port closed')
-        n = len(data)
-        limit = self.max_in_flight_bytes
-        while True:
-            in_flight = self.in_flight()
-            # 1e-6 byte of slack: rounding must not leave a wait too short to move a clock
-            if in_flight <= 1e-6 or in_flight + n <= limit + 1e-6:
-                break
-            self._sleep((in_flight + n - limit) / self.rate if n <= limit else in_flight / self.rate)
         try:
             self._port.write(data)
         except (serial.SerialException, OSError) as err:
@@ -100,3 +147,4 @@ class PacedPort:
             self.write_log(now, data)
         self._line_free = max(self._line_free, now) + n / self.rate
         self.bytes_written += n
+        self.writes += 1

@@ -36,6 +36,11 @@ def poses_for(robot):
     return {n: to_servo_poses(m, robot) for n, m in load_moves_for(robot.kind).items()}
 
 
+def frame_bytes(robot, name: str) -> list[list[bytes]]:
+    """The servo commands of each keyframe of a basic move for ``robot``."""
+    return [protocols.encode_pose_commands(robot.protocol, p.values) for p in poses_for(robot)[name]]
+
+
 def make_link(robot, opener, baud=9600, **opts) -> tuple[SerialLink, list]:
     states = []
     link = SerialLink(robot.id, 'fake://', baud, robot.protocol, poses_for(robot), options=LinkOptions(
@@ -58,14 +63,18 @@ def test_pacing_never_exceeds_bytes_in_flight(robot):
     line_free = 0.0
     for t, data in port.writes:
         in_flight = max(0.0, line_free - t) * rate
-        assert len(data) == 6  # whole Pololu commands only
+        assert len(data) % 6 == 0  # runs of whole Pololu commands only
         assert in_flight + len(data) <= 20 + 0.5  # 0.5 byte of timer slack
         line_free = max(line_free, t) + len(data) / rate
     total = sum(len(d) for _t, d in port.writes)
     elapsed = port.writes[-1][0] - port.writes[0][0] + 6 / rate
     assert total / elapsed <= rate * 1.01  # never faster than the line
     assert total == 24 * 72
+    assert b''.join(d for _t, d in port.writes) == b''.join(b''.join(f) for f in frame_bytes(robot, 'forward'))
+    # runs, not one write per command: 3 + 2 + 2 + 2 + 2 + 1 commands per keyframe with 20 B in flight
+    assert len(port.writes) <= 24 * 6
     assert [s.steps_done for s in states if s.sequence == 7][-1] == 1
+    assert link.state().bytes_sent == total and link.state().queue_depth == 0
 
 
 def test_at_script_on_connect_over_loop():

@@ -7,6 +7,7 @@ import pytest
 
 from smart_bt_bridge.player import Motion, MovePlayer, Preempted, Watchdog, encode_frames
 from smart_bt_bridge.port import LinkDown, PacedPort
+from smart_common import protocols
 from smart_common.motion import Verdict
 from smart_common.moves import load_moves_for, to_servo_poses
 from smart_common.paths import config_file
@@ -61,6 +62,42 @@ def test_pacing_writes_each_command_as_soon_as_it_fits_in_flight():
     assert raw.writes[-1][0] == clock.t
 
 
+def test_a_keyframe_goes_out_in_runs_of_whole_commands_with_room_for_about_half_the_limit():
+    clock = FakeClock()
+    port, raw = make_port(clock, max_in_flight=32)
+    commands = [bytes([0x80, 0x01, 0x04, k, 0x10, 0x20]) for k in range(12)]  # one Pololu-mode keyframe, 72 B
+    checked = []
+    port.send(commands, lambda: checked.append(clock()))
+    # 960 B/s, 32 B in flight at most: five commands (30 B) at once; then each wait is until there is room
+    # for the three commands that reach half the limit (18 B); the last one only needs room for itself.
+    assert [len(d) for _t, d in raw.writes] == [30, 18, 18, 6]
+    assert [t for t, _d in raw.writes] == pytest.approx([T0 + b / 960 for b in (0, 16, 34, 40)], abs=1e-12)
+    assert b''.join(d for _t, d in raw.writes) == b''.join(commands)
+    assert port.bytes_written == 72 and port.writes == 4 and len(clock.slept) == 3
+    # between() comes before every write and every wait: that is where a newer command cuts in
+    assert checked == pytest.approx([T0 + b / 960 for b in (0, 0, 16, 16, 34, 34, 40)], abs=1e-12)
+    # the line model never had more than the limit in flight
+    line_free = T0
+    for t, d in raw.writes:
+        assert max(0.0, line_free - t) * 960 + len(d) <= 32 + 1e-6
+        line_free = max(line_free, t) + len(d) / 960
+
+
+def test_send_stops_where_between_raises():
+    clock = FakeClock()
+    port, raw = make_port(clock, max_in_flight=32)
+    commands = [bytes([0xFF, k, 0x7F]) for k in range(30)]  # 3-byte Mini SSC commands, 90 B
+
+    def between():
+        if clock() > T0:
+            raise Preempted
+
+    with pytest.raises(Preempted):
+        port.send(commands, between)
+    assert [len(d) for _t, d in raw.writes] == [30]  # ten commands fitted; the wait for the rest was cut
+    assert port.bytes_written == 30
+
+
 def test_pacing_a_command_larger_than_the_limit_waits_for_an_empty_line():
     clock = FakeClock()
     port, raw = make_port(clock, max_in_flight=4, baud=1200)  # 120 B/s
@@ -99,12 +136,15 @@ class FakePlayback:
         self.events.append((t, fn))
         self.events.sort(key=lambda e: e[0])
 
-    def write(self, data: bytes) -> None:
-        self.port.write(data)
+    def send(self, commands, *, preempt: bool = True) -> None:
+        self.port.send(commands, self.check_preempt if preempt else lambda: None)
 
     def check_preempt(self) -> None:
         if self.clock() >= self.preempt_at:
             raise Preempted
+
+    def keyframes_left(self, n: int) -> None:
+        self.left = n
 
     def wait_until(self, deadline: float) -> None:
         while self.events and self.events[0][0] <= deadline:
@@ -227,8 +267,11 @@ def test_preemption_between_whole_commands(frames):
     io.preempt_at = T0 + 0.5
     player.play(Motion(1, 3, 2, T0), io)
     assert io.counts == {'preempted': 1}
-    assert all(len(d) == 6 for _t, d in raw.writes)
-    # The request is seen before the next command: at most the one already waiting for the line follows it.
-    assert sum(len(d) for t, d in raw.writes if t >= T0 + 0.5) <= 6
+    assert all(len(d) % 6 == 0 for _t, d in raw.writes)  # runs of whole Pololu commands
+    dec = protocols.make_decoder('pololu')
+    dec.feed(b''.join(d for _t, d in raw.writes))
+    assert dec.errors == 0
+    # The request is seen before the next write (also when it comes during a pacing wait): nothing follows it.
+    assert sum(len(d) for t, d in raw.writes if t >= T0 + 0.5) == 0
     assert sum(len(d) for _t, d in raw.writes) < 7 * 72
     assert player.keep_alive(Motion(1, 3, 2, clock()), None) is Verdict.LATE
