@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import errno
 import os
 from pathlib import Path
+import struct
 import time
 
 from mcap.exceptions import McapError
@@ -37,6 +38,8 @@ import yaml
 from smart_record.exceptions import BagError, DiskFullError
 
 MCAP_MAGIC = b'\x89MCAP0\r\n'
+# What the mcap readers raise on bytes that are not whole, valid records (a cut or damaged file).
+_BROKEN = (McapError, EOFError, ValueError, OverflowError, KeyError, IndexError, struct.error)
 ROSBAG2_VERSION = 9
 LIBRARY = 'smart_record'
 # The project's interfaces beside the standard ones; more packages can be added by the caller.
@@ -340,7 +343,7 @@ def iter_messages(path: Path | str, topics: Iterable[str] | None = None) -> Iter
                     if wanted is not None and channel.topic not in wanted:
                         continue
                     yield Message(channel.topic, schema.name if schema else '', message.log_time, message.data)
-            except (McapError, EOFError, ValueError) as err:
+            except _BROKEN as err:
                 if complete:
                     raise BagError(f'{mcap_file} is damaged: {err}') from err
                 # a crashed recorder's last chunk was cut off: everything before it was read
@@ -388,7 +391,7 @@ def reindex(path: Path | str) -> dict[str, int]:
                     qos = old_topics[channel.topic].qos if channel.topic in old_topics else [Qos()]
                     copy.add_topic(channel.topic, schema.name if schema else '', qos)
                 copy.write(channel.topic, message.log_time, message.data)
-        except (McapError, EOFError, ValueError):
+        except _BROKEN:
             pass  # the file was cut off here
     copy.close()
     (tmp / broken.name).replace(broken)

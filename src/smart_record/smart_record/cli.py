@@ -21,6 +21,7 @@ import os
 from pathlib import Path
 import shutil
 
+from smart_common import topics
 from smart_record.exceptions import RecordError
 
 COMMANDS = ('record', 'replay', 'report')
@@ -44,7 +45,7 @@ def add_parsers(sub) -> None:
     p.add_argument('--rate', type=float, default=1.0, help='speed (default 1 = as recorded)')
     p.add_argument('--start', type=float, default=0.0, metavar='S', help='start S seconds into the recording')
     p.add_argument('--topics', nargs='+', default=None, help='topics to publish (default all); '
-                   '/smart/camera/image_raw replays a JPEG recording as images')
+                   f'{topics.IMAGE} replays a JPEG recording as images')
 
     p = sub.add_parser('report', help="write a recording's trajectory plot, distance plot and summary")
     p.add_argument('dir', help='the recording folder')

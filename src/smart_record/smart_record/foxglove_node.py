@@ -12,44 +12,47 @@ would be gigabytes): a slow client loses its oldest messages, never the graph.
 from __future__ import annotations
 
 from dataclasses import dataclass
-import re
 import time
 
 import foxglove
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 
+from smart_common import topics
 from smart_record import bag
-from smart_record.recorder import IMAGE_TOPIC
-from smart_record.recorder_node import DEFAULT_EXCLUDE, DEFAULT_INCLUDE, message_class, offered_qos
+from smart_record.recorder_node import message_class, offered_qos
+from smart_record.selection import DEFAULT_EXCLUDE, DEFAULT_INCLUDE, TopicFilter, regex_reason
 from smart_ros.node_main import run_node
+from smart_ros.param_spec import param
+from smart_ros.params import ParameterError, declare_config
 
 
 @dataclass(frozen=True)
 class FoxgloveConfig:
-    host: str = '127.0.0.1'
-    port: int = 8765
-    backlog: int = 16
-    include: str = DEFAULT_INCLUDE
-    exclude: str = DEFAULT_EXCLUDE
-    images: bool = True
-    discovery_period: float = 1.0
+    """The foxglove node's parameters, read once at start (docs/recording.md)."""
+
+    host: str = param('127.0.0.1', 'address to bind (127.0.0.1: this host only; the server has no '
+                                   'authentication)')
+    port: int = param(8765, 'WebSocket port (0 = any free one, logged)', range=(0, 65535))
+    backlog: int = param(16, 'messages buffered per client before its oldest are dropped', range=(1, None))
+    include: str = param(DEFAULT_INCLUDE, 'regex of the topics to serve', check=regex_reason)
+    exclude: str = param(DEFAULT_EXCLUDE, 'regex of topics never served (empty = none)', check=regex_reason)
+    images: bool = param(True, 'serve the camera images (2.7 MB each)')
+    discovery_period: float = param(1.0, 'time between look-ups of new topics', unit='s', range=(0.0, None),
+                                    min_exclusive=True)
 
 
 class FoxgloveNode(Node):
     """Serves ``/smart/*`` and ``/diagnostics`` to Foxglove over a WebSocket.
 
-    Parameters: ``host`` (default 127.0.0.1: loopback only), ``port`` (8765;
-    0 = any free port, printed), ``backlog`` (messages buffered per client,
-    default 16), ``include`` / ``exclude`` (topic regexes), ``images``
-    (forward the camera images), ``discovery_period`` (s).
+    Parameters (the fields of :class:`FoxgloveConfig`, read-only; docs/recording.md):
+    ``host``, ``port``, ``backlog``, ``include``, ``exclude``, ``images``,
+    ``discovery_period``.
     """
 
-    def __init__(self) -> None:
-        super().__init__('foxglove')
-        self.config = self._declare_parameters()
-        self._include = re.compile(self.config.include)
-        self._exclude = re.compile(self.config.exclude) if self.config.exclude else None
+    def __init__(self, **kwargs) -> None:
+        super().__init__('foxglove', **kwargs)
+        self.config: FoxgloveConfig = declare_config(self, FoxgloveConfig)
+        self._wanted = TopicFilter(self.config.include, self.config.exclude)
         self._store = bag.smart_typestore()
         self._channels: dict[str, foxglove.Channel | None] = {}
         self.forwarded = 0
@@ -59,26 +62,10 @@ class FoxgloveNode(Node):
                                f'{self.config.backlog} messages per client)')
         self.create_timer(self.config.discovery_period, self._discover_callback)
 
-    def _declare_parameters(self) -> FoxgloveConfig:
-        d = FoxgloveConfig()
-
-        def declare(name: str, default, text: str):
-            return self.declare_parameter(name, default, ParameterDescriptor(description=text)).value
-
-        return FoxgloveConfig(
-            host=str(declare('host', d.host, 'address to bind (127.0.0.1: this host only)')),
-            port=int(declare('port', d.port, 'WebSocket port (0 = any free one)')),
-            backlog=int(declare('backlog', d.backlog, 'messages buffered per client before the oldest drop')),
-            include=str(declare('include', d.include, 'regex of the topics to serve')),
-            exclude=str(declare('exclude', d.exclude, 'regex of topics never served')),
-            images=bool(declare('images', d.images, 'serve the camera images (2.7 MB each)')),
-            discovery_period=float(declare('discovery_period', d.discovery_period, 's between topic look-ups')),
-        )
-
     def _discover_callback(self) -> None:
         for topic, types in self.get_topic_names_and_types():
-            if topic in self._channels or not self._include.search(topic) or len(types) != 1 or (
-                    self._exclude and self._exclude.search(topic)) or (topic == IMAGE_TOPIC and not self.config.images):
+            if (topic in self._channels or len(types) != 1 or not self._wanted(topic)
+                    or (topic == topics.IMAGE and not self.config.images)):
                 continue
             infos = self.get_publishers_info_by_topic(topic)
             if not infos or not bag.known_type(self._store, types[0]):
@@ -102,4 +89,5 @@ class FoxgloveNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    return run_node('foxglove', FoxgloveNode, args=args, at_exit=FoxgloveNode.shutdown)
+    """Entry point of ``foxglove``."""
+    return run_node('foxglove', FoxgloveNode, (ParameterError,), args=args, at_exit=FoxgloveNode.shutdown)

@@ -24,11 +24,10 @@ import time
 import cv2
 import numpy as np
 
+from smart_common import topics
 from smart_record import bag
 from smart_record.exceptions import BagError, RecordError
 
-IMAGE_TOPIC = '/smart/camera/image_raw'
-COMPRESSED_TOPIC = '/smart/camera/image_raw/compressed'
 IMAGE_MODES = ('none', 'jpeg', 'raw')
 
 
@@ -150,11 +149,11 @@ class Recorder:
     def add_topic(self, topic: str, msgtype: str, qos: list[bag.Qos]) -> str | None:
         """Declare a topic; returns the topic written (the JPEG one for images), None if not recorded."""
         target = topic
-        if topic == IMAGE_TOPIC:
+        if topic == topics.IMAGE:
             if self.config.images == 'none':
                 return None
             if self.config.images == 'jpeg':
-                target, msgtype = COMPRESSED_TOPIC, 'sensor_msgs/msg/CompressedImage'
+                target, msgtype = topics.IMAGE_COMPRESSED, 'sensor_msgs/msg/CompressedImage'
         with self._io_lock, self._lock:
             if target in self._writer.topics:
                 return target
@@ -184,7 +183,7 @@ class Recorder:
             if stats is None:
                 return False
             stats.received += 1
-            if topic == IMAGE_TOPIC and self.config.image_rate > 0:
+            if topic == topics.IMAGE and self.config.image_rate > 0:
                 if self._last_image_ns is not None and now - self._last_image_ns < 1e9 / self.config.image_rate:
                     stats.skipped += 1
                     return False
@@ -192,7 +191,7 @@ class Recorder:
             if self._state != 'recording':
                 stats.dropped += 1
                 return False
-            if topic == IMAGE_TOPIC:
+            if topic == topics.IMAGE:
                 if len(self._images) >= self.config.image_queue:
                     stats.dropped += 1
                     return False
@@ -211,7 +210,7 @@ class Recorder:
     # ------------------------------------------------------------ image thread
     def _run_images(self) -> None:
         jpeg = self.config.images == 'jpeg'
-        target = COMPRESSED_TOPIC if jpeg else IMAGE_TOPIC
+        target = topics.IMAGE_COMPRESSED if jpeg else topics.IMAGE
         while True:
             with self._lock:
                 while not self._images and not self._stopping:
@@ -226,16 +225,16 @@ class Recorder:
                     data = image_to_jpeg(self.store, data, self.config.jpeg_quality)  # OpenCV frees the GIL
                 except RecordError as err:
                     with self._lock:
-                        self._stats[IMAGE_TOPIC].dropped += 1
+                        self._stats[topics.IMAGE].dropped += 1
                         self._error = str(err)
                     continue
             with self._lock:
                 while self._images_in_queue >= 2 and self._state == 'recording':
                     self._room.wait(1.0)
                 if self._state != 'recording':
-                    self._stats[IMAGE_TOPIC].dropped += 1
+                    self._stats[topics.IMAGE].dropped += 1
                     continue
-                self._queue.append((IMAGE_TOPIC, target, stamp, data))
+                self._queue.append((topics.IMAGE, target, stamp, data))
                 self._images_in_queue += 1
                 self._ready.notify()
 
@@ -248,7 +247,7 @@ class Recorder:
                 item = None
                 if self._queue:
                     item = self._queue.popleft()
-                    if item[0] == IMAGE_TOPIC:
+                    if item[0] == topics.IMAGE:
                         self._images_in_queue -= 1
                         self._room.notify()
                     else:
@@ -285,7 +284,7 @@ class Recorder:
         for item in self._queue:
             self._stats[item[0]].dropped += 1
         if self._images:
-            self._stats[IMAGE_TOPIC].dropped += len(self._images)
+            self._stats[topics.IMAGE].dropped += len(self._images)
         self._queue.clear()
         self._images.clear()
         self._queued_bytes = 0

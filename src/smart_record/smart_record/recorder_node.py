@@ -11,39 +11,46 @@ from dataclasses import dataclass
 import importlib
 import json
 from pathlib import Path
-import re
-import sys
 
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
+from smart_common import topics
 from smart_record import bag
 from smart_record.exceptions import RecordError
-from smart_record.recorder import IMAGE_TOPIC, Recorder, RecorderConfig
+from smart_record.recorder import IMAGE_MODES, Recorder, RecorderConfig
+from smart_record.selection import DEFAULT_EXCLUDE, DEFAULT_INCLUDE, TopicFilter, next_free, regex_reason
 from smart_ros.node_main import run_node
-
-STATUS_TOPIC = '/smart/recorder/status'
-DEFAULT_INCLUDE = r'^/smart/.*|^/diagnostics$'
-DEFAULT_EXCLUDE = r'^/smart/vision/debug_image$|^/smart/recorder/'
+from smart_ros.param_spec import param
+from smart_ros.params import ParameterError, declare_config
 
 
 @dataclass(frozen=True)
 class RecorderNodeConfig:
-    output: str = ''
-    autostart: bool = True
-    exit_on_error: bool = False
-    include: str = DEFAULT_INCLUDE
-    exclude: str = DEFAULT_EXCLUDE
-    discovery_period: float = 0.5
-    images: str = 'jpeg'
-    image_rate: float = 0.0
-    jpeg_quality: int = 90
-    queue_messages: int = 2000
-    queue_mb: float = 64.0
-    image_queue: int = 8
+    """The recorder node's parameters, read once at start (docs/recording.md)."""
+
+    output: str = param('', "the recording's folder (must not exist; a later recording of the same run gets "
+                            '-2, -3, ...); empty = none, start refuses')
+    autostart: bool = param(True, 'start recording at once')
+    exit_on_error: bool = param(False, 'end the node on a disk error (the smart record command)')
+    include: str = param(DEFAULT_INCLUDE, 'regex of the topics to record', check=regex_reason)
+    exclude: str = param(DEFAULT_EXCLUDE, 'regex of topics never recorded (empty = none)', check=regex_reason)
+    discovery_period: float = param(0.5, 'time between look-ups of new topics', unit='s', range=(0.0, None),
+                                    min_exclusive=True)
+    images: str = param('jpeg', 'camera images: none, jpeg (CompressedImage) or raw (Image)', choices=IMAGE_MODES)
+    image_rate: float = param(0.0, 'images kept per second, 0 = every frame', unit='1/s', range=(0.0, None))
+    jpeg_quality: int = param(90, 'JPEG quality of recorded images', range=(1, 100))
+    queue_messages: int = param(2000, 'messages (other than images) the write queue holds', range=(1, None))
+    queue_mb: float = param(64.0, 'size of the write queue', unit='MB', range=(0.0, None), min_exclusive=True)
+    image_queue: int = param(8, 'camera images waiting to be encoded and written', range=(1, None))
+
+    def recorder_config(self) -> RecorderConfig:
+        """The core's part of the parameters."""
+        return RecorderConfig(images=self.images, image_rate=self.image_rate, jpeg_quality=self.jpeg_quality,
+                              queue_messages=self.queue_messages, queue_bytes=int(self.queue_mb * 1e6),
+                              image_queue=self.image_queue)
 
 
 def message_class(type_name: str):
@@ -66,71 +73,37 @@ def offered_qos(infos) -> tuple[QoSProfile, list[bag.Qos]]:
     return sub, offered or [bag.Qos()]
 
 
-def next_free(path: Path) -> Path:
-    """``path``, or ``path-2``, ``path-3``, … for the next recording of one run."""
-    if not path.exists():
-        return path
-    n = 2
-    while path.with_name(f'{path.name}-{n}').exists():
-        n += 1
-    return path.with_name(f'{path.name}-{n}')
-
-
 class RecorderNode(Node):
     """Records ``/smart/*``, ``/diagnostics`` and the camera into a rosbag2 directory.
 
-    Parameters: ``output`` (the recording's folder; a later recording of the
-    same run gets ``-2``, ``-3``), ``autostart`` (record from the start),
-    ``exit_on_error`` (the ``smart record`` command: end on a disk error),
-    ``include`` / ``exclude`` (topic regexes), ``discovery_period`` (s),
-    ``images`` (``none`` | ``jpeg`` | ``raw``), ``image_rate`` (images per
-    second, 0 = all), ``jpeg_quality``, ``queue_messages``, ``queue_mb`` (the
-    write queue of everything but images), ``image_queue`` (images waiting).
+    Parameters (the fields of :class:`RecorderNodeConfig`, read-only; docs/recording.md):
+    ``output``, ``autostart``, ``exit_on_error``, ``include``, ``exclude``,
+    ``discovery_period``, ``images``, ``image_rate``, ``jpeg_quality``,
+    ``queue_messages``, ``queue_mb``, ``image_queue``. A bad value stops the
+    node at start (ParameterError, exit status 2).
 
     Publishes ``/smart/recorder/status`` (``std_msgs/String``, JSON: state,
     path, written, dropped per topic; latched). Services
     ``/smart/recorder/start`` and ``/smart/recorder/stop`` (``std_srvs/Trigger``).
     """
 
-    def __init__(self) -> None:
-        super().__init__('recorder')
-        self.config = self._declare_parameters()
-        self._include = re.compile(self.config.include)
-        self._exclude = re.compile(self.config.exclude) if self.config.exclude else None
+    def __init__(self, **kwargs) -> None:
+        super().__init__('recorder', **kwargs)
+        self.config: RecorderNodeConfig = declare_config(self, RecorderNodeConfig)
+        self._wanted = TopicFilter(self.config.include, self.config.exclude)
         self._recorder: Recorder | None = None
-        self._last: dict | None = None
+        self._last_status = ''  # the JSON last published
         self._subs: dict[str, object] = {}
         self._reported_drops = 0
         self.failed = False
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self._status_pub = self.create_publisher(String, STATUS_TOPIC, latched)
-        self.create_service(Trigger, '/smart/recorder/start', self._start_callback)
-        self.create_service(Trigger, '/smart/recorder/stop', self._stop_callback)
+        self._status_pub = self.create_publisher(String, topics.RECORDER_STATUS, latched)
+        self.create_service(Trigger, topics.RECORDER_START, self._start_callback)
+        self.create_service(Trigger, topics.RECORDER_STOP, self._stop_callback)
         self.create_timer(self.config.discovery_period, self._discover_callback)
         self.create_timer(1.0, self._status_callback)
         self._start_pending = self.config.autostart
-
-    def _declare_parameters(self) -> RecorderNodeConfig:
-        d = RecorderNodeConfig()
-
-        def declare(name: str, default, text: str):
-            return self.declare_parameter(name, default, ParameterDescriptor(description=text)).value
-
-        return RecorderNodeConfig(
-            output=str(declare('output', d.output, "the recording's folder (must not exist)")),
-            autostart=bool(declare('autostart', d.autostart, 'start recording at once')),
-            exit_on_error=bool(declare('exit_on_error', d.exit_on_error, 'end the node on a disk error')),
-            include=str(declare('include', d.include, 'regex of the topics to record')),
-            exclude=str(declare('exclude', d.exclude, 'regex of topics never recorded')),
-            discovery_period=float(declare('discovery_period', d.discovery_period, 's between topic look-ups')),
-            images=str(declare('images', d.images, 'camera images: none | jpeg | raw')),
-            image_rate=float(declare('image_rate', d.image_rate, 'images kept per second, 0 = every frame')),
-            jpeg_quality=int(declare('jpeg_quality', d.jpeg_quality, 'JPEG quality 1-100')),
-            queue_messages=int(declare('queue_messages', d.queue_messages, 'messages the write queue holds')),
-            queue_mb=float(declare('queue_mb', d.queue_mb, 'MB the write queue holds')),
-            image_queue=int(declare('image_queue', d.image_queue, 'camera images waiting to be encoded/written')),
-        )
 
     # ------------------------------------------------------------ recording
     def start_recording(self) -> tuple[bool, str]:
@@ -139,11 +112,8 @@ class RecorderNode(Node):
         if not self.config.output:
             return False, 'no output folder (parameter output)'
         path = next_free(Path(self.config.output).expanduser().resolve())
-        rc = RecorderConfig(images=self.config.images, image_rate=self.config.image_rate,
-                            jpeg_quality=self.config.jpeg_quality, queue_messages=self.config.queue_messages,
-                            queue_bytes=int(self.config.queue_mb * 1e6), image_queue=self.config.image_queue)
         try:
-            self._recorder = Recorder(path, rc)
+            self._recorder = Recorder(path, self.config.recorder_config())
         except RecordError as err:
             self._error(f'recorder: {err}')
             return False, str(err)
@@ -183,14 +153,13 @@ class RecorderNode(Node):
         if rec is None or rec.stats().state != 'recording':
             return
         for topic, types in self.get_topic_names_and_types():
-            if topic in self._subs or not self._include.search(topic) or (
-                    self._exclude and self._exclude.search(topic)) or len(types) != 1:
+            if topic in self._subs or len(types) != 1 or not self._wanted(topic):
                 continue
             infos = self.get_publishers_info_by_topic(topic)
             if not infos:
                 continue
             sub_qos, offered = offered_qos(infos)
-            if topic == IMAGE_TOPIC:
+            if topic == topics.IMAGE:
                 sub_qos.depth = 10  # a short stall of this process must not lose frames in DDS
             if rec.add_topic(topic, types[0], offered) is None:
                 self._subs[topic] = None  # not recorded (images none, or a type without definition)
@@ -203,19 +172,23 @@ class RecorderNode(Node):
                 cls, topic, lambda data, t=topic: rec.offer(t, data), sub_qos, raw=True)
 
     def _status_callback(self) -> None:
-        rec = self._recorder
-        status = rec.stats().to_dict() if rec is not None else {'state': 'idle', 'path': '', 'written': 0,
-                                                                 'dropped': 0, 'topics': {}}
+        """Publish the recorder's state (latched) when it changed; warn about drops, act on an error."""
+        stats = self._recorder.stats() if self._recorder is not None else None
+        status = stats.to_dict() if stats is not None else {'state': 'idle', 'path': '', 'written': 0,
+                                                            'dropped': 0, 'topics': {}}
         status['images'] = self.config.images
-        if rec is not None:
-            stats = rec.stats()
-            if stats.dropped > self._reported_drops:
-                self.get_logger().warning(f'recorder: {stats.dropped} messages dropped so far ({stats.summary()})',
-                                          throttle_duration_sec=5.0)
-                self._reported_drops = stats.dropped
-            if stats.state == 'error' and not self.failed:
-                self._error(f'recorder stopped: {stats.error} ({stats.summary()})')
-        self._status_pub.publish(String(data=json.dumps(status)))
+        text = json.dumps(status)
+        if text != self._last_status:  # nothing recorded since the last one: nothing to say
+            self._last_status = text
+            self._status_pub.publish(String(data=text))
+        if stats is None:
+            return
+        if stats.dropped > self._reported_drops:
+            self.get_logger().warning(f'recorder: {stats.dropped} messages dropped so far ({stats.summary()})',
+                                      throttle_duration_sec=5.0)
+            self._reported_drops = stats.dropped
+        if stats.state == 'error' and not self.failed:
+            self._error(f'recorder stopped: {stats.error} ({stats.summary()})')
 
     def _start_callback(self, request, response):
         response.success, response.message = self.start_recording()
@@ -226,9 +199,10 @@ class RecorderNode(Node):
         return response
 
     def shutdown(self) -> None:
+        """Write the queue out and close the recording (at the end of the process)."""
         if self._recorder is not None and self._recorder.stats().state == 'recording':
             stats = self._recorder.stop()
-            print(f'recorder: {stats.summary()}', file=sys.stderr, flush=True)
+            self.get_logger().info(f'recorder: {stats.summary()}')
 
 
 def _at_exit(node: RecorderNode) -> int:
@@ -237,5 +211,6 @@ def _at_exit(node: RecorderNode) -> int:
 
 
 def main(args: list[str] | None = None) -> int:
-    return run_node('recorder', RecorderNode, args=args, at_exit=_at_exit)
+    """Entry point of ``recorder``."""
+    return run_node('recorder', RecorderNode, (ParameterError,), args=args, at_exit=_at_exit)
 

@@ -18,9 +18,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from smart_common import topics
 from smart_record import bag
 from smart_record.exceptions import RecordError
-from smart_record.recorder import COMPRESSED_TOPIC, IMAGE_TOPIC
 
 
 @dataclass(frozen=True)
@@ -43,8 +43,8 @@ def plan_topics(table: dict[str, bag.TopicInfo], wanted: Iterable[str] | None) -
     for name in wanted:
         if name in table:
             plan[name] = name
-        elif name == IMAGE_TOPIC and COMPRESSED_TOPIC in table:
-            plan[COMPRESSED_TOPIC] = IMAGE_TOPIC
+        elif name == topics.IMAGE and topics.IMAGE_COMPRESSED in table:
+            plan[topics.IMAGE_COMPRESSED] = topics.IMAGE
         else:
             raise RecordError(f'topic {name} is not in the recording (it has: {", ".join(sorted(table))})')
     return plan
@@ -64,7 +64,7 @@ def schedule(path: Path | str, plan: dict[str, str], rate: float = 1.0, start: f
         origin = msg.log_time_ns if origin is None else origin
         target = plan[msg.topic]
         data, msgtype = msg.data, msg.msgtype
-        if msg.topic == COMPRESSED_TOPIC and target == IMAGE_TOPIC:
+        if msg.topic == topics.IMAGE_COMPRESSED and target == topics.IMAGE:
             store = store if store is not None else bag.smart_typestore()
             data, msgtype = jpeg_to_image(store, data), 'sensor_msgs/msg/Image'
         yield Scheduled((msg.log_time_ns - origin) * 1e-9 / rate, target, msgtype, data, msg.log_time_ns)

@@ -8,13 +8,11 @@ answers discovery), then ends.
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass
 import threading
 import time
 
-from rcl_interfaces.msg import ParameterDescriptor
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
@@ -22,16 +20,24 @@ from smart_record import bag
 from smart_record.exceptions import RecordError
 from smart_record.recorder_node import message_class
 from smart_record.replay import plan_topics, schedule
+from smart_ros.node_main import run_node
+from smart_ros.param_spec import param
+from smart_ros.params import ParameterError, declare_config
 
 
 @dataclass(frozen=True)
 class ReplayConfig:
-    bag: str = ''
-    rate: float = 1.0
-    start: float = 0.0
-    topics: tuple[str, ...] = ()
-    wait_for_subscribers: float = 0.0
-    exit_when_done: bool = True
+    """The replay node's parameters, read once at start (docs/recording.md)."""
+
+    bag: str = param('', "the recording's folder (empty or not a recording: the node does not start)")
+    rate: float = param(1.0, 'speed, 1 = as recorded', range=(0.0, None), min_exclusive=True)
+    start: float = param(0.0, 'time into the recording to start at', unit='s', range=(0.0, None))
+    topics: tuple[str, ...] = param((), 'topics to replay (unset = all); naming the raw camera topic replays a '
+                                        "JPEG recording's images decoded", example='[/smart/camera/image_raw]')
+    wait_for_subscribers: float = param(0.0, 'time to wait for a subscriber of every topic before the first '
+                                             'message', unit='s', range=(0.0, None))
+    exit_when_done: bool = param(True, 'end the node after the last message (false: stay up, as a part of '
+                                       'scripts/run.sh --replay)')
 
 
 def publisher_qos(info: bag.TopicInfo | None) -> QoSProfile:
@@ -46,17 +52,17 @@ def publisher_qos(info: bag.TopicInfo | None) -> QoSProfile:
 class ReplayNode(Node):
     """Publishes a recording: every topic, or ``topics``, from ``start`` s at ``rate`` × real time.
 
-    Parameters: ``bag`` (the recording's folder), ``rate``, ``start`` (s into
-    the recording), ``topics`` (string array; empty = all; naming
-    ``/smart/camera/image_raw`` replays a JPEG recording's images decoded),
-    ``wait_for_subscribers`` (s to wait for a subscriber of every topic first),
-    ``exit_when_done`` (false: stay up after the last message, as a part of
-    ``scripts/run.sh --replay``, whose parts are restarted when they end).
+    Parameters (the fields of :class:`ReplayConfig`, read-only; docs/recording.md): ``bag``,
+    ``rate``, ``start``, ``topics`` (naming ``/smart/camera/image_raw`` replays a JPEG
+    recording's images decoded), ``wait_for_subscribers``, ``exit_when_done`` (false:
+    stay up after the last message, as a part of ``scripts/run.sh --replay``, whose
+    parts are restarted when they end). Raises ParameterError on a bad value and
+    BagError / RecordError when ``bag`` is not a recording or lacks a topic asked for.
     """
 
-    def __init__(self) -> None:
-        super().__init__('replay')
-        self.config = self._declare_parameters()
+    def __init__(self, **kwargs) -> None:
+        super().__init__('replay', **kwargs)
+        self.config: ReplayConfig = declare_config(self, ReplayConfig)
         self.table = bag.topic_table(self.config.bag)  # BagError: not a recording
         self.plan = plan_topics(self.table, list(self.config.topics) or None)
         self._pubs = {}
@@ -67,28 +73,13 @@ class ReplayNode(Node):
                                                        publisher_qos(self.table.get(target) or info))
         self.published = 0
         self.done = threading.Event()
+        self._finished = self.create_guard_condition(self._finished_callback)
         self.error = ''
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name='replay', daemon=True)
         self.get_logger().info(f'replaying {self.config.bag}: {", ".join(sorted(self._pubs))} at '
                                f'{self.config.rate:g}x from {self.config.start:g} s')
         self._thread.start()
-
-    def _declare_parameters(self) -> ReplayConfig:
-        d = ReplayConfig()
-
-        def declare(name: str, default, text: str):
-            return self.declare_parameter(name, default, ParameterDescriptor(description=text)).value
-
-        topics = declare('topics', [''], 'topics to replay (empty = all)')
-        return ReplayConfig(bag=str(declare('bag', d.bag, "the recording's folder")),
-                            rate=float(declare('rate', d.rate, 'speed, 1 = as recorded')),
-                            start=float(declare('start', d.start, 's into the recording to start at')),
-                            topics=tuple(t for t in topics if t),
-                            wait_for_subscribers=float(declare('wait_for_subscribers', d.wait_for_subscribers,
-                                                               's to wait for subscribers before the first message')),
-                            exit_when_done=bool(declare('exit_when_done', d.exit_when_done,
-                                                        'end the node after the last message')))
 
     def _run(self) -> None:
         try:
@@ -107,36 +98,29 @@ class ReplayNode(Node):
             self.error = str(err)
         finally:
             self.done.set()
+            with contextlib.suppress(Exception):  # the node may be gone already (stop at exit)
+                self._finished.trigger()
+
+    def _finished_callback(self) -> None:
+        """The last message went out (or the recording failed): say so; end unless ``exit_when_done`` is off."""
+        if self.error:
+            self.get_logger().error(f'replay: {self.error}')
+        else:
+            self.get_logger().info(f'replay done: {self.published} messages')
+        if self.config.exit_when_done:
+            raise SystemExit(1 if self.error else 0)
 
     def stop(self) -> None:
+        """End the publishing thread (a replay cut short keeps what it published)."""
         self._stop.set()
         self._thread.join(5)
 
 
-def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args)
-    try:
-        node = ReplayNode()
-    except RecordError as err:
-        print(f'replay: {err}', flush=True)
-        rclpy.try_shutdown()
-        raise SystemExit(1) from err
-    code = 0
-    try:
-        while rclpy.ok() and not node.done.is_set():
-            rclpy.spin_once(node, timeout_sec=0.1)
-        if node.error:
-            node.get_logger().error(f'replay: {node.error}')
-            code = 1
-        else:
-            node.get_logger().info(f'replay done: {node.published} messages')
-        if not node.config.exit_when_done:
-            rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.stop()
-        node.destroy_node()
-        rclpy.try_shutdown()
-    if code:
-        raise SystemExit(code)
+def _at_exit(node: ReplayNode) -> int:
+    node.stop()
+    return 1 if node.error else 0
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point of ``replay``: exit 0 after the last message, 1 on a damaged recording, 2 on a bad parameter."""
+    return run_node('replay', ReplayNode, (RecordError, ParameterError), args=args, at_exit=_at_exit)

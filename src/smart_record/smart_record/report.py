@@ -18,18 +18,19 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from smart_common import topics
+from smart_common.enums import FINAL_STATES, Primitive, state_name
+from smart_common.records import Obstacle
 from smart_record import bag
 
-STATE_NAMES = {0: 'RUNNING', 1: 'PAUSED', 2: 'DONE', 3: 'FAILED', 4: 'CANCELLED'}
-FINAL = {2, 3, 4}
-STOP = 0
 # Robots closer than this (centre to centre) count as a collision: two footprints of 0.10 m radius.
 COLLISION_DISTANCE = 0.20
 COLOURS = [(200, 80, 30), (40, 140, 230), (60, 170, 60), (180, 60, 180), (30, 180, 200), (90, 90, 200),
            (160, 120, 40), (40, 80, 160), (120, 160, 90)]  # BGR, one per robot / task
 
 
-def _secs(stamp) -> float:
+def seconds(stamp) -> float:
+    """A ``builtin_interfaces/Time`` as rosbags deserializes it, in seconds."""
     return stamp.sec + stamp.nanosec * 1e-9
 
 
@@ -66,8 +67,8 @@ class Report:
     topics: dict[str, int] = field(default_factory=dict)
     arena: tuple[float, float] = (2.0, 1.5)
     trajectories: dict[int, list[tuple[float, float, float, float]]] = field(default_factory=dict)  # t, x, y, th
-    obstacles_first: list[tuple[float, float, float, float, float]] = field(default_factory=list)
-    obstacles_last: list[tuple[float, float, float, float, float]] = field(default_factory=list)
+    obstacles_first: list[Obstacle] = field(default_factory=list)  # of the first world with obstacles
+    obstacles_last: list[Obstacle] = field(default_factory=list)  # of the last one (a pushed box moved)
     tasks: list[Task] = field(default_factory=list)
     min_robot_distance: dict | None = None
     collisions: list[dict] = field(default_factory=list)
@@ -111,78 +112,116 @@ def _poly_length(xy: list[tuple[float, float]]) -> float:
     return float(sum(math.hypot(b[0] - a[0], b[1] - a[1]) for a, b in itertools.pairwise(xy)))
 
 
+class _Reading:
+    """What :func:`analyse` gathers while it reads a recording, one method per kind of topic."""
+
+    def __init__(self, rep: Report, store) -> None:
+        self.rep = rep
+        self.store = store
+        self.tasks: dict[str, Task] = {}
+        self.paths: dict[int, list[tuple[float, list[tuple[float, float]]]]] = {}  # robot → (t, waypoints)
+        self.worlds: list[tuple[float, float, dict[int, tuple[float, float, float]]]] = []  # t, capture s, poses
+        self.world_times: list[tuple[int, float]] = []  # (log ns, capture s): for latency attribution
+        self.commands: list[tuple[int, int, int, float, int]] = []  # log ns, robot, primitive, decision s, seq
+        self.link_up: dict[int, bool] = {}
+        self.stale_since: float | None = None
+
+    def message(self, msg: bag.Message, t: float) -> None:
+        """Take one message of the recording, ``t`` s after its first."""
+        if msg.topic == topics.WORLD:
+            self.world(self.store.deserialize_cdr(msg.data, msg.msgtype), msg.log_time_ns, t)
+        elif msg.topic == topics.TASKS:
+            self.task(self.store.deserialize_cdr(msg.data, msg.msgtype), t)
+        else:
+            robot, leaf = robot_leaf(msg.topic)
+            if leaf == topics.PATH:
+                m = self.store.deserialize_cdr(msg.data, msg.msgtype)
+                self.paths.setdefault(robot, []).append(
+                    (t, [(p.pose.position.x, p.pose.position.y) for p in m.poses]))
+            elif leaf == topics.MOTION:
+                m = self.store.deserialize_cdr(msg.data, msg.msgtype)
+                self.commands.append((msg.log_time_ns, int(m.robot_id), int(m.primitive), seconds(m.header.stamp),
+                                      int(m.sequence)))
+            elif leaf == topics.LINK:
+                self.link(self.store.deserialize_cdr(msg.data, msg.msgtype))
+
+    def world(self, w, log_time_ns: int, t: float) -> None:
+        rep = self.rep
+        rep.worlds += 1
+        rep.arena = (w.arena_length or rep.arena[0], w.arena_width or rep.arena[1])
+        poses = {int(r.id): (r.pose.x, r.pose.y, r.pose.theta) for r in w.robots if r.visible}
+        capture = seconds(w.header.stamp)
+        self.worlds.append((t, capture, poses))
+        self.world_times.append((log_time_ns, capture))
+        for rid, (x, y, th) in poses.items():
+            rep.trajectories.setdefault(rid, []).append((t, x, y, th))
+        obstacles = [Obstacle(int(o.id), o.pose.x, o.pose.y, o.pose.theta, o.size_x, o.size_y, float(o.area))
+                     for o in w.obstacles]
+        if obstacles:
+            rep.obstacles_last = obstacles
+            rep.obstacles_first = rep.obstacles_first or obstacles
+        if w.stale and self.stale_since is None:
+            self.stale_since = t
+        elif not w.stale and self.stale_since is not None:
+            rep.stale_periods.append((self.stale_since, t))
+            self.stale_since = None
+
+    def task(self, m, t: float) -> None:
+        task = self.tasks.get(m.task_id)
+        if task is None:
+            task = self.tasks[m.task_id] = Task(m.task_id, m.net, [int(r) for r in m.robot_ids], t)
+        task.outcome = state_name(int(m.state))
+        task.message = m.message
+        if int(m.state) in FINAL_STATES and task.end is None:
+            task.end = t
+
+    def link(self, m) -> None:
+        rid = int(m.robot_id)
+        if self.link_up.get(rid) and not m.connected:
+            self.rep.link_drops[rid] = self.rep.link_drops.get(rid, 0) + 1
+        self.link_up[rid] = bool(m.connected)
+
+    def finish(self, collision_distance: float) -> Report:
+        """Close the open periods and work out what needs the whole recording."""
+        rep = self.rep
+        if self.stale_since is not None:
+            rep.stale_periods.append((self.stale_since, rep.duration))
+        for rid in self.link_up:
+            rep.link_drops.setdefault(rid, 0)
+        _commands(rep, self.commands, self.world_times)
+        _robot_distances(rep, self.worlds, collision_distance)
+        for task in self.tasks.values():
+            _task_goal(task, self.paths, rep.trajectories, rep.duration)
+        # the supervisor's own status case ('system') has no robots: no task of the run
+        rep.tasks = sorted((t for t in self.tasks.values() if t.robots), key=lambda k: k.start)
+        return rep
+
+
+def robot_leaf(topic: str) -> tuple[int, str]:
+    """``/smart/robot_<id>/<leaf>`` → (id, leaf); (0, '') for any other topic."""
+    head, _, leaf = topic.rpartition('/')
+    prefix = topics.NAMESPACE + '/robot_'
+    if not head.startswith(prefix) or not head[len(prefix):].isdigit():
+        return 0, ''
+    return int(head[len(prefix):]), leaf
+
+
 def analyse(path: Path | str, store=None, collision_distance: float = COLLISION_DISTANCE) -> Report:
-    """Read a recording and work out its tasks, trajectories and events."""
-    store = store if store is not None else bag.smart_typestore()
+    """Read a recording and work out its tasks, trajectories and events.
+
+    BagError when ``path`` is not a recording or its file is damaged before its end
+    (a file cut off by a crash is read up to its last whole record).
+    """
     path = Path(path)
-    rep = Report(str(path))
+    reading = _Reading(Report(str(path)), store if store is not None else bag.smart_typestore())
     t0: int | None = None
-    tasks: dict[str, Task] = {}
-    paths: dict[int, list[tuple[float, list[tuple[float, float]]]]] = {}  # robot → (t, waypoints)
-    worlds: list[tuple[float, int, dict[int, tuple[float, float, float]]]] = []  # (t log, capture ns, poses)
-    world_times: list[tuple[int, float]] = []  # (log ns, capture s): for latency attribution
-    commands: list[tuple[int, int, int, float, int]] = []  # log ns, robot, primitive, decision s, sequence
-    link_state: dict[int, bool] = {}
-    stale_since: float | None = None
     for msg in bag.iter_messages(path):
         t0 = msg.log_time_ns if t0 is None else t0
         t = (msg.log_time_ns - t0) * 1e-9
-        rep.topics[msg.topic] = rep.topics.get(msg.topic, 0) + 1
-        rep.duration = max(rep.duration, t)
-        if msg.topic == '/smart/world':
-            w = store.deserialize_cdr(msg.data, msg.msgtype)
-            rep.worlds += 1
-            rep.arena = (w.arena_length or rep.arena[0], w.arena_width or rep.arena[1])
-            poses = {int(r.id): (r.pose.x, r.pose.y, r.pose.theta) for r in w.robots if r.visible}
-            worlds.append((t, _secs(w.header.stamp), poses))
-            world_times.append((msg.log_time_ns, _secs(w.header.stamp)))
-            for rid, (x, y, th) in poses.items():
-                rep.trajectories.setdefault(rid, []).append((t, x, y, th))
-            obstacles = [(o.pose.x, o.pose.y, o.pose.theta, o.size_x, o.size_y) for o in w.obstacles]
-            if obstacles and not rep.obstacles_first:
-                rep.obstacles_first = obstacles
-            if obstacles:
-                rep.obstacles_last = obstacles
-            if w.stale and stale_since is None:
-                stale_since = t
-            elif not w.stale and stale_since is not None:
-                rep.stale_periods.append((stale_since, t))
-                stale_since = None
-        elif msg.topic == '/smart/tasks':
-            m = store.deserialize_cdr(msg.data, msg.msgtype)
-            task = tasks.get(m.task_id)
-            if task is None:
-                task = tasks[m.task_id] = Task(m.task_id, m.net, [int(r) for r in m.robot_ids], t)
-            task.outcome = STATE_NAMES.get(int(m.state), str(m.state))
-            task.message = m.message
-            if int(m.state) in FINAL and task.end is None:
-                task.end = t
-        elif msg.topic.endswith('/path') and msg.topic.startswith('/smart/robot_'):
-            m = store.deserialize_cdr(msg.data, msg.msgtype)
-            rid = int(msg.topic.split('/')[2].removeprefix('robot_'))
-            paths.setdefault(rid, []).append((t, [(p.pose.position.x, p.pose.position.y) for p in m.poses]))
-        elif msg.topic.endswith('/motion') and msg.topic.startswith('/smart/robot_'):
-            m = store.deserialize_cdr(msg.data, msg.msgtype)
-            commands.append((msg.log_time_ns, int(m.robot_id), int(m.primitive), _secs(m.header.stamp),
-                             int(m.sequence)))
-        elif msg.topic.endswith('/link') and msg.topic.startswith('/smart/robot_'):
-            m = store.deserialize_cdr(msg.data, msg.msgtype)
-            rid = int(m.robot_id)
-            if link_state.get(rid) and not m.connected:
-                rep.link_drops[rid] = rep.link_drops.get(rid, 0) + 1
-            link_state[rid] = bool(m.connected)
-    if stale_since is not None:
-        rep.stale_periods.append((stale_since, rep.duration))
-    for rid in link_state:
-        rep.link_drops.setdefault(rid, 0)
-
-    _commands(rep, commands, world_times)
-    _robot_distances(rep, worlds, collision_distance)
-    for task in tasks.values():
-        _task_goal(task, paths, rep.trajectories, rep.duration)
-    # the supervisor's own status case ('system') has no robots: no task of the run
-    rep.tasks = sorted((t for t in tasks.values() if t.robots), key=lambda k: k.start)
-    return rep
+        reading.rep.topics[msg.topic] = reading.rep.topics.get(msg.topic, 0) + 1
+        reading.rep.duration = max(reading.rep.duration, t)
+        reading.message(msg, t)
+    return reading.finish(collision_distance)
 
 
 def _commands(rep: Report, commands, world_times) -> None:
@@ -192,7 +231,7 @@ def _commands(rep: Report, commands, world_times) -> None:
     times = [w[0] for w in world_times]
     for log_ns, rid, primitive, decided, seq in commands:
         counts = rep.commands.setdefault(rid, {'walk': 0, 'stop': 0})
-        if primitive == STOP:
+        if primitive == Primitive.STOP:
             counts['stop'] += 1
             continue
         if (rid, seq) in seen:
@@ -279,12 +318,8 @@ def _px(x: float, y: float, height_m: float) -> tuple[int, int]:
     return round(MARGIN + x * SCALE), round(MARGIN + (height_m - y) * SCALE)  # y up
 
 
-def _obstacle_corners(o, height_m: float) -> np.ndarray:
-    x, y, th, sx, sy = o
-    c, s = math.cos(th), math.sin(th)
-    pts = [(x + c * dx - s * dy, y + s * dx + c * dy) for dx, dy in
-           ((sx / 2, sy / 2), (-sx / 2, sy / 2), (-sx / 2, -sy / 2), (sx / 2, -sy / 2))]
-    return np.array([_px(px, py, height_m) for px, py in pts], np.int32)
+def _obstacle_corners(o: Obstacle, height_m: float) -> np.ndarray:
+    return np.array([_px(x, y, height_m) for x, y in o.corners()], np.int32)
 
 
 def draw_arena(rep: Report) -> np.ndarray:

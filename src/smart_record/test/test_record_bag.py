@@ -10,9 +10,9 @@ import shutil
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 import pytest
+from record_samples import image_cdr, world_cdr
 from rosbags.rosbag2 import Reader
 from smart_record.exceptions import BagError
-from smart_record.samples import image_cdr, world_cdr
 
 from smart_record import bag
 

@@ -8,11 +8,13 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 import numpy as np
 import pytest
+from record_samples import image_cdr, world_cdr
 from smart_harness import wait_until
-from smart_record.exceptions import DiskFullError
-from smart_record.recorder import COMPRESSED_TOPIC, IMAGE_TOPIC, Recorder, RecorderConfig
-from smart_record.samples import image_cdr, world_cdr
+from smart_record.exceptions import DiskFullError, RecordError
+from smart_record.recorder import Recorder, RecorderConfig
 
+from smart_common.topics import IMAGE as IMAGE_TOPIC
+from smart_common.topics import IMAGE_COMPRESSED as COMPRESSED_TOPIC
 from smart_record import bag
 
 
@@ -140,3 +142,66 @@ def test_a_full_disk_stops_the_recording_keeps_what_was_written_and_says_why(sto
     frames = [store.deserialize_cdr(m.data, m.msgtype).frame_number
               for m in bag.iter_messages(tmp_path / 'rec')]
     assert frames == list(range(10))
+
+
+@pytest.mark.parametrize('bad, match', [
+    ({'images': 'gif'}, 'images must be one of none|jpeg|raw'), ({'jpeg_quality': 101}, 'jpeg_quality must be 1-100'),
+    ({'image_rate': -1.0}, 'image_rate must be >= 0'), ({'queue_bytes': 0}, 'must be positive'),
+])
+def test_a_bad_configuration_is_refused_before_anything_is_written(store, tmp_path, bad, match):
+    with pytest.raises(RecordError, match=match):
+        Recorder(tmp_path / 'rec', RecorderConfig(**bad), store)
+    assert not (tmp_path / 'rec').exists()
+
+
+def test_topics_declared_twice_unknown_types_and_undeclared_offers(store, tmp_path):
+    rec, (writer,) = make(tmp_path, store)
+    writer.gate.set()
+    assert rec.add_topic('/smart/world', 'smart_msgs/msg/WorldState', [bag.Qos()]) == '/smart/world'
+    assert rec.add_topic('/smart/world', 'smart_msgs/msg/WorldState', [bag.Qos()]) == '/smart/world'  # once
+    assert rec.add_topic('/smart/odd', 'nobody_msgs/msg/Nothing', [bag.Qos()]) is None  # no definition here
+    assert rec.topics == {'/smart/world'} and rec.stats().state == 'recording'
+    assert not rec.offer('/smart/odd', b'\x00\x01\x00\x00') and not rec.offer('/smart/never', b'')
+    assert rec.offer('/smart/world', world_cdr(store, 1, 1, 0.1))
+    stats = rec.stop()
+    assert stats.state == 'stopped' and stats.written == 1 and set(stats.topics) == {'/smart/world'}
+    assert rec.stop().state == 'stopped'  # a second stop changes nothing
+    assert not rec.offer('/smart/world', world_cdr(store, 2, 2, 0.1))  # after the stop: dropped, counted
+    assert rec.stats().topics['/smart/world'].dropped == 1
+
+
+def test_an_image_that_cannot_be_encoded_is_dropped_and_said(store, tmp_path):
+    rec, (writer,) = make(tmp_path, store, images='jpeg')
+    writer.gate.set()
+    rec.add_topic(IMAGE_TOPIC, 'sensor_msgs/msg/Image', [bag.SENSOR_QOS])
+    assert rec.offer(IMAGE_TOPIC, image_cdr(store, 5, '16UC1'), log_time_ns=5)
+    assert rec.offer(IMAGE_TOPIC, image_cdr(store, 6), log_time_ns=6)
+    stats = rec.stop()
+    assert stats.state == 'stopped' and "encoding '16UC1'" in stats.error  # the recording goes on
+    assert (stats.topics[IMAGE_TOPIC].written, stats.topics[IMAGE_TOPIC].dropped) == (1, 1)
+
+
+def test_a_disk_too_slow_to_finish_ends_the_recording_as_an_error(store, tmp_path):
+    rec, (writer,) = make(tmp_path, store)
+    rec.add_topic('/smart/world', 'smart_msgs/msg/WorldState', [bag.Qos(depth=1)])
+    for i in range(3):
+        rec.offer('/smart/world', world_cdr(store, i, i, 0.1), log_time_ns=i + 1)
+    stats = rec.stop(timeout=0.2)  # the writer is stuck on its first message
+    assert stats.state == 'error' and 'did not finish within 0.2 s' in stats.error
+    assert stats.topics['/smart/world'].dropped >= 2
+    writer.gate.set()
+
+
+def test_stats_as_json_and_as_a_line(store, tmp_path):
+    rec, (writer,) = make(tmp_path, store, queue_messages=1)
+    rec.add_topic('/smart/world', 'smart_msgs/msg/WorldState', [bag.Qos(depth=1)])
+    for i in range(4):  # the disk is stuck: one in the writer's hands, one queued, two dropped
+        rec.offer('/smart/world', world_cdr(store, i, i, 0.1), log_time_ns=i + 1)
+    wait_until(lambda: rec.stats().queued == 1, 5, 'one message queued')
+    d = rec.stats().to_dict()
+    assert d['state'] == 'recording' and d['queued'] == 1 and d['path'] == str(tmp_path / 'rec')
+    assert d['topics']['/smart/world']['received'] == 4 and d['dropped'] == d['topics']['/smart/world']['dropped']
+    writer.gate.set()
+    line = rec.stop().summary()
+    assert line.startswith(f'stopped: {4 - d["dropped"]} messages (0.0 MB) in {tmp_path / "rec"}; dropped ')
+    assert f'(/smart/world {d["dropped"]})' in line
