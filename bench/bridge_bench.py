@@ -10,7 +10,7 @@ Run:  source scripts/env.sh && python bench/bridge_bench.py [--trials 30] [--qui
 3. Stop latency: the real bt_bridge process walks a robot; the bench publishes a
    STOP at a random moment and times the arrival of the stop pose's first byte at
    the fake endpoint (median, p95, max), and how many walking bytes followed the STOP.
-4. CPU of one bt_bridge process serving nine walking robots (and idle), and per keyframe sent.
+4. CPU of one bt_bridge process serving nine (``--robots``) walking robots (and idle), and per keyframe sent.
 5. What one keyframe costs the links alone (no ROS, no sockets): 9 and 40 SerialLinks in this
    process walk into ports that only count bytes; CPU ms per keyframe (process time / keyframes),
    and the port writes and writer wake-ups per keyframe.
@@ -215,14 +215,14 @@ def bench_stop_latency(trials: int) -> None:
           f'(one keyframe = {kf_bytes} B, max_in_flight_bytes = 32)')
 
 
-def bench_cpu_nine() -> None:
-    print('\n== 4. bt_bridge CPU with nine robots (robot4l Pololu mode / robot3l Mini SSC), all walking')
+def bench_cpu(n: int) -> None:
+    print(f'\n== 4. bt_bridge CPU with {n} robots (robot4l Pololu mode / robot3l Mini SSC), all walking')
     import rclpy
     from rclpy.context import Context
 
     from smart_msgs.msg import MotionCommand
 
-    eps = {i: FakeEndpoint() for i in range(1, 10)}
+    eps = {i: FakeEndpoint() for i in range(1, n + 1)}
     tmp = Path(tempfile.mkdtemp(prefix='bridge_bench_'))
     robots = [{'id': i, 'kind': 'robot4l' if i % 2 else 'robot3l', 'marker_id': i, 'serial_url': eps[i].url,
                'baud': 9600, 'protocol': 'pololu' if i % 2 else 'mini_ssc'} for i in eps]
@@ -242,14 +242,14 @@ def bench_cpu_nine() -> None:
 
     try:
         wait_for(lambda: all(p.get_subscription_count() for p in pubs.values())
-                 and all(e.connected for e in eps.values()), 30, 'bt_bridge with nine links')
+                 and all(e.connected for e in eps.values()), 60, f'bt_bridge with {n} links')
         time.sleep(1.0)
         c0, t0 = cpu(), time.monotonic()
         time.sleep(3.0)
         idle = (cpu() - c0) / (time.monotonic() - t0)
         for i, pub in pubs.items():
-            pub.publish(MotionCommand(robot_id=i, primitive=MotionCommand.FORWARD, steps=3, sequence=1))
-        wait_for(lambda: all(e.received() for e in eps.values()), 5, 'nine robots walking')
+            pub.publish(MotionCommand(robot_id=i, primitive=MotionCommand.FORWARD, steps=5, sequence=1))
+        wait_for(lambda: all(e.received() for e in eps.values()), 10, f'{n} robots walking')
         got0 = {i: len(e.received()) for i, e in eps.items()}
         c0, t0 = cpu(), time.monotonic()
         time.sleep(5.0)
@@ -339,6 +339,7 @@ def main() -> None:
     parser.add_argument('--trials', type=int, default=30, help='stop-latency trials')
     parser.add_argument('--quick', action='store_true', help='fewer steps and trials')
     parser.add_argument('--sections', default='12345', help='which sections to run, e.g. 45 (default all)')
+    parser.add_argument('--robots', type=int, default=9, help='robots of section 4 (1-45)')
     args = parser.parse_args()
     if '1' in args.sections:
         bench_utilisation(1 if args.quick else 3)
@@ -347,7 +348,7 @@ def main() -> None:
     if '3' in args.sections:
         bench_stop_latency(5 if args.quick else args.trials)
     if '4' in args.sections:
-        bench_cpu_nine()
+        bench_cpu(args.robots)
     if '5' in args.sections:
         bench_keyframe_cost(2.0 if args.quick else 4.0)
 
