@@ -39,7 +39,7 @@ sys.path.insert(0, str(ROOT / 'src' / 'smart_bt_bridge' / 'test'))
 from fake_endpoint import FakeEndpoint  # noqa: E402
 
 from smart_bt_bridge.link import LinkOptions, Motion, SerialLink  # noqa: E402
-from smart_common import protocols  # noqa: E402
+from smart_common import protocols, topics  # noqa: E402
 from smart_common.moves import ServoPose, load_moves_for, to_servo_poses  # noqa: E402
 from smart_common.robot_config import RobotConfig, load_description  # noqa: E402
 
@@ -170,8 +170,8 @@ def bench_stop_latency(trials: int) -> None:
     ex.add_node(node)
     links: list = []
     qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-    node.create_subscription(RobotLink, '/smart/robot_1/link', links.append, qos)
-    pub = node.create_publisher(MotionCommand, '/smart/robot_1/motion', 10)
+    node.create_subscription(RobotLink, topics.robot_topic(1, topics.LINK), links.append, qos)
+    pub = node.create_publisher(MotionCommand, topics.robot_topic(1, topics.MOTION), 10)
 
     def spin_until(pred, timeout, what):
         deadline = time.monotonic() + timeout
@@ -234,7 +234,7 @@ def bench_cpu(n: int) -> None:
     ctx = Context()
     rclpy.init(context=ctx)
     node = rclpy.create_node('bridge_bench_cpu', context=ctx)
-    pubs = {i: node.create_publisher(MotionCommand, f'/smart/robot_{i}/motion', 10) for i in eps}
+    pubs = {i: node.create_publisher(MotionCommand, topics.robot_topic(i, topics.MOTION), 10) for i in eps}
 
     def cpu() -> float:
         f = Path(f'/proc/{proc.pid}/stat').read_text().split()

@@ -35,13 +35,14 @@ from reference import reference_loop  # noqa: E402 - bench/ is on sys.path when 
 from smart_harness import free_port, write_robots  # noqa: E402
 from smart_record.report import summary_text, write_report  # noqa: E402
 
+from smart_common import topics  # noqa: E402
 from smart_record import bag  # noqa: E402
 
 
 def camera_published(store, path: Path) -> list[tuple[int, int]]:
     """(log time, the camera's published counter) of every camera status in the recording's /diagnostics."""
     out = []
-    for m in bag.iter_messages(path, topics=['/diagnostics']):
+    for m in bag.iter_messages(path, topics=[topics.DIAGNOSTICS]):
         for status in store.deserialize_cdr(m.data, m.msgtype).status:
             values = {kv.key: kv.value for kv in status.values}
             if 'published' in values and 'camera' in status.name:
@@ -102,7 +103,7 @@ def main() -> int:
     published = camera_published(store, recording)
     if len(published) >= 2 and args.images != 'none':
         (t_a, n_a), (t_b, n_b) = published[0], published[-1]
-        topic = '/smart/camera/image_raw/compressed' if args.images == 'jpeg' else '/smart/camera/image_raw'
+        topic = topics.IMAGE_COMPRESSED if args.images == 'jpeg' else topics.IMAGE
         got = sum(1 for m in bag.iter_messages(recording, topics=[topic]) if t_a < m.log_time_ns <= t_b)
         span = (t_b - t_a) * 1e-9
         print(f'camera published {n_b - n_a} images in {span:.1f} s ({(n_b - n_a) / span:.1f}/s); '

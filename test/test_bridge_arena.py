@@ -12,6 +12,7 @@ import urllib.request
 import pytest
 from smart_harness import free_port, write_robots
 
+from smart_common import topics
 from smart_common.robot_config import load_description
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -36,13 +37,14 @@ def test_robots_walk_from_bridge_bytes_and_a_link_fault_heals(graph, ros, tmp_pa
                         ready_output=r'^arena ready$')
     base = re.search(r'^camera: (http://127\.0\.0\.1:\d+)/snapshot\.bmp$', arena.output(), re.M).group(1)
     graph.start('bt_bridge', ['bt_bridge', '--ros-args', '--params-file', str(ROOT / 'config' / 'bt_bridge.yaml'),
-                              '-p', f'robots_file:={robots}'], topics=['/smart/robot_1/link', '/smart/robot_2/link'])
+                              '-p', f'robots_file:={robots}'],
+                topics=[topics.robot_topic(rid, topics.LINK) for rid in (1, 2)])
     qos = QoSProfile(depth=20, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
     links: dict[int, list] = {1: [], 2: []}
     pubs = {}
     for rid in (1, 2):
-        ros.node.create_subscription(RobotLink, f'/smart/robot_{rid}/link', links[rid].append, qos)
-        pubs[rid] = ros.node.create_publisher(MotionCommand, f'/smart/robot_{rid}/motion', 10)
+        ros.node.create_subscription(RobotLink, topics.robot_topic(rid, topics.LINK), links[rid].append, qos)
+        pubs[rid] = ros.node.create_publisher(MotionCommand, topics.robot_topic(rid, topics.MOTION), 10)
     ros.spin_until(lambda: all(links[r] and links[r][-1].connected for r in (1, 2))
                    and all(p.get_subscription_count() for p in pubs.values()), 20, 'both links up')
 

@@ -14,7 +14,7 @@ sys.path.insert(0, str(ROOT / 'src' / 'smart_bt_bridge' / 'test'))
 
 from fake_endpoint import FakeEndpoint  # noqa: E402
 
-from smart_common import protocols  # noqa: E402
+from smart_common import protocols, topics  # noqa: E402
 from smart_common.moves import load_moves_for, to_servo_poses  # noqa: E402
 from smart_common.robot_config import load_robots  # noqa: E402
 
@@ -38,11 +38,11 @@ def test_bt_bridge_process_walks_and_stops(graph, ros, tmp_path, endpoint):
         {'id': 3, 'kind': 'robot4l', 'marker_id': 3, 'serial_url': endpoint.url, 'baud': 9600,
          'protocol': 'maestro'}]}))
     graph.start('bt_bridge', ['bt_bridge', '--ros-args', '--params-file', str(ROOT / 'config' / 'bt_bridge.yaml'),
-                              '-p', f'robots_file:={robots}'], topics=['/smart/robot_3/link'])
+                              '-p', f'robots_file:={robots}'], topics=[topics.robot_topic(3, topics.LINK)])
     qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
     links: list = []
-    ros.node.create_subscription(RobotLink, '/smart/robot_3/link', links.append, qos)
-    pub = ros.node.create_publisher(MotionCommand, '/smart/robot_3/motion', 10)
+    ros.node.create_subscription(RobotLink, topics.robot_topic(3, topics.LINK), links.append, qos)
+    pub = ros.node.create_publisher(MotionCommand, topics.robot_topic(3, topics.MOTION), 10)
     ros.spin_until(lambda: links and links[-1].connected, 20, 'robot 3 link up')
     ros.spin_until(lambda: pub.get_subscription_count() > 0, 10, 'bt_bridge subscribed')
     robot = load_robots(robots).require(3)

@@ -10,6 +10,7 @@ import aiohttp
 import pytest
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
+from smart_common import topics
 from smart_msgs.msg import RobotState, WorldState
 from smart_record import bag
 
@@ -37,9 +38,9 @@ async def first_world(url: str, publish, timeout: float = 30.0) -> tuple[dict, d
                     info = data
                 elif data.get('op') == 'advertise':
                     channels.update({c['topic']: c for c in data['channels']})
-                if '/smart/world' in channels and not subscribed:
+                if topics.WORLD in channels and not subscribed:
                     await ws.send_json({'op': 'subscribe', 'subscriptions': [
-                        {'id': 7, 'channelId': channels['/smart/world']['id']}]})
+                        {'id': 7, 'channelId': channels[topics.WORLD]['id']}]})
                     subscribed = True
             elif msg.type == aiohttp.WSMsgType.BINARY and msg.data[0] == 0x01:
                 sub_id, _log_time = struct.unpack_from('<IQ', msg.data, 1)
@@ -51,7 +52,7 @@ async def first_world(url: str, publish, timeout: float = 30.0) -> tuple[dict, d
 
 
 def test_a_websocket_client_sees_cdr_channels_and_decodes_a_world_state(graph, ros):
-    pub = ros.node.create_publisher(WorldState, '/smart/world', QoSProfile(depth=1,
+    pub = ros.node.create_publisher(WorldState, topics.WORLD, QoSProfile(depth=1,
                                                                            reliability=ReliabilityPolicy.RELIABLE))
     world = WorldState(arena_length=2.0, arena_width=1.5, frame_number=42)
     world.header.frame_id = 'arena'
@@ -66,7 +67,7 @@ def test_a_websocket_client_sees_cdr_channels_and_decodes_a_world_state(graph, r
         ros.executor.spin_once(timeout_sec=0.01)
 
     channels, info, payload = asyncio.run(first_world(f'ws://127.0.0.1:{port}', publish))
-    channel = channels['/smart/world']
+    channel = channels[topics.WORLD]
     assert channel['encoding'] == 'cdr' and channel['schemaEncoding'] == 'ros2msg'
     assert channel['schemaName'] == 'smart_msgs/msg/WorldState'
     assert 'MSG: smart_msgs/RobotState' in channel['schema']  # the dependencies travel with the schema

@@ -9,6 +9,7 @@ import urllib.request
 import pytest
 from smart_harness import wait_until, write_robots
 
+from smart_common import topics
 from smart_record import bag
 
 pytestmark = pytest.mark.graph
@@ -38,7 +39,7 @@ def test_the_record_button_starts_and_stops_the_recorder(graph, tmp_path):
 
     out = tmp_path / 'from-the-page'
     graph.start('recorder', ['recorder', '--ros-args', '-p', f'output:={out}', '-p', 'autostart:=false'],
-                services=['/smart/recorder/start'])
+                services=[topics.RECORDER_START])
     wait_until(lambda: call(url + 'api/recording')[1]['state'] == 'idle', 20, 'the page to see an idle recorder',
                interval=0.2)
     status, answer = call(url + 'api/recording', {'action': 'start'})

@@ -30,6 +30,7 @@ from smart_harness import http_json, start_pipeline, wait_until, write_robots
 from smart_record.report import analyse, write_report
 from std_msgs.msg import String
 
+from smart_common import topics
 from smart_msgs.msg import WorldState
 from smart_record import bag
 
@@ -83,7 +84,7 @@ def smart_move(rid: int, x: float, y: float) -> tuple[float, str]:
 def recorder_status(ros) -> dict:
     got: list[str] = []
     qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-    sub = ros.node.create_subscription(String, '/smart/recorder/status', lambda m: got.append(m.data), qos)
+    sub = ros.node.create_subscription(String, topics.RECORDER_STATUS, lambda m: got.append(m.data), qos)
     try:
         ros.spin_until(lambda: got, 10, 'a recorder status')
     finally:
@@ -102,9 +103,9 @@ def test_an_example2_run_recorded_reported_crashed_and_replayed(graph, ros, tmp_
                    supervisor_args=['-p', f'decision_log:={decisions}'])
     run = tmp_path / 'run'
     rec = graph.start('recorder', ['recorder', '--ros-args', '-p', f'output:={run}', '-p', 'images:=jpeg'],
-                      services=['/smart/recorder/stop'])
-    wanted = {'/smart/world', '/smart/camera/image_raw', '/smart/tasks', '/smart/robot_1/motion',
-              '/smart/robot_2/link', '/diagnostics'}
+                      services=[topics.RECORDER_STOP])
+    wanted = {topics.WORLD, topics.IMAGE, topics.TASKS, topics.robot_topic(1, topics.MOTION),
+              topics.robot_topic(2, topics.LINK), topics.DIAGNOSTICS}
     wait_until(lambda: wanted <= set(recorder_status(ros)['topics']), 30, f'the recorder to subscribe to {wanted}',
                interval=0.3)
     truth = Truth(base)
@@ -118,8 +119,8 @@ def test_an_example2_run_recorded_reported_crashed_and_replayed(graph, ros, tmp_
                interval=0.05)
     wait_until(lambda: http_json(f'{base}/state')['camera']['frozen_for'] == 0, 10, 'the camera to move again',
                interval=0.1)
-    after = recorder_status(ros)['topics']['/smart/world']['written']
-    wait_until(lambda: recorder_status(ros)['topics']['/smart/world']['written'] > after + 15, 15,
+    after = recorder_status(ros)['topics'][topics.WORLD]['written']
+    wait_until(lambda: recorder_status(ros)['topics'][topics.WORLD]['written'] > after + 15, 15,
                'a second of worlds recorded after the freeze', interval=0.3)
     truth.stop()
     assert graph.stop('recorder') == 0
@@ -129,7 +130,7 @@ def test_an_example2_run_recorded_reported_crashed_and_replayed(graph, ros, tmp_
     stopped = re.search(r'recorder: stopped: .*; dropped (\d+)(?: \(([^)]*)\))?', out)
     assert stopped, out
     dropped_topics = {t.rsplit(' ', 1)[0] for t in (stopped.group(2) or '').split(', ') if t}
-    assert dropped_topics <= {'/smart/camera/image_raw'}, out
+    assert dropped_topics <= {topics.IMAGE}, out
 
     # ---- the recording opens with both readers; every topic has its schema
     mcap_file = next(run.glob('*.mcap'))
@@ -137,21 +138,21 @@ def test_an_example2_run_recorded_reported_crashed_and_replayed(graph, ros, tmp_
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
         summary = reader.get_summary()
         by_topic = {c.topic: c for c in summary.channels.values()}
-        assert {'/smart/world', '/smart/camera/image_raw/compressed', '/smart/tasks', '/smart/map'} <= set(by_topic)
+        assert {topics.WORLD, topics.IMAGE_COMPRESSED, topics.TASKS, topics.MAP} <= set(by_topic)
         for channel in by_topic.values():
             schema = summary.schemas[channel.schema_id]
             assert channel.message_encoding == 'cdr' and schema.encoding == 'ros2msg' and schema.data
         counts = {summary.channels[c].topic: n for c, n in summary.statistics.channel_message_counts.items()}
-        worlds = [(m.frame_number, m.stale) for _, _, _, m in reader.iter_decoded_messages(topics=['/smart/world'])]
+        worlds = [(m.frame_number, m.stale) for _, _, _, m in reader.iter_decoded_messages(topics=[topics.WORLD])]
     with Reader(run) as rb:
         assert {c.topic: c.msgcount for c in rb.connections if c.msgcount} == counts
-    assert counts['/smart/world'] == len(worlds) > 100
+    assert counts[topics.WORLD] == len(worlds) > 100
     # every world vision made while recording is there: fresh frame numbers have no gap (a stale world
     # repeats the last frame number)
     frames = [f for f, stale in worlds if not stale]
     gaps = [(a, b) for a, b in itertools.pairwise(frames) if b != a + 1]
     assert not gaps, f'worlds lost between frames {gaps}'
-    images = counts['/smart/camera/image_raw/compressed']
+    images = counts[topics.IMAGE_COMPRESSED]
     assert images > 150
 
     # ---- the report agrees with the arena's truth and the supervisor's decisions
@@ -179,13 +180,13 @@ def test_an_example2_run_recorded_reported_crashed_and_replayed(graph, ros, tmp_
     # ---- a recorder killed with SIGKILL leaves a folder the readers open
     crashed = tmp_path / 'crashed'
     graph.start('recorder2', ['recorder', '--ros-args', '-p', f'output:={crashed}', '-p', 'images:=jpeg'],
-                services=['/smart/recorder/stop'])
+                services=[topics.RECORDER_STOP])
 
     def checkpointed() -> int:
         if not (crashed / 'metadata.yaml').exists():
             return 0
         table = bag.topic_table(crashed)
-        return table['/smart/world'].count if '/smart/world' in table else 0
+        return table[topics.WORLD].count if topics.WORLD in table else 0
 
     wait_until(lambda: checkpointed() > 30, 30, 'the second recorder to checkpoint 30 worlds', interval=0.2)
     graph.kill('recorder2')
@@ -204,7 +205,7 @@ def test_an_example2_run_recorded_reported_crashed_and_replayed(graph, ros, tmp_
     # ---- the recorded images through vision again, the camera stopped: the same worlds
     recorded = {}
     store = bag.smart_typestore()
-    for m in bag.iter_messages(run, topics=['/smart/world']):
+    for m in bag.iter_messages(run, topics=[topics.WORLD]):
         w = store.deserialize_cdr(m.data, m.msgtype)
         recorded[(w.header.stamp.sec, w.header.stamp.nanosec)] = {r.id: (r.pose.x, r.pose.y) for r in w.robots
                                                                   if r.visible}
@@ -215,7 +216,7 @@ def test_an_example2_run_recorded_reported_crashed_and_replayed(graph, ros, tmp_
         replayed[(w.header.stamp.sec, w.header.stamp.nanosec)] = {r.id: (r.pose.x, r.pose.y) for r in w.robots
                                                                   if r.visible}
 
-    ros.node.create_subscription(WorldState, '/smart/world', on_world,
+    ros.node.create_subscription(WorldState, topics.WORLD, on_world,
                                  QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE))
     replay = graph.start('replay', ['replay', '--ros-args', '-p', f'bag:={run}', '-p',
                                     'topics:=[/smart/camera/image_raw]', '-p', 'wait_for_subscribers:=20.0'])

@@ -15,7 +15,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from fake_endpoint import FakeEndpoint
 
-from smart_common import protocols
+from smart_common import protocols, topics
 from smart_common.moves import load_moves_for, to_servo_poses
 from smart_common.robot_config import load_robots
 
@@ -52,9 +52,9 @@ class Harness:
         self.links: dict[int, list] = {rid: [] for rid in endpoints}
         self.pubs = {}
         for rid in endpoints:
-            ros.node.create_subscription(RobotLink, f'/smart/robot_{rid}/link',
+            ros.node.create_subscription(RobotLink, topics.robot_topic(rid, topics.LINK),
                                          lambda m, rid=rid: self.links[rid].append(m), LINK_QOS)
-            self.pubs[rid] = ros.node.create_publisher(MotionCommand, f'/smart/robot_{rid}/motion', 10)
+            self.pubs[rid] = ros.node.create_publisher(MotionCommand, topics.robot_topic(rid, topics.MOTION), 10)
         self.seq = 0
 
     def last(self, rid: int):
@@ -191,7 +191,7 @@ def test_diagnostics(ros, tmp_path, endpoints):
     from diagnostic_msgs.msg import DiagnosticArray
 
     got = []
-    ros.node.create_subscription(DiagnosticArray, '/diagnostics', got.append, 10)
+    ros.node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, got.append, 10)
     endpoints[2].close()
     h = Harness(ros, tmp_path, endpoints, diagnostics_period=0.2)
     h.wait_connected(1)

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from smart_common import topics
 from smart_record import bag
 
 T0 = 1_700_000_000_000_000_000  # ns since the epoch: the first message of a sample recording
@@ -87,9 +88,9 @@ def image_cdr(store, stamp_ns: int, encoding: str = 'bgr8') -> bytes:
     return bytes(store.serialize_cdr(img, 'sensor_msgs/msg/Image'))
 
 
-TYPES = {'/smart/world': 'smart_msgs/msg/WorldState', '/smart/tasks': 'smart_msgs/msg/TaskState',
-         '/smart/camera/image_raw': 'sensor_msgs/msg/Image',
-         '/smart/camera/image_raw/compressed': 'sensor_msgs/msg/CompressedImage'}
+TYPES = {topics.WORLD: 'smart_msgs/msg/WorldState', topics.TASKS: 'smart_msgs/msg/TaskState',
+         topics.IMAGE: 'sensor_msgs/msg/Image',
+         topics.IMAGE_COMPRESSED: 'sensor_msgs/msg/CompressedImage'}
 
 
 def topic_type(topic: str) -> str:

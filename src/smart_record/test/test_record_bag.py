@@ -14,6 +14,7 @@ from record_samples import image_cdr, world_cdr
 from rosbags.rosbag2 import Reader
 from smart_record.exceptions import BagError
 
+from smart_common import topics
 from smart_record import bag
 
 
@@ -24,13 +25,13 @@ def store():
 
 def write_small(store, path: Path, worlds: int = 20, images: int = 10, close: bool = True) -> bag.BagWriter:
     w = bag.BagWriter(path, store, checkpoint_interval=1e9)
-    w.add_topic('/smart/world', 'smart_msgs/msg/WorldState', [bag.Qos(depth=1)])
-    w.add_topic('/smart/camera/image_raw', 'sensor_msgs/msg/Image', [bag.SENSOR_QOS])
+    w.add_topic(topics.WORLD, 'smart_msgs/msg/WorldState', [bag.Qos(depth=1)])
+    w.add_topic(topics.IMAGE, 'sensor_msgs/msg/Image', [bag.SENSOR_QOS])
     t0 = 1_700_000_000_000_000_000
     for i in range(worlds):
-        w.write('/smart/world', t0 + i * 50_000_000, world_cdr(store, t0 + i * 50_000_000, i, 0.1 + 0.01 * i))
+        w.write(topics.WORLD, t0 + i * 50_000_000, world_cdr(store, t0 + i * 50_000_000, i, 0.1 + 0.01 * i))
         if i < images:
-            w.write('/smart/camera/image_raw', t0 + i * 50_000_000 + 1, image_cdr(store, t0 + i * 50_000_000))
+            w.write(topics.IMAGE, t0 + i * 50_000_000 + 1, image_cdr(store, t0 + i * 50_000_000))
     if close:
         w.close()
     return w
@@ -52,8 +53,8 @@ def test_a_small_recording_opens_with_the_mcap_and_rosbags_readers(store, tmp_pa
         assert all(s.encoding == 'ros2msg' for s in schemas.values())
         assert all(c.message_encoding == 'cdr' for c in summary.channels.values())
         counts = {summary.channels[c].topic: n for c, n in summary.statistics.channel_message_counts.items()}
-        assert counts == {'/smart/world': 20, '/smart/camera/image_raw': 10}
-        xs = [m.robots[0].pose.x for _, _, _, m in reader.iter_decoded_messages(topics=['/smart/world'])]
+        assert counts == {topics.WORLD: 20, topics.IMAGE: 10}
+        xs = [m.robots[0].pose.x for _, _, _, m in reader.iter_decoded_messages(topics=[topics.WORLD])]
         assert xs == pytest.approx([0.1 + 0.01 * i for i in range(20)])
         assert 'rosbag2' in {m.name for m in reader.iter_metadata()}
 
@@ -61,10 +62,10 @@ def test_a_small_recording_opens_with_the_mcap_and_rosbags_readers(store, tmp_pa
     with Reader(path) as reader:
         assert bag.read_metadata(path)['version'] == 9
         conns = {c.topic: c for c in reader.connections}
-        assert conns['/smart/world'].msgcount == 20 and conns['/smart/camera/image_raw'].msgcount == 10
-        assert conns['/smart/camera/image_raw'].ext.offered_qos_profiles[0].reliability.name == 'BEST_EFFORT'
+        assert conns[topics.WORLD].msgcount == 20 and conns[topics.IMAGE].msgcount == 10
+        assert conns[topics.IMAGE].ext.offered_qos_profiles[0].reliability.name == 'BEST_EFFORT'
         frames = [store.deserialize_cdr(raw, c.msgtype).frame_number
-                  for c, _, raw in reader.messages(connections=[conns['/smart/world']])]
+                  for c, _, raw in reader.messages(connections=[conns[topics.WORLD]])]
         assert frames == list(range(20))
 
 
@@ -79,19 +80,19 @@ def test_a_recording_cut_off_by_a_crash_is_read_and_reindexed(store, tmp_path):
     path = tmp_path / 'crashed'
     w = write_small(store, path, close=False)
     w.checkpoint()  # what a running recorder does every half second
-    w.write('/smart/world', 1_800_000_000_000_000_000, world_cdr(store, 1, 99, 1.0))  # still in the open chunk
+    w.write(topics.WORLD, 1_800_000_000_000_000_000, world_cdr(store, 1, 99, 1.0))  # still in the open chunk
     # the process dies here: a copy of the folder as the disk has it now (no summary, no footer)
     crashed = tmp_path / 'copy'
     shutil.copytree(path, crashed)
     w.abort()
     mcap_file = next(crashed.glob('*.mcap'))
     assert not bag.is_complete(mcap_file)
-    assert bag.topic_table(crashed)['/smart/world'].count == 20  # the checkpointed metadata
-    got = list(bag.iter_messages(crashed, topics=['/smart/world']))
+    assert bag.topic_table(crashed)[topics.WORLD].count == 20  # the checkpointed metadata
+    got = list(bag.iter_messages(crashed, topics=[topics.WORLD]))
     assert [store.deserialize_cdr(m.data, m.msgtype).frame_number for m in got] == list(range(20))
 
     counts = bag.reindex(crashed)
-    assert counts == {'/smart/world': 20, '/smart/camera/image_raw': 10}
+    assert counts == {topics.WORLD: 20, topics.IMAGE: 10}
     assert bag.is_complete(mcap_file)
     with Reader(crashed) as reader:
         assert reader.message_count == 30

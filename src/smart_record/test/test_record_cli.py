@@ -9,6 +9,7 @@ import pytest
 from record_samples import world_cdr
 from smart_record.cli import add_parsers, run
 
+from smart_common import topics
 from smart_record import bag
 
 
@@ -21,9 +22,9 @@ def parse(*argv: str) -> argparse.Namespace:
 def small_recording(path, n: int = 5) -> None:
     store = bag.smart_typestore()
     w = bag.BagWriter(path, store)
-    w.add_topic('/smart/world', 'smart_msgs/msg/WorldState', [bag.Qos(depth=1)])
+    w.add_topic(topics.WORLD, 'smart_msgs/msg/WorldState', [bag.Qos(depth=1)])
     for i in range(n):
-        w.write('/smart/world', 10**18 + i * 10**8, world_cdr(store, 10**18 + i * 10**8, i, 0.1 * i))
+        w.write(topics.WORLD, 10**18 + i * 10**8, world_cdr(store, 10**18 + i * 10**8, i, 0.1 * i))
     w.close()
 
 
@@ -46,7 +47,7 @@ def test_record_refuses_an_existing_folder_and_replay_a_missing_recording(tmp_pa
 def test_replay_passes_rate_start_and_topics(tmp_path):
     small_recording(tmp_path / 'r')
     ran: list[list[str]] = []
-    run(parse('replay', str(tmp_path / 'r'), '--rate', '2', '--start', '1.5', '--topics', '/smart/world', '/a'),
+    run(parse('replay', str(tmp_path / 'r'), '--rate', '2', '--start', '1.5', '--topics', topics.WORLD, '/a'),
         print, exec_=lambda argv: ran.append(argv) or 0)
     assert ran[0][0] == 'replay' and {'rate:=2.0', 'start:=1.5', 'topics:=[/smart/world,/a]'} <= set(ran[0])
 

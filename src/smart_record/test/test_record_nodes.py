@@ -133,7 +133,7 @@ def test_the_replay_refuses_a_missing_recording_topic_or_bad_rate(ros, worlds, t
         ReplayNode(context=ros.context, parameter_overrides=params(bag=str(tmp_path / 'nothing')))
     with pytest.raises(RecordError, match=r'/smart/map is not in the recording'):
         ReplayNode(context=ros.context, parameter_overrides=[Parameter('bag', value=str(worlds)),
-                                                             Parameter('topics', value=['/smart/map'])])
+                                                             Parameter('topics', value=[topics.MAP])])
     with pytest.raises(ParameterError, match='parameter rate'):
         ReplayNode(context=ros.context, parameter_overrides=params(bag=str(worlds), rate=0.0))
 

@@ -10,6 +10,7 @@ from smart_record.exceptions import RecordError
 from smart_record.recorder import image_to_jpeg
 from smart_record.replay import jpeg_to_image, plan_topics, schedule
 
+from smart_common import topics
 from smart_common.topics import IMAGE, IMAGE_COMPRESSED, WORLD
 from smart_record import bag
 
@@ -39,7 +40,7 @@ def test_plan_topics_selects_and_maps_the_raw_camera_onto_a_jpeg_recording(recor
     assert plan_topics(table, [WORLD]) == {WORLD: WORLD}
     assert plan_topics(table, [IMAGE]) == {IMAGE_COMPRESSED: IMAGE}  # decoded on the way
     with pytest.raises(RecordError, match=r'/smart/map is not in the recording \(it has: /smart/camera/'):
-        plan_topics(table, [WORLD, '/smart/map'])
+        plan_topics(table, [WORLD, topics.MAP])
 
 
 def test_messages_are_due_at_their_log_time_over_the_rate(recording):

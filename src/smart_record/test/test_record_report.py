@@ -20,6 +20,7 @@ from smart_record.report import (
     write_report,
 )
 
+from smart_common import topics
 from smart_record import bag
 
 S = 10**9  # ns per second
@@ -49,20 +50,21 @@ def run_messages(store) -> list[tuple[str, int, bytes]]:
     for k in range(40):
         t = k / 10
         obstacles = [] if t < 0.5 else [(1.2 if t < 3.0 else 1.3, 1.0, 0.0, 0.1, 0.2)]
-        msgs.append(('/smart/world', at(t), world_cdr(
+        msgs.append((topics.WORLD, at(t), world_cdr(
             store, at(t - CAPTURE_DELAY), k, 0.0, robots={1: (robot1_x(t), 0.5, 0.0), 2: robot2(t)},
             obstacles=obstacles, stale=1.0 <= t < 1.3 or t >= 3.75, invisible=[2] if k == 10 else [])))
     tasks = [(0.0, 'system', [], 0, ''), (0.05, 't1', [1], 0, ''), (2.0, 't2', [2], 0, ''),
              (2.6, 't2', [2], 3, 'no path'), (3.5, 't1', [1], 2, 'reached'), (3.6, 't3', [1], 0, '')]
-    msgs += [('/smart/tasks', at(t), task_cdr(store, at(t), tid, robots, state, text))
+    msgs += [(topics.TASKS, at(t), task_cdr(store, at(t), tid, robots, state, text))
              for t, tid, robots, state, text in tasks]
     paths = [(0.1, [(0.2, 0.5), (0.4, 0.5), (0.6, 0.5)]), (2.0, [(0.4, 0.5), (0.6, 0.5)]), (3.55, [(0.5, 0.5)])]
-    msgs += [('/smart/robot_1/path', at(t) + 1, path_cdr(store, at(t), pts)) for t, pts in paths]
+    msgs += [(topics.robot_topic(1, topics.PATH), at(t) + 1, path_cdr(store, at(t), pts)) for t, pts in paths]
     # (log time, decision time, primitive, sequence): seq 1 twice (a keep-alive), then 2, then a STOP
     commands = [(0.25, 0.23, 1, 1), (1.25, 1.24, 1, 1), (2.05, 2.04, 1, 2), (3.5, 3.49, 0, 3)]
-    msgs += [('/smart/robot_1/motion', at(t), motion_cdr(store, at(d), 1, prim, seq)) for t, d, prim, seq in commands]
+    msgs += [(topics.robot_topic(1, topics.MOTION), at(t), motion_cdr(store, at(d), 1, prim, seq))
+             for t, d, prim, seq in commands]
     links = [(0.0, 1, True), (0.0, 2, True), (1.5, 1, False), (1.8, 1, True), (3.0, 1, False)]
-    msgs += [(f'/smart/robot_{rid}/link', at(t) + 2, link_cdr(store, at(t), rid, up)) for t, rid, up in links]
+    msgs += [(topics.robot_topic(rid, topics.LINK), at(t) + 2, link_cdr(store, at(t), rid, up)) for t, rid, up in links]
     return msgs
 
 
@@ -80,8 +82,8 @@ def rep(store, recording):
 
 def test_duration_topics_and_trajectories(rep):
     assert rep.duration == pytest.approx(3.9)
-    assert rep.worlds == 40 and rep.topics['/smart/world'] == 40 and rep.topics['/smart/tasks'] == 6
-    assert rep.topics['/smart/robot_1/motion'] == 4 and rep.arena == (2.0, 1.5)
+    assert rep.worlds == 40 and rep.topics[topics.WORLD] == 40 and rep.topics[topics.TASKS] == 6
+    assert rep.topics[topics.robot_topic(1, topics.MOTION)] == 4 and rep.arena == (2.0, 1.5)
     assert len(rep.trajectories[1]) == 40
     assert len(rep.trajectories[2]) == 39  # not seen in one world: no pose for it there
     assert path_length(rep.trajectories[1]) == pytest.approx(0.39)
@@ -184,8 +186,8 @@ def test_a_crashed_recording_is_reported_up_to_its_last_whole_chunk(store, tmp_p
 
 
 def test_robot_leaf_and_nice_step():
-    assert robot_leaf('/smart/robot_12/motion') == (12, 'motion')
-    assert robot_leaf('/smart/robot_x/motion') == (0, '') and robot_leaf('/smart/world') == (0, '')
+    assert robot_leaf(topics.robot_topic(12, topics.MOTION)) == (12, 'motion')
+    assert robot_leaf('/smart/robot_x/motion') == (0, '') and robot_leaf(topics.WORLD) == (0, '')
     assert robot_leaf('/other/robot_3/path') == (0, '')
     assert [nice_step(s) for s in (0.13, 1.0, 7.0, 45.0)] == pytest.approx([0.05, 0.2, 2.0, 10.0])
     assert nice_step(0.0) > 0 and math.isfinite(nice_step(1e12))

@@ -23,7 +23,7 @@ def test_the_default_takes_the_graph_but_not_the_debug_image_or_the_recorder_its
 
 def test_own_patterns_and_an_empty_exclude():
     only_robots = TopicFilter(r'^/smart/robot_\d+/', '')
-    assert only_robots('/smart/robot_3/path') and not only_robots(topics.WORLD)
+    assert only_robots(topics.robot_topic(3, topics.PATH)) and not only_robots(topics.WORLD)
     no_camera = TopicFilter(DEFAULT_INCLUDE, r'/camera/')
     assert no_camera(topics.WORLD) and not no_camera(topics.IMAGE)
     with pytest.raises(re.error):
