@@ -32,37 +32,37 @@ class Scheduled:
     log_time_ns: int
 
 
-def plan_topics(table: dict[str, bag.TopicInfo], wanted: Iterable[str] | None) -> dict[str, str]:
-    """Recorded topic → topic to publish. ``wanted`` None: everything as recorded.
+def topic_routes(table: dict[str, bag.TopicInfo], wanted: Iterable[str] | None) -> dict[str, str]:
+    """The routes of a replay: recorded topic → topic to publish. ``wanted`` None: everything as recorded.
 
     Asking for the raw camera topic of a JPEG recording maps the compressed
     topic onto it (decoded on the way)."""
     if wanted is None:
         return {name: name for name in table}
-    plan: dict[str, str] = {}
+    routes: dict[str, str] = {}
     for name in wanted:
         if name in table:
-            plan[name] = name
+            routes[name] = name
         elif name == topics.IMAGE and topics.IMAGE_COMPRESSED in table:
-            plan[topics.IMAGE_COMPRESSED] = topics.IMAGE
+            routes[topics.IMAGE_COMPRESSED] = topics.IMAGE
         else:
             raise RecordError(f'topic {name} is not in the recording (it has: {", ".join(sorted(table))})')
-    return plan
+    return routes
 
 
-def schedule(path: Path | str, plan: dict[str, str], rate: float = 1.0, start: float = 0.0,
+def schedule(path: Path | str, routes: dict[str, str], rate: float = 1.0, start: float = 0.0,
              store=None) -> Iterator[Scheduled]:
-    """The messages of ``plan`` from ``start`` s into the recording, timed for ``rate`` × real time."""
+    """The messages of ``routes`` from ``start`` s into the recording, timed for ``rate`` × real time."""
     if rate <= 0:
         raise RecordError(f'rate must be > 0, not {rate}')
     first: int | None = None
     origin: int | None = None
-    for msg in bag.iter_messages(path, topics=list(plan)):
+    for msg in bag.iter_messages(path, topics=list(routes)):
         first = msg.log_time_ns if first is None else first
         if msg.log_time_ns < first + start * 1e9:
             continue
         origin = msg.log_time_ns if origin is None else origin
-        target = plan[msg.topic]
+        target = routes[msg.topic]
         data, msgtype = msg.data, msg.msgtype
         if msg.topic == topics.IMAGE_COMPRESSED and target == topics.IMAGE:
             store = store if store is not None else bag.smart_typestore()

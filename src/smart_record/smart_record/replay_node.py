@@ -19,7 +19,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from smart_record import bag
 from smart_record.exceptions import RecordError
 from smart_record.recorder_node import message_class
-from smart_record.replay import plan_topics, schedule
+from smart_record.replay import schedule, topic_routes
 from smart_ros.node_main import run_node
 from smart_ros.param_spec import param
 from smart_ros.params import ParameterError, declare_config
@@ -64,9 +64,9 @@ class ReplayNode(Node):
         super().__init__('replay', **kwargs)
         self.config: ReplayConfig = declare_config(self, ReplayConfig)
         self.table = bag.topic_table(self.config.bag)  # BagError: not a recording
-        self.plan = plan_topics(self.table, list(self.config.topics) or None)
+        self.routes = topic_routes(self.table, list(self.config.topics) or None)
         self._pubs = {}
-        for recorded, target in self.plan.items():
+        for recorded, target in self.routes.items():
             info = self.table.get(recorded)
             msgtype = 'sensor_msgs/msg/Image' if target != recorded else info.msgtype
             self._pubs[target] = self.create_publisher(message_class(msgtype), target,
@@ -89,7 +89,7 @@ class ReplayNode(Node):
                     break
                 self._stop.wait(0.05)
             t0 = time.monotonic()
-            for item in schedule(self.config.bag, self.plan, self.config.rate, self.config.start):
+            for item in schedule(self.config.bag, self.routes, self.config.rate, self.config.start):
                 if self._stop.wait(max(0.0, t0 + item.due - time.monotonic())):
                     return
                 self._pubs[item.topic].publish(item.data)  # serialized bytes, published as they are

@@ -275,7 +275,7 @@ def _task_goal(task: Task, paths, trajectories, duration: float) -> None:
     if not during:
         return
     task.goal = during[-1][1][-1]
-    planned = [wps for _, wps in during if len(wps) >= 2]  # a one-pose path is a stop, not a plan
+    planned = [wps for _, wps in during if len(wps) >= 2]  # a one-pose path is a stop, not a way to the goal
     task.planned_length = _poly_length(planned[0]) if planned else None
     traj = [p for p in trajectories.get(rid, []) if task.start <= p[0] <= end]
     task.walked_length = path_length(traj)

@@ -111,7 +111,7 @@ def test_the_replay_publishes_every_message_in_order_then_stays_up(ros, worlds):
     assert [w.robots[0].pose.x for w in got] == pytest.approx([0.1 * k for k in range(8)])
     assert got[3].header.stamp.sec == (T0 + 3 * 10**8) // 10**9  # the recorded stamps, as they were
     assert node.published == 8 and node.error == ''
-    assert node.config.topics == () and node.plan == {topics.WORLD: topics.WORLD}
+    assert node.config.topics == () and node.routes == {topics.WORLD: topics.WORLD}
 
 
 def test_the_replay_ends_the_process_when_done(ros, worlds):

@@ -8,7 +8,7 @@ import pytest
 from record_samples import T0, image_cdr, world_cdr, write_recording
 from smart_record.exceptions import RecordError
 from smart_record.recorder import image_to_jpeg
-from smart_record.replay import jpeg_to_image, plan_topics, schedule
+from smart_record.replay import jpeg_to_image, schedule, topic_routes
 
 from smart_common import topics
 from smart_common.topics import IMAGE, IMAGE_COMPRESSED, WORLD
@@ -34,13 +34,13 @@ def recording(store, tmp_path_factory):
     return path
 
 
-def test_plan_topics_selects_and_maps_the_raw_camera_onto_a_jpeg_recording(recording):
+def test_topic_routes_selects_and_maps_the_raw_camera_onto_a_jpeg_recording(recording):
     table = bag.topic_table(recording)
-    assert plan_topics(table, None) == {WORLD: WORLD, IMAGE_COMPRESSED: IMAGE_COMPRESSED}
-    assert plan_topics(table, [WORLD]) == {WORLD: WORLD}
-    assert plan_topics(table, [IMAGE]) == {IMAGE_COMPRESSED: IMAGE}  # decoded on the way
+    assert topic_routes(table, None) == {WORLD: WORLD, IMAGE_COMPRESSED: IMAGE_COMPRESSED}
+    assert topic_routes(table, [WORLD]) == {WORLD: WORLD}
+    assert topic_routes(table, [IMAGE]) == {IMAGE_COMPRESSED: IMAGE}  # decoded on the way
     with pytest.raises(RecordError, match=r'/smart/map is not in the recording \(it has: /smart/camera/'):
-        plan_topics(table, [WORLD, topics.MAP])
+        topic_routes(table, [WORLD, topics.MAP])
 
 
 def test_messages_are_due_at_their_log_time_over_the_rate(recording):
