@@ -3,6 +3,12 @@
 
     python bench/planner_bench.py            # all maps (200, 500, 1000; random 20 %, 35 %, maze)
     python bench/planner_bench.py --sizes 200 --queries 30
+    python bench/planner_bench.py --no-install --peers ours --baseline-src DIR   # A/B against another tree
+
+``--baseline-src DIR`` (a ``src`` folder, e.g. ``git archive main src/smart_planner | tar -x -C
+/tmp/main_src`` then ``/tmp/main_src/src``) adds that version's A* as the peer
+``baseline (other tree)``, run round robin with ours on the same queries: its
+``x ours`` column is the speed ratio baseline / this tree, measured in one run.
 
 Installs the peers from bench/requirements-planner.txt into the running
 interpreter's environment first (pip; skip with --no-install). Prints, per map
@@ -32,6 +38,9 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent / 'src' / 'smart_planner'))
 
 from smart_planner import kernels  # noqa: E402
+
+#: The other tree's kernels module (``--baseline-src``), loaded under its own package name.
+BASELINE: dict[str, object] = {}
 
 SQRT2 = math.sqrt(2.0)
 
@@ -118,6 +127,38 @@ def setup_ours(obstacle: np.ndarray, corner_cutting: bool = False):
 
     def run(s, g):
         return kernels.astar(cost, w, h, s[1] * w + s[0], g[1] * w + g[0], 1.0, corner_cutting)
+
+    def convert(raw):
+        path, c, _ = raw
+        return [(int(p % w), int(p // w)) for p in path], c
+
+    return run, convert
+
+
+def load_baseline(src: Path) -> object:
+    """``smart_planner.kernels`` of another source tree, as the package ``baseline_smart_planner``."""
+    import importlib.util
+
+    package = src / 'smart_planner' / 'smart_planner'
+    spec = importlib.util.spec_from_file_location('baseline_smart_planner', package / '__init__.py',
+                                                  submodule_search_locations=[str(package)])
+    module = importlib.util.module_from_spec(spec)
+    sys.modules['baseline_smart_planner'] = module
+    spec.loader.exec_module(module)
+    import importlib
+
+    other = importlib.import_module('baseline_smart_planner.kernels')
+    other.warm_up()
+    return other
+
+
+def setup_baseline(obstacle: np.ndarray):
+    h, w = obstacle.shape
+    cost = np.where(obstacle, np.inf, 1.0).ravel()
+    other = BASELINE['kernels']
+
+    def run(s, g):
+        return other.astar(cost, w, h, s[1] * w + s[0], g[1] * w + g[0], 1.0, False)
 
     def convert(raw):
         path, c, _ = raw
@@ -300,11 +341,16 @@ def main() -> int:
     parser.add_argument('--queries', type=int, default=0, help='queries per map (default 30 / 12 / 6 by size)')
     parser.add_argument('--no-install', action='store_true', help='do not pip install the peers')
     parser.add_argument('--peers', nargs='*', default=None, help='substrings of peer names to run')
+    parser.add_argument('--baseline-src', type=Path, default=None,
+                        help="another tree's src folder: its A* runs beside ours (speed ratio in one run)")
     args = parser.parse_args()
     if not args.no_install:
         install_peers()
     kernels.warm_up()
     peers = [p for p in PEERS if args.peers is None or any(s in p.name for s in args.peers)]
+    if args.baseline_src is not None:
+        BASELINE['kernels'] = load_baseline(args.baseline_src.resolve())
+        peers.insert(1, Peer('baseline (other tree)', setup_baseline, optimal=True, corner_cutting=False))
     print(f'{"map":<14} {"peer":<24} {"q":>3} {"median ms":>10} {"p95 ms":>9} {"x ours":>7} '
           f'{"cost/opt mean":>13} {"max":>9}  notes')
     summary = []
@@ -343,8 +389,9 @@ def main() -> int:
             ok = False
             print(f'FAIL: {r["peer"]} not optimal on {name}')
     for name, r, _ in summary:
-        if r['peer'].startswith('ours') or not r['claims_optimal'] or r['ratio_max'] > 1 + 1e-9:
-            continue
+        if (r['peer'].startswith(('ours', 'baseline')) or not r['claims_optimal']
+                or r['ratio_max'] > 1 + 1e-9):
+            continue  # the baseline is our own code: its x-ours column is the A/B figure, not a check
         ours_row = next(x for m, x, _ in summary if m == name and x['peer'] == (
             'ours, corner cutting' if r['corner_cutting'] else 'ours (numba A*)'))
         if r['median'] < ours_row['median']:

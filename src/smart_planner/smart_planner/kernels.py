@@ -23,6 +23,11 @@ from ._numba import njit
 
 SQRT2 = math.sqrt(2.0)
 _BIG = 1e20  # "infinite" squared distance of the distance transform (finite: no inf - inf)
+# A*'s 8 moves in their fixed order (E, W, N, S, NE, SE, NW, SW): dx, dy and half the step length
+# (global arrays are constants to numba, as literal arrays in the function are).
+_DX = np.array([1, -1, 0, 0, 1, 1, -1, -1])
+_DY = np.array([0, 0, 1, -1, 1, -1, 1, -1])
+_HALF_STEP = np.array([0.5, 0.5, 0.5, 0.5, 0.5 * SQRT2, 0.5 * SQRT2, 0.5 * SQRT2, 0.5 * SQRT2])
 
 
 @njit
@@ -80,24 +85,73 @@ def distance_transform(obstacle: np.ndarray) -> np.ndarray:
 
 
 @njit
-def astar(
-    cost: np.ndarray,
-    width: int,
-    height: int,
-    start: int,
-    goal: int,
-    hscale: float,
-    corner_cutting: bool,
-) -> tuple[np.ndarray, float, int]:
+def _sift_down(hk: np.ndarray, hn: np.ndarray, size: int) -> None:
+    """Pop of the binary min-heap (keys ``hk``, cells ``hn``): its entry ``size`` moves down from the root."""
+    lk = hk[size]
+    ln = hn[size]
+    i = 0
+    while True:
+        c = 2 * i + 1
+        if c >= size:
+            break
+        if c + 1 < size and hk[c + 1] < hk[c]:
+            c += 1
+        if hk[c] < lk:
+            hk[i] = hk[c]
+            hn[i] = hn[c]
+            i = c
+        else:
+            break
+    hk[i] = lk
+    hn[i] = ln
+
+
+@njit
+def _heap_push(hk: np.ndarray, hn: np.ndarray, size: int, key: float, cell: int) -> None:
+    """Add ``cell`` with ``key`` as entry ``size`` of the heap (the arrays have room) and move it up."""
+    i = size
+    while i > 0:
+        p = (i - 1) // 2
+        if key < hk[p]:
+            hk[i] = hk[p]
+            hn[i] = hn[p]
+            i = p
+        else:
+            break
+    hk[i] = key
+    hn[i] = cell
+
+
+@njit
+def _trace_back(parent: np.ndarray, start: int, goal: int) -> np.ndarray:
+    """The cells from ``start`` to ``goal`` along the parent links."""
+    length = 1
+    c = goal
+    while c != start:
+        c = parent[c]
+        length += 1
+    path = np.empty(length, np.int64)
+    c = goal
+    for i in range(length - 1, -1, -1):
+        path[i] = c
+        c = parent[c]
+    return path
+
+
+# The open list is a binary heap keyed by f = g + h with lazy deletion; neighbours are pushed in a
+# fixed order, so ties between equal f are always broken the same way and the same query gives the
+# same path. Measured (bench/planner_bench.py --baseline-src, and A/B runs of variants in random
+# order): the heap's pop and push and the trace back as functions of their own cost nothing, but the
+# growth of the heap through a helper, the loop in a function of its own, or numba's
+# inline='always' on the heap functions each cost 3-10 %: they stay written out here.
+@njit
+def astar(cost: np.ndarray, width: int, height: int, start: int, goal: int, hscale: float,
+          corner_cutting: bool) -> tuple[np.ndarray, float, int]:
     """A* from flat cell ``start`` to ``goal`` on the 8-connected grid of travel costs ``cost``.
 
-    ``hscale`` multiplies the octile distance; it must not exceed the smallest
-    finite cell cost (then the heuristic is admissible and consistent and the
-    path optimal). The open list is a binary heap keyed by f = g + h with lazy
-    deletion; neighbours are pushed in a fixed order, so ties between equal f
-    are always broken the same way and the same query gives the same path.
-    Returns (flat cell indices start..goal, path cost, nodes expanded); the
-    path is empty and the cost inf when the goal is unreachable.
+    ``hscale`` multiplies the octile distance; at most the smallest finite cell cost, it keeps the
+    heuristic admissible and consistent, so the path is optimal. Returns (flat cells start..goal,
+    path cost, nodes expanded); an empty path and cost inf when the goal is unreachable.
     """
     n = width * height
     empty = np.empty(0, np.int64)
@@ -111,10 +165,8 @@ def astar(
     hn = np.empty(cap, np.int64)
     gx = goal % width
     gy = goal // width
-    dxs = np.array([1, -1, 0, 0, 1, 1, -1, -1])
-    dys = np.array([0, 0, 1, -1, 1, -1, 1, -1])
-    offs = np.array([1, -1, width, -width, width + 1, -width + 1, width - 1, -width - 1])
-    half_step = np.array([0.5, 0.5, 0.5, 0.5, 0.5 * SQRT2, 0.5 * SQRT2, 0.5 * SQRT2, 0.5 * SQRT2])
+    dxs, dys, half_step = _DX, _DY, _HALF_STEP
+    offs = dys * width + dxs
     octile = SQRT2 - 1.0
     g[start] = 0.0
     hk[0] = 0.0
@@ -125,24 +177,8 @@ def astar(
     while size > 0:
         cur = hn[0]
         size -= 1
-        if size > 0:  # move the last entry down from the root
-            lk = hk[size]
-            ln = hn[size]
-            i = 0
-            while True:
-                c = 2 * i + 1
-                if c >= size:
-                    break
-                if c + 1 < size and hk[c + 1] < hk[c]:
-                    c += 1
-                if hk[c] < lk:
-                    hk[i] = hk[c]
-                    hn[i] = hn[c]
-                    i = c
-                else:
-                    break
-            hk[i] = lk
-            hn[i] = ln
+        if size > 0:
+            _sift_down(hk, hn, size)
         if closed[cur]:
             continue
         closed[cur] = 1
@@ -182,31 +218,11 @@ def astar(
                     hn2[:size] = hn[:size]
                     hk = hk2
                     hn = hn2
-                i = size
+                _heap_push(hk, hn, size, nf, m)
                 size += 1
-                while i > 0:
-                    p = (i - 1) // 2
-                    if nf < hk[p]:
-                        hk[i] = hk[p]
-                        hn[i] = hn[p]
-                        i = p
-                    else:
-                        break
-                hk[i] = nf
-                hn[i] = m
     if not found:
         return empty, np.inf, expanded
-    length = 1
-    c = goal
-    while c != start:
-        c = parent[c]
-        length += 1
-    path = np.empty(length, np.int64)
-    c = goal
-    for i in range(length - 1, -1, -1):
-        path[i] = c
-        c = parent[c]
-    return path, g[goal], expanded
+    return _trace_back(parent, start, goal), g[goal], expanded
 
 
 @njit
