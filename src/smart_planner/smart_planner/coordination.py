@@ -158,74 +158,108 @@ def schedule(
     if polyline.shape[0] < 2 or not others:
         return _unscheduled(polyline, start_time, speed)
     arc, s, pts = _resample(polyline, step)
-    n = s.size
     ds = float(s[1] - s[0])
     tau = ds / speed
     horizon_end = max(o.end_time for o in others)
-    k_max = (n - 1) + max(0, math.ceil((horizon_end - start_time) / tau)) + 2
+    k_max = (s.size - 1) + max(0, math.ceil((horizon_end - start_time) / tau)) + 2
     t = start_time + tau * np.arange(k_max + 1)
-    unsafe_by = []  # per other robot: bool [k_max + 1, n]
-    lo = pts.min(axis=0)
-    hi = pts.max(axis=0)
-    for other in others:
-        q = other.positions(t)
-        reach = radius + other.radius + safety_margin + ds
-        if np.any(q.max(axis=0) < lo - reach) or np.any(q.min(axis=0) > hi + reach):
-            continue  # never near this path
-        d2 = (q[:, None, 0] - pts[None, :, 0]) ** 2 + (q[:, None, 1] - pts[None, :, 1]) ** 2
-        unsafe_by.append((other.robot_id, d2 < reach * reach))
+    unsafe_by = _unsafe_samples(pts, t, radius + safety_margin + ds, others)
     if not unsafe_by:
         return _unscheduled(polyline, start_time, speed)
+    reached, arrival = _earliest_arrival(unsafe_by, k_max, s.size)
+    if arrival < 0:
+        blocker = _first_conflict(unsafe_by, 0, 0, s.size)
+        raise ScheduleError(
+            f'no timing keeps robot {robot_id} clear of robot {blocker} along its path '
+            f'(robot {blocker} is planned to pass too close to where robot {robot_id} has to be)',
+            blocker,
+        )
+    idx = _latest_moves(reached, arrival, s.size)
+    return _timed_waypoints(polyline, arc, s, idx, t, _waits(robot_id, idx, pts, t, unsafe_by))
+
+
+def _unsafe_samples(
+    pts: np.ndarray, t: np.ndarray, reach: float, others: list[Trajectory]
+) -> list[tuple[int, np.ndarray]]:
+    """Per reserved robot that comes near the path: (its id, bool [time step, sample] too close to it).
+
+    ``reach`` is the planning robot's radius plus the safety margin plus one
+    step; the other robot's radius is added to it.
+    """
+    lo = pts.min(axis=0)
+    hi = pts.max(axis=0)
+    unsafe_by = []
+    for other in others:
+        q = other.positions(t)
+        near = reach + other.radius
+        if np.any(q.max(axis=0) < lo - near) or np.any(q.min(axis=0) > hi + near):
+            continue  # never near this path
+        d2 = (q[:, None, 0] - pts[None, :, 0]) ** 2 + (q[:, None, 1] - pts[None, :, 1]) ** 2
+        unsafe_by.append((other.robot_id, d2 < near * near))
+    return unsafe_by
+
+
+def _earliest_arrival(unsafe_by: list[tuple[int, np.ndarray]], k_max: int, n: int) -> tuple[np.ndarray, int]:
+    """Breadth first over time layers: (which samples can be reached safely at each step, arrival step or -1).
+
+    At each step the robot advances one sample or waits; it has arrived once
+    it is at the last sample and stays safe there for every later step.
+    """
     unsafe = np.zeros((k_max + 1, n), dtype=bool)
     for _, u in unsafe_by:
         unsafe |= u
     safe = ~unsafe
     safe[0, 0] = True  # the robot is where it is; only the future can be chosen
     goal_ok_after = np.logical_and.accumulate(safe[::-1, n - 1])[::-1]
-    reach_k = np.zeros((k_max + 1, n), dtype=bool)
-    reach_k[0, 0] = True
-    arrival = -1
+    reached = np.zeros((k_max + 1, n), dtype=bool)
+    reached[0, 0] = True
     for k in range(1, k_max + 1):
-        prev = reach_k[k - 1]
+        prev = reached[k - 1]
         row = prev.copy()
         row[1:] |= prev[:-1]
         row &= safe[k]
-        reach_k[k] = row
+        reached[k] = row
         if row[n - 1] and goal_ok_after[k]:
-            arrival = k
-            break
+            return reached, k
         if not row.any():
             break
-    if arrival < 0:
-        blocker = _first_conflict(unsafe_by, 0, 0, n)
-        raise ScheduleError(
-            f'no timing keeps robot {robot_id} clear of robot {blocker} along its path '
-            f'(robot {blocker} is planned to pass too close to where robot {robot_id} has to be)',
-            blocker,
-        )
-    # Walk back from the arrival, moving as late as possible: waits come as early as possible.
+    return reached, -1
+
+
+def _latest_moves(reached: np.ndarray, arrival: int, n: int) -> np.ndarray:
+    """Sample index at each step, walking back from the arrival and moving as late as possible.
+
+    Moving late means waiting early: the waits come as early as possible.
+    """
     idx = np.empty(arrival + 1, dtype=np.int64)
     i = n - 1
     for k in range(arrival, -1, -1):
         idx[k] = i
-        if k > 0 and not (i > 0 and reach_k[k - 1, i - 1]):
-            continue  # waited at i during step k
-        if k > 0:
+        if k > 0 and i > 0 and reached[k - 1, i - 1]:
             i -= 1
+    return idx
+
+
+def _waits(
+    robot_id: int, idx: np.ndarray, pts: np.ndarray, t: np.ndarray, unsafe_by: list[tuple[int, np.ndarray]]
+) -> list[Wait]:
+    """The stretches of steps at one sample, each named with the robot it waits for."""
+    n = pts.shape[0]
     waits: list[Wait] = []
+    arrival = idx.size - 1
     k = 0
     while k < arrival:
-        if idx[k + 1] == idx[k]:
-            k2 = k + 1
-            while k2 < arrival and idx[k2 + 1] == idx[k2]:
-                k2 += 1
-            p = pts[idx[k]]
-            blocker = _first_conflict(unsafe_by, int(idx[k]), k, n)
-            waits.append(Wait(robot_id, float(p[0]), float(p[1]), float(t[k]), float(t[k2]), blocker))
-            k = k2
-        else:
+        if idx[k + 1] != idx[k]:
             k += 1
-    return _timed_waypoints(polyline, arc, s, idx, t, waits)
+            continue
+        k2 = k + 1
+        while k2 < arrival and idx[k2 + 1] == idx[k2]:
+            k2 += 1
+        p = pts[idx[k]]
+        blocker = _first_conflict(unsafe_by, int(idx[k]), k, n)
+        waits.append(Wait(robot_id, float(p[0]), float(p[1]), float(t[k]), float(t[k2]), blocker))
+        k = k2
+    return waits
 
 
 def _first_conflict(unsafe_by: list[tuple[int, np.ndarray]], i: int, k: int, n: int) -> int:
