@@ -10,6 +10,11 @@
 ``baseline (other tree)``, run round robin with ours on the same queries: its
 ``x ours`` column is the speed ratio baseline / this tree, measured in one run.
 
+Last, whole requests through the planner core (costmap with the other robots,
+A*, simplification, timing around reserved paths) on the 2 m x 1.5 m arena
+with nine robots: median ms per request, and with ``--baseline-src`` the other
+tree's core on the same requests, alternately.
+
 Installs the peers from bench/requirements-planner.txt into the running
 interpreter's environment first (pip; skip with --no-install). Prints, per map
 and peer: queries run, median and p95 ms per query, the path cost relative to
@@ -165,6 +170,52 @@ def setup_baseline(obstacle: np.ndarray):
         return [(int(p % w), int(p // w)) for p in path], c
 
     return run, convert
+
+
+def core_requests(count: int = 40) -> list[tuple[int, tuple[float, float], tuple[float, float], dict]]:
+    """Requests of nine robots on the arena (robot, start, goal, the others' positions), many around the box.
+
+    Goals keep 0.45 m from every other robot's position and from the goals given before (where a
+    reserved path ends), so the requests are answered with paths (and waits), not refused.
+    """
+    rng = np.random.default_rng(7)
+    starts = {i: (0.25 + 0.37 * ((i - 1) % 5), 0.25 if i <= 5 else 1.25) for i in range(1, 10)}
+    goals: dict[int, tuple[float, float]] = {}
+    out = []
+    k = 0
+    while len(out) < count:
+        rid = 1 + k % 9
+        k += 1
+        goal = (float(rng.uniform(0.2, 1.8)), float(rng.uniform(0.2, 1.3)))
+        taken = [p for r, p in starts.items() if r != rid] + [p for r, p in goals.items() if r != rid]
+        if (0.8 < goal[0] < 1.2 and 0.3 < goal[1] < 1.2) or any(math.dist(goal, p) < 0.45 for p in taken):
+            continue
+        goals[rid] = goal
+        out.append((rid, starts[rid], goal, {r: p for r, p in starts.items() if r != rid}))
+    return out
+
+
+def time_core(modules: dict[str, object], rounds: int = 3) -> tuple[dict[str, list[float]], dict[str, int]]:
+    """Times (s) of every request through each tree's Planner (trees alternating per request), paths found."""
+    grid_obstacle = np.zeros((150, 200), dtype=bool)
+    grid_obstacle[40:110, 95:105] = True
+    times: dict[str, list[float]] = {name: [] for name in modules}
+    answered = dict.fromkeys(modules, 0)
+    requests = core_requests()
+    for _ in range(rounds):
+        planners = {}
+        for name, (planner_mod, grid_mod) in modules.items():
+            planner = planner_mod.Planner(planner_mod.PlannerConfig(), {i: 0.14 for i in range(1, 10)})
+            planner.set_map(grid_mod.GridMap(grid_obstacle, 0.01))
+            planners[name] = planner
+        for k, (rid, start, goal, others) in enumerate(requests):
+            for name, planner in planners.items():
+                request = getattr(planner, 'plan_path', None) or planner.plan  # main's core: plan(robot, ...)
+                t0 = time.perf_counter()
+                result = request(rid, start, goal, others, now=2.0 * k)
+                times[name].append(time.perf_counter() - t0)
+                answered[name] += bool(result.success)
+    return times, answered
 
 
 def setup_pyastar2d(obstacle: np.ndarray):
@@ -401,6 +452,24 @@ def main() -> int:
     small = [r['median'] for name, r, _ in summary if name.endswith(' 200') and r['peer'] == 'ours (numba A*)']
     if small:
         print(f'ours on 200x200 maps: worst median {max(small):.3f} ms (target <= 2 ms)')
+    import importlib
+
+    from smart_planner import grid as grid_mod
+    from smart_planner import planner as planner_mod
+
+    cores = {'ours': (planner_mod, grid_mod)}
+    if args.baseline_src is not None:
+        cores['baseline'] = (importlib.import_module('baseline_smart_planner.planner'),
+                             importlib.import_module('baseline_smart_planner.grid'))
+    core, answered = time_core(cores)
+    ours_core = statistics.median(core['ours']) * 1e3
+    print(f'planner core, whole requests (9 robots, 2 x 1.5 m, coordination on): ours median {ours_core:.3f} ms, '
+          f'p95 {np.percentile(core["ours"], 95) * 1e3:.3f} ms ({len(core["ours"])} requests, '
+          f'{answered["ours"]} with a path)')
+    if 'baseline' in core:
+        base_core = statistics.median(core['baseline']) * 1e3
+        print(f'  baseline (other tree) median {base_core:.3f} ms ({answered["baseline"]} with a path): '
+              f'baseline / ours = {base_core / ours_core:.2f}')
     print('all checks passed' if ok else 'some checks failed')
     return 0 if ok else 1
 

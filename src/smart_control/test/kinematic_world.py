@@ -85,7 +85,7 @@ def grid_planner(world: KinematicWorld, robot_id: int, start: Pose, goal: tuple[
         world.planner_core.set_map(obstacle_grid(world.obstacles, world.arena))
         world.planner_map_key = key
     others = {rid: (r.pose.x, r.pose.y) for rid, r in world.robots.items() if rid != robot_id}
-    result = world.planner_core.plan(robot_id, (start.x, start.y), goal, others, now=world.t)
+    result = world.planner_core.plan_path(robot_id, (start.x, start.y), goal, others, now=world.t)
     if not result.success:
         return PlanResult(False, result.message)
     wps = tuple((float(x), float(y), 0.0) for x, y in result.waypoints)

@@ -7,6 +7,9 @@ YAML keys (as map_server): ``image`` (path, relative to the YAML file),
 map's far (+y) edge. Trinary/scale: p = (255 - v) / 255 (v / 255 when
 negated); p > occupied_thresh is an obstacle, p < free_thresh free, else
 unknown. Raw: the pixel value is the occupancy (0-100, anything else unknown).
+
+Only reading: the planner never writes maps (the tests' writer is
+``src/smart_planner/test/planner_maps.py``).
 """
 
 from __future__ import annotations
@@ -144,26 +147,3 @@ def load_map(yaml_path: str | Path) -> GridMap:
         origin_y=origin[1],
         unknown=np.ascontiguousarray(unknown) if unknown.any() else None,
     )
-
-
-def save_map(grid: GridMap, yaml_path: str | Path) -> Path:
-    """Write ``grid`` as a map_server YAML + binary PGM (obstacle 0 black, free 254, unknown 205)."""
-    path = Path(yaml_path)
-    pgm = path.with_suffix('.pgm')
-    img = np.full(grid.obstacle.shape, 254, dtype=np.uint8)
-    if grid.unknown is not None:
-        img[grid.unknown] = 205
-    img[grid.obstacle] = 0
-    img = np.flipud(img)
-    pgm.write_bytes(f'P5\n{grid.width} {grid.height}\n255\n'.encode() + img.tobytes())
-    doc = {
-        'image': pgm.name,
-        'resolution': grid.resolution,
-        'origin': [grid.origin_x, grid.origin_y, 0.0],
-        'negate': 0,
-        'occupied_thresh': 0.65,
-        'free_thresh': 0.196,  # as map_saver: 205 (unknown) reads back as unknown
-        'mode': 'trinary',
-    }
-    path.write_text(yaml.safe_dump(doc, sort_keys=False))
-    return path

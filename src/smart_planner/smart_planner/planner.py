@@ -1,25 +1,26 @@
-"""The planner core: costmaps per robot, optimal A*, simplification, checks and coordination (no ROS).
+"""The planner core: a path on a built costmap, with optimal A*, simplification and timing (no ROS).
 
-:class:`Planner` keeps the current obstacle map, the robots' footprint radii
-and the reservation table. :meth:`Planner.plan` answers one request:
+Nav2's split: a :class:`~smart_planner.costmap.Costmap` is built first (the
+map's obstacles and the other robots, inflated for the planning robot), and
+:meth:`Planner.plan` finds the path on it:
 
-1. obstacles = map obstacles + every other robot's footprint (a disk of its
-   footprint radius plus a small buffer, at its current pose — or at its
-   planned goal while it has a reserved plan), minus the planning robot's own
-   footprint; inflated with the planning robot's radius (Nav2 semantics);
-2. the goal is refused when outside the arena, inside an obstacle, another
-   robot's footprint or the impassable inflated zone; a start inside the
-   inflated zone first escapes to the nearest passable cell;
-3. optimal 8-connected A* on the travel costs, then line-of-sight
+1. the goal is refused when outside the arena, inside an obstacle, too close
+   to another robot (or to the goal of its reserved path) or in the
+   impassable inflated zone; a start inside the inflated zone first escapes
+   to the nearest passable cell;
+2. optimal 8-connected A* on the travel costs, then line-of-sight
    simplification to waypoints;
-4. with coordination on, a timing along the waypoints that keeps clear of the
-   other robots' reserved plans (see :mod:`smart_planner.coordination`); the
-   new timed plan is reserved for the robot.
+3. with coordination on, a timing along the waypoints that keeps clear of the
+   other robots' reserved paths (see :mod:`smart_planner.coordination`); the
+   new timed path is reserved for the robot.
+
+:meth:`Planner.plan_path` is one ``/smart/plan_path`` request end to end:
+:meth:`Planner.costmap` (other robots at the goal of their reserved path
+while they have one, else where they are), then :meth:`Planner.plan`.
 """
 
 from __future__ import annotations
 
-from collections import OrderedDict
 from dataclasses import dataclass, field
 import math
 
@@ -29,49 +30,18 @@ from smart_common.reasons import Reason
 from smart_common.text import shown
 
 from . import kernels
+from .config import PlannerConfig
 from .coordination import ReservationTable, ScheduleError, Trajectory, Wait, schedule
-from .exceptions import ConfigError
+from .costmap import Costmap, Costmaps, Layers, Point
 from .grid import GridMap
-from .inflation import INSCRIBED, LETHAL, InflationParams, inflate, travel_costs
+from .inflation import INSCRIBED
 
-
-@dataclass(frozen=True)
-class PlannerConfig:
-    """Planner parameters; see docs/planner.md for their meaning."""
-
-    default_robot_radius: float = 0.08  # m, for robots whose footprint is unknown
-    safety_margin: float = 0.02  # m, added to the robot radius: impassable zone and robot-robot distance
-    inflation_radius: float = 0.30  # m, where the inflation cost reaches 0
-    cost_scaling_factor: float = 10.0  # 1/m, exponential decay of the inflation cost
-    cost_travel_multiplier: float = 2.0  # cell travel cost = 1 + multiplier * cost / 252
-    border_is_obstacle: bool = True  # the map's edge counts as an obstacle
-    unknown_is_obstacle: bool = False  # cells of unknown occupancy (-1) count as obstacles
-    simplify: bool = True  # line-of-sight simplification of the A* cell path
-    coordination: bool = True  # time plans around the other robots' reserved plans
-    robot_speed: float = 0.05  # m/s, nominal walking speed for the timing
-    coordination_step: float = 0.0  # m, sampling step of the timing; 0 = one map cell
-    reservation_hold: float = 5.0  # s, a reserved plan stays this long after its planned end
-
-    def __post_init__(self) -> None:
-        for name in (
-            'default_robot_radius',
-            'safety_margin',
-            'inflation_radius',
-            'cost_scaling_factor',
-            'cost_travel_multiplier',
-            'coordination_step',
-            'reservation_hold',
-        ):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
-                raise ConfigError(f'parameter {name} must be a finite number >= 0, got {value!r}')
-        if not (math.isfinite(self.robot_speed) and self.robot_speed > 0):
-            raise ConfigError(f'parameter robot_speed must be > 0 m/s, got {self.robot_speed!r}')
+__all__ = ['PathResult', 'Planner', 'PlannerConfig']
 
 
 @dataclass
-class PlanResult:
-    """Answer to one planning request; on failure ``message`` says why and the path is empty."""
+class PathResult:
+    """Answer to one path request; on failure ``message`` says why and the path is empty."""
 
     success: bool
     message: str
@@ -93,225 +63,196 @@ class PlanResult:
 
 
 class Planner:
-    """Plans paths for the robots of one arena; not thread-safe (the node calls it from one thread)."""
+    """Paths for the robots of one arena; not thread-safe (the node calls it from one thread)."""
 
     def __init__(self, config: PlannerConfig | None = None, radii: dict[int, float] | None = None) -> None:
         self.config = config or PlannerConfig()
-        self.radii: dict[int, float] = dict(radii or {})
+        self.costmaps = Costmaps(self.config, radii)
         self.reservations = ReservationTable(hold=self.config.reservation_hold)
-        self._map: GridMap | None = None
-        self._base: np.ndarray | None = None
-        self._cache: OrderedDict[tuple, tuple[np.ndarray, np.ndarray]] = OrderedDict()
 
     # ------------------------------------------------------------------ state
     @property
     def map(self) -> GridMap | None:
-        return self._map
+        return self.costmaps.map
 
     def set_map(self, grid: GridMap) -> None:
         """Use ``grid`` from now on (drops cached costmaps)."""
-        base = grid.obstacle.copy()
-        if self.config.unknown_is_obstacle and grid.unknown is not None:
-            base |= grid.unknown
-        self._map = grid
-        self._base = base
-        self._cache.clear()
-
-    def radius_of(self, robot_id: int) -> float:
-        return self.radii.get(robot_id, self.config.default_robot_radius)
-
-    def inflation_params(self, robot_radius: float) -> InflationParams:
-        c = self.config
-        return InflationParams(
-            robot_radius=robot_radius,
-            safety_margin=c.safety_margin,
-            inflation_radius=c.inflation_radius,
-            cost_scaling_factor=c.cost_scaling_factor,
-            border_is_obstacle=c.border_is_obstacle,
-        )
+        self.costmaps.set_map(grid)
 
     def static_costmap(self) -> np.ndarray:
         """Nav2 cost grid of the map's obstacles alone, inflated for the largest robot (for /smart/costmap)."""
-        if self._map is None or self._base is None:
-            raise ConfigError('no map yet')
-        radius = max([self.config.default_robot_radius, *self.radii.values()])
-        return inflate(self._base, self._map.resolution, self.inflation_params(radius))
+        return self.costmaps.static()
 
-    def _robot_buffer(self) -> float:
-        """Extra radius of robot obstacles so that a robot at rest is never in the timing's way."""
-        res = self._map.resolution if self._map else 0.01
-        return self._step() + 1.5 * res
-
-    def _step(self) -> float:
-        res = self._map.resolution if self._map else 0.01
-        return self.config.coordination_step or res
-
-    # ------------------------------------------------------------------ planning
-    def plan(
+    # ------------------------------------------------------------------ paths
+    def plan_path(
         self,
         robot_id: int,
-        start: tuple[float, float],
-        goal: tuple[float, float],
-        robots: dict[int, tuple[float, float]] | None = None,
+        start: Point,
+        goal: Point,
+        robots: dict[int, Point] | None = None,
         now: float = 0.0,
-    ) -> PlanResult:
-        """Plan for ``robot_id`` from ``start`` to ``goal`` (metres, arena frame).
+    ) -> PathResult:
+        """A path for ``robot_id`` from ``start`` to ``goal`` (metres, arena frame): its costmap, then :meth:`plan`.
 
         ``robots`` maps the other robots' ids to their current positions (the
         planning robot's own entry is ignored); ``now`` is the absolute time
-        (s) the plan starts, used for the reservation table.
+        (s) the path starts, used for the reservation table.
         """
-        grid = self._map
-        if grid is None or self._base is None:
-            return PlanResult(False, 'no map yet: waiting for /smart/map (or set map_file)', reason=Reason.NOT_READY)
-        for what, (x, y) in (('start', start), ('goal', goal)):
-            if not (math.isfinite(x) and math.isfinite(y)):
-                return PlanResult(False, f'{what} ({x}, {y}) is not a finite position', reason=Reason.BAD_ARGUMENT)
-        x0, y0, x1, y1 = grid.extent
-        gx, gy = goal
-        if not grid.contains(gx, gy):
-            return PlanResult(
-                False,
-                f'goal ({shown(gx, 3)}, {shown(gy, 3)}) is outside the arena '
-                f'(x in [{x0:.2f}, {x1:.2f}], y in [{y0:.2f}, {y1:.2f}] m)',
-                reason=Reason.OUT_OF_ARENA,
-            )
-        sx, sy = start
-        if not grid.contains(sx, sy):
-            return PlanResult(
-                False,
-                f'start ({shown(sx, 3)}, {shown(sy, 3)}) of robot {robot_id} is outside the arena '
-                f'(x in [{x0:.2f}, {x1:.2f}], y in [{y0:.2f}, {y1:.2f}] m)',
-                reason=Reason.OUT_OF_ARENA,
-            )
-        radius = self.radius_of(robot_id)
-        cfg = self.config
-        reserved = self.reservations.active(now, exclude=robot_id) if cfg.coordination else []
-        # Other robots: at their planned goal while they have a reserved plan, else where they are.
-        others: dict[int, tuple[float, float]] = {}
-        for rid, pos in sorted((robots or {}).items()):
-            if rid != robot_id:
-                others[rid] = (float(pos[0]), float(pos[1]))
-        for traj in reserved:
+        grid = self.map
+        if grid is None:
+            return PathResult(False, 'no map yet: waiting for /smart/map (or set map_file)', reason=Reason.NOT_READY)
+        refusal = _point_refusal('start', start, grid, f' of robot {robot_id}')
+        layers = self.layers(robot_id, start, robots, now) if refusal is None else None
+        refusal = refusal or _point_refusal('goal', goal, grid) or _goal_blocked(layers, goal)
+        if refusal is not None:  # refused before any inflation
+            return refusal
+        return self.plan(self.costmaps.inflate(layers), goal, now)
+
+    def layers(self, robot_id: int, start: Point, robots: dict[int, Point] | None = None,
+               now: float = 0.0) -> Layers:
+        """What the costmap of ``robot_id`` from ``start`` (on the map) is made of; ConfigError before a map.
+
+        Another robot counts at the goal of its reserved path while it has one
+        (the timing handles its motion), else where it is now.
+        """
+        others = {rid: (float(p[0]), float(p[1])) for rid, p in sorted((robots or {}).items()) if rid != robot_id}
+        planned = set()
+        for traj in self._reserved(now, robot_id):
             others[traj.robot_id] = traj.goal
-        gcx, gcy = grid.cell_of(gx, gy)
-        if self._base[gcy, gcx]:
-            return PlanResult(False, f'goal ({gx:.3f}, {gy:.3f}) is inside an obstacle', reason=Reason.GOAL_IN_OBSTACLE)
-        buffer = self._robot_buffer()
-        for rid, (ox, oy) in others.items():
-            need = self.radius_of(rid) + buffer + radius + cfg.safety_margin
-            dist = math.hypot(ox - gx, oy - gy)
-            if dist < need:
-                where = 'planned goal' if any(t.robot_id == rid for t in reserved) else 'position'
-                return PlanResult(
-                    False,
-                    f'goal ({gx:.3f}, {gy:.3f}) is too close to robot {rid} ({where} ({ox:.2f}, {oy:.2f}): '
-                    f'{dist:.3f} m, needs {need:.3f} m)',
-                )
-        travel, cost = self._costs(robot_id, (sx, sy), others)
-        width, height = grid.width, grid.height
-        if cost[gcy, gcx] >= INSCRIBED:
-            clearance = self._clearance(cost, gcx, gcy)
-            return PlanResult(
-                False,
-                f'goal ({gx:.3f}, {gy:.3f}) is too close to an obstacle for robot {robot_id}: '
-                f'clearance about {clearance:.3f} m, needs more than {radius + cfg.safety_margin:.3f} m',
-                reason=Reason.GOAL_IN_OBSTACLE,
-            )
-        flat = travel.ravel()
+            planned.add(traj.robot_id)
+        return self.costmaps.layers(robot_id, (float(start[0]), float(start[1])), others, frozenset(planned))
+
+    def costmap(self, robot_id: int, start: Point, robots: dict[int, Point] | None = None,
+                now: float = 0.0) -> Costmap:
+        """The costmap ``robot_id`` plans on from ``start``: its :meth:`layers`, inflated."""
+        return self.costmaps.inflate(self.layers(robot_id, start, robots, now))
+
+    def plan(self, costmap: Costmap, goal: Point, now: float = 0.0) -> PathResult:
+        """A path on ``costmap`` from its start to ``goal``, timed and reserved when coordination is on."""
+        refusal = (_point_refusal('goal', goal, costmap.grid) or _goal_blocked(costmap.layers, goal)
+                   or _goal_in_inflated_zone(costmap, goal))
+        if refusal is not None:
+            return refusal
+        grid, travel = costmap.grid, costmap.travel
+        (sx, sy), (gx, gy) = costmap.start, goal
         scx, scy = grid.cell_of(sx, sy)
         notes = []
-        if not np.isfinite(travel[scy, scx]):
-            esc = self._escape(travel, scx, scy)
+        if not costmap.passable(scx, scy):
+            esc = costmap.escape(scx, scy)
             if esc is None:
-                return PlanResult(False, f'start ({sx:.3f}, {sy:.3f}): no passable cell anywhere on the map')
+                return PathResult(False, f'start ({sx:.3f}, {sy:.3f}): no passable cell anywhere on the map')
             ex, ey = grid.centre_of(esc[0], esc[1])
             notes.append(f'start inside the inflated zone: escapes first to ({float(ex):.3f}, {float(ey):.3f})')
             scx, scy = esc
-        hscale = float(np.min(flat[np.isfinite(flat)]))
+        flat = travel.ravel()
+        width = grid.width
+        gcx, gcy = grid.cell_of(gx, gy)
         cells, path_cost, expanded = kernels.astar(
-            flat, width, height, scy * width + scx, gcy * width + gcx, hscale, False
+            flat, width, grid.height, scy * width + scx, gcy * width + gcx, float(np.min(flat[np.isfinite(flat)])),
+            False,
         )
         if cells.size == 0:
-            return PlanResult(
+            return PathResult(
                 False,
-                f'no path for robot {robot_id} from ({sx:.3f}, {sy:.3f}) to ({gx:.3f}, {gy:.3f}): '
+                f'no path for robot {costmap.robot_id} from ({sx:.3f}, {sy:.3f}) to ({gx:.3f}, {gy:.3f}): '
                 'the goal is cut off by obstacles or other robots',
                 expanded=expanded,
             )
-        kept = kernels.simplify(flat, width, cells) if cfg.simplify else cells
-        cx, cy = grid.centre_of(kept % width, kept // width)
+        pts = self._waypoints(costmap, goal, cells, (scx, scy) if notes else None)
+        return self._timed(costmap, pts, now, notes, float(path_cost), cells, expanded)
+
+    # ------------------------------------------------------------------ pieces
+    def _reserved(self, now: float, robot_id: int) -> list[Trajectory]:
+        """The other robots' reserved paths at ``now`` (none with coordination off)."""
+        return self.reservations.active(now, exclude=robot_id) if self.config.coordination else []
+
+    def _waypoints(self, costmap: Costmap, goal: Point, cells: np.ndarray,
+                   escape: tuple[int, int] | None) -> np.ndarray:
+        """Waypoints (m, 2): the exact start, the kept cells' centres (simplified), the exact goal.
+
+        An escape cell stays a waypoint: the straight line from the start would cross the zone.
+        """
+        grid = costmap.grid
+        kept = kernels.simplify(costmap.travel.ravel(), grid.width, cells) if self.config.simplify else cells
+        cx, cy = grid.centre_of(kept % grid.width, kept // grid.width)
         pts = np.stack([cx, cy], axis=1).astype(np.float64)
-        pts = np.concatenate([[[sx, sy]], pts[1:-1] if pts.shape[0] > 1 else pts[:0], [[gx, gy]]])
-        if notes:  # keep the escape cell as a waypoint: the straight line from the start crosses the zone
-            ex, ey = grid.centre_of(scx, scy)
+        pts = np.concatenate([[costmap.start], pts[1:-1] if pts.shape[0] > 1 else pts[:0], [goal]])
+        if escape is not None:
+            ex, ey = grid.centre_of(*escape)
             pts = np.concatenate([pts[:1], [[float(ex), float(ey)]], pts[1:]])
-        pts = _dedupe(pts)
+        return _dedupe(pts)
+
+    def _timed(self, costmap: Costmap, pts: np.ndarray, now: float, notes: list[str], cost: float,
+               cells: np.ndarray, expanded: int) -> PathResult:
+        """The result: with coordination, the timing around the reserved paths, then reserved itself."""
+        cfg = self.config
         times = None
         waits: list[Wait] = []
         if cfg.coordination:
             try:
-                sched = schedule(
-                    robot_id, pts, radius, now, cfg.robot_speed, self._step(), reserved, cfg.safety_margin
-                )
+                timed = schedule(costmap.robot_id, pts, costmap.layers.radius, now, cfg.robot_speed,
+                                 cfg.timing_step(costmap.grid.resolution), self._reserved(now, costmap.robot_id),
+                                 cfg.safety_margin)
             except ScheduleError as err:
-                return PlanResult(False, str(err), expanded=expanded)
-            pts, times, waits = sched.xy, sched.times, sched.waits
-            self.reservations.reserve(Trajectory(robot_id, times, pts, radius))
+                return PathResult(False, str(err), expanded=expanded)
+            pts, times, waits = timed.xy, timed.times, timed.waits
+            self.reservations.reserve(Trajectory(costmap.robot_id, times, pts, costmap.layers.radius))
         length = float(np.sum(np.hypot(*np.diff(pts, axis=0).T))) if pts.shape[0] > 1 else 0.0
         message = f'path of {length:.3f} m with {pts.shape[0]} waypoints'
         if waits:
             message += '; ' + '; '.join(w.describe(now) for w in waits)
         if notes:
             message += '; ' + '; '.join(notes)
-        return PlanResult(True, message, pts, times, waits, length, float(path_cost), cells, expanded)
+        return PathResult(True, message, pts, times, waits, length, cost, cells, expanded)
 
-    def _costs(
-        self, robot_id: int, start: tuple[float, float], others: dict[int, tuple[float, float]]
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """(travel costs, Nav2 costs) for robot_id with the other robots as obstacles; cached."""
-        grid = self._map
-        radius = self.radius_of(robot_id)
-        res = grid.resolution
-        own = grid.cell_of(*start)
-        key = (
-            robot_id,
-            own,
-            tuple((rid, grid.cell_of(x, y)) for rid, (x, y) in sorted(others.items()) if grid.contains(x, y)),
+
+def _point_refusal(what: str, point: Point, grid: GridMap, whose: str = '') -> PathResult | None:
+    """A refusal when ``point`` is not a finite position on the map, else None."""
+    x, y = point
+    if not (math.isfinite(x) and math.isfinite(y)):
+        return PathResult(False, f'{what} ({x}, {y}) is not a finite position', reason=Reason.BAD_ARGUMENT)
+    if not grid.contains(x, y):
+        x0, y0, x1, y1 = grid.extent
+        return PathResult(
+            False,
+            f'{what} ({shown(x, 3)}, {shown(y, 3)}){whose} is outside the arena '
+            f'(x in [{x0:.2f}, {x1:.2f}], y in [{y0:.2f}, {y1:.2f}] m)',
+            reason=Reason.OUT_OF_ARENA,
         )
-        hit = self._cache.get(key)
-        if hit is not None:
-            self._cache.move_to_end(key)
-            return hit
-        obstacle = self._base.copy()
-        # Own footprint: the robot stands there, so whatever vision saw there is the robot itself.
-        obstacle &= ~grid.disk_mask(start[0], start[1], radius)
-        buffer = self._robot_buffer()
-        for rid, (x, y) in others.items():
-            obstacle |= grid.disk_mask(x, y, self.radius_of(rid) + buffer)
-        cost = inflate(obstacle, res, self.inflation_params(radius))
-        travel = travel_costs(cost, self.config.cost_travel_multiplier)
-        self._cache[key] = (travel, cost)
-        while len(self._cache) > 16:
-            self._cache.popitem(last=False)
-        return travel, cost
+    return None
 
-    def _clearance(self, cost: np.ndarray, cx: int, cy: int) -> float:
-        """Distance (m) from cell (cx, cy) to the nearest lethal cell."""
-        ys, xs = np.nonzero(cost == LETHAL)
-        if xs.size == 0:
-            return math.inf
-        return float(np.sqrt(np.min((xs - cx) ** 2 + (ys - cy) ** 2))) * self._map.resolution
 
-    @staticmethod
-    def _escape(travel: np.ndarray, cx: int, cy: int) -> tuple[int, int] | None:
-        """Nearest passable cell (Euclidean, ties by row then column), or None."""
-        ys, xs = np.nonzero(np.isfinite(travel))
-        if xs.size == 0:
-            return None
-        d2 = (xs - cx) ** 2 + (ys - cy) ** 2
-        i = int(np.argmin(d2))
-        return int(xs[i]), int(ys[i])
+def _goal_blocked(layers: Layers, goal: Point) -> PathResult | None:
+    """A refusal when ``goal`` (on the map) is inside an obstacle or too close to another robot, else None."""
+    gx, gy = goal
+    gcx, gcy = layers.grid.cell_of(gx, gy)
+    if layers.obstacle[gcy, gcx]:
+        return PathResult(False, f'goal ({gx:.3f}, {gy:.3f}) is inside an obstacle', reason=Reason.GOAL_IN_OBSTACLE)
+    for rid, (ox, oy) in layers.robots.items():
+        need = layers.keep_out[rid] + layers.inscribed
+        dist = math.hypot(ox - gx, oy - gy)
+        if dist < need:
+            where = 'planned goal' if rid in layers.at_planned_goal else 'position'
+            return PathResult(
+                False,
+                f'goal ({gx:.3f}, {gy:.3f}) is too close to robot {rid} ({where} ({ox:.2f}, {oy:.2f}): '
+                f'{dist:.3f} m, needs {need:.3f} m)',
+            )
+    return None
+
+
+def _goal_in_inflated_zone(costmap: Costmap, goal: Point) -> PathResult | None:
+    """A refusal when the robot centred at ``goal`` would touch an obstacle (the impassable zone), else None."""
+    gx, gy = goal
+    gcx, gcy = costmap.grid.cell_of(gx, gy)
+    if costmap.cost[gcy, gcx] < INSCRIBED:
+        return None
+    return PathResult(
+        False,
+        f'goal ({gx:.3f}, {gy:.3f}) is too close to an obstacle for robot {costmap.robot_id}: '
+        f'clearance about {costmap.clearance(gcx, gcy):.3f} m, needs more than {costmap.layers.inscribed:.3f} m',
+        reason=Reason.GOAL_IN_OBSTACLE,
+    )
 
 
 def _dedupe(pts: np.ndarray) -> np.ndarray:

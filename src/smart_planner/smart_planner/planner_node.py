@@ -6,7 +6,6 @@ import array
 from dataclasses import dataclass, fields, replace
 import math
 
-from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import OccupancyGrid
 from nav_msgs.msg import Path as PathMsg
@@ -20,6 +19,7 @@ from smart_common.exceptions import ModelError
 from smart_common.paths import config_file
 from smart_common.reasons import Reason
 from smart_common.text import shown
+from smart_common.topics import COSTMAP, MAP, PLAN_PATH, WORLD
 from smart_msgs.msg import WorldState
 from smart_msgs.srv import PlanPath
 from smart_planner import kernels
@@ -27,16 +27,13 @@ from smart_planner.exceptions import ConfigError, MapError, MapFileError, Planne
 from smart_planner.grid import DEFAULT_OCCUPIED_THRESHOLD, GridMap
 from smart_planner.inflation import to_occupancy
 from smart_planner.map_io import load_map
-from smart_planner.planner import Planner, PlannerConfig, PlanResult
-from smart_ros.latest import LatestMessage
+from smart_planner.on_demand import OnDemandMessage
+from smart_planner.planner import PathResult, Planner, PlannerConfig
 from smart_ros.node_main import run_node
 from smart_ros.param_spec import param
 from smart_ros.params import ParameterError, declare_config
+from smart_ros.records import time_msg
 
-MAP_TOPIC = '/smart/map'
-WORLD_TOPIC = '/smart/world'
-COSTMAP_TOPIC = '/smart/costmap'
-PLAN_SERVICE = '/smart/plan_path'
 FRAME = 'arena'
 
 
@@ -93,11 +90,6 @@ def load_radii(robots_file: str) -> dict[int, float]:
     return {int(r.id): float(r.description.footprint_radius) for r in robots.robots}
 
 
-def _stamp(t: float) -> Time:
-    sec = math.floor(t)
-    return Time(sec=int(sec), nanosec=min(round((t - sec) * 1e9), 999_999_999))
-
-
 class PlannerNode(Node):
     """Path planner: Nav2-style inflation, optimal 8-connected A*, multi-robot space-time coordination.
 
@@ -110,13 +102,17 @@ class PlannerNode(Node):
 
     Subscribes ``/smart/map`` (OccupancyGrid, transient local; not in static
     mode, when ``map_file`` is set) and ``/smart/world`` (WorldState, reliable
-    depth 1; kept serialised, decoded when a plan reads it). Publishes ``/smart/costmap`` (OccupancyGrid of the map's
-    obstacles inflated for the largest robot, Nav2 values, transient local)
-    whenever the map changes. Serves ``/smart/plan_path`` (smart_msgs/PlanPath):
-    the path in frame ``arena``; each pose's header.stamp is the planned time
-    at that waypoint when coordination makes the robot wait (0 otherwise),
-    and ``message`` says who waits where for whom. Every successful plan is
-    kept in the reservation table as that robot's latest plan.
+    depth 1; never waited on: the newest is taken from the middleware when a
+    request needs it, :mod:`smart_planner.on_demand`). Publishes ``/smart/costmap``
+    (OccupancyGrid of the map's obstacles inflated for the largest robot, Nav2
+    values, transient local) whenever the map changes. Serves ``/smart/plan_path``
+    (smart_msgs/PlanPath): the path in frame ``arena``; each pose's header.stamp
+    is the planned time at that waypoint when coordination makes the robot wait
+    (0 otherwise), and ``message`` says who waits where for whom. Every path
+    found is kept in the reservation table as that robot's latest path.
+
+    Event-driven: with nothing asked and the map unchanged, no callback of this
+    node runs (no timer after the one-shot warm-up, no work per world).
     """
 
     def __init__(self, **kwargs) -> None:
@@ -128,28 +124,26 @@ class PlannerNode(Node):
         self.radii = load_radii(robots_file)
         self.arena_size = load_arena(arena_file).size
         self.planner = Planner(self._planner_config(cfg), self.radii)
-        # The newest world, kept serialised: the planner reads it only when it plans (a few times a
-        # minute), it arrives 30 times a second (smart_ros.latest).
-        self._world: LatestMessage[WorldState] = LatestMessage(WorldState, lambda msg: msg)
+        # The newest world, taken from the middleware only when a request reads it: it arrives 30
+        # times a second, the planner plans a few times a minute.
+        self._world: OnDemandMessage[WorldState] = OnDemandMessage(
+            self, WorldState, WORLD, QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE))
         self._static = bool(cfg.map_file)
 
         latched = QoSProfile(
             depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
         )
-        self._costmap_pub = self.create_publisher(OccupancyGrid, COSTMAP_TOPIC, latched)
+        self._costmap_pub = self.create_publisher(OccupancyGrid, COSTMAP, latched)
         self._map_info = None
+        self._received_map: GridMap | None = None  # the last /smart/map as received (before the arena's bounds)
         if self._static:
             grid = load_map(cfg.map_file)  # MapFileError names the file and the problem
             self._use_map(grid, None)
         else:
-            self.create_subscription(OccupancyGrid, MAP_TOPIC, self._map_callback, latched)
-        self.create_subscription(
-            WorldState, WORLD_TOPIC, self._world.callback, QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE),
-            raw=True,
-        )
-        self.create_service(PlanPath, PLAN_SERVICE, self._plan_callback)
+            self.create_subscription(OccupancyGrid, MAP, self._map_callback, latched)
+        self.create_service(PlanPath, PLAN_PATH, self._plan_path_callback)
         self._warm_timer = self.create_timer(0.0, self._warm_up_callback)
-        mode = f'static map {cfg.map_file}' if self._static else f'map from {MAP_TOPIC}'
+        mode = f'static map {cfg.map_file}' if self._static else f'map from {MAP}'
         self.get_logger().info(f'planner ready: {mode}; robots {sorted(self.radii)} from {robots_file}')
 
     # ------------------------------------------------------------ parameters
@@ -174,14 +168,14 @@ class PlannerNode(Node):
 
     # ------------------------------------------------------------- callbacks
     def _warm_up_callback(self) -> None:
-        self._warm_timer.cancel()
+        self.destroy_timer(self._warm_timer)  # one shot: no timer is left in the wait set
         kernels.warm_up()  # compile or load the numba kernels before the first request
 
     def _map_callback(self, msg: OccupancyGrid) -> None:
         info = msg.info
         if abs(info.origin.orientation.z) > 1e-6 or abs(info.origin.orientation.x) > 1e-6:
             self.get_logger().error(
-                f'ignoring {MAP_TOPIC}: rotated maps are not supported', throttle_duration_sec=10.0
+                f'ignoring {MAP}: rotated maps are not supported', throttle_duration_sec=10.0
             )
             return
         try:
@@ -193,8 +187,11 @@ class PlannerNode(Node):
                 info.origin.position.x, info.origin.position.y, self.config.occupied_threshold,
             )
         except MapError as err:
-            self.get_logger().error(f'ignoring {MAP_TOPIC}: {err}', throttle_duration_sec=10.0)
+            self.get_logger().error(f'ignoring {MAP}: {err}', throttle_duration_sec=10.0)
             return
+        if _same_map(self._received_map, grid):
+            return  # the same obstacles again: nothing to rebuild or publish
+        self._received_map = grid
         self._use_map(grid, info)
 
     def _use_map(self, grid: GridMap, info) -> None:
@@ -223,11 +220,11 @@ class PlannerNode(Node):
         msg.data = data
         self._costmap_pub.publish(msg)
 
-    def _plan_callback(self, request: PlanPath.Request, response: PlanPath.Response) -> PlanPath.Response:
+    def _plan_path_callback(self, request: PlanPath.Request, response: PlanPath.Response) -> PlanPath.Response:
         try:
-            result = self._plan(request)
+            result = self._path_for(request)
         except PlannerError as err:
-            result = PlanResult(False, str(err), reason=Reason.BAD_ARGUMENT)
+            result = PathResult(False, str(err), reason=Reason.BAD_ARGUMENT)
         response.success = bool(result.success)
         response.message = result.message
         response.reason = int(result.reason_code())
@@ -240,15 +237,15 @@ class PlannerNode(Node):
         return response
 
     # ---------------------------------------------------------------- logic
-    def _plan(self, request: PlanPath.Request) -> PlanResult:
+    def _path_for(self, request: PlanPath.Request) -> PathResult:
         rid = int(request.robot_id)
         if rid not in self.radii:
-            return PlanResult(False, f'unknown robot {rid} (robots: {", ".join(map(str, sorted(self.radii)))})',
+            return PathResult(False, f'unknown robot {rid} (robots: {", ".join(map(str, sorted(self.radii)))})',
                               reason=Reason.UNKNOWN_ROBOT)
         length, width = self.arena_size
         gx, gy = float(request.goal.x), float(request.goal.y)
         if math.isfinite(gx) and math.isfinite(gy) and not (0.0 <= gx <= length and 0.0 <= gy <= width):
-            return PlanResult(False, f'goal ({shown(gx, 3)}, {shown(gy, 3)}) is outside the arena '
+            return PathResult(False, f'goal ({shown(gx, 3)}, {shown(gy, 3)}) is outside the arena '
                                      f'(x in [0, {length}], y in [0, {width}] m)', reason=Reason.OUT_OF_ARENA)
         world = self._world.get()
         others: dict[int, tuple[float, float]] = {}
@@ -264,19 +261,19 @@ class PlannerNode(Node):
             start = (float(request.start.x), float(request.start.y))
         else:
             if world is None:
-                return PlanResult(False, f'robot {rid}: no {WORLD_TOPIC} yet, so no start pose (or set use_start)',
+                return PathResult(False, f'robot {rid}: no {WORLD} yet, so no start pose (or set use_start)',
                                   reason=Reason.NOT_READY)
             if world.stale:
-                return PlanResult(False, f'robot {rid}: {WORLD_TOPIC} is stale (no camera frames): start pose unknown',
+                return PathResult(False, f'robot {rid}: {WORLD} is stale (no camera frames): start pose unknown',
                                   reason=Reason.WORLD_STALE)
             if own is None or not own.visible:
-                return PlanResult(False, f'robot {rid} is not visible, so its start pose is unknown',
+                return PathResult(False, f'robot {rid} is not visible, so its start pose is unknown',
                                   reason=Reason.NOT_VISIBLE)
             start = (float(own.pose.x), float(own.pose.y))
         now = self.get_clock().now().nanoseconds * 1e-9
-        return self.planner.plan(rid, start, (gx, gy), others, now=now)
+        return self.planner.plan_path(rid, start, (gx, gy), others, now=now)
 
-    def _path_msg(self, result: PlanResult) -> PathMsg:
+    def _path_msg(self, result: PathResult) -> PathMsg:
         path = PathMsg()
         path.header.frame_id = FRAME
         path.header.stamp = self.get_clock().now().to_msg()
@@ -295,13 +292,22 @@ class PlannerNode(Node):
             pose = PoseStamped()
             pose.header.frame_id = FRAME
             if timed:
-                pose.header.stamp = _stamp(float(result.times[i]))
+                pose.header.stamp = time_msg(float(result.times[i]))
             pose.pose.position.x = float(x)
             pose.pose.position.y = float(y)
             pose.pose.orientation.z = math.sin(heading / 2.0)
             pose.pose.orientation.w = math.cos(heading / 2.0)
             path.poses.append(pose)
         return path
+
+
+def _same_map(a: GridMap | None, b: GridMap) -> bool:
+    """True when ``b`` has the geometry, obstacles and unknown cells of ``a``."""
+    if a is None or (a.resolution, a.origin_x, a.origin_y) != (b.resolution, b.origin_x, b.origin_y):
+        return False
+    if (a.unknown is None) != (b.unknown is None) or not np.array_equal(a.obstacle, b.obstacle):
+        return False
+    return a.unknown is None or np.array_equal(a.unknown, b.unknown)
 
 
 def main(args: list[str] | None = None) -> int:

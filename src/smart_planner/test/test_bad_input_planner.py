@@ -32,9 +32,7 @@ BAD = [
 
 
 def test_every_bad_plan_request_is_refused_with_the_reason_and_the_node_goes_on_planning(ros, tmp_path):
-    from smart_planner.map_io import save_map
-
-    map_yaml = save_map(_tests._box_map(), tmp_path / 'box.yaml')
+    map_yaml = _tests.save_map(_tests._box_map(), tmp_path / 'box.yaml')
     _tests._node(ros, map_file=str(map_yaml), coordination=False)
     client = _tests._client(ros)
     warm = _tests._call(ros, client, use_start=True, start=(0.4, 0.75), goal=(1.6, 0.75))  # compiles the kernels

@@ -29,8 +29,8 @@ def _planner(**kw) -> Planner:
 def test_crossing_robots_are_timed_not_to_meet() -> None:
     planner = _planner()
     now = 1000.0
-    first = planner.plan(1, (0.3, 0.75), (1.7, 0.75), {2: (1.0, 0.2)}, now=now)
-    second = planner.plan(2, (1.0, 0.2), (1.0, 1.3), {1: (0.3, 0.75)}, now=now)
+    first = planner.plan_path(1, (0.3, 0.75), (1.7, 0.75), {2: (1.0, 0.2)}, now=now)
+    second = planner.plan_path(2, (1.0, 0.2), (1.0, 1.3), {1: (0.3, 0.75)}, now=now)
     assert first.success and second.success, (first.message, second.message)
     assert first.waits == []
     # Both plans go straight: the crossing is resolved in time, not by a detour.
@@ -53,9 +53,9 @@ def test_crossing_robots_are_timed_not_to_meet() -> None:
 
 def test_replanning_a_robot_replaces_its_reservation_and_plans_expire() -> None:
     planner = _planner(reservation_hold=2.0)
-    planner.plan(1, (0.3, 0.75), (1.7, 0.75), {}, now=0.0)
+    planner.plan_path(1, (0.3, 0.75), (1.7, 0.75), {}, now=0.0)
     end = planner.reservations.get(1).end_time
-    again = planner.plan(1, (0.3, 0.75), (1.7, 0.75), {}, now=1.0)
+    again = planner.plan_path(1, (0.3, 0.75), (1.7, 0.75), {}, now=1.0)
     assert again.waits == [], 'a robot never waits for its own old plan'
     assert len(planner.reservations.active(now=1.0)) == 1
     assert planner.reservations.active(now=end + 1.0 + 2.5) == []
@@ -63,10 +63,10 @@ def test_replanning_a_robot_replaces_its_reservation_and_plans_expire() -> None:
 
 def test_goal_on_a_reserved_goal_is_refused_and_paths_avoid_it() -> None:
     planner = _planner()
-    planner.plan(1, (0.3, 0.75), (1.0, 0.75), {}, now=0.0)
-    refused = planner.plan(2, (1.0, 0.2), (1.0, 0.8), {1: (0.3, 0.75)}, now=0.0)
+    planner.plan_path(1, (0.3, 0.75), (1.0, 0.75), {}, now=0.0)
+    refused = planner.plan_path(2, (1.0, 0.2), (1.0, 0.8), {1: (0.3, 0.75)}, now=0.0)
     assert not refused.success and 'planned goal' in refused.message
-    around = planner.plan(2, (1.0, 0.2), (1.0, 1.3), {1: (0.3, 0.75)}, now=0.0)
+    around = planner.plan_path(2, (1.0, 0.2), (1.0, 1.3), {1: (0.3, 0.75)}, now=0.0)
     assert around.success, around.message
     dist, _ = _min_distance(planner.reservations.get(1), planner.reservations.get(2))
     assert dist >= SAFETY
@@ -79,8 +79,8 @@ def test_many_crossings_stay_apart() -> None:
         planner.reservations.clear()
         a = (0.25, 0.4 + 0.7 * rng.random())
         b = (0.6 + 0.8 * rng.random(), 0.25)
-        first = planner.plan(1, a, (1.75, 1.5 - a[1]), {2: b}, now=10.0 * trial)
-        second = planner.plan(2, b, (2.0 - b[0], 1.25), {1: a}, now=10.0 * trial)
+        first = planner.plan_path(1, a, (1.75, 1.5 - a[1]), {2: b}, now=10.0 * trial)
+        second = planner.plan_path(2, b, (2.0 - b[0], 1.25), {1: a}, now=10.0 * trial)
         assert first.success and second.success, (first.message, second.message)
         dist, _ = _min_distance(planner.reservations.get(1), planner.reservations.get(2))
         assert dist >= SAFETY

@@ -5,13 +5,14 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from planner_maps import save_map
 from planner_reference import dijkstra
 import pytest
 
-from smart_planner.exceptions import MapFileError
+from smart_planner.exceptions import ConfigError, MapFileError
 from smart_planner.grid import GridMap
 from smart_planner.inflation import INSCRIBED, LETHAL, InflationParams, inflate, to_occupancy, travel_costs
-from smart_planner.map_io import load_map, save_map
+from smart_planner.map_io import load_map
 from smart_planner.planner import Planner, PlannerConfig
 
 RES = 0.01
@@ -56,9 +57,9 @@ def test_border_counts_as_obstacle() -> None:
 
 def test_path_is_optimal_on_the_inflated_costs_and_keeps_clearance() -> None:
     planner = _planner(coordination=False)
-    result = planner.plan(1, (0.5, 0.75), (1.5, 0.75))
+    result = planner.plan_path(1, (0.5, 0.75), (1.5, 0.75))
     assert result.success, result.message
-    travel, _ = planner._costs(1, (0.5, 0.75), {})
+    travel = planner.costmap(1, (0.5, 0.75)).travel
     ref = dijkstra(travel, (50, 75), (150, 75))
     assert abs(result.cost - ref) <= 1e-9 * ref
     # Every waypoint segment keeps the robot's radius + margin from the box.
@@ -70,7 +71,7 @@ def test_path_is_optimal_on_the_inflated_costs_and_keeps_clearance() -> None:
     assert result.waypoints[0].tolist() == [0.5, 0.75] and result.waypoints[-1].tolist() == [1.5, 0.75]
     assert 3 <= len(result.waypoints) <= 8
     assert result.length == pytest.approx(np.sum(np.hypot(*np.diff(result.waypoints, axis=0).T)))
-    again = planner.plan(1, (0.5, 0.75), (1.5, 0.75))
+    again = planner.plan_path(1, (0.5, 0.75), (1.5, 0.75))
     assert np.array_equal(again.waypoints, result.waypoints), 'deterministic'
 
 
@@ -87,7 +88,7 @@ def test_path_is_optimal_on_the_inflated_costs_and_keeps_clearance() -> None:
     ],
 )
 def test_bad_goals_are_refused_with_a_reason(goal, words) -> None:
-    result = _planner(coordination=False).plan(1, (0.3, 0.3), goal, {2: (1.5, 1.25)})
+    result = _planner(coordination=False).plan_path(1, (0.3, 0.3), goal, {2: (1.5, 1.25)})
     assert not result.success
     assert words in result.message
     assert result.waypoints.size == 0 and result.length == 0.0
@@ -98,7 +99,7 @@ def test_no_path_says_why() -> None:
     obstacle[:, 100:103] = True  # a wall across the arena
     planner = Planner(PlannerConfig(coordination=False))
     planner.set_map(GridMap(obstacle, RES))
-    result = planner.plan(1, (0.5, 0.75), (1.5, 0.75))
+    result = planner.plan_path(1, (0.5, 0.75), (1.5, 0.75))
     assert not result.success and 'no path' in result.message
 
 
@@ -107,10 +108,10 @@ def test_other_robots_are_obstacles_and_own_footprint_is_cleared() -> None:
     obstacle[70:81, 25:36] = True  # vision saw robot 1's own body as a blob
     planner = Planner(PlannerConfig(coordination=False), {1: 0.08, 2: 0.07})
     planner.set_map(GridMap(obstacle, RES))
-    free = planner.plan(1, (0.3, 0.75), (1.7, 0.75))
+    free = planner.plan_path(1, (0.3, 0.75), (1.7, 0.75))
     assert free.success, free.message
     assert len(free.waypoints) == 2, 'straight line when robot 2 is elsewhere'
-    blocked = planner.plan(1, (0.3, 0.75), (1.7, 0.75), {2: (1.0, 0.75)})
+    blocked = planner.plan_path(1, (0.3, 0.75), (1.7, 0.75), {2: (1.0, 0.75)})
     assert blocked.success
     dense = np.concatenate([np.linspace(a, b, 300) for a, b in zip(blocked.waypoints[:-1], blocked.waypoints[1:],
                                                                      strict=True)])
@@ -119,7 +120,7 @@ def test_other_robots_are_obstacles_and_own_footprint_is_cleared() -> None:
 
 def test_start_inside_inflated_zone_escapes_to_nearest_free_cell() -> None:
     planner = _planner(coordination=False)
-    result = planner.plan(1, (0.87, 0.75), (0.5, 0.75))  # 8 cm from the box, needs more than 10 cm
+    result = planner.plan_path(1, (0.87, 0.75), (0.5, 0.75))  # 8 cm from the box, needs more than 10 cm
     assert result.success, result.message
     assert 'escapes' in result.message
     ex, ey = result.waypoints[1]
@@ -187,7 +188,7 @@ def test_nine_robots_plan_quickly() -> None:
     robots.update({i: (0.3 + 0.4 * ((i - 2) % 4), 0.2 if i < 6 else 1.3) for i in range(2, 10)})
     robots[9] = (1.0, 0.95)  # in the way: the path has to pass below it
     t0 = time.perf_counter()
-    result = planner.plan(1, robots[1], (1.75, 0.75), robots, now=0.0)
+    result = planner.plan_path(1, robots[1], (1.75, 0.75), robots, now=0.0)
     elapsed = time.perf_counter() - t0
     assert result.success, result.message
     for rid, (x, y) in robots.items():
@@ -197,3 +198,22 @@ def test_nine_robots_plan_quickly() -> None:
                                                                          strict=True)])
         assert np.min(np.hypot(dense[:, 0] - x, dense[:, 1] - y)) >= 0.14 + 0.14 + 0.02 - 0.01
     assert elapsed < 2.0
+
+
+def test_a_built_costmap_is_what_the_path_is_planned_on() -> None:
+    """Nav2's split: the costmap (map, other robots, inflation) first, then the search on it."""
+    planner = _planner(coordination=False)
+    robots = {2: (1.5, 0.3)}
+    costmap = planner.costmap(1, (0.5, 0.75), robots)
+    assert costmap.robot_id == 1 and costmap.start == (0.5, 0.75) and costmap.layers.robots == robots
+    assert costmap.layers.inscribed == pytest.approx(0.08 + 0.02)
+    cx, cy = costmap.grid.cell_of(1.5, 0.3)
+    assert not costmap.passable(cx, cy), 'robot 2 is drawn into the costmap'
+    assert costmap.passable(*costmap.grid.cell_of(0.5, 0.75)), "robot 1's own footprint is cleared"
+    on_costmap = planner.plan(costmap, (1.5, 1.2))
+    whole = planner.plan_path(1, (0.5, 0.75), (1.5, 1.2), robots)
+    assert on_costmap.success and np.array_equal(on_costmap.waypoints, whole.waypoints)
+    near_robot = planner.plan(costmap, (1.5, 0.45))
+    assert not near_robot.success and 'too close to robot 2 (position' in near_robot.message
+    with pytest.raises(ConfigError, match='no map yet'):
+        Planner(PlannerConfig()).costmap(1, (0.5, 0.75))

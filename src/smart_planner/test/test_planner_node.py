@@ -10,15 +10,16 @@ import time
 
 from nav_msgs.msg import OccupancyGrid
 import numpy as np
+from planner_maps import save_map
 import pytest
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
+from smart_common.topics import COSTMAP, MAP, PLAN_PATH, WORLD
 from smart_msgs.msg import RobotState, WorldState
 from smart_msgs.srv import PlanPath
 from smart_planner.exceptions import MapFileError
 from smart_planner.grid import GridMap
-from smart_planner.map_io import save_map
 from smart_planner.planner_node import PlannerNode
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -51,8 +52,8 @@ def _call(ros, client, **fields) -> PlanPath.Response:
 
 
 def _client(ros):
-    client = ros.node.create_client(PlanPath, '/smart/plan_path')
-    ros.spin_until(lambda: client.service_is_ready(), timeout=10.0, what='/smart/plan_path')
+    client = ros.node.create_client(PlanPath, PLAN_PATH)
+    ros.spin_until(lambda: client.service_is_ready(), timeout=10.0, what=PLAN_PATH)
     return client
 
 
@@ -60,9 +61,9 @@ def test_static_map_plan_and_costmap(ros, tmp_path) -> None:
     map_yaml = save_map(_box_map(), tmp_path / 'box.yaml')
     _node(ros, map_file=str(map_yaml), coordination=False)
     costmaps: list[OccupancyGrid] = []
-    ros.node.create_subscription(OccupancyGrid, '/smart/costmap', costmaps.append, LATCHED)
+    ros.node.create_subscription(OccupancyGrid, COSTMAP, costmaps.append, LATCHED)
     client = _client(ros)
-    ros.spin_until(lambda: costmaps, what='/smart/costmap (transient local)')
+    ros.spin_until(lambda: costmaps, what=f'{COSTMAP} (transient local)')
     cm = costmaps[-1]
     assert cm.header.frame_id == 'arena' and (cm.info.width, cm.info.height) == (200, 150)
     data = np.asarray(cm.data, dtype=np.int8).reshape(150, 200)
@@ -88,7 +89,7 @@ def test_static_map_plan_and_costmap(ros, tmp_path) -> None:
     unknown = _call(ros, client, robot_id=7, use_start=True, start=(0.4, 0.75), goal=(1.6, 0.75))
     assert not unknown.success and 'unknown robot 7' in unknown.message
     no_world = _call(ros, client, use_start=False, goal=(1.6, 0.75))
-    assert not no_world.success and 'no /smart/world' in no_world.message
+    assert not no_world.success and f'no {WORLD}' in no_world.message
 
 
 def test_bad_map_file_fails_at_start_naming_the_file(ros, tmp_path) -> None:
@@ -128,17 +129,17 @@ def _map_msg(grid: GridMap) -> OccupancyGrid:
 
 def test_map_and_world_topics_robots_and_coordination(ros) -> None:
     node = _node(ros)
-    map_pub = ros.node.create_publisher(OccupancyGrid, '/smart/map', LATCHED)
-    world_pub = ros.node.create_publisher(WorldState, '/smart/world', QoSProfile(depth=1))
+    map_pub = ros.node.create_publisher(OccupancyGrid, MAP, LATCHED)
+    world_pub = ros.node.create_publisher(WorldState, WORLD, QoSProfile(depth=1))
     client = _client(ros)
     no_map = _call(ros, client, use_start=True, start=(0.3, 0.3), goal=(1.7, 0.3))
     assert not no_map.success and 'no map yet' in no_map.message
     map_pub.publish(_map_msg(GridMap(np.zeros((150, 200), dtype=bool), 0.01)))
-    ros.spin_until(lambda: node.planner.map is not None, what='the planner to take /smart/map')
+    ros.spin_until(lambda: node.planner.map is not None, what=f'the planner to take {MAP}')
 
     poses = {1: (0.3, 0.75), 2: (1.0, 0.25)}
     world_pub.publish(_world(poses))
-    ros.spin_until(lambda: node._world.get() is not None, what='the planner to take /smart/world')
+    ros.spin_until(lambda: node._world.get() is not None, what=f'the planner to take {WORLD}')
     first = _call(ros, client, robot_id=1, use_start=False, goal=(1.7, 0.75))
     assert first.success, first.message
     assert first.path.poses[0].pose.position.x == pytest.approx(0.3)
@@ -174,7 +175,7 @@ def test_service_round_trip(ros, tmp_path) -> None:
         rtts.append(time.perf_counter() - t0)
         assert resp.success, resp.message
         t1 = time.perf_counter()
-        node.planner.plan(1, (0.3, 0.3 + 0.02 * i), (1.7, 1.2))
+        node.planner.plan_path(1, (0.3, 0.3 + 0.02 * i), (1.7, 1.2))
         plans.append(time.perf_counter() - t1)
     rtt, plan = statistics.median(rtts) * 1e3, statistics.median(plans) * 1e3
     print(f'\nplan_path round trip, default executor: median {rtt:.2f} ms (planning alone {plan:.2f} ms)')
@@ -192,3 +193,22 @@ def test_parameters_are_validated_at_run_time(ros, tmp_path) -> None:
     assert all(r.successful for r in ok)
     assert node.planner.config.inflation_radius == 0.4 and node.planner.config.robot_speed == 0.1
     assert node.planner.map is not None, 'the map survives a parameter change'
+
+
+def test_the_world_is_taken_on_demand_never_by_the_executor(ros, tmp_path) -> None:
+    """No callback runs per world: the newest waits in the reader until a request takes it."""
+    node = _node(ros, map_file=str(save_map(_box_map(), tmp_path / 'box.yaml')))
+    ran = []
+    node._world.subscription.callback = ran.append  # would record any world the executor delivered
+    world_pub = ros.node.create_publisher(WorldState, WORLD, QoSProfile(depth=1))
+    ros.spin_until(lambda: world_pub.get_subscription_count() > 0, what=f'the planner to subscribe {WORLD}')
+    assert node._world.get() is None, 'nothing received yet'
+    for frame in range(1, 6):
+        msg = _world({1: (0.3, 0.75)})
+        msg.frame_number = frame
+        world_pub.publish(msg)
+    ros.spin_until(lambda: node._world.get() is not None and node._world.get().frame_number == 5,
+                   what='the newest of five worlds')
+    assert node._world.get().frame_number == 5, 'read again: the same newest world'
+    assert ran == [], 'the executor never ran the world subscription'
+    ros.spin_until(lambda: not list(node.timers), what='the one-shot warm-up to run and leave no timer behind')
