@@ -38,6 +38,9 @@ import cv2
 import numpy as np
 
 from smart_common.arena import ArenaConfig
+from smart_common.records import rect_corners
+
+from .bodies import SimObstacle
 
 FLOOR_BGR = (206, 210, 212)
 SURROUND_BGR = (78, 74, 70)
@@ -94,24 +97,12 @@ class RobotView:
 
 
 @dataclass
-class BoxView:
-    """One box in a scene snapshot."""
-
-    x: float
-    y: float
-    theta: float
-    size_x: float
-    size_y: float
-    height: float
-
-
-@dataclass
 class SceneView:
     """Everything that moves, copied out of the world under its lock."""
 
     time: float
     robots: list[RobotView] = field(default_factory=list)
-    boxes: list[BoxView] = field(default_factory=list)
+    boxes: list[SimObstacle] = field(default_factory=list)
     version: int = -1  # the world's change counter; -1 = unknown (always render)
 
 
@@ -228,10 +219,8 @@ class Renderer:
 
     def _square_corners(self, x: float, y: float, theta: float, side: float, z: float) -> np.ndarray:
         """World corners TL, TR, BR, BL of a flat square whose +x is along ``theta`` and 'up' to its left."""
-        c, s = math.cos(theta), math.sin(theta)
-        h = side / 2.0
-        local = ((-h, h), (h, h), (h, -h), (-h, -h))
-        return np.array([(x + c * a - s * b, y + s * a + c * b, z) for a, b in local])
+        ccw = rect_corners(x, y, theta, side, side)  # (+, +), (-, +), (-, -), (+, -) in the square's frame
+        return np.array([(*ccw[k], z) for k in (1, 0, 3, 2)])
 
     @staticmethod
     def _poly(img: np.ndarray, pts: np.ndarray, color: tuple[int, int, int]) -> None:
@@ -376,7 +365,7 @@ class Renderer:
         for i, r in enumerate(scene.robots):
             order.append((r.look.marker_height, 1000 + i, r))
         for _, i, obj in sorted(order, key=lambda t: (t[0], t[1])):
-            if isinstance(obj, BoxView):
+            if isinstance(obj, SimObstacle):
                 sig = (obj.x, obj.y, obj.theta, obj.size_x, obj.size_y, obj.height)
                 hit = cache.get(('box', i))
                 if hit is None or hit[0] != sig:
@@ -431,11 +420,8 @@ class Renderer:
         bbox = _union(*(b for _, b in parts))
         return _Item(key, signature, bbox, [p for p, _ in parts])
 
-    def _box_item(self, i: int, b: BoxView) -> _Item:
-        c, s = math.cos(b.theta), math.sin(b.theta)
-        hx, hy = b.size_x / 2, b.size_y / 2
-        local = ((hx, hy), (-hx, hy), (-hx, -hy), (hx, -hy))
-        base = [(b.x + c * ax - s * ay, b.y + s * ax + c * ay) for ax, ay in local]
+    def _box_item(self, i: int, b: SimObstacle) -> _Item:
+        base = b.corners()
         bottom = self.model.project(np.array([(x, y, 0.0) for x, y in base]))
         top = self.model.project(np.array([(x, y, b.height) for x, y in base]))
         hull = cv2.convexHull(np.vstack([bottom, top]).astype(np.float32)).reshape(-1, 2)

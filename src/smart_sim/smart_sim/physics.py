@@ -21,11 +21,15 @@ Rules:
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 import math
 
 import numpy as np
+
+from smart_common.records import rect_corners
+
+from .bodies import SimObstacle
 
 #: Contacts closer than this (m) count as touching for the contact report.
 CONTACT_SLOP = 5e-4
@@ -49,7 +53,10 @@ class Circle:
 
 @dataclass
 class Box:
-    """An oriented rectangle: centre, heading, full side lengths (m), height (m)."""
+    """An oriented rectangle the solver moves: centre, heading, full side lengths (m), height (m).
+
+    The mutable working copy of a :class:`~smart_sim.bodies.SimObstacle` (:meth:`of`, :meth:`record`).
+    """
 
     key: int
     x: float
@@ -68,12 +75,18 @@ class Box:
 
     def corners(self) -> list[tuple[float, float]]:
         """The four corners, counter-clockwise from (+x, +y) half sizes."""
-        c, s = math.cos(self.theta), math.sin(self.theta)
-        hx, hy = self.size_x / 2.0, self.size_y / 2.0
-        out = []
-        for ax, ay in ((hx, hy), (-hx, hy), (-hx, -hy), (hx, -hy)):
-            out.append((self.x + c * ax - s * ay, self.y + s * ax + c * ay))
-        return out
+        return rect_corners(self.x, self.y, self.theta, self.size_x, self.size_y)
+
+    @staticmethod
+    def of(obstacle: SimObstacle) -> Box:
+        """The solver's mutable copy of a box obstacle."""
+        return Box(obstacle.id, obstacle.x, obstacle.y, obstacle.theta, obstacle.size_x, obstacle.size_y,
+                   obstacle.height, obstacle.movable)
+
+    def record(self) -> SimObstacle:
+        """The box as it stands now, as the plain record."""
+        return SimObstacle(self.key, self.x, self.y, self.theta, self.size_x, self.size_y, height=self.height,
+                           movable=self.movable)
 
 
 @dataclass(frozen=True)
@@ -192,6 +205,19 @@ def _circle_into_arena(c: Circle, length: float, width: float) -> bool:
     return hit
 
 
+class _Contacts:
+    """The touching pairs found while resolving, each kept once (its first contact point)."""
+
+    def __init__(self) -> None:
+        self._found: dict[tuple[str, int | None, int | None], Contact] = {}
+
+    def note(self, kind: str, a: int | None, b: int | None, x: float, y: float) -> None:
+        self._found.setdefault((kind, a, b), Contact(kind, a, b, x, y))
+
+    def found(self) -> list[Contact]:
+        return list(self._found.values())
+
+
 def resolve(
     robots: list[Circle],
     boxes: list[Box],
@@ -200,99 +226,19 @@ def resolve(
     passes: int = 4,
 ) -> list[Contact]:
     """Remove overlaps in place; return the touching pairs (see the module docstring)."""
-    contacts: dict[tuple[str, int | None, int | None], Contact] = {}
-
-    def note(kind: str, a: int | None, b: int | None, x: float, y: float) -> None:
-        contacts.setdefault((kind, a, b), Contact(kind, a, b, x, y))
-
+    contacts = _Contacts()
     n = len(robots)
     for _ in range(passes):
-        changed = False
         near = _near_pairs(robots) if n > PAIR_FILTER_FROM else None
-        # robots against walls, boxes and each other
+        changed = False
         for i, rb in enumerate(robots):
-            if _circle_into_arena(rb, length, width):
-                changed = True
-            if (rb.x - rb.radius <= CONTACT_SLOP or rb.y - rb.radius <= CONTACT_SLOP
-                    or rb.x + rb.radius >= length - CONTACT_SLOP or rb.y + rb.radius >= width - CONTACT_SLOP):
-                note('robot-wall', rb.key, None, rb.x, rb.y)
-            for box in boxes:
-                hit = circle_box(rb.x, rb.y, rb.radius, box)
-                if hit is None:
-                    continue
-                depth, nx, ny, px, py = hit
-                note('robot-obstacle', rb.key, box.key, px, py)
-                if depth <= 0.0:
-                    continue
-                changed = True
-                if box.movable:
-                    _push_box(box, px, py, nx * depth, ny * depth)
-                else:
-                    rb.x -= nx * depth
-                    rb.y -= ny * depth
+            changed |= _robot_in_arena(rb, length, width, contacts)
+            changed |= _robot_against_boxes(rb, boxes, contacts)
             for other in (robots[i + 1:] if near is None else [robots[j] for j in near[i]]):
-                dx, dy = other.x - rb.x, other.y - rb.y
-                d = math.hypot(dx, dy)
-                depth = rb.radius + other.radius - d
-                if depth < -CONTACT_SLOP:
-                    continue
-                a, b = sorted((rb.key, other.key))
-                note('robot-robot', a, b, (rb.x + other.x) / 2, (rb.y + other.y) / 2)
-                if depth <= 0.0:
-                    continue
-                changed = True
-                if d < 1e-12:
-                    dx, dy, d = 1.0, 0.0, 1.0
-                nx, ny = dx / d, dy / d
-                total = rb.moved + other.moved
-                share = 0.5 if total <= 0.0 else rb.moved / total
-                rb.x -= nx * depth * share
-                rb.y -= ny * depth * share
-                other.x += nx * depth * (1.0 - share)
-                other.y += ny * depth * (1.0 - share)
-        # pushed boxes against walls, fixed boxes, other boxes and robots
+                changed |= _robots_apart(rb, other, contacts)
         for box in boxes:
-            if not box.movable or not box.moved:
-                continue  # a box that nothing moved this step cannot have run into anything
-            if _box_into_arena(box, length, width):
-                note('obstacle-wall', box.key, None, box.x, box.y)
-                changed = True
-            for other in boxes:
-                if other is box:
-                    continue
-                hit = box_box(box, other)
-                if hit is None:
-                    continue
-                depth, nx, ny = hit
-                a, b = sorted((box.key, other.key))
-                note('obstacle-obstacle', a, b, (box.x + other.x) / 2, (box.y + other.y) / 2)
-                if depth <= 0.0:
-                    continue
-                changed = True
-                if other.movable and box.moved and not other.moved:
-                    other.x += nx * depth
-                    other.y += ny * depth
-                    other.moved = True
-                elif other.movable and box.moved == other.moved:
-                    box.x -= nx * depth / 2
-                    box.y -= ny * depth / 2
-                    other.x += nx * depth / 2
-                    other.y += ny * depth / 2
-                else:
-                    box.x -= nx * depth
-                    box.y -= ny * depth
-            for rb in robots:
-                hit = circle_box(rb.x, rb.y, rb.radius, box)
-                if hit is None or hit[0] <= 0.0:
-                    continue
-                # a box never pushes a robot: the box yields; the robot that
-                # pushed it is stopped in the next pass by the box's new place
-                depth, nx, ny, _, _ = hit
-                if rb.moved > 0.0:
-                    continue
-                box.x += nx * depth
-                box.y += ny * depth
-                changed = True
+            if box.movable and box.moved:  # a box that nothing moved this step cannot have run into anything
+                changed |= _pushed_box(box, boxes, robots, length, width, contacts)
         if not changed:
             break
     # last word: no robot stays inside a box that could not move
@@ -304,33 +250,141 @@ def resolve(
                 rb.x -= nx * depth
                 rb.y -= ny * depth
         _circle_into_arena(rb, length, width)
-    return list(contacts.values())
+    return contacts.found()
+
+
+def _robot_in_arena(rb: Circle, length: float, width: float, contacts: _Contacts) -> bool:
+    """The arena's wall against robot ``rb``: pushed back inside; True when it moved."""
+    moved = _circle_into_arena(rb, length, width)
+    if (rb.x - rb.radius <= CONTACT_SLOP or rb.y - rb.radius <= CONTACT_SLOP
+            or rb.x + rb.radius >= length - CONTACT_SLOP or rb.y + rb.radius >= width - CONTACT_SLOP):
+        contacts.note('robot-wall', rb.key, None, rb.x, rb.y)
+    return moved
+
+
+def _robot_against_boxes(rb: Circle, boxes: list[Box], contacts: _Contacts) -> bool:
+    """Robot ``rb`` pushes the movable boxes it overlaps and is pushed out of the fixed ones; True when any moved."""
+    changed = False
+    for box in boxes:
+        hit = circle_box(rb.x, rb.y, rb.radius, box)
+        if hit is None:
+            continue
+        depth, nx, ny, px, py = hit
+        contacts.note('robot-obstacle', rb.key, box.key, px, py)
+        if depth <= 0.0:
+            continue
+        changed = True
+        if box.movable:
+            _push_box(box, px, py, nx * depth, ny * depth)
+        else:
+            rb.x -= nx * depth
+            rb.y -= ny * depth
+    return changed
+
+
+def _robots_apart(rb: Circle, other: Circle, contacts: _Contacts) -> bool:
+    """Two overlapping robots separated, the one that moved more this step taking more; True when they moved."""
+    dx, dy = other.x - rb.x, other.y - rb.y
+    d = math.hypot(dx, dy)
+    depth = rb.radius + other.radius - d
+    if depth < -CONTACT_SLOP:
+        return False
+    a, b = sorted((rb.key, other.key))
+    contacts.note('robot-robot', a, b, (rb.x + other.x) / 2, (rb.y + other.y) / 2)
+    if depth <= 0.0:
+        return False
+    if d < 1e-12:
+        dx, dy, d = 1.0, 0.0, 1.0
+    nx, ny = dx / d, dy / d
+    total = rb.moved + other.moved
+    share = 0.5 if total <= 0.0 else rb.moved / total
+    rb.x -= nx * depth * share
+    rb.y -= ny * depth * share
+    other.x += nx * depth * (1.0 - share)
+    other.y += ny * depth * (1.0 - share)
+    return True
+
+
+def _pushed_box(box: Box, boxes: list[Box], robots: list[Circle], length: float, width: float,
+                contacts: _Contacts) -> bool:
+    """A box pushed this step against the wall, the other boxes and the robots; True when anything moved."""
+    changed = False
+    if _box_into_arena(box, length, width):
+        contacts.note('obstacle-wall', box.key, None, box.x, box.y)
+        changed = True
+    for other in boxes:
+        if other is not box:
+            changed |= _boxes_apart(box, other, contacts)
+    for rb in robots:
+        hit = circle_box(rb.x, rb.y, rb.radius, box)
+        if hit is None or hit[0] <= 0.0 or rb.moved > 0.0:
+            # a box never pushes a robot: the robot that pushed it is stopped in the next pass by the box's
+            # new place; only a robot at rest makes the box yield
+            continue
+        depth, nx, ny, _, _ = hit
+        box.x += nx * depth
+        box.y += ny * depth
+        changed = True
+    return changed
+
+
+def _boxes_apart(box: Box, other: Box, contacts: _Contacts) -> bool:
+    """Pushed ``box`` against ``other``: a movable one still is pushed on, else ``box`` yields; True when moved."""
+    hit = box_box(box, other)
+    if hit is None:
+        return False
+    depth, nx, ny = hit
+    a, b = sorted((box.key, other.key))
+    contacts.note('obstacle-obstacle', a, b, (box.x + other.x) / 2, (box.y + other.y) / 2)
+    if depth <= 0.0:
+        return False
+    if other.movable and box.moved and not other.moved:
+        other.x += nx * depth
+        other.y += ny * depth
+        other.moved = True
+    elif other.movable and box.moved == other.moved:
+        box.x -= nx * depth / 2
+        box.y -= ny * depth / 2
+        other.x += nx * depth / 2
+        other.y += ny * depth / 2
+    else:
+        box.x -= nx * depth
+        box.y -= ny * depth
+    return True
+
+
+def pair_distances(robots: Sequence[Circle]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every pair i < j of ``robots`` (row-major, j ascending within i) and their centre distance (m).
+
+    The one pairwise computation of the contacts: the near-pair filter, the
+    smallest distance and the smallest gap all read it.
+    """
+    xy = np.array([(r.x, r.y) for r in robots], dtype=np.float64).reshape(-1, 2)
+    i, j = np.triu_indices(len(robots), 1)
+    return i, j, np.hypot(xy[j, 0] - xy[i, 0], xy[j, 1] - xy[i, 1])
 
 
 def _near_pairs(robots: list[Circle]) -> list[list[int]]:
     """Per robot i, the indices j > i (ascending) of robots within NEAR_MARGIN of touching it."""
-    xy = np.array([(r.x, r.y) for r in robots])
+    i, j, d = pair_distances(robots)
     rad = np.array([r.radius for r in robots])
-    d2 = ((xy[:, None, :] - xy[None, :, :]) ** 2).sum(axis=2)
-    reach = rad[:, None] + rad[None, :] + CONTACT_SLOP + NEAR_MARGIN
-    close = np.triu(d2 <= reach * reach, 1)
+    close = d <= rad[i] + rad[j] + CONTACT_SLOP + NEAR_MARGIN
     out: list[list[int]] = [[] for _ in robots]
-    for i, j in zip(*np.nonzero(close), strict=True):  # row-major: j ascending within each i
-        out[int(i)].append(int(j))
+    for a, b in zip(i[close].tolist(), j[close].tolist(), strict=True):
+        out[a].append(b)
     return out
 
 
-def min_distance(robots: Iterable[Circle]) -> float | None:
+def min_distance(robots: Sequence[Circle]) -> float | None:
     """Smallest centre-to-centre distance between two robots, or ``None`` for fewer than two."""
-    pts = [(r.x, r.y) for r in robots]
-    if len(pts) > PAIR_FILTER_FROM:
-        xy = np.array(pts)
-        d2 = ((xy[:, None, :] - xy[None, :, :]) ** 2).sum(axis=2)
-        return float(math.sqrt(d2[np.triu_indices(len(pts), 1)].min()))
-    best = None
-    for i, (x1, y1) in enumerate(pts):
-        for x2, y2 in pts[i + 1:]:
-            d = math.hypot(x2 - x1, y2 - y1)
-            if best is None or d < best:
-                best = d
-    return best
+    _, _, d = pair_distances(robots)
+    return float(d.min()) if d.size else None
+
+
+def min_gap(robots: Sequence[Circle]) -> float | None:
+    """Smallest distance minus both footprint radii over every pair (negative: overlap), or ``None``."""
+    i, j, d = pair_distances(robots)
+    if not d.size:
+        return None
+    rad = np.array([r.radius for r in robots])
+    return float((d - rad[i] - rad[j]).min())

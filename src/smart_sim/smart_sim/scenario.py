@@ -34,6 +34,7 @@ from smart_common.paths import data_dir
 from smart_common.text import shown
 from smart_common.yamlfile import finite_number, load_strict, unknown_field, yaml_reason
 
+from .bodies import SimObstacle
 from .exceptions import ScenarioError
 
 PACKAGE = 'smart_sim'
@@ -54,27 +55,13 @@ class RobotStart:
 
 
 @dataclass(frozen=True)
-class ObstacleSpec:
-    """One box obstacle of a scenario."""
-
-    id: int
-    x: float
-    y: float
-    theta: float
-    size_x: float
-    size_y: float
-    height: float = 0.06
-    movable: bool = True
-
-
-@dataclass(frozen=True)
 class Scenario:
     """A parsed scenario file."""
 
     name: str
     description: str = ''
     robots: tuple[RobotStart, ...] = ()
-    obstacles: tuple[ObstacleSpec, ...] = ()
+    obstacles: tuple[SimObstacle, ...] = ()
     goals: dict[int, tuple[float, float]] = field(default_factory=dict)
     path: str = ''
 
@@ -204,10 +191,10 @@ def load_scenario(name_or_path: str, arena: ArenaConfig | None = None) -> Scenar
         movable = item.get('movable', True)
         if not isinstance(movable, bool):
             raise ScenarioError(f'{where}: field movable must be true or false, not {shown(movable)}')
-        obstacles.append(ObstacleSpec(
+        obstacles.append(SimObstacle(
             oid, _num(where, item, 'x'), _num(where, item, 'y'), _num(where, item, 'theta', 0.0),
             _num(where, item, 'size_x', positive=True), _num(where, item, 'size_y', positive=True),
-            _num(where, item, 'height', 0.06, positive=True), movable,
+            height=_num(where, item, 'height', 0.06, positive=True), movable=movable,
         ))
     goals = {}
     raw_goals = data.get('goals') or {}

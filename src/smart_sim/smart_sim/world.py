@@ -17,7 +17,7 @@ from typing import Any
 from smart_common.arena import ArenaConfig
 
 from . import physics
-from .camera import BoxView, RobotView, SceneView
+from .camera import RobotView, SceneView
 from .exceptions import RequestError
 from .physics import Box, Circle
 from .robot import RobotBatch, SimRobot
@@ -50,9 +50,7 @@ class World:
         """Put robots and obstacles where ``scenario`` says; servos to stand, counters to zero."""
         with self.lock:
             self.scenario = scenario
-            self.boxes = {
-                o.id: Box(o.id, o.x, o.y, o.theta, o.size_x, o.size_y, o.height, o.movable) for o in scenario.obstacles
-            }
+            self.boxes = {o.id: Box.of(o) for o in scenario.obstacles}
             placed: list[tuple[float, float, float]] = []
             for rid, robot in self.robots.items():
                 start = scenario.start_of(rid)
@@ -204,7 +202,7 @@ class World:
         """A copy of what the camera sees."""
         with self.lock:
             robots = [RobotView(r.look, r.x, r.y, r.theta, r.feet.copy(), r.id) for r in self.robots.values()]
-            boxes = [BoxView(b.x, b.y, b.theta, b.size_x, b.size_y, b.height) for b in self.boxes.values()]
+            boxes = [b.record() for b in self.boxes.values()]
             return SceneView(self.time, robots, boxes, self.version)
 
     def state(self) -> dict[str, Any]:
@@ -225,14 +223,9 @@ class World:
                     'decode_errors': r.decode_errors, 'last_decode_error': r.decoder.last_error,
                     'moving': r.moving, 'stance_feet': r.stance_count(),
                 })
-            obstacles = [{
-                'id': b.key, 'x': b.x, 'y': b.y, 'theta': b.theta, 'size_x': b.size_x, 'size_y': b.size_y,
-                'height': b.height, 'movable': b.movable,
-            } for b in self.boxes.values()]
+            obstacles = [b.record().state() for b in self.boxes.values()]
             collisions = [{'kind': k[0], 'a': k[1], 'b': k[2], 'since': round(since, 4)}
                           for k, since in sorted(self.contacts.items(), key=lambda kv: (kv[1], str(kv[0])))]
-            gaps = [math.hypot(a.x - b.x, a.y - b.y) - a.radius - b.radius
-                    for i, a in enumerate(circles) for b in circles[i + 1:]]
             return {
                 'time': self.time,
                 'steps': self.steps,
@@ -246,6 +239,6 @@ class World:
                 'collision_events': list(self.collision_events),
                 'min_robot_distance': physics.min_distance(circles),
                 'min_robot_distance_since_reset': self.min_robot_distance_since_reset,
-                'min_robot_gap': min(gaps) if gaps else None,
+                'min_robot_gap': physics.min_gap(circles),
                 'goals': {str(k): list(v) for k, v in self.scenario.goals.items()},
             }

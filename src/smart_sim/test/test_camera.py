@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from smart_common.arena import load_arena
-from smart_sim.camera import BoxView, CameraModel, CameraOptions, Renderer, RobotLook, RobotView, SceneView
+from smart_sim.bodies import SimObstacle
+from smart_sim.camera import CameraModel, CameraOptions, Renderer, RobotLook, RobotView, SceneView
 
 REPO = Path(__file__).resolve().parents[3]
 ARENA = load_arena(REPO / 'config' / 'arena.yaml')
@@ -31,7 +32,7 @@ def scene(n: int = 9) -> SceneView:
                          LOOK.legs_mount)
         robots.append(RobotView(look, 0.3 + 0.35 * (i % 5), 0.35 + 0.6 * (i // 5), 0.7 * i,
                                 np.array([(0.1, 0.1, 0.0), (-0.1, 0.1, 0.0)])))
-    return SceneView(0.0, robots, [BoxView(1.0, 0.75, 0.3, 0.2, 0.1, 0.06)])
+    return SceneView(0.0, robots, [SimObstacle(1, 1.0, 0.75, 0.3, 0.2, 0.1, height=0.06)])
 
 
 def test_default_geometry_matches_the_contract():
@@ -86,7 +87,7 @@ def test_options_change_the_image_and_markers_survive():
 
 def test_obstacles_are_dark_and_floor_light():
     r = Renderer(ARENA, CameraOptions())
-    img = r.render(SceneView(0.0, [], [BoxView(0.5, 0.5, 0.0, 0.2, 0.2, 0.05)]))
+    img = r.render(SceneView(0.0, [], [SimObstacle(1, 0.5, 0.5, 0.0, 0.2, 0.2, height=0.05)]))
     gray = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
     u, v = r.model.project(np.array([[0.5, 0.5, 0.05], [1.5, 1.0, 0.0]])).round().astype(int)
     assert gray[u[1], u[0]] < 70

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 import math
 from pathlib import Path
 
 import pytest
 
 from smart_common.arena import load_arena
+from smart_common.records import Obstacle, rect_corners
 from smart_common.robot_config import load_robots
 from smart_sim.exceptions import ScenarioError
 from smart_sim.physics import Box, circle_box
@@ -28,8 +30,20 @@ def test_shipped_scenarios_are_there_and_valid():
         for r in sc.robots:
             assert 0.14 <= r.x <= arena.length - 0.14 and 0.14 <= r.y <= arena.width - 0.14
             for o in sc.obstacles:
-                box = Box(o.id, o.x, o.y, o.theta, o.size_x, o.size_y)
+                box = Box.of(o)
                 assert circle_box(r.x, r.y, 0.14, box) is None, (name, r, o)
+
+
+def test_a_scenario_box_is_the_shared_obstacle_record_with_height_and_mobility():
+    (box,) = load_scenario('example1').obstacles
+    assert isinstance(box, Obstacle) and box.corners() == rect_corners(box.x, box.y, box.theta, box.size_x,
+                                                                       box.size_y)
+    assert (box.height, box.movable) == (0.08, False)
+    moved = Box.of(box)
+    moved.x += 0.1
+    assert moved.record() == replace(box, x=box.x + 0.1), 'the solver hands the pose back as the record'
+    assert moved.record().state() == {'id': 1, 'x': box.x + 0.1, 'y': box.y, 'theta': box.theta,
+                                      'size_x': box.size_x, 'size_y': box.size_y, 'height': 0.08, 'movable': False}
 
 
 def test_nine_has_nine_robots_six_obstacles_and_a_robots_file():
