@@ -23,7 +23,6 @@ import time
 
 import numpy as np
 
-from .exceptions import RequestError
 from .frames import Frame
 
 MAX_DELAY = 2.0  # s: a longer spike would hold 60 frames (160 MB at 720p) for nothing a test needs
@@ -47,18 +46,19 @@ class CameraFaults:
 
     # ------------------------------------------------------------ faults
     def drop(self, seconds: float, probability: float) -> None:
-        """Skip each new frame with ``probability`` for ``seconds``."""
-        if isinstance(probability, bool) or not isinstance(probability, (int, float)) or not 0 < probability <= 1:
-            raise RequestError(f'field "probability" must be a number in (0, 1], not {probability!r}')
+        """Skip each new frame with ``probability`` (in (0, 1]) for ``seconds`` (> 0).
+
+        The values are checked once, where a request brings them (``Simulator.fault_frames``).
+        """
         with self._lock:
             self._drop_p = float(probability)
             self._drop_until = self._clock() + seconds
 
     def delay(self, seconds: float, delay: float) -> None:
-        """Serve frames ``delay`` s late for ``seconds``."""
-        if isinstance(delay, bool) or not isinstance(delay, (int, float)) or not 0 < delay <= MAX_DELAY:
-            raise RequestError(f'field "ms" must be a number in (0, {MAX_DELAY * 1000:.0f}], not '
-                               f'{delay * 1000 if isinstance(delay, (int, float)) else delay!r}')
+        """Serve frames ``delay`` s (in (0, :data:`MAX_DELAY`]) late for ``seconds`` (> 0).
+
+        The values are checked once, where a request brings them (``Simulator.fault_latency``).
+        """
         with self._lock:
             self._delay = float(delay)
             self._delay_until = self._clock() + seconds

@@ -36,20 +36,15 @@ ACTIVE_FOR = 2.0  # s a request keeps the camera rendering
 RENDER_AFTER = 0.75
 
 
-def bmp_bytes(image: np.ndarray) -> bytearray:
-    """A 24-bit top-down BMP of a BGR image, written directly: one copy of the pixels (treat it as read-only).
+def bmp_bytes(image: np.ndarray) -> memoryview:
+    """A 24-bit top-down BMP of a BGR image: :func:`bmp_buffer`'s, the pixels copied in (treat it as read-only).
 
     Top-down (negative height, as the BMP format allows): the rows are in image order, so a
     reader gets the pixels as one contiguous block (the camera node publishes them with one copy).
     """
     h, w = image.shape[:2]
-    row = (3 * w + 3) & ~3
-    size = 54 + row * h
-    buf = bytearray(size)
-    struct.pack_into('<2sIHHI', buf, 0, b'BM', size, 0, 0, 54)
-    struct.pack_into('<IiiHHIIiiII', buf, 14, 40, w, -h, 1, 24, 0, row * h, 2835, 2835, 0, 0)
-    pixels = np.frombuffer(buf, np.uint8, row * h, 54).reshape(h, row)
-    pixels[:, :3 * w] = image.reshape(h, 3 * w)
+    buf, pixels = bmp_buffer(w, h)
+    pixels[:] = image.reshape(h, w, 3)
     return buf
 
 
@@ -78,11 +73,11 @@ class Frame:
     wall_time: float  # time.time() at capture
     mono_time: float
     image: np.ndarray
-    _encoded: dict[str, bytes | bytearray | memoryview] = field(default_factory=dict, repr=False)
+    _encoded: dict[str, bytes | memoryview] = field(default_factory=dict, repr=False)
     truth: str = ''  # JSON [[id, x, y, theta], ...] of the robots at capture
     _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
 
-    def encoded(self, fmt: str, jpeg_quality: int = 90) -> bytes | bytearray | memoryview:
+    def encoded(self, fmt: str, jpeg_quality: int = 90) -> bytes | memoryview:
         """The frame as ``'bmp'`` or ``'jpg'`` bytes (encoded once, then cached)."""
         with self._lock:
             data = self._encoded.get(fmt)

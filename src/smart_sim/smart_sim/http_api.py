@@ -27,17 +27,45 @@ from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 import json
 import math
 import sys
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 from urllib.parse import urlsplit
 
 from .exceptions import RequestError, SimError
-from .scenario import scenario_names
-
-if TYPE_CHECKING:
-    from .runtime import Simulator
+from .frames import Frame, FrameSource
+from .scenario import Scenario, scenario_names
 
 MAX_BODY = 64 * 1024
 BOUNDARY = 'smartframe'
+
+
+class SimulatorAPI(Protocol):
+    """What the HTTP handlers ask of the simulator (:class:`smart_sim.runtime.Simulator` is one).
+
+    The server knows this interface, not the runtime: the runtime starts the
+    server, so the lower file (this one) never imports the upper one.
+    """
+
+    frames: FrameSource
+    scenario: Scenario
+
+    @property
+    def jpeg_quality(self) -> int: ...
+
+    def snapshot(self) -> Frame: ...
+
+    def state(self) -> dict[str, Any]: ...
+
+    def reset(self, scenario: str | None) -> None: ...
+
+    def place(self, body: dict[str, Any]) -> None: ...
+
+    def fault_link(self, body: dict[str, Any]) -> float: ...
+
+    def fault_camera(self, body: dict[str, Any]) -> float: ...
+
+    def fault_frames(self, body: dict[str, Any]) -> tuple[float, float]: ...
+
+    def fault_latency(self, body: dict[str, Any]) -> tuple[float, float]: ...
 
 
 def _json_safe(value: Any) -> Any:
@@ -55,7 +83,7 @@ class _Server(ThreadingHTTPServer):
     daemon_threads = True
     allow_reuse_address = True
 
-    def __init__(self, addr: tuple[str, int], handler: type, sim: Simulator) -> None:
+    def __init__(self, addr: tuple[str, int], handler: type, sim: SimulatorAPI) -> None:
         self.sim = sim
         super().__init__(addr, handler)
 
@@ -76,7 +104,7 @@ class _Handler(BaseHTTPRequestHandler):
         pass  # quiet: 30 snapshots a second would flood the log
 
     # ------------------------------------------------------------ replies
-    def _send(self, status: int, body: bytes | bytearray, ctype: str, headers: dict[str, str] | None = None) -> None:
+    def _send(self, status: int, body: bytes | memoryview, ctype: str, headers: dict[str, str] | None = None) -> None:
         self.send_response(status)
         self.send_header('Content-Type', ctype)
         self.send_header('Content-Length', str(len(body)))
@@ -101,7 +129,7 @@ class _Handler(BaseHTTPRequestHandler):
             if path in ('/snapshot.bmp', '/snapshot.jpg'):
                 fmt = path.rsplit('.', 1)[1]
                 frame = sim.snapshot()
-                data = frame.encoded(fmt, sim.config.camera.jpeg_quality)
+                data = frame.encoded(fmt, sim.jpeg_quality)
                 self._send(200, data, 'image/bmp' if fmt == 'bmp' else 'image/jpeg', self._frame_headers(frame))
             elif path == '/stream.mjpg':
                 self._stream()
@@ -141,7 +169,7 @@ class _Handler(BaseHTTPRequestHandler):
             while not sim.frames.stopped:
                 if frame is not None and frame.index != last:
                     last = frame.index
-                    jpg = frame.encoded('jpg', sim.config.camera.jpeg_quality)
+                    jpg = frame.encoded('jpg', sim.jpeg_quality)
                     head = [f'--{BOUNDARY}', 'Content-Type: image/jpeg', f'Content-Length: {len(jpg)}']
                     head += [f'{k}: {v}' for k, v in self._frame_headers(frame).items()]
                     self.wfile.write(('\r\n'.join(head) + '\r\n\r\n').encode() + jpg + b'\r\n')
@@ -207,6 +235,6 @@ class _Handler(BaseHTTPRequestHandler):
             pass
 
 
-def make_server(sim: Simulator, host: str, port: int) -> _Server:
+def make_server(sim: SimulatorAPI, host: str, port: int) -> _Server:
     """A bound (not yet serving) HTTP server for ``sim``."""
     return _Server((host, port), _Handler, sim)

@@ -34,13 +34,16 @@ from smart_common.paths import config_file
 from smart_common.robot_config import load_robots
 
 from .camera import CameraOptions, Renderer
-from .camera_faults import CameraFaults
+from .camera_faults import MAX_DELAY, CameraFaults
 from .endpoints import Endpoints
 from .exceptions import RequestError, ScenarioError, SimError
 from .frames import Frame, FrameSource
+from .http_api import make_server
 from .robot import DEFAULT_SERVO_SPEED, SimRobot, model_from_description
 from .scenario import load_scenario
 from .world import DEFAULT_DT, World
+
+MAX_FAULT_SECONDS = 3600.0  # s: the longest fault a request may ask for
 
 
 @dataclass
@@ -96,8 +99,6 @@ class Simulator:
     # ---------------------------------------------------------- lifecycle
     def start(self) -> None:
         """Bind every port and start the threads (SimError when a port is taken)."""
-        from .http_api import make_server
-
         self.endpoints.open()
         try:
             self._http = make_server(self, self.config.http_host, self.config.http_port)
@@ -127,6 +128,11 @@ class Simulator:
     @property
     def http_port(self) -> int:
         return self._http.server_address[1] if self._http is not None else 0
+
+    @property
+    def jpeg_quality(self) -> int:
+        """JPEG quality of ``/snapshot.jpg`` and the stream."""
+        return self.config.camera.jpeg_quality
 
     @property
     def camera_url(self) -> str:
@@ -214,13 +220,6 @@ class Simulator:
             self.world.place_obstacle(oid, body['x'], body['y'], body.get('theta'))
         self._work.set()
 
-    @staticmethod
-    def _seconds(body: dict[str, Any]) -> float:
-        s = body.get('seconds')
-        if isinstance(s, bool) or not isinstance(s, (int, float)) or not 0 < s <= 3600:
-            raise RequestError(f'field "seconds" must be a number in (0, 3600], not {s!r}')
-        return float(s)
-
     def fault_link(self, body: dict[str, Any]) -> float:
         """``POST /faults/link``: close a robot's endpoint for N s; returns N."""
         rid = body.get('robot')
@@ -228,29 +227,41 @@ class Simulator:
             raise RequestError(f'field "robot" must be an integer robot id, not {rid!r}')
         if rid not in self.world.robots:
             raise RequestError(f'unknown robot {rid}; robots: {sorted(self.world.robots)}', 404)
-        seconds = self._seconds(body)
+        seconds = _number(body, 'seconds', MAX_FAULT_SECONDS)
         self.endpoints.drop(rid, seconds)
         return seconds
 
     def fault_camera(self, body: dict[str, Any]) -> float:
         """``POST /faults/camera``: freeze the camera for N s; returns N."""
-        seconds = self._seconds(body)
+        seconds = _number(body, 'seconds', MAX_FAULT_SECONDS)
         self.frames.freeze(seconds)
         return seconds
 
     def fault_frames(self, body: dict[str, Any]) -> tuple[float, float]:
         """``POST /faults/frames``: for N s skip each new frame with probability p (default 0.5); returns (N, p)."""
-        seconds = self._seconds(body)
-        probability = body.get('probability', 0.5)
+        seconds = _number(body, 'seconds', MAX_FAULT_SECONDS)
+        probability = _number(body, 'probability', 1.0, default=0.5)
         self.camera_faults.drop(seconds, probability)
-        return seconds, float(probability)
+        return seconds, probability
 
     def fault_latency(self, body: dict[str, Any]) -> tuple[float, float]:
         """``POST /faults/latency``: for N s serve frames D ms late (``"ms": D``); returns (N, D)."""
-        seconds = self._seconds(body)
-        if 'ms' not in body:
-            raise RequestError('field "ms" (the added latency in milliseconds) is missing')
-        ms = body['ms']
-        self.camera_faults.delay(seconds, ms / 1000.0 if isinstance(ms, (int, float)) and not isinstance(ms, bool)
-                                 else ms)
-        return seconds, float(ms)
+        seconds = _number(body, 'seconds', MAX_FAULT_SECONDS)
+        ms = _number(body, 'ms', MAX_DELAY * 1000.0, what='the added latency in milliseconds')
+        self.camera_faults.delay(seconds, ms / 1000.0)
+        return seconds, ms
+
+
+def _number(body: dict[str, Any], name: str, high: float, default: float | None = None, what: str = '') -> float:
+    """Field ``name`` of a request body: a number in (0, ``high``]; ``default`` when left out (None: required).
+
+    The one check of the fault requests' fields: the fault classes take the values as given.
+    """
+    if name not in body:
+        if default is None:
+            raise RequestError(f'field "{name}"' + (f' ({what})' if what else '') + ' is missing')
+        return default
+    value = body[name]
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value <= high:
+        raise RequestError(f'field "{name}" must be a number in (0, {high:g}], not {value!r}')
+    return float(value)

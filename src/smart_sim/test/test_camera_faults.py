@@ -78,21 +78,32 @@ def test_a_latency_spike_serves_the_newest_frame_at_least_that_old_then_catches_
     assert faults.stats()['fault_frames_held'] == 0
 
 
-@pytest.mark.parametrize(('call', 'value', 'message'), [
-    ('drop', 0.0, r'"probability" must be a number in \(0, 1\]'),
-    ('drop', 1.5, 'probability'),
-    ('drop', True, 'probability'),
-    ('drop', 'half', 'probability'),
-    ('delay', 0.0, r'"ms" must be a number in \(0, 2000\]'),
-    ('delay', 2.5, r'not 2500'),
-    ('delay', float('nan'), 'ms'),
-    ('delay', None, 'ms'),
+@pytest.fixture(scope='module')
+def unstarted(tmp_path_factory) -> Simulator:
+    """A simulator that binds no port: its request methods alone."""
+    robots = tmp_path_factory.mktemp('faults') / 'robots.yaml'
+    robots.write_text('robots:\n  - {id: 1, kind: robot4l, marker_id: 1, serial_url: "socket://127.0.0.1:0", '
+                      'baud: 9600, protocol: pololu}\n')
+    return Simulator(SimConfig(scenario='empty', robots_file=str(robots), http_port=0))
+
+
+@pytest.mark.parametrize(('call', 'body', 'message'), [
+    ('fault_frames', {'seconds': 1, 'probability': 0.0}, r'"probability" must be a number in \(0, 1\]'),
+    ('fault_frames', {'seconds': 1, 'probability': 1.5}, 'probability'),
+    ('fault_frames', {'seconds': 1, 'probability': True}, 'probability'),
+    ('fault_frames', {'seconds': 1, 'probability': 'half'}, 'probability'),
+    ('fault_frames', {'seconds': 0, 'probability': 0.5}, r'"seconds" must be a number in \(0, 3600\]'),
+    ('fault_latency', {'seconds': 1, 'ms': 0.0}, r'"ms" must be a number in \(0, 2000\]'),
+    ('fault_latency', {'seconds': 1, 'ms': 2500}, r'not 2500'),
+    ('fault_latency', {'seconds': 1, 'ms': float('nan')}, 'ms'),
+    ('fault_latency', {'seconds': 1, 'ms': None}, 'ms'),
+    ('fault_latency', {'seconds': 1}, r'"ms" \(the added latency in milliseconds\) is missing'),
 ])
-def test_bad_fault_values_are_refused_with_the_field_and_the_range(call, value, message):
-    faults = CameraFaults()
+def test_bad_fault_values_are_refused_with_the_field_and_the_range(unstarted, call, body, message):
     with pytest.raises(RequestError, match=message):
-        getattr(faults, call)(1.0, value)
-    assert faults.stats()['fault_drop_for'] == 0.0 and faults.stats()['fault_delay_for'] == 0.0
+        getattr(unstarted, call)(body)
+    stats = unstarted.camera_faults.stats()
+    assert stats['fault_drop_for'] == 0.0 and stats['fault_delay_for'] == 0.0, 'a refused fault changes nothing'
 
 
 # ---------------------------------------------------------------- over HTTP
