@@ -114,7 +114,6 @@ class FrameSource:
         self._thread: threading.Thread | None = None
         self.rendered = 0
         self.reused = 0
-        self.dropped = 0
         self._last_version = -2
         self.render_seconds = 0.0
 
@@ -187,8 +186,7 @@ class FrameSource:
             if not self._ticking(now):
                 continue
             if self.options.drop > 0.0 and self._rng.random() < self.options.drop:
-                self.dropped += 1
-                continue
+                continue  # a dropped tick: the previous frame stays the newest
             self._render()
 
     def _served(self, now: float) -> Frame | None:
@@ -228,8 +226,7 @@ class FrameSource:
             if frame is not None and time.monotonic() - frame.mono_time < period:
                 return frame
             if frame is not None and self.options.drop > 0.0 and self._rng.random() < self.options.drop:
-                self.dropped += 1
-                return frame
+                return frame  # dropped: the previous frame again
             return self._render()
 
     def wait_next(self, after: int, timeout: float = 1.0) -> Frame | None:
@@ -269,7 +266,6 @@ class FrameSource:
             return {
                 'frames_rendered': self.rendered,
                 'frames_reused': self.reused,
-                'frames_dropped': self.dropped,
                 'last_frame': self._index,
                 'frozen_for': max(0.0, self._frozen_until - now) if self._frozen is not None else 0.0,
                 'frame_ms_mean': 1000.0 * self.render_seconds / self._index if self._index else None,

@@ -378,12 +378,19 @@ def test_camera_latency_and_drops(make_sim):
     age = time.time() - float(headers['X-Capture-Wall-Time'])
     assert 0.29 <= age < 1.0
 
-    sim2, _ = make_sim('empty', camera=CameraOptions(drop=0.5, fps=60.0))
-    seen = []
-    wait_until(lambda: seen.append(int(get(sim2, '/snapshot.bmp')[2]['X-Frame-Index'])) or len(seen) >= 40, 10.0,
-               'forty snapshots')
-    assert sim2.frames.stats()['frames_dropped'] > 0
-    assert len(set(seen)) < len(seen)  # some requests got the previous frame again
+    def indices(sim, seconds: float) -> list[int]:
+        """Frame indices of snapshots polled back to back for ``seconds``."""
+        seen, end = [], time.monotonic() + seconds
+        while time.monotonic() < end:
+            seen.append(int(get(sim, '/snapshot.bmp')[2]['X-Frame-Index']))
+        return seen
+
+    every, _ = make_sim('empty', camera=CameraOptions(drop=1.0, fps=60.0))
+    seen = indices(every, 0.3)  # 18 frame periods
+    assert len(seen) >= 5 and set(seen) == {1}, 'every frame after the first is dropped: the first again'
+    half, _ = make_sim('empty', camera=CameraOptions(drop=0.5, fps=60.0))
+    seen = indices(half, 0.5)
+    assert 1 < len(set(seen)) < len(seen), 'some new frames, some requests get the previous frame again'
 
 
 def test_http_survives_odd_requests(make_sim):
