@@ -33,6 +33,9 @@ def parse_socket_url(url: str) -> tuple[str, int]:
     return u.hostname, u.port
 
 
+RELISTEN_AFTER = 0.1  # s between tries to listen again on a port that is still taken
+
+
 @dataclass
 class _Link:
     robot: SimRobot
@@ -156,9 +159,15 @@ class Endpoints:
             link.listener = None
         link.robot.link_open = False
 
+    def _timeout(self) -> float | None:
+        """How long the selector may wait: until the first closed link reopens (None: until something happens)."""
+        with self._lock:
+            reopen = [link.closed_until for link in self._links.values() if link.listener is None]
+        return max(0.0, min(reopen) - time.monotonic()) if reopen else None
+
     def _run(self) -> None:
         while not self._stop.is_set():
-            events = self._sel.select(timeout=0.1)
+            events = self._sel.select(timeout=self._timeout())  # drop() and close() wake it
             now = time.monotonic()
             with self._lock:
                 for key, _ in events:
@@ -171,8 +180,9 @@ class Endpoints:
                     elif what == 'read':
                         self._read(link, key.fileobj)
                 for link in self._links.values():
-                    if link.listener is None and now >= link.closed_until and not self._stop.is_set():
-                        self._listen(link)
+                    reopen = link.listener is None and now >= link.closed_until and not self._stop.is_set()
+                    if reopen and not self._listen(link):
+                        link.closed_until = now + RELISTEN_AFTER  # the port is still taken: again soon
 
     def _accept(self, link: _Link) -> None:
         if link.listener is None:

@@ -33,7 +33,7 @@ from smart_common.exceptions import ConfigError
 from smart_common.paths import config_file
 from smart_common.robot_config import load_robots
 
-from .camera import CameraOptions, Renderer
+from .camera import CameraOptions, Renderer, SceneView
 from .camera_faults import MAX_DELAY, CameraFaults
 from .endpoints import Endpoints
 from .exceptions import RequestError, ScenarioError, SimError
@@ -44,6 +44,7 @@ from .scenario import load_scenario
 from .world import DEFAULT_DT, World
 
 MAX_FAULT_SECONDS = 3600.0  # s: the longest fault a request may ask for
+IDLE_WAIT = 1.0  # s: an idle world's thread looks again at least this often (work wakes it at once)
 
 
 @dataclass
@@ -89,9 +90,10 @@ class Simulator:
         self._work = threading.Event()
         self.endpoints = Endpoints(robots, on_data=self._work.set, bind_host=config.serial_host)
         self.renderer = Renderer(self.arena, config.camera, seed=config.seed)
-        self.frames = FrameSource(self.renderer, self.world.scene, config.camera, seed=config.seed)
+        self.frames = FrameSource(self.renderer, self._scene, config.camera, seed=config.seed)
         self.camera_faults = CameraFaults(seed=config.seed)
         self._stop = threading.Event()
+        self._clock0: tuple[float, float] | None = None  # (monotonic, simulated) time the real-time clock counts from
         self._thread: threading.Thread | None = None
         self._http = None
         self.started_wall = time.time()
@@ -144,38 +146,71 @@ class Simulator:
 
     # -------------------------------------------------------------- clock
     def _run(self) -> None:
-        w = self.world
         if self.config.fast:
-            while not self._stop.is_set():
-                if w.needs_step:
-                    for _ in range(20):  # a batch, then let other threads have the GIL
-                        w.step()
-                        if not w.needs_step:
-                            break
-                    time.sleep(0)
-                else:
-                    self._work.wait(0.05)
-                    self._work.clear()
-            return
+            self._run_fast()
+        else:
+            self._run_real_time()
+
+    def _run_fast(self) -> None:
+        """Step as fast as possible while there is work; otherwise wait for bytes, a placement or a reset."""
+        w = self.world
+        while not self._stop.is_set():
+            if w.needs_step:
+                for _ in range(20):  # a batch, then let other threads have the GIL
+                    w.step()
+                    if not w.needs_step:
+                        break
+                time.sleep(0)
+            else:
+                self._work.wait(0.05)
+                self._work.clear()
+
+    def _target(self) -> float:
+        """Simulated time the real-time clock says it is now."""
+        wall0, sim0 = self._clock0
+        return sim0 + (time.monotonic() - wall0) * self.config.time_scale
+
+    def _run_real_time(self) -> None:
+        """Steps of ``dt`` when due; while nothing moves the thread sleeps until work arrives.
+
+        Idle, the world's time is not advanced step by step: whoever reads it
+        (a frame, ``/state``) brings it up to the clock first (:meth:`_catch_up`),
+        and work that arrives wakes the thread through ``_work``.
+        """
+        w = self.world
         scale, dt = self.config.time_scale, w.dt
-        wall0, sim0 = time.monotonic(), w.time
+        self._clock0 = (time.monotonic(), w.time)
         max_lag = max(0.25, 5 * dt)
         while not self._stop.is_set():
-            target = sim0 + (time.monotonic() - wall0) * scale
+            target = self._target()
             steps = 0
             while w.time + dt <= target and not self._stop.is_set():
-                if w.needs_step:
-                    w.step()
-                    steps += 1
-                    if steps % 50 == 0:
-                        time.sleep(0)
-                else:
+                if not w.needs_step:
                     w.idle_until(target)
                     break
+                w.step()
+                steps += 1
+                if steps % 50 == 0:
+                    time.sleep(0)
             if target - w.time > max_lag:  # cannot keep up: slip the clock instead of queueing steps
-                wall0, sim0 = time.monotonic(), w.time
-            wait = (w.time + dt - target) / scale
-            self._stop.wait(min(max(wait, 0.0005), 0.05))
+                self._clock0 = (time.monotonic(), w.time)
+            if w.needs_step:
+                self._stop.wait(min(max((w.time + dt - target) / scale, 0.0005), 0.05))
+                continue
+            self._work.clear()  # then look again: work that came in between is not lost
+            if not w.needs_step and not self._stop.is_set():
+                self._work.wait(IDLE_WAIT)
+            w.idle_until(self._target() - dt)  # nothing moved while it slept: the next step is due now
+
+    def _catch_up(self) -> None:
+        """Bring an idle world's time up to the real-time clock before it is read (no-op in fast mode)."""
+        if not self.config.fast and self._clock0 is not None and not self.world.needs_step:
+            self.world.idle_until(self._target())
+
+    def _scene(self) -> SceneView:
+        """What the camera sees, at the clock's time."""
+        self._catch_up()
+        return self.world.scene()
 
     # ---------------------------------------------------------------- API
     def snapshot(self) -> Frame:
@@ -184,6 +219,7 @@ class Simulator:
 
     def state(self) -> dict[str, Any]:
         """``GET /state``: the world's truth plus links and camera counters."""
+        self._catch_up()
         s = self.world.state()
         for r in s['robots']:
             r.update(self.endpoints.status(r['id']))
