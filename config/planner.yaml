@@ -28,11 +28,11 @@ planner:
     unknown_is_obstacle: false
     # line-of-sight simplification of the A* path into waypoints [run time]
     simplify: true
-    # time new plans around the other robots' reserved plans (waits) [run time]
+    # time new paths around the other robots' reserved paths (waits) [run time]
     coordination: true
-    # nominal walking speed used for the timing of plans [m/s; > 0; run time]
+    # nominal walking speed used for the timing of paths [m/s; > 0; run time]
     robot_speed: 0.05
     # sampling step of the timing along a path; 0 = one map cell [m; ≥ 0; run time]
     coordination_step: 0.0
-    # time a reserved plan stays in the table after its planned end [s; ≥ 0; run time]
+    # time a reserved path stays in the table after its planned end [s; ≥ 0; run time]
     reservation_hold: 5.0

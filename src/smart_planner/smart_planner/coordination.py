@@ -1,8 +1,8 @@
 """Multi-robot coordination: timed trajectories, a reservation table and prioritized space-time scheduling.
 
-Prioritized planning, first come first served: every robot's latest plan is
-kept in a :class:`ReservationTable` as a timed :class:`Trajectory`. A new plan
-for robot A keeps its optimal spatial path and gets a *timing* along it: a
+Prioritized planning, first come first served: every robot's latest path is
+kept in a :class:`ReservationTable` as a timed :class:`Trajectory`. A new path
+for robot A keeps its optimal spatial shape and gets a *timing* along it: a
 search over (position along the path, time step) in which A either advances
 one step or waits, never closer than the safety distance to any reserved
 trajectory at the same time (path–velocity decomposition of space-time
@@ -81,7 +81,7 @@ class Wait:
 
 @dataclass
 class ReservationTable:
-    """The latest timed plan of each robot; a plan stays reserved until ``hold`` s after its end."""
+    """The latest timed path of each robot; a path stays reserved until ``hold`` s after its end."""
 
     hold: float = 5.0
     _plans: dict[int, Trajectory] = field(default_factory=dict)
@@ -96,7 +96,7 @@ class ReservationTable:
         return self._plans.get(robot_id)
 
     def active(self, now: float, exclude: int | None = None) -> list[Trajectory]:
-        """Plans still reserved at ``now`` (expired ones are dropped), ordered by robot id."""
+        """Paths still reserved at ``now`` (expired ones are dropped), ordered by robot id."""
         for rid in [r for r, p in self._plans.items() if p.end_time + self.hold < now]:
             del self._plans[rid]
         return [p for rid, p in sorted(self._plans.items()) if rid != exclude]

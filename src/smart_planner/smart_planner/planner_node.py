@@ -64,13 +64,13 @@ class PlannerNodeConfig:
                                            'arena)', read_only=False)
     unknown_is_obstacle: bool = param(False, 'cells of unknown occupancy (-1) are obstacles', read_only=False)
     simplify: bool = param(True, 'line-of-sight simplification of the A* path into waypoints', read_only=False)
-    coordination: bool = param(True, "time new plans around the other robots' reserved plans (waits)",
+    coordination: bool = param(True, "time new paths around the other robots' reserved paths (waits)",
                                read_only=False)
-    robot_speed: float = param(0.05, 'nominal walking speed used for the timing of plans', unit='m/s',
+    robot_speed: float = param(0.05, 'nominal walking speed used for the timing of paths', unit='m/s',
                                range=(0.0, None), min_exclusive=True, read_only=False)
     coordination_step: float = param(0.0, 'sampling step of the timing along a path; 0 = one map cell', unit='m',
                                      range=(0.0, None), read_only=False)
-    reservation_hold: float = param(5.0, 'time a reserved plan stays in the table after its planned end', unit='s',
+    reservation_hold: float = param(5.0, 'time a reserved path stays in the table after its planned end', unit='s',
                                     range=(0.0, None), read_only=False)
 
 

@@ -33,7 +33,7 @@ def test_crossing_robots_are_timed_not_to_meet() -> None:
     second = planner.plan_path(2, (1.0, 0.2), (1.0, 1.3), {1: (0.3, 0.75)}, now=now)
     assert first.success and second.success, (first.message, second.message)
     assert first.waits == []
-    # Both plans go straight: the crossing is resolved in time, not by a detour.
+    # Both paths go straight: the crossing is resolved in time, not by a detour.
     assert len(first.waypoints) == 2 and np.ptp(second.waypoints[:, 0]) == pytest.approx(0.0)
     t1 = planner.reservations.get(1)
     t2 = planner.reservations.get(2)
@@ -56,7 +56,7 @@ def test_replanning_a_robot_replaces_its_reservation_and_plans_expire() -> None:
     planner.plan_path(1, (0.3, 0.75), (1.7, 0.75), {}, now=0.0)
     end = planner.reservations.get(1).end_time
     again = planner.plan_path(1, (0.3, 0.75), (1.7, 0.75), {}, now=1.0)
-    assert again.waits == [], 'a robot never waits for its own old plan'
+    assert again.waits == [], 'a robot never waits for its own old path'
     assert len(planner.reservations.active(now=1.0)) == 1
     assert planner.reservations.active(now=end + 1.0 + 2.5) == []
 

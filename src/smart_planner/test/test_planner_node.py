@@ -163,12 +163,12 @@ def test_map_and_world_topics_robots_and_coordination(ros) -> None:
 
 
 def test_service_round_trip(ros, tmp_path) -> None:
-    """Round trip of /smart/plan_path on the default executor, median over repeated plans (printed)."""
+    """Round trip of /smart/plan_path on the default executor, median over repeated requests (printed)."""
     map_yaml = save_map(_box_map(), tmp_path / 'box.yaml')
     node = _node(ros, map_file=str(map_yaml), coordination=False)
     client = _client(ros)
     _call(ros, client, use_start=True, start=(0.4, 0.75), goal=(1.6, 0.75))  # warm
-    rtts, plans = [], []
+    rtts, cores = [], []
     for i in range(30):
         t0 = time.perf_counter()
         resp = _call(ros, client, use_start=True, start=(0.3, 0.3 + 0.02 * i), goal=(1.7, 1.2))
@@ -176,9 +176,9 @@ def test_service_round_trip(ros, tmp_path) -> None:
         assert resp.success, resp.message
         t1 = time.perf_counter()
         node.planner.plan_path(1, (0.3, 0.3 + 0.02 * i), (1.7, 1.2))
-        plans.append(time.perf_counter() - t1)
-    rtt, plan = statistics.median(rtts) * 1e3, statistics.median(plans) * 1e3
-    print(f'\nplan_path round trip, default executor: median {rtt:.2f} ms (planning alone {plan:.2f} ms)')
+        cores.append(time.perf_counter() - t1)
+    rtt, core = statistics.median(rtts) * 1e3, statistics.median(cores) * 1e3
+    print(f'\nplan_path round trip, default executor: median {rtt:.2f} ms (the planner core alone {core:.2f} ms)')
     assert rtt < 500.0
 
 
