@@ -6,9 +6,11 @@
     python bench/planner_bench.py --no-install --peers ours --baseline-src DIR   # A/B against another tree
 
 ``--baseline-src DIR`` (a ``src`` folder, e.g. ``git archive main src/smart_planner | tar -x -C
-/tmp/main_src`` then ``/tmp/main_src/src``) adds that version's A* as the peer
-``baseline (other tree)``, run round robin with ours on the same queries: its
-``x ours`` column is the speed ratio baseline / this tree, measured in one run.
+/tmp/main_src`` then ``/tmp/main_src/src``) times that version's A* against ours
+on the same maps and queries: per query each runs three times, interleaved in
+random order, the fastest of each counts, and the median over the queries of
+baseline / ours is printed per map (1.00 = the same speed; robust to a loaded
+machine, where a single timing is not).
 
 Last, whole requests through the planner core (costmap with the other robots,
 A*, simplification, timing around reserved paths) on the 2 m x 1.5 m arena
@@ -157,19 +159,25 @@ def load_baseline(src: Path) -> object:
     return other
 
 
-def setup_baseline(obstacle: np.ndarray):
+def ab_astar(obstacle: np.ndarray, qs, reps: int = 3) -> tuple[float, list[bool]]:
+    """Median over the queries of baseline / ours (fastest of ``reps`` each, interleaved in random order)."""
     h, w = obstacle.shape
     cost = np.where(obstacle, np.inf, 1.0).ravel()
-    other = BASELINE['kernels']
-
-    def run(s, g):
-        return other.astar(cost, w, h, s[1] * w + s[0], g[1] * w + g[0], 1.0, False)
-
-    def convert(raw):
-        path, c, _ = raw
-        return [(int(p % w), int(p // w)) for p in path], c
-
-    return run, convert
+    rng = np.random.default_rng(0)
+    trees = [('ours', kernels), ('baseline', BASELINE['kernels'])]
+    ratios, same = [], []
+    for s, g in qs:
+        best = {name: math.inf for name, _ in trees}
+        found = {}
+        for _ in range(reps):
+            for i in rng.permutation(2):
+                name, module = trees[i]
+                t0 = time.perf_counter()
+                found[name] = module.astar(cost, w, h, s[1] * w + s[0], g[1] * w + g[0], 1.0, False)
+                best[name] = min(best[name], time.perf_counter() - t0)
+        ratios.append(best['baseline'] / best['ours'])
+        same.append(np.array_equal(found['ours'][0], found['baseline'][0]) and found['ours'][1] == found['baseline'][1])
+    return statistics.median(ratios), same
 
 
 def core_requests(count: int = 40) -> list[tuple[int, tuple[float, float], tuple[float, float], dict]]:
@@ -195,8 +203,9 @@ def core_requests(count: int = 40) -> list[tuple[int, tuple[float, float], tuple
     return out
 
 
-def time_core(modules: dict[str, object], rounds: int = 3) -> tuple[dict[str, list[float]], dict[str, int]]:
-    """Times (s) of every request through each tree's Planner (trees alternating per request), paths found."""
+def time_core(modules: dict[str, object], rounds: int = 5) -> tuple[dict[str, list[float]], dict[str, int]]:
+    """Times (s) of every request through each tree's Planner, round after round (each round on new planners,
+    so the rounds are identical; the trees alternate per request), and the paths found."""
     grid_obstacle = np.zeros((150, 200), dtype=bool)
     grid_obstacle[40:110, 95:105] = True
     times: dict[str, list[float]] = {name: [] for name in modules}
@@ -209,7 +218,8 @@ def time_core(modules: dict[str, object], rounds: int = 3) -> tuple[dict[str, li
             planner.set_map(grid_mod.GridMap(grid_obstacle, 0.01))
             planners[name] = planner
         for k, (rid, start, goal, others) in enumerate(requests):
-            for name, planner in planners.items():
+            order = list(planners.items())
+            for name, planner in (order if k % 2 == 0 else order[::-1]):
                 request = getattr(planner, 'plan_path', None) or planner.plan  # main's core: plan(robot, ...)
                 t0 = time.perf_counter()
                 result = request(rid, start, goal, others, now=2.0 * k)
@@ -343,7 +353,8 @@ PEERS = [
 
 
 def run_map(name: str, obstacle: np.ndarray, qs, peers: list[Peer]) -> list[dict]:
-    """Every query is run by every peer in turn (round robin), so a change of machine load hits all alike."""
+    """Every query is run by every peer in turn (round robin, the order reversed every other query), so a change
+    of machine load, and whatever the previous search left in the caches, hits all alike."""
     n = obstacle.shape[0]
     ours_run, _ = setup_ours(obstacle)
     ours_cc_run, _ = setup_ours(obstacle, True)
@@ -358,8 +369,8 @@ def run_map(name: str, obstacle: np.ndarray, qs, peers: list[Peer]) -> list[dict
                      'claims_optimal': peer.optimal, 'corner_cutting': peer.corner_cutting, 'spent': 0.0}
             active.append((peer, peer.setup(obstacle), stats))
             rows.append(stats)
-    for (s, g), opt, opt_cc in zip(qs, optimum, optimum_cc, strict=True):
-        for peer, (run, convert), st in active:
+    for k, ((s, g), opt, opt_cc) in enumerate(zip(qs, optimum, optimum_cc, strict=True)):
+        for peer, (run, convert), st in (active if k % 2 == 0 else active[::-1]):  # no peer always goes first
             if st['spent'] > peer.budget:
                 continue
             t0 = time.perf_counter()
@@ -401,10 +412,10 @@ def main() -> int:
     peers = [p for p in PEERS if args.peers is None or any(s in p.name for s in args.peers)]
     if args.baseline_src is not None:
         BASELINE['kernels'] = load_baseline(args.baseline_src.resolve())
-        peers.insert(1, Peer('baseline (other tree)', setup_baseline, optimal=True, corner_cutting=False))
     print(f'{"map":<14} {"peer":<24} {"q":>3} {"median ms":>10} {"p95 ms":>9} {"x ours":>7} '
           f'{"cost/opt mean":>13} {"max":>9}  notes')
     summary = []
+    ab_rows: list[tuple[str, float, bool]] = []
     for n in args.sizes:
         count = args.queries or {200: 30, 500: 12}.get(n, 6)
         for kind in ('random20', 'random35', 'maze'):
@@ -413,6 +424,9 @@ def main() -> int:
             qs = queries(obstacle, count, seed + 1)
             name = f'{kind} {n}'
             rows = run_map(name, obstacle, qs, peers)
+            if BASELINE:
+                ratio, same = ab_astar(obstacle, qs)
+                ab_rows.append((name, ratio, all(same)))
             base = next((r['median'] for r in rows if r['peer'].startswith('ours (') and 'median' in r), math.nan)
             base_cc = next((r['median'] for r in rows if r['peer'] == 'ours, corner cutting' and 'median' in r),
                            math.nan)
@@ -440,9 +454,8 @@ def main() -> int:
             ok = False
             print(f'FAIL: {r["peer"]} not optimal on {name}')
     for name, r, _ in summary:
-        if (r['peer'].startswith(('ours', 'baseline')) or not r['claims_optimal']
-                or r['ratio_max'] > 1 + 1e-9):
-            continue  # the baseline is our own code: its x-ours column is the A/B figure, not a check
+        if r['peer'].startswith('ours') or not r['claims_optimal'] or r['ratio_max'] > 1 + 1e-9:
+            continue
         ours_row = next(x for m, x, _ in summary if m == name and x['peer'] == (
             'ours, corner cutting' if r['corner_cutting'] else 'ours (numba A*)'))
         if r['median'] < ours_row['median']:
@@ -452,6 +465,10 @@ def main() -> int:
     small = [r['median'] for name, r, _ in summary if name.endswith(' 200') and r['peer'] == 'ours (numba A*)']
     if small:
         print(f'ours on 200x200 maps: worst median {max(small):.3f} ms (target <= 2 ms)')
+    for name, ratio, same in ab_rows:
+        print(f'A/B A* {name:<14} baseline / ours = {ratio:.2f} (median over the queries, fastest of 3 each)'
+              f'{"" if same else "; DIFFERENT paths"}')
+        ok &= same
     import importlib
 
     from smart_planner import grid as grid_mod
@@ -461,15 +478,16 @@ def main() -> int:
     if args.baseline_src is not None:
         cores['baseline'] = (importlib.import_module('baseline_smart_planner.planner'),
                              importlib.import_module('baseline_smart_planner.grid'))
-    core, answered = time_core(cores)
-    ours_core = statistics.median(core['ours']) * 1e3
-    print(f'planner core, whole requests (9 robots, 2 x 1.5 m, coordination on): ours median {ours_core:.3f} ms, '
-          f'p95 {np.percentile(core["ours"], 95) * 1e3:.3f} ms ({len(core["ours"])} requests, '
-          f'{answered["ours"]} with a path)')
+    rounds = 5
+    core, answered = time_core(cores, rounds)
+    fastest = {name: np.min(np.array(t).reshape(rounds, -1), axis=0) for name, t in core.items()}
+    print(f'planner core, whole requests (9 robots, 2 x 1.5 m, coordination on): ours median '
+          f'{statistics.median(fastest["ours"]) * 1e3:.3f} ms per request ({answered["ours"] // rounds} of '
+          f'{len(fastest["ours"])} requests answered with a path; fastest of {rounds} identical rounds each)')
     if 'baseline' in core:
-        base_core = statistics.median(core['baseline']) * 1e3
-        print(f'  baseline (other tree) median {base_core:.3f} ms ({answered["baseline"]} with a path): '
-              f'baseline / ours = {base_core / ours_core:.2f}')
+        print(f'  baseline (other tree) {statistics.median(fastest["baseline"]) * 1e3:.3f} ms '
+              f'({answered["baseline"] // rounds} with a path): baseline / ours = '
+              f'{statistics.median(fastest["baseline"] / fastest["ours"]):.2f} (median over the requests)')
     print('all checks passed' if ok else 'some checks failed')
     return 0 if ok else 1
 
