@@ -45,9 +45,9 @@ class PlannerNodeConfig:
                                  'config/robots.yaml')
     arena_file: str = param('', 'arena YAML (length, width): goals outside it are refused, cells outside are '
                                 'obstacles; empty = config/arena.yaml')
-    map_file: str = param('', 'Nav2 map_server YAML (+ PGM/PNG): static map instead of /smart/map; empty = '
-                              'subscribe to /smart/map')
-    occupied_threshold: int = param(DEFAULT_OCCUPIED_THRESHOLD, '/smart/map cells with occupancy at or above '
+    map_file: str = param('', f'Nav2 map_server YAML (+ PGM/PNG): static map instead of {MAP}; empty = '
+                              f'subscribe to {MAP}')
+    occupied_threshold: int = param(DEFAULT_OCCUPIED_THRESHOLD, f'{MAP} cells with occupancy at or above '
                                                                 'this are obstacles', range=(0, 100),
                                     read_only=False)
     default_robot_radius: float = param(0.08, 'footprint radius of a robot whose kind gives none', unit='m',
