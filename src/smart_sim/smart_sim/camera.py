@@ -117,18 +117,32 @@ def _rot_y(a: float) -> np.ndarray:
 
 
 class CameraModel:
-    """Pinhole projection of arena points (metres) to ideal (undistorted) pixels."""
+    """Pinhole projection of arena points (metres) to ideal (undistorted) pixels, and the lens that distorts them.
 
-    def __init__(self, arena: ArenaConfig, options: CameraOptions) -> None:
-        self.width, self.height = options.width, options.height
-        self.centre = np.array(arena.camera_position, dtype=float)
-        f = options.focal or self.height * self.centre[2] / (arena.width + 0.2)
-        self.f = float(f)
+    Built from its parts (image size, focal length, optical centre, rotation,
+    OpenCV distortion coefficients), so that a camera pose or a lens the
+    product is not told about is just other arguments; :meth:`of` is the
+    simulator's default camera from the arena file and the options.
+    """
+
+    def __init__(self, width: int, height: int, focal: float, centre: np.ndarray, rotation: np.ndarray,
+                 dist: np.ndarray | tuple[float, ...] = (0.0, 0.0, 0.0, 0.0, 0.0)) -> None:
+        self.width, self.height = width, height
+        self.f = float(focal)
+        self.centre = np.asarray(centre, dtype=float)  # optical centre in the arena frame, m
+        self.R = np.asarray(rotation, dtype=float)  # arena -> camera axes
         self.cx, self.cy = (self.width - 1) / 2.0, (self.height - 1) / 2.0
         self.K = np.array([[self.f, 0.0, self.cx], [0.0, self.f, self.cy], [0.0, 0.0, 1.0]])
-        base = np.diag([1.0, -1.0, -1.0])
-        self.R = _rot_x(math.radians(options.tilt_x)) @ _rot_y(math.radians(options.tilt_y)) @ base
-        self.dist = np.array([options.distortion, 0.0, 0.0, 0.0, 0.0])
+        self.dist = np.asarray(dist, dtype=float)  # OpenCV's (k1, k2, p1, p2, k3)
+
+    @classmethod
+    def of(cls, arena: ArenaConfig, options: CameraOptions) -> CameraModel:
+        """The module docstring's camera: at ``camera.position``, looking down, tilted by the options."""
+        centre = np.array(arena.camera_position, dtype=float)
+        focal = options.focal or options.height * centre[2] / (arena.width + 0.2)
+        rotation = _rot_x(math.radians(options.tilt_x)) @ _rot_y(math.radians(options.tilt_y)) @ np.diag(
+            [1.0, -1.0, -1.0])
+        return cls(options.width, options.height, focal, centre, rotation, (options.distortion, 0.0, 0.0, 0.0, 0.0))
 
     def project(self, pts: np.ndarray) -> np.ndarray:
         """N x 3 arena points -> N x 2 pixel coordinates (float)."""
@@ -171,7 +185,7 @@ class Renderer:
                  seed: int = 0) -> None:
         self.arena = arena
         self.options = options
-        self.model = CameraModel(arena, options)
+        self.model = CameraModel.of(arena, options)
         self.dictionary = dictionary
         self._textures: dict[tuple[int, int], np.ndarray] = {}
         self._circle = np.array([

@@ -36,13 +36,21 @@ def scene(n: int = 9) -> SceneView:
 
 
 def test_default_geometry_matches_the_contract():
-    m = CameraModel(ARENA, CameraOptions())
+    m = CameraModel.of(ARENA, CameraOptions())
     assert m.f == pytest.approx(720 * 2.0 / 1.7)
     uv = m.project(np.array([[1.0, 0.75, 0.0], [1.0, -0.1, 0.0], [1.0, 1.6, 0.0], [1.5, 0.75, 0.0]]))
     assert uv[0] == pytest.approx([639.5, 359.5])
     assert uv[1][1] == pytest.approx(359.5 + 360)  # y = -0.1 at the bottom edge
     assert uv[2][1] == pytest.approx(359.5 - 360)  # y = 1.6 at the top edge
     assert uv[3][0] > uv[0][0]  # +x is +u
+
+
+def test_a_camera_is_built_from_its_parts_so_a_pose_the_product_does_not_know_is_an_argument():
+    m = CameraModel.of(ARENA, CameraOptions())
+    moved = CameraModel(m.width, m.height, m.f, m.centre + np.array([0.05, 0.0, 0.0]), m.R, m.dist)
+    below = np.array([[1.0, 0.75, 0.0]])
+    assert moved.project(below)[0] == pytest.approx([639.5 - 0.05 * m.f / 2.0, 359.5])
+    assert np.array_equal(m.K, moved.K) and m.dist.tolist() == [0.0] * 5
 
 
 def test_markers_are_detectable_at_the_default_resolution():
