@@ -6,7 +6,7 @@
     python bench/planner_bench.py --no-install --peers ours --baseline-src DIR   # A/B against another tree
 
 ``--baseline-src DIR`` (a ``src`` folder, e.g. ``git archive main src/smart_planner | tar -x -C
-/tmp/main_src`` then ``/tmp/main_src/src``) times that version's A* against ours
+OUT`` then ``OUT/src``) times that version's A* against ours
 on the same maps and queries: per query each runs three times, interleaved in
 random order, the fastest of each counts, and the median over the queries of
 baseline / ours is printed per map (1.00 = the same speed; robust to a loaded
