@@ -3,6 +3,19 @@
 
     python bench/planner_bench.py            # all maps (200, 500, 1000; random 20 %, 35 %, maze)
     python bench/planner_bench.py --sizes 200 --queries 30
+    python bench/planner_bench.py --no-install --peers ours --baseline-src DIR   # A/B against another tree
+
+``--baseline-src DIR`` (a ``src`` folder, e.g. ``git archive main src/smart_planner | tar -x -C
+OUT`` then ``OUT/src``) times that version's A* against ours
+on the same maps and queries: per query each runs three times, interleaved in
+random order, the fastest of each counts, and the median over the queries of
+baseline / ours is printed per map (1.00 = the same speed; robust to a loaded
+machine, where a single timing is not).
+
+Last, whole requests through the planner core (costmap with the other robots,
+A*, simplification, timing around reserved paths) on the 2 m x 1.5 m arena
+with nine robots: median ms per request, and with ``--baseline-src`` the other
+tree's core on the same requests, alternately.
 
 Installs the peers from bench/requirements-planner.txt into the running
 interpreter's environment first (pip; skip with --no-install). Prints, per map
@@ -32,6 +45,9 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent / 'src' / 'smart_planner'))
 
 from smart_planner import kernels  # noqa: E402
+
+#: The other tree's kernels module (``--baseline-src``), loaded under its own package name.
+BASELINE: dict[str, object] = {}
 
 SQRT2 = math.sqrt(2.0)
 
@@ -124,6 +140,92 @@ def setup_ours(obstacle: np.ndarray, corner_cutting: bool = False):
         return [(int(p % w), int(p // w)) for p in path], c
 
     return run, convert
+
+
+def load_baseline(src: Path) -> object:
+    """``smart_planner.kernels`` of another source tree, as the package ``baseline_smart_planner``."""
+    import importlib.util
+
+    package = src / 'smart_planner' / 'smart_planner'
+    spec = importlib.util.spec_from_file_location('baseline_smart_planner', package / '__init__.py',
+                                                  submodule_search_locations=[str(package)])
+    module = importlib.util.module_from_spec(spec)
+    sys.modules['baseline_smart_planner'] = module
+    spec.loader.exec_module(module)
+    import importlib
+
+    other = importlib.import_module('baseline_smart_planner.kernels')
+    other.warm_up()
+    return other
+
+
+def ab_astar(obstacle: np.ndarray, qs, reps: int = 3) -> tuple[float, list[bool]]:
+    """Median over the queries of baseline / ours (fastest of ``reps`` each, interleaved in random order)."""
+    h, w = obstacle.shape
+    cost = np.where(obstacle, np.inf, 1.0).ravel()
+    rng = np.random.default_rng(0)
+    trees = [('ours', kernels), ('baseline', BASELINE['kernels'])]
+    ratios, same = [], []
+    for s, g in qs:
+        best = {name: math.inf for name, _ in trees}
+        found = {}
+        for _ in range(reps):
+            for i in rng.permutation(2):
+                name, module = trees[i]
+                t0 = time.perf_counter()
+                found[name] = module.astar(cost, w, h, s[1] * w + s[0], g[1] * w + g[0], 1.0, False)
+                best[name] = min(best[name], time.perf_counter() - t0)
+        ratios.append(best['baseline'] / best['ours'])
+        same.append(np.array_equal(found['ours'][0], found['baseline'][0]) and found['ours'][1] == found['baseline'][1])
+    return statistics.median(ratios), same
+
+
+def core_requests(count: int = 40) -> list[tuple[int, tuple[float, float], tuple[float, float], dict]]:
+    """Requests of nine robots on the arena (robot, start, goal, the others' positions), many around the box.
+
+    Goals keep 0.45 m from every other robot's position and from the goals given before (where a
+    reserved path ends), so the requests are answered with paths (and waits), not refused.
+    """
+    rng = np.random.default_rng(7)
+    starts = {i: (0.25 + 0.37 * ((i - 1) % 5), 0.25 if i <= 5 else 1.25) for i in range(1, 10)}
+    goals: dict[int, tuple[float, float]] = {}
+    out = []
+    k = 0
+    while len(out) < count:
+        rid = 1 + k % 9
+        k += 1
+        goal = (float(rng.uniform(0.2, 1.8)), float(rng.uniform(0.2, 1.3)))
+        taken = [p for r, p in starts.items() if r != rid] + [p for r, p in goals.items() if r != rid]
+        if (0.8 < goal[0] < 1.2 and 0.3 < goal[1] < 1.2) or any(math.dist(goal, p) < 0.45 for p in taken):
+            continue
+        goals[rid] = goal
+        out.append((rid, starts[rid], goal, {r: p for r, p in starts.items() if r != rid}))
+    return out
+
+
+def time_core(modules: dict[str, object], rounds: int = 5) -> tuple[dict[str, list[float]], dict[str, int]]:
+    """Times (s) of every request through each tree's Planner, round after round (each round on new planners,
+    so the rounds are identical; the trees alternate per request), and the paths found."""
+    grid_obstacle = np.zeros((150, 200), dtype=bool)
+    grid_obstacle[40:110, 95:105] = True
+    times: dict[str, list[float]] = {name: [] for name in modules}
+    answered = dict.fromkeys(modules, 0)
+    requests = core_requests()
+    for _ in range(rounds):
+        planners = {}
+        for name, (planner_mod, grid_mod) in modules.items():
+            planner = planner_mod.Planner(planner_mod.PlannerConfig(), {i: 0.14 for i in range(1, 10)})
+            planner.set_map(grid_mod.GridMap(grid_obstacle, 0.01))
+            planners[name] = planner
+        for k, (rid, start, goal, others) in enumerate(requests):
+            order = list(planners.items())
+            for name, planner in (order if k % 2 == 0 else order[::-1]):
+                request = getattr(planner, 'plan_path', None) or planner.plan  # main's core: plan(robot, ...)
+                t0 = time.perf_counter()
+                result = request(rid, start, goal, others, now=2.0 * k)
+                times[name].append(time.perf_counter() - t0)
+                answered[name] += bool(result.success)
+    return times, answered
 
 
 def setup_pyastar2d(obstacle: np.ndarray):
@@ -251,7 +353,8 @@ PEERS = [
 
 
 def run_map(name: str, obstacle: np.ndarray, qs, peers: list[Peer]) -> list[dict]:
-    """Every query is run by every peer in turn (round robin), so a change of machine load hits all alike."""
+    """Every query is run by every peer in turn (round robin, the order reversed every other query), so a change
+    of machine load, and whatever the previous search left in the caches, hits all alike."""
     n = obstacle.shape[0]
     ours_run, _ = setup_ours(obstacle)
     ours_cc_run, _ = setup_ours(obstacle, True)
@@ -266,8 +369,8 @@ def run_map(name: str, obstacle: np.ndarray, qs, peers: list[Peer]) -> list[dict
                      'claims_optimal': peer.optimal, 'corner_cutting': peer.corner_cutting, 'spent': 0.0}
             active.append((peer, peer.setup(obstacle), stats))
             rows.append(stats)
-    for (s, g), opt, opt_cc in zip(qs, optimum, optimum_cc, strict=True):
-        for peer, (run, convert), st in active:
+    for k, ((s, g), opt, opt_cc) in enumerate(zip(qs, optimum, optimum_cc, strict=True)):
+        for peer, (run, convert), st in (active if k % 2 == 0 else active[::-1]):  # no peer always goes first
             if st['spent'] > peer.budget:
                 continue
             t0 = time.perf_counter()
@@ -300,14 +403,19 @@ def main() -> int:
     parser.add_argument('--queries', type=int, default=0, help='queries per map (default 30 / 12 / 6 by size)')
     parser.add_argument('--no-install', action='store_true', help='do not pip install the peers')
     parser.add_argument('--peers', nargs='*', default=None, help='substrings of peer names to run')
+    parser.add_argument('--baseline-src', type=Path, default=None,
+                        help="another tree's src folder: its A* runs beside ours (speed ratio in one run)")
     args = parser.parse_args()
     if not args.no_install:
         install_peers()
     kernels.warm_up()
     peers = [p for p in PEERS if args.peers is None or any(s in p.name for s in args.peers)]
+    if args.baseline_src is not None:
+        BASELINE['kernels'] = load_baseline(args.baseline_src.resolve())
     print(f'{"map":<14} {"peer":<24} {"q":>3} {"median ms":>10} {"p95 ms":>9} {"x ours":>7} '
           f'{"cost/opt mean":>13} {"max":>9}  notes')
     summary = []
+    ab_rows: list[tuple[str, float, bool]] = []
     for n in args.sizes:
         count = args.queries or {200: 30, 500: 12}.get(n, 6)
         for kind in ('random20', 'random35', 'maze'):
@@ -316,6 +424,9 @@ def main() -> int:
             qs = queries(obstacle, count, seed + 1)
             name = f'{kind} {n}'
             rows = run_map(name, obstacle, qs, peers)
+            if BASELINE:
+                ratio, same = ab_astar(obstacle, qs)
+                ab_rows.append((name, ratio, all(same)))
             base = next((r['median'] for r in rows if r['peer'].startswith('ours (') and 'median' in r), math.nan)
             base_cc = next((r['median'] for r in rows if r['peer'] == 'ours, corner cutting' and 'median' in r),
                            math.nan)
@@ -354,6 +465,29 @@ def main() -> int:
     small = [r['median'] for name, r, _ in summary if name.endswith(' 200') and r['peer'] == 'ours (numba A*)']
     if small:
         print(f'ours on 200x200 maps: worst median {max(small):.3f} ms (target <= 2 ms)')
+    for name, ratio, same in ab_rows:
+        print(f'A/B A* {name:<14} baseline / ours = {ratio:.2f} (median over the queries, fastest of 3 each)'
+              f'{"" if same else "; DIFFERENT paths"}')
+        ok &= same
+    import importlib
+
+    from smart_planner import grid as grid_mod
+    from smart_planner import planner as planner_mod
+
+    cores = {'ours': (planner_mod, grid_mod)}
+    if args.baseline_src is not None:
+        cores['baseline'] = (importlib.import_module('baseline_smart_planner.planner'),
+                             importlib.import_module('baseline_smart_planner.grid'))
+    rounds = 5
+    core, answered = time_core(cores, rounds)
+    fastest = {name: np.min(np.array(t).reshape(rounds, -1), axis=0) for name, t in core.items()}
+    print(f'planner core, whole requests (9 robots, 2 x 1.5 m, coordination on): ours median '
+          f'{statistics.median(fastest["ours"]) * 1e3:.3f} ms per request ({answered["ours"] // rounds} of '
+          f'{len(fastest["ours"])} requests answered with a path; fastest of {rounds} identical rounds each)')
+    if 'baseline' in core:
+        print(f'  baseline (other tree) {statistics.median(fastest["baseline"]) * 1e3:.3f} ms '
+              f'({answered["baseline"] // rounds} with a path): baseline / ours = '
+              f'{statistics.median(fastest["baseline"] / fastest["ours"]):.2f} (median over the requests)')
     print('all checks passed' if ok else 'some checks failed')
     return 0 if ok else 1
 

@@ -38,6 +38,9 @@ import cv2
 import numpy as np
 
 from smart_common.arena import ArenaConfig
+from smart_common.records import rect_corners
+
+from .bodies import SimObstacle
 
 FLOOR_BGR = (206, 210, 212)
 SURROUND_BGR = (78, 74, 70)
@@ -94,24 +97,12 @@ class RobotView:
 
 
 @dataclass
-class BoxView:
-    """One box in a scene snapshot."""
-
-    x: float
-    y: float
-    theta: float
-    size_x: float
-    size_y: float
-    height: float
-
-
-@dataclass
 class SceneView:
     """Everything that moves, copied out of the world under its lock."""
 
     time: float
     robots: list[RobotView] = field(default_factory=list)
-    boxes: list[BoxView] = field(default_factory=list)
+    boxes: list[SimObstacle] = field(default_factory=list)
     version: int = -1  # the world's change counter; -1 = unknown (always render)
 
 
@@ -126,18 +117,32 @@ def _rot_y(a: float) -> np.ndarray:
 
 
 class CameraModel:
-    """Pinhole projection of arena points (metres) to ideal (undistorted) pixels."""
+    """Pinhole projection of arena points (metres) to ideal (undistorted) pixels, and the lens that distorts them.
 
-    def __init__(self, arena: ArenaConfig, options: CameraOptions) -> None:
-        self.width, self.height = options.width, options.height
-        self.centre = np.array(arena.camera_position, dtype=float)
-        f = options.focal or self.height * self.centre[2] / (arena.width + 0.2)
-        self.f = float(f)
+    Built from its parts (image size, focal length, optical centre, rotation,
+    OpenCV distortion coefficients), so that a camera pose or a lens the
+    product is not told about is just other arguments; :meth:`of` is the
+    simulator's default camera from the arena file and the options.
+    """
+
+    def __init__(self, width: int, height: int, focal: float, centre: np.ndarray, rotation: np.ndarray,
+                 dist: np.ndarray | tuple[float, ...] = (0.0, 0.0, 0.0, 0.0, 0.0)) -> None:
+        self.width, self.height = width, height
+        self.f = float(focal)
+        self.centre = np.asarray(centre, dtype=float)  # optical centre in the arena frame, m
+        self.R = np.asarray(rotation, dtype=float)  # arena -> camera axes
         self.cx, self.cy = (self.width - 1) / 2.0, (self.height - 1) / 2.0
         self.K = np.array([[self.f, 0.0, self.cx], [0.0, self.f, self.cy], [0.0, 0.0, 1.0]])
-        base = np.diag([1.0, -1.0, -1.0])
-        self.R = _rot_x(math.radians(options.tilt_x)) @ _rot_y(math.radians(options.tilt_y)) @ base
-        self.dist = np.array([options.distortion, 0.0, 0.0, 0.0, 0.0])
+        self.dist = np.asarray(dist, dtype=float)  # OpenCV's (k1, k2, p1, p2, k3)
+
+    @classmethod
+    def of(cls, arena: ArenaConfig, options: CameraOptions) -> CameraModel:
+        """The module docstring's camera: at ``camera.position``, looking down, tilted by the options."""
+        centre = np.array(arena.camera_position, dtype=float)
+        focal = options.focal or options.height * centre[2] / (arena.width + 0.2)
+        rotation = _rot_x(math.radians(options.tilt_x)) @ _rot_y(math.radians(options.tilt_y)) @ np.diag(
+            [1.0, -1.0, -1.0])
+        return cls(options.width, options.height, focal, centre, rotation, (options.distortion, 0.0, 0.0, 0.0, 0.0))
 
     def project(self, pts: np.ndarray) -> np.ndarray:
         """N x 3 arena points -> N x 2 pixel coordinates (float)."""
@@ -180,7 +185,7 @@ class Renderer:
                  seed: int = 0) -> None:
         self.arena = arena
         self.options = options
-        self.model = CameraModel(arena, options)
+        self.model = CameraModel.of(arena, options)
         self.dictionary = dictionary
         self._textures: dict[tuple[int, int], np.ndarray] = {}
         self._circle = np.array([
@@ -228,10 +233,8 @@ class Renderer:
 
     def _square_corners(self, x: float, y: float, theta: float, side: float, z: float) -> np.ndarray:
         """World corners TL, TR, BR, BL of a flat square whose +x is along ``theta`` and 'up' to its left."""
-        c, s = math.cos(theta), math.sin(theta)
-        h = side / 2.0
-        local = ((-h, h), (h, h), (h, -h), (-h, -h))
-        return np.array([(x + c * a - s * b, y + s * a + c * b, z) for a, b in local])
+        ccw = rect_corners(x, y, theta, side, side)  # (+, +), (-, +), (-, -), (+, -) in the square's frame
+        return np.array([(*ccw[k], z) for k in (1, 0, 3, 2)])
 
     @staticmethod
     def _poly(img: np.ndarray, pts: np.ndarray, color: tuple[int, int, int]) -> None:
@@ -376,7 +379,7 @@ class Renderer:
         for i, r in enumerate(scene.robots):
             order.append((r.look.marker_height, 1000 + i, r))
         for _, i, obj in sorted(order, key=lambda t: (t[0], t[1])):
-            if isinstance(obj, BoxView):
+            if isinstance(obj, SimObstacle):
                 sig = (obj.x, obj.y, obj.theta, obj.size_x, obj.size_y, obj.height)
                 hit = cache.get(('box', i))
                 if hit is None or hit[0] != sig:
@@ -431,11 +434,8 @@ class Renderer:
         bbox = _union(*(b for _, b in parts))
         return _Item(key, signature, bbox, [p for p, _ in parts])
 
-    def _box_item(self, i: int, b: BoxView) -> _Item:
-        c, s = math.cos(b.theta), math.sin(b.theta)
-        hx, hy = b.size_x / 2, b.size_y / 2
-        local = ((hx, hy), (-hx, hy), (-hx, -hy), (hx, -hy))
-        base = [(b.x + c * ax - s * ay, b.y + s * ax + c * ay) for ax, ay in local]
+    def _box_item(self, i: int, b: SimObstacle) -> _Item:
+        base = b.corners()
         bottom = self.model.project(np.array([(x, y, 0.0) for x, y in base]))
         top = self.model.project(np.array([(x, y, b.height) for x, y in base]))
         hull = cv2.convexHull(np.vstack([bottom, top]).astype(np.float32)).reshape(-1, 2)

@@ -33,14 +33,18 @@ from smart_common.exceptions import ConfigError
 from smart_common.paths import config_file
 from smart_common.robot_config import load_robots
 
-from .camera import CameraOptions, Renderer
-from .camera_faults import CameraFaults
+from .camera import CameraOptions, Renderer, SceneView
+from .camera_faults import MAX_DELAY, CameraFaults
 from .endpoints import Endpoints
 from .exceptions import RequestError, ScenarioError, SimError
 from .frames import Frame, FrameSource
+from .http_api import make_server
 from .robot import DEFAULT_SERVO_SPEED, SimRobot, model_from_description
 from .scenario import load_scenario
 from .world import DEFAULT_DT, World
+
+MAX_FAULT_SECONDS = 3600.0  # s: the longest fault a request may ask for
+IDLE_WAIT = 1.0  # s: an idle world's thread looks again at least this often (work wakes it at once)
 
 
 @dataclass
@@ -86,9 +90,10 @@ class Simulator:
         self._work = threading.Event()
         self.endpoints = Endpoints(robots, on_data=self._work.set, bind_host=config.serial_host)
         self.renderer = Renderer(self.arena, config.camera, seed=config.seed)
-        self.frames = FrameSource(self.renderer, self.world.scene, config.camera, seed=config.seed)
+        self.frames = FrameSource(self.renderer, self._scene, config.camera, seed=config.seed)
         self.camera_faults = CameraFaults(seed=config.seed)
         self._stop = threading.Event()
+        self._clock0: tuple[float, float] | None = None  # (monotonic, simulated) time the real-time clock counts from
         self._thread: threading.Thread | None = None
         self._http = None
         self.started_wall = time.time()
@@ -96,8 +101,6 @@ class Simulator:
     # ---------------------------------------------------------- lifecycle
     def start(self) -> None:
         """Bind every port and start the threads (SimError when a port is taken)."""
-        from .http_api import make_server
-
         self.endpoints.open()
         try:
             self._http = make_server(self, self.config.http_host, self.config.http_port)
@@ -129,6 +132,11 @@ class Simulator:
         return self._http.server_address[1] if self._http is not None else 0
 
     @property
+    def jpeg_quality(self) -> int:
+        """JPEG quality of ``/snapshot.jpg`` and the stream."""
+        return self.config.camera.jpeg_quality
+
+    @property
     def camera_url(self) -> str:
         return f'http://{self.config.http_host}:{self.http_port}/snapshot.bmp'
 
@@ -138,38 +146,71 @@ class Simulator:
 
     # -------------------------------------------------------------- clock
     def _run(self) -> None:
-        w = self.world
         if self.config.fast:
-            while not self._stop.is_set():
-                if w.needs_step:
-                    for _ in range(20):  # a batch, then let other threads have the GIL
-                        w.step()
-                        if not w.needs_step:
-                            break
-                    time.sleep(0)
-                else:
-                    self._work.wait(0.05)
-                    self._work.clear()
-            return
+            self._run_fast()
+        else:
+            self._run_real_time()
+
+    def _run_fast(self) -> None:
+        """Step as fast as possible while there is work; otherwise wait for bytes, a placement or a reset."""
+        w = self.world
+        while not self._stop.is_set():
+            if w.needs_step:
+                for _ in range(20):  # a batch, then let other threads have the GIL
+                    w.step()
+                    if not w.needs_step:
+                        break
+                time.sleep(0)
+            else:
+                self._work.wait(0.05)
+                self._work.clear()
+
+    def _target(self) -> float:
+        """Simulated time the real-time clock says it is now."""
+        wall0, sim0 = self._clock0
+        return sim0 + (time.monotonic() - wall0) * self.config.time_scale
+
+    def _run_real_time(self) -> None:
+        """Steps of ``dt`` when due; while nothing moves the thread sleeps until work arrives.
+
+        Idle, the world's time is not advanced step by step: whoever reads it
+        (a frame, ``/state``) brings it up to the clock first (:meth:`_catch_up`),
+        and work that arrives wakes the thread through ``_work``.
+        """
+        w = self.world
         scale, dt = self.config.time_scale, w.dt
-        wall0, sim0 = time.monotonic(), w.time
+        self._clock0 = (time.monotonic(), w.time)
         max_lag = max(0.25, 5 * dt)
         while not self._stop.is_set():
-            target = sim0 + (time.monotonic() - wall0) * scale
+            target = self._target()
             steps = 0
             while w.time + dt <= target and not self._stop.is_set():
-                if w.needs_step:
-                    w.step()
-                    steps += 1
-                    if steps % 50 == 0:
-                        time.sleep(0)
-                else:
+                if not w.needs_step:
                     w.idle_until(target)
                     break
+                w.step()
+                steps += 1
+                if steps % 50 == 0:
+                    time.sleep(0)
             if target - w.time > max_lag:  # cannot keep up: slip the clock instead of queueing steps
-                wall0, sim0 = time.monotonic(), w.time
-            wait = (w.time + dt - target) / scale
-            self._stop.wait(min(max(wait, 0.0005), 0.05))
+                self._clock0 = (time.monotonic(), w.time)
+            if w.needs_step:
+                self._stop.wait(min(max((w.time + dt - target) / scale, 0.0005), 0.05))
+                continue
+            self._work.clear()  # then look again: work that came in between is not lost
+            if not w.needs_step and not self._stop.is_set():
+                self._work.wait(IDLE_WAIT)
+            w.idle_until(self._target() - dt)  # nothing moved while it slept: the next step is due now
+
+    def _catch_up(self) -> None:
+        """Bring an idle world's time up to the real-time clock before it is read (no-op in fast mode)."""
+        if not self.config.fast and self._clock0 is not None and not self.world.needs_step:
+            self.world.idle_until(self._target())
+
+    def _scene(self) -> SceneView:
+        """What the camera sees, at the clock's time."""
+        self._catch_up()
+        return self.world.scene()
 
     # ---------------------------------------------------------------- API
     def snapshot(self) -> Frame:
@@ -178,6 +219,7 @@ class Simulator:
 
     def state(self) -> dict[str, Any]:
         """``GET /state``: the world's truth plus links and camera counters."""
+        self._catch_up()
         s = self.world.state()
         for r in s['robots']:
             r.update(self.endpoints.status(r['id']))
@@ -214,13 +256,6 @@ class Simulator:
             self.world.place_obstacle(oid, body['x'], body['y'], body.get('theta'))
         self._work.set()
 
-    @staticmethod
-    def _seconds(body: dict[str, Any]) -> float:
-        s = body.get('seconds')
-        if isinstance(s, bool) or not isinstance(s, (int, float)) or not 0 < s <= 3600:
-            raise RequestError(f'field "seconds" must be a number in (0, 3600], not {s!r}')
-        return float(s)
-
     def fault_link(self, body: dict[str, Any]) -> float:
         """``POST /faults/link``: close a robot's endpoint for N s; returns N."""
         rid = body.get('robot')
@@ -228,29 +263,41 @@ class Simulator:
             raise RequestError(f'field "robot" must be an integer robot id, not {rid!r}')
         if rid not in self.world.robots:
             raise RequestError(f'unknown robot {rid}; robots: {sorted(self.world.robots)}', 404)
-        seconds = self._seconds(body)
+        seconds = _number(body, 'seconds', MAX_FAULT_SECONDS)
         self.endpoints.drop(rid, seconds)
         return seconds
 
     def fault_camera(self, body: dict[str, Any]) -> float:
         """``POST /faults/camera``: freeze the camera for N s; returns N."""
-        seconds = self._seconds(body)
+        seconds = _number(body, 'seconds', MAX_FAULT_SECONDS)
         self.frames.freeze(seconds)
         return seconds
 
     def fault_frames(self, body: dict[str, Any]) -> tuple[float, float]:
         """``POST /faults/frames``: for N s skip each new frame with probability p (default 0.5); returns (N, p)."""
-        seconds = self._seconds(body)
-        probability = body.get('probability', 0.5)
+        seconds = _number(body, 'seconds', MAX_FAULT_SECONDS)
+        probability = _number(body, 'probability', 1.0, default=0.5)
         self.camera_faults.drop(seconds, probability)
-        return seconds, float(probability)
+        return seconds, probability
 
     def fault_latency(self, body: dict[str, Any]) -> tuple[float, float]:
         """``POST /faults/latency``: for N s serve frames D ms late (``"ms": D``); returns (N, D)."""
-        seconds = self._seconds(body)
-        if 'ms' not in body:
-            raise RequestError('field "ms" (the added latency in milliseconds) is missing')
-        ms = body['ms']
-        self.camera_faults.delay(seconds, ms / 1000.0 if isinstance(ms, (int, float)) and not isinstance(ms, bool)
-                                 else ms)
-        return seconds, float(ms)
+        seconds = _number(body, 'seconds', MAX_FAULT_SECONDS)
+        ms = _number(body, 'ms', MAX_DELAY * 1000.0, what='the added latency in milliseconds')
+        self.camera_faults.delay(seconds, ms / 1000.0)
+        return seconds, ms
+
+
+def _number(body: dict[str, Any], name: str, high: float, default: float | None = None, what: str = '') -> float:
+    """Field ``name`` of a request body: a number in (0, ``high``]; ``default`` when left out (None: required).
+
+    The one check of the fault requests' fields: the fault classes take the values as given.
+    """
+    if name not in body:
+        if default is None:
+            raise RequestError(f'field "{name}"' + (f' ({what})' if what else '') + ' is missing')
+        return default
+    value = body[name]
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value <= high:
+        raise RequestError(f'field "{name}" must be a number in (0, {high:g}], not {value!r}')
+    return float(value)

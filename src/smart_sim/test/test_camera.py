@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from smart_common.arena import load_arena
-from smart_sim.camera import BoxView, CameraModel, CameraOptions, Renderer, RobotLook, RobotView, SceneView
+from smart_sim.bodies import SimObstacle
+from smart_sim.camera import CameraModel, CameraOptions, Renderer, RobotLook, RobotView, SceneView
 
 REPO = Path(__file__).resolve().parents[3]
 ARENA = load_arena(REPO / 'config' / 'arena.yaml')
@@ -31,17 +32,25 @@ def scene(n: int = 9) -> SceneView:
                          LOOK.legs_mount)
         robots.append(RobotView(look, 0.3 + 0.35 * (i % 5), 0.35 + 0.6 * (i // 5), 0.7 * i,
                                 np.array([(0.1, 0.1, 0.0), (-0.1, 0.1, 0.0)])))
-    return SceneView(0.0, robots, [BoxView(1.0, 0.75, 0.3, 0.2, 0.1, 0.06)])
+    return SceneView(0.0, robots, [SimObstacle(1, 1.0, 0.75, 0.3, 0.2, 0.1, height=0.06)])
 
 
 def test_default_geometry_matches_the_contract():
-    m = CameraModel(ARENA, CameraOptions())
+    m = CameraModel.of(ARENA, CameraOptions())
     assert m.f == pytest.approx(720 * 2.0 / 1.7)
     uv = m.project(np.array([[1.0, 0.75, 0.0], [1.0, -0.1, 0.0], [1.0, 1.6, 0.0], [1.5, 0.75, 0.0]]))
     assert uv[0] == pytest.approx([639.5, 359.5])
     assert uv[1][1] == pytest.approx(359.5 + 360)  # y = -0.1 at the bottom edge
     assert uv[2][1] == pytest.approx(359.5 - 360)  # y = 1.6 at the top edge
     assert uv[3][0] > uv[0][0]  # +x is +u
+
+
+def test_a_camera_is_built_from_its_parts_so_a_pose_the_product_does_not_know_is_an_argument():
+    m = CameraModel.of(ARENA, CameraOptions())
+    moved = CameraModel(m.width, m.height, m.f, m.centre + np.array([0.05, 0.0, 0.0]), m.R, m.dist)
+    below = np.array([[1.0, 0.75, 0.0]])
+    assert moved.project(below)[0] == pytest.approx([639.5 - 0.05 * m.f / 2.0, 359.5])
+    assert np.array_equal(m.K, moved.K) and m.dist.tolist() == [0.0] * 5
 
 
 def test_markers_are_detectable_at_the_default_resolution():
@@ -86,7 +95,7 @@ def test_options_change_the_image_and_markers_survive():
 
 def test_obstacles_are_dark_and_floor_light():
     r = Renderer(ARENA, CameraOptions())
-    img = r.render(SceneView(0.0, [], [BoxView(0.5, 0.5, 0.0, 0.2, 0.2, 0.05)]))
+    img = r.render(SceneView(0.0, [], [SimObstacle(1, 0.5, 0.5, 0.0, 0.2, 0.2, height=0.05)]))
     gray = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
     u, v = r.model.project(np.array([[0.5, 0.5, 0.05], [1.5, 1.0, 0.0]])).round().astype(int)
     assert gray[u[1], u[0]] < 70
