@@ -277,7 +277,7 @@ class SupervisorActions:
     def _taken_over(self, goal: _Goal) -> bool:
         """Whether another live case now drives one of the goal's robots (it was preempted)."""
         for rid in goal.track.robot_ids:
-            drv = self._sup.driver(rid)
+            drv = self._sup.cases.driver(rid)
             while drv is not None and drv.parent is not None:
                 drv = drv.parent
             if drv is not None and drv.task_id != goal.track.task_id and not drv.final:

@@ -5,7 +5,8 @@ Vision publishes ``stale = true`` once it has had no frame for its
 timer waits behind image work, and the message behind everything else). The
 supervisor therefore also keeps its own clock: a world counts as fresh when it
 is not stale and carries a new frame number; when none came for ``timeout``
-seconds, :meth:`FreshnessWatchdog.due` says so once, and the node hands the
+seconds, :meth:`FreshnessWatchdog.due` says so once (the node arms one timer for
+:meth:`FreshnessWatchdog.remaining` after each fresh world instead of polling), and the node hands the
 core the latest world marked stale, which pauses every walking case (STOP)
 exactly as vision's stale world would. No rclpy here.
 
@@ -35,10 +36,13 @@ class FreshnessWatchdog:
     fired: bool = False
     outages: int = 0
 
-    def on_world(self, stale: bool, frame_number: int, now: float, latency: float | None = None) -> None:
-        """A world arrived at ``now`` (monotonic), ``latency`` s after its capture (wall clocks; None = unknown)."""
+    def on_world(self, stale: bool, frame_number: int, now: float, latency: float | None = None) -> bool:
+        """A world arrived at ``now`` (monotonic), ``latency`` s after its capture (wall clocks; None = unknown).
+
+        Whether it was fresh (a new frame, not stale): then the deadline moved.
+        """
         if stale or frame_number == self.frame:
-            return
+            return False
         self.frame = frame_number
         self.fresh_at = now
         credit = 0.0
@@ -46,6 +50,14 @@ class FreshnessWatchdog:
             credit = min(max(latency, 0.0), max(0.0, self.timeout - self.floor))
         self.deadline = now + self.timeout - credit
         self.fired = False
+        return True
+
+    def remaining(self, now: float) -> float | None:
+        """Seconds until :meth:`due` can say so (0: now); None when it has nothing to say (off, no fresh world
+        yet, or said already for this outage). A shell arms a one-shot timer with it instead of polling."""
+        if self.timeout <= 0 or self.deadline is None or self.fired:
+            return None
+        return max(0.0, self.deadline - now)
 
     def due(self, now: float) -> bool:
         """True (once) when the last fresh world's deadline passed; never before a first one."""

@@ -18,6 +18,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
 
+from smart_common import topics
 from smart_common.arena import DEFAULT_LENGTH, DEFAULT_WIDTH, load_arena
 from smart_common.enums import state_name
 from smart_common.exceptions import ConfigError as BridgeConfigError
@@ -26,24 +27,19 @@ from smart_common.reasons import Reason
 from smart_common.robot_config import load_robots
 from smart_control.actions import SupervisorActions
 from smart_control.freshness import FreshnessWatchdog
+from smart_control.supervisor.builtin_nets import default_nets_dir, load_builtin_nets
+from smart_control.supervisor.catalog import NetCatalog
 from smart_control.supervisor.config import SupervisorConfig, specs_from_robots_config
-from smart_control.supervisor.core import Reply, Supervisor, default_nets_dir, load_nets, load_plans
+from smart_control.supervisor.core import Supervisor
 from smart_control.supervisor.exceptions import SupervisorError
-from smart_control.supervisor.model import (
-    LinkState,
-    Motion,
-    ObstacleView,
-    PlanResult,
-    Pose,
-    RobotView,
-    TaskStateData,
-    World,
-)
+from smart_control.supervisor.model import Motion, PlanResult, Pose, RobotView, TaskStateData, World
+from smart_control.supervisor.replies import Reply
 from smart_msgs.msg import MotionCommand, RobotLink, TaskNets, TaskState, WorldState
 from smart_msgs.srv import FreeRide, LoadTask, MoveTo, PlanPath, RunTask, Stop
 from smart_ros.node_main import run_node
 from smart_ros.param_spec import param
 from smart_ros.params import ParameterError, declare_config
+from smart_ros.records import fill_nets_msg, link_from_msg, obstacle_from_msg, seconds
 
 FRAME = 'arena'
 
@@ -90,25 +86,14 @@ class SupervisorNodeConfig:
 DECISION_LOG_HEADER = 'robot_id,sequence,primitive,steps,world_frame,capture_stamp,decision_stamp\n'
 
 
-def _secs(stamp) -> float:
-    return stamp.sec + stamp.nanosec * 1e-9
-
-
 def world_from_msg(msg: WorldState, received: float) -> World:
     """WorldState → domain World (``received``: monotonic receive time)."""
     robots = {
         int(r.id): RobotView(int(r.id), Pose(r.pose.x, r.pose.y, r.pose.theta), bool(r.visible)) for r in msg.robots
     }
-    obstacles = tuple(
-        ObstacleView(int(o.id), o.pose.x, o.pose.y, o.pose.theta, o.size_x, o.size_y) for o in msg.obstacles
-    )
-    return World(_secs(msg.header.stamp), robots, obstacles, bool(msg.stale),
+    obstacles = tuple(obstacle_from_msg(o, outline=False) for o in msg.obstacles)  # the rectangles suffice
+    return World(seconds(msg.header.stamp), robots, obstacles, bool(msg.stale),
                  msg.arena_length or DEFAULT_LENGTH, msg.arena_width or DEFAULT_WIDTH, int(msg.frame_number), received)
-
-
-def link_from_msg(msg: RobotLink) -> LinkState:
-    return LinkState(int(msg.robot_id), bool(msg.connected), int(msg.sequence), int(msg.primitive),
-                     int(msg.steps_done), int(msg.steps_total), bool(msg.busy), _secs(msg.header.stamp))
 
 
 class SupervisorNode(Node):
@@ -143,9 +128,10 @@ class SupervisorNode(Node):
         arena = load_arena(node_config.arena_file or config_file('arena.yaml'))
         robots = specs_from_robots_config(load_robots(robots_file))
         nets_dir = Path(node_config.nets_dir) if node_config.nets_dir else default_nets_dir()
-        nets = load_nets(nets_dir)
-        task_dirs = [nets_dir / 'examples', *(Path(d) for d in node_config.task_dirs.split(os.pathsep) if d)]
-        plans, refused = load_plans([d for d in task_dirs if d.is_dir()])
+        catalog = NetCatalog(load_builtin_nets(nets_dir))
+        task_dirs = [Path(d) for d in node_config.task_dirs.split(os.pathsep) if d]
+        refused = [*catalog.add_folders([d for d in [nets_dir / 'examples'] if d.is_dir()], 'example'),
+                   *catalog.add_folders([d for d in task_dirs if d.is_dir()], 'task_dir')]
         self._latency_every = node_config.latency_log_every
         self._decision_log = None
         if node_config.decision_log:
@@ -161,40 +147,47 @@ class SupervisorNode(Node):
         motion_qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self._motion_pubs = {rid: self.create_publisher(MotionCommand, f'/smart/robot_{rid}/motion', motion_qos,
-                                                        event_callbacks=_quiet_pub())
+        self._motion_pubs = {rid: self.create_publisher(MotionCommand, topics.robot_topic(rid, topics.MOTION),
+                                                        motion_qos, event_callbacks=_quiet_pub())
                              for rid in robots}
-        self._path_pubs = {rid: self.create_publisher(PathMsg, f'/smart/robot_{rid}/path', latched,
+        self._path_pubs = {rid: self.create_publisher(PathMsg, topics.robot_topic(rid, topics.PATH), latched,
                                                       event_callbacks=_quiet_pub())
                            for rid in robots}
-        self._task_pub = self.create_publisher(TaskState, '/smart/tasks', QoSProfile(
+        self._task_pub = self.create_publisher(TaskState, topics.TASKS, QoSProfile(
             depth=10, reliability=ReliabilityPolicy.RELIABLE))
-        self._nets_pub = self.create_publisher(TaskNets, '/smart/task_nets', latched)
-        self._plan_client = self.create_client(PlanPath, '/smart/plan_path', callback_group=self._reentrant)
+        self._nets_pub = self.create_publisher(TaskNets, topics.TASK_NETS, latched)
+        self._plan_client = self.create_client(PlanPath, topics.PLAN_PATH, callback_group=self._reentrant)
         self._plans: dict[int, tuple[float, object]] = {}  # id → (deadline, callback)
         self._unsent: dict[int, PlanPath.Request] = {}  # waiting for the planner to be discovered
         self._plan_ids = 0
 
         self._actions: SupervisorActions | None = None  # the ports below feed it once it exists
-        self.sup = Supervisor(config, robots, nets, self, arena.size, plans=plans)
+        self._timer = None  # the timeout timer (below): runs only while something waits for a timeout
+        self._timer_on = False
+        self.sup = Supervisor(config, robots, catalog, self, arena.size)
         self._actions = SupervisorActions(self, self.sup)
-        self.create_subscription(WorldState, '/smart/world', self._world_callback,
+        self.create_subscription(WorldState, topics.WORLD, self._world_callback,
                                  QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE))
         for rid in robots:
-            self.create_subscription(RobotLink, f'/smart/robot_{rid}/link', self._link_callback, latched,
+            self.create_subscription(RobotLink, topics.robot_topic(rid, topics.LINK), self._link_callback, latched,
                                      event_callbacks=_quiet_sub())
-        self.create_service(MoveTo, '/smart/move_to', self._move_to_callback, callback_group=self._reentrant)
-        self.create_service(Stop, '/smart/stop', self._stop_callback)
-        self.create_service(FreeRide, '/smart/free_ride', self._free_ride_callback)
-        self.create_service(RunTask, '/smart/run_task', self._run_task_callback)
-        self.create_service(LoadTask, '/smart/load_task', self._load_task_callback)
-        self.create_timer(node_config.timer_period, self._timer_callback)
-        # Its own timer, checked often and cheaply: the safety stop does not wait for vision or the 10 Hz timer.
+        self.create_service(MoveTo, topics.MOVE_TO, self._move_to_callback, callback_group=self._reentrant)
+        self.create_service(Stop, topics.STOP, self._stop_callback)
+        self.create_service(FreeRide, topics.FREE_RIDE, self._free_ride_callback)
+        self.create_service(RunTask, topics.RUN_TASK, self._run_task_callback)
+        self.create_service(LoadTask, topics.LOAD_TASK, self._load_task_callback)
+        # Event-driven: the timeout timer runs only while a case runs, a command is kept alive or a plan is
+        # awaited (a new case or plan request starts it, it stops itself when all is quiet); the freshness
+        # timer fires once, at the deadline the last fresh world set (re-armed by every fresh world).
+        self._timer = self.create_timer(node_config.timer_period, self._timer_callback, autostart=False)
         self._freshness = FreshnessWatchdog(node_config.fresh_timeout)
-        self.create_timer(0.02, self._freshness_callback)
+        self._fresh_timer = self.create_timer(max(node_config.fresh_timeout, 0.01), self._freshness_callback,
+                                              autostart=False)
+        self._wake()
         self.get_logger().info(
-            f'supervisor ready: robots {sorted(robots)} from {robots_file}; nets {", ".join(sorted(nets))} '
-            f'(all sound); task nets {", ".join(sorted(plans)) or "none"}')
+            f'supervisor ready: robots {sorted(robots)} from {robots_file}; '
+            f'nets {", ".join(sorted(catalog.builtin))} '
+            f'(all sound); task nets {", ".join(sorted(catalog.users)) or "none"}')
         for line in refused:
             self.get_logger().error(f'task net refused: {line}')
         self._publish_nets()
@@ -225,7 +218,7 @@ class SupervisorNode(Node):
             self._decision_log.write(f'{m.robot_id},{m.sequence},{int(m.primitive)},{m.steps},{m.world_frame},'
                                      f'{m.world_stamp:.6f},{decided.nanoseconds * 1e-9:.6f}\n')
         if m.world_received:
-            n = len(self.sup.latencies) + 1
+            n = self.sup.dispatch.decisions + 1  # this one is counted after it is published
             if self._latency_every and n % self._latency_every == 0:
                 self._log_latency()
 
@@ -251,6 +244,8 @@ class SupervisorNode(Node):
             self._actions.on_path(robot_id, points)
 
     def publish_task(self, s: TaskStateData) -> None:
+        if s.task_id != 'system':
+            self._wake()  # a case started or changed: its timeouts need the timer
         msg = TaskState()
         msg.header.stamp = self.get_clock().now().to_msg()
         msg.task_id = s.task_id
@@ -276,6 +271,7 @@ class SupervisorNode(Node):
         self._plan_ids += 1
         pid = self._plan_ids
         self._plans[pid] = (time.monotonic() + self.sup.config.plan_timeout, callback)
+        self._wake()  # the timer times the answer out
         if self._plan_client.service_is_ready():
             self._send_plan(pid, req)
         else:  # the planner is not (yet) discovered: the timer sends it when it is, or times it out
@@ -298,24 +294,42 @@ class SupervisorNode(Node):
         if resp is None:
             callback(PlanResult(False, 'planner call failed', answered=False))
             return
-        wps = tuple((p.pose.position.x, p.pose.position.y, _secs(p.header.stamp)) for p in resp.path.poses)
+        wps = tuple((p.pose.position.x, p.pose.position.y, seconds(p.header.stamp)) for p in resp.path.poses)
         callback(PlanResult(bool(resp.success), resp.message, wps, float(resp.length)))
 
     # ------------------------------------------------------------ callbacks
     def _world_callback(self, msg: WorldState) -> None:
         now = time.monotonic()
-        latency = time.time() - _secs(msg.header.stamp)  # capture → here, on the wall clocks
-        self._freshness.on_world(bool(msg.stale), int(msg.frame_number), now, latency)
+        latency = time.time() - seconds(msg.header.stamp)  # capture → here, on the wall clocks
+        if self._freshness.on_world(bool(msg.stale), int(msg.frame_number), now, latency):
+            self._arm(self._fresh_timer, self._freshness.remaining(now))
         world = world_from_msg(msg, now)
         self.sup.on_world(world)
         if self._actions is not None:
             self._actions.on_world(world)
 
     def _freshness_callback(self) -> None:
+        now = time.monotonic()
         world = self.sup.world
-        if self._freshness.due(time.monotonic()) and world is not None and not world.stale:
+        if self._freshness.due(now) and world is not None and not world.stale:
             self.get_logger().warning(f'no fresh world for {self._freshness.timeout:.2f} s: stopping walking robots')
-            self.sup.on_world(replace(world, stale=True, received=time.monotonic()))
+            self.sup.on_world(replace(world, stale=True, received=now))
+        self._arm(self._fresh_timer, self._freshness.remaining(now))  # early (timer jitter): the rest of the wait
+
+    @staticmethod
+    def _arm(timer, after: float | None) -> None:
+        """Fire ``timer`` once ``after`` seconds from now (None: not at all)."""
+        if after is None:
+            timer.cancel()
+            return
+        timer.timer_period_ns = max(1_000_000, int(after * 1e9))
+        timer.reset()
+
+    def _wake(self) -> None:
+        """Run the timeout timer (from now on, until everything is quiet again)."""
+        if self._timer is not None and not self._timer_on:
+            self._timer_on = True
+            self._timer.reset()
 
     def _link_callback(self, msg: RobotLink) -> None:
         self.sup.on_link(link_from_msg(msg))
@@ -333,6 +347,9 @@ class SupervisorNode(Node):
                     f'planner did not answer within {self.sup.config.plan_timeout:.0f} s'
                 callback(PlanResult(False, why, answered=False))
         self.sup.on_timer()
+        if self.sup.quiet and not self._plans and not self._unsent:
+            self._timer.cancel()  # nothing waits for a timeout: the next case or plan request starts it again
+            self._timer_on = False
 
     async def _move_to_callback(self, request: MoveTo.Request, response: MoveTo.Response) -> MoveTo.Response:
         future: Future = Future()
@@ -376,13 +393,7 @@ class SupervisorNode(Node):
 
     def _publish_nets(self) -> None:
         """The loaded task nets, latched on /smart/task_nets (the dashboard lists and draws them)."""
-        msg = TaskNets()
-        for entry in self.sup.net_listing():
-            msg.names.append(entry.name)
-            msg.origins.append(entry.origin)
-            msg.summaries.append(entry.summary)
-            msg.pnml.append(entry.pnml)
-        self._nets_pub.publish(msg)
+        self._nets_pub.publish(fill_nets_msg(TaskNets(), self.sup.net_listing()))
 
     def _log_reply(self, what: str, reply: Reply) -> None:
         if reply.accepted:
@@ -391,9 +402,9 @@ class SupervisorNode(Node):
             self.get_logger().warning(f'{what} refused: {reply.message}')
 
     def _log_latency(self) -> None:
-        n, med, p95 = self.sup.latency_stats()
+        n, med, p95 = self.sup.dispatch.latency_stats()
         if n:
-            _n, cmed, cp95 = self.sup.latency_stats(capture=True)
+            _n, cmed, cp95 = self.sup.dispatch.latency_stats(capture=True)
             self.get_logger().info(f'decision latency: n={n} median={med * 1000:.2f} ms p95={p95 * 1000:.2f} ms '
                                    f'(from image capture: median={cmed * 1000:.1f} ms p95={cp95 * 1000:.1f} ms)')
 

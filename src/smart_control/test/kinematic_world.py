@@ -30,13 +30,14 @@ import numpy as np
 
 from smart_common.arena import ArenaConfig
 from smart_common.motion import LastMove, Verdict, classify, silence_deadline, stale_window
+from smart_common.records import LinkState, Obstacle
 from smart_control.supervisor import geometry
+from smart_control.supervisor.builtin_nets import default_nets_dir, load_builtin_nets
+from smart_control.supervisor.catalog import NetCatalog
 from smart_control.supervisor.config import RobotSpec, SupervisorConfig
-from smart_control.supervisor.core import Supervisor, default_nets_dir, load_nets
+from smart_control.supervisor.core import Supervisor
 from smart_control.supervisor.model import (
-    LinkState,
     Motion,
-    ObstacleView,
     PlanResult,
     Pose,
     Primitive,
@@ -60,7 +61,7 @@ def straight_planner(world: KinematicWorld, robot_id: int, start: Pose, goal: tu
                       math.hypot(goal[0] - start.x, goal[1] - start.y))
 
 
-def obstacle_grid(obstacles: list[ObstacleView], arena: tuple[float, float], cell: float = GRID_CELL) -> GridMap:
+def obstacle_grid(obstacles: list[Obstacle], arena: tuple[float, float], cell: float = GRID_CELL) -> GridMap:
     """The obstacles' rectangles as a smart_planner grid of the arena (what vision's /smart/map would hold)."""
     grid = GridMap.empty(arena[0], arena[1], cell)
     cx, cy = grid.centre_of(np.arange(grid.width), np.arange(grid.height))
@@ -118,7 +119,7 @@ class KinematicWorld:
     poses: dict[int, Pose]
     config: SupervisorConfig = field(default_factory=SupervisorConfig)
     nets_dir: str | None = None
-    obstacles: list[ObstacleView] = field(default_factory=list)
+    obstacles: list[Obstacle] = field(default_factory=list)
     frame_period: float = 0.1
     plan_delay: float = 0.05
     step_noise: float = 0.0  # relative error of each step's length and turn
@@ -146,7 +147,8 @@ class KinematicWorld:
         self.planner_core = PlannerCore(PlannerConfig(coordination=False),
                                         {rid: spec.footprint_radius for rid, spec in self.specs.items()})
         self.planner_map_key: tuple | None = None
-        self.sup = Supervisor(self.config, self.specs, load_nets(self.nets_dir or default_nets_dir()), self,
+        catalog = NetCatalog(load_builtin_nets(self.nets_dir or default_nets_dir()))
+        self.sup = Supervisor(self.config, self.specs, catalog, self,
                               self.arena, monotonic=lambda: self.t)
         for rid in self.robots:
             self._link(rid)
@@ -201,7 +203,7 @@ class KinematicWorld:
         if not self.supervisor_alive:
             return
         self.sup.on_link(LinkState(rid, r.connected, r.sequence, r.primitive, r.steps_done, r.steps_total, r.busy,
-                                   self.t))
+                                   stamp=self.t))
 
     def _gait(self, r: SimRobot) -> GaitParams:
         if not self.step_noise:

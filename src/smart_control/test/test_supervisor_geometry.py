@@ -6,10 +6,10 @@ import math
 
 import pytest
 
+from smart_common.records import Obstacle
 from smart_control.supervisor import geometry as g
-from smart_control.supervisor.model import ObstacleView
 
-BOX = ObstacleView(1, 1.0, 0.75, 0.0, 0.2, 0.4)
+BOX = Obstacle(1, 1.0, 0.75, 0.0, 0.2, 0.4)
 
 
 def test_point_and_segment_distances():
@@ -18,12 +18,12 @@ def test_point_and_segment_distances():
     assert g.point_rect_distance(BOX, (1.2, 1.05)) == pytest.approx(math.hypot(0.1, 0.1))
     assert g.segment_rect_distance(BOX, (0.0, 0.75), (2.0, 0.75)) == 0.0
     assert g.segment_rect_distance(BOX, (0.0, 1.05), (2.0, 1.05)) == pytest.approx(0.1)
-    rotated = ObstacleView(2, 1.0, 0.75, math.pi / 2, 0.4, 0.2)
+    rotated = Obstacle(2, 1.0, 0.75, math.pi / 2, 0.4, 0.2)
     assert g.point_rect_distance(rotated, (1.2, 0.75)) == pytest.approx(0.1)
 
 
 def test_rect_overlap_and_obstacle_at():
-    other = ObstacleView(2, 1.25, 0.75, 0.0, 0.2, 0.2)
+    other = Obstacle(2, 1.25, 0.75, 0.0, 0.2, 0.2)
     assert not g.rects_overlap(BOX, other)
     assert g.rects_overlap(BOX, other, margin=0.06)
     assert g.obstacle_at((1.05, 0.8), [BOX]) is BOX
@@ -32,8 +32,8 @@ def test_rect_overlap_and_obstacle_at():
 
 
 def test_blocking_obstacle_is_the_nearest_in_the_corridor():
-    far = ObstacleView(2, 1.6, 0.75, 0.0, 0.1, 0.1)
-    aside = ObstacleView(3, 0.6, 1.3, 0.0, 0.1, 0.1)
+    far = Obstacle(2, 1.6, 0.75, 0.0, 0.1, 0.1)
+    aside = Obstacle(3, 0.6, 1.3, 0.0, 0.1, 0.1)
     assert g.blocking_obstacle((0.3, 0.75), (1.8, 0.75), [far, BOX, aside], 0.19) is BOX
     assert g.blocking_obstacle((0.3, 0.75), (1.8, 0.75), [aside], 0.19) is None
 
@@ -64,7 +64,7 @@ def _check_plan(p, start, goal, ra, rb, others):
 
 
 def test_open_floor_pushes_aside_towards_the_nearer_side():
-    box = ObstacleView(5, 1.0, 0.70, 0.0, 0.12, 0.12)
+    box = Obstacle(5, 1.0, 0.70, 0.0, 0.12, 0.12)
     start, goal = (0.3, 0.75), (1.7, 0.75)
     p = g.plan_clear_path(start, goal, box, [box], 0.14, 0.14, (2.0, 1.5))
     assert p is not None and p.mode == 'aside' and len(p.legs) == 1
@@ -74,9 +74,9 @@ def test_open_floor_pushes_aside_towards_the_nearer_side():
 
 def _gap_in_a_wall():
     # The example2 scenario (sizes as vision reports them): a wall with one gap, the movable box in it.
-    wall = [ObstacleView(1, 1.0, 0.275, -math.pi / 2, 0.55, 0.11),
-            ObstacleView(2, 1.0, 1.225, -math.pi / 2, 0.55, 0.11)]
-    box = ObstacleView(3, 1.0, 0.75, -math.pi / 2, 0.32, 0.14)
+    wall = [Obstacle(1, 1.0, 0.275, -math.pi / 2, 0.55, 0.11),
+            Obstacle(2, 1.0, 1.225, -math.pi / 2, 0.55, 0.11)]
+    box = Obstacle(3, 1.0, 0.75, -math.pi / 2, 0.32, 0.14)
     start, goal = (0.42, 0.75), (1.70, 0.75)
     return wall, box, start, goal, g.plan_clear_path(start, goal, box, [*wall, box], 0.14, 0.14, (2.0, 1.5))
 
@@ -102,11 +102,11 @@ def test_polyline_blocked():
 def test_staging_keeps_the_clearance_from_walls_too():
     # A push whose staging point would stand just the helper's radius from a wall: the planner
     # refuses such a goal (it needs more than radius + safety margin), so the push is not taken.
-    box = ObstacleView(5, 1.0, 0.75, 0.0, 0.12, 0.12)
+    box = Obstacle(5, 1.0, 0.75, 0.0, 0.12, 0.12)
     staging_x = 1.0 - 0.06 - 0.14 - 0.04
-    wall = ObstacleView(6, staging_x - 0.14 - 0.03 - 0.05, 0.75, 0.0, 0.10, 0.60)  # 0.03 m from the disc
+    wall = Obstacle(6, staging_x - 0.14 - 0.03 - 0.05, 0.75, 0.0, 0.10, 0.60)  # 0.03 m from the disc
     assert g._leg(box, 1.0, 0.0, 0.2, [wall], 0.14, 0.04, (2.0, 1.5)) is None
-    far_wall = ObstacleView(6, staging_x - 0.14 - 0.05 - 0.05, 0.75, 0.0, 0.10, 0.60)
+    far_wall = Obstacle(6, staging_x - 0.14 - 0.05 - 0.05, 0.75, 0.0, 0.10, 0.60)
     leg = g._leg(box, 1.0, 0.0, 0.2, [far_wall], 0.14, 0.04, (2.0, 1.5))
     assert leg is not None and leg.staging == pytest.approx((staging_x, 0.75))
 
@@ -116,7 +116,7 @@ def test_the_next_push_is_aimed_again_from_where_the_obstacle_is_seen():
     second = p.legs[1]
     # The first push left the box 3 cm short, 2 cm towards the next staging point, turned by 8 degrees.
     b = second.start
-    seen = ObstacleView(3, b.x - 0.03, b.y - 0.02 * second.push_dir[1], b.theta + math.radians(8), b.size_x, b.size_y)
+    seen = Obstacle(3, b.x - 0.03, b.y - 0.02 * second.push_dir[1], b.theta + math.radians(8), b.size_x, b.size_y)
     assert g.point_rect_distance(seen, second.staging) < 0.14 + 0.04 - 0.005  # the old staging is too close
     leg = g.re_aim(second, seen, [*wall, seen], 0.14, 0.04, (2.0, 1.5))
     assert leg is not None and leg.push_dir == second.push_dir

@@ -7,8 +7,9 @@ import itertools
 from kinematic_world import KinematicWorld, default_specs
 import pytest
 
+from smart_common.records import LinkState
 from smart_control.supervisor.config import SupervisorConfig
-from smart_control.supervisor.model import CaseState, LinkState, Pose, Primitive
+from smart_control.supervisor.model import CaseState, Pose, Primitive
 
 FINAL = (CaseState.DONE, CaseState.FAILED, CaseState.CANCELLED)
 
@@ -39,11 +40,10 @@ def test_free_ride_is_kept_alive_at_the_period_and_not_after_it_ends():
     gaps = [b - a for a, b in itertools.pairwise(times)]
     assert all(0.99 <= g <= 1.05 for g in gaps), gaps
     assert len(kas) == pytest.approx(10 * 1.92, abs=1.5)
-    assert world.sup.keepalives_sent == len(kas)
     # After the move ended: none any more.
     world.advance(5)
     assert len([1 for _t, m in world.keepalives if m.robot_id == 1]) == len(kas)
-    assert 1 not in world.sup.keepalives
+    assert 1 not in world.sup.dispatch.keepalives
 
 
 def test_killed_supervisor_lets_the_bridge_stop_the_robot():
@@ -70,7 +70,7 @@ def test_stop_and_preemption_end_the_keepalives_and_goto_steps_do_not_count_as_d
     assert world.sup.stop(2).accepted
     assert final_state(world, ride.task_id).state == CaseState.CANCELLED
     world.advance(3)
-    assert len(world.keepalives) == n and not world.sup.keepalives
+    assert len(world.keepalives) == n and not world.sup.dispatch.keepalives
     # A goto of one-step commands (1.92 s each) is kept alive too, but keep-alives are no decisions.
     replies = []
     world.sup.move_to(1, 0.8, 0.3, replies.append)
@@ -78,7 +78,7 @@ def test_stop_and_preemption_end_the_keepalives_and_goto_steps_do_not_count_as_d
     assert final_state(world, replies[0].task_id).state == CaseState.DONE
     walking = [m for m in world.motions if m.robot_id == 1 and m.primitive != Primitive.STOP]
     assert len([1 for _t, m in world.keepalives if m.robot_id == 1]) >= len(walking) - 1
-    assert world.sup.latency_stats()[0] == len(walking)
+    assert world.sup.dispatch.latency_stats()[0] == len(walking)
 
 
 def test_period_zero_turns_keepalives_off():

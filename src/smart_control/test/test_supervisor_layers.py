@@ -11,9 +11,11 @@ from smart_control.supervisor import context, core
 
 PACKAGE = Path(core.__file__).resolve().parent
 
-#: Modules the tasks are made of; none may import the core (or the ROS node), even for type checking.
-BELOW_CORE = ('tasks', 'net_tasks', 'context', 'cases', 'plan_language', 'builtin_nets', 'walking', 'monitors',
-              'geometry', 'model', 'config', 'exceptions')
+#: The supervisor package bottom-up: a module imports only modules before it (anywhere in the file, also
+#: for type checking), so there is no import circle and the parts never reach up into the core.
+LAYERS = ('exceptions', 'model', 'geometry', 'walking', 'config', 'cases', 'plan_language', 'builtin_nets',
+          'replies', 'context', 'monitors', 'fleet', 'safety', 'dispatch', 'catalog', 'tasks', 'net_tasks',
+          'casebook', 'core')
 
 
 def supervisor_imports(module: str) -> set[str]:
@@ -31,17 +33,24 @@ def supervisor_imports(module: str) -> set[str]:
     return out
 
 
-@pytest.mark.parametrize('module', BELOW_CORE)
-def test_no_module_below_the_core_imports_it(module):
+def test_every_module_of_the_package_has_its_layer():
+    modules = {p.stem for p in PACKAGE.glob('*.py')} - {'__init__'}
+    assert modules == set(LAYERS)
+
+
+@pytest.mark.parametrize('module', LAYERS)
+def test_a_module_imports_only_the_layers_below_it(module):
+    below = set(LAYERS[:LAYERS.index(module)])
     imports = supervisor_imports(module)
-    assert 'core' not in imports, f'{module} imports core'
+    assert imports <= below, f'{module} imports {sorted(imports - below)} (above it or itself)'
     assert not any(i.startswith('supervisor_node') for i in imports)
 
 
-def test_the_core_imports_the_tasks_one_way():
-    assert {'tasks', 'net_tasks', 'builtin_nets', 'context'} <= supervisor_imports('core')
-    # The library and the case runner see the supervisor only through the context.
+def test_the_tasks_see_the_supervisor_and_their_case_only_through_the_context():
+    # The library of actions and guards does not import the case runner (which imports it): no circle.
+    assert 'net_tasks' not in supervisor_imports('tasks')
     assert 'context' in supervisor_imports('tasks') and 'context' in supervisor_imports('net_tasks')
+    assert 'core' not in supervisor_imports('casebook')
 
 
 def test_the_context_exposes_no_mutable_state():
@@ -61,7 +70,8 @@ def test_the_context_exposes_no_mutable_state():
     with pytest.raises(AttributeError):
         ctx.world = None
     # The supervisor's own tables are read-only views for the shell.
-    for name in ('links', 'tasks', 'holds', 'keepalives', 'robots', 'nets'):
-        view = getattr(world.sup, name)
+    sup = world.sup
+    for view in (sup.fleet.links, sup.fleet.robots, sup.cases.tasks, sup.cases.holds, sup.dispatch.keepalives,
+                 sup.catalog.builtin, sup.catalog.users):
         with pytest.raises(TypeError):
             view[99] = None

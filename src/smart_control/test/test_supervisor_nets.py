@@ -1,13 +1,14 @@
-"""The shipped task nets: sound WF-nets whose every transition is bound; bad nets are refused."""
+"""The shipped task nets: sound WF-nets whose every transition is one its task promises; bad ones are refused."""
 
 from __future__ import annotations
 
 from pathlib import Path
+import shutil
 
 import pytest
 
-from smart_control.supervisor.cases import Binding, Case, load_task_net
-from smart_control.supervisor.core import TASK_CLASSES, default_nets_dir, load_nets
+from smart_control.supervisor.builtin_nets import BUILTINS, default_nets_dir, load_builtin_nets
+from smart_control.supervisor.cases import Binding, Case
 from smart_control.supervisor.exceptions import NetLoadError
 from smart_control.supervisor.model import CaseState
 from smart_petri import Marking, load_pnml
@@ -15,12 +16,18 @@ from smart_petri import Marking, load_pnml
 NETS = default_nets_dir()
 
 
-@pytest.mark.parametrize('name', sorted(TASK_CLASSES))
-def test_every_shipped_net_is_sound_and_bound(name):
-    net = load_task_net(NETS / f'{name}.pnml', TASK_CLASSES[name].handler_names())
+@pytest.fixture(scope='module')
+def builtin():
+    return load_builtin_nets(NETS)
+
+
+@pytest.mark.parametrize('name', sorted(BUILTINS))
+def test_every_shipped_net_is_sound_and_bound(builtin, name):
+    net = builtin[name]
     assert (net.source, net.sink) == ('i', 'o')
-    # Every name the handlers bind occurs in the net (no dead handler), and vice versa.
-    assert net.transition_names == TASK_CLASSES[name].handler_names()
+    # Every name the task promises occurs in the net (no dead name), and vice versa.
+    assert {net.name_of(t) for t in net.net.transitions} == BUILTINS[name].handler_names()
+    assert net.roles == BUILTINS[name].roles
 
 
 def test_example1_has_the_papers_elements():
@@ -31,54 +38,38 @@ def test_example1_has_the_papers_elements():
     assert set(net.preset('T1')) == {'P1', 'P5'}
 
 
-def _write(tmp_path: Path, body: str) -> Path:
-    p = tmp_path / 'bad.pnml'
-    p.write_text(
-        '<?xml version="1.0"?><pnml xmlns="http://www.pnml.org/version-2009/grammar/pnml">'
-        '<net id="bad" type="http://www.pnml.org/version-2009/grammar/ptnet"><page id="pg">'
-        f'{body}</page></net></pnml>'
-    )
-    return p
+def _copy_nets(tmp_path: Path) -> Path:
+    folder = tmp_path / 'nets'
+    shutil.copytree(NETS, folder, ignore=shutil.ignore_patterns('examples'))
+    return folder
 
 
-def _arcs(*pairs: tuple[str, str]) -> str:
-    return ''.join(f'<arc id="a{k}" source="{s}" target="{t}"/>' for k, (s, t) in enumerate(pairs))
+def test_a_renamed_transition_is_refused_naming_it(tmp_path):
+    folder = _copy_nets(tmp_path)
+    path = folder / 'free_ride.pnml'
+    path.write_text(path.read_text().replace('<text>send_move</text>', '<text>teleport</text>'))
+    with pytest.raises(NetLoadError, match='teleport unknown, send_move missing'):
+        load_builtin_nets(folder)
 
 
-def test_unsound_net_is_refused_with_the_counterexample(tmp_path):
-    # An AND-split whose branches end in an XOR-join: a token is left behind in the other branch.
-    body = ('<place id="i"/><place id="a"/><place id="b"/><place id="o"/>'
-            '<transition id="split"><name><text>plan</text></name></transition>'
-            '<transition id="ja"><name><text>planned</text></name></transition>'
-            '<transition id="jb"><name><text>no_path</text></name></transition>'
-            + _arcs(('i', 'split'), ('split', 'a'), ('split', 'b'), ('a', 'ja'), ('ja', 'o'), ('b', 'jb'),
-                    ('jb', 'o')))
-    with pytest.raises(NetLoadError, match='not sound') as err:
-        load_task_net(_write(tmp_path, body), {'plan', 'planned', 'no_path'})
-    # The verdict names the offending marking or transition.
-    assert 'o' in str(err.value) and ('ja' in str(err.value) or 'planned' in str(err.value))
-
-
-def test_not_a_workflow_net_is_refused(tmp_path):
-    body = '<place id="i"/><place id="x"/><transition id="t"/>' + _arcs(('i', 't'))
-    with pytest.raises(NetLoadError, match='not a WF-net'):
-        load_task_net(_write(tmp_path, body))
-
-
-def test_a_transition_without_handler_is_refused(tmp_path):
-    body = ('<place id="i"/><place id="o"/><transition id="t"><name><text>teleport</text></name></transition>'
-            + _arcs(('i', 't'), ('t', 'o')))
-    with pytest.raises(NetLoadError, match='teleport'):
-        load_task_net(_write(tmp_path, body), {'plan'})
+def test_a_broken_builtin_net_is_refused_with_the_verdict(tmp_path):
+    folder = _copy_nets(tmp_path)
+    path = folder / 'free_ride.pnml'
+    # done's arc into the sink removed: its token would vanish (no longer a WF-net, never sound).
+    text = path.read_text()
+    path.write_text(text.replace('<arc id="a_t_done_o" source="t_done" target="o">', '<arc id="a_t_done_o" '
+                                 'source="t_done" target="i">'))
+    with pytest.raises(NetLoadError, match=r'free_ride\.pnml: .*(WF-net|sound)'):
+        load_builtin_nets(folder)
 
 
 def test_missing_net_directory_is_refused(tmp_path):
     with pytest.raises(NetLoadError, match='missing'):
-        load_nets(tmp_path)
+        load_builtin_nets(tmp_path)
 
 
-def test_case_fires_by_guard_and_priority_and_ends_in_the_sink():
-    net = load_task_net(NETS / 'free_ride.pnml')
+def test_case_fires_by_guard_and_priority_and_ends_in_the_sink(builtin):
+    net = builtin['free_ride']
     published = []
     flags = {'done': False, 'lost': False}
     case = Case('c-1', net, [1], {
@@ -95,11 +86,12 @@ def test_case_fires_by_guard_and_priority_and_ends_in_the_sink():
     assert published[-1].marking == {'o': 1} and published[-1].state == CaseState.FAILED
 
 
-def test_cancel_is_a_cancellation_region():
-    net = load_task_net(NETS / 'collision.pnml')
+def test_cancel_is_a_cancellation_region(builtin):
+    net = builtin['collision']
     published = []
-    case = Case('c-2', net, [1, 2], {}, published.append, lambda: 0.0)
-    case.fire_named('stop')
+    # Only 'stop' may fire (a name without a binding never fires).
+    case = Case('c-2', net, [1, 2], {'stop': Binding()}, published.append, lambda: 0.0)
+    assert case.step() == 1
     assert case.marking == Marking(hi_stopped=1, lo_stopped=1)
     case.cancel('preempted')
     assert case.state == CaseState.CANCELLED and case.marking == Marking(o=1)

@@ -154,7 +154,7 @@ def _start(ros, **overrides) -> tuple[SupervisorNode, FakeGraph]:
     node = SupervisorNode(context=ros.context, parameter_overrides=params)
     ros.add(node)
     fake = FakeGraph(ros)
-    ros.spin_until(lambda: node.sup.world is not None and len(node.sup.links) == 2, 10, 'world and links')
+    ros.spin_until(lambda: node.sup.world is not None and len(node.sup.fleet.links) == 2, 10, 'world and links')
     return node, fake
 
 
@@ -171,7 +171,7 @@ def test_move_to_walks_the_robot_and_publishes_path_tasks_and_latency(ros):
     assert motions and all(m.steps == 1 for m in motions)
     seqs = [m.sequence for m in fake.moves[1]]
     assert seqs == sorted(seqs) and len(set(seqs)) == len(seqs)
-    n, med, p95 = node.sup.latency_stats()
+    n, med, p95 = node.sup.dispatch.latency_stats()
     assert n == len(motions) and 0 <= med <= p95 < 0.5
     assert fake.last_task(resp.task_id).places == ['o']
 
@@ -213,11 +213,11 @@ def test_refusals_are_immediate_and_name_the_reason(ros):
     assert not r.accepted and r.message.startswith('no path') and r.task_id == ''
     fake.connected[2] = False
     fake._link(2)
-    ros.spin_until(lambda: not node.sup.links[2].connected, 5, 'link down seen')
+    ros.spin_until(lambda: not node.sup.fleet.links[2].connected, 5, 'link down seen')
     assert 'link down' in fake.call('move_to', robot_id=2, x=1.0, y=1.0).message
     assert 'link down' in fake.call('free_ride', robot_id=2, primitive=1, steps=2).message
     fake.visible[1] = False
-    ros.spin_until(lambda: node.sup.safety_reason(1) == 'robot not visible', 5, 'robot 1 unseen')
+    ros.spin_until(lambda: node.sup.safety.reason(1) == 'robot not visible', 5, 'robot 1 unseen')
     assert 'robot not visible' in fake.call('move_to', robot_id=1, x=1.0, y=1.0).message
     assert not fake.call('stop', robot_id=9).ok
     assert 'unknown task' in fake.call('run_task', name='dance', robot_ids=[1], x=1.0, y=1.0).message
@@ -246,7 +246,8 @@ def test_task_dirs_load_task_and_run_task_with_parameters(ros, tmp_path):
     (folder / 'hop.pnml').write_text(USER_NET)
     (folder / 'broken.pnml').write_text(USER_NET.replace('goto(A, $to)', 'goto(A, $to, 1)').replace('hop', 'broken'))
     node, fake = _start(ros, task_dirs=str(folder))
-    assert 'hop' in node.sup.plans and 'patrol' in node.sup.plans and 'broken' not in node.sup.plans
+    users = node.sup.catalog.users
+    assert 'hop' in users and 'patrol' in users and 'broken' not in users
     r = fake.call('run_task', name='hop', robot_ids=[1], parameters=['to=far'])
     assert not r.accepted and r.reason == Reason.BAD_ARGUMENT and 'point' in r.message
     r = fake.call('run_task', name='hop', robot_ids=[1], parameters=['to=0.8,0.5'])
@@ -328,12 +329,12 @@ def test_free_ride_keepalives_same_sequence_at_the_period_then_none(ros):
     median = gaps[len(gaps) // 2]
     assert period * 0.8 <= median <= period * 1.6, gaps
     # None after the ride ended (the robot is idle; the supervisor keeps spinning).
-    ros.spin_until(lambda: not node.sup.keepalives, 2, 'keep-alive disarmed')
-    n, seen = len(fake.keepalives[1]), node.sup.keepalives_sent
+    ros.spin_until(lambda: not node.sup.dispatch.keepalives, 2, 'keep-alive disarmed')
+    n = len(fake.keepalives[1])
     until = fake.now() + 3 * period
     ros.spin_until(lambda: fake.now() >= until, 5, 'three periods')
-    assert len(fake.keepalives[1]) == n and node.sup.keepalives_sent == seen
-    assert node.sup.latency_stats()[0] == 0  # a free ride takes no world-based decision; keep-alives are none
+    assert len(fake.keepalives[1]) == n
+    assert node.sup.dispatch.latency_stats()[0] == 0  # a free ride takes no world-based decision; keep-alives are none
 
 
 def test_the_loaded_nets_are_latched_on_task_nets_and_again_after_a_load(ros):

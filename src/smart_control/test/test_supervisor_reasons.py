@@ -6,15 +6,17 @@ from kinematic_world import KinematicWorld, default_specs
 import pytest
 
 from smart_common.reasons import Reason
-from smart_control.supervisor.core import Reply, default_examples_dir, load_plans
-from smart_control.supervisor.model import CaseState, ObstacleView, PlanResult, Pose, Primitive
+from smart_common.records import Obstacle
+from smart_control.supervisor.catalog import default_examples_dir
+from smart_control.supervisor.model import CaseState, PlanResult, Pose, Primitive
+from smart_control.supervisor.replies import Reply
 
 
 @pytest.fixture
 def world() -> KinematicWorld:
     w = KinematicWorld(default_specs(), {1: Pose(0.3, 0.3, 0.0), 2: Pose(0.3, 1.2, 0.0)},
-                       obstacles=[ObstacleView(7, 1.0, 0.75, 0.0, 0.2, 0.2)])
-    w.sup.plans.update(load_plans([default_examples_dir()])[0])
+                       obstacles=[Obstacle(7, 1.0, 0.75, 0.0, 0.2, 0.2)])
+    w.sup.catalog.add_folders([default_examples_dir()], 'example')
     w.advance(0.3)
     return w
 
@@ -99,16 +101,13 @@ def test_not_ready():
 
 
 def test_cases_record_why_they_ended(world):
-    events = []
-    world.sup.add_case_listener(events.append)
     first = move(world, 1, 1.5, 0.3)
     second = move(world, 1, 0.6, 0.3)
     assert first.accepted and second.accepted
-    ended = world.sup.case_state(first.task_id)
+    ended = world.states_of(first.task_id)[-1]
     assert ended.state == CaseState.CANCELLED and ended.reason == Reason.PREEMPTED
     assert world.sup.cancel(second.task_id).accepted
-    assert world.sup.case_state(second.task_id).reason == Reason.CANCELLED
-    assert [e.reason for e in events if e.task_id == first.task_id][-1] == Reason.PREEMPTED
+    assert world.states_of(second.task_id)[-1].reason == Reason.CANCELLED
     done = move(world, 2, 0.5, 1.2)
-    world.run_until(lambda: world.sup.case_state(done.task_id).state == CaseState.DONE, 120, 'the walk')
-    assert world.sup.case_state(done.task_id).reason == Reason.OK
+    world.run_until(lambda: world.states_of(done.task_id)[-1].state == CaseState.DONE, 120, 'the walk')
+    assert world.states_of(done.task_id)[-1].reason == Reason.OK

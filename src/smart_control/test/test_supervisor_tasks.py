@@ -8,8 +8,9 @@ from kinematic_world import KinematicWorld, default_specs, grid_planner
 import pytest
 
 from smart_common.reasons import Reason
+from smart_common.records import Obstacle
 from smart_control.supervisor.config import SupervisorConfig
-from smart_control.supervisor.model import CaseState, ObstacleView, PlanResult, Pose, Primitive
+from smart_control.supervisor.model import CaseState, PlanResult, Pose, Primitive
 
 FINAL = (CaseState.DONE, CaseState.FAILED, CaseState.CANCELLED)
 
@@ -38,7 +39,7 @@ def only_known_robots(world: KinematicWorld) -> None:
 
 @pytest.mark.parametrize('rid', [1, 2], ids=['robot4l', 'robot3l'])
 def test_goto_walks_around_an_obstacle_to_within_3_cm(rid):
-    box = ObstacleView(1, 0.9, 0.75, 0.0, 0.2, 0.4)
+    box = Obstacle(1, 0.9, 0.75, 0.0, 0.2, 0.4)
     start = {1: Pose(0.35, 0.75, 0.0), 2: Pose(0.35, 0.2, 0.0)} if rid == 1 else \
         {2: Pose(0.35, 0.75, 0.0), 1: Pose(0.35, 0.2, 0.0)}
     world = make(start, obstacles=[box], planner=grid_planner, step_noise=0.1)
@@ -55,11 +56,11 @@ def test_goto_walks_around_an_obstacle_to_within_3_cm(rid):
     assert world.paths[rid] == []  # cleared at the end
     only_known_robots(world)
     # Every walking decision was taken on a world captured after the previous step ended.
-    assert world.sup.latency_stats()[0] >= 10
+    assert world.sup.dispatch.latency_stats()[0] >= 10
 
 
 def test_refusals_answer_at_once_with_the_reason():
-    box = ObstacleView(7, 1.0, 0.75, 0.0, 0.2, 0.2)
+    box = Obstacle(7, 1.0, 0.75, 0.0, 0.2, 0.2)
     world = make(obstacles=[box], planner=grid_planner)
     assert 'unknown robot' in move(world, 5, 1.0, 1.0).message
     assert 'goal outside the arena' in move(world, 1, 2.5, 0.5).message
@@ -214,8 +215,8 @@ def test_stop_cancels_everything_and_stops_every_robot():
 
 
 def test_clear_path_helper_pushes_the_box_out_of_the_gap_and_a_gets_through():
-    wall = [ObstacleView(1, 1.0, 0.275, 0.0, 0.10, 0.55), ObstacleView(2, 1.0, 1.225, 0.0, 0.10, 0.55)]
-    box = ObstacleView(3, 1.0, 0.75, 0.0, 0.12, 0.30)
+    wall = [Obstacle(1, 1.0, 0.275, 0.0, 0.10, 0.55), Obstacle(2, 1.0, 1.225, 0.0, 0.10, 0.55)]
+    box = Obstacle(3, 1.0, 0.75, 0.0, 0.12, 0.30)
     world = make({2: Pose(0.30, 0.75, 0.0), 1: Pose(0.55, 0.35, 0.0)}, obstacles=[*wall, box], movable={3},
                  planner=grid_planner)
     r = world.sup.run_task('clear_path', [2, 1], 1.70, 0.75)
@@ -250,23 +251,23 @@ def test_example1_system_case_follows_the_live_events():
     final_state(world, r.task_id)
     sys_states = world.states_of('system')
     assert sys_states and sys_states[0].net == 'example1'
-    fired = set(world.sup.system.case.history)
+    fired = set(world.sup.cases.system.case.history)
     assert {'start', 'T1', 'T2', 'T3', 'T4', 'T5', 'T6', 'T7', 'T8', 'order_sent', 'no_order'} <= fired
     # One camera token and one kernel token at all times (P-invariants of the net).
-    m = world.sup.system.case.marking
+    m = world.sup.cases.system.case.marking
     assert m['P1'] + m['P2'] + m['P3'] == 1
     assert sum(m[p] for p in ('P3', 'P4', 'P5', 'P6', 'P7', 'P8', 'P9')) == 1
     world.sup.shutdown()
-    assert world.sup.system.case.state == CaseState.DONE
+    assert world.sup.cases.system.case.state == CaseState.DONE
 
 
 def test_motion_only_for_robots_of_the_yaml():
     world = make()
-    from smart_control.supervisor.model import LinkState
+    from smart_common.records import LinkState
 
     world.sup.on_link(LinkState(7, True))
-    assert 7 not in world.sup.links
-    world.sup.stop_robot(7)
-    assert world.sup.send_motion(world.sup.system, 7, Primitive.FORWARD, 1, None) == 0
+    assert 7 not in world.sup.fleet.links
+    world.sup.context.stop_robot(7)
+    assert world.sup.dispatch.send(world.sup.cases.system, 7, Primitive.FORWARD, 1, None) == 0
     only_known_robots(world)
     assert not world.motions

@@ -8,8 +8,9 @@ from kinematic_world import KinematicWorld, default_specs, grid_planner
 import pytest
 
 from smart_common.reasons import Reason
-from smart_control.supervisor.core import default_examples_dir, load_plans
-from smart_control.supervisor.model import CaseState, ObstacleView, Pose, Primitive
+from smart_common.records import Obstacle
+from smart_control.supervisor.catalog import default_examples_dir, load_plans
+from smart_control.supervisor.model import CaseState, Pose, Primitive
 from smart_control.supervisor.plan_language import (
     And,
     Call,
@@ -174,7 +175,8 @@ def test_parameters_are_typed_at_start():
 def make(poses: dict[int, Pose], **kw) -> KinematicWorld:
     world = KinematicWorld(default_specs(), poses, **kw)
     plans, _ = load_plans([EXAMPLES])
-    world.sup.plans.update(plans)
+    for plan in plans.values():
+        world.sup.catalog.add(plan, 'example')
     world.advance(0.3)
     return world
 
@@ -246,8 +248,8 @@ def test_escort_b_follows_a_and_is_stopped_by_the_interrupt():
 
 
 def test_recovery_calls_clear_path_when_a_is_blocked():
-    wall = [ObstacleView(1, 1.0, 0.275, 0.0, 0.10, 0.55), ObstacleView(2, 1.0, 1.225, 0.0, 0.10, 0.55)]
-    box = ObstacleView(3, 1.0, 0.75, 0.0, 0.12, 0.30)
+    wall = [Obstacle(1, 1.0, 0.275, 0.0, 0.10, 0.55), Obstacle(2, 1.0, 1.225, 0.0, 0.10, 0.55)]
+    box = Obstacle(3, 1.0, 0.75, 0.0, 0.12, 0.30)
     world = make({2: Pose(0.30, 0.75, 0.0), 1: Pose(0.55, 0.35, 0.0)}, obstacles=[*wall, box], movable={3},
                  planner=grid_planner)
     r, end = run_to_end(world, 'recovery', [2, 1], [], goal=(1.70, 0.75), timeout=800)
@@ -292,12 +294,12 @@ def test_an_unhandled_action_failure_fails_the_case_with_its_reason():
 def test_load_task_refuses_a_bad_net_and_changes_nothing():
     world = make({1: Pose(0.4, 0.4, 0.0), 2: Pose(0.4, 1.2, 0.0)})
     running = world.sup.run_task('patrol', [1], 0, 0, ['points=0.6,0.4'])
-    before = dict(world.sup.plans)
+    before = dict(world.sup.catalog.users)
     bad = (EXAMPLES / 'patrol.pnml').read_text().replace('goto(A, $points)', 'goto(A, $points, 3)')
     reply = world.sup.load_task(pnml=bad)
     assert not reply.accepted and reply.reason == Reason.INVALID_NET
     assert 'walking' in reply.message and 'wrong' in reply.message
-    assert world.sup.plans == before
+    assert world.sup.catalog.users == before
     assert world.last_state(running.task_id).state == CaseState.RUNNING
     reply = world.sup.load_task(path=str(EXAMPLES / 'rendezvous.pnml'))
     assert reply.accepted and reply.name == 'rendezvous'

@@ -1,8 +1,8 @@
-"""Task nets and their cases: a case is a token run in a sound WF-net, its transitions bound by name.
+"""Cases of task nets: a case is a token run in a sound WF-net, its transitions bound by name.
 
-A :class:`TaskNet` is a PNML net loaded with the engine
-(:mod:`smart_petri`), checked to be a WF-net and sound before it is
-used; an unsound net is refused with the engine's counterexample.
+A task net is checked (WF-net, sound, labels) by
+:func:`.plan_language.check_plan` before a case runs in it; :func:`check_sound`
+is the engine's soundness verdict that check uses.
 
 A :class:`Case` runs one task in a net: it starts with one token in the
 source place; :meth:`Case.step` fires, in the net's order and by handler
@@ -18,20 +18,27 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from pathlib import Path
+from typing import Protocol
 
 from smart_common.reasons import Reason
 from smart_petri.analysis import check_soundness
-from smart_petri.exceptions import PetriError
-from smart_petri.net import Marking
-from smart_petri.pnml import load_pnml
-from smart_petri.workflow import check_workflow
+from smart_petri.net import Marking, PetriNet
 
-from .exceptions import NetLoadError
 from .model import FINAL_STATES, CaseState, TaskStateData
 
 Guard = Callable[[str], bool]
 Action = Callable[[str], None]
+
+
+class CaseNet(Protocol):
+    """What a case needs of its net (a :class:`.plan_language.PlanNet`): the engine's net, source, sink, names."""
+
+    name: str
+    net: PetriNet
+    source: str
+    sink: str
+
+    def name_of(self, transition_id: str) -> str: ...
 
 
 @dataclass(frozen=True)
@@ -50,34 +57,6 @@ class Binding:
     priority: int = 50
 
 
-class TaskNet:
-    """A loaded, checked WF-net: the engine's net plus its source and sink place."""
-
-    def __init__(self, name: str, net, source: str, sink: str, path: str = '') -> None:
-        self.name = name
-        self.net = net
-        self.source = source
-        self.sink = sink
-        self.path = path
-
-    @property
-    def transition_names(self) -> set[str]:
-        return {self.name_of(tid) for tid in self.net.transitions}
-
-    def name_of(self, transition_id: str) -> str:
-        """The transition's name: its label up to a guard ``[...]`` or outcome ``->`` (its id if none)."""
-        t = self.net.transitions[transition_id]
-        return label_name(t.name or '') or t.id
-
-    def label(self, place_id: str) -> str:
-        return place_id
-
-
-def label_name(label: str) -> str:
-    """The name part of a transition label ``name [guard] -> OUTCOME`` (docs/task_nets.md)."""
-    return label.split('[', 1)[0].split('->', 1)[0].strip()
-
-
 def check_sound(net) -> tuple[bool, str]:
     """The engine's soundness verdict on ``net``: (sound, counterexample naming the offending marking)."""
     result = check_soundness(net)
@@ -89,40 +68,13 @@ def check_sound(net) -> tuple[bool, str]:
     return False, why
 
 
-def load_task_net(path: str | Path, required: set[str] | None = None) -> TaskNet:
-    """Load the PNML WF-net at ``path``; refuse it unless it is sound and every name in ``required`` is bound.
-
-    ``required`` is the set of transition names the task's handlers know;
-    a transition with a name outside it would never fire, so it is refused.
-    """
-    path = Path(path)
-    try:
-        net = load_pnml(path)
-    except (OSError, PetriError) as err:
-        raise NetLoadError(f'{path}: cannot load the net: {err}') from err
-    wf = check_workflow(net)
-    if not wf.is_wf_net:
-        raise NetLoadError(f'{path}: not a WF-net: {"; ".join(wf.problems)}')
-    ok, why = check_sound(net)
-    if not ok:
-        raise NetLoadError(f'{path}: the net is not sound: {why}')
-    task = TaskNet(net.name or path.stem, net, wf.source, wf.sink, str(path))
-    if required is not None:
-        unbound = sorted(task.transition_names - required)
-        if unbound:
-            raise NetLoadError(
-                f'{path}: transitions with no handler: {", ".join(unbound)} (known: {", ".join(sorted(required))})'
-            )
-    return task
-
-
 class Case:
-    """One token run of a task in a :class:`TaskNet`."""
+    """One token run of a task in a checked task net (:class:`CaseNet`)."""
 
     def __init__(
         self,
         task_id: str,
-        net: TaskNet,
+        net: CaseNet,
         robot_ids: list[int],
         bindings: Mapping[str, Binding],
         publish: Callable[[TaskStateData], None],
@@ -215,14 +167,6 @@ class Case:
             else:
                 break
         return fired
-
-    def fire_named(self, name: str) -> bool:
-        """Fire the first enabled transition called ``name`` (no guard); False if none is enabled."""
-        for tid in self.enabled():
-            if self.net.name_of(tid) == name:
-                self._fire(tid, self._binding(tid))
-                return True
-        return False
 
     def _fire(self, tid: str, b: Binding) -> None:
         self.marking = self.net.net.fire(self.marking, tid)

@@ -73,6 +73,11 @@ class SupervisorConfig:
         if problems:
             raise ConfigurationError('; '.join(problems))
 
+    def move_deadline(self, cycle_time: float, steps: int) -> float:
+        """Seconds the bridge has to report a move of ``steps`` gait cycles played (at least one cycle):
+        cycle time × steps + ``step_timeout``. A step, a free ride and a keep-alive all give up after it."""
+        return cycle_time * max(1, steps) + self.step_timeout
+
     @property
     def collision_distance(self) -> float:
         return self.safety_distance + self.collision_margin

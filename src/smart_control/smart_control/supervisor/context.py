@@ -1,11 +1,13 @@
-"""What a running task sees of the supervisor: a narrow :class:`TaskContext` (no ROS, no Supervisor).
+"""What a running task sees of the supervisor (:class:`TaskContext`), and what an action sees of its case.
 
 The actions and guards of the library (:mod:`.tasks`) and the case runner
-(:mod:`.net_tasks`) are written against this interface only: a read-only
+(:mod:`.net_tasks`) are written against these interfaces only: a read-only
 view of the world, links and configuration, plan requests, robot commands,
 the clock, publishing, collision holds, and starting a child case. The
-:class:`.core.Supervisor` implements it (``Supervisor.context``); nothing
-here imports the core, so the dependency runs one way (core → tasks).
+supervisor's parts implement :class:`TaskContext` (``Supervisor.context``);
+:class:`.net_tasks.NetTask` implements :class:`CaseView`. Nothing here
+imports the core or the case runner, so the dependencies run one way
+(core → net_tasks → tasks → context).
 """
 
 from __future__ import annotations
@@ -13,8 +15,10 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping
 from typing import Any, Protocol
 
+from smart_common.records import LinkState
+
 from .config import RobotSpec, SupervisorConfig
-from .model import LinkState, PlanResult, Primitive, TaskStateData, World
+from .model import PlanResult, Primitive, TaskStateData, World
 
 
 class WalkView(Protocol):
@@ -71,6 +75,9 @@ class TaskContext(Protocol):
 
     def link(self, robot_id: int) -> LinkState | None: ...
 
+    def link_up(self, robot_id: int) -> bool:
+        """Whether the robot's last RobotLink says connected (none yet: not connected)."""
+
     def safety_reason(self, robot_id: int) -> str | None:
         """Why motion for the robot must pause now ('world stale', 'robot not visible', 'link down'), or None."""
 
@@ -107,3 +114,34 @@ class TaskContext(Protocol):
     def start_child(self, parent: object, net: str, robot_ids: list[int], params: dict[str, object],
                     **options: object) -> Child:
         """Start a case of a built-in net (``goto``, ``free_ride``, ``clear_path``) on behalf of ``parent``."""
+
+
+class CaseView(Protocol):
+    """A running case as its actions and guards see it (:class:`.net_tasks.NetTask`)."""
+
+    ctx: TaskContext
+    task_id: str
+    plan: Any  # the case's :class:`.plan_language.PlanNet`
+    robot_ids: list[int]
+    options: dict[str, object]  # how a built-in case was started (initial_plan, straight, reverse)
+    walkers: dict[int, Any]  # the goto net's walking state per robot (:class:`.tasks.Walker`)
+    survey: Any  # clear_path's survey (:class:`.tasks.Survey`), None before one
+    marked_since: dict[str, float]  # place id → when it got its token
+    case: Any  # the token run (:class:`.cases.Case`): ``note``, ``state``, ``message``
+
+    @property
+    def final(self) -> bool: ...
+
+    def say(self, state: Any, message: str) -> None:
+        """Report RUNNING/PAUSED and a message (published when it changed)."""
+
+    def pose(self, robot_id: int) -> Any:
+        """The robot's pose in the newest fresh world if it is visible there, else None."""
+
+    def held_for(self, tid: str, atom: Any, holds: bool, seconds: float) -> bool:
+        """``holds`` has been true for ``seconds`` without a break (per transition and guard atom)."""
+
+    def inputs(self, tid: str) -> list[Any]:
+        """The action runs of the transition's preset."""
+
+    def fired_count(self, name: str) -> int: ...

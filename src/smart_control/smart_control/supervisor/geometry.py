@@ -1,7 +1,7 @@
 """Plane geometry for the supervisor: obstacles as rotated rectangles, corridors, clear_path poses.
 
 Obstacles are the minimum-area rectangles the vision node reports
-(:class:`.model.ObstacleView`); robots are discs (footprint radius).
+(:class:`smart_common.records.Obstacle`); robots are discs (footprint radius).
 """
 
 from __future__ import annotations
@@ -11,18 +11,18 @@ from dataclasses import dataclass
 import itertools
 import math
 
-from .model import ObstacleView
+from smart_common.records import Obstacle
 
 Point = tuple[float, float]
 
 
-def _to_local(ob: ObstacleView, p: Point) -> Point:
+def _to_local(ob: Obstacle, p: Point) -> Point:
     c, s = math.cos(ob.theta), math.sin(ob.theta)
     dx, dy = p[0] - ob.x, p[1] - ob.y
     return (c * dx + s * dy, -s * dx + c * dy)
 
 
-def point_rect_distance(ob: ObstacleView, p: Point) -> float:
+def point_rect_distance(ob: Obstacle, p: Point) -> float:
     """Distance from ``p`` to the obstacle's rectangle (0 inside it)."""
     lx, ly = _to_local(ob, p)
     ex = max(abs(lx) - ob.size_x / 2.0, 0.0)
@@ -30,7 +30,7 @@ def point_rect_distance(ob: ObstacleView, p: Point) -> float:
     return math.hypot(ex, ey)
 
 
-def segment_rect_distance(ob: ObstacleView, a: Point, b: Point) -> float:
+def segment_rect_distance(ob: Obstacle, a: Point, b: Point) -> float:
     """Smallest distance between segment ``a``–``b`` and the obstacle's rectangle (0 when they touch).
 
     Computed exactly for the segment/rectangle pair: the minimum is reached at a
@@ -40,19 +40,9 @@ def segment_rect_distance(ob: ObstacleView, a: Point, b: Point) -> float:
     if _segment_hits_rect(ob, a, b):
         return 0.0
     best = min(point_rect_distance(ob, a), point_rect_distance(ob, b))
-    for corner in rect_corners(ob):
+    for corner in ob.corners():
         best = min(best, point_segment_distance(corner, a, b))
     return best
-
-
-def rect_corners(ob: ObstacleView) -> list[Point]:
-    """The obstacle rectangle's four corners, counter-clockwise."""
-    c, s = math.cos(ob.theta), math.sin(ob.theta)
-    hx, hy = ob.size_x / 2.0, ob.size_y / 2.0
-    out = []
-    for lx, ly in ((hx, hy), (-hx, hy), (-hx, -hy), (hx, -hy)):
-        out.append((ob.x + c * lx - s * ly, ob.y + s * lx + c * ly))
-    return out
 
 
 def point_segment_distance(p: Point, a: Point, b: Point) -> float:
@@ -64,7 +54,7 @@ def point_segment_distance(p: Point, a: Point, b: Point) -> float:
     return math.hypot(p[0] - (ax + t * dx), p[1] - (ay + t * dy))
 
 
-def _segment_hits_rect(ob: ObstacleView, a: Point, b: Point) -> bool:
+def _segment_hits_rect(ob: Obstacle, a: Point, b: Point) -> bool:
     # Liang–Barsky clipping of the segment in the rectangle's own frame.
     la, lb = _to_local(ob, a), _to_local(ob, b)
     hx, hy = ob.size_x / 2.0, ob.size_y / 2.0
@@ -90,7 +80,7 @@ def inside_arena(p: Point, length: float, width: float, margin: float = 0.0) -> 
     return margin <= p[0] <= length - margin and margin <= p[1] <= width - margin
 
 
-def obstacle_at(p: Point, obstacles: Iterable[ObstacleView], margin: float = 0.0) -> ObstacleView | None:
+def obstacle_at(p: Point, obstacles: Iterable[Obstacle], margin: float = 0.0) -> Obstacle | None:
     """The first obstacle within ``margin`` of ``p`` (``p`` inside it when margin is 0), or None."""
     for ob in obstacles:
         if point_rect_distance(ob, p) <= margin:
@@ -100,7 +90,7 @@ def obstacle_at(p: Point, obstacles: Iterable[ObstacleView], margin: float = 0.0
 
 def polyline_blocked(
     points: Sequence[Point],
-    obstacles: Iterable[ObstacleView],
+    obstacles: Iterable[Obstacle],
     clearance: float,
     discs: Iterable[tuple[Point, float]] = (),
 ) -> bool:
@@ -117,15 +107,15 @@ def polyline_blocked(
     return False
 
 
-def extent_along(ob: ObstacleView, ux: float, uy: float) -> float:
+def extent_along(ob: Obstacle, ux: float, uy: float) -> float:
     """Half the width of the obstacle's rectangle measured along the unit direction (ux, uy)."""
     c, s = math.cos(ob.theta), math.sin(ob.theta)
     return abs(ux * c + uy * s) * ob.size_x / 2.0 + abs(-ux * s + uy * c) * ob.size_y / 2.0
 
 
-def rects_overlap(a: ObstacleView, b: ObstacleView, margin: float = 0.0) -> bool:
+def rects_overlap(a: Obstacle, b: Obstacle, margin: float = 0.0) -> bool:
     """Whether two rotated rectangles overlap, or come closer than ``margin`` (separating axis test)."""
-    ca, cb = rect_corners(a), rect_corners(b)
+    ca, cb = a.corners(), b.corners()
     for ob in (a, b):
         for theta in (ob.theta, ob.theta + math.pi / 2.0):
             ux, uy = math.cos(theta), math.sin(theta)
@@ -136,9 +126,9 @@ def rects_overlap(a: ObstacleView, b: ObstacleView, margin: float = 0.0) -> bool
     return True
 
 
-def moved(ob: ObstacleView, dx: float, dy: float) -> ObstacleView:
+def moved(ob: Obstacle, dx: float, dy: float) -> Obstacle:
     """The obstacle shifted by (dx, dy)."""
-    return ObstacleView(ob.id, ob.x + dx, ob.y + dy, ob.theta, ob.size_x, ob.size_y)
+    return Obstacle(ob.id, ob.x + dx, ob.y + dy, ob.theta, ob.size_x, ob.size_y)
 
 
 @dataclass(frozen=True)
@@ -148,8 +138,8 @@ class PushLeg:
     ``start``/``final``: the obstacle before and after the push; ``distance``: how far it moves.
     """
 
-    start: ObstacleView
-    final: ObstacleView
+    start: Obstacle
+    final: Obstacle
     push_dir: Point
     distance: float
     staging: Point
@@ -167,20 +157,20 @@ class ClearPathPlan:
     the last push, to leave A's corridor; ``final``: where the obstacle ends.
     """
 
-    obstacle: ObstacleView
+    obstacle: Obstacle
     mode: str
     legs: tuple[PushLeg, ...]
     back_off: float
     corridor_half_width: float
 
     @property
-    def final(self) -> ObstacleView:
+    def final(self) -> Obstacle:
         return self.legs[-1].final
 
 
 def blocking_obstacle(
-    start: Point, goal: Point, obstacles: Iterable[ObstacleView], half_width: float
-) -> ObstacleView | None:
+    start: Point, goal: Point, obstacles: Iterable[Obstacle], half_width: float
+) -> Obstacle | None:
     """The obstacle nearest to ``start`` that overlaps the straight corridor start→goal of ``half_width``."""
     best, best_t = None, math.inf
     dx, dy = goal[0] - start[0], goal[1] - start[1]
@@ -195,15 +185,15 @@ def blocking_obstacle(
     return best
 
 
-def _free_disc(p: Point, radius: float, obstacles: Sequence[ObstacleView], arena: tuple[float, float]) -> bool:
+def _free_disc(p: Point, radius: float, obstacles: Sequence[Obstacle], arena: tuple[float, float]) -> bool:
     return inside_arena(p, arena[0], arena[1], radius) and obstacle_at(p, obstacles, radius) is None
 
 
-def _inside_arena_rect(ob: ObstacleView, arena: tuple[float, float]) -> bool:
-    return all(inside_arena(c, arena[0], arena[1]) for c in rect_corners(ob))
+def _inside_arena_rect(ob: Obstacle, arena: tuple[float, float]) -> bool:
+    return all(inside_arena(c, arena[0], arena[1]) for c in ob.corners())
 
 
-def _sweep_free(ob: ObstacleView, ux: float, uy: float, dist: float, others: Sequence[ObstacleView]) -> bool:
+def _sweep_free(ob: Obstacle, ux: float, uy: float, dist: float, others: Sequence[Obstacle]) -> bool:
     n = max(1, int(dist / 0.01))
     for k in range(n + 1):
         shifted = moved(ob, ux * dist * k / n, uy * dist * k / n)
@@ -212,7 +202,7 @@ def _sweep_free(ob: ObstacleView, ux: float, uy: float, dist: float, others: Seq
     return True
 
 
-def _leg(ob: ObstacleView, px: float, py: float, dist: float, others: Sequence[ObstacleView],
+def _leg(ob: Obstacle, px: float, py: float, dist: float, others: Sequence[Obstacle],
          helper_radius: float, clearance: float, arena: tuple[float, float]) -> PushLeg | None:
     """The push of ``ob`` by ``dist`` along (px, py), or None when staging, sweep or push line is not free."""
     e = extent_along(ob, px, py)
@@ -233,7 +223,7 @@ def _leg(ob: ObstacleView, px: float, py: float, dist: float, others: Sequence[O
     return PushLeg(ob, final, (px, py), dist, staging, push_end)
 
 
-def re_aim(leg: PushLeg, seen: ObstacleView, others: Sequence[ObstacleView], helper_radius: float,
+def re_aim(leg: PushLeg, seen: Obstacle, others: Sequence[Obstacle], helper_radius: float,
            clearance: float, arena: tuple[float, float]) -> PushLeg | None:
     """``leg`` planned again from where the obstacle is seen now, or None.
 
@@ -252,8 +242,8 @@ def re_aim(leg: PushLeg, seen: ObstacleView, others: Sequence[ObstacleView], hel
     return _leg(seen, px, py, dist, others, helper_radius, clearance, arena)
 
 
-def _aside(ob: ObstacleView, start: Point, u: Point, half_width: float, margin: float,
-           others: Sequence[ObstacleView], helper_radius: float, clearance: float,
+def _aside(ob: Obstacle, start: Point, u: Point, half_width: float, margin: float,
+           others: Sequence[Obstacle], helper_radius: float, clearance: float,
            arena: tuple[float, float], goal: Point, robot_radius: float) -> PushLeg | None:
     """Push ``ob`` perpendicular to the corridor (the side it already leans to first) until it clears it."""
     nx, ny = -u[1], u[0]
@@ -275,7 +265,7 @@ def _aside(ob: ObstacleView, start: Point, u: Point, half_width: float, margin: 
 
 
 def _back_off(leg: PushLeg, start: Point, u: Point, half_width: float, helper_radius: float,
-              others: Sequence[ObstacleView], arena: tuple[float, float], minimum: float) -> float:
+              others: Sequence[Obstacle], arena: tuple[float, float], minimum: float) -> float:
     """How far the helper walks backwards after ``leg`` to have its footprint out of A's corridor."""
     nx, ny = -u[1], u[0]
     px, py = leg.push_dir
@@ -309,8 +299,8 @@ def _room(x: float, y: float, ux: float, uy: float, arena: tuple[float, float]) 
 def plan_clear_path(
     start: Point,
     goal: Point,
-    obstacle: ObstacleView,
-    others: Sequence[ObstacleView],
+    obstacle: Obstacle,
+    others: Sequence[Obstacle],
     robot_radius: float,
     helper_radius: float,
     arena: tuple[float, float],
@@ -350,7 +340,7 @@ def plan_clear_path(
     for o in others:
         if point_segment_distance((o.x, o.y), (obstacle.x, obstacle.y), goal) < (
                 helper_radius + robot_radius + margin + max(o.size_x, o.size_y)):
-            o_far = max((cx - start[0]) * u[0] + (cy - start[1]) * u[1] for cx, cy in rect_corners(o))
+            o_far = max((cx - start[0]) * u[0] + (cy - start[1]) * u[1] for cx, cy in o.corners())
             if o_far > c_along - e_u:
                 far = o_far if far is None else max(far, o_far)
     if far is None:

@@ -1,4 +1,7 @@
-"""Domain types of the supervisor: the world as seen, robot links, motion primitives.
+"""Domain types of the supervisor: the world as seen, motion commands, plans, task states.
+
+Obstacles and robot links are the shared records of :mod:`smart_common.records`
+(one definition for every part that reads them).
 
 All lengths in metres, angles in radians, times in seconds (float, the ROS
 clock's epoch: WorldState capture stamps and RobotLink stamps are comparable).
@@ -13,6 +16,7 @@ from smart_common.arena import DEFAULT_LENGTH, DEFAULT_WIDTH
 from smart_common.enums import FINAL_STATES as FINAL_STATES  # re-exported for the supervisor's modules
 from smart_common.enums import Primitive as Primitive
 from smart_common.enums import TaskStateCode
+from smart_common.records import LinkState, Obstacle
 
 #: The supervisor's names of smart_common's enums (task case states are TaskState's).
 CaseState = TaskStateCode
@@ -46,43 +50,17 @@ class RobotView:
 
 
 @dataclass(frozen=True)
-class ObstacleView:
-    """One obstacle blob: centre, orientation and side lengths of its minimum-area rectangle."""
-
-    id: int
-    x: float
-    y: float
-    theta: float
-    size_x: float
-    size_y: float
-
-
-@dataclass(frozen=True)
 class World:
     """One WorldState: capture ``stamp`` (s), robots by id, obstacles, arena size, staleness."""
 
     stamp: float
     robots: dict[int, RobotView]
-    obstacles: tuple[ObstacleView, ...] = ()
+    obstacles: tuple[Obstacle, ...] = ()
     stale: bool = False
     arena_length: float = DEFAULT_LENGTH
     arena_width: float = DEFAULT_WIDTH
     frame_number: int = 0
     received: float = 0.0  # monotonic time the supervisor got it (for latency)
-
-
-@dataclass(frozen=True)
-class LinkState:
-    """One RobotLink message: the link and the move the bridge is playing."""
-
-    robot_id: int
-    connected: bool
-    sequence: int = 0
-    primitive: int = 0
-    steps_done: int = 0
-    steps_total: int = 0
-    busy: bool = False
-    stamp: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -125,11 +103,6 @@ class TaskStateData:
     reason: int = 0  # smart_common.reasons.Reason: why the case ended (OK while running or when DONE)
 
 
-@dataclass(frozen=True)
-class NetListing:
-    """One loaded task net, as listed on /smart/task_nets (smart_msgs/TaskNets)."""
-
-    name: str
-    origin: str  # 'built-in', 'example', 'task_dir' or 'loaded'
-    summary: str
-    pnml: str
+def link_up(link: LinkState | None) -> bool:
+    """Whether a robot's last RobotLink says its link is connected (no RobotLink yet: not connected)."""
+    return link is not None and link.connected

@@ -1,6 +1,6 @@
 """Small parts of the supervisor with one job each: keep-alives, latency statistics, the collision monitor.
 
-Both are plain objects the :class:`.core.Supervisor` owns; neither knows
+Plain objects the motion dispatch and the safety part own; neither knows
 the tasks beyond the opaque ``owner`` a keep-alive is armed for.
 """
 
@@ -11,7 +11,9 @@ from dataclasses import dataclass
 import itertools
 import math
 
-from .model import LinkState, Motion, Primitive, World
+from smart_common.records import LinkState
+
+from .model import Motion, Primitive, World
 
 
 @dataclass
@@ -22,15 +24,10 @@ class KeepAlive:
     owner: object  # the case that sent it (its ``final`` ends the keep-alive)
     next_at: float  # monotonic time of the next republish
     give_up_at: float  # monotonic time after which the bridge surely reported it done (no more republishes)
-    sent: int = 0  # republishes so far
 
 
 class KeepAlives(dict[int, KeepAlive]):
     """Robot id → its walking command still playing; republished at a fixed period (the bridge's keep-alive)."""
-
-    def __init__(self) -> None:
-        super().__init__()
-        self.sent = 0  # keep-alive republishes (not decisions: not in the latency statistics)
 
     def arm(self, owner: object, m: Motion, period: float, play_time: float, now: float) -> None:
         """Remember a walking command for republishing (a STOP, or ``period`` <= 0, forgets the robot's)."""
@@ -47,8 +44,6 @@ class KeepAlives(dict[int, KeepAlive]):
                 del self[rid]
             elif now >= ka.next_at:
                 publish(ka.motion)
-                ka.sent += 1
-                self.sent += 1
                 # Fixed rate from the last due time; after a long stall, restart from now.
                 ka.next_at = ka.next_at + period if ka.next_at + period > now else now + period
 
@@ -71,8 +66,10 @@ class LatencyStats:
     def __init__(self) -> None:
         self.decision: list[float] = []
         self.capture: list[float] = []
+        self.count = 0  # every decision so far (the lists keep the last KEEP)
 
     def add(self, decision: float, capture: float) -> None:
+        self.count += 1
         self.decision.append(decision)
         self.capture.append(capture)
         del self.decision[:-self.KEEP]

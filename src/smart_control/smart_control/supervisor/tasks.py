@@ -15,7 +15,9 @@ the labels name:
   (``plan``, ``decide``, ``step``, ``retry_wait``, ``pause``, ``give_way``);
 - :class:`SystemEvents`, the live events the example1 net follows.
 
-Actions and guards see the supervisor only through :class:`.context.TaskContext`.
+Actions and guards see the supervisor only through :class:`.context.TaskContext`,
+and their case only through :class:`.context.CaseView` (this module does not
+import the case runner, which imports it).
 """
 
 from __future__ import annotations
@@ -25,18 +27,14 @@ import dataclasses
 from dataclasses import dataclass
 import enum
 import math
-from typing import TYPE_CHECKING
 
 from smart_common.reasons import Reason
 
 from . import geometry
-from .context import Child, TaskContext
-from .model import CaseState, PlanResult, Pose, Primitive, World
+from .context import CaseView, Child, TaskContext
+from .model import CaseState, PlanResult, Pose, Primitive, World, link_up
 from .plan_language import Call
 from .walking import Decision, Verdict, apply_step, decide
-
-if TYPE_CHECKING:
-    from .net_tasks import NetTask
 
 DIRECTION_PRIMITIVES = {'forward': Primitive.FORWARD, 'backward': Primitive.BACKWARD,
                         'left': Primitive.TURN_LEFT, 'right': Primitive.TURN_RIGHT}
@@ -56,7 +54,7 @@ class RunState(enum.Enum):
 class Walker:
     """One robot walking to a goal in a goto case: path, waypoint, the step being played, pause state."""
 
-    def __init__(self, ctx: TaskContext, task: NetTask, robot_id: int, goal: tuple[float, float], *,
+    def __init__(self, ctx: TaskContext, task: CaseView, robot_id: int, goal: tuple[float, float], *,
                  initial_plan: PlanResult | None = None, straight: bool = False, reverse: bool = False) -> None:
         self.ctx = ctx
         self.task = task
@@ -236,7 +234,7 @@ class ActionRun:
     #: actions report their own state instead).
     ANNOUNCE = True
 
-    def __init__(self, task: NetTask, place: str, call: Call, args: list[object]) -> None:
+    def __init__(self, task: CaseView, place: str, call: Call, args: list[object]) -> None:
         self.task = task
         self.ctx: TaskContext = task.ctx
         self.place = place
@@ -512,14 +510,14 @@ class StepRun(WalkerRun):
     def poll(self) -> None:
         w = self.w
         now = self.ctx.now()
-        if now - w.sent_at > w.spec.cycle_time * max(1, w.sent_steps) + self.ctx.config.step_timeout:
+        if now - w.sent_at > self.ctx.config.move_deadline(w.spec.cycle_time, w.sent_steps):
             seq = w.seq
             w.stop(force=True)
             self._end(RunState.FAILED, f'the bridge did not report step {seq} done within {now - w.sent_at:.1f} s')
             return
         # Our sequence played out, or a later command (e.g. a STOP) superseded it.
         link = self.ctx.link(w.robot_id)
-        if link is not None and link.connected and link.sequence >= w.seq and not link.busy:
+        if link_up(link) and link.sequence >= w.seq and not link.busy:
             w.fresh_after = max(link.stamp, w.sent_at)
             w.seq = 0
             self._end(RunState.DONE)
@@ -628,11 +626,11 @@ class PlayRun(ActionRun):
     def poll(self) -> None:
         rid = self.robot
         link = self.ctx.link(rid)
-        if link is None or not link.connected:
+        if not link_up(link):
             self._halt()
             self._end(RunState.FAILED, 'link down', Reason.LINK_DOWN)
-        elif self.ctx.now() - self.sent_at > self.ctx.robots[rid].cycle_time * self.steps + \
-                self.ctx.config.step_timeout:
+        elif self.ctx.now() - self.sent_at > self.ctx.config.move_deadline(self.ctx.robots[rid].cycle_time,
+                                                                           self.steps):
             self._halt()
             self._end(RunState.FAILED, 'the bridge did not report the move done in time')
         elif link.sequence == self.seq and not link.busy:
@@ -879,7 +877,7 @@ class SystemEvents:
 
 
 # ====================================================================== guards
-GuardFunction = Callable[['NetTask', str, Call, list[object]], bool]
+GuardFunction = Callable[[CaseView, str, Call, list[object]], bool]
 
 
 def _point(args: list[object]) -> tuple[tuple[float, float], list[object]]:
@@ -888,27 +886,27 @@ def _point(args: list[object]) -> tuple[tuple[float, float], list[object]]:
     return (float(args[0]), float(args[1])), args[2:]
 
 
-def _near(t: NetTask, _tid: str, _c: Call, args: list[object]) -> bool:
+def _near(t: CaseView, _tid: str, _c: Call, args: list[object]) -> bool:
     a, b, d = t.pose(args[0]), t.pose(args[1]), float(args[2])
     return a is not None and b is not None and a.distance_to(b.x, b.y) < d
 
 
-def _far(t: NetTask, _tid: str, _c: Call, args: list[object]) -> bool:
+def _far(t: CaseView, _tid: str, _c: Call, args: list[object]) -> bool:
     a, b, d = t.pose(args[0]), t.pose(args[1]), float(args[2])
     return a is not None and b is not None and a.distance_to(b.x, b.y) >= d
 
 
-def _visible(t: NetTask, _tid: str, _c: Call, args: list[object]) -> bool:
+def _visible(t: CaseView, _tid: str, _c: Call, args: list[object]) -> bool:
     return t.pose(args[0]) is not None
 
 
-def _at(t: NetTask, _tid: str, _c: Call, args: list[object]) -> bool:
+def _at(t: CaseView, _tid: str, _c: Call, args: list[object]) -> bool:
     pose = t.pose(args[0])
     (x, y), rest = _point(args[1:])
     return pose is not None and pose.distance_to(x, y) <= float(rest[0])
 
 
-def _blocked(t: NetTask, tid: str, c: Call, args: list[object]) -> bool:
+def _blocked(t: CaseView, tid: str, c: Call, args: list[object]) -> bool:
     """The robot's walk cannot go on: an obstacle in its straight corridor to its goal, or it waits for a path."""
     rid = args[0]
     walk = t.ctx.walk_of(rid)
@@ -924,40 +922,39 @@ def _blocked(t: NetTask, tid: str, c: Call, args: list[object]) -> bool:
     return t.held_for(tid, c, holds, float(args[1]) if len(args) > 1 else 0.0)
 
 
-def _link_up(t: NetTask, _tid: str, _c: Call, args: list[object]) -> bool:
-    link = t.ctx.link(args[0])
-    return link is not None and link.connected
+def _link_up(t: CaseView, _tid: str, _c: Call, args: list[object]) -> bool:
+    return t.ctx.link_up(args[0])
 
 
-def _after(t: NetTask, tid: str, _c: Call, args: list[object]) -> bool:
+def _after(t: CaseView, tid: str, _c: Call, args: list[object]) -> bool:
     now = t.ctx.now()
     since = max((t.marked_since.get(p, now) for p in t.plan.net.preset(tid)), default=now)
     return now - since >= float(args[0])
 
 
-def _fired_n(t: NetTask, _tid: str, _c: Call, args: list[object]) -> bool:
+def _fired_n(t: CaseView, _tid: str, _c: Call, args: list[object]) -> bool:
     return t.fired_count(str(args[0])) >= int(args[1])
 
 
-def _done(t: NetTask, tid: str, _c: Call, _args: list[object]) -> bool:
+def _done(t: CaseView, tid: str, _c: Call, _args: list[object]) -> bool:
     runs = t.inputs(tid)
     return bool(runs) and all(r.state is RunState.DONE for r in runs)
 
 
-def _failed(t: NetTask, tid: str, _c: Call, _args: list[object]) -> bool:
+def _failed(t: CaseView, tid: str, _c: Call, _args: list[object]) -> bool:
     return any(r.state is RunState.FAILED for r in t.inputs(tid))
 
 
-def _safe(t: NetTask, _tid: str, _c: Call, args: list[object]) -> bool:
+def _safe(t: CaseView, _tid: str, _c: Call, args: list[object]) -> bool:
     return t.ctx.safety_reason(args[0]) is None
 
 
-def _held(t: NetTask, _tid: str, _c: Call, args: list[object]) -> bool:
+def _held(t: CaseView, _tid: str, _c: Call, args: list[object]) -> bool:
     return t.ctx.holder(args[0]) is not None
 
 
 def _walker_says(attr: str) -> GuardFunction:
-    def guard(t: NetTask, _tid: str, _c: Call, args: list[object]) -> bool:
+    def guard(t: CaseView, _tid: str, _c: Call, args: list[object]) -> bool:
         w = t.walkers.get(args[0])
         if w is None:
             return False
@@ -967,12 +964,12 @@ def _walker_says(attr: str) -> GuardFunction:
     return guard
 
 
-def _pushes_left(t: NetTask, _tid: str, _c: Call, _args: list[object]) -> bool:
+def _pushes_left(t: CaseView, _tid: str, _c: Call, _args: list[object]) -> bool:
     return t.survey is not None and t.survey.pushes_left
 
 
 def _event(name: str) -> GuardFunction:
-    def guard(t: NetTask, _tid: str, _c: Call, _args: list[object]) -> bool:
+    def guard(t: CaseView, _tid: str, _c: Call, _args: list[object]) -> bool:
         return bool(getattr(t.ctx.events, name))
     guard.__doc__ = f'The system event {name} is pending.'
     return guard
