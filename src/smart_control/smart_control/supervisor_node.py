@@ -16,6 +16,7 @@ from rclpy.duration import Duration
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 from rclpy.task import Future
 
 from smart_common import topics
@@ -31,9 +32,10 @@ from smart_control.supervisor.builtin_nets import default_nets_dir, load_builtin
 from smart_control.supervisor.catalog import NetCatalog
 from smart_control.supervisor.config import SupervisorConfig, specs_from_robots_config
 from smart_control.supervisor.core import Supervisor
-from smart_control.supervisor.exceptions import SupervisorError
+from smart_control.supervisor.exceptions import SupervisorError, WorldDecodeError
 from smart_control.supervisor.model import Motion, PlanResult, Pose, RobotView, TaskStateData, World
 from smart_control.supervisor.replies import Reply
+from smart_control.supervisor.world_cdr import world_from_cdr
 from smart_msgs.msg import MotionCommand, RobotLink, TaskNets, TaskState, WorldState
 from smart_msgs.srv import FreeRide, LoadTask, MoveTo, PlanPath, RunTask, Stop
 from smart_ros.node_main import run_node
@@ -166,8 +168,9 @@ class SupervisorNode(Node):
         self._timer_on = False
         self.sup = Supervisor(config, robots, catalog, self, arena.size)
         self._actions = SupervisorActions(self, self.sup)
+        # Raw: the world's bytes are read straight into a World (supervisor.world_cdr), not built into a message.
         self.create_subscription(WorldState, topics.WORLD, self._world_callback,
-                                 QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE))
+                                 QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE), raw=True)
         for rid in robots:
             self.create_subscription(RobotLink, topics.robot_topic(rid, topics.LINK), self._link_callback, latched,
                                      event_callbacks=_quiet_sub())
@@ -183,6 +186,7 @@ class SupervisorNode(Node):
         self._freshness = FreshnessWatchdog(node_config.fresh_timeout)
         self._fresh_timer = self.create_timer(max(node_config.fresh_timeout, 0.01), self._freshness_callback,
                                               autostart=False)
+        self._fresh_armed_for = math.inf  # monotonic time the freshness timer fires (inf: it is off)
         self._wake()
         self.get_logger().info(
             f'supervisor ready: robots {sorted(robots)} from {robots_file}; '
@@ -298,12 +302,19 @@ class SupervisorNode(Node):
         callback(PlanResult(bool(resp.success), resp.message, wps, float(resp.length)))
 
     # ------------------------------------------------------------ callbacks
-    def _world_callback(self, msg: WorldState) -> None:
+    def _world_callback(self, data: bytes) -> None:
         now = time.monotonic()
-        latency = time.time() - seconds(msg.header.stamp)  # capture → here, on the wall clocks
-        if self._freshness.on_world(bool(msg.stale), int(msg.frame_number), now, latency):
-            self._arm(self._fresh_timer, self._freshness.remaining(now))
-        world = world_from_msg(msg, now)
+        try:
+            world = world_from_cdr(data, now)
+        except WorldDecodeError:  # another encoding than the middlewares' usual one: the full way
+            world = world_from_msg(deserialize_message(data, WorldState), now)
+        latency = time.time() - world.stamp  # capture → here, on the wall clocks
+        if self._freshness.on_world(world.stale, world.frame_number, now, latency) and \
+                self._freshness.deadline < self._fresh_armed_for:
+            # The timer fires at the deadline it was armed for and then waits out the rest (below): only a
+            # deadline earlier than that one (a world that came late) re-arms it. A reset per world would
+            # wake the executor once more per world.
+            self._arm_freshness(now)
         self.sup.on_world(world)
         if self._actions is not None:
             self._actions.on_world(world)
@@ -314,16 +325,18 @@ class SupervisorNode(Node):
         if self._freshness.due(now) and world is not None and not world.stale:
             self.get_logger().warning(f'no fresh world for {self._freshness.timeout:.2f} s: stopping walking robots')
             self.sup.on_world(replace(world, stale=True, received=now))
-        self._arm(self._fresh_timer, self._freshness.remaining(now))  # early (timer jitter): the rest of the wait
+        self._arm_freshness(now)  # a fresh world moved the deadline (or the timer was early): the rest of the wait
 
-    @staticmethod
-    def _arm(timer, after: float | None) -> None:
-        """Fire ``timer`` once ``after`` seconds from now (None: not at all)."""
+    def _arm_freshness(self, now: float) -> None:
+        """Fire the freshness timer once, at the watchdog's deadline (not at all when it has none)."""
+        after = self._freshness.remaining(now)
         if after is None:
-            timer.cancel()
+            self._fresh_timer.cancel()
+            self._fresh_armed_for = math.inf
             return
-        timer.timer_period_ns = max(1_000_000, int(after * 1e9))
-        timer.reset()
+        self._fresh_timer.timer_period_ns = max(1_000_000, int(after * 1e9))
+        self._fresh_timer.reset()
+        self._fresh_armed_for = now + after
 
     def _wake(self) -> None:
         """Run the timeout timer (from now on, until everything is quiet again)."""

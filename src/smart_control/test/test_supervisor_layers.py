@@ -13,7 +13,7 @@ PACKAGE = Path(core.__file__).resolve().parent
 
 #: The supervisor package bottom-up: a module imports only modules before it (anywhere in the file, also
 #: for type checking), so there is no import circle and the parts never reach up into the core.
-LAYERS = ('exceptions', 'model', 'geometry', 'walking', 'config', 'cases', 'plan_language', 'builtin_nets',
+LAYERS = ('exceptions', 'model', 'world_cdr', 'geometry', 'walking', 'config', 'cases', 'plan_language', 'builtin_nets',
           'replies', 'context', 'monitors', 'fleet', 'safety', 'dispatch', 'catalog', 'tasks', 'net_tasks',
           'casebook', 'core')
 

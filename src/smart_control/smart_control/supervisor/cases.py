@@ -69,7 +69,16 @@ def check_sound(net) -> tuple[bool, str]:
 
 
 class Case:
-    """One token run of a task in a checked task net (:class:`CaseNet`)."""
+    """One token run of a task in a checked task net (:class:`CaseNet`).
+
+    A case steps on every world, and a sound net's markings repeat (the system case goes round the
+    same five on every frame): the enabled transitions of a marking and the marking a firing leads
+    to are remembered per marking (at most ``CACHE`` of each), so a step that fires what it fired
+    before costs no preset tests and no new marking.
+    """
+
+    CACHE = 512  # markings remembered (a net with more reachable ones starts again from empty)
+    HISTORY = 1000  # the last this many transition names are kept in ``history``
 
     def __init__(
         self,
@@ -92,14 +101,16 @@ class Case:
         self.reason = Reason.OK  # why it ended (OK when DONE; set by fail, cancel and abort)
         self._fail_reason = Reason.TASK_FAILED
         self.last_transition = ''
-        self.history: list[str] = []  # names of the transitions fired, in order
+        self.history: list[str] = []  # names of the transitions fired, in order (the last HISTORY or more)
         self.started = now()
         self.ended: float | None = None
         self._order = {tid: k for k, tid in enumerate(net.net.transitions)}
         self._listeners: list[Callable[[Case], None]] = []
         self._firing = False
-        self._enabled: list[tuple[str, Binding]] = []
-        self._enabled_in: Marking | None = None  # the marking _enabled is for
+        self._enabled: dict[Marking, list[tuple[str, Binding]]] = {}
+        self._next: dict[tuple[Marking, str], Marking] = {}
+        #: Whether a change is published now (None: always); a final state is always published.
+        self.publish_when: Callable[[Case], bool] | None = None
 
     # ------------------------------------------------------------------ state
     @property
@@ -120,6 +131,8 @@ class Case:
                 self.publish()
 
     def publish(self) -> None:
+        if self.publish_when is not None and not self.final and not self.publish_when(self):
+            return
         self._publish(
             TaskStateData(
                 task_id=self.task_id,
@@ -140,17 +153,20 @@ class Case:
         return [tid for tid, _ in self._enabled_now()]
 
     def _enabled_now(self) -> list[tuple[str, Binding]]:
-        """(id, binding) of the enabled transitions in :meth:`enabled`'s order, kept while the marking is the same.
+        """(id, binding) of the enabled transitions in :meth:`enabled`'s order, remembered per marking.
 
         A marking is immutable and the bindings fixed: most steps fire nothing, and each would
         otherwise test every transition's preset and sort again (a case steps on every world).
         """
-        if self._enabled_in is not self.marking:
+        pairs = self._enabled.get(self.marking)
+        if pairs is None:
             ids = self.net.net.enabled_transitions(self.marking)
             pairs = [(t, self._binding(t)) for t in ids]
             pairs.sort(key=lambda e: (e[1].priority, self._order[e[0]]))
-            self._enabled, self._enabled_in = pairs, self.marking
-        return self._enabled
+            if len(self._enabled) >= self.CACHE:
+                self._enabled.clear()
+            self._enabled[self.marking] = pairs
+        return pairs
 
     def _binding(self, tid: str) -> Binding:
         return self.bindings.get(self.net.name_of(tid), Binding(guard=lambda _t: False))
@@ -169,10 +185,19 @@ class Case:
         return fired
 
     def _fire(self, tid: str, b: Binding) -> None:
-        self.marking = self.net.net.fire(self.marking, tid)
+        key = (self.marking, tid)
+        after = self._next.get(key)
+        if after is None:
+            after = self.net.net.fire(self.marking, tid)
+            if len(self._next) >= self.CACHE:
+                self._next.clear()
+            self._next[key] = after
+        self.marking = after
         name = self.net.name_of(tid)
         self.last_transition = name
         self.history.append(name)
+        if len(self.history) > 2 * self.HISTORY:
+            del self.history[:-self.HISTORY]
         if b.action is not None:
             self._firing = True
             try:

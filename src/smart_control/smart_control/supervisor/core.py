@@ -199,7 +199,8 @@ class Supervisor:
             return  # an older frame overtook: ignore it
         if taken[1]:
             self.cases.events.new_frame()
-        for high, low in self.safety.collisions(self.cases.walk_of, self.cases.holds.__contains__):
+        for high, low in self.safety.collisions(self.cases.walk_of, self.cases.holds.__contains__,
+                                                walking=not self.cases.quiet):
             self.cases.launch(self.catalog.builtin['collision'], [high, low], {}, owner=False)
         self.run()
 

@@ -13,3 +13,7 @@ class NetLoadError(SupervisorError):
 
 class ConfigurationError(SupervisorError):
     """A supervisor parameter or robot description is invalid (names the field and the reason)."""
+
+
+class WorldDecodeError(SupervisorError):
+    """A serialised WorldState the fast reader cannot take (another encoding, or cut short): decode it fully."""

@@ -93,6 +93,11 @@ class CollisionMonitor:
     def __init__(self) -> None:
         self._disarmed: set[frozenset[int]] = set()
 
+    @property
+    def disarmed(self) -> int:
+        """Pairs waiting to be far enough apart to be armed again."""
+        return len(self._disarmed)
+
     def scan(self, world: World, robot_ids: Iterable[int], collision_distance: float, release_distance: float,
              held: Callable[[int], bool], closing: Callable[[int, int], bool]) -> list[tuple[int, int]]:
         """The (higher-priority, lower-priority) pairs that need a collision case now (lower id = higher).

@@ -23,7 +23,7 @@ from smart_common.reasons import Reason
 
 from .cases import Binding, Case
 from .context import TaskContext
-from .model import FINAL_STATES, CaseState, Pose, TaskStateData
+from .model import CaseState, Pose, TaskStateData
 from .plan_language import EVENT_GUARDS, And, Call, Expr, Not, Num, Or, Param, PlanNet, Word, positive_atoms
 from .tasks import ACTION_RUNS, GUARD_FUNCTIONS, MOTION_ACTIONS, ActionRun, RunState, Survey, Walker
 
@@ -261,15 +261,17 @@ class SystemTask(NetTask):
     def __init__(self, ctx: TaskContext, task_id: str, plan: PlanNet) -> None:
         self._last_pub = -math.inf
         super().__init__(ctx, task_id, plan, {}, {})
+        self.case.publish_when = self._due  # not even built between two publishes (five firings a frame)
+
+    def _due(self, _case: Case) -> bool:
+        return self.ctx.now() - self._last_pub >= self.ctx.config.system_publish_period
 
     def _publish(self, state: TaskStateData) -> None:
-        now = self.ctx.now()
-        if state.state in FINAL_STATES or now - self._last_pub >= self.ctx.config.system_publish_period:
-            self._last_pub = now
-            ev = self.ctx.events
-            self.case.message = f'frames skipped {ev.skipped_frames}; plans pending {ev.plan_requested}'
-            state.message = self.case.message
-            self.ctx.publish_task(state)
+        self._last_pub = self.ctx.now()
+        ev = self.ctx.events
+        self.case.message = f'frames skipped {ev.skipped_frames}; plans pending {ev.plan_requested}'
+        state.message = self.case.message
+        self.ctx.publish_task(state)
 
 
 class _PlanCase(Case):

@@ -91,15 +91,16 @@ class Safety:
                           f'{ob.id} at ({ob.x:.2f}, {ob.y:.2f})')
         return None
 
-    def collisions(self, walk_of: Callable[[int], WalkView | None],
-                   held: Callable[[int], bool]) -> list[tuple[int, int]]:
+    def collisions(self, walk_of: Callable[[int], WalkView | None], held: Callable[[int], bool],
+                   walking: bool = True) -> list[tuple[int, int]]:
         """The (higher-priority, lower-priority) pairs of robots that need a collision case on the newest world.
 
         ``walk_of(rid)``: the walk of the case driving the robot (None: nothing walks it); ``held(rid)``: a
-        collision case holds it already.
+        collision case holds it already; ``walking``: some case may walk a robot (False: none runs, so no
+        pair can need a case and only pairs waiting to be armed again are looked at).
         """
         w = self._fleet.world
-        if w is None:
+        if w is None or (not walking and not self._collisions.disarmed):
             return []
 
         def closing(a: int, b: int) -> bool:
