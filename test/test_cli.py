@@ -6,6 +6,7 @@ import json
 import os
 from pathlib import Path
 import random
+import re
 import signal
 import subprocess
 import sys
@@ -424,3 +425,40 @@ def test_task_load_and_parameters_reach_the_services(stand_in, tmp_path):
 
 if __name__ == '__main__':
     sys.exit(pytest.main([__file__, '-v']))
+
+
+# ---------------------------------------------------------------------- waits under load (issue 28)
+def test_a_server_that_never_answers_is_named_as_slow_not_as_a_graph_that_is_down(ros):
+    """A supervisor that is discovered but never answers (its node is never spun): the call was slow."""
+    import time
+
+    import rclpy
+
+    from smart_msgs.srv import MoveTo
+
+    stuck = rclpy.create_node('supervisor', context=ros.context)  # in this process, never spun
+    try:
+        stuck.create_service(MoveTo, '/smart/move_to', lambda _req, res: res)
+        t0 = time.monotonic()
+        res = smart('--timeout', '4', 'move', '1', '0.5', '0.4')
+        took = time.monotonic() - t0
+    finally:
+        stuck.destroy_node()
+    assert res.returncode == 2, res
+    line = res.stderr.strip()
+    assert 'no node of the SMART graph' not in line and 'Traceback' not in line, line
+    assert '/smart/move_to did not answer: it was discovered after' in line, line
+    assert 'not answered within' in line and 'the supervisor node is busy or stuck' in line, line
+    # --timeout still bounds it: the call waited --timeout x the discovery's slowness, at most 5 x.
+    waited = float(re.search(r'not answered within ([0-9.]+) s', line).group(1))
+    assert 4.0 <= waited <= 20.0 and took < 2 * 20.0 + 10, (waited, took)
+
+
+def test_a_running_graph_without_the_service_says_which_node_is_missing(ros):
+    """Nodes are discovered but none offers /smart/move_to: the message names its server, not a dead graph."""
+    # The fixture's node is the graph seen (a new client may take seconds to discover it: --timeout 5).
+    res = smart('--timeout', '5', 'move', '1', '0.5', '0.4')
+    assert res.returncode == 2, res
+    line = res.stderr.strip()
+    assert 'although the graph is running' in line and 'discovery of /smart/move_to was not done' in line, line
+    assert 'the supervisor node that serves it was not discovered' in line, line

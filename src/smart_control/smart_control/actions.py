@@ -26,6 +26,7 @@ from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from rclpy.task import Future
 
+from smart_common import topics
 from smart_common.reasons import Reason
 from smart_control.goals import Ending, GoalTrack, end_reason, ending, marking_text, turn_steps
 from smart_control.supervisor.model import CaseState, Primitive, TaskStateData
@@ -74,10 +75,10 @@ class SupervisorActions:
         self._takes_parameters = 'parameters' in inspect.signature(sup.run_task).parameters
         group = ReentrantCallbackGroup()
         self._servers = [
-            ActionServer(node, Navigate, '/smart/navigate', execute_callback=self._navigate_callback,
+            ActionServer(node, Navigate, topics.NAVIGATE, execute_callback=self._navigate_callback,
                          goal_callback=self._goal_callback, cancel_callback=self._cancel_callback,
                          callback_group=group),
-            ActionServer(node, RunTaskAction, '/smart/task', execute_callback=self._task_callback,
+            ActionServer(node, RunTaskAction, topics.TASK, execute_callback=self._task_callback,
                          goal_callback=self._goal_callback, cancel_callback=self._cancel_callback,
                          callback_group=group),
         ]

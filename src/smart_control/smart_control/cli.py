@@ -27,6 +27,12 @@ the timeout) or bad arguments, 130 a ``--wait`` goal cancelled with Ctrl-C.
 For ``task check`` as ``smart-petri check``: 0 the net passes, 1 it is refused (the
 verdict names the element and the reason), 2 the file cannot be read or parsed.
 
+Waits scale with the load the graph shows (smart_control.waits): ``--timeout``
+(3 s) to discover any node of the graph; once it is seen after d s, the
+service and the call get up to --timeout x d / 0.5 s (at most 5 x); a wait that
+runs out says which one (discovery of the graph, of the service, or the call)
+and which node serves the service.
+
 A request is sent once the service is discovered and its reply path works:
 right after the graph started, DDS may drop a reply whose reader the server
 has not matched yet, so the client first repeats a harmless probe of the same
@@ -49,8 +55,10 @@ import threading
 import time
 from typing import Any
 
+from smart_common import topics
 from smart_common.enums import PRIMITIVE_ALIASES, Primitive, state_name
 from smart_common.robot_config import MAX_ROBOT_ID
+from smart_control.waits import Waits, not_answered, not_discovered, not_running
 
 EXIT_OK = 0
 EXIT_REFUSED = 1
@@ -64,8 +72,17 @@ RETRY_SLICE = 1.0
 PRIMITIVES = {'forward': Primitive.FORWARD, 'backward': Primitive.BACKWARD} | PRIMITIVE_ALIASES
 
 
+#: The node that serves each interface the CLI uses (named in a message when it is slow or missing).
+SERVERS = {topics.MOVE_TO: 'supervisor', topics.STOP: 'supervisor', topics.FREE_RIDE: 'supervisor',
+           topics.RUN_TASK: 'supervisor', topics.LOAD_TASK: 'supervisor', topics.NAVIGATE: 'supervisor',
+           topics.TASK: 'supervisor', topics.TASKS: 'supervisor', topics.WORLD_STATE: 'vision'}
+
+#: Seconds between two looks at the graph while discovering.
+DISCOVERY_SLICE = 0.02
+
+
 class GraphUnavailable(Exception):
-    """The service or topic a command needs is not there: the graph is not running."""
+    """The service or topic a command needs is not there or does not answer (the message says which wait ran out)."""
 
 
 def _robot_id(text: str) -> int:
@@ -175,6 +192,8 @@ class Client:
 
         self._rclpy = rclpy
         self.timeout = timeout
+        self.waits = Waits(timeout)
+        self.call_timeout = timeout  # the wait for an answer, scaled once a service is discovered
         # No rclpy signal handlers: Ctrl-C is a KeyboardInterrupt and the context stays up to send a cancel.
         rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
         self.node = rclpy.create_node(f'smart_cli_{int(time.time() * 1000) % 1000000}')
@@ -195,32 +214,60 @@ class Client:
         client.remove_pending_request(future)
         return None
 
+    def graph_nodes(self) -> list[str]:
+        """The names of the other nodes discovered in this ROS domain (the graph, as far as it is seen)."""
+        own = self.node.get_name()
+        return [n for n in self.node.get_node_names() if n != own and not n.startswith('smart_cli_')]
+
+    def discover(self, name: str, ready: Callable[[], bool]) -> float:
+        """Wait until ``ready()`` (the service, action server or publisher ``name`` is discovered); the seconds
+        it took. The wait grows with how slowly the graph itself was discovered (:class:`Waits`); when it runs
+        out, GraphUnavailable says whether nothing of the graph was seen or only ``name`` was not."""
+        start = time.monotonic()
+        seen_after: float | None = None
+        while True:
+            elapsed = time.monotonic() - start
+            if ready():
+                self.call_timeout = self.waits.call_wait(elapsed)
+                return elapsed
+            if seen_after is None and self.graph_nodes():
+                seen_after = elapsed
+            waited = self.waits.discovery_wait(seen_after)
+            if elapsed > waited:
+                if seen_after is None:
+                    raise GraphUnavailable(not_running(name, waited))
+                raise GraphUnavailable(not_discovered(name, SERVERS.get(name, '?'), seen_after, waited,
+                                                      self.graph_nodes()))
+            time.sleep(DISCOVERY_SLICE)  # discovery runs in the middleware's threads
+
     def call(self, srv_type: Any, name: str, request: Any, *, probe: Any = None, idempotent: bool = False) -> Any:
         """Call a service and return its response (GraphUnavailable if it is not there or never answers).
 
         Right after the server started, its reply may be dropped before DDS matched our reader. A
         request that is safe to repeat (``idempotent``) is sent again every RETRY_SLICE s; for
         any other one, ``probe`` (a request the server refuses without effect) is repeated until it
-        is answered, which proves the reply path, then ``request`` is sent once.
+        is answered, which proves the reply path, then ``request`` is sent once. The answer may take
+        :attr:`call_timeout` (scaled by the discovery time).
         """
         client = self.node.create_client(srv_type, name)
-        deadline = time.monotonic() + self.timeout
-        if not client.wait_for_service(timeout_sec=self.timeout):
-            raise GraphUnavailable(f'{name} is not available: is the SMART graph running? (scripts/run.sh)')
+        found = self.discover(name, client.service_is_ready)
+        wait = self.call_timeout
+        deadline = time.monotonic() + wait
         first = probe if probe is not None else request if idempotent else None
         while first is not None:
             left = deadline - time.monotonic()
             if left <= 0:
-                raise GraphUnavailable(f'{name} did not answer within {self.timeout:g} s')
+                raise GraphUnavailable(not_answered(name, SERVERS.get(name, '?'), found, wait,
+                                                    'the request' if first is request else 'a probe request'))
             response = self._answer(client, first, min(RETRY_SLICE, left))
             if response is not None:
                 if first is request:
                     return response
                 break
-        response = self._answer(client, request, max(0.0, deadline - time.monotonic()) if probe is not None
-                                else self.timeout)
+        left = max(0.0, deadline - time.monotonic()) if probe is not None else wait
+        response = self._answer(client, request, left)
         if response is None:
-            raise GraphUnavailable(f'{name} did not answer within {self.timeout:g} s')
+            raise GraphUnavailable(not_answered(name, SERVERS.get(name, '?'), found, wait, 'the request'))
         return response
 
     def action_client(self, action_type: Any, name: str, probe: Any) -> Any:
@@ -229,13 +276,13 @@ class Client:
         from rclpy.action import ActionClient
 
         client = ActionClient(self.node, action_type, name)
-        deadline = time.monotonic() + self.timeout
-        if not client.wait_for_server(timeout_sec=self.timeout):
-            raise GraphUnavailable(f'{name} is not available: is the SMART graph running? (scripts/run.sh)')
+        found = self.discover(name, client.server_is_ready)
+        wait = self.call_timeout
+        deadline = time.monotonic() + wait
         while True:
             left = deadline - time.monotonic()
             if left <= 0:
-                raise GraphUnavailable(f'{name} did not answer within {self.timeout:g} s')
+                raise GraphUnavailable(not_answered(name, SERVERS.get(name, '?'), found, wait, 'a probe goal'))
             future = client.send_goal_async(probe)
             self.executor.spin_until_future_complete(future, timeout_sec=min(RETRY_SLICE, left))
             if future.done():
@@ -251,14 +298,13 @@ class Client:
         from smart_msgs.msg import TaskState
 
         qos = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
-        self.node.create_subscription(TaskState, '/smart/tasks', callback, qos)
+        self.node.create_subscription(TaskState, topics.TASKS, callback, qos)
 
     def wait_for_publisher(self, topic: str) -> None:
-        deadline = time.monotonic() + self.timeout
-        while self.node.count_publishers(topic) == 0:
-            if time.monotonic() > deadline:
-                raise GraphUnavailable(f'nobody publishes {topic}: is the SMART graph running? (scripts/run.sh)')
-            self.executor.spin_once(timeout_sec=0.05)
+        try:
+            self.discover(topic, lambda: self.node.count_publishers(topic) > 0)
+        except GraphUnavailable as err:
+            raise GraphUnavailable(f'nobody publishes {topic}: {err}') from err
 
     def spin_once(self, timeout: float) -> None:
         self.executor.spin_once(timeout_sec=timeout)
@@ -276,9 +322,10 @@ def format_task(msg: Any) -> str:
 
 
 def world_to_dict(world: Any) -> dict[str, Any]:
-    stamp = world.header.stamp.sec + world.header.stamp.nanosec * 1e-9
+    from smart_ros.records import seconds
+
     return {
-        'stamp': stamp,
+        'stamp': seconds(world.header.stamp),
         'frame_id': world.header.frame_id,
         'frame_number': world.frame_number,
         'stale': world.stale,
@@ -292,7 +339,7 @@ def world_to_dict(world: Any) -> dict[str, Any]:
                 'x': r.pose.x,
                 'y': r.pose.y,
                 'theta': r.pose.theta,
-                'last_seen': r.last_seen.sec + r.last_seen.nanosec * 1e-9,
+                'last_seen': seconds(r.last_seen),
             }
             for r in world.robots
         ],
@@ -447,8 +494,8 @@ def _run_goal(client: Client, action_client: Any, name: str, goal: Any, args: ar
     handle = None
     cancel = ''  # why the goal is cancelled: 'interrupt' (Ctrl-C) or 'timeout' (--wait-timeout)
     try:
-        if not wait(sent, client.timeout):
-            raise GraphUnavailable(f'{name}: no goal response within {client.timeout:g} s')
+        if not wait(sent, client.call_timeout):
+            raise GraphUnavailable(not_answered(name, SERVERS.get(name, '?'), 0.0, client.call_timeout, 'the goal'))
         handle = sent.result()
         if not handle.accepted:
             out(json.dumps({'status': 'REJECTED'}) if args.json else 'REJECTED by the action server')
@@ -460,15 +507,15 @@ def _run_goal(client: Client, action_client: Any, name: str, goal: Any, args: ar
     except KeyboardInterrupt:
         cancel = 'interrupt'
         if handle is None:  # Ctrl-C while the goal was being sent (its feedback may already be printed)
-            if wait(sent, client.timeout, interruptible=False):
+            if wait(sent, client.call_timeout, interruptible=False):
                 handle = sent.result()
             if handle is None or not handle.accepted:
                 return EXIT_INTERRUPTED
             result = handle.get_result_async()
     code = EXIT_INTERRUPTED if cancel == 'interrupt' else EXIT_REFUSED
     if cancel:  # cancel, and wait (for the timeout) for the result that says so
-        wait(handle.cancel_goal_async(), client.timeout, interruptible=False)
-        wait(result, client.timeout, interruptible=False)
+        wait(handle.cancel_goal_async(), client.call_timeout, interruptible=False)
+        wait(result, client.call_timeout, interruptible=False)
         if not result.done():
             return code
     for _ in range(5):  # feedback (a topic) may still be on its way when the result (a service) is in
@@ -493,37 +540,37 @@ def run(args: argparse.Namespace, out: Callable[[str], None]) -> int:
     try:
         if args.command == 'move':
             if args.wait:  # robot 0 is refused at once (unknown robot): a probe without effect
-                action = client.action_client(Navigate, '/smart/navigate', Navigate.Goal(robot_id=0))
+                action = client.action_client(Navigate, topics.NAVIGATE, Navigate.Goal(robot_id=0))
                 goal = Navigate.Goal(robot_id=args.robot, x=args.x, y=args.y)
-                return run_goal(client, action, '/smart/navigate', goal, args, out)
-            res = client.call(MoveTo, '/smart/move_to', MoveTo.Request(robot_id=args.robot, x=args.x, y=args.y),
+                return run_goal(client, action, topics.NAVIGATE, goal, args, out)
+            res = client.call(MoveTo, topics.MOVE_TO, MoveTo.Request(robot_id=args.robot, x=args.x, y=args.y),
                               probe=MoveTo.Request(robot_id=0))
             show(verdict(res.accepted, res.reason, res.message, res.task_id))
             return EXIT_OK if res.accepted else EXIT_REFUSED
         if args.command == 'stop':
-            res = client.call(Stop, '/smart/stop', Stop.Request(robot_id=args.robot), idempotent=True)
+            res = client.call(Stop, topics.STOP, Stop.Request(robot_id=args.robot), idempotent=True)
             v = verdict(res.ok, res.reason, res.message)
             out(json.dumps(v) if args.json else f'{"stopped" if res.ok else "refused"}: {res.message}')
             return EXIT_OK if res.ok else EXIT_REFUSED
         if args.command == 'ride':
             req = FreeRide.Request(robot_id=args.robot, primitive=int(PRIMITIVES[args.direction]), steps=args.steps)
-            res = client.call(FreeRide, '/smart/free_ride', req, probe=FreeRide.Request(robot_id=0, primitive=1,
+            res = client.call(FreeRide, topics.FREE_RIDE, req, probe=FreeRide.Request(robot_id=0, primitive=1,
                                                                                          steps=1))
             show(verdict(res.accepted, res.reason, res.message, res.task_id))
             return EXIT_OK if res.accepted else EXIT_REFUSED
         if args.command == 'task':
             if args.wait:  # a nameless task is refused at once (unknown task): a probe without effect
-                action = client.action_client(RunTaskAction, '/smart/task', RunTaskAction.Goal(name=''))
+                action = client.action_client(RunTaskAction, topics.TASK, RunTaskAction.Goal(name=''))
                 goal = RunTaskAction.Goal(name=args.name, robot_ids=list(args.robots), x=args.goal[0], y=args.goal[1],
                                           parameters=list(args.param))
-                return run_goal(client, action, '/smart/task', goal, args, out)
+                return run_goal(client, action, topics.TASK, goal, args, out)
             req = RunTask.Request(name=args.name, robot_ids=list(args.robots), x=args.goal[0], y=args.goal[1],
                                   parameters=list(args.param))
-            res = client.call(RunTask, '/smart/run_task', req, probe=RunTask.Request(name=''))
+            res = client.call(RunTask, topics.RUN_TASK, req, probe=RunTask.Request(name=''))
             show(verdict(res.accepted, res.reason, res.message, res.task_id))
             return EXIT_OK if res.accepted else EXIT_REFUSED
         if args.command == 'world':
-            res = client.call(GetWorldState, '/smart/world_state', GetWorldState.Request(), idempotent=True)
+            res = client.call(GetWorldState, topics.WORLD_STATE, GetWorldState.Request(), idempotent=True)
             if not res.valid:
                 out(json.dumps({'valid': False}) if args.json else
                     'no world state yet: the vision node has not processed a frame')
@@ -532,7 +579,7 @@ def run(args: argparse.Namespace, out: Callable[[str], None]) -> int:
             out(json.dumps(data) if args.json else format_world(data))
             return EXIT_OK
         if args.command == 'watch':
-            client.wait_for_publisher('/smart/tasks')
+            client.wait_for_publisher(topics.TASKS)
             client.subscribe_tasks(lambda msg: out(json.dumps(task_to_dict(msg)) if args.json else format_task(msg)))
             while True:
                 client.spin_once(0.2)
@@ -576,7 +623,7 @@ def load_task_file(client: Client, path: str, out: Callable[[str], None]) -> int
     except (OSError, UnicodeDecodeError) as err:
         out(f'refused: {path}: cannot read: {err}')
         return EXIT_UNAVAILABLE
-    res = client.call(LoadTask, '/smart/load_task', LoadTask.Request(pnml=text))
+    res = client.call(LoadTask, topics.LOAD_TASK, LoadTask.Request(pnml=text))
     out(f'{"loaded" if res.accepted else "refused"}: {res.message}' + (f' (as {res.name})' if res.name else ''))
     return EXIT_OK if res.accepted else EXIT_REFUSED
 
