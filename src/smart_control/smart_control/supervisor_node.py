@@ -33,7 +33,7 @@ from smart_control.supervisor.catalog import NetCatalog
 from smart_control.supervisor.config import SupervisorConfig, specs_from_robots_config
 from smart_control.supervisor.core import Supervisor
 from smart_control.supervisor.exceptions import SupervisorError, WorldDecodeError
-from smart_control.supervisor.model import Motion, PlanResult, Pose, RobotView, TaskStateData, World
+from smart_control.supervisor.model import Motion, PathResult, Pose, RobotView, TaskStateData, World
 from smart_control.supervisor.replies import Reply
 from smart_control.supervisor.world_cdr import world_from_cdr
 from smart_msgs.msg import MotionCommand, RobotLink, TaskNets, TaskState, WorldState
@@ -158,10 +158,10 @@ class SupervisorNode(Node):
         self._task_pub = self.create_publisher(TaskState, topics.TASKS, QoSProfile(
             depth=10, reliability=ReliabilityPolicy.RELIABLE))
         self._nets_pub = self.create_publisher(TaskNets, topics.TASK_NETS, latched)
-        self._plan_client = self.create_client(PlanPath, topics.PLAN_PATH, callback_group=self._reentrant)
-        self._plans: dict[int, tuple[float, object]] = {}  # id → (deadline, callback)
+        self._path_client = self.create_client(PlanPath, topics.PLAN_PATH, callback_group=self._reentrant)
+        self._path_requests: dict[int, tuple[float, object]] = {}  # id → (deadline, callback)
         self._unsent: dict[int, PlanPath.Request] = {}  # waiting for the planner to be discovered
-        self._plan_ids = 0
+        self._path_ids = 0
 
         self._actions: SupervisorActions | None = None  # the ports below feed it once it exists
         self._timer = None  # the timeout timer (below): runs only while something waits for a timeout
@@ -179,8 +179,8 @@ class SupervisorNode(Node):
         self.create_service(FreeRide, topics.FREE_RIDE, self._free_ride_callback)
         self.create_service(RunTask, topics.RUN_TASK, self._run_task_callback)
         self.create_service(LoadTask, topics.LOAD_TASK, self._load_task_callback)
-        # Event-driven: the timeout timer runs only while a case runs, a command is kept alive or a plan is
-        # awaited (a new case or plan request starts it, it stops itself when all is quiet); the freshness
+        # Event-driven: the timeout timer runs only while a case runs, a command is kept alive or a path is
+        # awaited (a new case or path request starts it, it stops itself when all is quiet); the freshness
         # timer fires once, at the deadline the last fresh world set (re-armed by every fresh world).
         self._timer = self.create_timer(node_config.timer_period, self._timer_callback, autostart=False)
         self._freshness = FreshnessWatchdog(node_config.fresh_timeout)
@@ -267,39 +267,39 @@ class SupervisorNode(Node):
             self.get_logger().info(f'{s.task_id} ({s.net}) {state_name(s.state)}: '
                                    f'{s.message}')
 
-    def request_plan(self, robot_id: int, goal: tuple[float, float], callback) -> None:
+    def request_path(self, robot_id: int, goal: tuple[float, float], callback) -> None:
         req = PlanPath.Request()
         req.robot_id = robot_id
         req.use_start = False
         req.goal.x, req.goal.y = float(goal[0]), float(goal[1])
-        self._plan_ids += 1
-        pid = self._plan_ids
-        self._plans[pid] = (time.monotonic() + self.sup.config.plan_timeout, callback)
+        self._path_ids += 1
+        pid = self._path_ids
+        self._path_requests[pid] = (time.monotonic() + self.sup.config.plan_timeout, callback)
         self._wake()  # the timer times the answer out
-        if self._plan_client.service_is_ready():
-            self._send_plan(pid, req)
+        if self._path_client.service_is_ready():
+            self._send_path_request(pid, req)
         else:  # the planner is not (yet) discovered: the timer sends it when it is, or times it out
             self._unsent[pid] = req
 
-    def _send_plan(self, pid: int, req: PlanPath.Request) -> None:
-        future = self._plan_client.call_async(req)
-        future.add_done_callback(lambda f: self._plan_done(pid, f))
+    def _send_path_request(self, pid: int, req: PlanPath.Request) -> None:
+        future = self._path_client.call_async(req)
+        future.add_done_callback(lambda f: self._path_done(pid, f))
 
-    def _plan_done(self, pid: int, future) -> None:
-        entry = self._plans.pop(pid, None)
+    def _path_done(self, pid: int, future) -> None:
+        entry = self._path_requests.pop(pid, None)
         if entry is None:
             return  # timed out already
         _deadline, callback = entry
         try:
             resp = future.result()
         except Exception as err:  # the service call failed (server gone)
-            callback(PlanResult(False, f'planner call failed: {err}', answered=False))
+            callback(PathResult(False, f'planner call failed: {err}', answered=False))
             return
         if resp is None:
-            callback(PlanResult(False, 'planner call failed', answered=False))
+            callback(PathResult(False, 'planner call failed', answered=False))
             return
         wps = tuple((p.pose.position.x, p.pose.position.y, seconds(p.header.stamp)) for p in resp.path.poses)
-        callback(PlanResult(bool(resp.success), resp.message, wps, float(resp.length)))
+        callback(PathResult(bool(resp.success), resp.message, wps, float(resp.length)))
 
     # ------------------------------------------------------------ callbacks
     def _world_callback(self, data: bytes) -> None:
@@ -349,19 +349,19 @@ class SupervisorNode(Node):
 
     def _timer_callback(self) -> None:
         now = time.monotonic()
-        if self._unsent and self._plan_client.service_is_ready():
+        if self._unsent and self._path_client.service_is_ready():
             for pid, req in list(self._unsent.items()):
                 del self._unsent[pid]
-                self._send_plan(pid, req)
-        for pid, (deadline, callback) in list(self._plans.items()):
+                self._send_path_request(pid, req)
+        for pid, (deadline, callback) in list(self._path_requests.items()):
             if now > deadline:
-                del self._plans[pid]
+                del self._path_requests[pid]
                 why = 'planner not available (/smart/plan_path)' if self._unsent.pop(pid, None) else \
                     f'planner did not answer within {self.sup.config.plan_timeout:.0f} s'
-                callback(PlanResult(False, why, answered=False))
+                callback(PathResult(False, why, answered=False))
         self.sup.on_timer()
-        if self.sup.quiet and not self._plans and not self._unsent:
-            self._timer.cancel()  # nothing waits for a timeout: the next case or plan request starts it again
+        if self.sup.quiet and not self._path_requests and not self._unsent:
+            self._timer.cancel()  # nothing waits for a timeout: the next case or path request starts it again
             self._timer_on = False
 
     async def _move_to_callback(self, request: MoveTo.Request, response: MoveTo.Response) -> MoveTo.Response:

@@ -38,7 +38,7 @@ from smart_control.supervisor.config import RobotSpec, SupervisorConfig
 from smart_control.supervisor.core import Supervisor
 from smart_control.supervisor.model import (
     Motion,
-    PlanResult,
+    PathResult,
     Pose,
     Primitive,
     RobotView,
@@ -50,14 +50,14 @@ from smart_planner.grid import GridMap
 from smart_planner.planner import Planner as PlannerCore
 from smart_planner.planner import PlannerConfig
 
-Planner = Callable[['KinematicWorld', int, Pose, tuple[float, float]], PlanResult]
+Planner = Callable[['KinematicWorld', int, Pose, tuple[float, float]], PathResult]
 
 GRID_CELL = 0.01  # m, the grid planner's map resolution (vision's default map cell)
 
 
-def straight_planner(world: KinematicWorld, robot_id: int, start: Pose, goal: tuple[float, float]) -> PlanResult:
+def straight_planner(world: KinematicWorld, robot_id: int, start: Pose, goal: tuple[float, float]) -> PathResult:
     """A path straight from the start to the goal."""
-    return PlanResult(True, 'straight', ((start.x, start.y, 0.0), (goal[0], goal[1], 0.0)),
+    return PathResult(True, 'straight', ((start.x, start.y, 0.0), (goal[0], goal[1], 0.0)),
                       math.hypot(goal[0] - start.x, goal[1] - start.y))
 
 
@@ -75,7 +75,7 @@ def obstacle_grid(obstacles: list[Obstacle], arena: tuple[float, float], cell: f
     return GridMap(occupied, cell)
 
 
-def grid_planner(world: KinematicWorld, robot_id: int, start: Pose, goal: tuple[float, float]) -> PlanResult:
+def grid_planner(world: KinematicWorld, robot_id: int, start: Pose, goal: tuple[float, float]) -> PathResult:
     """smart_planner's core (inflation, A*, simplification; no timing) on the world's current obstacles.
 
     The other robots are obstacles at their current poses, as the planner node
@@ -88,9 +88,9 @@ def grid_planner(world: KinematicWorld, robot_id: int, start: Pose, goal: tuple[
     others = {rid: (r.pose.x, r.pose.y) for rid, r in world.robots.items() if rid != robot_id}
     result = world.planner_core.plan(robot_id, (start.x, start.y), goal, others, now=world.t)
     if not result.success:
-        return PlanResult(False, result.message)
+        return PathResult(False, result.message)
     wps = tuple((float(x), float(y), 0.0) for x, y in result.waypoints)
-    return PlanResult(True, result.message, wps, float(result.length))
+    return PathResult(True, result.message, wps, float(result.length))
 
 
 @dataclass
@@ -141,7 +141,7 @@ class KinematicWorld:
         self.stale = False
         self.camera_frozen = False
         self.min_distance = math.inf
-        self._plans: list[tuple[float, int, tuple[float, float], Callable[[PlanResult], None]]] = []
+        self._path_requests: list[tuple[float, int, tuple[float, float], Callable[[PathResult], None]]] = []
         self._next_frame = self.t
         self._frame = 0
         self.planner_core = PlannerCore(PlannerConfig(coordination=False),
@@ -194,8 +194,8 @@ class KinematicWorld:
     def publish_task(self, state: TaskStateData) -> None:
         self.tasks.append(state)
 
-    def request_plan(self, robot_id: int, goal: tuple[float, float], callback: Callable[[PlanResult], None]) -> None:
-        self._plans.append((self.t + self.plan_delay, robot_id, goal, callback))
+    def request_path(self, robot_id: int, goal: tuple[float, float], callback: Callable[[PathResult], None]) -> None:
+        self._path_requests.append((self.t + self.plan_delay, robot_id, goal, callback))
 
     # ------------------------------------------------------------- simulation
     def _link(self, rid: int) -> None:
@@ -240,8 +240,8 @@ class KinematicWorld:
                 for b in ids[i + 1:]:
                     pa, pb = self.robots[a].pose, self.robots[b].pose
                     self.min_distance = min(self.min_distance, pa.distance_to(pb.x, pb.y))
-            due = [p for p in self._plans if p[0] <= self.t]
-            self._plans = [p for p in self._plans if p[0] > self.t]
+            due = [p for p in self._path_requests if p[0] <= self.t]
+            self._path_requests = [p for p in self._path_requests if p[0] > self.t]
             if not self.supervisor_alive:
                 continue
             for _t, rid, goal, cb in due:

@@ -66,7 +66,7 @@ def _check_plan(p, start, goal, ra, rb, others):
 def test_open_floor_pushes_aside_towards_the_nearer_side():
     box = Obstacle(5, 1.0, 0.70, 0.0, 0.12, 0.12)
     start, goal = (0.3, 0.75), (1.7, 0.75)
-    p = g.plan_clear_path(start, goal, box, [box], 0.14, 0.14, (2.0, 1.5))
+    p = g.clear_path_pushes(start, goal, box, [box], 0.14, 0.14, (2.0, 1.5))
     assert p is not None and p.mode == 'aside' and len(p.legs) == 1
     assert p.legs[0].push_dir == pytest.approx((0.0, -1.0))  # its centre is below A's line: push it down
     _check_plan(p, start, goal, 0.14, 0.14, [])
@@ -78,7 +78,7 @@ def _gap_in_a_wall():
             Obstacle(2, 1.0, 1.225, -math.pi / 2, 0.55, 0.11)]
     box = Obstacle(3, 1.0, 0.75, -math.pi / 2, 0.32, 0.14)
     start, goal = (0.42, 0.75), (1.70, 0.75)
-    return wall, box, start, goal, g.plan_clear_path(start, goal, box, [*wall, box], 0.14, 0.14, (2.0, 1.5))
+    return wall, box, start, goal, g.clear_path_pushes(start, goal, box, [*wall, box], 0.14, 0.14, (2.0, 1.5))
 
 
 def test_gap_in_a_wall_pushes_along_then_aside():

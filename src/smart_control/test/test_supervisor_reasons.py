@@ -8,7 +8,7 @@ import pytest
 from smart_common.reasons import Reason
 from smart_common.records import Obstacle
 from smart_control.supervisor.catalog import default_examples_dir
-from smart_control.supervisor.model import CaseState, PlanResult, Pose, Primitive
+from smart_control.supervisor.model import CaseState, PathResult, Pose, Primitive
 from smart_control.supervisor.replies import Reply
 
 
@@ -48,7 +48,7 @@ def test_goal_in_obstacle(world):
 
 
 def test_no_path(world):
-    world.planner = lambda *a: PlanResult(False, 'goal unreachable')
+    world.planner = lambda *a: PathResult(False, 'goal unreachable')
     refused_with(move(world, 1, 1.5, 0.3), Reason.NO_PATH)
 
 
@@ -96,7 +96,7 @@ def test_not_ready():
     w = KinematicWorld(default_specs(), {1: Pose(0.3, 0.3, 0.0), 2: Pose(0.3, 1.2, 0.0)})
     refused_with(w.sup.run_task('goto', [1], 1.0, 0.3), Reason.NOT_READY)  # no world yet
     w.advance(0.3)
-    w.planner = lambda *a: PlanResult(False, 'planner not available (/smart/plan_path)', answered=False)
+    w.planner = lambda *a: PathResult(False, 'planner not available (/smart/plan_path)', answered=False)
     refused_with(move(w, 1, 1.0, 0.3), Reason.NOT_READY)
 
 

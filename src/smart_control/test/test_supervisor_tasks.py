@@ -10,7 +10,7 @@ import pytest
 from smart_common.reasons import Reason
 from smart_common.records import Obstacle
 from smart_control.supervisor.config import SupervisorConfig
-from smart_control.supervisor.model import CaseState, PlanResult, Pose, Primitive
+from smart_control.supervisor.model import CaseState, PathResult, Pose, Primitive
 
 FINAL = (CaseState.DONE, CaseState.FAILED, CaseState.CANCELLED)
 
@@ -65,7 +65,7 @@ def test_refusals_answer_at_once_with_the_reason():
     assert 'unknown robot' in move(world, 5, 1.0, 1.0).message
     assert 'goal outside the arena' in move(world, 1, 2.5, 0.5).message
     assert 'goal inside an obstacle' in move(world, 1, 1.0, 0.8).message
-    world.planner = lambda *a: PlanResult(False, 'goal unreachable')
+    world.planner = lambda *a: PathResult(False, 'goal unreachable')
     r = move(world, 1, 1.5, 0.3)
     assert not r.accepted and r.message.startswith('no path') and r.task_id == ''
     world.robots[2].visible = False

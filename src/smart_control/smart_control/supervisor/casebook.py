@@ -16,28 +16,29 @@ from types import MappingProxyType
 from smart_common.reasons import Reason
 
 from .context import TaskContext, WalkView
-from .model import PlanResult, TaskStateData
+from .model import PathResult, TaskStateData
 from .net_tasks import NetTask, SystemTask, driven_roles
 from .plan_language import PlanNet
 from .tasks import SystemEvents
 
-PlanPort = Callable[[int, tuple[float, float], Callable[[PlanResult], None]], None]
+PathPort = Callable[[int, tuple[float, float], Callable[[PathResult], None]], None]
 
 
 class CaseBook:
     """The live cases by id and the robots' drivers, owners and holds.
 
-    ``publish`` is where every TaskState goes, ``plan`` the planner port, ``clock`` the shell's time (ROS
-    seconds); ``ended(task)`` is told of every case that ends (its commands are no longer kept alive).
+    ``publish`` is where every TaskState goes, ``planner`` the planner port (a path request), ``clock``
+    the shell's time (ROS seconds); ``ended(task)`` is told of every case that ends (its commands are no
+    longer kept alive).
     """
 
     #: Rounds of stepping in one :meth:`run` (a round fires in every case; a firing may enable more).
     MAX_ROUNDS = 20
 
-    def __init__(self, publish: Callable[[TaskStateData], None], plan: PlanPort, clock: Callable[[], float],
+    def __init__(self, publish: Callable[[TaskStateData], None], planner: PathPort, clock: Callable[[], float],
                  ended: Callable[[NetTask], None]) -> None:
         self._publish = publish
-        self._plan = plan
+        self._planner = planner
         self._clock = clock
         self._ended = ended
         self.events = SystemEvents()
@@ -160,16 +161,16 @@ class CaseBook:
                 case.cancel(reason)
 
     # ------------------------------------------------------------- running
-    def request_plan(self, robot_id: int, goal: tuple[float, float], callback: Callable[[PlanResult], None]) -> None:
+    def request_path(self, robot_id: int, goal: tuple[float, float], callback: Callable[[PathResult], None]) -> None:
         """Ask the planner (counted for example1); the cases are stepped once the answer is in."""
         self.events.plan_requested += 1
 
-        def done(result: PlanResult) -> None:
+        def done(result: PathResult) -> None:
             self.events.plan_answered += 1
             callback(result)
             self.run()
 
-        self._plan(robot_id, goal, done)
+        self._planner(robot_id, goal, done)
 
     def run(self) -> None:
         """Step every live case until none fires (re-entrant calls are folded in)."""

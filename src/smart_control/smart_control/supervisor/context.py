@@ -2,7 +2,7 @@
 
 The actions and guards of the library (:mod:`.tasks`) and the case runner
 (:mod:`.net_tasks`) are written against these interfaces only: a read-only
-view of the world, links and configuration, plan requests, robot commands,
+view of the world, links and configuration, path requests, robot commands,
 the clock, publishing, collision holds, and starting a child case. The
 supervisor's parts implement :class:`TaskContext` (``Supervisor.context``);
 :class:`.net_tasks.NetTask` implements :class:`CaseView`. Nothing here
@@ -18,7 +18,7 @@ from typing import Any, Protocol
 from smart_common.records import LinkState
 
 from .config import RobotSpec, SupervisorConfig
-from .model import PlanResult, Primitive, TaskStateData, World
+from .model import PathResult, Primitive, TaskStateData, World
 
 
 class WalkView(Protocol):
@@ -81,9 +81,9 @@ class TaskContext(Protocol):
     def safety_reason(self, robot_id: int) -> str | None:
         """Why motion for the robot must pause now ('world stale', 'robot not visible', 'link down'), or None."""
 
-    # plans and commands
-    def request_plan(self, robot_id: int, goal: tuple[float, float],
-                     callback: Callable[[PlanResult], None]) -> None: ...
+    # paths and commands
+    def request_path(self, robot_id: int, goal: tuple[float, float],
+                     callback: Callable[[PathResult], None]) -> None: ...
 
     def send_motion(self, task: object, robot_id: int, primitive: Primitive, steps: int, world: World | None) -> int:
         """Publish a motion on behalf of ``task`` (its driver); the sequence, 0 if refused."""
@@ -123,7 +123,7 @@ class CaseView(Protocol):
     task_id: str
     plan: Any  # the case's :class:`.plan_language.PlanNet`
     robot_ids: list[int]
-    options: dict[str, object]  # how a built-in case was started (initial_plan, straight, reverse)
+    options: dict[str, object]  # how a built-in case was started (initial_path, straight, reverse)
     walkers: dict[int, Any]  # the goto net's walking state per robot (:class:`.tasks.Walker`)
     survey: Any  # clear_path's survey (:class:`.tasks.Survey`), None before one
     marked_since: dict[str, float]  # place id → when it got its token

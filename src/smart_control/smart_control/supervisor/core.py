@@ -10,7 +10,7 @@ and who drives, owns and holds each robot) and :class:`.catalog.NetCatalog`
 
 Single-threaded by design: the node calls every method from its executor
 thread. Nothing here blocks; the planner is reached through
-``ports.request_plan(robot_id, goal, callback)``, whose callback the node
+``ports.request_path(robot_id, goal, callback)``, whose callback the node
 calls when the answer arrives (``call_async`` done callback).
 """
 
@@ -31,7 +31,7 @@ from .config import RobotSpec, SupervisorConfig
 from .context import WalkView
 from .dispatch import MotionDispatch
 from .fleet import Fleet
-from .model import Motion, PlanResult, Primitive, TaskStateData, World
+from .model import Motion, PathResult, Primitive, TaskStateData, World
 from .net_tasks import NetTask
 from .plan_language import PlanError, PlanNet, bind_parameters, parse_assignments
 from .replies import Reply, refuse
@@ -47,8 +47,8 @@ class Ports(Protocol):
     def publish_motion(self, motion: Motion) -> None: ...
     def publish_path(self, robot_id: int, points: list[tuple[float, float]]) -> None: ...
     def publish_task(self, state: TaskStateData) -> None: ...
-    def request_plan(
-        self, robot_id: int, goal: tuple[float, float], callback: Callable[[PlanResult], None]
+    def request_path(
+        self, robot_id: int, goal: tuple[float, float], callback: Callable[[PathResult], None]
     ) -> None: ...
     def now(self) -> float: ...
 
@@ -95,8 +95,8 @@ class _Context:
     def safety_reason(self, robot_id: int) -> str | None:
         return self._safety.reason(robot_id)
 
-    def request_plan(self, robot_id: int, goal: tuple[float, float], callback: Callable[[PlanResult], None]) -> None:
-        self._cases.request_plan(robot_id, goal, callback)
+    def request_path(self, robot_id: int, goal: tuple[float, float], callback: Callable[[PathResult], None]) -> None:
+        self._cases.request_path(robot_id, goal, callback)
 
     def send_motion(self, task: object, robot_id: int, primitive: Primitive, steps: int, world: World | None) -> int:
         if not self._cases.drives(task, robot_id):
@@ -161,7 +161,7 @@ class Supervisor:
         self.catalog = catalog
         self.fleet = Fleet(robots, arena, monotonic)
         self.safety = Safety(self.fleet, self._current_config, monotonic)
-        self.cases = CaseBook(ports.publish_task, ports.request_plan, ports.now, self._case_ended)
+        self.cases = CaseBook(ports.publish_task, ports.request_path, ports.now, self._case_ended)
         self.dispatch = MotionDispatch(self.fleet.robots, ports.publish_motion, self._current_config, monotonic,
                                        self.cases.now, self._motion_sent)
         self.context = _Context(self._current_config, self.fleet, self.safety, self.dispatch, self.cases, catalog,
@@ -230,10 +230,10 @@ class Supervisor:
             reply(why)
             return
 
-        def planned(result: PlanResult) -> None:
+        def planned(result: PathResult) -> None:
             if not result.success:
                 reply(refuse(Reason.NO_PATH, f'no path: {result.message}') if result.answered else
-                      refuse(Reason.NOT_READY, f'no plan: {result.message}'))
+                      refuse(Reason.NOT_READY, f'no path: {result.message}'))
                 return
             why = self.safety.refusal(robot_id)
             if why:
@@ -242,10 +242,10 @@ class Supervisor:
             self.cases.preempt([robot_id], f'preempted by move_to ({x:.2f}, {y:.2f})')
             # The goto net's first plan() takes this answer instead of asking again.
             task = self.cases.launch(self.catalog.builtin['goto'], [robot_id], {'goal': (x, y)},
-                                     options={'initial_plan': result})
+                                     options={'initial_path': result})
             reply(Reply(True, f'robot {robot_id} to ({x:.2f}, {y:.2f}): path {result.length:.2f} m', task.task_id))
 
-        self.cases.request_plan(robot_id, (x, y), planned)
+        self.cases.request_path(robot_id, (x, y), planned)
 
     def stop(self, robot_id: int) -> Reply:
         """Stop one robot (0 = all) now and cancel its cases (CANCELLED)."""

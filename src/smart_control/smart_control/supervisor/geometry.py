@@ -147,7 +147,7 @@ class PushLeg:
 
 
 @dataclass(frozen=True)
-class ClearPathPlan:
+class ClearPathPushes:
     """How the helper clears robot A's corridor (the paper's Example 2).
 
     ``mode``: 'aside' (one push perpendicular to A's corridor) or 'along+aside'
@@ -296,7 +296,7 @@ def _room(x: float, y: float, ux: float, uy: float, arena: tuple[float, float]) 
     return min(ts) if ts else math.inf
 
 
-def plan_clear_path(
+def clear_path_pushes(
     start: Point,
     goal: Point,
     obstacle: Obstacle,
@@ -307,7 +307,7 @@ def plan_clear_path(
     margin: float = 0.05,
     clearance: float = 0.04,
     back_off: float = 0.04,
-) -> ClearPathPlan | None:
+) -> ClearPathPushes | None:
     """Choose how the helper pushes ``obstacle`` out of robot A's corridor start→goal (None: no way found).
 
     The corridor's half width is A's footprint radius plus ``margin``. First
@@ -329,7 +329,7 @@ def plan_clear_path(
     leg = _aside(obstacle, start, u, half_width, margin, others, helper_radius, clearance, arena, goal,
                  robot_radius)
     if leg is not None:
-        return ClearPathPlan(obstacle, 'aside', (leg,),
+        return ClearPathPushes(obstacle, 'aside', (leg,),
                              _back_off(leg, start, u, half_width, helper_radius, others, arena, back_off),
                              half_width)
     # Along the corridor: past every other obstacle near the push line, leaving a channel the
@@ -353,5 +353,5 @@ def plan_clear_path(
                     robot_radius)
     if second is None:
         return None
-    return ClearPathPlan(obstacle, 'along+aside', (first, second),
+    return ClearPathPushes(obstacle, 'along+aside', (first, second),
                          _back_off(second, start, u, half_width, helper_radius, others, arena, back_off), half_width)

@@ -77,7 +77,7 @@ class Motion:
 
 
 @dataclass(frozen=True)
-class PlanResult:
+class PathResult:
     """The planner's answer: success, message and the waypoints (x, y, planned time or 0)."""
 
     success: bool

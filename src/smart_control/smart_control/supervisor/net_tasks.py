@@ -50,7 +50,7 @@ class NetTask:
         self.plan = plan
         self.roles = dict(roles)
         self.params = dict(params)
-        self.options = dict(options or {})  # how a built-in case was started (initial_plan, straight, reverse)
+        self.options = dict(options or {})  # how a built-in case was started (initial_path, straight, reverse)
         self.parent = parent
         self.children: list[NetTask] = []
         self.robot_ids = [roles[r] for r in plan.roles]

@@ -32,7 +32,7 @@ from smart_common.reasons import Reason
 
 from . import geometry
 from .context import CaseView, Child, TaskContext
-from .model import CaseState, PlanResult, Pose, Primitive, World, link_up
+from .model import CaseState, PathResult, Pose, Primitive, World, link_up
 from .plan_language import Call
 from .walking import Decision, Verdict, apply_step, decide
 
@@ -55,7 +55,7 @@ class Walker:
     """One robot walking to a goal in a goto case: path, waypoint, the step being played, pause state."""
 
     def __init__(self, ctx: TaskContext, task: CaseView, robot_id: int, goal: tuple[float, float], *,
-                 initial_plan: PlanResult | None = None, straight: bool = False, reverse: bool = False) -> None:
+                 initial_path: PathResult | None = None, straight: bool = False, reverse: bool = False) -> None:
         self.ctx = ctx
         self.task = task
         self.robot_id = robot_id
@@ -64,13 +64,13 @@ class Walker:
         self.straight = straight
         self.reverse = reverse
         self.check_blocked = not straight
-        self.initial_plan = initial_plan
-        self.plan_result: PlanResult | None = None
-        self.plan_token = 0
-        self.plan_sent = -math.inf
+        self.initial_path = initial_path
+        self.path_result: PathResult | None = None
+        self.path_token = 0
+        self.path_asked = -math.inf
         self.failures = 0  # failed plans since the last path
         self.last_failure = ''
-        self.patient_until = 0.0  # after a collision stop the other robot's old plan may still be reserved
+        self.patient_until = 0.0  # after a collision stop the other robot's old path may still be reserved
         self.path: list[tuple[float, float, float]] = []
         self.index = 0
         self.hold_until = 0.0  # space-time coordination: stay at a waypoint until its planned time
@@ -91,22 +91,22 @@ class Walker:
         return bool(self.seq)
 
     # ---------------------------------------------------------------- planning
-    def request_plan(self) -> None:
-        self.plan_result = None
-        self.plan_token += 1
-        token = self.plan_token
-        self.plan_sent = self.ctx.now()
+    def request_path(self) -> None:
+        self.path_result = None
+        self.path_token += 1
+        token = self.path_token
+        self.path_asked = self.ctx.now()
 
-        def done(result: PlanResult) -> None:
-            if token == self.plan_token and not self.task.final:
-                self.plan_result = result
+        def done(result: PathResult) -> None:
+            if token == self.path_token and not self.task.final:
+                self.path_result = result
 
-        self.ctx.request_plan(self.robot_id, self.goal, done)
+        self.ctx.request_path(self.robot_id, self.goal, done)
 
     def may_retry(self) -> bool:
         return self.failures <= self.ctx.config.plan_retries or self.ctx.now() < self.patient_until
 
-    def take_plan(self, result: PlanResult) -> None:
+    def take_path(self, result: PathResult) -> None:
         self.failures = 0
         self.path = list(result.waypoints) or [(self.goal[0], self.goal[1], 0.0)]
         self.index = 0
@@ -171,7 +171,7 @@ class Walker:
 
         ``d``: this world's decision when the caller has it already (else it is made here).
         """
-        if self.straight or self.ctx.now() - self.plan_sent < self.ctx.config.replan_interval:
+        if self.straight or self.ctx.now() - self.path_asked < self.ctx.config.replan_interval:
             return False
         if d is None:
             d = self.decision()
@@ -413,7 +413,7 @@ class WalkerRun(ActionRun):
 
 
 class PlanRun(WalkerRun):
-    """``plan(R, goal)``: a path for R (the request's own plan first, a straight line for straight walks)."""
+    """``plan(R, goal)``: a path for R (the request's own path first, a straight line for straight walks)."""
 
     def start(self) -> None:
         rid, *rest = self.args
@@ -421,27 +421,27 @@ class PlanRun(WalkerRun):
         w = self.task.walkers.get(rid)
         if w is None:
             o = self.task.options
-            w = self.task.walkers[rid] = Walker(self.ctx, self.task, rid, goal, initial_plan=o.get('initial_plan'),
+            w = self.task.walkers[rid] = Walker(self.ctx, self.task, rid, goal, initial_path=o.get('initial_path'),
                                                 straight=bool(o.get('straight')), reverse=bool(o.get('reverse')))
         w.goal = goal
         self.w = w
-        if w.initial_plan is not None:
-            w.plan_result, w.initial_plan = w.initial_plan, None
-            w.plan_sent = self.ctx.now()
+        if w.initial_path is not None:
+            w.path_result, w.initial_path = w.initial_path, None
+            w.path_asked = self.ctx.now()
         elif w.straight:
-            w.plan_result = PlanResult(True, 'straight line', ((goal[0], goal[1], 0.0),))
+            w.path_result = PathResult(True, 'straight line', ((goal[0], goal[1], 0.0),))
         else:
-            w.request_plan()
+            w.request_path()
         self.poll()
 
     def poll(self) -> None:
         w = self.w
-        result = w.plan_result
+        result = w.path_result
         if result is None:
             return
-        w.plan_result = None
+        w.path_result = None
         if result.success:
-            w.take_plan(result)
+            w.take_path(result)
             if self.task.case.state == CaseState.RUNNING and self.task.case.message:
                 self.task.say(CaseState.RUNNING, '')
             self._end(RunState.DONE)
@@ -451,7 +451,7 @@ class PlanRun(WalkerRun):
             self._end(RunState.FAILED, f'no path: {result.message}', Reason.NO_PATH)
 
     def stop(self) -> None:
-        self.w.plan_token += 1  # a late answer is not this walk's any more
+        self.w.path_token += 1  # a late answer is not this walk's any more
         super().stop()
 
 
@@ -529,7 +529,7 @@ class StepRun(WalkerRun):
 
 
 class RetryWaitRun(WalkerRun):
-    """``retry_wait(R)``: wait ``retry_delay`` before planning again after a failed plan."""
+    """``retry_wait(R)``: wait ``retry_delay`` before asking for a path again after the planner found none."""
 
     def start(self) -> None:
         self.w = self.walker()
@@ -667,7 +667,7 @@ class HoldRun(ActionRun):
 
 
 class StandRun(ActionRun):
-    """``stand(R)``: hold and stop R, and plan it "stay where you are" (so the planner's space-time
+    """``stand(R)``: hold and stop R, and ask the planner for a path "stay where you are" (so the planner's space-time
     reservations see it standing when the other robot replans); DONE when that plan is answered."""
 
     ANNOUNCE = False
@@ -681,9 +681,9 @@ class StandRun(ActionRun):
         if r is None or not r.visible:
             self._end(RunState.DONE)
         else:
-            self.ctx.request_plan(rid, (r.pose.x, r.pose.y), self._planned)
+            self.ctx.request_path(rid, (r.pose.x, r.pose.y), self._planned)
 
-    def _planned(self, _result: PlanResult) -> None:
+    def _planned(self, _result: PathResult) -> None:
         robots = ' and '.join(map(str, self.task.robot_ids))
         self._end(RunState.DONE)
         if not self.task.final:
@@ -718,27 +718,27 @@ class Survey:
     a: int
     b: int
     goal: tuple[float, float]
-    plan: geometry.ClearPathPlan | None
+    pushes: geometry.ClearPathPushes | None  # None: the blocking obstacle cannot be pushed aside
     leg: int = 0
 
     @property
     def pushes_left(self) -> bool:
-        return self.plan is not None and self.leg < len(self.plan.legs)
+        return self.pushes is not None and self.leg < len(self.pushes.legs)
 
     def re_aim(self, w: World | None, helper_radius: float, clearance: float) -> str:
         """Plan the next push again from the obstacle's pose in ``w``; returns a note ('' when kept)."""
-        if w is None or self.plan is None:
+        if w is None or self.pushes is None:
             return ''
-        seen = next((o for o in w.obstacles if o.id == self.plan.obstacle.id), None)
+        seen = next((o for o in w.obstacles if o.id == self.pushes.obstacle.id), None)
         if seen is None:
             return ''
-        old = self.plan.legs[self.leg]
+        old = self.pushes.legs[self.leg]
         leg = geometry.re_aim(old, seen, w.obstacles, helper_radius, clearance, (w.arena_length, w.arena_width))
         if leg is None or leg is old:
             return ''
-        legs = list(self.plan.legs)
+        legs = list(self.pushes.legs)
         legs[self.leg] = leg
-        self.plan = dataclasses.replace(self.plan, legs=tuple(legs))
+        self.pushes = dataclasses.replace(self.pushes, legs=tuple(legs))
         return (f'push {self.leg + 1} aimed again from the obstacle at ({seen.x:.2f}, {seen.y:.2f}): staging '
                 f'({leg.staging[0]:.2f}, {leg.staging[1]:.2f}), {leg.distance:.2f} m')
 
@@ -761,21 +761,21 @@ class SurveyRun(ActionRun):
         ra, rb = self.ctx.robots[a].footprint_radius, self.ctx.robots[b].footprint_radius
         cfg = self.ctx.config
         ob = geometry.blocking_obstacle((pa.x, pa.y), goal, w.obstacles, ra + cfg.clear_path_margin)
-        plan = None if ob is None else geometry.plan_clear_path(
+        pushes = None if ob is None else geometry.clear_path_pushes(
             (pa.x, pa.y), goal, ob, w.obstacles, ra, rb, (w.arena_length, w.arena_width),
             margin=cfg.clear_path_margin, clearance=cfg.clear_path_clearance, back_off=cfg.back_off_distance,
         )
-        self.task.survey = Survey(a, b, goal, plan)
+        self.task.survey = Survey(a, b, goal, pushes)
         if ob is None:
             text = f"robot {a}'s corridor is free"
-        elif plan is None:
+        elif pushes is None:
             text = (f'obstacle {ob.id} at ({ob.x:.2f}, {ob.y:.2f}) blocks robot {a} but cannot be '
                     f'pushed out of its corridor; robot {a} tries its own way')
         else:
             legs = '; '.join(f'{leg.distance:.2f} m towards ({leg.push_dir[0]:.2f}, {leg.push_dir[1]:.2f})'
-                             for leg in plan.legs)
+                             for leg in pushes.legs)
             text = (f'obstacle {ob.id} at ({ob.x:.2f}, {ob.y:.2f}) blocks robot {a}: robot {b} '
-                    f'pushes it {plan.mode}: {legs}, to ({plan.final.x:.2f}, {plan.final.y:.2f})')
+                    f'pushes it {pushes.mode}: {legs}, to ({pushes.final.x:.2f}, {pushes.final.y:.2f})')
         self.task.case.note(text)
         self._end(RunState.DONE, text)
 
@@ -787,7 +787,7 @@ class SurveyedRun(ChildRun):
 
     def start(self) -> None:
         s = self.task.survey
-        if s is None or s.plan is None:
+        if s is None or s.pushes is None:
             self._end(RunState.FAILED, f'{self.call}: nothing to push (no survey() found a push before)')
             return
         self._start_chain(self.walks(s, self.args[0]))
@@ -799,7 +799,7 @@ class SurveyedRun(ChildRun):
         """``d`` metres back from B (from the end of the last push when B is unseen), against that push."""
         w = self.ctx.world
         pb = w.robots[b].pose if w is not None and b in w.robots else None
-        leg = s.plan.legs[max(0, s.leg - 1)]
+        leg = s.pushes.legs[max(0, s.leg - 1)]
         start = (pb.x, pb.y) if pb is not None else leg.push_end
         return (start[0] - leg.push_dir[0] * d, start[1] - leg.push_dir[1] * d)
 
@@ -810,11 +810,11 @@ class StageRun(SurveyedRun):
     def walks(self, s: Survey, b: int) -> list:
         self.on_fail = 'helper could not reach the obstacle: '
         if s.leg == 0:
-            return [_walk(b, s.plan.legs[0].staging, purpose='to the far side of the obstacle')]
+            return [_walk(b, s.pushes.legs[0].staging, purpose='to the far side of the obstacle')]
         note = s.re_aim(self.ctx.world, self.ctx.robots[b].footprint_radius, self.ctx.config.clear_path_clearance)
         if note:
             self.task.case.note(note)
-        staging = s.plan.legs[s.leg].staging
+        staging = s.pushes.legs[s.leg].staging
         return [_walk(b, self.back_point(s, b, self.ctx.config.back_off_distance),
                       purpose='step back from the obstacle', straight=True, reverse=True),
                 _walk(b, staging, purpose='round the obstacle to its side')]
@@ -825,7 +825,7 @@ class PushRun(SurveyedRun):
 
     def walks(self, s: Survey, b: int) -> list:
         self.on_fail = 'push failed: '
-        return [_walk(b, s.plan.legs[s.leg].push_end, purpose=f'push {s.leg + 1}', straight=True)]
+        return [_walk(b, s.pushes.legs[s.leg].push_end, purpose=f'push {s.leg + 1}', straight=True)]
 
     def child_done(self, child: Child) -> str:
         self.task.survey.leg += 1
@@ -837,7 +837,7 @@ class RetreatRun(SurveyedRun):
 
     def walks(self, s: Survey, b: int) -> list:
         self.on_fail = 'back off: '
-        return [_walk(b, self.back_point(s, b, s.plan.back_off), purpose='back off out of the corridor',
+        return [_walk(b, self.back_point(s, b, s.pushes.back_off), purpose='back off out of the corridor',
                       straight=True, reverse=True)]
 
 
