@@ -11,7 +11,8 @@ supervisor:
     # folders of users' task nets (*.pnml, the plan language of docs/task_nets.md), separated by ':'; loaded
     # after the shipped examples (nets/examples), a later one replaces one of the same name
     task_dirs: ''
-    # time between timeout checks [s; > 0]
+    # time between timeout checks while a case runs, a command is kept alive or a path is awaited (the timer
+    # is off otherwise) [s; > 0]
     timer_period: 0.1
     # time without a fresh world (new frame, not stale) after which the supervisor treats the world as stale
     # by itself, without waiting for vision's stale flag (a safety stop under CPU load); counted from the

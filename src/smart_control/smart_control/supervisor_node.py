@@ -70,8 +70,9 @@ class SupervisorNodeConfig:
     task_dirs: str = param('', "folders of users' task nets (*.pnml, the plan language of docs/task_nets.md), "
                                 "separated by ':'; loaded after the shipped examples (nets/examples), a later one "
                                 'replaces one of the same name')
-    timer_period: float = param(0.1, 'time between timeout checks', unit='s', range=(0.0, None),
-                                min_exclusive=True)
+    timer_period: float = param(0.1, 'time between timeout checks while a case runs, a command is kept alive '
+                                     'or a path is awaited (the timer is off otherwise)', unit='s',
+                                range=(0.0, None), min_exclusive=True)
     fresh_timeout: float = param(0.35, "time without a fresh world (new frame, not stale) after which the "
                                        "supervisor treats the world as stale by itself, without waiting for "
                                        "vision's stale flag (a safety stop under CPU load); counted from the "
