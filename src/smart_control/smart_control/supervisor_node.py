@@ -28,8 +28,8 @@ from smart_common.reasons import Reason
 from smart_common.robot_config import load_robots
 from smart_control.actions import SupervisorActions
 from smart_control.freshness import FreshnessWatchdog
-from smart_control.supervisor.builtin_nets import default_nets_dir, load_builtin_nets
-from smart_control.supervisor.catalog import NetCatalog
+from smart_control.supervisor.builtin_nets import default_nets_dir
+from smart_control.supervisor.catalog import load_catalog
 from smart_control.supervisor.config import SupervisorConfig, specs_from_robots_config
 from smart_control.supervisor.core import Supervisor
 from smart_control.supervisor.exceptions import SupervisorError, WorldDecodeError
@@ -89,6 +89,18 @@ class SupervisorNodeConfig:
 DECISION_LOG_HEADER = 'robot_id,sequence,primitive,steps,world_frame,capture_stamp,decision_stamp\n'
 
 
+def _open_decision_log(name: str):
+    """The decision log, opened for appending (its header written into a new file); SupervisorError if not."""
+    path = Path(name)
+    try:
+        log = open(path, 'a', buffering=1, encoding='utf-8')  # noqa: SIM115 - closed in shutdown
+    except OSError as err:
+        raise SupervisorError(f'decision_log {path}: cannot open: {err.strerror}') from err
+    if log.tell() == 0:
+        log.write(DECISION_LOG_HEADER)
+    return log
+
+
 def world_from_msg(msg: WorldState, received: float) -> World:
     """WorldState → domain World (``received``: monotonic receive time)."""
     robots = {
@@ -131,20 +143,9 @@ class SupervisorNode(Node):
         arena = load_arena(node_config.arena_file or config_file('arena.yaml'))
         robots = specs_from_robots_config(load_robots(robots_file))
         nets_dir = Path(node_config.nets_dir) if node_config.nets_dir else default_nets_dir()
-        catalog = NetCatalog(load_builtin_nets(nets_dir))
-        task_dirs = [Path(d) for d in node_config.task_dirs.split(os.pathsep) if d]
-        refused = [*catalog.add_folders([d for d in [nets_dir / 'examples'] if d.is_dir()], 'example'),
-                   *catalog.add_folders([d for d in task_dirs if d.is_dir()], 'task_dir')]
+        catalog, refused = load_catalog(nets_dir, [Path(d) for d in node_config.task_dirs.split(os.pathsep) if d])
         self._latency_every = node_config.latency_log_every
-        self._decision_log = None
-        if node_config.decision_log:
-            path = Path(node_config.decision_log)
-            try:
-                self._decision_log = open(path, 'a', buffering=1, encoding='utf-8')  # noqa: SIM115 - closed in shutdown
-            except OSError as err:
-                raise SupervisorError(f'decision_log {path}: cannot open: {err.strerror}') from err
-            if self._decision_log.tell() == 0:
-                self._decision_log.write(DECISION_LOG_HEADER)
+        self._decision_log = _open_decision_log(node_config.decision_log) if node_config.decision_log else None
         self._reentrant = ReentrantCallbackGroup()
 
         motion_qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)

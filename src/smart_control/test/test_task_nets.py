@@ -9,7 +9,8 @@ import pytest
 
 from smart_common.reasons import Reason
 from smart_common.records import Obstacle
-from smart_control.supervisor.catalog import default_examples_dir, load_plans
+from smart_control.supervisor.builtin_nets import default_nets_dir
+from smart_control.supervisor.catalog import default_examples_dir, load_catalog, load_plans
 from smart_control.supervisor.model import CaseState, Pose, Primitive
 from smart_control.supervisor.plan_language import (
     And,
@@ -77,6 +78,24 @@ def test_every_shipped_example_passes_the_checks():
     assert plans['rendezvous'].roles == ('A', 'B')
     assert plans['patrol'].params['laps'].default == 2
     assert plans['escort'].kind('t_end') == 'interrupt' and plans['escort'].kind('t_a_done') == 'completion'
+
+
+def test_every_net_is_listed_with_the_origin_it_was_added_with(tmp_path: Path):
+    folder = tmp_path / 'lab'
+    folder.mkdir()
+    (folder / 'escort.pnml').write_text((EXAMPLES / 'escort.pnml').read_text())  # replaces the example
+    (folder / 'mine.pnml').write_text((EXAMPLES / 'patrol.pnml').read_text().replace('"patrol"', '"mine"')
+                                      .replace('<text>patrol</text>', '<text>mine</text>'))
+    catalog, refused = load_catalog(default_nets_dir(), [folder, tmp_path / 'missing'])
+    assert refused == []
+    origins = {n.name: n.origin for n in catalog.listing()}
+    assert {origins[name] for name in catalog.builtin} == {'built-in'}
+    assert origins['patrol'] == 'example' and origins['escort'] == 'task_dir' and origins['mine'] == 'task_dir'
+    text = (EXAMPLES / 'rendezvous.pnml').read_text()
+    assert catalog.load(text, '', lambda _name: []).accepted
+    assert {n.name: n.origin for n in catalog.listing()}['rendezvous'] == 'loaded'
+    with pytest.raises(ValueError, match='origin'):
+        catalog.add(catalog.users['patrol'], 'built-in')
 
 
 # ---------------------------------------------------------------- refusals at load

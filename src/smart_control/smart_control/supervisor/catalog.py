@@ -16,7 +16,7 @@ from types import MappingProxyType
 from smart_common.reasons import Reason
 from smart_common.records import NET_ORIGINS, NetListing
 
-from .builtin_nets import BUILTINS, default_nets_dir
+from .builtin_nets import BUILTINS, default_nets_dir, load_builtin_nets
 from .plan_language import PlanError, PlanNet, check_plan
 from .replies import Reply, refuse
 
@@ -49,6 +49,16 @@ def load_plans(dirs: Sequence[Path | str]) -> tuple[dict[str, PlanNet], list[str
                 continue
             plans[plan.name] = plan
     return plans, refused
+
+
+def load_catalog(nets_dir: Path, task_dirs: Sequence[Path]) -> tuple[NetCatalog, list[str]]:
+    """The built-in nets of ``nets_dir`` (a bad one raises NetLoadError), its ``examples`` folder added as
+    'example' and the task folders as 'task_dir' (a folder that does not exist is skipped); with one
+    verdict line per refused file."""
+    catalog = NetCatalog(load_builtin_nets(nets_dir))
+    refused = [*catalog.add_folders([d for d in [Path(nets_dir) / 'examples'] if d.is_dir()], 'example'),
+               *catalog.add_folders([d for d in task_dirs if Path(d).is_dir()], 'task_dir')]
+    return catalog, refused
 
 
 class NetCatalog:
