@@ -71,6 +71,7 @@ class Bench:
         import rclpy
         from rclpy.qos import QoSProfile, ReliabilityPolicy
 
+        from smart_common import topics
         from smart_msgs.msg import MotionCommand, WorldState
         from smart_msgs.srv import MoveTo, Stop
 
@@ -84,10 +85,10 @@ class Bench:
         self.world_fresh_at = 0.0
         reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
         for rid in STARTS:
-            self.node.create_subscription(MotionCommand, f'/smart/robot_{rid}/motion', self._motion, reliable)
-        self.node.create_subscription(WorldState, '/smart/world', self._world, reliable)
-        self.move = self.node.create_client(MoveTo, '/smart/move_to')
-        self.stop = self.node.create_client(Stop, '/smart/stop')
+            self.node.create_subscription(MotionCommand, topics.robot_topic(rid, topics.MOTION), self._motion, reliable)
+        self.node.create_subscription(WorldState, topics.WORLD, self._world, reliable)
+        self.move = self.node.create_client(MoveTo, topics.MOVE_TO)
+        self.stop = self.node.create_client(Stop, topics.STOP)
         self.executor = rclpy.executors.SingleThreadedExecutor()
         self.executor.add_node(self.node)
         self._spin = threading.Thread(target=self.executor.spin, daemon=True)
