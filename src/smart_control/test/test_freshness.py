@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import pytest
+
 from smart_control.freshness import FreshnessWatchdog
 
 
@@ -46,3 +48,13 @@ def test_an_implausible_latency_is_ignored():
     assert not w.due(10.24) and w.due(10.26)
     w.on_world(False, 2, 20.0, latency=7.0)  # or ahead
     assert not w.due(20.24) and w.due(20.26)
+
+
+def test_remaining_says_when_to_look_again_and_nothing_when_there_is_nothing_to_say():
+    w = FreshnessWatchdog(0.25)
+    assert w.remaining(0.0) is None  # no fresh world yet: no timer needed
+    assert w.on_world(False, 1, 10.0) and not w.on_world(False, 1, 10.1)  # fresh, then the same frame again
+    assert w.remaining(10.1) == pytest.approx(0.15)
+    assert w.remaining(10.3) == 0.0 and w.due(10.3)
+    assert w.remaining(10.4) is None  # said once for this outage
+    assert FreshnessWatchdog(0.0).remaining(1.0) is None  # off
