@@ -148,12 +148,8 @@ class Case:
         )
 
     # ------------------------------------------------------------------ firing
-    def enabled(self) -> list[str]:
-        """Enabled transition ids, by handler priority then net order."""
-        return [tid for tid, _ in self._enabled_now()]
-
     def _enabled_now(self) -> list[tuple[str, Binding]]:
-        """(id, binding) of the enabled transitions in :meth:`enabled`'s order, remembered per marking.
+        """(id, binding) of the enabled transitions, by handler priority then net order, remembered per marking.
 
         A marking is immutable and the bindings fixed: most steps fire nothing, and each would
         otherwise test every transition's preset and sort again (a case steps on every world).
