@@ -16,8 +16,10 @@ from rclpy.duration import Duration
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 from rclpy.task import Future
 
+from smart_common import topics
 from smart_common.arena import DEFAULT_LENGTH, DEFAULT_WIDTH, load_arena
 from smart_common.enums import state_name
 from smart_common.exceptions import ConfigError as BridgeConfigError
@@ -26,24 +28,20 @@ from smart_common.reasons import Reason
 from smart_common.robot_config import load_robots
 from smart_control.actions import SupervisorActions
 from smart_control.freshness import FreshnessWatchdog
+from smart_control.supervisor.builtin_nets import default_nets_dir
+from smart_control.supervisor.catalog import load_catalog
 from smart_control.supervisor.config import SupervisorConfig, specs_from_robots_config
-from smart_control.supervisor.core import Reply, Supervisor, default_nets_dir, load_nets, load_plans
-from smart_control.supervisor.exceptions import SupervisorError
-from smart_control.supervisor.model import (
-    LinkState,
-    Motion,
-    ObstacleView,
-    PlanResult,
-    Pose,
-    RobotView,
-    TaskStateData,
-    World,
-)
+from smart_control.supervisor.core import Supervisor
+from smart_control.supervisor.exceptions import SupervisorError, WorldDecodeError
+from smart_control.supervisor.model import Motion, PathResult, Pose, RobotView, TaskStateData, World
+from smart_control.supervisor.replies import Reply
+from smart_control.supervisor.world_cdr import world_from_cdr
 from smart_msgs.msg import MotionCommand, RobotLink, TaskNets, TaskState, WorldState
 from smart_msgs.srv import FreeRide, LoadTask, MoveTo, PlanPath, RunTask, Stop
 from smart_ros.node_main import run_node
 from smart_ros.param_spec import param
 from smart_ros.params import ParameterError, declare_config
+from smart_ros.records import fill_nets_msg, link_from_msg, obstacle_from_msg, seconds
 
 FRAME = 'arena'
 
@@ -72,8 +70,9 @@ class SupervisorNodeConfig:
     task_dirs: str = param('', "folders of users' task nets (*.pnml, the plan language of docs/task_nets.md), "
                                 "separated by ':'; loaded after the shipped examples (nets/examples), a later one "
                                 'replaces one of the same name')
-    timer_period: float = param(0.1, 'time between timeout checks', unit='s', range=(0.0, None),
-                                min_exclusive=True)
+    timer_period: float = param(0.1, 'time between timeout checks while a case runs, a command is kept alive '
+                                     'or a path is awaited (the timer is off otherwise)', unit='s',
+                                range=(0.0, None), min_exclusive=True)
     fresh_timeout: float = param(0.35, "time without a fresh world (new frame, not stale) after which the "
                                        "supervisor treats the world as stale by itself, without waiting for "
                                        "vision's stale flag (a safety stop under CPU load); counted from the "
@@ -90,8 +89,16 @@ class SupervisorNodeConfig:
 DECISION_LOG_HEADER = 'robot_id,sequence,primitive,steps,world_frame,capture_stamp,decision_stamp\n'
 
 
-def _secs(stamp) -> float:
-    return stamp.sec + stamp.nanosec * 1e-9
+def _open_decision_log(name: str):
+    """The decision log, opened for appending (its header written into a new file); SupervisorError if not."""
+    path = Path(name)
+    try:
+        log = open(path, 'a', buffering=1, encoding='utf-8')  # noqa: SIM115 - closed in shutdown
+    except OSError as err:
+        raise SupervisorError(f'decision_log {path}: cannot open: {err.strerror}') from err
+    if log.tell() == 0:
+        log.write(DECISION_LOG_HEADER)
+    return log
 
 
 def world_from_msg(msg: WorldState, received: float) -> World:
@@ -99,16 +106,9 @@ def world_from_msg(msg: WorldState, received: float) -> World:
     robots = {
         int(r.id): RobotView(int(r.id), Pose(r.pose.x, r.pose.y, r.pose.theta), bool(r.visible)) for r in msg.robots
     }
-    obstacles = tuple(
-        ObstacleView(int(o.id), o.pose.x, o.pose.y, o.pose.theta, o.size_x, o.size_y) for o in msg.obstacles
-    )
-    return World(_secs(msg.header.stamp), robots, obstacles, bool(msg.stale),
+    obstacles = tuple(obstacle_from_msg(o, outline=False) for o in msg.obstacles)  # the rectangles suffice
+    return World(seconds(msg.header.stamp), robots, obstacles, bool(msg.stale),
                  msg.arena_length or DEFAULT_LENGTH, msg.arena_width or DEFAULT_WIDTH, int(msg.frame_number), received)
-
-
-def link_from_msg(msg: RobotLink) -> LinkState:
-    return LinkState(int(msg.robot_id), bool(msg.connected), int(msg.sequence), int(msg.primitive),
-                     int(msg.steps_done), int(msg.steps_total), bool(msg.busy), _secs(msg.header.stamp))
 
 
 class SupervisorNode(Node):
@@ -143,58 +143,57 @@ class SupervisorNode(Node):
         arena = load_arena(node_config.arena_file or config_file('arena.yaml'))
         robots = specs_from_robots_config(load_robots(robots_file))
         nets_dir = Path(node_config.nets_dir) if node_config.nets_dir else default_nets_dir()
-        nets = load_nets(nets_dir)
-        task_dirs = [nets_dir / 'examples', *(Path(d) for d in node_config.task_dirs.split(os.pathsep) if d)]
-        plans, refused = load_plans([d for d in task_dirs if d.is_dir()])
+        catalog, refused = load_catalog(nets_dir, [Path(d) for d in node_config.task_dirs.split(os.pathsep) if d])
         self._latency_every = node_config.latency_log_every
-        self._decision_log = None
-        if node_config.decision_log:
-            path = Path(node_config.decision_log)
-            try:
-                self._decision_log = open(path, 'a', buffering=1, encoding='utf-8')  # noqa: SIM115 - closed in shutdown
-            except OSError as err:
-                raise SupervisorError(f'decision_log {path}: cannot open: {err.strerror}') from err
-            if self._decision_log.tell() == 0:
-                self._decision_log.write(DECISION_LOG_HEADER)
+        self._decision_log = _open_decision_log(node_config.decision_log) if node_config.decision_log else None
         self._reentrant = ReentrantCallbackGroup()
 
         motion_qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self._motion_pubs = {rid: self.create_publisher(MotionCommand, f'/smart/robot_{rid}/motion', motion_qos,
-                                                        event_callbacks=_quiet_pub())
+        self._motion_pubs = {rid: self.create_publisher(MotionCommand, topics.robot_topic(rid, topics.MOTION),
+                                                        motion_qos, event_callbacks=_quiet_pub())
                              for rid in robots}
-        self._path_pubs = {rid: self.create_publisher(PathMsg, f'/smart/robot_{rid}/path', latched,
+        self._path_pubs = {rid: self.create_publisher(PathMsg, topics.robot_topic(rid, topics.PATH), latched,
                                                       event_callbacks=_quiet_pub())
                            for rid in robots}
-        self._task_pub = self.create_publisher(TaskState, '/smart/tasks', QoSProfile(
+        self._task_pub = self.create_publisher(TaskState, topics.TASKS, QoSProfile(
             depth=10, reliability=ReliabilityPolicy.RELIABLE))
-        self._nets_pub = self.create_publisher(TaskNets, '/smart/task_nets', latched)
-        self._plan_client = self.create_client(PlanPath, '/smart/plan_path', callback_group=self._reentrant)
-        self._plans: dict[int, tuple[float, object]] = {}  # id → (deadline, callback)
+        self._nets_pub = self.create_publisher(TaskNets, topics.TASK_NETS, latched)
+        self._path_client = self.create_client(PlanPath, topics.PLAN_PATH, callback_group=self._reentrant)
+        self._path_requests: dict[int, tuple[float, object]] = {}  # id → (deadline, callback)
         self._unsent: dict[int, PlanPath.Request] = {}  # waiting for the planner to be discovered
-        self._plan_ids = 0
+        self._path_ids = 0
 
         self._actions: SupervisorActions | None = None  # the ports below feed it once it exists
-        self.sup = Supervisor(config, robots, nets, self, arena.size, plans=plans)
+        self._timer = None  # the timeout timer (below): runs only while something waits for a timeout
+        self._timer_on = False
+        self.sup = Supervisor(config, robots, catalog, self, arena.size)
         self._actions = SupervisorActions(self, self.sup)
-        self.create_subscription(WorldState, '/smart/world', self._world_callback,
-                                 QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE))
+        # Raw: the world's bytes are read straight into a World (supervisor.world_cdr), not built into a message.
+        self.create_subscription(WorldState, topics.WORLD, self._world_callback,
+                                 QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE), raw=True)
         for rid in robots:
-            self.create_subscription(RobotLink, f'/smart/robot_{rid}/link', self._link_callback, latched,
+            self.create_subscription(RobotLink, topics.robot_topic(rid, topics.LINK), self._link_callback, latched,
                                      event_callbacks=_quiet_sub())
-        self.create_service(MoveTo, '/smart/move_to', self._move_to_callback, callback_group=self._reentrant)
-        self.create_service(Stop, '/smart/stop', self._stop_callback)
-        self.create_service(FreeRide, '/smart/free_ride', self._free_ride_callback)
-        self.create_service(RunTask, '/smart/run_task', self._run_task_callback)
-        self.create_service(LoadTask, '/smart/load_task', self._load_task_callback)
-        self.create_timer(node_config.timer_period, self._timer_callback)
-        # Its own timer, checked often and cheaply: the safety stop does not wait for vision or the 10 Hz timer.
+        self.create_service(MoveTo, topics.MOVE_TO, self._move_to_callback, callback_group=self._reentrant)
+        self.create_service(Stop, topics.STOP, self._stop_callback)
+        self.create_service(FreeRide, topics.FREE_RIDE, self._free_ride_callback)
+        self.create_service(RunTask, topics.RUN_TASK, self._run_task_callback)
+        self.create_service(LoadTask, topics.LOAD_TASK, self._load_task_callback)
+        # Event-driven: the timeout timer runs only while a case runs, a command is kept alive or a path is
+        # awaited (a new case or path request starts it, it stops itself when all is quiet); the freshness
+        # timer fires once, at the deadline the last fresh world set (re-armed by every fresh world).
+        self._timer = self.create_timer(node_config.timer_period, self._timer_callback, autostart=False)
         self._freshness = FreshnessWatchdog(node_config.fresh_timeout)
-        self.create_timer(0.02, self._freshness_callback)
+        self._fresh_timer = self.create_timer(max(node_config.fresh_timeout, 0.01), self._freshness_callback,
+                                              autostart=False)
+        self._fresh_armed_for = math.inf  # monotonic time the freshness timer fires (inf: it is off)
+        self._wake()
         self.get_logger().info(
-            f'supervisor ready: robots {sorted(robots)} from {robots_file}; nets {", ".join(sorted(nets))} '
-            f'(all sound); task nets {", ".join(sorted(plans)) or "none"}')
+            f'supervisor ready: robots {sorted(robots)} from {robots_file}; '
+            f'nets {", ".join(sorted(catalog.builtin))} '
+            f'(all sound); task nets {", ".join(sorted(catalog.users)) or "none"}')
         for line in refused:
             self.get_logger().error(f'task net refused: {line}')
         self._publish_nets()
@@ -225,7 +224,7 @@ class SupervisorNode(Node):
             self._decision_log.write(f'{m.robot_id},{m.sequence},{int(m.primitive)},{m.steps},{m.world_frame},'
                                      f'{m.world_stamp:.6f},{decided.nanoseconds * 1e-9:.6f}\n')
         if m.world_received:
-            n = len(self.sup.latencies) + 1
+            n = self.sup.dispatch.decisions + 1  # this one is counted after it is published
             if self._latency_every and n % self._latency_every == 0:
                 self._log_latency()
 
@@ -251,6 +250,8 @@ class SupervisorNode(Node):
             self._actions.on_path(robot_id, points)
 
     def publish_task(self, s: TaskStateData) -> None:
+        if s.task_id != 'system':
+            self._wake()  # a case started or changed: its timeouts need the timer
         msg = TaskState()
         msg.header.stamp = self.get_clock().now().to_msg()
         msg.task_id = s.task_id
@@ -268,71 +269,102 @@ class SupervisorNode(Node):
             self.get_logger().info(f'{s.task_id} ({s.net}) {state_name(s.state)}: '
                                    f'{s.message}')
 
-    def request_plan(self, robot_id: int, goal: tuple[float, float], callback) -> None:
+    def request_path(self, robot_id: int, goal: tuple[float, float], callback) -> None:
         req = PlanPath.Request()
         req.robot_id = robot_id
         req.use_start = False
         req.goal.x, req.goal.y = float(goal[0]), float(goal[1])
-        self._plan_ids += 1
-        pid = self._plan_ids
-        self._plans[pid] = (time.monotonic() + self.sup.config.plan_timeout, callback)
-        if self._plan_client.service_is_ready():
-            self._send_plan(pid, req)
+        self._path_ids += 1
+        pid = self._path_ids
+        self._path_requests[pid] = (time.monotonic() + self.sup.config.plan_timeout, callback)
+        self._wake()  # the timer times the answer out
+        if self._path_client.service_is_ready():
+            self._send_path_request(pid, req)
         else:  # the planner is not (yet) discovered: the timer sends it when it is, or times it out
             self._unsent[pid] = req
 
-    def _send_plan(self, pid: int, req: PlanPath.Request) -> None:
-        future = self._plan_client.call_async(req)
-        future.add_done_callback(lambda f: self._plan_done(pid, f))
+    def _send_path_request(self, pid: int, req: PlanPath.Request) -> None:
+        future = self._path_client.call_async(req)
+        future.add_done_callback(lambda f: self._path_done(pid, f))
 
-    def _plan_done(self, pid: int, future) -> None:
-        entry = self._plans.pop(pid, None)
+    def _path_done(self, pid: int, future) -> None:
+        entry = self._path_requests.pop(pid, None)
         if entry is None:
             return  # timed out already
         _deadline, callback = entry
         try:
             resp = future.result()
         except Exception as err:  # the service call failed (server gone)
-            callback(PlanResult(False, f'planner call failed: {err}', answered=False))
+            callback(PathResult(False, f'planner call failed: {err}', answered=False))
             return
         if resp is None:
-            callback(PlanResult(False, 'planner call failed', answered=False))
+            callback(PathResult(False, 'planner call failed', answered=False))
             return
-        wps = tuple((p.pose.position.x, p.pose.position.y, _secs(p.header.stamp)) for p in resp.path.poses)
-        callback(PlanResult(bool(resp.success), resp.message, wps, float(resp.length)))
+        wps = tuple((p.pose.position.x, p.pose.position.y, seconds(p.header.stamp)) for p in resp.path.poses)
+        callback(PathResult(bool(resp.success), resp.message, wps, float(resp.length)))
 
     # ------------------------------------------------------------ callbacks
-    def _world_callback(self, msg: WorldState) -> None:
+    def _world_callback(self, data: bytes) -> None:
         now = time.monotonic()
-        latency = time.time() - _secs(msg.header.stamp)  # capture → here, on the wall clocks
-        self._freshness.on_world(bool(msg.stale), int(msg.frame_number), now, latency)
-        world = world_from_msg(msg, now)
+        try:
+            world = world_from_cdr(data, now)
+        except WorldDecodeError:  # another encoding than the middlewares' usual one: the full way
+            world = world_from_msg(deserialize_message(data, WorldState), now)
+        latency = time.time() - world.stamp  # capture → here, on the wall clocks
+        if self._freshness.on_world(world.stale, world.frame_number, now, latency) and \
+                self._freshness.deadline < self._fresh_armed_for:
+            # The timer fires at the deadline it was armed for and then waits out the rest (below): only a
+            # deadline earlier than that one (a world that came late) re-arms it. A reset per world would
+            # wake the executor once more per world.
+            self._arm_freshness(now)
         self.sup.on_world(world)
         if self._actions is not None:
             self._actions.on_world(world)
 
     def _freshness_callback(self) -> None:
+        now = time.monotonic()
         world = self.sup.world
-        if self._freshness.due(time.monotonic()) and world is not None and not world.stale:
+        if self._freshness.due(now) and world is not None and not world.stale:
             self.get_logger().warning(f'no fresh world for {self._freshness.timeout:.2f} s: stopping walking robots')
-            self.sup.on_world(replace(world, stale=True, received=time.monotonic()))
+            self.sup.on_world(replace(world, stale=True, received=now))
+        self._arm_freshness(now)  # a fresh world moved the deadline (or the timer was early): the rest of the wait
+
+    def _arm_freshness(self, now: float) -> None:
+        """Fire the freshness timer once, at the watchdog's deadline (not at all when it has none)."""
+        after = self._freshness.remaining(now)
+        if after is None:
+            self._fresh_timer.cancel()
+            self._fresh_armed_for = math.inf
+            return
+        self._fresh_timer.timer_period_ns = max(1_000_000, int(after * 1e9))
+        self._fresh_timer.reset()
+        self._fresh_armed_for = now + after
+
+    def _wake(self) -> None:
+        """Run the timeout timer (from now on, until everything is quiet again)."""
+        if self._timer is not None and not self._timer_on:
+            self._timer_on = True
+            self._timer.reset()
 
     def _link_callback(self, msg: RobotLink) -> None:
         self.sup.on_link(link_from_msg(msg))
 
     def _timer_callback(self) -> None:
         now = time.monotonic()
-        if self._unsent and self._plan_client.service_is_ready():
+        if self._unsent and self._path_client.service_is_ready():
             for pid, req in list(self._unsent.items()):
                 del self._unsent[pid]
-                self._send_plan(pid, req)
-        for pid, (deadline, callback) in list(self._plans.items()):
+                self._send_path_request(pid, req)
+        for pid, (deadline, callback) in list(self._path_requests.items()):
             if now > deadline:
-                del self._plans[pid]
+                del self._path_requests[pid]
                 why = 'planner not available (/smart/plan_path)' if self._unsent.pop(pid, None) else \
                     f'planner did not answer within {self.sup.config.plan_timeout:.0f} s'
-                callback(PlanResult(False, why, answered=False))
+                callback(PathResult(False, why, answered=False))
         self.sup.on_timer()
+        if self.sup.quiet and not self._path_requests and not self._unsent:
+            self._timer.cancel()  # nothing waits for a timeout: the next case or path request starts it again
+            self._timer_on = False
 
     async def _move_to_callback(self, request: MoveTo.Request, response: MoveTo.Response) -> MoveTo.Response:
         future: Future = Future()
@@ -376,13 +408,7 @@ class SupervisorNode(Node):
 
     def _publish_nets(self) -> None:
         """The loaded task nets, latched on /smart/task_nets (the dashboard lists and draws them)."""
-        msg = TaskNets()
-        for entry in self.sup.net_listing():
-            msg.names.append(entry.name)
-            msg.origins.append(entry.origin)
-            msg.summaries.append(entry.summary)
-            msg.pnml.append(entry.pnml)
-        self._nets_pub.publish(msg)
+        self._nets_pub.publish(fill_nets_msg(TaskNets(), self.sup.net_listing()))
 
     def _log_reply(self, what: str, reply: Reply) -> None:
         if reply.accepted:
@@ -391,9 +417,9 @@ class SupervisorNode(Node):
             self.get_logger().warning(f'{what} refused: {reply.message}')
 
     def _log_latency(self) -> None:
-        n, med, p95 = self.sup.latency_stats()
+        n, med, p95 = self.sup.dispatch.latency_stats()
         if n:
-            _n, cmed, cp95 = self.sup.latency_stats(capture=True)
+            _n, cmed, cp95 = self.sup.dispatch.latency_stats(capture=True)
             self.get_logger().info(f'decision latency: n={n} median={med * 1000:.2f} ms p95={p95 * 1000:.2f} ms '
                                    f'(from image capture: median={cmed * 1000:.1f} ms p95={cp95 * 1000:.1f} ms)')
 

@@ -30,14 +30,15 @@ import numpy as np
 
 from smart_common.arena import ArenaConfig
 from smart_common.motion import LastMove, Verdict, classify, silence_deadline, stale_window
+from smart_common.records import LinkState, Obstacle
 from smart_control.supervisor import geometry
+from smart_control.supervisor.builtin_nets import default_nets_dir, load_builtin_nets
+from smart_control.supervisor.catalog import NetCatalog
 from smart_control.supervisor.config import RobotSpec, SupervisorConfig
-from smart_control.supervisor.core import Supervisor, default_nets_dir, load_nets
+from smart_control.supervisor.core import Supervisor
 from smart_control.supervisor.model import (
-    LinkState,
     Motion,
-    ObstacleView,
-    PlanResult,
+    PathResult,
     Pose,
     Primitive,
     RobotView,
@@ -49,18 +50,18 @@ from smart_planner.grid import GridMap
 from smart_planner.planner import Planner as PlannerCore
 from smart_planner.planner import PlannerConfig
 
-Planner = Callable[['KinematicWorld', int, Pose, tuple[float, float]], PlanResult]
+Planner = Callable[['KinematicWorld', int, Pose, tuple[float, float]], PathResult]
 
 GRID_CELL = 0.01  # m, the grid planner's map resolution (vision's default map cell)
 
 
-def straight_planner(world: KinematicWorld, robot_id: int, start: Pose, goal: tuple[float, float]) -> PlanResult:
+def straight_planner(world: KinematicWorld, robot_id: int, start: Pose, goal: tuple[float, float]) -> PathResult:
     """A path straight from the start to the goal."""
-    return PlanResult(True, 'straight', ((start.x, start.y, 0.0), (goal[0], goal[1], 0.0)),
+    return PathResult(True, 'straight', ((start.x, start.y, 0.0), (goal[0], goal[1], 0.0)),
                       math.hypot(goal[0] - start.x, goal[1] - start.y))
 
 
-def obstacle_grid(obstacles: list[ObstacleView], arena: tuple[float, float], cell: float = GRID_CELL) -> GridMap:
+def obstacle_grid(obstacles: list[Obstacle], arena: tuple[float, float], cell: float = GRID_CELL) -> GridMap:
     """The obstacles' rectangles as a smart_planner grid of the arena (what vision's /smart/map would hold)."""
     grid = GridMap.empty(arena[0], arena[1], cell)
     cx, cy = grid.centre_of(np.arange(grid.width), np.arange(grid.height))
@@ -74,7 +75,7 @@ def obstacle_grid(obstacles: list[ObstacleView], arena: tuple[float, float], cel
     return GridMap(occupied, cell)
 
 
-def grid_planner(world: KinematicWorld, robot_id: int, start: Pose, goal: tuple[float, float]) -> PlanResult:
+def grid_planner(world: KinematicWorld, robot_id: int, start: Pose, goal: tuple[float, float]) -> PathResult:
     """smart_planner's core (inflation, A*, simplification; no timing) on the world's current obstacles.
 
     The other robots are obstacles at their current poses, as the planner node
@@ -87,9 +88,9 @@ def grid_planner(world: KinematicWorld, robot_id: int, start: Pose, goal: tuple[
     others = {rid: (r.pose.x, r.pose.y) for rid, r in world.robots.items() if rid != robot_id}
     result = world.planner_core.plan_path(robot_id, (start.x, start.y), goal, others, now=world.t)
     if not result.success:
-        return PlanResult(False, result.message)
+        return PathResult(False, result.message)
     wps = tuple((float(x), float(y), 0.0) for x, y in result.waypoints)
-    return PlanResult(True, result.message, wps, float(result.length))
+    return PathResult(True, result.message, wps, float(result.length))
 
 
 @dataclass
@@ -118,7 +119,7 @@ class KinematicWorld:
     poses: dict[int, Pose]
     config: SupervisorConfig = field(default_factory=SupervisorConfig)
     nets_dir: str | None = None
-    obstacles: list[ObstacleView] = field(default_factory=list)
+    obstacles: list[Obstacle] = field(default_factory=list)
     frame_period: float = 0.1
     plan_delay: float = 0.05
     step_noise: float = 0.0  # relative error of each step's length and turn
@@ -140,13 +141,14 @@ class KinematicWorld:
         self.stale = False
         self.camera_frozen = False
         self.min_distance = math.inf
-        self._plans: list[tuple[float, int, tuple[float, float], Callable[[PlanResult], None]]] = []
+        self._path_requests: list[tuple[float, int, tuple[float, float], Callable[[PathResult], None]]] = []
         self._next_frame = self.t
         self._frame = 0
         self.planner_core = PlannerCore(PlannerConfig(coordination=False),
                                         {rid: spec.footprint_radius for rid, spec in self.specs.items()})
         self.planner_map_key: tuple | None = None
-        self.sup = Supervisor(self.config, self.specs, load_nets(self.nets_dir or default_nets_dir()), self,
+        catalog = NetCatalog(load_builtin_nets(self.nets_dir or default_nets_dir()))
+        self.sup = Supervisor(self.config, self.specs, catalog, self,
                               self.arena, monotonic=lambda: self.t)
         for rid in self.robots:
             self._link(rid)
@@ -192,8 +194,8 @@ class KinematicWorld:
     def publish_task(self, state: TaskStateData) -> None:
         self.tasks.append(state)
 
-    def request_plan(self, robot_id: int, goal: tuple[float, float], callback: Callable[[PlanResult], None]) -> None:
-        self._plans.append((self.t + self.plan_delay, robot_id, goal, callback))
+    def request_path(self, robot_id: int, goal: tuple[float, float], callback: Callable[[PathResult], None]) -> None:
+        self._path_requests.append((self.t + self.plan_delay, robot_id, goal, callback))
 
     # ------------------------------------------------------------- simulation
     def _link(self, rid: int) -> None:
@@ -201,7 +203,7 @@ class KinematicWorld:
         if not self.supervisor_alive:
             return
         self.sup.on_link(LinkState(rid, r.connected, r.sequence, r.primitive, r.steps_done, r.steps_total, r.busy,
-                                   self.t))
+                                   stamp=self.t))
 
     def _gait(self, r: SimRobot) -> GaitParams:
         if not self.step_noise:
@@ -238,8 +240,8 @@ class KinematicWorld:
                 for b in ids[i + 1:]:
                     pa, pb = self.robots[a].pose, self.robots[b].pose
                     self.min_distance = min(self.min_distance, pa.distance_to(pb.x, pb.y))
-            due = [p for p in self._plans if p[0] <= self.t]
-            self._plans = [p for p in self._plans if p[0] > self.t]
+            due = [p for p in self._path_requests if p[0] <= self.t]
+            self._path_requests = [p for p in self._path_requests if p[0] > self.t]
             if not self.supervisor_alive:
                 continue
             for _t, rid, goal, cb in due:
