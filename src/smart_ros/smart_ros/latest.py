@@ -10,6 +10,7 @@ once per read of a new message, in the reader's thread.
 from __future__ import annotations
 
 from collections.abc import Callable
+import time
 from typing import Any, Generic, TypeVar
 
 from rclpy.serialization import deserialize_message
@@ -29,14 +30,25 @@ class LatestMessage(Generic[T]):
         self._convert = convert
         self._raw: bytes | None = None
         self._decoded: tuple[bytes, T] | None = None  # (the bytes it came from, the value)
+        self.received_at = 0.0  # time.monotonic() of the newest message
 
     def callback(self, data: bytes) -> None:
         """The subscription callback (``raw=True``): keep the bytes, decode nothing."""
+        self.received_at = time.monotonic()
         self._raw = data
 
     @property
     def received(self) -> bool:
         return self._raw is not None
+
+    def age(self) -> float | None:
+        """Seconds since the newest message arrived, or None before the first one."""
+        return None if self._raw is None else time.monotonic() - self.received_at
+
+    def clear(self) -> None:
+        """Forget the newest message (e.g. the subscription was dropped: it would only grow old)."""
+        self._raw = None
+        self._decoded = None
 
     def get(self) -> T | None:
         """``convert`` of the newest message, or None before the first one."""

@@ -31,3 +31,15 @@ def test_decodes_the_newest_once_per_message():
     latest.callback(world(3, 4, 5))
     assert latest.get() == [4, 5]
     assert calls == [2, 3]
+
+
+def test_age_and_clear():
+    latest = LatestMessage(WorldState, lambda m: m.frame_number)
+    assert latest.age() is None
+    latest.callback(world(1, 1))
+    assert 0.0 <= latest.age() < 5.0
+    assert latest.get() == 1
+    latest.clear()
+    assert latest.get() is None and not latest.received and latest.age() is None
+    latest.callback(world(2, 1))
+    assert latest.get() == 2
