@@ -20,6 +20,13 @@ generator process (this script with ``--loadgen``). Phases:
 Prints frames/s, latency median / p95 / p99 / max for each phase, and the
 decoder's own speed (frames/s of FrameDecoder.feed, in this process) as a
 reference for how much of the time is protocol and how much is TCP + asyncio.
+
+``--idle S``: instead, the gateway's CPU with nothing to do (a still world at 30 Hz; no
+client yet, then one connected client that sends nothing), S seconds each, beside a bare
+``/smart/world`` subscriber process (bench/idle_probe.py: the floor any node that takes every
+world pays) in the same windows, and the /diagnostics reports the gateway sent meanwhile.
+
+    python bench/gateway_bench.py --idle 20
 """
 
 from __future__ import annotations
@@ -186,6 +193,71 @@ def _decoder_speed() -> float:
     return n / (time.perf_counter() - t0)
 
 
+def _idle(port: int, gateway: subprocess.Popen, env: dict[str, str], seconds: float) -> None:
+    """The gateway idle, no client then one silent client, beside the bare subscriber; prints the table."""
+    sys.path.insert(0, str(ROOT / 'bench'))
+    from diagnostic_msgs.msg import DiagnosticArray
+    from idle_probe import WorldPublisher, cpu_percent, start_bare_subscriber, stop_process
+
+    world = WorldPublisher({1: (0.5, 0.4, 0.0), 2: (1.0, 0.4, 0.0)})
+    reports: list[float] = []
+    world.node.create_subscription(
+        DiagnosticArray, '/diagnostics',
+        lambda m: reports.extend(time.monotonic() for s in m.status if s.name == 'smart/gateway'), 10)
+    spin = threading.Event()
+    spinner = threading.Thread(target=_spin, args=(world, spin), daemon=True)
+    spinner.start()
+    bare = start_bare_subscriber(env)
+    rows = []
+    try:
+        time.sleep(2.0)  # start-up settles (discovery, the first /diagnostics report)
+        n0 = len(reports)
+        cpu = cpu_percent({'gateway': gateway.pid, 'bare': bare.pid}, seconds)
+        rows.append(('no client', cpu['gateway'], cpu['bare'], len(reports) - n0))
+        with socket.create_connection(('127.0.0.1', port), timeout=5) as sock:
+            _wait_where(port)  # the world reaches the gateway now that a client is there
+            time.sleep(2.0)  # the WHERE connections' reports go out; then nothing happens
+            n0 = len(reports)
+            cpu = cpu_percent({'gateway': gateway.pid, 'bare': bare.pid}, seconds)
+            rows.append(('one client, silent', cpu['gateway'], cpu['bare'], len(reports) - n0))
+            sock.close()
+    finally:
+        spin.set()
+        spinner.join(5)
+        stop_process(bare)
+        world.close()
+    load = ' '.join(f'{x:.2f}' for x in os.getloadavg())
+    print(f'gateway idle: a still /smart/world at 30 Hz, {seconds:.0f} s per row, load average {load}, '
+          f'{os.cpu_count()} CPUs')
+    print(f'{"":<22} {"gateway %":>10} {"bare subscriber %":>18} {"ratio":>6} {"/diagnostics reports":>21}')
+    for name, g, b, n in rows:
+        print(f'{name:<22} {g:>10.2f} {b:>18.2f} {g / max(b, 0.01):>6.1f} {n:>21}')
+
+
+def _spin(world, stop: threading.Event) -> None:
+    from rclpy.executors import SingleThreadedExecutor
+
+    executor = SingleThreadedExecutor(context=world.context)
+    executor.add_node(world.node)
+    while not stop.is_set():
+        executor.spin_once(timeout_sec=0.1)
+    executor.remove_node(world.node)
+
+
+def _wait_where(port: int, timeout: float = 20.0) -> None:
+    """Until WHERE reports robot 1 (the world has reached the gateway)."""
+    deadline = time.monotonic() + timeout
+    while True:
+        with socket.create_connection(('127.0.0.1', port), timeout=5) as s:
+            s.sendall(WHERE_1)
+            reply = s.recv(7)
+        if len(reply) == 7 and reply[3] != 255:
+            return
+        if time.monotonic() > deadline:
+            sys.exit('gateway_bench: no /smart/world reached the gateway')
+        time.sleep(0.1)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--loadgen', action='store_true', help=argparse.SUPPRESS)
@@ -195,6 +267,8 @@ def main() -> None:
     parser.add_argument('--clients', type=int, default=50)
     parser.add_argument('--duration', type=float, default=10.0, help='seconds measured per phase (default 10)')
     parser.add_argument('--rate', type=float, default=5000.0, help='open-loop WHERE frames/s in total')
+    parser.add_argument('--idle', type=float, default=0.0, metavar='S',
+                        help='measure the idle gateway instead (S seconds per row)')
     args = parser.parse_args()
     if args.loadgen:
         loadgen_main(args)
@@ -223,6 +297,9 @@ def main() -> None:
             if time.monotonic() > deadline:
                 sys.exit('gateway_bench: the gateway did not start')
         threading.Thread(target=lambda: [None for _ in gateway.stdout], daemon=True).start()
+        if args.idle > 0:
+            _idle(port, gateway, env, args.idle)
+            return
         world.start()
         # wait until WHERE reports the published robot (the world has arrived)
         deadline = time.monotonic() + 20
@@ -262,8 +339,10 @@ def main() -> None:
                 gateway.wait(10)
             except subprocess.TimeoutExpired:
                 os.killpg(gateway.pid, signal.SIGKILL)
-        world.join(5)
-
+        if world.is_alive():
+            world.join(5)
+    if args.idle > 0:
+        return
     print(f'legacy gateway benchmark: {args.clients} clients sending WHERE over loopback, '
           f'{args.duration:.0f} s per phase, load generator in its own process, {os.cpu_count()} CPUs')
     print(f'{"phase":<28} {"frames/s":>10} {"median ms":>10} {"p95 ms":>8} {"p99 ms":>8} {"max ms":>8} {"bad":>5}')

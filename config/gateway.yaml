@@ -29,6 +29,9 @@ gateway:
     # WHERE reports a robot not visible in the latest world at its last pose if it was seen at most this long
     # before that world; older: 255, 255 [s; ≥ 0]
     where_max_age: 2.0
+    # time without any /smart/world after which WHERE reports no robot (255, 255: vision is not running); a
+    # stale world (no camera frames) reports none at once [s; > 0]
+    world_timeout: 2.0
     # robots YAML (robot ids); empty = config/robots.yaml ($SMART_ROOT, the checkout, or share/)
     robots_file: ''
     # arena YAML (grid cell size); empty = config/arena.yaml

@@ -9,7 +9,8 @@ WHERE is answered synchronously from :meth:`Backend.where`.
 Check order for every frame: command id (status 1), robot id (status 2),
 parameter range (status 3), then the backend (0, or the status mapped from the
 supervisor's refusal reason by ``STATUS_OF_REASON``). WHERE never carries a status: an unknown or unseen
-robot is answered ``7 R , 255 , 255 %``.
+robot is answered ``7 R , 255 , 255 %``; the backend answers it at once, or (:data:`LATER`) once
+the world it has just started to follow arrives.
 """
 
 from __future__ import annotations
@@ -151,11 +152,30 @@ class ServiceOutcome:
     task_id: str = ''
 
 
+class _Later:
+    """The type of :data:`LATER`."""
+
+    def __repr__(self) -> str:
+        return 'LATER'
+
+
+#: What :meth:`Backend.where` returns when it answers through its ``later`` callback instead.
+LATER = _Later()
+
+Cell = tuple[int, int]
+#: An answer of :meth:`Backend.where`: the cell, None (not seen), or LATER.
+WhereAnswer = Cell | _Later | None
+
+
 class Backend(Protocol):
     """What the dispatcher needs from the outside world (the ROS node, or a fake in tests)."""
 
-    def where(self, robot_id: int) -> tuple[int, int] | None:
-        """The robot's current cell, or None when it is not seen. Must not block."""
+    def where(self, robot_id: int, later: Callable[[Cell | None], None]) -> WhereAnswer:
+        """The robot's current cell, or None when it is not seen. Must not block.
+
+        Or :data:`LATER` when the answer is not known yet (the world is being subscribed to):
+        then ``later(cell or None)`` is called once, soon (any thread).
+        """
 
     def call(
         self,
@@ -211,11 +231,14 @@ class Dispatcher:
 
     # ------------------------------------------------------------------ handlers
     def _where(self, frame: Frame, reply: ReplyFn, notify: ReplyFn) -> None:
-        cell = self.backend.where(frame.robot) if frame.robot in self.robot_ids else None
-        if cell is None:
-            reply(encode_where(frame.robot, NOT_SEEN, NOT_SEEN))
-        else:
-            reply(encode_where(frame.robot, cell[0], cell[1]))
+        robot = frame.robot
+
+        def answer(cell: Cell | None) -> None:
+            reply(encode_where(robot, NOT_SEEN, NOT_SEEN) if cell is None else encode_where(robot, *cell))
+
+        cell = self.backend.where(robot, answer) if robot in self.robot_ids else None
+        if cell is not LATER:
+            answer(cell)  # type: ignore[arg-type]
 
     def _move_to(self, frame: Frame, reply: ReplyFn, notify: ReplyFn) -> None:
         if frame.robot not in self.robot_ids:

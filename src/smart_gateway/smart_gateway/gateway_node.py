@@ -2,9 +2,11 @@
 
 The protocol and the TCP server live in :mod:`smart_gateway` (no ROS);
 this node is the backend they call: it answers WHERE from the latest
-``/smart/world`` and turns MOVE_TO, STOP and the free-ride commands into
-asynchronous service calls through :class:`smart_ros.service_bridge.ServiceBridge`
-(the I/O thread hands them to the executor; none blocks it).
+``/smart/world`` (followed only while a legacy client is connected) and turns
+MOVE_TO, STOP and the free-ride commands into asynchronous service calls
+through :class:`smart_ros.service_bridge.ServiceBridge` (the I/O thread hands
+them to the executor; none blocks it). With no client and nothing changing,
+no timer runs and no message is taken but the rare ``/smart/tasks``.
 """
 
 from __future__ import annotations
@@ -13,28 +15,48 @@ from collections import OrderedDict
 from collections.abc import Callable
 import concurrent.futures
 from dataclasses import dataclass
+import math
+import threading
+import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
+from smart_common import topics
 from smart_common.enums import FINAL_STATES
 from smart_common.exceptions import ModelError
 from smart_common.paths import config_file
 from smart_gateway.config import load_grid, load_robot_ids, parse_allowlist
-from smart_gateway.dispatch import Grid, ServiceOutcome, ServiceRequest, Status, status_from_refusal
+from smart_gateway.dispatch import (
+    LATER,
+    Cell,
+    Grid,
+    ServiceOutcome,
+    ServiceRequest,
+    Status,
+    WhereAnswer,
+    status_from_refusal,
+)
 from smart_gateway.exceptions import LegacyConfigError, LegacyError
 from smart_gateway.server import GatewayServer, ServerConfig
 from smart_msgs.msg import TaskState, WorldState
 from smart_msgs.srv import FreeRide, MoveTo, Stop
+from smart_ros.demand import DemandSubscription
 from smart_ros.exceptions import ServiceCallError, ServiceTimeoutError, ServiceUnavailableError
 from smart_ros.latest import LatestMessage
 from smart_ros.node_main import run_node
 from smart_ros.param_spec import param
 from smart_ros.params import ParameterError, declare_config
+from smart_ros.records import seconds
 from smart_ros.service_bridge import ServiceBridge
 
 _TERMINAL = FINAL_STATES
+DIAGNOSTICS_PERIOD = 1.0  # s: at most one /diagnostics report a second (one at once after a quiet second)
+FIRST_WORLD_WAIT = 1.0  # s: a WHERE right after the world subscription starts waits this long for its first world
+WORLD_LINGER = 10.0  # s the world stays followed after the last client left (a client that reconnects)
+_SERVICES = {'move_to': (MoveTo, topics.MOVE_TO), 'stop': (Stop, topics.STOP),
+             'free_ride': (FreeRide, topics.FREE_RIDE)}
 
 
 def _allowlist_reason(value: tuple[str, ...]) -> str | None:
@@ -74,9 +96,88 @@ class GatewayConfig:
     where_max_age: float = param(2.0, 'WHERE reports a robot not visible in the latest world at its last pose if '
                                       'it was seen at most this long before that world; older: 255, 255',
                                  unit='s', range=(0.0, None))
+    world_timeout: float = param(2.0, 'time without any /smart/world after which WHERE reports no robot (255, 255: '
+                                      'vision is not running); a stale world (no camera frames) reports none at once',
+                                 unit='s', range=(0.0, None), min_exclusive=True)
     robots_file: str = param('', 'robots YAML (robot ids); empty = config/robots.yaml ($SMART_ROOT, the checkout, '
                                  'or share/)')
     arena_file: str = param('', 'arena YAML (grid cell size); empty = config/arena.yaml')
+
+
+class WorldCells:
+    """The robots' legacy cells in the newest ``/smart/world``, followed only while a client is connected.
+
+    WHERE reads it from the I/O thread. The world is taken raw and decoded only when WHERE asks
+    (30 worlds a second cost the executor a byte copy each); the subscription exists only while a
+    client is connected and ``WORLD_LINGER`` s after (:class:`~smart_ros.demand.DemandSubscription`),
+    so an idle gateway takes no world at all; a WHERE that comes before the first world of a new
+    subscription waits for it, up to ``FIRST_WORLD_WAIT`` s. The answers claim no more than the
+    world says: a stale world (vision's own verdict: no camera frames) gives no position, nor a
+    world older than ``world_timeout`` (what vision cannot say: it is not running).
+    """
+
+    def __init__(self, node: Node, grid: Grid, where_max_age: float, world_timeout: float) -> None:
+        self._grid = grid
+        self._where_max_age = where_max_age
+        self._world_timeout = world_timeout
+        self._world: LatestMessage[dict[int, Cell]] = LatestMessage(WorldState, self._cells_of)
+        self._lock = threading.Lock()
+        self._waiting: list[tuple[int, Callable[[Cell | None], None]]] = []
+        self._wanted_since = -math.inf
+        self._wait_timer = node.create_timer(FIRST_WORLD_WAIT, self._answer_waiting)
+        self._wait_timer.cancel()
+        self.subscription = DemandSubscription(
+            node, WorldState, topics.WORLD, self._world_callback,
+            QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE), raw=True, linger=WORLD_LINGER,
+            on_subscribe=self._wait_timer.reset, on_drop=self._world.clear)
+
+    def follow(self, clients: int) -> None:
+        """The number of connected clients changed (I/O thread): follow the world while there is one."""
+        if clients > 0 and not self.subscription.wanted:
+            self._wanted_since = time.monotonic()
+        self.subscription.want('clients', clients > 0)
+
+    def where(self, robot_id: int, later: Callable[[Cell | None], None]) -> WhereAnswer:
+        """The robot's cell now, or LATER (the first world of a new subscription is on its way)."""
+        if not self._world.received and time.monotonic() - self._wanted_since < FIRST_WORLD_WAIT:
+            with self._lock:
+                if not self._world.received:
+                    self._waiting.append((robot_id, later))
+                    return LATER
+        return self.cell(robot_id)
+
+    def cell(self, robot_id: int) -> Cell | None:
+        """The robot's cell in the newest world, or None (not seen, stale, no world for world_timeout)."""
+        age = self._world.age()
+        if age is None or age > self._world_timeout:
+            return None
+        return (self._world.get() or {}).get(robot_id)
+
+    # ------------------------------------------------------------------ executor thread
+    def _world_callback(self, data: bytes) -> None:
+        self._world.callback(data)
+        if self._waiting:
+            self._answer_waiting()
+
+    def _answer_waiting(self) -> None:
+        """The first world came, or FIRST_WORLD_WAIT is over: every waiting WHERE gets its answer."""
+        self._wait_timer.cancel()
+        with self._lock:
+            waiting, self._waiting = self._waiting, []
+        for robot_id, later in waiting:
+            later(self.cell(robot_id))
+
+    def _cells_of(self, msg: WorldState) -> dict[int, Cell]:
+        """The cells of the robots seen in ``msg`` (or seen lately enough: where_max_age); none if stale."""
+        if msg.stale:
+            return {}
+        stamp = seconds(msg.header.stamp)
+        cells: dict[int, Cell] = {}
+        for robot in msg.robots:
+            seen = seconds(robot.last_seen)
+            if robot.visible or (seen > 0 and stamp - seen <= self._where_max_age):
+                cells[robot.id] = self._grid.cell_of(robot.pose.x, robot.pose.y)
+        return cells
 
 
 class GatewayNode(Node):
@@ -84,13 +185,15 @@ class GatewayNode(Node):
 
     Parameters (the fields of :class:`GatewayConfig`): bind_address, port, max_clients, rate_limit, rate_burst,
     allowlist, max_send_buffer, socket_send_buffer, service_timeout,
-    max_inflight, where_max_age, robots_file, arena_file (see docs/gateway.md).
+    max_inflight, where_max_age, world_timeout, robots_file, arena_file (see docs/gateway.md).
 
-    Subscribes: ``/smart/world`` (WorldState, reliable depth 1, raw: decoded only when WHERE reads it);
+    Subscribes: ``/smart/world`` (WorldState, reliable depth 1, raw: decoded only when WHERE reads it;
+    only while a client is connected, see :class:`WorldCells`);
     ``/smart/tasks`` (TaskState, reliable depth 10) for MOVE_TO's end.
     Calls: ``/smart/move_to``, ``/smart/stop``, ``/smart/free_ride``.
-    Publishes: ``/diagnostics`` once a second (status ``smart/gateway``: clients, frames,
-    framing errors, rate-limited, refused, dropped, calls in flight/waiting, timeouts).
+    Publishes: ``/diagnostics`` when a counter changed, at most once a second, and once at start (status
+    ``smart/gateway``: clients, frames, framing errors, rate-limited, refused, dropped, calls in
+    flight/waiting, timeouts).
     Serves: TCP (the legacy protocol) on bind_address:port once :meth:`start` ran.
     """
 
@@ -104,25 +207,22 @@ class GatewayNode(Node):
         self.grid: Grid = load_grid(arena_file)
         self._robots_file, self._arena_file = robots_file, arena_file
 
-        # The newest world kept serialised: WHERE (the I/O thread) decodes it when it asks, so the
-        # 30 worlds a second cost the executor a byte copy each, not a message build.
-        self._world: LatestMessage[dict[int, tuple[int, int]]] = LatestMessage(WorldState, self._cells_of)
+        self._cells = WorldCells(self, self.grid, self.config.where_max_age, self.config.world_timeout)
         self._watch: dict[str, Callable[[bool], None]] = {}
         self._ended: OrderedDict[str, bool] = OrderedDict()  # task ends seen before their MoveTo response
 
-        self._service_clients = {
-            'move_to': self.create_client(MoveTo, '/smart/move_to'),
-            'stop': self.create_client(Stop, '/smart/stop'),
-            'free_ride': self.create_client(FreeRide, '/smart/free_ride'),
-        }
-        reliable = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
-        self.create_subscription(WorldState, '/smart/world', self._world.callback, reliable, raw=True)
-        self.create_subscription(TaskState, '/smart/tasks', self._task_callback, 10)
+        self._service_clients = {name: self.create_client(srv, service) for name, (srv, service) in _SERVICES.items()}
+        self.create_subscription(TaskState, topics.TASKS, self._task_callback, 10)
         # A service's request queue is only as deep as its QoS (10 by default): more outstanding
         # requests than that would be dropped unanswered, so the bridge holds the rest back.
         self._bridge = ServiceBridge(self, max_inflight=self.config.max_inflight)
-        self._diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.create_timer(1.0, self._diagnostics_callback)
+        self._diagnostics = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
+        # /diagnostics on change, at most once a second: the server nudges a guard condition when a
+        # counter changes; a one-shot timer holds back a second report within the same second.
+        self._stats_changed = self.create_guard_condition(self._stats_callback)
+        self._diagnostics_timer = self.create_timer(DIAGNOSTICS_PERIOD, self._diagnostics_callback)
+        self._diagnostics_timer.cancel()
+        self._last_report = -math.inf
         self.server: GatewayServer | None = None
 
     # ------------------------------------------------------------------ server
@@ -139,8 +239,10 @@ class GatewayNode(Node):
             max_send_buffer=cfg.max_send_buffer,
             socket_send_buffer=cfg.socket_send_buffer,
         )
-        self.server = GatewayServer(server_config, self, self.robot_ids, self.grid, log=self.get_logger())
+        self.server = GatewayServer(server_config, self, self.robot_ids, self.grid, log=self.get_logger(),
+                                    on_stats=self._stats_changed.trigger, on_clients=self._cells.follow)
         host, port = self.server.start()
+        self._diagnostics_callback()  # the first report: the gateway is there
         self.get_logger().info(
             f'legacy gateway listening on {host}:{port} (robots {sorted(self.robot_ids)} from {self._robots_file}; '
             f'cells of {self.grid.cell} m, {self.grid.nx}x{self.grid.ny}, from {self._arena_file})'
@@ -155,9 +257,9 @@ class GatewayNode(Node):
         super().destroy_node()
 
     # ------------------------------------------------------------------ backend (I/O thread)
-    def where(self, robot_id: int) -> tuple[int, int] | None:
-        """The robot's cell from the latest world (a dict read; never blocks)."""
-        return (self._world.get() or {}).get(robot_id)
+    def where(self, robot_id: int, later: Callable[[Cell | None], None]) -> WhereAnswer:
+        """The robot's cell from the latest world (never blocks; see :meth:`WorldCells.where`)."""
+        return self._cells.where(robot_id, later)
 
     def call(
         self,
@@ -185,6 +287,7 @@ class GatewayNode(Node):
         task_ended: Callable[[bool], None] | None,
     ) -> None:
         service = request.service
+        self._stats_callback()  # calls in flight, timeouts: the report changes
         try:
             response = future.result()
         except ServiceUnavailableError as err:
@@ -220,10 +323,21 @@ class GatewayNode(Node):
             else:
                 self._watch[task_id] = task_ended
 
+    def _stats_callback(self) -> None:
+        """A counter changed (the server's nudge, or a call ended): report now, or once the second is over."""
+        if not self._diagnostics_timer.is_canceled():
+            return  # a report is already due
+        if time.monotonic() - self._last_report >= DIAGNOSTICS_PERIOD:
+            self._diagnostics_callback()
+        else:
+            self._diagnostics_timer.reset()
+
     def _diagnostics_callback(self) -> None:
+        self._diagnostics_timer.cancel()
         if self.server is None or self.server.address is None:
             return
-        snap = self.server.snapshot
+        self._last_report = time.monotonic()
+        snap = self.server.snapshot()
         host, port = self.server.address
         status = DiagnosticStatus(
             level=DiagnosticStatus.OK,
@@ -251,16 +365,6 @@ class GatewayNode(Node):
             self._ended[msg.task_id] = reached  # its MoveTo response may still be on the way
             while len(self._ended) > 256:
                 self._ended.popitem(last=False)
-
-    def _cells_of(self, msg: WorldState) -> dict[int, tuple[int, int]]:
-        """The cells of the robots seen in ``msg`` (or seen lately enough: where_max_age)."""
-        stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-        cells: dict[int, tuple[int, int]] = {}
-        for robot in msg.robots:
-            seen = robot.last_seen.sec + robot.last_seen.nanosec * 1e-9
-            if robot.visible or (seen > 0 and stamp - seen <= self.config.where_max_age):
-                cells[robot.id] = self.grid.cell_of(robot.pose.x, robot.pose.y)
-        return cells
 
 
 def main(args: list[str] | None = None) -> int:

@@ -31,9 +31,10 @@ import socket
 import threading
 from typing import Any
 
+from smart_common.server_thread import ServerThread
 from smart_ros.access import is_local_bind
 
-from .dispatch import Backend, Dispatcher, ServiceOutcome, ServiceRequest
+from .dispatch import Backend, Cell, Dispatcher, ServiceOutcome, ServiceRequest, WhereAnswer
 from .exceptions import LegacyConfigError, LegacyError
 from .session import LegacySession
 
@@ -66,12 +67,13 @@ _SLICE = 7 * 256  # bytes of one client processed per turn of the I/O loop
 class _ThreadSafeBackend:
     """Wraps the backend's callbacks so they run on the I/O loop, whichever thread calls them."""
 
-    def __init__(self, backend: Backend, loop: asyncio.AbstractEventLoop) -> None:
+    def __init__(self, backend: Backend, call_soon: Callable[..., None]) -> None:
         self._backend = backend
-        self._loop = loop
+        self._call_soon = call_soon  # ServerThread.call_soon: thread-safe, a no-op once the loop is closed
 
-    def where(self, robot_id: int) -> tuple[int, int] | None:
-        return self._backend.where(robot_id)
+    def where(self, robot_id: int, later: Callable[[Cell | None], None]) -> WhereAnswer:
+        call_soon = self._call_soon
+        return self._backend.where(robot_id, lambda cell: call_soon(later, cell))
 
     def call(
         self,
@@ -79,19 +81,9 @@ class _ThreadSafeBackend:
         done: Callable[[ServiceOutcome], None],
         task_ended: Callable[[bool], None] | None,
     ) -> None:
-        loop = self._loop
-
-        def done_ts(outcome: ServiceOutcome) -> None:
-            with contextlib.suppress(RuntimeError):  # loop closed: the gateway is shutting down
-                loop.call_soon_threadsafe(done, outcome)
-
-        ended_ts = None
-        if task_ended is not None:
-            def ended_ts(reached: bool) -> None:
-                with contextlib.suppress(RuntimeError):
-                    loop.call_soon_threadsafe(task_ended, reached)
-
-        self._backend.call(request, done_ts, ended_ts)
+        call_soon = self._call_soon
+        ended_ts = None if task_ended is None else (lambda reached: call_soon(task_ended, reached))
+        self._backend.call(request, lambda outcome: call_soon(done, outcome), ended_ts)
 
 
 class _Connection(asyncio.Protocol):
@@ -125,12 +117,13 @@ class _Connection(asyncio.Protocol):
             rate_limit=server.config.rate_limit,
             rate_burst=server.config.rate_burst,
         )
-        server.connections.add(self)
+        server.add_connection(self)
         server.count('accepted')
 
     def data_received(self, data: bytes) -> None:
         if self.session is None:
             return
+        self._server.stats_changed()  # frames, framing errors, rate-limited: counted as they are fed
         if self._rest is not None:  # still working through an earlier big read
             self._rest = memoryview(bytes(self._rest) + data)
             return
@@ -205,13 +198,17 @@ class _Connection(asyncio.Protocol):
             if self.session.mid_frame:
                 self._server.count('closed_mid_frame')
             self.session.close()
-            if self in self._server.connections:
-                self._server.connections.discard(self)
-                self._server.session_closed(self.session)
+            self._server.remove_connection(self)
 
 
 class GatewayServer:
-    """TCP server of the legacy protocol running an asyncio loop in a daemon thread."""
+    """TCP server of the legacy protocol, on an asyncio loop in a daemon thread (:class:`ServerThread`).
+
+    ``on_stats()`` (optional) is called from the I/O thread when a counter of :meth:`stats`
+    changed for the first time since the last :meth:`stats` call: a nudge, never a timer, so
+    an idle gateway does nothing. ``on_clients(n)`` (optional) is called from the I/O thread
+    whenever the number of connected clients changes.
+    """
 
     def __init__(
         self,
@@ -220,24 +217,25 @@ class GatewayServer:
         robot_ids: frozenset[int],
         grid: Any,
         log: Any = None,
+        on_stats: Callable[[], None] | None = None,
+        on_clients: Callable[[int], None] | None = None,
     ) -> None:
         self.config = config
         self.log = log if log is not None else logging.getLogger(__name__)
         self._backend = backend
         self._robot_ids = robot_ids
         self._grid = grid
-        self._loop: asyncio.AbstractEventLoop | None = None
-        self._thread: threading.Thread | None = None
+        self._on_stats = on_stats
+        self._on_clients = on_clients
+        self._io = ServerThread('legacy-gateway-io', self._open, self._close)
         self._server: asyncio.AbstractServer | None = None
-        self._ready = threading.Event()
-        self._error: BaseException | None = None
         self.dispatcher: Dispatcher | None = None
         self.connections: set[_Connection] = set()
+        self._lock = threading.Lock()  # connections and the closed totals, read by stats() from any thread
+        self._stats_nudged = False
         self.address: tuple[str, int] | None = None
         self.stats: dict[str, int] = {'accepted': 0, 'refused': 0, 'dropped_slow': 0, 'closed_mid_frame': 0}
         self._closed_totals = {'frames': 0, 'framing_errors': 0, 'rate_limited': 0}
-        #: Counters for monitoring, replaced whole once a second by the I/O thread (safe to read anywhere).
-        self.snapshot: dict[str, int] = {'clients': 0, **self.stats, **self._closed_totals}
 
     # ------------------------------------------------------------------ admission
     def admission_refusal(self, host: str) -> str | None:
@@ -253,25 +251,58 @@ class GatewayServer:
             return f'already {len(self.connections)} clients (max_clients)'
         return None
 
+    # ------------------------------------------------------------------ counters (I/O thread)
     def count(self, what: str) -> None:
         self.stats[what] = self.stats.get(what, 0) + 1
+        self.stats_changed()
 
-    def session_closed(self, session: LegacySession) -> None:
-        totals = self._closed_totals
-        totals['frames'] += session.frames
-        totals['framing_errors'] += session.framing_errors
-        totals['rate_limited'] += session.rate_limited
+    def stats_changed(self) -> None:
+        """A counter changed: nudge ``on_stats`` once until the next :meth:`stats` read."""
+        if not self._stats_nudged:
+            self._stats_nudged = True
+            if self._on_stats is not None:
+                self._on_stats()
 
-    def _take_snapshot(self) -> None:
-        totals = dict(self._closed_totals)
-        for conn in self.connections:
-            if conn.session is not None:
-                totals['frames'] += conn.session.frames
-                totals['framing_errors'] += conn.session.framing_errors
-                totals['rate_limited'] += conn.session.rate_limited
-        self.snapshot = {'clients': len(self.connections), **self.stats, **totals}
-        if self._loop is not None:
-            self._loop.call_later(1.0, self._take_snapshot)
+    def add_connection(self, conn: _Connection) -> None:
+        with self._lock:
+            self.connections.add(conn)
+            count = len(self.connections)
+        self._clients_changed(count)
+
+    def remove_connection(self, conn: _Connection) -> None:
+        with self._lock:
+            if conn not in self.connections:
+                return
+            self.connections.discard(conn)
+            count = len(self.connections)
+            session = conn.session
+            if session is not None:
+                totals = self._closed_totals
+                totals['frames'] += session.frames
+                totals['framing_errors'] += session.framing_errors
+                totals['rate_limited'] += session.rate_limited
+        self._clients_changed(count)
+
+    def _clients_changed(self, count: int) -> None:
+        self.stats_changed()
+        if self._on_clients is not None:
+            self._on_clients(count)
+
+    def snapshot(self) -> dict[str, int]:
+        """Every counter now (clients, accepted, refused, dropped, frames, ...); any thread.
+
+        Reading re-arms the ``on_stats`` nudge.
+        """
+        self._stats_nudged = False
+        with self._lock:
+            totals = dict(self._closed_totals)
+            sessions = [c.session for c in self.connections if c.session is not None]
+            clients = len(self.connections)
+        for session in sessions:
+            totals['frames'] += session.frames
+            totals['framing_errors'] += session.framing_errors
+            totals['rate_limited'] += session.rate_limited
+        return {'clients': clients, **self.stats, **totals}
 
     # ------------------------------------------------------------------ lifecycle
     def start(self, timeout: float = 10.0) -> tuple[str, int]:
@@ -283,67 +314,37 @@ class GatewayServer:
         problem = exposure_problem(self.config)
         if problem is not None:
             raise LegacyConfigError(problem)
-        self._thread = threading.Thread(target=self._run, name='legacy-gateway-io', daemon=True)
-        self._thread.start()
-        if not self._ready.wait(timeout):
-            raise LegacyError(f'the gateway did not start listening within {timeout} s')
-        if self._error is not None:
-            raise LegacyError(
-                f'cannot listen on {self.config.bind_address}:{self.config.port}: {self._error}'
-            ) from self._error
-        if self.address is None:
-            raise LegacyError('the gateway stopped before it was listening')
+        try:
+            self.address = self._io.start(timeout)
+        except TimeoutError as err:
+            raise LegacyError(f'the gateway did not start listening within {timeout} s') from err
+        except (OSError, ValueError) as err:
+            raise LegacyError(f'cannot listen on {self.config.bind_address}:{self.config.port}: {err}') from err
         return self.address
 
-    def _run(self) -> None:
-        loop = asyncio.new_event_loop()
-        self._loop = loop
-        asyncio.set_event_loop(loop)
-        self.dispatcher = Dispatcher(_ThreadSafeBackend(self._backend, loop), self._robot_ids, self._grid)
-        try:
-            self._server = loop.run_until_complete(
-                loop.create_server(
-                    lambda: _Connection(self),
-                    self.config.bind_address,
-                    self.config.port,
-                    reuse_address=True,
-                    backlog=256,
-                )
-            )
-            sockname = self._server.sockets[0].getsockname()
-            self.address = (sockname[0], sockname[1])
-        except (OSError, ValueError) as err:
-            self._error = err
-            self._ready.set()
-            loop.close()
-            return
-        self._ready.set()
-        loop.call_soon(self._take_snapshot)
-        try:
-            loop.run_forever()
-        finally:
+    async def _open(self) -> tuple[str, int]:
+        loop = asyncio.get_running_loop()
+        self.dispatcher = Dispatcher(_ThreadSafeBackend(self._backend, self._io.call_soon), self._robot_ids,
+                                     self._grid)
+        self._server = await loop.create_server(
+            lambda: _Connection(self), self.config.bind_address, self.config.port, reuse_address=True, backlog=256)
+        sockname = self._server.sockets[0].getsockname()
+        return (sockname[0], sockname[1])
+
+    async def _close(self) -> None:
+        if self._server is not None:
             self._server.close()
-            for conn in list(self.connections):
-                conn._drop()
-            with contextlib.suppress(Exception):
-                loop.run_until_complete(asyncio.sleep(0))
-            loop.close()
+        for conn in list(self.connections):
+            conn._drop()
+        await asyncio.sleep(0)  # let the aborted transports call connection_lost
 
     def call_soon(self, fn: Callable[..., Any], *args: Any) -> None:
         """Run ``fn(*args)`` on the I/O thread (thread-safe)."""
-        if self._loop is not None and not self._loop.is_closed():
-            with contextlib.suppress(RuntimeError):
-                self._loop.call_soon_threadsafe(fn, *args)
+        self._io.call_soon(fn, *args)
 
     def stop(self, timeout: float = 5.0) -> None:
         """Close every connection and stop the I/O thread."""
-        loop = self._loop
-        if loop is not None and not loop.is_closed():
-            with contextlib.suppress(RuntimeError):
-                loop.call_soon_threadsafe(loop.stop)
-        if self._thread is not None:
-            self._thread.join(timeout)
-            self._thread = None
+        self._io.stop(timeout)
 
     @property
     def client_count(self) -> int:

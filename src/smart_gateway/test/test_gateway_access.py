@@ -20,7 +20,7 @@ class Backend:
     def __init__(self) -> None:
         self.calls = []
 
-    def where(self, robot_id):
+    def where(self, robot_id, later):
         return (robot_id, robot_id)
 
     def call(self, request, done, task_ended):

@@ -113,6 +113,7 @@ class Harness:
         self.address = self.node.start()
         self.world_pub = ros.node.create_publisher(WorldState, '/smart/world', 1)
         self.task_pub = ros.node.create_publisher(TaskState, '/smart/tasks', 10)
+        self._world = None  # published every 50 ms once set, as vision publishes every frame
         self._running = True
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
@@ -120,9 +121,13 @@ class Harness:
     def _spin(self):
         from rclpy.executors import ExternalShutdownException
 
+        next_world = time.monotonic()
         with contextlib.suppress(ExternalShutdownException):
             while self._running:
                 self.ros.executor.spin_once(timeout_sec=0.02)
+                if self._world is not None and time.monotonic() >= next_world:
+                    next_world = time.monotonic() + 0.05
+                    self.world_pub.publish(self._world)
 
     def close(self):
         self._running = False
@@ -137,7 +142,8 @@ class Harness:
         sock.sendall(frame)
         return read_replies(sock, n)
 
-    def publish_world(self, robots):
+    def publish_world(self, robots, stale: bool = False):
+        """From now on the world is this one (published every 50 ms; ``seen_ago`` is relative to now)."""
         from smart_msgs.msg import RobotState, WorldState
 
         now = time.time()
@@ -150,7 +156,12 @@ class Harness:
             if seen_ago is not None:
                 state.last_seen = _stamp(now - seen_ago)
             msg.robots.append(state)
-        self.world_pub.publish(msg)
+        msg.stale = stale
+        self._world = msg
+
+    def stop_world(self):
+        """No more worlds (vision stopped)."""
+        self._world = None
 
     def publish_task(self, task_id, state, robot):
         from smart_msgs.msg import TaskState
@@ -213,6 +224,75 @@ def test_every_command_id(gateway):
     wait_until(lambda: g.ask(sock, encode_request(7, 1)) == [b'71,\x64,\x32%'], 10, 'WHERE 1 at its last pose')
     assert g.ask(sock, encode_request(7, 2)) == [b'72,\xff,\xff%']  # seen too long ago
     assert len(g.supervisor.requests) == n
+    sock.close()
+
+
+def world_subscribers(g) -> int:
+    return g.ros.node.count_subscribers('/smart/world')
+
+
+def quiet_window(seconds: float) -> None:
+    """A check that nothing happens needs a window of time in which it could have happened."""
+    time.sleep(seconds)
+
+
+def test_the_world_is_followed_only_while_a_client_is_connected(gateway):
+    from smart_msgs.msg import WorldState
+
+    g = gateway()
+    probe: list[object] = []
+    g.ros.node.create_subscription(WorldState, '/smart/world', probe.append, 1)
+    g.publish_world([(1, 1.205, 0.805, True, 0.0)])
+    wait_until(lambda: len(probe) >= 5, 10, 'worlds going out (taken by this test only)')
+    assert world_subscribers(g) == 1 and not g.node._cells.subscription.active  # the probe's alone
+    sock = g.connect()
+    # the very first WHERE waits for the first world of the new subscription instead of answering 255
+    assert g.ask(sock, encode_request(7, 1)) == [b'71,\x78,\x50%']
+    assert world_subscribers(g) == 2
+    sock.close()
+    wait_until(lambda: not g.node._cells.subscription.wanted, 5, 'the last client gone')
+    assert g.node._cells.subscription.active  # it lingers (a client that reconnects finds it)
+    again = g.connect()
+    assert g.ask(again, encode_request(7, 1)) == [b'71,\x78,\x50%']
+    again.close()
+
+
+def test_a_stale_world_and_a_silent_vision_report_no_position(gateway):
+    g = gateway(world_timeout=0.5)
+    sock = g.connect()
+    g.publish_world([(1, 1.205, 0.805, True, 0.0)])
+    wait_until(lambda: g.ask(sock, encode_request(7, 1)) == [b'71,\x78,\x50%'], 10, 'WHERE 1 to be (120, 80)')
+    g.publish_world([(1, 1.205, 0.805, True, 0.0)], stale=True)  # vision: no camera frames
+    wait_until(lambda: g.ask(sock, encode_request(7, 1)) == [b'71,\xff,\xff%'], 10, 'no position from a stale world')
+    g.publish_world([(1, 1.205, 0.805, True, 0.0)])
+    wait_until(lambda: g.ask(sock, encode_request(7, 1)) == [b'71,\x78,\x50%'], 10, 'the position again')
+    g.stop_world()  # vision stopped: no world at all
+    t0 = time.monotonic()
+    wait_until(lambda: g.ask(sock, encode_request(7, 1)) == [b'71,\xff,\xff%'], 10, 'no position after world_timeout')
+    assert time.monotonic() - t0 >= 0.3
+    sock.close()
+
+
+def test_diagnostics_are_sent_when_something_changed_and_not_otherwise(gateway):
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    g = gateway()
+    reports: list[dict[str, int]] = []
+
+    def seen(array):
+        reports.extend({kv.key: int(kv.value) for kv in s.values} for s in array.status if s.name == 'smart/gateway')
+
+    g.ros.node.create_subscription(DiagnosticArray, '/diagnostics', seen, 10)
+    quiet_window(1.5)  # nothing happens: the gateway reports nothing
+    assert reports == []
+    sock = g.connect()
+    wait_until(lambda: reports and reports[-1]['clients'] == 1, 5, 'a report of the new client')
+    for _ in range(5):
+        g.ask(sock, encode_request(2, 1))
+    wait_until(lambda: reports[-1]['frames'] == 5, 5, 'a report of the five frames')
+    stamps = len(reports)
+    quiet_window(1.5)  # nothing more happens
+    assert len(reports) == stamps
     sock.close()
 
 

@@ -29,7 +29,7 @@ class ThreadedBackend:
         self._thread = threading.Thread(target=self._run, daemon=True)
         self._thread.start()
 
-    def where(self, robot_id):
+    def where(self, robot_id, later):
         return (10 * robot_id, 20 * robot_id)
 
     def call(self, request, done, task_ended):

@@ -10,6 +10,7 @@ from smart_common.reasons import Reason
 from smart_gateway.codec import encode_request
 from smart_gateway.config import load_grid, load_robot_ids, parse_allowlist
 from smart_gateway.dispatch import (
+    LATER,
     STATUS_OF_REASON,
     Dispatcher,
     Grid,
@@ -29,8 +30,12 @@ class FakeBackend:
     def __init__(self) -> None:
         self.calls = []
         self.cells = {1: (120, 80)}
+        self.later = None  # a list: WHERE answers LATER and keeps the callbacks here
 
-    def where(self, robot_id):
+    def where(self, robot_id, later):
+        if self.later is not None:
+            self.later.append((robot_id, later))
+            return LATER
         return self.cells.get(robot_id)
 
     def call(self, request, done, task_ended):
@@ -64,6 +69,24 @@ def test_where_answers_at_once_from_the_backend():
     assert out(sent) == b'71,\x78,\x50%' + b'72,\xff,\xff%' + b'75,\xff,\xff%' + b'70,\xff,\xff%'
     assert len(sent) == 1  # one write per incoming chunk
     assert backend.calls == []
+
+
+def test_a_where_answered_later_keeps_its_place_in_the_reply_order():
+    session, backend, sent = make()
+    backend.later = []
+    session.incoming(encode_request(7, 1) + encode_request(2, 1) + encode_request(7, 5))
+    assert sent == [] and session.pending == 3  # robot 5 is unknown: answered at once, but after the others
+    backend.calls[0][1](ServiceOutcome(Status.ACCEPTED))  # the STOP is answered first ...
+    assert sent == []  # ... and still waits behind the WHERE
+    (robot, later), = backend.later
+    later(backend.cells[robot])
+    assert out(sent) == b'71,\x78,\x50%' + b'21,0,0%' + b'75,\xff,\xff%'
+    later((1, 1))  # a second answer is ignored
+    assert session.pending == 0 and out(sent).count(b'71') == 1
+    backend.later = []
+    session.incoming(encode_request(7, 1))
+    backend.later[0][1](None)  # no world came: not seen
+    assert out(sent).endswith(b'71,\xff,\xff%')
 
 
 @pytest.mark.parametrize('command', [0, 8, 9])
