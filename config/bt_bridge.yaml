@@ -1,5 +1,5 @@
 # Parameters of the bt_bridge node (smart_bt_bridge); see docs/bt_bridge.md.
-# Comments generated from the config dataclasses: python -m smart_ros.params --write-docs
+# Comments generated from the config dataclasses: python scripts/params_docs.py --write-docs
 bt_bridge:
   ros__parameters:
     # robots YAML; empty = config/robots.yaml of the repository

@@ -1,5 +1,5 @@
 # Default parameters of the camera node (smart_camera); see docs/vision.md.
-# Comments generated from the config dataclasses: python -m smart_ros.params --write-docs
+# Comments generated from the config dataclasses: python scripts/params_docs.py --write-docs
 camera:
   ros__parameters:
     # http(s) snapshot URL (one GET per frame), a folder of images (or folder:PATH), a device index (0), a

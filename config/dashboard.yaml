@@ -1,5 +1,5 @@
 # Parameters of the dashboard node (the operator's web page); see docs/dashboard.md.
-# Comments generated from the config dataclasses: python -m smart_ros.params --write-docs
+# Comments generated from the config dataclasses: python scripts/params_docs.py --write-docs
 dashboard:
   ros__parameters:
     # address to serve the page on; 127.0.0.1 = this host only, 0.0.0.0 = every interface; anything but

@@ -1,5 +1,5 @@
 # Default parameters of the legacy TCP gateway (smart_gateway `gateway`); see docs/gateway.md.
-# Comments generated from the config dataclasses: python -m smart_ros.params --write-docs
+# Comments generated from the config dataclasses: python scripts/params_docs.py --write-docs
 gateway:
   ros__parameters:
     # address to listen on; 127.0.0.1 = this host only, 0.0.0.0 = every interface (opens it to the network);

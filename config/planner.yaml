@@ -1,5 +1,5 @@
 # Parameters of the planner node (smart_planner); see docs/planner.md.
-# Comments generated from the config dataclasses: python -m smart_ros.params --write-docs
+# Comments generated from the config dataclasses: python scripts/params_docs.py --write-docs
 planner:
   ros__parameters:
     # robots YAML (ids, kinds; footprint radii come from the kinds); empty = config/robots.yaml

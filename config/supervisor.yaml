@@ -1,5 +1,5 @@
 # Parameters of the supervisor node (smart_control); see docs/supervisor.md.
-# Comments generated from the config dataclasses: python -m smart_ros.params --write-docs
+# Comments generated from the config dataclasses: python scripts/params_docs.py --write-docs
 supervisor:
   ros__parameters:
     # robots YAML (ids, kinds); empty = config/robots.yaml of the repository or share/

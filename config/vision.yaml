@@ -1,5 +1,5 @@
 # Default parameters of the vision node (smart_vision); see docs/vision.md.
-# Comments generated from the config dataclasses: python -m smart_ros.params --write-docs
+# Comments generated from the config dataclasses: python scripts/params_docs.py --write-docs
 vision:
   ros__parameters:
     # robots YAML (marker ids, kinds: marker size and height, footprint); empty = config/robots.yaml of the

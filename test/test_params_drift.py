@@ -1,6 +1,6 @@
 """The shipped parameters files and the docs tables agree with the nodes' config dataclasses.
 
-Regenerate both after changing a dataclass: ``python -m smart_ros.params --write-docs``.
+Regenerate both after changing a dataclass: ``python scripts/params_docs.py --write-docs``.
 """
 
 from __future__ import annotations
@@ -8,11 +8,11 @@ from __future__ import annotations
 from pathlib import Path
 import shutil
 
+from params_docs import NODES, file_values, main  # scripts/ (on sys.path: conftest.py)
 import pytest
 import yaml
 
-from smart_ros.param_spec import check_file_values, render_table, render_yaml
-from smart_ros.params import NODES, docs_table, file_values, main
+from smart_ros.param_spec import WRITE_DOCS_COMMAND, check_file_values, render_table, render_yaml, with_docs_table
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -27,15 +27,15 @@ def test_parameters_file_keys_and_values_match_the_dataclass(entry):
 def test_parameters_file_comments_are_the_descriptions(entry):
     expected = render_yaml(entry.node, entry.config_classes(), file_values(ROOT, entry), entry.header)
     assert (ROOT / entry.yaml).read_text() == expected, \
-        f'{entry.yaml} drifted: python -m smart_ros.params --write-docs'
+        f'{entry.yaml} drifted: {WRITE_DOCS_COMMAND}'
 
 
 @pytest.mark.parametrize('entry', NODES, ids=[e.node for e in NODES])
 def test_docs_table_is_the_generated_one(entry):
-    table = docs_table((ROOT / entry.doc).read_text(), entry.node)
-    assert table is not None, f'{entry.doc} has no <!-- params:{entry.node} --> ... <!-- /params --> table'
-    assert table == render_table(*entry.config_classes()), \
-        f'{entry.doc} table of {entry.node} drifted: python -m smart_ros.params --write-docs'
+    text = (ROOT / entry.doc).read_text()
+    assert f'<!-- params:{entry.node} -->' in text, f'{entry.doc} has no <!-- params:{entry.node} --> table'
+    assert with_docs_table(text, entry.node, render_table(*entry.config_classes())) == text, \
+        f'{entry.doc} table of {entry.node} drifted: {WRITE_DOCS_COMMAND}'
 
 
 def test_every_parameter_of_every_node_is_documented_once():

@@ -7,9 +7,12 @@ Every node's entry point does the same around its own class::
 
 - ``rclpy.init`` through :func:`smart_ros.params_file.init` (a bad ``--params-file``: one
   line, exit 2);
-- the node made by ``make()`` and started by ``start(node)`` if given; one of ``errors``
-  from either is a configuration the node cannot run with: one FATAL line
-  ``cannot start: <reason>`` and exit code 2 (:data:`EXIT_CONFIG`), nothing left behind;
+- the node made by ``make()``, its overrides checked against what it declared (a value for a
+  parameter it does not have is refused: :func:`smart_ros.params.refuse_unknown_parameters`),
+  and started by ``start(node)`` if given; one of ``errors`` (or a
+  :class:`~smart_ros.params.ParameterError`) from any of these is a configuration the node cannot
+  run with: one FATAL line ``cannot start: <reason>`` and exit code 2 (:data:`EXIT_CONFIG`),
+  nothing left behind;
 - spun (``rclpy.spin``, or on the executor ``executor()`` makes) until Ctrl-C
   (KeyboardInterrupt), an external shutdown, or a callback raising SystemExit (its code);
 - then ``at_exit(node)`` (its return value, when an int, is the exit code), the executor
@@ -28,6 +31,7 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 from smart_ros import params_file
+from smart_ros.params import ParameterError, refuse_unknown_parameters
 from smart_ros.params_file import EXIT_CONFIG
 
 __all__ = ['EXIT_CONFIG', 'run_node']
@@ -55,9 +59,10 @@ def run_node(name: str, make: Callable[[], N], errors: tuple[type[BaseException]
     node: N | None = None
     try:
         node = make()
+        refuse_unknown_parameters(node)
         if start is not None:
             start(node)
-    except errors as err:
+    except (*errors, ParameterError) as err:
         log.fatal(f'cannot start: {err}')
         if node is not None:
             node.destroy_node()

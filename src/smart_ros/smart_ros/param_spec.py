@@ -4,9 +4,12 @@ A node's parameters are the fields of a config dataclass; each field's
 metadata (set with :func:`param`) holds its description, unit, range or
 choices and whether it may change at run time. Everything else is derived
 from it: the ROS descriptors (:mod:`smart_ros.params`), the value checks, the
-docs table (:func:`render_table`) and the commented parameters file
-(:func:`render_yaml`). This module never imports rclpy, so a pure core can
-annotate its own config dataclass with it.
+docs table (:func:`render_table`, :func:`with_docs_table`) and the commented
+parameters file (:func:`render_yaml`). This module never imports rclpy, so a
+pure core can annotate its own config dataclass with it. Which nodes have which
+config classes, docs page and parameters file is not known here (a lower
+package must not name the upper ones): ``scripts/params_docs.py`` has that
+list and checks or writes the files.
 
 Example::
 
@@ -22,6 +25,7 @@ from collections.abc import Callable, Iterable, Mapping
 from dataclasses import MISSING, dataclass, field, fields, is_dataclass
 import functools
 import math
+import re
 import textwrap
 import types
 import typing
@@ -304,6 +308,18 @@ def _comment(spec: ParamSpec) -> str:
     return spec.description + (f' [{"; ".join(extra)}]' if extra else '')
 
 
+#: The command that writes the docs tables and the parameters files (the generated files name it).
+WRITE_DOCS_COMMAND = 'python scripts/params_docs.py --write-docs'
+
+
+def with_docs_table(text: str, node: str, table: str) -> str:
+    """``text`` (a docs page) with ``table`` between its ``<!-- params:NODE -->`` and ``<!-- /params -->``."""
+    pattern = re.compile(rf'(<!-- params:{re.escape(node)} -->\n)(.*?)(<!-- /params -->)', re.DOTALL)
+    if pattern.search(text) is None:
+        raise ValueError(f'no <!-- params:{node} --> ... <!-- /params --> markers')
+    return pattern.sub(lambda m: m.group(1) + table + m.group(3), text, count=1)
+
+
 def render_yaml(node: str, classes: Iterable[type], values: Mapping[str, Any], header: str) -> str:
     """The parameters file of ``node``: every parameter with its description as a comment.
 
@@ -311,7 +327,7 @@ def render_yaml(node: str, classes: Iterable[type], values: Mapping[str, Any], h
     an unset parameter without a value is written commented out, with its example.
     """
     lines = [f'# {line}'.rstrip() for line in header.splitlines()]
-    lines += ['# Comments generated from the config dataclasses: python -m smart_ros.params --write-docs',
+    lines += [f'# Comments generated from the config dataclasses: {WRITE_DOCS_COMMAND}',
               f'{node}:', '  ros__parameters:']
     for cls in classes:
         for s in specs(cls):

@@ -251,20 +251,32 @@ def test_the_metadata_part_and_a_core_config_import_without_rclpy():
     assert done.returncode == 0, done.stderr
 
 
-def test_an_unknown_parameter_of_a_shipped_node_is_refused_with_a_suggestion(ros):
+def test_an_unknown_parameter_is_refused_with_a_suggestion_once_every_config_is_declared(ros):
     from rclpy.node import Node
 
-    from smart_gateway.gateway_node import GatewayConfig
+    from smart_ros.params import refuse_unknown_parameters
 
-    node = Node('gateway', context=ros.context, parameter_overrides=[Parameter('rate_limt', value=5.0)])
+    @dataclass
+    class First:
+        rate_limit: float = param(1.0, 'frames a second')
+
+    @dataclass
+    class Second:
+        burst: float = param(1.0, 'frames at once')
+
+    node = Node('two_configs', context=ros.context, parameter_overrides=[Parameter('rate_limt', value=5.0),
+                                                                         Parameter('burst', value=3.0)])
     try:
+        declare_config(node, First)  # a value for the second config's parameter is no typo (yet)
+        assert declare_config(node, Second).burst == 3.0
         with pytest.raises(ParameterError, match=r'unknown parameter.*rate_limt.*did you mean rate_limit'):
-            declare_config(node, GatewayConfig)
+            refuse_unknown_parameters(node)
     finally:
         node.destroy_node()
-    node = Node('gateway', context=ros.context, parameter_overrides=[Parameter('use_sim_time', value=False),
-                                                                      Parameter('rate_limit', value=5.0)])
+    node = Node('two_configs', context=ros.context, parameter_overrides=[Parameter('use_sim_time', value=False),
+                                                                         Parameter('rate_limit', value=5.0)])
     try:
-        assert declare_config(node, GatewayConfig).rate_limit == 5.0  # ROS's own parameters pass
+        assert declare_config(node, First).rate_limit == 5.0
+        refuse_unknown_parameters(node)  # ROS's own parameters pass
     finally:
         node.destroy_node()
