@@ -15,7 +15,14 @@ Two pipelines, one run:
 Also: state messages and camera frames the page got per second, and the
 dashboard process's CPU with a page open and with none.
 
-    source scripts/env.sh && python bench/dashboard_latency.py [--trials 20] [--mode both|sim|fake]
+``--mode idle``: the ``sim`` pipeline with nothing moving: the dashboard's CPU
+with no page (before any page opened), with one page open, and with the page
+closed again (after the world's linger), each over ``--seconds``, beside a bare
+``/smart/world`` subscriber process in the same windows (bench/idle_probe.py:
+what taking every world costs a node with an empty callback); and the state
+messages and camera frames the page got meanwhile (none are due: nothing changed).
+
+    source scripts/env.sh && python bench/dashboard_latency.py [--trials 20] [--mode both|sim|fake|idle]
 
 Needs Chromium at /usr/bin/chromium (apt-get install chromium) and the
 playwright Python package; prints medians and p95.
@@ -39,6 +46,7 @@ import urllib.request
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / 'test'))
+sys.path.insert(0, str(ROOT / 'bench'))
 os.environ.setdefault('ROS_DOMAIN_ID', str(random.SystemRandom().randint(1, 200)))
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 
@@ -165,14 +173,15 @@ def measure_cpu(context, url: str, pid: int, seconds: float) -> tuple[float, flo
     time.sleep(seconds)
     with_page = 100 * (cpu_seconds(pid) - c0) / (time.monotonic() - t0)
     page.close()
-    time.sleep(1.5)  # the image subscription goes away within 0.5 s
+    time.sleep(12.0)  # the image subscription goes at once, the world's 10 s after the last page
     c0, t0 = cpu_seconds(pid), time.monotonic()
     time.sleep(seconds)
     without = 100 * (cpu_seconds(pid) - c0) / (time.monotonic() - t0)
     return with_page, without
 
 
-def run_sim(graph: ProcessGraph, context, watcher: Watcher, trials: int, tmp: Path) -> None:
+def start_sim(graph: ProcessGraph, tmp: Path):
+    """arena (empty scenario, two robots) → camera (30 fps) → vision → dashboard; (dashboard, its url, the arena's)."""
     robots = tmp / 'robots.yaml'
     robots.write_text(
         'robots:\n'
@@ -190,7 +199,11 @@ def run_sim(graph: ProcessGraph, context, watcher: Watcher, trials: int, tmp: Pa
                 topics=['/smart/camera/image_raw'])
     dash = graph.start('dashboard', ['dashboard', '--ros-args', '-p', 'port:=0', '-p', f'robots_file:={robots}'],
                        ready_output='dashboard at http://')
-    url = dash.wait_for_output(r'dashboard at (http://\S+/)').group(1)
+    return dash, dash.wait_for_output(r'dashboard at (http://\S+/)').group(1), base
+
+
+def run_sim(graph: ProcessGraph, context, watcher: Watcher, trials: int, tmp: Path) -> None:
+    dash, url, base = start_sim(graph, tmp)
     page = open_page(context, url)
     page.wait_for_function('window.smartDashboard.state.robots.every(r => r.visible)', timeout=60000)
     spots = [(0.7, 0.5), (1.2, 0.6)]
@@ -222,6 +235,41 @@ def run_sim(graph: ProcessGraph, context, watcher: Watcher, trials: int, tmp: Pa
     print(f'{"camera frames in the page":<44} {frame_rate:6.1f} /s   (camera_rate 5)')
     print(f'{"dashboard CPU, one page open":<44} {cpu_with:6.1f} %')
     print(f'{"dashboard CPU, no page":<44} {cpu_without:6.1f} %   (ratio {cpu_with / max(cpu_without, 0.1):.1f}x)')
+    for name in ('dashboard', 'camera', 'vision', 'arena'):
+        graph.stop(name)
+
+
+def run_idle(graph: ProcessGraph, context, tmp: Path, seconds: float) -> None:
+    """The dashboard with nothing moving: no page, a page, no page again; beside the bare subscriber."""
+    from idle_probe import cpu_percent, start_bare_subscriber, stop_process
+
+    dash, url, _base = start_sim(graph, tmp)
+    bare = start_bare_subscriber()
+    rows = []
+    try:
+        time.sleep(3.0)  # start-up settles
+        rows.append(('no page (none opened yet)', cpu_percent({'d': dash.popen.pid, 'b': bare.pid}, seconds), None))
+        page = open_page(context, url)
+        page.wait_for_function('window.smartDashboard.state.robots.every(r => r.visible)'
+                               ' && window.smartDashboard.stats.frames > 0', timeout=60000)
+        time.sleep(3.0)  # the first states and frames of the new page go out; then nothing changes
+        a = page.evaluate('window.smartDashboard.stats')
+        cpu = cpu_percent({'d': dash.popen.pid, 'b': bare.pid}, seconds)
+        b = page.evaluate('window.smartDashboard.stats')
+        page_rates = ((b['states'] - a['states']) / seconds, (b['frames'] - a['frames']) / seconds)
+        rows.append(('one page open', cpu, page_rates))
+        page.close()
+        time.sleep(12.0)  # the world lingers 10 s after the last page
+        rows.append(('no page (closed again)', cpu_percent({'d': dash.popen.pid, 'b': bare.pid}, seconds), None))
+    finally:
+        stop_process(bare)
+    load = ' '.join(f'{x:.2f}' for x in os.getloadavg())
+    print(f'== idle: arena (still) -> camera 30 fps -> vision -> dashboard; {seconds:.0f} s per row; '
+          f'load average {load}')
+    print(f'{"":<28} {"dashboard %":>12} {"bare subscriber %":>18} {"states/s":>9} {"frames/s":>9}')
+    for name, cpu, page_rates in rows:
+        states, frames = page_rates if page_rates else (float('nan'), float('nan'))
+        print(f'{name:<28} {cpu["d"]:>12.2f} {cpu["b"]:>18.2f} {states:>9.2f} {frames:>9.2f}')
     for name in ('dashboard', 'camera', 'vision', 'arena'):
         graph.stop(name)
 
@@ -277,7 +325,8 @@ def run_fake(graph: ProcessGraph, context, watcher: Watcher, trials: int) -> Non
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     p.add_argument('--trials', type=int, default=20)
-    p.add_argument('--mode', choices=('both', 'sim', 'fake'), default='both')
+    p.add_argument('--mode', choices=('both', 'sim', 'fake', 'idle'), default='both')
+    p.add_argument('--seconds', type=float, default=15.0, help='window of each row of --mode idle')
     args = p.parse_args()
     if not Path(CHROMIUM).exists():
         print(f'Chromium not found at {CHROMIUM}: apt-get install -y chromium', file=sys.stderr)
@@ -303,6 +352,8 @@ def main() -> int:
                         run_fake(graph, context, watcher, args.trials)
                     if args.mode in ('both', 'sim'):
                         run_sim(graph, context, watcher, args.trials, tmp)
+                    if args.mode == 'idle':
+                        run_idle(graph, context, tmp, args.seconds)
                 finally:
                     context.close()
         except Exception:

@@ -41,10 +41,9 @@ dashboard:
     # scale of the overhead view; 0 = the arena width + 0.2 m fills the image height (the simulated camera)
     # [px/m; ≥ 0]
     pixels_per_metre: 0.0
-    # time without a frame before "camera stale" [s; > 0]
-    camera_stale_after: 2.0
-    # time without /smart/world before "world stale" [s; > 0]
-    world_stale_after: 2.0
+    # time without any /smart/world before "no world from vision" (whether the world is stale otherwise is
+    # vision's own verdict, shown as it says) [s; > 0]
+    world_timeout: 2.0
     # time a finished task stays on the page (at most 20 finished) [s; ≥ 0]
     task_keep: 30.0
     # robots YAML; empty = config/robots.yaml

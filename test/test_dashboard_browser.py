@@ -174,6 +174,7 @@ class StandIns:
         msg = WorldState()
         msg.header.frame_id = 'arena'
         msg.arena_length, msg.arena_width, msg.frame_number = 2.0, 1.5, frame
+        msg.stale = not self.camera_on  # as vision: no camera frames, a stale world
         for rid, kind in ((1, 'robot4l'), (2, 'robot3l')):
             r = RobotState(id=rid, kind=kind, marker_id=rid, visible=True)
             r.pose.x, r.pose.y, r.pose.theta = self.poses[rid]
@@ -213,7 +214,6 @@ def start_dashboard(graph, port: int = 0, name: str = 'dashboard', params: tuple
         'dashboard', '--ros-args', '-p', f'port:={port}',
         '-p', f'robots_file:={REPO_ROOT / "config" / "robots.yaml"}',
         '-p', f'arena_file:={REPO_ROOT / "config" / "arena.yaml"}',
-        '-p', 'camera_stale_after:=1.5',
         *(arg for p in params for arg in ('-p', p)),
     ], ready_output=r'dashboard at http://')
     return proc.wait_for_output(r'dashboard at (http://\S+/)').group(1)
@@ -291,7 +291,7 @@ def test_page_against_stand_ins(graph, ros, browser):
         page.wait_for_function("document.querySelector('#results').textContent.includes('stop all robots: accepted')")
         page.screenshot(path=str(SHOTS / 'dashboard_stand_ins.png'), full_page=True)
 
-        # the camera stops: the page says so
+        # the camera stops: vision says so (a stale world), and the page shows it
         sim.camera_on = False
         page.wait_for_function("document.querySelector('#camera-status').textContent.includes('camera stale')",
                                timeout=10000)
@@ -347,7 +347,7 @@ def test_a_dashboard_on_a_non_loopback_address_needs_its_token(graph, ros, brows
 def test_page_reconnects_when_the_server_restarts(graph, ros, browser):
     port = free_port()
     url = start_dashboard(graph, port)
-    with StandIns(ros):
+    with StandIns(ros) as sim:
         page = browser.new_page()
         page.goto(url)
         page.wait_for_function('window.smartDashboard.stats.connected && window.smartDashboard.state', timeout=20000)
@@ -356,8 +356,12 @@ def test_page_reconnects_when_the_server_restarts(graph, ros, browser):
         start_dashboard(graph, port, name='dashboard')
         page.wait_for_function(
             'window.smartDashboard.stats.connects >= 2 && window.smartDashboard.stats.connected', timeout=20000)
+        page.wait_for_function('window.smartDashboard.state.world.received', timeout=10000)
+        # the restarted server pushes what changes (and nothing while nothing does): a robot moves
         before = page.evaluate('window.smartDashboard.stats.states')
-        page.wait_for_function(f'window.smartDashboard.stats.states > {before}', timeout=10000)
+        sim.poses[1] = (0.55, 0.4, 0.3)
+        page.wait_for_function(f'window.smartDashboard.stats.states > {before} && window.smartDashboard.state'
+                               '.robots.find(r => r.id === 1).x === 0.55', timeout=10000)
         assert page.inner_text('#conn') == 'connected'
         with contextlib.suppress(Exception):
             page.screenshot(path=str(SHOTS / 'dashboard_reconnected.png'))

@@ -4,10 +4,14 @@
   only the newest is kept, and it is converted, shrunk to ``max_width`` and
   JPEG-encoded in a worker thread only when it is sent.
 - With ``snapshot_url`` the feed fetches the frames itself and forwards
-  JPEGs no wider than ``max_width`` untouched; the same bytes again (a frozen
-  camera) count as no new frame.
+  JPEGs no wider than ``max_width`` untouched.
+- A picture the same as the last one sent (a still arena under a noiseless
+  camera, a frozen camera) is not encoded nor sent again: with nothing moving
+  the pages get no frames. A page that connects gets the last one sent.
 - On a frame being encoded anyway, the viewport's corner-marker detection
   runs when it is due (:class:`~.viewport.Viewport`).
+- :meth:`CameraFeed.run` works only while a page is connected (it waits on
+  ``pages_open``); with no page it does nothing at all.
 """
 
 from __future__ import annotations
@@ -25,9 +29,11 @@ import numpy as np
 
 from .calibration import CornerCalibrator
 from .exceptions import DashboardError, ImageError
-from .model import DashboardState
-from .render import RawFrame, decode_to_jpeg, encode_jpeg, jpeg_size, to_bgr
+from .render import RawFrame, SerializedImage, decode_to_jpeg, encode_jpeg, jpeg_size, same_picture, to_bgr
+from .state import DashboardState
 from .viewport import Viewport
+
+Frame = RawFrame | SerializedImage | Callable[[], RawFrame]
 
 
 class CameraFeed:
@@ -54,10 +60,12 @@ class CameraFeed:
         self.last_jpeg: bytes | None = None
         self.frames = 0
         self._raw_lock = threading.Lock()
-        self._raw: RawFrame | Callable[[], RawFrame] | None = None
+        self._raw: Frame | None = None
         self._raw_seq = 0
         self._raw_done = 0
+        self._last_picture: RawFrame | SerializedImage | None = None  # the last one encoded
         self._last_digest = b''
+        self.unchanged = 0  # frames not sent: the same picture as the last one
         self._last_warning = 0.0
         self._session: ClientSession | None = None
 
@@ -65,11 +73,12 @@ class CameraFeed:
     def source(self) -> str:
         return self.snapshot_url or 'topic'
 
-    def offer_frame(self, frame: RawFrame | Callable[[], RawFrame]) -> None:
+    def offer_frame(self, frame: Frame) -> None:
         """A camera frame from the topic (any thread); only the newest is kept.
 
-        ``frame`` may be a callable that makes the :class:`RawFrame` (e.g. deserialises the message):
-        it is called in a worker thread, and only for the frames that are sent to a page.
+        ``frame`` may be a :class:`SerializedImage` (the message's bytes; compared with the last picture
+        and decoded in a worker thread, only for the frames that are sent) or a callable that makes
+        the :class:`RawFrame`.
         """
         with self._raw_lock:
             self._raw = frame
@@ -79,25 +88,25 @@ class CameraFeed:
         else:
             self.state.note_camera_frame()
 
-    async def run(self, wanted: Callable[[], bool], deliver: Callable[[bytes], None]) -> None:
-        """Every 1/rate s while ``wanted()``: the next new frame as JPEG to ``deliver``. Runs until cancelled."""
+    async def run(self, pages_open: asyncio.Event, deliver: Callable[[bytes], None]) -> None:
+        """While ``pages_open`` is set, every 1/rate s: the next new frame as JPEG to ``deliver``. Until cancelled."""
         period = 1.0 / max(0.1, self.rate)
         loop = asyncio.get_running_loop()
         if self.snapshot_url:
             self._session = ClientSession(timeout=ClientTimeout(total=2.0))
         try:
             while True:
+                await pages_open.wait()
                 t0 = loop.time()
-                if wanted():
-                    try:
-                        jpeg = await self.next_jpeg()
-                    except (ImageError, DashboardError) as err:
-                        jpeg = None
-                        self._warn(f'camera frame dropped: {err}')
-                    if jpeg is not None:
-                        self.last_jpeg = jpeg
-                        self.frames += 1
-                        deliver(jpeg)
+                try:
+                    jpeg = await self.next_jpeg()
+                except (ImageError, DashboardError) as err:
+                    jpeg = None
+                    self._warn(f'camera frame dropped: {err}')
+                if jpeg is not None:
+                    self.last_jpeg = jpeg
+                    self.frames += 1
+                    deliver(jpeg)
                 await asyncio.sleep(max(0.0, period - (loop.time() - t0)))
         finally:
             if self._session is not None:
@@ -115,18 +124,32 @@ class CameraFeed:
             frame, self._raw_done = self._raw, self._raw_seq
         loop = asyncio.get_running_loop()
         calibrator = self.viewport.detector_due()
-        max_width, quality = self.max_width, self.jpeg_quality
-
-        def work() -> tuple[bytes, int, int, tuple | None]:
-            raw = frame if isinstance(frame, RawFrame) else frame()
-            bgr = to_bgr(raw)
-            found = calibrator.detect(bgr) if calibrator is not None else None
-            return encode_jpeg(bgr, max_width, quality), raw.width, raw.height, found
-
-        jpeg, width, height, found = await loop.run_in_executor(None, work)
+        done = await loop.run_in_executor(None, self._encode, frame, calibrator)
+        if done is None:
+            self.unchanged += 1
+            return None
+        jpeg, width, height, found = done
         self.viewport.frame_seen(width, height, found)
         self.state.set_camera_size(width, height)
         return jpeg
+
+    def _encode(self, frame: Frame, calibrator: CornerCalibrator | None) -> tuple[bytes, int, int, tuple | None] | None:
+        """Worker thread: the frame as JPEG (and the corner detection when due), or None: the same picture."""
+        if isinstance(frame, SerializedImage):
+            if same_picture(frame, self._last_picture):
+                return None
+            picture: RawFrame | SerializedImage = frame
+            raw = frame.decode()
+        else:
+            raw = frame if isinstance(frame, RawFrame) else frame()
+            if same_picture(raw, self._last_picture):
+                return None
+            picture = raw
+        bgr = to_bgr(raw)
+        found = calibrator.detect(bgr) if calibrator is not None else None
+        jpeg = encode_jpeg(bgr, self.max_width, self.jpeg_quality)
+        self._last_picture = picture
+        return jpeg, raw.width, raw.height, found
 
     async def _fetch_snapshot(self) -> bytes | None:
         if self._session is None:
@@ -142,7 +165,8 @@ class CameraFeed:
             return None
         digest = hashlib.blake2b(data, digest_size=16).digest()
         if digest == self._last_digest:
-            return None  # a frozen camera serves the same frame: not a new one
+            self.unchanged += 1
+            return None  # the same picture (a still arena, a frozen camera): not a new frame
         self._last_digest = digest
         size = jpeg_size(data)
         loop = asyncio.get_running_loop()

@@ -29,6 +29,7 @@ import math
 import re
 from typing import Any, Protocol
 
+from smart_common import topics
 from smart_common.enums import PRIMITIVE_ALIASES, Primitive
 from smart_common.reasons import Reason
 from smart_common.robot_config import MAX_ROBOT_ID
@@ -73,6 +74,9 @@ class RunTask:
 
 
 Command = MoveTo | Stop | FreeRide | RunTask
+#: The supervisor's service of each command (``Command.service``).
+SERVICE_OF = {'move_to': topics.MOVE_TO, 'stop': topics.STOP, 'free_ride': topics.FREE_RIDE,
+              'run_task': topics.RUN_TASK}
 
 
 @dataclass(frozen=True)
@@ -223,7 +227,7 @@ async def relay(sink: CommandSink | None, command: Command, timeout: float) -> C
         return await asyncio.wait_for(asyncio.wrap_future(future), timeout)
     except TimeoutError:
         future.cancel()
-        return CommandResult(False, f'no answer from /smart/{command.service} within {timeout:g} s',
+        return CommandResult(False, f'no answer from {SERVICE_OF[command.service]} within {timeout:g} s',
                              error='timeout')
     except Exception as err:
-        return CommandResult(False, f'/smart/{command.service} failed: {err}', error='failed')
+        return CommandResult(False, f'{SERVICE_OF[command.service]} failed: {err}', error='failed')

@@ -6,6 +6,11 @@ calls of the supervisor's services. The HTTP server runs on its own asyncio
 loop in a thread; its commands reach the executor thread through
 :class:`smart_ros.service_bridge.ServiceBridge`, so every ROS call happens
 there and none blocks.
+
+Quiet when nobody looks: the world and the images are subscribed only while a
+page is open (the world also for a while after a ``GET /api/state``;
+:class:`smart_ros.demand.DemandSubscription`), the services are polled only
+while a page is open, and no timer runs otherwise.
 """
 
 from __future__ import annotations
@@ -28,47 +33,37 @@ from sensor_msgs.msg import Image
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
+from smart_common import topics
 from smart_common.arena import load_arena
 from smart_common.exceptions import ConfigError, ModelError
 from smart_common.paths import config_file, data_dir
 from smart_dashboard.access import AccessConfig
 from smart_dashboard.calibration import CornerCalibrator
-from smart_dashboard.commands import CommandResult, FreeRide, MoveTo, RunTask, Stop
+from smart_dashboard.commands import SERVICE_OF, CommandResult, FreeRide, MoveTo, RunTask, Stop
 from smart_dashboard.exceptions import DashboardConfigError, DashboardError
-from smart_dashboard.model import (
-    CostmapView,
-    DashboardState,
-    DiagView,
-    LinkView,
-    ObstacleView,
-    RobotInfo,
-    RobotPose,
-    StateConfig,
-    TaskView,
-    WorldView,
-)
-from smart_dashboard.nets import NetEntry, NetLibrary
+from smart_dashboard.model import CostmapView, DiagView, RobotInfo, RobotPose, StateConfig, TaskView, WorldView
+from smart_dashboard.nets import NetLibrary
 from smart_dashboard.recording import RecordingControl, add_routes
-from smart_dashboard.render import RawFrame
+from smart_dashboard.render import RawFrame, SerializedImage
 from smart_dashboard.server import DashboardApp, DashboardServer, ServerConfig
+from smart_dashboard.state import DashboardState
 from smart_msgs.msg import RobotLink, TaskNets, TaskState, WorldState
 from smart_msgs.srv import FreeRide as FreeRideSrv
 from smart_msgs.srv import MoveTo as MoveToSrv
 from smart_msgs.srv import RunTask as RunTaskSrv
 from smart_msgs.srv import Stop as StopSrv
 from smart_ros.access import token_problem
+from smart_ros.demand import DemandSubscription
 from smart_ros.exceptions import ServiceCallError, ServiceTimeoutError, ServiceUnavailableError
 from smart_ros.node_main import run_node
 from smart_ros.param_spec import param
 from smart_ros.params import ParameterError, declare_config
+from smart_ros.records import link_from_msg, nets_from_msg, obstacle_from_msg, seconds
 from smart_ros.service_bridge import ServiceBridge
 
-_SERVICES = {
-    'move_to': (MoveToSrv, '/smart/move_to'),
-    'stop': (StopSrv, '/smart/stop'),
-    'free_ride': (FreeRideSrv, '/smart/free_ride'),
-    'run_task': (RunTaskSrv, '/smart/run_task'),
-}
+_SERVICES = {'move_to': MoveToSrv, 'stop': StopSrv, 'free_ride': FreeRideSrv, 'run_task': RunTaskSrv}
+SERVICES_PERIOD = 1.0  # s between looks at the supervisor's services while a page is open
+WORLD_LINGER = 10.0  # s the world stays subscribed after the last page closed (a page that reloads finds it)
 
 
 def _token_reason(value: str) -> str | None:
@@ -108,8 +103,8 @@ class DashboardConfig:
                                    min_exclusive=True)
     snapshot_url: str = param('', "fetch camera frames (JPEG/BMP) from this HTTP URL (e.g. the simulator's "
                                   '/snapshot.jpg) instead of subscribing to image_topic; empty = use the topic')
-    image_topic: str = param('/smart/camera/image_raw', 'sensor_msgs/Image topic (sensor-data QoS; bgr8, rgb8, '
-                                                        'bgra8, rgba8, mono8)')
+    image_topic: str = param(topics.IMAGE, 'sensor_msgs/Image topic (sensor-data QoS; bgr8, rgb8, bgra8, rgba8, '
+                                           'mono8)')
     image_corners: tuple[float, ...] = param((), 'u, v image pixels of the arena corners (0,0) (L,0) (L,W) (0,W), '
                                                  'for a tilted real camera (overrides the markers); unset = a '
                                                  'camera straight above camera.position of the arena file',
@@ -120,20 +115,15 @@ class DashboardConfig:
                                        'false, the overhead geometry')
     pixels_per_metre: float = param(0.0, 'scale of the overhead view; 0 = the arena width + 0.2 m fills the image '
                                          'height (the simulated camera)', unit='px/m', range=(0.0, None))
-    camera_stale_after: float = param(2.0, 'time without a frame before "camera stale"', unit='s',
-                                      range=(0.0, None), min_exclusive=True)
-    world_stale_after: float = param(2.0, 'time without /smart/world before "world stale"', unit='s',
-                                     range=(0.0, None), min_exclusive=True)
+    world_timeout: float = param(2.0, 'time without any /smart/world before "no world from vision" (whether the '
+                                      'world is stale otherwise is vision\'s own verdict, shown as it says)',
+                                 unit='s', range=(0.0, None), min_exclusive=True)
     task_keep: float = param(30.0, 'time a finished task stays on the page (at most 20 finished)', unit='s',
                              range=(0.0, None))
     robots_file: str = param('', 'robots YAML; empty = config/robots.yaml')
     arena_file: str = param('', 'arena YAML; empty = config/arena.yaml')
     nets_dir: str = param('', "folder of the task nets (PNML); empty = the source tree's nets/, else "
                               'share/smart_control/nets')
-
-
-def _time(stamp) -> float:
-    return stamp.sec + stamp.nanosec * 1e-9
 
 
 def load_robot_infos(path: str) -> list[RobotInfo]:
@@ -154,15 +144,16 @@ class DashboardNode(Node):
     Parameters (the fields of :class:`DashboardConfig`): bind_address, token, public_reads, command_rate,
     command_burst, port, update_rate, camera_rate, camera_max_width,
     jpeg_quality, command_timeout, snapshot_url, image_topic, image_corners,
-    corner_markers, pixels_per_metre, camera_stale_after, world_stale_after, task_keep,
+    corner_markers, pixels_per_metre, world_timeout, task_keep,
     robots_file, arena_file, nets_dir (see docs/dashboard.md).
 
-    Subscribes: ``/smart/world`` (reliable, depth 1, raw: built only when a page gets it); ``/smart/costmap``
+    Subscribes: ``/smart/world`` (reliable, depth 1, raw: built only when a page gets it; only while a
+    page is open or a ``GET /api/state`` asked, and ``WORLD_LINGER`` s after); ``/smart/costmap``
     (reliable, transient local); ``/smart/robot_<id>/path`` (reliable,
     transient local) and ``/smart/robot_<id>/link`` (RobotLink, reliable,
     transient local) per robot of the robots YAML; ``/smart/tasks`` (reliable,
     depth 10); ``/smart/task_nets`` (TaskNets: the nets the supervisor loaded, with their PNML; reliable,
-    transient local); ``/diagnostics``; ``image_topic`` (sensor data, depth 1) only
+    transient local); ``/diagnostics``; ``image_topic`` (sensor data, depth 1, raw) only
     while a page is connected and no snapshot_url is set.
     Calls: ``/smart/move_to``, ``/smart/stop``, ``/smart/free_ride``,
     ``/smart/run_task`` (asynchronously).
@@ -179,10 +170,8 @@ class DashboardNode(Node):
         arena = load_arena(arena_file)
         self.robots = load_robot_infos(robots_file)
         self._files = (robots_file, arena_file)
-        self.state = DashboardState(
-            self.robots, arena.length, arena.width,
-            StateConfig(camera_stale_after=cfg.camera_stale_after, world_stale_after=cfg.world_stale_after,
-                        task_keep=cfg.task_keep))
+        self.state = DashboardState(self.robots, arena.length, arena.width,
+                                    StateConfig(world_timeout=cfg.world_timeout, task_keep=cfg.task_keep))
         try:
             nets_dir: Path | None = Path(cfg.nets_dir) if cfg.nets_dir else data_dir('smart_control', 'nets')
         except ConfigError as err:
@@ -205,33 +194,48 @@ class DashboardNode(Node):
             self.state, sink=self, nets=NetLibrary(nets_dir), logger=_LoggerAdapter(self.get_logger()),
             calibrator=calibrator)
         self.server: DashboardServer | None = None
+        self._service_clients = {name: self.create_client(srv, SERVICE_OF[name]) for name, srv in _SERVICES.items()}
+        self._bridge = ServiceBridge(self)
+        self._subscribe()
+        self._init_recording()
 
+    def _subscribe(self) -> None:
+        """The topics: the world and the images on demand, the rest (rare, or latched) always."""
         reliable = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
         # raw: the executor only copies the bytes; a world is built when a page is sent one.
-        self.create_subscription(WorldState, '/smart/world', self._world_callback, reliable, raw=True)
-        self.create_subscription(OccupancyGrid, '/smart/costmap', self._costmap_callback, latched)
-        self.create_subscription(TaskState, '/smart/tasks', self._task_callback, 10)
-        self.create_subscription(TaskNets, '/smart/task_nets', self._nets_callback, latched)
-        self.create_subscription(DiagnosticArray, '/diagnostics', self._diagnostics_callback, 10)
+        self.state.set_world_followed(False)
+        self._world_sub = DemandSubscription(
+            self, WorldState, topics.WORLD, self._world_callback, reliable, raw=True, linger=WORLD_LINGER,
+            on_subscribe=lambda: self.state.set_world_followed(True),
+            on_drop=lambda: self.state.set_world_followed(False))
+        self.app.want_world = self._world_sub.want
+        # raw: the executor only copies the serialised bytes; the few frames sent to a page are
+        # compared with the last one and decoded in the server's worker thread.
+        image_qos = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.BEST_EFFORT,
+                               durability=DurabilityPolicy.VOLATILE)
+        self._image_sub = DemandSubscription(self, Image, self.config.image_topic, self._image_callback, image_qos,
+                                             raw=True)
+        self.create_subscription(OccupancyGrid, topics.COSTMAP, self._costmap_callback, latched)
+        self.create_subscription(TaskState, topics.TASKS, self._task_callback, 10)
+        self.create_subscription(TaskNets, topics.TASK_NETS, self._nets_callback, latched)
+        self.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, self._diagnostics_callback, 10)
         for r in self.robots:
             # No QoS-event handlers on the per-robot topics (waitables rebuilt on every wake-up,
             # see supervisor_node.py).
-            self.create_subscription(PathMsg, f'/smart/robot_{r.id}/path',
+            self.create_subscription(PathMsg, topics.robot_topic(r.id, topics.PATH),
                                      lambda msg, rid=r.id: self._path_callback(rid, msg), latched,
                                      event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
-            self.create_subscription(RobotLink, f'/smart/robot_{r.id}/link', self._link_callback, latched,
+            self.create_subscription(RobotLink, topics.robot_topic(r.id, topics.LINK), self._link_callback, latched,
                                      event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
-        self._image_qos = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
-                                     reliability=ReliabilityPolicy.BEST_EFFORT,
-                                     durability=DurabilityPolicy.VOLATILE)
-        self._image_sub = None
-
-        self._service_clients = {name: self.create_client(srv, topic) for name, (srv, topic) in _SERVICES.items()}
-        self._bridge = ServiceBridge(self)
-        self._init_recording(latched)
-        self.create_timer(0.5, self._housekeeping_callback)
+        # While a page is open: the images (unless fetched from snapshot_url) and a look at the services
+        # once a second; the page count changes in the server's thread, a guard condition brings it here.
+        self._services_timer = self.create_timer(SERVICES_PERIOD, self._services_callback)
+        self._services_timer.cancel()
+        self._pages = self.create_guard_condition(self._pages_callback)
+        self.app.on_pages.append(lambda _count: self._pages.trigger())
+        self.app.service_status = self._service_status
 
     # ------------------------------------------------------------------ server
     def start(self) -> str:
@@ -290,7 +294,7 @@ class DashboardNode(Node):
         except ServiceTimeoutError as err:
             answer = CommandResult(False, str(err), error='timeout')
         except ServiceCallError as err:  # the call failed (shutdown): the page still gets an answer
-            answer = CommandResult(False, f'/smart/{command.service} failed: {err}', error='failed')
+            answer = CommandResult(False, f'{SERVICE_OF[command.service]} failed: {err}', error='failed')
         else:
             if isinstance(command, Stop):
                 answer = CommandResult(bool(response.ok), response.message, reason=int(response.reason))
@@ -300,24 +304,32 @@ class DashboardNode(Node):
         with contextlib.suppress(concurrent.futures.InvalidStateError):  # cancelled by the page meanwhile
             result.set_result(answer)
 
-    def _housekeeping_callback(self) -> None:
-        self.state.set_services({name: c.service_is_ready() for name, c in self._service_clients.items()})
-        want = self.app.wants_camera() and not self.config.snapshot_url
-        if want and self._image_sub is None:
-            # raw: the executor only copies the serialised bytes; the few frames sent to a page
-            # are deserialised in the server's worker thread.
-            self._image_sub = self.create_subscription(
-                Image, self.config.image_topic, self._image_callback, self._image_qos, raw=True)
-        elif not want and self._image_sub is not None:
-            self.destroy_subscription(self._image_sub)
-            self._image_sub = None
+    def _pages_callback(self) -> None:
+        """The number of open pages changed: the images and the services' poll follow it."""
+        pages = self.app.hub.client_count
+        self._image_sub.want('pages', pages > 0 and not self.config.snapshot_url)
+        if pages and self._services_timer.is_canceled():
+            self._services_callback()
+            self._services_timer.reset()
+        elif not pages:
+            self._services_timer.cancel()
+
+    def _services_callback(self) -> None:
+        self.state.set_services(self._service_status())
+
+    def _service_status(self) -> dict[str, bool]:
+        """Which supervisor services are offered now (any thread: a look at the ROS graph)."""
+        return {name: c.service_is_ready() for name, c in self._service_clients.items()}
 
     # ------------------------------------------------------------------ record button (recording.py)
-    def _init_recording(self, latched: QoSProfile) -> None:
+    def _init_recording(self) -> None:
         self.recording = RecordingControl(self._record_request, timeout=self.config.command_timeout)
         self.app.route_hooks.append(lambda app: add_routes(app, self.recording))
-        self.create_subscription(String, '/smart/recorder/status', lambda m: self.recording.update(m.data), latched)
-        self._record_clients = {a: self.create_client(Trigger, f'/smart/recorder/{a}') for a in ('start', 'stop')}
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.create_subscription(String, topics.RECORDER_STATUS, lambda m: self.recording.update(m.data), latched)
+        self._record_clients = {'start': self.create_client(Trigger, topics.RECORDER_START),
+                                'stop': self.create_client(Trigger, topics.RECORDER_STOP)}
 
     def _record_request(self, action: str) -> concurrent.futures.Future:
         """Any thread: ask the recorder to start or stop (through the service bridge); the future gets (ok, message)."""
@@ -350,9 +362,7 @@ class DashboardNode(Node):
         self.state.update_path(robot_id, points)
 
     def _link_callback(self, msg: RobotLink) -> None:
-        self.state.update_link(LinkView(
-            msg.robot_id, msg.connected, msg.busy, msg.primitive, msg.steps_done, msg.steps_total, msg.sequence,
-            msg.queue_depth, msg.bytes_sent, msg.reconnects, msg.refused, msg.last_error))
+        self.state.update_link(link_from_msg(msg))
 
     def _task_callback(self, msg: TaskState) -> None:
         marking = tuple(zip(msg.places, (int(t) for t in msg.tokens), strict=False))
@@ -361,8 +371,7 @@ class DashboardNode(Node):
             msg.state, msg.message))
 
     def _nets_callback(self, msg: TaskNets) -> None:
-        self.app.update_nets(NetEntry(*fields) for fields in zip(msg.names, msg.origins, msg.summaries, msg.pnml,
-                                                                  strict=False))
+        self.app.update_nets(nets_from_msg(msg))
 
     def _diagnostics_callback(self, msg: DiagnosticArray) -> None:
         self.state.update_diagnostics(
@@ -371,24 +380,19 @@ class DashboardNode(Node):
             for s in msg.status)
 
     def _image_callback(self, data: bytes) -> None:
-        self.app.offer_frame(lambda: _decode_image(data))
+        self.app.offer_frame(SerializedImage(data, _decode_image))
 
 
 def _world_view(msg: WorldState) -> WorldView:
     """The page's view of one /smart/world message."""
-    robots = tuple(
-        RobotPose(r.id, r.pose.x, r.pose.y, r.pose.theta, r.visible, r.kind, _time(r.last_seen))
-        for r in msg.robots)
-    obstacles = tuple(
-        ObstacleView(o.id, o.pose.x, o.pose.y, o.pose.theta, o.size_x, o.size_y,
-                     tuple((p.x, p.y) for p in o.outline.points))
-        for o in msg.obstacles)
-    return WorldView(
-        _time(msg.header.stamp), robots, obstacles, msg.stale, msg.frame_number,
-        msg.arena_length, msg.arena_width)
+    robots = tuple(RobotPose(r.id, r.pose.x, r.pose.y, r.pose.theta, r.visible, r.kind) for r in msg.robots)
+    obstacles = tuple(obstacle_from_msg(o) for o in msg.obstacles)
+    return WorldView(seconds(msg.header.stamp), robots, obstacles, msg.stale, msg.frame_number,
+                     msg.arena_length, msg.arena_width)
 
 
 def _decode_image(data: bytes) -> RawFrame:
+    """A serialised sensor_msgs/Image as the page's frame (in the server's worker thread)."""
     msg = deserialize_message(data, Image)
     return RawFrame(msg.width, msg.height, msg.encoding, msg.step, msg.data)
 

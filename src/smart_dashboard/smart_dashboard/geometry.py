@@ -3,17 +3,19 @@
 The page draws everything in *view* pixels: the pixel grid of the camera image
 (whatever size the JPEG it receives is, it is stretched onto that grid).
 Overlays given in the ``arena`` frame (metres, on the floor) are projected with
-a floor homography ``H`` (arena → view); a click is mapped back with ``H⁻¹``.
+a floor homography ``H`` (arena → view, :class:`smart_common.floor.Homography`,
+the one every part uses); the page maps a click back with ``H⁻¹`` itself.
 
-Two ways to get ``H``:
+Three ways to get ``H`` (:class:`~.viewport.Viewport` picks one):
 
 - :func:`overhead_homography`: a camera looking straight down from
   ``camera.position`` of ``arena.yaml``, image +u = arena +x, image +v = arena
   −y, principal point at the image centre. With ``pixels_per_metre = 0`` the
   scale fits the arena width plus 0.1 m on each side into the image height,
   which is the simulated camera's default geometry.
-- :meth:`Homography.from_points`: the four arena corners as seen in the image
-  (for a real camera that is not straight overhead).
+- :func:`corners_homography`: the four arena corners as seen in the image
+  (the ``image_corners`` parameter, for a real camera that is not overhead).
+- the corner markers found in the image (:mod:`.calibration`).
 """
 
 from __future__ import annotations
@@ -22,62 +24,13 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 import math
 
-import numpy as np
+from smart_common.exceptions import HomographyError
+from smart_common.floor import Homography
 
 from .exceptions import DashboardConfigError
 
 #: Margin (m) around the arena's width that the default view keeps visible.
 DEFAULT_MARGIN = 0.1
-
-
-class Homography:
-    """A plane projective map from arena metres to view pixels, and back."""
-
-    def __init__(self, matrix: Sequence[Sequence[float]] | np.ndarray) -> None:
-        m = np.asarray(matrix, dtype=float)
-        if m.shape != (3, 3) or not np.all(np.isfinite(m)):
-            raise DashboardConfigError(f'a homography must be a finite 3x3 matrix, got shape {m.shape}')
-        if abs(np.linalg.det(m)) < 1e-12:
-            raise DashboardConfigError('the homography is singular (the image corners are collinear)')
-        self.matrix = m / m[2, 2] if abs(m[2, 2]) > 1e-12 else m
-        self.inverse = np.linalg.inv(self.matrix)
-
-    @classmethod
-    def from_points(
-        cls, arena_points: Sequence[Sequence[float]], image_points: Sequence[Sequence[float]]
-    ) -> Homography:
-        """The homography that maps four arena points onto four image points."""
-        src = np.asarray(arena_points, dtype=float)
-        dst = np.asarray(image_points, dtype=float)
-        if src.shape != (4, 2) or dst.shape != (4, 2):
-            raise DashboardConfigError(
-                f'need four arena points and four image points, got {src.shape} and {dst.shape}'
-            )
-        rows = []
-        rhs = []
-        for (x, y), (u, v) in zip(src, dst, strict=True):
-            rows.append([x, y, 1, 0, 0, 0, -u * x, -u * y])
-            rows.append([0, 0, 0, x, y, 1, -v * x, -v * y])
-            rhs.extend([u, v])
-        a = np.asarray(rows)
-        if abs(np.linalg.det(a)) < 1e-9:
-            raise DashboardConfigError('the image corners are degenerate (three of them on one line?)')
-        h = np.linalg.solve(a, np.asarray(rhs))
-        return cls(np.append(h, 1.0).reshape(3, 3))
-
-    def project(self, x: float, y: float) -> tuple[float, float]:
-        """View pixel (u, v) of the arena point (x, y)."""
-        p = self.matrix @ np.array([x, y, 1.0])
-        return float(p[0] / p[2]), float(p[1] / p[2])
-
-    def unproject(self, u: float, v: float) -> tuple[float, float]:
-        """Arena point (x, y) on the floor seen at view pixel (u, v)."""
-        p = self.inverse @ np.array([u, v, 1.0])
-        return float(p[0] / p[2]), float(p[1] / p[2])
-
-    def as_list(self) -> list[list[float]]:
-        """The matrix as nested lists (for JSON)."""
-        return [[float(c) for c in row] for row in self.matrix]
 
 
 @dataclass(frozen=True)
@@ -125,4 +78,7 @@ def corners_homography(
         )
     pts = [(float(image_corners[2 * i]), float(image_corners[2 * i + 1])) for i in range(4)]
     arena = [(0.0, 0.0), (arena_length, 0.0), (arena_length, arena_width), (0.0, arena_width)]
-    return Homography.from_points(arena, pts)
+    try:
+        return Homography.from_points(arena, pts)
+    except HomographyError as err:
+        raise DashboardConfigError(f'image_corners: {err}') from err

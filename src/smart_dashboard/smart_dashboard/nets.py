@@ -24,21 +24,13 @@ from pathlib import Path
 import threading
 from typing import Any
 
+from smart_common.records import NetListing
+
 _LOG = logging.getLogger(__name__)
 
 LAYER_GAP = 90.0  # px between layers
 ROW_GAP = 60.0  # px between nodes of a layer
 MARGIN = 40.0
-
-
-@dataclass(frozen=True)
-class NetEntry:
-    """One net the supervisor has loaded (smart_msgs/TaskNets)."""
-
-    name: str
-    origin: str  # 'built-in', 'example', 'task_dir' or 'loaded'
-    summary: str
-    pnml: str
 
 
 @dataclass(frozen=True)
@@ -208,9 +200,9 @@ class NetLibrary:
         self._lock = threading.RLock()  # get() loads under it
         self._pnml: dict[str, dict | None] = {}
         self._seen: dict[str, list[str]] = {}
-        self._listing: dict[str, NetEntry] = {}
+        self._listing: dict[str, NetListing] = {}
 
-    def set_listing(self, entries: Iterable[NetEntry]) -> bool:
+    def set_listing(self, entries: Iterable[NetListing]) -> bool:
         """The nets the supervisor has loaded now; True when that changed the listing.
 
         A net whose PNML changed (replaced at run time) is drawn anew.

@@ -6,13 +6,15 @@ the server runs them in a worker thread.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
+from smart_common.floor import Homography
+
 from .exceptions import ImageError
-from .geometry import Homography
 from .model import CostmapView
 
 #: Channels per pixel of the sensor_msgs/Image encodings the page can show.
@@ -28,6 +30,34 @@ class RawFrame:
     encoding: str
     step: int
     data: object  # any buffer: bytes, array.array, memoryview
+
+
+#: Bytes of a serialised sensor_msgs/Image before its frame id: the CDR encapsulation header (4) and the
+#: header's stamp (sec, nanosec: 8). Two frames whose bytes after these are equal show the same picture.
+_CDR_STAMP_END = 12
+
+
+@dataclass(frozen=True)
+class SerializedImage:
+    """A sensor_msgs/Image still serialised (CDR, as a raw subscription gets it) and how to decode it."""
+
+    data: bytes
+    decode_with: Callable[[bytes], RawFrame]
+
+    def decode(self) -> RawFrame:
+        return self.decode_with(self.data)
+
+
+def same_picture(a: RawFrame | SerializedImage, b: RawFrame | SerializedImage | None) -> bool:
+    """True when ``a`` shows exactly what ``b`` shows (same size, encoding and pixels; the stamp aside)."""
+    if b is None or type(a) is not type(b):
+        return False
+    if isinstance(a, SerializedImage):
+        x, y = np.frombuffer(a.data, np.uint8), np.frombuffer(b.data, np.uint8)  # type: ignore[union-attr]
+        return x.size == y.size and bool(np.array_equal(x[_CDR_STAMP_END:], y[_CDR_STAMP_END:]))
+    if (a.width, a.height, a.encoding, a.step) != (b.width, b.height, b.encoding, b.step):  # type: ignore[union-attr]
+        return False
+    return bool(np.array_equal(np.frombuffer(a.data, np.uint8), np.frombuffer(b.data, np.uint8)))  # type: ignore
 
 
 def to_bgr(frame: RawFrame) -> np.ndarray:

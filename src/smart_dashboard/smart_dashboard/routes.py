@@ -1,4 +1,7 @@
-"""The dashboard's HTTP routes: thin handlers over the parts :class:`~.server.DashboardApp` composes.
+"""The dashboard's HTTP routes: thin handlers over the parts the app composes (:class:`DashboardParts`).
+
+This module knows the app only through :class:`DashboardParts` (what the
+handlers read), so it imports nothing of :mod:`.server`, which imports it.
 
 - ``GET /`` the page; ``GET /static/…`` its script and style.
 - ``GET /ws`` the WebSocket (:mod:`.websocket`).
@@ -7,7 +10,9 @@
   when the supervisor answered (accepted or not), 400 for a malformed command,
   503 when the service is not available, 504 when it did not answer in time;
   401/403/415/429 from :mod:`.access` (no or wrong token, not JSON, too many).
-- ``GET /api/state``, ``GET /api/view``, ``GET /api/nets`` (the nets the supervisor has loaded),
+- ``GET /api/state`` (a fresh snapshot: when no page keeps the world followed, the read starts
+  following it and waits for the first world, up to a second), ``GET /api/view``, ``GET /api/nets``
+  (the nets the supervisor has loaded),
   ``GET /api/nets/{name}`` (a net's layout),
   ``GET /api/camera.jpg`` (the last JPEG sent), ``GET /api/health``.
 """
@@ -15,22 +20,52 @@
 from __future__ import annotations
 
 import asyncio
+from collections import Counter
 import json
-from typing import TYPE_CHECKING
+import logging
+from pathlib import Path
+from typing import Protocol
 
 from aiohttp import web
 
-from .commands import CommandResult, Stop, describe, http_status, parse_command, relay
+from .access import AccessControl
+from .camera_feed import CameraFeed
+from .commands import CommandResult, CommandSink, Stop, describe, http_status, parse_command, relay
 from .exceptions import CommandError
+from .geometry import View
+from .nets import NetLibrary
+from .websocket import WebSocketHub
 
-if TYPE_CHECKING:
-    from .server import DashboardApp
+
+class RouteConfig(Protocol):
+    static_dir: Path
+    command_timeout: float
+
+
+class DashboardParts(Protocol):
+    """What the handlers read of the app (:class:`~.server.DashboardApp` is one)."""
+
+    config: RouteConfig
+    hub: WebSocketHub
+    stats: Counter
+    access: AccessControl
+    nets: NetLibrary
+    camera: CameraFeed
+    sink: CommandSink | None
+    log: logging.Logger
+
+    @property
+    def view(self) -> View: ...
+
+    def hello(self) -> dict: ...
+
+    async def read_snapshot(self) -> dict: ...
 
 
 class Routes:
-    """The request handlers of one :class:`~.server.DashboardApp`."""
+    """The request handlers of one app."""
 
-    def __init__(self, app: DashboardApp) -> None:
+    def __init__(self, app: DashboardParts) -> None:
         self.app = app
 
     def add_to(self, web_app: web.Application) -> None:
@@ -53,7 +88,7 @@ class Routes:
         return await self.app.hub.serve(request, json.dumps(self.app.hello()))
 
     async def state(self, request: web.Request) -> web.Response:
-        return web.json_response(self.app.snapshot())
+        return web.json_response(await self.app.read_snapshot())
 
     async def view(self, request: web.Request) -> web.Response:
         return web.json_response(self.app.view.to_json())

@@ -14,8 +14,10 @@ import logging
 import math
 import time
 
+from smart_common.floor import Homography
+
 from .calibration import CornerCalibrator
-from .geometry import Homography, View, corners_homography, overhead_homography
+from .geometry import View, corners_homography, overhead_homography
 
 RETRY_UNTIL_FOUND = 1.0  # s between corner-marker detections while none was found
 

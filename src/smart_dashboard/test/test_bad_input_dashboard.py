@@ -15,9 +15,10 @@ from smart_common.arena import load_arena
 from smart_common.exceptions import ConfigError
 from smart_dashboard.access import AccessConfig
 from smart_dashboard.commands import CommandResult
-from smart_dashboard.model import DashboardState, RobotInfo, RobotPose, WorldView
+from smart_dashboard.model import RobotInfo, RobotPose, WorldView
 from smart_dashboard.nets import NetLibrary
 from smart_dashboard.server import DashboardApp, ServerConfig
+from smart_dashboard.state import DashboardState
 
 JSON = {'Content-Type': 'application/json'}
 

@@ -15,9 +15,10 @@ import pytest
 from smart_dashboard.access import COOKIE, AccessConfig
 from smart_dashboard.commands import CommandResult, MoveTo, Stop
 from smart_dashboard.exceptions import DashboardConfigError
-from smart_dashboard.model import DashboardState, RobotInfo
+from smart_dashboard.model import RobotInfo
 from smart_dashboard.nets import NetLibrary
 from smart_dashboard.server import DashboardApp, DashboardServer, ServerConfig, exposure_problem
+from smart_dashboard.state import DashboardState
 
 TOKEN = 'k3y-0f-the-lab-room-2026'
 MOVE = {'command': 'move_to', 'robot_id': 1, 'x': 0.5, 'y': 0.4}

@@ -11,24 +11,16 @@ import pytest
 
 from smart_common.arena import load_arena
 from smart_common.exceptions import ConfigError
+from smart_common.floor import Homography
 from smart_common.paths import config_file, data_dir
+from smart_common.records import LinkState, NetListing, Obstacle
 from smart_dashboard.commands import FreeRide, MoveTo, RunTask, Stop, describe, parse_command
 from smart_dashboard.exceptions import CommandError, DashboardConfigError, ImageError
-from smart_dashboard.geometry import Homography, corners_homography, overhead_homography
-from smart_dashboard.model import (
-    CostmapView,
-    DashboardState,
-    DiagView,
-    LinkView,
-    ObstacleView,
-    RobotInfo,
-    RobotPose,
-    StateConfig,
-    TaskView,
-    WorldView,
-)
+from smart_dashboard.geometry import corners_homography, overhead_homography
+from smart_dashboard.model import CostmapView, DiagView, RobotInfo, RobotPose, StateConfig, TaskView, WorldView
 from smart_dashboard.nets import NetGraph, NetLibrary, graph_from_engine, layout, places_layout
 from smart_dashboard.render import RawFrame, costmap_png, encode_jpeg, jpeg_size, to_bgr
+from smart_dashboard.state import DashboardState, change_key
 
 
 # ---------------------------------------------------------------------------- geometry
@@ -49,8 +41,9 @@ def test_homography_from_points_round_trips():
     h = Homography.from_points(arena, image)
     for (x, y), (u, v) in zip(arena, image, strict=True):
         assert h.project(x, y) == pytest.approx((u, v), abs=1e-6)
-    for x, y in [(0.3, 0.2), (1.7, 1.1), (1.0, 0.75)]:
-        assert h.unproject(*h.project(x, y)) == pytest.approx((x, y), abs=1e-9)
+    for x, y in [(0.3, 0.2), (1.7, 1.1), (1.0, 0.75)]:  # a click is mapped back with the inverse
+        assert h.apply_inverse([h.project(x, y)])[0] == pytest.approx((x, y), abs=1e-9)
+    assert corners_homography(2, 1.5, [c for p in image for c in p]).project(2, 1.5) == pytest.approx(image[2])
 
 
 def test_corners_homography_rejects_bad_input():
@@ -155,9 +148,9 @@ def test_world_links_paths_and_alerts():
     state.add_listener(lambda: seen.append(state.revision))
     outline = ((0.9, 0.65), (1.1, 0.65), (1.0, 0.8))
     state.update_world(world(RobotPose(1, 0.5, 0.4, 1.0, True), RobotPose(2, 1.5, 1.0, float('nan'), False),
-                             obstacles=[ObstacleView(3, 1.0, 0.7, 0.1, 0.2, 0.1, outline)]))
-    state.update_link(LinkView(1, True, busy=True, primitive=1, steps_done=1, steps_total=4))
-    state.update_link(LinkView(2, False, last_error='connection refused'))
+                             obstacles=[Obstacle(3, 1.0, 0.7, 0.1, 0.2, 0.1, outline=outline)]))
+    state.update_link(LinkState(1, True, busy=True, primitive=1, steps_done=1, steps_total=4))
+    state.update_link(LinkState(2, False, last_error='connection refused'))
     state.update_path(1, [(0.5, 0.4), (1.2, 0.3)])
     state.set_services({'move_to': True, 'stop': True, 'free_ride': True, 'run_task': True})
     assert seen == sorted(seen) and len(seen) == 5
@@ -175,9 +168,9 @@ def test_world_links_paths_and_alerts():
     json.dumps(snap, allow_nan=False)
 
 
-def test_camera_and_world_staleness_follow_the_clock():
+def test_staleness_is_the_worlds_own_and_a_silent_vision_times_out():
     clock = FakeClock()
-    state = make_state(clock, camera_stale_after=2.0, world_stale_after=1.0)
+    state = make_state(clock, world_timeout=1.0)
     assert state.snapshot()['camera']['status'] == 'off'
     state.set_camera_enabled(True, 'topic')
     assert state.snapshot()['camera']['status'] == 'waiting'
@@ -188,14 +181,45 @@ def test_camera_and_world_staleness_follow_the_clock():
     snap = state.snapshot()
     assert snap['camera']['status'] == 'live'
     assert snap['camera']['fps'] == pytest.approx(10.0, abs=0.5)
-    assert not any('stale' in a for a in snap['alerts'])
-    clock.now += 2.5
+    assert not any('stale' in a or 'world' in a for a in snap['alerts'])
+    assert state.next_deadline() == pytest.approx(clock.now + 1.0)  # the world times out then, by itself
+    clock.now += 0.5
+    assert state.snapshot()['camera']['status'] == 'live'  # no frame for a while: the camera is not ours to judge
+    state.update_world(world(RobotPose(1, 0.5, 0.4, 0.0, True), stale=True))  # vision: no camera frames
     snap = state.snapshot()
-    assert snap['camera']['status'] == 'stale'
-    assert any(a.startswith('camera stale') for a in snap['alerts'])
-    assert any(a.startswith('world stale') for a in snap['alerts'])
-    state.update_world(world(RobotPose(1, 0.5, 0.4, 0.0, True), stale=True))
-    assert 'world stale (vision gets no camera frames)' in state.snapshot()['alerts']
+    assert snap['world']['stale'] and snap['camera']['status'] == 'stale'
+    assert 'world stale (vision gets no camera frames)' in snap['alerts']
+    clock.now += 1.5  # and then no world at all: vision cannot say that, the dashboard does
+    snap = state.snapshot()
+    assert snap['world']['timed_out'] and state.next_deadline() is None
+    assert 'no /smart/world for over 1 s (is vision running?)' in snap['alerts']
+    state.set_world_followed(False)  # no page: the world is not subscribed, and not judged
+    snap = state.snapshot()
+    assert not snap['world']['followed'] and not snap['world']['received']
+    assert 'world not followed (no page is open)' in snap['alerts']
+
+
+def test_the_change_key_ignores_what_only_ages_or_counts():
+    clock = FakeClock()
+    state = make_state(clock)
+    state.set_camera_enabled(True, 'topic')
+    state.update_link(LinkState(1, True))
+    state.update_diagnostics([DiagView('camera', 0, 'ok')])
+    state.update_world(WorldView(5.0, (RobotPose(1, 0.5, 0.4, 0.0, True),), (), False, 7, 2.0, 1.5))
+    before = change_key(state.snapshot())
+    seen = []
+    state.add_listener(lambda: seen.append(1))
+    clock.now += 0.3
+    state.note_camera_frame(1280, 720)  # the first frame: the status changes
+    assert seen == [1]
+    state.note_camera_frame(1280, 720)  # one more of the same size: not a change
+    assert seen == [1]
+    after_frames = change_key(state.snapshot())
+    state.update_world(WorldView(5.03, (RobotPose(1, 0.5, 0.4, 0.0, True),), (), False, 8, 2.0, 1.5))
+    clock.now += 0.5
+    assert change_key(state.snapshot()) == after_frames != before  # a new frame number, older ages: the same
+    state.update_world(WorldView(5.06, (RobotPose(1, 0.51, 0.4, 0.0, True),), (), False, 9, 2.0, 1.5))
+    assert change_key(state.snapshot()) != after_frames  # the robot moved
 
 
 def test_current_task_and_pruning_of_finished_tasks():
@@ -212,8 +236,10 @@ def test_current_task_and_pruning_of_finished_tasks():
     robots = {r['id']: r for r in state.snapshot()['robots']}
     assert robots[1]['task']['task_id'] == 'clear-1'
     assert [t['task_id'] for t in state.snapshot()['tasks']] == ['clear-1', 'goto-1']  # active first
+    assert state.next_deadline() == pytest.approx(clock.now + 10.0)  # when the finished one leaves the page
     clock.now += 11.0
     assert [t['task_id'] for t in state.snapshot()['tasks']] == ['clear-1']
+    assert state.next_deadline() is None
 
 
 def test_diagnostics_match_the_right_robot():
@@ -463,12 +489,10 @@ def _user_net(name: str, extra_place: bool = False) -> str:
 
 
 def test_a_net_loaded_at_run_time_is_listed_and_drawn_from_the_supervisors_pnml():
-    from smart_dashboard.nets import NetEntry
-
     lib = NetLibrary(None)  # no folder: only the supervisor's listing has this net
     assert lib.get('lab_walk')['source'] == 'places'  # a task of it seen before the listing came
-    entries = [NetEntry('goto', 'built-in', 'task net goto: ...', ''),
-               NetEntry('lab_walk', 'loaded', 'task net lab_walk: sound WF-net', _user_net('lab_walk'))]
+    entries = [NetListing('goto', 'built-in', 'task net goto: ...', ''),
+               NetListing('lab_walk', 'loaded', 'task net lab_walk: sound WF-net', _user_net('lab_walk'))]
     assert lib.set_listing(entries)
     assert not lib.set_listing(list(entries)), 'the same listing is no change'
     assert lib.listing() == [{'name': 'goto', 'origin': 'built-in', 'summary': 'task net goto: ...'},
@@ -476,20 +500,18 @@ def test_a_net_loaded_at_run_time_is_listed_and_drawn_from_the_supervisors_pnml(
     out = lib.get('lab_walk')
     assert out['source'] == 'pnml' and {p['id'] for p in out['places']} == {'i', 'walk', 'o'}
     # Replaced at run time (load_task of a net of the same name): drawn anew from the new PNML.
-    assert lib.set_listing([entries[0], NetEntry('lab_walk', 'loaded', 'v2', _user_net('lab_walk', True))])
+    assert lib.set_listing([entries[0], NetListing('lab_walk', 'loaded', 'v2', _user_net('lab_walk', True))])
     assert {p['id'] for p in lib.get('lab_walk')['places']} == {'i', 'walk', 'halt', 'o'}
     # A listed net without PNML text still comes from the folder (here none: the places seen).
     assert lib.get('goto')['source'] == 'places'
 
 
 def test_the_listing_wins_over_the_folder_and_a_bad_pnml_falls_back():
-    from smart_dashboard.nets import NetEntry
-
     nets_dir = data_dir('smart_control', 'nets')
     lib = NetLibrary(nets_dir)
     assert {p['id'] for p in lib.get('patrol')['places']} == {'i', 'walking', 'o'}
-    lib.set_listing([NetEntry('patrol', 'task_dir', 'mine', _user_net('patrol'))])
+    lib.set_listing([NetListing('patrol', 'task_dir', 'mine', _user_net('patrol'))])
     assert {p['id'] for p in lib.get('patrol')['places']} == {'i', 'walk', 'o'}
-    lib.set_listing([NetEntry('patrol', 'task_dir', 'broken', '<pnml>')])
+    lib.set_listing([NetListing('patrol', 'task_dir', 'broken', '<pnml>')])
     lib.note_places('patrol', ['walk'])
     assert lib.get('patrol')['source'] == 'places'

@@ -209,7 +209,7 @@ def test_camera_subscription_only_while_a_page_is_connected(ros):
     img[:, :160] = 255
     msg = Image(width=320, height=240, encoding='bgr8', step=960, data=img.tobytes())
     ros.spin_until(lambda: True)
-    assert node._image_sub is None  # nobody watching
+    assert not node._image_sub.active and not node._world_sub.active  # nobody watching: neither is taken
 
     frames: list[bytes] = []
     stop = threading.Event()
@@ -232,7 +232,8 @@ def test_camera_subscription_only_while_a_page_is_connected(ros):
     t.start()
     try:
         assert connected.wait(10)
-        ros.spin_until(lambda: node._image_sub is not None, what='the image subscription')
+        ros.spin_until(lambda: node._image_sub.active and node._world_sub.active,
+                       what='the image and world subscriptions')
 
         def got_frame():
             pub_image.publish(msg)
@@ -245,7 +246,8 @@ def test_camera_subscription_only_while_a_page_is_connected(ros):
     finally:
         stop.set()
         t.join(5)
-    ros.spin_until(lambda: node._image_sub is None, what='the image subscription to go away')
+    ros.spin_until(lambda: not node._image_sub.active, what='the image subscription to go away')
+    assert node._world_sub.active  # the world lingers a while (a page that reloads finds it)
 
 
 def test_bad_parameters_are_refused(ros, tmp_path):
@@ -326,3 +328,20 @@ def test_node_lists_the_supervisors_nets_and_draws_one_loaded_at_run_time(ros):
     out = ros.spin_until(lambda: (lambda d: d if d["source"] == "pnml" else None)(drawn()),
                          timeout=10, what='the loaded net drawn')
     assert {p['id'] for p in out['places']} == {'i', 'busy', 'o'} and len(out['transitions']) == 2
+
+
+def test_an_api_read_with_no_page_follows_the_world_and_waits_for_its_first_one(ros):
+    node, url = start_dashboard(ros)
+    pub_world = ros.node.create_publisher(WorldState, '/smart/world', RELIABLE)
+    ros.spin_until(lambda: True)
+    assert not node._world_sub.active  # no page: the world is not taken
+    reply = in_thread(get_state, url)
+
+    def publishing():  # vision publishes every frame
+        pub_world.publish(world_msg(0.4, 0.3))
+        return reply.done()
+
+    ros.spin_until(publishing, timeout=15, what='the state')
+    s = reply.result()
+    assert s['world']['followed'] and s['world']['received'], s['world']  # the first read has the world
+    assert s['robots'][0]['x'] == 0.4 and node._world_sub.active

@@ -9,11 +9,13 @@ import json
 import numpy as np
 import pytest
 
+from smart_common.floor import Homography
 from smart_dashboard.commands import CommandResult, Stop, http_status, relay
 from smart_dashboard.costmap_layer import CostmapLayer
-from smart_dashboard.geometry import Homography, overhead_homography
-from smart_dashboard.model import CostmapView, DashboardState, RobotInfo
+from smart_dashboard.geometry import overhead_homography
+from smart_dashboard.model import CostmapView, RobotInfo
 from smart_dashboard.render import RawFrame, jpeg_size
+from smart_dashboard.state import DashboardState
 from smart_dashboard.viewport import Viewport
 from smart_dashboard.websocket import PageClient, WebSocketHub
 
@@ -212,7 +214,7 @@ class CountingCalibrator:
         return None, []
 
 
-def test_camera_feed_encodes_only_new_frames_and_detects_when_due():
+def test_camera_feed_encodes_only_new_pictures_and_detects_when_due():
     from smart_dashboard.camera_feed import CameraFeed
 
     state = DashboardState([RobotInfo(1)])
@@ -220,31 +222,72 @@ def test_camera_feed_encodes_only_new_frames_and_detects_when_due():
     clock = FakeClock()
     vp = Viewport(2.0, 1.5, 1280, 720, calibrator=calibrator, clock=clock)
     feed = CameraFeed(state, vp, max_width=320)
-    img = np.full((480, 640, 3), 50, np.uint8)
     made: list[int] = []
 
-    def lazy() -> RawFrame:
-        made.append(1)
-        return RawFrame(640, 480, 'bgr8', 640 * 3, img.tobytes())
+    def lazy(level: int):
+        def make() -> RawFrame:
+            made.append(level)
+            return RawFrame(640, 480, 'bgr8', 640 * 3, np.full((480, 640, 3), level, np.uint8).tobytes())
+        return make
 
     async def body():
         assert await feed.next_jpeg() is None  # no frame yet
-        feed.offer_frame(lazy)
-        feed.offer_frame(lazy)  # replaces the first: only one is made and encoded
+        feed.offer_frame(lazy(50))
+        feed.offer_frame(lazy(51))  # replaces the first: only one is made and encoded
         jpeg = await feed.next_jpeg()
-        assert jpeg_size(jpeg) == (320, 240) and made == [1]
+        assert jpeg_size(jpeg) == (320, 240) and made == [51]
         assert (vp.view.width, vp.view.height) == (640, 480)  # the view has the camera's size
         assert await feed.next_jpeg() is None  # the same frame is not sent twice
         assert calibrator.calls == 1
-        feed.offer_frame(lazy)
-        await feed.next_jpeg()
+        feed.offer_frame(lazy(51))  # a new frame, the same picture (a still arena): not encoded, not sent
+        assert await feed.next_jpeg() is None and feed.unchanged == 1 and calibrator.calls == 1
+        feed.offer_frame(lazy(52))
+        assert await feed.next_jpeg() is not None
         assert calibrator.calls == 1  # nothing found: next look after 1 s
         clock.t += 1.0
-        feed.offer_frame(lazy)
+        feed.offer_frame(lazy(53))
         await feed.next_jpeg()
         assert calibrator.calls == 2
 
     asyncio.run(body())
+
+
+def test_a_serialised_image_is_compared_before_it_is_decoded():
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import Image
+
+    from smart_dashboard.camera_feed import CameraFeed
+    from smart_dashboard.render import SerializedImage, same_picture
+
+    def image(level: int, sec: int) -> bytes:
+        msg = Image(width=4, height=2, encoding='mono8', step=4, data=bytes([level] * 8))
+        msg.header.stamp.sec = sec
+        return serialize_message(msg)
+
+    decoded: list[int] = []
+
+    def decode(data: bytes) -> RawFrame:
+        from rclpy.serialization import deserialize_message
+
+        msg = deserialize_message(data, Image)
+        decoded.append(msg.header.stamp.sec)
+        return RawFrame(msg.width, msg.height, msg.encoding, msg.step, bytes(msg.data))
+
+    a, b, c = SerializedImage(image(9, 1), decode), SerializedImage(image(9, 2), decode), SerializedImage(
+        image(10, 3), decode)
+    assert same_picture(b, a) and not same_picture(c, a) and not same_picture(a, None)
+    feed = CameraFeed(DashboardState([RobotInfo(1)]), Viewport(2.0, 1.5, 4, 2))
+
+    async def body():
+        feed.offer_frame(a)
+        assert await feed.next_jpeg() is not None
+        feed.offer_frame(b)  # a later stamp, the same picture: never decoded
+        assert await feed.next_jpeg() is None
+        feed.offer_frame(c)
+        assert await feed.next_jpeg() is not None
+
+    asyncio.run(body())
+    assert decoded == [1, 3]
 
 
 # ------------------------------------------------------------------ command relay

@@ -15,12 +15,14 @@ import numpy as np
 import pytest
 
 from smart_common.reasons import Reason
+from smart_common.records import LinkState
 from smart_dashboard.commands import CommandResult, MoveTo, Stop
 from smart_dashboard.exceptions import DashboardError
-from smart_dashboard.model import DashboardState, LinkView, RobotInfo, RobotPose, TaskView, WorldView
+from smart_dashboard.model import RobotInfo, RobotPose, StateConfig, TaskView, WorldView
 from smart_dashboard.nets import NetLibrary
 from smart_dashboard.render import RawFrame, jpeg_size
 from smart_dashboard.server import DashboardApp, DashboardServer, ServerConfig
+from smart_dashboard.state import DashboardState
 
 
 class FakeSink:
@@ -108,7 +110,7 @@ def test_websocket_says_hello_then_pushes_each_change():
         app.state.update_world(WorldView(1.0, (RobotPose(1, 0.3, 0.2, 0.5, True),), (), False, 1, 2.0, 1.5))
         s = await receive_until(ws, lambda m: is_state(m) and m['robots'][0]['x'] == 0.3)
         assert s['robots'][0]['visible'] is True
-        app.state.update_link(LinkView(2, False))
+        app.state.update_link(LinkState(2, False))
         s = await receive_until(ws, lambda m: is_state(m) and 'robot 2 link down' in m['alerts'])
         await ws.close()
         await asyncio.sleep(0)
@@ -136,6 +138,46 @@ def test_pushes_are_rate_limited_and_a_burst_ends_in_the_last_state():
         states = app.stats['states']
         # at most one push per 1/update_rate, plus the first and the last
         assert states <= elapsed * 10.0 + 3, (states, elapsed)
+
+    run(body, app)
+
+
+def test_a_connected_page_gets_nothing_while_nothing_changes_and_a_silent_vision_in_time():
+    state = DashboardState([RobotInfo(1, 'robot4l', 1, 0.12)], config=StateConfig(world_timeout=0.5))
+    app = DashboardApp(ServerConfig(port=0, update_rate=50.0), state, None, NetLibrary(None))
+
+    def still(frame: int) -> WorldView:  # the same arena, a new frame: what vision sends when nothing moves
+        return WorldView(frame / 30, (RobotPose(1, 0.3, 0.2, 0.5, True),), (), False, frame, 2.0, 1.5)
+
+    async def body(client):
+        ws = await client.ws_connect('/ws')
+        state.update_world(still(1))
+        first = await receive_until(ws, lambda m: is_state(m) and m['world']['received'])
+        pushed = app.stats['states']
+        for frame in range(2, 12):
+            state.update_world(still(frame))
+            await asyncio.sleep(0.04)
+        assert app.stats['unchanged'] >= 3  # the broadcaster looked, and found nothing to send
+        assert app.stats['states'] == pushed
+        # vision stops: with nothing arriving the page still learns it, at world_timeout
+        s = await receive_until(ws, lambda m: is_state(m) and m['world']['timed_out'], timeout=5.0)
+        assert s['world']['frame_number'] == 11 and first['world']['frame_number'] == 1
+        assert 'no /smart/world for over 0.5 s (is vision running?)' in s['alerts']
+        assert app.stats['states'] == pushed + 1
+
+    run(body, app)
+
+
+def test_no_page_no_wake():
+    app = make_app()
+
+    async def body(client):
+        await client.get('/api/health')  # the app runs
+        for frame in range(50):
+            app.state.update_world(WorldView(1.0, (RobotPose(1, frame / 100, 0.2, 0.5, True),), (), False, frame,
+                                             2.0, 1.5))
+        await client.get('/api/health')  # a round trip through the loop: a wake would have run before it
+        assert app.stats['wakes'] == 0 and app.stats['states'] == 0
 
     run(body, app)
 
@@ -230,7 +272,7 @@ def test_threaded_server_starts_stops_and_reports_a_busy_port():
     try:
         with urllib.request.urlopen(server.url + 'api/health', timeout=5) as r:
             assert json.load(r)['ok'] is True
-        app.state.update_link(LinkView(1, True))  # from another thread: must not break anything
+        app.state.update_link(LinkState(1, True))  # from another thread: must not break anything
         with urllib.request.urlopen(server.url + 'api/state', timeout=5) as r:
             assert json.load(r)['robots'][0]['link']['connected'] is True
         busy = make_app()
@@ -243,12 +285,10 @@ def test_threaded_server_starts_stops_and_reports_a_busy_port():
         assert s.connect_ex(('127.0.0.1', server.port)) != 0  # closed
 
 
-def test_snapshot_url_frames_are_forwarded_and_a_frozen_camera_goes_stale():
-    """snapshot_url mode: JPEGs are passed on as they are, BMPs re-encoded, the same bytes again = no frame."""
+def test_snapshot_url_frames_are_forwarded_once_and_the_world_says_when_the_camera_is_stale():
+    """snapshot_url mode: JPEGs are passed on as they are, BMPs re-encoded, the same bytes again are not sent."""
     from aiohttp import web
     import cv2
-
-    from smart_dashboard.model import StateConfig
 
     img = np.zeros((360, 640, 3), np.uint8)
     frames = {'body': cv2.imencode('.jpg', img)[1].tobytes(), 'type': 'image/jpeg'}
@@ -260,7 +300,7 @@ def test_snapshot_url_frames_are_forwarded_and_a_frozen_camera_goes_stale():
         camera_app = web.Application()
         camera_app.router.add_get('/snapshot', snapshot)
         async with TestServer(camera_app) as camera:
-            state = DashboardState([RobotInfo(1)], config=StateConfig(camera_stale_after=0.3))
+            state = DashboardState([RobotInfo(1)])
             app = DashboardApp(ServerConfig(port=0, camera_rate=30.0, camera_max_width=800,
                                             snapshot_url=str(camera.make_url('/snapshot'))), state)
             async with TestClient(TestServer(app.make_app())) as client:
@@ -268,10 +308,15 @@ def test_snapshot_url_frames_are_forwarded_and_a_frozen_camera_goes_stale():
                 first = await receive_until(ws, lambda m: isinstance(m, bytes))
                 assert first == frames['body']  # forwarded untouched
                 await receive_until(ws, lambda m: is_state(m) and m['camera']['status'] == 'live')
-                # the camera freezes: same bytes every time → stale
+                # the camera serves the same bytes again and again (a still arena, or frozen): fetched, not sent
+                deadline = time.monotonic() + 5
+                while app.camera.unchanged < 5 and time.monotonic() < deadline:
+                    await asyncio.sleep(0.05)
+                assert app.camera.unchanged >= 5 and app.stats['frames'] == 1
+                # vision says it gets no frames: the page's camera is stale by its verdict
+                state.update_world(WorldView(1.0, (), (), True, 3, 2.0, 1.5))
                 s = await receive_until(ws, lambda m: is_state(m) and m['camera']['status'] == 'stale')
-                assert s['camera']['width'] == 640
-                assert any(a.startswith('camera stale') for a in s['alerts'])
+                assert s['camera']['width'] == 640 and 'world stale (vision gets no camera frames)' in s['alerts']
                 # a new frame, as BMP and wider than camera_max_width: re-encoded and shrunk
                 big = np.full((600, 1000, 3), 77, np.uint8)
                 frames['body'], frames['type'] = cv2.imencode('.bmp', big)[1].tobytes(), 'image/bmp'
@@ -280,13 +325,15 @@ def test_snapshot_url_frames_are_forwarded_and_a_frozen_camera_goes_stale():
                 assert (view['view']['width'], view['view']['height']) == (1000, 600)
                 jpeg = await receive_until(ws, lambda m: isinstance(m, bytes))
                 assert jpeg_size(jpeg) == (800, 480)
+                # a second page gets the last picture at once, though nothing changed
+                other = await client.ws_connect('/ws')
+                assert jpeg_size(await receive_until(other, lambda m: isinstance(m, bytes))) == (800, 480)
 
     asyncio.run(body())
 
 
-
 def test_the_loaded_nets_are_listed_on_the_state_and_api_nets():
-    from smart_dashboard.nets import NetEntry
+    from smart_common.records import NetListing
 
     app = make_app()
     pnml = ('<?xml version="1.0"?><pnml xmlns="http://www.pnml.org/version-2009/grammar/pnml">'
@@ -299,7 +346,7 @@ def test_the_loaded_nets_are_listed_on_the_state_and_api_nets():
         ws = await client.ws_connect('/ws')
         first = await receive_until(ws, is_state)
         assert first['nets'] == []
-        app.update_nets([NetEntry('goto', 'built-in', 'g', ''), NetEntry('lab', 'loaded', 'a lab net', pnml)])
+        app.update_nets([NetListing('goto', 'built-in', 'g', ''), NetListing('lab', 'loaded', 'a lab net', pnml)])
         listed = await receive_until(ws, lambda m: is_state(m) and m['nets'])
         assert [(n['name'], n['origin']) for n in listed['nets']] == [('goto', 'built-in'), ('lab', 'loaded')]
         r = await client.get('/api/nets')

@@ -355,14 +355,17 @@
     const cam = st.camera;
     const camText = {
       live: `camera live ${cam.fps ? cam.fps.toFixed(0) + ' fps' : ''}`,
-      stale: `camera stale (${fmt(cam.age, 1)} s)`,
+      stale: 'camera stale',
       waiting: 'camera: waiting for images',
       off: 'camera off',
     }[cam.status] || `camera ${cam.status}`;
     setText($('camera-status'), camText.trim(), 'badge ' + ({ live: 'ok', stale: 'bad', waiting: 'warn' }[cam.status] || ''));
     const w = st.world;
-    const wText = !w.received ? 'world: none yet' : (w.stale ? 'world stale' : `world #${w.frame_number}`);
-    setText($('world-status'), wText, 'badge ' + (!w.received || w.stale ? 'bad' : 'ok'));
+    // The frame number is that of the newest world that changed something: a still arena sends no state.
+    const wBad = !w.received || w.stale || w.timed_out;
+    const wText = w.timed_out ? 'world: none lately' : !w.received ? 'world: none yet'
+      : (w.stale ? 'world stale' : `world #${w.frame_number}`);
+    setText($('world-status'), wText, 'badge ' + (wBad ? 'bad' : 'ok'));
 
     const alerts = $('alerts');
     const want = st.alerts.join('\n');
