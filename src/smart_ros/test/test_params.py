@@ -238,16 +238,24 @@ def test_two_configs_on_one_node_keep_to_their_own_parameters(ros):
     assert ok.successful and (other.extra, cfg.level) == (2, 4)
 
 
-def test_the_metadata_part_and_a_core_config_import_without_rclpy():
+def test_the_metadata_part_and_a_core_config_import_without_rclpy(tmp_path):
     import os
     import subprocess
     import sys
 
+    (tmp_path / 'pure_core.py').write_text(
+        'from dataclasses import dataclass\n'
+        'from smart_ros.param_spec import param\n'
+        '@dataclass\n'
+        'class CoreConfig:\n'
+        "    speed: float = param(0.05, 'walking speed', unit='m/s', range=(0.0, None), min_exclusive=True)\n")
     code = ("import sys; sys.modules['rclpy'] = None\n"  # any import of rclpy now fails
-            'import smart_ros.param_spec, smart_control.supervisor.config\n'
-            "assert smart_control.supervisor.config.SupervisorConfig(plan_speed=0.1).plan_speed == 0.1\n")
+            'import pure_core\n'
+            'from smart_ros.param_spec import specs, validate\n'
+            "assert [s.name for s in specs(pure_core.CoreConfig)] == ['speed']\n"
+            "assert validate(pure_core.CoreConfig(speed=-1.0)) == ['speed must be positive, not -1.0']\n")
     done = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, timeout=60,
-                          env={**os.environ, 'PYTHONPATH': ':'.join(sys.path)})
+                          env={**os.environ, 'PYTHONPATH': ':'.join([str(tmp_path), *sys.path])})
     assert done.returncode == 0, done.stderr
 
 
