@@ -457,7 +457,8 @@ def test_installed_gateway_and_smart_legacy_client(graph):
         graph.start('gateway', ['gateway', '--ros-args', '-p', f'port:={port}', '-p', 'service_timeout:=3.0'],
                     ready_output='legacy gateway listening on')
         probe = rclpy.create_node('gateway_probe', context=context)
-        wait_until(lambda: probe.count_subscribers('/smart/world') > 0, 10, 'the gateway to subscribe')
+        wait_until(lambda: probe.count_subscribers('/smart/tasks') > 0, 10, 'the gateway to subscribe')
+        assert probe.count_subscribers('/smart/world') == 0  # no client yet: the world is not taken
         probe.destroy_node()
 
         def cli(*args):
