@@ -123,25 +123,23 @@ class WorldCells:
         self._world: LatestMessage[dict[int, Cell]] = LatestMessage(WorldState, self._cells_of)
         self._lock = threading.Lock()
         self._waiting: list[tuple[int, Callable[[Cell | None], None]]] = []
-        self._wanted_since = -math.inf
+        self._first_wait_over = False  # the first world of the current subscription came, or FIRST_WORLD_WAIT passed
         self._wait_timer = node.create_timer(FIRST_WORLD_WAIT, self._answer_waiting)
         self._wait_timer.cancel()
         self.subscription = DemandSubscription(
             node, WorldState, topics.WORLD, self._world_callback,
             QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE), raw=True, linger=WORLD_LINGER,
-            on_subscribe=self._wait_timer.reset, on_drop=self._world.clear)
+            on_subscribe=self._subscribed, on_drop=self._dropped)
 
     def follow(self, clients: int) -> None:
         """The number of connected clients changed (I/O thread): follow the world while there is one."""
-        if clients > 0 and not self.subscription.wanted:
-            self._wanted_since = time.monotonic()
         self.subscription.want('clients', clients > 0)
 
     def where(self, robot_id: int, later: Callable[[Cell | None], None]) -> WhereAnswer:
         """The robot's cell now, or LATER (the first world of a new subscription is on its way)."""
-        if not self._world.received and time.monotonic() - self._wanted_since < FIRST_WORLD_WAIT:
+        if not self._world.received:
             with self._lock:
-                if not self._world.received:
+                if not self._world.received and not self._first_wait_over:
                     self._waiting.append((robot_id, later))
                     return LATER
         return self.cell(robot_id)
@@ -154,9 +152,21 @@ class WorldCells:
         return (self._world.get() or {}).get(robot_id)
 
     # ------------------------------------------------------------------ executor thread
+    def _subscribed(self) -> None:
+        """A new subscription: WHEREs wait for its first world, FIRST_WORLD_WAIT s at most."""
+        with self._lock:
+            self._first_wait_over = False
+        self._wait_timer.reset()
+
+    def _dropped(self) -> None:
+        """No client for WORLD_LINGER s: the world is forgotten (it would only grow old); the next one is waited for."""
+        self._world.clear()
+        with self._lock:
+            self._first_wait_over = False
+
     def _world_callback(self, data: bytes) -> None:
         self._world.callback(data)
-        if self._waiting:
+        if self._waiting or not self._first_wait_over:
             self._answer_waiting()
 
     def _answer_waiting(self) -> None:
@@ -164,6 +174,7 @@ class WorldCells:
         self._wait_timer.cancel()
         with self._lock:
             waiting, self._waiting = self._waiting, []
+            self._first_wait_over = True
         for robot_id, later in waiting:
             later(self.cell(robot_id))
 

@@ -257,6 +257,18 @@ def test_the_world_is_followed_only_while_a_client_is_connected(gateway):
     again.close()
 
 
+def test_where_is_answered_with_no_world_at_all_also_on_a_reconnect(gateway):
+    g = gateway()
+    for _ in range(2):  # the second client finds the subscription lingering, still without a world
+        sock = g.connect()
+        t0 = time.monotonic()
+        assert g.ask(sock, encode_request(7, 1)) == [b'71,\xff,\xff%']
+        assert time.monotonic() - t0 < 5.0  # FIRST_WORLD_WAIT at most, plus a loaded machine
+        sock.close()
+        wait_until(lambda: not g.node._cells.subscription.wanted, 5, 'the client gone')
+    assert g.node._cells.subscription.active
+
+
 def test_a_stale_world_and_a_silent_vision_report_no_position(gateway):
     g = gateway(world_timeout=0.5)
     sock = g.connect()
