@@ -197,7 +197,8 @@ class DashboardApp:
         return app
 
     async def read_snapshot(self) -> dict:
-        """A snapshot for GET /api/state: the world is followed for a while, and waited for when it was not.
+        """A snapshot for GET /api/state: the world is followed for a while, and its first world waited for
+        when it was not followed (at most FIRST_WORLD_WAIT s; not again while vision sends none).
 
         With no page open nothing keeps the services' availability fresh: it is looked at now.
         """
@@ -208,11 +209,12 @@ class DashboardApp:
             if self._read_hold is not None:
                 self._read_hold.cancel()
             self._read_hold = asyncio.get_running_loop().call_later(READ_HOLD, self.want_world, 'api', False)
-            if not self.state.has_world():
+            wait = self.state.first_world_wait(FIRST_WORLD_WAIT)
+            if wait > 0:
                 future = asyncio.get_running_loop().create_future()
                 self._world_readers.append(future)
                 with contextlib.suppress(TimeoutError):
-                    await asyncio.wait_for(future, FIRST_WORLD_WAIT)
+                    await asyncio.wait_for(future, wait)
                 with contextlib.suppress(ValueError):
                     self._world_readers.remove(future)
         return self.snapshot()

@@ -99,7 +99,7 @@ class DashboardState:
         with self._lock:
             if followed == self._world.followed:
                 return
-            self._world.follow(followed)
+            self._world.follow(followed, self._clock())
             self.revision += 1
         self._changed()
 
@@ -174,6 +174,12 @@ class DashboardState:
         """True when a world arrived since the world has been followed."""
         with self._lock:
             return self._world.received is not None
+
+    def first_world_wait(self, window: float) -> float:
+        """Seconds a reader should wait for the world: ``window`` when it is not followed yet, the rest of it
+        after the subscription started, 0 once a world came."""
+        with self._lock:
+            return self._world.first_world_wait(self._clock(), window)
 
     def next_deadline(self, now: float | None = None) -> float | None:
         """The clock time at which the snapshot changes by itself with nothing arriving, or None (never)."""

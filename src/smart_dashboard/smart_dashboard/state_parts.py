@@ -44,6 +44,7 @@ class WorldFeed:
         self.robots: dict[int, RobotInfo] = {r.id: r for r in sorted(robots, key=lambda r: r.id)}
         self.arena_length, self.arena_width = arena_length, arena_width
         self.followed = True  # the node subscribes to the world (it does only while someone looks)
+        self.followed_since = 0.0
         self._latest: Timed | None = None
 
     @property
@@ -56,11 +57,21 @@ class WorldFeed:
         if not callable(world):
             self._apply(world)
 
-    def follow(self, followed: bool) -> None:
+    def follow(self, followed: bool, now: float) -> None:
         """The node (un)subscribed: an unfollowed world is forgotten (it would only grow old)."""
         self.followed = followed
+        self.followed_since = now
         if not followed:
             self._latest = None
+
+    def first_world_wait(self, now: float, window: float) -> float:
+        """Seconds the first world of a subscription may still take: ``window`` when not followed yet,
+        what is left of it after the subscription started, 0 once a world came or the window passed."""
+        if self._latest is not None:
+            return 0.0
+        if not self.followed:
+            return window
+        return max(0.0, self.followed_since + window - now)
 
     def world(self) -> WorldView | None:
         """The newest world (built now if it came as a function)."""

@@ -345,3 +345,18 @@ def test_an_api_read_with_no_page_follows_the_world_and_waits_for_its_first_one(
     s = reply.result()
     assert s['world']['followed'] and s['world']['received'], s['world']  # the first read has the world
     assert s['robots'][0]['x'] == 0.4 and node._world_sub.active
+
+
+def test_an_api_read_with_no_vision_waits_for_a_first_world_once_at_most(ros):
+    import time
+
+    node, url = start_dashboard(ros)
+    took = []
+    for _ in range(3):
+        reply = in_thread(get_state, url)
+        t0 = time.monotonic()
+        s = ros.spin_until(lambda reply=reply: reply.done() and reply.result(), timeout=10, what='the state')
+        took.append(time.monotonic() - t0)
+        assert s['world']['received'] is False  # never a world that is not there
+    assert s['world']['followed'] and node._world_sub.active and 'no world state from vision yet' in s['alerts']
+    assert took[2] < 0.9, took  # the subscription's first second is over: no more waiting for a world
