@@ -9,12 +9,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from params_docs import NODES  # scripts/: the nodes and their shipped parameters files
 import pytest
 from smart_run import check_robots_file, load_lab
 
 from smart_common.arena import load_arena
 from smart_common.robot_config import load_description, load_robots
-from smart_ros.params import NODES
 from smart_ros.params_file import check_params_file
 from smart_sim.scenario import load_scenario
 
