@@ -1,5 +1,5 @@
 # Default parameters of the legacy TCP gateway (smart_gateway `gateway`); see docs/gateway.md.
-# Comments generated from the config dataclasses: python -m smart_ros.params --write-docs
+# Comments generated from the config dataclasses: python scripts/params_docs.py --write-docs
 gateway:
   ros__parameters:
     # address to listen on; 127.0.0.1 = this host only, 0.0.0.0 = every interface (opens it to the network);
@@ -29,6 +29,9 @@ gateway:
     # WHERE reports a robot not visible in the latest world at its last pose if it was seen at most this long
     # before that world; older: 255, 255 [s; ≥ 0]
     where_max_age: 2.0
+    # time without any /smart/world after which WHERE reports no robot (255, 255: vision is not running); a
+    # stale world (no camera frames) reports none at once [s; > 0]
+    world_timeout: 2.0
     # robots YAML (robot ids); empty = config/robots.yaml ($SMART_ROOT, the checkout, or share/)
     robots_file: ''
     # arena YAML (grid cell size); empty = config/arena.yaml

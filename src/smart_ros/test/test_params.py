@@ -238,33 +238,53 @@ def test_two_configs_on_one_node_keep_to_their_own_parameters(ros):
     assert ok.successful and (other.extra, cfg.level) == (2, 4)
 
 
-def test_the_metadata_part_and_a_core_config_import_without_rclpy():
+def test_the_metadata_part_and_a_core_config_import_without_rclpy(tmp_path):
     import os
     import subprocess
     import sys
 
+    (tmp_path / 'pure_core.py').write_text(
+        'from dataclasses import dataclass\n'
+        'from smart_ros.param_spec import param\n'
+        '@dataclass\n'
+        'class CoreConfig:\n'
+        "    speed: float = param(0.05, 'walking speed', unit='m/s', range=(0.0, None), min_exclusive=True)\n")
     code = ("import sys; sys.modules['rclpy'] = None\n"  # any import of rclpy now fails
-            'import smart_ros.param_spec, smart_control.supervisor.config\n'
-            "assert smart_control.supervisor.config.SupervisorConfig(plan_speed=0.1).plan_speed == 0.1\n")
+            'import pure_core\n'
+            'from smart_ros.param_spec import specs, validate\n'
+            "assert [s.name for s in specs(pure_core.CoreConfig)] == ['speed']\n"
+            "assert validate(pure_core.CoreConfig(speed=-1.0)) == ['speed must be positive, not -1.0']\n")
     done = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, timeout=60,
-                          env={**os.environ, 'PYTHONPATH': ':'.join(sys.path)})
+                          env={**os.environ, 'PYTHONPATH': ':'.join([str(tmp_path), *sys.path])})
     assert done.returncode == 0, done.stderr
 
 
-def test_an_unknown_parameter_of_a_shipped_node_is_refused_with_a_suggestion(ros):
+def test_an_unknown_parameter_is_refused_with_a_suggestion_once_every_config_is_declared(ros):
     from rclpy.node import Node
 
-    from smart_gateway.gateway_node import GatewayConfig
+    from smart_ros.params import refuse_unknown_parameters
 
-    node = Node('gateway', context=ros.context, parameter_overrides=[Parameter('rate_limt', value=5.0)])
+    @dataclass
+    class First:
+        rate_limit: float = param(1.0, 'frames a second')
+
+    @dataclass
+    class Second:
+        burst: float = param(1.0, 'frames at once')
+
+    node = Node('two_configs', context=ros.context, parameter_overrides=[Parameter('rate_limt', value=5.0),
+                                                                         Parameter('burst', value=3.0)])
     try:
+        declare_config(node, First)  # a value for the second config's parameter is no typo (yet)
+        assert declare_config(node, Second).burst == 3.0
         with pytest.raises(ParameterError, match=r'unknown parameter.*rate_limt.*did you mean rate_limit'):
-            declare_config(node, GatewayConfig)
+            refuse_unknown_parameters(node)
     finally:
         node.destroy_node()
-    node = Node('gateway', context=ros.context, parameter_overrides=[Parameter('use_sim_time', value=False),
-                                                                      Parameter('rate_limit', value=5.0)])
+    node = Node('two_configs', context=ros.context, parameter_overrides=[Parameter('use_sim_time', value=False),
+                                                                         Parameter('rate_limit', value=5.0)])
     try:
-        assert declare_config(node, GatewayConfig).rate_limit == 5.0  # ROS's own parameters pass
+        assert declare_config(node, First).rate_limit == 5.0
+        refuse_unknown_parameters(node)  # ROS's own parameters pass
     finally:
         node.destroy_node()
