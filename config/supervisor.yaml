@@ -20,6 +20,9 @@ supervisor:
     fresh_timeout: 0.35
     # log the decision latency median/p95 every this many decisions (0 = only at exit) [≥ 0]
     latency_log_every: 50
+    # time the world is still followed after everything became quiet (no case but the system case, no command
+    # kept alive, no path or goal pending); then it is only sampled [s; ≥ 0]
+    follow_linger: 2.0
     # CSV file to append a line to per motion command decided on a world (robot, sequence, primitive, steps,
     # world frame, its capture stamp, the decision stamp; docs/latency.md); empty = off
     decision_log: ''

@@ -88,6 +88,11 @@ class SupervisorActions:
             server.destroy()
         self._servers = []
 
+    @property
+    def busy(self) -> bool:
+        """A goal is live, waits for the supervisor's answer, turns or waits for a fresh world."""
+        return bool(self._goals or self._pending or self._turning or self._world_waiters)
+
     # ------------------------------------------------------------ from the node's ports
     def on_task(self, state: TaskStateData) -> None:
         """Every TaskState the supervisor publishes (the node's ``publish_task``)."""
@@ -123,7 +128,14 @@ class SupervisorActions:
             self._stop_robots(goal)
         return CancelResponse.ACCEPT
 
+    def _pull_world(self) -> None:
+        """The newest world before a goal is decided (the node samples it while nothing moves)."""
+        pull = getattr(self._node, 'pull_world', None)
+        if pull is not None:
+            pull()
+
     async def _navigate_callback(self, handle: Any) -> Navigate.Result:
+        self._pull_world()
         req = handle.request
         rid = int(req.robot_id)
         spec = self._sup.robots.get(rid)
@@ -216,6 +228,7 @@ class SupervisorActions:
         self._world_waiters = keep
 
     async def _task_callback(self, handle: Any) -> RunTaskAction.Result:
+        self._pull_world()
         req = handle.request
         robots = [int(r) for r in req.robot_ids]
         goal = _Goal('task', handle, GoalTrack(robots))

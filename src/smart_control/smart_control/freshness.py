@@ -52,6 +52,12 @@ class FreshnessWatchdog:
         self.fired = False
         return True
 
+    def expect(self, now: float) -> None:
+        """A fresh world is due from ``now`` on (the node starts following the world): without one within
+        ``timeout``, :meth:`due` says so, as after a fresh world."""
+        self.deadline = now + self.timeout
+        self.fired = False
+
     def remaining(self, now: float) -> float | None:
         """Seconds until :meth:`due` can say so (0: now); None when it has nothing to say (off, no fresh world
         yet, or said already for this outage). A shell arms a one-shot timer with it instead of polling."""

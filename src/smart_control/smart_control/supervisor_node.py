@@ -38,7 +38,9 @@ from smart_control.supervisor.replies import Reply
 from smart_control.supervisor.world_cdr import world_from_cdr
 from smart_msgs.msg import MotionCommand, RobotLink, TaskNets, TaskState, WorldState
 from smart_msgs.srv import FreeRide, LoadTask, MoveTo, PlanPath, RunTask, Stop
+from smart_ros.demand import DemandSubscription
 from smart_ros.node_main import run_node
+from smart_ros.on_demand import OnDemandMessage
 from smart_ros.param_spec import param
 from smart_ros.params import ParameterError, declare_config
 from smart_ros.records import fill_nets_msg, link_from_msg, obstacle_from_msg, seconds
@@ -81,6 +83,10 @@ class SupervisorNodeConfig:
                                  range=(0.0, None))
     latency_log_every: int = param(50, 'log the decision latency median/p95 every this many decisions (0 = only '
                                        'at exit)', range=(0, None))
+    follow_linger: float = param(2.0, 'time the world is still followed after everything became quiet (no '
+                                      'case but the system case, no command kept alive, no path or goal '
+                                      'pending); then it is only sampled', unit='s', range=(0.0, None),
+                                 read_only=True)
     decision_log: str = param('', 'CSV file to append a line to per motion command decided on a world (robot, '
                                   'sequence, primitive, steps, world frame, its capture stamp, the decision stamp; '
                                   'docs/latency.md); empty = off')
@@ -99,6 +105,14 @@ def _open_decision_log(name: str):
     if log.tell() == 0:
         log.write(DECISION_LOG_HEADER)
     return log
+
+
+def _decode_world(data: bytes, now: float) -> World:
+    """Serialised WorldState → World, straight from the CDR bytes (the full way for another encoding)."""
+    try:
+        return world_from_cdr(data, now)
+    except WorldDecodeError:
+        return world_from_msg(deserialize_message(data, WorldState), now)
 
 
 def world_from_msg(msg: WorldState, received: float) -> World:
@@ -170,9 +184,19 @@ class SupervisorNode(Node):
         self._timer_on = False
         self.sup = Supervisor(config, robots, catalog, self, arena.size)
         self._actions = SupervisorActions(self, self.sup)
-        # Raw: the world's bytes are read straight into a World (supervisor.world_cdr), not built into a message.
-        self.create_subscription(WorldState, topics.WORLD, self._world_callback,
-                                 QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE), raw=True)
+        # The world, two ways (docs/supervisor.md, "Quiet when idle"). Raw: the bytes are read straight into a
+        # World (supervisor.world_cdr), not built into a message. While anything moves or waits, every world
+        # is followed (a subscription the executor runs); while all is quiet only the newest is kept in the
+        # middleware and taken when a request needs it, or every system_publish_period for the system case:
+        # taking 30 worlds a second costs a node ~2 % of a core even with an empty callback.
+        world_qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
+        self._world_now: OnDemandMessage[World] = OnDemandMessage(
+            self, WorldState, topics.WORLD, world_qos, lambda data: _decode_world(data, time.monotonic()), raw=True)
+        self._world_feed = DemandSubscription(
+            self, WorldState, topics.WORLD, self._world_callback, world_qos, raw=True,
+            linger=node_config.follow_linger, on_subscribe=self._following, on_drop=self._sampling)
+        self._fresh_timeout = node_config.fresh_timeout
+        self._pulled: World | None = None  # the last world pull_world handed the core
         for rid in robots:
             self.create_subscription(RobotLink, topics.robot_topic(rid, topics.LINK), self._link_callback, latched,
                                      event_callbacks=_quiet_sub())
@@ -189,6 +213,8 @@ class SupervisorNode(Node):
         self._fresh_timer = self.create_timer(max(node_config.fresh_timeout, 0.01), self._freshness_callback,
                                               autostart=False)
         self._fresh_armed_for = math.inf  # monotonic time the freshness timer fires (inf: it is off)
+        # While the world is not followed: one world taken every system_publish_period (the system case).
+        self._sample_timer = self.create_timer(config.system_publish_period, self._sample_callback)
         self._wake()
         self.get_logger().info(
             f'supervisor ready: robots {sorted(robots)} from {robots_file}; '
@@ -306,10 +332,7 @@ class SupervisorNode(Node):
     # ------------------------------------------------------------ callbacks
     def _world_callback(self, data: bytes) -> None:
         now = time.monotonic()
-        try:
-            world = world_from_cdr(data, now)
-        except WorldDecodeError:  # another encoding than the middlewares' usual one: the full way
-            world = world_from_msg(deserialize_message(data, WorldState), now)
+        world = _decode_world(data, now)
         latency = time.time() - world.stamp  # capture → here, on the wall clocks
         if self._freshness.on_world(world.stale, world.frame_number, now, latency) and \
                 self._freshness.deadline < self._fresh_armed_for:
@@ -320,6 +343,41 @@ class SupervisorNode(Node):
         self.sup.on_world(world)
         if self._actions is not None:
             self._actions.on_world(world)
+
+    # ------------------------------------------------------------ following or sampling the world
+    def pull_world(self) -> None:
+        """Before a request is decided: the newest world, when the world is not followed (a no-op while it is).
+
+        A world older than ``fresh_timeout`` (nothing newer came: vision is gone) is taken as stale.
+        """
+        if self._world_feed.active:
+            return
+        world = self._world_now.get()
+        if world is None:
+            return
+        age = self._world_now.age()
+        if not world.stale and age is not None and age > self._fresh_timeout:
+            world = replace(world, stale=True)  # vision is not publishing: decide nothing on this world
+        elif world is self._pulled:
+            return  # taken already, and still fresh
+        self._pulled = world
+        self.sup.on_world(world)
+
+    def _sample_callback(self) -> None:
+        self.pull_world()
+
+    def _following(self) -> None:
+        """The world is followed from now on: a fresh one is due within fresh_timeout, as after a fresh world."""
+        self._sample_timer.cancel()
+        self._freshness.expect(time.monotonic())
+        self._arm_freshness(time.monotonic())
+
+    def _sampling(self) -> None:
+        """All quiet: the world is only sampled again; no freshness deadline while nothing moves."""
+        self._fresh_timer.cancel()
+        self._fresh_armed_for = math.inf
+        self._freshness.deadline = None
+        self._sample_timer.reset()
 
     def _freshness_callback(self) -> None:
         now = time.monotonic()
@@ -341,10 +399,11 @@ class SupervisorNode(Node):
         self._fresh_armed_for = now + after
 
     def _wake(self) -> None:
-        """Run the timeout timer (from now on, until everything is quiet again)."""
+        """Run the timeout timer and follow the world (from now on, until everything is quiet again)."""
         if self._timer is not None and not self._timer_on:
             self._timer_on = True
             self._timer.reset()
+            self._world_feed.want('active')
 
     def _link_callback(self, msg: RobotLink) -> None:
         self.sup.on_link(link_from_msg(msg))
@@ -362,12 +421,15 @@ class SupervisorNode(Node):
                     f'planner did not answer within {self.sup.config.plan_timeout:.0f} s'
                 callback(PathResult(False, why, answered=False))
         self.sup.on_timer()
-        if self.sup.quiet and not self._path_requests and not self._unsent:
+        if self.sup.quiet and not self._path_requests and not self._unsent and \
+                not (self._actions is not None and self._actions.busy):
             self._timer.cancel()  # nothing waits for a timeout: the next case or path request starts it again
             self._timer_on = False
+            self._world_feed.want('active', False)  # the world is sampled again after follow_linger
 
     async def _move_to_callback(self, request: MoveTo.Request, response: MoveTo.Response) -> MoveTo.Response:
         future: Future = Future()
+        self.pull_world()
         self.sup.move_to(int(request.robot_id), float(request.x), float(request.y), future.set_result)
         reply: Reply = await future
         response.accepted, response.message, response.task_id = reply.accepted, reply.message, reply.task_id
@@ -376,11 +438,13 @@ class SupervisorNode(Node):
         return response
 
     def _stop_callback(self, request: Stop.Request, response: Stop.Response) -> Stop.Response:
+        self.pull_world()
         reply = self.sup.stop(int(request.robot_id))
         response.ok, response.message, response.reason = reply.accepted, reply.message, int(reply.reason)
         return response
 
     def _free_ride_callback(self, request: FreeRide.Request, response: FreeRide.Response) -> FreeRide.Response:
+        self.pull_world()
         reply = self.sup.free_ride(int(request.robot_id), int(request.primitive), int(request.steps))
         response.accepted, response.message, response.task_id = reply.accepted, reply.message, reply.task_id
         response.reason = int(reply.reason)
@@ -388,6 +452,7 @@ class SupervisorNode(Node):
         return response
 
     def _run_task_callback(self, request: RunTask.Request, response: RunTask.Response) -> RunTask.Response:
+        self.pull_world()
         reply = self.sup.run_task(request.name, [int(r) for r in request.robot_ids], float(request.x),
                                   float(request.y), list(request.parameters))
         response.accepted, response.message, response.task_id = reply.accepted, reply.message, reply.task_id

@@ -356,3 +356,27 @@ def test_the_loaded_nets_are_latched_on_task_nets_and_again_after_a_load(ros):
     k = last.names.index('hop')
     assert last.origins[k] == 'loaded' and last.pnml[k] == USER_NET and 'roles A' in last.summaries[k]
     assert len(listings) == 2, 'a refused net publishes nothing'
+
+
+def test_a_quiet_supervisor_samples_the_world_and_takes_the_newest_for_a_request(ros):
+    """Nothing moving: the world is not followed (sampled every system_publish_period); a request still
+    decides on the newest world, and a walking case follows every world again (docs/supervisor.md)."""
+    node, fake = _start(ros, follow_linger=0.2)
+    ros.spin_until(lambda: not node._world_feed.active, 10, 'the world no longer followed')
+    seen: set[int] = set()
+    first = fake.frame
+    ros.spin_until(lambda: seen.add(node.sup.world.frame_number) or fake.frame - first >= 30, 10, '30 worlds')
+    assert len(seen) <= 5, f'{len(seen)} of 30 worlds taken while quiet (sampled every 0.5 s: at most 5)'
+    fake.stale = True  # vision says stale: a request must see it at once, not at the next sample
+    ros.spin_until(lambda: fake.frame >= first + 32, 5, 'a stale world published')
+    resp = fake.call('move_to', robot_id=1, x=0.8, y=0.7)
+    assert not resp.accepted and resp.reason == Reason.WORLD_STALE, resp.message
+    fake.stale = False
+    ros.spin_until(lambda: fake.frame >= first + 34, 5, 'a fresh world published')
+    resp = fake.call('move_to', robot_id=1, x=0.8, y=0.7)
+    assert resp.accepted, resp.message
+    ros.spin_until(lambda: node._world_feed.active, 5, 'the world followed while the robot walks')
+    ros.spin_until(lambda: (t := fake.last_task(resp.task_id)) is not None and t.state == TaskState.DONE, 30,
+                   'arrival')
+    assert fake.poses[1].distance_to(0.8, 0.7) <= 0.03
+    ros.spin_until(lambda: not node._world_feed.active, 10, 'quiet again: the world no longer followed')

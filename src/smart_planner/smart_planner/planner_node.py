@@ -27,9 +27,9 @@ from smart_planner.exceptions import ConfigError, MapError, MapFileError, Planne
 from smart_planner.grid import DEFAULT_OCCUPIED_THRESHOLD, GridMap
 from smart_planner.inflation import to_occupancy
 from smart_planner.map_io import load_map
-from smart_planner.on_demand import OnDemandMessage
 from smart_planner.planner import PathResult, Planner, PlannerConfig
 from smart_ros.node_main import run_node
+from smart_ros.on_demand import OnDemandMessage
 from smart_ros.param_spec import param
 from smart_ros.params import ParameterError, declare_config
 from smart_ros.records import time_msg
@@ -103,7 +103,7 @@ class PlannerNode(Node):
     Subscribes ``/smart/map`` (OccupancyGrid, transient local; not in static
     mode, when ``map_file`` is set) and ``/smart/world`` (WorldState, reliable
     depth 1; never waited on: the newest is taken from the middleware when a
-    request needs it, :mod:`smart_planner.on_demand`). Publishes ``/smart/costmap``
+    request needs it, :mod:`smart_ros.on_demand`). Publishes ``/smart/costmap``
     (OccupancyGrid of the map's obstacles inflated for the largest robot, Nav2
     values, transient local) whenever the map changes. Serves ``/smart/plan_path``
     (smart_msgs/PlanPath): the path in frame ``arena``; each pose's header.stamp
