@@ -65,6 +65,7 @@ def probe(seconds: float, warmup: float) -> None:
     import rclpy
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 
+    from smart_common import topics
     from smart_msgs.msg import WorldState
 
     rclpy.init()
@@ -84,7 +85,7 @@ def probe(seconds: float, warmup: float) -> None:
         lat.append(now - (msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9))
         proc.append(msg.processing_time)
 
-    node.create_subscription(WorldState, '/smart/world', callback, QoSProfile(depth=1,
+    node.create_subscription(WorldState, topics.WORLD, callback, QoSProfile(depth=1,
                              reliability=ReliabilityPolicy.RELIABLE))
     deadline = time.monotonic() + seconds + warmup + 30.0
     while time.monotonic() < deadline and (start[0] is None or time.time() - start[0] < seconds + warmup):

@@ -76,7 +76,7 @@ def main() -> None:
         seq = vision_bench.walking_frames(ROBOTS, args.frames, still=args.scene == 'still')
         pipes = {}
         for name, mod, robots in (('base', old_pipe, old_robots), ('this tree', new_pipe, new_robots)):
-            pipes[name] = mod.VisionPipeline(arena, robots.load_robot_infos(ROBOTS), mod.VisionConfig())
+            pipes[name] = mod.VisionPipeline(arena, robots.load_robot_infos(ROBOTS))  # the default parameters
             pipes[name].calibrate_image(seq[0])
         cpu: dict[str, list[float]] = {name: [] for name in pipes}
         worst = 0.0

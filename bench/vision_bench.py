@@ -48,7 +48,8 @@ from smart_common.robot_config import load_robots  # noqa: E402
 from smart_sim.camera import CameraOptions  # noqa: E402
 from smart_sim.drive import move_bytes  # noqa: E402
 from smart_sim.runtime import SimConfig, Simulator  # noqa: E402
-from smart_vision.pipeline import VisionConfig, VisionPipeline  # noqa: E402
+from smart_vision.config import VisionNodeConfig  # noqa: E402
+from smart_vision.pipeline import VisionPipeline  # noqa: E402
 from smart_vision.robots import load_robot_infos  # noqa: E402
 
 
@@ -92,7 +93,7 @@ def aruco_alone(frames: list[np.ndarray], period: float = 0.0) -> float:
     return float(np.median(cpu))
 
 
-def run_setting(name: str, config: VisionConfig, arena_cfg, infos, seq: list[np.ndarray]) -> float:
+def run_setting(name: str, config: VisionNodeConfig, arena_cfg, infos, seq: list[np.ndarray]) -> float:
     """Print the stage times and CPU by kind of frame of one setting; return the mean CPU per frame."""
     pipe = VisionPipeline(arena_cfg, infos, config)
     pipe.calibrate_image(seq[0])
@@ -125,7 +126,7 @@ def run_setting(name: str, config: VisionConfig, arena_cfg, infos, seq: list[np.
     return mean
 
 
-def paced(config: VisionConfig, arena_cfg, infos, seq: list[np.ndarray], period: float) -> list[float]:
+def paced(config: VisionNodeConfig, arena_cfg, infos, seq: list[np.ndarray], period: float) -> list[float]:
     """Thread CPU per frame of the step with ``period`` s of sleep between frames (0: back to back)."""
     pipe = VisionPipeline(arena_cfg, infos, config)
     pipe.calibrate_image(seq[0])
@@ -167,9 +168,10 @@ def main() -> None:
     seq = [cycle[i % len(cycle)] for i in range(args.frames)]
     print(f'vision step per 1280x720 frame, 9 robots, 6 obstacles, cv2 threads 1, {args.frames} frames')
     print(f'{"setting":<30} {"stage":<10} {"median ms":>10} {"p95 ms":>8}')
-    settings = (('shipped (tracking)', VisionConfig),
-                ('scan every frame', lambda: VisionConfig(scan_every=1, segment_every=1)),
-                ('full-size scan every frame', lambda: VisionConfig(detect_scale=1.0, scan_every=1, segment_every=1)))
+    settings = (('shipped (tracking)', VisionNodeConfig),
+                ('scan every frame', lambda: VisionNodeConfig(scan_every=1, segment_every=1)),
+                ('full-size scan every frame',
+                 lambda: VisionNodeConfig(detect_scale=1.0, scan_every=1, segment_every=1)))
     cpu_results = {name: run_setting(name, make(), arena_cfg, infos, seq) for name, make in settings}
     aruco_cpu = aruco_alone(seq)
     print(f'{"ArUco alone (1 thread)":<30} {"CPU":<10} {aruco_cpu * 1e3:>10.2f}')
@@ -186,7 +188,7 @@ def main() -> None:
         # In the graph frames come 33 ms apart and the core cools between them (docs/latency.md).
         print('\nwalking scene, shipped setting: back to back and at the camera\'s pace (thread CPU per frame)')
         for label, period in (('back to back', 0.0), ('one frame per 33 ms', 1 / 30)):
-            cpu = paced(VisionConfig(), arena_cfg, infos, walk, period)
+            cpu = paced(VisionNodeConfig(), arena_cfg, infos, walk, period)
             ref = aruco_alone(walk, period)
             print(f'{label:<22} step median {np.median(cpu) * 1e3:.2f} ms, mean {np.mean(cpu) * 1e3:.2f} ms; '
                   f'ArUco alone {ref * 1e3:.2f} ms; ratio (means) {np.mean(cpu) / ref:.2f}')

@@ -46,11 +46,12 @@ def _thread_cpu() -> dict[int, float]:
 
 
 def _world_bytes() -> bytes:
-    from smart_vision.world_cdr import ObstacleFields, RobotFields, WorldEncoder
+    from smart_common.records import Obstacle
+    from smart_vision.world_cdr import RobotFields, WorldEncoder
 
     enc = WorldEncoder([(i, 'quadruped' if i % 2 else 'tripod', 10 + i) for i in range(1, 10)], 2.0, 1.5)
-    enc.set_obstacles([ObstacleFields(i, 0.2 * i, 0.5, 0.0, 0.1, 0.2, 0.02,
-                                      [(0.2 * i + dx, 0.5 + dy) for dx in (-0.05, 0.05) for dy in (-0.1, 0.1)])
+    enc.set_obstacles([Obstacle(i, 0.2 * i, 0.5, 0.0, 0.1, 0.2, 0.02,
+                                tuple((0.2 * i + dx, 0.5 + dy) for dx in (-0.05, 0.05) for dy in (-0.1, 0.1)))
                        for i in range(6)])
     robots = [RobotFields(0.1 * i, 0.2, 0.0, True, 1, 0) for i in range(1, 10)]
     return enc.encode((1, 0), robots, 1, 0.001)

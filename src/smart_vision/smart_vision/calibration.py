@@ -1,10 +1,16 @@
 """Pixel → arena calibration: a floor homography from the corner markers, lens model, parallax.
 
 The homography ``H`` maps undistorted pixel coordinates to floor points
-(z = 0) of the ``arena`` frame. A point seen at height ``h`` above the floor
-(a robot's marker) maps through ``H`` to where its camera ray meets the
-floor; the true point lies on that ray, so its floor position is pulled
-toward the camera's nadir by ``1 - h / camera_z``.
+(z = 0) of the ``arena`` frame; it is fitted by ``smart_common.floor`` (the
+one corner-marker fit of the product, the dashboard's too) on the corners of
+the corner markers, undistorted first when the lens model is known. A point
+seen at height ``h`` above the floor (a robot's marker) maps through ``H`` to
+where its camera ray meets the floor; the true point lies on that ray, so its
+floor position is pulled toward the camera's nadir by ``1 - h / camera_z``.
+
+The steps are apart so that a bring-up can use them one by one: the lens
+(:class:`Intrinsics`), the undistorted corner points (:func:`undistorted_corners`),
+the fit (:func:`calibrate`), the parallax (:func:`parallax_correct`).
 """
 
 from __future__ import annotations
@@ -20,6 +26,8 @@ import numpy as np
 import yaml
 
 from smart_common.arena import ArenaConfig
+from smart_common.exceptions import HomographyError
+from smart_common.floor import Homography, fit_corner_markers
 from smart_vision.exceptions import CalibrationError, ConfigError
 
 
@@ -99,17 +107,6 @@ def _checked_intrinsics(path: Path, k: np.ndarray, d: np.ndarray) -> Intrinsics:
     return Intrinsics(k, d)
 
 
-def corner_world_points(arena: ArenaConfig, marker_id: int) -> np.ndarray:
-    """Arena (x, y) of the four corners of a corner marker, in OpenCV's corner order (TL, TR, BR, BL).
-
-    The corner markers lie flat with their own axes along the arena's, so the
-    marker's top-left corner is at (-s/2, +s/2) from its centre.
-    """
-    cx, cy = arena.corner_positions[marker_id]
-    h = arena.corner_size / 2.0
-    return np.array([[cx - h, cy + h], [cx + h, cy + h], [cx + h, cy - h], [cx - h, cy - h]], dtype=np.float64)
-
-
 @dataclass
 class Calibration:
     """A pixel → floor homography for one image size, with its quality and origin."""
@@ -122,8 +119,12 @@ class Calibration:
     intrinsics: Intrinsics | None = None
 
     def __post_init__(self) -> None:
-        self.homography = np.asarray(self.homography, dtype=np.float64).reshape(3, 3)
-        self.inverse = np.linalg.inv(self.homography)
+        # The map itself (smart_common.floor): checked finite and invertible, scaled to H[2, 2] = 1.
+        try:
+            self.floor = Homography(np.asarray(self.homography, dtype=np.float64).reshape(3, 3))
+        except (HomographyError, ValueError) as err:
+            raise CalibrationError(f'not a pixel -> floor homography: {err}') from err
+        self.homography = self.floor.matrix
 
     def undistort(self, pixels: np.ndarray) -> np.ndarray:
         """Pixels of the real lens → ideal (undistorted) pixels; identity without intrinsics."""
@@ -132,14 +133,13 @@ class Calibration:
 
     def pixels_to_floor(self, pixels: np.ndarray) -> np.ndarray:
         """(N, 2) pixels of the real image → (N, 2) floor points (metres) where their rays meet z = 0."""
-        pts = self.undistort(pixels)
-        out = cv2.perspectiveTransform(pts.reshape(-1, 1, 2), self.homography)
-        return out.reshape(-1, 2)
+        # OpenCV applies the homography's matrix: 1.7 us for a frame's markers, numpy's apply 7 us.
+        return cv2.perspectiveTransform(self.undistort(pixels).reshape(-1, 1, 2), self.floor.matrix).reshape(-1, 2)
 
     def floor_to_pixels(self, points: np.ndarray) -> np.ndarray:
         """(N, 2) floor points → pixels of the real image (inverse of :meth:`pixels_to_floor`)."""
         pts = np.asarray(points, dtype=np.float64).reshape(-1, 1, 2)
-        ideal = cv2.perspectiveTransform(pts, self.inverse).reshape(-1, 2)
+        ideal = cv2.perspectiveTransform(pts, self.floor.inverse_matrix).reshape(-1, 2)
         return ideal if self.intrinsics is None else self.intrinsics.distort(ideal)
 
     # ------------------------------------------------------------------ files
@@ -178,16 +178,20 @@ class Calibration:
             size = (int(data['image_width']), int(data['image_height']))
         except (KeyError, TypeError, ValueError) as err:
             raise CalibrationError(f'{path}: field {err}: missing or malformed') from err
-        if h.shape != (3, 3) or not np.all(np.isfinite(h)) or abs(np.linalg.det(h)) < 1e-300:
+        if h.shape != (3, 3):
             raise CalibrationError(f'{path}: field homography: expected an invertible 3×3 matrix')
-        return cls(
-            h,
-            size,
-            float(data.get('rms_error_m', math.nan)),
-            [int(m) for m in data.get('markers', [])],
-            float(data.get('created', 0.0)),
-            intrinsics,
-        )
+        try:
+            return cls(h, size, float(data.get('rms_error_m', math.nan)), [int(m) for m in data.get('markers', [])],
+                       float(data.get('created', 0.0)), intrinsics)
+        except CalibrationError as err:
+            raise CalibrationError(f'{path}: field homography: expected an invertible 3×3 matrix ({err})') from err
+
+
+def undistorted_corners(detections: dict[int, np.ndarray], intrinsics: Intrinsics | None) -> dict[int, np.ndarray]:
+    """Marker id → its (4, 2) pixel corners as an ideal (undistorted) camera sees them; as given without a lens."""
+    if intrinsics is None:
+        return detections
+    return {m: intrinsics.undistort(np.asarray(c, dtype=np.float64).reshape(4, 2)) for m, c in detections.items()}
 
 
 def calibrate(
@@ -200,34 +204,30 @@ def calibrate(
     """Compute the homography from detected corner markers (id → (4, 2) pixel corners).
 
     Needs all corner markers of the arena file (their 16 corners are fitted by
-    least squares). Raises CalibrationError naming the missing markers or a
-    fit error above ``max_rms`` metres.
+    least squares, ``smart_common.floor.fit_corner_markers``). Raises CalibrationError
+    naming the missing markers, or the fit error when above ``max_rms`` metres.
     """
-    wanted = sorted(arena.corner_positions)
-    missing = [m for m in wanted if m not in detections]
-    if missing:
-        raise CalibrationError(f'corner markers not found in the image: {missing} (need all of {wanted})')
-    pix = np.concatenate([np.asarray(detections[m], dtype=np.float64).reshape(4, 2) for m in wanted])
-    world = np.concatenate([corner_world_points(arena, m) for m in wanted])
-    if intrinsics is not None:
-        pix = intrinsics.undistort(pix)
-    h, _ = cv2.findHomography(pix, world, 0)
-    if h is None or not np.all(np.isfinite(h)):
-        raise CalibrationError('the corner markers give no homography (degenerate layout)')
-    mapped = cv2.perspectiveTransform(pix.reshape(-1, 1, 2), h).reshape(-1, 2)
-    rms = float(np.sqrt(np.mean(np.sum((mapped - world) ** 2, axis=1))))
-    if rms > max_rms:
+    try:
+        fit = fit_corner_markers(undistorted_corners(detections, intrinsics), arena.corner_positions,
+                                 arena.corner_size, min_markers=len(arena.corner_positions))
+    except HomographyError as err:
+        raise CalibrationError(str(err)) from err
+    if fit.rms_m > max_rms:
         raise CalibrationError(
-            f'corner-marker fit error {rms * 1000:.1f} mm exceeds {max_rms * 1000:.1f} mm '
+            f'corner-marker fit error {fit.rms_m * 1000:.1f} mm exceeds {max_rms * 1000:.1f} mm '
             '(wrong marker positions in the arena file, or a distorted lens without intrinsics)'
         )
-    return Calibration(h, image_size, rms, wanted, time.time(), intrinsics)
+    return Calibration(fit.homography.matrix, image_size, fit.rms_m, list(fit.markers), time.time(), intrinsics)
 
 
-def parallax_correct(floor_xy: np.ndarray, height: float, camera_position: tuple[float, float, float]) -> np.ndarray:
-    """Floor intersection of the ray through a point at ``height`` → that point's true (x, y)."""
+def parallax_correct(floor_xy: np.ndarray, height: float | np.ndarray,
+                     camera_position: tuple[float, float, float]) -> np.ndarray:
+    """Floor intersections (N, 2) of the rays through points at ``height`` → those points' true (x, y).
+
+    ``height``: one height for all points, or one per point (N,): many markers at once.
+    """
     cx, cy, cz = camera_position
-    scale = 1.0 - height / cz
     pts = np.asarray(floor_xy, dtype=np.float64).reshape(-1, 2)
+    scale = 1.0 - np.asarray(height, dtype=np.float64) / cz
     c = np.array([cx, cy])
-    return c + (pts - c) * scale
+    return c + (pts - c) * (scale[:, None] if scale.ndim else scale)

@@ -1,4 +1,4 @@
-"""A ``sensor_msgs/Image`` read straight from its serialized (CDR) bytes, pixels as a view.
+"""A ``sensor_msgs/Image`` read straight from its serialized (CDR) bytes, pixels as a view; its pixels as an array.
 
 rclpy's normal take of a 1280×720 bgr8 Image copies the 2.7 MB of pixels twice
 (CDR → C struct → ``array.array``) and builds the Python message: ~2–3 ms per
@@ -15,7 +15,13 @@ from dataclasses import dataclass
 import struct
 from typing import Any
 
+import cv2
+import numpy as np
+
 from smart_vision.exceptions import VisionError
+
+_CHANNELS = {'bgr8': 3, 'rgb8': 3, 'mono8': 1, 'bgra8': 4, 'rgba8': 4}
+_TO_BGR = {'rgb8': cv2.COLOR_RGB2BGR, 'bgra8': cv2.COLOR_BGRA2BGR, 'rgba8': cv2.COLOR_RGBA2BGR}
 
 _CDR_LE = (b'\x00\x01',)  # encapsulation id of plain CDR, little endian (what ROS 2 sends)
 
@@ -108,3 +114,20 @@ def parse_image_cdr(data: bytes | memoryview) -> CdrImage | None:
     n = r.u32()
     pixels = r.raw(n)
     return CdrImage(ImageHeader(Stamp(sec, nanosec), frame_id), height, width, encoding, is_bigendian, step, pixels)
+
+
+def image_array(msg: Any) -> np.ndarray:
+    """An Image (``sensor_msgs/Image`` or :class:`CdrImage`) as a BGR (or grey) array, without a copy for bgr8.
+
+    VisionError for other encodings than bgr8, rgb8, mono8, bgra8, rgba8, and for too few bytes.
+    """
+    channels = _CHANNELS.get(msg.encoding)
+    if channels is None:
+        raise VisionError(f'image encoding {msg.encoding!r} not supported (bgr8, rgb8, mono8, bgra8, rgba8)')
+    buf = np.frombuffer(msg.data, np.uint8)
+    if buf.size < msg.step * msg.height or msg.step < msg.width * channels:
+        raise VisionError(f'image {msg.width}x{msg.height} step {msg.step}: only {buf.size} bytes')
+    rows = buf[: msg.step * msg.height].reshape(msg.height, msg.step)[:, : msg.width * channels]
+    img = rows.reshape(msg.height, msg.width, channels) if channels > 1 else rows
+    code = _TO_BGR.get(msg.encoding)
+    return img if code is None else cv2.cvtColor(img, code)

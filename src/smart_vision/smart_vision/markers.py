@@ -1,4 +1,4 @@
-"""ArUco marker detection (windows around known markers, whole-image scans now and then), and marker → pose."""
+"""ArUco marker detection (windows around known markers, whole-image scans now and then), and markers → poses."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import math
 import cv2
 import numpy as np
 
-from smart_vision.calibration import Calibration, parallax_correct
+from smart_vision.calibration import parallax_correct
 from smart_vision.exceptions import ConfigError
 
 
@@ -240,62 +240,18 @@ class MarkerDetector:
 
         A marker missing here (tile outside the image, a check failed) is looked for in a window.
         """
-        h, w = image.shape[:2]
         if not seens:
             return {}
-        m = math.ceil(FOLLOW_PX) + 5  # cornerSubPix's window (3), a pixel of drift, a pixel more
-        # One tile size for all (a multiple of 8, so that it rarely changes between frames).
-        size = max(max(s.x1 - s.x0, s.y1 - s.y0) for s in seens)
-        t = 8 * math.ceil((math.ceil(size) + 2 * m + 2) / 8)
-        still, moving = [], []  # (seen, tile x0, tile y0)
-        for s in seens:
-            ref = s.ref
-            bx0, by0 = s.x0 + s.dx, s.y0 + s.dy
-            if (ref is not None and ref[2].shape[0] == t and ref[0] + m <= bx0 and ref[1] + m <= by0
-                    and s.x1 + s.dx <= ref[0] + t - m - 1 and s.y1 + s.dy <= ref[1] + t - m - 1):
-                still.append((s, ref[0], ref[1]))
-                continue
-            x0, y0 = math.floor(bx0) - m, math.floor(by0) - m
-            if x0 >= 0 and y0 >= 0 and x0 + t <= w and y0 + t <= h:
-                moving.append((s, x0, y0))
+        t, still, moving = self._place_tiles(image, seens)
         tiles = still + moving
         if not tiles:
             return {}
         gray = to_gray(np.concatenate([image[y0:y0 + t, x0:x0 + t] for _, x0, y0 in tiles]))
-        out: dict[int, tuple[MarkerDetection, bool]] = {}
-        measure: list[int] = list(range(len(still), len(tiles)))  # tile indices to refine
-        if still:
-            refs = np.concatenate([s.ref[2] for s, _, _ in still])
-            moved = cv2.compare(cv2.absdiff(gray[:len(still) * t], refs), STILL_LEVEL, cv2.CMP_GT)
-            # Per tile the sum of its moved pixels (255 each), in one call.
-            sums = cv2.reduce(moved.reshape(len(still), -1), 1, cv2.REDUCE_SUM, dtype=cv2.CV_32S).ravel().tolist()
-            for k, ((s, _, _), n) in enumerate(zip(still, sums, strict=True)):
-                if n <= 255 * STILL_PIXELS:
-                    out[s.marker_id] = (s.det, True)
-                    self._crops[s.marker_id] = s.ref
-                else:
-                    measure.append(k)
+        out, changed = self._keep_unchanged(gray, still, t)
+        measure = list(range(len(still), len(tiles))) + changed  # tile indices to refine
         if not measure:
             return out
-        # Predicted corners in mosaic coordinates, all markers in one cornerSubPix.
-        pred = []
-        for k in measure:
-            s, x0, y0 = tiles[k]
-            oy = k * t - y0
-            pred.extend((px + s.dx - x0, py + s.dy + oy) for px, py in s.pts)
-        pts = np.array(pred, dtype=np.float32).reshape(-1, 1, 2)
-        cv2.cornerSubPix(gray, pts, (3, 3), (-1, -1), self._criteria)
-        got = pts.reshape(-1, 2).tolist()
-        passed = []  # (tile index, its four corners in mosaic coordinates)
-        for j, k in enumerate(measure):
-            s = tiles[k][0]
-            corners = got[4 * j:4 * j + 4]
-            if all(abs(gx - px) <= FOLLOW_PX and abs(gy - py) <= FOLLOW_PX
-                   for (gx, gy), (px, py) in zip(corners, pred[4 * j:4 * j + 4], strict=True)):
-                limit = FOLLOW_SIDE * s.side
-                if all(abs(math.hypot(corners[i - 3][0] - corners[i][0], corners[i - 3][1] - corners[i][1]) - s.side)
-                       <= limit for i in range(4)):
-                    passed.append((k, corners))
+        passed = self._refine(gray, tiles, measure, t)
         if not passed:
             return out
         reads = self._read_ids(gray, [c for _, c in passed], [tiles[k][0].marker_id for k, _ in passed])
@@ -312,6 +268,78 @@ class MarkerDetector:
                    for (gx, gy), (lx, ly) in zip(corners, s.pts, strict=True)):
                 self._crops[s.marker_id] = (x0, y0, gray[k * t:(k + 1) * t])
         return out
+
+    @staticmethod
+    def _place_tiles(image: np.ndarray, seens: list[_Seen]
+                     ) -> tuple[int, list[tuple[_Seen, int, int]], list[tuple[_Seen, int, int]]]:
+        """The tile side, and (marker, tile x0, y0) of the still markers and of the others.
+
+        A still marker is one with a reference tile (kept when it last hardly moved) that still
+        holds its predicted box; the others get a tile around their predicted box, if it is
+        inside the image. One side for all (a multiple of 8, so that it rarely changes).
+        """
+        h, w = image.shape[:2]
+        m = math.ceil(FOLLOW_PX) + 5  # cornerSubPix's window (3), a pixel of drift, a pixel more
+        size = max(max(s.x1 - s.x0, s.y1 - s.y0) for s in seens)
+        t = 8 * math.ceil((math.ceil(size) + 2 * m + 2) / 8)
+        still, moving = [], []
+        for s in seens:
+            ref = s.ref
+            bx0, by0 = s.x0 + s.dx, s.y0 + s.dy
+            if (ref is not None and ref[2].shape[0] == t and ref[0] + m <= bx0 and ref[1] + m <= by0
+                    and s.x1 + s.dx <= ref[0] + t - m - 1 and s.y1 + s.dy <= ref[1] + t - m - 1):
+                still.append((s, ref[0], ref[1]))
+                continue
+            x0, y0 = math.floor(bx0) - m, math.floor(by0) - m
+            if x0 >= 0 and y0 >= 0 and x0 + t <= w and y0 + t <= h:
+                moving.append((s, x0, y0))
+        return t, still, moving
+
+    def _keep_unchanged(self, gray: np.ndarray, still: list[tuple[_Seen, int, int]], t: int
+                        ) -> tuple[dict[int, tuple[MarkerDetection, bool]], list[int]]:
+        """The still markers whose tile hardly changed keep their corners; the indices of the others."""
+        out: dict[int, tuple[MarkerDetection, bool]] = {}
+        measure: list[int] = []
+        if not still:
+            return out, measure
+        refs = np.concatenate([s.ref[2] for s, _, _ in still])
+        moved = cv2.compare(cv2.absdiff(gray[:len(still) * t], refs), STILL_LEVEL, cv2.CMP_GT)
+        # Per tile the sum of its moved pixels (255 each), in one call.
+        sums = cv2.reduce(moved.reshape(len(still), -1), 1, cv2.REDUCE_SUM, dtype=cv2.CV_32S).ravel().tolist()
+        for k, ((s, _, _), n) in enumerate(zip(still, sums, strict=True)):
+            if n <= 255 * STILL_PIXELS:
+                out[s.marker_id] = (s.det, True)
+                self._crops[s.marker_id] = s.ref
+            else:
+                measure.append(k)
+        return out, measure
+
+    def _refine(self, gray: np.ndarray, tiles: list[tuple[_Seen, int, int]], measure: list[int], t: int
+                ) -> list[tuple[int, list[list[float]]]]:
+        """(tile index, corners in mosaic coordinates) of the markers whose refined corners pass the checks.
+
+        The predicted corners of all of them in one ``cornerSubPix``; kept when each moved less than
+        ``FOLLOW_PX`` from its prediction and every side is within ``FOLLOW_SIDE`` of the last one.
+        """
+        pred = []
+        for k in measure:
+            s, x0, y0 = tiles[k]
+            oy = k * t - y0
+            pred.extend((px + s.dx - x0, py + s.dy + oy) for px, py in s.pts)
+        pts = np.array(pred, dtype=np.float32).reshape(-1, 1, 2)
+        cv2.cornerSubPix(gray, pts, (3, 3), (-1, -1), self._criteria)
+        got = pts.reshape(-1, 2).tolist()
+        passed = []
+        for j, k in enumerate(measure):
+            s = tiles[k][0]
+            corners = got[4 * j:4 * j + 4]
+            if all(abs(gx - px) <= FOLLOW_PX and abs(gy - py) <= FOLLOW_PX
+                   for (gx, gy), (px, py) in zip(corners, pred[4 * j:4 * j + 4], strict=True)):
+                limit = FOLLOW_SIDE * s.side
+                if all(abs(math.hypot(corners[i - 3][0] - corners[i][0], corners[i - 3][1] - corners[i][1]) - s.side)
+                       <= limit for i in range(4)):
+                    passed.append((k, corners))
+        return passed
 
     def _read_ids(self, gray: np.ndarray, corners: list[list[list[float]]], ids: list[int]) -> list[bool]:
         """Whether each square with these corners (in ``gray``) shows its marker of ``ids``, unrotated.
@@ -474,33 +502,24 @@ def to_gray(image: np.ndarray) -> np.ndarray:
     return image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
 
 
-def marker_floor_corners(
-    corners_px: np.ndarray, calibration: Calibration, height: float, camera_position: tuple[float, float, float]
-) -> np.ndarray:
-    """The marker's four corners in the arena frame (x, y), corrected for the marker's height."""
-    floor = calibration.pixels_to_floor(corners_px)
-    return parallax_correct(floor, height, camera_position)
+# A marker's mean corner, the sum of its two x-parallel sides (TL -> TR, BL -> BR) and of its two
+# y-parallel sides (BL -> TL, BR -> TR), as weights of the corners TL, TR, BR, BL.
+_POSE_ROWS = np.array([[0.25, 0.25, 0.25, 0.25], [-1.0, 1.0, 1.0, -1.0], [1.0, 1.0, -1.0, -1.0]])
 
 
-def marker_pose(
-    corners_px: np.ndarray, calibration: Calibration, height: float, camera_position: tuple[float, float, float]
-) -> tuple[float, float, float]:
-    """Robot (x, y, theta) from its marker's pixel corners.
+def marker_poses(floor_corners: np.ndarray, heights: np.ndarray,
+                 camera_position: tuple[float, float, float]) -> np.ndarray:
+    """(n, 3) robot x, y, theta from their markers' (n, 4, 2) corners where the rays meet the floor.
 
-    The marker is centred on the robot's top with its +x (corner 0 → 1) along
-    the heading; after mapping onto the marker's own plane the four corners
-    form a square, so the centre is their mean and the heading the mean
-    direction of its two x-parallel sides.
+    The marker is centred on the robot's top with its +x (corner 0 → 1) along the heading.
+    Pulled toward the camera's nadir for its height (``calibration.parallax_correct``) the
+    four corners form the marker's square in its own plane; the pull scales the square about
+    the nadir, so it moves the mean and leaves the sides' direction. Position: the mean of the
+    corners, pulled; heading: the mean direction of the two x-parallel sides and of the two
+    y-parallel sides turned by -90°. All markers in one product (numpy's per-call cost
+    dominates on four points).
     """
-    return pose_from_floor_corners(marker_floor_corners(corners_px, calibration, height, camera_position))
-
-
-def pose_from_floor_corners(c: np.ndarray) -> tuple[float, float, float]:
-    """Robot (x, y, theta) from its marker's four corners in the marker's plane (arena x, y)."""
-    x, y = c.mean(axis=0)
-    v = (c[1] - c[0]) + (c[2] - c[3])
-    # The y-parallel sides, turned by -90°, give two more estimates of +x.
-    u = (c[0] - c[3]) + (c[1] - c[2])
-    v = v + np.array([u[1], -u[0]])
-    theta = math.atan2(v[1], v[0])
-    return float(x), float(y), float(theta)
+    q = np.matmul(_POSE_ROWS, floor_corners)  # (n, 3, 2): mean, x-parallel sides, y-parallel sides
+    xy = parallax_correct(q[:, 0], heights, camera_position)
+    theta = np.arctan2(q[:, 1, 1] - q[:, 2, 0], q[:, 1, 0] + q[:, 2, 1])
+    return np.column_stack((xy, theta))

@@ -1,6 +1,6 @@
 """Obstacle segmentation onto the arena grid, and obstacle blobs.
 
-The camera image is resampled straight onto the occupancy grid (``supersample``²
+The camera image is resampled straight onto the occupancy grid (``SUPERSAMPLE``²
 samples per cell, through the calibration's homography and lens model), so
 every later step works on a small image of grid size. A cell is an obstacle
 when it is much darker than the floor around it (``dark`` mode: brightness below
@@ -19,41 +19,12 @@ import numpy as np
 
 from smart_common.arena import ArenaConfig
 from smart_vision.calibration import Calibration
-from smart_vision.exceptions import ConfigError
+from smart_vision.config import VisionNodeConfig
 
 OCCUPIED = 100
 FREE = 0
-
-
-@dataclass
-class SegmentationConfig:
-    """Parameters of obstacle segmentation (lengths in metres)."""
-
-    mode: str = 'dark'  # 'dark' or 'hsv'
-    dark_ratio: float = 0.6
-    background_window: float = 0.45
-    hsv_lower: tuple[int, int, int] = (0, 0, 0)
-    hsv_upper: tuple[int, int, int] = (180, 255, 80)
-    min_area: float = 0.0004
-    footprint_margin: float = 0.015
-    corner_margin: float = 0.03
-    supersample: int = 2
-
-    def validate(self) -> None:
-        """Raise ConfigError naming the bad parameter."""
-        if self.mode not in ('dark', 'hsv'):
-            raise ConfigError(f"parameter segmentation_mode: must be 'dark' or 'hsv', got {self.mode!r}")
-        if not 0.0 < self.dark_ratio < 1.0:
-            raise ConfigError(f'parameter dark_ratio: must be in (0, 1), got {self.dark_ratio}')
-        if self.background_window <= 0:
-            raise ConfigError(f'parameter background_window: must be > 0, got {self.background_window}')
-        for name, value in (('hsv_lower', self.hsv_lower), ('hsv_upper', self.hsv_upper)):
-            if len(value) != 3 or any(not 0 <= v <= 255 for v in value):
-                raise ConfigError(f'parameter {name}: expected three numbers in [0, 255], got {list(value)}')
-        if self.min_area < 0 or self.footprint_margin < 0 or self.corner_margin < 0:
-            raise ConfigError('parameters min_area, footprint_margin, corner_margin: must be >= 0')
-        if not 1 <= self.supersample <= 4:
-            raise ConfigError(f'parameter supersample: must be 1-4, got {self.supersample}')
+CORNER_MARGIN = 0.03  # m around each corner marker (its quiet zone) that is never an obstacle
+SUPERSAMPLE = 2  # samples per cell along each axis when the image is resampled onto the grid
 
 
 @dataclass
@@ -77,12 +48,11 @@ class Footprint:
 class GridSegmenter:
     """Turns camera images into an obstacle grid (rows along y, columns along x, row 0 at y = 0)."""
 
-    def __init__(self, arena: ArenaConfig, calibration: Calibration, config: SegmentationConfig | None = None) -> None:
+    def __init__(self, arena: ArenaConfig, calibration: Calibration, config: VisionNodeConfig | None = None) -> None:
         self.arena = arena
-        self.config = config or SegmentationConfig()
-        self.config.validate()
+        self.config = config or VisionNodeConfig()  # segmentation_mode ... footprint_margin
         self.rows, self.cols = arena.grid_shape
-        ss = self.config.supersample
+        ss = SUPERSAMPLE
         # Sample centres of the supersampled grid, in arena metres.
         step = arena.cell / ss
         xs = (np.arange(self.cols * ss) + 0.5) * step
@@ -102,7 +72,7 @@ class GridSegmenter:
     def _corner_mask(self) -> np.ndarray:
         """255 where the corner markers (with their quiet zone) lie: never an obstacle."""
         mask = np.zeros((self.rows, self.cols), np.uint8)
-        half = self.arena.corner_size / 2.0 + self.config.corner_margin
+        half = self.arena.corner_size / 2.0 + CORNER_MARGIN
         for cx, cy in self.arena.corner_positions.values():
             x0, x1 = self._cell(cx - half), self._cell(cx + half)
             y0, y1 = self._cell(cy - half), self._cell(cy + half)
@@ -113,9 +83,9 @@ class GridSegmenter:
         return math.floor(metres / self.arena.cell)
 
     def sample(self, image: np.ndarray) -> np.ndarray:
-        """Resample an image (gray or BGR) onto the grid, averaging supersample² samples per cell."""
+        """Resample an image (gray or BGR) onto the grid, averaging SUPERSAMPLE² samples per cell."""
         fine = cv2.remap(image, self._map_x, self._map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-        if self.config.supersample == 1:
+        if SUPERSAMPLE == 1:
             return fine
         return cv2.resize(fine, (self.cols, self.rows), interpolation=cv2.INTER_AREA)
 
@@ -127,7 +97,7 @@ class GridSegmenter:
         ``gray``: the image already converted to grey (saves a conversion in dark mode).
         """
         cfg = self.config
-        if cfg.mode == 'hsv':
+        if cfg.segmentation_mode == 'hsv':
             bgr = image if image.ndim == 3 else cv2.cvtColor(image, cv2.COLOR_GRAY2BGR)
             cells = self.sample(bgr)
             hsv = cv2.cvtColor(cells, cv2.COLOR_BGR2HSV)
@@ -162,7 +132,7 @@ class GridSegmenter:
                 cv2.line(mask, a, b, 0, 2 * rb + 1)
 
     def min_area_cells(self) -> int:
-        return math.ceil(self.config.min_area / self.arena.cell**2)
+        return math.ceil(self.config.min_obstacle_area / self.arena.cell**2)
 
 
 @dataclass

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 import math
 import time
 
@@ -11,33 +11,17 @@ import numpy as np
 
 from smart_common.arena import ArenaConfig
 from smart_vision.calibration import Calibration, Intrinsics, calibrate
-from smart_vision.exceptions import CalibrationError, ConfigError
-from smart_vision.markers import MarkerDetection, MarkerDetector, to_gray
-from smart_vision.obstacles import Blob, Footprint, GridSegmenter, SegmentationConfig, find_blobs
+from smart_vision.config import VisionNodeConfig
+from smart_vision.exceptions import CalibrationError
+from smart_vision.markers import MarkerDetection, MarkerDetector, marker_poses, to_gray
+from smart_vision.obstacles import Blob, Footprint, GridSegmenter, find_blobs
 from smart_vision.robots import RobotInfo
 from smart_vision.tracking import BlobTracker, Track
 
 CHANGE_LEVEL = 20  # grey levels a thumbnail block must change by (camera noise: ~2 on an 8 x 8 block)
 CHANGE_BLOCKS = 2  # changed blocks outside the robots that make a frame a scan and a segmentation
-
-
-@dataclass
-class VisionConfig:
-    """Parameters of the vision step (lengths in metres, times in seconds)."""
-
-    dictionary: str = 'DICT_4X4_50'
-    detect_scale: float = 0.5
-    full_scan_every: int = 30
-    scan_every: int = 10  # frames between whole-image scans (new robots); the others track known markers
-    check_every: int = 60  # frames between whole-image scans while every robot is tracked
-    segment_every: int = 10  # frames between obstacle segmentations when nothing changed outside the robots
-    change_every: int = 2  # frames between change tests (a robot or box put in is noticed within this many)
-    segmentation: SegmentationConfig = field(default_factory=SegmentationConfig)
-    track_gate: float = 0.05
-    track_max_missed: int = 5
-    footprint_memory: float = 2.0  # a robot not seen for this long no longer clears its footprint
-    calibration_max_rms: float = 0.01
-    map_confirm_frames: int = 2  # a grid cell changes only after this many frames in a row disagree with it
+FOOTPRINT_MEMORY = 2.0  # s: a robot not seen for this long no longer clears its footprint
+CALIBRATION_MAX_RMS = 0.01  # m: a corner-marker fit worse than this is refused
 
 
 @dataclass
@@ -77,24 +61,22 @@ class FrameResult:
 
 
 class VisionPipeline:
-    """Holds the state between frames: calibration, marker tracking, robot poses, obstacle tracks."""
+    """Holds the state between frames: calibration, marker tracking, robot poses, obstacle tracks.
+
+    ``config``: the vision node's parameters, taken whole (detection, segmentation, tracking).
+    """
 
     def __init__(
         self,
         arena: ArenaConfig,
         robots: list[RobotInfo],
-        config: VisionConfig | None = None,
+        config: VisionNodeConfig | None = None,
         calibration: Calibration | None = None,
         intrinsics: Intrinsics | None = None,
     ) -> None:
         self.arena = arena
-        self.config = config or VisionConfig()
-        self.config.segmentation.validate()
+        self.config = config or VisionNodeConfig()
         self.intrinsics = intrinsics
-        if self.config.segment_every < 1:
-            raise ConfigError(f'parameter segment_every: must be >= 1, got {self.config.segment_every}')
-        if self.config.change_every < 1:
-            raise ConfigError(f'parameter change_every: must be >= 1, got {self.config.change_every}')
         self.detector = MarkerDetector(self.config.dictionary, self.config.detect_scale, self.config.full_scan_every,
                                        self.config.scan_every, self.config.check_every)
         self.tracker = BlobTracker(self.config.track_gate, self.config.track_max_missed)
@@ -131,7 +113,7 @@ class VisionPipeline:
         self.calibration = calibration
         for obs in self.robots:  # their poses are computed again (a kept marker keeps its pose otherwise)
             obs.corners = None
-        self.segmenter = GridSegmenter(self.arena, calibration, self.config.segmentation)
+        self.segmenter = GridSegmenter(self.arena, calibration, self.config)
         self._last_grid = None
         self._last_occupied = None
         self._stable = None
@@ -145,8 +127,7 @@ class VisionPipeline:
         """Calibrate from the corner markers of one image (full scan); raise CalibrationError."""
         gray = to_gray(image)
         found = {d.marker_id: d.corners for d in self.detector.detect_full(gray) if d.marker_id in self._corner_ids}
-        calib = calibrate(found, self.arena, (gray.shape[1], gray.shape[0]), self.intrinsics,
-                          self.config.calibration_max_rms)
+        calib = calibrate(found, self.arena, (gray.shape[1], gray.shape[0]), self.intrinsics, CALIBRATION_MAX_RMS)
         self.set_calibration(calib)
         return calib
 
@@ -155,45 +136,88 @@ class VisionPipeline:
         """Run the vision step on a BGR (or gray) image captured at ``stamp`` (seconds)."""
         t0 = time.perf_counter()
         c0 = time.thread_time()
-        event = ''
         size = (image.shape[1], image.shape[0])
-        if self.calibration is not None and self.calibration.image_size != size:
-            # The camera's resolution changed: the homography no longer applies.
-            event = (f'image size changed from {self.calibration.image_size[0]}x{self.calibration.image_size[1]} '
-                     f'to {size[0]}x{size[1]}: recalibrating')
-            self.calibration = None
-            self.segmenter = None
-            self._stable = None
-            self._last_occupied = None
-            self._thumb = None
-            self._corner_seen.clear()
-            self.detector.reset()
-        self._since_change += 1
-        changed = False
-        if self._since_change >= self.config.change_every:
-            self._since_change = 0
-            changed = self._changed_outside_robots(image)
+        event = self._check_image_size(size)
+        changed = self._change_test(image)
         calibrating = self.calibration is None or self._auto_pending
         # Once calibrated the corner markers are not looked for between scans; while calibrating
         # (and when the image changed where no robot is) the whole image is scanned.
         detections = self.detector.detect(image, skip=frozenset() if calibrating else self._corner_ids,
                                           scan=calibrating or changed, wanted=self._robot_markers)
         t1 = time.perf_counter()
+        event = self._calibrate_from_corners(detections, size) or event
+        t2 = time.perf_counter()
+        by_id, unknown, duplicates = self._sort_markers(detections)
+        self._pose_robots(by_id, stamp)
+        t3 = time.perf_counter()
+        self._since_segment += 1
+        if changed:
+            # A change is confirmed by map_confirm_frames segmentations in a row (the map's hysteresis).
+            self._segment_left = max(self._segment_left, self.config.map_confirm_frames)
+        grid, grid_changed, segmented = self._last_grid, False, False
+        if self.segmenter is not None and (grid is None or self._segment_left > 0
+                                           or self._since_segment >= self.config.segment_every):
+            occupied = self._segment(image, stamp)
+            t4 = time.perf_counter()
+            grid, grid_changed = self._update_obstacles(occupied)
+            segmented = True
+        else:
+            t4 = time.perf_counter()
+        if self.segmenter is None:
+            grid, self._tracks = None, []
+        t5 = time.perf_counter()
+        timings = {'detect': t1 - t0, 'calibrate': t2 - t1, 'poses': t3 - t2, 'segment': t4 - t3, 'grid': t5 - t4,
+                   'total': t5 - t0, 'cpu': time.thread_time() - c0}
+        return FrameResult(
+            robots=list(self.robots), obstacles=list(self._tracks), grid=grid, grid_changed=grid_changed,
+            calibrated=self.calibration is not None, unknown_ids=unknown, duplicate_ids=duplicates,
+            detections=detections, full_scan=self.detector.last_was_full, timings=timings, calibration_event=event,
+            mode=self.detector.last_mode, segmented=segmented, changed=changed,
+            obstacles_version=self._segmentations if self.segmenter is not None else -1,
+        )
+
+    def _check_image_size(self, size: tuple[int, int]) -> str:
+        """Forget the calibration when the camera's resolution changed (the homography no longer applies)."""
+        if self.calibration is None or self.calibration.image_size == size:
+            return ''
+        event = (f'image size changed from {self.calibration.image_size[0]}x{self.calibration.image_size[1]} '
+                 f'to {size[0]}x{size[1]}: recalibrating')
+        self.calibration = None
+        self.segmenter = None
+        self._stable = None
+        self._last_occupied = None
+        self._thumb = None
+        self._corner_seen.clear()
+        self.detector.reset()
+        return event
+
+    def _change_test(self, image: np.ndarray) -> bool:
+        """Every ``change_every``-th frame: whether the image changed where no robot is (else False)."""
+        self._since_change += 1
+        if self._since_change < self.config.change_every:
+            return False
+        self._since_change = 0
+        return self._changed_outside_robots(image)
+
+    def _calibrate_from_corners(self, detections: list[MarkerDetection], size: tuple[int, int]) -> str:
+        """While calibrating: a calibration once every corner marker was seen; its message (empty: none tried)."""
         for d in detections:
             if d.marker_id in self._corner_ids:
                 self._corner_seen[d.marker_id] = d.corners
-        if (self.calibration is None or self._auto_pending) and self._corner_ids <= set(self._corner_seen):
-            self._auto_pending = False
-            try:
-                calib = calibrate(self._corner_seen, self.arena, size, self.intrinsics, self.config.calibration_max_rms)
-            except CalibrationError as err:
-                event = f'automatic calibration failed: {err}'
-                self._corner_seen.clear()
-            else:
-                self.set_calibration(calib)
-                event = f'calibrated from corner markers, fit error {calib.rms_error * 1000:.2f} mm'
-        t2 = time.perf_counter()
+        if not (self.calibration is None or self._auto_pending) or not self._corner_ids <= set(self._corner_seen):
+            return ''
+        self._auto_pending = False
+        try:
+            calib = calibrate(self._corner_seen, self.arena, size, self.intrinsics, CALIBRATION_MAX_RMS)
+        except CalibrationError as err:
+            self._corner_seen.clear()
+            return f'automatic calibration failed: {err}'
+        self.set_calibration(calib)
+        return f'calibrated from corner markers, fit error {calib.rms_error * 1000:.2f} mm'
 
+    def _sort_markers(self, detections: list[MarkerDetection]
+                      ) -> tuple[dict[int, list[MarkerDetection]], list[int], list[int]]:
+        """The robots' detections by marker id; the unknown ids; the robot markers seen more than once."""
         unknown: list[int] = []
         by_id: dict[int, list[MarkerDetection]] = {}
         for d in detections:
@@ -204,100 +228,67 @@ class VisionPipeline:
         duplicates = sorted(m for m, ds in by_id.items() if len(ds) > 1)
         self.unknown_count += len(unknown)
         self.duplicate_count += len(duplicates)
+        return by_id, unknown, duplicates
+
+    def _pose_robots(self, by_id: dict[int, list[MarkerDetection]], stamp: float) -> None:
+        """Each robot whose marker was found: visible, and its pose (kept when the detector kept its corners)."""
         for obs in self.robots:
             obs.visible = False
-        if self.calibration is not None:
-            cam = self.arena.camera_position
-            chosen = []
-            for marker_id, ds in by_id.items():
-                obs = self._by_marker[marker_id]
-                det = ds[0]
-                if len(ds) > 1 and obs.corners is not None:
-                    last = obs.corners.mean(axis=0)
-                    det = min(ds, key=lambda d: float(np.linalg.norm(d.centre - last)))
-                if det.corners is obs.corners:
-                    # The detector kept this marker's corners (unchanged): the same pose as before.
-                    obs.visible = True
-                    obs.last_seen = stamp
-                    continue
-                chosen.append((obs, det))
-            if chosen:
-                # All markers at once (numpy's per-call cost dominates on four points): corners and
-                # centres to the floor in one call, 5 points per marker, then the parallax and the poses.
-                corners = np.array([d.corners for _, d in chosen])  # (n, 4, 2)
-                px = np.matmul(_WITH_CENTRE, corners)
-                floor = self.calibration.pixels_to_floor(px.reshape(-1, 2)).reshape(-1, 5, 2)
-                heights = np.array([obs.info.marker_height for obs, _ in chosen])
-                poses = marker_poses(floor[:, :4], heights, cam)
-                for (obs, det), (x, y, theta), (sx, sy) in zip(chosen, poses.tolist(), floor[:, 4].tolist(),
-                                                               strict=True):
-                    obs.x, obs.y, obs.theta = x, y, theta
-                    obs.seen_x, obs.seen_y = sx, sy
-                    obs.visible = True
-                    obs.last_seen = stamp
-                    obs.corners = det.corners
-        t3 = time.perf_counter()
+        if self.calibration is None:
+            return
+        chosen = []
+        for marker_id, ds in by_id.items():
+            obs = self._by_marker[marker_id]
+            det = ds[0]
+            if len(ds) > 1 and obs.corners is not None:  # seen twice: the one nearest its last place
+                last = obs.corners.mean(axis=0)
+                det = min(ds, key=lambda d: float(np.linalg.norm(d.centre - last)))
+            if det.corners is obs.corners:
+                # The detector kept this marker's corners (unchanged): the same pose as before.
+                obs.visible = True
+                obs.last_seen = stamp
+                continue
+            chosen.append((obs, det))
+        if not chosen:
+            return
+        # All markers at once (numpy's per-call cost dominates on four points): corners and
+        # centres to the floor in one call, 5 points per marker, then the parallax and the poses.
+        corners = np.array([d.corners for _, d in chosen])  # (n, 4, 2)
+        px = np.matmul(_WITH_CENTRE, corners)
+        floor = self.calibration.pixels_to_floor(px.reshape(-1, 2)).reshape(-1, 5, 2)
+        heights = np.array([obs.info.marker_height for obs, _ in chosen])
+        poses = marker_poses(floor[:, :4], heights, self.arena.camera_position)
+        for (obs, det), (x, y, theta), (sx, sy) in zip(chosen, poses.tolist(), floor[:, 4].tolist(), strict=True):
+            obs.x, obs.y, obs.theta = x, y, theta
+            obs.seen_x, obs.seen_y = sx, sy
+            obs.visible = True
+            obs.last_seen = stamp
+            obs.corners = det.corners
 
-        grid = self._last_grid
-        grid_changed = False
-        segmented = False
-        self._since_segment += 1
-        if changed:
-            # A change is confirmed by map_confirm_frames segmentations in a row (the map's hysteresis).
-            self._segment_left = max(self._segment_left, self.config.map_confirm_frames)
-        if self.segmenter is not None and (grid is None or self._segment_left > 0
-                                           or self._since_segment >= self.config.segment_every):
-            self._segment_left = max(0, self._segment_left - 1)
-            footprints = [
-                Footprint(o.x, o.y, o.info.footprint_radius, o.seen_x, o.seen_y, o.info.body_radius)
-                for o in self.robots
-                if o.last_seen is not None and (o.visible or stamp - o.last_seen <= self.config.footprint_memory)
-            ]
-            occupied = self._confirm(self.segmenter.segment(image, footprints))
-            t4 = time.perf_counter()
-            last = self._last_occupied
-            if last is not None and self._last_grid is not None and np.array_equal(occupied, last[0]):
-                blobs, grid, grid_changed = last[1], self._last_grid, False  # the last map, as it was
-            else:
-                blobs, grid = find_blobs(occupied, self.arena.cell, self.segmenter.min_area_cells())
-                self._last_occupied = (occupied, blobs)
-                grid_changed = self._last_grid is None or not np.array_equal(grid, self._last_grid)
-            self._tracks = self.tracker.update(blobs)
-            self._last_grid = grid
-            self._since_segment = 0
-            self._segmentations += 1
-            segmented = True
+    def _segment(self, image: np.ndarray, stamp: float) -> np.ndarray:
+        """The confirmed occupancy of this image, the robots seen lately cleared where they stand now."""
+        self._segment_left = max(0, self._segment_left - 1)
+        footprints = [
+            Footprint(o.x, o.y, o.info.footprint_radius, o.seen_x, o.seen_y, o.info.body_radius)
+            for o in self.robots
+            if o.last_seen is not None and (o.visible or stamp - o.last_seen <= FOOTPRINT_MEMORY)
+        ]
+        return self._confirm(self.segmenter.segment(image, footprints))
+
+    def _update_obstacles(self, occupied: np.ndarray) -> tuple[np.ndarray, bool]:
+        """Blobs and tracks of a segmentation: the grid and whether it changed (the same occupancy: the last blobs)."""
+        last = self._last_occupied
+        if last is not None and self._last_grid is not None and np.array_equal(occupied, last[0]):
+            blobs, grid, grid_changed = last[1], self._last_grid, False  # the last map, as it was
         else:
-            t4 = time.perf_counter()
-        if self.segmenter is None:
-            grid, self._tracks = None, []
-        t5 = time.perf_counter()
-        timings = {
-            'detect': t1 - t0,
-            'calibrate': t2 - t1,
-            'poses': t3 - t2,
-            'segment': t4 - t3,
-            'grid': t5 - t4,
-            'total': t5 - t0,
-            'cpu': time.thread_time() - c0,
-        }
-        return FrameResult(
-            robots=list(self.robots),
-            obstacles=list(self._tracks),
-            grid=grid,
-            grid_changed=grid_changed,
-            calibrated=self.calibration is not None,
-            unknown_ids=unknown,
-            duplicate_ids=duplicates,
-            detections=detections,
-            full_scan=self.detector.last_was_full,
-            timings=timings,
-            calibration_event=event,
-            mode=self.detector.last_mode,
-            segmented=segmented,
-            changed=changed,
-            obstacles_version=self._segmentations if self.segmenter is not None else -1,
-        )
+            blobs, grid = find_blobs(occupied, self.arena.cell, self.segmenter.min_area_cells())
+            self._last_occupied = (occupied, blobs)
+            grid_changed = self._last_grid is None or not np.array_equal(grid, self._last_grid)
+        self._tracks = self.tracker.update(blobs)
+        self._last_grid = grid
+        self._since_segment = 0
+        self._segmentations += 1
+        return grid, grid_changed
 
     def _changed_outside_robots(self, image: np.ndarray) -> bool:
         """Whether the image changed since the last tested frame (``change_every``) anywhere but around the robots.
@@ -328,7 +319,7 @@ class VisionPipeline:
         floor = None
         if self.calibration is not None:  # where each footprint stands, in pixels (one call)
             floor = self.calibration.floor_to_pixels(np.array([[o.x, o.y] for o in seen])).tolist()
-        margin = self.config.segmentation.footprint_margin
+        margin = self.config.footprint_margin
         for k, obs in enumerate(seen):
             (ax, ay), (bx, by), (cx, cy), (dx, dy) = obs.corners.tolist()
             side = math.hypot(bx - ax, by - ay)
@@ -359,31 +350,3 @@ class VisionPipeline:
 
 # A marker's four corners (TL, TR, BR, BL) and its centre, as weights of the corners.
 _WITH_CENTRE = np.vstack((np.eye(4), np.full((1, 4), 0.25)))
-# Their mean, the sum of the two x-parallel sides (TL -> TR, BL -> BR) and of the two
-# y-parallel sides (BL -> TL, BR -> TR), as weights of the corners.
-_POSE_ROWS = np.array([[0.25, 0.25, 0.25, 0.25], [-1.0, 1.0, 1.0, -1.0], [1.0, 1.0, -1.0, -1.0]])
-
-
-def marker_poses(floor_corners: np.ndarray, heights: np.ndarray,
-                 camera_position: tuple[float, float, float]) -> np.ndarray:
-    """(n, 3) x, y, theta of markers from their (n, 4, 2) corners where the rays meet the floor.
-
-    ``markers.pose_from_floor_corners`` of the corners pulled toward the camera's nadir for each
-    marker's height (``calibration.parallax_correct``), in one product for all markers: the pull
-    scales the square about the nadir, so it moves the mean and leaves the sides' direction (the
-    heading: the x-parallel sides and the y-parallel ones turned by -90 degrees).
-    """
-    cx, cy, cz = camera_position
-    q = np.matmul(_POSE_ROWS, floor_corners)  # (n, 3, 2): mean, x-parallel sides, y-parallel sides
-    nadir = np.array([cx, cy])
-    xy = nadir + (q[:, 0] - nadir) * (1.0 - np.asarray(heights, dtype=np.float64) / cz)[:, None]
-    theta = np.arctan2(q[:, 1, 1] - q[:, 2, 0], q[:, 1, 0] + q[:, 2, 1])
-    return np.column_stack((xy, theta))
-
-
-def wrap_angle(a: float) -> float:
-    """Angle in (-pi, pi]."""
-    a = math.fmod(a + math.pi, 2 * math.pi)
-    if a <= 0:
-        a += 2 * math.pi
-    return a - math.pi

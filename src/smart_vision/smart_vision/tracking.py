@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 import math
 
+from smart_common.records import Obstacle
 from smart_vision.obstacles import Blob
 
 
@@ -16,6 +17,12 @@ class Track:
     blob: Blob
     missed: int = 0
     age: int = 1
+
+    def obstacle(self) -> Obstacle:
+        """The obstacle as the world carries it (the product's one obstacle record)."""
+        b = self.blob
+        return Obstacle(self.id, b.x, b.y, b.theta, b.size_x, b.size_y, b.area,
+                        tuple((float(x), float(y)) for x, y in b.outline.tolist()))
 
 
 class BlobTracker:

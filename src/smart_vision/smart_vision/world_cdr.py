@@ -26,6 +26,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 import struct
 
+from smart_common.records import Obstacle
+
 ENCAPSULATION = b'\x00\x01\x00\x00'  # plain CDR, little endian
 
 
@@ -39,20 +41,6 @@ class RobotFields:
     visible: bool
     last_seen_sec: int
     last_seen_nanosec: int
-
-
-@dataclass(frozen=True)
-class ObstacleFields:
-    """One obstacle's fields of a world (outline: (x, y) points in metres)."""
-
-    id: int
-    x: float
-    y: float
-    theta: float
-    size_x: float
-    size_y: float
-    area: float
-    outline: Sequence[tuple[float, float]]
 
 
 class _Writer:
@@ -114,8 +102,8 @@ class WorldEncoder:
         self._arena = (arena_length, arena_width)
         self._count = len(robots)
 
-    def set_obstacles(self, obstacles: Sequence[ObstacleFields]) -> None:
-        """The obstacles of the following worlds."""
+    def set_obstacles(self, obstacles: Sequence[Obstacle]) -> None:
+        """The obstacles of the following worlds (``smart_common.records.Obstacle``: outline in metres)."""
         w = _Writer(self._obstacles_at)
         w.put('I', 4, len(obstacles))
         for o in obstacles:

@@ -15,6 +15,7 @@ from vision_scene import Renderer, Scene
 
 from smart_camera.camera_node import CameraConfig
 from smart_camera.exceptions import SourceReadError
+from smart_common import topics
 from smart_msgs.msg import WorldState
 from smart_vision.camera_vision import CameraVision
 from smart_vision.vision_node import VisionNode, VisionNodeConfig
@@ -70,12 +71,12 @@ def test_direct_mode_gives_the_worlds_of_topic_mode(ros, tmp_path):
     frames = moving_frames(14)
     stamps = [1_000_000_000_000 + k * 33_333_333 for k in range(len(frames))]
     worlds: list[WorldState] = []
-    ros.node.create_subscription(WorldState, '/smart/world', worlds.append, WORLD_QOS)
+    ros.node.create_subscription(WorldState, topics.WORLD, worlds.append, WORLD_QOS)
 
     # Topic mode: each frame published and waited for (none dropped).
     topic = VisionNode(context=ros.context, parameter_overrides=vision_params(tmp_path, 'topic'))
     ros.add(topic)
-    pub = ros.node.create_publisher(Image, '/smart/camera/image_raw', qos_profile_sensor_data)
+    pub = ros.node.create_publisher(Image, topics.IMAGE, qos_profile_sensor_data)
     ros.spin_until(lambda: pub.get_subscription_count() > 0, what='vision subscribed')
     for frame, stamp in zip(frames, stamps, strict=True):
         n = len(fresh(worlds))
@@ -117,7 +118,7 @@ def test_camera_vision_publishes_worlds_and_still_the_topic(ros, tmp_path):
     for node in both.nodes:
         ros.add(node)
     worlds: list[WorldState] = []
-    ros.node.create_subscription(WorldState, '/smart/world', worlds.append, WORLD_QOS)
+    ros.node.create_subscription(WorldState, topics.WORLD, worlds.append, WORLD_QOS)
     ros.spin_until(lambda: any(w.robots[0].visible and w.robots[1].visible for w in fresh(worlds)), timeout=20,
                    what='worlds with both robots, no image subscriber')
     assert both.camera.published == 0 and both.camera.handed > 0  # no DDS image while nobody subscribes
@@ -125,7 +126,7 @@ def test_camera_vision_publishes_worlds_and_still_the_topic(ros, tmp_path):
     # Someone else (dashboard, recorder, remote vision) subscribes: the topic is published too,
     # with the capture stamps the worlds carry.
     images: list[Image] = []
-    ros.node.create_subscription(Image, '/smart/camera/image_raw', images.append, qos_profile_sensor_data)
+    ros.node.create_subscription(Image, topics.IMAGE, images.append, qos_profile_sensor_data)
     ros.spin_until(lambda: len(images) >= 5, timeout=10, what='images on the topic')
     assert (images[-1].width, images[-1].height, images[-1].encoding) == (1280, 720, 'bgr8')
     image_stamps = {(m.header.stamp.sec, m.header.stamp.nanosec) for m in images}

@@ -13,10 +13,11 @@ from vision_scene import Renderer, Scene, SceneObstacle, SceneRobot, nine_robot_
 from smart_common.arena import load_arena, parse_arena
 from smart_common.exceptions import ConfigError as ArenaConfigError
 from smart_vision.calibration import Calibration, Intrinsics, calibrate, load_intrinsics, parallax_correct
+from smart_vision.config import VisionNodeConfig
 from smart_vision.exceptions import CalibrationError, ConfigError
-from smart_vision.markers import MarkerDetector, pose_from_floor_corners
-from smart_vision.obstacles import SegmentationConfig, find_blobs
-from smart_vision.pipeline import VisionConfig, VisionPipeline, marker_poses
+from smart_vision.markers import MarkerDetector, marker_poses
+from smart_vision.obstacles import find_blobs
+from smart_vision.pipeline import VisionPipeline
 from smart_vision.robots import RobotInfo
 from smart_vision.tracking import BlobTracker
 
@@ -87,6 +88,25 @@ def test_parallax_correction_pulls_toward_nadir():
     np.testing.assert_allclose(out, [[1.9, 0.75], [1.0, 0.75]])
 
 
+def pose_from_floor_corners(c: np.ndarray) -> tuple[float, float, float]:
+    """One marker's pose from its four corners in its own plane, written out (the reference of marker_poses)."""
+    x, y = c.mean(axis=0)
+    v = (c[1] - c[0]) + (c[2] - c[3])
+    u = (c[0] - c[3]) + (c[1] - c[2])  # the y-parallel sides, turned by -90°: two more estimates of +x
+    v = v + np.array([u[1], -u[0]])
+    return float(x), float(y), math.atan2(v[1], v[0])
+
+
+def test_parallax_of_many_points_at_their_own_heights():
+    cam = (1.0, 0.75, 2.0)
+    pts = np.array([[2.0, 0.75], [1.0, 1.75], [0.0, 0.0]])
+    heights = np.array([0.2, 1.0, 0.0])
+    together = parallax_correct(pts, heights, cam)
+    for k in range(3):
+        np.testing.assert_allclose(together[k], parallax_correct(pts[k], heights[k], cam)[0])
+    np.testing.assert_allclose(together, [[1.9, 0.75], [1.0, 1.25], [0.0, 0.0]])
+
+
 def test_all_markers_posed_at_once_as_one_by_one():
     rng = np.random.default_rng(3)
     cam = (1.0, 0.75, 2.2)
@@ -153,7 +173,7 @@ def test_fast_scan_matches_full_resolution(arena, nine):
     diffs = [np.abs(corners - full[marker_id]).max() for marker_id, corners in fast.items()]
     assert np.median(diffs) < 0.2 and max(diffs) < 0.5, diffs
     # 0.06 m markers are near the small image's limit: misses are looked for at full size.
-    pipeline = VisionPipeline(arena, infos(), VisionConfig(detect_scale=0.5, full_scan_every=0))
+    pipeline = VisionPipeline(arena, infos(), VisionNodeConfig(detect_scale=0.5, full_scan_every=0))
     pipeline.calibrate_image(image)
     results = [pipeline.process(image, 0.1 * k) for k in range(3)]
     assert results[0].full_scan  # the first frame is always a full-resolution scan
@@ -169,7 +189,7 @@ def test_lost_marker_triggers_full_resolution_scan(arena):
     detector = MarkerDetector(detect_scale=0.5)
     assert [d.marker_id for d in detector._detect_small(gray) if d.marker_id == 1] == []
     pipeline = VisionPipeline(arena, [RobotInfo(1, 'robot3l', 1, 0.035, 0.05, 0.09)],
-                              VisionConfig(detect_scale=0.5, full_scan_every=0))
+                              VisionNodeConfig(detect_scale=0.5, full_scan_every=0))
     pipeline.calibrate_image(image)
     results = [pipeline.process(image, 0.1 * k) for k in range(4)]
     assert all(r.robots[0].visible for r in results)
@@ -177,7 +197,7 @@ def test_lost_marker_triggers_full_resolution_scan(arena):
     assert pipeline.detector.last_recovered == [1]  # found again in its full-resolution window
     assert math.hypot(results[-1].robots[0].x - 0.8, results[-1].robots[0].y - 0.6) < 0.004
     with pytest.raises(ConfigError, match='detect_scale'):
-        VisionPipeline(arena, [], VisionConfig(detect_scale=0.1))
+        VisionPipeline(arena, [], VisionNodeConfig(detect_scale=0.1))
 
 
 def test_obstacles_marked_and_robots_removed(arena, nine):
@@ -208,7 +228,7 @@ def test_hsv_mode_finds_coloured_obstacle(arena):
     inside = np.zeros_like(dark)
     inside[250:450, 400:900] = True
     image[dark & inside] = (30, 30, 200)
-    cfg = VisionConfig(segmentation=SegmentationConfig(mode='hsv', hsv_lower=(0, 120, 80), hsv_upper=(10, 255, 255)))
+    cfg = VisionNodeConfig(segmentation_mode='hsv', hsv_lower=(0, 120, 80), hsv_upper=(10, 255, 255))
     pipeline = VisionPipeline(arena, [], cfg)
     pipeline.calibrate_image(image)
     result = pipeline.process(image, 0.0)
@@ -217,11 +237,15 @@ def test_hsv_mode_finds_coloured_obstacle(arena):
     assert len(result.obstacles) == 1
 
 
-def test_segmentation_config_rejects_bad_values():
+def test_config_rejects_bad_values():
     with pytest.raises(ConfigError, match='segmentation_mode'):
-        SegmentationConfig(mode='bright').validate()
+        VisionNodeConfig(segmentation_mode='bright')
     with pytest.raises(ConfigError, match='dark_ratio'):
-        SegmentationConfig(dark_ratio=1.5).validate()
+        VisionNodeConfig(dark_ratio=1.5)
+    with pytest.raises(ConfigError, match='change_every'):
+        VisionNodeConfig(change_every=0)
+    with pytest.raises(ConfigError, match='hsv_upper'):
+        VisionNodeConfig(hsv_upper=(180, 255))
 
 
 def test_blob_tracker_keeps_ids_stable():
@@ -307,7 +331,7 @@ def test_intrinsics_yaml_and_distorted_calibration(arena, nine, tmp_path):
 def test_automatic_calibration_accumulates_corner_markers(arena):
     scene_a = Scene(show_corners=(46, 47), robots=[SceneRobot(1, 1.0, 0.7, 0.0)])
     scene_b = Scene(show_corners=(48, 49), robots=[SceneRobot(1, 1.0, 0.7, 0.0)])
-    pipeline = VisionPipeline(arena, infos(1), VisionConfig(detect_scale=1.0))
+    pipeline = VisionPipeline(arena, infos(1), VisionNodeConfig(detect_scale=1.0))
     first = pipeline.process(Renderer(scene_a).render(), 0.0)
     assert not first.calibrated and first.grid is None and not first.robots[0].visible
     second = pipeline.process(Renderer(scene_b).render(), 0.1)
@@ -319,7 +343,7 @@ def test_automatic_calibration_accumulates_corner_markers(arena):
 def test_map_hysteresis_needs_two_frames_to_change(arena):
     empty = Renderer(Scene()).render()
     boxed = Renderer(Scene(obstacles=[SceneObstacle(1.0, 0.7, 0.0, 0.2, 0.1)])).render()
-    pipeline = VisionPipeline(arena, [], VisionConfig(map_confirm_frames=2, change_every=1))  # a change each frame
+    pipeline = VisionPipeline(arena, [], VisionNodeConfig(map_confirm_frames=2, change_every=1))  # a change each frame
     pipeline.calibrate_image(empty)
     assert pipeline.process(empty, 0.0).grid.sum() == 0
     one = pipeline.process(boxed, 0.1)

@@ -15,6 +15,7 @@ from sensor_msgs.msg import Image
 from std_srvs.srv import Trigger
 from vision_scene import Renderer, Scene, SceneObstacle, SceneRobot
 
+from smart_common import topics
 from smart_msgs.msg import WorldState
 from smart_msgs.srv import GetWorldState
 from smart_vision.vision_node import VisionNode
@@ -52,12 +53,12 @@ def vision(ros, tmp_path):
 
 def test_world_map_services_and_stale(ros, vision, tmp_path):
     frame = Renderer(Scene(robots=ROBOTS, obstacles=[OBSTACLE], noise=3.0)).render()
-    pub = ros.node.create_publisher(Image, '/smart/camera/image_raw', qos_profile_sensor_data)
+    pub = ros.node.create_publisher(Image, topics.IMAGE, qos_profile_sensor_data)
     worlds: list[WorldState] = []
     maps: list[OccupancyGrid] = []
-    ros.node.create_subscription(WorldState, '/smart/world', worlds.append,
+    ros.node.create_subscription(WorldState, topics.WORLD, worlds.append,
                                  QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
-    ros.node.create_subscription(OccupancyGrid, '/smart/map', maps.append,
+    ros.node.create_subscription(OccupancyGrid, topics.MAP, maps.append,
                                  QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                                             durability=DurabilityPolicy.TRANSIENT_LOCAL))
     ros.spin_until(lambda: pub.get_subscription_count() > 0, what='vision subscribed')
@@ -87,7 +88,7 @@ def test_world_map_services_and_stale(ros, vision, tmp_path):
     assert grid[100, 100] == 100 and grid[20, 20] == 0
     assert (tmp_path / 'calib.yaml').exists()  # the automatic calibration was saved
 
-    client = ros.node.create_client(GetWorldState, '/smart/world_state')
+    client = ros.node.create_client(GetWorldState, topics.WORLD_STATE)
     assert client.wait_for_service(timeout_sec=5)
     fut = client.call_async(GetWorldState.Request())
     ros.spin_until(fut.done, what='world_state response')
@@ -123,11 +124,11 @@ def test_saved_calibration_is_used_without_corner_markers(ros, tmp_path):
     second = VisionNode(context=ros.context, parameter_overrides=params)
     try:
         second._image_callback(image_msg(hidden, 2.0))
-        assert second._valid and all(r.visible for r in second._world.robots)
+        assert second.messages.valid and all(r.visible for r in second.messages.world().robots)
         bad = image_msg(hidden, 3.0)
         bad.encoding = 'yuv422'
         second._image_callback(bad)
-        assert second._bad_frames == 1
+        assert second.stats.bad_frames == 1
     finally:
         second.destroy_node()
 
@@ -139,9 +140,9 @@ def test_debug_image_only_while_subscribed(ros, vision):
     vision._debug_pub.publish = lambda msg: (published.append(1), original(msg))
     vision._image_callback(image_msg(frame, 1.0))
     vision._image_callback(image_msg(frame, 1.1))
-    assert vision._valid and published == []  # nobody listens: no overlay drawn
+    assert vision.messages.valid and published == []  # nobody listens: no overlay drawn
     debug: list[Image] = []
-    ros.node.create_subscription(Image, '/smart/vision/debug_image', debug.append, qos_profile_sensor_data)
+    ros.node.create_subscription(Image, topics.VISION_DEBUG_IMAGE, debug.append, qos_profile_sensor_data)
     ros.spin_until(lambda: vision._debug_pub.get_subscription_count() > 0, what='debug subscriber matched')
     t = [2.0]
 
@@ -158,9 +159,9 @@ def test_debug_image_only_while_subscribed(ros, vision):
 
 def test_only_the_newest_frame_is_processed(ros, vision):
     frame = Renderer(Scene(robots=ROBOTS)).render()
-    pub = ros.node.create_publisher(Image, '/smart/camera/image_raw', qos_profile_sensor_data)
+    pub = ros.node.create_publisher(Image, topics.IMAGE, qos_profile_sensor_data)
     worlds: list[WorldState] = []
-    ros.node.create_subscription(WorldState, '/smart/world', worlds.append,
+    ros.node.create_subscription(WorldState, topics.WORLD, worlds.append,
                                  QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE))
     ros.spin_until(lambda: pub.get_subscription_count() > 0, what='vision subscribed')
     warm = [0.0]
@@ -196,10 +197,10 @@ def test_compressed_transport_reads_jpeg_and_ignores_raw(ros, tmp_path):
     frame = Renderer(Scene(robots=ROBOTS, obstacles=[OBSTACLE], noise=3.0)).render()
     ok, jpeg = cv2.imencode('.jpg', frame, (cv2.IMWRITE_JPEG_QUALITY, 80))
     assert ok
-    raw_pub = ros.node.create_publisher(Image, '/smart/camera/image_raw', qos_profile_sensor_data)
-    pub = ros.node.create_publisher(CompressedImage, '/smart/camera/image_raw/compressed', qos_profile_sensor_data)
+    raw_pub = ros.node.create_publisher(Image, topics.IMAGE, qos_profile_sensor_data)
+    pub = ros.node.create_publisher(CompressedImage, topics.IMAGE_COMPRESSED, qos_profile_sensor_data)
     worlds: list[WorldState] = []
-    ros.node.create_subscription(WorldState, '/smart/world', worlds.append,
+    ros.node.create_subscription(WorldState, topics.WORLD, worlds.append,
                                  QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
     ros.spin_until(lambda: pub.get_subscription_count() > 0, what='vision subscribed to the JPEG')
     assert raw_pub.get_subscription_count() == 0  # the raw image is not read at all
@@ -219,9 +220,9 @@ def test_compressed_transport_reads_jpeg_and_ignores_raw(ros, tmp_path):
         assert math.hypot(r.pose.x - truth.x, r.pose.y - truth.y) < 0.006
     stamp = w.header.stamp.sec + w.header.stamp.nanosec * 1e-9
     assert 200.0 < stamp <= t[0] + 1e-6  # the JPEG's capture stamp, as for a raw image
-    assert node._decode_times
+    assert node.stats.decode_times
     # Bytes that are no image are counted, not fatal.
-    bad = node._bad_frames
+    bad = node.stats.bad_frames
     pub.publish(CompressedImage(format='jpeg', data=b'not a jpeg'))
-    ros.spin_until(lambda: node._bad_frames > bad, what='the bad frame counted')
-    assert 'could not be decoded' in node._last_error
+    ros.spin_until(lambda: node.stats.bad_frames > bad, what='the bad frame counted')
+    assert 'could not be decoded' in node.stats.last_error

@@ -9,7 +9,8 @@ import pytest
 from vision_scene import Renderer, Scene, SceneObstacle, SceneRobot
 
 from smart_common.arena import load_arena
-from smart_vision.pipeline import VisionConfig, VisionPipeline
+from smart_vision.config import VisionNodeConfig
+from smart_vision.pipeline import VisionPipeline
 from smart_vision.robots import RobotInfo
 
 ARENA_FILE = Path(__file__).resolve().parents[3] / 'config' / 'arena.yaml'
@@ -24,7 +25,7 @@ def render(robots: list[SceneRobot], obstacles: list[SceneObstacle] = (), seed: 
 
 
 def pipeline(n: int, **config) -> VisionPipeline:
-    pipe = VisionPipeline(load_arena(ARENA_FILE), infos(n), VisionConfig(**config))
+    pipe = VisionPipeline(load_arena(ARENA_FILE), infos(n), VisionNodeConfig(**config))
     pipe.calibrate_image(render([]))
     return pipe
 

@@ -12,8 +12,9 @@ from geometry_msgs.msg import Point32
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 
+from smart_common.records import Obstacle as ObstacleRecord
 from smart_msgs.msg import Obstacle, RobotState, WorldState
-from smart_vision.world_cdr import ObstacleFields, RobotFields, WorldEncoder
+from smart_vision.world_cdr import RobotFields, WorldEncoder
 
 
 def reference(robots, kinds, obstacles, stamp, frame_number, processing_time, stale, size) -> bytes:
@@ -44,13 +45,14 @@ def test_same_bytes_as_rclpy(seed):
     kinds = [(i + 1, rng.choice(names), rng.randrange(0, 46)) for i in range(rng.randrange(0, 12))]
     size = (rng.uniform(1, 5), rng.uniform(1, 3))
     enc = WorldEncoder(kinds, *size)
-    obstacles: list[ObstacleFields] = []
+    obstacles: list[ObstacleRecord] = []
     for _ in range(3):  # the same encoder over several frames, the obstacles changing now and then
         if rng.random() < 0.7:
-            obstacles = [ObstacleFields(rng.randrange(1, 99), rng.uniform(0, 2), rng.uniform(0, 2),
+            obstacles = [ObstacleRecord(rng.randrange(1, 99), rng.uniform(0, 2), rng.uniform(0, 2),
                                         rng.uniform(-1.5, 1.5), rng.uniform(0, 0.3), rng.uniform(0, 0.3),
                                         rng.uniform(0, 0.1),
-                                        [(rng.uniform(0, 2), rng.uniform(0, 2)) for _ in range(rng.randrange(0, 9))])
+                                        tuple((rng.uniform(0, 2), rng.uniform(0, 2))
+                                              for _ in range(rng.randrange(0, 9))))
                          for _ in range(rng.randrange(0, 7))]
             enc.set_obstacles(obstacles)
         robots = [RobotFields(rng.uniform(0, 2), rng.uniform(0, 2), rng.uniform(-3, 3), rng.random() < 0.5,
