@@ -11,29 +11,33 @@ import statistics
 import struct
 import threading
 import time
+from typing import TypeVar
 
 import cv2
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
-import rclpy
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
-from rclpy.time import Time
 from sensor_msgs.msg import CompressedImage, Image
 
 from smart_camera.exceptions import SourceConfigError, SourceReadError
 from smart_camera.sources import FrameSource, make_source
+from smart_common import topics
 from smart_ros.node_main import run_node
 from smart_ros.param_spec import param
 from smart_ros.params import ParameterError, declare_config
 
-IMAGE_TOPIC = '/smart/camera/image_raw'
-COMPRESSED_TOPIC = IMAGE_TOPIC + '/compressed'  # image_transport's name for the JPEG of the same image
 JPEG_FORMAT = 'bgr8; jpeg compressed bgr8'  # what image_transport's compressed plugin writes in ``format``
 
 #: Called in the capture thread with each new frame (BGR, possibly a view of the snapshot), its capture
 #: stamp (ns) and frame_id: how vision in the same process takes frames without DDS (smart_vision.camera_vision).
 FrameSink = Callable[[np.ndarray, int, str], None]
+T = TypeVar('T')
+_FAILED = object()  # what CameraNode._rcl returns for a call that failed
+
+
+class _Stopped(Exception):
+    """Raised in the capture thread when the node is being destroyed or the context is shut down."""
 
 
 @dataclass
@@ -163,12 +167,12 @@ class CameraNode(Node):
             reliability=qos_profile_sensor_data.reliability,
             durability=qos_profile_sensor_data.durability,
         )
-        self._pub = self.create_publisher(Image, IMAGE_TOPIC, qos)
-        self._jpeg_pub = (self.create_publisher(CompressedImage, COMPRESSED_TOPIC, qos)
+        self._pub = self.create_publisher(Image, topics.IMAGE, qos)
+        self._jpeg_pub = (self.create_publisher(CompressedImage, topics.IMAGE_COMPRESSED, qos)
                           if self.config.publish_compressed else None)
         self._jpeg_stats: deque[tuple[int, float]] = deque(maxlen=300)  # (bytes, encode s) of the last JPEGs
         self.compressed = 0
-        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self._diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self.frames = 0
@@ -180,13 +184,16 @@ class CameraNode(Node):
         # (stamp → frame read, stamp → published) of the last frames, s: where the capture time goes
         self._stage_times: deque[tuple[float, float]] = deque(maxlen=300)
         self._last_index: int | None = None
+        self._repeats_in_row = 0  # the same X-Frame-Index again, in a row
+        self._backoff = self.config.backoff_initial  # s before the next retry of a failing source
+        self._next_time = 0.0  # monotonic time of the next read (paced sources)
         self.consecutive_failures = 0
         self.last_error = ''
         self._last_frame_time = 0.0
         self.create_timer(1.0, self._diagnostics_callback)
         self._thread = threading.Thread(target=self._capture_main, name='camera-capture', daemon=True)
         self._thread.start()
-        self.get_logger().info(f'camera: publishing {self.source.describe()} on {IMAGE_TOPIC}')
+        self.get_logger().info(f'camera: publishing {self.source.describe()} on {topics.IMAGE}')
 
     # ------------------------------------------------------------ capture thread
     def _capture_main(self) -> None:
@@ -201,113 +208,129 @@ class CameraNode(Node):
             self._on_capture_end(reason)
 
     def _capture_loop(self) -> None:
-        backoff = self.config.backoff_initial
-        next_time = time.monotonic()
-        repeats_in_row = 0
-        while not self._stop.is_set():
-            if self.source.paced:
-                delay = next_time - time.monotonic()
-                if delay > 0 and self._stop.wait(delay):
-                    break
-                next_time = max(next_time + 1.0 / self.config.rate, time.monotonic())
-            stamp_ns = time.time_ns()
-            try:
-                frame = self.source.read()
-            except SourceReadError as err:
-                self.failures += 1
-                self.consecutive_failures += 1
-                self.last_error = str(err)
-                self.get_logger().warning(f'{err}; retrying in {backoff:.1f} s', throttle_duration_sec=5.0)
-                if self._stop.wait(backoff):
-                    break
-                backoff = min(backoff * 2.0, self.config.backoff_max)
-                next_time = time.monotonic()
-                continue
-            if self.source.frame_index is not None and self.source.frame_index == self._last_index:
-                # The camera has no new frame yet (or is frozen): nothing to publish. Ask again soon,
-                # a few times, so a camera running at our rate but out of phase is not halved.
-                self.repeats += 1
-                repeats_in_row += 1
-                if repeats_in_row <= 3:
-                    next_time = time.monotonic() + 0.25 / self.config.rate
-                continue
-            repeats_in_row = 0
-            self._last_index = self.source.frame_index
-            # Trust the camera's own clock only when it agrees with ours (same host, or synced).
-            capture = self.source.capture_ns
-            if (self.config.use_capture_time and capture is not None
-                    and abs(capture - stamp_ns) < self.config.max_clock_offset * 1e9):
-                stamp_ns = capture
-            if self.consecutive_failures:
-                self.get_logger().info(f'{self.source.describe()}: frames again after {self.consecutive_failures} '
-                                       'failures')
-            self.consecutive_failures = 0
-            backoff = self.config.backoff_initial
-            read_ns = time.time_ns()
-            with self._lock:
-                self.frames += 1
-                self._last_frame_time = time.monotonic()
-            if self._sink is not None:
-                # Before publishing: vision in this process waits for no copy into a message.
-                self._sink(frame, stamp_ns, self.config.frame_id)
-                self.handed += 1
-            try:
-                raw_wanted = self._pub.get_subscription_count() > 0
-                # The JPEG only while someone (vision on another host) subscribes: the count is a local
-                # look-up, the encoding ~5-10 ms. It does not depend on a raw reader on this host.
-                jpeg_wanted = self._jpeg_pub is not None and self._jpeg_pub.get_subscription_count() > 0
-            except Exception as err:  # RCLError once Ctrl-C has shut the context down, before destroy_node
-                if self._stop.is_set() or not self.context.ok():
-                    break
-                self.failures += 1
-                self.last_error = f'subscription count: {err}'
-                continue
-            if not raw_wanted and not jpeg_wanted:
-                # No reader: the 2.7 MB copy into a message would be thrown away. The frame still
-                # counts (the camera is alive); the first reader gets the next frame.
-                self.unread += 1
-                continue
-            if raw_wanted:
-                msg = image_cdr(frame, stamp_ns, self.config.frame_id)
-                # Published right here (rclpy publishers are thread-safe): handing the frame to the
-                # executor thread cost a wake-up and a GIL hand-over per frame (docs/latency.md).
-                # Depth-1 best-effort QoS: a reader that is behind gets the newest frame only.
-                try:
-                    self._pub.publish(msg)
-                except Exception as err:  # rclpy raises plain exceptions once the context is shut down
-                    if self._stop.is_set() or not rclpy.ok():
-                        break
-                    self.failures += 1
-                    self.last_error = f'publish: {err}'
-                    continue
-                self.published += 1
-                self._stage_times.append(((read_ns - stamp_ns) * 1e-9, (time.time_ns() - stamp_ns) * 1e-9))
-            # After the raw image, so a reader on this host waits for no encoding.
-            if jpeg_wanted and not self._publish_jpeg(frame, stamp_ns):
-                break
+        self._backoff = self.config.backoff_initial
+        self._next_time = time.monotonic()
+        try:
+            while not self._stop.is_set():
+                if self.source.paced:
+                    self._wait_turn()
+                got = self._read_new_frame()
+                if got is not None:
+                    self._deliver(*got)
+        except _Stopped:
+            pass
         self.source.close()
 
-    def _publish_jpeg(self, frame: np.ndarray, stamp_ns: int) -> bool:
-        """Encode and publish one JPEG; False when the context is gone (the capture loop ends)."""
+    def _wait_turn(self) -> None:
+        """Until this frame's turn at ``rate`` (raises _Stopped when asked to stop meanwhile)."""
+        delay = self._next_time - time.monotonic()
+        if delay > 0 and self._stop.wait(delay):
+            raise _Stopped
+        self._next_time = max(self._next_time + 1.0 / self.config.rate, time.monotonic())
+
+    def _read_new_frame(self) -> tuple[np.ndarray, int, int] | None:
+        """(frame, capture stamp ns, read ns) of a new frame; None for a failed read (after its backoff) or a repeat."""
+        stamp_ns = time.time_ns()
+        try:
+            frame = self.source.read()
+        except SourceReadError as err:
+            self.failures += 1
+            self.consecutive_failures += 1
+            self.last_error = str(err)
+            self.get_logger().warning(f'{err}; retrying in {self._backoff:.1f} s', throttle_duration_sec=5.0)
+            if self._stop.wait(self._backoff):
+                raise _Stopped from None
+            self._backoff = min(self._backoff * 2.0, self.config.backoff_max)
+            self._next_time = time.monotonic()
+            return None
+        if self.source.frame_index is not None and self.source.frame_index == self._last_index:
+            # The camera has no new frame yet (or is frozen): nothing to publish. Ask again soon,
+            # a few times, so a camera running at our rate but out of phase is not halved.
+            self.repeats += 1
+            self._repeats_in_row += 1
+            if self._repeats_in_row <= 3:
+                self._next_time = time.monotonic() + 0.25 / self.config.rate
+            return None
+        self._repeats_in_row = 0
+        self._last_index = self.source.frame_index
+        # Trust the camera's own clock only when it agrees with ours (same host, or synced).
+        capture = self.source.capture_ns
+        if (self.config.use_capture_time and capture is not None
+                and abs(capture - stamp_ns) < self.config.max_clock_offset * 1e9):
+            stamp_ns = capture
+        if self.consecutive_failures:
+            self.get_logger().info(f'{self.source.describe()}: frames again after {self.consecutive_failures} '
+                                   'failures')
+        self.consecutive_failures = 0
+        self._backoff = self.config.backoff_initial
+        return frame, stamp_ns, time.time_ns()
+
+    def _deliver(self, frame: np.ndarray, stamp_ns: int, read_ns: int) -> None:
+        """A new frame to vision in this process, to the image topic and the JPEG one while they have readers."""
+        with self._lock:
+            self.frames += 1
+            self._last_frame_time = time.monotonic()
+        if self._sink is not None:
+            # Before publishing: vision in this process waits for no copy into a message.
+            self._sink(frame, stamp_ns, self.config.frame_id)
+            self.handed += 1
+        # The JPEG only while someone (vision on another host) subscribes: the count is a local
+        # look-up, the encoding ~5-10 ms. It does not depend on a raw reader on this host.
+        wanted = self._rcl('subscription count', lambda: (
+            self._pub.get_subscription_count() > 0,
+            self._jpeg_pub is not None and self._jpeg_pub.get_subscription_count() > 0))
+        if wanted is _FAILED:
+            return
+        raw_wanted, jpeg_wanted = wanted
+        if not raw_wanted and not jpeg_wanted:
+            # No reader: the 2.7 MB copy into a message would be thrown away. The frame still
+            # counts (the camera is alive); the first reader gets the next frame.
+            self.unread += 1
+            return
+        if raw_wanted:
+            # Published right here (rclpy publishers are thread-safe): handing the frame to the
+            # executor thread cost a wake-up and a GIL hand-over per frame (docs/latency.md).
+            # Depth-1 best-effort QoS: a reader that is behind gets the newest frame only.
+            msg = image_cdr(frame, stamp_ns, self.config.frame_id)
+            if self._rcl('publish', lambda: self._pub.publish(msg)) is _FAILED:
+                return
+            self.published += 1
+            self._stage_times.append(((read_ns - stamp_ns) * 1e-9, (time.time_ns() - stamp_ns) * 1e-9))
+        # After the raw image, so a reader on this host waits for no encoding.
+        if jpeg_wanted:
+            self._publish_jpeg(frame, stamp_ns)
+
+    def _publish_jpeg(self, frame: np.ndarray, stamp_ns: int) -> None:
+        """Encode and publish one JPEG."""
         t0 = time.perf_counter()
         try:
             jpeg = encode_jpeg(frame, self.config.jpeg_quality)
         except (ValueError, cv2.error) as err:
             self.failures += 1
             self.last_error = f'jpeg: {err}'
-            return True
+            return
         encoded = time.perf_counter() - t0
-        try:
-            self._jpeg_pub.publish(compressed_cdr(jpeg, stamp_ns, self.config.frame_id))
-        except Exception as err:  # as for the raw image: plain exceptions once the context is shut down
-            if self._stop.is_set() or not rclpy.ok():
-                return False
-            self.failures += 1
-            self.last_error = f'publish compressed: {err}'
-            return True
+        if self._rcl('publish compressed',
+                     lambda: self._jpeg_pub.publish(compressed_cdr(jpeg, stamp_ns, self.config.frame_id))) is _FAILED:
+            return
         self.compressed += 1
         self._jpeg_stats.append((len(jpeg), encoded))
-        return True
+
+    def _rcl(self, what: str, call: Callable[[], T]) -> T | object:
+        """``call()`` (an rcl call from the capture thread); ``_FAILED`` when it failed, counted as a failure.
+
+        rclpy raises plain exceptions (RCLError) once the context is shut down, e.g. by Ctrl-C
+        before destroy_node: then the capture loop ends (_Stopped) instead.
+        """
+        try:
+            result = call()
+        except Exception as err:
+            if self._stop.is_set() or not self.context.ok():
+                raise _Stopped from err
+            self.failures += 1
+            self.last_error = f'{what}: {err}'
+            return _FAILED
+        return result
 
     # ------------------------------------------------------------ executor side
 
@@ -372,11 +395,6 @@ def set_thread_name(name: str) -> None:
     """Name the calling OS thread (Linux ``prctl(PR_SET_NAME)``, 15 characters) for /proc and top; else nothing."""
     with contextlib.suppress(OSError, AttributeError):
         ctypes.CDLL(None, use_errno=True).prctl(15, name.encode()[:15], 0, 0, 0)
-
-
-def stamp_to_ns(stamp) -> int:
-    """builtin_interfaces/Time → integer nanoseconds."""
-    return Time.from_msg(stamp).nanoseconds
 
 
 def main(args: list[str] | None = None) -> int:

@@ -25,6 +25,7 @@ from smart_camera.sources import (
     decode_image,
     make_source,
 )
+from smart_common import topics
 
 
 def frame(value: int, w: int = 64, h: int = 48) -> np.ndarray:
@@ -193,7 +194,7 @@ def test_camera_node_publishes_retries_and_diagnoses(ros, server):
     ros.add(node)
     images: list[Image] = []
     diags: list[DiagnosticArray] = []
-    ros.node.create_subscription(Image, '/smart/camera/image_raw', images.append, qos_profile_sensor_data)
+    ros.node.create_subscription(Image, topics.IMAGE, images.append, qos_profile_sensor_data)
     ros.node.create_subscription(DiagnosticArray, '/diagnostics', diags.append, 10)
     ros.spin_until(lambda: len(images) >= 3, what='three images')
     img = images[-1]
@@ -253,11 +254,11 @@ def test_camera_node_encodes_jpeg_only_while_subscribed(ros, server):
     ])
     ros.add(node)
     images: list[Image] = []
-    ros.node.create_subscription(Image, '/smart/camera/image_raw', images.append, qos_profile_sensor_data)
+    ros.node.create_subscription(Image, topics.IMAGE, images.append, qos_profile_sensor_data)
     ros.spin_until(lambda: len(images) >= 5, what='five raw images')
     assert node.compressed == 0  # nobody subscribed to the JPEG yet: nothing encoded
     jpegs: list[CompressedImage] = []
-    ros.node.create_subscription(CompressedImage, '/smart/camera/image_raw/compressed', jpegs.append,
+    ros.node.create_subscription(CompressedImage, topics.IMAGE_COMPRESSED, jpegs.append,
                                  qos_profile_sensor_data)
     ros.spin_until(lambda: len(jpegs) >= 3, what='three JPEG images')
     msg = jpegs[-1]
@@ -276,9 +277,9 @@ def test_camera_without_publish_compressed_offers_no_jpeg_topic(ros, server):
     node = CameraNode(context=ros.context, parameter_overrides=[Parameter('source', value=server.url)])
     ros.add(node)
     images: list[Image] = []
-    ros.node.create_subscription(Image, '/smart/camera/image_raw', images.append, qos_profile_sensor_data)
+    ros.node.create_subscription(Image, topics.IMAGE, images.append, qos_profile_sensor_data)
     ros.spin_until(lambda: len(images) >= 2, what='two raw images')
-    assert ros.node.count_publishers('/smart/camera/image_raw/compressed') == 0
+    assert ros.node.count_publishers(topics.IMAGE_COMPRESSED) == 0
 
 
 def test_camera_node_publishes_only_while_someone_subscribes(ros, server):
@@ -288,7 +289,7 @@ def test_camera_node_publishes_only_while_someone_subscribes(ros, server):
     ros.spin_until(lambda: node.unread >= 5, timeout=10, what='frames read with no subscriber')
     assert node.published == 0
     images: list[Image] = []
-    ros.node.create_subscription(Image, '/smart/camera/image_raw', images.append, qos_profile_sensor_data)
+    ros.node.create_subscription(Image, topics.IMAGE, images.append, qos_profile_sensor_data)
     ros.spin_until(lambda: len(images) >= 3, timeout=10, what='images once subscribed')
     assert node.frames >= node.unread + node.published
 
@@ -300,7 +301,7 @@ def test_jpeg_is_published_for_a_remote_reader_without_a_raw_reader(ros, server)
         Parameter('publish_compressed', value=True)])
     ros.add(node)
     jpegs: list[CompressedImage] = []
-    ros.node.create_subscription(CompressedImage, '/smart/camera/image_raw/compressed', jpegs.append,
+    ros.node.create_subscription(CompressedImage, topics.IMAGE_COMPRESSED, jpegs.append,
                                  qos_profile_sensor_data)
     ros.spin_until(lambda: len(jpegs) >= 3, timeout=10, what='JPEG images with no raw reader')
     assert node.published == 0 and node.compressed >= 3
