@@ -214,9 +214,14 @@ class MarkerDetector:
                 seen.age += 1
                 kept[m] = seen
         for d in found:
+            prev = self._last.get(d.marker_id)
             if d.marker_id in kept and kept[d.marker_id].age == 0:
                 continue  # seen twice on this frame: the first one is followed
-            kept[d.marker_id] = _Seen(d, self._last.get(d.marker_id), self._crops.get(d.marker_id))
+            if prev is not None and prev.det is d and prev.age == 1:
+                prev.still(self._crops.get(d.marker_id))  # kept its corners: what _Seen(d, prev) would be
+                kept[d.marker_id] = prev
+                continue
+            kept[d.marker_id] = _Seen(d, prev, self._crops.get(d.marker_id))
         self._last = kept
 
     def _follow_all(self, image: np.ndarray, seens: list[_Seen]) -> dict[int, tuple[MarkerDetection, bool]]:
@@ -487,6 +492,12 @@ class _Seen:
         if prev is not None and 1 <= prev.age <= 3:
             self.dx, self.dy = (self.cx - prev.cx) / prev.age, (self.cy - prev.cy) / prev.age
         self.speed = math.hypot(self.dx, self.dy)
+
+    def still(self, ref: tuple[int, int, np.ndarray] | None) -> None:
+        """Seen again on this frame with the same corners (its tile had not changed): no motion."""
+        self.age = 0
+        self.dx = self.dy = self.speed = 0.0
+        self.ref = ref
 
 
 STILL_LEVEL = 15  # grey levels: a pixel of a marker's box that changed by more has moved
