@@ -13,3 +13,11 @@ class SourceConfigError(CameraError):
 
 class SourceReadError(CameraError):
     """A frame could not be read this time (network down, device gone): retried with backoff."""
+
+
+class HttpError(CameraError):
+    """The server's bytes are not an HTTP/1.x response the snapshot client reads (``http_snapshot``)."""
+
+
+class ClosedBeforeResponse(CameraError, ConnectionError):
+    """The server closed the connection before a byte of the response: a kept-alive one it timed out."""

@@ -17,16 +17,15 @@ caller retries with backoff. Constructors only validate (no I/O that blocks).
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-import http.client
 from pathlib import Path
-import ssl
 import struct
 import urllib.parse
 
 import cv2
 import numpy as np
 
-from smart_camera.exceptions import SourceConfigError, SourceReadError
+from smart_camera.exceptions import ClosedBeforeResponse, HttpError, SourceConfigError, SourceReadError
+from smart_camera.http_snapshot import SnapshotConnection
 
 IMAGE_SUFFIXES = ('.bmp', '.png', '.jpg', '.jpeg', '.tif', '.tiff', '.ppm', '.pgm')
 STREAM_SCHEMES = ('rtsp', 'rtsps', 'rtmp', 'udp', 'tcp', 'gst')
@@ -81,7 +80,7 @@ def bmp_view(data: bytes | bytearray | memoryview) -> np.ndarray | None:
     return pixels[::-1] if height > 0 else pixels
 
 
-def decode_image(data: bytes, what: str) -> np.ndarray:
+def decode_image(data: bytes | bytearray | memoryview, what: str) -> np.ndarray:
     """Decode an encoded image (BMP, JPEG, PNG…) to BGR; raise SourceReadError when it is not one.
 
     24-bit BMPs (the simulator's and many IP cameras' snapshots) come back as a view of
@@ -97,7 +96,7 @@ def decode_image(data: bytes, what: str) -> np.ndarray:
 
 
 class HttpSnapshotSource(FrameSource):
-    """GET ``url`` once per frame on a kept-alive connection (the paper's IP camera)."""
+    """GET ``url`` once per frame on a kept-alive connection (the paper's IP camera; ``http_snapshot``)."""
 
     kind = 'http'
 
@@ -110,51 +109,34 @@ class HttpSnapshotSource(FrameSource):
             port = parts.port
         except ValueError as err:
             raise SourceConfigError(f'source {url!r}: bad port ({err})') from err
-        self._https = parts.scheme == 'https'
-        self._host = parts.hostname
-        self._port = port
-        self._path = (parts.path or '/') + (f'?{parts.query}' if parts.query else '')
-        self._timeout = timeout
-        self._conn: http.client.HTTPConnection | None = None
-
-    def _connection(self) -> http.client.HTTPConnection:
-        if self._conn is None:
-            if self._https:
-                self._conn = http.client.HTTPSConnection(
-                    self._host, self._port, timeout=self._timeout, context=ssl.create_default_context()
-                )
-            else:
-                self._conn = http.client.HTTPConnection(self._host, self._port, timeout=self._timeout)
-        return self._conn
+        path = (parts.path or '/') + (f'?{parts.query}' if parts.query else '')
+        self._conn = SnapshotConnection(parts.hostname, port, path, parts.scheme == 'https', timeout)
 
     def read(self) -> np.ndarray:
         for attempt in range(2):  # a kept-alive connection the server closed: reconnect once
-            conn = self._connection()
             try:
-                conn.request('GET', self._path, headers={'Connection': 'keep-alive'})
-                resp = conn.getresponse()
-                body = resp.read()
-            except (OSError, http.client.HTTPException) as err:
-                self.close()
-                if attempt == 0 and isinstance(err, (http.client.RemoteDisconnected, BrokenPipeError,
-                                                     ConnectionResetError)):
+                resp = self._conn.get()
+            except (ClosedBeforeResponse, BrokenPipeError, ConnectionResetError) as err:
+                if attempt == 0:
                     continue
+                raise SourceReadError(f'GET {self.spec}: {type(err).__name__}: {err}') from err
+            except (OSError, HttpError) as err:
                 raise SourceReadError(f'GET {self.spec}: {type(err).__name__}: {err}') from err
             if resp.status != 200:
                 raise SourceReadError(f'GET {self.spec}: HTTP {resp.status} {resp.reason}')
-            self.capture_ns, self.frame_index = self._frame_headers(resp)
-            return decode_image(body, f'GET {self.spec}')
+            self.capture_ns, self.frame_index = self._frame_headers(resp.headers)
+            return decode_image(resp.body, f'GET {self.spec}')
         raise SourceReadError(f'GET {self.spec}: connection closed by the server')  # pragma: no cover
 
     @staticmethod
-    def _frame_headers(resp: http.client.HTTPResponse) -> tuple[int | None, int | None]:
+    def _frame_headers(headers: dict[str, str]) -> tuple[int | None, int | None]:
         """``X-Capture-Wall-Time`` (UNIX s) and ``X-Frame-Index`` of the response, when the camera sends them."""
         capture = index = None
         try:
-            value = resp.getheader('X-Capture-Wall-Time')
+            value = headers.get('x-capture-wall-time')
             if value is not None:
                 capture = int(float(value) * 1e9)
-            value = resp.getheader('X-Frame-Index')
+            value = headers.get('x-frame-index')
             if value is not None:
                 index = int(value)
         except ValueError:
@@ -162,9 +144,7 @@ class HttpSnapshotSource(FrameSource):
         return capture, index
 
     def close(self) -> None:
-        if self._conn is not None:
-            self._conn.close()
-            self._conn = None
+        self._conn.close()
 
 
 class FolderSource(FrameSource):
