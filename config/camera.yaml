@@ -29,3 +29,7 @@ camera:
     publish_compressed: false
     # JPEG quality of the compressed image [1–100; run time]
     jpeg_quality: 80
+    # frames per second while vision in this process (camera_vision) reports the arena idle (nothing moved for
+    # a second; never slower than vision can take without going stale); the full rate is back on the first
+    # frame where something moves; >= rate: always rate [1/s; > 0; run time]
+    idle_rate: 10.0

@@ -65,6 +65,11 @@ class CameraConfig:
                                             '/smart/camera/image_raw/compressed, for vision on another host; '
                                             'encoded only while something subscribes')
     jpeg_quality: int = param(80, 'JPEG quality of the compressed image', range=(1, 100), read_only=False)
+    idle_rate: float = param(10.0, 'frames per second while vision in this process (camera_vision) reports the '
+                                   'arena idle (nothing moved for a second; never slower than vision can take '
+                                   'without going stale); the full rate is back on the first frame where '
+                                   'something moves; >= rate: always rate', unit='1/s', range=(0.0, None),
+                             min_exclusive=True, read_only=False)
 
 
 def _cdr_align(out: bytearray, n: int) -> None:
@@ -130,7 +135,9 @@ class CameraNode(Node):
 
     Parameters: the fields of :class:`CameraConfig` (source, rate, frame_id,
     timeout, loop, backoff_initial, backoff_max, use_capture_time,
-    max_clock_offset; described there and in docs/vision.md).
+    max_clock_offset, publish_compressed, jpeg_quality, idle_rate; described there and
+    in docs/vision.md). Paced sources (HTTP, folders) are read at ``rate``, or at
+    ``idle_rate`` while vision in the same process says the arena is idle (:meth:`set_idle`).
 
     The stamp is the capture time: the camera's header when trusted, else the
     time the request was sent (for VideoCapture and folders: when the read began).
@@ -175,6 +182,9 @@ class CameraNode(Node):
         self._diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
         self._lock = threading.Lock()
         self._stop = threading.Event()
+        self._wake = threading.Event()  # the pace changed (set_idle) or the node stops: the wait ends early
+        self._idle_gap: float | None = None  # set_idle: the longest gap vision takes while idle; None = rate
+        self._last_read = 0.0  # monotonic time the last paced read began
         self.frames = 0
         self.published = 0
         self.unread = 0  # frames read while nothing subscribed to the image (not published)
@@ -221,12 +231,34 @@ class CameraNode(Node):
             pass
         self.source.close()
 
+    def set_idle(self, longest: float | None) -> None:
+        """Vision in this process: the arena is idle, a frame every ``longest`` s at most will do; None: it is not.
+
+        While idle, frames come at ``idle_rate`` (at least every ``longest`` s, at most at ``rate``);
+        None ends a wait at once, so the next frame comes at ``rate`` after the last. Any thread.
+        """
+        self._idle_gap = longest
+        self._wake.set()
+
     def _wait_turn(self) -> None:
-        """Until this frame's turn at ``rate`` (raises _Stopped when asked to stop meanwhile)."""
-        delay = self._next_time - time.monotonic()
-        if delay > 0 and self._stop.wait(delay):
-            raise _Stopped
-        self._next_time = max(self._next_time + 1.0 / self.config.rate, time.monotonic())
+        """Until this frame's turn at ``rate``, or at the idle pace (raises _Stopped when asked to stop meanwhile)."""
+        while True:
+            due = self._next_time
+            gap = self._idle_gap
+            if gap is not None:
+                due = max(due, self._last_read + min(gap, 1.0 / self.config.idle_rate))
+            delay = due - time.monotonic()
+            if delay <= 0:
+                break
+            woken = self._wake.wait(delay)
+            if self._stop.is_set():
+                raise _Stopped
+            if not woken:
+                break
+            self._wake.clear()  # the pace changed: wait for the new turn
+        now = time.monotonic()
+        self._last_read = now
+        self._next_time = max(self._next_time + 1.0 / self.config.rate, now)
 
     def _read_new_frame(self) -> tuple[np.ndarray, int, int] | None:
         """(frame, capture stamp ns, read ns) of a new frame; None for a failed read (after its backoff) or a repeat."""
@@ -250,6 +282,7 @@ class CameraNode(Node):
             self._repeats_in_row += 1
             if self._repeats_in_row <= 3:
                 self._next_time = time.monotonic() + 0.25 / self.config.rate
+                self._last_read = 0.0  # soon, idle or not
             return None
         self._repeats_in_row = 0
         self._last_index = self.source.frame_index
@@ -386,6 +419,7 @@ class CameraNode(Node):
 
     def destroy_node(self) -> None:
         self._stop.set()
+        self._wake.set()
         if self._thread.is_alive():
             self._thread.join(timeout=self.config.timeout + 1.0)
         super().destroy_node()

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+import itertools
+import statistics
 import threading
 import time
 
@@ -334,3 +336,39 @@ def test_the_capture_thread_ends_quietly_when_the_context_shuts_down_first(serve
         threading.excepthook = previous
         node.destroy_node()
         rclpy.try_shutdown(context=context)
+
+
+def test_idle_pace_while_vision_says_so_and_the_full_rate_at_once_when_not(ros, server):
+    stamps: list[float] = []  # monotonic time each frame reached the sink (vision in this process)
+    node = CameraNode(context=ros.context, frame_sink=lambda *_: stamps.append(time.monotonic()),
+                      parameter_overrides=[Parameter('source', value=server.url), Parameter('rate', value=40.0),
+                                           Parameter('idle_rate', value=5.0)])
+    try:
+        def gaps(since: float) -> list[float]:
+            t = [s for s in stamps if s >= since]
+            return [b - a for a, b in itertools.pairwise(t)]
+
+        ros.spin_until(lambda: len(stamps) > 10, what='frames at the full rate')
+        node.set_idle(0.5)  # vision: idle, it can take 0.5 s between frames; idle_rate (5/s) is sooner
+        idle_from = time.monotonic() + 0.3  # the frame under way may still come at the full rate
+        ros.spin_until(lambda: len(gaps(idle_from)) >= 4, timeout=10, what='frames at the idle pace')
+        assert 0.17 <= statistics.median(gaps(idle_from)) <= 0.35, gaps(idle_from)  # idle_rate's 0.2 s, not 0.5
+        node.set_idle(0.1)  # a gap shorter than idle_rate's: vision's bound wins
+        short_from = time.monotonic() + 0.3
+        ros.spin_until(lambda: len(gaps(short_from)) >= 4, timeout=10, what='frames at vision\'s longest gap')
+        assert min(gaps(short_from)) >= 0.045 and sorted(gaps(short_from))[1] < 0.15, gaps(short_from)
+        # Idle at 1 frame/s; just after a frame, something moves: the next one comes at once, not in 1 s.
+        assert node.set_parameters([Parameter('idle_rate', value=1.0)])[0].successful
+        node.set_idle(5.0)
+        n = len(stamps)
+        ros.spin_until(lambda: len(stamps) > n + 1, timeout=10, what='a frame at the slow idle pace')
+        n = len(stamps)
+        woken = time.monotonic()
+        node.set_idle(None)
+        ros.spin_until(lambda: len(stamps) > n, timeout=5, what='a frame once no longer idle')
+        assert stamps[n] - woken < 0.3, stamps[n] - woken
+        busy_from = time.monotonic()
+        ros.spin_until(lambda: len(gaps(busy_from)) >= 8, timeout=10, what='frames at the full rate again')
+        assert statistics.median(gaps(busy_from)) < 0.07, gaps(busy_from)  # rate (40/s, or as fast as it reads)
+    finally:
+        node.destroy_node()

@@ -18,6 +18,9 @@ both nodes' timers and services::
     ros2 run smart_vision camera_vision --ros-args --params-file config/camera.yaml \
         --params-file config/vision.yaml -p source:=http://127.0.0.1:8090/snapshot.bmp
 
+While the arena is idle (nothing moved for a second) vision tells the camera, which then
+reads frames at its ``idle_rate`` (10 fps) until something moves (docs/vision.md, "Idle").
+
 A fault ends the process, non-zero, so the runner starts it again: the capture thread or
 vision's frame thread ending unasked (an exception in it). A camera that only stops
 delivering (source failing, frozen) does not: vision then publishes stale worlds.
@@ -54,7 +57,8 @@ class CameraVision:
                  vision_overrides: Sequence[Parameter] = ()) -> None:
         self.ended: Future = Future()
         kwargs = {} if context is None else {'context': context}
-        self.vision = VisionNode(direct=True, on_thread_end=self._end,
+        self.camera: CameraNode | None = None
+        self.vision = VisionNode(direct=True, on_thread_end=self._end, on_idle=self._idle,
                                  parameter_overrides=list(vision_overrides), **kwargs)
         try:
             self.camera = CameraNode(frame_sink=self.vision.offer_frame, on_capture_end=self._end,
@@ -62,6 +66,11 @@ class CameraVision:
         except BaseException:
             self.vision.destroy_node()
             raise
+
+    def _idle(self, longest: float | None) -> None:
+        """Vision says the arena is idle (or no longer): the camera paces itself by it."""
+        if self.camera is not None:
+            self.camera.set_idle(longest)
 
     def _end(self, reason: str) -> None:
         if not self.ended.done():

@@ -13,6 +13,7 @@ from smart_common.arena import ArenaConfig
 from smart_vision.calibration import Calibration, Intrinsics, calibrate
 from smart_vision.config import VisionNodeConfig
 from smart_vision.exceptions import CalibrationError
+from smart_vision.idle import Stillness
 from smart_vision.markers import MarkerDetection, MarkerDetector, marker_poses, to_gray
 from smart_vision.obstacles import Blob, Footprint, GridSegmenter, find_blobs
 from smart_vision.robots import RobotInfo
@@ -22,6 +23,7 @@ CHANGE_LEVEL = 20  # grey levels a thumbnail block must change by (camera noise:
 CHANGE_BLOCKS = 2  # changed blocks outside the robots that make a frame a scan and a segmentation
 FOOTPRINT_MEMORY = 2.0  # s: a robot not seen for this long no longer clears its footprint
 CALIBRATION_MAX_RMS = 0.01  # m: a corner-marker fit worse than this is refused
+SLOW_FRAME = 0.05  # s: a frame this long after the last one gets a change test whatever change_every says
 
 
 @dataclass
@@ -58,6 +60,7 @@ class FrameResult:
     segmented: bool = False  # obstacles were segmented on this frame (otherwise the last grid and tracks)
     changed: bool = False  # the image changed where no robot is (since the last frame)
     obstacles_version: int = 0  # segmentations so far: the obstacles are the same while it is
+    idle: bool = False  # nothing moved for idle.STILL_FRAMES frames in a row: fewer frames will do
 
 
 class VisionPipeline:
@@ -99,6 +102,8 @@ class VisionPipeline:
         self._segmentations = 0
         self._thumb: np.ndarray | None = None
         self._since_change = 0  # frames since the last change test
+        self._last_stamp: float | None = None
+        self._still = Stillness()
         self.unknown_count = 0
         self.duplicate_count = 0
         self._auto_pending = False
@@ -138,7 +143,9 @@ class VisionPipeline:
         c0 = time.thread_time()
         size = (image.shape[1], image.shape[0])
         event = self._check_image_size(size)
-        changed = self._change_test(image)
+        slow = self._last_stamp is not None and stamp - self._last_stamp > SLOW_FRAME
+        self._last_stamp = stamp
+        changed = self._change_test(image, slow)
         calibrating = self.calibration is None or self._auto_pending
         # Once calibrated the corner markers are not looked for between scans; while calibrating
         # (and when the image changed where no robot is) the whole image is scanned.
@@ -165,6 +172,8 @@ class VisionPipeline:
             t4 = time.perf_counter()
         if self.segmenter is None:
             grid, self._tracks = None, []
+        quiet = self.calibration is not None and not self._auto_pending and not changed and not self._segment_left
+        idle = self._still.update(self.robots, quiet)
         t5 = time.perf_counter()
         timings = {'detect': t1 - t0, 'calibrate': t2 - t1, 'poses': t3 - t2, 'segment': t4 - t3, 'grid': t5 - t4,
                    'total': t5 - t0, 'cpu': time.thread_time() - c0}
@@ -173,7 +182,7 @@ class VisionPipeline:
             calibrated=self.calibration is not None, unknown_ids=unknown, duplicate_ids=duplicates,
             detections=detections, full_scan=self.detector.last_was_full, timings=timings, calibration_event=event,
             mode=self.detector.last_mode, segmented=segmented, changed=changed,
-            obstacles_version=self._segmentations if self.segmenter is not None else -1,
+            obstacles_version=self._segmentations if self.segmenter is not None else -1, idle=idle,
         )
 
     def _check_image_size(self, size: tuple[int, int]) -> str:
@@ -191,10 +200,15 @@ class VisionPipeline:
         self.detector.reset()
         return event
 
-    def _change_test(self, image: np.ndarray) -> bool:
-        """Every ``change_every``-th frame: whether the image changed where no robot is (else False)."""
+    def _change_test(self, image: np.ndarray, slow: bool) -> bool:
+        """Every ``change_every``-th frame, and every slow one: whether the image changed where no robot is.
+
+        False on the frames not tested. A slow frame (more than ``SLOW_FRAME`` after the last,
+        as an idle camera's are) is always tested: a robot or box put in is noticed on the next
+        frame then, however far apart frames are.
+        """
         self._since_change += 1
-        if self._since_change < self.config.change_every:
+        if self._since_change < self.config.change_every and not slow:
             return False
         self._since_change = 0
         return self._changed_outside_robots(image)

@@ -46,6 +46,10 @@ class Staleness:
     def stale(self, now: float) -> bool:
         return self.left(now) < 0.0
 
+    def longest_gap(self) -> float:
+        """The longest time between frames that leaves two of them to be late before the verdict: stale_after / 3."""
+        return self._config.stale_after / 3.0
+
     def wait(self, now: float) -> float:
         """How long to wait for a frame before asking again: until stale, then the stale worlds' period."""
         left = self.left(now)

@@ -72,13 +72,19 @@ class VisionNode(Node):
     :meth:`offer_frame` from its capture thread, through a newest-only slot, and a thread of
     this node processes it (and publishes the stale worlds when none comes for
     ``stale_after``). ``on_thread_end(reason)`` is called once if that thread ends without
-    :meth:`destroy_node` asking it to.
+    :meth:`destroy_node` asking it to. ``on_idle(longest)`` is called from that thread when
+    the arena becomes idle (``FrameResult.idle``: nothing moved for a second) with the longest
+    gap between frames vision can take without going stale (a third of ``stale_after``), and
+    with None on the first frame where something moved again: the camera paces itself by it
+    (``CameraNode.set_idle``).
     """
 
     def __init__(self, *, direct: bool = False, on_thread_end: Callable[[str], None] | None = None,
-                 **kwargs) -> None:
+                 on_idle: Callable[[float | None], None] | None = None, **kwargs) -> None:
         super().__init__('vision', **kwargs)
         self._on_thread_end = on_thread_end
+        self._on_idle = on_idle
+        self._idle = False  # what on_idle was last told
         # Held while a frame is processed and by the callbacks that read or use the pipeline: in
         # direct mode frames are processed in this node's own thread, the callbacks in the executor's.
         self._lock = threading.Lock()
@@ -183,6 +189,8 @@ class VisionNode(Node):
             self._process(frame, header, f'{frame.shape[1]}x{frame.shape[0]} direct')
 
     def _frame_thread_ended(self, reason: str) -> None:
+        if not self.context.ok():
+            return  # shut down under it (Ctrl-C, SIGTERM): its last publish failed for that, not a fault
         if 'failed' in reason:
             self.get_logger().fatal(reason)
         if self._on_thread_end is not None:
@@ -250,6 +258,7 @@ class VisionNode(Node):
         self._last_image = image
         self._last_result = result
         self._log_events(result)
+        self._tell_idle(result.idle)
         c_messages = time.thread_time()
         world = self.messages.frame_bytes(result, header, self.stats.frames + 1)
         c_publish = time.thread_time()
@@ -282,6 +291,22 @@ class VisionNode(Node):
         if result.duplicate_ids:
             self.get_logger().warning(f'marker ids seen more than once: {result.duplicate_ids}',
                                       throttle_duration_sec=5.0)
+
+    # ------------------------------------------------------------ idle
+    def _tell_idle(self, idle: bool) -> None:
+        """Tell ``on_idle`` when the arena's idleness changes.
+
+        Not from ``/smart/tasks`` too (a task starting before its robot moves): the supervisor
+        publishes ~13 task states a second with nine robots walking, and each executor wake-up
+        to take one cost camera_vision ~1 ms of CPU (1.6 % of a core); the first frame where
+        the robot moves ends the idle pace instead, one idle frame (0.1 s) later at most.
+        """
+        if idle == self._idle or self._on_idle is None:
+            return
+        self._idle = idle
+        self._on_idle(self.staleness.longest_gap() if idle else None)
+        self.get_logger().info('the arena is idle: the camera slows down' if idle
+                               else 'something moves: the camera at its full rate')
 
     # ------------------------------------------------------------ staleness
     def _restart_watchdog(self) -> None:

@@ -7,6 +7,7 @@ import math
 from pathlib import Path
 
 import cv2
+import pytest
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import Image
@@ -164,3 +165,30 @@ def test_split_params_gives_each_node_its_own():
     assert [(p.name, p.value) for p in vision] == [('stale_after', 0.3)]
     assert rest == ['camera_vision', '--ros-args', '--params-file', 'c.yaml', '-p', 'use_sim_time:=false',
                     '-p', 'typo:=1']
+
+
+def test_direct_vision_tells_when_the_arena_is_idle_and_when_something_moves(ros, tmp_path):
+    from smart_vision.idle import STILL_FRAMES
+
+    calls: list[float | None] = []
+    direct = VisionNode(context=ros.context, direct=True, on_idle=calls.append,
+                        parameter_overrides=vision_params(tmp_path, 'idle'))  # stale_after 0.3
+    ros.add(direct)
+    worlds: list[WorldState] = []
+    ros.node.create_subscription(WorldState, topics.WORLD, worlds.append, WORLD_QOS)
+    still = [Renderer(Scene(robots=ROBOTS, obstacles=[OBSTACLE], noise=3.0, seed=k)).render() for k in range(4)]
+    stamp = [2_000_000_000_000]
+
+    def offer(frames: list, what: str) -> None:
+        for frame in frames:
+            n = len(fresh(worlds))
+            stamp[0] += 33_333_333
+            direct.offer_frame(frame, stamp[0], 'camera')
+            ros.spin_until(lambda: len(fresh(worlds)) > n, timeout=10, what=what)  # noqa: B023
+
+    offer([still[k % 4] for k in range(STILL_FRAMES + 8)], 'the world of a still frame')  # calibrating, then still
+    assert calls == [pytest.approx(0.1)]  # idle once, with the longest gap that leaves two frames before stale
+    offer([moving_frames(3)[2]], 'the world of the frame where robot 1 moved 12 mm')
+    assert calls == [pytest.approx(0.1), None]
+    offer([moving_frames(3)[2]] * (STILL_FRAMES + 2), 'standing again')
+    assert calls[-1] == pytest.approx(0.1)

@@ -143,3 +143,39 @@ def test_a_kept_marker_keeps_its_pose_until_the_calibration_changes():
     assert moved.robots[0].visible
     along = 0.1 * (1 - 0.1 / pipe.arena.camera_position[2])  # the marker 10 cm up: parallax-corrected
     assert abs(moved.robots[0].x - (x + along)) < 0.001 and abs(moved.robots[0].y - y) < 0.001
+
+
+def test_the_arena_is_idle_after_still_frames_and_not_once_a_robot_walks():
+    from smart_vision.idle import STILL_FRAMES
+
+    robots = [SceneRobot(1, 0.5, 0.5, 0.3), SceneRobot(2, 1.4, 1.0, -2.0)]
+    pipe = pipeline(2, check_every=20)  # a check scan on frame 20: re-detected corners, the same poses
+    idle = [pipe.process(render(robots, seed=k), k / 30).idle for k in range(STILL_FRAMES + 6)]
+    first = idle.index(True)
+    assert STILL_FRAMES <= first <= STILL_FRAMES + 2 and all(idle[first:]), idle
+    # Robot 1 walks 3 mm a frame (under a pixel): not idle from its first step on.
+    walked = []
+    for k in range(8):
+        robots[0] = SceneRobot(1, 0.5 + 0.003 * (k + 1), 0.5, 0.3)
+        walked.append(pipe.process(render(robots, seed=100 + k), (100 + k) / 30).idle)
+    assert walked.index(False) <= 1 and not any(walked[2:]), walked
+    # Standing again: idle after STILL_FRAMES; then a box put down: not idle from the frame it is seen.
+    again = [pipe.process(render(robots, seed=300 + k), (300 + k) / 30).idle for k in range(STILL_FRAMES + 3)]
+    assert again[-1] and not again[0]
+    box = [SceneObstacle(1.0, 0.3, 0.0, 0.2, 0.1)]
+    boxed = [pipe.process(render(robots, box, seed=400 + k), (400 + k) / 30) for k in range(2)]
+    assert any(r.changed for r in boxed) and not boxed[-1].idle
+
+
+def test_frames_farther_apart_than_slow_frame_each_get_a_change_test():
+    from smart_vision.pipeline import SLOW_FRAME
+
+    robots = [SceneRobot(1, 0.5, 0.5, 0.3)]
+    pipe = pipeline(2, change_every=3, scan_every=50)
+    gap = 2 * SLOW_FRAME  # an idle camera's pace
+    for k in range(5):
+        pipe.process(render(robots, seed=k), k * gap)
+    robots.append(SceneRobot(2, 1.3, 0.9, 1.0))
+    r = pipe.process(render(robots, seed=5), 5 * gap)  # change_every says not yet; the gap says test
+    assert r.changed and r.mode == 'scan' and r.robots[1].visible
+    assert math.hypot(r.robots[1].x - 1.3, r.robots[1].y - 0.9) < 0.005
