@@ -33,6 +33,8 @@ JPEG_FORMAT = 'bgr8; jpeg compressed bgr8'  # what image_transport's compressed 
 #: stamp (ns) and frame_id: how vision in the same process takes frames without DDS (smart_vision.camera_vision).
 FrameSink = Callable[[np.ndarray, int, str], None]
 T = TypeVar('T')
+DIAGNOSTICS_PERIOD = 1.0  # s between /diagnostics
+IDLE_DIAGNOSTICS_PERIOD = 5.0  # s between them while vision says the arena is idle
 _FAILED = object()  # what CameraNode._rcl returns for a call that failed
 
 
@@ -200,7 +202,7 @@ class CameraNode(Node):
         self.consecutive_failures = 0
         self.last_error = ''
         self._last_frame_time = 0.0
-        self.create_timer(1.0, self._diagnostics_callback)
+        self._diag_timer = self.create_timer(DIAGNOSTICS_PERIOD, self._diagnostics_callback)
         self._thread = threading.Thread(target=self._capture_main, name='camera-capture', daemon=True)
         self._thread.start()
         self.get_logger().info(f'camera: publishing {self.source.describe()} on {topics.IMAGE}')
@@ -234,11 +236,14 @@ class CameraNode(Node):
     def set_idle(self, longest: float | None) -> None:
         """Vision in this process: the arena is idle, a frame every ``longest`` s at most will do; None: it is not.
 
-        While idle, frames come at ``idle_rate`` (at least every ``longest`` s, at most at ``rate``);
-        None ends a wait at once, so the next frame comes at ``rate`` after the last. Any thread.
+        While idle, frames come at ``idle_rate`` (at least every ``longest`` s, at most at ``rate``)
+        and diagnostics every 5 s; None ends a wait at once, so the next frame comes at ``rate``
+        after the last. Any thread.
         """
         self._idle_gap = longest
         self._wake.set()
+        self._diag_timer.timer_period_ns = int(1e9 * (DIAGNOSTICS_PERIOD if longest is None
+                                                      else IDLE_DIAGNOSTICS_PERIOD))
 
     def _wait_turn(self) -> None:
         """Until this frame's turn at ``rate``, or at the idle pace (raises _Stopped when asked to stop meanwhile)."""

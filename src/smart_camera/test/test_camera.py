@@ -350,6 +350,7 @@ def test_idle_pace_while_vision_says_so_and_the_full_rate_at_once_when_not(ros, 
 
         ros.spin_until(lambda: len(stamps) > 10, what='frames at the full rate')
         node.set_idle(0.5)  # vision: idle, it can take 0.5 s between frames; idle_rate (5/s) is sooner
+        assert node._diag_timer.timer_period_ns == 5_000_000_000  # diagnostics every 5 s while idle
         idle_from = time.monotonic() + 0.3  # the frame under way may still come at the full rate
         ros.spin_until(lambda: len(gaps(idle_from)) >= 4, timeout=10, what='frames at the idle pace')
         assert 0.17 <= statistics.median(gaps(idle_from)) <= 0.35, gaps(idle_from)  # idle_rate's 0.2 s, not 0.5
@@ -366,6 +367,7 @@ def test_idle_pace_while_vision_says_so_and_the_full_rate_at_once_when_not(ros, 
         woken = time.monotonic()
         node.set_idle(None)
         ros.spin_until(lambda: len(stamps) > n, timeout=5, what='a frame once no longer idle')
+        assert node._diag_timer.timer_period_ns == 1_000_000_000
         assert stamps[n] - woken < 0.3, stamps[n] - woken
         busy_from = time.monotonic()
         ros.spin_until(lambda: len(gaps(busy_from)) >= 8, timeout=10, what='frames at the full rate again')

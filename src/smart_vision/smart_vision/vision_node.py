@@ -49,6 +49,8 @@ from smart_vision.world_msgs import WorldMessages, debug_msg
 __all__ = ['VisionNode', 'VisionNodeConfig', 'main']
 
 DirectFrame = tuple[np.ndarray, int, str]  # (BGR frame, capture stamp ns, frame_id) from the camera's thread
+DIAGNOSTICS_PERIOD = 1.0  # s between /diagnostics
+IDLE_DIAGNOSTICS_PERIOD = 5.0  # s between them while the arena is idle and the world fresh: nothing changes
 
 
 class VisionNode(Node):
@@ -115,7 +117,7 @@ class VisionNode(Node):
             self._subscribe_images()
         self.create_service(Trigger, '~/calibrate', self._calibrate_callback)
         self.create_service(GetWorldState, topics.WORLD_STATE, self._world_state_callback)
-        self.create_timer(1.0, self._diagnostics_callback)
+        self._diag_timer = self.create_timer(DIAGNOSTICS_PERIOD, self._diagnostics_callback)
         self.get_logger().info(
             f'vision: {len(self.robots)} robots, arena {self.arena.length} x {self.arena.width} m, '
             f'calibration file {self.calibration.path}'
@@ -293,20 +295,23 @@ class VisionNode(Node):
                                       throttle_duration_sec=5.0)
 
     # ------------------------------------------------------------ idle
-    def _tell_idle(self, idle: bool) -> None:
-        """Tell ``on_idle`` when the arena's idleness changes.
+    def _tell_idle(self, idle: bool, why: str = 'something moves') -> None:
+        """When the arena's idleness changes: ``on_idle``, and diagnostics every 5 s while idle (1 s else).
 
         Not from ``/smart/tasks`` too (a task starting before its robot moves): the supervisor
         publishes ~13 task states a second with nine robots walking, and each executor wake-up
         to take one cost camera_vision ~1 ms of CPU (1.6 % of a core); the first frame where
         the robot moves ends the idle pace instead, one idle frame (0.1 s) later at most.
         """
-        if idle == self._idle or self._on_idle is None:
+        if idle == self._idle:
             return
         self._idle = idle
+        self._diag_timer.timer_period_ns = int(1e9 * (IDLE_DIAGNOSTICS_PERIOD if idle else DIAGNOSTICS_PERIOD))
+        if self._on_idle is None:
+            return
         self._on_idle(self.staleness.longest_gap() if idle else None)
         self.get_logger().info('the arena is idle: the camera slows down' if idle
-                               else 'something moves: the camera at its full rate')
+                               else f'{why}: the camera at its full rate')
 
     # ------------------------------------------------------------ staleness
     def _restart_watchdog(self) -> None:
@@ -329,6 +334,7 @@ class VisionNode(Node):
     def _stale_callback(self) -> None:
         if self.staleness.stale(time.monotonic()):
             self._world_pub.publish(self.messages.stale_world())
+            self._tell_idle(False, 'no camera frames (stale)')  # the status changed
 
     # ------------------------------------------------------------ services, diagnostics
     def _calibrate_callback(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:

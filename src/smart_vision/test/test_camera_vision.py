@@ -190,5 +190,9 @@ def test_direct_vision_tells_when_the_arena_is_idle_and_when_something_moves(ros
     assert calls == [pytest.approx(0.1)]  # idle once, with the longest gap that leaves two frames before stale
     offer([moving_frames(3)[2]], 'the world of the frame where robot 1 moved 12 mm')
     assert calls == [pytest.approx(0.1), None]
+    assert direct._diag_timer.timer_period_ns == 1_000_000_000  # diagnostics every second while not idle
     offer([moving_frames(3)[2]] * (STILL_FRAMES + 2), 'standing again')
-    assert calls[-1] == pytest.approx(0.1)
+    assert calls[-1] == pytest.approx(0.1) and direct._diag_timer.timer_period_ns == 5_000_000_000
+    # No frame for stale_after while idle: stale worlds, and the camera told to come back at its rate.
+    ros.spin_until(lambda: worlds[-1].stale and calls[-1] is None, timeout=5, what='stale, and no longer idle')
+    assert direct._diag_timer.timer_period_ns == 1_000_000_000
