@@ -110,6 +110,7 @@ class VisionNode(Node):
         self._last_result: FrameResult | None = None
         self._cpu_start: float | None = None  # thread time when the frame's message was taken
         self._create_publishers()
+        self._diag_timer = self.create_timer(DIAGNOSTICS_PERIOD, self._diagnostics_callback)
         self._frames: FrameThread[DirectFrame] | None = None
         if direct:
             self._start_frame_thread()
@@ -117,7 +118,6 @@ class VisionNode(Node):
             self._subscribe_images()
         self.create_service(Trigger, '~/calibrate', self._calibrate_callback)
         self.create_service(GetWorldState, topics.WORLD_STATE, self._world_state_callback)
-        self._diag_timer = self.create_timer(DIAGNOSTICS_PERIOD, self._diagnostics_callback)
         self.get_logger().info(
             f'vision: {len(self.robots)} robots, arena {self.arena.length} x {self.arena.width} m, '
             f'calibration file {self.calibration.path}'
