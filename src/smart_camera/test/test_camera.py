@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+import itertools
+import statistics
 import threading
 import time
 
@@ -25,6 +27,7 @@ from smart_camera.sources import (
     decode_image,
     make_source,
 )
+from smart_common import topics
 
 
 def frame(value: int, w: int = 64, h: int = 48) -> np.ndarray:
@@ -193,7 +196,7 @@ def test_camera_node_publishes_retries_and_diagnoses(ros, server):
     ros.add(node)
     images: list[Image] = []
     diags: list[DiagnosticArray] = []
-    ros.node.create_subscription(Image, '/smart/camera/image_raw', images.append, qos_profile_sensor_data)
+    ros.node.create_subscription(Image, topics.IMAGE, images.append, qos_profile_sensor_data)
     ros.node.create_subscription(DiagnosticArray, '/diagnostics', diags.append, 10)
     ros.spin_until(lambda: len(images) >= 3, what='three images')
     img = images[-1]
@@ -253,11 +256,11 @@ def test_camera_node_encodes_jpeg_only_while_subscribed(ros, server):
     ])
     ros.add(node)
     images: list[Image] = []
-    ros.node.create_subscription(Image, '/smart/camera/image_raw', images.append, qos_profile_sensor_data)
+    ros.node.create_subscription(Image, topics.IMAGE, images.append, qos_profile_sensor_data)
     ros.spin_until(lambda: len(images) >= 5, what='five raw images')
     assert node.compressed == 0  # nobody subscribed to the JPEG yet: nothing encoded
     jpegs: list[CompressedImage] = []
-    ros.node.create_subscription(CompressedImage, '/smart/camera/image_raw/compressed', jpegs.append,
+    ros.node.create_subscription(CompressedImage, topics.IMAGE_COMPRESSED, jpegs.append,
                                  qos_profile_sensor_data)
     ros.spin_until(lambda: len(jpegs) >= 3, what='three JPEG images')
     msg = jpegs[-1]
@@ -276,9 +279,9 @@ def test_camera_without_publish_compressed_offers_no_jpeg_topic(ros, server):
     node = CameraNode(context=ros.context, parameter_overrides=[Parameter('source', value=server.url)])
     ros.add(node)
     images: list[Image] = []
-    ros.node.create_subscription(Image, '/smart/camera/image_raw', images.append, qos_profile_sensor_data)
+    ros.node.create_subscription(Image, topics.IMAGE, images.append, qos_profile_sensor_data)
     ros.spin_until(lambda: len(images) >= 2, what='two raw images')
-    assert ros.node.count_publishers('/smart/camera/image_raw/compressed') == 0
+    assert ros.node.count_publishers(topics.IMAGE_COMPRESSED) == 0
 
 
 def test_camera_node_publishes_only_while_someone_subscribes(ros, server):
@@ -288,7 +291,7 @@ def test_camera_node_publishes_only_while_someone_subscribes(ros, server):
     ros.spin_until(lambda: node.unread >= 5, timeout=10, what='frames read with no subscriber')
     assert node.published == 0
     images: list[Image] = []
-    ros.node.create_subscription(Image, '/smart/camera/image_raw', images.append, qos_profile_sensor_data)
+    ros.node.create_subscription(Image, topics.IMAGE, images.append, qos_profile_sensor_data)
     ros.spin_until(lambda: len(images) >= 3, timeout=10, what='images once subscribed')
     assert node.frames >= node.unread + node.published
 
@@ -300,7 +303,7 @@ def test_jpeg_is_published_for_a_remote_reader_without_a_raw_reader(ros, server)
         Parameter('publish_compressed', value=True)])
     ros.add(node)
     jpegs: list[CompressedImage] = []
-    ros.node.create_subscription(CompressedImage, '/smart/camera/image_raw/compressed', jpegs.append,
+    ros.node.create_subscription(CompressedImage, topics.IMAGE_COMPRESSED, jpegs.append,
                                  qos_profile_sensor_data)
     ros.spin_until(lambda: len(jpegs) >= 3, timeout=10, what='JPEG images with no raw reader')
     assert node.published == 0 and node.compressed >= 3
@@ -333,3 +336,41 @@ def test_the_capture_thread_ends_quietly_when_the_context_shuts_down_first(serve
         threading.excepthook = previous
         node.destroy_node()
         rclpy.try_shutdown(context=context)
+
+
+def test_idle_pace_while_vision_says_so_and_the_full_rate_at_once_when_not(ros, server):
+    stamps: list[float] = []  # monotonic time each frame reached the sink (vision in this process)
+    node = CameraNode(context=ros.context, frame_sink=lambda *_: stamps.append(time.monotonic()),
+                      parameter_overrides=[Parameter('source', value=server.url), Parameter('rate', value=40.0),
+                                           Parameter('idle_rate', value=5.0)])
+    try:
+        def gaps(since: float) -> list[float]:
+            t = [s for s in stamps if s >= since]
+            return [b - a for a, b in itertools.pairwise(t)]
+
+        ros.spin_until(lambda: len(stamps) > 10, what='frames at the full rate')
+        node.set_idle(0.5)  # vision: idle, it can take 0.5 s between frames; idle_rate (5/s) is sooner
+        assert node._diag_timer.timer_period_ns == 5_000_000_000  # diagnostics every 5 s while idle
+        idle_from = time.monotonic() + 0.3  # the frame under way may still come at the full rate
+        ros.spin_until(lambda: len(gaps(idle_from)) >= 4, timeout=10, what='frames at the idle pace')
+        assert 0.17 <= statistics.median(gaps(idle_from)) <= 0.35, gaps(idle_from)  # idle_rate's 0.2 s, not 0.5
+        node.set_idle(0.1)  # a gap shorter than idle_rate's: vision's bound wins
+        short_from = time.monotonic() + 0.3
+        ros.spin_until(lambda: len(gaps(short_from)) >= 4, timeout=10, what='frames at vision\'s longest gap')
+        assert min(gaps(short_from)) >= 0.045 and sorted(gaps(short_from))[1] < 0.15, gaps(short_from)
+        # Idle at 1 frame/s; just after a frame, something moves: the next one comes at once, not in 1 s.
+        assert node.set_parameters([Parameter('idle_rate', value=1.0)])[0].successful
+        node.set_idle(5.0)
+        n = len(stamps)
+        ros.spin_until(lambda: len(stamps) > n + 1, timeout=10, what='a frame at the slow idle pace')
+        n = len(stamps)
+        woken = time.monotonic()
+        node.set_idle(None)
+        ros.spin_until(lambda: len(stamps) > n, timeout=5, what='a frame once no longer idle')
+        assert node._diag_timer.timer_period_ns == 1_000_000_000
+        assert stamps[n] - woken < 0.3, stamps[n] - woken
+        busy_from = time.monotonic()
+        ros.spin_until(lambda: len(gaps(busy_from)) >= 8, timeout=10, what='frames at the full rate again')
+        assert statistics.median(gaps(busy_from)) < 0.07, gaps(busy_from)  # rate (40/s, or as fast as it reads)
+    finally:
+        node.destroy_node()

@@ -7,6 +7,7 @@ import math
 from pathlib import Path
 
 import cv2
+import pytest
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import Image
@@ -15,6 +16,7 @@ from vision_scene import Renderer, Scene
 
 from smart_camera.camera_node import CameraConfig
 from smart_camera.exceptions import SourceReadError
+from smart_common import topics
 from smart_msgs.msg import WorldState
 from smart_vision.camera_vision import CameraVision
 from smart_vision.vision_node import VisionNode, VisionNodeConfig
@@ -70,12 +72,12 @@ def test_direct_mode_gives_the_worlds_of_topic_mode(ros, tmp_path):
     frames = moving_frames(14)
     stamps = [1_000_000_000_000 + k * 33_333_333 for k in range(len(frames))]
     worlds: list[WorldState] = []
-    ros.node.create_subscription(WorldState, '/smart/world', worlds.append, WORLD_QOS)
+    ros.node.create_subscription(WorldState, topics.WORLD, worlds.append, WORLD_QOS)
 
     # Topic mode: each frame published and waited for (none dropped).
     topic = VisionNode(context=ros.context, parameter_overrides=vision_params(tmp_path, 'topic'))
     ros.add(topic)
-    pub = ros.node.create_publisher(Image, '/smart/camera/image_raw', qos_profile_sensor_data)
+    pub = ros.node.create_publisher(Image, topics.IMAGE, qos_profile_sensor_data)
     ros.spin_until(lambda: pub.get_subscription_count() > 0, what='vision subscribed')
     for frame, stamp in zip(frames, stamps, strict=True):
         n = len(fresh(worlds))
@@ -117,7 +119,7 @@ def test_camera_vision_publishes_worlds_and_still_the_topic(ros, tmp_path):
     for node in both.nodes:
         ros.add(node)
     worlds: list[WorldState] = []
-    ros.node.create_subscription(WorldState, '/smart/world', worlds.append, WORLD_QOS)
+    ros.node.create_subscription(WorldState, topics.WORLD, worlds.append, WORLD_QOS)
     ros.spin_until(lambda: any(w.robots[0].visible and w.robots[1].visible for w in fresh(worlds)), timeout=20,
                    what='worlds with both robots, no image subscriber')
     assert both.camera.published == 0 and both.camera.handed > 0  # no DDS image while nobody subscribes
@@ -125,7 +127,7 @@ def test_camera_vision_publishes_worlds_and_still_the_topic(ros, tmp_path):
     # Someone else (dashboard, recorder, remote vision) subscribes: the topic is published too,
     # with the capture stamps the worlds carry.
     images: list[Image] = []
-    ros.node.create_subscription(Image, '/smart/camera/image_raw', images.append, qos_profile_sensor_data)
+    ros.node.create_subscription(Image, topics.IMAGE, images.append, qos_profile_sensor_data)
     ros.spin_until(lambda: len(images) >= 5, timeout=10, what='images on the topic')
     assert (images[-1].width, images[-1].height, images[-1].encoding) == (1280, 720, 'bgr8')
     image_stamps = {(m.header.stamp.sec, m.header.stamp.nanosec) for m in images}
@@ -163,3 +165,34 @@ def test_split_params_gives_each_node_its_own():
     assert [(p.name, p.value) for p in vision] == [('stale_after', 0.3)]
     assert rest == ['camera_vision', '--ros-args', '--params-file', 'c.yaml', '-p', 'use_sim_time:=false',
                     '-p', 'typo:=1']
+
+
+def test_direct_vision_tells_when_the_arena_is_idle_and_when_something_moves(ros, tmp_path):
+    from smart_vision.idle import STILL_FRAMES
+
+    calls: list[float | None] = []
+    direct = VisionNode(context=ros.context, direct=True, on_idle=calls.append,
+                        parameter_overrides=vision_params(tmp_path, 'idle'))  # stale_after 0.3
+    ros.add(direct)
+    worlds: list[WorldState] = []
+    ros.node.create_subscription(WorldState, topics.WORLD, worlds.append, WORLD_QOS)
+    still = [Renderer(Scene(robots=ROBOTS, obstacles=[OBSTACLE], noise=3.0, seed=k)).render() for k in range(4)]
+    stamp = [2_000_000_000_000]
+
+    def offer(frames: list, what: str) -> None:
+        for frame in frames:
+            n = len(fresh(worlds))
+            stamp[0] += 33_333_333
+            direct.offer_frame(frame, stamp[0], 'camera')
+            ros.spin_until(lambda: len(fresh(worlds)) > n, timeout=10, what=what)  # noqa: B023
+
+    offer([still[k % 4] for k in range(STILL_FRAMES + 8)], 'the world of a still frame')  # calibrating, then still
+    assert calls == [pytest.approx(0.1)]  # idle once, with the longest gap that leaves two frames before stale
+    offer([moving_frames(3)[2]], 'the world of the frame where robot 1 moved 12 mm')
+    assert calls == [pytest.approx(0.1), None]
+    assert direct._diag_timer.timer_period_ns == 1_000_000_000  # diagnostics every second while not idle
+    offer([moving_frames(3)[2]] * (STILL_FRAMES + 2), 'standing again')
+    assert calls[-1] == pytest.approx(0.1) and direct._diag_timer.timer_period_ns == 5_000_000_000
+    # No frame for stale_after while idle: stale worlds, and the camera told to come back at its rate.
+    ros.spin_until(lambda: worlds[-1].stale and calls[-1] is None, timeout=5, what='stale, and no longer idle')
+    assert direct._diag_timer.timer_period_ns == 1_000_000_000
