@@ -17,5 +17,15 @@ corner_markers:
 camera:
   # Position of the camera's optical centre in the arena frame, measured once
   # with a tape; the vision node uses it to correct for the height of a
-  # robot's marker above the floor (parallax).
+  # robot's marker above the floor (parallax) until a camera pose is
+  # calibrated (smart calibrate pose: docs/vision.md), which replaces it.
   position: [1.0, 0.75, 2.0]
+lens_board:
+  # The ChArUco board of the lens calibration (smart markers prints it,
+  # smart calibrate lens detects it): squares across and down, the side of a
+  # square and of its marker (m), and an ArUco dictionary other than the
+  # corner markers' and robots'.
+  squares: [7, 5]
+  square_size: 0.04
+  marker_size: 0.03
+  dictionary: DICT_5X5_100

@@ -10,13 +10,20 @@ The one arena parser every part uses::
     arena.corner_positions                          # {marker id: (x, y)} of the corner markers' centres
     arena.camera_position                           # (x, y, z) of the camera's optical centre
     arena.grid_shape                                # (rows along y, columns along x)
+    arena.lens_board                                # LensBoard: the ChArUco board of the lens calibration
 
 The file::
 
     arena: {length: 2.0, width: 1.5, cell: 0.01}
     corner_markers: {dictionary: DICT_4X4_50, size: 0.10, positions: {46: [0, 0], 47: [2, 0], ...}}
     camera: {position: [1.0, 0.75, 2.0]}
+    lens_board: {squares: [7, 5], square_size: 0.04, marker_size: 0.03, dictionary: DICT_5X5_100}
 
+``lens_board`` is the ChArUco board of the lens calibration (``smart markers``
+prints it, the simulator shows it, ``smart calibrate lens`` detects it):
+squares across and down, the side of a square and of its marker (m), and an
+ArUco dictionary other than the corner markers' (so that no board marker is
+ever taken for a robot or a corner).
 A section or field that is left out takes the default (DESIGN.md: 2.0 m x
 1.5 m, cell 0.01 m, corners 46-49 at (0, 0), (L, 0), (L, W), (0, W), the
 camera above the centre); a field that is given must be valid. An unknown
@@ -27,6 +34,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 import os
+import re
 from typing import Any
 
 from smart_common.exceptions import ConfigError
@@ -48,12 +56,32 @@ SECTIONS = {
     'arena': ('length', 'width', 'cell'),
     'corner_markers': ('dictionary', 'size', 'positions'),
     'camera': ('position',),
+    'lens_board': ('squares', 'square_size', 'marker_size', 'dictionary'),
 }
+DEFAULT_BOARD_SQUARES = (7, 5)
+DEFAULT_BOARD_SQUARE = 0.04
+DEFAULT_BOARD_MARKER = 0.03
+DEFAULT_BOARD_DICTIONARY = 'DICT_5X5_100'
 
 
 def corner_layout(length: float, width: float) -> dict[int, tuple[float, float]]:
     """The default corner marker positions: 46-49 at the rectangle's corners."""
     return dict(zip(CORNER_IDS, ((0.0, 0.0), (length, 0.0), (length, width), (0.0, width)), strict=True))
+
+
+@dataclass(frozen=True)
+class LensBoard:
+    """The ChArUco board of the lens calibration: squares (columns, rows), their side and the markers' (m)."""
+
+    squares: tuple[int, int] = DEFAULT_BOARD_SQUARES
+    square_size: float = DEFAULT_BOARD_SQUARE
+    marker_size: float = DEFAULT_BOARD_MARKER
+    dictionary: str = DEFAULT_BOARD_DICTIONARY
+
+    @property
+    def size(self) -> tuple[float, float]:
+        """(width, height) of the squares, m."""
+        return (self.squares[0] * self.square_size, self.squares[1] * self.square_size)
 
 
 @dataclass(frozen=True)
@@ -69,6 +97,7 @@ class ArenaConfig:
         default_factory=lambda: corner_layout(DEFAULT_LENGTH, DEFAULT_WIDTH))
     camera_position: tuple[float, float, float] = (DEFAULT_LENGTH / 2, DEFAULT_WIDTH / 2, DEFAULT_CAMERA_HEIGHT)
     source: str = ''
+    lens_board: LensBoard = field(default_factory=LensBoard)
 
     @property
     def size(self) -> tuple[float, float]:
@@ -123,6 +152,7 @@ def parse_arena(data: Any, file: str = '<arena>') -> ArenaConfig:
     arena = _section(file, data, 'arena')
     markers = _section(file, data, 'corner_markers')
     camera = _section(file, data, 'camera')
+    board = _section(file, data, 'lens_board')
     length = _number(file, 'arena.length', arena.get('length', DEFAULT_LENGTH), positive=True)
     width = _number(file, 'arena.width', arena.get('width', DEFAULT_WIDTH), positive=True)
     cell = _number(file, 'arena.cell', arena.get('cell', DEFAULT_CELL), positive=True)
@@ -153,7 +183,36 @@ def parse_arena(data: Any, file: str = '<arena>') -> ArenaConfig:
     if not cam_pos[2] > 0:
         raise ConfigError(file, 'camera.position[2]',
                           f'the camera must be above the floor (z > 0), got {shown(cam_pos[2])}')
-    return ArenaConfig(length, width, cell, dictionary, size, positions, cam_pos, file)  # type: ignore[arg-type]
+    return ArenaConfig(length, width, cell, dictionary, size, positions, cam_pos, file,  # type: ignore[arg-type]
+                       _lens_board(file, board, dictionary))
+
+
+def _lens_board(file: str, board: dict, corner_dictionary: str) -> LensBoard:
+    """The ``lens_board`` section: defaults for what is left out, the rest checked."""
+    squares = board.get('squares', list(DEFAULT_BOARD_SQUARES))
+    if (not isinstance(squares, (list, tuple)) or len(squares) != 2
+            or any(isinstance(n, bool) or not isinstance(n, int) or n < 2 for n in squares)):
+        raise ConfigError(file, 'lens_board.squares', f'expected [columns, rows], two integers >= 2, got '
+                                                      f'{shown(squares)}')
+    square = _number(file, 'lens_board.square_size', board.get('square_size', DEFAULT_BOARD_SQUARE), positive=True)
+    marker = _number(file, 'lens_board.marker_size', board.get('marker_size', DEFAULT_BOARD_MARKER), positive=True)
+    if marker >= square:
+        raise ConfigError(file, 'lens_board.marker_size', f'{shown(marker)} m must be smaller than square_size '
+                                                          f'({shown(square)} m): the marker sits inside a square')
+    name = board.get('dictionary', DEFAULT_BOARD_DICTIONARY)
+    if not isinstance(name, str) or not name.startswith('DICT_'):
+        raise ConfigError(file, 'lens_board.dictionary', f'expected an ArUco dictionary name such as '
+                                                         f'{DEFAULT_BOARD_DICTIONARY}, got {shown(name)}')
+    if name == corner_dictionary:
+        raise ConfigError(file, 'lens_board.dictionary', f'{name} is the corner markers\' dictionary: the board '
+                                                         'needs another one, or its markers would be taken for '
+                                                         'robots and corners')
+    match = re.fullmatch(r'DICT_\d+X\d+_(\d+)', name)
+    needed = squares[0] * squares[1] // 2
+    if match and int(match.group(1)) < needed:
+        raise ConfigError(file, 'lens_board.dictionary', f'{name} has {match.group(1)} markers; a {squares[0]} x '
+                                                         f'{squares[1]} board needs {needed}')
+    return LensBoard((squares[0], squares[1]), square, marker, name)
 
 
 def load_arena(path: str | os.PathLike | None) -> ArenaConfig:

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from smart_common.arena import ArenaConfig, load_arena, parse_arena
+from smart_common.arena import ArenaConfig, LensBoard, load_arena, parse_arena
 from smart_common.exceptions import ConfigError
 
 REPO = Path(__file__).resolve().parents[3]
@@ -22,6 +22,18 @@ def test_the_shipped_file_is_the_design_default():
     assert (d.length, d.width, d.cell, d.corner_positions, d.camera_position) == (
         a.length, a.width, a.cell, a.corner_positions, a.camera_position)
     assert load_arena(None) == ArenaConfig()
+    assert a.lens_board == LensBoard((7, 5), 0.04, 0.03, 'DICT_5X5_100') == d.lens_board
+    assert a.lens_board.size == pytest.approx((0.28, 0.20))
+
+
+def test_the_lens_board_section():
+    b = parse_arena({'lens_board': {'squares': [9, 6], 'square_size': 0.05}}).lens_board
+    assert b == LensBoard((9, 6), 0.05, 0.03, 'DICT_5X5_100')  # the fields left out take the defaults
+    with pytest.raises(ConfigError, match='smaller than square_size'):  # the default marker no longer fits
+        parse_arena({'lens_board': {'square_size': 0.03}})
+    b = parse_arena({'lens_board': {'squares': [9, 6], 'square_size': 0.05, 'marker_size': 0.035,
+                                    'dictionary': 'DICT_6X6_250'}}).lens_board
+    assert b == LensBoard((9, 6), 0.05, 0.035, 'DICT_6X6_250')
 
 
 def test_left_out_fields_follow_the_given_size():
@@ -51,6 +63,15 @@ def test_left_out_fields_follow_the_given_size():
     ('camera: {position: [1, 1]}', 'camera.position'),
     ('camera: {position: [1, 1, 0]}', 'camera.position[2]'),
     ('camera: {position: [1, 1, -2]}', 'camera.position[2]'),
+    ('lens_board: {squares: [7]}', 'lens_board.squares'),
+    ('lens_board: {squares: [7, 1]}', 'lens_board.squares'),
+    ('lens_board: {squares: [7, 5.5]}', 'lens_board.squares'),
+    ('lens_board: {square_size: 0}', 'lens_board.square_size'),
+    ('lens_board: {marker_size: 0.05}', 'lens_board.marker_size'),
+    ('lens_board: {dictionary: DICT_4X4_50}', 'lens_board.dictionary'),
+    ('lens_board: {dictionary: 5x5}', 'lens_board.dictionary'),
+    ('lens_board: {squares: [12, 10], dictionary: DICT_5X5_50}', 'lens_board.dictionary'),
+    ('lens_board: {sqares: [7, 5]}', 'lens_board.sqares'),
     ('[1, 2]', '-'),
     ('arena: {length: [', '-'),
 ])
