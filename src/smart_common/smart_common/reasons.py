@@ -29,6 +29,7 @@ class Reason(IntEnum):
     TASK_FAILED = 13
     INVALID_NET = 14
     NOT_READY = 15
+    CAMERA_NOT_CALIBRATED = 16
 
     @property
     def label(self) -> str:

@@ -122,7 +122,8 @@ def world_from_msg(msg: WorldState, received: float) -> World:
     }
     obstacles = tuple(obstacle_from_msg(o, outline=False) for o in msg.obstacles)  # the rectangles suffice
     return World(seconds(msg.header.stamp), robots, obstacles, bool(msg.stale),
-                 msg.arena_length or DEFAULT_LENGTH, msg.arena_width or DEFAULT_WIDTH, int(msg.frame_number), received)
+                 msg.arena_length or DEFAULT_LENGTH, msg.arena_width or DEFAULT_WIDTH, int(msg.frame_number), received,
+                 int(msg.reason))
 
 
 class SupervisorNode(Node):

@@ -139,6 +139,7 @@ class KinematicWorld:
         self.tasks: list[TaskStateData] = []
         self.paths: dict[int, list[tuple[float, float]]] = {}
         self.stale = False
+        self.world_reason = 0  # WorldState.reason: Reason.CAMERA_NOT_CALIBRATED while vision cannot place robots
         self.camera_frozen = False
         self.min_distance = math.inf
         self._path_requests: list[tuple[float, int, tuple[float, float], Callable[[PathResult], None]]] = []
@@ -213,7 +214,8 @@ class KinematicWorld:
 
     def world_state(self) -> World:
         robots = {rid: RobotView(rid, r.pose, r.visible) for rid, r in self.robots.items()}
-        return World(self.t, robots, tuple(self.obstacles), self.stale, self.arena[0], self.arena[1], self._frame)
+        return World(self.t, robots, tuple(self.obstacles), self.stale, self.arena[0], self.arena[1], self._frame,
+                     reason=self.world_reason)
 
     def advance(self, seconds: float, dt: float = 0.02) -> None:
         """Run the simulation for ``seconds`` of simulated time."""

@@ -69,6 +69,13 @@ def test_world_stale(world):
     refused_with(world.sup.run_task('goto', [1], 1.0, 0.3), Reason.WORLD_STALE)
 
 
+def test_camera_not_calibrated(world):
+    world.world_reason = Reason.CAMERA_NOT_CALIBRATED
+    world.advance(0.3)
+    refused_with(move(world, 1, 1.0, 0.3), Reason.CAMERA_NOT_CALIBRATED)
+    refused_with(world.sup.run_task('goto', [1], 1.0, 0.3), Reason.CAMERA_NOT_CALIBRATED)
+
+
 def test_busy(world):
     r = world.sup.run_task('patrol', [1], 0, 0, ['points=0.5,0.3'])
     assert r.accepted, r.message

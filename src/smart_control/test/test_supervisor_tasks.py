@@ -112,6 +112,34 @@ def test_stale_world_pauses_and_stops_then_resumes():
     assert world.robots[1].pose.distance_to(1.3, 0.3) <= 0.03
 
 
+def test_a_world_vision_cannot_place_robots_in_stops_them_with_its_reason():
+    # Vision marks the world CAMERA_NOT_CALIBRATED (a bumped camera, an uncalibrated lens): frames still come, so
+    # the world is not stale, but no pose may be followed. The walk pauses and stops; it gives up with that code.
+    world = make(config=SupervisorConfig(pause_timeout=4.0))
+    r = move(world, 1, 1.3, 0.3)
+    world.advance(3)
+    world.world_reason = Reason.CAMERA_NOT_CALIBRATED
+    world.run_until(lambda: world.last_state(r.task_id).state == CaseState.PAUSED, 3, 'pause')
+    assert world.last_state(r.task_id).message == 'camera not calibrated'
+    assert world.motions[-1].primitive == Primitive.STOP
+    n = len(world.motions)
+    world.advance(2)
+    assert len(world.motions) == n, 'no motion while vision cannot place the robots'
+    end = final_state(world, r.task_id, timeout=10)
+    assert end.state == CaseState.FAILED and end.reason == Reason.CAMERA_NOT_CALIBRATED, (end.message, end.reason)
+
+
+def test_a_walk_paused_for_the_calibration_resumes_once_it_is_right_again():
+    world = make()
+    r = move(world, 1, 1.3, 0.3)
+    world.advance(3)
+    world.world_reason = Reason.CAMERA_NOT_CALIBRATED
+    world.run_until(lambda: world.last_state(r.task_id).state == CaseState.PAUSED, 3, 'pause')
+    world.world_reason = Reason.OK  # recalibrated (vision's ~/calibrate)
+    assert final_state(world, r.task_id).state == CaseState.DONE
+    assert world.robots[1].pose.distance_to(1.3, 0.3) <= 0.03
+
+
 def test_frozen_camera_fails_the_case_after_the_pause_timeout():
     world = make(config=SupervisorConfig(pause_timeout=3.0))
     r = move(world, 1, 1.3, 0.3)

@@ -37,6 +37,7 @@ def random_world(rng: random.Random) -> WorldState:
     m.arena_length, m.arena_width = rng.choice([(0.0, 0.0), (2.0, 1.5), (rng.uniform(1, 4), rng.uniform(1, 3))])
     m.frame_number = rng.randrange(0, 2**32)
     m.processing_time = rng.uniform(0, 0.05)
+    m.reason = rng.choice([0, 0, 16])
     return m
 
 

@@ -80,6 +80,7 @@ STATUS_OF_REASON: dict[Reason, Status] = {
     Reason.PREEMPTED: Status.UNAVAILABLE,
     Reason.CANCELLED: Status.UNAVAILABLE,
     Reason.TASK_FAILED: Status.UNAVAILABLE,
+    Reason.CAMERA_NOT_CALIBRATED: Status.UNAVAILABLE,
 }
 
 

@@ -198,7 +198,7 @@ REASON_DIGITS = [
     (Reason.UNKNOWN_ROBOT, 2), (Reason.OUT_OF_ARENA, 3), (Reason.BAD_ARGUMENT, 3), (Reason.GOAL_IN_OBSTACLE, 4),
     (Reason.NO_PATH, 4), (Reason.NOT_VISIBLE, 5), (Reason.LINK_DOWN, 5), (Reason.WORLD_STALE, 5),
     (Reason.BUSY, 5), (Reason.NOT_READY, 5), (Reason.UNKNOWN_TASK, 5), (Reason.INVALID_NET, 5),
-    (Reason.PREEMPTED, 5), (Reason.CANCELLED, 5), (Reason.TASK_FAILED, 5),
+    (Reason.PREEMPTED, 5), (Reason.CANCELLED, 5), (Reason.TASK_FAILED, 5), (Reason.CAMERA_NOT_CALIBRATED, 5),
 ]
 
 

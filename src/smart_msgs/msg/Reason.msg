@@ -35,6 +35,11 @@ uint8 TASK_FAILED=13
 uint8 INVALID_NET=14
 # The supervisor is not ready (no world yet, or starting up).
 uint8 NOT_READY=15
+# The camera's calibration is missing or wrong while frames come: corner
+# markers not seen, a lens without intrinsics that bends the floor beyond the
+# bound, or the camera moved since it was calibrated (vision's /diagnostics
+# status 'vision: calibration' says which; ~/calibrate clears a moved camera).
+uint8 CAMERA_NOT_CALIBRATED=16
 
 # A Reason value on its own, for topics that need one.
 uint8 code

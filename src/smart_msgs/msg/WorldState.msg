@@ -17,3 +17,9 @@ float64 arena_width
 uint32 frame_number
 # Time the vision step took for this frame, seconds (0 when stale and no frame).
 float64 processing_time
+# Reason.OK, or why no robot can be placed although frames come:
+# Reason.CAMERA_NOT_CALIBRATED while vision's calibration is missing or wrong
+# (corner markers not seen yet, an uncalibrated lens beyond the bound, the
+# camera moved since it was calibrated); every robot is then not visible.
+# Its /diagnostics status 'vision: calibration' says which and the fix.
+uint8 reason

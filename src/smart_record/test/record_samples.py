@@ -39,7 +39,7 @@ def world_cdr(store, stamp_ns: int, frame: int, x: float, *,
            for k, (ox, oy, oth, sx, sy) in enumerate(obstacles)]
     world = t['smart_msgs/msg/WorldState'](header=h, robots=states, obstacles=obs, stale=stale,
                                            arena_length=2.0, arena_width=1.5, frame_number=frame,
-                                           processing_time=0.01)
+                                           processing_time=0.01, reason=0)
     return bytes(store.serialize_cdr(world, 'smart_msgs/msg/WorldState'))
 
 

@@ -17,7 +17,7 @@ encapsulation header): ``std_msgs/Header`` (int32 sec, uint32 nanosec, string fr
 (3 float64), bool visible, Time last_seen), ``Obstacle[]`` (uint32 count; per obstacle
 uint32 id, Pose2D, float64 size_x, size_y, area, Polygon (uint32 count, float32 x, y, z per
 point)), bool stale, float64 arena_length, float64 arena_width, uint32 frame_number,
-float64 processing_time. A string is a uint32 length (NUL included), its UTF-8 bytes and NUL.
+float64 processing_time, uint8 reason. A string is a uint32 length (NUL included), its UTF-8 bytes and NUL.
 """
 
 from __future__ import annotations
@@ -115,7 +115,7 @@ class WorldEncoder:
         self._obstacles = bytes(w.buf)
 
     def encode(self, stamp: tuple[int, int], robots: Sequence[RobotFields], frame_number: int,
-               processing_time: float, stale: bool = False) -> bytes:
+               processing_time: float, stale: bool = False, reason: int = 0) -> bytes:
         """The serialized world (encapsulation header included), robots in the constructor's order."""
         if len(robots) != self._count:
             raise ValueError(f'{len(robots)} robots given, the encoder was made for {self._count}')
@@ -131,5 +131,6 @@ class WorldEncoder:
         tail.put('dd', 8, *self._arena)
         tail.put('I', 4, frame_number)
         tail.put('d', 8, processing_time)
+        tail.put('B', 1, reason)
         return b''.join((ENCAPSULATION, head, body, self._obstacles, tail.buf))
 

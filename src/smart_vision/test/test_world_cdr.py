@@ -17,7 +17,7 @@ from smart_msgs.msg import Obstacle, RobotState, WorldState
 from smart_vision.world_cdr import RobotFields, WorldEncoder
 
 
-def reference(robots, kinds, obstacles, stamp, frame_number, processing_time, stale, size) -> bytes:
+def reference(robots, kinds, obstacles, stamp, frame_number, processing_time, stale, reason, size) -> bytes:
     w = WorldState()
     w.header.stamp.sec, w.header.stamp.nanosec = stamp
     w.header.frame_id = 'arena'
@@ -25,6 +25,7 @@ def reference(robots, kinds, obstacles, stamp, frame_number, processing_time, st
     w.frame_number = frame_number
     w.processing_time = processing_time
     w.stale = stale
+    w.reason = reason
     for (rid, kind, marker), r in zip(kinds, robots, strict=True):
         m = RobotState(id=rid, kind=kind, marker_id=marker, visible=r.visible)
         m.pose.x, m.pose.y, m.pose.theta = r.x, r.y, r.theta
@@ -58,12 +59,13 @@ def test_same_bytes_as_rclpy(seed):
         robots = [RobotFields(rng.uniform(0, 2), rng.uniform(0, 2), rng.uniform(-3, 3), rng.random() < 0.5,
                               rng.randrange(0, 2**31), rng.randrange(0, 10**9)) for _ in kinds]
         stamp = (rng.randrange(0, 2**31), rng.randrange(0, 10**9))
-        args = (stamp, rng.randrange(0, 2**32), rng.uniform(0, 0.05), rng.random() < 0.3)
+        args = (stamp, rng.randrange(0, 2**32), rng.uniform(0, 0.05), rng.random() < 0.3, rng.choice([0, 16]))
         data = enc.encode(args[0], robots, *args[1:])
         ref = reference(robots, kinds, obstacles, *args, size)
         assert len(data) == len(ref)
         got, want = deserialize_message(data, WorldState), deserialize_message(ref, WorldState)
         assert got == want
+        assert got.reason == args[4]
         assert got.frame_number == args[1] and len(got.robots) == len(kinds) and len(got.obstacles) == len(obstacles)
 
 

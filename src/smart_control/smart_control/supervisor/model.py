@@ -61,6 +61,7 @@ class World:
     arena_width: float = DEFAULT_WIDTH
     frame_number: int = 0
     received: float = 0.0  # monotonic time the supervisor got it (for latency)
+    reason: int = 0  # smart_msgs/Reason: OK, or CAMERA_NOT_CALIBRATED (vision cannot place robots now)
 
 
 @dataclass(frozen=True)

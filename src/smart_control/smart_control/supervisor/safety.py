@@ -20,6 +20,9 @@ from .fleet import Fleet
 from .monitors import CollisionMonitor
 from .replies import Reply, refuse
 
+#: The pause reason while vision's world says it cannot place robots (smart_msgs/Reason CAMERA_NOT_CALIBRATED).
+CAMERA_NOT_CALIBRATED = 'camera not calibrated'
+
 
 def goal_not_finite(x: float, y: float) -> Reply | None:
     """The refusal of a goal that is not a finite point (NaN or infinity), or None."""
@@ -38,12 +41,15 @@ class Safety:
         self._collisions = CollisionMonitor()
 
     def reason(self, robot_id: int) -> str | None:
-        """Why motion for ``robot_id`` must pause now ('world stale', 'robot not visible', 'link down'), or None."""
+        """Why motion for ``robot_id`` must pause now ('world stale', 'camera not calibrated', 'robot not visible',
+        'link down'), or None."""
         cfg = self._config()
         w = self._fleet.world
         now = self._mono()
         if w is None or w.stale or now - w.received > cfg.world_timeout:
             return 'world stale'
+        if w.reason == Reason.CAMERA_NOT_CALIBRATED:  # vision cannot place robots: no pose to follow
+            return CAMERA_NOT_CALIBRATED
         r = w.robots.get(robot_id)
         if r is None or not r.visible:
             seen = self._fleet.last_visible(robot_id)
@@ -66,6 +72,9 @@ class Safety:
             none_yet = self._fleet.world is None
             return refuse(Reason.NOT_READY if none_yet else Reason.WORLD_STALE,
                           'robot not visible: world stale' + (' (no world yet)' if none_yet else ''))
+        if need_visible and reason == CAMERA_NOT_CALIBRATED:
+            return refuse(Reason.CAMERA_NOT_CALIBRATED, f'robot {robot_id} cannot be placed: {reason} (vision\'s '
+                                                        '/diagnostics status "vision: calibration" says why)')
         if need_visible and reason is not None:
             return refuse(Reason.NOT_VISIBLE, f'{reason}: robot {robot_id}')
         return None

@@ -542,7 +542,8 @@ class RetryWaitRun(WalkerRun):
             self._end(RunState.DONE)
 
 
-_PAUSE_CODES = {'link down': Reason.LINK_DOWN, 'world stale': Reason.WORLD_STALE}
+_PAUSE_CODES = {'link down': Reason.LINK_DOWN, 'world stale': Reason.WORLD_STALE,
+                'camera not calibrated': Reason.CAMERA_NOT_CALIBRATED}
 
 
 class PauseRun(WalkerRun):

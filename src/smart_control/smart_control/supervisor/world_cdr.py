@@ -6,7 +6,7 @@ outline point of every obstacle included, was a third of its CPU per world.
 This reader walks the CDR bytes (XCDR1, little endian: what ROS 2's
 middlewares send for ROS messages) and builds the World directly: robots
 (id, pose, visible), obstacles (the rectangle and area; outlines skipped), stale,
-arena size, frame number, stamp. Anything else (a big-endian or XCDR2
+arena size, frame number, stamp, reason. Anything else (a big-endian or XCDR2
 encapsulation, a buffer cut short) raises :class:`WorldDecodeError`, and
 the node falls back to the full deserialisation; the unit test checks it
 against rclpy's own serialisation on random worlds.
@@ -100,10 +100,11 @@ def world_from_cdr(data: bytes, received: float) -> World:
         stale = r.byte() != 0
         length, width = r.take(_TAIL, 8)
         frame_number = r.u32()
-        r.take(_F64, 8)  # processing_time: the last field, read to check the length
+        r.take(_F64, 8)  # processing_time
+        reason = r.byte()  # the last field, read to check the length
     except (struct.error, IndexError) as err:
         raise WorldDecodeError(f'WorldState cut short at byte {r.pos} of {len(data)}') from err
     if r.pos > len(data):
         raise WorldDecodeError(f'WorldState cut short: {r.pos} bytes needed, {len(data)} given')
     return World(sec + nanosec * 1e-9, robots, tuple(obstacles), stale, length or DEFAULT_LENGTH,
-                 width or DEFAULT_WIDTH, frame_number, received)
+                 width or DEFAULT_WIDTH, frame_number, received, reason)
