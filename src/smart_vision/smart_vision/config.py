@@ -14,6 +14,9 @@ from pathlib import Path
 from smart_ros.param_spec import param
 from smart_vision.exceptions import ConfigError
 
+INTRINSICS_NAME = 'camera_info.yaml'  # the default names of the lab files (bringup.md)
+POSE_NAME = 'camera_pose.yaml'
+
 
 @dataclass
 class VisionNodeConfig:
@@ -25,8 +28,22 @@ class VisionNodeConfig:
                                 'config/arena.yaml of the repository')
     calibration_file: str = param('', 'where the homography is saved and reloaded; empty = '
                                       '$ROS_HOME/smart/vision_calibration.yaml (~/.ros/...)')
-    intrinsics_file: str = param('', 'OpenCV camera YAML (camera_matrix, distortion_coefficients); empty = no '
-                                     'lens model')
+    intrinsics_file: str = param('', 'lens intrinsics: a ROS camera_info YAML (smart calibrate lens writes it) or '
+                                     "OpenCV's FileStorage YAML (camera_matrix, distortion_coefficients); empty = "
+                                     'camera_info.yaml beside the calibration file if it is there, else no lens '
+                                     'model')
+    camera_pose_file: str = param('', "the camera's pose in the arena frame (position, rotation, reprojection "
+                                      'error), written by ~/calibrate when there are lens intrinsics, read at '
+                                      'start; empty = camera_pose.yaml beside the calibration file')
+    max_lens_error: float = param(0.01, 'largest floor error the lens check may find (95th percentile over the '
+                                         'arena; the radial distortion the corner markers show, against the '
+                                         'homography in use) before the lens counts as uncalibrated and no robot '
+                                         'is placed (world reason CAMERA_NOT_CALIBRATED)', unit='m',
+                                  range=(0.0, None), min_exclusive=True)
+    camera_moved_px: float = param(2.0, 'how far (mean over its corners) a corner marker may move in the image '
+                                        'from where it was at calibration; beyond, on two looks in a row, the '
+                                        'camera counts as moved: no robot is placed until ~/calibrate',
+                                   unit='px', range=(0.0, None), min_exclusive=True)
     dictionary: str = param('DICT_4X4_50', 'ArUco dictionary of the markers (any cv2.aruco DICT_* name)')
     stale_after: float = param(0.5, 'time without a frame before /smart/world is published with stale = true',
                                unit='s', range=(0.0, None), min_exclusive=True, read_only=False)
@@ -98,6 +115,9 @@ class VisionNodeConfig:
         for name in ('min_obstacle_area', 'footprint_margin'):
             if getattr(self, name) < 0:
                 raise ConfigError(f'parameter {name}: must be >= 0, got {getattr(self, name)}')
+        for name in ('max_lens_error', 'camera_moved_px'):
+            if not getattr(self, name) > 0:
+                raise ConfigError(f'parameter {name}: must be > 0, got {getattr(self, name)}')
 
 
 def calibration_path(config: VisionNodeConfig) -> Path:
@@ -109,3 +129,22 @@ def calibration_path(config: VisionNodeConfig) -> Path:
         return Path(config.calibration_file)
     home = os.environ.get('ROS_HOME') or str(Path.home() / '.ros')
     return Path(home) / 'smart' / 'vision_calibration.yaml'
+
+
+def intrinsics_path(config: VisionNodeConfig) -> Path | None:
+    """The lens intrinsics: ``intrinsics_file``, or ``camera_info.yaml`` beside the calibration file if it is there.
+
+    Beside the calibration file is ``$ROS_HOME/smart/``, where the bring-up commands write it for the
+    simulator (bringup.md); None: no lens model.
+    """
+    if config.intrinsics_file:
+        return Path(config.intrinsics_file)
+    default = calibration_path(config).with_name(INTRINSICS_NAME)
+    return default if default.is_file() else None
+
+
+def camera_pose_path(config: VisionNodeConfig) -> Path:
+    """The camera pose file: ``camera_pose_file``, or ``camera_pose.yaml`` beside the calibration file."""
+    if config.camera_pose_file:
+        return Path(config.camera_pose_file)
+    return calibration_path(config).with_name(POSE_NAME)

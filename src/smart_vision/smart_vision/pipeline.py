@@ -10,10 +10,13 @@ import cv2
 import numpy as np
 
 from smart_common.arena import ArenaConfig
+from smart_common.reasons import Reason
 from smart_vision.calibration import Calibration, Intrinsics, calibrate
+from smart_vision.calibration_health import CalibrationHealth
 from smart_vision.config import VisionNodeConfig
 from smart_vision.exceptions import CalibrationError
 from smart_vision.idle import Stillness
+from smart_vision.lens_check import RobotMarker
 from smart_vision.markers import MarkerDetection, MarkerDetector, marker_poses, to_gray
 from smart_vision.obstacles import Blob, Footprint, GridSegmenter, find_blobs
 from smart_vision.robots import RobotInfo
@@ -61,6 +64,9 @@ class FrameResult:
     changed: bool = False  # the image changed where no robot is (since the last frame)
     obstacles_version: int = 0  # segmentations so far: the obstacles are the same while it is
     idle: bool = False  # nothing moved for idle.STILL_FRAMES frames in a row: fewer frames will do
+    # Reason.OK, or CAMERA_NOT_CALIBRATED: the poses must not be published (none yet, a bad lens, the camera moved)
+    reason: Reason = Reason.OK
+    health_version: int = 0  # CalibrationHealth.version: a new value is a changed calibration verdict
 
 
 class VisionPipeline:
@@ -107,6 +113,8 @@ class VisionPipeline:
         self.unknown_count = 0
         self.duplicate_count = 0
         self._auto_pending = False
+        self.health = CalibrationHealth(arena, self.detector, self.config.max_lens_error, self.config.camera_moved_px,
+                                        intrinsics.source if intrinsics is not None else '')
         if calibration is not None:
             self.set_calibration(calibration)
 
@@ -122,6 +130,7 @@ class VisionPipeline:
         self._last_grid = None
         self._last_occupied = None
         self._stable = None
+        self.health.calibrated(calibration)
 
     def request_auto_calibration(self) -> None:
         """Recalibrate from the corner markers seen in the coming full scans (keeps the current one meanwhile)."""
@@ -129,12 +138,27 @@ class VisionPipeline:
         self._corner_seen.clear()
 
     def calibrate_image(self, image: np.ndarray) -> Calibration:
-        """Calibrate from the corner markers of one image (full scan); raise CalibrationError."""
+        """Calibrate from the corner markers of one image (full scan), the robot markers in it checking the lens.
+
+        Raises CalibrationError (the calibration in use is kept).
+        """
         gray = to_gray(image)
-        found = {d.marker_id: d.corners for d in self.detector.detect_full(gray) if d.marker_id in self._corner_ids}
-        calib = calibrate(found, self.arena, (gray.shape[1], gray.shape[0]), self.intrinsics, CALIBRATION_MAX_RMS)
+        detections = self.detector.detect_full(gray)
+        found = {d.marker_id: d.corners for d in detections if d.marker_id in self._corner_ids}
+        calib = calibrate(found, self.arena, (gray.shape[1], gray.shape[0]), self.intrinsics, CALIBRATION_MAX_RMS,
+                          self._robot_markers_in(detections))
         self.set_calibration(calib)
         return calib
+
+    def _robot_markers_in(self, detections: list[MarkerDetection]) -> list[RobotMarker]:
+        """The robots' markers among ``detections``, for the lens check (each marker once)."""
+        out, seen = [], set()
+        for d in detections:
+            obs = self._by_marker.get(d.marker_id)
+            if obs is not None and d.marker_id not in seen:
+                seen.add(d.marker_id)
+                out.append(RobotMarker(d.corners, obs.info.marker_size, obs.info.marker_height))
+        return out
 
     # ------------------------------------------------------------------ frame
     def process(self, image: np.ndarray, stamp: float) -> FrameResult:
@@ -153,6 +177,9 @@ class VisionPipeline:
                                           scan=calibrating or changed, wanted=self._robot_markers)
         t1 = time.perf_counter()
         event = self._calibrate_from_corners(detections, size) or event
+        if self.health.due(stamp, changed):
+            self.health.check(image, stamp)
+            self.health.marker_scale = self._marker_scale()
         t2 = time.perf_counter()
         by_id, unknown, duplicates = self._sort_markers(detections)
         self._pose_robots(by_id, stamp)
@@ -183,6 +210,7 @@ class VisionPipeline:
             detections=detections, full_scan=self.detector.last_was_full, timings=timings, calibration_event=event,
             mode=self.detector.last_mode, segmented=segmented, changed=changed,
             obstacles_version=self._segmentations if self.segmenter is not None else -1, idle=idle,
+            reason=self.health.reason(), health_version=self.health.version,
         )
 
     def _check_image_size(self, size: tuple[int, int]) -> str:
@@ -198,6 +226,7 @@ class VisionPipeline:
         self._thumb = None
         self._corner_seen.clear()
         self.detector.reset()
+        self.health.calibrated(None)
         return event
 
     def _change_test(self, image: np.ndarray, slow: bool) -> bool:
@@ -218,13 +247,19 @@ class VisionPipeline:
         for d in detections:
             if d.marker_id in self._corner_ids:
                 self._corner_seen[d.marker_id] = d.corners
-        if not (self.calibration is None or self._auto_pending) or not self._corner_ids <= set(self._corner_seen):
+        if not (self.calibration is None or self._auto_pending):
+            return ''
+        if self.calibration is None:
+            self.health.scanned([d for d in detections if d.marker_id in self._corner_ids])
+        if not self._corner_ids <= set(self._corner_seen):
             return ''
         self._auto_pending = False
         try:
-            calib = calibrate(self._corner_seen, self.arena, size, self.intrinsics, CALIBRATION_MAX_RMS)
+            calib = calibrate(self._corner_seen, self.arena, size, self.intrinsics, CALIBRATION_MAX_RMS,
+                              self._robot_markers_in(detections))
         except CalibrationError as err:
             self._corner_seen.clear()
+            self.health.scanned([], f'calibration refused: {err}')
             return f'automatic calibration failed: {err}'
         self.set_calibration(calib)
         return f'calibrated from corner markers, fit error {calib.rms_error * 1000:.2f} mm'
@@ -271,13 +306,24 @@ class VisionPipeline:
         px = np.matmul(_WITH_CENTRE, corners)
         floor = self.calibration.pixels_to_floor(px.reshape(-1, 2)).reshape(-1, 5, 2)
         heights = np.array([obs.info.marker_height for obs, _ in chosen])
-        poses = marker_poses(floor[:, :4], heights, self.arena.camera_position)
+        poses = marker_poses(floor[:, :4], heights, self.calibration.camera_position(self.arena.camera_position))
         for (obs, det), (x, y, theta), (sx, sy) in zip(chosen, poses.tolist(), floor[:, 4].tolist(), strict=True):
             obs.x, obs.y, obs.theta = x, y, theta
             obs.seen_x, obs.seen_y = sx, sy
             obs.visible = True
             obs.last_seen = stamp
             obs.corners = det.corners
+
+    def _marker_scale(self) -> float | None:
+        """The visible robot markers' median side on the floor (pulled to their height) over their true side."""
+        seen = [o for o in self.robots if o.visible and o.corners is not None]
+        if not seen or self.calibration is None:
+            return None
+        floor = self.calibration.pixels_to_floor(np.concatenate([o.corners for o in seen])).reshape(-1, 4, 2)
+        cz = self.calibration.camera_position(self.arena.camera_position)[2]
+        sides = np.linalg.norm(floor - np.roll(floor, -1, axis=1), axis=2).mean(axis=1)
+        truth = np.array([o.info.marker_size * cz / (cz - o.info.marker_height) for o in seen])
+        return float(np.median(sides / truth))
 
     def _segment(self, image: np.ndarray, stamp: float) -> np.ndarray:
         """The confirmed occupancy of this image, the robots seen lately cleared where they stand now."""

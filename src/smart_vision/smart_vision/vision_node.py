@@ -29,14 +29,16 @@ from smart_common import topics
 from smart_common.arena import load_arena
 from smart_common.exceptions import ModelError
 from smart_common.paths import config_file
+from smart_common.reasons import Reason
 from smart_msgs.msg import WorldState
 from smart_msgs.srv import GetWorldState
 from smart_ros.node_main import run_node
 from smart_ros.params import ParameterError, declare_config
 from smart_ros.records import seconds
 from smart_vision.calibration import load_intrinsics
+from smart_vision.calibration_health import STATUS_NAME as CALIBRATION_STATUS
 from smart_vision.calibration_keeper import CalibrationKeeper
-from smart_vision.config import VisionNodeConfig, calibration_path
+from smart_vision.config import VisionNodeConfig, calibration_path, camera_pose_path, intrinsics_path
 from smart_vision.exceptions import VisionError
 from smart_vision.frame_stats import FrameStats
 from smart_vision.handoff import FrameThread
@@ -66,8 +68,11 @@ class VisionNode(Node):
     ``/smart/map`` (OccupancyGrid, transient local) when it changes;
     ``/smart/vision/debug_image`` only while subscribed; ``/diagnostics``.
     Services: ``~/calibrate`` (std_srvs/Trigger: recalibrate from the corner
-    markers in the latest image, save the file) and ``/smart/world_state``
-    (smart_msgs/GetWorldState).
+    markers in the latest image, save the file and, with lens intrinsics, the
+    camera pose file; the message carries the figures) and ``/smart/world_state``
+    (smart_msgs/GetWorldState). ``/diagnostics`` has two statuses: ``smart/vision``
+    and ``vision: calibration`` (corner markers missing, reprojection error, lens,
+    camera moved, camera pose), the latter also at once when its verdict changes.
 
     With ``direct=True`` (in-process use, not a parameter: ``camera_vision``) it subscribes
     to no image: the camera node of the same process hands each frame to
@@ -95,12 +100,13 @@ class VisionNode(Node):
         cv2.setNumThreads(cfg.opencv_threads)  # process-wide: the camera's (camera_vision) too
         self.arena = load_arena(cfg.arena_file or config_file('arena.yaml'))
         self.robots = load_robot_infos(cfg.robots_file or str(config_file('robots.yaml')))
-        intrinsics = load_intrinsics(cfg.intrinsics_file) if cfg.intrinsics_file else None
+        lens_file = intrinsics_path(cfg)
+        intrinsics = load_intrinsics(lens_file) if lens_file is not None else None
         self.pipeline = VisionPipeline(self.arena, self.robots, cfg, intrinsics=intrinsics)
-        self.calibration = CalibrationKeeper(calibration_path(cfg), intrinsics)
-        ignored = self.calibration.load()
-        if ignored:
-            self.get_logger().warning(ignored)
+        self.calibration = CalibrationKeeper(calibration_path(cfg), intrinsics, camera_pose_path(cfg))
+        for note in self.calibration.load():
+            self.get_logger().warning(note)
+        self._health_sent = -1  # the calibration verdict (CalibrationHealth.version) last sent on /diagnostics
         # Always recalibrate from the corner markers at start; the saved file bridges the gap.
         self.pipeline.request_auto_calibration()
         self.staleness = Staleness(cfg, time.monotonic())
@@ -120,7 +126,8 @@ class VisionNode(Node):
         self.create_service(GetWorldState, topics.WORLD_STATE, self._world_state_callback)
         self.get_logger().info(
             f'vision: {len(self.robots)} robots, arena {self.arena.length} x {self.arena.width} m, '
-            f'calibration file {self.calibration.path}'
+            f'calibration file {self.calibration.path}, '
+            + (f'lens intrinsics {lens_file}' if lens_file is not None else 'no lens intrinsics')
             + (', frames straight from the camera in this process' if direct else '')
         )
 
@@ -261,6 +268,8 @@ class VisionNode(Node):
         self._last_result = result
         self._log_events(result)
         self._tell_idle(result.idle)
+        if result.health_version != self._health_sent:
+            self._calibration_changed()
         c_messages = time.thread_time()
         world = self.messages.frame_bytes(result, header, self.stats.frames + 1)
         c_publish = time.thread_time()
@@ -293,6 +302,22 @@ class VisionNode(Node):
         if result.duplicate_ids:
             self.get_logger().warning(f'marker ids seen more than once: {result.duplicate_ids}',
                                       throttle_duration_sec=5.0)
+
+    def _calibration_changed(self) -> None:
+        """The calibration's verdict changed (a corner marker missing or back, the camera moved, ...): say it now.
+
+        Logged and sent on /diagnostics at once, not at the next diagnostics period (up to 5 s while idle).
+        """
+        self._health_sent = self.pipeline.health.version
+        status = self.pipeline.health.status()
+        log = self.get_logger()
+        if status.level == 0:  # one call per severity: rclpy refuses two severities from one line
+            log.info(f'calibration: {status.message}')
+        elif status.level == 1:
+            log.warning(f'calibration: {status.message}')
+        else:
+            log.error(f'calibration: {status.message}')
+        self._diag_pub.publish(self._diagnostics_msg())
 
     # ------------------------------------------------------------ idle
     def _tell_idle(self, idle: bool, why: str = 'something moves') -> None:
@@ -351,13 +376,20 @@ class VisionNode(Node):
     def _diagnostics_callback(self) -> None:
         with self._lock:
             arr = self._diagnostics_msg()
+            health = self.pipeline.health.status()
+        if health.level > 0:  # what is wrong, in the log too (a change is logged at once: _calibration_changed)
+            self.get_logger().warning(f'calibration: {health.message}', throttle_duration_sec=10.0)
         self._diag_pub.publish(arr)
 
     def _diagnostics_msg(self) -> DiagnosticArray:
+        health = self.pipeline.health.status()
         status = DiagnosticStatus(name='smart/vision', hardware_id='vision')
         if self.pipeline.calibration is None:
             status.level = DiagnosticStatus.ERROR
             status.message = f'not calibrated: {self.calibration.message}'
+        elif health.reason != Reason.OK:
+            status.level = DiagnosticStatus.ERROR
+            status.message = f'robots not placed: {health.message}'
         elif not self.staleness.has_frame or self.staleness.stale(time.monotonic()):
             status.level = DiagnosticStatus.WARN
             status.message = 'no camera frames (stale)'
@@ -380,9 +412,12 @@ class VisionNode(Node):
         if self._frames is not None:
             values += [('image_source', 'direct'), ('frames_dropped_direct', str(self._frames.slot.dropped))]
         status.values = [KeyValue(key=k, value=v) for k, v in values]
+        calibration = DiagnosticStatus(name=CALIBRATION_STATUS, hardware_id='vision', message=health.message)
+        calibration.level = (DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR)[health.level]
+        calibration.values = [KeyValue(key=k, value=v) for k, v in health.values]
         arr = DiagnosticArray()
         arr.header.stamp = self.get_clock().now().to_msg()
-        arr.status = [status]
+        arr.status = [status, calibration]
         return arr
 
     def destroy_node(self) -> None:

@@ -20,13 +20,14 @@ from sensor_msgs.msg import Image
 from std_msgs.msg import Header
 
 from smart_common.arena import ArenaConfig
+from smart_common.reasons import Reason
 from smart_common.records import Obstacle
 from smart_msgs.msg import Obstacle as ObstacleMsg
 from smart_msgs.msg import RobotState, WorldState
 from smart_ros.records import sec_nanosec, time_msg
 from smart_vision.calibration import Calibration
 from smart_vision.obstacles import OCCUPIED
-from smart_vision.pipeline import FrameResult
+from smart_vision.pipeline import FrameResult, RobotObservation
 from smart_vision.robots import RobotInfo
 from smart_vision.world_cdr import RobotFields, WorldEncoder
 
@@ -37,6 +38,9 @@ class WorldMessages:
     """The world of the newest frame, as bytes at once and as a message on demand.
 
     ``valid``: a frame has been processed (before that, the world is every robot unseen).
+    While a frame's ``reason`` is not OK (CAMERA_NOT_CALIBRATED: vision cannot place robots) every
+    robot goes out not visible, with the last pose and time it was seen while the calibration held,
+    and the world carries the reason.
     """
 
     def __init__(self, arena: ArenaConfig, robots: list[RobotInfo]) -> None:
@@ -51,25 +55,45 @@ class WorldMessages:
         self._obstacles: list[Obstacle] = []
         self._obstacle_msgs: list[ObstacleMsg] = []
         self._msgs_version = -1  # obstacles_version of the messages
+        # Per robot the last pose published visible (x, y, theta, capture time): what a robot not placed shows.
+        self._placed: list[tuple[float, float, float, float] | None] = [None] * len(robots)
 
     def frame_bytes(self, result: FrameResult, header: Header, frame_number: int) -> bytes:
         """The serialized world of this frame: what :meth:`world` would give, without building it."""
         stamp = header.stamp
         robots = []
-        for obs in result.robots:
-            if obs.last_seen is None:
+        for k, obs in enumerate(result.robots):
+            x, y, theta, seen, visible = self._shown(k, obs, result.reason)
+            if seen is None:
                 robots.append(RobotFields(0.0, 0.0, 0.0, False, 0, 0))
-            elif obs.visible:
-                robots.append(RobotFields(obs.x, obs.y, obs.theta, True, stamp.sec, stamp.nanosec))
+            elif visible:
+                robots.append(RobotFields(x, y, theta, True, stamp.sec, stamp.nanosec))
             else:
-                robots.append(RobotFields(obs.x, obs.y, obs.theta, False, *sec_nanosec(obs.last_seen)))
+                robots.append(RobotFields(x, y, theta, False, *sec_nanosec(seen)))
         if self._version != result.obstacles_version:
             self._obstacles = [t.obstacle() for t in result.obstacles]  # their messages: when asked for
             self._encoder.set_obstacles(self._obstacles)
             self._version = result.obstacles_version
         self._pending = (result, header, frame_number)
         self.valid = True
-        return self._encoder.encode((stamp.sec, stamp.nanosec), robots, frame_number, result.timings['total'])
+        return self._encoder.encode((stamp.sec, stamp.nanosec), robots, frame_number, result.timings['total'],
+                                    reason=int(result.reason))
+
+    def _shown(self, k: int, obs: RobotObservation, reason: int
+               ) -> tuple[float, float, float, float | None, bool]:
+        """What the world says of robot ``k``: x, y, theta, when last seen (None: never), visible.
+
+        A pose counts as seen only while the calibration holds (``reason`` OK); otherwise the last
+        one that did is shown, not visible.
+        """
+        if reason == Reason.OK and obs.last_seen is not None:
+            if obs.visible:
+                self._placed[k] = (obs.x, obs.y, obs.theta, obs.last_seen)
+            return obs.x, obs.y, obs.theta, obs.last_seen, obs.visible
+        placed = self._placed[k]
+        if placed is None:
+            return 0.0, 0.0, 0.0, None, False
+        return placed[0], placed[1], placed[2], placed[3], False
 
     def world(self) -> WorldState:
         """The newest world as a message (built from the newest frame's result on first use)."""
@@ -99,12 +123,14 @@ class WorldMessages:
         w.header.stamp = header.stamp
         w.frame_number = frame_number
         w.processing_time = result.timings['total']
-        for obs in result.robots:
+        w.reason = int(result.reason)
+        for k, obs in enumerate(result.robots):
             r = _robot_msg(obs.info)
-            if obs.last_seen is not None:
-                r.pose.x, r.pose.y, r.pose.theta = obs.x, obs.y, obs.theta
-                r.last_seen = header.stamp if obs.visible else time_msg(obs.last_seen)
-            r.visible = obs.visible
+            x, y, theta, seen, visible = self._shown(k, obs, result.reason)
+            if seen is not None:
+                r.pose.x, r.pose.y, r.pose.theta = x, y, theta
+                r.last_seen = header.stamp if visible else time_msg(seen)
+            r.visible = visible
             w.robots.append(r)
         if self._msgs_version != self._version:
             self._obstacle_msgs = [_obstacle_msg(o) for o in self._obstacles]

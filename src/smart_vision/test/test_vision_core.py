@@ -322,7 +322,8 @@ def test_intrinsics_yaml_and_distorted_calibration(arena, nine, tmp_path):
     if 'plain' in errors:
         assert errors['plain'] > 2 * errors['lens']
     bad = tmp_path / 'bad.yaml'
-    bad.write_text('camera_matrix: [1, 2, 3]\ndistortion_coefficients: [0, 0, 0, 0]\n')
+    bad.write_text('image_width: 1280\nimage_height: 720\ncamera_matrix: {rows: 3, cols: 3, data: [1, 2, 3]}\n'
+                   'distortion_model: plumb_bob\ndistortion_coefficients: {rows: 1, cols: 5, data: [0, 0, 0, 0, 0]}\n')
     with pytest.raises(ConfigError, match='camera_matrix'):
         load_intrinsics(bad)
     assert isinstance(intr, Intrinsics)

@@ -1,9 +1,12 @@
 """A synthetic overhead-camera renderer for the vision tests (tests and benches only, not product).
 
-Pinhole camera looking straight down from ``camera`` (arena frame), image +u
-= arena +x, image +v = arena −y, focal length so that y ∈ [−0.1, 1.6] m fills
-the image height; the scene is drawn at twice the resolution and averaged
-down, then blur, lighting gradient and noise are applied.
+Pinhole camera at ``camera`` (arena frame), by default looking straight down
+(image +u = arena +x, image +v = arena −y; ``rotation``: camera → arena, OpenCV
+camera axes, to tilt it), focal length so that y ∈ [−0.1, 1.6] m fills the
+image height at 2 m (``focal`` to set it); the scene is drawn at twice the
+resolution and averaged down, then recorded through the lens ``dist`` (OpenCV
+coefficients, applied to the whole image), then blur, lighting gradient and
+noise are applied.
 """
 
 from __future__ import annotations
@@ -55,6 +58,15 @@ class Scene:
     gradient: float = 0.0  # brightness falls linearly by this fraction across the image width
     show_corners: tuple[int, ...] = (46, 47, 48, 49)
     seed: int = 0
+    rotation: np.ndarray | None = None  # camera -> arena (OpenCV camera axes); None: straight down
+    focal: float | None = None  # px; None: h / 1.7 * camera height (m)
+    dist: tuple[float, ...] | None = None  # the lens (OpenCV k1, k2, p1, p2, k3); None: ideal
+
+    @property
+    def camera_matrix(self) -> np.ndarray:
+        w, h = self.size
+        f = self.focal or h / 1.7 * self.camera[2]
+        return np.array([[f, 0.0, (w - 1) / 2.0], [0.0, f, (h - 1) / 2.0], [0.0, 0.0, 1.0]])
 
 
 class Renderer:
@@ -64,15 +76,28 @@ class Renderer:
         self.scene = scene
         self.ss = supersample
         w, h = scene.size
-        self.f = h / 1.7 * scene.camera[2]
+        self.f = scene.focal or h / 1.7 * scene.camera[2]
         self.cx, self.cy = (w - 1) / 2.0, (h - 1) / 2.0
+        # arena -> camera axes
+        self.r_ac = (np.diag([1.0, -1.0, -1.0]) if scene.rotation is None else np.asarray(scene.rotation)).T
 
     def project(self, pts: np.ndarray, z: float = 0.0) -> np.ndarray:
-        """Arena (x, y) at height z → pixel (u, v) of the output image."""
+        """Arena (x, y) at height z → ideal pixel (u, v) of the output image (before the lens)."""
         pts = np.asarray(pts, dtype=np.float64).reshape(-1, 2)
-        cx, cy, cz = self.scene.camera
-        k = self.f / (cz - z)
-        return np.column_stack((self.cx + k * (pts[:, 0] - cx), self.cy - k * (pts[:, 1] - cy)))
+        p = np.column_stack((pts, np.full(len(pts), float(z)))) - np.asarray(self.scene.camera, dtype=np.float64)
+        pc = p @ self.r_ac.T
+        return np.column_stack((self.cx + self.f * pc[:, 0] / pc[:, 2], self.cy + self.f * pc[:, 1] / pc[:, 2]))
+
+    def image_point(self, pts: np.ndarray, z: float = 0.0) -> np.ndarray:
+        """Arena (x, y) at height z → pixel of the recorded image (through the lens)."""
+        ideal = self.project(pts, z)
+        if self.scene.dist is None:
+            return ideal
+        k = np.array([[self.f, 0, self.cx], [0, self.f, self.cy], [0, 0, 1.0]])
+        norm = np.column_stack(((ideal[:, 0] - self.cx) / self.f, (ideal[:, 1] - self.cy) / self.f,
+                                np.ones(len(ideal))))
+        out, _ = cv2.projectPoints(norm, np.zeros(3), np.zeros(3), k, np.asarray(self.scene.dist, np.float64))
+        return out.reshape(-1, 2)
 
     def _big(self, pix: np.ndarray) -> np.ndarray:
         # Output pixel centre u maps to supersampled centre ss*u + (ss-1)/2.
@@ -124,7 +149,13 @@ class Renderer:
                        rb.marker_height, 250)
             self._marker(img, rb.marker_id, self.square(rb.x, rb.y, rb.theta, rb.marker_size, rb.marker_size),
                          rb.marker_height)
-        img = cv2.resize(img, (w, h), interpolation=cv2.INTER_AREA).astype(np.float32)
+        img = cv2.resize(img, (w, h), interpolation=cv2.INTER_AREA)
+        if sc.dist is not None:  # the lens records the ideal image: each recorded pixel from its ideal place
+            k = np.array([[self.f, 0, self.cx], [0, self.f, self.cy], [0, 0, 1.0]])
+            uv = np.stack(np.mgrid[0:h, 0:w][::-1], axis=-1).reshape(-1, 1, 2).astype(np.float32)
+            ideal = cv2.undistortPoints(uv, k, np.asarray(sc.dist, np.float64), P=k).reshape(h, w, 2)
+            img = cv2.remap(img, ideal[..., 0], ideal[..., 1], cv2.INTER_LINEAR, borderValue=70)
+        img = img.astype(np.float32)
         if sc.blur > 0:
             img = cv2.GaussianBlur(img, (0, 0), sc.blur)
         if sc.gradient > 0:
