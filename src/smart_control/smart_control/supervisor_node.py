@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 import math
 import os
 from pathlib import Path
@@ -16,34 +16,30 @@ from rclpy.duration import Duration
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.serialization import deserialize_message
 from rclpy.task import Future
 
 from smart_common import topics
-from smart_common.arena import DEFAULT_LENGTH, DEFAULT_WIDTH, load_arena
+from smart_common.arena import load_arena
 from smart_common.enums import state_name
 from smart_common.exceptions import ConfigError as BridgeConfigError
 from smart_common.paths import config_file
 from smart_common.reasons import Reason
 from smart_common.robot_config import load_robots
 from smart_control.actions import SupervisorActions
-from smart_control.freshness import FreshnessWatchdog
 from smart_control.supervisor.builtin_nets import default_nets_dir
 from smart_control.supervisor.catalog import load_catalog
 from smart_control.supervisor.config import SupervisorConfig, specs_from_robots_config
 from smart_control.supervisor.core import Supervisor
-from smart_control.supervisor.exceptions import SupervisorError, WorldDecodeError
-from smart_control.supervisor.model import Motion, PathResult, Pose, RobotView, TaskStateData, World
+from smart_control.supervisor.exceptions import SupervisorError
+from smart_control.supervisor.model import Motion, PathResult, TaskStateData, World
 from smart_control.supervisor.replies import Reply
-from smart_control.supervisor.world_cdr import world_from_cdr
-from smart_msgs.msg import MotionCommand, RobotLink, TaskNets, TaskState, WorldState
+from smart_control.world_intake import WorldIntake
+from smart_msgs.msg import MotionCommand, RobotLink, TaskNets, TaskState
 from smart_msgs.srv import FreeRide, LoadTask, MoveTo, PlanPath, RunTask, Stop
-from smart_ros.demand import DemandSubscription
 from smart_ros.node_main import run_node
-from smart_ros.on_demand import OnDemandMessage
 from smart_ros.param_spec import param
 from smart_ros.params import ParameterError, declare_config
-from smart_ros.records import fill_nets_msg, link_from_msg, obstacle_from_msg, seconds
+from smart_ros.records import fill_nets_msg, link_from_msg, seconds
 
 FRAME = 'arena'
 
@@ -107,24 +103,6 @@ def _open_decision_log(name: str):
     return log
 
 
-def _decode_world(data: bytes, now: float) -> World:
-    """Serialised WorldState → World, straight from the CDR bytes (the full way for another encoding)."""
-    try:
-        return world_from_cdr(data, now)
-    except WorldDecodeError:
-        return world_from_msg(deserialize_message(data, WorldState), now)
-
-
-def world_from_msg(msg: WorldState, received: float) -> World:
-    """WorldState → domain World (``received``: monotonic receive time)."""
-    robots = {
-        int(r.id): RobotView(int(r.id), Pose(r.pose.x, r.pose.y, r.pose.theta), bool(r.visible)) for r in msg.robots
-    }
-    obstacles = tuple(obstacle_from_msg(o, outline=False) for o in msg.obstacles)  # the rectangles suffice
-    return World(seconds(msg.header.stamp), robots, obstacles, bool(msg.stale),
-                 msg.arena_length or DEFAULT_LENGTH, msg.arena_width or DEFAULT_WIDTH, int(msg.frame_number), received)
-
-
 class SupervisorNode(Node):
     """The supervisor: task cases in workflow Petri nets, closed-loop walking, safety and collisions.
 
@@ -184,19 +162,10 @@ class SupervisorNode(Node):
         self._timer_on = False
         self.sup = Supervisor(config, robots, catalog, self, arena.size)
         self._actions = SupervisorActions(self, self.sup)
-        # The world, two ways (docs/supervisor.md, "Quiet when idle"). Raw: the bytes are read straight into a
-        # World (supervisor.world_cdr), not built into a message. While anything moves or waits, every world
-        # is followed (a subscription the executor runs); while all is quiet only the newest is kept in the
-        # middleware and taken when a request needs it, or every system_publish_period for the system case:
-        # taking 30 worlds a second costs a node ~2 % of a core even with an empty callback.
-        world_qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
-        self._world_now: OnDemandMessage[World] = OnDemandMessage(
-            self, WorldState, topics.WORLD, world_qos, lambda data: _decode_world(data, time.monotonic()), raw=True)
-        self._world_feed = DemandSubscription(
-            self, WorldState, topics.WORLD, self._world_callback, world_qos, raw=True,
-            linger=node_config.follow_linger, on_subscribe=self._following, on_drop=self._sampling)
-        self._fresh_timeout = node_config.fresh_timeout
-        self._pulled: World | None = None  # the last world pull_world handed the core
+        # The world: followed while anything moves or waits, sampled while all is quiet (world_intake.py).
+        self._world = WorldIntake(self, self._take_world, lambda: self.sup.world,
+                                  fresh_timeout=node_config.fresh_timeout, follow_linger=node_config.follow_linger,
+                                  sample_period=config.system_publish_period)
         for rid in robots:
             self.create_subscription(RobotLink, topics.robot_topic(rid, topics.LINK), self._link_callback, latched,
                                      event_callbacks=_quiet_sub())
@@ -209,12 +178,6 @@ class SupervisorNode(Node):
         # awaited (a new case or path request starts it, it stops itself when all is quiet); the freshness
         # timer fires once, at the deadline the last fresh world set (re-armed by every fresh world).
         self._timer = self.create_timer(node_config.timer_period, self._timer_callback, autostart=False)
-        self._freshness = FreshnessWatchdog(node_config.fresh_timeout)
-        self._fresh_timer = self.create_timer(max(node_config.fresh_timeout, 0.01), self._freshness_callback,
-                                              autostart=False)
-        self._fresh_armed_for = math.inf  # monotonic time the freshness timer fires (inf: it is off)
-        # While the world is not followed: one world taken every system_publish_period (the system case).
-        self._sample_timer = self.create_timer(config.system_publish_period, self._sample_callback)
         self._wake()
         self.get_logger().info(
             f'supervisor ready: robots {sorted(robots)} from {robots_file}; '
@@ -330,80 +293,21 @@ class SupervisorNode(Node):
         callback(PathResult(bool(resp.success), resp.message, wps, float(resp.length)))
 
     # ------------------------------------------------------------ callbacks
-    def _world_callback(self, data: bytes) -> None:
-        now = time.monotonic()
-        world = _decode_world(data, now)
-        latency = time.time() - world.stamp  # capture → here, on the wall clocks
-        if self._freshness.on_world(world.stale, world.frame_number, now, latency) and \
-                self._freshness.deadline < self._fresh_armed_for:
-            # The timer fires at the deadline it was armed for and then waits out the rest (below): only a
-            # deadline earlier than that one (a world that came late) re-arms it. A reset per world would
-            # wake the executor once more per world.
-            self._arm_freshness(now)
+    def pull_world(self) -> None:
+        """The newest world before a request is decided (it is only sampled while all is quiet)."""
+        self._world.pull()
+
+    def _take_world(self, world: World) -> None:
         self.sup.on_world(world)
         if self._actions is not None:
             self._actions.on_world(world)
-
-    # ------------------------------------------------------------ following or sampling the world
-    def pull_world(self) -> None:
-        """Before a request is decided: the newest world, when the world is not followed (a no-op while it is).
-
-        A world older than ``fresh_timeout`` (nothing newer came: vision is gone) is taken as stale.
-        """
-        if self._world_feed.active:
-            return
-        world = self._world_now.get()
-        if world is None:
-            return
-        age = self._world_now.age()
-        if not world.stale and age is not None and age > self._fresh_timeout:
-            world = replace(world, stale=True)  # vision is not publishing: decide nothing on this world
-        elif world is self._pulled:
-            return  # taken already, and still fresh
-        self._pulled = world
-        self.sup.on_world(world)
-
-    def _sample_callback(self) -> None:
-        self.pull_world()
-
-    def _following(self) -> None:
-        """The world is followed from now on: a fresh one is due within fresh_timeout, as after a fresh world."""
-        self._sample_timer.cancel()
-        self._freshness.expect(time.monotonic())
-        self._arm_freshness(time.monotonic())
-
-    def _sampling(self) -> None:
-        """All quiet: the world is only sampled again; no freshness deadline while nothing moves."""
-        self._fresh_timer.cancel()
-        self._fresh_armed_for = math.inf
-        self._freshness.deadline = None
-        self._sample_timer.reset()
-
-    def _freshness_callback(self) -> None:
-        now = time.monotonic()
-        world = self.sup.world
-        if self._freshness.due(now) and world is not None and not world.stale:
-            self.get_logger().warning(f'no fresh world for {self._freshness.timeout:.2f} s: stopping walking robots')
-            self.sup.on_world(replace(world, stale=True, received=now))
-        self._arm_freshness(now)  # a fresh world moved the deadline (or the timer was early): the rest of the wait
-
-    def _arm_freshness(self, now: float) -> None:
-        """Fire the freshness timer once, at the watchdog's deadline (not at all when it has none)."""
-        after = self._freshness.remaining(now)
-        if after is None:
-            self._fresh_timer.cancel()
-            self._fresh_armed_for = math.inf
-            return
-        self._fresh_timer.timer_period_ns = max(1_000_000, int(after * 1e9))
-        self._fresh_timer.reset()
-        self._fresh_armed_for = now + after
 
     def _wake(self) -> None:
         """Run the timeout timer and follow the world (from now on, until everything is quiet again)."""
         if self._timer is not None and not self._timer_on:
             self._timer_on = True
             self._timer.reset()
-            self._world_feed.want('active')
+            self._world.follow(True)
 
     def _link_callback(self, msg: RobotLink) -> None:
         self.sup.on_link(link_from_msg(msg))
@@ -425,7 +329,7 @@ class SupervisorNode(Node):
                 not (self._actions is not None and self._actions.busy):
             self._timer.cancel()  # nothing waits for a timeout: the next case or path request starts it again
             self._timer_on = False
-            self._world_feed.want('active', False)  # the world is sampled again after follow_linger
+            self._world.follow(False)  # the world is sampled again after follow_linger
 
     async def _move_to_callback(self, request: MoveTo.Request, response: MoveTo.Response) -> MoveTo.Response:
         future: Future = Future()

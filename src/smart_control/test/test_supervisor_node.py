@@ -306,10 +306,10 @@ def test_no_fresh_world_stops_walking_robots_without_visions_stale_flag(ros):
     ros.spin_until(lambda: fake.moves[1][-1].primitive == MotionCommand.STOP, 5, 'STOP')
     ros.spin_until(lambda: fake.last_task(go.task_id).state == TaskState.PAUSED, 5, 'pause')
     assert fake.last_task(go.task_id).message == 'world stale'
-    assert node._freshness.outages == 1
+    assert node._world.freshness.outages == 1
     fake.silent = False
     ros.spin_until(lambda: fake.last_task(go.task_id).state == TaskState.DONE, 30, 'arrival after resume')
-    assert node._freshness.outages == 1
+    assert node._world.freshness.outages == 1
 
 
 def test_free_ride_keepalives_same_sequence_at_the_period_then_none(ros):
@@ -362,7 +362,7 @@ def test_a_quiet_supervisor_samples_the_world_and_takes_the_newest_for_a_request
     """Nothing moving: the world is not followed (sampled every system_publish_period); a request still
     decides on the newest world, and a walking case follows every world again (docs/supervisor.md)."""
     node, fake = _start(ros, follow_linger=0.2)
-    ros.spin_until(lambda: not node._world_feed.active, 10, 'the world no longer followed')
+    ros.spin_until(lambda: not node._world.following, 10, 'the world no longer followed')
     seen: set[int] = set()
     first = fake.frame
     ros.spin_until(lambda: seen.add(node.sup.world.frame_number) or fake.frame - first >= 30, 10, '30 worlds')
@@ -375,8 +375,8 @@ def test_a_quiet_supervisor_samples_the_world_and_takes_the_newest_for_a_request
     ros.spin_until(lambda: fake.frame >= first + 34, 5, 'a fresh world published')
     resp = fake.call('move_to', robot_id=1, x=0.8, y=0.7)
     assert resp.accepted, resp.message
-    ros.spin_until(lambda: node._world_feed.active, 5, 'the world followed while the robot walks')
+    ros.spin_until(lambda: node._world.following, 5, 'the world followed while the robot walks')
     ros.spin_until(lambda: (t := fake.last_task(resp.task_id)) is not None and t.state == TaskState.DONE, 30,
                    'arrival')
     assert fake.poses[1].distance_to(0.8, 0.7) <= 0.03
-    ros.spin_until(lambda: not node._world_feed.active, 10, 'quiet again: the world no longer followed')
+    ros.spin_until(lambda: not node._world.following, 10, 'quiet again: the world no longer followed')

@@ -10,7 +10,7 @@ from rclpy.serialization import serialize_message
 
 from smart_control.supervisor.exceptions import WorldDecodeError
 from smart_control.supervisor.world_cdr import world_from_cdr
-from smart_control.supervisor_node import world_from_msg
+from smart_control.world_intake import world_from_msg
 from smart_msgs.msg import Obstacle, RobotState, WorldState
 
 
