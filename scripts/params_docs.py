@@ -64,6 +64,12 @@ NODES: tuple[NodeParams, ...] = (
     NodeParams('dashboard', ('smart_dashboard.dashboard_node:DashboardConfig',), 'docs/dashboard.md',
                'config/dashboard.yaml',
                "Parameters of the dashboard node (the operator's web page); see docs/dashboard.md."),
+    NodeParams('recorder', ('smart_record.recorder_node:RecorderNodeConfig',), 'docs/recording.md',
+               'config/recorder.yaml', 'Parameters of the recorder node (smart_record); see docs/recording.md.'),
+    NodeParams('replay', ('smart_record.replay_node:ReplayConfig',), 'docs/recording.md', 'config/replay.yaml',
+               'Parameters of the replay node (smart_record); see docs/recording.md.'),
+    NodeParams('foxglove', ('smart_record.foxglove_node:FoxgloveConfig',), 'docs/recording.md',
+               'config/foxglove.yaml', 'Parameters of the Foxglove live-view node (smart_record); see docs/recording.md.'),
 )
 
 
@@ -78,7 +84,10 @@ def file_values(root: Path, entry: NodeParams) -> dict[str, Any]:
     """The values of ``entry``'s shipped parameters file."""
     import yaml
 
-    loaded = yaml.safe_load((root / entry.yaml).read_text()) or {}
+    path = root / entry.yaml
+    if not path.is_file():  # a node's first file: --write-docs writes it with the defaults
+        return {}
+    loaded = yaml.safe_load(path.read_text()) or {}
     return (loaded.get(entry.node) or {}).get('ros__parameters') or {}
 
 
@@ -103,7 +112,11 @@ def problems(root: Path) -> list[str]:
 
     out = []
     for entry in NODES:
-        doc = yaml.safe_load((root / entry.yaml).read_text())
+        path = root / entry.yaml
+        if not path.is_file():
+            out.append(f'{entry.yaml}: missing (--write-docs writes it)')
+            continue
+        doc = yaml.safe_load(path.read_text())
         out += [f'{entry.yaml}: {p}' for p in check_file_values(entry.node, entry.config_classes(), doc)]
     return out
 
@@ -118,13 +131,13 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     use_source_tree()
     expected = expected_texts(args.root)
-    found = problems(args.root)
-    drifted = [p for p, text in expected.items() if p.read_text() != text]
+    drifted = [p for p, text in expected.items() if not p.is_file() or p.read_text() != text]
     if args.write_docs:
         for p in drifted:
             p.write_text(expected[p])
             sys.stdout.write(f'wrote {p.relative_to(args.root)}\n')
-    else:
+    found = problems(args.root)
+    if not args.write_docs:
         found += [f'{p.relative_to(args.root)}: differs from the config dataclasses' for p in drifted]
     for line in found:
         sys.stdout.write(line + '\n')

@@ -34,6 +34,7 @@ import sys
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.task import Future
 import yaml
@@ -116,6 +117,24 @@ def split_params(argv: Sequence[str]) -> tuple[list[str], list[Parameter], list[
     return rest, camera, vision
 
 
+def refuse_unknown_to_both(nodes: Sequence[Node]) -> None:
+    """A value (parameters file or ``-p``) that neither node declared is a typo: ParameterError naming it.
+
+    Each node is given the values of both (one parameters file, one ``-p`` list), so a name counts as
+    unknown only when no node of the process declared it.
+    """
+    unknown: set[str] = set()
+    for node in nodes:
+        overrides = getattr(node, '_parameter_overrides', {}) or {}
+        unknown |= {k for k in overrides if not k.startswith('qos_overrides.')}
+    unknown = {k for k in unknown if not any(node.has_parameter(k) for node in nodes)}
+    if unknown:
+        name = sorted(unknown)[0]
+        raise ParameterError('camera_vision', name, ParameterError.UNKNOWN,
+                             f'unknown parameter(s) {", ".join(sorted(unknown))} (from a parameters file or -p): '
+                             'neither camera nor vision has it')
+
+
 def main(args: list[str] | None = None) -> int:
     try:
         argv, camera_overrides, vision_overrides = split_params(sys.argv if args is None else args)
@@ -126,6 +145,7 @@ def main(args: list[str] | None = None) -> int:
     log = rclpy.logging.get_logger('camera_vision')
     try:
         both = CameraVision(camera_overrides=camera_overrides, vision_overrides=vision_overrides)
+        refuse_unknown_to_both(both.nodes)
     except SourceConfigError as err:
         log.fatal(f'bad camera source: {err}')
         rclpy.try_shutdown()

@@ -196,3 +196,22 @@ def test_direct_vision_tells_when_the_arena_is_idle_and_when_something_moves(ros
     # No frame for stale_after while idle: stale worlds, and the camera told to come back at its rate.
     ros.spin_until(lambda: worlds[-1].stale and calls[-1] is None, timeout=5, what='stale, and no longer idle')
     assert direct._diag_timer.timer_period_ns == 1_000_000_000
+
+
+def test_a_parameter_neither_node_declares_is_refused_by_name(ros, tmp_path):
+    from smart_ros.params import ParameterError
+    from smart_vision.camera_vision import refuse_unknown_to_both
+
+    folder = tmp_path / 'frames'
+    folder.mkdir()
+    cv2.imwrite(str(folder / '000.png'), moving_frames(1)[0])
+    # One parameters file gives both nodes every value: a vision name on the camera is not a typo.
+    both = CameraVision(context=ros.context,
+                        camera_overrides=[Parameter('source', value=str(folder)), Parameter('stale_after', value=0.4),
+                                          Parameter('stale_aftre', value=0.4)],
+                        vision_overrides=vision_params(tmp_path, 'typo'))
+    try:
+        with pytest.raises(ParameterError, match='stale_aftre'):
+            refuse_unknown_to_both(both.nodes)
+    finally:
+        both.destroy()
