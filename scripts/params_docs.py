@@ -69,7 +69,8 @@ NODES: tuple[NodeParams, ...] = (
     NodeParams('replay', ('smart_record.replay_node:ReplayConfig',), 'docs/recording.md', 'config/replay.yaml',
                'Parameters of the replay node (smart_record); see docs/recording.md.'),
     NodeParams('foxglove', ('smart_record.foxglove_node:FoxgloveConfig',), 'docs/recording.md',
-               'config/foxglove.yaml', 'Parameters of the Foxglove live-view node (smart_record); see docs/recording.md.'),
+               'config/foxglove.yaml',
+               'Parameters of the Foxglove live-view node (smart_record); see docs/recording.md.'),
 )
 
 
