@@ -79,19 +79,22 @@ Errors (:mod:`.exceptions`)
 ``GraphvizMissingError``.
 """
 
-from .analysis import NetReport, SoundnessResult, Violation, Witness, analyze, check_soundness
+from .analysis import DEFAULT_TIME_LIMIT, NetReport, SoundnessResult, Violation, Witness, analyze, check_soundness
 from .coverability import CoverabilityGraph, coverability_graph
 from .dot import render, to_dot
 from .exceptions import GraphvizMissingError, NetError, NotEnabledError, PetriError, PnmlError
 from .net import OMEGA, Arc, Marking, Page, PetriNet, Place, Transition
 from .pnml import dump_pnml, load_pnml, save_pnml
 from .reachability import DEFAULT_MAX_STATES, ReachabilityGraph, reachability_graph, strongly_connected_components
+from .structural import Certificate
 from .workflow import WorkflowStructure, check_workflow, short_circuit
 
 __all__ = [
     'DEFAULT_MAX_STATES',
+    'DEFAULT_TIME_LIMIT',
     'OMEGA',
     'Arc',
+    'Certificate',
     'CoverabilityGraph',
     'GraphvizMissingError',
     'Marking',

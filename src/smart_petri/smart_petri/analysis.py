@@ -13,99 +13,27 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+import time
 
 import numpy as np
 
 from .coverability import coverability_graph
 from .net import Marking, PetriNet
+from .portfolio import DEFAULT_TIME_LIMIT, portfolio_soundness
 from .reachability import (
     DEFAULT_MAX_STATES,
     CompiledNet,
     ReachabilityGraph,
-    co_reachable,
     reachability_graph,
     strongly_connected_components,
 )
-from .stubborn import reduced_deadlock
+from .verdict import SoundnessResult, Violation, Witness, from_graph, names
 from .workflow import WorkflowStructure, check_workflow, short_circuit
 
+__all__ = ['DEFAULT_TIME_LIMIT', 'NetReport', 'SoundnessResult', 'Violation', 'Witness', 'analyze',
+           'check_soundness']
 
-@dataclass(frozen=True)
-class Witness:
-    """A reachable marking and a shortest firing sequence (transition ids) reaching it from the initial marking."""
-
-    marking: Marking
-    sequence: list[str]
-
-    def describe(self, net: PetriNet) -> str:
-        """``t1 (name), t2 → [p3]``; the empty sequence reads ``the initial marking``."""
-        if not self.sequence:
-            return f'the initial marking {self.marking}'
-        seq = ', '.join(net.label(t) for t in self.sequence)
-        return f'firing {seq} gives {self.marking}'
-
-    def to_dict(self) -> dict[str, object]:
-        """JSON form."""
-        return {'marking': dict(self.marking), 'marking_text': str(self.marking), 'sequence': list(self.sequence)}
-
-
-@dataclass(frozen=True)
-class Violation:
-    """One broken property.
-
-    ``property`` is one of ``wf_structure``, ``proper_completion``,
-    ``unbounded``, ``option_to_complete``, ``dead_transition``, ``not_live``,
-    ``deadlock``, ``undecided``.
-    """
-
-    property: str
-    message: str
-    witness: Witness | None = None
-    transition: str | None = None
-
-    def to_dict(self) -> dict[str, object]:
-        """JSON form."""
-        return {'property': self.property, 'message': self.message,
-                'witness': self.witness.to_dict() if self.witness else None, 'transition': self.transition}
-
-
-@dataclass(frozen=True)
-class SoundnessResult:
-    """Verdict of :func:`check_soundness`.
-
-    ``sound`` is True only when soundness is proven. ``decided`` is False when
-    the state cap stopped exploration before any verdict (then ``sound`` is
-    False and the counterexample says so). The three conditions are True,
-    False, or None when not established.
-    """
-
-    sound: bool
-    decided: bool
-    structure: WorkflowStructure
-    option_to_complete: bool | None
-    proper_completion: bool | None
-    no_dead_transitions: bool | None
-    bounded: bool | None
-    reachable_markings: int
-    cap_reached: bool
-    violations: list[Violation] = field(default_factory=list)
-
-    @property
-    def is_wf_net(self) -> bool:
-        """The net has the WF-net structure."""
-        return self.structure.is_wf_net
-
-    @property
-    def counterexample(self) -> str:
-        """Human-readable reason(s) why the net is not (proven) sound; empty when sound."""
-        return '\n'.join(v.message for v in self.violations)
-
-    def __bool__(self) -> bool:
-        return self.sound
-
-
-def _names(net: PetriNet, nodes: list[str]) -> str:
-    return ', '.join(net.label(n) for n in nodes)
+_names = names
 
 
 def _witness(rg: ReachabilityGraph, i: int) -> Witness:
@@ -113,105 +41,53 @@ def _witness(rg: ReachabilityGraph, i: int) -> Witness:
 
 
 def _pump_violation(net: PetriNet, rg: ReachabilityGraph) -> Violation:
-    pump = rg.pump
-    again = ', '.join(net.label(t) for t in pump.repeat)
-    if pump.sequence:
-        start = f'{Witness(pump.smaller, pump.sequence).describe(net)}; from there, firing'
-    else:
-        start = f'from the initial marking {pump.smaller}, firing'
-    return Violation(
-        'unbounded',
-        f'the net is unbounded: {start} {again} gives {pump.larger}, which strictly covers {pump.smaller}, '
-        f'so that sequence can be repeated forever and {_names(net, pump.growing)} grow(s) without bound',
-        Witness(pump.larger, pump.sequence + pump.repeat))
+    from .verdict import pump
+    p = rg.pump
+    return pump(net, p.smaller, p.larger, p.sequence, p.repeat)
 
 
-def _soundness(net: PetriNet, structure: WorkflowStructure, rg: ReachabilityGraph) -> SoundnessResult:
-    violations: list[Violation] = []
-    sink = structure.sink
-    final = rg.index(structure.final_marking())
-    k = rg.places.index(sink)
-    totals = rg.states.sum(axis=1, dtype=np.int64)
-    improper = np.nonzero((rg.states[:, k] >= 1) & (totals > 1))[0]
-    proper: bool | None = True if rg.complete else None
-    if improper.size:
-        proper = False
-        w = _witness(rg, int(improper[0]))
-        extra = Marking({p: n - (1 if p == sink else 0) for p, n in w.marking.items()})
-        violations.append(Violation(
-            'proper_completion',
-            f'proper completion fails: {w.describe(net)}, which marks the sink place {net.label(sink)} '
-            f'while tokens remain elsewhere ({extra} besides [{sink}])', w))
-    bounded: bool | None = True if rg.complete else None
-    if rg.pump is not None:
-        bounded = False
-        violations.append(_pump_violation(net, rg))
-    option: bool | None = None
-    dead_free: bool | None = None
-    dead = [i for i in rg.dead_markings() if i != final]
-    if dead:
-        option = False
-        w = _witness(rg, dead[0])
-        more = f' ({len(dead)} such dead markings)' if len(dead) > 1 else ''
-        violations.append(Violation(
-            'option_to_complete',
-            f'option to complete fails: {w.describe(net)}, a deadlock: no transition is enabled and it is not '
-            f'the final marking [{sink}]{more}', w))
-    if rg.complete:
-        ok = co_reachable(len(rg), rg.src, rg.dst, [final] if final is not None else [])
-        stuck = np.nonzero(~ok)[0]
-        if stuck.size and not dead:
-            w = _witness(rg, int(stuck[0]))
-            violations.append(Violation(
-                'option_to_complete',
-                f'option to complete fails: {w.describe(net)}, from which the final marking [{sink}] can never be '
-                f'reached (every continuation stays in markings without it)', w))
-        option = not stuck.size
-        fired = rg.fired()
-        never = [t for t in rg.transitions if t not in fired]
-        dead_free = not never
-        for t in never:
-            violations.append(Violation(
-                'dead_transition', f'transition {net.label(t)} is dead: it is not enabled in any marking '
-                f'reachable from [{structure.source}]', transition=t))
-    decided = rg.complete or bool(violations)
-    if not decided:
-        # the cap stopped the full search: a stubborn-set reduced search still finds every deadlock
-        final_row = list(net.marking_vector(structure.final_marking()))
-        found = reduced_deadlock(rg.compiled, rg.states[0].tolist(), final_row, rg.max_states)
-        if found is not None:
-            row, seq, explored, _ = found
-            w = Witness(net.marking_from_vector(row), [rg.transitions[t] for t in seq])
-            option = False
-            violations.append(Violation(
-                'option_to_complete',
-                f'option to complete fails: {w.describe(net)}, a deadlock: no transition is enabled and it is not '
-                f'the final marking [{sink}] (found by the partial-order reduced search, {explored} markings, '
-                f'after the full search reached its cap; the sequence need not be the shortest)', w))
-            decided = True
-    if not decided:
-        violations.append(Violation(
+def _deadline(time_limit: float | None) -> float | None:
+    return None if time_limit is None else time.monotonic() + time_limit
+
+
+def explored_soundness(net: PetriNet, structure: WorkflowStructure, *, max_states: int = DEFAULT_MAX_STATES,
+                       time_limit: float | None = None) -> SoundnessResult:
+    """The exact search alone: the whole breadth-first state space (up to the cap and the time limit)."""
+    began = time.monotonic()
+    rg = reachability_graph(net, structure.initial_marking(), max_states=max_states, deadline=_deadline(time_limit))
+    res = from_graph(net, structure, rg)
+    if not res.decided:
+        why = (f'the state cap of {rg.max_states} markings was reached' if rg.cap_reached
+               else f'the time limit of {time_limit:g} s passed')
+        res.violations.append(Violation(
             'undecided',
-            f'soundness not decided: the state cap of {rg.max_states} markings was reached before a verdict. '
-            f'Explored: every marking within {max(rg.depth - 1, 0)} firings of [{structure.source}] and some at '
-            f'{rg.depth}; among them no improper completion, no deadlock, no pump (M < M\' on a path), and the '
-            f'partial-order reduced search found no deadlock either; raise max_states'))
-    sound = rg.complete and not violations
-    return SoundnessResult(sound, decided, structure, option, proper, dead_free, bounded, len(rg),
-                           rg.cap_reached, violations)
+            f'soundness not decided: {why} before a verdict. Explored: every marking within '
+            f'{max(rg.depth - 1, 0)} firings of [{structure.source}] and some at {rg.depth}; among them no improper '
+            f'completion, no deadlock, no pump (M < M\' on a path)'))
+    from dataclasses import replace
+    return replace(res, elapsed=time.monotonic() - began)
 
 
-def check_soundness(net: PetriNet, *, max_states: int = DEFAULT_MAX_STATES) -> SoundnessResult:
+def check_soundness(net: PetriNet, *, max_states: int = DEFAULT_MAX_STATES,
+                    time_limit: float | None = DEFAULT_TIME_LIMIT, explore: bool = False) -> SoundnessResult:
     """Van der Aalst soundness of a WF-net, from the marking [i] (the file's own initial marking is not used).
 
-    A net that is not a WF-net is reported unsound with the structural reasons.
+    The portfolio of :mod:`.portfolio` decides (the first verdict of the
+    structural, depth-first and breadth-first procedures); ``explore`` uses
+    the breadth-first search of the whole state space alone (the exact
+    reference). Within ``time_limit`` seconds (None: no limit but the state
+    cap) the answer is sound (True, with the complete state space or a
+    structural certificate), unsound (False, with a replayed witness), or not
+    decided (None, with what was explored). A net that is not a WF-net is
+    reported unsound with the structural reasons.
     """
     structure = check_workflow(net)
     if not structure.is_wf_net:
         v = Violation('wf_structure', 'not a WF-net: ' + '; '.join(structure.problems))
-        return SoundnessResult(False, True, structure, None, None, None, None, 0, False, [v])
-    rg = reachability_graph(net, structure.initial_marking(), max_states=max_states)
-    return _soundness(net, structure, rg)
+        return SoundnessResult(False, True, structure, None, None, None, None, 0, False, [v], decided_by='structure')
+    if explore:
+        return explored_soundness(net, structure, max_states=max_states, time_limit=time_limit)
+    return portfolio_soundness(net, structure, time_limit=time_limit, max_states=max_states)
 
 
 # -- liveness -----------------------------------------------------------------------------------
@@ -256,7 +132,13 @@ def _liveness(net: PetriNet, rg: ReachabilityGraph) -> tuple[bool | None, Violat
 
 @dataclass
 class NetReport:
-    """Everything ``smart-petri check`` prints; see :func:`analyze`."""
+    """Everything ``smart-petri check`` prints; see :func:`analyze`.
+
+    Fields that need the whole state space (``bound``, ``reachable_markings``,
+    the full ``deadlocks`` list, ``dead_transitions``) are None when it was not
+    explored; ``bounded``, ``safe`` and ``live`` then come from the verdict's
+    evidence or are None ("not decided").
+    """
 
     net: PetriNet
     structure: WorkflowStructure
@@ -269,7 +151,7 @@ class NetReport:
     safe: bool | None
     live: bool | None
     liveness_of: str
-    reachable_markings: int
+    reachable_markings: int | None
     cap_reached: bool
     max_states: int
     deadlocks: list[Witness]
@@ -277,17 +159,21 @@ class NetReport:
     dead_transitions: list[str] | None
     violations: list[Violation]
     notes: list[str]
+    time_limit: float | None = None
+    explored_markings: int = 0
 
     @property
-    def sound(self) -> bool:
-        """The net is a sound WF-net."""
-        return bool(self.soundness and self.soundness.sound)
+    def sound(self) -> bool | None:
+        """The WF-net's soundness (True, False, None = not decided); False for a net that is not a WF-net."""
+        if self.soundness is None:
+            return False
+        return self.soundness.sound
 
     @property
     def ok(self) -> bool:
         """The check passes: a sound WF-net, or a net that is not a WF-net but is bounded and live."""
         if self.structure.is_wf_net:
-            return self.sound
+            return self.sound is True
         return self.bounded is True and self.live is True
 
     @property
@@ -298,38 +184,26 @@ class NetReport:
     def to_dict(self) -> dict[str, object]:
         """The JSON document of ``smart-petri check --json``."""
         s = self.soundness
+        verdict = s.to_dict() if s else {'sound': False, 'soundness_decided': True, 'option_to_complete': None,
+                                         'proper_completion': None, 'no_dead_transitions': None,
+                                         'decided_by': 'structure', 'certificates': [], 'explored': {}}
+        verdict.pop('bounded', None)
         return {
-            'net': self.net.id,
-            'name': self.net.name,
-            'places': len(self.net.places),
-            'transitions': len(self.net.transitions),
-            'arcs': len(self.net.arcs),
-            'is_wf_net': self.structure.is_wf_net,
-            'source': self.structure.source,
-            'sink': self.structure.sink,
+            'net': self.net.id, 'name': self.net.name, 'places': len(self.net.places),
+            'transitions': len(self.net.transitions), 'arcs': len(self.net.arcs),
+            'is_wf_net': self.structure.is_wf_net, 'source': self.structure.source, 'sink': self.structure.sink,
             'wf_problems': list(self.structure.problems),
-            'sound': self.sound,
-            'soundness_decided': s.decided if s else None,
-            'option_to_complete': s.option_to_complete if s else None,
-            'proper_completion': s.proper_completion if s else None,
-            'no_dead_transitions': s.no_dead_transitions if s else None,
+            **verdict,
             'analysed_from': dict(self.analysed_from),
-            'bounded': self.bounded,
-            'bound': self.bound,
-            'unbounded_places': list(self.unbounded_places),
-            'safe': self.safe,
-            'live': self.live,
-            'liveness_of': self.liveness_of,
-            'reachable_markings': self.reachable_markings,
-            'cap_reached': self.cap_reached,
-            'max_states': self.max_states,
-            'deadlocks': [w.to_dict() for w in self.deadlocks],
-            'deadlocks_complete': self.deadlocks_complete,
+            'bounded': self.bounded, 'bound': self.bound, 'unbounded_places': list(self.unbounded_places),
+            'safe': self.safe, 'live': self.live, 'liveness_of': self.liveness_of,
+            'reachable_markings': self.reachable_markings, 'explored_markings': self.explored_markings,
+            'cap_reached': self.cap_reached, 'max_states': self.max_states, 'time_limit_s': self.time_limit,
+            'deadlocks': [w.to_dict() for w in self.deadlocks], 'deadlocks_complete': self.deadlocks_complete,
             'dead_transitions': self.dead_transitions,
             'counterexample': self.counterexample or None,
             'violations': [v.to_dict() for v in self.violations],
-            'notes': list(self.notes),
-            'ok': self.ok,
+            'notes': list(self.notes), 'ok': self.ok,
         }
 
 
@@ -340,19 +214,23 @@ MAX_COVERABILITY_NODES = 20_000  # report details only: the verdict and the pump
 MAX_LISTED_DEADLOCKS = 10
 
 
-def analyze(net: PetriNet, *, marking: Mapping[str, int] | None = None,
-            max_states: int = DEFAULT_MAX_STATES) -> NetReport:
-    """Analyse the net: WF structure and soundness, boundedness, safeness, deadlocks, dead transitions, liveness.
+@dataclass
+class _Facts:
+    """What ``analyze`` collects before it builds the report."""
 
-    A WF-net is analysed from [i] (its soundness marking); ``live`` is then the
-    liveness of the short-circuited net N̄ (t*: o → i), which together with
-    boundedness is equivalent to soundness, and ``deadlocks`` are the dead
-    markings other than [o]. Any other net is analysed from ``marking``
-    (default: its initial marking M⁰) and ``live`` is its own liveness.
-    """
-    structure = check_workflow(net)
-    notes: list[str] = []
-    cn = CompiledNet(net)
+    bounded: bool | None = None
+    bound: int | None = None
+    bounds: dict[str, float] = field(default_factory=dict)
+    unbounded: list[str] = field(default_factory=list)
+    safe: bool | None = None
+    live: bool | None = None
+    deadlocks: list[Witness] = field(default_factory=list)
+    dead_transitions: list[str] | None = None
+    violations: list[Violation] = field(default_factory=list)
+
+
+def _start(net: PetriNet, structure: WorkflowStructure, marking: Mapping[str, int] | None,
+           notes: list[str]) -> Marking:
     if structure.is_wf_net:
         start = structure.initial_marking()
         if marking is not None and Marking(marking) != start:
@@ -360,84 +238,152 @@ def analyze(net: PetriNet, *, marking: Mapping[str, int] | None = None,
         elif net.initial_marking() and net.initial_marking() != start:
             notes.append(f'the initial marking {net.initial_marking()} of the file is not used: '
                          f'a WF-net is analysed from [{structure.source}]')
-    else:
-        start = net.initial_marking() if marking is None else Marking(marking)
-        if not start:
-            notes.append('the initial marking is empty')
-    rg = reachability_graph(net, start, max_states=max_states, compiled=cn)
-    violations: list[Violation] = []
-    soundness: SoundnessResult | None
-    if structure.is_wf_net:
-        soundness = _soundness(net, structure, rg)
-    else:
-        soundness = None
+        return start
+    start = net.initial_marking() if marking is None else Marking(marking)
+    if not start:
+        notes.append('the initial marking is empty')
+    return start
 
-    bounds: dict[str, float] = dict(rg.place_bounds())
-    unbounded: list[str] = []
-    dead_transitions: list[str] | None = None
+
+def _graph_facts(net: PetriNet, rg: ReachabilityGraph, start: Marking, max_states: int,
+                 notes: list[str]) -> _Facts:
+    """Bounds, boundedness, safeness and dead transitions from a (complete or pumped) graph."""
+    f = _Facts(bounds=dict(rg.place_bounds()))
     if rg.complete:
-        bounded: bool | None = True
+        f.bounded = True
         fired = rg.fired()
-        dead_transitions = [t for t in rg.transitions if t not in fired]
+        f.dead_transitions = [t for t in rg.transitions if t not in fired]
     elif rg.pump is not None:
-        bounded = False
-        cg = coverability_graph(net, start, max_nodes=min(max_states, MAX_COVERABILITY_NODES))
-        unbounded = cg.unbounded_places or list(rg.pump.growing)
+        f.bounded = False
+        cap = min(max_states, MAX_COVERABILITY_NODES)
+        cg = coverability_graph(net, start, max_nodes=cap)
+        f.unbounded = cg.unbounded_places or list(rg.pump.growing)
         if not cg.cap_reached:
-            bounds = cg.bounds()
+            f.bounds = cg.bounds()
             fired = cg.fired()
-            dead_transitions = [t for t in net.transitions if t not in fired]
+            f.dead_transitions = [t for t in net.transitions if t not in fired]
         else:
-            notes.append(f'the coverability graph reached the cap of {min(max_states, MAX_COVERABILITY_NODES)} '
-                         f'nodes: the unbounded places listed may be incomplete, dead transitions are not decided')
-        for p in unbounded:
-            bounds[p] = float('inf')
+            notes.append(f'the coverability graph reached the cap of {cap} nodes: the unbounded places listed may '
+                         f'be incomplete, dead transitions are not decided')
+        for p in f.unbounded:
+            f.bounds[p] = float('inf')
     else:
-        bounded = None
-        notes.append(f'state cap of {max_states} markings reached: bounded, live and dead transitions are '
-                     f'not decided')
-    bound = int(max(bounds.values(), default=0)) if bounded else None
-    if bounded is False:
-        safe: bool | None = False
-    elif bounded:
-        safe = bound <= 1
+        why = f'state cap of {max_states} markings reached' if rg.cap_reached else 'time limit reached'
+        notes.append(f'{why}: bounded, live and dead transitions are not decided')
+    f.bound = int(max(f.bounds.values(), default=0)) if f.bounded else None
+    if f.bounded is False:
+        f.safe = False
+    elif f.bounded:
+        f.safe = f.bound <= 1
     else:
-        safe = False if max(bounds.values(), default=0) > 1 else None
+        f.safe = False if max(f.bounds.values(), default=0) > 1 else None
+    return f
 
-    final = rg.index(structure.final_marking()) if structure.is_wf_net else None
-    dead_idx = [i for i in rg.dead_markings() if i != final]
-    deadlocks = [_witness(rg, i) for i in dead_idx[:MAX_LISTED_DEADLOCKS]]
-    if len(dead_idx) > MAX_LISTED_DEADLOCKS:
-        notes.append(f'{len(dead_idx)} deadlocks; the first {MAX_LISTED_DEADLOCKS} are listed')
 
+def _verdict_facts(net: PetriNet, sr: SoundnessResult) -> _Facts:
+    """What the verdict's evidence says when the state space was not explored."""
+    f = _Facts(bounded=sr.bounded)
+    cert = next((c for c in sr.certificates if c.proves == 'bounded'), None)
+    if cert is not None and all(b <= 1 for b in cert.data['place_bounds'].values()):
+        f.safe = True
+    if sr.bounded is False:
+        f.safe = False
+        pumped = next(v for v in sr.violations if v.property == 'unbounded')
+        larger = pumped.witness.marking
+        smaller = net.fire_sequence(sr.structure.initial_marking(),
+                                    pumped.witness.sequence[:len(pumped.witness.sequence) - len(pumped.repeat)])
+        f.unbounded = [p for p in net.place_ids if larger[p] > smaller[p]]
+    for v in sr.violations:
+        if v.property == 'option_to_complete' and v.witness and net.is_dead(v.witness.marking):
+            f.deadlocks.append(v.witness)
+    dead = [v.transition for v in sr.violations if v.property == 'dead_transition']
+    f.dead_transitions = dead if dead or sr.no_dead_transitions is False else (
+        [] if sr.no_dead_transitions else None)
+    if sr.sound:
+        f.live = True  # N sound ⇔ N̄ live and bounded
+    elif any(w.marking[sr.structure.sink] == 0 for w in f.deadlocks):
+        f.live = False  # a dead marking without a token on o is dead in N̄ too
+    return f
+
+
+def _wf_liveness(net: PetriNet, structure: WorkflowStructure, sr: SoundnessResult, start: Marking,
+                 max_states: int, deadline: float | None, notes: list[str]) -> bool | None:
+    if sr.sound:
+        return True  # N sound ⇔ N̄ live and bounded
+    closed = short_circuit(net, structure)
+    rg2 = reachability_graph(closed, start, max_states=max_states, deadline=deadline)
+    live, _ = _liveness(closed, rg2)
+    if live is None and rg2.pump is not None:
+        notes.append('the short-circuited net is unbounded: its liveness is not decided')
+    return live
+
+
+def _other_net(net: PetriNet, rg: ReachabilityGraph, f: _Facts, max_states: int) -> None:
+    """Liveness and the violations of a net that is not a WF-net (its own liveness, from its marking)."""
+    if f.bounded is False and f.dead_transitions:
+        f.live = False
+        f.violations.append(Violation('not_live', f'not live: {_names(net, f.dead_transitions)} are dead',
+                                      transition=f.dead_transitions[0]))
+    else:
+        f.live, why = _liveness(net, rg)
+        if why is not None:
+            f.violations.append(why)
+    if rg.pump is not None:
+        f.violations.append(_pump_violation(net, rg))
+    if not rg.complete and rg.pump is None:
+        what = f'state cap of {max_states} markings reached' if rg.cap_reached else 'time limit reached'
+        f.violations.append(Violation('undecided', what))
+    for t in f.dead_transitions or []:
+        f.violations.append(Violation('dead_transition', f'transition {net.label(t)} is dead', transition=t))
+
+
+def analyze(net: PetriNet, *, marking: Mapping[str, int] | None = None, max_states: int = DEFAULT_MAX_STATES,
+            time_limit: float | None = DEFAULT_TIME_LIMIT, explore: bool = False) -> NetReport:
+    """Analyse the net: WF structure and soundness, boundedness, safeness, deadlocks, dead transitions, liveness.
+
+    A WF-net is analysed from [i] (its soundness marking) by the portfolio
+    of :func:`check_soundness`; when its breadth-first search finished (small
+    nets), or with ``explore`` (the whole state space, the exact search), the
+    report also has the bound, every deadlock and the dead transitions, and
+    ``live`` is the liveness of the short-circuited net N̄ (t*: o → i),
+    which together with boundedness is equivalent to soundness. Any other
+    net is explored from ``marking`` (default: its initial marking M⁰) and
+    ``live`` is its own liveness. ``time_limit`` bounds each exploration.
+    """
+    structure = check_workflow(net)
+    notes: list[str] = []
+    start = _start(net, structure, marking, notes)
+    deadline = _deadline(time_limit)
+    sr: SoundnessResult | None = None
+    rg: ReachabilityGraph | None = None
     if structure.is_wf_net:
-        liveness_of = 'the short-circuited net (t*: o → i)'
-        if soundness.sound:
-            live: bool | None = True  # N sound ⇔ N̄ live and bounded
-        else:
-            closed = short_circuit(net, structure)
-            rg2 = reachability_graph(closed, start, max_states=max_states)
-            live, _ = _liveness(closed, rg2)
-            if live is None and rg2.pump is not None:
-                notes.append('the short-circuited net is unbounded: its liveness is not decided')
-        violations.extend(soundness.violations)
+        sr = check_soundness(net, max_states=max_states, time_limit=time_limit, explore=explore)
+        rg = sr.graph if (explore or (sr.graph is not None and (sr.graph.complete or sr.graph.pump))) else None
     else:
+        rg = reachability_graph(net, start, max_states=max_states, compiled=CompiledNet(net), deadline=deadline)
+    if rg is not None:
+        f = _graph_facts(net, rg, start, max_states, notes)
+        final = rg.index(structure.final_marking()) if structure.is_wf_net else None
+        dead_idx = [i for i in rg.dead_markings() if i != final]
+        f.deadlocks = [_witness(rg, i) for i in dead_idx[:MAX_LISTED_DEADLOCKS]]
+        if len(dead_idx) > MAX_LISTED_DEADLOCKS:
+            notes.append(f'{len(dead_idx)} deadlocks; the first {MAX_LISTED_DEADLOCKS} are listed')
+    else:
+        f = _verdict_facts(net, sr)
+        notes.append('the state space was not explored completely: bound, reachable markings and the full list of '
+                     'deadlocks are not given (--explore asks for them)')
+    if sr is not None:
+        if rg is not None:
+            f.live = _wf_liveness(net, structure, sr, start, max_states, deadline, notes)
+        f.violations.extend(sr.violations)
+        liveness_of = 'the short-circuited net (t*: o → i)'
+    else:
+        _other_net(net, rg, f, max_states)
         liveness_of = 'the net'
-        if bounded is False and dead_transitions:
-            live = False
-            violations.append(Violation('not_live', f'not live: {_names(net, dead_transitions)} are dead',
-                                        transition=dead_transitions[0]))
-        else:
-            live, why = _liveness(net, rg)
-            if why is not None:
-                violations.append(why)
-        if rg.pump is not None:
-            violations.append(_pump_violation(net, rg))
-        if not rg.complete and rg.pump is None:
-            violations.append(Violation('undecided', f'state cap of {max_states} markings reached'))
-        if dead_transitions:
-            for t in dead_transitions:
-                violations.append(Violation('dead_transition', f'transition {net.label(t)} is dead', transition=t))
-    return NetReport(net, structure, start, soundness, bounded, bound, bounds,
-                     unbounded, safe, live, liveness_of, len(rg), rg.cap_reached, max_states, deadlocks,
-                     rg.complete, dead_transitions, violations, notes)
+    explored = len(rg) if rg is not None else max((v.get('markings', 0) for v in sr.explored.values()
+                                                   if isinstance(v, dict)), default=0)
+    reachable = len(rg) if rg is not None and rg.complete else None
+    return NetReport(net, structure, start, sr, f.bounded, f.bound, f.bounds, f.unbounded, f.safe, f.live,
+                     liveness_of, reachable, bool(rg is not None and rg.cap_reached) or bool(sr and sr.cap_reached),
+                     max_states, f.deadlocks, bool(rg is not None and rg.complete), f.dead_transitions, f.violations,
+                     notes, time_limit, explored)

@@ -2,14 +2,14 @@
 
 Commands::
 
-    smart-petri check NET.pnml [--json] [--max-states N]
+    smart-petri check NET.pnml [--json] [--time-limit S] [--explore] [--max-states N]
     smart-petri draw NET.pnml -o net.svg [--marking p=1,q=2]
     smart-petri simulate NET.pnml --steps N [--seed S] [--json]
 
 Exit status: 0 when the check passes (a sound WF-net, or a bounded and live
 net that is not a WF-net; for draw/simulate: done), 1 when the file is read
-fine but the net fails a property (or a picture cannot be made because
-Graphviz is missing), 2 on bad input (unreadable or refused PNML, bad
+fine but the net fails a property or it is not decided within the time
+limit (or a picture cannot be made because Graphviz is missing), 2 on bad input (unreadable or refused PNML, bad
 arguments).
 """
 
@@ -22,13 +22,16 @@ import random
 import sys
 from typing import TextIO
 
-from .analysis import NetReport, analyze
+from .analysis import DEFAULT_TIME_LIMIT, NetReport, analyze
 from .dot import render
 from .exceptions import GraphvizMissingError, PetriError, PnmlError
 from .net import Marking, PetriNet
 from .pnml import load_pnml
 from .reachability import DEFAULT_MAX_STATES
 from .workflow import check_workflow
+
+#: Default time limit of ``check --explore`` (seconds): the whole state space of 10^6 markings takes a few.
+EXPLORE_TIME_LIMIT = 120.0
 
 EXIT_OK = 0
 EXIT_FAILS = 1
@@ -47,8 +50,9 @@ def format_report(report: NetReport, source: str) -> str:
              f'places: {len(net.places)}', f'transitions: {len(net.transitions)}', f'arcs: {len(net.arcs)}']
     if s.is_wf_net:
         lines.append(f'is_wf_net: yes (source {net.label(s.source)}, sink {net.label(s.sink)})')
-        lines.append(f'sound: {_yes(report.sound) if report.soundness.decided else "unknown (state cap reached)"}')
         sr = report.soundness
+        how = f', {sr.decided_by}, {sr.elapsed:.2f} s' if sr.decided else ''
+        lines.append(f'sound: {_yes(report.sound) if sr.decided else "not decided"}{how}')
         lines.append(f'  option_to_complete: {_yes(sr.option_to_complete)}, proper_completion: '
                      f'{_yes(sr.proper_completion)}, no_dead_transitions: {_yes(sr.no_dead_transitions)}')
     else:
@@ -64,8 +68,13 @@ def format_report(report: NetReport, source: str) -> str:
         lines.append('bounded: unknown')
     lines.append(f'safe: {_yes(report.safe)}')
     lines.append(f'live: {_yes(report.live)} (liveness of {report.liveness_of})')
-    cap = f' (state cap of {report.max_states} reached: more exist)' if report.cap_reached else ''
-    lines.append(f'reachable_markings: {report.reachable_markings}{cap}')
+    if report.reachable_markings is not None:
+        lines.append(f'reachable_markings: {report.reachable_markings}')
+    else:
+        cap = f', state cap of {report.max_states} reached' if report.cap_reached else ''
+        lines.append(f'reachable_markings: unknown ({report.explored_markings} explored{cap})')
+    if s.is_wf_net:
+        lines.extend(f'certificate: {c.proves}: {c.argument}' for c in report.soundness.certificates)
     if report.deadlocks:
         lines.append(f'deadlocks: {len(report.deadlocks)}' + ('' if report.deadlocks_complete else ' found so far'))
         for w in report.deadlocks:
@@ -82,7 +91,8 @@ def format_report(report: NetReport, source: str) -> str:
         lines.append('counterexample:')
         lines.extend(f'  {line}' for line in report.counterexample.splitlines())
     lines.extend(f'note: {note}' for note in report.notes)
-    lines.append(f'result: {"PASS" if report.ok else "FAIL"}')
+    undecided = s.is_wf_net and report.sound is None
+    lines.append(f'result: {"PASS" if report.ok else "FAIL (not decided)" if undecided else "FAIL"}')
     return '\n'.join(lines)
 
 
@@ -112,7 +122,9 @@ def _start_marking(net: PetriNet) -> Marking:
 def cmd_check(args: argparse.Namespace, out: TextIO) -> int:
     """``check``: analyse and print; exit 0 when the net passes."""
     net = load_pnml(args.net)
-    report = analyze(net, max_states=args.max_states)
+    limit = args.time_limit if args.time_limit is not None else (
+        EXPLORE_TIME_LIMIT if args.explore else DEFAULT_TIME_LIMIT)
+    report = analyze(net, max_states=args.max_states, time_limit=limit or None, explore=args.explore)
     if args.json:
         doc = report.to_dict()
         doc['file'] = args.net
@@ -167,6 +179,11 @@ def build_parser() -> argparse.ArgumentParser:
     check.add_argument('--json', action='store_true', help='print one JSON document')
     check.add_argument('--max-states', type=int, default=DEFAULT_MAX_STATES,
                        help=f'state cap of the reachability graph (default {DEFAULT_MAX_STATES})')
+    check.add_argument('--time-limit', type=float, default=None, metavar='S',
+                       help=f'seconds before an undecided verdict (default {DEFAULT_TIME_LIMIT:g}, with --explore '
+                            f'{EXPLORE_TIME_LIMIT:g}; 0 = no limit but the state cap)')
+    check.add_argument('--explore', action='store_true',
+                       help='explore the whole state space (bound, every deadlock, reachable markings)')
     check.set_defaults(func=cmd_check)
     draw = sub.add_parser('draw', help='picture with the marking (DOT; SVG/PNG/PDF need Graphviz dot)')
     draw.add_argument('net', help='PNML file')
@@ -193,8 +210,9 @@ def main(argv: Sequence[str] | None = None, out: TextIO | None = None, err: Text
         args = parser.parse_args(argv)
     except SystemExit as exc:
         return int(exc.code or 0) and EXIT_BAD_INPUT
-    if getattr(args, 'max_states', 1) < 1 or getattr(args, 'steps', 0) < 0:
-        err.write('smart-petri: --max-states must be >= 1 and --steps >= 0\n')
+    if getattr(args, 'max_states', 1) < 1 or getattr(args, 'steps', 0) < 0 or (getattr(args, 'time_limit', 0)
+                                                                                or 0) < 0:
+        err.write('smart-petri: --max-states must be >= 1, --steps and --time-limit >= 0\n')
         return EXIT_BAD_INPUT
     try:
         return args.func(args, out)

@@ -27,15 +27,16 @@ exploration stops at the first level that shows a pump. See
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Generator, Mapping
 from dataclasses import dataclass
 from functools import cached_property
 import random
+import time
 
 import numpy as np
 
 from .exceptions import NetError
-from .invariants import covered_places
+from .invariants import MAX_FARKAS_ROWS, covered_places
 from .net import Marking, PetriNet
 
 #: Default limit on the number of reachable markings explored.
@@ -80,7 +81,7 @@ def _linear_hash(values: list[int], weights: list[int]) -> int:
 class CompiledNet:
     """The net as arrays: per-transition input places/weights, the change vector Δt = W(t,·) − W(·,t), hashes."""
 
-    def __init__(self, net: PetriNet) -> None:
+    def __init__(self, net: PetriNet, farkas_rows: int = MAX_FARKAS_ROWS) -> None:
         self.net = net
         self.places = net.place_ids
         self.transitions = net.transition_ids
@@ -111,7 +112,7 @@ class CompiledNet:
         self.t_hash = np.array(self.t_hash_py, dtype=np.uint64)
         self.t_sum = self.incidence.sum(axis=1) if n_p else np.zeros(n_t, dtype=np.int64)
         #: places in the support of a semi-positive P-invariant: no pump can change them.
-        self.covered = covered_places(self.incidence)
+        self.covered = covered_places(self.incidence, farkas_rows)
         self.key_weights = [w if c else 0 for w, c in zip(self.hash_weights, self.covered.tolist(), strict=True)]
         self.t_key = np.array([_linear_hash(row, self.key_weights) for row in inc], dtype=np.uint64)
         #: a pump needs a transition that adds tokens and a place no invariant covers.
@@ -291,6 +292,8 @@ class ReachabilityGraph:
         self.max_states = max_states
         self._pump_pair = pump_pair
         self.pump = self._make_pump() if pump_pair else None
+        #: exploration was stopped by a time limit before it ended (``complete`` is then False).
+        self.timed_out = False
 
     @cached_property
     def src(self) -> np.ndarray:
@@ -301,7 +304,7 @@ class ReachabilityGraph:
     @property
     def complete(self) -> bool:
         """True iff the graph holds every reachable marking and every edge."""
-        return not self.cap_reached and self.pump is None
+        return not self.cap_reached and self.pump is None and not self.timed_out
 
     def __len__(self) -> int:
         return len(self.states)
@@ -512,6 +515,8 @@ class _Explorer:
         self.pump: tuple[int, int] | None = None
         self.expanded = 0
         self.depth = 0
+        self.chunk = WIDE_CHUNK
+        self.finished = False  # steps() ran to its end (complete, cap or pump)
 
     def _record(self, lo: int, hi: int, counts: np.ndarray, tr: np.ndarray, dst: np.ndarray, lost: bool) -> None:
         self.expanded = lo if lost else hi  # a level that lost successors is not fully expanded
@@ -534,10 +539,17 @@ class _Explorer:
 
         Chunks go in source order, so the numbering is the one of the whole level at once.
         """
+        for _ in self.wide_steps(lo, hi):
+            pass
+
+    def wide_steps(self, lo: int, hi: int) -> Generator[None, None, None]:
+        """:meth:`wide_level`, yielding after each chunk of ``self.chunk`` sources."""
         lost = False
-        for a in range(lo, hi, WIDE_CHUNK):
-            self._wide_chunk(a, min(hi, a + WIDE_CHUNK))
-            lost = lost or self.expanded < min(hi, a + WIDE_CHUNK)
+        for a in range(lo, hi, self.chunk):
+            self._wide_chunk(a, min(hi, a + self.chunk))
+            lost = lost or self.expanded < min(hi, a + self.chunk)
+            if a + self.chunk < hi:
+                yield
         self.expanded = lo if lost else hi
 
     def _wide_chunk(self, lo: int, hi: int) -> None:
@@ -655,16 +667,24 @@ class _Explorer:
             self._tree(start, np.array(new_src, dtype=np.int64), np.array(new_tr, dtype=np.int64))
 
     def run(self) -> None:
+        """Explore to the end (every reachable marking, the cap, or a pump)."""
+        for _ in self.steps():
+            pass
+
+    def steps(self) -> Generator[None, None, None]:
+        """The exploration, yielding after every level and every chunk of a wide level (for time-slicing)."""
         lo, hi = 0, 1  # the current BFS level is markings lo..hi-1
         while lo < hi:
             if hi - lo < NARROW_LEVEL:
                 self.narrow_level(lo, hi)
             else:
-                self.wide_level(lo, hi)
+                yield from self.wide_steps(lo, hi)
             self.depth += 1
             lo, hi = hi, self.store.count
             if self.cap_reached or self.pump is not None:
                 break
+            yield
+        self.finished = True
 
     def graph(self) -> ReachabilityGraph:
         n = self.store.count
@@ -677,26 +697,40 @@ class _Explorer:
         trans = np.concatenate(self.trans) if self.trans else np.zeros(0, dtype=self._t_dtype)
         dst = np.concatenate(self.dsts) if self.dsts else np.zeros(0, dtype=self._s_dtype)
         self.counts, self.trans, self.dsts = [], [], []
-        return ReachabilityGraph(self.cn, self.store, self.parent[:n], self.parent_t[:n], offsets, trans, dst,
-                                 self.expanded, self.depth, self.cap_reached, self.pump, self.max_states)
+        rg = ReachabilityGraph(self.cn, self.store, self.parent[:n], self.parent_t[:n], offsets, trans, dst,
+                               self.expanded, self.depth, self.cap_reached, self.pump, self.max_states)
+        rg.timed_out = not self.finished
+        return rg
 
 
 def reachability_graph(net: PetriNet, marking: Mapping[str, int] | None = None, *,
                        max_states: int = DEFAULT_MAX_STATES, detect_unbounded: bool = True,
-                       compiled: CompiledNet | None = None) -> ReachabilityGraph:
+                       compiled: CompiledNet | None = None, deadline: float | None = None) -> ReachabilityGraph:
     """Explore the markings reachable from ``marking`` (default M⁰), breadth first.
 
     Stops when every reachable marking is found, when ``max_states`` markings
-    are stored (``cap_reached``), or, with ``detect_unbounded``, when a pump
-    proves the net unbounded (``pump``).
+    are stored (``cap_reached``), with ``detect_unbounded`` when a pump
+    proves the net unbounded (``pump``), or when ``time.monotonic()`` passes
+    ``deadline`` (``timed_out``; checked after every level and chunk).
     """
+    ex = explorer(net, marking, max_states=max_states, detect_unbounded=detect_unbounded, compiled=compiled)
+    if deadline is None:
+        ex.run()
+    else:
+        for _ in ex.steps():
+            if time.monotonic() > deadline:
+                break
+    return ex.graph()
+
+
+def explorer(net: PetriNet, marking: Mapping[str, int] | None = None, *, max_states: int = DEFAULT_MAX_STATES,
+             detect_unbounded: bool = True, compiled: CompiledNet | None = None) -> _Explorer:
+    """A breadth-first exploration not started yet: ``steps()`` runs it piecewise, ``graph()`` gives the result."""
     if max_states < 1:
         raise NetError(f'max_states must be >= 1, got {max_states}')
     cn = compiled or CompiledNet(net)
     m0 = [int(v) for v in cn.vector(net.initial_marking() if marking is None else marking)]
-    ex = _Explorer(cn, m0, max_states, detect_unbounded)
-    ex.run()
-    return ex.graph()
+    return _Explorer(cn, m0, max_states, detect_unbounded)
 
 
 def strongly_connected_components(n: int, src: np.ndarray, dst: np.ndarray) -> np.ndarray:

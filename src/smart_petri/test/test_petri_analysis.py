@@ -138,11 +138,11 @@ def test_soundness_uses_i_not_the_file_marking():
 
 def test_state_cap_gives_an_undecided_verdict():
     net = parallel_sequences(4, 9)
-    r = check_soundness(net, max_states=500)
-    assert not r.sound and not r.decided and r.cap_reached
+    r = check_soundness(net, max_states=500, explore=True)
+    assert r.sound is None and not r.decided and r.cap_reached and not bool(r)
     assert r.reachable_markings == 500
     assert r.violations[-1].property == 'undecided' and 'cap' in r.counterexample
-    assert r.option_to_complete is None and r.no_dead_transitions is None
+    assert r.option_to_complete is None and r.no_dead_transitions is None and r.proper_completion is None
 
 
 def test_violation_found_before_the_cap_decides():
@@ -151,24 +151,23 @@ def test_violation_found_before_the_cap_decides():
     big.add_transition('leak')
     big.add_arc('b0_p1', 'leak')
     big.add_arc('leak', 'o')
-    r = check_soundness(big, max_states=200)
-    assert r.cap_reached and r.decided and not r.sound
-    assert r.proper_completion is False
+    for explore in (True, False):
+        r = check_soundness(big, max_states=200, explore=explore)
+        assert r.decided and r.sound is False
+        assert r.proper_completion is False
 
 
-def test_reduced_search_finds_the_deadlock_the_capped_full_search_missed():
-    net = parallel_with_detour(6)
-    r = check_soundness(net, max_states=300)  # the full BFS stops after 5 firings
-    assert r.cap_reached and r.decided and not r.sound and r.option_to_complete is False
-    v = next(v for v in r.violations if v.property == 'option_to_complete')
-    assert 'partial-order reduced search' in v.message
+def test_the_portfolio_finds_the_deadlock_behind_six_branches():
+    net = parallel_with_detour(6)  # more than 10^6 markings
+    r = check_soundness(net, max_states=300)  # the breadth-first search stops after 5 firings
+    assert r.decided and r.sound is False and r.decided_by != 'breadth-first search'
+    v = next(v for v in r.violations if v.property in ('option_to_complete', 'proper_completion'))
     end = net.fire_sequence(Marking(i=1), v.witness.sequence)
-    assert end == v.witness.marking and net.is_dead(end) and end != Marking(o=1)
-    assert end['o'] == 1 and end['b1_p9'] == 1
+    assert end == v.witness.marking and end['o'] == 1
 
 
-def test_reduced_search_finds_no_deadlock_in_a_sound_net_and_says_what_was_explored():
-    r = check_soundness(parallel_sequences(6, 9), max_states=300)
+def test_capped_exploration_of_a_sound_net_says_what_was_explored():
+    r = check_soundness(parallel_sequences(6, 9), max_states=300, explore=True)
     assert not r.decided and r.violations[-1].property == 'undecided'
     # levels of 1, 1, 6, 21, 56, 126 markings fit in 300; the next one (252) does not
     assert 'within 5 firings' in r.counterexample and 'no pump' in r.counterexample
@@ -191,8 +190,8 @@ def test_max_states_must_be_positive():
 
 def test_hundred_thousand_states():
     net = parallel_sequences(5, 9)
-    r = check_soundness(net)
-    assert r.sound and r.reachable_markings == 10 ** 5 + 2
+    r = check_soundness(net, explore=True, time_limit=None)
+    assert r.sound and r.reachable_markings == 10 ** 5 + 2 and r.state_space_complete
 
 
 # -- boundedness, safeness, deadlocks, liveness on ordinary nets --------------------------------
@@ -272,8 +271,8 @@ def test_live_wf_net_means_short_circuit_live():
 
 
 def test_reachability_state_cap_report():
-    report = analyze(parallel_sequences(3, 9), max_states=100)
-    assert report.cap_reached and report.reachable_markings == 100
+    report = analyze(parallel_sequences(3, 9), max_states=100, explore=True)
+    assert report.cap_reached and report.reachable_markings is None and report.explored_markings == 100
     assert report.bounded is None and report.live is None and report.dead_transitions is None
     assert not report.ok
 

@@ -67,9 +67,9 @@ def test_check_exit_codes(name, code, needle):
 
 
 def test_check_state_cap(tmp_path):
-    code, out, _ = run('check', str(DATA / 'woped_xor_and.pnml'), '--max-states', '3')
+    code, out, _ = run('check', str(DATA / 'woped_xor_and.pnml'), '--max-states', '3', '--explore')
     assert code == 1
-    assert 'state cap of 3 reached' in out and 'sound: unknown' in out
+    assert 'state cap of 3 reached' in out and 'sound: not decided' in out and 'FAIL (not decided)' in out
 
 
 def test_bad_input_exits_2(tmp_path):

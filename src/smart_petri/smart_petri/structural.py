@@ -1,0 +1,385 @@
+"""Structural arguments: invariants by integer programming, the rank theorem for free-choice WF-nets.
+
+Every positive answer is a certificate that is checked exactly (in Python
+integers) before it is returned; the LP/MILP solver (``scipy.optimize.milp``,
+HiGHS) only *finds* candidates, it is never trusted.
+
+- **Bounded**: an integer vector y ≥ 1 with y·Δt ≤ 0 for every transition t
+  (a sub-invariant: y·M never grows) proves every reachable M has
+  M(p) ≤ y·M⁰ / y(p). An equality y·Δt = 0 for all t is a positive place
+  invariant.
+- **Pump candidate**: an integer vector x ≥ 0 with C·x ≥ 0 and C·x ≠ 0 (a
+  T-vector whose firing would add tokens). By Farkas' lemma it exists iff no
+  sub-invariant y ≥ 1 does; it is not a proof of unboundedness (the marking
+  equation may allow it while no firing sequence realises it), only the
+  order in which the depth-first search tries transitions.
+- **Soundness of free-choice WF-nets** (van der Aalst 1997: a WF-net N is
+  sound iff (N̄, [i]) is live and bounded, N̄ = N + t*: o → i), and the rank
+  theorem (Desel & Esparza, *Free Choice Petri Nets*, Thm 6.24): a
+  free-choice system (N, M⁰), N connected, is live and bounded iff
+  (1) N has a positive S-invariant, (2) N has a positive T-invariant,
+  (3) rank(C) = |clusters| − 1 and (4) every proper siphon of N is marked at
+  M⁰. Free-choice is Desel–Esparza's (extended) notion on an ordinary net:
+  •t ∩ •u ≠ ∅ ⇒ •t = •u, every arc weight 1. All four conditions are
+  polynomial: two MILPs whose answers are checked exactly, an exact rank by
+  fraction-free elimination on sparse integer rows, and the largest siphon
+  inside P ∖ {i} by the usual fixpoint.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from math import gcd
+
+import numpy as np
+
+from .net import PetriNet
+from .workflow import WorkflowStructure, check_workflow, short_circuit
+
+#: Certificates and candidates are dropped when the solver answers with coefficients above this.
+MAX_COEFFICIENT = 10**9
+
+
+@dataclass(frozen=True)
+class Certificate:
+    """A checked structural argument: what it proves, the theorem, and the data that prove it."""
+
+    proves: str  # 'sound', 'bounded', 'dead_transitions', 'not_sound'
+    argument: str
+    data: dict[str, object] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, object]:
+        """JSON form."""
+        return {'proves': self.proves, 'argument': self.argument, **self.data}
+
+
+def _milp():
+    """scipy's milp, imported on first use (importing scipy.optimize costs a few tenths of a second)."""
+    from scipy.optimize import LinearConstraint, milp
+    return milp, LinearConstraint
+
+
+def _integer_solution(c: np.ndarray, a: np.ndarray, lb: np.ndarray, ub: np.ndarray,
+                      low: float, high: float = np.inf) -> list[int] | None:
+    """Minimise c·v subject to lb ≤ A·v ≤ ub, low ≤ v ≤ high, v integer; the rounded answer or None."""
+    milp, linear_constraint = _milp()
+    from scipy.optimize import Bounds
+    n = a.shape[1]
+    if n == 0:
+        return None
+    res = milp(c, constraints=[linear_constraint(a, lb, ub)], integrality=np.ones(n),
+               bounds=Bounds(np.full(n, low), np.full(n, high)), options={'time_limit': 2.0})
+    if res.x is None:
+        return None
+    v = [round(float(x)) for x in res.x]
+    if any(abs(x) > MAX_COEFFICIENT for x in v):
+        return None
+    return v
+
+
+def _dot(row: list[int], v: list[int]) -> int:
+    return sum(a * b for a, b in zip(row, v, strict=True) if a)
+
+
+def positive_invariant(incidence: np.ndarray, *, equal: bool) -> list[int] | None:
+    """An exactly checked y ≥ 1 with y·Δt = 0 (``equal``) or ≤ 0 for every row Δt of ``incidence``; or None."""
+    n_t, n_p = incidence.shape
+    if n_p == 0:
+        return None
+    lb = np.zeros(n_t) if equal else np.full(n_t, -np.inf)
+    y = _integer_solution(np.ones(n_p), incidence.astype(float), lb, np.zeros(n_t), 1.0)
+    if y is None or min(y) < 1:
+        return None
+    rows = incidence.tolist()
+    for row in rows:
+        s = _dot(row, y)
+        if s > 0 or (equal and s != 0):
+            return None
+    return y
+
+
+def positive_t_invariant(incidence: np.ndarray) -> list[int] | None:
+    """An exactly checked x ≥ 1 with C·x = 0 (Σ_t x(t)·Δt = 0); or None."""
+    n_t, n_p = incidence.shape
+    if n_t == 0:
+        return None
+    ct = incidence.T.astype(float)
+    x = _integer_solution(np.ones(n_t), ct, np.zeros(n_p), np.zeros(n_p), 1.0)
+    if x is None or min(x) < 1:
+        return None
+    for col in incidence.T.tolist():
+        if _dot(col, x) != 0:
+            return None
+    return x
+
+
+def pump_candidate(incidence: np.ndarray) -> list[int] | None:
+    """An exactly checked integer x ≥ 0 with C·x ≥ 0 and C·x ≠ 0 (smallest Σx the solver finds); or None."""
+    n_t, n_p = incidence.shape
+    if n_t == 0 or n_p == 0:
+        return None
+    ct = incidence.T.astype(float)
+    a = np.vstack([ct, ct.sum(axis=0, keepdims=True)])
+    lb = np.concatenate([np.zeros(n_p), [1.0]])
+    ub = np.full(n_p + 1, np.inf)
+    x = _integer_solution(np.ones(n_t), a, lb, ub, 0.0, 1000.0)
+    if x is None or min(x) < 0:
+        return None
+    gain = [_dot(col, x) for col in incidence.T.tolist()]
+    if min(gain) < 0 or max(gain) <= 0:
+        return None
+    return x
+
+
+def dead_transition_certificate(incidence: np.ndarray, pre: list[int], start: list[int]) -> list[int] | None:
+    """An exactly checked integer y ≥ 0 with y·Δu ≤ 0 for every u and y·•t > y·M⁰; or None.
+
+    Then y·M ≤ y·M⁰ < y·•t in every reachable M, while t enabled in M needs
+    M ≥ •t, so y·M ≥ y·•t: t is dead.
+    """
+    n_t, n_p = incidence.shape
+    if n_p == 0:
+        return None
+    gap = np.array(pre, dtype=float) - np.array(start, dtype=float)
+    a = np.vstack([incidence.astype(float), gap[None, :]])
+    lb = np.concatenate([np.full(n_t, -np.inf), [1.0]])
+    ub = np.concatenate([np.zeros(n_t), [np.inf]])
+    y = _integer_solution(np.ones(n_p), a, lb, ub, 0.0, 1000.0)
+    if y is None or min(y) < 0:
+        return None
+    if any(_dot(row, y) > 0 for row in incidence.tolist()) or _dot(pre, y) <= _dot(start, y):
+        return None
+    return y
+
+
+def exact_rank(rows: list[list[int]]) -> int:
+    """Rank over ℚ of an integer matrix, by fraction-free elimination on sparse rows (exact)."""
+    work = [{j: v for j, v in enumerate(r) if v} for r in rows]
+    work = [r for r in work if r]
+    rank = 0
+    while work:
+        work.sort(key=len)
+        pivot = work.pop(0)
+        col = min(pivot)
+        a = pivot[col]
+        rest = []
+        for r in work:
+            b = r.get(col)
+            if b:
+                new: dict[int, int] = {}
+                for j in r.keys() | pivot.keys():
+                    v = a * r.get(j, 0) - b * pivot.get(j, 0)
+                    if v:
+                        new[j] = v
+                g = 0
+                for v in new.values():
+                    g = gcd(g, v)
+                r = {j: v // g for j, v in new.items()} if g > 1 else new
+            if r:
+                rest.append(r)
+        work = rest
+        rank += 1
+    return rank
+
+
+def is_free_choice(net: PetriNet) -> bool:
+    """Ordinary (every weight 1) and •t ∩ •u ≠ ∅ ⇒ •t = •u (Desel–Esparza's free-choice)."""
+    if any(a.weight != 1 for a in net.arcs.values()):
+        return False
+    pre = {t: frozenset(net.preset(t)) for t in net.transitions}
+    for p in net.places:
+        sets = {pre[t] for t in net.postset(p)}
+        if len(sets) > 1:
+            return False
+    return True
+
+
+def clusters(net: PetriNet) -> int:
+    """Number of clusters: classes of nodes joined by place → transition arcs (the arcs that share choices)."""
+    parent = {n: n for n in (*net.places, *net.transitions)}
+
+    def find(n: str) -> str:
+        while parent[n] != n:
+            parent[n] = parent[parent[n]]
+            n = parent[n]
+        return n
+
+    for arc in net.arcs.values():
+        if arc.source in net.places:
+            ra, rb = find(arc.source), find(arc.target)
+            if ra != rb:
+                parent[ra] = rb
+    return len({find(n) for n in parent})
+
+
+def largest_siphon(net: PetriNet, allowed: set[str]) -> set[str]:
+    """The largest siphon (•S ⊆ S•) inside ``allowed``: drop places with a producer that takes nothing from S."""
+    s = set(allowed)
+    changed = True
+    while changed:
+        changed = False
+        for p in list(s):
+            if any(not (set(net.preset(t)) & s) for t in net.preset(p)):
+                s.discard(p)
+                changed = True
+    return s
+
+
+@dataclass
+class StructuralVerdict:
+    """What the structure says: certificates (checked), and the free-choice verdict if the theorem applies."""
+
+    free_choice: bool = False
+    sound: bool | None = None  # by the rank theorem (free-choice nets only)
+    failed_condition: str = ''  # the rank-theorem condition that fails, when sound is False
+    certificates: list[Certificate] = field(default_factory=list)
+    bounded_by: list[int] | None = None  # a sub-invariant of N (bounds every place)
+    candidate: list[int] | None = None  # a pump candidate of N (guides the search)
+
+
+def incidence_matrix(net: PetriNet) -> np.ndarray:
+    """C as a |T| × |P| integer array (row t is Δt), in the net's transition and place order."""
+    pos = {p: k for k, p in enumerate(net.place_ids)}
+    inc = np.zeros((len(net.transitions), len(net.places)), dtype=np.int64)
+    for j, t in enumerate(net.transition_ids):
+        for p, w in net.preset(t).items():
+            inc[j, pos[p]] -= w
+        for p, w in net.postset(t).items():
+            inc[j, pos[p]] += w
+    return inc
+
+
+def place_bounds(net: PetriNet, y: list[int], start: list[int]) -> dict[str, int]:
+    """M(p) ≤ ⌊y·M⁰ / y(p)⌋ for every reachable M, from a sub-invariant y."""
+    total = _dot(start, y)
+    return {p: total // w for p, w in zip(net.place_ids, y, strict=True)}
+
+
+def _bounded(net: PetriNet, incidence: np.ndarray, start: list[int], out: StructuralVerdict) -> None:
+    y = positive_invariant(incidence, equal=False)
+    if y is None:
+        out.candidate = pump_candidate(incidence)
+        return
+    out.bounded_by = y
+    bounds = place_bounds(net, y, start)
+    out.certificates.append(Certificate(
+        'bounded', 'a place sub-invariant y ≥ 1 with y·Δt ≤ 0 for every transition t: y·M ≤ y·M⁰ in every '
+        'reachable marking M, so M(p) ≤ ⌊y·M⁰ / y(p)⌋',
+        {'y': dict(zip(net.place_ids, y, strict=True)), 'place_bounds': bounds}))
+
+
+def free_choice_soundness(net: PetriNet, closed: PetriNet, source: str, out: StructuralVerdict) -> None:
+    """The rank theorem on (N̄, [i]); fills ``out.sound`` and the certificate or the failed condition."""
+    inc = incidence_matrix(closed)
+    s_inv = positive_invariant(inc, equal=True)
+    if s_inv is None:
+        out.sound, out.failed_condition = False, 'N̄ has no positive S-invariant (condition 1)'
+        return
+    t_inv = positive_t_invariant(inc)
+    if t_inv is None:
+        out.sound, out.failed_condition = False, 'N̄ has no positive T-invariant (condition 2)'
+        return
+    rank, n_clusters = exact_rank(inc.tolist()), clusters(closed)
+    if rank != n_clusters - 1:
+        out.sound = False
+        out.failed_condition = f'rank(C̄) = {rank} but N̄ has {n_clusters} clusters (condition 3)'
+        return
+    siphon = largest_siphon(closed, set(closed.places) - {source})
+    if siphon:
+        out.sound = False
+        out.failed_condition = f'the siphon {{{", ".join(sorted(siphon))}}} is unmarked at [{source}] (condition 4)'
+        dead = sorted({t for p in siphon for t in closed.postset(p)} & set(net.transitions))
+        out.certificates.append(Certificate(
+            'dead_transitions', 'an unmarked siphon S (•S ⊆ S•) stays unmarked, so every transition in S• is '
+            'dead', {'siphon': sorted(siphon), 'dead_transitions': dead}))
+        return
+    out.sound = True
+    out.certificates.append(Certificate(
+        'sound', 'free-choice WF-net: N is sound iff (N̄, [i]) is live and bounded (van der Aalst); by the rank '
+        'theorem (Desel & Esparza, Thm 6.24) it is, as N̄ has a positive S-invariant y, a positive T-invariant x, '
+        'rank(C̄) = |clusters| − 1, and no proper siphon unmarked at [i]',
+        {'s_invariant': dict(zip(closed.place_ids, s_inv, strict=True)),
+         't_invariant': dict(zip(closed.transition_ids, t_inv, strict=True)),
+         'rank': rank, 'clusters': n_clusters, 'largest_unmarked_siphon': []}))
+
+
+def _chain_from(net: PetriNet, spawn: str, c0: str, k: int) -> tuple[list[str], list[str], str] | None:
+    """The chain c0 -t1-> c1 ... -tm-> cm -k-> collect of a multiple-instance block, or None."""
+    places, trans = [c0], []
+    p = c0
+    while True:
+        if net.preset(p) != ({spawn: k} if p == c0 else {trans[-1]: 1}):
+            return None
+        out = net.postset(p)
+        if len(out) != 1:
+            return None
+        (t, w), = out.items()
+        if w == k and trans and net.preset(t) .get(p) == k and t not in trans:
+            return places, trans, t  # t collects the k results
+        if w != 1 or net.preset(t) != {p: 1} or len(net.postset(t)) != 1 or t == spawn:
+            return None
+        (q, wq), = net.postset(t).items()
+        if wq != 1 or q in places:
+            return None
+        trans.append(t)
+        places.append(q)
+        p = q
+
+
+def collapse_chains(net: PetriNet) -> tuple[PetriNet, list[dict[str, object]]]:
+    """Replace every multiple-instance chain by one place; soundness is the same (docs/petri.md, lemma).
+
+    A chain: spawn -k-> c0 -t1-> c1 ... -tm-> cm -k-> collect, m ≥ 1, k ≥ 2, where
+    the chain's places and transitions touch nothing else and every other
+    weight is 1. The reduced net has spawn -1-> c0 -1-> collect instead.
+    """
+    chains = []
+    for arc in list(net.arcs.values()):
+        if arc.source in net.transitions and arc.weight >= 2:
+            found = _chain_from(net, arc.source, arc.target, arc.weight)
+            if found is not None:
+                chains.append((arc.source, arc.weight, *found))
+    if not chains:
+        return net, []
+    reduced = PetriNet(net.id + '_reduced', net.name)
+    drop_p = {p for _, _, places, _, _ in chains for p in places[1:]}
+    drop_t = {t for _, _, _, trans, _ in chains for t in trans}
+    for p in net.places:
+        if p not in drop_p:
+            reduced.add_place(p, net.places[p].name)
+    for t in net.transitions:
+        if t not in drop_t:
+            reduced.add_transition(t, net.transitions[t].name)
+    ends = {(places[-1], collect): places[0] for _, _, places, _, collect in chains}
+    starts = {(spawn, places[0]) for spawn, _, places, _, _ in chains}
+    for a in net.arcs.values():
+        if a.source in drop_p or a.target in drop_p or a.source in drop_t or a.target in drop_t:
+            if (a.source, a.target) in ends:
+                reduced.add_arc(ends[(a.source, a.target)], a.target)
+            continue
+        reduced.add_arc(a.source, a.target, 1 if (a.source, a.target) in starts else a.weight)
+    info = [{'spawn': spawn, 'instances': k, 'places': places, 'transitions': trans, 'collect': collect}
+            for spawn, k, places, trans, collect in chains]
+    return reduced, info
+
+
+def structural_verdict(net: PetriNet, structure: WorkflowStructure, incidence: np.ndarray,
+                       start: list[int]) -> StructuralVerdict:
+    """Boundedness certificate or pump candidate of N; for a free-choice WF-net, the rank theorem's verdict.
+
+    Multiple-instance chains are collapsed first (:func:`collapse_chains`), so
+    the theorem also applies to nets that are free-choice but for them.
+    """
+    out = StructuralVerdict()
+    _bounded(net, incidence, start, out)
+    if structure.is_wf_net:
+        reduced, chains = collapse_chains(net)
+        rs = check_workflow(reduced) if chains else structure
+        closed = short_circuit(reduced, rs)
+        out.free_choice = rs.is_wf_net and is_free_choice(closed)
+        if out.free_choice:
+            free_choice_soundness(reduced, closed, rs.source, out)
+            if chains:
+                for c in out.certificates:
+                    c.data['collapsed_multiple_instances'] = chains
+    return out
