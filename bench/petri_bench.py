@@ -1,34 +1,40 @@
-"""Benchmark: WF-net soundness, smart_petri against PM4Py's check (Woflan), on the same PNML files.
+"""Benchmark: WF-net soundness, smart_petri's portfolio beside PM4Py's Woflan, on the same PNML files.
 
-Nets (all from ``smart_petri.examples``, written once as PNML; both tools read the same file):
+Sets (``smart_petri.generator.random_wf_net``, written once as PNML; both tools read the same file):
+block-structured WF-nets of 40-200 transitions (``--sizes``), each sound or with one mutation
+(AND closed by XOR, XOR closed by AND, extra input/output arc, extra transition, raised weight,
+invisible synchronisation, removed arc), ``--seeds`` seeds each from ``--seed`` on. The exact
+search (``check_soundness(explore=True)``: the whole breadth-first state space, ``--exact-states``
+markings, ``--exact-time`` seconds) classes each net as sound, unsound (bounded), unbounded, or
+"exact: not finished".
 
-- sound: ``parallel_sequences(b, 9)``, 10**b + 2 reachable markings (``--sizes``, default 2..6);
-- unsound, bounded: ``parallel_with_detour(4)`` (improper completion, then a deadlock);
-- unbounded (so unsound): ``pumped_parallel`` pumps interleaved with 3-6 concurrent branches,
-  a weighted pump and a pump behind an XOR.
+Per net: our verdict and time in this process (``check_soundness``, reading the file included;
+median of ``--repeat``), the whole command ``smart-petri check FILE`` as a new process (process
+start included: what a user waits for), the exact verdict and time, PM4Py's
+``pm4py.check_soundness`` (Woflan) in a child process with ``--pm4py-timeout``; agreement of each
+with the exact verdict where it finished. Then the issue's examples (the 63-transition AND split
+closed by an XOR join, ``parallel_sequences(16, 9)`` with ~10^16 markings, two unsound variants of
+it) as commands, and ``smart-petri check --explore`` on the 10^6-marking ``parallel_sequences(6, 9)``
+under ``/usr/bin/time -v`` (wall, max RSS; targets 10 s and 400 MB).
 
-Ours: ``check_soundness`` in this process, ``--repeat`` times (median and p95, reading the file
-included). Then the largest sound net once more as ``/usr/bin/time -v smart-petri check FILE``
-(wall time and maximum RSS of the whole command). PM4Py (``pm4py.check_soundness``): once per
-net in a child process with a time limit (``--pm4py-timeout``); once it times out on a sound net,
-bigger sound nets are reported as timed out without running it. Without PM4Py (not installed
-and ``--install`` not given, or the install failed) its column says so and the rest runs.
+A same-run reference (``bench/reference.py``: a fixed pure-Python loop), the load average and the
+CPU count are printed at the start and at the end. PM4Py is a peer, not a product dependency:
+``--install`` installs ``bench/requirements-petri.txt`` into the venv, pinned against the
+product's own versions (numpy, scipy stay as requirements.txt has them).
 
-A machine reference is printed first: a fixed pure-Python loop, load average and CPU count, so
-numbers from different runs and machines can be compared.
-
-    python bench/petri_bench.py [--sizes 2 3 4 5 6] [--repeat 5] [--pm4py-timeout 200] [--install]
+    python bench/petri_bench.py [--sizes 40 80 120 160 200] [--seeds 1] [--seed 100] [--repeat 3]
+                                [--pm4py-timeout 30] [--install] [--quick]
 """
 
 from __future__ import annotations
 
 import argparse
+from collections import Counter
 import importlib.util
 import json
 import os
 from pathlib import Path
 import re
-import shutil
 import statistics
 import subprocess
 import sys
@@ -38,9 +44,13 @@ import time
 ROOT = Path(__file__).resolve().parents[1]
 PKG = ROOT / 'src' / 'smart_petri'
 sys.path.insert(0, str(PKG))
+sys.path.insert(0, str(ROOT / 'bench'))
+
+from reference import reference_loop  # noqa: E402 - bench/ is on sys.path when run as a script
 
 from smart_petri import Marking, check_soundness, load_pnml, save_pnml  # noqa: E402
 from smart_petri.examples import parallel_sequences, parallel_with_detour, pumped_parallel  # noqa: E402
+from smart_petri.generator import MUTATIONS, random_wf_net  # noqa: E402
 
 PM4PY_CHILD = r'''
 import contextlib, io, json, sys, time
@@ -55,60 +65,76 @@ print(json.dumps({"sound": bool(sound), "load": t1 - t0, "check": t2 - t1, "vers
 '''
 
 
-def machine_reference() -> str:
-    """A fixed pure-Python loop (10^7 additions), the load average and the CPU count."""
-    t0 = time.perf_counter()
-    acc = 0
-    for i in range(10_000_000):
-        acc += i
-    loop = time.perf_counter() - t0
+def machine(label: str) -> str:
     load = ', '.join(f'{x:.1f}' for x in os.getloadavg())
-    return f'machine: pure-Python loop of 10^7 additions {loop:.2f} s; load average {load}; {os.cpu_count()} CPUs'
+    return (f'{label}: reference loop (2e6 additions, bench/reference.py) {reference_loop():.3f} s; load average '
+            f'{load}; {os.cpu_count()} CPUs')
 
 
 def pm4py_available(install: bool) -> str | None:
-    """None if PM4Py can be used, else why not."""
+    """None if PM4Py can be used, else why not. ``install``: pip install it, pinned against the product."""
     if install:
+        pins = [line for line in (ROOT / 'requirements.txt').read_text().split('# @nonros', 1)[-1].splitlines()
+                if re.match(r'^[A-Za-z0-9_.-]+==', line)]
+        with tempfile.NamedTemporaryFile('w', suffix='.txt', delete=False) as f:
+            f.write('\n'.join(pins) + '\n')
         req = ROOT / 'bench' / 'requirements-petri.txt'
-        done = subprocess.run([sys.executable, '-m', 'pip', 'install', '-q', '-r', str(req)], check=False,
-                              capture_output=True, text=True)
+        done = subprocess.run([sys.executable, '-m', 'pip', 'install', '-q', '-r', str(req), '-c', f.name],
+                              check=False, capture_output=True, text=True)
+        os.unlink(f.name)
         if done.returncode != 0:
-            return f'pip install -r {req.name} failed'
+            return f'pip install -r {req.name} failed: {done.stderr.strip()[-200:]}'
     if importlib.util.find_spec('pm4py') is None:
         return 'PM4Py is not installed (pip install -r bench/requirements-petri.txt, or --install)'
     return None
 
 
-def ours(path: Path, repeat: int) -> tuple[bool, int, list[float], str]:
-    totals = []
-    sound, states, why = False, 0, ''
+def verdict_text(sound: bool | None, bounded: bool | None = None) -> str:
+    if sound is None:
+        return 'not decided'
+    if sound:
+        return 'sound'
+    return 'unbounded' if bounded is False else 'unsound'
+
+
+def ours(path: Path, repeat: int) -> tuple[object, list[float]]:
+    totals, result = [], None
     for _ in range(repeat):
         t0 = time.perf_counter()
         result = check_soundness(load_pnml(path))
         totals.append(time.perf_counter() - t0)
-        sound, states = result.sound, result.reachable_markings
-        why = ','.join(sorted({v.property for v in result.violations}))
-    return sound, states, totals, why
+    return result, totals
 
 
-def timed_cli(path: Path) -> dict[str, float] | None:
-    """Wall time and max RSS of ``/usr/bin/time -v smart-petri check FILE`` (this tree's source)."""
-    time_bin = shutil.which('time') if not Path('/usr/bin/time').exists() else '/usr/bin/time'
-    if time_bin is None:
+def cli(path: Path, *args: str) -> tuple[float, dict]:
+    """Wall seconds of ``smart-petri check FILE --json`` as a new process, and its document."""
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(PKG), os.environ.get('PYTHONPATH', '')]))
+    t0 = time.perf_counter()
+    done = subprocess.run([sys.executable, '-m', 'smart_petri.cli', 'check', str(path), '--json', *args],
+                          capture_output=True, text=True, env=env, check=False)
+    wall = time.perf_counter() - t0
+    try:
+        doc = json.loads(done.stdout)
+    except json.JSONDecodeError:
+        doc = {'sound': None, 'error': done.stderr.strip()[-200:]}
+    return wall, doc
+
+
+def timed_explore(path: Path) -> dict[str, float] | None:
+    """Wall, CPU and max RSS of ``/usr/bin/time -v smart-petri check FILE --explore``."""
+    if not Path('/usr/bin/time').exists():
         return None
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(PKG), os.environ.get('PYTHONPATH', '')]))
-    done = subprocess.run([time_bin, '-v', sys.executable, '-m', 'smart_petri.cli', 'check', str(path)],
-                          capture_output=True, text=True, env=env, check=False)
+    done = subprocess.run(['/usr/bin/time', '-v', sys.executable, '-m', 'smart_petri.cli', 'check', str(path),
+                           '--explore'], capture_output=True, text=True, env=env, check=False)
     wall = re.search(r'Elapsed \(wall clock\) time \(h:mm:ss or m:ss\): (?:(\d+):)?(\d+):([\d.]+)', done.stderr)
     rss = re.search(r'Maximum resident set size \(kbytes\): (\d+)', done.stderr)
     user = re.search(r'User time \(seconds\): ([\d.]+)', done.stderr)
-    system = re.search(r'System time \(seconds\): ([\d.]+)', done.stderr)
     if not wall or not rss:
         return None
     seconds = int(wall.group(1) or 0) * 3600 + int(wall.group(2)) * 60 + float(wall.group(3))
     return {'wall': seconds, 'rss_mb': int(rss.group(1)) / 1024, 'user': float(user.group(1)) if user else 0.0,
-            'sys': float(system.group(1)) if system else 0.0,
-            'exit': done.returncode, 'pass': 'result: PASS' in done.stdout}
+            'pass': 'result: PASS' in done.stdout}
 
 
 def pm4py_run(path: Path, timeout: float) -> dict[str, object]:
@@ -122,91 +148,115 @@ def pm4py_run(path: Path, timeout: float) -> dict[str, object]:
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
-def p95(values: list[float]) -> float:
-    ordered = sorted(values)
-    return ordered[min(len(ordered) - 1, round(0.95 * (len(ordered) - 1)))]
-
-
-def cases(sizes: list[int]) -> list[tuple[str, str, object]]:
-    """(label, kind, net) for every benchmark net; kind is 'sound', 'unsound' or 'unbounded'."""
-    out = [(f'parallel {b}x9', 'sound', parallel_sequences(b, 9)) for b in sizes]
-    out.append(('parallel 4x9 + detour', 'unsound', parallel_with_detour(4)))
-    pumps = [
-        ('pump, 3 branches, loop 4', dict(branches=3, length=9, pump_at=5, loop=4)),
-        ('pump, 4 branches, loop 6', dict(branches=4, length=9, pump_at=3, loop=6)),
-        ('pump w=2, 5 branches', dict(branches=5, length=6, pump_at=2, loop=5, weight=2)),
-        ('pump, 6 branches, loop 8', dict(branches=6, length=9, pump_at=4, loop=8)),
-        ('pump w=3 behind XOR, 6 br.', dict(branches=6, length=9, pump_at=9, loop=3, weight=3, xor=True)),
-    ]
-    out.extend((label, 'unbounded', pumped_parallel(**shape)) for label, shape in pumps)
+def generated(sizes: list[int], seeds: int, first: int) -> list[tuple[str, object]]:
+    out = []
+    for size in sizes:
+        for seed in range(first, first + seeds):
+            for mutation in (None, *MUTATIONS):
+                out.append((f'{size}/{seed}/{mutation or "sound"}', random_wf_net(seed, size, mutation)))
     return out
+
+
+def _peer(path: Path, no_peer: str | None, timeout: float) -> tuple[str, str, bool | None]:
+    if no_peer:
+        return '—', 'no PM4Py', None
+    peer = pm4py_run(path, timeout)
+    if 'check' in peer:
+        s = float(peer['load']) + float(peer['check'])
+        return f'{s:.2f}', 'sound' if peer['sound'] else 'unsound', bool(peer['sound'])
+    if 'timeout' in peer:
+        return f'>{timeout:g}', 'time limit', None
+    return 'error', str(peer['error'])[:40], None
+
+
+def bench_generated(args: argparse.Namespace, no_peer: str | None, tmp: Path) -> None:
+    print(f'{"net (size/seed/mutation)":34} {"T":>4} {"exact":>11} {"ex s":>6} {"ours":>11} {"by":>26} '
+          f'{"med s":>6} {"cli s":>6} {"PM4Py s":>8} {"PM4Py":>10}  agree', flush=True)
+    stats: Counter = Counter()
+    walls: list[float] = []
+    for label, net in generated(args.sizes, args.seeds, args.seed):
+        net.final_markings = [Marking(o=1)]  # PM4Py reads the final marking from the file
+        path = tmp / f'{net.id}.pnml'
+        save_pnml(net, path)
+        t0 = time.perf_counter()
+        exact = check_soundness(net, explore=True, max_states=args.exact_states, time_limit=args.exact_time)
+        ex_s = time.perf_counter() - t0
+        result, totals = ours(path, args.repeat)
+        wall, doc = cli(path)
+        walls.append(wall)
+        peer_s, peer_txt, peer_sound = _peer(path, no_peer, args.pm4py_timeout)
+        kind = verdict_text(exact.sound, exact.bounded) if exact.decided else 'not finished'
+        agree = '—' if not exact.decided else ('yes' if result.sound == exact.sound else 'NO')
+        peer_agree = '—' if not exact.decided or peer_sound is None else ('yes' if peer_sound == exact.sound else 'NO')
+        stats[f'class {kind}'] += 1
+        stats[f'ours agrees {agree}'] += 1
+        stats[f'PM4Py agrees {peer_agree}'] += 1
+        stats['ours decided' if result.decided else 'ours NOT decided'] += 1
+        stats['cli sound field matches' if doc.get('sound') == result.sound else 'cli sound field differs'] += 1
+        stats[f'PM4Py {peer_txt}'] += 1
+        print(f'{label:34} {len(net.transitions):4d} {kind:>11} {ex_s:6.2f} '
+              f'{verdict_text(result.sound, result.bounded):>11} {result.decided_by or "—":>26} '
+              f'{statistics.median(totals):6.3f} {wall:6.2f} {peer_s:>8} {peer_txt:>10}  {agree}/{peer_agree}',
+              flush=True)
+    walls.sort()
+    print(f'generated nets: {len(walls)}; smart-petri check (new process each): median '
+          f'{statistics.median(walls):.2f} s, max {walls[-1]:.2f} s, over 1 s: {sum(w > 1.0 for w in walls)}')
+    print('counts: ' + '; '.join(f'{k}: {v}' for k, v in sorted(stats.items())))
+
+
+def issue_examples(tmp: Path, repeat: int) -> None:
+    nets = [('AND split closed by XOR join, 63 transitions',
+             random_wf_net(6, 60, 'and_closed_by_xor', blocks=('seq', 'xor', 'and', 'loop'))),
+            ('parallel_sequences(16, 9), ~10^16 markings', parallel_sequences(16, 9)),
+            ('parallel_with_detour(16)', parallel_with_detour(16)),
+            ('pumped_parallel(16, 9, loop=3)', pumped_parallel(16, 9, loop=3))]
+    print(f'{"issue example":46} {"verdict":>10} {"by":>26} {"cli median s":>12} {"runs":>5}  evidence')
+    for label, net in nets:
+        path = tmp / f'{net.id}.pnml'
+        save_pnml(net, path)
+        runs = [cli(path) for _ in range(repeat)]
+        doc = runs[-1][1]
+        evidence = (', '.join(c['proves'] for c in doc.get('certificates', [])) if doc.get('sound') else
+                    ', '.join(v['property'] for v in doc.get('violations', [])))
+        print(f'{label:46} {verdict_text(doc.get("sound"), doc.get("bounded")):>10} {doc.get("decided_by") or "—":>26} '
+              f'{statistics.median(w for w, _ in runs):12.2f} {repeat:5d}  {evidence}', flush=True)
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument('--sizes', type=int, nargs='+', default=[2, 3, 4, 5, 6],
-                        help='parallel branches of the sound nets (10**n states)')
-    parser.add_argument('--repeat', type=int, default=5, help='runs of our check per net')
-    parser.add_argument('--pm4py-timeout', type=float, default=200.0,
-                        help='seconds for one PM4Py check; bigger sound nets than one that timed out are not run')
+    parser.add_argument('--sizes', type=int, nargs='+', default=[40, 80, 120, 160, 200],
+                        help='transitions of the generated nets')
+    parser.add_argument('--seeds', type=int, default=1, help='seeds per size and mutation')
+    parser.add_argument('--seed', type=int, default=100, help='first seed (the test suite uses 0..2)')
+    parser.add_argument('--repeat', type=int, default=3, help='in-process runs of our check per net')
+    parser.add_argument('--exact-states', type=int, default=300_000, help='state cap of the exact search')
+    parser.add_argument('--exact-time', type=float, default=20.0, help='time limit of the exact search (s)')
+    parser.add_argument('--pm4py-timeout', type=float, default=30.0, help='seconds for one PM4Py check')
     parser.add_argument('--install', action='store_true', help='pip install bench/requirements-petri.txt first')
+    parser.add_argument('--quick', action='store_true', help='sizes 40 and 200 only, no --explore run')
     args = parser.parse_args()
-    print(machine_reference(), flush=True)
+    if args.quick:
+        args.sizes = [40, 200]
+    print(machine('machine'), flush=True)
     no_peer = pm4py_available(args.install)
     if no_peer:
         print(f'PM4Py skipped: {no_peer}', flush=True)
-    print(f'{"net":30} {"kind":9} {"states":>8} {"ours med s":>10} {"p95 s":>7} {"PM4Py s":>9} {"ratio":>9}'
-          f'  verdict ours / PM4Py', flush=True)
-    largest_done: tuple[str, float] | None = None
-    biggest_sound: Path | None = None
     with tempfile.TemporaryDirectory() as tmp:
-        timed_out_at: int | None = None
-        for label, kind, net in cases(args.sizes):
-            net.final_markings = [Marking(o=1)]  # PM4Py reads the final marking from the file
-            path = Path(tmp) / f'{net.id}.pnml'
-            save_pnml(net, path)
-            sound, states, totals, why = ours(path, args.repeat)
-            if kind == 'sound':
-                biggest_sound = path
-            med = statistics.median(totals)
-            if no_peer:
-                peer: dict[str, object] = {'skipped': True}
-            elif kind == 'sound' and timed_out_at is not None and states > timed_out_at:
-                peer = {'timeout': args.pm4py_timeout}  # a smaller net already took longer than the limit
-            else:
-                peer = pm4py_run(path, args.pm4py_timeout)
-                if 'timeout' in peer and kind == 'sound':
-                    timed_out_at = states if timed_out_at is None else min(timed_out_at, states)
-            if 'check' in peer:
-                peer_s = float(peer['load']) + float(peer['check'])
-                peer_txt, ratio_txt = f'{peer_s:9.2f}', f'{peer_s / med:8.1f}x'
-                peer_verdict = 'sound' if peer['sound'] else 'unsound'
-                if kind == 'sound':
-                    largest_done = (label, peer_s)  # sizes ascend: the last one is the largest
-            elif 'timeout' in peer:
-                peer_txt, ratio_txt = f'>{peer["timeout"]:8.0f}', f'>{float(peer["timeout"]) / med:7.0f}x'
-                peer_verdict = '— (time limit)'
-            elif 'skipped' in peer:
-                peer_txt, ratio_txt, peer_verdict = f'{"—":>9}', f'{"—":>9}', '— (no PM4Py)'
-            else:
-                peer_txt, ratio_txt, peer_verdict = f'{"error":>9}', f'{"—":>9}', f'— ({peer["error"]})'
-            ours_verdict = 'sound' if sound else f'unsound ({why})'
-            print(f'{label:30} {kind:9} {states:8d} {med:10.3f} {p95(totals):7.3f} {peer_txt} {ratio_txt}  '
-                  f'{ours_verdict} / {peer_verdict}', flush=True)
-        if biggest_sound is not None:
-            run = timed_cli(biggest_sound)
+        bench_generated(args, no_peer, Path(tmp))
+        issue_examples(Path(tmp), 3)
+        if not args.quick:
+            path = Path(tmp) / 'parallel_6x9.pnml'
+            save_pnml(parallel_sequences(6, 9), path)
+            run = timed_explore(path)
             if run is None:
-                print('/usr/bin/time -v smart-petri check: /usr/bin/time not available')
+                print('smart-petri check --explore: /usr/bin/time not available')
             else:
-                print(f'/usr/bin/time -v smart-petri check {biggest_sound.name}: wall {run["wall"]:.2f} s, '
-                      f'CPU {run["user"]:.2f} s user + {run["sys"]:.2f} s sys, max RSS {run["rss_mb"]:.0f} MB, '
-                      f'exit {run["exit"]}, '
-                      f'{"PASS" if run["pass"] else "FAIL"}')
-    print(machine_reference().replace('machine:', 'machine at the end:'))
-    if largest_done is not None:
-        print(f'PM4Py: largest sound net it finished in the limit: {largest_done[0]} in {largest_done[1]:.2f} s')
-    print('times include reading the PNML file; ratio = PM4Py seconds / our median seconds (same run); '
-          '">" = PM4Py hit the time limit (not run again on bigger sound nets), so the ratio is a lower bound')
+                print(f'/usr/bin/time -v smart-petri check parallel_6x9.pnml --explore (10^6 + 2 markings): wall '
+                      f'{run["wall"]:.2f} s, CPU {run["user"]:.2f} s user, max RSS {run["rss_mb"]:.0f} MB, '
+                      f'{"PASS" if run["pass"] else "FAIL"} (targets: 10 s, 400 MB)')
+    print(machine('machine at the end'))
+    print('exact = the whole breadth-first state space (check_soundness(explore=True)); "cli s" = smart-petri '
+          'check as a new process, start included; agree = ours/PM4Py against the exact verdict where it finished')
     return 0
 
 

@@ -88,7 +88,7 @@ def test_wrong_arity_and_types_are_refused():
     err = refused(one_action('goto(A, 1.0, 2.0, 3.0)'))
     assert err.problems == [('act', 'goto(A, 1.0, 2.0, 3.0): wrong arity: goto takes 2 or 3 arguments, got 4')]
     err = refused(one_action('ride(A, sideways, 3)'))
-    assert err.problems[0][0] == 'act' and 'unknown role' in err.problems[0][1]
+    assert err.problems[0][0] == 'act' and "ride (direction) cannot be 'sideways'" in err.problems[0][1]
     err = refused(one_action('ride(A, forward, 2.5)'))
     assert 'wrong argument types' in err.problems[0][1]
     err = refused(one_action('goto(A, $goal)', decl='start; roles A; param goal: float'))

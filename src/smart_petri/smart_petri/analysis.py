@@ -184,9 +184,9 @@ class NetReport:
     def to_dict(self) -> dict[str, object]:
         """The JSON document of ``smart-petri check --json``."""
         s = self.soundness
-        verdict = s.to_dict() if s else {'sound': False, 'soundness_decided': True, 'option_to_complete': None,
-                                         'proper_completion': None, 'no_dead_transitions': None,
-                                         'decided_by': 'structure', 'certificates': [], 'explored': {}}
+        verdict = s.to_dict() if s is not None else {
+            'sound': False, 'soundness_decided': True, 'option_to_complete': None, 'proper_completion': None,
+            'no_dead_transitions': None, 'decided_by': 'structure', 'certificates': [], 'explored': {}}
         verdict.pop('bounded', None)
         return {
             'net': self.net.id, 'name': self.net.name, 'places': len(self.net.places),
@@ -246,13 +246,24 @@ def _start(net: PetriNet, structure: WorkflowStructure, marking: Mapping[str, in
 
 
 def _graph_facts(net: PetriNet, rg: ReachabilityGraph, start: Marking, max_states: int,
-                 notes: list[str]) -> _Facts:
-    """Bounds, boundedness, safeness and dead transitions from a (complete or pumped) graph."""
+                 notes: list[str], coverability: bool) -> _Facts:
+    """Bounds, boundedness, safeness and dead transitions from a (complete or pumped) graph.
+
+    For an unbounded net the ω places and dead transitions come from a capped
+    Karp–Miller graph when ``coverability`` (``--explore``); otherwise the
+    pump's growing places are listed.
+    """
     f = _Facts(bounds=dict(rg.place_bounds()))
     if rg.complete:
         f.bounded = True
         fired = rg.fired()
         f.dead_transitions = [t for t in rg.transitions if t not in fired]
+    elif rg.pump is not None and not coverability:
+        f.bounded = False
+        f.unbounded = list(rg.pump.growing)
+        notes.append('unbounded places: those the pump grows (the Karp–Miller graph of --explore lists every one)')
+        for p in f.unbounded:
+            f.bounds[p] = float('inf')
     elif rg.pump is not None:
         f.bounded = False
         cap = min(max_states, MAX_COVERABILITY_NODES)
@@ -362,7 +373,7 @@ def analyze(net: PetriNet, *, marking: Mapping[str, int] | None = None, max_stat
     else:
         rg = reachability_graph(net, start, max_states=max_states, compiled=CompiledNet(net), deadline=deadline)
     if rg is not None:
-        f = _graph_facts(net, rg, start, max_states, notes)
+        f = _graph_facts(net, rg, start, max_states, notes, explore or not structure.is_wf_net)
         final = rg.index(structure.final_marking()) if structure.is_wf_net else None
         dead_idx = [i for i in rg.dead_markings() if i != final]
         f.deadlocks = [_witness(rg, i) for i in dead_idx[:MAX_LISTED_DEADLOCKS]]
@@ -384,6 +395,6 @@ def analyze(net: PetriNet, *, marking: Mapping[str, int] | None = None, max_stat
                                                    if isinstance(v, dict)), default=0)
     reachable = len(rg) if rg is not None and rg.complete else None
     return NetReport(net, structure, start, sr, f.bounded, f.bound, f.bounds, f.unbounded, f.safe, f.live,
-                     liveness_of, reachable, bool(rg is not None and rg.cap_reached) or bool(sr and sr.cap_reached),
+                     liveness_of, reachable, (rg is not None and rg.cap_reached) or (sr is not None and sr.cap_reached),
                      max_states, f.deadlocks, bool(rg is not None and rg.complete), f.dead_transitions, f.violations,
                      notes, time_limit, explored)

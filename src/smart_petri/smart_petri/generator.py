@@ -114,8 +114,8 @@ class _Spec:
     # (entry, [(places, transitions) of each branch], exit)
     xors: list[tuple[str, list[tuple[list[str], list[str]]], str]] = field(default_factory=list)
 
-    def place(self) -> str:
-        p = f'p{len(self.places)}'
+    def place(self, pid: str | None = None) -> str:
+        p = pid or f'p{len(self.places)}'
         self.places.append(p)
         return p
 
@@ -289,7 +289,7 @@ _NEEDS = {'and_closed_by_xor': 'and', 'xor_closed_by_and': 'xor', 'invisible_syn
 def _build(s: _Spec, net_id: str) -> PetriNet:
     net = PetriNet(net_id)
     for p in s.places:
-        net.add_place(p)
+        net.add_place(p, initial=1 if p == 'i' else 0)  # [i], for tools that read the file's marking (PM4Py)
     for t, name in s.transitions:
         net.add_transition(t, name)
     for (a, b), w in s.arcs.items():
@@ -310,7 +310,7 @@ def random_wf_net(seed: int, transitions: int = 60, mutation: str | None = None,
     for _attempt in range(20):
         tree = _grow_with(rng, transitions, _NEEDS.get(mutation or ''), blocks)
         s = _Spec()
-        i, o, a, z = s.place(), s.place(), s.place(), s.place()
+        i, o, a, z = s.place('i'), s.place('o'), s.place(), s.place()
         first, last = s.transition('start'), s.transition('end')
         s.arc(i, first)
         s.arc(first, a)

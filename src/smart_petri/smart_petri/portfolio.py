@@ -58,7 +58,7 @@ DEFAULT_TIME_LIMIT = 5.0
 SLICE = 0.02
 
 #: Extra time the breadth-first search gets to finish after another procedure's verdict (seconds).
-COMPLETION_BUDGET = 0.1
+COMPLETION_BUDGET = 0.05
 
 #: Rows Farkas' algorithm may build for the pump-search filter (it costs ~0.1 s per 1 000 rows in Python).
 PORTFOLIO_FARKAS_ROWS = 500
@@ -70,7 +70,7 @@ COMPLETION_MARKINGS = 20_000
 BFS_CHUNK = 2048
 
 #: The structural procedure starts after the searches had this long (seconds).
-STRUCTURE_AFTER = 0.1
+STRUCTURE_AFTER = 0.05
 
 #: Transitions no search fired by then get a dead-transition check (seconds after the start).
 DEAD_CHECK_AFTER = 0.3

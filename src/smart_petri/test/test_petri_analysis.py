@@ -511,14 +511,21 @@ def test_interleaved_pump_is_found_early_with_its_sequence(shape):
     assert net.fire_sequence(pump.smaller, pump.repeat) == pump.larger
     assert pump.larger.covers(pump.smaller) and pump.larger != pump.smaller and 'x' in pump.growing
     assert any(t.startswith('pump') for t in pump.repeat)
-    assert v.witness.sequence == pump.sequence + pump.repeat
+    # the portfolio's witness (breadth or depth first, whichever came first) replays and pumps x
+    smaller = net.fire_sequence(Marking(i=1), v.witness.sequence[:len(v.witness.sequence) - len(v.repeat)])
+    assert net.fire_sequence(smaller, v.repeat) == v.witness.marking
+    assert v.witness.marking.covers(smaller) and v.witness.marking['x'] > smaller['x']
+    if r.decided_by == 'breadth-first search':
+        assert v.witness.sequence == pump.sequence + pump.repeat
 
 
 def test_small_interleaved_pump_is_reported_by_analyze_with_omega():
     net = pumped_parallel(3, 3, pump_at=1, loop=2)
-    report = analyze(net)
+    report = analyze(net, explore=True)
     assert report.bounded is False and report.unbounded_places == ['x'] and not report.ok
     assert report.dead_transitions == []
+    quick = analyze(net)  # without --explore: the pump's growing places, dead transitions not decided
+    assert quick.bounded is False and quick.unbounded_places == ['x'] and quick.dead_transitions is None
     assert any(v.property == 'unbounded' for v in report.violations)
 
 

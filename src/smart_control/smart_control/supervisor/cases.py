@@ -79,13 +79,14 @@ def label_name(label: str) -> str:
 
 
 def check_sound(net) -> tuple[bool, str]:
-    """The engine's soundness verdict on ``net``: (sound, counterexample naming the offending marking)."""
+    """The engine's soundness verdict on ``net``: (sound, counterexample naming the offending marking).
+
+    Not decided in the engine's time limit: the reason starts with ``soundness not decided``.
+    """
     result = check_soundness(net)
     if result.sound:
         return True, ''
     why = result.counterexample or '; '.join(v.message for v in result.violations)
-    if not result.decided:
-        why = f'not decided ({result.reachable_markings} markings explored) {why}'.strip()
     return False, why
 
 
@@ -105,7 +106,8 @@ def load_task_net(path: str | Path, required: set[str] | None = None) -> TaskNet
         raise NetLoadError(f'{path}: not a WF-net: {"; ".join(wf.problems)}')
     ok, why = check_sound(net)
     if not ok:
-        raise NetLoadError(f'{path}: the net is not sound: {why}')
+        raise NetLoadError(f'{path}: {"" if why.startswith("soundness not decided") else "the net is not sound: "}'
+                           f'{why}')
     task = TaskNet(net.name or path.stem, net, wf.source, wf.sink, str(path))
     if required is not None:
         unbound = sorted(task.transition_names - required)

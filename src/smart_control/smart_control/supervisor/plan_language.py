@@ -489,6 +489,32 @@ def _fits(want: str, got: str) -> bool:
     return want == got or (want == 'float' and got == 'int') or (want == 'name' and got in ('name', 'direction'))
 
 
+#: What an argument of each type may be, for refusals (docs/task_nets.md).
+_ALLOWED = {'float': 'a number', 'int': 'a whole number', 'point': 'a $parameter of type point',
+            'points': 'a $parameter of type points', 'obstacle': 'a whole number (an obstacle id)'}
+
+
+def _allowed(want: str, roles: tuple[str, ...], transition_names: set[str]) -> str:
+    if want == 'direction':
+        return ', '.join(DIRECTIONS)
+    if want == 'role':
+        return f'a declared role: {", ".join(roles) or "none declared"}'
+    if want == 'name':
+        return f'a transition name of the net: {", ".join(sorted(transition_names)) or "none"}'
+    return _ALLOWED.get(want, want)
+
+
+def _bad_word(call: Call, k: int, sigs: tuple[tuple[str, ...], ...], roles: tuple[str, ...],
+              transition_names: set[str]) -> str:
+    """Why the word at argument k is refused: the attribute (argument, its type) and the values it allows."""
+    word = call.args[k].name
+    wants = sorted({sig[k] for sig in sigs if len(sig) == len(call.args)})
+    if not wants or wants == ['role']:
+        return f'{call}: unknown role {word!r} (roles: {", ".join(roles) or "none declared"})'
+    allowed = '; '.join(f'{w}: {_allowed(w, roles, transition_names)}' for w in wants)
+    return f'{call}: argument {k + 1} of {call.name} ({" or ".join(wants)}) cannot be {word!r} (allowed: {allowed})'
+
+
 def check_call(call: Call, table: Mapping[str, tuple[tuple[str, ...], ...]], what: str, roles: tuple[str, ...],
                params: Mapping[str, ParamSpec], transition_names: set[str]) -> list[str]:
     """Why ``call`` is not a valid action/guard of ``table`` (empty list = valid)."""
@@ -496,13 +522,13 @@ def check_call(call: Call, table: Mapping[str, tuple[tuple[str, ...], ...]], wha
     if sigs is None:
         return [f'unknown {what} {call.name!r} (known: {", ".join(sorted(table))})']
     problems = []
-    for a in call.args:
+    for k, a in enumerate(call.args):
         if isinstance(a, Param) and a.name not in params:
             problems.append(f'{call}: unknown parameter ${a.name} (declared: '
                             f'{", ".join("$" + p for p in params) or "none"})')
         if isinstance(a, Word) and a.name not in roles and a.name not in DIRECTIONS and not (
                 call.name == 'fired' and a.name in transition_names):
-            problems.append(f'{call}: unknown role {a.name!r} (roles: {", ".join(roles) or "none declared"})')
+            problems.append(_bad_word(call, k, sigs, roles, transition_names))
     if problems:
         return problems
     arity = sorted({len(s) for s in sigs})
@@ -514,7 +540,8 @@ def check_call(call: Call, table: Mapping[str, tuple[tuple[str, ...], ...]], wha
         if len(sig) == len(got) and all(_fits(w, g) for w, g in zip(sig, got, strict=True)):
             return []
     want = ' | '.join(f'{call.name}({", ".join(s)})' for s in sigs if len(s) == len(got))
-    return [f'{call}: wrong argument types ({", ".join(map(str, got))}); expected {want}']
+    hint = '' if 'direction' not in want else f' (direction: {", ".join(DIRECTIONS)})'
+    return [f'{call}: wrong argument types ({", ".join(map(str, got))}); expected {want}{hint}']
 
 
 def robots_of(call: Call, roles: tuple[str, ...]) -> list[str]:
@@ -607,7 +634,8 @@ def check_plan(source: str | Path | bytes, name: str | None = None) -> PlanNet:
         raise PlanError(problems)
     ok, why = check_sound(net)
     if not ok:
-        raise PlanError([('', f'the net is not sound: {why}')], counterexample=why)
+        verdict = '' if why.startswith('soundness not decided') else 'the net is not sound: '
+        raise PlanError([('', f'{verdict}{why}')], counterexample=why)
     plan = PlanNet(name or net.name or (Path(origin).stem if origin else net.id), net, wf.source, wf.sink, roles,
                    params, actions, tlabels, origin)
     plan.pnml = source.decode('utf-8', 'replace') if isinstance(source, bytes) else \
