@@ -79,15 +79,40 @@ Errors (:mod:`.exceptions`)
 ``GraphvizMissingError``.
 """
 
-from .analysis import DEFAULT_TIME_LIMIT, NetReport, SoundnessResult, Violation, Witness, analyze, check_soundness
-from .coverability import CoverabilityGraph, coverability_graph
-from .dot import render, to_dot
-from .exceptions import GraphvizMissingError, NetError, NotEnabledError, PetriError, PnmlError
-from .net import OMEGA, Arc, Marking, Page, PetriNet, Place, Transition
-from .pnml import dump_pnml, load_pnml, save_pnml
-from .reachability import DEFAULT_MAX_STATES, ReachabilityGraph, reachability_graph, strongly_connected_components
-from .structural import Certificate
-from .workflow import WorkflowStructure, check_workflow, short_circuit
+from importlib import import_module
+
+#: Where each public name lives; modules are imported on first use (PEP 562), so reading a PNML file or
+#: running ``smart-petri`` does not import numpy or scipy before it needs them.
+_EXPORTS = {
+    'DEFAULT_MAX_STATES': 'limits', 'DEFAULT_TIME_LIMIT': 'limits',
+    'NetReport': 'analysis', 'SoundnessResult': 'analysis', 'Violation': 'analysis', 'Witness': 'analysis',
+    'analyze': 'analysis', 'check_soundness': 'analysis',
+    'CoverabilityGraph': 'coverability', 'coverability_graph': 'coverability',
+    'render': 'dot', 'to_dot': 'dot',
+    'GraphvizMissingError': 'exceptions', 'NetError': 'exceptions', 'NotEnabledError': 'exceptions',
+    'PetriError': 'exceptions', 'PnmlError': 'exceptions',
+    'OMEGA': 'net', 'Arc': 'net', 'Marking': 'net', 'Page': 'net', 'PetriNet': 'net', 'Place': 'net',
+    'Transition': 'net',
+    'dump_pnml': 'pnml', 'load_pnml': 'pnml', 'save_pnml': 'pnml',
+    'ReachabilityGraph': 'reachability', 'reachability_graph': 'reachability',
+    'strongly_connected_components': 'reachability',
+    'Certificate': 'structural',
+    'WorkflowStructure': 'workflow', 'check_workflow': 'workflow', 'short_circuit': 'workflow',
+}
+
+
+def __getattr__(name: str) -> object:
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f'module {__name__!r} has no attribute {name!r}')
+    value = getattr(import_module(f'.{module}', __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *_EXPORTS])
+
 
 __all__ = [
     'DEFAULT_MAX_STATES',

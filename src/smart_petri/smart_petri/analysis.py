@@ -18,8 +18,9 @@ import time
 import numpy as np
 
 from .coverability import coverability_graph
+from .limits import DEFAULT_TIME_LIMIT
 from .net import Marking, PetriNet
-from .portfolio import DEFAULT_TIME_LIMIT, portfolio_soundness
+from .portfolio import portfolio_soundness
 from .reachability import (
     DEFAULT_MAX_STATES,
     CompiledNet,
@@ -69,7 +70,8 @@ def explored_soundness(net: PetriNet, structure: WorkflowStructure, *, max_state
 
 
 def check_soundness(net: PetriNet, *, max_states: int = DEFAULT_MAX_STATES,
-                    time_limit: float | None = DEFAULT_TIME_LIMIT, explore: bool = False) -> SoundnessResult:
+                    time_limit: float | None = DEFAULT_TIME_LIMIT, explore: bool = False,
+                    helper: object = None) -> SoundnessResult:
     """Van der Aalst soundness of a WF-net, from the marking [i] (the file's own initial marking is not used).
 
     The portfolio of :mod:`.portfolio` decides (the first verdict of the
@@ -79,7 +81,9 @@ def check_soundness(net: PetriNet, *, max_states: int = DEFAULT_MAX_STATES,
     cap) the answer is sound (True, with the complete state space or a
     structural certificate), unsound (False, with a replayed witness), or not
     decided (None, with what was explored). A net that is not a WF-net is
-    reported unsound with the structural reasons.
+    reported unsound with the structural reasons. ``helper``: a
+    :class:`.helper.StructureHelper` that computes the structure in another
+    process (the command line's; None: in this one).
     """
     structure = check_workflow(net)
     if not structure.is_wf_net:
@@ -87,7 +91,7 @@ def check_soundness(net: PetriNet, *, max_states: int = DEFAULT_MAX_STATES,
         return SoundnessResult(False, True, structure, None, None, None, None, 0, False, [v], decided_by='structure')
     if explore:
         return explored_soundness(net, structure, max_states=max_states, time_limit=time_limit)
-    return portfolio_soundness(net, structure, time_limit=time_limit, max_states=max_states)
+    return portfolio_soundness(net, structure, time_limit=time_limit, max_states=max_states, helper=helper)
 
 
 # -- liveness -----------------------------------------------------------------------------------
@@ -349,7 +353,7 @@ def _other_net(net: PetriNet, rg: ReachabilityGraph, f: _Facts, max_states: int)
 
 
 def analyze(net: PetriNet, *, marking: Mapping[str, int] | None = None, max_states: int = DEFAULT_MAX_STATES,
-            time_limit: float | None = DEFAULT_TIME_LIMIT, explore: bool = False) -> NetReport:
+            time_limit: float | None = DEFAULT_TIME_LIMIT, explore: bool = False, helper: object = None) -> NetReport:
     """Analyse the net: WF structure and soundness, boundedness, safeness, deadlocks, dead transitions, liveness.
 
     A WF-net is analysed from [i] (its soundness marking) by the portfolio
@@ -368,7 +372,7 @@ def analyze(net: PetriNet, *, marking: Mapping[str, int] | None = None, max_stat
     sr: SoundnessResult | None = None
     rg: ReachabilityGraph | None = None
     if structure.is_wf_net:
-        sr = check_soundness(net, max_states=max_states, time_limit=time_limit, explore=explore)
+        sr = check_soundness(net, max_states=max_states, time_limit=time_limit, explore=explore, helper=helper)
         rg = sr.graph if (explore or (sr.graph is not None and (sr.graph.complete or sr.graph.pump))) else None
     else:
         rg = reachability_graph(net, start, max_states=max_states, compiled=CompiledNet(net), deadline=deadline)

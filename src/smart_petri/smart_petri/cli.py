@@ -20,15 +20,18 @@ from collections.abc import Sequence
 import json
 import random
 import sys
-from typing import TextIO
+from typing import TYPE_CHECKING, TextIO
 
-from .analysis import DEFAULT_TIME_LIMIT, NetReport, analyze
 from .dot import render
 from .exceptions import GraphvizMissingError, PetriError, PnmlError
+from .helper import StructureHelper
+from .limits import DEFAULT_MAX_STATES, DEFAULT_TIME_LIMIT
 from .net import Marking, PetriNet
 from .pnml import load_pnml
-from .reachability import DEFAULT_MAX_STATES
 from .workflow import check_workflow
+
+if TYPE_CHECKING:
+    from .analysis import NetReport
 
 #: Default time limit of ``check --explore`` (seconds): the whole state space of 10^6 markings takes a few.
 EXPLORE_TIME_LIMIT = 120.0
@@ -120,11 +123,22 @@ def _start_marking(net: PetriNet) -> Marking:
 
 
 def cmd_check(args: argparse.Namespace, out: TextIO) -> int:
-    """``check``: analyse and print; exit 0 when the net passes."""
-    net = load_pnml(args.net)
-    limit = args.time_limit if args.time_limit is not None else (
-        EXPLORE_TIME_LIMIT if args.explore else DEFAULT_TIME_LIMIT)
-    report = analyze(net, max_states=args.max_states, time_limit=limit or None, explore=args.explore)
+    """``check``: analyse and print; exit 0 when the net passes.
+
+    The structure helper (:mod:`.helper`) is forked before numpy is even
+    imported here, so scipy's import runs beside this process' start-up.
+    """
+    helper = None if args.explore else StructureHelper.start()
+    try:
+        from .analysis import analyze
+        net = load_pnml(args.net)
+        limit = args.time_limit if args.time_limit is not None else (
+            EXPLORE_TIME_LIMIT if args.explore else DEFAULT_TIME_LIMIT)
+        report = analyze(net, max_states=args.max_states, time_limit=limit or None, explore=args.explore,
+                         helper=helper)
+    finally:
+        if helper is not None:
+            helper.close()
     if args.json:
         doc = report.to_dict()
         doc['file'] = args.net

@@ -32,8 +32,9 @@ import time
 
 import numpy as np
 
+from .limits import DEFAULT_MAX_STATES, DEFAULT_TIME_LIMIT
 from .net import Marking, PetriNet
-from .reachability import DEFAULT_MAX_STATES, CompiledNet, explorer
+from .reachability import CompiledNet, explorer
 from .search import DepthFirst, Found, priority_order
 from .structural import Certificate, StructuralVerdict, dead_transition_certificate, structural_verdict
 from .verdict import (
@@ -50,9 +51,6 @@ from .verdict import (
     replay,
 )
 from .workflow import WorkflowStructure
-
-#: Default time limit of a soundness check (seconds).
-DEFAULT_TIME_LIMIT = 5.0
 
 #: Time a procedure runs before the next one gets its turn (seconds).
 SLICE = 0.02
@@ -97,6 +95,7 @@ class _Run:
     spawned: list[tuple[str, Generator]] = field(default_factory=list)
     bfs: object = None
     began: float = field(default_factory=time.monotonic)
+    helper: object = None
 
     @property
     def start_marking(self) -> Marking:
@@ -131,7 +130,7 @@ def _structure(run: _Run) -> Generator[None, None, SoundnessResult | None]:
     wait = run.began + STRUCTURE_AFTER
     while time.monotonic() < wait:
         yield
-    sv = structural_verdict(run.net, run.structure, run.cn.incidence, run.start)
+    sv = yield from _structural_verdict(run)
     run.structural = sv
     if sv.candidate is not None and run.cn.pump_possible:
         order = priority_order(run.cn, run.sink, sv.candidate)
@@ -146,6 +145,21 @@ def _structure(run: _Run) -> Generator[None, None, SoundnessResult | None]:
         violations = [dead(run.net, run.structure.source, t, why) for t in siphon.data['dead_transitions']]
         return _result(run, False, violations, {'no_dead_transitions': False}, 'structure', 0)
     return (yield from _dead_transitions(run))
+
+
+def _structural_verdict(run: _Run) -> Generator[None, None, StructuralVerdict]:
+    """From the helper process when there is one (polled between slices), else computed here."""
+    args = (run.net, run.structure, run.cn.incidence, run.start)
+    helper = run.helper
+    if helper is not None and helper.submit(*args):
+        from .helper import HELPER_PATIENCE
+        give_up = time.monotonic() + HELPER_PATIENCE
+        while not helper.ready() and time.monotonic() < give_up:
+            yield
+        sv = helper.result() if helper.ready() else None
+        if sv is not None:
+            return sv
+    return structural_verdict(*args)
 
 
 def _fired_so_far(run: _Run) -> set[int]:
@@ -354,14 +368,17 @@ def _undecided(run: _Run, sched: _Scheduler, time_limit: float | None) -> Soundn
 
 
 def portfolio_soundness(net: PetriNet, structure: WorkflowStructure, *, time_limit: float | None = DEFAULT_TIME_LIMIT,
-                        max_states: int = DEFAULT_MAX_STATES) -> SoundnessResult:
-    """Soundness of a WF-net by the portfolio; ``time_limit`` None runs until a verdict or the state cap."""
+                        max_states: int = DEFAULT_MAX_STATES, helper: object = None) -> SoundnessResult:
+    """Soundness of a WF-net by the portfolio; ``time_limit`` None runs until a verdict or the state cap.
+
+    ``helper``: a :class:`.helper.StructureHelper` computing the structure in another process, or None.
+    """
     began = time.monotonic()
     deadline = None if time_limit is None else began + time_limit
     cn = CompiledNet(net, PORTFOLIO_FARKAS_ROWS)
     start = [int(v) for v in cn.vector(structure.initial_marking())]
     final = [int(v) for v in cn.vector(structure.final_marking())]
-    run = _Run(net, structure, cn, start, final, cn.pos[structure.sink], max_states)
+    run = _Run(net, structure, cn, start, final, cn.pos[structure.sink], max_states, helper=helper)
     sched = _Scheduler(run, deadline)
     sched.add(_BFS, _bfs(run))
     sink_first = priority_order(cn, run.sink)

@@ -37,10 +37,8 @@ import numpy as np
 
 from .exceptions import NetError
 from .invariants import MAX_FARKAS_ROWS, covered_places
+from .limits import DEFAULT_MAX_STATES
 from .net import Marking, PetriNet
-
-#: Default limit on the number of reachable markings explored.
-DEFAULT_MAX_STATES = 2_000_000
 
 #: BFS levels with fewer markings than this are expanded in plain Python (numpy's per-call cost
 #: would dominate on deep, narrow state spaces such as long sequences).

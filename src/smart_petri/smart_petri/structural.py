@@ -260,12 +260,14 @@ def _bounded(net: PetriNet, incidence: np.ndarray, start: list[int], out: Struct
     if y is None:
         out.candidate = pump_candidate(incidence)
         return
+    _bound_certificate(net, y, start, out, 'a place sub-invariant y ≥ 1 with y·Δt ≤ 0 for every transition t')
+
+
+def _bound_certificate(net: PetriNet, y: list[int], start: list[int], out: StructuralVerdict, what: str) -> None:
     out.bounded_by = y
-    bounds = place_bounds(net, y, start)
     out.certificates.append(Certificate(
-        'bounded', 'a place sub-invariant y ≥ 1 with y·Δt ≤ 0 for every transition t: y·M ≤ y·M⁰ in every '
-        'reachable marking M, so M(p) ≤ ⌊y·M⁰ / y(p)⌋',
-        {'y': dict(zip(net.place_ids, y, strict=True)), 'place_bounds': bounds}))
+        'bounded', f'{what}: y·M ≤ y·M⁰ in every reachable marking M, so M(p) ≤ ⌊y·M⁰ / y(p)⌋',
+        {'y': dict(zip(net.place_ids, y, strict=True)), 'place_bounds': place_bounds(net, y, start)}))
 
 
 def free_choice_soundness(net: PetriNet, closed: PetriNet, source: str, out: StructuralVerdict) -> None:
@@ -371,7 +373,7 @@ def structural_verdict(net: PetriNet, structure: WorkflowStructure, incidence: n
     the theorem also applies to nets that are free-choice but for them.
     """
     out = StructuralVerdict()
-    _bounded(net, incidence, start, out)
+    chains: list[dict[str, object]] = []
     if structure.is_wf_net:
         reduced, chains = collapse_chains(net)
         rs = check_workflow(reduced) if chains else structure
@@ -382,4 +384,10 @@ def structural_verdict(net: PetriNet, structure: WorkflowStructure, incidence: n
             if chains:
                 for c in out.certificates:
                     c.data['collapsed_multiple_instances'] = chains
+    if out.sound:
+        if not chains:  # the S-invariant of N̄ is one of N: y·M = y·[i], so it bounds every place
+            y = list(out.certificates[-1].data['s_invariant'].values())
+            _bound_certificate(net, y, start, out, 'the positive S-invariant y of the soundness certificate')
+        return out  # sound, so bounded: no other search for a bound or a pump candidate
+    _bounded(net, incidence, start, out)
     return out

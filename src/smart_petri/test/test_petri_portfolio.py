@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from smart_petri import Marking, PetriNet, analyze, check_soundness, load_pnml
+from smart_petri import Marking, PetriNet, analyze, check_soundness, check_workflow, load_pnml
 from smart_petri.cli import main
 from smart_petri.examples import parallel_sequences, parallel_with_detour, pumped_parallel
 from smart_petri.generator import random_wf_net
@@ -273,3 +273,31 @@ def test_explore_gives_the_full_report_and_the_portfolio_a_quick_one():
     net2 = parallel_sequences(3, 3)
     quick = analyze(net2)
     assert quick.sound is True and quick.reachable_markings == 4 ** 3 + 2  # small: the BFS finished anyway
+
+
+def test_the_structure_helper_process_answers_and_is_stopped():
+    import time
+
+    import pytest
+
+    from smart_petri.helper import StructureHelper
+    from smart_petri.structural import structural_verdict
+
+    helper = StructureHelper.start()
+    if helper is None:
+        pytest.skip('this process runs threads: the helper is not forked here (the command line forks it)')
+    try:
+        net = parallel_sequences(16, 9)
+        structure = check_workflow(net)
+        cn = CompiledNet(net)
+        start = list(net.marking_vector(structure.initial_marking()))
+        assert helper.submit(net, structure, cn.incidence, start)
+        deadline = time.monotonic() + 60
+        while not helper.ready() and time.monotonic() < deadline:
+            time.sleep(0.01)
+        sv = helper.result()
+        assert sv is not None and sv.sound is True
+        assert sv.certificates[0].data == structural_verdict(net, structure, cn.incidence, start).certificates[0].data
+    finally:
+        helper.close()
+    assert not helper._proc.is_alive()
