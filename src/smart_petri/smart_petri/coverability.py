@@ -121,6 +121,99 @@ def _accelerate(rows: np.ndarray, start: np.ndarray, nodes: np.ndarray, parent: 
         todo = np.nonzero(changed)[0]
 
 
+class _KarpMiller:
+    """State of one level-by-level Karp–Miller construction (see :func:`coverability_graph`)."""
+
+    def __init__(self, cn: CompiledNet, root: list[int], max_nodes: int) -> None:
+        self.cn = cn
+        self.max_nodes = max_nodes
+        covered = cn.covered.copy()
+        if any(v >= _OMEGA_ROW for v in root):
+            covered[:] = False  # an ω given at the start may sit on a covered place: no pruning then
+        key_w = [w if c else 0 for w, c in zip(cn.hash_weights, covered.tolist(), strict=True)]
+        self.t_key = np.array([_linear_hash(row, key_w) for row in cn.incidence.tolist()], dtype=np.uint64)
+        self.store = _StateSet(len(cn.places), np.dtype(np.int64))
+        self.store.add_one(cn.hash_of(root), root)
+        self.parent = np.full(1024, -1, dtype=np.int64)
+        self.key = np.zeros(1024, dtype=np.uint64)
+        self.key[0] = _linear_hash([0 if v >= _OMEGA_ROW else v for v in root], key_w)
+        self.weights = np.array(cn.hash_weights, dtype=np.uint64)
+        self.cap_reached = False
+
+    def successors(self, c0: int, c1: int) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """(source, transition, row) of every firing from nodes c0..c1-1, in (source, transition) order."""
+        cn = self.cn
+        frontier = self.store.states[c0:c1]
+        parts, part_src, part_t = [], [], []
+        for j in range(len(cn.transitions)):
+            idx = cn.pre_idx[j]
+            ok = np.nonzero(np.all(frontier[:, idx] >= cn.pre_w[j], axis=1))[0] if idx.size else np.arange(c1 - c0)
+            if not ok.size:
+                continue
+            rows = frontier[ok].copy()
+            cols = cn.delta_idx[j]
+            if cols.size:
+                sub = rows[:, cols]
+                rows[:, cols] = np.where(sub >= _OMEGA_ROW, _OMEGA_ROW, sub + cn.delta_val[j])
+            parts.append(rows)
+            part_src.append(ok + c0)
+            part_t.append(np.full(ok.size, j, dtype=np.int64))
+        if not parts:
+            return None
+        src = np.concatenate(part_src)
+        perm = np.argsort(src, kind='stable')
+        return src[perm], np.concatenate(part_t)[perm], np.concatenate(parts)[perm]
+
+    def _adopt(self, begin: int, src: np.ndarray, row_key: np.ndarray) -> None:
+        """Tree edges and keys of the nodes begin..count-1."""
+        end = self.store.count
+        self.parent = _grow(self.parent, end, -1)
+        self.key = _grow(self.key, end)
+        self.parent[begin:end] = src
+        self.key[begin:end] = row_key
+
+    def number(self, rows: np.ndarray, src: np.ndarray, row_key: np.ndarray) -> np.ndarray:
+        """Node number of each (accelerated) row, new nodes added in order; -1 where the cap dropped one."""
+        store = self.store
+        h = (rows.astype(np.uint64) * self.weights).sum(axis=1, dtype=np.uint64) if len(self.cn.places) else \
+            np.zeros(len(rows), dtype=np.uint64)
+        _, first, inverse = np.unique(h, return_index=True, return_inverse=True)
+        inverse = inverse.ravel()
+        if not _rows_equal(rows, first[inverse]):
+            return self._number_exactly(rows, h, src, row_key)
+        order = np.argsort(first, kind='stable')
+        reps = first[order]
+        ids = store.lookup(h[reps], rows[reps])
+        new = np.nonzero(ids < 0)[0]
+        if new.size > self.max_nodes - store.count:
+            self.cap_reached = True
+            new = new[: self.max_nodes - store.count]
+        begin = store.count
+        if new.size:
+            store.add(h[reps[new]], rows[reps[new]])
+            ids[new] = np.arange(begin, store.count)
+            self._adopt(begin, src[reps[new]], row_key[reps[new]])
+        rank = np.empty(len(order), dtype=np.int64)
+        rank[order] = np.arange(len(order))
+        return ids[rank[inverse]]
+
+    def _number_exactly(self, rows: np.ndarray, h: np.ndarray, src: np.ndarray, row_key: np.ndarray) -> np.ndarray:
+        """:meth:`number` one row at a time (two different rows share a 64-bit hash)."""
+        store = self.store
+        found = np.full(len(rows), -1, dtype=np.int64)
+        for k in range(len(rows)):
+            row = rows[k].tolist()
+            j = store.find_one(int(h[k]), row)
+            if j < 0:
+                if store.count >= self.max_nodes:
+                    self.cap_reached = True
+                    continue
+                j = store.add_one(int(h[k]), row)
+                self._adopt(j, src[k:k + 1], row_key[k:k + 1])
+            found[k] = j
+        return found
+
+
 def coverability_graph(net: PetriNet, marking: Mapping[str, int] | None = None, *,
                        max_nodes: int = DEFAULT_MAX_STATES) -> CoverabilityGraph:
     """Build the Karp–Miller coverability graph from ``marking`` (default M⁰).
@@ -131,95 +224,26 @@ def coverability_graph(net: PetriNet, marking: Mapping[str, int] | None = None, 
     cn = CompiledNet(net)
     start = net.initial_marking() if marking is None else Marking(marking)
     root = [_OMEGA_ROW if v == OMEGA else int(v) for v in net.marking_vector(start)]
-    covered = cn.covered.copy()
-    if any(v >= _OMEGA_ROW for v in root):
-        covered[:] = False  # an ω given at the start may sit on a covered place: no pruning then
-    key_w = [w if c else 0 for w, c in zip(cn.hash_weights, covered.tolist(), strict=True)]
-    t_key = np.array([_linear_hash(row, key_w) for row in cn.incidence.tolist()], dtype=np.uint64)
-    store = _StateSet(len(cn.places), np.dtype(np.int64))
-    store.add_one(cn.hash_of(root), root)
-    parent = np.full(1024, -1, dtype=np.int64)
-    key = np.zeros(1024, dtype=np.uint64)
-    key[0] = _linear_hash([0 if v >= _OMEGA_ROW else v for v in root], key_w)
-    weights = np.array(cn.hash_weights, dtype=np.uint64)
+    km = _KarpMiller(cn, root, max_nodes)
     srcs, trs, dsts = [], [], []
-    cap_reached = False
     lo, hi = 0, 1
-    while lo < hi and not cap_reached:
-        chunk = CHUNK
-        for c0 in range(lo, hi, chunk):  # sources in order: the numbering of the whole level
-            c1 = min(hi, c0 + chunk)
-            frontier = store.states[c0:c1]
-            parts, part_src, part_t = [], [], []
-            for j in range(len(cn.transitions)):
-                idx = cn.pre_idx[j]
-                ok = np.nonzero(np.all(frontier[:, idx] >= cn.pre_w[j], axis=1))[0] if idx.size else np.arange(c1 - c0)
-                if not ok.size:
-                    continue
-                rows = frontier[ok].copy()
-                cols = cn.delta_idx[j]
-                if cols.size:
-                    sub = rows[:, cols]
-                    rows[:, cols] = np.where(sub >= _OMEGA_ROW, _OMEGA_ROW, sub + cn.delta_val[j])
-                parts.append(rows)
-                part_src.append(ok + c0)
-                part_t.append(np.full(ok.size, j, dtype=np.int64))
-            if not parts:
+    while lo < hi and not km.cap_reached:
+        for c0 in range(lo, hi, CHUNK):  # sources in order: the numbering of the whole level
+            firing = km.successors(c0, min(hi, c0 + CHUNK))
+            if firing is None:
                 continue
-            src = np.concatenate(part_src)
-            perm = np.argsort(src, kind='stable')
-            src = src[perm]
-            tr = np.concatenate(part_t)[perm]
-            rows = np.concatenate(parts)[perm]
-            row_key = key[src] + t_key[tr]
-            _accelerate(rows, src, store.states, parent, key, row_key)
-            # number the successors in (source, transition) order, merging equal ones
-            h = (rows.astype(np.uint64) * weights).sum(axis=1, dtype=np.uint64) if len(cn.places) else \
-                np.zeros(len(rows), dtype=np.uint64)
-            _, first, inverse = np.unique(h, return_index=True, return_inverse=True)
-            inverse = inverse.ravel()
-            if _rows_equal(rows, first[inverse]):
-                order = np.argsort(first, kind='stable')
-                reps = first[order]
-                ids = store.lookup(h[reps], rows[reps])
-                new = np.nonzero(ids < 0)[0]
-                if new.size > max_nodes - store.count:
-                    cap_reached = True
-                    new = new[: max_nodes - store.count]
-                begin = store.count
-                if new.size:
-                    store.add(h[reps[new]], rows[reps[new]])
-                    ids[new] = np.arange(begin, store.count)
-                    parent = _grow(parent, store.count, -1)
-                    key = _grow(key, store.count)
-                    parent[begin:store.count] = src[reps[new]]
-                    key[begin:store.count] = row_key[reps[new]]
-                rank = np.empty(len(order), dtype=np.int64)
-                rank[order] = np.arange(len(order))
-                found = ids[rank[inverse]]
-            else:  # two different successors with the same 64-bit hash: one at a time, exactly
-                found = np.full(len(rows), -1, dtype=np.int64)
-                for k in range(len(rows)):
-                    row = rows[k].tolist()
-                    j = store.find_one(int(h[k]), row)
-                    if j < 0:
-                        if store.count >= max_nodes:
-                            cap_reached = True
-                            continue
-                        j = store.add_one(int(h[k]), row)
-                        parent = _grow(parent, store.count, -1)
-                        key = _grow(key, store.count)
-                        parent[j] = src[k]
-                        key[j] = row_key[k]
-                    found[k] = j
+            src, tr, rows = firing
+            row_key = km.key[src] + km.t_key[tr]
+            _accelerate(rows, src, km.store.states, km.parent, km.key, row_key)
+            found = km.number(rows, src, row_key)
             keep = found >= 0
             srcs.append(src[keep])
             trs.append(tr[keep])
             dsts.append(found[keep])
-        lo, hi = hi, store.count
-    n = store.count
-    return CoverabilityGraph(net, cn.places, cn.transitions, store.states[:n], parent[:n], _cat(srcs),
-                             _cat(trs), _cat(dsts), cap_reached)
+        lo, hi = hi, km.store.count
+    n = km.store.count
+    return CoverabilityGraph(net, cn.places, cn.transitions, km.store.states[:n], km.parent[:n], _cat(srcs),
+                             _cat(trs), _cat(dsts), km.cap_reached)
 
 
 def _cat(parts: list[np.ndarray]) -> np.ndarray:

@@ -202,7 +202,7 @@ class PetriNet:
         self._check_new_id(place_id)
         if not isinstance(initial, int) or isinstance(initial, bool) or initial < 0:
             raise NetError(f'place {place_id!r}: initial marking must be an integer >= 0, got {initial!r}')
-        self._check_page(place_id, page)
+        _check_page(self, place_id, page)
         place = Place(place_id, name, initial, page)
         self.places[place_id] = place
         self._pre[place_id] = {}
@@ -212,7 +212,7 @@ class PetriNet:
     def add_transition(self, transition_id: str, name: str | None = None, page: str | None = None) -> Transition:
         """Add a transition."""
         self._check_new_id(transition_id)
-        self._check_page(transition_id, page)
+        _check_page(self, transition_id, page)
         transition = Transition(transition_id, name, page)
         self.transitions[transition_id] = transition
         self._pre[transition_id] = {}
@@ -242,17 +242,13 @@ class PetriNet:
             # parallel arcs are refused, not merged (docs/petri.md): one arc with the summed weight says the same
             raise NetError(f'{what}: duplicates arc {self._arc_between[(source, target)]!r} (parallel arcs are not '
                            f'merged: give one arc the sum of their weights as its inscription)')
-        self._check_page(arc_id, page)
+        _check_page(self, arc_id, page)
         arc = Arc(arc_id, source, target, weight, page)
         self.arcs[arc_id] = arc
         self._post[source][target] = weight
         self._pre[target][source] = weight
         self._arc_between[(source, target)] = arc_id
         return arc
-
-    def _check_page(self, node_id: str, page: str | None) -> None:
-        if page is not None and page not in self.pages:
-            raise NetError(f'node {node_id!r}: page {page!r} does not exist')
 
     def set_initial(self, marking: Mapping[str, int]) -> None:
         """Replace the initial marking M⁰ (places not named get 0 tokens)."""
@@ -392,3 +388,9 @@ class PetriNet:
     def __repr__(self) -> str:
         return (f'PetriNet({self.id!r}, places={len(self.places)}, transitions={len(self.transitions)}, '
                 f'arcs={len(self.arcs)})')
+
+
+def _check_page(net: PetriNet, node_id: str, page: str | None) -> None:
+    """A node's page must exist in the net."""
+    if page is not None and page not in net.pages:
+        raise NetError(f'node {node_id!r}: page {page!r} does not exist')

@@ -526,32 +526,42 @@ def dump_pnml(net: PetriNet) -> str:
 
     loose = by_page.get(None, [])
     if loose or not net.pages:
-        default = 'page0'
-        used = set(net.places) | set(net.transitions) | set(net.arcs) | set(net.pages)
-        n = 0
-        while default in used:
-            n += 1
-            default = f'page{n}'
-        w.lines.append(f'    <page id="{default}">')
+        w.lines.append(f'    <page id="{_default_page_id(net)}">')
         write_nodes(loose, 3)
         w.lines.append('    </page>')
     for page_id in children.get(None, []):
         write_page(page_id, 2)
-    if net.final_markings:
-        w.lines.append('    <finalmarkings>')
-        for m in net.final_markings:
-            w.lines.append('      <marking>')
-            for place, count in m.items():
-                w.lines.append(f'        <place idref="{_esc(place, True)}">')
-                w.lines.append(f'          <text>{count}</text>')
-                w.lines.append('        </place>')
-            w.lines.append('      </marking>')
-        w.lines.append('    </finalmarkings>')
+    _write_final_markings(w, net)
     for node in net.extras:
         w.raw_node(node, 2, PNML_NS)
     w.lines.append('  </net>')
     w.lines.append('</pnml>')
     return '\n'.join(w.lines) + '\n'
+
+
+def _default_page_id(net: PetriNet) -> str:
+    """``page0``, or the first ``pageN`` no element of the net uses as its id."""
+    used = set(net.places) | set(net.transitions) | set(net.arcs) | set(net.pages)
+    default, n = 'page0', 0
+    while default in used:
+        n += 1
+        default = f'page{n}'
+    return default
+
+
+def _write_final_markings(w: _Writer, net: PetriNet) -> None:
+    """PM4Py's ``<finalmarkings>``, when the net has final markings."""
+    if not net.final_markings:
+        return
+    w.lines.append('    <finalmarkings>')
+    for m in net.final_markings:
+        w.lines.append('      <marking>')
+        for place, count in m.items():
+            w.lines.append(f'        <place idref="{_esc(place, True)}">')
+            w.lines.append(f'          <text>{count}</text>')
+            w.lines.append('        </place>')
+        w.lines.append('      </marking>')
+    w.lines.append('    </finalmarkings>')
 
 
 def save_pnml(net: PetriNet, path: str | os.PathLike[str]) -> None:
