@@ -514,10 +514,15 @@ class _Explorer:
         self.expanded = 0
         self.depth = 0
         self.chunk = WIDE_CHUNK
+        self.lost_from: int | None = None  # first marking whose successors the cap cut off
         self.finished = False  # steps() ran to its end (complete, cap or pump)
 
     def _record(self, lo: int, hi: int, counts: np.ndarray, tr: np.ndarray, dst: np.ndarray, lost: bool) -> None:
-        self.expanded = lo if lost else hi  # a level that lost successors is not fully expanded
+        # markings from the first chunk that lost successors (the cap) on are not fully expanded, whatever
+        # chunks follow (a later chunk may lose none: its successors were all known already)
+        if lost and self.lost_from is None:
+            self.lost_from = lo
+        self.expanded = hi if self.lost_from is None else self.lost_from
         self.counts.append(counts.astype(np.int64, copy=False))
         self.trans.append(tr.astype(self._t_dtype))
         self.dsts.append(dst.astype(self._s_dtype))
@@ -542,13 +547,10 @@ class _Explorer:
 
     def wide_steps(self, lo: int, hi: int) -> Generator[None, None, None]:
         """:meth:`wide_level`, yielding after each chunk of ``self.chunk`` sources."""
-        lost = False
         for a in range(lo, hi, self.chunk):
             self._wide_chunk(a, min(hi, a + self.chunk))
-            lost = lost or self.expanded < min(hi, a + self.chunk)
             if a + self.chunk < hi:
                 yield
-        self.expanded = lo if lost else hi
 
     def _wide_chunk(self, lo: int, hi: int) -> None:
         cn, store = self.cn, self.store

@@ -20,6 +20,7 @@ from smart_petri import (
     PetriNet,
     analyze,
     check_soundness,
+    check_workflow,
     coverability_graph,
     load_pnml,
     reachability_graph,
@@ -639,3 +640,22 @@ def test_pump_verdict_matches_karp_miller(net, extra):
     elif rg.complete:
         assert cg.bounded is True
         assert reference_reachability(net, net.initial_marking()) is not None
+
+
+def test_exploration_stopped_after_the_cap_in_mid_level_claims_no_deadlock():
+    # the chunk after the one the cap cut may lose nothing (all its successors known): its markings must not
+    # make the cut chunk's markings count as expanded (they would look dead: a false deadlock)
+    from smart_petri.reachability import explorer
+    from smart_petri.verdict import from_graph
+
+    net = parallel_sequences(6, 9)
+    for stop in range(1, 40):  # the cap is reached in the 9th step; the old code claimed a deadlock there
+        ex = explorer(net, Marking(i=1), max_states=100)
+        ex.chunk = 4
+        steps = ex.steps()
+        for _ in range(stop):
+            if next(steps, 'end') == 'end':
+                break
+        rg = ex.graph()
+        assert from_graph(net, check_workflow(net), rg).violations == [], stop
+        assert all(rg.out_degree()[i] > 0 for i in range(rg.expanded))
