@@ -125,10 +125,12 @@ def _start_marking(net: PetriNet) -> Marking:
 def cmd_check(args: argparse.Namespace, out: TextIO) -> int:
     """``check``: analyse and print; exit 0 when the net passes.
 
-    The structure helper (:mod:`.helper`) is forked before numpy is even
-    imported here, so scipy's import runs beside this process' start-up.
+    With ``--fork-structure`` the structure helper (:mod:`.helper`) is forked
+    before numpy is even imported here, so scipy's import runs beside this
+    process' start-up (measured in docs/petri.md: it pays on an idle machine
+    only, so it is not the default).
     """
-    helper = None if args.explore else StructureHelper.start()
+    helper = StructureHelper.start() if args.fork_structure and not args.explore else None
     try:
         from .analysis import analyze
         net = load_pnml(args.net)
@@ -198,6 +200,9 @@ def build_parser() -> argparse.ArgumentParser:
                             f'{EXPLORE_TIME_LIMIT:g}; 0 = no limit but the state cap)')
     check.add_argument('--explore', action='store_true',
                        help='explore the whole state space (bound, every deadlock, reachable markings)')
+    check.add_argument('--fork-structure', action='store_true',
+                       help='compute the structural check in a forked helper process that imports scipy while '
+                            'this one starts (faster on an idle machine, slower on a busy one)')
     check.set_defaults(func=cmd_check)
     draw = sub.add_parser('draw', help='picture with the marking (DOT; SVG/PNG/PDF need Graphviz dot)')
     draw.add_argument('net', help='PNML file')

@@ -1,11 +1,14 @@
 """A helper process for the structural procedure: it imports scipy while the caller starts up.
 
 Importing ``scipy.optimize`` costs a few tenths of a second, as much as the
-rest of a ``smart-petri check`` of a large net. ``smart-petri check`` forks
-this helper first thing (before it imports numpy and the engine itself), so
-that on the 2-core machine the import runs beside the caller's own start-up,
-reading the file and the first slices of the searches; the portfolio then
-hands it the net and polls for the :class:`.structural.StructuralVerdict`.
+rest of a ``smart-petri check`` of a large net. ``smart-petri check
+--fork-structure`` forks this helper first thing (before it imports numpy and
+the engine itself), so that on an idle 2-core machine the import runs beside
+the caller's own start-up, reading the file and the first slices of the
+searches; the portfolio then hands it the net and polls for the
+:class:`.structural.StructuralVerdict`. On a busy machine the two processes
+compete for the cores and the helper loses (docs/petri.md), so it is not the
+default.
 
 Used by the command line only: forking a process that runs threads (a ROS
 node) is not safe, so library callers run the structure in their own process

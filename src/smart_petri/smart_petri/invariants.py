@@ -17,6 +17,7 @@ exactly against the incidence matrix.
 from __future__ import annotations
 
 from math import gcd
+import time
 
 import numpy as np
 
@@ -35,12 +36,15 @@ def _combine(a: int, r: dict[int, int], b: int, q: dict[int, int]) -> dict[int, 
     return out
 
 
-def semi_positive_invariants(incidence: np.ndarray, max_rows: int = MAX_FARKAS_ROWS) -> list[tuple[int, ...]] | None:
+def semi_positive_invariants(incidence: np.ndarray, max_rows: int = MAX_FARKAS_ROWS,
+                             seconds: float | None = None) -> list[tuple[int, ...]] | None:
     """Generators of the semi-positive P-invariants of a |T| × |P| incidence matrix; None if it gave up.
 
     Rows are sparse (dicts), and an index from each transition to the rows that still have a
-    non-zero entry for it keeps every step proportional to the rows it combines.
+    non-zero entry for it keeps every step proportional to the rows it combines. It gives up
+    past ``max_rows`` rows, or after ``seconds`` (checked once per transition eliminated).
     """
+    deadline = None if seconds is None else time.monotonic() + seconds
     n_t, n_p = incidence.shape
     delta: dict[int, dict[int, int]] = {}  # row id -> its remaining Δ entries {transition: value}
     comb: dict[int, dict[int, int]] = {}  # row id -> the combination of places {place: coefficient}
@@ -53,6 +57,8 @@ def semi_positive_invariants(incidence: np.ndarray, max_rows: int = MAX_FARKAS_R
             by_t[j].add(p)
     next_id = n_p
     for j in range(n_t):
+        if deadline is not None and time.monotonic() > deadline:
+            return None
         hit = by_t[j]
         pos = [r for r in hit if delta[r][j] > 0]
         neg = [r for r in hit if delta[r][j] < 0]
@@ -90,14 +96,15 @@ def semi_positive_invariants(incidence: np.ndarray, max_rows: int = MAX_FARKAS_R
     return invariants
 
 
-def covered_places(incidence: np.ndarray, max_rows: int = MAX_FARKAS_ROWS) -> np.ndarray:
+def covered_places(incidence: np.ndarray, max_rows: int = MAX_FARKAS_ROWS, seconds: float | None = None
+                   ) -> np.ndarray:
     """Boolean mask of the places in the support of some semi-positive P-invariant (none if Farkas gave up)."""
     n_p = incidence.shape[1]
     mask = np.zeros(n_p, dtype=bool)
     if incidence.shape[0] == 0:
         mask[:] = True  # no transition: every marking is constant
         return mask
-    found = semi_positive_invariants(incidence, max_rows)
+    found = semi_positive_invariants(incidence, max_rows, seconds)
     for y in found or []:
         mask |= np.array(y, dtype=np.int64) > 0
     return mask

@@ -61,6 +61,9 @@ COMPLETION_BUDGET = 0.05
 #: Rows Farkas' algorithm may build for the pump-search filter (it costs ~0.1 s per 1 000 rows in Python).
 PORTFOLIO_FARKAS_ROWS = 500
 
+#: ... and the seconds it may take (past them the pump search is just not pruned).
+PORTFOLIO_FARKAS_SECONDS = 0.05
+
 #: ... and only when it has stored fewer markings than this (a larger state space will not finish in time).
 COMPLETION_MARKINGS = 20_000
 
@@ -375,7 +378,7 @@ def portfolio_soundness(net: PetriNet, structure: WorkflowStructure, *, time_lim
     """
     began = time.monotonic()
     deadline = None if time_limit is None else began + time_limit
-    cn = CompiledNet(net, PORTFOLIO_FARKAS_ROWS)
+    cn = CompiledNet(net, PORTFOLIO_FARKAS_ROWS, PORTFOLIO_FARKAS_SECONDS)
     start = [int(v) for v in cn.vector(structure.initial_marking())]
     final = [int(v) for v in cn.vector(structure.final_marking())]
     run = _Run(net, structure, cn, start, final, cn.pos[structure.sink], max_states, helper=helper)

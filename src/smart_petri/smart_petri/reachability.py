@@ -79,7 +79,7 @@ def _linear_hash(values: list[int], weights: list[int]) -> int:
 class CompiledNet:
     """The net as arrays: per-transition input places/weights, the change vector Δt = W(t,·) − W(·,t), hashes."""
 
-    def __init__(self, net: PetriNet, farkas_rows: int = MAX_FARKAS_ROWS) -> None:
+    def __init__(self, net: PetriNet, farkas_rows: int = MAX_FARKAS_ROWS, farkas_seconds: float | None = None) -> None:
         self.net = net
         self.places = net.place_ids
         self.transitions = net.transition_ids
@@ -110,7 +110,7 @@ class CompiledNet:
         self.t_hash = np.array(self.t_hash_py, dtype=np.uint64)
         self.t_sum = self.incidence.sum(axis=1) if n_p else np.zeros(n_t, dtype=np.int64)
         #: places in the support of a semi-positive P-invariant: no pump can change them.
-        self.covered = covered_places(self.incidence, farkas_rows)
+        self.covered = covered_places(self.incidence, farkas_rows, farkas_seconds)
         self.key_weights = [w if c else 0 for w, c in zip(self.hash_weights, self.covered.tolist(), strict=True)]
         self.t_key = np.array([_linear_hash(row, self.key_weights) for row in inc], dtype=np.uint64)
         #: a pump needs a transition that adds tokens and a place no invariant covers.
