@@ -28,16 +28,25 @@ HiGHS) only *finds* candidates, it is never trusted.
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass, field
+from fractions import Fraction
 from math import gcd
 
 import numpy as np
 
+from .invariants import semi_positive_invariants
 from .net import PetriNet
 from .workflow import WorkflowStructure, check_workflow, short_circuit
 
 #: Certificates and candidates are dropped when the solver answers with coefficients above this.
 MAX_COEFFICIENT = 10**9
+
+#: Random complete runs tried for a T-invariant before Farkas and the MILP.
+RUNS = 200
+
+#: Seconds Farkas' algorithm may take for an invariant of the rank theorem before the MILP is asked.
+FARKAS_SECONDS = 0.05
 
 
 @dataclass(frozen=True)
@@ -270,14 +279,117 @@ def _bound_certificate(net: PetriNet, y: list[int], start: list[int], out: Struc
         {'y': dict(zip(net.place_ids, y, strict=True)), 'place_bounds': place_bounds(net, y, start)}))
 
 
-def free_choice_soundness(net: PetriNet, closed: PetriNet, source: str, out: StructuralVerdict) -> None:
-    """The rank theorem on (N̄, [i]); fills ``out.sound`` and the certificate or the failed condition."""
+def positive_by_farkas(matrix: np.ndarray, seconds: float = FARKAS_SECONDS) -> list[int] | None:
+    """The sum of the minimal semi-positive invariants y (y·row = 0 for every row), if it is positive.
+
+    Exact and without a solver; None when Farkas' algorithm gives up (rows or time) or some
+    column is in no invariant (then the MILP decides).
+    """
+    gens = semi_positive_invariants(matrix, seconds=seconds)
+    if not gens:
+        return None
+    total = [sum(col) for col in zip(*gens, strict=True)]
+    return total if min(total) > 0 else None
+
+
+def s_invariant_by_flow(closed: PetriNet, source: str) -> list[int] | None:
+    """A positive S-invariant guessed by letting a unit of weight flow from i (split evenly), checked exactly.
+
+    Each transition passes the weight of its inputs on to its outputs in equal shares; a place
+    reached twice must get the same weight. This is the invariant of every block-structured
+    net (an AND split divides, its join adds up); anything else is left to the MILP (None).
+    """
+    weight: dict[str, Fraction] = {source: Fraction(1)}
+    todo = deque([source])
+    while todo:
+        p = todo.popleft()
+        for t in closed.postset(p):
+            ins = closed.preset(t)
+            if any(q not in weight for q in ins):
+                continue
+            total = sum(weight[q] * w for q, w in ins.items())
+            outs = closed.postset(t)
+            share = total / sum(outs.values())
+            for q in outs:
+                if q not in weight:
+                    weight[q] = share
+                    todo.append(q)
+                elif weight[q] != share:
+                    return None
+    if len(weight) != len(closed.places):
+        return None
+    scale = 1
+    for v in weight.values():
+        scale = scale * v.denominator // gcd(scale, v.denominator)
+    y = [int(weight[p] * scale) for p in closed.place_ids]
+    return y if _is_invariant(incidence_matrix(closed), y) else None
+
+
+def _is_invariant(incidence: np.ndarray, y: list[int]) -> bool:
+    return min(y) >= 1 and all(_dot(row, y) == 0 for row in incidence.tolist())
+
+
+def t_invariant_by_runs(closed: PetriNet, source: str, sink: str, runs: int = RUNS, seed: int = 0) -> list[int] | None:
+    """A positive T-invariant of N̄ from complete runs of N, checked exactly; None if the runs miss a transition.
+
+    A firing sequence σ from [i] to [o] has C·σ = [o] − [i]; with one firing of t* it is a
+    T-invariant of N̄. Each run prefers the enabled transitions fired least so far (ties broken
+    by a seeded draw: the same net gets the same answer), so a few runs take every branch; their
+    sum is positive once every transition occurred in one of them.
+    """
+    import random
+    rng = random.Random(seed)
     inc = incidence_matrix(closed)
-    s_inv = positive_invariant(inc, equal=True)
+    places, trans = closed.place_ids, closed.transition_ids
+    pos = {p: k for k, p in enumerate(places)}
+    star = trans.index(next(iter(closed.preset(source))))
+    pre = [[(pos[p], w) for p, w in closed.preset(t).items()] for t in trans]
+    delta = [[(k, int(v)) for k, v in enumerate(row) if v] for row in inc.tolist()]
+    start, final = [0] * len(places), [0] * len(places)
+    start[pos[source]], final[pos[sink]] = 1, 1
+    consumers = [[t for t in range(len(trans)) if t != star and any(k == q for q, _ in pre[t])]
+                 for k in range(len(places))]
+    count = [0] * len(trans)
+    count[star] = 1  # t* itself is not fired in a run; one firing closes each run (added below)
+    for _ in range(runs):
+        m, used = list(start), []
+        for _step in range(8 * len(trans)):
+            near = {t for k, v in enumerate(m) if v for t in consumers[k]}
+            enabled = sorted(t for t in near if all(m[k] >= w for k, w in pre[t]))
+            if not enabled:
+                break
+            least = min(count[t] for t in enabled)
+            t = rng.choice([u for u in enabled if count[u] == least])
+            used.append(t)
+            count[t] += 1  # provisional: undone if the run does not end in [o]
+            for k, d in delta[t]:
+                m[k] += d
+        if m != final:
+            for t in used:
+                count[t] -= 1
+            continue
+        count[star] += 1
+        if min(count) > 0:
+            break
+    count[star] -= 1  # the provisional one
+    if min(count) < 1:
+        return None
+    return count if all(_dot(col, count) == 0 for col in inc.T.tolist()) else None
+
+
+def free_choice_soundness(net: PetriNet, closed: PetriNet, source: str, out: StructuralVerdict) -> None:
+    """The rank theorem on (N̄, [i]); fills ``out.sound`` and the certificate or the failed condition.
+
+    The invariants come from Farkas' algorithm when it finishes quickly (no scipy import: the
+    concurrent nets with huge state spaces have few minimal invariants), else from the MILP.
+    """
+    inc = incidence_matrix(closed)
+    s_inv = s_invariant_by_flow(closed, source) or positive_by_farkas(inc) or positive_invariant(inc, equal=True)
     if s_inv is None:
         out.sound, out.failed_condition = False, 'N̄ has no positive S-invariant (condition 1)'
         return
-    t_inv = positive_t_invariant(inc)
+    sink = next(p for p in closed.preset(next(iter(closed.preset(source)))))
+    t_inv = t_invariant_by_runs(closed, source, sink) or positive_by_farkas(inc.T) or positive_t_invariant(inc)
     if t_inv is None:
         out.sound, out.failed_condition = False, 'N̄ has no positive T-invariant (condition 2)'
         return
