@@ -51,22 +51,28 @@ PNML (:mod:`.pnml`)
 
 Soundness and analysis (:mod:`.analysis`)
 -----------------------------------------
-``check_soundness(net, *, max_states=2_000_000) -> SoundnessResult`` — van der Aalst soundness
-from [i]: ``sound: bool`` (True only when proven), ``decided``, ``option_to_complete``,
-``proper_completion``, ``no_dead_transitions``, ``bounded`` (each bool or None),
-``reachable_markings``, ``cap_reached``, ``violations: list[Violation(property, message, witness,
-transition)]`` and ``counterexample: str`` (human-readable, empty when sound). A ``Witness`` is a
-marking with the shortest firing sequence (transition ids) reaching it.
+``check_soundness(net, *, max_states=2_000_000, time_limit=5.0, explore=False) -> SoundnessResult`` —
+van der Aalst soundness from [i], decided by the portfolio of :mod:`.portfolio` (structure and the
+rank theorem, depth-first searches, breadth-first search; the first verdict wins), or with
+``explore`` by the whole breadth-first state space alone. ``sound``, ``option_to_complete``,
+``proper_completion``, ``no_dead_transitions``, ``bounded``: True, False, or None only when not
+decided within the limits (``decided`` False; never False for "did not finish"). Every False
+comes with a witness replayed by :meth:`PetriNet.fire` (``violations: list[Violation(property,
+message, witness, transition, repeat)]``, ``counterexample``) or a certificate; every True with
+the complete state space or a checked certificate (``certificates: list[Certificate]``).
+``decided_by``, ``elapsed``, ``explored``; ``reachable_markings``, ``cap_reached``.
 
-``analyze(net, *, marking=None, max_states=...) -> NetReport`` — everything ``smart-petri check``
-prints (``.to_dict()`` is its JSON, ``.ok`` its exit status).
+``analyze(net, *, marking=None, max_states=..., time_limit=5.0, explore=False) -> NetReport`` —
+everything ``smart-petri check`` prints (``.to_dict()`` is its JSON, ``.ok`` its exit status).
 
-Lower level: ``reachability_graph(net, marking=None, *, max_states, detect_unbounded=True)``
-(``ReachabilityGraph``: ``states`` rows in BFS order, ``src``/``trans``/``dst`` edges,
-``offsets``, ``path(i)``, ``index(m)``, ``depth``, ``cap_reached``, ``pump``),
+Lower level: ``reachability_graph(net, marking=None, *, max_states, detect_unbounded=True,
+deadline=None)`` (``ReachabilityGraph``: ``states`` rows in BFS order, ``src``/``trans``/``dst``
+edges, ``offsets``, ``path(i)``, ``index(m)``, ``depth``, ``cap_reached``, ``timed_out``, ``pump``),
 ``coverability_graph(net, marking=None, *, max_nodes)`` (Karp–Miller, ω),
-``strongly_connected_components(n, src, dst)``; ``smart_petri.invariants.covered_places``,
-``smart_petri.stubborn.reduced_deadlock``; generated nets in ``smart_petri.examples``.
+``strongly_connected_components(n, src, dst)``; ``smart_petri.search.DepthFirst``,
+``smart_petri.structural`` (invariants, rank theorem), ``smart_petri.invariants.covered_places``,
+``smart_petri.stubborn.reduced_deadlock``; generated nets in ``smart_petri.examples`` and
+``smart_petri.generator.random_wf_net``.
 
 Pictures (:mod:`.dot`)
 ----------------------

@@ -74,7 +74,7 @@ BFS_CHUNK = 2048
 STRUCTURE_AFTER = 0.05
 
 #: Transitions no search fired by then get a dead-transition check (seconds after the start).
-DEAD_CHECK_AFTER = 0.3
+DEAD_CHECK_AFTER = 0.15
 
 #: Dead-transition checks (one small MILP each) at most.
 MAX_DEAD_CHECKS = 40
@@ -184,7 +184,9 @@ def _dead_transitions(run: _Run) -> Generator[None, None, SoundnessResult | None
     tried: set[int] = set()
     while True:
         fired = _fired_so_far(run)
-        todo = [t for t in range(len(run.cn.transitions)) if t not in fired and t not in tried]
+        # synchronisations first: a dead transition with one input place has a dead producer before it
+        todo = sorted((t for t in range(len(run.cn.transitions)) if t not in fired and t not in tried),
+                      key=lambda t: -len(run.cn.py_pre[t]))
         if not todo or len(tried) >= MAX_DEAD_CHECKS:
             return None
         t = todo[0]
@@ -338,7 +340,8 @@ def _explored(run: _Run, sched: _Scheduler) -> dict[str, object]:
         out['structure'] = {'finished': False}
     else:
         rank = 'not applicable (not free-choice)' if not sv.free_choice else (
-            'sound' if sv.sound else f'not sound: {sv.failed_condition}')
+            'sound' if sv.sound else f'not sound: {sv.failed_condition}' if sv.sound is False
+            else 'no conclusion (the MILP solver could not tell)')
         out['structure'] = {'finished': True, 'free_choice': sv.free_choice, 'rank_theorem': rank,
                             'bounded_by_sub_invariant': sv.bounded_by is not None,
                             'pump_candidate': sv.candidate is not None}

@@ -78,11 +78,26 @@ def _integer_solution(c: np.ndarray, a: np.ndarray, lb: np.ndarray, ub: np.ndarr
         return None
     res = milp(c, constraints=[linear_constraint(a, lb, ub)], integrality=np.ones(n),
                bounds=Bounds(np.full(n, low), np.full(n, high)), options={'time_limit': 2.0})
+    if res.status == 2:
+        return None  # proven infeasible: there is no such vector
     if res.x is None:
-        return None
+        raise SolverUnsure(f'MILP status {res.status}: {res.message}')
     v = [round(float(x)) for x in res.x]
     if any(abs(x) > MAX_COEFFICIENT for x in v):
+        raise SolverUnsure('MILP answer with huge coefficients')
+    return v
+
+
+class SolverUnsure(Exception):
+    """The MILP neither found a vector that checks nor proved there is none (time limit, numerics)."""
+
+
+def _checked(v: list[int] | None, ok: bool) -> list[int] | None:
+    """A solver answer that passes the exact check, None when there is none; SolverUnsure if it fails the check."""
+    if v is None:
         return None
+    if not ok:
+        raise SolverUnsure('the MILP answer fails the exact check')
     return v
 
 
@@ -97,14 +112,10 @@ def positive_invariant(incidence: np.ndarray, *, equal: bool) -> list[int] | Non
         return None
     lb = np.zeros(n_t) if equal else np.full(n_t, -np.inf)
     y = _integer_solution(np.ones(n_p), incidence.astype(float), lb, np.zeros(n_t), 1.0)
-    if y is None or min(y) < 1:
+    if y is None:
         return None
-    rows = incidence.tolist()
-    for row in rows:
-        s = _dot(row, y)
-        if s > 0 or (equal and s != 0):
-            return None
-    return y
+    sums = [_dot(row, y) for row in incidence.tolist()]
+    return _checked(y, min(y) >= 1 and all(v <= 0 and (v == 0 or not equal) for v in sums))
 
 
 def positive_t_invariant(incidence: np.ndarray) -> list[int] | None:
@@ -114,12 +125,9 @@ def positive_t_invariant(incidence: np.ndarray) -> list[int] | None:
         return None
     ct = incidence.T.astype(float)
     x = _integer_solution(np.ones(n_t), ct, np.zeros(n_p), np.zeros(n_p), 1.0)
-    if x is None or min(x) < 1:
+    if x is None:
         return None
-    for col in incidence.T.tolist():
-        if _dot(col, x) != 0:
-            return None
-    return x
+    return _checked(x, min(x) >= 1 and all(_dot(col, x) == 0 for col in incidence.T.tolist()))
 
 
 def pump_candidate(incidence: np.ndarray) -> list[int] | None:
@@ -132,12 +140,10 @@ def pump_candidate(incidence: np.ndarray) -> list[int] | None:
     lb = np.concatenate([np.zeros(n_p), [1.0]])
     ub = np.full(n_p + 1, np.inf)
     x = _integer_solution(np.ones(n_t), a, lb, ub, 0.0, 1000.0)
-    if x is None or min(x) < 0:
+    if x is None:
         return None
     gain = [_dot(col, x) for col in incidence.T.tolist()]
-    if min(gain) < 0 or max(gain) <= 0:
-        return None
-    return x
+    return _checked(x, min(x) >= 0 and min(gain) >= 0 and max(gain) > 0)
 
 
 def dead_transition_certificate(incidence: np.ndarray, pre: list[int], start: list[int]) -> list[int] | None:
@@ -153,7 +159,10 @@ def dead_transition_certificate(incidence: np.ndarray, pre: list[int], start: li
     a = np.vstack([incidence.astype(float), gap[None, :]])
     lb = np.concatenate([np.full(n_t, -np.inf), [1.0]])
     ub = np.concatenate([np.zeros(n_t), [np.inf]])
-    y = _integer_solution(np.ones(n_p), a, lb, ub, 0.0, 1000.0)
+    try:
+        y = _integer_solution(np.ones(n_p), a, lb, ub, 0.0, 1000.0)
+    except SolverUnsure:
+        return None
     if y is None or min(y) < 0:
         return None
     if any(_dot(row, y) > 0 for row in incidence.tolist()) or _dot(pre, y) <= _dot(start, y):
@@ -265,10 +274,13 @@ def place_bounds(net: PetriNet, y: list[int], start: list[int]) -> dict[str, int
 
 
 def _bounded(net: PetriNet, incidence: np.ndarray, start: list[int], out: StructuralVerdict) -> None:
-    y = positive_invariant(incidence, equal=False)
-    if y is None:
-        out.candidate = pump_candidate(incidence)
-        return
+    try:
+        y = positive_invariant(incidence, equal=False)
+        if y is None:
+            out.candidate = pump_candidate(incidence)
+            return
+    except SolverUnsure:
+        return  # no certificate, no candidate: the searches go on unguided
     _bound_certificate(net, y, start, out, 'a place sub-invariant y ≥ 1 with y·Δt ≤ 0 for every transition t')
 
 
@@ -380,8 +392,9 @@ def t_invariant_by_runs(closed: PetriNet, source: str, sink: str, runs: int = RU
 def free_choice_soundness(net: PetriNet, closed: PetriNet, source: str, out: StructuralVerdict) -> None:
     """The rank theorem on (N̄, [i]); fills ``out.sound`` and the certificate or the failed condition.
 
-    The invariants come from Farkas' algorithm when it finishes quickly (no scipy import: the
-    concurrent nets with huge state spaces have few minimal invariants), else from the MILP.
+    The invariants come from an even flow of weight and from complete runs, then Farkas'
+    algorithm, then the MILP (docs/petri.md); a condition is said to fail only when the MILP
+    proved it infeasible (``SolverUnsure`` otherwise, and the theorem concludes nothing).
     """
     inc = incidence_matrix(closed)
     s_inv = s_invariant_by_flow(closed, source) or positive_by_farkas(inc) or positive_invariant(inc, equal=True)
@@ -492,7 +505,10 @@ def structural_verdict(net: PetriNet, structure: WorkflowStructure, incidence: n
         closed = short_circuit(reduced, rs)
         out.free_choice = rs.is_wf_net and is_free_choice(closed)
         if out.free_choice:
-            free_choice_soundness(reduced, closed, rs.source, out)
+            try:
+                free_choice_soundness(reduced, closed, rs.source, out)
+            except SolverUnsure:
+                out.sound, out.failed_condition = None, ''  # the solver could not tell: no conclusion
             if chains:
                 for c in out.certificates:
                     c.data['collapsed_multiple_instances'] = chains
