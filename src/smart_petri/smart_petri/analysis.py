@@ -263,9 +263,11 @@ def _graph_facts(net: PetriNet, rg: ReachabilityGraph, start: Marking, max_state
         fired = rg.fired()
         f.dead_transitions = [t for t in rg.transitions if t not in fired]
     elif rg.pump is not None and not coverability:
-        f.bounded = False
-        f.unbounded = list(rg.pump.growing)
-        notes.append('unbounded places: those the pump grows (the Karp–Miller graph of --explore lists every one)')
+        if not _small_coverability(net, start, f):
+            f.bounded = False
+            f.unbounded = list(rg.pump.growing)
+            notes.append('unbounded places: those the pump grows (the Karp–Miller graph of --explore lists every '
+                         'one)')
         for p in f.unbounded:
             f.bounds[p] = float('inf')
     elif rg.pump is not None:
@@ -293,6 +295,23 @@ def _graph_facts(net: PetriNet, rg: ReachabilityGraph, start: Marking, max_state
     else:
         f.safe = False if max(f.bounds.values(), default=0) > 1 else None
     return f
+
+
+#: Without ``explore``, the Karp–Miller graph of an unbounded net is built only up to this many nodes.
+QUICK_COVERABILITY_NODES = 2_000
+
+
+def _small_coverability(net: PetriNet, start: Marking, f: _Facts) -> bool:
+    """Fill the ω places and dead transitions from a Karp–Miller graph if a small one is complete."""
+    cg = coverability_graph(net, start, max_nodes=QUICK_COVERABILITY_NODES)
+    if cg.cap_reached:
+        return False
+    f.bounded = False
+    f.unbounded = cg.unbounded_places
+    f.bounds = cg.bounds()
+    fired = cg.fired()
+    f.dead_transitions = [t for t in net.transitions if t not in fired]
+    return True
 
 
 def _verdict_facts(net: PetriNet, sr: SoundnessResult) -> _Facts:
@@ -352,6 +371,54 @@ def _other_net(net: PetriNet, rg: ReachabilityGraph, f: _Facts, max_states: int)
         f.violations.append(Violation('dead_transition', f'transition {net.label(t)} is dead', transition=t))
 
 
+#: Without ``explore``, seconds the breadth-first search of a net that is not a WF-net gets (its verdict,
+#: "not a WF-net", is immediate; bound and liveness are best effort), and then a depth-first pump search.
+QUICK_BFS = 0.3
+QUICK_DFS = 0.2
+
+
+def _explore_other(net: PetriNet, start: Marking, max_states: int, deadline: float | None, explore: bool
+                   ) -> tuple[ReachabilityGraph, Violation | None]:
+    """A net that is not a WF-net: its breadth-first graph (the whole one with ``explore``, else what
+    :data:`QUICK_BFS` seconds give); if unfinished, a depth-first search for a pump (common here: a
+    transition that lost its input arc)."""
+    cn = CompiledNet(net) if explore else CompiledNet(net, 500, 0.05)  # the pump filter's Farkas, bounded
+    if not explore:
+        soon = time.monotonic() + QUICK_BFS
+        deadline = soon if deadline is None else min(soon, deadline)
+    rg = reachability_graph(net, start, max_states=max_states, compiled=cn, deadline=deadline)
+    if explore or rg.complete or rg.pump is not None or not cn.pump_possible:
+        return rg, None
+    from .search import DepthFirst
+    from .verdict import check_pump, pump
+    dfs = DepthFirst(cn, [int(v) for v in cn.vector(start)], None, list(range(len(cn.transitions))), sink=None,
+                     pumps=True, name='depth-first search')
+    gen, found = dfs.run(), None
+    stop = time.monotonic() + QUICK_DFS
+    try:
+        while time.monotonic() < stop:
+            next(gen)
+    except StopIteration as done:
+        found = done.value
+    if found is not None and found.kind == 'pump':
+        seq, rep = [cn.transitions[t] for t in found.sequence], [cn.transitions[t] for t in found.repeat]
+        smaller, larger = net.marking_from_vector(found.marking), net.marking_from_vector(found.larger)
+        check_pump(net, start, smaller, larger, seq, rep)
+        return rg, pump(net, smaller, larger, seq, rep)
+    return rg, None
+
+
+def _pumped_report(net: PetriNet, structure: WorkflowStructure, start: Marking, v: Violation, max_states: int,
+                   time_limit: float | None, notes: list[str]) -> NetReport:
+    """The report of a net that is not a WF-net, found unbounded by the depth-first search."""
+    smaller = net.fire_sequence(start, v.witness.sequence[:len(v.witness.sequence) - len(v.repeat)])
+    growing = [p for p in net.place_ids if v.witness.marking[p] > smaller[p]]
+    notes.append('unbounded (the depth-first search found the pump): liveness, the bound and dead transitions are '
+                 'not decided (--explore builds the Karp–Miller graph)')
+    return NetReport(net, structure, start, None, False, None, dict.fromkeys(growing, float('inf')), growing, False,
+                     None, 'the net', None, False, max_states, [], False, None, [v], notes, time_limit, 0)
+
+
 def analyze(net: PetriNet, *, marking: Mapping[str, int] | None = None, max_states: int = DEFAULT_MAX_STATES,
             time_limit: float | None = DEFAULT_TIME_LIMIT, explore: bool = False, helper: object = None) -> NetReport:
     """Analyse the net: WF structure and soundness, boundedness, safeness, deadlocks, dead transitions, liveness.
@@ -375,9 +442,11 @@ def analyze(net: PetriNet, *, marking: Mapping[str, int] | None = None, max_stat
         sr = check_soundness(net, max_states=max_states, time_limit=time_limit, explore=explore, helper=helper)
         rg = sr.graph if (explore or (sr.graph is not None and (sr.graph.complete or sr.graph.pump))) else None
     else:
-        rg = reachability_graph(net, start, max_states=max_states, compiled=CompiledNet(net), deadline=deadline)
+        rg, pumped = _explore_other(net, start, max_states, deadline, explore)
+        if pumped is not None:
+            return _pumped_report(net, structure, start, pumped, max_states, time_limit, notes)
     if rg is not None:
-        f = _graph_facts(net, rg, start, max_states, notes, explore or not structure.is_wf_net)
+        f = _graph_facts(net, rg, start, max_states, notes, explore)
         final = rg.index(structure.final_marking()) if structure.is_wf_net else None
         dead_idx = [i for i in rg.dead_markings() if i != final]
         f.deadlocks = [_witness(rg, i) for i in dead_idx[:MAX_LISTED_DEADLOCKS]]

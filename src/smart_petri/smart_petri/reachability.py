@@ -72,6 +72,11 @@ def _storage_dtype(top: int) -> np.dtype:
     raise NetError(f'a place holds {top} tokens, more than 2**63 - 1')
 
 
+#: Seconds Farkas' algorithm may take for the pump filter (past them nothing is pruned: only slower, never
+#: another answer, as the filter is exact).
+FARKAS_SECONDS = 0.25
+
+
 def _linear_hash(values: list[int], weights: list[int]) -> int:
     return sum(v * w for v, w in zip(values, weights, strict=True)) & _MASK
 
@@ -79,7 +84,8 @@ def _linear_hash(values: list[int], weights: list[int]) -> int:
 class CompiledNet:
     """The net as arrays: per-transition input places/weights, the change vector Δt = W(t,·) − W(·,t), hashes."""
 
-    def __init__(self, net: PetriNet, farkas_rows: int = MAX_FARKAS_ROWS, farkas_seconds: float | None = None) -> None:
+    def __init__(self, net: PetriNet, farkas_rows: int = MAX_FARKAS_ROWS,
+                 farkas_seconds: float | None = FARKAS_SECONDS) -> None:
         self.net = net
         self.places = net.place_ids
         self.transitions = net.transition_ids

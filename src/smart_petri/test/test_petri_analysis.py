@@ -525,8 +525,10 @@ def test_small_interleaved_pump_is_reported_by_analyze_with_omega():
     report = analyze(net, explore=True)
     assert report.bounded is False and report.unbounded_places == ['x'] and not report.ok
     assert report.dead_transitions == []
-    quick = analyze(net)  # without --explore: the pump's growing places, dead transitions not decided
-    assert quick.bounded is False and quick.unbounded_places == ['x'] and quick.dead_transitions is None
+    quick = analyze(net)  # without --explore: a small Karp–Miller graph (2 000 nodes) still completes here
+    assert quick.bounded is False and quick.unbounded_places == ['x'] and quick.dead_transitions == []
+    big = analyze(pumped_parallel(6, 9, pump_at=4, loop=8))  # its graph does not: the pump's places, no more
+    assert big.bounded is False and 'x' in big.unbounded_places and big.dead_transitions is None
     assert any(v.property == 'unbounded' for v in report.violations)
 
 
