@@ -36,7 +36,14 @@ from .limits import DEFAULT_MAX_STATES, DEFAULT_TIME_LIMIT
 from .net import Marking, PetriNet
 from .reachability import CompiledNet, explorer
 from .search import DepthFirst, Found, priority_order
-from .structural import Certificate, StructuralVerdict, dead_transition_certificate, structural_verdict
+from .structural import (
+    Certificate,
+    StructuralVerdict,
+    bound_or_candidate,
+    dead_certificate_by_flow,
+    dead_transition_certificate,
+    structural_verdict,
+)
 from .verdict import (
     SoundnessResult,
     Violation,
@@ -135,10 +142,6 @@ def _structure(run: _Run) -> Generator[None, None, SoundnessResult | None]:
         yield
     sv = yield from _structural_verdict(run)
     run.structural = sv
-    if sv.candidate is not None and run.cn.pump_possible:
-        order = priority_order(run.cn, run.sink, sv.candidate)
-        run.spawned.append(('candidate-guided depth-first search',
-                            _search(run, 'candidate-guided depth-first search', order, False)))
     if sv.sound:
         return _result(run, True, [], dict.fromkeys(('option_to_complete', 'proper_completion',
                                                      'no_dead_transitions', 'bounded'), True), 'structure', 0)
@@ -147,7 +150,19 @@ def _structure(run: _Run) -> Generator[None, None, SoundnessResult | None]:
         why = f' (they consume from the siphon {{{", ".join(siphon.data["siphon"])}}}, empty at [i] and never filled)'
         violations = [dead(run.net, run.structure.source, t, why) for t in siphon.data['dead_transitions']]
         return _result(run, False, violations, {'no_dead_transitions': False}, 'structure', 0)
-    return (yield from _dead_transitions(run))
+    found = yield from _dead_transitions(run, milp=False)  # without scipy first
+    if found is not None:
+        return found
+    if sv.bounded_by is None and sv.candidate is None:
+        bound_or_candidate(run.net, run.cn.incidence, run.start, sv)
+    if sv.bounded_by is not None:  # bounded: no pump to look for
+        for dfs in run.searches.values():
+            dfs.check_pumps = False
+    if sv.candidate is not None and run.cn.pump_possible:
+        order = priority_order(run.cn, run.sink, sv.candidate)
+        run.spawned.append(('candidate-guided depth-first search',
+                            _search(run, 'candidate-guided depth-first search', order, False)))
+    return (yield from _dead_transitions(run, milp=True))
 
 
 def _structural_verdict(run: _Run) -> Generator[None, None, StructuralVerdict]:
@@ -162,7 +177,15 @@ def _structural_verdict(run: _Run) -> Generator[None, None, StructuralVerdict]:
         sv = helper.result() if helper.ready() else None
         if sv is not None:
             return sv
-    return structural_verdict(*args)
+    return structural_verdict(*args, bound=False)
+
+
+def _seen_marked(run: _Run) -> list[bool]:
+    """For each place, whether it was marked in some marking the breadth-first search stored."""
+    ex = run.bfs
+    if ex is None or not ex.store.count:
+        return [False] * len(run.cn.places)
+    return (ex.store.states[: ex.store.count].max(axis=0) > 0).tolist()
 
 
 def _fired_so_far(run: _Run) -> set[int]:
@@ -175,23 +198,27 @@ def _fired_so_far(run: _Run) -> set[int]:
     return fired
 
 
-def _dead_transitions(run: _Run) -> Generator[None, None, SoundnessResult | None]:
+def _dead_transitions(run: _Run, milp: bool) -> Generator[None, None, SoundnessResult | None]:
     """Once the searches had :data:`DEAD_CHECK_AFTER` s, look for a dead-transition certificate of each
-    transition none of them fired (:func:`.structural.dead_transition_certificate`)."""
+    transition none of them fired: by a flow of weight (:func:`.structural.dead_certificate_by_flow`), and
+    with ``milp`` by the MILP (:func:`.structural.dead_transition_certificate`)."""
     wait = run.began + DEAD_CHECK_AFTER
     while time.monotonic() < wait:
         yield
     tried: set[int] = set()
     while True:
-        fired = _fired_so_far(run)
-        # synchronisations first: a dead transition with one input place has a dead producer before it
+        fired, seen = _fired_so_far(run), _seen_marked(run)
+        # first the transitions each of whose input places was marked in some marking seen (a synchronisation
+        # of places never marked together), more inputs first; the others may just not have been reached yet
         todo = sorted((t for t in range(len(run.cn.transitions)) if t not in fired and t not in tried),
-                      key=lambda t: -len(run.cn.py_pre[t]))
+                      key=lambda t: (not all(seen[k] for k, _ in run.cn.py_pre[t]), -len(run.cn.py_pre[t])))
         if not todo or len(tried) >= MAX_DEAD_CHECKS:
             return None
         t = todo[0]
         tried.add(t)
-        y = dead_transition_certificate(run.cn.incidence, run.cn.pre[t].tolist(), run.start)
+        y = dead_certificate_by_flow(run.net, run.structure.source, run.cn.transitions[t])
+        if y is None and milp:
+            y = dead_transition_certificate(run.cn.incidence, run.cn.pre[t].tolist(), run.start)
         if y is not None:
             tid = run.cn.transitions[t]
             cert = Certificate('dead_transitions', 'a place vector y ≥ 0 with y·Δu ≤ 0 for every transition u: '

@@ -125,6 +125,8 @@ class DepthFirst:
         self.affected = self._affected()
         self.explored = 0
         self._fired = 0
+        #: set to False once the net is known bounded (the path bookkeeping goes on, the comparisons stop)
+        self.check_pumps = pumps
         if stubborn:
             self._consumers, self._producers = self._neighbours()
 
@@ -305,7 +307,7 @@ class DepthFirst:
         key = (self._fkey[-1] + self.t_key[j]) & ((1 << 64) - 1)
         total = self._ftotal[-1] + self.t_sum[j]
         self._path_t.append(j)
-        if self.pumps:
+        if self.pumps and self.check_pumps:
             d = self._pump(succ, key, total)
             if d >= 0:
                 path = self._path()

@@ -70,22 +70,42 @@ def _milp():
 
 def _integer_solution(c: np.ndarray, a: np.ndarray, lb: np.ndarray, ub: np.ndarray,
                       low: float, high: float = np.inf) -> list[int] | None:
-    """Minimise c·v subject to lb ≤ A·v ≤ ub, low ≤ v ≤ high, v integer; the rounded answer or None."""
+    """An integer v with lb ≤ A·v ≤ ub, v ≥ low (≤ high), small c·v; None if there is none.
+
+    The LP relaxation first (HiGHS; fast): its rational answer, scaled to integers, solves every
+    system asked here (homogeneous constraints and lower bounds ≥ 1 stay satisfied when v is
+    multiplied by a positive integer). The MILP only when that answer does not round cleanly.
+    The caller checks the answer exactly.
+    """
     milp, linear_constraint = _milp()
     from scipy.optimize import Bounds
     n = a.shape[1]
     if n == 0:
         return None
-    res = milp(c, constraints=[linear_constraint(a, lb, ub)], integrality=np.ones(n),
-               bounds=Bounds(np.full(n, low), np.full(n, high)), options={'time_limit': 2.0})
-    if res.status == 2:
-        return None  # proven infeasible: there is no such vector
-    if res.x is None:
-        raise SolverUnsure(f'MILP status {res.status}: {res.message}')
-    v = [round(float(x)) for x in res.x]
-    if any(abs(x) > MAX_COEFFICIENT for x in v):
-        raise SolverUnsure('MILP answer with huge coefficients')
-    return v
+    for integral in (0, 1):
+        res = milp(c, constraints=[linear_constraint(a, lb, ub)], integrality=np.full(n, integral),
+                   bounds=Bounds(np.full(n, low), np.full(n, np.inf if not integral else high)),
+                   options={'time_limit': 1.0})
+        if res.status == 2:
+            return None  # proven infeasible: there is no such vector
+        if res.x is None:
+            continue
+        v = _scaled([Fraction(float(x)).limit_denominator(10**6) for x in res.x])
+        rows = (a @ np.array(v, dtype=float)) if v is not None else None
+        if v is not None and np.all(rows >= lb - 1e-9) and np.all(rows <= ub + 1e-9):
+            return v
+    raise SolverUnsure('the LP and MILP answers do not round to a solution')
+
+
+def _scaled(values: list[Fraction]) -> list[int] | None:
+    """The fractions times the lcm of their denominators (None if that gets huge)."""
+    scale = 1
+    for v in values:
+        scale = scale * v.denominator // gcd(scale, v.denominator)
+        if scale > MAX_COEFFICIENT:
+            return None
+    out = [int(v * scale) for v in values]
+    return None if any(abs(x) > MAX_COEFFICIENT for x in out) else out
 
 
 class SolverUnsure(Exception):
@@ -168,6 +188,54 @@ def dead_transition_certificate(incidence: np.ndarray, pre: list[int], start: li
     if any(_dot(row, y) > 0 for row in incidence.tolist()) or _dot(pre, y) <= _dot(start, y):
         return None
     return y
+
+
+def dead_certificate_by_flow(net: PetriNet, source: str, t: str) -> list[int] | None:
+    """A place vector y ≥ 0 with y·Δu ≤ 0 for every u and y·[i] < y·•t, guessed without a solver; or None.
+
+    One unit of weight flows from i; a transition one of whose inputs carries weight passes the
+    weight of its inputs on to one output place only (one that leads to •t, if any; divided by
+    the arc's weight); a place that already carries weight is not given more. Where this covers
+    two places of •t that no marking can hold together (two exclusive branches), it proves t
+    dead. The answer is checked exactly; anything else is left to the MILP.
+    """
+    targets = set(net.preset(t))
+    leads = _leading_to(net, targets)
+    weight: dict[str, Fraction] = {source: Fraction(1)}
+    todo = deque([source])
+    while todo:
+        p = todo.popleft()
+        for u in net.postset(p):
+            post = net.postset(u)
+            if u == t or any(q in weight for q in post):
+                continue
+            outs = sorted(post, key=lambda q: (q not in leads, q))
+            if outs:  # u's input weight so far to one output, divided by the arc's weight
+                weight[outs[0]] = sum(weight.get(q, 0) * w for q, w in net.preset(u).items()) / post[outs[0]]
+                todo.append(outs[0])
+    scale = 1
+    for v in weight.values():
+        scale = scale * v.denominator // gcd(scale, v.denominator)
+    y = [int(weight.get(p, 0) * scale) for p in net.place_ids]
+    inc = incidence_matrix(net)
+    pre = [net.preset(t).get(p, 0) for p in net.place_ids]
+    start = [1 if p == source else 0 for p in net.place_ids]
+    if y and min(y) >= 0 and all(_dot(row, y) <= 0 for row in inc.tolist()) and _dot(pre, y) > _dot(start, y):
+        return y
+    return None
+
+
+def _leading_to(net: PetriNet, targets: set[str]) -> set[str]:
+    """Places with a path to one of ``targets`` (backwards search over the arcs)."""
+    seen = set(targets)
+    todo = deque(targets)
+    while todo:
+        node = todo.popleft()
+        for prev in net.preset(node):
+            if prev not in seen:
+                seen.add(prev)
+                todo.append(prev)
+    return {n for n in seen if n in net.places}
 
 
 def exact_rank(rows: list[list[int]]) -> int:
@@ -491,11 +559,13 @@ def collapse_chains(net: PetriNet) -> tuple[PetriNet, list[dict[str, object]]]:
 
 
 def structural_verdict(net: PetriNet, structure: WorkflowStructure, incidence: np.ndarray,
-                       start: list[int]) -> StructuralVerdict:
+                       start: list[int], bound: bool = True) -> StructuralVerdict:
     """Boundedness certificate or pump candidate of N; for a free-choice WF-net, the rank theorem's verdict.
 
     Multiple-instance chains are collapsed first (:func:`collapse_chains`), so
     the theorem also applies to nets that are free-choice but for them.
+    ``bound`` False leaves out :func:`bound_or_candidate` (the MILPs of a net
+    the theorem did not prove sound).
     """
     out = StructuralVerdict()
     chains: list[dict[str, object]] = []
@@ -517,5 +587,11 @@ def structural_verdict(net: PetriNet, structure: WorkflowStructure, incidence: n
             y = list(out.certificates[-1].data['s_invariant'].values())
             _bound_certificate(net, y, start, out, 'the positive S-invariant y of the soundness certificate')
         return out  # sound, so bounded: no other search for a bound or a pump candidate
-    _bounded(net, incidence, start, out)
+    if bound:
+        bound_or_candidate(net, incidence, start, out)
     return out
+
+
+def bound_or_candidate(net: PetriNet, incidence: np.ndarray, start: list[int], out: StructuralVerdict) -> None:
+    """Add a bound certificate (sub-invariant) or a pump candidate of N to ``out`` (MILP: imports scipy)."""
+    _bounded(net, incidence, start, out)

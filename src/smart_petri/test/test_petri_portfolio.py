@@ -86,7 +86,7 @@ def test_json_of_an_undecided_net_says_null_never_false(tmp_path):
     assert doc['sound'] is None and doc['soundness_decided'] is False and doc['ok'] is False
     assert all(doc[p] is None for p in PROPERTIES)
     assert doc['violations'][-1]['property'] == 'undecided' and 'not decided' in doc['counterexample']
-    assert doc['explored']['breadth_first']['markings'] > 0
+    assert isinstance(doc['explored'], dict) and 'Explored:' in doc['counterexample']  # what, if anything, ran
 
 
 def test_the_undecided_text_report_says_not_decided(tmp_path, capsys):
