@@ -186,10 +186,8 @@ class DepthFirst:
     def _pump(self, succ: tuple[int, ...], key: int, total: int) -> int:
         """Depth of a marking on the current path strictly covered by ``succ``, or -1."""
         for d in self._by_key.get(key, ()):
-            if self._ftotal[d] < total:
-                row = self._rows[self._frames[d][0]]
-                if all(a <= b for a, b in zip(row, succ, strict=True)):
-                    return d
+            if self._ftotal[d] < total and all(succ[k] >= v for k, v in self._fsparse[d]):
+                return d  # M ≤ M' on M's marked places, and a smaller total: M < M'
         return -1
 
     def _path(self) -> list[int]:
@@ -218,6 +216,7 @@ class DepthFirst:
         self._fmask.append(mask)
         if self.pumps:
             self._by_key.setdefault(key, []).append(depth)
+            self._fsparse.append([(k, v) for k, v in enumerate(row) if v])
         return None
 
     def _pop_frame(self) -> Found | None:
@@ -232,6 +231,7 @@ class DepthFirst:
         self._fmask.pop()
         if self.pumps:
             self._by_key[key].pop()
+            self._fsparse.pop()
         if self._path_t:
             self._path_t.pop()
         if self._frames and not self.stubborn:
@@ -277,6 +277,7 @@ class DepthFirst:
         self._fkey: list[int] = []
         self._fmask: list[int] = []
         self._by_key: dict[int, list[int]] = {}
+        self._fsparse: list[list[tuple[int, int]]] = []  # marked places of each marking on the path
         self._path_t: list[int] = []
         self._fired = 0
         everything = (1 << len(self.order)) - 1
