@@ -51,22 +51,28 @@ PNML (:mod:`.pnml`)
 
 Soundness and analysis (:mod:`.analysis`)
 -----------------------------------------
-``check_soundness(net, *, max_states=2_000_000) -> SoundnessResult`` — van der Aalst soundness
-from [i]: ``sound: bool`` (True only when proven), ``decided``, ``option_to_complete``,
-``proper_completion``, ``no_dead_transitions``, ``bounded`` (each bool or None),
-``reachable_markings``, ``cap_reached``, ``violations: list[Violation(property, message, witness,
-transition)]`` and ``counterexample: str`` (human-readable, empty when sound). A ``Witness`` is a
-marking with the shortest firing sequence (transition ids) reaching it.
+``check_soundness(net, *, max_states=2_000_000, time_limit=5.0, explore=False) -> SoundnessResult`` —
+van der Aalst soundness from [i], decided by the portfolio of :mod:`.portfolio` (structure and the
+rank theorem, depth-first searches, breadth-first search; the first verdict wins), or with
+``explore`` by the whole breadth-first state space alone. ``sound``, ``option_to_complete``,
+``proper_completion``, ``no_dead_transitions``, ``bounded``: True, False, or None only when not
+decided within the limits (``decided`` False; never False for "did not finish"). Every False
+comes with a witness replayed by :meth:`PetriNet.fire` (``violations: list[Violation(property,
+message, witness, transition, repeat)]``, ``counterexample``) or a certificate; every True with
+the complete state space or a checked certificate (``certificates: list[Certificate]``).
+``decided_by``, ``elapsed``, ``explored``; ``reachable_markings``, ``cap_reached``.
 
-``analyze(net, *, marking=None, max_states=...) -> NetReport`` — everything ``smart-petri check``
-prints (``.to_dict()`` is its JSON, ``.ok`` its exit status).
+``analyze(net, *, marking=None, max_states=..., time_limit=5.0, explore=False) -> NetReport`` —
+everything ``smart-petri check`` prints (``.to_dict()`` is its JSON, ``.ok`` its exit status).
 
-Lower level: ``reachability_graph(net, marking=None, *, max_states, detect_unbounded=True)``
-(``ReachabilityGraph``: ``states`` rows in BFS order, ``src``/``trans``/``dst`` edges,
-``offsets``, ``path(i)``, ``index(m)``, ``depth``, ``cap_reached``, ``pump``),
+Lower level: ``reachability_graph(net, marking=None, *, max_states, detect_unbounded=True,
+deadline=None)`` (``ReachabilityGraph``: ``states`` rows in BFS order, ``src``/``trans``/``dst``
+edges, ``offsets``, ``path(i)``, ``index(m)``, ``depth``, ``cap_reached``, ``timed_out``, ``pump``),
 ``coverability_graph(net, marking=None, *, max_nodes)`` (Karp–Miller, ω),
-``strongly_connected_components(n, src, dst)``; ``smart_petri.invariants.covered_places``,
-``smart_petri.stubborn.reduced_deadlock``; generated nets in ``smart_petri.examples``.
+``strongly_connected_components(n, src, dst)``; ``smart_petri.search.DepthFirst``,
+``smart_petri.structural`` (invariants, rank theorem), ``smart_petri.invariants.covered_places``,
+``smart_petri.stubborn.reduced_deadlock``; generated nets in ``smart_petri.examples`` and
+``smart_petri.generator.random_wf_net``.
 
 Pictures (:mod:`.dot`)
 ----------------------
@@ -79,19 +85,47 @@ Errors (:mod:`.exceptions`)
 ``GraphvizMissingError``.
 """
 
-from .analysis import NetReport, SoundnessResult, Violation, Witness, analyze, check_soundness
-from .coverability import CoverabilityGraph, coverability_graph
-from .dot import render, to_dot
-from .exceptions import GraphvizMissingError, NetError, NotEnabledError, PetriError, PnmlError
-from .net import OMEGA, Arc, Marking, Page, PetriNet, Place, Transition
-from .pnml import dump_pnml, load_pnml, save_pnml
-from .reachability import DEFAULT_MAX_STATES, ReachabilityGraph, reachability_graph, strongly_connected_components
-from .workflow import WorkflowStructure, check_workflow, short_circuit
+from importlib import import_module
+
+#: Where each public name lives; modules are imported on first use (PEP 562), so reading a PNML file or
+#: running ``smart-petri`` does not import numpy or scipy before it needs them.
+_EXPORTS = {
+    'DEFAULT_MAX_STATES': 'limits', 'DEFAULT_TIME_LIMIT': 'limits',
+    'NetReport': 'analysis', 'SoundnessResult': 'analysis', 'Violation': 'analysis', 'Witness': 'analysis',
+    'analyze': 'analysis', 'check_soundness': 'analysis',
+    'CoverabilityGraph': 'coverability', 'coverability_graph': 'coverability',
+    'render': 'dot', 'to_dot': 'dot',
+    'GraphvizMissingError': 'exceptions', 'NetError': 'exceptions', 'NotEnabledError': 'exceptions',
+    'PetriError': 'exceptions', 'PnmlError': 'exceptions',
+    'OMEGA': 'net', 'Arc': 'net', 'Marking': 'net', 'Page': 'net', 'PetriNet': 'net', 'Place': 'net',
+    'Transition': 'net',
+    'dump_pnml': 'pnml', 'load_pnml': 'pnml', 'save_pnml': 'pnml',
+    'ReachabilityGraph': 'reachability', 'reachability_graph': 'reachability',
+    'strongly_connected_components': 'reachability',
+    'Certificate': 'structural',
+    'WorkflowStructure': 'workflow', 'check_workflow': 'workflow', 'short_circuit': 'workflow',
+}
+
+
+def __getattr__(name: str) -> object:
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f'module {__name__!r} has no attribute {name!r}')
+    value = getattr(import_module(f'.{module}', __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *_EXPORTS])
+
 
 __all__ = [
     'DEFAULT_MAX_STATES',
+    'DEFAULT_TIME_LIMIT',
     'OMEGA',
     'Arc',
+    'Certificate',
     'CoverabilityGraph',
     'GraphvizMissingError',
     'Marking',
