@@ -10,6 +10,7 @@ Prints, one per line, ``camera: http://127.0.0.1:PORT/snapshot.bmp``, then
 from __future__ import annotations
 
 import argparse
+import math
 import signal
 import sys
 import threading
@@ -43,13 +44,27 @@ def _non_negative(text: str) -> float:
     return v
 
 
-def _tilt(text: str) -> tuple[float, float]:
-    parts = [float(v) for v in text.split(',')]
-    if len(parts) == 1:
-        parts.append(0.0)
-    if len(parts) != 2:
-        raise argparse.ArgumentTypeError('tilt is PITCH or PITCH,ROLL in degrees')
-    return parts[0], parts[1]
+def _numbers(text: str, counts: tuple[int, ...], what: str) -> tuple[float, ...]:
+    try:
+        parts = tuple(float(v) for v in text.split(','))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'{what}, not {text!r}') from None
+    if len(parts) not in counts or not all(math.isfinite(v) for v in parts):
+        raise argparse.ArgumentTypeError(f'{what}, not {text!r}')
+    return parts
+
+
+def _tilt(text: str) -> tuple[float, float, float]:
+    parts = _numbers(text, (1, 2, 3), 'tilt is PITCH[,ROLL[,YAW]] in degrees')
+    return (*parts, 0.0, 0.0)[:3]
+
+
+def _distortion(text: str) -> tuple[float, ...]:
+    return _numbers(text, (1, 2, 4, 5), 'distortion is k1[,k2[,p1,p2[,k3]]] (OpenCV plumb bob)')
+
+
+def _offset(text: str) -> tuple[float, ...]:
+    return _numbers(text, (3,), 'camera offset is DX,DY,DZ in metres')
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -72,33 +87,66 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--focal', type=float, default=None, help='focal length in px (default: see docs/sim.md)')
     p.add_argument('--noise', type=_non_negative, default=0.0, help='sensor noise sigma, grey levels')
     p.add_argument('--blur', type=_non_negative, default=0.0, help='Gaussian blur sigma, px')
-    p.add_argument('--distortion', type=float, default=0.0, help='radial lens distortion k1 (OpenCV model)')
+    p.add_argument('--distortion', type=_distortion, default=None,
+                   help="the true lens: k1[,k2[,p1,p2[,k3]]] of OpenCV's model (default: the scenario's, or none)")
     p.add_argument('--lighting', type=_fraction, default=0.0, help='uneven lighting: brightness drop 0..0.9')
     p.add_argument('--drop', type=_fraction, default=0.0, help='probability of a dropped frame')
     p.add_argument('--latency', type=_non_negative, default=0.0, help='added camera latency, s')
-    p.add_argument('--tilt', type=_tilt, default=(0.0, 0.0), help='camera tilt PITCH[,ROLL] in degrees')
+    p.add_argument('--tilt', type=_tilt, default=None,
+                   help="the true camera's tilt PITCH[,ROLL[,YAW]], degrees about its x, y and optical axes "
+                        "(default: the scenario's, or none)")
+    p.add_argument('--camera-offset', type=_offset, default=None,
+                   help="the true camera's optical centre minus the arena file's camera.position, DX,DY,DZ in m "
+                        "(default: the scenario's, or none)")
+    p.add_argument('--servo-errors', type=_non_negative, default=0.0,
+                   help="each servo's neutral error drawn uniformly in +-DEG degrees, seeded by --seed "
+                        "(robots the scenario gives errors keep those; default 0)")
     p.add_argument('--jpeg-quality', type=int, default=90)
     return p
+
+
+#: Options whose value is a comma-separated list of numbers that may start with a minus sign.
+NUMBER_LISTS = ('--distortion', '--tilt', '--camera-offset')
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    """The command line parsed; ``--tilt -3,2`` is read as ``--tilt=-3,2`` (argparse alone takes it for an option)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    out: list[str] = []
+    i = 0
+    while i < len(argv):
+        if argv[i] in NUMBER_LISTS and i + 1 < len(argv) and argv[i + 1][:1] == '-' \
+                and argv[i + 1][1:2] in set('0123456789.'):
+            out.append(f'{argv[i]}={argv[i + 1]}')
+            i += 2
+            continue
+        out.append(argv[i])
+        i += 1
+    return build_parser().parse_args(out)
 
 
 def config_from_args(args: argparse.Namespace) -> SimConfig:
     """The :class:`SimConfig` of parsed command-line arguments."""
     if args.fps <= 0 or args.fps > 240:
         raise SimError(f'--fps must be in (0, 240], not {args.fps}')
+    tilt = args.tilt or (0.0, 0.0, 0.0)
     cam = CameraOptions(
         width=args.resolution[0], height=args.resolution[1], fps=args.fps, focal=args.focal,
-        noise=args.noise, blur=args.blur, distortion=args.distortion, lighting=args.lighting,
-        drop=args.drop, latency=args.latency, tilt_x=args.tilt[0], tilt_y=args.tilt[1],
-        jpeg_quality=args.jpeg_quality,
+        noise=args.noise, blur=args.blur, distortion=args.distortion or 0.0, lighting=args.lighting,
+        drop=args.drop, latency=args.latency, tilt_x=tilt[0], tilt_y=tilt[1], tilt_z=tilt[2],
+        offset=args.camera_offset or (0.0, 0.0, 0.0), jpeg_quality=args.jpeg_quality,
     )
+    given = {name for name, value in (('distortion', args.distortion), ('tilt', args.tilt),
+                                      ('offset', args.camera_offset), ('focal', args.focal)) if value is not None}
     return SimConfig(scenario=args.scenario, robots_file=args.robots, arena_file=args.arena,
                      http_host=args.http_host, http_port=args.http_port,
                      serial_host=args.serial_host, time_scale=args.time_scale,
-                     fast=args.fast, seed=args.seed, dt=args.dt, servo_speed=args.servo_speed, camera=cam)
+                     fast=args.fast, seed=args.seed, dt=args.dt, servo_speed=args.servo_speed, camera=cam,
+                     camera_given=frozenset(given), servo_errors=args.servo_errors)
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    args = parse_args(argv)
     stop = threading.Event()
 
     def on_signal(signum: int, frame: object) -> None:

@@ -251,6 +251,15 @@ class FrameSource:
         with self._lock:
             self._streams = max(0, self._streams - 1)
 
+    def set_renderer(self, renderer: Renderer) -> None:
+        """Draw with ``renderer`` from the next frame on (a bumped camera, a covered marker, another lens).
+
+        Waits for a frame being rendered; the next snapshot is rendered anew even if nothing moved.
+        """
+        with self._render_lock:
+            self.renderer = renderer
+            self._last_version = -2
+
     def freeze(self, seconds: float) -> None:
         """Serve the current frame for ``seconds`` (camera-freeze fault)."""
         now = time.monotonic()

@@ -12,6 +12,10 @@ POST   /faults/link        ``{"robot": id, "seconds": N}``: endpoint closed for 
 POST   /faults/camera      ``{"seconds": N}``: camera serves the same frame for N s
 POST   /faults/frames      ``{"seconds": N, "probability": p}``: each new frame skipped with p (0.5) for N s
 POST   /faults/latency     ``{"seconds": N, "ms": D}``: snapshots D ms late (D <= 2000) for N s
+POST   /board              ``{"x", "y", "z": m, "roll", "pitch", "yaw": deg}`` or ``{"visible": false}``: the board
+POST   /camera             ``{"dx", "dy", "dz": m, "pitch", "roll", "yaw": deg}``: the camera bumped from its start pose
+POST   /cover              ``{"marker_id": id, "covered": bool}``: a corner marker under floor-coloured paper
+POST   /servo_errors       ``{"robot": id, "errors_deg": {channel: deg}}`` or ``{"robot": id, "random_deg": D}``
 =====  ==================  ===================================================
 
 Image responses carry ``X-Frame-Index``, ``X-Capture-Time`` (simulated s),
@@ -32,10 +36,13 @@ from urllib.parse import urlsplit
 
 from .exceptions import RequestError, SimError
 from .frames import Frame, FrameSource
+from .rig import CameraRig
 from .scenario import Scenario, scenario_names
 
 MAX_BODY = 64 * 1024
 BOUNDARY = 'smartframe'
+#: POST paths the camera rig answers, and its method for each (they take the body and return the answer).
+_RIG_POSTS = {'/board': 'place_board', '/camera': 'bump_camera', '/cover': 'cover'}
 
 
 class SimulatorAPI(Protocol):
@@ -47,6 +54,7 @@ class SimulatorAPI(Protocol):
 
     frames: FrameSource
     scenario: Scenario
+    rig: CameraRig
 
     @property
     def jpeg_quality(self) -> int: ...
@@ -66,6 +74,8 @@ class SimulatorAPI(Protocol):
     def fault_frames(self, body: dict[str, Any]) -> tuple[float, float]: ...
 
     def fault_latency(self, body: dict[str, Any]) -> tuple[float, float]: ...
+
+    def servo_errors(self, body: dict[str, Any]) -> dict[str, Any]: ...
 
 
 def _json_safe(value: Any) -> Any:
@@ -140,7 +150,8 @@ class _Handler(BaseHTTPRequestHandler):
             elif path in ('/', '/index.html'):
                 self._json(200, {'camera': '/snapshot.bmp', 'jpeg': '/snapshot.jpg', 'stream': '/stream.mjpg',
                                  'state': '/state', 'post': ['/reset', '/place', '/faults/link', '/faults/camera',
-                                                                   '/faults/frames', '/faults/latency']})
+                                                             '/faults/frames', '/faults/latency', '/board',
+                                                             '/camera', '/cover', '/servo_errors']})
             else:
                 self._error(404, f'no such resource {path!r}')
         except (BrokenPipeError, ConnectionResetError):
@@ -225,6 +236,10 @@ class _Handler(BaseHTTPRequestHandler):
             elif path == '/faults/latency':
                 seconds, ms = sim.fault_latency(body)
                 self._json(200, {'ok': True, 'seconds': seconds, 'ms': ms})
+            elif path in _RIG_POSTS:
+                self._json(200, getattr(sim.rig, _RIG_POSTS[path])(body))
+            elif path == '/servo_errors':
+                self._json(200, sim.servo_errors(body))
             else:
                 self._error(404, f'no such resource {path!r}')
         except RequestError as err:

@@ -20,18 +20,24 @@ Per robot, every world step of ``dt`` seconds:
    joint limits) -> feet in the body frame: the leg kinematics' closed form
    (``Leg.fk_closed`` + ``Leg.to_body``) evaluated for all legs at once
    (tested equal to ``Leg.fk_body``).
+   A servo's horn may sit off its neutral (``servo_errors_us``, set from degrees
+   through :data:`SERVO_US_PER_DEG`): the horn then stands where the pulse plus
+   the error would put a perfect servo, so an untrimmed robot walks in a curve.
 4. **Body.** The stance feet are the lowest ones (within ``stance_tolerance``
    of the lowest foot, kept from the previous step when they stay on the
-   ground). They do not slide on the floor, so the body moves by the rigid
-   2-D motion that maps their new body-frame positions onto the old ones
-   (least squares, Kabsch in 2-D; one stance foot: translation only). No
-   servo motion -> no body motion.
+   ground). A robot with neutral errors has uneven legs: the rule is then applied
+   to heights corrected by each foot's own floor (:mod:`smart_sim.stance`).
+   They do not slide on the floor, so the body moves by the rigid 2-D motion
+   that maps their new body-frame positions onto the old ones (least squares,
+   Kabsch in 2-D; one stance foot: translation only). No servo motion -> no
+   body motion.
 
 The world then resolves contacts (:mod:`smart_sim.physics`).
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 import itertools
 import math
@@ -46,12 +52,23 @@ from smart_common.protocols import make_decoder
 
 from .camera import RobotLook
 from .exceptions import RobotModelError
+from .stance import FootFloors
 
 DEFAULT_SERVO_SPEED = 6000.0  # us/s: about 0.11 s per 60 degrees at 636.6 us/rad
 POLOLU_SPEED_UNIT = 50.0  # us/s per unit of Pololu mode's set-speed command (our model)
 STANCE_TOLERANCE = 0.0005  # m (Mini SSC's 8 us steps move a foot ~0.4 mm in z)
 SERVO_TIME_CONSTANT = 0.02  # s, the servo's position loop (first order)
 SNAP_US = 0.25  # a servo this close to its target is there
+#: Pulse per degree of a hobby servo's horn (2000 us for 180 degrees; the kinds' 636.62 us/rad): a neutral
+#: error of d degrees is a horn that stands where a perfect servo would at pulse + d * SERVO_US_PER_DEG.
+SERVO_US_PER_DEG = 636.6198 * math.pi / 180.0
+MAX_SERVO_ERROR = 30.0  # deg: a larger neutral error is a horn on the wrong spline, not a neutral error
+
+
+def draw_servo_errors(channels: list[int], max_deg: float, seed: int, robot_id: int) -> dict[int, float]:
+    """A neutral error per channel, uniform in +-``max_deg``; the same for the same seed and robot id."""
+    rng = np.random.default_rng([seed & 0xFFFFFFFF, 0x5E4, robot_id])
+    return {c: float(v) for c, v in zip(channels, rng.uniform(-max_deg, max_deg, len(channels)), strict=True)}
 
 
 @dataclass(frozen=True)
@@ -119,7 +136,8 @@ def stance_mask(feet: np.ndarray, tol: float = STANCE_TOLERANCE) -> np.ndarray:
 
 def feet_of(k: dict[str, np.ndarray], pulses: np.ndarray) -> np.ndarray:
     """Feet (n x 3, body frame) of channel ``pulses``, with the arrays of ``_kinematics_arrays``
-    (stacked for a batch): calibration, limits, then each leg's closed-form FK."""
+    (stacked for a batch): calibration (the horns' neutral, errors included), limits, then
+    each leg's closed-form FK."""
     q = np.clip(k['zero'] + (pulses - k['neutral']) / k['gain'], k['qlo'], k['qhi']).reshape(-1, 3)
     q1, q2, q3 = q[:, 0], q[:, 1], q[:, 2]
     length = k['l3'] + q3
@@ -172,6 +190,8 @@ class SimRobot:
         self._lo = np.array([cal.channel(c).min_us for c in self._channels])
         self._hi = np.array([cal.channel(c).max_us for c in self._channels])
         self._kin = self._kinematics_arrays()
+        self.servo_errors_us = np.zeros(len(self._channels))
+        self._floors: FootFloors | None = None  # uneven legs: each foot's own floor (smart_sim.stance)
         self._rx_lock = threading.Lock()
         self._rx = bytearray()
         self._rx_start = 0  # bytes before this index are taken
@@ -233,13 +253,44 @@ class SimRobot:
         """Feet (n x 3, body frame) of the current pulses: calibration, limits, then the leg's closed-form FK."""
         return feet_of(self._kin, self.pulses)
 
+    def set_servo_errors(self, errors_deg: Mapping[int, float]) -> None:
+        """Set the neutral error (degrees of the horn) of the channels named; the legs move at once."""
+        errors = self.servo_errors_us.copy()
+        for channel, deg in errors_deg.items():
+            i = self._index.get(channel)
+            if i is None:
+                raise RobotModelError(f'robot {self.id} has no servo channel {channel}; '
+                                      f'its channels: {self._channels}')
+            if not math.isfinite(deg) or abs(deg) > MAX_SERVO_ERROR:
+                raise RobotModelError(f'robot {self.id} channel {channel}: a neutral error must be within '
+                                      f'+-{MAX_SERVO_ERROR:g} degrees, not {deg}')
+            errors[i] = deg * SERVO_US_PER_DEG
+        self.servo_errors_us[:] = errors
+        self._kin['neutral'][:] = self._kin['commanded'] - errors
+        self.feet = self._feet()
+        self._stance = self._stance_mask(self.feet)
+
+    @property
+    def servo_errors_deg(self) -> dict[int, float]:
+        """The neutral error of every channel, degrees of the horn."""
+        return {c: float(e / SERVO_US_PER_DEG) for c, e in zip(self._channels, self.servo_errors_us, strict=True)}
+
+    def joints(self) -> dict[int, dict]:
+        """Per channel: its joint's name, the pulse the servo is at and the true joint value it gives (rad or m)."""
+        k = self._kin
+        q = np.clip(k['zero'] + (self.pulses - k['neutral']) / k['gain'], k['qlo'], k['qhi'])
+        cal = self.model.calibration
+        return {c: {'joint': cal.channel(c).joint, 'pulse_us': float(p), 'value': float(v)}
+                for c, p, v in zip(self._channels, self.pulses, q, strict=True)}
+
     def _kinematics_arrays(self) -> dict[str, np.ndarray]:
         cal = self.model.calibration
         chans = [cal.channel(c) for c in self._channels]
         legs = [lm.leg for lm in self.model.legs]
         return {
             'zero': np.array([c.zero for c in chans]),
-            'neutral': np.array([c.neutral_us for c in chans]),
+            'neutral': np.array([c.neutral_us for c in chans]),  # the horns': calibration - neutral errors
+            'commanded': np.array([c.neutral_us for c in chans]),  # the calibration's
             'gain': np.array([c.direction * c.scale for c in chans]),
             'qlo': np.array([lim[0] for leg in legs for lim in leg.limits]),
             'qhi': np.array([lim[1] for leg in legs for lim in leg.limits]),
@@ -251,8 +302,21 @@ class SimRobot:
             'sm': np.array([math.sin(leg.yaw + math.pi / 2) for leg in legs]),
         }
 
-    def _stance_mask(self, feet: np.ndarray) -> np.ndarray:
-        return stance_mask(feet, self.stance_tolerance)
+    def _stance_mask(self, feet: np.ndarray, old_feet: np.ndarray | None = None, dt: float = 0.0) -> np.ndarray:
+        """The feet down: the level rule, on the heights above each foot's own floor for uneven legs.
+
+        Uneven legs: a servo with a neutral error (:class:`~smart_sim.stance.FootFloors`).
+        Without ``old_feet`` (a reset, errors just set) the robot is at rest: every foot down.
+        """
+        if not self.servo_errors_us.any():
+            return stance_mask(feet, self.stance_tolerance)
+        if old_feet is None:
+            self._floors = None
+            return np.ones(len(feet), bool)
+        if self._floors is None:
+            self._floors = FootFloors(old_feet[:, 2], dt)
+        h = self._floors.heights(feet[:, 2])
+        return h <= h.min() + self.stance_tolerance
 
     def _take_bytes(self, dt: float) -> bytes:
         with self._rx_lock:
@@ -310,7 +374,7 @@ class SimRobot:
         self.moving = True
         old_feet, old_stance = self.feet, self._stance
         self.feet = self._feet()
-        self._stance = self._stance_mask(self.feet)
+        self._stance = self._stance_mask(self.feet, old_feet, dt)
         both = old_stance & self._stance
         use = both if both.any() else self._stance
         tx, ty, phi = _fit_motion(self.feet[use, :2], old_feet[use, :2])
@@ -361,6 +425,16 @@ class RobotBatch:
         self._tol = np.repeat([r.stance_tolerance for r in self.robots], n_legs)
         self._gain_dt = -1.0
         self._gain = np.ones(starts[-1])
+        # some servo has a neutral error: uneven legs (SimRobot._stance_mask)
+        self._errors = any(r.servo_errors_us.any() for r in self.robots)
+        self.sync()
+
+    def refresh(self) -> None:
+        """Take the robots' kinematics arrays again (a servo's neutral error changed), then :meth:`sync`."""
+        kins = [r._kin for r in self.robots]
+        if kins:
+            self._kin = {k: np.concatenate([kin[k] for kin in kins]) for k in kins[0]}
+        self._errors = any(r.servo_errors_us.any() for r in self.robots)
         self.sync()
 
     def sync(self) -> None:
@@ -400,6 +474,11 @@ class RobotBatch:
         feet = self._all_feet()
         z = feet[:, 2]
         stance = z <= np.minimum.reduceat(z, self._leg_start)[self._robot_of_leg] + self._tol
+        if self._errors:  # uneven legs: their own rule, robot by robot (SimRobot._stance_mask)
+            for i in np.flatnonzero(moving).tolist():
+                r, sl = robots[i], self._leg_slices[i]
+                if r.servo_errors_us.any():
+                    stance[sl] = r._stance_mask(feet[sl], old_feet[sl], dt)
         still_legs = ~moving[self._robot_of_leg]
         feet[still_legs] = old_feet[still_legs]  # a still robot keeps its feet and stance exactly
         stance[still_legs] = old_stance[still_legs]

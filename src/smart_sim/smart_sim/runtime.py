@@ -37,10 +37,11 @@ from .camera import CameraOptions, Renderer, SceneView
 from .camera_faults import MAX_DELAY, CameraFaults
 from .endpoints import Endpoints
 from .exceptions import RequestError, ScenarioError, SimError
-from .frames import Frame, FrameSource
+from .frames import Frame
 from .http_api import make_server
-from .robot import DEFAULT_SERVO_SPEED, SimRobot, model_from_description
-from .scenario import load_scenario
+from .rig import CameraRig
+from .robot import DEFAULT_SERVO_SPEED, MAX_SERVO_ERROR, SimRobot, draw_servo_errors, model_from_description
+from .scenario import Scenario, load_scenario
 from .world import DEFAULT_DT, World
 
 MAX_FAULT_SECONDS = 3600.0  # s: the longest fault a request may ask for
@@ -63,6 +64,9 @@ class SimConfig:
     dt: float = DEFAULT_DT
     servo_speed: float = DEFAULT_SERVO_SPEED
     camera: CameraOptions = field(default_factory=CameraOptions)
+    #: rig.CAMERA_GROUPS whose ``camera`` values win over the scenario's camera section (the command line's)
+    camera_given: frozenset[str] = frozenset()
+    servo_errors: float = 0.0  # deg: each servo's neutral error drawn in +- this (robots the scenario leaves out)
 
 
 class Simulator:
@@ -85,12 +89,15 @@ class Simulator:
             models[key] = model
             robots.append(SimRobot(rc.id, model, marker_id=rc.marker_id, protocol=rc.protocol, baud=rc.baud,
                                    serial_url=rc.serial_url, servo_speed=config.servo_speed))
+        if not 0.0 <= config.servo_errors <= MAX_SERVO_ERROR:
+            raise SimError(f'servo errors must be within 0..{MAX_SERVO_ERROR:g} degrees, not {config.servo_errors}')
         self.scenario = load_scenario(config.scenario, self.arena)
         self.world = World(self.arena, robots, self.scenario, config.dt)
+        self._apply_servo_errors(self.scenario)
         self._work = threading.Event()
         self.endpoints = Endpoints(robots, on_data=self._work.set, bind_host=config.serial_host)
-        self.renderer = Renderer(self.arena, config.camera, seed=config.seed)
-        self.frames = FrameSource(self.renderer, self._scene, config.camera, seed=config.seed)
+        self.rig = CameraRig(self.arena, config.camera, config.camera_given, self.world, self._scene, config.seed)
+        self.frames = self.rig.frames
         self.camera_faults = CameraFaults(seed=config.seed)
         self._stop = threading.Event()
         self._clock0: tuple[float, float] | None = None  # (monotonic, simulated) time the real-time clock counts from
@@ -130,6 +137,11 @@ class Simulator:
     @property
     def http_port(self) -> int:
         return self._http.server_address[1] if self._http is not None else 0
+
+    @property
+    def renderer(self) -> Renderer:
+        """The renderer drawing the frames now (replaced when the camera is bumped or a marker covered)."""
+        return self.frames.renderer
 
     @property
     def jpeg_quality(self) -> int:
@@ -223,7 +235,7 @@ class Simulator:
         s = self.world.state()
         for r in s['robots']:
             r.update(self.endpoints.status(r['id']))
-        s['camera'] = {**self.frames.stats(), **self.camera_faults.stats()}
+        s['camera'] = {**self.frames.stats(), **self.camera_faults.stats(), **self.rig.truth()}
         s['time_scale'] = self.config.time_scale
         s['fast'] = self.config.fast
         return s
@@ -234,8 +246,14 @@ class Simulator:
             sc = self.scenario if scenario is None else load_scenario(scenario, self.arena)
         except ScenarioError as err:
             raise RequestError(str(err), 404 if 'unknown scenario' in str(err) else 422) from err
-        self.scenario = sc
         self.world.reset(sc)
+        try:
+            self._apply_servo_errors(sc)
+            self.rig.reset(sc)
+        except SimError as err:
+            raise RequestError(str(err), 422) from err
+        finally:
+            self.scenario = sc
         self._work.set()
 
     def place(self, body: dict[str, Any]) -> None:
@@ -255,6 +273,48 @@ class Simulator:
         else:
             self.world.place_obstacle(oid, body['x'], body['y'], body.get('theta'))
         self._work.set()
+
+    def _apply_servo_errors(self, scenario: Scenario) -> None:
+        """Every robot's neutral errors: the scenario's for the robots it gives them, else ``--servo-errors``'s draw."""
+        for rid, robot in self.world.robots.items():
+            start = scenario.start_of(rid)
+            spec = start.servo_errors if start is not None else None
+            channels = robot.model.channels
+            if spec is None or isinstance(spec, float):
+                errors = draw_servo_errors(channels, self.config.servo_errors if spec is None else spec,
+                                           self.config.seed, rid)
+            else:
+                errors = {c: 0.0 for c in channels} | dict(spec)
+            try:
+                self.world.set_servo_errors(rid, errors)
+            except RequestError as err:
+                raise ScenarioError(f'{scenario.path}: robot {rid}: servo_errors_deg: {err}') from err
+
+    def servo_errors(self, body: dict[str, Any]) -> dict[str, Any]:
+        """``POST /servo_errors``: ``{"robot": id, "errors_deg": {channel: deg}}`` or ``{..., "random_deg": D}``."""
+        rid = body.get('robot')
+        if isinstance(rid, bool) or not isinstance(rid, int):
+            raise RequestError(f'field "robot" must be an integer robot id, not {rid!r}')
+        if rid not in self.world.robots:
+            raise RequestError(f'unknown robot {rid}; robots: {sorted(self.world.robots)}', 404)
+        if ('errors_deg' in body) == ('random_deg' in body) or set(body) - {'robot', 'errors_deg', 'random_deg'}:
+            raise RequestError('give "robot" and exactly one of "errors_deg" ({channel: degrees}) or "random_deg" (D)')
+        robot = self.world.robots[rid]
+        if 'random_deg' in body:
+            errors = draw_servo_errors(robot.model.channels, _number(body, 'random_deg', MAX_SERVO_ERROR),
+                                       self.config.seed, rid)
+        else:
+            raw = body['errors_deg']
+            if not isinstance(raw, dict):
+                raise RequestError(f'field "errors_deg" must map channels to degrees, not {raw!r}')
+            errors = {}
+            for key, deg in raw.items():
+                if not str(key).isdigit() or isinstance(deg, bool) or not isinstance(deg, (int, float)):
+                    raise RequestError(f'errors_deg entry {key!r}: {deg!r} must be "channel": degrees')
+                errors[int(key)] = float(deg)
+        self.world.set_servo_errors(rid, errors)
+        self._work.set()
+        return {'ok': True, 'robot': rid, 'servo_errors_deg': {str(c): v for c, v in robot.servo_errors_deg.items()}}
 
     def fault_link(self, body: dict[str, Any]) -> float:
         """``POST /faults/link``: close a robot's endpoint for N s; returns N."""

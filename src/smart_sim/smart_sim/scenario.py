@@ -12,6 +12,16 @@ obstacles stand in the arena::
       - {id: 1, x: 1.0, y: 0.75, theta: 0.0, size_x: 0.2, size_y: 0.4, height: 0.08, movable: false}
     goals:                  # optional, informational (tests and demos read them)
       1: [1.7, 0.75]
+    camera:                 # optional: the true camera, unknown to the product (docs/sim.md)
+      distortion: [-0.25, 0.05]   # OpenCV's k1[, k2[, p1, p2[, k3]]]
+      tilt: [3.0, 2.0]            # pitch[, roll[, yaw]], degrees in the camera's own axes
+      offset: [0.0, 0.0, 0.05]    # m, true optical centre - the arena file's camera.position
+      focal: 800                  # px (default: docs/sim.md's rule)
+
+A robot's entry may give its servos' neutral errors, ``servo_errors_deg``:
+a number D (each channel's error drawn uniformly in +-D, seeded by ``--seed``)
+or a mapping ``{channel: degrees}`` (channels left out: none); without it the
+robot gets ``--servo-errors``'s draw.
 
 Robots of the robots YAML without a start pose get a free spot along the
 arena's lower edge; scenario entries for robots that are not in the robots
@@ -35,12 +45,15 @@ from smart_common.text import shown
 from smart_common.yamlfile import finite_number, load_strict, unknown_field, yaml_reason
 
 from .bodies import SimObstacle
-from .exceptions import ScenarioError
+from .camera import CameraOptions
+from .exceptions import ScenarioError, SimError
+from .robot import MAX_SERVO_ERROR
 
 PACKAGE = 'smart_sim'
 #: The fields of a scenario file, of a robot's start pose and of an obstacle.
-SCENARIO_FIELDS = ('name', 'description', 'robots', 'obstacles', 'goals')
-ROBOT_FIELDS = ('id', 'x', 'y', 'theta')
+SCENARIO_FIELDS = ('name', 'description', 'robots', 'obstacles', 'goals', 'camera')
+ROBOT_FIELDS = ('id', 'x', 'y', 'theta', 'servo_errors_deg')
+CAMERA_FIELDS = ('distortion', 'tilt', 'offset', 'focal')
 OBSTACLE_FIELDS = ('id', 'x', 'y', 'theta', 'size_x', 'size_y', 'height', 'movable')
 
 
@@ -52,6 +65,7 @@ class RobotStart:
     x: float
     y: float
     theta: float = 0.0
+    servo_errors: float | tuple[tuple[int, float], ...] | None = None  # +-D drawn, or (channel, deg) pairs
 
 
 @dataclass(frozen=True)
@@ -64,6 +78,7 @@ class Scenario:
     obstacles: tuple[SimObstacle, ...] = ()
     goals: dict[int, tuple[float, float]] = field(default_factory=dict)
     path: str = ''
+    camera: dict[str, Any] = field(default_factory=dict)  # CameraOptions fields the scenario sets
 
     def start_of(self, robot_id: int) -> RobotStart | None:
         """The start pose of ``robot_id``, or ``None`` when the scenario does not place it."""
@@ -109,6 +124,62 @@ def _load_yaml(path: Path) -> Any:
         raise ScenarioError(f'{path}: {err}; YAML would keep the last') from err
     except yaml.YAMLError as err:
         raise ScenarioError(f'{path}: not valid YAML: {yaml_reason(err)}') from err
+
+
+def _servo_errors(where: str, item: dict) -> float | tuple[tuple[int, float], ...] | None:
+    """A robot entry's ``servo_errors_deg``: a number D (drawn in +-D) or ``{channel: degrees}``."""
+    if 'servo_errors_deg' not in item:
+        return None
+    value = item['servo_errors_deg']
+    where = f'{where}: field servo_errors_deg'
+    if finite_number(value):
+        if not 0.0 <= value <= MAX_SERVO_ERROR:
+            raise ScenarioError(f'{where}: a number is the +- range in degrees, 0..{MAX_SERVO_ERROR:g}; '
+                                f'not {shown(value)}')
+        return float(value)
+    if not isinstance(value, dict):
+        raise ScenarioError(f'{where}: must be a number (+- degrees) or a mapping channel: degrees, '
+                            f'not {shown(value)}')
+    pairs = []
+    for ch, deg in value.items():
+        if isinstance(ch, bool) or not isinstance(ch, int) or not finite_number(deg) \
+                or abs(deg) > MAX_SERVO_ERROR:
+            raise ScenarioError(f'{where}: entry {shown(ch)}: {shown(deg)}: must be channel: degrees within '
+                                f'+-{MAX_SERVO_ERROR:g}')
+        pairs.append((ch, float(deg)))
+    return tuple(pairs)
+
+
+def _numbers(where: str, value: Any, counts: tuple[int, ...]) -> tuple[float, ...]:
+    if finite_number(value):
+        value = [value]
+    if not isinstance(value, list) or len(value) not in counts or not all(finite_number(v) for v in value):
+        raise ScenarioError(f'{where}: must be a list of {" or ".join(map(str, counts))} numbers, not {shown(value)}')
+    return tuple(float(v) for v in value)
+
+
+def _camera(path: str, section: Any) -> dict[str, Any]:
+    """The scenario's ``camera`` section -> the CameraOptions fields it sets (checked as CameraOptions does)."""
+    if section is None:
+        return {}
+    if not isinstance(section, dict):
+        raise ScenarioError(f'{path}: field camera must be a mapping with {", ".join(CAMERA_FIELDS)}')
+    _known(f'{path}: camera', section, CAMERA_FIELDS)
+    out: dict[str, Any] = {}
+    if 'distortion' in section:
+        out['distortion'] = _numbers(f'{path}: camera.distortion', section['distortion'], (1, 2, 4, 5))
+    if 'tilt' in section:
+        tilt = (*_numbers(f'{path}: camera.tilt', section['tilt'], (1, 2, 3)), 0.0, 0.0)
+        out.update(tilt_x=tilt[0], tilt_y=tilt[1], tilt_z=tilt[2])
+    if 'offset' in section:
+        out['offset'] = _numbers(f'{path}: camera.offset', section['offset'], (3,))
+    if 'focal' in section:
+        out['focal'] = _num(f'{path}: camera', section, 'focal', positive=True)
+    try:
+        CameraOptions(**out)
+    except SimError as err:
+        raise ScenarioError(f'{path}: camera: {err}') from err
+    return out
 
 
 # --------------------------------------------------------------------- scenario
@@ -173,7 +244,7 @@ def load_scenario(name_or_path: str, arena: ArenaConfig | None = None) -> Scenar
         x, y = _num(where, item, 'x'), _num(where, item, 'y')
         if not (0.0 < x < arena.length and 0.0 < y < arena.width):
             raise ScenarioError(f'{where}: ({x}, {y}) is outside the {arena.length} x {arena.width} m arena')
-        robots.append(RobotStart(rid, x, y, _num(where, item, 'theta', 0.0)))
+        robots.append(RobotStart(rid, x, y, _num(where, item, 'theta', 0.0), _servo_errors(where, item)))
     obstacles = []
     seen = set()
     raw_obs = data.get('obstacles') or []
@@ -205,4 +276,5 @@ def load_scenario(name_or_path: str, arena: ArenaConfig | None = None) -> Scenar
                 or not all(finite_number(v) for v in xy)):
             raise ScenarioError(f'{path}: goals.{shown(key)}: must be robot id: [x, y], not {shown(xy)}')
         goals[key] = (float(xy[0]), float(xy[1]))
-    return Scenario(name, str(data.get('description', '')).strip(), tuple(robots), tuple(obstacles), goals, str(path))
+    return Scenario(name, str(data.get('description', '')).strip(), tuple(robots), tuple(obstacles), goals, str(path),
+                    _camera(str(path), data.get('camera')))

@@ -10,6 +10,7 @@ faster, or as fast as bytes are processed.
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Mapping
 import math
 import threading
 from typing import Any
@@ -17,8 +18,9 @@ from typing import Any
 from smart_common.arena import ArenaConfig
 
 from . import physics
+from .board import BoardView
 from .camera import RobotView, SceneView
-from .exceptions import RequestError
+from .exceptions import RequestError, RobotModelError
 from .physics import Box, Circle
 from .robot import RobotBatch, SimRobot
 from .scenario import Scenario
@@ -42,6 +44,7 @@ class World:
         self.steps = 0
         self.version = 0  # grows whenever something the camera sees may have moved
         self.boxes: dict[int, Box] = {}
+        self.board: BoardView | None = None  # the ChArUco board, when someone holds it under the camera
         self.scenario = scenario
         self.reset(scenario)
 
@@ -51,6 +54,7 @@ class World:
         with self.lock:
             self.scenario = scenario
             self.boxes = {o.id: Box.of(o) for o in scenario.obstacles}
+            self.board = None
             placed: list[tuple[float, float, float]] = []
             for rid, robot in self.robots.items():
                 start = scenario.start_of(rid)
@@ -128,6 +132,25 @@ class World:
             self._dirty = True
             self._boxes_placed = True
 
+    def set_board(self, board: BoardView | None) -> None:
+        """Show the ChArUco board at its pose (``None``: put it away)."""
+        with self.lock:
+            self.board = board
+            self.version += 1
+
+    def set_servo_errors(self, robot_id: int, errors_deg: Mapping[int, float]) -> None:
+        """Set neutral errors (degrees) of robot ``robot_id``'s channels named; RequestError naming what is wrong."""
+        with self.lock:
+            robot = self.robots.get(robot_id)
+            if robot is None:
+                raise RequestError(f'unknown robot {robot_id!r}; robots: {sorted(self.robots)}', 404)
+            try:
+                robot.set_servo_errors(errors_deg)
+            except RobotModelError as err:
+                raise RequestError(str(err)) from err
+            self._batch.refresh()
+            self.version += 1
+
     # -------------------------------------------------------------- step
     @property
     def busy(self) -> bool:
@@ -203,7 +226,7 @@ class World:
         with self.lock:
             robots = [RobotView(r.look, r.x, r.y, r.theta, r.feet.copy(), r.id) for r in self.robots.values()]
             boxes = [b.record() for b in self.boxes.values()]
-            return SceneView(self.time, robots, boxes, self.version)
+            return SceneView(self.time, robots, boxes, self.version, self.board)
 
     def state(self) -> dict[str, Any]:
         """Ground truth as a JSON-ready dict (the ``GET /state`` body)."""
@@ -222,6 +245,10 @@ class World:
                     'bytes_queued': r.queued, 'commands': r.commands,
                     'decode_errors': r.decode_errors, 'last_decode_error': r.decoder.last_error,
                     'moving': r.moving, 'stance_feet': r.stance_count(),
+                    'servo_errors_deg': {str(c): v for c, v in r.servo_errors_deg.items()},
+                    'servo_errors_us': {str(c): float(e) for c, e in zip(r.model.channels, r.servo_errors_us,
+                                                                         strict=True)},
+                    'joints': {str(c): j for c, j in r.joints().items()},
                 })
             obstacles = [b.record().state() for b in self.boxes.values()]
             collisions = [{'kind': k[0], 'a': k[1], 'b': k[2], 'since': round(since, 4)}
@@ -241,4 +268,5 @@ class World:
                 'min_robot_distance_since_reset': self.min_robot_distance_since_reset,
                 'min_robot_gap': physics.min_gap(circles),
                 'goals': {str(k): list(v) for k, v in self.scenario.goals.items()},
+                'board': None if self.board is None else {**self.board.pose.state(), **self.board.spec.state()},
             }

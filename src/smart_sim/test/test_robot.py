@@ -11,7 +11,7 @@ import pytest
 from smart_common import protocols
 from smart_common.robot_config import load_description
 from smart_sim.frames import bmp_bytes
-from smart_sim.robot import SimRobot, _fit_motion, model_from_description, stance_mask
+from smart_sim.robot import SimRobot, _fit_motion, draw_servo_errors, model_from_description, stance_mask
 
 
 @pytest.fixture(params=[('robot4l', 'pololu'), ('robot3l', 'mini_ssc'), ('robot4l', 'maestro')])
@@ -104,8 +104,11 @@ def test_bmp_writer_matches_opencv():
     assert np.array_equal(back, img)
 
 
-def _walking_robots() -> list[SimRobot]:
-    """Robots 1-3 of the nine-robot file (both kinds); 1 and 2 with gait cycles queued, 3 idle."""
+def _walking_robots(errors: float = 0.0) -> list[SimRobot]:
+    """Robots 1-3 of the nine-robot file (both kinds); 1 and 2 with gait cycles queued, 3 idle.
+
+    ``errors``: robots 1 and 3 get servo neutral errors drawn in +- that many degrees.
+    """
     from smart_common.robot_config import load_robots
     from smart_sim.drive import move_bytes
     from smart_sim.scenario import scenarios_dir
@@ -116,6 +119,8 @@ def _walking_robots() -> list[SimRobot]:
         rc = cfg.require(rid)
         r = SimRobot(rid, model_from_description(rc.description), marker_id=rid, protocol=rc.protocol, baud=rc.baud)
         r.theta = 0.3 * rid
+        if errors and rid != 2:
+            r.set_servo_errors(draw_servo_errors(r.model.channels, errors, 0, rid))
         if move is not None:
             for _, data in move_bytes(rc, move, 2):
                 r.receive(data)
@@ -123,10 +128,11 @@ def _walking_robots() -> list[SimRobot]:
     return out
 
 
-def test_batch_step_equals_each_robots_own_step():
+@pytest.mark.parametrize('errors', [0.0, 6.0])
+def test_batch_step_equals_each_robots_own_step(errors):
     from smart_sim.robot import RobotBatch
 
-    alone, batched = _walking_robots(), _walking_robots()
+    alone, batched = _walking_robots(errors), _walking_robots(errors)
     batch = RobotBatch(batched)
     moved = 0
     for _ in range(400):

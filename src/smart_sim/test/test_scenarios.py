@@ -116,11 +116,12 @@ SCENARIO = ('name: mine\n'                                       # line 1
 
 @pytest.mark.parametrize(('name', 'text', 'message'), [
     ('misspelt top field', SCENARIO.replace('obstacles:', 'obstacle:'),
-     "field 'obstacle': unknown field; expected one of name, description, robots, obstacles, goals; "
+     "field 'obstacle': unknown field; expected one of name, description, robots, obstacles, goals, camera; "
      'did you mean obstacles?'),
     ('unknown top field', SCENARIO + 'lights: on\n', "field 'lights': unknown field; expected one of name,"),
     ('misspelt robot field', SCENARIO.replace('    y: 0.5\n', '    y: 0.5\n    thetta: 1.0\n'),
-     "robots[0]: field 'thetta': unknown field; expected one of id, x, y, theta; did you mean theta?"),
+     "robots[0]: field 'thetta': unknown field; expected one of id, x, y, theta, servo_errors_deg; "
+     "did you mean theta?"),
     ('misspelt obstacle field', SCENARIO.replace('size_y: 0.2}', 'size_y: 0.2, hieght: 0.1}'),
      "obstacles[0]: field 'hieght': unknown field; expected one of id, x, y, theta, size_x, size_y, height, "
      'movable; did you mean height?'),
