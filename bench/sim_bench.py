@@ -21,6 +21,13 @@ Prints (medians and p95 over the run; the machine is shared, so numbers are nois
    ``git archive main src/smart_sim src/smart_common | tar -x -C /tmp/main``, then
    ``--baseline-src /tmp/main/src``) the same is measured for that code too, alternately
    baseline / this tree / baseline / this tree, and the walking figures are printed side by side.
+4. the true camera of the bring-up (issue 26): a frame recorded through a wide lens
+   (k1 = -0.25, the remap of the whole frame; with k2, tilt and offset as the issue's
+   "done when"), with the ChArUco board shown (still, and moved every frame), the lens
+   map's start-up cost, and the world step of walking robots whose servos have +-6 degree
+   neutral errors (uneven legs) against the same robots without. With ``--baseline-src``
+   the lines another version can run (the k1 lens, the world step) run for it too, in a
+   child process (``--src DIR`` imports the packages from DIR), baseline / this tree twice.
 """
 
 from __future__ import annotations
@@ -38,8 +45,10 @@ import threading
 import time
 
 ROOT = Path(__file__).resolve().parent.parent
+# --src DIR (section 4's baseline child): import smart_sim and smart_common from DIR instead of this tree
+SRC = Path(sys.argv[sys.argv.index('--src') + 1]) if '--src' in sys.argv[:-1] else ROOT / 'src'
 for pkg in ('smart_sim', 'smart_common'):
-    sys.path.insert(0, str(ROOT / 'src' / pkg))
+    sys.path.insert(0, str(SRC / pkg))
 
 import cv2  # noqa: E402
 
@@ -204,6 +213,84 @@ def bench_speed(folder: Path, seconds: float) -> None:
               f'{len(poll.rtts) / (time.monotonic() - t0):.0f} snapshots/s served; started {t_sim0:.1f})')
 
 
+# ------------------------------------------------------------ 4. the true camera
+def _frames(sim: Simulator, n: int, board: object = None) -> list[float]:
+    """Thread CPU per frame (rendered into its BMP) of ``n`` frames, the world stepping 30 ms between."""
+    out = []
+    for k in range(n):
+        for _ in range(3):
+            sim.world.step()
+        if board is not None:
+            sim.world.set_board(board(k))
+        scene = sim.world.scene()
+        _, img = bmp_buffer(sim.config.camera.width, sim.config.camera.height)
+        c0 = time.thread_time()
+        sim.renderer.render(scene, out=img)
+        out.append(time.thread_time() - c0)
+    return out
+
+
+def _walking(rfile: Path, **kw: object) -> Simulator:
+    sim = Simulator(SimConfig(scenario='nine', robots_file=str(rfile), http_port=0, **kw))
+    for r in load_robots(rfile).robots:
+        if r.id % 4:
+            for _, b in move_bytes(r, 'turn_left' if r.id % 3 else 'forward', 20):
+                sim.world.robots[r.id].receive(b)
+    return sim
+
+
+def bench_lens(folder: Path) -> None:
+    """Section 4 (see the module docstring); the lines an older tree cannot run are left out for it."""
+    import smart_sim.camera as camera
+
+    rfile = robots_file(9, folder)
+    new = hasattr(camera, 'tilt_rotation')
+    m, opts = statistics.median, camera.CameraOptions
+    print(f'4. the true camera, 1280x720, 9 robots (7 walking) + 6 boxes ({SRC}); thread CPU, median / p95')
+    ideal = _frames(_walking(rfile), 60)
+    print(f'   frame, ideal lens                      {1e3 * m(ideal):6.2f} / {1e3 * pct(ideal, 95):6.2f} ms')
+    wide = _frames(_walking(rfile, camera=opts(distortion=-0.25)), 60)
+    print(f'   frame, k1 = -0.25                      {1e3 * m(wide):6.2f} / {1e3 * pct(wide, 95):6.2f} ms')
+    if new:
+        from smart_sim.board import BoardPose, BoardSpec, BoardView
+        from smart_sim.lens import LensMap
+
+        issue = opts(distortion=(-0.25, 0.05), tilt_x=3.0, tilt_y=2.0, offset=(0.0, 0.0, 0.05))
+        sim = _walking(rfile, camera=issue)
+        done = _frames(sim, 60)
+        print(f'   frame, k1 -0.25 k2 0.05, tilt 3/2, +5 cm {1e3 * m(done):6.2f} / {1e3 * pct(done, 95):6.2f} ms')
+        still = BoardView(BoardSpec(), BoardPose(1.0, 0.75, 0.7, 20.0, -10.0, 15.0))
+        held = _frames(sim, 60, lambda k: still)
+        print(f'   ... and the ChArUco board held still    {1e3 * m(held):6.2f} / {1e3 * pct(held, 95):6.2f} ms')
+        moved = _frames(sim, 30, lambda k: BoardView(BoardSpec(), BoardPose(1.0 + 0.003 * k, 0.75, 0.7,
+                                                                            20.0 + 0.5 * k, -10.0, 15.0)))
+        print(f'   ... the board moved every frame         {1e3 * m(moved):6.2f} / {1e3 * pct(moved, 95):6.2f} ms')
+        c0 = time.process_time()
+        LensMap.build(1280, 720, sim.renderer.model.K, (-0.25, 0.05, 0.0, 0.0, 0.0))
+        c1 = time.process_time()
+        LensMap.build(1280, 720, sim.renderer.model.K, (-0.25, 0.05, 0.002, -0.0015, 0.01))
+        c2 = time.process_time()
+        print(f'   lens map at start-up: radial {1e3 * (c1 - c0):.0f} ms, with p1, p2, k3 {1e3 * (c2 - c1):.0f} ms CPU')
+    for label, kw in (('no servo errors', {}), ('+-6 deg servo errors', {'servo_errors': 6.0} if new else None)):
+        if kw is None:
+            continue
+        sim = _walking(rfile, **kw)
+        costs = []
+        for _ in range(1500):
+            c0 = time.thread_time()
+            sim.world.step()
+            costs.append(time.thread_time() - c0)
+        print(f'   world step, 9 robots, {label:21s} {1e6 * m(costs):5.0f} us median, '
+              f'{1e6 * pct(costs, 95):5.0f} us p95')
+
+
+def bench_lens_ab(baseline: Path) -> None:
+    """Section 4 for the baseline tree and this one, alternately, each in a child process."""
+    for src in (baseline, ROOT / 'src') * 2:
+        subprocess.run([sys.executable, str(Path(__file__).resolve()), '--sections', '4', '--src', str(src)],
+                       check=True)
+
+
 # ------------------------------------------------------------- 3. CPU at 1x
 def cpu_seconds(pid: int) -> float:
     with open(f'/proc/{pid}/stat') as f:
@@ -285,7 +372,8 @@ def main() -> None:
     ap.add_argument('--seconds', type=float, default=10.0, help='length of each measured window')
     ap.add_argument('--baseline-src', type=Path, default=None,
                     help="folder with another version's smart_sim and smart_common packages (section 3, see above)")
-    ap.add_argument('--sections', default='1,2,3', help='comma-separated sections to run')
+    ap.add_argument('--sections', default='1,2,3,4', help='comma-separated sections to run')
+    ap.add_argument('--src', type=Path, default=None, help='import smart_sim and smart_common from this folder')
     args = ap.parse_args()
     sections = {x.strip() for x in args.sections.split(',')}
     ref0 = reference_loop()
@@ -309,6 +397,12 @@ def main() -> None:
                   f'load average {os.getloadavg()[0]:.1f}')
             print('   9 robots walking, camera at 30 fps, arena CPU in % of one core: ' + '; '.join(
                 f'{label} ' + ' / '.join(f'{100 * v:.1f}' for v in vals) for label, vals in runs.items()))
+        if '4' in sections:
+            if args.baseline_src is not None and args.src is None:
+                bench_lens_ab(args.baseline_src)
+            else:
+                bench_lens(folder)
+            print(f'   reference loop {1e3 * reference_loop():.0f} ms now; load average {os.getloadavg()[0]:.1f}')
 
 
 if __name__ == '__main__':

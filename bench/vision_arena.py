@@ -61,6 +61,22 @@ class Arena:
     def state(self) -> dict:
         return json.loads(self.get('/state'))
 
+    def show_board(self, pose: dict | None) -> dict:
+        """``POST /board``: the ChArUco board at ``pose`` (x, y, z m; roll, pitch, yaw deg), ``None`` hides it."""
+        status, answer = self.post('/board', {'visible': False} if pose is None else pose)
+        if status != 200:
+            raise RuntimeError(f'POST /board {pose}: HTTP {status}')
+        return answer
+
+    def camera_truth(self) -> dict:
+        """The true camera in OpenCV's terms: ``K``, ``dist``, ``rvec``, ``tvec`` (arena -> camera), ``position``."""
+        cam = self.state()['camera']
+        to_cam = np.array(cam['rotation']).T  # the state gives camera -> arena
+        rvec, _ = cv2.Rodrigues(to_cam)
+        return {'K': np.array(cam['K']), 'dist': np.array(cam['dist']), 'rvec': rvec.ravel(),
+                'tvec': -to_cam @ np.array(cam['position']), 'position': np.array(cam['position']),
+                'rotation': np.array(cam['rotation'])}
+
     def frame(self, after: float | None = None, timeout: float = 5.0) -> np.ndarray:
         """A snapshot; with ``after`` (UNIX s), the first one captured after that time."""
         deadline = time.monotonic() + timeout
@@ -106,6 +122,25 @@ def run_arena(scenario: str, robots: Path, options: list[str] = ()) -> Iterator[
             proc.wait(10)
         except subprocess.TimeoutExpired:
             os.killpg(proc.pid, signal.SIGKILL)
+
+
+def board_poses(n: int, seed: int = 0, length: float = 2.0, width: float = 1.5) -> list[dict]:
+    """``n`` ChArUco board poses for a lens calibration from simulated views (bench only).
+
+    As a person holds a board under an overhead camera: the centre anywhere over the
+    arena (its corners, where the lens bends most, included) at 0.4-1.2 m, tilted
+    towards the camera by up to 40 degrees in roll and pitch, turned any way. The poses
+    cycle through a 3 x 3 grid of the arena so the views spread over the whole image.
+    """
+    rng = np.random.default_rng(seed)
+    out = []
+    for k in range(n):
+        gx, gy = k % 3, (k // 3) % 3
+        out.append({'x': float((gx + rng.uniform(0.1, 0.9)) * length / 3),
+                    'y': float((gy + rng.uniform(0.1, 0.9)) * width / 3),
+                    'z': float(rng.uniform(0.4, 1.2)), 'roll': float(rng.uniform(-40, 40)),
+                    'pitch': float(rng.uniform(-40, 40)), 'yaw': float(rng.uniform(-180, 180))})
+    return out
 
 
 def obstacle_truth(state: dict, rows: int, cols: int, cell: float) -> np.ndarray:

@@ -58,3 +58,30 @@ def test_arena_fails_clearly_on_a_bad_scenario(graph, tmp_path):
     wait_until(lambda: not proc.alive, 20.0, 'arena to exit')
     assert proc.popen.returncode == 2
     assert 'unknown scenario' in proc.output() and 'example1' in proc.output()
+
+
+def test_arena_runs_the_lab_the_product_is_not_told_about(graph, tmp_path):
+    robots = write_robots(tmp_path / 'robots.yaml', [0, 0])
+    proc = graph.start('arena', ['arena', '--scenario', 'empty', '--robots', str(robots), '--http-port', '0',
+                                 '--distortion', '-0.25,0.05', '--tilt', '3,2', '--camera-offset', '0,0,0.05',
+                                 '--servo-errors', '6', '--seed', '2'], ready_output=r'^arena ready$')
+    base = re.search(r'^camera: (http://127\.0\.0\.1:\d+)/snapshot\.bmp$', proc.output(), re.M).group(1)
+    with urllib.request.urlopen(base + '/state', timeout=5) as r:
+        st = json.loads(r.read())
+    cam = st['camera']
+    assert cam['dist'] == [-0.25, 0.05, 0.0, 0.0, 0.0] and cam['configured_position'] == [1.0, 0.75, 2.0]
+    assert cam['position'] == pytest.approx([1.0, 0.75, 2.05]) and cam['tilt_deg']['pitch'] == pytest.approx(3.0)
+    errors = st['robots'][0]['servo_errors_deg']
+    assert len(errors) == 12 and 0 < max(abs(v) for v in errors.values()) <= 6.0
+    req = urllib.request.Request(base + '/board', json.dumps({'x': 1.0, 'y': 0.75, 'z': 0.7}).encode(),
+                                 {'Content-Type': 'application/json'})
+    with urllib.request.urlopen(req, timeout=5) as r:
+        assert json.loads(r.read())['corners_in_view'] == 24
+    assert graph.stop('arena') == 0
+
+
+def test_arena_refuses_a_lens_that_is_not_one(graph, tmp_path):
+    robots = write_robots(tmp_path / 'robots.yaml', [0, 0])
+    proc = graph.start('arena', ['arena', '--robots', str(robots), '--http-port', '0', '--distortion', '-0.2,0.1,3'])
+    wait_until(lambda: not proc.alive, 20.0, 'arena to exit')
+    assert proc.popen.returncode == 2 and 'k1[,k2[,p1,p2[,k3]]]' in proc.output()

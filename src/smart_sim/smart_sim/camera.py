@@ -456,10 +456,11 @@ class Renderer:
             roi = view[wy0 - y0:wy1 - y0, wx0 - x0:wx1 - x0]
             cv2.warpPerspective(tex, m, (wx1 - wx0, wy1 - wy0), dst=roi, flags=cv2.INTER_LINEAR,
                                 borderMode=cv2.BORDER_TRANSPARENT)
-        else:  # 'area': a patch and its coverage, blended in
-            _, patch, alpha, (wx0, wy0, wx1, wy1) = prim
+        else:  # 'area': a patch copied where it covers its pixels whole, blended at its edges
+            _, patch, inside, (ys, xs, alpha, edge), (wx0, wy0, wx1, wy1) = prim
             roi = view[wy0 - y0:wy1 - y0, wx0 - x0:wx1 - x0]
-            roi[:] = (roi * (1.0 - alpha) + patch * alpha + 0.5).astype(np.uint8)
+            np.copyto(roi, patch, where=inside)
+            roi[ys, xs] = (roi[ys, xs] * (1.0 - alpha) + edge * alpha + 0.5).astype(np.uint8)
 
     def _scene_items(self, scene: SceneView) -> list[_Item]:
         """Everything to draw, in order: every robot's legs, then boxes and robots from low to high."""
@@ -556,7 +557,11 @@ class Renderer:
         alpha = cv2.resize(cover, (x1 - x0, y1 - y0), interpolation=cv2.INTER_AREA).astype(np.float32) / 255.0
         # the patch is premultiplied by the coverage (black outside the quad): un-premultiply it
         patch /= np.maximum(alpha, 1e-6)[..., None]
-        return ('area', patch, alpha[..., None], (x0, y0, x1, y1)), (x0, y0, x1, y1)
+        inside = alpha >= 1.0 - 1e-6
+        ys, xs = np.nonzero((alpha > 1e-6) & ~inside)
+        edge = (ys, xs, alpha[ys, xs][:, None], patch[ys, xs])
+        patch = np.clip(patch + 0.5, 0, 255).astype(np.uint8)
+        return ('area', patch, inside[..., None], edge, (x0, y0, x1, y1)), (x0, y0, x1, y1)
 
     @staticmethod
     def _item(key: tuple, signature: tuple, parts: list) -> _Item:

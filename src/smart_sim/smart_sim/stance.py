@@ -44,5 +44,6 @@ class FootFloors:
         self._rows[self._next] = z
         self._next = (self._next + 1) % len(self._rows)
         floors = self._rows.min(axis=0)
-        offset = floors - np.median(floors)
+        ranked = np.sort(floors)  # the median, without np.median's overhead on three or four numbers
+        offset = floors - 0.5 * (ranked[(len(ranked) - 1) // 2] + ranked[len(ranked) // 2])
         return z - np.where(np.abs(offset) < SNAP, 0.0, offset)

@@ -160,3 +160,27 @@ def test_the_board_is_the_arena_files_lens_board():
 
     assert board_spec_of(Arena()) == BoardSpec((9, 6), 0.03, 0.022, 'DICT_6X6_250')
     assert board_spec_of(object()) == BoardSpec((7, 5), 0.04, 0.03, 'DICT_5X5_100'), 'the defaults without one'
+
+
+def test_redrawing_what_moved_around_a_held_board_gives_the_full_frame(tmp_path):
+    """Robots walking under and beside the board, the board moved once: each frame equals a full redraw."""
+    from smart_common.robot_config import load_robots
+    from smart_sim.drive import move_bytes
+    from smart_sim.scenario import scenarios_dir
+
+    robots = scenarios_dir() / 'robots9.yaml'
+    camera = CameraOptions(distortion=(-0.25, 0.05), tilt_x=3.0, tilt_y=2.0)
+    sim = Simulator(SimConfig(scenario='nine', robots_file=str(robots), camera=camera))  # never started
+    for rc in load_robots(robots).robots:
+        for _, data in move_bytes(rc, 'turn_left' if rc.id % 2 else 'forward', 2):
+            sim.world.robots[rc.id].receive(data)
+    sim.world.set_board(BoardView(BoardSpec(), BoardPose(0.6, 0.6, 0.5, 25.0, 0.0, 30.0)))
+    for k in range(12):
+        for _ in range(3):
+            sim.world.step()
+        if k == 6:
+            sim.world.set_board(BoardView(BoardSpec(), BoardPose(0.65, 0.6, 0.5, 20.0, 5.0, 30.0)))
+        s = sim.world.scene()
+        img = sim.renderer.render(s)
+        full = Renderer(sim.arena, camera).render(s)
+        assert np.array_equal(img, full), (k, int((img != full).any(axis=2).sum()))

@@ -168,3 +168,16 @@ def test_a_camera_offset_into_the_floor_is_refused(tmp_path):
     with pytest.raises(SimError, match='above the floor'):
         Simulator(SimConfig(scenario=scenario, robots_file=robots, arena_file=str(low),
                             camera=CameraOptions(offset=(0.0, 0.0, -0.9))))
+
+
+def test_the_bringup_scenario_keeps_every_marker_in_view_through_its_lens():
+    from smart_sim.scenario import scenarios_dir
+
+    sim = Simulator(SimConfig(scenario='bringup', robots_file=str(scenarios_dir() / 'robots9.yaml')))
+    cam = sim.state()['camera']
+    assert cam['dist'] == [-0.25, 0.05, 0.0, 0.0, 0.0] and cam['position'] == pytest.approx([1.0, 0.75, 2.05])
+    assert cam['tilt_deg'] == pytest.approx({'pitch': 3.0, 'roll': 2.0, 'yaw': 0.0})
+    seen = markers(sim.renderer.render(sim.world.scene()))
+    assert set(seen) == set(range(1, 10)) | {46, 47, 48, 49}
+    margin = min(min(c[:, 0].min(), c[:, 1].min(), 1279 - c[:, 0].max(), 719 - c[:, 1].max()) for c in seen.values())
+    assert margin > 5.0, f'a marker within {margin:.1f} px of the image edge'
