@@ -58,13 +58,14 @@ class Binding:
 
 
 def check_sound(net) -> tuple[bool, str]:
-    """The engine's soundness verdict on ``net``: (sound, counterexample naming the offending marking)."""
+    """The engine's soundness verdict on ``net``: (sound, counterexample naming the offending marking).
+
+    Not decided in the engine's time limit: the reason starts with ``soundness not decided``.
+    """
     result = check_soundness(net)
     if result.sound:
         return True, ''
     why = result.counterexample or '; '.join(v.message for v in result.violations)
-    if not result.decided:
-        why = f'not decided ({result.reachable_markings} markings explored) {why}'.strip()
     return False, why
 
 
