@@ -2,13 +2,17 @@
 """The vision step of another git revision against this tree's, in one process, frame by frame.
 
     source scripts/env.sh && python bench/vision_ab.py [--base REV] [--scene walking|still] [--period 0.033]
+                                                      [--lens K1]
 
 Both pipelines get the same frames, alternately (which one goes first alternates too), so a
 machine whose speed drifts by 2-3x within minutes slows both alike. Frames: the ``nine``
 scenario rendered in this process by the simulator at 30 fps, camera noise 3, blur 0.7,
 lighting 0.3 (as ``vision_bench.py``); ``walking``: all nine robots walking with their legs
 moving; ``still``: nobody moves (new noise each frame). ``--period``: each step starts
-``period / 2`` after the other one (the camera's pace: a core that idled between frames is
+``period / 2`` after the other one (``--lens K1``: the camera has that radial distortion and
+both pipelines get its intrinsics, the simulator's K and dist, so the corner points are
+undistorted; the poses then differ by the camera pose this tree uses instead of the arena
+file's position). The camera's pace: a core that idled between frames is
 colder, and many small calls pay more for it); 0 = back to back. One OpenCV thread for both
 (vision's ``opencv_threads`` default). Prints the thread CPU per frame of each (median,
 mean), their ratios, the largest difference between their robot poses, and two references
@@ -63,6 +67,7 @@ def main() -> None:
     ap.add_argument('--scene', choices=('walking', 'still'), default='walking')
     ap.add_argument('--frames', type=int, default=300)
     ap.add_argument('--period', type=float, default=1 / 30, help='s from one frame to the next (0: back to back)')
+    ap.add_argument('--lens', type=float, default=0.0, help="the camera's k1, its intrinsics given to both (0: none)")
     args = ap.parse_args()
     cv2.setNumThreads(1)
     with tempfile.TemporaryDirectory() as tmp:
@@ -73,10 +78,15 @@ def main() -> None:
         new_pipe = importlib.import_module('smart_vision.pipeline')
         new_robots = importlib.import_module('smart_vision.robots')
         arena = load_arena(ROOT / 'config' / 'arena.yaml')
-        seq = vision_bench.walking_frames(ROBOTS, args.frames, still=args.scene == 'still')
+        seq = vision_bench.walking_frames(ROBOTS, args.frames, still=args.scene == 'still', lens=args.lens)
         pipes = {}
         for name, mod, robots in (('base', old_pipe, old_robots), ('this tree', new_pipe, new_robots)):
-            pipes[name] = mod.VisionPipeline(arena, robots.load_robot_infos(ROBOTS))  # the default parameters
+            lens = None
+            if args.lens:
+                calib = importlib.import_module(mod.__name__.replace('pipeline', 'calibration'))
+                lens = calib.Intrinsics(vision_bench.SIM_K, np.array([args.lens, 0.0, 0.0, 0.0, 0.0]))
+            # the default parameters
+            pipes[name] = mod.VisionPipeline(arena, robots.load_robot_infos(ROBOTS), intrinsics=lens)
             pipes[name].calibrate_image(seq[0])
         cpu: dict[str, list[float]] = {name: [] for name in pipes}
         worst = 0.0
@@ -97,7 +107,8 @@ def main() -> None:
             worst = max(worst, max(max(abs(a[k][0] - b[k][0]), abs(a[k][1] - b[k][1])) for k in a))
     old, new = (np.array(cpu[n][5:]) * 1e3 for n in ('base', 'this tree'))
     aruco = vision_bench.aruco_alone(seq, args.period) * 1e3  # the same frames at the same pace
-    print(f'vision step, {args.scene} scene, {len(seq)} frames, one every {args.period * 1e3:.0f} ms '
+    lens = f', lens k1 {args.lens} with its intrinsics' if args.lens else ''
+    print(f'vision step, {args.scene} scene{lens}, {len(seq)} frames, one every {args.period * 1e3:.0f} ms '
           f'(0 = back to back), thread CPU per frame:')
     print(f'  {args.base:<12} median {np.median(old):.3f} ms, mean {old.mean():.3f} ms')
     print(f'  {"this tree":<12} median {np.median(new):.3f} ms, mean {new.mean():.3f} ms')

@@ -59,17 +59,20 @@ def stats(values: list[float]) -> tuple[float, float]:
 
 
 CAMERA = {'noise': 3.0, 'blur': 0.7, 'lighting': 0.3}
+#: The simulated camera's K (docs/sim.md: f = H * C_z / (W_arena + 0.2 m), the principal point at the centre).
+SIM_K = np.array([[720 * 2.0 / 1.7, 0.0, 639.5], [0.0, 720 * 2.0 / 1.7, 359.5], [0.0, 0.0, 1.0]])
 
 
-def walking_frames(robots: Path, n: int, still: bool = False) -> list[np.ndarray]:
+def walking_frames(robots: Path, n: int, still: bool = False, lens: float = 0.0) -> list[np.ndarray]:
     """``n`` frames of the ``nine`` scenario at 30 fps with all nine robots walking (legs moving).
 
     Rendered in this process by the simulator (its world stepped 3 x 10 ms a frame, as at
     30 fps): robots 1, 4, 7 walk forward, the others turn left or right, on and on, as in
     ``graph_cpu.py --modes walking``, where they walk to goals 15-30 cm away. ``still``:
-    nobody moves (the camera's noise is new each frame).
+    nobody moves (the camera's noise is new each frame). ``lens``: the camera's k1 (0: an ideal lens).
     """
-    sim = Simulator(SimConfig(scenario='nine', robots_file=str(robots), http_port=0, camera=CameraOptions(**CAMERA)))
+    sim = Simulator(SimConfig(scenario='nine', robots_file=str(robots), http_port=0,
+                              camera=CameraOptions(**CAMERA, distortion=lens)))
     moves = ('forward', 'turn_left', 'turn_right')
     for r in [] if still else load_robots(robots).robots:
         for _, b in move_bytes(r, moves[(r.id - 1) % 3], 200):

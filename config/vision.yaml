@@ -10,8 +10,21 @@ vision:
     arena_file: ''
     # where the homography is saved and reloaded; empty = $ROS_HOME/smart/vision_calibration.yaml (~/.ros/...)
     calibration_file: ''
-    # OpenCV camera YAML (camera_matrix, distortion_coefficients); empty = no lens model
+    # lens intrinsics: a ROS camera_info YAML (smart calibrate lens writes it) or OpenCV's FileStorage YAML
+    # (camera_matrix, distortion_coefficients); empty = camera_info.yaml beside the calibration file if it is
+    # there, else no lens model
     intrinsics_file: ''
+    # the camera's pose in the arena frame (position, rotation, reprojection error), written by ~/calibrate
+    # when there are lens intrinsics, read at start; empty = camera_pose.yaml beside the calibration file
+    camera_pose_file: ''
+    # largest floor error the lens check may find (95th percentile over the arena; the radial distortion the
+    # corner markers show, against the homography in use) before the lens counts as uncalibrated and no robot
+    # is placed (world reason CAMERA_NOT_CALIBRATED) [m; > 0]
+    max_lens_error: 0.01
+    # how far (mean over its corners) a corner marker may move in the image from where it was at calibration;
+    # beyond, the camera counts as moved (confirmed on the next look): no robot is placed until ~/calibrate
+    # [px; > 0]
+    camera_moved_px: 2.0
     # ArUco dictionary of the markers (any cv2.aruco DICT_* name)
     dictionary: DICT_4X4_50
     # time without a frame before /smart/world is published with stale = true [s; > 0; run time]

@@ -4,7 +4,8 @@ Once calibrated, the corner markers are no longer looked for between scans
 (a tracking frame skips them). :class:`CalibrationHealth` looks for each one
 every ``WATCH_PERIOD`` seconds of capture time, and on every frame where the
 image changed where no robot is, in a window around where the calibration
-put it (a detector run on a small grey crop, ~0.3 ms a marker):
+put it (a detector run on a small grey crop, ~0.3 ms a marker; a marker whose
+tile did not change since the last look keeps its corners, ~20 us):
 
 - a marker not found there is *missing* (covered, or out of view): named at
   once; the calibration stays (the floor map does not need it);
@@ -41,6 +42,9 @@ from smart_vision.markers import MarkerDetection, MarkerDetector
 WATCH_PERIOD = 0.5  # s of capture time between looks at the corner markers
 MOVED_CONFIRM = 2  # checks in a row a marker must be off its place before the camera counts as moved
 MARKER_SCALE_WARN = 0.03  # robot markers measuring this much off their size (fraction) are a warning
+TILE_MARGIN = 4  # px around a marker's corners in the tile compared from one look to the next
+TILE_LEVEL = 15  # grey levels a tile's pixel must change by to count (camera noise: 2-4)
+TILE_PIXELS = 8  # changed pixels a tile may have and still be the same (a 0.1 px shift changes hundreds)
 WINDOW_MARGIN = 1.0  # the window around a marker's calibrated place: its side this much on each side (>= 24 px)
 OK, WARN, ERROR = 0, 1, 2
 STATUS_NAME = 'vision: calibration'
@@ -83,13 +87,17 @@ class CalibrationHealth:
         self._corner_ids = tuple(sorted(arena.corner_positions))
         self._calibration: Calibration | None = None
         self._expected: dict[int, np.ndarray] = {}
+        self._model: dict[int, np.ndarray] = {}  # the calibration's model of the corner markers' pixels
         self._last_check = -math.inf
         self._off: dict[int, int] = {}  # checks in a row each marker was off its place
+        # Per marker the grey tile of its last look, its box (x0, y0, x1, y1) and its corners then.
+        self._tiles: dict[int, tuple[tuple[int, int, int, int], np.ndarray, np.ndarray]] = {}
         self.moved: dict[int, float] = {}  # markers that moved, and by how much (px): latched until recalibrated
         self.last: CornerCheck | None = None
         self.unseen: tuple[int, ...] = self._corner_ids  # before a calibration: not seen on the last scan
         self.marker_scale: float | None = None  # robot markers' median size on the floor / their true size
         self.why_not = ''  # why the last calibration attempt failed
+        self.checks = 0  # looks at the corner markers so far
         self.version = 0  # counts the changes of the verdict (not of its figures): a status worth sending at once
 
     # ------------------------------------------------------------ events
@@ -97,7 +105,9 @@ class CalibrationHealth:
         """A calibration is in use from now on (None: none any more): the watch starts again, moved clears."""
         self._calibration = calibration
         self._expected = calibration.expected_corners(self.arena) if calibration is not None else {}
+        self._model = self._model_pixels(calibration) if calibration is not None else {}
         self._off.clear()
+        self._tiles.clear()
         self.moved = {}
         self.last = None
         self._last_check = -math.inf
@@ -146,10 +156,41 @@ class CalibrationHealth:
                 or set(self._off) != off_before):
             self.version += 1
         self.last = CornerCheck(found, missing, shift, self._reprojection(found))
+        self.checks += 1
         return self.last
 
     def _find(self, image: np.ndarray, marker_id: int, expected: np.ndarray) -> np.ndarray | None:
-        """The marker's corners in a window around ``expected`` (full-image pixels), or None."""
+        """The marker's corners in a window around ``expected`` (full-image pixels), or None.
+
+        A marker whose tile (its square and a few pixels) is the one of the last look, but for
+        camera noise, is where it was then: its corners are kept without the detector (~20 us
+        instead of ~0.3 ms); any other is looked for with it.
+        """
+        kept = self._tiles.get(marker_id)
+        if kept is not None:
+            (x0, y0, x1, y1), ref, corners = kept
+            crop = image[y0:y1, x0:x1]
+            tile = crop if crop.ndim == 2 else cv2.cvtColor(crop, cv2.COLOR_BGR2GRAY)
+            changed = cv2.countNonZero(cv2.compare(cv2.absdiff(tile, ref), TILE_LEVEL, cv2.CMP_GT))
+            if changed <= TILE_PIXELS:
+                return corners
+        corners = self._detect(image, marker_id, expected)
+        self._tiles.pop(marker_id, None)
+        if corners is not None:
+            self._keep_tile(image, marker_id, corners)
+        return corners
+
+    def _keep_tile(self, image: np.ndarray, marker_id: int, corners: np.ndarray) -> None:
+        h, w = image.shape[:2]
+        x0, y0 = (max(0, math.floor(v) - TILE_MARGIN) for v in corners.min(axis=0))
+        x1 = min(w, math.ceil(corners[:, 0].max()) + TILE_MARGIN + 1)
+        y1 = min(h, math.ceil(corners[:, 1].max()) + TILE_MARGIN + 1)
+        crop = image[y0:y1, x0:x1]
+        tile = crop if crop.ndim == 2 else cv2.cvtColor(crop, cv2.COLOR_BGR2GRAY)
+        self._tiles[marker_id] = ((x0, y0, x1, y1), tile.copy(), corners)
+
+    def _detect(self, image: np.ndarray, marker_id: int, expected: np.ndarray) -> np.ndarray | None:
+        """The marker found by the detector in a window around ``expected``, or None."""
         h, w = image.shape[:2]
         side = float(np.linalg.norm(expected - np.roll(expected, -1, axis=0), axis=1).mean())
         margin = max(24.0, WINDOW_MARGIN * side)
@@ -165,19 +206,24 @@ class CalibrationHealth:
                 return d.corners + np.array([x0, y0], dtype=np.float64)
         return None
 
+    def _model_pixels(self, calib: Calibration) -> dict[int, np.ndarray]:
+        """Where the calibration's model puts each corner marker's corners (the pose with the lens, else the
+        homography): id → (4, 2) pixels of the real image."""
+        ids = sorted(self.arena.corner_positions)
+        floor = np.concatenate([marker_floor_corners(self.arena.corner_positions[m], self.arena.corner_size)
+                                for m in ids])
+        if calib.pose is not None and calib.intrinsics is not None:
+            px = pose_projection(calib.pose, calib.intrinsics, np.column_stack((floor, np.zeros(len(floor)))))
+        else:
+            px = calib.floor_to_pixels(floor)
+        return {m: px[4 * k:4 * k + 4] for k, m in enumerate(ids)}
+
     def _reprojection(self, found: dict[int, np.ndarray]) -> float | None:
         """RMS (px) of the corners found against where the calibration's model puts them."""
-        calib = self._calibration
-        if calib is None or not found:
+        if self._calibration is None or not found:
             return None
-        floor = np.concatenate([marker_floor_corners(self.arena.corner_positions[m], self.arena.corner_size)
-                                for m in found])
-        if calib.pose is not None and calib.intrinsics is not None:
-            model = pose_projection(calib.pose, calib.intrinsics, np.column_stack((floor, np.zeros(len(floor)))))
-        else:
-            model = calib.floor_to_pixels(floor)
-        seen = np.concatenate(list(found.values()))
-        return float(np.sqrt(np.mean(np.sum((seen - model) ** 2, axis=1))))
+        d = np.concatenate([found[m] - self._model[m] for m in found])
+        return float(np.sqrt(np.mean(np.sum(d * d, axis=1))))
 
     # ------------------------------------------------------------ verdict
     def lens_state(self) -> str:

@@ -41,8 +41,8 @@ class VisionNodeConfig:
                                          'is placed (world reason CAMERA_NOT_CALIBRATED)', unit='m',
                                   range=(0.0, None), min_exclusive=True)
     camera_moved_px: float = param(2.0, 'how far (mean over its corners) a corner marker may move in the image '
-                                        'from where it was at calibration; beyond, on two looks in a row, the '
-                                        'camera counts as moved: no robot is placed until ~/calibrate',
+                                        'from where it was at calibration; beyond, the camera counts as moved '
+                                        '(confirmed on the next look): no robot is placed until ~/calibrate',
                                    unit='px', range=(0.0, None), min_exclusive=True)
     dictionary: str = param('DICT_4X4_50', 'ArUco dictionary of the markers (any cv2.aruco DICT_* name)')
     stale_after: float = param(0.5, 'time without a frame before /smart/world is published with stale = true',

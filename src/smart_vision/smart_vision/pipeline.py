@@ -26,6 +26,7 @@ CHANGE_LEVEL = 20  # grey levels a thumbnail block must change by (camera noise:
 CHANGE_BLOCKS = 2  # changed blocks outside the robots that make a frame a scan and a segmentation
 FOOTPRINT_MEMORY = 2.0  # s: a robot not seen for this long no longer clears its footprint
 CALIBRATION_MAX_RMS = 0.01  # m: a corner-marker fit worse than this is refused
+SCALE_EVERY = 10  # looks at the corner markers (0.5 s apart) between measures of the robot markers' scale
 SLOW_FRAME = 0.05  # s: a frame this long after the last one gets a change test whatever change_every says
 
 
@@ -179,7 +180,8 @@ class VisionPipeline:
         event = self._calibrate_from_corners(detections, size) or event
         if self.health.due(stamp, changed):
             self.health.check(image, stamp)
-            self.health.marker_scale = self._marker_scale()
+            if self.health.checks % SCALE_EVERY == 1:
+                self.health.marker_scale = self._marker_scale()
         t2 = time.perf_counter()
         by_id, unknown, duplicates = self._sort_markers(detections)
         self._pose_robots(by_id, stamp)
