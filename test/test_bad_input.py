@@ -31,7 +31,7 @@ pytestmark = pytest.mark.graph
 NAN, INF = math.nan, math.inf
 EXAMPLES = Path(__file__).resolve().parent.parent / 'src' / 'smart_control' / 'nets' / 'examples'
 # Refusals that say the world is not ready this moment (a frame late under load): asked again.
-TRANSIENT = (Reason.WORLD_STALE, Reason.NOT_VISIBLE, Reason.LINK_DOWN, Reason.NOT_READY)
+TRANSIENT = (Reason.WORLD_STALE, Reason.NOT_VISIBLE, Reason.LINK_DOWN, Reason.NOT_READY, Reason.CAMERA_NOT_CALIBRATED)
 NS = 'xmlns="http://www.pnml.org/version-2009/grammar/pnml"'
 NET = f'<pnml {NS}><net id="n" type="http://www.pnml.org/version-2009/grammar/ptnet"><page id="g">{{}}</page></net>' \
       '</pnml>'

@@ -73,7 +73,7 @@ class Safety:
             return refuse(Reason.NOT_READY if none_yet else Reason.WORLD_STALE,
                           'robot not visible: world stale' + (' (no world yet)' if none_yet else ''))
         if need_visible and reason == CAMERA_NOT_CALIBRATED:
-            return refuse(Reason.CAMERA_NOT_CALIBRATED, f'robot {robot_id} cannot be placed: {reason} (vision\'s '
+            return refuse(Reason.CAMERA_NOT_CALIBRATED, f'robot not visible: {reason}: robot {robot_id} (vision\'s '
                                                         '/diagnostics status "vision: calibration" says why)')
         if need_visible and reason is not None:
             return refuse(Reason.NOT_VISIBLE, f'{reason}: robot {robot_id}')
