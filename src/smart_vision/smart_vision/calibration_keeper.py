@@ -16,7 +16,7 @@ import numpy as np
 
 from smart_common.camera_pose import CameraPose, read_camera_pose, write_camera_pose
 from smart_common.exceptions import ModelError
-from smart_vision.calibration import Calibration, Intrinsics
+from smart_vision.calibration import Calibration, Intrinsics, load_intrinsics
 from smart_vision.exceptions import CalibrationError
 from smart_vision.pipeline import VisionPipeline
 
@@ -27,12 +27,30 @@ class CalibrationKeeper:
     ``message``: what the last calibration event was, for diagnostics.
     """
 
-    def __init__(self, path: Path, intrinsics: Intrinsics | None = None, pose_path: Path | None = None) -> None:
+    def __init__(self, path: Path, intrinsics: Intrinsics | None = None, pose_path: Path | None = None,
+                 lens_file: Path | None = None) -> None:
         self.path = path
         self.pose_path = pose_path
         self.message = 'not calibrated yet'
         self._intrinsics = intrinsics
+        self._lens_stamp = _stamp(lens_file)  # the intrinsics file as read: (path, mtime ns), or None
         self._saved: Calibration | None = None  # read at start, not used yet
+
+    def reload_intrinsics(self, pipeline: VisionPipeline, lens_file: Path | None) -> str:
+        """Read the lens intrinsics again when their file is new or changed since it was read; what was done.
+
+        ``smart calibrate lens`` may write the file while vision runs, then ``smart calibrate pose``
+        asks for ``~/calibrate``: the pose needs the new lens. '' when nothing changed (a file that went
+        away leaves the lens in use). ConfigError when the new file cannot be used (the old lens stays).
+        """
+        stamp = _stamp(lens_file)
+        if stamp is None or stamp == self._lens_stamp:
+            return ''
+        intrinsics = load_intrinsics(stamp[0])
+        self._lens_stamp = stamp
+        self._intrinsics = intrinsics
+        pipeline.set_intrinsics(intrinsics)
+        return f'lens intrinsics read again from {stamp[0]}'
 
     def load(self) -> list[str]:
         """Read the saved calibration (and pose) if there are some; why any was ignored (empty: all read or absent)."""
@@ -123,6 +141,16 @@ class CalibrationKeeper:
         except OSError as err:
             return f'cannot save the calibration to {self.path}: {err}'
         return ''
+
+
+def _stamp(path: Path | None) -> tuple[Path, int] | None:
+    """(path, modification time in ns) of a file that is there, else None."""
+    if path is None:
+        return None
+    try:
+        return (path, path.stat().st_mtime_ns)
+    except OSError:
+        return None
 
 
 def pose_text(calib: Calibration) -> str:

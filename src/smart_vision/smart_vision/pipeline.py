@@ -133,6 +133,11 @@ class VisionPipeline:
         self._stable = None
         self.health.calibrated(calibration)
 
+    def set_intrinsics(self, intrinsics: Intrinsics | None) -> None:
+        """Use this lens model for the calibrations from now on (the one in use keeps its own until then)."""
+        self.intrinsics = intrinsics
+        self.health.intrinsics_file = intrinsics.source if intrinsics is not None else ''
+
     def request_auto_calibration(self) -> None:
         """Recalibrate from the corner markers seen in the coming full scans (keeps the current one meanwhile)."""
         self._auto_pending = True

@@ -103,7 +103,7 @@ class VisionNode(Node):
         lens_file = intrinsics_path(cfg)
         intrinsics = load_intrinsics(lens_file) if lens_file is not None else None
         self.pipeline = VisionPipeline(self.arena, self.robots, cfg, intrinsics=intrinsics)
-        self.calibration = CalibrationKeeper(calibration_path(cfg), intrinsics, camera_pose_path(cfg))
+        self.calibration = CalibrationKeeper(calibration_path(cfg), intrinsics, camera_pose_path(cfg), lens_file)
         for note in self.calibration.load():
             self.get_logger().warning(note)
         self._health_sent = -1  # the calibration verdict (CalibrationHealth.version) last sent on /diagnostics
@@ -364,7 +364,16 @@ class VisionNode(Node):
     # ------------------------------------------------------------ services, diagnostics
     def _calibrate_callback(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         with self._lock:
+            try:
+                note = self.calibration.reload_intrinsics(self.pipeline, intrinsics_path(self.config))
+            except VisionError as err:
+                response.success, response.message = False, f'the new lens intrinsics cannot be used: {err}'
+                return response
+            if note:
+                self.get_logger().info(note)
             response.success, response.message = self.calibration.recalibrate(self.pipeline, self._last_image)
+            if note:
+                response.message = f'{note}; {response.message}'
         return response
 
     def _world_state_callback(self, request, response):

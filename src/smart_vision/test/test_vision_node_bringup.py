@@ -59,12 +59,23 @@ def test_calibrate_writes_the_camera_pose_and_answers_with_it(ros, tmp_path):
         [round(v, 4) for v in node.pipeline.calibration.pose.position]
 
 
-def test_without_intrinsics_calibrate_writes_no_pose(ros, tmp_path):
+def test_without_intrinsics_no_pose_until_the_lens_is_calibrated_while_vision_runs(ros, tmp_path):
+    scene = Scene(robots=ROBOTS)
     node = make(ros, tmp_path)
-    node._image_callback(image_msg(Renderer(Scene(robots=ROBOTS)).render(), 1.0))
+    node._image_callback(image_msg(Renderer(scene).render(), 1.0))
     response = calibrate(node)
     assert response.success and 'no camera pose: no lens intrinsics' in response.message
     assert not (tmp_path / 'camera_pose.yaml').exists()
+    # smart calibrate lens writes the intrinsics while vision runs; smart calibrate pose then asks again.
+    info = tmp_path / 'camera_info.yaml'
+    info.write_text('image_width: 1280\n')  # a bad file: refused, the lens in use (none) kept
+    response = calibrate(node)
+    assert not response.success and 'image_height' in response.message and node.pipeline.intrinsics is None
+    write_camera_info(CameraInfo.of(scene.camera_matrix, np.zeros(5), scene.size), info)
+    response = calibrate(node)
+    assert response.success and response.message.startswith(f'lens intrinsics read again from {info}')
+    assert (tmp_path / 'camera_pose.yaml').exists() and node.pipeline.calibration.pose is not None
+    assert 'read again' not in calibrate(node).message  # the same file: not read again
 
 
 def test_the_calibration_status_goes_out_at_once_when_a_corner_marker_is_covered(ros, tmp_path):
