@@ -144,6 +144,8 @@ def test_an_example2_run_recorded_reported_crashed_and_replayed(graph, ros, tmp_
             assert channel.message_encoding == 'cdr' and schema.encoding == 'ros2msg' and schema.data
         counts = {summary.channels[c].topic: n for c, n in summary.statistics.channel_message_counts.items()}
         worlds = [(m.frame_number, m.stale) for _, _, _, m in reader.iter_decoded_messages(topics=[topics.WORLD])]
+        goto_log = [(message.log_time * 1e-9, m.state)  # the times the report reads: when they were recorded
+                    for _, _, message, m in reader.iter_decoded_messages(topics=[topics.TASKS]) if m.net == 'goto']
     with Reader(run) as rb:
         assert {c.topic: c.msgcount for c in rb.connections if c.msgcount} == counts
     assert counts[topics.WORLD] == len(worlds) > 100
@@ -162,7 +164,12 @@ def test_an_example2_run_recorded_reported_crashed_and_replayed(graph, ros, tmp_
     rep = json.loads(files['json'].read_text())
     tasks = [t for t in rep['tasks'] if t['net'] == 'goto']
     assert len(tasks) == 1 and tasks[0]['outcome'] == 'DONE', rep['tasks']
-    assert tasks[0]['duration_s'] == pytest.approx(move_seconds, abs=1.0)
+    # The report's duration is the case's own: its first TaskState to its DONE, as recorded (to the ms)...
+    done = next(t for t, state in goto_log if state == 2)  # TaskState.DONE
+    assert tasks[0]['duration_s'] == pytest.approx(done - goto_log[0][0], abs=0.002)
+    # ... and no longer than the walk the client saw (accepted -> result; the client's own lag only adds to
+    # its figure, by seconds under load: it is a bound on one side).
+    assert 0.5 * move_seconds < tasks[0]['duration_s'] <= move_seconds + 1.0, (tasks[0], move_seconds)
     assert tasks[0]['planned_length_m'] == pytest.approx(math.hypot(GOAL[0] - 0.55, GOAL[1] - 0.35), abs=0.05)
     samples = truth.samples
     walked = sum(math.hypot(truth.robot(b, 1)['x'] - truth.robot(a, 1)['x'],
