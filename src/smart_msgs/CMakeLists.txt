@@ -25,6 +25,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "srv/PlanPath.srv"
   "srv/GetWorldState.srv"
   "srv/LoadTask.srv"
+  "srv/PlanCosts.srv"
   "action/Navigate.action"
   "action/RunTask.action"
   DEPENDENCIES builtin_interfaces std_msgs geometry_msgs nav_msgs action_msgs
