@@ -14,7 +14,7 @@ from smart_common.arena import load_arena
 from smart_common.camera_info import CameraInfo, write_camera_info
 from smart_common.camera_pose import angle_between, rotation_of
 from smart_common.reasons import Reason
-from smart_vision.calibration import Intrinsics, load_intrinsics
+from smart_vision.calibration import Intrinsics, load_intrinsics, parallax_correct
 from smart_vision.calibration_health import ERROR, OK, WARN
 from smart_vision.exceptions import CalibrationError, ConfigError
 from smart_vision.pipeline import VisionPipeline
@@ -105,6 +105,24 @@ def test_the_camera_pose_from_the_corner_markers_replaces_the_measured_one(arena
     calib.pose = None
     pipe.set_calibration(calib)
     assert max(errors_mm(pipe.process(image, 0.1), scene)) > max(err)
+
+
+def test_the_height_correction_is_the_projection_of_the_markers_plane():
+    # A tilted camera: a pixel's ray meets the floor at F; the plane z = h, seen through the camera's own
+    # plane-to-image map K [r1 r2 h r3 + t], gives the same point as F moved along the ray to z = h.
+    rng = np.random.default_rng(4)
+    k = np.array([[700.0, 0, 639.5], [0, 700.0, 359.5], [0, 0, 1]])
+    r_ca = rotation_of(-3.0, 2.0, 0.5)  # camera -> arena
+    centre = np.array([1.01, 0.74, 2.05])
+    r_ac = r_ca.T
+    t = -r_ac @ centre
+    floor_h = k @ np.column_stack((r_ac[:, 0], r_ac[:, 1], t))
+    pixels = rng.uniform([0, 0], [1280, 720], (20, 2))
+    floor = cv2.perspectiveTransform(pixels.reshape(-1, 1, 2), np.linalg.inv(floor_h)).reshape(-1, 2)
+    for h in (0.05, 0.12, 0.3):
+        plane_h = k @ np.column_stack((r_ac[:, 0], r_ac[:, 1], h * r_ac[:, 2] + t))
+        exact = cv2.perspectiveTransform(pixels.reshape(-1, 1, 2), np.linalg.inv(plane_h)).reshape(-1, 2)
+        np.testing.assert_allclose(parallax_correct(floor, h, tuple(centre)), exact, atol=1e-9)
 
 
 # ------------------------------------------------------------------ lens check
